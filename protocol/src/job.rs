@@ -1,0 +1,213 @@
+//! Restocking jobs and their life cycle.
+
+use serde::{Deserialize, Serialize};
+
+use crate::arrangement::ShelfGeometry;
+use crate::ids::{JobId, ProgramId, RobotId, StoreId};
+use crate::program::ProgramRef;
+use crate::robot::Progress;
+use crate::validate::{bounded_len, in_range, text, Validate, ValidationError};
+use crate::TimestampMs;
+
+/// Longest failure or cancellation reason kept.
+pub const MAX_REASON_LEN: usize = 400;
+/// Highest priority; 0 is the lowest.
+pub const MAX_PRIORITY: u8 = 9;
+/// Most items one job may ask for (a full 12 × 7 × 5 arrangement).
+pub const MAX_QUANTITY: u16 = 420;
+
+/// Where in a store a shelf location is, and its free space.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ShelfLocation {
+    pub aisle: u16,
+    pub bay: u16,
+    pub board: u8,
+    pub geometry: ShelfGeometry,
+}
+
+impl std::fmt::Display for ShelfLocation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "aisle {} bay {} board {}", self.aisle, self.bay, self.board)
+    }
+}
+
+impl Validate for ShelfLocation {
+    fn validate(&self) -> Result<(), ValidationError> {
+        self.geometry.validate()
+    }
+}
+
+/// How many items to place.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Quantity {
+    Items(u16),
+    /// Fill every empty slot of the goal arrangement.
+    Fill,
+}
+
+/// What a client asks for; the coordinator turns it into a [`RestockJob`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobSpec {
+    pub store: StoreId,
+    pub shelf: ShelfLocation,
+    pub program: ProgramId,
+    /// `None`: the newest version when the job is accepted.
+    pub program_version: Option<u32>,
+    pub quantity: Quantity,
+    pub priority: u8,
+    pub not_before_ms: Option<TimestampMs>,
+    pub deadline_ms: Option<TimestampMs>,
+}
+
+/// A restocking job as stored and sent to a robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RestockJob {
+    pub id: JobId,
+    pub store: StoreId,
+    pub shelf: ShelfLocation,
+    pub program: ProgramRef,
+    pub quantity: Quantity,
+    pub priority: u8,
+    pub created_ms: TimestampMs,
+    pub not_before_ms: Option<TimestampMs>,
+    pub deadline_ms: Option<TimestampMs>,
+}
+
+/// Where a job is in its life cycle.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub enum JobState {
+    Queued,
+    Assigned { robot: RobotId, attempt: u32 },
+    Running { robot: RobotId, attempt: u32 },
+    Completed { robot: RobotId, attempt: u32 },
+    Failed { reason: String, attempt: u32 },
+    Cancelled { reason: String },
+}
+
+impl JobState {
+    /// Completed, failed and cancelled jobs never change again.
+    pub fn is_terminal(&self) -> bool {
+        matches!(self, JobState::Completed { .. } | JobState::Failed { .. } | JobState::Cancelled { .. })
+    }
+
+    /// The short name shown in tables and the API.
+    pub fn name(&self) -> &'static str {
+        match self {
+            JobState::Queued => "queued",
+            JobState::Assigned { .. } => "assigned",
+            JobState::Running { .. } => "running",
+            JobState::Completed { .. } => "completed",
+            JobState::Failed { .. } => "failed",
+            JobState::Cancelled { .. } => "cancelled",
+        }
+    }
+
+    /// The robot holding the job, if any.
+    pub fn robot(&self) -> Option<&RobotId> {
+        match self {
+            JobState::Assigned { robot, .. } | JobState::Running { robot, .. } | JobState::Completed { robot, .. } => Some(robot),
+            _ => None,
+        }
+    }
+}
+
+/// One timestamped state change.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobTransition {
+    pub at_ms: TimestampMs,
+    pub state: JobState,
+}
+
+/// A job with its current state, progress and full history.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobRecord {
+    pub job: RestockJob,
+    pub state: JobState,
+    /// The attempt number of the newest assignment (0 before the first).
+    pub attempt: u32,
+    pub progress: Progress,
+    pub history: Vec<JobTransition>,
+}
+
+impl JobRecord {
+    /// A fresh record for a newly accepted job.
+    pub fn queued(job: RestockJob, at_ms: TimestampMs) -> Self {
+        JobRecord {
+            job,
+            state: JobState::Queued,
+            attempt: 0,
+            progress: Progress::default(),
+            history: vec![JobTransition { at_ms, state: JobState::Queued }],
+        }
+    }
+
+    /// Moves to `state`, keeping the history.
+    pub fn transition(&mut self, state: JobState, at_ms: TimestampMs) {
+        self.history.push(JobTransition { at_ms, state: state.clone() });
+        self.state = state;
+    }
+}
+
+impl Validate for Quantity {
+    fn validate(&self) -> Result<(), ValidationError> {
+        if let Quantity::Items(n) = *self {
+            in_range("job.quantity", n.into(), 1.0, MAX_QUANTITY.into())?;
+        }
+        Ok(())
+    }
+}
+
+fn check_times(not_before: Option<TimestampMs>, deadline: Option<TimestampMs>) -> Result<(), ValidationError> {
+    if let (Some(start), Some(end)) = (not_before, deadline) {
+        if end < start {
+            return Err(ValidationError::Invalid { field: "job.deadline_ms", reason: "deadline before earliest start".into() });
+        }
+    }
+    Ok(())
+}
+
+impl Validate for JobSpec {
+    fn validate(&self) -> Result<(), ValidationError> {
+        self.store.validate()?;
+        self.shelf.validate()?;
+        self.program.validate()?;
+        if self.program_version == Some(0) {
+            return Err(ValidationError::OutOfRange { field: "job.program_version", value: 0.0, min: 1.0, max: f64::from(u32::MAX) });
+        }
+        self.quantity.validate()?;
+        in_range("job.priority", self.priority.into(), 0.0, MAX_PRIORITY.into())?;
+        check_times(self.not_before_ms, self.deadline_ms)
+    }
+}
+
+impl Validate for RestockJob {
+    fn validate(&self) -> Result<(), ValidationError> {
+        self.id.validate()?;
+        self.store.validate()?;
+        self.shelf.validate()?;
+        self.program.validate()?;
+        self.quantity.validate()?;
+        in_range("job.priority", self.priority.into(), 0.0, MAX_PRIORITY.into())?;
+        check_times(self.not_before_ms, self.deadline_ms)
+    }
+}
+
+impl Validate for JobState {
+    fn validate(&self) -> Result<(), ValidationError> {
+        match self {
+            JobState::Queued => Ok(()),
+            JobState::Assigned { robot, .. } | JobState::Running { robot, .. } | JobState::Completed { robot, .. } => robot.validate(),
+            JobState::Failed { reason, .. } | JobState::Cancelled { reason } => text("job.reason", reason, MAX_REASON_LEN),
+        }
+    }
+}
+
+impl Validate for JobRecord {
+    fn validate(&self) -> Result<(), ValidationError> {
+        self.job.validate()?;
+        self.state.validate()?;
+        self.progress.validate()?;
+        bounded_len("job.history", self.history.len(), 10_000)?;
+        self.history.iter().try_for_each(|t| t.state.validate())
+    }
+}

@@ -1,0 +1,112 @@
+//! Zenoh key expressions: spelled here and nowhere else.
+//!
+//! ```text
+//! shelf/<store>/robot/<robot>/state     robot → coordinator, periodic state
+//! shelf/<store>/robot/<robot>/event     robot → coordinator, job reports
+//! shelf/<store>/robot/<robot>/command   coordinator → robot
+//! shelf/<store>/robot/<robot>/alive     the robot's liveliness token
+//! shelf/coordinator/api                 the coordinator's request queryable
+//! ```
+//!
+//! Like zenoh's `kedefine!` formats, each key is a typed value with one
+//! `Display` (to build it) and one `parse` (to read it back), so a key is
+//! never assembled by hand. Ids cannot contain '/', '*', '$', '?' or '#'
+//! (see [`crate::ids`]), so every formatted key is a valid, wildcard-free
+//! key expression. (Zenoh's own `kedefine!` is behind its unstable feature;
+//! this keeps protocol/ free of zenoh.)
+
+use std::fmt;
+
+use crate::ids::{RobotId, StoreId};
+use crate::validate::ValidationError;
+
+/// The root of every key.
+pub const ROOT: &str = "shelf";
+/// The coordinator's API queryable.
+pub const COORDINATOR_API: &str = "shelf/coordinator/api";
+
+/// The per-robot channels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Channel {
+    State,
+    Event,
+    Command,
+    Alive,
+}
+
+impl Channel {
+    pub const ALL: [Channel; 4] = [Channel::State, Channel::Event, Channel::Command, Channel::Alive];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Channel::State => "state",
+            Channel::Event => "event",
+            Channel::Command => "command",
+            Channel::Alive => "alive",
+        }
+    }
+
+    /// The key expression matching this channel of every robot in every store.
+    pub fn all_robots(self) -> String {
+        format!("{ROOT}/*/robot/*/{}", self.as_str())
+    }
+}
+
+/// `shelf/<store>/robot/<robot>/<channel>`.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct RobotKey {
+    pub store: StoreId,
+    pub robot: RobotId,
+    pub channel: Channel,
+}
+
+impl RobotKey {
+    pub fn new(store: &StoreId, robot: &RobotId, channel: Channel) -> Self {
+        RobotKey { store: store.clone(), robot: robot.clone(), channel }
+    }
+
+    /// Reads a concrete key back; anything that is not exactly this format
+    /// is an error naming the key.
+    pub fn parse(key: &str) -> Result<Self, ValidationError> {
+        let bad = |reason: &str| ValidationError::Invalid { field: "key", reason: format!("{key:?}: {reason}") };
+        let parts: Vec<&str> = key.split('/').collect();
+        let [root, store, robot_word, robot, channel] = parts.as_slice() else {
+            return Err(bad("expected shelf/<store>/robot/<robot>/<channel>"));
+        };
+        if *root != ROOT || *robot_word != "robot" {
+            return Err(bad("expected shelf/<store>/robot/<robot>/<channel>"));
+        }
+        let channel = Channel::ALL.into_iter().find(|c| c.as_str() == *channel).ok_or_else(|| bad("unknown channel"))?;
+        Ok(RobotKey { store: StoreId::new(*store)?, robot: RobotId::new(*robot)?, channel })
+    }
+}
+
+impl fmt::Display for RobotKey {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{ROOT}/{}/robot/{}/{}", self.store, self.robot, self.channel.as_str())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn robot_keys_round_trip() {
+        let store = StoreId::new("store-a").unwrap();
+        let robot = RobotId::new("fetch-1").unwrap();
+        for channel in Channel::ALL {
+            let key = RobotKey::new(&store, &robot, channel);
+            let text = key.to_string();
+            assert_eq!(RobotKey::parse(&text).unwrap(), key);
+        }
+        assert_eq!(RobotKey::new(&store, &robot, Channel::State).to_string(), "shelf/store-a/robot/fetch-1/state");
+    }
+
+    #[test]
+    fn malformed_keys_are_rejected() {
+        for bad in ["", "shelf", "shelf/a/robot/b", "shelf/a/robot/b/c", "x/a/robot/b/state", "shelf/a/bot/b/state", "shelf/a/robot/b/state/x", "shelf/*/robot/b/state"] {
+            assert!(RobotKey::parse(bad).is_err(), "{bad:?} accepted");
+        }
+    }
+}

@@ -1,0 +1,53 @@
+//! Domain and wire types of shelf-fleet, defined once for every crate.
+//!
+//! A *shelf program* is what a store clerk teaches a Fetch robot: the product,
+//! the goal arrangement τ of the paper (Sec. III-B) and the demonstrated
+//! landmark-relative actions. The coordinator keeps programs and restocking
+//! jobs; robot agents fetch programs, run jobs and report progress. Everything
+//! that crosses a process boundary is declared here and encoded with
+//! [`wire::encode`] / [`wire::decode`].
+//!
+//! Layout:
+//! - [`ids`]: validated identifiers (robot, store, job, program).
+//! - [`arrangement`]: τ = (rows, columns, stacks, gaps) plus the extensions
+//!   (continuous gaps, off-grid, interleaved, label orientation) and the slot
+//!   geometry that turns an arrangement into poses on a shelf.
+//! - [`product`]: product shapes and dimensions.
+//! - [`program`]: shelf programs, actions, landmarks and gripper states.
+//! - [`job`]: restocking jobs, their states and history.
+//! - [`robot`]: robot state as published by agents.
+//! - [`messages`]: messages grouped by direction.
+//! - [`keys`]: the Zenoh key expressions, the only place they are spelled.
+//! - [`wire`]: versioned postcard encoding with bounded, strict decoding.
+//! - [`validate`]: the [`Validate`] trait every inbound message implements.
+
+pub mod arrangement;
+pub mod ids;
+pub mod job;
+pub mod keys;
+pub mod messages;
+pub mod product;
+pub mod program;
+pub mod robot;
+pub mod validate;
+pub mod wire;
+
+pub use arrangement::{Arrangement, Gap, LabelOrientation, Layout, Rows, ShelfGeometry, Slot};
+pub use ids::{JobId, ProgramId, RobotId, StoreId};
+pub use job::{JobRecord, JobSpec, JobState, JobTransition, Quantity, RestockJob, ShelfLocation};
+pub use product::{Product, Shape};
+pub use program::{Action, ActionStep, GripperState, Landmark, Primitive, ProgramRef, Provenance, ShelfProgram};
+pub use robot::{Progress, RobotState, RobotStatus};
+pub use validate::{Validate, ValidationError};
+pub use wire::{decode, decode_valid, encode, WireError, MAX_MESSAGE_BYTES, PROTOCOL_VERSION};
+
+/// Milliseconds since the Unix epoch: the one time base on the wire.
+pub type TimestampMs = u64;
+
+/// The current wall-clock time in [`TimestampMs`].
+pub fn now_ms() -> TimestampMs {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis() as u64)
+        .unwrap_or(0)
+}

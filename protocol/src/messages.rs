@@ -1,0 +1,221 @@
+//! Messages, grouped by the direction they travel. Each direction has one
+//! enum, the unit of [`crate::wire::encode`], so a receiver never guesses the
+//! type of a payload.
+
+use serde::{Deserialize, Serialize};
+
+/// Published by a robot agent.
+pub mod robot_to_coordinator {
+    use super::*;
+    use crate::ids::{JobId, RobotId};
+    use crate::job::MAX_REASON_LEN;
+    use crate::robot::RobotState;
+    use crate::validate::{in_range, text, Validate, ValidationError};
+
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    pub enum RobotMessage {
+        /// Periodic state, on the robot's `state` key.
+        State(RobotState),
+        /// A job event, on the robot's `event` key.
+        Job(JobReport),
+    }
+
+    /// Grid index of a goal slot.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+    pub struct SlotIndex {
+        pub row: u8,
+        pub column: u8,
+        pub stack: u8,
+    }
+
+    /// What happened to a job. `placed`/`total` count items of this job.
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    pub enum JobEvent {
+        Started { total: u16 },
+        Placed { slot: SlotIndex, placed: u16, total: u16 },
+        Completed { placed: u16 },
+        Failed { reason: String, placed: u16 },
+        /// The robot stopped the job because the coordinator cancelled it.
+        Cancelled { placed: u16 },
+    }
+
+    /// A job event from one attempt. `seq` is the robot's event counter for
+    /// the attempt, so duplicates and reordering are detectable.
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    pub struct JobReport {
+        pub robot: RobotId,
+        pub job: JobId,
+        pub attempt: u32,
+        pub seq: u32,
+        pub event: JobEvent,
+    }
+
+    impl Validate for RobotMessage {
+        fn validate(&self) -> Result<(), ValidationError> {
+            match self {
+                RobotMessage::State(state) => state.validate(),
+                RobotMessage::Job(report) => report.validate(),
+            }
+        }
+    }
+
+    impl Validate for JobReport {
+        fn validate(&self) -> Result<(), ValidationError> {
+            self.robot.validate()?;
+            self.job.validate()?;
+            if self.attempt == 0 {
+                return Err(ValidationError::OutOfRange { field: "report.attempt", value: 0.0, min: 1.0, max: f64::from(u32::MAX) });
+            }
+            let max = f64::from(crate::job::MAX_QUANTITY);
+            match &self.event {
+                JobEvent::Started { total } => in_range("report.total", (*total).into(), 0.0, max),
+                JobEvent::Placed { placed, total, .. } => {
+                    in_range("report.total", (*total).into(), 1.0, max)?;
+                    in_range("report.placed", (*placed).into(), 1.0, (*total).into())
+                }
+                JobEvent::Completed { placed } | JobEvent::Cancelled { placed } => in_range("report.placed", (*placed).into(), 0.0, max),
+                JobEvent::Failed { reason, placed } => {
+                    text("report.reason", reason, MAX_REASON_LEN)?;
+                    in_range("report.placed", (*placed).into(), 0.0, max)
+                }
+            }
+        }
+    }
+}
+
+/// Sent by the coordinator to one robot, on the robot's `command` key.
+pub mod coordinator_to_robot {
+    use super::*;
+    use crate::ids::JobId;
+    use crate::job::RestockJob;
+    use crate::validate::{Validate, ValidationError};
+
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    pub enum Command {
+        /// Run `job`; reports carry `attempt`.
+        Assign { job: RestockJob, attempt: u32 },
+        /// Stop `job` cleanly after the current item.
+        Cancel { job: JobId, attempt: u32 },
+        /// Finish the current item, then take no new work.
+        Pause,
+        Resume,
+    }
+
+    impl Validate for Command {
+        fn validate(&self) -> Result<(), ValidationError> {
+            match self {
+                Command::Assign { job, .. } => job.validate(),
+                Command::Cancel { job, .. } => job.validate(),
+                Command::Pause | Command::Resume => Ok(()),
+            }
+        }
+    }
+}
+
+/// Requests to the coordinator's API queryable, from agents (programs) and
+/// from operator tools (jobs, robots).
+pub mod client_to_coordinator {
+    use super::*;
+    use crate::ids::{JobId, ProgramId, RobotId};
+    use crate::job::JobSpec;
+    use crate::program::ShelfProgram;
+    use crate::validate::{in_range, Validate, ValidationError};
+
+    /// Most records one list reply carries.
+    pub const MAX_PAGE: u32 = 500;
+
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    pub enum Request {
+        /// Store a new program version; its `version` must be the next one.
+        UploadProgram(ShelfProgram),
+        /// One version, or the newest with `version: None`.
+        GetProgram { id: ProgramId, version: Option<u32> },
+        ListPrograms,
+        SubmitJob(JobSpec),
+        GetJob(JobId),
+        ListJobs { offset: u32, limit: u32 },
+        CancelJob(JobId),
+        ListRobots,
+        PauseRobot(RobotId),
+        ResumeRobot(RobotId),
+    }
+
+    impl Validate for Request {
+        fn validate(&self) -> Result<(), ValidationError> {
+            match self {
+                Request::UploadProgram(program) => program.validate(),
+                Request::GetProgram { id, version } => {
+                    id.validate()?;
+                    if *version == Some(0) {
+                        return Err(ValidationError::OutOfRange { field: "version", value: 0.0, min: 1.0, max: f64::from(u32::MAX) });
+                    }
+                    Ok(())
+                }
+                Request::ListPrograms | Request::ListRobots => Ok(()),
+                Request::SubmitJob(spec) => spec.validate(),
+                Request::GetJob(id) | Request::CancelJob(id) => id.validate(),
+                Request::ListJobs { limit, .. } => in_range("limit", (*limit).into(), 1.0, MAX_PAGE.into()),
+                Request::PauseRobot(id) | Request::ResumeRobot(id) => id.validate(),
+            }
+        }
+    }
+}
+
+/// Replies of the coordinator's API queryable.
+pub mod coordinator_to_client {
+    use super::*;
+    use crate::ids::{JobId, ProgramId};
+    use crate::job::JobRecord;
+    use crate::program::{ProgramRef, ShelfProgram};
+    use crate::robot::RobotState;
+    use crate::validate::{Validate, ValidationError};
+
+    /// Why a request failed, so clients can react without parsing text.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+    pub enum ErrorKind {
+        /// The request was malformed or invalid.
+        BadRequest,
+        NotFound,
+        /// The request conflicts with stored state (e.g. a version exists).
+        Conflict,
+        /// The coordinator could not complete it (storage failure).
+        Internal,
+    }
+
+    /// The newest version of a program, for listings.
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    pub struct ProgramSummary {
+        pub id: ProgramId,
+        pub latest_version: u32,
+        pub product: String,
+        pub goal: crate::Arrangement,
+    }
+
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    pub enum Reply {
+        ProgramStored(ProgramRef),
+        Program(ShelfProgram),
+        Programs(Vec<ProgramSummary>),
+        JobAccepted(JobId),
+        Job(JobRecord),
+        Jobs { total: u32, jobs: Vec<JobRecord> },
+        Robots(Vec<RobotState>),
+        Done,
+        Error { kind: ErrorKind, message: String },
+    }
+
+    impl Validate for Reply {
+        fn validate(&self) -> Result<(), ValidationError> {
+            match self {
+                Reply::ProgramStored(r) => r.validate(),
+                Reply::Program(p) => p.validate(),
+                Reply::Programs(list) => list.iter().try_for_each(|s| s.id.validate().and_then(|_| s.goal.validate())),
+                Reply::JobAccepted(id) => id.validate(),
+                Reply::Job(record) => record.validate(),
+                Reply::Jobs { jobs, .. } => jobs.validate(),
+                Reply::Robots(robots) => robots.validate(),
+                Reply::Done | Reply::Error { .. } => Ok(()),
+            }
+        }
+    }
+}

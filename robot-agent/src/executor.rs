@@ -1,0 +1,32 @@
+//! The boundary between the agent runtime and whatever moves items.
+//!
+//! The runtime asks an executor to plan a job (which goal slots to fill, in
+//! order) and then to place one item at a time, reporting after each. The
+//! simulated robot in [`crate::sim`] is one implementation; the perception and
+//! motion pipeline of a real Fetch is another.
+
+use std::time::Duration;
+
+use protocol::{RestockJob, ShelfProgram, Slot};
+use thiserror::Error;
+
+/// Why a job could not be carried out. The message is sent to the
+/// coordinator as the failure reason, so it names the slot and the cause.
+#[derive(Debug, Clone, Error, PartialEq)]
+pub enum ExecError {
+    #[error("cannot lay out the goal on this shelf: {0}")]
+    Layout(String),
+    #[error("slot (row {row}, column {column}, stack {stack}) unreachable: {reason}")]
+    Unreachable { row: u8, column: u8, stack: u8, reason: String },
+    #[error("pick station empty")]
+    NoStock,
+}
+
+pub trait JobExecutor: Send + 'static {
+    /// The slots this job fills, in execution order.
+    fn plan(&mut self, job: &RestockJob, program: &ShelfProgram) -> Result<Vec<Slot>, ExecError>;
+
+    /// Places one item at `slot`. Returns how long it took (simulated or
+    /// real) so the runtime can pace itself like the robot would.
+    fn place(&mut self, job: &RestockJob, program: &ShelfProgram, slot: &Slot) -> Result<Duration, ExecError>;
+}

@@ -1,0 +1,24 @@
+//! The per-robot agent of shelf-fleet.
+//!
+//! Each Fetch robot runs one agent. It announces itself with a Zenoh
+//! liveliness token, publishes its state periodically, takes restocking jobs
+//! from the coordinator, fetches the job's shelf program, executes it and
+//! reports progress per placed item.
+//!
+//! Layout:
+//! - [`agent`]: the runtime ([`agent::run`]) and its configuration.
+//! - [`executor`]: the [`executor::JobExecutor`] trait between the runtime
+//!   and whatever moves items (the simulator here, a real driver later).
+//! - [`sim`]: the simulated robot used in tests and the demo.
+//! - [`transport`]: Zenoh session configuration and the request/reply
+//!   client for the coordinator's API.
+//! - [`error`]: the crate's error type.
+
+pub mod agent;
+pub mod error;
+pub mod executor;
+pub mod sim;
+pub mod transport;
+
+pub use agent::{run, AgentConfig, AgentSummary};
+pub use error::AgentError;

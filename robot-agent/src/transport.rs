@@ -1,0 +1,56 @@
+//! Zenoh plumbing shared by agents and tools: the client configuration and
+//! the request/reply call to the coordinator's API queryable.
+
+use std::time::Duration;
+
+use protocol::keys::COORDINATOR_API;
+use protocol::messages::client_to_coordinator::Request;
+use protocol::messages::coordinator_to_client::Reply;
+use protocol::wire;
+
+use crate::error::AgentError;
+
+/// A client-mode configuration connecting to `endpoints` (e.g.
+/// `tcp/127.0.0.1:7447`), with multicast scouting off so nothing leaves the
+/// configured addresses, and a lease short enough that the coordinator sees a
+/// lost robot within 3 s.
+pub fn client_config(endpoints: &[String]) -> Result<zenoh::Config, AgentError> {
+    if endpoints.is_empty() {
+        return Err(AgentError::Config("at least one --connect endpoint is needed".into()));
+    }
+    let mut config = zenoh::Config::default();
+    let set = |config: &mut zenoh::Config, key: &str, value: String| {
+        config.insert_json5(key, &value).map_err(|e| AgentError::Config(format!("{key}: {e}")))
+    };
+    set(&mut config, "mode", "\"client\"".into())?;
+    let list = serde_json::to_string(endpoints).map_err(|e| AgentError::Config(e.to_string()))?;
+    set(&mut config, "connect/endpoints", list)?;
+    set(&mut config, "scouting/multicast/enabled", "false".into())?;
+    set(&mut config, "scouting/gossip/enabled", "false".into())?;
+    set(&mut config, "transport/link/tx/lease", "3000".into())?;
+    // Keep retrying the router forever: a robot outlives coordinator restarts.
+    set(&mut config, "connect/timeout_ms", "-1".into())?;
+    set(&mut config, "connect/exit_on_failure", "false".into())?;
+    Ok(config)
+}
+
+/// Opens a client session to the coordinator.
+pub async fn open_client(endpoints: &[String]) -> Result<zenoh::Session, AgentError> {
+    Ok(zenoh::open(client_config(endpoints)?).await?)
+}
+
+/// Sends one request to the coordinator and waits for its reply. A refusal
+/// (`Reply::Error`) becomes [`AgentError::Refused`].
+pub async fn request(session: &zenoh::Session, request: &Request, timeout: Duration) -> Result<Reply, AgentError> {
+    let replies = session.get(COORDINATOR_API).payload(wire::encode(request)).timeout(timeout).await?;
+    let reply = match tokio::time::timeout(timeout + Duration::from_millis(200), replies.recv_async()).await {
+        Ok(Ok(reply)) => reply,
+        _ => return Err(AgentError::NoReply(timeout)),
+    };
+    let sample = reply.into_result().map_err(|e| AgentError::BadReply(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()))?;
+    let reply: Reply = wire::decode_valid(&sample.payload().to_bytes()).map_err(|e| AgentError::BadReply(e.to_string()))?;
+    match reply {
+        Reply::Error { kind, message } => Err(AgentError::Refused { kind, message }),
+        other => Ok(other),
+    }
+}

@@ -1,0 +1,91 @@
+//! Persistence for the coordinator: shelf programs (every version kept),
+//! restocking jobs with their state history, and robot records.
+//!
+//! The [`Store`] trait has two backends with the same behaviour, checked by
+//! the same tests: [`MemoryStore`] for tests and tools, and [`SledStore`], a
+//! sled database in a folder, for the coordinator. Writes of programs and
+//! jobs are flushed to disk before they return, so anything the coordinator
+//! acknowledges survives a crash.
+//!
+//! Layout:
+//! - [`Store`] and [`StoreError`]: the interface and its errors.
+//! - [`memory`]: the in-memory backend.
+//! - [`sled_store`]: the sled backend and its on-disk format.
+
+mod memory;
+mod sled_store;
+
+pub use memory::MemoryStore;
+pub use sled_store::{SledStore, STORE_FORMAT};
+
+use protocol::{JobId, JobRecord, ProgramId, RobotId, RobotState, ShelfProgram};
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum StoreError {
+    #[error("cannot open the store at {path}: {reason}")]
+    Open { path: String, reason: String },
+    #[error("{path} holds a database that is not a shelf-fleet store ({found})")]
+    Foreign { path: String, found: String },
+    #[error("storage failure: {0}")]
+    Io(String),
+    #[error("corrupt record {key:?} in {tree}: {reason}")]
+    Corrupt { tree: &'static str, key: String, reason: String },
+    #[error("program {id} version {version} already exists")]
+    VersionExists { id: ProgramId, version: u32 },
+    #[error("program {id}: next version must be {expected}, got {got}")]
+    VersionGap { id: ProgramId, expected: u32, got: u32 },
+    #[error("invalid record: {0}")]
+    Invalid(#[from] protocol::ValidationError),
+}
+
+impl From<sled::Error> for StoreError {
+    fn from(e: sled::Error) -> Self {
+        StoreError::Io(e.to_string())
+    }
+}
+
+pub type Result<T> = std::result::Result<T, StoreError>;
+
+/// What the coordinator persists. Every method is safe to call from several
+/// threads; each write is atomic per record.
+pub trait Store: Send + Sync + 'static {
+    /// Stores a new program version. Versions start at 1 and grow by one;
+    /// an existing version is never overwritten.
+    fn put_program(&self, program: &ShelfProgram) -> Result<()>;
+    fn program(&self, id: &ProgramId, version: u32) -> Result<Option<ShelfProgram>>;
+    fn latest_program(&self, id: &ProgramId) -> Result<Option<ShelfProgram>>;
+    /// All versions of one program, oldest first.
+    fn program_versions(&self, id: &ProgramId) -> Result<Vec<ShelfProgram>>;
+    /// The newest version of every program, by id.
+    fn latest_programs(&self) -> Result<Vec<ShelfProgram>>;
+
+    /// Inserts or replaces a job record (durable on return).
+    fn put_job(&self, record: &JobRecord) -> Result<()>;
+    fn job(&self, id: &JobId) -> Result<Option<JobRecord>>;
+    /// Every job, by id.
+    fn jobs(&self) -> Result<Vec<JobRecord>>;
+    /// A number never returned before, across restarts: job ids come from it.
+    fn next_job_number(&self) -> Result<u64>;
+
+    /// Inserts or replaces a robot record. Not flushed on its own: robot
+    /// state is re-published by the robot every period.
+    fn put_robot(&self, state: &RobotState) -> Result<()>;
+    fn robot(&self, id: &RobotId) -> Result<Option<RobotState>>;
+    fn robots(&self) -> Result<Vec<RobotState>>;
+
+    /// Records that could not be decoded and were skipped by listings.
+    fn corrupt_records(&self) -> u64;
+    /// Makes every earlier write durable.
+    fn flush(&self) -> Result<()>;
+}
+
+/// Checks the version rule shared by both backends.
+pub(crate) fn check_next_version(id: &ProgramId, latest: Option<u32>, version: u32) -> Result<()> {
+    let expected = latest.map_or(1, |v| v + 1);
+    match latest {
+        Some(v) if version <= v => Err(StoreError::VersionExists { id: id.clone(), version }),
+        _ if version != expected => Err(StoreError::VersionGap { id: id.clone(), expected, got: version }),
+        _ => Ok(()),
+    }
+}

@@ -1,0 +1,101 @@
+//! The in-memory backend.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
+
+use protocol::{JobId, JobRecord, ProgramId, RobotId, RobotState, ShelfProgram, Validate};
+
+use crate::{check_next_version, Result, Store};
+
+#[derive(Default)]
+struct Tables {
+    programs: BTreeMap<ProgramId, Vec<ShelfProgram>>,
+    jobs: BTreeMap<JobId, JobRecord>,
+    robots: BTreeMap<RobotId, RobotState>,
+}
+
+/// Keeps everything in process memory; lost on exit.
+#[derive(Default)]
+pub struct MemoryStore {
+    tables: Mutex<Tables>,
+    job_counter: AtomicU64,
+}
+
+impl MemoryStore {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    fn tables(&self) -> std::sync::MutexGuard<'_, Tables> {
+        // A panic while holding the lock leaves plain data behind; keep going.
+        self.tables.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+    }
+}
+
+impl Store for MemoryStore {
+    fn put_program(&self, program: &ShelfProgram) -> Result<()> {
+        program.validate()?;
+        let mut tables = self.tables();
+        let versions = tables.programs.entry(program.id.clone()).or_default();
+        check_next_version(&program.id, versions.last().map(|p| p.version), program.version)?;
+        versions.push(program.clone());
+        Ok(())
+    }
+
+    fn program(&self, id: &ProgramId, version: u32) -> Result<Option<ShelfProgram>> {
+        Ok(self.tables().programs.get(id).and_then(|v| v.iter().find(|p| p.version == version).cloned()))
+    }
+
+    fn latest_program(&self, id: &ProgramId) -> Result<Option<ShelfProgram>> {
+        Ok(self.tables().programs.get(id).and_then(|v| v.last().cloned()))
+    }
+
+    fn program_versions(&self, id: &ProgramId) -> Result<Vec<ShelfProgram>> {
+        Ok(self.tables().programs.get(id).cloned().unwrap_or_default())
+    }
+
+    fn latest_programs(&self) -> Result<Vec<ShelfProgram>> {
+        Ok(self.tables().programs.values().filter_map(|v| v.last().cloned()).collect())
+    }
+
+    fn put_job(&self, record: &JobRecord) -> Result<()> {
+        record.validate()?;
+        self.tables().jobs.insert(record.job.id.clone(), record.clone());
+        Ok(())
+    }
+
+    fn job(&self, id: &JobId) -> Result<Option<JobRecord>> {
+        Ok(self.tables().jobs.get(id).cloned())
+    }
+
+    fn jobs(&self) -> Result<Vec<JobRecord>> {
+        Ok(self.tables().jobs.values().cloned().collect())
+    }
+
+    fn next_job_number(&self) -> Result<u64> {
+        Ok(self.job_counter.fetch_add(1, Ordering::Relaxed) + 1)
+    }
+
+    fn put_robot(&self, state: &RobotState) -> Result<()> {
+        state.validate()?;
+        self.tables().robots.insert(state.robot.clone(), state.clone());
+        Ok(())
+    }
+
+    fn robot(&self, id: &RobotId) -> Result<Option<RobotState>> {
+        Ok(self.tables().robots.get(id).cloned())
+    }
+
+    fn robots(&self) -> Result<Vec<RobotState>> {
+        Ok(self.tables().robots.values().cloned().collect())
+    }
+
+    fn corrupt_records(&self) -> u64 {
+        0
+    }
+
+    fn flush(&self) -> Result<()> {
+        Ok(())
+    }
+}
