@@ -1,1 +1,26 @@
+//! The central coordinator of shelf-fleet.
+//!
+//! It keeps shelf programs, restocking jobs and robot records in a sled
+//! store, runs a Zenoh router that robot agents connect to, answers program
+//! and job requests, assigns each queued job to an idle robot of the job's
+//! store, follows robots through their liveliness tokens, and persists every
+//! state change before acknowledging it.
+//!
+//! Layout:
+//! - [`config`]: configuration (commented default file) and Zenoh setup.
+//! - [`fleet`]: the decisions (intake, dispatch, progress, retries, lost
+//!   robots, restart reconciliation), free of I/O.
+//! - [`server`]: the Zenoh event loop around [`fleet::Fleet`]; [`server::run`]
+//!   with graceful shutdown and [`server::start`] for embedding.
+//! - [`demo`]: the demo fleet (coordinator plus simulated agents).
+//! - [`error`]: the crate's error type.
 
+pub mod config;
+pub mod demo;
+pub mod error;
+pub mod fleet;
+pub mod server;
+
+pub use config::CoordinatorConfig;
+pub use error::CoordinatorError;
+pub use server::{run, start, CoordinatorHandle};

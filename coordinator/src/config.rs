@@ -1,0 +1,140 @@
+//! Coordinator configuration: the commented default file
+//! `config/coordinator.json5` (embedded, and parsed in a test), overridable
+//! from the command line, and the Zenoh router configuration built from it.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use serde::Deserialize;
+
+use crate::error::CoordinatorError;
+
+/// The default configuration file, with a comment on every key.
+pub const DEFAULT_CONFIG_FILE: &str = include_str!("../config/coordinator.json5");
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CoordinatorConfig {
+    pub data_dir: PathBuf,
+    pub listen: Vec<String>,
+    pub lease_ms: u64,
+    pub max_attempts: u32,
+    pub assign_timeout_ms: u64,
+    pub restart_grace_ms: u64,
+    pub dispatch_period_ms: u64,
+}
+
+impl Default for CoordinatorConfig {
+    fn default() -> Self {
+        CoordinatorConfig {
+            data_dir: PathBuf::from("./shelf-data"),
+            listen: vec!["tcp/127.0.0.1:7447".into()],
+            lease_ms: 3000,
+            max_attempts: 3,
+            assign_timeout_ms: 10_000,
+            restart_grace_ms: 5_000,
+            dispatch_period_ms: 100,
+        }
+    }
+}
+
+impl CoordinatorConfig {
+    /// Parses a JSON5 configuration text and checks its values.
+    pub fn from_json5(text: &str) -> Result<Self, CoordinatorError> {
+        let config: CoordinatorConfig = json5::from_str(text).map_err(|e| CoordinatorError::Config(e.to_string()))?;
+        config.check()?;
+        Ok(config)
+    }
+
+    pub fn from_file(path: &Path) -> Result<Self, CoordinatorError> {
+        let text = std::fs::read_to_string(path).map_err(|e| CoordinatorError::Config(format!("{}: {e}", path.display())))?;
+        Self::from_json5(&text).map_err(|e| CoordinatorError::Config(format!("{}: {e}", path.display())))
+    }
+
+    pub fn check(&self) -> Result<(), CoordinatorError> {
+        let bad = |m: String| Err(CoordinatorError::Config(m));
+        if self.listen.is_empty() {
+            return bad("listen: at least one endpoint".into());
+        }
+        if let Some(e) = self.listen.iter().find(|e| !e.starts_with("tcp/")) {
+            return bad(format!("listen: {e:?}: only tcp/<host>:<port> endpoints are built in"));
+        }
+        if !(500..=60_000).contains(&self.lease_ms) {
+            return bad(format!("lease_ms: {} outside 500..=60000", self.lease_ms));
+        }
+        if !(1..=100).contains(&self.max_attempts) {
+            return bad(format!("max_attempts: {} outside 1..=100", self.max_attempts));
+        }
+        if !(10..=10_000).contains(&self.dispatch_period_ms) {
+            return bad(format!("dispatch_period_ms: {} outside 10..=10000", self.dispatch_period_ms));
+        }
+        if self.assign_timeout_ms < 100 || self.restart_grace_ms > 600_000 {
+            return bad("assign_timeout_ms must be ≥ 100 and restart_grace_ms ≤ 600000".into());
+        }
+        Ok(())
+    }
+
+    pub fn assign_timeout(&self) -> Duration {
+        Duration::from_millis(self.assign_timeout_ms)
+    }
+
+    /// Replaces every `:0` port with a free port on that address, so tests
+    /// and the demo can ask for "any port" and still tell agents where to
+    /// connect. (Zenoh's own listener would take port 0, but reading the
+    /// bound port back needs its unstable API.)
+    pub fn resolve_free_ports(&mut self) -> Result<(), CoordinatorError> {
+        for endpoint in &mut self.listen {
+            let Some(addr) = endpoint.strip_prefix("tcp/") else { continue };
+            let Some(host) = addr.strip_suffix(":0") else { continue };
+            let listener = std::net::TcpListener::bind((host, 0)).map_err(|e| CoordinatorError::Config(format!("{endpoint}: {e}")))?;
+            let port = listener.local_addr().map_err(|e| CoordinatorError::Config(e.to_string()))?.port();
+            *endpoint = format!("tcp/{host}:{port}");
+        }
+        Ok(())
+    }
+
+    /// The Zenoh router configuration: listen on `listen`, no multicast or
+    /// gossip scouting (nothing reaches addresses we were not given), and the
+    /// configured lease.
+    pub fn zenoh_config(&self) -> Result<zenoh::Config, CoordinatorError> {
+        let mut config = zenoh::Config::default();
+        let mut set = |key: &str, value: String| config.insert_json5(key, &value).map_err(|e| CoordinatorError::Config(format!("zenoh {key}: {e}")));
+        set("mode", "\"router\"".into())?;
+        set("listen/endpoints", serde_json::to_string(&self.listen).expect("strings serialize"))?;
+        set("connect/endpoints", "[]".into())?;
+        set("scouting/multicast/enabled", "false".into())?;
+        set("scouting/gossip/enabled", "false".into())?;
+        set("transport/link/tx/lease", self.lease_ms.to_string())?;
+        // The router serves agents that stay up across its restarts; do not
+        // give up on a busy listen address at once.
+        set("listen/timeout_ms", "5000".into())?;
+        Ok(config)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_file_parses_to_the_built_in_defaults() {
+        let parsed = CoordinatorConfig::from_json5(DEFAULT_CONFIG_FILE).unwrap();
+        assert_eq!(parsed, CoordinatorConfig::default());
+        parsed.zenoh_config().unwrap();
+    }
+
+    #[test]
+    fn bad_config_is_a_clear_error() {
+        for text in ["{ lease_ms: 1 }", "{ listen: [] }", "{ listen: [\"udp/1.2.3.4:5\"] }", "{ unknown_key: 1 }", "{ max_attempts: \"x\" }", "not json"] {
+            let err = CoordinatorConfig::from_json5(text).unwrap_err();
+            assert!(matches!(err, CoordinatorError::Config(_)), "{text}: {err}");
+        }
+    }
+
+    #[test]
+    fn port_zero_is_replaced_by_a_free_port() {
+        let mut config = CoordinatorConfig { listen: vec!["tcp/127.0.0.1:0".into()], ..Default::default() };
+        config.resolve_free_ports().unwrap();
+        assert!(!config.listen[0].ends_with(":0"), "{:?}", config.listen);
+    }
+}

@@ -1,0 +1,226 @@
+//! The demo fleet: a coordinator, simulated robot agents in two stores,
+//! sample shelf programs and a batch of restocking jobs, all in one process
+//! on localhost. Each agent has its own Zenoh client session to the
+//! coordinator's router, exactly as a separate robot would.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use protocol::messages::client_to_coordinator::Request;
+use protocol::messages::coordinator_to_client::{ErrorKind, Reply};
+use protocol::*;
+use robot_agent::sim::SimulatedRobot;
+use robot_agent::{transport, AgentConfig, AgentError};
+use serde::Serialize;
+use tokio::sync::watch;
+
+use crate::config::CoordinatorConfig;
+use crate::error::CoordinatorError;
+
+#[derive(Debug, Clone)]
+pub struct DemoOptions {
+    pub robots: usize,
+    pub jobs: usize,
+    pub exit_when_done: bool,
+    pub data_dir: PathBuf,
+    pub listen: String,
+    pub seconds_per_item: f64,
+    /// Give up waiting for jobs after this long (with `exit_when_done`).
+    pub timeout: Duration,
+}
+
+impl Default for DemoOptions {
+    fn default() -> Self {
+        DemoOptions {
+            robots: 3,
+            jobs: 6,
+            exit_when_done: false,
+            data_dir: PathBuf::from("./demo-data"),
+            listen: "tcp/127.0.0.1:0".into(),
+            seconds_per_item: 0.05,
+            timeout: Duration::from_secs(600),
+        }
+    }
+}
+
+/// The demo's final line.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct DemoReport {
+    pub robots: usize,
+    pub jobs_submitted: usize,
+    pub jobs_completed: usize,
+    pub jobs_failed: usize,
+    pub elapsed_s: f64,
+}
+
+pub const STORES: [&str; 2] = ["store-a", "store-b"];
+
+/// The two sample programs of the demo: tin cans stacked two high, rows to
+/// the shelf's depth (Table II-like), and cereal boxes in a spaced row.
+pub fn sample_programs() -> Vec<ShelfProgram> {
+    let provenance = Provenance {
+        robot: RobotId::new("fetch-1").expect("valid id"),
+        store: StoreId::new(STORES[0]).expect("valid id"),
+        taught_at_ms: now_ms(),
+        parent_version: None,
+    };
+    let pose = |x: f64, y: f64, z: f64| Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(0.0, std::f64::consts::FRAC_PI_2, 0.0));
+    let step = |landmark, p, gripper| ActionStep { landmark, pose: p, gripper };
+    // Pick from the station from above, carry, place from the front, retreat.
+    let pick_place = Action {
+        name: "pick and place from front".into(),
+        primitives: vec![Primitive::Pick, Primitive::PlaceFront],
+        steps: vec![
+            step(Landmark::PickStation, pose(0.0, 0.0, 0.15), GripperState::Open),
+            step(Landmark::PickStation, pose(0.0, 0.0, 0.05), GripperState::Closed),
+            step(Landmark::PickStation, pose(0.0, 0.0, 0.20), GripperState::Closed),
+            step(Landmark::Shelf, pose(0.0, -0.15, 0.06), GripperState::Closed),
+            step(Landmark::Shelf, pose(0.0, 0.0, 0.06), GripperState::Open),
+            step(Landmark::Shelf, pose(0.0, -0.20, 0.06), GripperState::Open),
+        ],
+    };
+    vec![
+        ShelfProgram {
+            id: ProgramId::new("tin-cans").expect("valid id"),
+            version: 1,
+            product: Product::new("tin can", Shape::Cylinder, 0.075, 0.075, 0.11).expect("valid product"),
+            goal: Arrangement { rows: Rows::FillDepth, columns: 3, stacks: 2, ..Arrangement::default() },
+            actions: vec![pick_place.clone()],
+            provenance: provenance.clone(),
+        },
+        ShelfProgram {
+            id: ProgramId::new("cereal-boxes").expect("valid id"),
+            version: 1,
+            product: Product::new("cereal box", Shape::Box, 0.19, 0.07, 0.28).expect("valid product"),
+            goal: Arrangement { rows: Rows::Count(1), columns: 3, column_gap: Gap(0.01), label: LabelOrientation::Front, ..Arrangement::default() },
+            actions: vec![pick_place],
+            provenance,
+        },
+    ]
+}
+
+/// Uploads `program` unless a version with that id already exists (a demo
+/// run on a kept data folder reuses what it taught before).
+pub async fn ensure_program(session: &zenoh::Session, program: &ShelfProgram) -> Result<ProgramRef, AgentError> {
+    let timeout = Duration::from_secs(5);
+    match transport::request(session, &Request::GetProgram { id: program.id.clone(), version: None }, timeout).await {
+        Ok(Reply::Program(existing)) => return Ok(existing.reference()),
+        Err(AgentError::Refused { kind: ErrorKind::NotFound, .. }) => {}
+        Ok(other) => return Err(AgentError::BadReply(format!("{other:?}"))),
+        Err(e) => return Err(e),
+    }
+    match transport::request(session, &Request::UploadProgram(program.clone()), timeout).await? {
+        Reply::ProgramStored(reference) => Ok(reference),
+        other => Err(AgentError::BadReply(format!("{other:?}"))),
+    }
+}
+
+/// Runs the demo until every job has ended (with `exit_when_done`) or until
+/// `shutdown` resolves.
+pub async fn run_demo(options: DemoOptions, shutdown: impl std::future::Future<Output = ()>) -> Result<DemoReport, CoordinatorError> {
+    let started = Instant::now();
+    let config = CoordinatorConfig { data_dir: options.data_dir.clone(), listen: vec![options.listen.clone()], ..CoordinatorConfig::default() };
+    let coordinator = crate::server::start(config).await?;
+    let endpoints = coordinator.endpoints.clone();
+    println!("coordinator on {} (data in {})", endpoints.join(", "), options.data_dir.display());
+
+    let (stop_agents, agents_stopped) = watch::channel(false);
+    let mut agents = Vec::new();
+    let stores_used = STORES.len().min(options.robots.max(1));
+    for i in 0..options.robots {
+        let robot = RobotId::new(format!("fetch-{}", i + 1)).expect("valid id");
+        let store = StoreId::new(STORES[i % stores_used]).expect("valid id");
+        let mut config = AgentConfig::new(robot, store, endpoints.clone());
+        config.state_period = Duration::from_millis(250);
+        let sim = SimulatedRobot::new(Duration::from_secs_f64(options.seconds_per_item));
+        let mut stopped = agents_stopped.clone();
+        agents.push(tokio::spawn(robot_agent::run(config, sim, async move {
+            let _ = stopped.wait_for(|s| *s).await;
+        })));
+    }
+    println!("{} simulated robots in {} store(s) (simulated robots place items straight at their slots)", options.robots, stores_used);
+
+    let operator = transport::open_client(&endpoints).await?;
+    let mut programs = Vec::new();
+    for program in sample_programs() {
+        let reference = ensure_program(&operator, &program).await?;
+        println!("program {reference}: {} as {}", program.product.name, program.goal);
+        programs.push(reference);
+    }
+
+    let mut submitted: Vec<JobId> = Vec::new();
+    for j in 0..options.jobs {
+        let program = &programs[j % programs.len()];
+        let spec = JobSpec {
+            store: StoreId::new(STORES[j % stores_used]).expect("valid id"),
+            shelf: ShelfLocation { aisle: (j % 5 + 1) as u16, bay: (j / 5 + 1) as u16, board: 2, geometry: ShelfGeometry::default() },
+            program: program.id.clone(),
+            program_version: Some(program.version),
+            quantity: Quantity::Fill,
+            priority: (j % 3) as u8 * 3,
+            not_before_ms: None,
+            deadline_ms: None,
+        };
+        match transport::request(&operator, &Request::SubmitJob(spec), Duration::from_secs(5)).await? {
+            Reply::JobAccepted(id) => submitted.push(id),
+            other => return Err(AgentError::BadReply(format!("{other:?}")).into()),
+        }
+    }
+    println!("submitted {} restocking jobs", submitted.len());
+
+    tokio::pin!(shutdown);
+    let mut last_line: BTreeMap<JobId, String> = BTreeMap::new();
+    let mut finished: BTreeMap<JobId, JobState> = BTreeMap::new();
+    let mut poll = tokio::time::interval(Duration::from_millis(250));
+    loop {
+        tokio::select! {
+            _ = &mut shutdown => break,
+            _ = poll.tick() => {}
+        }
+        for id in &submitted {
+            if finished.contains_key(id) {
+                continue;
+            }
+            let Ok(Reply::Job(record)) = transport::request(&operator, &Request::GetJob(id.clone()), Duration::from_secs(5)).await else { continue };
+            let robot = record.state.robot().map(|r| format!(" on {r}")).unwrap_or_default();
+            let line = format!(
+                "{id} {} {} {}{robot}: {}/{} placed",
+                record.job.store, record.job.program, record.state.name(), record.progress.placed, record.progress.total
+            );
+            if last_line.get(id) != Some(&line) {
+                println!("{line}");
+                last_line.insert(id.clone(), line);
+            }
+            if record.state.is_terminal() {
+                finished.insert(id.clone(), record.state);
+            }
+        }
+        if options.exit_when_done && finished.len() == submitted.len() {
+            break;
+        }
+        if options.exit_when_done && started.elapsed() > options.timeout {
+            eprintln!("demo timed out with {} of {} jobs ended", finished.len(), submitted.len());
+            break;
+        }
+    }
+
+    let _ = stop_agents.send(true);
+    for agent in agents {
+        match tokio::time::timeout(Duration::from_secs(10), agent).await {
+            Ok(Ok(Ok(_summary))) => {}
+            Ok(Ok(Err(e))) => tracing::warn!(error = %e, "agent ended with an error"),
+            _ => tracing::warn!("agent did not stop in time"),
+        }
+    }
+    let _ = operator.close().await;
+    coordinator.shutdown().await?;
+    Ok(DemoReport {
+        robots: options.robots,
+        jobs_submitted: submitted.len(),
+        jobs_completed: finished.values().filter(|s| matches!(s, JobState::Completed { .. })).count(),
+        jobs_failed: finished.values().filter(|s| matches!(s, JobState::Failed { .. })).count(),
+        elapsed_s: (started.elapsed().as_secs_f64() * 1000.0).round() / 1000.0,
+    })
+}

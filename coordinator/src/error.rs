@@ -1,0 +1,21 @@
+//! Errors of the coordinator library.
+
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum CoordinatorError {
+    #[error("configuration: {0}")]
+    Config(String),
+    #[error("store: {0}")]
+    Store(#[from] skill_store::StoreError),
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    #[error("agent: {0}")]
+    Agent(#[from] robot_agent::AgentError),
+}
+
+impl From<zenoh::Error> for CoordinatorError {
+    fn from(e: zenoh::Error) -> Self {
+        CoordinatorError::Zenoh(e.to_string())
+    }
+}

@@ -1,0 +1,561 @@
+//! The coordinator's decisions, free of I/O: job intake, assignment, progress,
+//! retries, cancellation, robots coming and going, restart reconciliation.
+//!
+//! [`Fleet`] owns the in-memory view, writes every job change through to the
+//! [`Store`] before acknowledging it, and returns the commands to send as
+//! [`Outbound`] values; the server performs the sending. Keeping it free of
+//! Zenoh makes each rule testable on its own.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+use protocol::messages::client_to_coordinator::Request;
+use protocol::messages::coordinator_to_client::{ErrorKind, ProgramSummary, Reply};
+use protocol::messages::coordinator_to_robot::Command;
+use protocol::messages::robot_to_coordinator::{JobEvent, JobReport};
+use protocol::{JobId, JobRecord, JobSpec, JobState, Progress, ProgramRef, RestockJob, RobotId, RobotState, RobotStatus, StoreId, TimestampMs};
+use skill_store::{Store, StoreError};
+
+/// Counters an operator (and the tests) can read.
+#[derive(Debug, Default)]
+pub struct Metrics {
+    /// Messages on robot keys that failed to decode or validate, or whose
+    /// payload disagreed with the key they came on.
+    pub rejected_messages: AtomicU64,
+    /// Requests to the API that were malformed.
+    pub rejected_requests: AtomicU64,
+    /// Reports from an old attempt, a finished job or an unknown job.
+    pub stale_reports: AtomicU64,
+    pub jobs_assigned: AtomicU64,
+    pub jobs_requeued: AtomicU64,
+    pub state_messages: AtomicU64,
+}
+
+impl Metrics {
+    pub fn get(counter: &AtomicU64) -> u64 {
+        counter.load(Ordering::Relaxed)
+    }
+    fn bump(counter: &AtomicU64) {
+        counter.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+/// A command for one robot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outbound {
+    pub store: StoreId,
+    pub robot: RobotId,
+    pub command: Command,
+}
+
+/// Rules the fleet runs by.
+#[derive(Debug, Clone)]
+pub struct FleetRules {
+    pub max_attempts: u32,
+    pub assign_timeout_ms: u64,
+    pub restart_grace_ms: u64,
+}
+
+struct RobotEntry {
+    state: RobotState,
+    online: bool,
+    /// Set once a state message arrived since the robot came online.
+    reported: bool,
+    paused_by_operator: bool,
+    /// The job and attempt this robot holds, and since when.
+    holding: Option<(JobId, u32, TimestampMs)>,
+}
+
+pub struct Fleet {
+    store: Arc<dyn Store>,
+    rules: FleetRules,
+    metrics: Arc<Metrics>,
+    robots: BTreeMap<RobotId, RobotEntry>,
+    jobs: BTreeMap<JobId, JobRecord>,
+    started_ms: TimestampMs,
+    reconciled: bool,
+}
+
+fn error(kind: ErrorKind, message: impl Into<String>) -> Reply {
+    Reply::Error { kind, message: message.into() }
+}
+
+fn store_error(e: StoreError) -> Reply {
+    match e {
+        StoreError::VersionExists { .. } | StoreError::VersionGap { .. } => error(ErrorKind::Conflict, e.to_string()),
+        StoreError::Invalid(_) => error(ErrorKind::BadRequest, e.to_string()),
+        other => {
+            tracing::error!(error = %other, "store failure");
+            error(ErrorKind::Internal, other.to_string())
+        }
+    }
+}
+
+impl Fleet {
+    /// Loads jobs and robots from the store. Robots start offline until
+    /// their liveliness token is seen; in-flight jobs wait for
+    /// [`Fleet::reconcile`] after the grace period.
+    pub fn load(store: Arc<dyn Store>, rules: FleetRules, metrics: Arc<Metrics>, now: TimestampMs) -> Result<Self, StoreError> {
+        let jobs = store.jobs()?.into_iter().map(|r| (r.job.id.clone(), r)).collect();
+        let robots = store
+            .robots()?
+            .into_iter()
+            .map(|mut state| {
+                state.status = RobotStatus::Offline;
+                let entry = RobotEntry { state, online: false, reported: false, paused_by_operator: false, holding: None };
+                (entry.state.robot.clone(), entry)
+            })
+            .collect();
+        let mut fleet = Fleet { store, rules, metrics, robots, jobs, started_ms: now, reconciled: false };
+        // Robots keep holding their in-flight jobs until reconciliation.
+        let held: Vec<(RobotId, JobId, u32)> = fleet
+            .jobs
+            .values()
+            .filter_map(|r| match &r.state {
+                JobState::Assigned { robot, attempt } | JobState::Running { robot, attempt } => Some((robot.clone(), r.job.id.clone(), *attempt)),
+                _ => None,
+            })
+            .collect();
+        for (robot, job, attempt) in held {
+            if let Some(entry) = fleet.robots.get_mut(&robot) {
+                entry.holding = Some((job, attempt, now));
+            }
+        }
+        Ok(fleet)
+    }
+
+    pub fn metrics(&self) -> &Arc<Metrics> {
+        &self.metrics
+    }
+
+    pub fn job(&self, id: &JobId) -> Option<&JobRecord> {
+        self.jobs.get(id)
+    }
+
+    pub fn jobs(&self) -> impl Iterator<Item = &JobRecord> {
+        self.jobs.values()
+    }
+
+    /// Robot states as last known (offline ones included).
+    pub fn robot_states(&self) -> Vec<RobotState> {
+        self.robots.values().map(|e| e.state.clone()).collect()
+    }
+
+    fn save(&mut self, record: JobRecord) -> Result<(), StoreError> {
+        self.store.put_job(&record)?;
+        self.jobs.insert(record.job.id.clone(), record);
+        Ok(())
+    }
+
+    /// Answers one API request.
+    pub fn handle_request(&mut self, request: Request, now: TimestampMs) -> (Reply, Vec<Outbound>) {
+        let mut out = Vec::new();
+        let reply = match request {
+            Request::UploadProgram(program) => match self.store.put_program(&program) {
+                Ok(()) => {
+                    tracing::info!(program = %program.reference(), "program stored");
+                    Reply::ProgramStored(program.reference())
+                }
+                Err(e) => store_error(e),
+            },
+            Request::GetProgram { id, version } => {
+                let found = match version {
+                    Some(v) => self.store.program(&id, v),
+                    None => self.store.latest_program(&id),
+                };
+                match found {
+                    Ok(Some(p)) => Reply::Program(p),
+                    Ok(None) => error(ErrorKind::NotFound, format!("no program {id}{}", version.map(|v| format!(" version {v}")).unwrap_or_default())),
+                    Err(e) => store_error(e),
+                }
+            }
+            Request::ListPrograms => match self.store.latest_programs() {
+                Ok(list) => Reply::Programs(
+                    list.into_iter()
+                        .map(|p| ProgramSummary { id: p.id, latest_version: p.version, product: p.product.name, goal: p.goal })
+                        .collect(),
+                ),
+                Err(e) => store_error(e),
+            },
+            Request::SubmitJob(spec) => self.submit(spec, now),
+            Request::GetJob(id) => match self.jobs.get(&id) {
+                Some(r) => Reply::Job(r.clone()),
+                None => error(ErrorKind::NotFound, format!("no job {id}")),
+            },
+            Request::ListJobs { offset, limit } => Reply::Jobs {
+                total: self.jobs.len() as u32,
+                jobs: self.jobs.values().skip(offset as usize).take(limit as usize).cloned().collect(),
+            },
+            Request::CancelJob(id) => self.cancel(&id, now, &mut out),
+            Request::ListRobots => Reply::Robots(self.robot_states()),
+            Request::PauseRobot(id) | Request::ResumeRobot(id) if !self.robots.contains_key(&id) => {
+                error(ErrorKind::NotFound, format!("no robot {id}"))
+            }
+            Request::PauseRobot(id) => {
+                let entry = self.robots.get_mut(&id).expect("checked above");
+                entry.paused_by_operator = true;
+                out.push(Outbound { store: entry.state.store.clone(), robot: id, command: Command::Pause });
+                Reply::Done
+            }
+            Request::ResumeRobot(id) => {
+                let entry = self.robots.get_mut(&id).expect("checked above");
+                entry.paused_by_operator = false;
+                out.push(Outbound { store: entry.state.store.clone(), robot: id, command: Command::Resume });
+                Reply::Done
+            }
+        };
+        (reply, out)
+    }
+
+    fn submit(&mut self, spec: JobSpec, now: TimestampMs) -> Reply {
+        let program = match spec.program_version {
+            Some(v) => self.store.program(&spec.program, v),
+            None => self.store.latest_program(&spec.program),
+        };
+        let program = match program {
+            Ok(Some(p)) => p,
+            Ok(None) => return error(ErrorKind::NotFound, format!("no program {} to run", spec.program)),
+            Err(e) => return store_error(e),
+        };
+        // Reject at intake what can never run, rather than failing later.
+        if let Err(e) = program.goal.slots(&program.product, &spec.shelf.geometry) {
+            return error(ErrorKind::BadRequest, format!("program {} does not fit {}: {e}", program.reference(), spec.shelf));
+        }
+        let number = match self.store.next_job_number() {
+            Ok(n) => n,
+            Err(e) => return store_error(e),
+        };
+        let id = JobId::new(format!("job-{number:06}")).expect("generated ids are valid");
+        let job = RestockJob {
+            id: id.clone(),
+            store: spec.store,
+            shelf: spec.shelf,
+            program: program.reference(),
+            quantity: spec.quantity,
+            priority: spec.priority,
+            created_ms: now,
+            not_before_ms: spec.not_before_ms,
+            deadline_ms: spec.deadline_ms,
+        };
+        match self.save(JobRecord::queued(job, now)) {
+            Ok(()) => {
+                tracing::info!(job = %id, program = %program.reference(), "job queued");
+                Reply::JobAccepted(id)
+            }
+            Err(e) => store_error(e),
+        }
+    }
+
+    fn cancel(&mut self, id: &JobId, now: TimestampMs, out: &mut Vec<Outbound>) -> Reply {
+        let Some(mut record) = self.jobs.get(id).cloned() else {
+            return error(ErrorKind::NotFound, format!("no job {id}"));
+        };
+        if record.state.is_terminal() {
+            return error(ErrorKind::Conflict, format!("job {id} is already {}", record.state.name()));
+        }
+        if let Some(robot) = record.state.robot().cloned() {
+            if let Some(entry) = self.robots.get_mut(&robot) {
+                entry.holding = None;
+                out.push(Outbound { store: entry.state.store.clone(), robot, command: Command::Cancel { job: id.clone(), attempt: record.attempt } });
+            }
+        }
+        record.transition(JobState::Cancelled { reason: "cancelled by operator".into() }, now);
+        match self.save(record) {
+            Ok(()) => Reply::Done,
+            Err(e) => store_error(e),
+        }
+    }
+
+    /// Matches queued jobs with idle robots: by priority (high first), then
+    /// deadline (soonest first, none last), then age.
+    pub fn dispatch(&mut self, now: TimestampMs) -> Vec<Outbound> {
+        let mut queued: Vec<&JobRecord> = self
+            .jobs
+            .values()
+            .filter(|r| r.state == JobState::Queued && r.job.not_before_ms.is_none_or(|t| t <= now))
+            .collect();
+        queued.sort_by_key(|r| (std::cmp::Reverse(r.job.priority), r.job.deadline_ms.unwrap_or(u64::MAX), r.job.created_ms, r.job.id.clone()));
+        let queued: Vec<JobId> = queued.into_iter().map(|r| r.job.id.clone()).collect();
+        let mut out = Vec::new();
+        for id in queued {
+            let store_id = self.jobs[&id].job.store.clone();
+            let Some(robot) = self
+                .robots
+                .values()
+                .find(|e| {
+                    e.online && e.reported && !e.paused_by_operator && e.holding.is_none() && e.state.store == store_id && e.state.status == RobotStatus::Idle
+                })
+                .map(|e| e.state.robot.clone())
+            else {
+                continue;
+            };
+            let mut record = self.jobs[&id].clone();
+            record.attempt += 1;
+            let attempt = record.attempt;
+            record.transition(JobState::Assigned { robot: robot.clone(), attempt }, now);
+            let job = record.job.clone();
+            if let Err(e) = self.save(record) {
+                tracing::error!(job = %id, error = %e, "cannot persist assignment; job stays queued");
+                continue;
+            }
+            Metrics::bump(&self.metrics.jobs_assigned);
+            let entry = self.robots.get_mut(&robot).expect("robot found above");
+            entry.holding = Some((id.clone(), attempt, now));
+            tracing::info!(job = %id, %robot, attempt, "job assigned");
+            out.push(Outbound { store: store_id, robot, command: Command::Assign { job, attempt } });
+        }
+        out
+    }
+
+    /// Puts a held job back in the queue (robot lost, assignment timed out).
+    fn requeue(&mut self, id: &JobId, why: &str, now: TimestampMs) {
+        let Some(mut record) = self.jobs.get(id).cloned() else { return };
+        if record.state.is_terminal() || record.state == JobState::Queued {
+            return;
+        }
+        if let Some(robot) = record.state.robot() {
+            if let Some(entry) = self.robots.get_mut(robot) {
+                if entry.holding.as_ref().is_some_and(|(j, _, _)| j == id) {
+                    entry.holding = None;
+                }
+            }
+        }
+        tracing::warn!(job = %id, why, "job re-queued");
+        record.progress = Progress::default();
+        record.transition(JobState::Queued, now);
+        Metrics::bump(&self.metrics.jobs_requeued);
+        if let Err(e) = self.save(record) {
+            tracing::error!(job = %id, error = %e, "cannot persist re-queue");
+        }
+    }
+
+    /// A robot's liveliness token appeared or disappeared.
+    pub fn on_liveliness(&mut self, store: StoreId, robot: RobotId, alive: bool, now: TimestampMs) {
+        let entry = self.robots.entry(robot.clone()).or_insert_with(|| RobotEntry {
+            state: RobotState {
+                robot: robot.clone(),
+                store: store.clone(),
+                status: RobotStatus::Offline,
+                battery: 0.0,
+                current_job: None,
+                progress: Progress::default(),
+                seq: 0,
+                at_ms: now,
+            },
+            online: false,
+            reported: false,
+            paused_by_operator: false,
+            holding: None,
+        });
+        if alive {
+            tracing::info!(%robot, %store, "robot online");
+            entry.online = true;
+            entry.reported = false;
+            // A restarted agent counts its state from 1 again.
+            entry.state.seq = 0;
+            return;
+        }
+        if entry.holding.is_some() {
+            tracing::warn!(%robot, "robot offline while holding a job");
+        } else {
+            tracing::info!(%robot, "robot offline");
+        }
+        entry.online = false;
+        entry.reported = false;
+        entry.state.status = RobotStatus::Offline;
+        entry.state.at_ms = now;
+        let state = entry.state.clone();
+        let held = entry.holding.take();
+        if let Err(e) = self.store.put_robot(&state) {
+            tracing::error!(%robot, error = %e, "cannot persist robot state");
+        }
+        if let Some((job, _, _)) = held {
+            self.requeue(&job, "robot went offline", now);
+        }
+    }
+
+    /// A robot's periodic state. `key_robot`/`key_store` come from the key
+    /// it arrived on and must match the payload.
+    pub fn on_state(&mut self, key_store: &StoreId, key_robot: &RobotId, state: RobotState, now: TimestampMs) -> Vec<Outbound> {
+        Metrics::bump(&self.metrics.state_messages);
+        if &state.robot != key_robot || &state.store != key_store {
+            Metrics::bump(&self.metrics.rejected_messages);
+            tracing::warn!(key = %format!("{key_store}/{key_robot}"), payload = %format!("{}/{}", state.store, state.robot), "state payload does not match its key");
+            return Vec::new();
+        }
+        let mut out = Vec::new();
+        let entry = self.robots.entry(state.robot.clone()).or_insert_with(|| RobotEntry {
+            state: state.clone(),
+            online: true,
+            reported: false,
+            paused_by_operator: false,
+            holding: None,
+        });
+        if entry.reported && state.seq <= entry.state.seq {
+            return out; // late or duplicate
+        }
+        let changed = entry.state.status != state.status || entry.state.current_job != state.current_job || !entry.reported;
+        entry.state = state;
+        entry.online = true;
+        entry.reported = true;
+        if changed {
+            if let Err(e) = self.store.put_robot(&entry.state) {
+                tracing::error!(robot = %entry.state.robot, error = %e, "cannot persist robot state");
+            }
+        }
+        // Reconcile what the robot says it is doing with what we think.
+        let claimed = entry.state.current_job.clone();
+        let held = entry.holding.clone();
+        let robot = entry.state.robot.clone();
+        let store = entry.state.store.clone();
+        match (&held, &claimed) {
+            (Some((job, attempt, since)), None) if now.saturating_sub(*since) > self.rules.restart_grace_ms.max(3_000) => {
+                // The robot is idle but should hold a job: the assignment was
+                // lost (robot restarted, or the command never arrived).
+                let (job, attempt) = (job.clone(), *attempt);
+                if self.jobs.get(&job).is_some_and(|r| r.attempt == attempt) {
+                    self.requeue(&job, "robot is idle but held the job", now);
+                }
+            }
+            (held, Some((job, attempt))) => {
+                let ours = held.as_ref().is_some_and(|(j, a, _)| j == job && a == attempt);
+                let current = self.jobs.get(job).is_some_and(|r| r.attempt == *attempt && !r.state.is_terminal() && r.state.robot() == Some(&robot));
+                if !ours && current {
+                    // We lost track (e.g. after a restart) but the job is the
+                    // robot's: adopt it.
+                    if let Some(entry) = self.robots.get_mut(&robot) {
+                        entry.holding = Some((job.clone(), *attempt, now));
+                    }
+                } else if !ours && !current {
+                    // Working on something that is no longer its job.
+                    out.push(Outbound { store, robot, command: Command::Cancel { job: job.clone(), attempt: *attempt } });
+                }
+            }
+            _ => {}
+        }
+        out
+    }
+
+    /// A job report from a robot that arrived on `key_robot`'s event key.
+    pub fn on_report(&mut self, key_robot: &RobotId, report: JobReport, now: TimestampMs) {
+        if &report.robot != key_robot {
+            Metrics::bump(&self.metrics.rejected_messages);
+            tracing::warn!(key = %key_robot, payload = %report.robot, "report payload does not match its key");
+            return;
+        }
+        let Some(mut record) = self.jobs.get(&report.job).cloned() else {
+            Metrics::bump(&self.metrics.stale_reports);
+            tracing::warn!(job = %report.job, robot = %report.robot, "report for an unknown job");
+            return;
+        };
+        let holder_matches = record.state.robot() == Some(&report.robot);
+        if record.attempt != report.attempt || record.state.is_terminal() || !holder_matches {
+            Metrics::bump(&self.metrics.stale_reports);
+            tracing::debug!(job = %report.job, attempt = report.attempt, current = record.attempt, "stale report ignored");
+            return;
+        }
+        let robot = report.robot.clone();
+        let attempt = report.attempt;
+        let mut release = false;
+        match report.event {
+            JobEvent::Started { total } => {
+                record.progress = Progress { placed: 0, total };
+                if matches!(record.state, JobState::Assigned { .. }) {
+                    record.transition(JobState::Running { robot: robot.clone(), attempt }, now);
+                }
+            }
+            JobEvent::Placed { placed, total, .. } => {
+                // Reordered reports never move progress backwards.
+                if placed > record.progress.placed || total != record.progress.total {
+                    record.progress = Progress { placed: placed.max(record.progress.placed).min(total), total };
+                }
+                if matches!(record.state, JobState::Assigned { .. }) {
+                    record.transition(JobState::Running { robot: robot.clone(), attempt }, now);
+                }
+            }
+            JobEvent::Completed { placed } => {
+                record.progress.placed = placed.min(record.progress.total.max(placed));
+                record.progress.total = record.progress.total.max(placed);
+                record.transition(JobState::Completed { robot: robot.clone(), attempt }, now);
+                release = true;
+                tracing::info!(job = %record.job.id, %robot, placed, "job completed");
+            }
+            JobEvent::Failed { reason, .. } => {
+                let failures = record.history.iter().filter(|t| matches!(t.state, JobState::Failed { .. })).count() as u32 + 1;
+                record.transition(JobState::Failed { reason: reason.clone(), attempt }, now);
+                if failures < self.rules.max_attempts {
+                    record.progress = Progress::default();
+                    record.transition(JobState::Queued, now);
+                    tracing::warn!(job = %record.job.id, %robot, %reason, failures, "job failed; retrying");
+                } else {
+                    tracing::error!(job = %record.job.id, %robot, %reason, "job failed for good");
+                }
+                release = true;
+            }
+            JobEvent::Cancelled { .. } => {
+                record.transition(JobState::Cancelled { reason: format!("stopped on robot {robot}") }, now);
+                release = true;
+            }
+        }
+        if let Err(e) = self.save(record) {
+            tracing::error!(job = %report.job, error = %e, "cannot persist job report");
+        }
+        if release {
+            if let Some(entry) = self.robots.get_mut(&robot) {
+                if entry.holding.as_ref().is_some_and(|(j, a, _)| *j == report.job && *a == attempt) {
+                    entry.holding = None;
+                }
+            }
+        }
+    }
+
+    /// Periodic housekeeping: assignments not started in time are taken back;
+    /// after the restart grace period, in-flight jobs nobody claimed are
+    /// re-queued.
+    pub fn tick(&mut self, now: TimestampMs) {
+        let timeout = self.rules.assign_timeout_ms;
+        let expired: Vec<JobId> = self
+            .jobs
+            .values()
+            .filter(|r| matches!(r.state, JobState::Assigned { .. }))
+            .filter(|r| r.history.last().is_some_and(|t| now.saturating_sub(t.at_ms) > timeout))
+            .filter(|r| {
+                // Only if the robot does not claim it.
+                r.state.robot().and_then(|id| self.robots.get(id)).is_none_or(|e| e.state.current_job.as_ref().map(|(j, _)| j) != Some(&r.job.id))
+            })
+            .map(|r| r.job.id.clone())
+            .collect();
+        for id in expired {
+            self.requeue(&id, "robot did not start the job in time", now);
+        }
+        if !self.reconciled && now.saturating_sub(self.started_ms) >= self.rules.restart_grace_ms {
+            self.reconciled = true;
+            self.reconcile(now);
+        }
+    }
+
+    /// Re-queues in-flight jobs whose robot is not online and working on them.
+    pub fn reconcile(&mut self, now: TimestampMs) {
+        let orphaned: Vec<JobId> = self
+            .jobs
+            .values()
+            .filter(|r| matches!(r.state, JobState::Assigned { .. } | JobState::Running { .. }))
+            .filter(|r| {
+                let claimed = r.state.robot().and_then(|id| self.robots.get(id)).is_some_and(|e| {
+                    e.online && e.reported && e.state.current_job.as_ref() == Some(&(r.job.id.clone(), r.attempt))
+                });
+                !claimed
+            })
+            .map(|r| r.job.id.clone())
+            .collect();
+        for id in orphaned {
+            self.requeue(&id, "in flight at restart and not claimed by its robot", now);
+        }
+    }
+
+    /// The reference of a job's program.
+    pub fn program_of(&self, id: &JobId) -> Option<ProgramRef> {
+        self.jobs.get(id).map(|r| r.job.program.clone())
+    }
+}

@@ -1,0 +1,197 @@
+//! The coordinator process: one Zenoh router session, the store, and the
+//! [`Fleet`] driven by one event loop.
+
+use std::future::Future;
+use std::sync::Arc;
+use std::time::Duration;
+
+use protocol::keys::{Channel, RobotKey, COORDINATOR_API};
+use protocol::messages::client_to_coordinator::Request;
+use protocol::messages::coordinator_to_client::{ErrorKind, Reply};
+use protocol::messages::robot_to_coordinator::RobotMessage;
+use protocol::{now_ms, wire};
+use skill_store::{SledStore, Store};
+use tokio::sync::oneshot;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+
+use crate::config::CoordinatorConfig;
+use crate::error::CoordinatorError;
+use crate::fleet::{Fleet, FleetRules, Metrics, Outbound};
+
+/// A running coordinator, for tests and the demo.
+pub struct CoordinatorHandle {
+    /// The endpoints it listens on (free ports resolved).
+    pub endpoints: Vec<String>,
+    pub metrics: Arc<Metrics>,
+    stop: Option<oneshot::Sender<()>>,
+    task: tokio::task::JoinHandle<Result<(), CoordinatorError>>,
+}
+
+impl CoordinatorHandle {
+    /// Stops the coordinator gracefully and waits for it.
+    pub async fn shutdown(mut self) -> Result<(), CoordinatorError> {
+        if let Some(stop) = self.stop.take() {
+            let _ = stop.send(());
+        }
+        self.task.await.unwrap_or_else(|e| Err(CoordinatorError::Config(format!("coordinator task: {e}"))))
+    }
+
+    /// Ends the coordinator abruptly, as a crash would: no final flush
+    /// beyond what every acknowledged write already did.
+    pub fn abort(self) {
+        self.task.abort();
+    }
+}
+
+/// Opens the store and the Zenoh session, then serves in the background.
+pub async fn start(mut config: CoordinatorConfig) -> Result<CoordinatorHandle, CoordinatorError> {
+    config.check()?;
+    config.resolve_free_ports()?;
+    let store: Arc<dyn Store> = Arc::new(SledStore::open(&config.data_dir)?);
+    let metrics = Arc::new(Metrics::default());
+    let session = zenoh::open(config.zenoh_config()?).await?;
+    let (stop, stopped) = oneshot::channel();
+    let endpoints = config.listen.clone();
+    let task_metrics = metrics.clone();
+    let task = tokio::spawn(async move {
+        serve(session, store, config, task_metrics, async {
+            let _ = stopped.await;
+        })
+        .await
+    });
+    Ok(CoordinatorHandle { endpoints, metrics, stop: Some(stop), task })
+}
+
+/// Runs the coordinator until `shutdown` resolves.
+pub async fn run(config: CoordinatorConfig, shutdown: impl Future<Output = ()> + Send + 'static) -> Result<(), CoordinatorError> {
+    let handle = start(config).await?;
+    tracing::info!(endpoints = ?handle.endpoints, "coordinator listening");
+    shutdown.await;
+    handle.shutdown().await
+}
+
+async fn serve(
+    session: zenoh::Session,
+    store: Arc<dyn Store>,
+    config: CoordinatorConfig,
+    metrics: Arc<Metrics>,
+    shutdown: impl Future<Output = ()>,
+) -> Result<(), CoordinatorError> {
+    let rules = FleetRules { max_attempts: config.max_attempts, assign_timeout_ms: config.assign_timeout_ms, restart_grace_ms: config.restart_grace_ms };
+    let mut fleet = Fleet::load(store.clone(), rules, metrics.clone(), now_ms())?;
+    let states = session.declare_subscriber(Channel::State.all_robots()).await?;
+    let events = session.declare_subscriber(Channel::Event.all_robots()).await?;
+    let alive = session.liveliness().declare_subscriber(Channel::Alive.all_robots()).history(true).await?;
+    let api = session.declare_queryable(COORDINATOR_API).await?;
+    let mut ticker = tokio::time::interval(Duration::from_millis(config.dispatch_period_ms));
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    tokio::pin!(shutdown);
+    tracing::info!(data = %config.data_dir.display(), endpoints = ?config.listen, "coordinator serving");
+
+    loop {
+        let mut outbound: Vec<Outbound> = Vec::new();
+        let mut dispatch = false;
+        tokio::select! {
+            _ = &mut shutdown => break,
+            _ = ticker.tick() => {
+                let now = now_ms();
+                fleet.tick(now);
+                dispatch = true;
+            }
+            sample = states.recv_async() => {
+                let Ok(sample) = sample else { break };
+                match decode_robot_message(&sample, Channel::State, &metrics) {
+                    Some((key, RobotMessage::State(state))) => {
+                        outbound = fleet.on_state(&key.store, &key.robot, state, now_ms());
+                    }
+                    Some((key, RobotMessage::Job(_))) => {
+                        metrics.rejected_messages.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        tracing::warn!(key = %key, "job report on a state key rejected");
+                    }
+                    None => {}
+                }
+            }
+            sample = events.recv_async() => {
+                let Ok(sample) = sample else { break };
+                match decode_robot_message(&sample, Channel::Event, &metrics) {
+                    Some((key, RobotMessage::Job(report))) => {
+                        fleet.on_report(&key.robot, report, now_ms());
+                        dispatch = true;
+                    }
+                    Some((key, RobotMessage::State(_))) => {
+                        metrics.rejected_messages.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        tracing::warn!(key = %key, "state on an event key rejected");
+                    }
+                    None => {}
+                }
+            }
+            sample = alive.recv_async() => {
+                let Ok(sample) = sample else { break };
+                match RobotKey::parse(sample.key_expr().as_str()) {
+                    Ok(key) if key.channel == Channel::Alive => {
+                        fleet.on_liveliness(key.store, key.robot, sample.kind() == SampleKind::Put, now_ms());
+                        dispatch = true;
+                    }
+                    _ => {
+                        metrics.rejected_messages.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        tracing::warn!(key = %sample.key_expr(), "malformed liveliness key");
+                    }
+                }
+            }
+            query = api.recv_async() => {
+                let Ok(query) = query else { break };
+                let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+                let reply = match wire::decode_valid::<Request>(&bytes) {
+                    Ok(request) => {
+                        let (reply, out) = fleet.handle_request(request, now_ms());
+                        outbound = out;
+                        dispatch = true;
+                        reply
+                    }
+                    Err(e) => {
+                        metrics.rejected_requests.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        tracing::warn!(error = %e, "malformed request rejected");
+                        Reply::Error { kind: ErrorKind::BadRequest, message: e.to_string() }
+                    }
+                };
+                if let Err(e) = query.reply(query.key_expr().clone(), wire::encode(&reply)).await {
+                    tracing::warn!(error = %e, "reply not sent");
+                }
+            }
+        }
+        if dispatch {
+            outbound.extend(fleet.dispatch(now_ms()));
+        }
+        for Outbound { store, robot, command } in outbound {
+            let key = RobotKey::new(&store, &robot, Channel::Command).to_string();
+            if let Err(e) = session.put(&key, wire::encode(&command)).congestion_control(CongestionControl::Block).await {
+                tracing::warn!(%key, error = %e, "command not sent");
+            }
+        }
+    }
+    tracing::info!("coordinator shutting down");
+    store.flush()?;
+    let _ = session.close().await;
+    Ok(())
+}
+
+/// Decodes a message on a robot key; anything malformed is counted, logged
+/// and dropped.
+fn decode_robot_message(sample: &zenoh::sample::Sample, channel: Channel, metrics: &Metrics) -> Option<(RobotKey, RobotMessage)> {
+    let key_text = sample.key_expr().as_str();
+    let reject = |why: String| {
+        metrics.rejected_messages.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        tracing::warn!(key = key_text, why, "message rejected");
+        None
+    };
+    let key = match RobotKey::parse(key_text) {
+        Ok(key) if key.channel == channel => key,
+        Ok(_) => return reject("wrong channel".into()),
+        Err(e) => return reject(e.to_string()),
+    };
+    match wire::decode_valid::<RobotMessage>(&sample.payload().to_bytes()) {
+        Ok(message) => Some((key, message)),
+        Err(e) => reject(e.to_string()),
+    }
+}

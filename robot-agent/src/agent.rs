@@ -1,0 +1,282 @@
+//! The agent runtime: liveliness, periodic state, commands, job execution
+//! and progress reports, over one Zenoh client session.
+
+use std::collections::HashMap;
+use std::future::Future;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use protocol::keys::{Channel, RobotKey};
+use protocol::messages::client_to_coordinator::Request;
+use protocol::messages::coordinator_to_client::Reply;
+use protocol::messages::coordinator_to_robot::Command;
+use protocol::messages::robot_to_coordinator::{JobEvent, JobReport, RobotMessage, SlotIndex};
+use protocol::{now_ms, wire, JobId, ProgramRef, Progress, RestockJob, RobotId, RobotState, RobotStatus, ShelfProgram, StoreId};
+use tokio::sync::{mpsc, watch};
+use zenoh::qos::CongestionControl;
+
+use crate::error::AgentError;
+use crate::executor::JobExecutor;
+use crate::transport;
+
+/// How an agent runs.
+#[derive(Debug, Clone)]
+pub struct AgentConfig {
+    pub robot: RobotId,
+    pub store: StoreId,
+    /// Zenoh endpoints of the coordinator, e.g. `tcp/127.0.0.1:7447`.
+    pub connect: Vec<String>,
+    /// How often the state is published (and on every change).
+    pub state_period: Duration,
+    /// How long to wait for the coordinator's reply to a request.
+    pub request_timeout: Duration,
+}
+
+impl AgentConfig {
+    pub fn new(robot: RobotId, store: StoreId, connect: Vec<String>) -> Self {
+        AgentConfig { robot, store, connect, state_period: Duration::from_millis(500), request_timeout: Duration::from_secs(5) }
+    }
+}
+
+/// What an agent did, returned when it shuts down.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct AgentSummary {
+    pub jobs_completed: u32,
+    pub jobs_failed: u32,
+    pub jobs_cancelled: u32,
+    pub items_placed: u64,
+    /// Commands that failed to decode or validate, and were dropped.
+    pub rejected_commands: u64,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Control {
+    cancel: bool,
+    paused: bool,
+}
+
+/// The job being executed.
+struct Current {
+    job: JobId,
+    attempt: u32,
+    progress: Progress,
+    next_seq: u32,
+    control: watch::Sender<Control>,
+    task: tokio::task::JoinHandle<()>,
+}
+
+type ProgramCache = Arc<Mutex<HashMap<ProgramRef, ShelfProgram>>>;
+
+/// Runs the agent until `shutdown` resolves. A malformed command is logged,
+/// counted and dropped; it never stops the agent.
+pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: impl Future<Output = ()>) -> Result<AgentSummary, AgentError> {
+    let session = transport::open_client(&config.connect).await?;
+    let key = |channel| RobotKey::new(&config.store, &config.robot, channel).to_string();
+    let token = session.liveliness().declare_token(key(Channel::Alive)).await?;
+    let commands = session.declare_subscriber(key(Channel::Command)).await?;
+    let state_pub = session.declare_publisher(key(Channel::State)).await?;
+    let event_pub = session.declare_publisher(key(Channel::Event)).congestion_control(CongestionControl::Block).await?;
+    tracing::info!(robot = %config.robot, store = %config.store, "agent online");
+
+    let executor = Arc::new(Mutex::new(executor));
+    let programs: ProgramCache = Arc::default();
+    let (events_tx, mut events_rx) = mpsc::channel::<(JobId, u32, JobEvent)>(64);
+    let mut summary = AgentSummary::default();
+    let mut current: Option<Current> = None;
+    let mut paused = false;
+    let mut battery: f32 = 1.0;
+    let mut seq: u64 = 0;
+    let mut ticker = tokio::time::interval(config.state_period);
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    tokio::pin!(shutdown);
+
+    loop {
+        let mut publish_state = false;
+        tokio::select! {
+            _ = &mut shutdown => break,
+            _ = ticker.tick() => {
+                if current.is_none() {
+                    battery = (battery + 0.002).min(1.0);
+                }
+                publish_state = true;
+            }
+            sample = commands.recv_async() => {
+                let Ok(sample) = sample else { break };
+                match wire::decode_valid::<Command>(&sample.payload().to_bytes()) {
+                    Err(error) => {
+                        summary.rejected_commands += 1;
+                        tracing::warn!(robot = %config.robot, %error, "rejected command");
+                    }
+                    Ok(Command::Assign { job, attempt }) => {
+                        if let Some(cur) = &current {
+                            if cur.job == job.id && cur.attempt == attempt {
+                                continue; // duplicate delivery
+                            }
+                            let reason = format!("robot busy with job {} (attempt {})", cur.job, cur.attempt);
+                            publish_report(&event_pub, &config.robot, &job.id, attempt, 1, JobEvent::Failed { reason, placed: 0 }).await;
+                            continue;
+                        }
+                        if job.store != config.store {
+                            let reason = format!("job is for store {}, robot is in {}", job.store, config.store);
+                            publish_report(&event_pub, &config.robot, &job.id, attempt, 1, JobEvent::Failed { reason, placed: 0 }).await;
+                            continue;
+                        }
+                        tracing::info!(robot = %config.robot, job = %job.id, attempt, "job assigned");
+                        let (control_tx, control_rx) = watch::channel(Control { cancel: false, paused });
+                        let task = tokio::spawn(execute(
+                            job.clone(), attempt, session.clone(), config.request_timeout, executor.clone(), programs.clone(), control_rx, events_tx.clone(),
+                        ));
+                        current = Some(Current { job: job.id, attempt, progress: Progress::default(), next_seq: 1, control: control_tx, task });
+                        publish_state = true;
+                    }
+                    Ok(Command::Cancel { job, attempt }) => {
+                        if let Some(cur) = current.as_ref().filter(|c| c.job == job && c.attempt <= attempt) {
+                            cur.control.send_modify(|c| c.cancel = true);
+                        }
+                    }
+                    Ok(Command::Pause) => {
+                        paused = true;
+                        if let Some(cur) = &current { cur.control.send_modify(|c| c.paused = true); }
+                        publish_state = true;
+                    }
+                    Ok(Command::Resume) => {
+                        paused = false;
+                        if let Some(cur) = &current { cur.control.send_modify(|c| c.paused = false); }
+                        publish_state = true;
+                    }
+                }
+            }
+            Some((job, attempt, event)) = events_rx.recv() => {
+                let Some(cur) = current.as_mut().filter(|c| c.job == job && c.attempt == attempt) else { continue };
+                let seq_now = cur.next_seq;
+                cur.next_seq += 1;
+                let terminal = match &event {
+                    JobEvent::Started { total } => { cur.progress = Progress { placed: 0, total: *total }; false }
+                    JobEvent::Placed { placed, total, .. } => {
+                        cur.progress = Progress { placed: *placed, total: *total };
+                        summary.items_placed += 1;
+                        battery = (battery - 0.004).max(0.05);
+                        false
+                    }
+                    JobEvent::Completed { .. } => { summary.jobs_completed += 1; true }
+                    JobEvent::Failed { .. } => { summary.jobs_failed += 1; true }
+                    JobEvent::Cancelled { .. } => { summary.jobs_cancelled += 1; true }
+                };
+                publish_report(&event_pub, &config.robot, &job, attempt, seq_now, event).await;
+                if terminal {
+                    current = None;
+                }
+                publish_state = true;
+            }
+        }
+        if publish_state {
+            seq += 1;
+            let status = match (&current, paused) {
+                (_, true) => RobotStatus::Paused,
+                (Some(_), false) => RobotStatus::Working,
+                (None, false) => RobotStatus::Idle,
+            };
+            let state = RobotState {
+                robot: config.robot.clone(),
+                store: config.store.clone(),
+                status,
+                battery,
+                current_job: current.as_ref().map(|c| (c.job.clone(), c.attempt)),
+                progress: current.as_ref().map(|c| c.progress).unwrap_or_default(),
+                seq,
+                at_ms: now_ms(),
+            };
+            if let Err(error) = state_pub.put(wire::encode(&RobotMessage::State(state))).await {
+                tracing::warn!(robot = %config.robot, %error, "state not published");
+            }
+        }
+    }
+
+    if let Some(cur) = current.take() {
+        cur.task.abort();
+    }
+    drop(token);
+    let _ = session.close().await;
+    tracing::info!(robot = %config.robot, ?summary, "agent stopped");
+    Ok(summary)
+}
+
+async fn publish_report(publisher: &zenoh::pubsub::Publisher<'_>, robot: &RobotId, job: &JobId, attempt: u32, seq: u32, event: JobEvent) {
+    let report = RobotMessage::Job(JobReport { robot: robot.clone(), job: job.clone(), attempt, seq, event });
+    if let Err(error) = publisher.put(wire::encode(&report)).await {
+        tracing::warn!(%robot, %job, %error, "job report not published");
+    }
+}
+
+/// Fetches a program version, from the cache or the coordinator.
+async fn fetch_program(session: &zenoh::Session, timeout: Duration, cache: &ProgramCache, reference: &ProgramRef) -> Result<ShelfProgram, String> {
+    if let Some(p) = cache.lock().unwrap_or_else(|p| p.into_inner()).get(reference) {
+        return Ok(p.clone());
+    }
+    let request = Request::GetProgram { id: reference.id.clone(), version: Some(reference.version) };
+    match transport::request(session, &request, timeout).await {
+        Ok(Reply::Program(program)) if program.reference() == *reference => {
+            cache.lock().unwrap_or_else(|p| p.into_inner()).insert(reference.clone(), program.clone());
+            Ok(program)
+        }
+        Ok(other) => Err(format!("unexpected reply to program request: {other:?}")),
+        Err(e) => Err(format!("cannot fetch program {reference}: {e}")),
+    }
+}
+
+/// Runs one job attempt, sending events to the runtime loop.
+#[allow(clippy::too_many_arguments)]
+async fn execute<E: JobExecutor>(
+    job: RestockJob,
+    attempt: u32,
+    session: zenoh::Session,
+    timeout: Duration,
+    executor: Arc<Mutex<E>>,
+    programs: ProgramCache,
+    mut control: watch::Receiver<Control>,
+    events: mpsc::Sender<(JobId, u32, JobEvent)>,
+) {
+    let send = |event| {
+        let events = events.clone();
+        let id = job.id.clone();
+        async move {
+            let _ = events.send((id, attempt, event)).await;
+        }
+    };
+    let program = match fetch_program(&session, timeout, &programs, &job.program).await {
+        Ok(p) => p,
+        Err(reason) => return send(JobEvent::Failed { reason, placed: 0 }).await,
+    };
+    let lock = || executor.lock().unwrap_or_else(|p| p.into_inner());
+    let plan = lock().plan(&job, &program);
+    let slots = match plan {
+        Ok(slots) => slots,
+        Err(e) => return send(JobEvent::Failed { reason: e.to_string(), placed: 0 }).await,
+    };
+    let total = slots.len() as u16;
+    send(JobEvent::Started { total }).await;
+    let mut placed = 0u16;
+    for slot in &slots {
+        // Pause holds the job between items; cancel ends it there.
+        loop {
+            let c = *control.borrow_and_update();
+            if c.cancel {
+                return send(JobEvent::Cancelled { placed }).await;
+            }
+            if !c.paused {
+                break;
+            }
+            if control.changed().await.is_err() {
+                return;
+            }
+        }
+        let outcome = lock().place(&job, &program, slot);
+        match outcome {
+            Ok(took) => tokio::time::sleep(took).await,
+            Err(e) => return send(JobEvent::Failed { reason: e.to_string(), placed }).await,
+        }
+        placed += 1;
+        send(JobEvent::Placed { slot: SlotIndex { row: slot.row, column: slot.column, stack: slot.stack }, placed, total }).await;
+    }
+    send(JobEvent::Completed { placed }).await;
+}
