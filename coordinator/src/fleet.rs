@@ -74,6 +74,8 @@ pub struct Fleet {
     robots: BTreeMap<RobotId, RobotEntry>,
     jobs: BTreeMap<JobId, JobRecord>,
     started_ms: TimestampMs,
+    /// Jobs in flight when the store was loaded, awaiting reconciliation.
+    in_flight_at_load: Vec<(JobId, u32)>,
     reconciled: bool,
 }
 
@@ -107,7 +109,7 @@ impl Fleet {
                 (entry.state.robot.clone(), entry)
             })
             .collect();
-        let mut fleet = Fleet { store, rules, metrics, robots, jobs, started_ms: now, reconciled: false };
+        let mut fleet = Fleet { store, rules, metrics, robots, jobs, started_ms: now, in_flight_at_load: Vec::new(), reconciled: false };
         // Robots keep holding their in-flight jobs until reconciliation.
         let held: Vec<(RobotId, JobId, u32)> = fleet
             .jobs
@@ -119,8 +121,9 @@ impl Fleet {
             .collect();
         for (robot, job, attempt) in held {
             if let Some(entry) = fleet.robots.get_mut(&robot) {
-                entry.holding = Some((job, attempt, now));
+                entry.holding = Some((job.clone(), attempt, now));
             }
+            fleet.in_flight_at_load.push((job, attempt));
         }
         Ok(fleet)
     }
@@ -535,11 +538,13 @@ impl Fleet {
         }
     }
 
-    /// Re-queues in-flight jobs whose robot is not online and working on them.
+    /// Re-queues the jobs that were in flight at load time, unless their
+    /// robot is online and working on them (same attempt).
     pub fn reconcile(&mut self, now: TimestampMs) {
-        let orphaned: Vec<JobId> = self
-            .jobs
-            .values()
+        let candidates = std::mem::take(&mut self.in_flight_at_load);
+        let orphaned: Vec<JobId> = candidates
+            .iter()
+            .filter_map(|(id, attempt)| self.jobs.get(id).filter(|r| r.attempt == *attempt))
             .filter(|r| matches!(r.state, JobState::Assigned { .. } | JobState::Running { .. }))
             .filter(|r| {
                 let claimed = r.state.robot().and_then(|id| self.robots.get(id)).is_some_and(|e| {
@@ -557,5 +562,216 @@ impl Fleet {
     /// The reference of a job's program.
     pub fn program_of(&self, id: &JobId) -> Option<ProgramRef> {
         self.jobs.get(id).map(|r| r.job.program.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::messages::robot_to_coordinator::SlotIndex;
+    use protocol::*;
+    use skill_store::MemoryStore;
+
+    const T0: TimestampMs = 1_000_000;
+
+    fn rules() -> FleetRules {
+        FleetRules { max_attempts: 2, assign_timeout_ms: 5_000, restart_grace_ms: 2_000 }
+    }
+
+    fn fleet_with_program() -> Fleet {
+        let store: Arc<dyn Store> = Arc::new(MemoryStore::new());
+        store.put_program(&crate::demo::sample_programs()[1]).unwrap();
+        Fleet::load(store, rules(), Arc::default(), T0).unwrap()
+    }
+
+    fn rid(s: &str) -> RobotId {
+        RobotId::new(s).unwrap()
+    }
+
+    fn sid(s: &str) -> StoreId {
+        StoreId::new(s).unwrap()
+    }
+
+    fn idle(robot: &str, store: &str, seq: u64) -> RobotState {
+        RobotState {
+            robot: rid(robot),
+            store: sid(store),
+            status: RobotStatus::Idle,
+            battery: 1.0,
+            current_job: None,
+            progress: Progress::default(),
+            seq,
+            at_ms: T0,
+        }
+    }
+
+    fn bring_online(fleet: &mut Fleet, robot: &str, store: &str) {
+        fleet.on_liveliness(sid(store), rid(robot), true, T0);
+        fleet.on_state(&sid(store), &rid(robot), idle(robot, store, 1), T0);
+    }
+
+    fn submit(fleet: &mut Fleet, store: &str, priority: u8, now: TimestampMs) -> JobId {
+        let spec = JobSpec {
+            store: sid(store),
+            shelf: ShelfLocation { aisle: 1, bay: 1, board: 1, geometry: ShelfGeometry::default() },
+            program: ProgramId::new("cereal-boxes").unwrap(),
+            program_version: None,
+            quantity: Quantity::Fill,
+            priority,
+            not_before_ms: None,
+            deadline_ms: None,
+        };
+        match fleet.handle_request(Request::SubmitJob(spec), now).0 {
+            Reply::JobAccepted(id) => id,
+            other => panic!("{other:?}"),
+        }
+    }
+
+    fn report(robot: &str, job: &JobId, attempt: u32, event: JobEvent) -> JobReport {
+        JobReport { robot: rid(robot), job: job.clone(), attempt, seq: 1, event }
+    }
+
+    fn assigned(out: &[Outbound]) -> Vec<(String, String, u32)> {
+        out.iter()
+            .filter_map(|o| match &o.command {
+                Command::Assign { job, attempt } => Some((o.robot.to_string(), job.id.to_string(), *attempt)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn high_priority_job_submitted_last_is_served_first() {
+        let mut fleet = fleet_with_program();
+        let low = submit(&mut fleet, "store-a", 1, T0);
+        let high = submit(&mut fleet, "store-a", 9, T0 + 1);
+        bring_online(&mut fleet, "fetch-1", "store-a");
+        let out = fleet.dispatch(T0 + 2);
+        assert_eq!(assigned(&out), [("fetch-1".into(), high.to_string(), 1)]);
+        assert_eq!(fleet.job(&low).unwrap().state, JobState::Queued);
+    }
+
+    #[test]
+    fn jobs_only_go_to_idle_robots_of_their_store() {
+        let mut fleet = fleet_with_program();
+        let job = submit(&mut fleet, "store-b", 1, T0);
+        bring_online(&mut fleet, "fetch-1", "store-a");
+        assert!(fleet.dispatch(T0).is_empty());
+        bring_online(&mut fleet, "fetch-2", "store-b");
+        assert_eq!(assigned(&fleet.dispatch(T0)), [("fetch-2".into(), job.to_string(), 1)]);
+        // The robot now holds a job: nothing more goes to it.
+        submit(&mut fleet, "store-b", 1, T0);
+        assert!(fleet.dispatch(T0).is_empty());
+    }
+
+    #[test]
+    fn failed_job_is_retried_then_fails_for_good_with_its_reason() {
+        let mut fleet = fleet_with_program();
+        let job = submit(&mut fleet, "store-a", 1, T0);
+        bring_online(&mut fleet, "fetch-1", "store-a");
+        fleet.dispatch(T0);
+        fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 1, JobEvent::Failed { reason: "gripper slipped".into(), placed: 0 }), T0 + 1);
+        assert_eq!(fleet.job(&job).unwrap().state, JobState::Queued);
+        assert_eq!(assigned(&fleet.dispatch(T0 + 2)), [("fetch-1".into(), job.to_string(), 2)]);
+        fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 2, JobEvent::Failed { reason: "slot blocked".into(), placed: 0 }), T0 + 3);
+        let record = fleet.job(&job).unwrap();
+        assert_eq!(record.state, JobState::Failed { reason: "slot blocked".into(), attempt: 2 });
+        assert!(record.history.iter().any(|t| t.state == JobState::Failed { reason: "gripper slipped".into(), attempt: 1 }));
+    }
+
+    #[test]
+    fn reports_from_an_old_attempt_or_another_robot_are_ignored() {
+        let mut fleet = fleet_with_program();
+        let job = submit(&mut fleet, "store-a", 1, T0);
+        bring_online(&mut fleet, "fetch-1", "store-a");
+        bring_online(&mut fleet, "fetch-2", "store-a");
+        fleet.dispatch(T0);
+        let holder = fleet.job(&job).unwrap().state.robot().unwrap().to_string();
+        let other = if holder == "fetch-1" { "fetch-2" } else { "fetch-1" };
+        fleet.on_report(&rid(other), report(other, &job, 1, JobEvent::Completed { placed: 3 }), T0 + 1);
+        fleet.on_report(&rid(&holder), report(&holder, &job, 7, JobEvent::Completed { placed: 3 }), T0 + 1);
+        // A report whose payload names another robot than its key.
+        fleet.on_report(&rid(other), report(&holder, &job, 1, JobEvent::Completed { placed: 3 }), T0 + 1);
+        assert!(matches!(fleet.job(&job).unwrap().state, JobState::Assigned { .. }));
+        assert_eq!(Metrics::get(&fleet.metrics().stale_reports), 2);
+        assert_eq!(Metrics::get(&fleet.metrics().rejected_messages), 1);
+        // Reordered progress never goes backwards; duplicates are harmless.
+        let placed = |n| JobEvent::Placed { slot: SlotIndex { row: 0, column: 0, stack: 0 }, placed: n, total: 3 };
+        fleet.on_report(&rid(&holder), report(&holder, &job, 1, JobEvent::Started { total: 3 }), T0 + 2);
+        fleet.on_report(&rid(&holder), report(&holder, &job, 1, placed(2)), T0 + 3);
+        fleet.on_report(&rid(&holder), report(&holder, &job, 1, placed(1)), T0 + 4);
+        assert_eq!(fleet.job(&job).unwrap().progress, Progress { placed: 2, total: 3 });
+        fleet.on_report(&rid(&holder), report(&holder, &job, 1, JobEvent::Completed { placed: 3 }), T0 + 5);
+        fleet.on_report(&rid(&holder), report(&holder, &job, 1, JobEvent::Completed { placed: 3 }), T0 + 6);
+        let record = fleet.job(&job).unwrap();
+        assert!(matches!(record.state, JobState::Completed { .. }));
+        assert_eq!(record.history.iter().filter(|t| matches!(t.state, JobState::Completed { .. })).count(), 1);
+    }
+
+    #[test]
+    fn lost_robot_has_its_job_requeued_for_another() {
+        let mut fleet = fleet_with_program();
+        let job = submit(&mut fleet, "store-a", 1, T0);
+        bring_online(&mut fleet, "fetch-1", "store-a");
+        fleet.dispatch(T0);
+        fleet.on_liveliness(sid("store-a"), rid("fetch-1"), false, T0 + 10);
+        assert_eq!(fleet.job(&job).unwrap().state, JobState::Queued);
+        assert_eq!(fleet.robot_states()[0].status, RobotStatus::Offline);
+        bring_online(&mut fleet, "fetch-2", "store-a");
+        assert_eq!(assigned(&fleet.dispatch(T0 + 20)), [("fetch-2".into(), job.to_string(), 2)]);
+        // The first robot's late report from attempt 1 changes nothing.
+        fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 1, JobEvent::Completed { placed: 3 }), T0 + 30);
+        assert!(matches!(fleet.job(&job).unwrap().state, JobState::Assigned { attempt: 2, .. }));
+    }
+
+    #[test]
+    fn cancel_stops_a_running_job_on_its_robot() {
+        let mut fleet = fleet_with_program();
+        let job = submit(&mut fleet, "store-a", 1, T0);
+        bring_online(&mut fleet, "fetch-1", "store-a");
+        fleet.dispatch(T0);
+        let (reply, out) = fleet.handle_request(Request::CancelJob(job.clone()), T0 + 1);
+        assert_eq!(reply, Reply::Done);
+        assert_eq!(out[0].command, Command::Cancel { job: job.clone(), attempt: 1 });
+        assert!(matches!(fleet.job(&job).unwrap().state, JobState::Cancelled { .. }));
+        let (reply, _) = fleet.handle_request(Request::CancelJob(job.clone()), T0 + 2);
+        assert!(matches!(reply, Reply::Error { kind: ErrorKind::Conflict, .. }));
+    }
+
+    #[test]
+    fn assignment_not_started_in_time_is_taken_back() {
+        let mut fleet = fleet_with_program();
+        let job = submit(&mut fleet, "store-a", 1, T0);
+        bring_online(&mut fleet, "fetch-1", "store-a");
+        fleet.dispatch(T0);
+        fleet.tick(T0 + 4_000);
+        assert!(matches!(fleet.job(&job).unwrap().state, JobState::Assigned { .. }));
+        fleet.tick(T0 + 6_000);
+        assert_eq!(fleet.job(&job).unwrap().state, JobState::Queued);
+    }
+
+    #[test]
+    fn after_restart_unclaimed_jobs_are_requeued_and_claimed_ones_kept() {
+        let store: Arc<dyn Store> = Arc::new(MemoryStore::new());
+        store.put_program(&crate::demo::sample_programs()[1]).unwrap();
+        let (kept, orphan) = {
+            let mut fleet = Fleet::load(store.clone(), rules(), Arc::default(), T0).unwrap();
+            let a = submit(&mut fleet, "store-a", 1, T0);
+            let b = submit(&mut fleet, "store-b", 1, T0);
+            bring_online(&mut fleet, "fetch-1", "store-a");
+            bring_online(&mut fleet, "fetch-2", "store-b");
+            assert_eq!(fleet.dispatch(T0).len(), 2);
+            (a, b)
+        };
+        // "Restart": a new fleet over the same store.
+        let mut fleet = Fleet::load(store, rules(), Arc::default(), T0 + 100).unwrap();
+        fleet.on_liveliness(sid("store-a"), rid("fetch-1"), true, T0 + 200);
+        let mut working = idle("fetch-1", "store-a", 5);
+        working.status = RobotStatus::Working;
+        working.current_job = Some((kept.clone(), 1));
+        assert!(fleet.on_state(&sid("store-a"), &rid("fetch-1"), working, T0 + 300).is_empty());
+        fleet.tick(T0 + 2_500);
+        assert!(matches!(fleet.job(&kept).unwrap().state, JobState::Assigned { attempt: 1, .. }));
+        assert_eq!(fleet.job(&orphan).unwrap().state, JobState::Queued);
     }
 }

@@ -1,1 +1,1 @@
-
+//! Holds the cross-crate integration tests in `tests/`; no library code.

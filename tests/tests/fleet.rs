@@ -1,1 +1,214 @@
-fn main(){}
+//! Cross-crate integration tests: the coordinator and simulated agents on
+//! real Zenoh sessions over loopback TCP (fresh port, no scouting), every
+//! await bounded.
+
+mod support;
+
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use protocol::keys::{Channel, RobotKey, COORDINATOR_API};
+use protocol::messages::client_to_coordinator::Request;
+use protocol::messages::coordinator_to_client::{ErrorKind, Reply};
+use protocol::messages::robot_to_coordinator::RobotMessage;
+use protocol::*;
+use robot_agent::AgentError;
+use support::*;
+
+const PER_ITEM: Duration = Duration::from_millis(5);
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn jobs_complete_on_two_agents_in_two_stores() {
+    let dir = tempfile::tempdir().unwrap();
+    let coordinator = start_coordinator(dir.path()).await;
+    let a = Agent::spawn("fetch-1", "store-a", &coordinator.endpoints, PER_ITEM);
+    let b = Agent::spawn("fetch-2", "store-b", &coordinator.endpoints, PER_ITEM);
+    let op = operator(&coordinator.endpoints).await;
+    for program in [cans_program(), boxes_program()] {
+        assert!(matches!(call(&op, Request::UploadProgram(program)).await.unwrap(), Reply::ProgramStored(_)));
+    }
+    let mut ids = Vec::new();
+    for (i, store) in ["store-a", "store-b", "store-a", "store-b"].iter().enumerate() {
+        let program = if i % 2 == 0 { cans_program() } else { boxes_program() };
+        ids.push(submit(&op, spec(store, &program, Quantity::Fill, 1)).await);
+    }
+    let records = wait_all_ended(&op, &ids, 60).await;
+    for record in &records {
+        assert!(matches!(record.state, JobState::Completed { .. }), "{:?}", record.state);
+        assert!(record.progress.total > 0 && record.progress.placed == record.progress.total, "{:?}", record.progress);
+        let names: Vec<&str> = record.history.iter().map(|t| t.state.name()).collect();
+        assert_eq!(names, ["queued", "assigned", "running", "completed"]);
+        // Jobs run in the job's store only.
+        let robot = record.state.robot().unwrap().as_str();
+        assert_eq!(robot == "fetch-1", record.job.store.as_str() == "store-a");
+    }
+    // Tin cans fill the 0.4 m deep default shelf: 5 rows × 3 columns × 2 stacks.
+    assert_eq!(records[0].progress.total, 30);
+    let summary_a = a.stop().await;
+    let summary_b = b.stop().await;
+    assert_eq!(summary_a.jobs_completed + summary_b.jobs_completed, 4);
+    assert_eq!(summary_a.items_placed, 60);
+    within(10, "shutdown", coordinator.shutdown()).await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn malformed_messages_on_robot_keys_are_rejected_and_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    let coordinator = start_coordinator(dir.path()).await;
+    let agent = Agent::spawn("fetch-1", "store-a", &coordinator.endpoints, PER_ITEM);
+    let op = operator(&coordinator.endpoints).await;
+    call(&op, Request::UploadProgram(boxes_program())).await.unwrap();
+
+    let state_key = RobotKey::new(&StoreId::new("store-a").unwrap(), &RobotId::new("fetch-1").unwrap(), Channel::State).to_string();
+    let event_key = RobotKey::new(&StoreId::new("store-a").unwrap(), &RobotId::new("fetch-1").unwrap(), Channel::Event).to_string();
+    // Garbage, a foreign header, trailing bytes, and a valid state whose
+    // payload claims to be another robot than its key.
+    let mut trailing = encode(&RobotMessage::State(impostor_state("fetch-1")));
+    trailing.push(0);
+    let bad: Vec<(String, Vec<u8>)> = vec![
+        (state_key.clone(), b"\xff\xff\xff garbage".to_vec()),
+        (event_key.clone(), vec![]),
+        (state_key.clone(), trailing),
+        (state_key.clone(), encode(&RobotMessage::State(impostor_state("fetch-9")))),
+        ("shelf/store-a/robot/fetch-1/bogus".into(), b"x".to_vec()),
+    ];
+    for (key, payload) in bad {
+        within(5, "put", op.put(&key, payload)).await.unwrap();
+    }
+    // A malformed API request gets a BadRequest reply, not silence.
+    let replies = within(5, "get", op.get(COORDINATOR_API).payload(b"nonsense".to_vec()).timeout(Duration::from_secs(5))).await.unwrap();
+    let reply = within(6, "reply", replies.recv_async()).await.unwrap().into_result().unwrap();
+    let reply: Reply = decode(&reply.payload().to_bytes()).unwrap();
+    assert!(matches!(reply, Reply::Error { kind: ErrorKind::BadRequest, .. }), "{reply:?}");
+
+    within(10, "rejections counted", async {
+        while coordinator.metrics.rejected_messages.load(Ordering::Relaxed) < 4 {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    })
+    .await;
+    assert_eq!(coordinator.metrics.rejected_requests.load(Ordering::Relaxed), 1);
+
+    // The fleet is undisturbed: a job still completes on the real robot.
+    let id = submit(&op, spec("store-a", &boxes_program(), Quantity::Items(2), 1)).await;
+    let records = wait_all_ended(&op, &[id], 30).await;
+    assert!(matches!(records[0].state, JobState::Completed { .. }), "{:?}", records[0].state);
+    let robots = match call(&op, Request::ListRobots).await.unwrap() {
+        Reply::Robots(r) => r,
+        other => panic!("{other:?}"),
+    };
+    assert_eq!(robots.iter().map(|r| r.robot.as_str()).collect::<Vec<_>>(), ["fetch-1"], "the impostor was not recorded");
+    agent.stop().await;
+    within(10, "shutdown", coordinator.shutdown()).await.unwrap();
+}
+
+fn impostor_state(robot: &str) -> RobotState {
+    RobotState {
+        robot: RobotId::new(robot).unwrap(),
+        store: StoreId::new("store-a").unwrap(),
+        status: RobotStatus::Idle,
+        battery: 1.0,
+        current_job: None,
+        progress: Progress::default(),
+        seq: u64::MAX,
+        at_ms: 0,
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn restarted_coordinator_keeps_programs_and_jobs() {
+    let dir = tempfile::tempdir().unwrap();
+    let ids = {
+        let coordinator = start_coordinator(dir.path()).await;
+        let op = operator(&coordinator.endpoints).await;
+        call(&op, Request::UploadProgram(cans_program())).await.unwrap();
+        let mut v2 = cans_program();
+        v2.version = 2;
+        v2.provenance.parent_version = Some(1);
+        v2.goal.stacks = 1;
+        call(&op, Request::UploadProgram(v2)).await.unwrap();
+        // No robot in this store yet: the jobs stay queued.
+        let ids = vec![
+            submit(&op, spec("store-a", &cans_program(), Quantity::Items(3), 1)).await,
+            submit(&op, spec("store-a", &cans_program(), Quantity::Items(4), 2)).await,
+        ];
+        let _ = within(5, "close", op.close()).await;
+        within(10, "shutdown", coordinator.shutdown()).await.unwrap();
+        ids
+    };
+
+    let coordinator = start_coordinator(dir.path()).await;
+    let op = operator(&coordinator.endpoints).await;
+    match call(&op, Request::GetProgram { id: cans_program().id, version: None }).await.unwrap() {
+        Reply::Program(p) => assert_eq!((p.version, p.goal.stacks), (2, 1)),
+        other => panic!("{other:?}"),
+    }
+    match call(&op, Request::GetProgram { id: cans_program().id, version: Some(1) }).await.unwrap() {
+        Reply::Program(p) => assert_eq!(p, cans_program_with_time(&p)),
+        other => panic!("{other:?}"),
+    }
+    for id in &ids {
+        assert_eq!(job(&op, id).await.state, JobState::Queued);
+    }
+    // New job ids never collide with the old ones.
+    let new_id = submit(&op, spec("store-a", &cans_program(), Quantity::Items(1), 0)).await;
+    assert!(!ids.contains(&new_id));
+
+    let agent = Agent::spawn("fetch-1", "store-a", &coordinator.endpoints, PER_ITEM);
+    let mut all = ids.clone();
+    all.push(new_id);
+    let records = wait_all_ended(&op, &all, 60).await;
+    assert!(records.iter().all(|r| matches!(r.state, JobState::Completed { .. })));
+    // Submitted with program_version None: pinned to the newest (v2) at intake.
+    assert!(records.iter().all(|r| r.job.program.version == 2));
+    assert_eq!(records.iter().map(|r| r.progress.placed).collect::<Vec<_>>(), [3, 4, 1]);
+    agent.stop().await;
+    within(10, "shutdown", coordinator.shutdown()).await.unwrap();
+}
+
+/// The stored v1 equals the uploaded one except for the teaching time,
+/// which `sample_programs` stamps with the current clock.
+fn cans_program_with_time(stored: &ShelfProgram) -> ShelfProgram {
+    let mut p = cans_program();
+    p.provenance.taught_at_ms = stored.provenance.taught_at_ms;
+    p
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_requests_get_clear_errors_and_change_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let coordinator = start_coordinator(dir.path()).await;
+    let op = operator(&coordinator.endpoints).await;
+    let refused = |r: Result<Reply, AgentError>| match r {
+        Err(AgentError::Refused { kind, message }) => (kind, message),
+        other => panic!("expected a refusal, got {other:?}"),
+    };
+    // Unknown program, unknown job, wrong version, duplicate version.
+    let (kind, _) = refused(call(&op, Request::GetProgram { id: ProgramId::new("nope").unwrap(), version: None }).await);
+    assert_eq!(kind, ErrorKind::NotFound);
+    let (kind, _) = refused(call(&op, Request::GetJob(JobId::new("job-404").unwrap())).await);
+    assert_eq!(kind, ErrorKind::NotFound);
+    let (kind, _) = refused(call(&op, Request::SubmitJob(spec("store-a", &cans_program(), Quantity::Fill, 1))).await);
+    assert_eq!(kind, ErrorKind::NotFound);
+    call(&op, Request::UploadProgram(cans_program())).await.unwrap();
+    let (kind, _) = refused(call(&op, Request::UploadProgram(cans_program())).await);
+    assert_eq!(kind, ErrorKind::Conflict);
+    // An invalid program (8 columns) is refused before it reaches the store.
+    let mut invalid = cans_program();
+    invalid.version = 2;
+    invalid.goal.columns = 8;
+    let (kind, message) = refused(call(&op, Request::UploadProgram(invalid)).await);
+    assert_eq!(kind, ErrorKind::BadRequest);
+    assert!(message.contains("columns"), "{message}");
+    // A shelf too small for the goal is refused at intake.
+    let mut tiny = spec("store-a", &cans_program(), Quantity::Fill, 1);
+    tiny.shelf.geometry.width_m = 0.1;
+    let (kind, message) = refused(call(&op, Request::SubmitJob(tiny)).await);
+    assert_eq!(kind, ErrorKind::BadRequest);
+    assert!(message.contains("width"), "{message}");
+    match call(&op, Request::ListJobs { offset: 0, limit: 10 }).await.unwrap() {
+        Reply::Jobs { total, .. } => assert_eq!(total, 0),
+        other => panic!("{other:?}"),
+    }
+    within(10, "shutdown", coordinator.shutdown()).await.unwrap();
+}

@@ -1,0 +1,128 @@
+//! Test harness: a coordinator on a fresh loopback port in a temporary
+//! folder, simulated agents, and an operator session. Every await is bounded.
+
+#![allow(dead_code)]
+
+use std::future::IntoFuture;
+use std::path::Path;
+use std::time::Duration;
+
+use coordinator::{CoordinatorConfig, CoordinatorHandle};
+use protocol::messages::client_to_coordinator::Request;
+use protocol::messages::coordinator_to_client::Reply;
+use protocol::*;
+use robot_agent::sim::SimulatedRobot;
+use robot_agent::{transport, AgentConfig, AgentSummary};
+use tokio::sync::watch;
+
+/// Awaits `future` for at most `secs` seconds, failing the test otherwise.
+pub async fn within<T>(secs: u64, what: &str, future: impl IntoFuture<Output = T>) -> T {
+    match tokio::time::timeout(Duration::from_secs(secs), future).await {
+        Ok(value) => value,
+        Err(_) => panic!("timed out after {secs} s: {what}"),
+    }
+}
+
+/// Coordinator settings for tests: a free loopback port, quick timers.
+pub fn test_config(data: &Path) -> CoordinatorConfig {
+    CoordinatorConfig {
+        data_dir: data.to_path_buf(),
+        listen: vec!["tcp/127.0.0.1:0".into()],
+        restart_grace_ms: 2_000,
+        assign_timeout_ms: 5_000,
+        dispatch_period_ms: 20,
+        ..CoordinatorConfig::default()
+    }
+}
+
+pub async fn start_coordinator(data: &Path) -> CoordinatorHandle {
+    within(20, "coordinator start", coordinator::start(test_config(data))).await.expect("coordinator starts")
+}
+
+/// A simulated agent running in the background.
+pub struct Agent {
+    stop: watch::Sender<bool>,
+    task: tokio::task::JoinHandle<Result<AgentSummary, robot_agent::AgentError>>,
+}
+
+impl Agent {
+    pub fn spawn(robot: &str, store: &str, endpoints: &[String], per_item: Duration) -> Agent {
+        let mut config = AgentConfig::new(RobotId::new(robot).unwrap(), StoreId::new(store).unwrap(), endpoints.to_vec());
+        config.state_period = Duration::from_millis(100);
+        let (stop, mut stopped) = watch::channel(false);
+        let task = tokio::spawn(robot_agent::run(config, SimulatedRobot::new(per_item), async move {
+            let _ = stopped.wait_for(|s| *s).await;
+        }));
+        Agent { stop, task }
+    }
+
+    pub async fn stop(self) -> AgentSummary {
+        let _ = self.stop.send(true);
+        within(15, "agent stop", self.task).await.expect("agent task").expect("agent ran")
+    }
+
+    /// Kills the agent without a goodbye, as a crash would.
+    pub fn kill(self) {
+        self.task.abort();
+    }
+}
+
+pub async fn operator(endpoints: &[String]) -> zenoh::Session {
+    within(20, "operator session", transport::open_client(endpoints)).await.expect("operator connects")
+}
+
+pub async fn call(session: &zenoh::Session, request: Request) -> Result<Reply, robot_agent::AgentError> {
+    within(15, "api request", transport::request(session, &request, Duration::from_secs(10))).await
+}
+
+pub fn cans_program() -> ShelfProgram {
+    coordinator::demo::sample_programs().into_iter().find(|p| p.id.as_str() == "tin-cans").unwrap()
+}
+
+pub fn boxes_program() -> ShelfProgram {
+    coordinator::demo::sample_programs().into_iter().find(|p| p.id.as_str() == "cereal-boxes").unwrap()
+}
+
+pub fn spec(store: &str, program: &ShelfProgram, quantity: Quantity, priority: u8) -> JobSpec {
+    JobSpec {
+        store: StoreId::new(store).unwrap(),
+        shelf: ShelfLocation { aisle: 1, bay: 1, board: 1, geometry: ShelfGeometry::default() },
+        program: program.id.clone(),
+        program_version: None,
+        quantity,
+        priority,
+        not_before_ms: None,
+        deadline_ms: None,
+    }
+}
+
+pub async fn submit(session: &zenoh::Session, spec: JobSpec) -> JobId {
+    match call(session, Request::SubmitJob(spec)).await.expect("job accepted") {
+        Reply::JobAccepted(id) => id,
+        other => panic!("unexpected reply {other:?}"),
+    }
+}
+
+pub async fn job(session: &zenoh::Session, id: &JobId) -> JobRecord {
+    match call(session, Request::GetJob(id.clone())).await.expect("job found") {
+        Reply::Job(record) => record,
+        other => panic!("unexpected reply {other:?}"),
+    }
+}
+
+/// Polls until every job has ended; returns their records.
+pub async fn wait_all_ended(session: &zenoh::Session, ids: &[JobId], secs: u64) -> Vec<JobRecord> {
+    within(secs, "jobs to end", async {
+        loop {
+            let mut records = Vec::new();
+            for id in ids {
+                records.push(job(session, id).await);
+            }
+            if records.iter().all(|r| r.state.is_terminal()) {
+                return records;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    })
+    .await
+}
