@@ -17,6 +17,7 @@
 pub mod agent;
 pub mod error;
 pub mod executor;
+pub mod inference;
 pub mod sim;
 pub mod transport;
 

@@ -1,0 +1,247 @@
+//! τ_M from the objects placed so far (paper Sec. III-C).
+//!
+//! Rows and columns are alignment groups of the objects' y (depth) and x
+//! (across) coordinates, with a tolerance of 40% of the product's depth or
+//! width; stacks are the highest stack level plus one; gaps are measured
+//! between neighbours and classed touching or not by majority, as the paper
+//! does, and their mean is kept in metres (its Sec. III-F extension).
+//! Off-grid rows (every other row shifted by half a column pitch) are
+//! recognized and folded back before counting columns, and overlapping
+//! neighbours (negative gaps) mark interleaved soft packs.
+
+use protocol::{Layout, Product};
+use serde::{Deserialize, Serialize};
+
+use super::space::GapClass;
+
+/// One placed object in the shelf frame: centre x (across), y (depth), yaw
+/// θ, and stack level (0 on the board).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Placement {
+    pub x: f64,
+    pub y: f64,
+    pub theta: f64,
+    pub stack: u8,
+}
+
+/// The measured gap between neighbours in one direction.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GapObservation {
+    /// Majority class over neighbour pairs.
+    pub class: GapClass,
+    /// Mean gap in metres (negative: overlap).
+    pub mean_m: f64,
+    /// Neighbour pairs measured.
+    pub pairs: u16,
+}
+
+/// τ_M: what the placed objects show so far.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct Observation {
+    pub objects: u16,
+    /// Alignment groups in depth (0 with no objects).
+    pub rows: u8,
+    /// Alignment groups across (after folding off-grid rows).
+    pub columns: u8,
+    pub stacks: u8,
+    pub row_gap: Option<GapObservation>,
+    pub column_gap: Option<GapObservation>,
+    /// `None` until there are neighbours in two rows (or overlapping items).
+    pub layout: Option<Layout>,
+}
+
+/// Per-pair threshold between touching and spaced: above the protocol's
+/// 5 mm touching tolerance to absorb perception noise of a few millimetres.
+pub const TOUCH_THRESHOLD_M: f64 = 0.008;
+/// Alignment tolerance as a share of the product's size.
+const ALIGN_SHARE: f64 = 0.4;
+
+/// Groups sorted values into runs whose consecutive members differ by at
+/// most `tol`; writes each value's group index into `group_of` (by original
+/// position) and returns the group count.
+fn group(values: &[f64], tol: f64, order: &mut Vec<usize>, group_of: &mut [u8]) -> u8 {
+    order.clear();
+    order.extend(0..values.len());
+    order.sort_unstable_by(|&a, &b| values[a].total_cmp(&values[b]));
+    let mut groups = 0u8;
+    let mut last = f64::NEG_INFINITY;
+    for &i in order.iter() {
+        if values[i] - last > tol {
+            groups = groups.saturating_add(1);
+        }
+        last = values[i];
+        group_of[i] = groups - 1;
+    }
+    groups
+}
+
+fn classify(gaps: &[f64]) -> Option<GapObservation> {
+    if gaps.is_empty() {
+        return None;
+    }
+    let touching = gaps.iter().filter(|g| g.abs() <= TOUCH_THRESHOLD_M).count();
+    let class = if 2 * touching >= gaps.len() { GapClass::Touching } else { GapClass::Spaced };
+    let mean_m = gaps.iter().sum::<f64>() / gaps.len() as f64;
+    Some(GapObservation { class, mean_m, pairs: gaps.len().min(usize::from(u16::MAX)) as u16 })
+}
+
+/// Estimates τ_M from `placements` of `product`. Non-finite coordinates
+/// are the caller's to reject (the session does); they are skipped here.
+pub fn estimate(product: &Product, placements: &[Placement]) -> Observation {
+    let items: Vec<Placement> = placements.iter().copied().filter(|p| p.x.is_finite() && p.y.is_finite()).collect();
+    let n = items.len();
+    if n == 0 {
+        return Observation::default();
+    }
+    let mut order = Vec::with_capacity(n);
+    let ys: Vec<f64> = items.iter().map(|p| p.y).collect();
+    let mut row_of = vec![0u8; n];
+    let rows = group(&ys, ALIGN_SHARE * product.depth_m, &mut order, &mut row_of);
+    let stacks = items.iter().map(|p| p.stack).max().unwrap_or(0).saturating_add(1);
+
+    // Column pitch from in-row neighbours at the same level, before folding.
+    let xs: Vec<f64> = items.iter().map(|p| p.x).collect();
+    let mut pitches = Vec::new();
+    for i in 0..n {
+        let nearest = (0..n)
+            .filter(|&j| j != i && row_of[j] == row_of[i] && items[j].stack == items[i].stack && xs[j] > xs[i])
+            .map(|j| xs[j] - xs[i])
+            .fold(f64::INFINITY, f64::min);
+        if nearest.is_finite() && nearest < 2.5 * product.width_m {
+            pitches.push(nearest);
+        }
+    }
+    let column_pitch = if pitches.is_empty() { product.width_m } else { pitches.iter().sum::<f64>() / pitches.len() as f64 };
+
+    // Off-grid: items of adjacent rows offset by about half a column pitch.
+    let mut offsets_half = 0usize;
+    let mut offsets_aligned = 0usize;
+    for i in 0..n {
+        if row_of[i] == 0 || items[i].stack != 0 {
+            continue;
+        }
+        let dx = (0..n)
+            .filter(|&j| row_of[j] + 1 == row_of[i] && items[j].stack == 0)
+            .map(|j| (xs[i] - xs[j]).abs())
+            .fold(f64::INFINITY, f64::min);
+        if dx.is_finite() {
+            let phase = (dx / column_pitch).fract();
+            if (phase - 0.5).abs() < 0.25 {
+                offsets_half += 1;
+            } else {
+                offsets_aligned += 1;
+            }
+        }
+    }
+    let off_grid = offsets_half > offsets_aligned;
+
+    // Fold shifted rows back onto the grid, then count columns. The shift
+    // direction of row 1 relative to row 0 decides the fold's sign.
+    let folded: Vec<f64> = if off_grid {
+        let sign = {
+            let r0: Vec<f64> = (0..n).filter(|&i| row_of[i] == 0).map(|i| xs[i]).collect();
+            let r1: Vec<f64> = (0..n).filter(|&i| row_of[i] == 1).map(|i| xs[i]).collect();
+            let min0 = r0.iter().copied().fold(f64::INFINITY, f64::min);
+            let min1 = r1.iter().copied().fold(f64::INFINITY, f64::min);
+            if min1 >= min0 {
+                1.0
+            } else {
+                -1.0
+            }
+        };
+        (0..n).map(|i| if row_of[i] % 2 == 1 { xs[i] - sign * column_pitch / 2.0 } else { xs[i] }).collect()
+    } else {
+        xs.clone()
+    };
+    let mut column_of = vec![0u8; n];
+    let columns = group(&folded, ALIGN_SHARE * product.width_m, &mut order, &mut column_of);
+
+    // Gaps between neighbours at the same level.
+    let mut column_gaps = Vec::new();
+    let mut row_gaps = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            if i == j || items[i].stack != items[j].stack {
+                continue;
+            }
+            if row_of[i] == row_of[j] && column_of[j] == column_of[i] + 1 {
+                column_gaps.push(xs[j] - xs[i] - product.width_m);
+            }
+            if row_of[j] == row_of[i] + 1 {
+                if off_grid {
+                    // Nested rows: the nearest neighbours touch diagonally.
+                    let d = ((xs[j] - xs[i]).powi(2) + (ys[j] - ys[i]).powi(2)).sqrt();
+                    if (column_of[j] == column_of[i] || column_of[j] + 1 == column_of[i]) && d < 1.5 * product.width_m + 0.3 {
+                        row_gaps.push(d - product.width_m);
+                    }
+                } else if column_of[j] == column_of[i] {
+                    row_gaps.push(ys[j] - ys[i] - product.depth_m);
+                }
+            }
+        }
+    }
+    let column_gap = classify(&column_gaps);
+    let row_gap = classify(&row_gaps);
+    let overlapping = |g: &Option<GapObservation>| g.is_some_and(|g| g.mean_m < -TOUCH_THRESHOLD_M);
+    let layout = if overlapping(&column_gap) || (!off_grid && overlapping(&row_gap)) {
+        Some(Layout::Interleaved)
+    } else if off_grid {
+        Some(Layout::OffGrid)
+    } else if row_gap.is_some() {
+        Some(Layout::Grid)
+    } else {
+        None
+    };
+    Observation { objects: n.min(usize::from(u16::MAX)) as u16, rows, columns, stacks, row_gap, column_gap, layout }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::*;
+
+    fn placements(goal: &Arrangement, product: &Product) -> Vec<Placement> {
+        let shelf = ShelfGeometry { width_m: 1.2, depth_m: 0.45, clearance_m: 0.8 };
+        goal.slots(product, &shelf).unwrap().iter().map(|s| Placement { x: s.x, y: s.y, theta: 0.0, stack: s.stack }).collect()
+    }
+
+    fn can() -> Product {
+        Product::new("tin can", Shape::Cylinder, 0.075, 0.075, 0.11).unwrap()
+    }
+
+    #[test]
+    fn grid_counts_and_gaps() {
+        let goal = Arrangement { rows: Rows::Count(3), columns: 4, stacks: 2, column_gap: Gap(0.03), ..Arrangement::default() };
+        let obs = estimate(&can(), &placements(&goal, &can()));
+        assert_eq!((obs.rows, obs.columns, obs.stacks, obs.objects), (3, 4, 2, 24));
+        let cg = obs.column_gap.unwrap();
+        assert_eq!(cg.class, GapClass::Spaced);
+        assert!((cg.mean_m - 0.03).abs() < 1e-9);
+        assert_eq!(obs.row_gap.unwrap().class, GapClass::Touching);
+        assert_eq!(obs.layout, Some(Layout::Grid));
+    }
+
+    #[test]
+    fn off_grid_cylinders_are_recognized_and_folded() {
+        let goal = Arrangement { rows: Rows::Count(3), columns: 3, layout: Layout::OffGrid, ..Arrangement::default() };
+        let obs = estimate(&can(), &placements(&goal, &can()));
+        assert_eq!((obs.rows, obs.columns), (3, 3));
+        assert_eq!(obs.layout, Some(Layout::OffGrid));
+        let rg = obs.row_gap.unwrap();
+        assert_eq!(rg.class, GapClass::Touching, "{rg:?}");
+    }
+
+    #[test]
+    fn interleaved_soft_packs_show_negative_gaps() {
+        let bag = Product::new("candy bag", Shape::SoftPack, 0.14, 0.05, 0.2).unwrap();
+        let goal = Arrangement { rows: Rows::Count(2), columns: 3, column_gap: Gap(-0.03), layout: Layout::Interleaved, ..Arrangement::default() };
+        let obs = estimate(&bag, &placements(&goal, &bag));
+        assert_eq!(obs.layout, Some(Layout::Interleaved));
+        assert!(obs.column_gap.unwrap().mean_m < -0.02);
+    }
+
+    #[test]
+    fn nothing_placed_shows_nothing() {
+        assert_eq!(estimate(&can(), &[]), Observation::default());
+    }
+}
