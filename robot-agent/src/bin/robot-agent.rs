@@ -1,9 +1,13 @@
 //! `robot-agent`: runs one robot's agent against a coordinator.
 
+use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
+use robot_agent::inference::prior::PriorParams;
+use robot_agent::inference::strategies::{evaluate_strategies, EvalConfig};
+use robot_agent::inference::plot;
 use robot_agent::sim::SimulatedRobot;
 use robot_agent::AgentConfig;
 
@@ -37,6 +41,24 @@ enum Cmd {
         #[arg(long, default_value_t = 500)]
         state_period_ms: u64,
     },
+    /// Evaluate the ten teaching strategies (paper Sec. IV-A/B, Fig. 5 and 6).
+    Strategies {
+        /// Arrangements drawn from the Table I prior.
+        #[arg(long, default_value_t = 3949)]
+        samples: usize,
+        /// Seed of the data set.
+        #[arg(long, default_value_t = 2019)]
+        seed: u64,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Write fig6-steps.svg and fig5-learning-curves.svg into this folder.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        /// P(rows fill the depth) of the prior (the paper gives no split).
+        #[arg(long, default_value_t = 0.9)]
+        fill_rows: f64,
+    },
 }
 
 #[tokio::main]
@@ -61,6 +83,30 @@ async fn main() -> anyhow::Result<()> {
                 "items_placed": summary.items_placed,
                 "rejected_commands": summary.rejected_commands,
             }));
+            Ok(())
+        }
+        Cmd::Strategies { samples, seed, json, plot: plot_dir, fill_rows } => {
+            anyhow::ensure!((1..=1_000_000).contains(&samples), "--samples must be between 1 and 1000000");
+            anyhow::ensure!(fill_rows.is_finite() && (0.0..=1.0).contains(&fill_rows), "--fill-rows must be a probability");
+            let started = std::time::Instant::now();
+            let config = EvalConfig { samples, seed, ..EvalConfig::default() };
+            let report = evaluate_strategies(&config, PriorParams { fill_rows, ..PriorParams::default() });
+            if let Some(dir) = plot_dir {
+                std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+                plot::steps_bar_chart(&dir.join("fig6-steps.svg"), report.samples, &report.stats).map_err(anyhow::Error::msg)?;
+                plot::learning_curves(&dir.join("fig5-learning-curves.svg"), &report.curves).map_err(anyhow::Error::msg)?;
+                eprintln!("wrote {}/fig6-steps.svg and fig5-learning-curves.svg", dir.display());
+            }
+            if json {
+                println!("{}", report.to_json());
+            } else {
+                println!("{} arrangements drawn from Table I (seed {seed}), {:.2} s", report.samples, started.elapsed().as_secs_f64());
+                println!("{:<12} {:>6} {:>6}", "strategy", "mean", "sd");
+                for (name, s) in &report.stats {
+                    let paper = if name == "PaS+select" { "   (paper: 1.85)" } else { "" };
+                    println!("{name:<12} {:>6.2} {:>6.2}{paper}", s.mean, s.sd);
+                }
+            }
             Ok(())
         }
     }

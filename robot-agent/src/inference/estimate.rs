@@ -85,6 +85,10 @@ fn classify(gaps: &[f64]) -> Option<GapObservation> {
     Some(GapObservation { class, mean_m, pairs: gaps.len().min(usize::from(u16::MAX)) as u16 })
 }
 
+/// A neighbour gap wider than this share of the product's size is an
+/// unfilled slot between the two, not spacing: it tells nothing about dⁿ, dᵐ.
+pub const MISSING_ITEM_SHARE: f64 = 0.6;
+
 /// Estimates τ_M from `placements` of `product`. Non-finite coordinates
 /// are the caller's to reject (the session does); they are skipped here.
 pub fn estimate(product: &Product, placements: &[Placement]) -> Observation {
@@ -93,27 +97,32 @@ pub fn estimate(product: &Product, placements: &[Placement]) -> Observation {
     if n == 0 {
         return Observation::default();
     }
+    let (w, d) = (product.width_m, product.depth_m);
     let mut order = Vec::with_capacity(n);
+    let xs: Vec<f64> = items.iter().map(|p| p.x).collect();
     let ys: Vec<f64> = items.iter().map(|p| p.y).collect();
     let mut row_of = vec![0u8; n];
-    let rows = group(&ys, ALIGN_SHARE * product.depth_m, &mut order, &mut row_of);
+    let rows = group(&ys, ALIGN_SHARE * d, &mut order, &mut row_of);
     let stacks = items.iter().map(|p| p.stack).max().unwrap_or(0).saturating_add(1);
 
-    // Column pitch from in-row neighbours at the same level, before folding.
-    let xs: Vec<f64> = items.iter().map(|p| p.x).collect();
-    let mut pitches = Vec::new();
+    // Column gaps: each item to its nearest right-hand neighbour in the same
+    // row and level (rows are straight lines in every layout).
+    let mut column_gaps = Vec::new();
     for i in 0..n {
         let nearest = (0..n)
-            .filter(|&j| j != i && row_of[j] == row_of[i] && items[j].stack == items[i].stack && xs[j] > xs[i])
+            .filter(|&j| row_of[j] == row_of[i] && items[j].stack == items[i].stack && xs[j] > xs[i] + ALIGN_SHARE * w)
             .map(|j| xs[j] - xs[i])
             .fold(f64::INFINITY, f64::min);
-        if nearest.is_finite() && nearest < 2.5 * product.width_m {
-            pitches.push(nearest);
+        let gap = nearest - w;
+        if gap.is_finite() && gap <= MISSING_ITEM_SHARE * w {
+            column_gaps.push(gap);
         }
     }
-    let column_pitch = if pitches.is_empty() { product.width_m } else { pitches.iter().sum::<f64>() / pitches.len() as f64 };
+    let column_gap = classify(&column_gaps);
+    let column_pitch = w + column_gap.map_or(0.0, |g| g.mean_m.max(0.0));
 
-    // Off-grid: items of adjacent rows offset by about half a column pitch.
+    // Off-grid: ground-level items of adjacent rows offset by about half a
+    // column pitch from their nearest neighbour in the row in front.
     let mut offsets_half = 0usize;
     let mut offsets_aligned = 0usize;
     for i in 0..n {
@@ -124,63 +133,48 @@ pub fn estimate(product: &Product, placements: &[Placement]) -> Observation {
             .filter(|&j| row_of[j] + 1 == row_of[i] && items[j].stack == 0)
             .map(|j| (xs[i] - xs[j]).abs())
             .fold(f64::INFINITY, f64::min);
-        if dx.is_finite() {
-            let phase = (dx / column_pitch).fract();
-            if (phase - 0.5).abs() < 0.25 {
-                offsets_half += 1;
-            } else {
-                offsets_aligned += 1;
-            }
+        let ratio = dx / column_pitch;
+        if (0.3..=0.7).contains(&ratio) {
+            offsets_half += 1;
+        } else if ratio < 0.2 {
+            offsets_aligned += 1;
         }
     }
     let off_grid = offsets_half > offsets_aligned;
 
-    // Fold shifted rows back onto the grid, then count columns. The shift
-    // direction of row 1 relative to row 0 decides the fold's sign.
+    // Fold shifted rows back onto the grid, then count columns. Rows are
+    // shifted alternately; the direction comes from row 1 against row 0.
     let folded: Vec<f64> = if off_grid {
-        let sign = {
-            let r0: Vec<f64> = (0..n).filter(|&i| row_of[i] == 0).map(|i| xs[i]).collect();
-            let r1: Vec<f64> = (0..n).filter(|&i| row_of[i] == 1).map(|i| xs[i]).collect();
-            let min0 = r0.iter().copied().fold(f64::INFINITY, f64::min);
-            let min1 = r1.iter().copied().fold(f64::INFINITY, f64::min);
-            if min1 >= min0 {
-                1.0
-            } else {
-                -1.0
-            }
-        };
+        let min_of = |r: u8| (0..n).filter(|&i| row_of[i] == r).map(|i| xs[i]).fold(f64::INFINITY, f64::min);
+        let sign = if min_of(1) >= min_of(0) { 1.0 } else { -1.0 };
         (0..n).map(|i| if row_of[i] % 2 == 1 { xs[i] - sign * column_pitch / 2.0 } else { xs[i] }).collect()
     } else {
         xs.clone()
     };
     let mut column_of = vec![0u8; n];
-    let columns = group(&folded, ALIGN_SHARE * product.width_m, &mut order, &mut column_of);
+    let columns = group(&folded, ALIGN_SHARE * w, &mut order, &mut column_of);
 
-    // Gaps between neighbours at the same level.
-    let mut column_gaps = Vec::new();
+    // Row gaps: straight behind in a grid, diagonal when nested.
     let mut row_gaps = Vec::new();
     for i in 0..n {
         for j in 0..n {
-            if i == j || items[i].stack != items[j].stack {
+            if items[i].stack != items[j].stack || row_of[j] != row_of[i] + 1 {
                 continue;
             }
-            if row_of[i] == row_of[j] && column_of[j] == column_of[i] + 1 {
-                column_gaps.push(xs[j] - xs[i] - product.width_m);
-            }
-            if row_of[j] == row_of[i] + 1 {
-                if off_grid {
-                    // Nested rows: the nearest neighbours touch diagonally.
-                    let d = ((xs[j] - xs[i]).powi(2) + (ys[j] - ys[i]).powi(2)).sqrt();
-                    if (column_of[j] == column_of[i] || column_of[j] + 1 == column_of[i]) && d < 1.5 * product.width_m + 0.3 {
-                        row_gaps.push(d - product.width_m);
-                    }
-                } else if column_of[j] == column_of[i] {
-                    row_gaps.push(ys[j] - ys[i] - product.depth_m);
+            if off_grid {
+                let dist = ((xs[j] - xs[i]).powi(2) + (ys[j] - ys[i]).powi(2)).sqrt();
+                let gap = dist - w;
+                if gap <= MISSING_ITEM_SHARE * w && (xs[j] - xs[i]).abs() < column_pitch {
+                    row_gaps.push(gap);
+                }
+            } else if column_of[j] == column_of[i] {
+                let gap = ys[j] - ys[i] - d;
+                if gap <= MISSING_ITEM_SHARE * d {
+                    row_gaps.push(gap);
                 }
             }
         }
     }
-    let column_gap = classify(&column_gaps);
     let row_gap = classify(&row_gaps);
     let overlapping = |g: &Option<GapObservation>| g.is_some_and(|g| g.mean_m < -TOUCH_THRESHOLD_M);
     let layout = if overlapping(&column_gap) || (!off_grid && overlapping(&row_gap)) {
@@ -238,6 +232,14 @@ mod tests {
         let obs = estimate(&bag, &placements(&goal, &bag));
         assert_eq!(obs.layout, Some(Layout::Interleaved));
         assert!(obs.column_gap.unwrap().mean_m < -0.02);
+    }
+
+    #[test]
+    fn a_missing_item_between_two_is_not_spacing() {
+        // Columns 0 and 2 of a touching row: the hole is an unfilled slot.
+        let obs = estimate(&can(), &[Placement { x: 0.0375, y: 0.0375, theta: 0.0, stack: 0 }, Placement { x: 0.1875, y: 0.0375, theta: 0.0, stack: 0 }]);
+        assert_eq!(obs.columns, 2);
+        assert_eq!(obs.column_gap, None);
     }
 
     #[test]

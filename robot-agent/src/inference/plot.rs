@@ -19,44 +19,38 @@ const COLORS: [RGBColor; 5] = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), R
 /// Fig. 6: one bar per strategy (plain solid, "+select" lighter), with
 /// ±1 standard deviation whiskers.
 pub fn steps_bar_chart(path: &Path, samples: usize, stats: &[(String, Stats)]) -> PlotResult {
-    let root = SVGBackend::new(path, (900, 480)).into_drawing_area();
+    let root = SVGBackend::new(path, (960, 500)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
     let top = stats.iter().map(|(_, s)| s.mean + s.sd).fold(1.0, f64::max) * 1.1;
     let mut chart = ChartBuilder::on(&root)
-        .caption(format!("Mean steps to teach the arrangement ({samples} samples)"), ("sans-serif", 22))
+        .caption(format!("Mean steps to teach the arrangement ({samples} samples, ±1 sd)"), ("sans-serif", 22))
         .margin(16)
         .x_label_area_size(40)
         .y_label_area_size(50)
-        .build_cartesian_2d(0f64..stats.len() as f64, 0f64..top)
+        .build_cartesian_2d((0..stats.len()).into_segmented(), 0f64..top)
         .map_err(err)?;
     let names: Vec<String> = stats.iter().map(|(n, _)| n.clone()).collect();
     chart
         .configure_mesh()
         .disable_x_mesh()
-        .x_labels(stats.len() * 2)
-        .x_label_formatter(&|x| {
-            let i = x.floor() as usize;
-            if (x - i as f64 - 0.5).abs() < 0.01 {
-                names.get(i).cloned().unwrap_or_default()
-            } else {
-                String::new()
-            }
+        .x_labels(stats.len())
+        .x_label_formatter(&|v| match v {
+            SegmentValue::CenterOf(i) | SegmentValue::Exact(i) => names.get(*i).cloned().unwrap_or_default(),
+            SegmentValue::Last => String::new(),
         })
+        .x_label_style(("sans-serif", 13))
         .y_desc("steps")
         .draw()
         .map_err(err)?;
     for (i, (name, s)) in stats.iter().enumerate() {
         let color = COLORS[(i / 2) % COLORS.len()];
         let fill = if name.ends_with("+select") { color.mix(0.45).filled() } else { color.filled() };
-        let x0 = i as f64 + 0.15;
-        let x1 = i as f64 + 0.85;
-        chart.draw_series(std::iter::once(Rectangle::new([(x0, 0.0), (x1, s.mean)], fill))).map_err(err)?;
-        let xm = i as f64 + 0.5;
-        let whisker = [(xm, (s.mean - s.sd).max(0.0)), (xm, s.mean + s.sd)];
-        chart.draw_series(std::iter::once(PathElement::new(whisker.to_vec(), BLACK.stroke_width(2)))).map_err(err)?;
-        chart
-            .draw_series(std::iter::once(Text::new(format!("{:.2}", s.mean), (x0, s.mean + s.sd + top * 0.02), ("sans-serif", 13))))
-            .map_err(err)?;
+        let bar = Rectangle::new([(SegmentValue::Exact(i), 0.0), (SegmentValue::Exact(i + 1), s.mean)], fill);
+        chart.draw_series(std::iter::once(bar)).map_err(err)?;
+        let whisker = vec![(SegmentValue::CenterOf(i), (s.mean - s.sd).max(0.0)), (SegmentValue::CenterOf(i), s.mean + s.sd)];
+        chart.draw_series(std::iter::once(PathElement::new(whisker, BLACK.stroke_width(2)))).map_err(err)?;
+        let label = Text::new(format!("{:.2}", s.mean), (SegmentValue::Exact(i), s.mean + s.sd + top * 0.02), ("sans-serif", 13));
+        chart.draw_series(std::iter::once(label)).map_err(err)?;
     }
     root.present().map_err(err)
 }

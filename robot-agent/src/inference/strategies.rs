@@ -374,7 +374,8 @@ fn marginal_modes(space: &HypothesisSpace, prior: &Prior) -> Hypothesis {
 }
 
 /// The four example arrangements of the learning curves (Fig. 5): the
-/// commonest, two mid-sized ones and a large one.
+/// second commonest, two mid-sized ones and a large one. (The commonest,
+/// (fill, 1, 1), ranks first before any action: a flat line.)
 pub fn example_truths(space: &HypothesisSpace) -> Vec<(String, usize)> {
     let find = |rows, columns, stacks, row_gap, column_gap| {
         space
@@ -383,7 +384,7 @@ pub fn example_truths(space: &HypothesisSpace) -> Vec<(String, usize)> {
     };
     use GapClass::*;
     vec![
-        ("(fill, 1, 1) touching".into(), find(RowClass::Fill, 1, 1, Some(Touching), None)),
+        ("(fill, 2, 1) touching".into(), find(RowClass::Fill, 2, 1, Some(Touching), Some(Touching))),
         ("(fill, 2, 2) touching".into(), find(RowClass::Fill, 2, 2, Some(Touching), Some(Touching))),
         ("(1, 3, 1) spaced columns".into(), find(RowClass::One, 3, 1, None, Some(Spaced))),
         ("(fill, 7, 5) touching".into(), find(RowClass::Fill, 7, 5, Some(Touching), Some(Touching))),
@@ -405,7 +406,7 @@ mod tests {
     fn commonest_arrangement_costs_nothing() {
         let (space, prior) = setup();
         let teacher = Teacher::new(&space, &prior, EvalConfig::default());
-        let (_, truth) = example_truths(&space)[0];
+        let truth = space.index_of(&Hypothesis { rows: RowClass::Fill, columns: 1, stacks: 1, row_gap: Some(GapClass::Touching), column_gap: None, layout: Some(Layout::Grid) }).unwrap();
         for s in Strategy::ALL {
             assert_eq!(teacher.run(s, false, truth).steps, 0);
         }
@@ -431,4 +432,47 @@ mod tests {
         let one_column = a.iter().filter(|&&i| space.get(i).columns == 1).count() as f64 / a.len() as f64;
         assert!((one_column - 0.57).abs() < 0.03, "{one_column}");
     }
+}
+
+/// The result of [`evaluate_strategies`].
+#[derive(Debug, Clone)]
+pub struct EvaluationReport {
+    pub samples: usize,
+    /// In Fig. 6 order: ND, ND+select, OD, …, PaS+select.
+    pub stats: Vec<(String, Stats)>,
+    /// Rank curves of the Fig. 5 examples: (title, [(strategy, ranks)]).
+    pub curves: Vec<(String, Vec<(String, Vec<usize>)>)>,
+}
+
+impl EvaluationReport {
+    /// `{"samples":N,"strategies":{"ND":{"mean":…,"sd":…},…}}`
+    pub fn to_json(&self) -> serde_json::Value {
+        let strategies: serde_json::Map<String, serde_json::Value> =
+            self.stats.iter().map(|(name, s)| (name.clone(), serde_json::json!({ "mean": s.mean, "sd": s.sd }))).collect();
+        serde_json::json!({ "samples": self.samples, "strategies": strategies })
+    }
+}
+
+/// Runs the whole evaluation over the paper's space with the Table I prior.
+pub fn evaluate_strategies(config: &EvalConfig, prior_params: super::prior::PriorParams) -> EvaluationReport {
+    let space = HypothesisSpace::new(false);
+    let prior = Prior::table_i(&space, prior_params);
+    let teacher = Teacher::new(&space, &prior, config.clone());
+    let data = teacher.data_set();
+    let stats = teacher.evaluate(&data).into_iter().map(|(name, steps)| (name, Stats::of(&steps))).collect();
+    let curves = example_truths(&space)
+        .into_iter()
+        .map(|(title, truth)| {
+            let lines = Strategy::ALL
+                .iter()
+                .flat_map(|&s| [false, true].map(|select| (s, select)))
+                .map(|(s, select)| {
+                    let name = if select { format!("{}+select", s.name()) } else { s.name().to_string() };
+                    (name, teacher.run(s, select, truth).ranks)
+                })
+                .collect();
+            (title, lines)
+        })
+        .collect();
+    EvaluationReport { samples: data.len(), stats, curves }
 }
