@@ -11,7 +11,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::{ErrorKind, Reply};
 use protocol::*;
-use robot_agent::sim::SimulatedRobot;
+use robot_agent::sim::{SimWorld, SimulatedRobot};
 use robot_agent::{transport, AgentConfig, AgentError};
 use serde::Serialize;
 use tokio::sync::watch;
@@ -129,12 +129,14 @@ pub async fn run_demo(options: DemoOptions, shutdown: impl std::future::Future<O
     let (stop_agents, agents_stopped) = watch::channel(false);
     let mut agents = Vec::new();
     let stores_used = STORES.len().min(options.robots.max(1));
+    // One physical world: robots of a store see each other's shelves.
+    let world = SimWorld::new();
     for i in 0..options.robots {
         let robot = RobotId::new(format!("fetch-{}", i + 1)).expect("valid id");
         let store = StoreId::new(STORES[i % stores_used]).expect("valid id");
         let mut config = AgentConfig::new(robot, store, endpoints.clone());
         config.state_period = Duration::from_millis(250);
-        let sim = SimulatedRobot::new(Duration::from_secs_f64(options.seconds_per_item));
+        let sim = SimulatedRobot::new(Duration::from_secs_f64(options.seconds_per_item), world.clone());
         let mut stopped = agents_stopped.clone();
         agents.push(tokio::spawn(robot_agent::run(config, sim, async move {
             let _ = stopped.wait_for(|s| *s).await;

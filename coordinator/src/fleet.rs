@@ -14,7 +14,7 @@ use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::{ErrorKind, ProgramSummary, Reply};
 use protocol::messages::coordinator_to_robot::Command;
 use protocol::messages::robot_to_coordinator::{JobEvent, JobReport};
-use protocol::{JobId, JobRecord, JobSpec, JobState, Progress, ProgramRef, RestockJob, RobotId, RobotState, RobotStatus, StoreId, TimestampMs};
+use protocol::{JobId, JobRecord, JobSpec, JobState, Progress, ProgramRef, Quantity, RestockJob, RobotId, RobotState, RobotStatus, StoreId, TimestampMs};
 use skill_store::{Store, StoreError};
 
 /// Counters an operator (and the tests) can read.
@@ -294,10 +294,23 @@ impl Fleet {
                 continue;
             };
             let mut record = self.jobs[&id].clone();
+            let mut job = record.job.clone();
+            if let Quantity::Items(n) = job.quantity {
+                let remaining = n.saturating_sub(record.placed_before);
+                if remaining == 0 {
+                    // Earlier attempts placed everything before they ended.
+                    let robot = record.history.iter().rev().find_map(|t| t.state.robot().cloned()).unwrap_or(robot);
+                    record.transition(JobState::Completed { robot, attempt: record.attempt }, now);
+                    if let Err(e) = self.save(record) {
+                        tracing::error!(job = %id, error = %e, "cannot persist completion");
+                    }
+                    continue;
+                }
+                job.quantity = Quantity::Items(remaining);
+            }
             record.attempt += 1;
             let attempt = record.attempt;
             record.transition(JobState::Assigned { robot: robot.clone(), attempt }, now);
-            let job = record.job.clone();
             if let Err(e) = self.save(record) {
                 tracing::error!(job = %id, error = %e, "cannot persist assignment; job stays queued");
                 continue;
@@ -325,7 +338,8 @@ impl Fleet {
             }
         }
         tracing::warn!(job = %id, why, "job re-queued");
-        record.progress = Progress::default();
+        record.placed_before = record.progress.placed;
+        record.progress.total = record.progress.placed;
         record.transition(JobState::Queued, now);
         Metrics::bump(&self.metrics.jobs_requeued);
         if let Err(e) = self.save(record) {
@@ -463,23 +477,26 @@ impl Fleet {
         let mut release = false;
         match report.event {
             JobEvent::Started { total } => {
-                record.progress = Progress { placed: 0, total };
+                let before = record.placed_before;
+                record.progress = Progress { placed: before, total: before.saturating_add(total) };
                 if matches!(record.state, JobState::Assigned { .. }) {
                     record.transition(JobState::Running { robot: robot.clone(), attempt }, now);
                 }
             }
             JobEvent::Placed { placed, total, .. } => {
-                // Reordered reports never move progress backwards.
-                if placed > record.progress.placed || total != record.progress.total {
-                    record.progress = Progress { placed: placed.max(record.progress.placed).min(total), total };
-                }
+                // Counts continue those of earlier attempts; reordered
+                // reports never move progress backwards.
+                let before = record.placed_before;
+                let (placed, total) = (before.saturating_add(placed), before.saturating_add(total));
+                record.progress = Progress { placed: placed.max(record.progress.placed).min(total), total };
                 if matches!(record.state, JobState::Assigned { .. }) {
                     record.transition(JobState::Running { robot: robot.clone(), attempt }, now);
                 }
             }
             JobEvent::Completed { placed } => {
-                record.progress.placed = placed.min(record.progress.total.max(placed));
+                let placed = record.placed_before.saturating_add(placed);
                 record.progress.total = record.progress.total.max(placed);
+                record.progress.placed = placed.max(record.progress.placed).min(record.progress.total);
                 record.transition(JobState::Completed { robot: robot.clone(), attempt }, now);
                 release = true;
                 tracing::info!(job = %record.job.id, %robot, placed, "job completed");
@@ -488,7 +505,8 @@ impl Fleet {
                 let failures = record.history.iter().filter(|t| matches!(t.state, JobState::Failed { .. })).count() as u32 + 1;
                 record.transition(JobState::Failed { reason: reason.clone(), attempt }, now);
                 if failures < self.rules.max_attempts {
-                    record.progress = Progress::default();
+                    record.placed_before = record.progress.placed;
+                    record.progress.total = record.progress.placed;
                     record.transition(JobState::Queued, now);
                     tracing::warn!(job = %record.job.id, %robot, %reason, failures, "job failed; retrying");
                 } else {
@@ -722,6 +740,36 @@ mod tests {
         // The first robot's late report from attempt 1 changes nothing.
         fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 1, JobEvent::Completed { placed: 3 }), T0 + 30);
         assert!(matches!(fleet.job(&job).unwrap().state, JobState::Assigned { attempt: 2, .. }));
+    }
+
+    #[test]
+    fn a_retried_item_job_is_assigned_only_the_remainder() {
+        let mut fleet = fleet_with_program();
+        let spec = JobSpec {
+            store: sid("store-a"),
+            shelf: ShelfLocation { aisle: 1, bay: 1, board: 1, geometry: ShelfGeometry::default() },
+            program: ProgramId::new("cereal-boxes").unwrap(),
+            program_version: None,
+            quantity: Quantity::Items(3),
+            priority: 1,
+            not_before_ms: None,
+            deadline_ms: None,
+        };
+        let Reply::JobAccepted(job) = fleet.handle_request(Request::SubmitJob(spec), T0).0 else { panic!() };
+        bring_online(&mut fleet, "fetch-1", "store-a");
+        fleet.dispatch(T0);
+        let placed = |n| JobEvent::Placed { slot: SlotIndex { row: 0, column: n as u8 - 1, stack: 0 }, placed: n, total: 3 };
+        fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 1, JobEvent::Started { total: 3 }), T0 + 1);
+        fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 1, placed(1)), T0 + 2);
+        fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 1, JobEvent::Failed { reason: "dropped an item".into(), placed: 1 }), T0 + 3);
+        let out = fleet.dispatch(T0 + 4);
+        let Command::Assign { job: sent, attempt } = &out[0].command else { panic!("{out:?}") };
+        assert_eq!((sent.quantity, *attempt), (Quantity::Items(2), 2));
+        // The second attempt counts on from the first.
+        fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 2, JobEvent::Started { total: 2 }), T0 + 5);
+        assert_eq!(fleet.job(&job).unwrap().progress, Progress { placed: 1, total: 3 });
+        fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 2, JobEvent::Completed { placed: 2 }), T0 + 6);
+        assert_eq!(fleet.job(&job).unwrap().progress, Progress { placed: 3, total: 3 });
     }
 
     #[test]

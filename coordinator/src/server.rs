@@ -84,6 +84,9 @@ async fn serve(
     let events = session.declare_subscriber(Channel::Event.all_robots()).await?;
     let alive = session.liveliness().declare_subscriber(Channel::Alive.all_robots()).history(true).await?;
     let api = session.declare_queryable(COORDINATOR_API).await?;
+    // Agents deliver job reports as queries so that each one is acknowledged
+    // (and retried until it is); puts on the event key are handled alike.
+    let report_queries = session.declare_queryable(Channel::Event.all_robots()).await?;
     let mut ticker = tokio::time::interval(Duration::from_millis(config.dispatch_period_ms));
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     tokio::pin!(shutdown);
@@ -124,6 +127,27 @@ async fn serve(
                         tracing::warn!(key = %key, "state on an event key rejected");
                     }
                     None => {}
+                }
+            }
+            query = report_queries.recv_async() => {
+                let Ok(query) = query else { break };
+                let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+                let reply = match decode_robot_payload(query.key_expr().as_str(), &bytes, Channel::Event, &metrics) {
+                    Some((key, RobotMessage::Job(report))) => {
+                        fleet.on_report(&key.robot, report, now_ms());
+                        dispatch = true;
+                        Reply::Done
+                    }
+                    Some((key, RobotMessage::State(_))) => {
+                        metrics.rejected_messages.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        tracing::warn!(key = %key, "state on an event key rejected");
+                        Reply::Error { kind: ErrorKind::BadRequest, message: "state on an event key".into() }
+                    }
+                    None => Reply::Error { kind: ErrorKind::BadRequest, message: "malformed report".into() },
+                };
+                // Persisted before acknowledged: on_report wrote the job through.
+                if let Err(e) = query.reply(query.key_expr().clone(), wire::encode(&reply)).await {
+                    tracing::warn!(error = %e, "report ack not sent");
                 }
             }
             sample = alive.recv_async() => {
@@ -179,7 +203,10 @@ async fn serve(
 /// Decodes a message on a robot key; anything malformed is counted, logged
 /// and dropped.
 fn decode_robot_message(sample: &zenoh::sample::Sample, channel: Channel, metrics: &Metrics) -> Option<(RobotKey, RobotMessage)> {
-    let key_text = sample.key_expr().as_str();
+    decode_robot_payload(sample.key_expr().as_str(), &sample.payload().to_bytes(), channel, metrics)
+}
+
+fn decode_robot_payload(key_text: &str, payload: &[u8], channel: Channel, metrics: &Metrics) -> Option<(RobotKey, RobotMessage)> {
     let reject = |why: String| {
         metrics.rejected_messages.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         tracing::warn!(key = key_text, why, "message rejected");
@@ -190,7 +217,7 @@ fn decode_robot_message(sample: &zenoh::sample::Sample, channel: Channel, metric
         Ok(_) => return reject("wrong channel".into()),
         Err(e) => return reject(e.to_string()),
     };
-    match wire::decode_valid::<RobotMessage>(&sample.payload().to_bytes()) {
+    match wire::decode_valid::<RobotMessage>(payload) {
         Ok(message) => Some((key, message)),
         Err(e) => reject(e.to_string()),
     }

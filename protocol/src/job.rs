@@ -125,7 +125,11 @@ pub struct JobRecord {
     pub state: JobState,
     /// The attempt number of the newest assignment (0 before the first).
     pub attempt: u32,
+    /// Items placed so far, over all attempts (a retry continues the count).
     pub progress: Progress,
+    /// Items placed by earlier attempts: a retry of `Quantity::Items(n)` is
+    /// assigned only the remainder.
+    pub placed_before: u16,
     pub history: Vec<JobTransition>,
 }
 
@@ -137,6 +141,7 @@ impl JobRecord {
             state: JobState::Queued,
             attempt: 0,
             progress: Progress::default(),
+            placed_before: 0,
             history: vec![JobTransition { at_ms, state: JobState::Queued }],
         }
     }
@@ -207,6 +212,9 @@ impl Validate for JobRecord {
         self.job.validate()?;
         self.state.validate()?;
         self.progress.validate()?;
+        if self.placed_before > self.progress.placed {
+            return Err(ValidationError::Invalid { field: "job.placed_before", reason: "more than placed in all".into() });
+        }
         bounded_len("job.history", self.history.len(), 10_000)?;
         self.history.iter().try_for_each(|t| t.state.validate())
     }

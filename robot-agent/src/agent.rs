@@ -4,7 +4,8 @@
 use std::collections::HashMap;
 use std::future::Future;
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
 
 use protocol::keys::{Channel, RobotKey};
 use protocol::messages::client_to_coordinator::Request;
@@ -13,7 +14,6 @@ use protocol::messages::coordinator_to_robot::Command;
 use protocol::messages::robot_to_coordinator::{JobEvent, JobReport, RobotMessage, SlotIndex};
 use protocol::{now_ms, wire, JobId, ProgramRef, Progress, RestockJob, RobotId, RobotState, RobotStatus, ShelfProgram, StoreId};
 use tokio::sync::{mpsc, watch};
-use zenoh::qos::CongestionControl;
 
 use crate::error::AgentError;
 use crate::executor::JobExecutor;
@@ -30,11 +30,22 @@ pub struct AgentConfig {
     pub state_period: Duration,
     /// How long to wait for the coordinator's reply to a request.
     pub request_timeout: Duration,
+    /// A job whose coordinator has been unreachable this long is given up
+    /// (reported failed once contact returns), since the coordinator will
+    /// have handed it to another robot by then.
+    pub give_up_after: Duration,
 }
 
 impl AgentConfig {
     pub fn new(robot: RobotId, store: StoreId, connect: Vec<String>) -> Self {
-        AgentConfig { robot, store, connect, state_period: Duration::from_millis(500), request_timeout: Duration::from_secs(5) }
+        AgentConfig {
+            robot,
+            store,
+            connect,
+            state_period: Duration::from_millis(500),
+            request_timeout: Duration::from_secs(5),
+            give_up_after: Duration::from_secs(30),
+        }
     }
 }
 
@@ -47,12 +58,17 @@ pub struct AgentSummary {
     pub items_placed: u64,
     /// Commands that failed to decode or validate, and were dropped.
     pub rejected_commands: u64,
+    /// Report deliveries that had to be retried (coordinator unreachable).
+    pub report_retries: u64,
+    /// Reports still undelivered when the agent stopped.
+    pub reports_undelivered: usize,
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 struct Control {
     cancel: bool,
     paused: bool,
+    give_up: bool,
 }
 
 /// The job being executed.
@@ -75,7 +91,8 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
     let token = session.liveliness().declare_token(key(Channel::Alive)).await?;
     let commands = session.declare_subscriber(key(Channel::Command)).await?;
     let state_pub = session.declare_publisher(key(Channel::State)).await?;
-    let event_pub = session.declare_publisher(key(Channel::Event)).congestion_control(CongestionControl::Block).await?;
+    let (outbox, outbox_rx) = mpsc::unbounded_channel::<JobReport>();
+    let delivery = tokio::spawn(deliver_reports(session.clone(), key(Channel::Event), config.request_timeout, outbox_rx));
     tracing::info!(robot = %config.robot, store = %config.store, "agent online");
 
     let executor = Arc::new(Mutex::new(executor));
@@ -86,6 +103,7 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
     let mut paused = false;
     let mut battery: f32 = 1.0;
     let mut seq: u64 = 0;
+    let mut last_contact = Instant::now();
     let mut ticker = tokio::time::interval(config.state_period);
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     tokio::pin!(shutdown);
@@ -97,6 +115,14 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
             _ = ticker.tick() => {
                 if current.is_none() {
                     battery = (battery + 0.002).min(1.0);
+                }
+                // Contact with the coordinator: a job held through a long
+                // outage has been re-queued there, so stop it here.
+                if session.info().routers_zid().await.next().is_some() {
+                    last_contact = Instant::now();
+                } else if let Some(cur) = current.as_ref().filter(|_| last_contact.elapsed() > config.give_up_after) {
+                    tracing::warn!(robot = %config.robot, job = %cur.job, "coordinator unreachable; giving the job up");
+                    cur.control.send_modify(|c| c.give_up = true);
                 }
                 publish_state = true;
             }
@@ -113,16 +139,16 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
                                 continue; // duplicate delivery
                             }
                             let reason = format!("robot busy with job {} (attempt {})", cur.job, cur.attempt);
-                            publish_report(&event_pub, &config.robot, &job.id, attempt, 1, JobEvent::Failed { reason, placed: 0 }).await;
+                            queue_report(&outbox, &config.robot, &job.id, attempt, 1, JobEvent::Failed { reason, placed: 0 });
                             continue;
                         }
                         if job.store != config.store {
                             let reason = format!("job is for store {}, robot is in {}", job.store, config.store);
-                            publish_report(&event_pub, &config.robot, &job.id, attempt, 1, JobEvent::Failed { reason, placed: 0 }).await;
+                            queue_report(&outbox, &config.robot, &job.id, attempt, 1, JobEvent::Failed { reason, placed: 0 });
                             continue;
                         }
                         tracing::info!(robot = %config.robot, job = %job.id, attempt, "job assigned");
-                        let (control_tx, control_rx) = watch::channel(Control { cancel: false, paused });
+                        let (control_tx, control_rx) = watch::channel(Control { cancel: false, paused, give_up: false });
                         let task = tokio::spawn(execute(
                             job.clone(), attempt, session.clone(), config.request_timeout, executor.clone(), programs.clone(), control_rx, events_tx.clone(),
                         ));
@@ -162,7 +188,7 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
                     JobEvent::Failed { .. } => { summary.jobs_failed += 1; true }
                     JobEvent::Cancelled { .. } => { summary.jobs_cancelled += 1; true }
                 };
-                publish_report(&event_pub, &config.robot, &job, attempt, seq_now, event).await;
+                queue_report(&outbox, &config.robot, &job, attempt, seq_now, event);
                 if terminal {
                     current = None;
                 }
@@ -195,16 +221,97 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
     if let Some(cur) = current.take() {
         cur.task.abort();
     }
+    drop(outbox);
+    // Give queued reports a moment to reach the coordinator.
+    match tokio::time::timeout(config.request_timeout, delivery).await {
+        Ok(Ok(stats)) => {
+            summary.report_retries = stats.retries;
+            summary.reports_undelivered = stats.undelivered;
+        }
+        _ => tracing::warn!(robot = %config.robot, "report delivery did not finish"),
+    }
     drop(token);
     let _ = session.close().await;
     tracing::info!(robot = %config.robot, ?summary, "agent stopped");
     Ok(summary)
 }
 
-async fn publish_report(publisher: &zenoh::pubsub::Publisher<'_>, robot: &RobotId, job: &JobId, attempt: u32, seq: u32, event: JobEvent) {
-    let report = RobotMessage::Job(JobReport { robot: robot.clone(), job: job.clone(), attempt, seq, event });
-    if let Err(error) = publisher.put(wire::encode(&report)).await {
-        tracing::warn!(%robot, %job, %error, "job report not published");
+fn queue_report(outbox: &mpsc::UnboundedSender<JobReport>, robot: &RobotId, job: &JobId, attempt: u32, seq: u32, event: JobEvent) {
+    let report = JobReport { robot: robot.clone(), job: job.clone(), attempt, seq, event };
+    if outbox.send(report).is_err() {
+        tracing::error!(%robot, %job, "report outbox closed");
+    }
+}
+
+#[derive(Debug, Default)]
+struct DeliveryStats {
+    retries: u64,
+    undelivered: usize,
+}
+
+/// Delivers job reports in order, each as a query that the coordinator
+/// acknowledges; an unacknowledged report is retried with backoff (100 ms
+/// doubling to 2 s) and everything behind it waits, so reports buffered
+/// during an outage are replayed in order once the coordinator is back.
+async fn deliver_reports(session: zenoh::Session, key: String, timeout: Duration, mut inbox: mpsc::UnboundedReceiver<JobReport>) -> DeliveryStats {
+    let mut queue: VecDeque<JobReport> = VecDeque::new();
+    let mut stats = DeliveryStats::default();
+    let mut backoff = Duration::from_millis(100);
+    let mut closed = false;
+    loop {
+        if queue.is_empty() {
+            if closed {
+                break;
+            }
+            match inbox.recv().await {
+                Some(report) => queue.push_back(report),
+                None => break,
+            }
+        }
+        while let Ok(report) = inbox.try_recv() {
+            queue.push_back(report);
+        }
+        let front = queue.front().expect("queue is not empty");
+        let payload = wire::encode(&RobotMessage::Job(front.clone()));
+        match acknowledged(&session, &key, payload, timeout).await {
+            Ok(()) => {
+                queue.pop_front();
+                backoff = Duration::from_millis(100);
+            }
+            Err(why) => {
+                stats.retries += 1;
+                tracing::debug!(%key, why, "report not acknowledged; retrying");
+                // After shutdown, stop retrying once the inbox is closed and a
+                // round of attempts failed.
+                if inbox.is_closed() && closed {
+                    break;
+                }
+                closed = inbox.is_closed();
+                tokio::time::sleep(backoff).await;
+                backoff = (backoff * 2).min(Duration::from_secs(2));
+            }
+        }
+    }
+    stats.undelivered = queue.len();
+    stats
+}
+
+async fn acknowledged(session: &zenoh::Session, key: &str, payload: Vec<u8>, timeout: Duration) -> Result<(), String> {
+    let replies = session.get(key).payload(payload).timeout(timeout).await.map_err(|e| e.to_string())?;
+    let reply = match tokio::time::timeout(timeout + Duration::from_millis(200), replies.recv_async()).await {
+        Ok(Ok(reply)) => reply,
+        _ => return Err("no reply".into()),
+    };
+    let sample = reply.into_result().map_err(|_| "error reply".to_string())?;
+    match wire::decode_valid::<Reply>(&sample.payload().to_bytes()) {
+        Ok(Reply::Done) => Ok(()),
+        // A refusal is final: retrying the same bytes cannot help.
+        Ok(Reply::Error { kind, message }) => {
+            tracing::error!(?kind, message, "coordinator refused a report");
+            Ok(())
+        }
+        Ok(other) => Err(format!("unexpected reply {other:?}")),
+        Err(e) => Err(e.to_string()),
     }
 }
 
@@ -260,6 +367,9 @@ async fn execute<E: JobExecutor>(
         // Pause holds the job between items; cancel ends it there.
         loop {
             let c = *control.borrow_and_update();
+            if c.give_up {
+                return send(JobEvent::Failed { reason: "lost contact with the coordinator".into(), placed }).await;
+            }
             if c.cancel {
                 return send(JobEvent::Cancelled { placed }).await;
             }

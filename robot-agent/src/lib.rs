@@ -9,6 +9,8 @@
 //! - [`agent`]: the runtime ([`agent::run`]) and its configuration.
 //! - [`executor`]: the [`executor::JobExecutor`] trait between the runtime
 //!   and whatever moves items (the simulator here, a real driver later).
+//! - [`inference`]: goal inference (paper Sec. III-B to III-D), the teaching
+//!   session, and the teaching-strategy evaluation (Sec. IV-A/B).
 //! - [`sim`]: the simulated robot used in tests and the demo.
 //! - [`transport`]: Zenoh session configuration and the request/reply
 //!   client for the coordinator's API.

@@ -13,6 +13,7 @@ use protocol::messages::coordinator_to_client::{ErrorKind, Reply};
 use protocol::messages::robot_to_coordinator::RobotMessage;
 use protocol::*;
 use robot_agent::AgentError;
+use robot_agent::sim::SimWorld;
 use support::*;
 
 const PER_ITEM: Duration = Duration::from_millis(5);
@@ -21,8 +22,9 @@ const PER_ITEM: Duration = Duration::from_millis(5);
 async fn jobs_complete_on_two_agents_in_two_stores() {
     let dir = tempfile::tempdir().unwrap();
     let coordinator = start_coordinator(dir.path()).await;
-    let a = Agent::spawn("fetch-1", "store-a", &coordinator.endpoints, PER_ITEM);
-    let b = Agent::spawn("fetch-2", "store-b", &coordinator.endpoints, PER_ITEM);
+    let world = SimWorld::new();
+    let a = Agent::spawn("fetch-1", "store-a", &coordinator.endpoints, PER_ITEM, &world);
+    let b = Agent::spawn("fetch-2", "store-b", &coordinator.endpoints, PER_ITEM, &world);
     let op = operator(&coordinator.endpoints).await;
     for program in [cans_program(), boxes_program()] {
         assert!(matches!(call(&op, Request::UploadProgram(program)).await.unwrap(), Reply::ProgramStored(_)));
@@ -55,7 +57,8 @@ async fn jobs_complete_on_two_agents_in_two_stores() {
 async fn malformed_messages_on_robot_keys_are_rejected_and_counted() {
     let dir = tempfile::tempdir().unwrap();
     let coordinator = start_coordinator(dir.path()).await;
-    let agent = Agent::spawn("fetch-1", "store-a", &coordinator.endpoints, PER_ITEM);
+    let world = SimWorld::new();
+    let agent = Agent::spawn("fetch-1", "store-a", &coordinator.endpoints, PER_ITEM, &world);
     let op = operator(&coordinator.endpoints).await;
     call(&op, Request::UploadProgram(boxes_program())).await.unwrap();
 
@@ -138,6 +141,7 @@ async fn restarted_coordinator_keeps_programs_and_jobs() {
     };
 
     let coordinator = start_coordinator(dir.path()).await;
+    let world = SimWorld::new();
     let op = operator(&coordinator.endpoints).await;
     match call(&op, Request::GetProgram { id: cans_program().id, version: None }).await.unwrap() {
         Reply::Program(p) => assert_eq!((p.version, p.goal.stacks), (2, 1)),
@@ -154,7 +158,7 @@ async fn restarted_coordinator_keeps_programs_and_jobs() {
     let new_id = submit(&op, spec("store-a", &cans_program(), Quantity::Items(1), 0)).await;
     assert!(!ids.contains(&new_id));
 
-    let agent = Agent::spawn("fetch-1", "store-a", &coordinator.endpoints, PER_ITEM);
+    let agent = Agent::spawn("fetch-1", "store-a", &coordinator.endpoints, PER_ITEM, &world);
     let mut all = ids.clone();
     all.push(new_id);
     let records = wait_all_ended(&op, &all, 60).await;
@@ -210,5 +214,84 @@ async fn bad_requests_get_clear_errors_and_change_nothing() {
         Reply::Jobs { total, .. } => assert_eq!(total, 0),
         other => panic!("{other:?}"),
     }
+    within(10, "shutdown", coordinator.shutdown()).await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn robot_killed_mid_job_has_its_job_completed_by_another_each_slot_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let coordinator = start_coordinator(dir.path()).await;
+    let world = SimWorld::new();
+    let op = operator(&coordinator.endpoints).await;
+    call(&op, Request::UploadProgram(cans_program())).await.unwrap();
+    let first = Agent::spawn("fetch-1", "store-a", &coordinator.endpoints, Duration::from_millis(150), &world);
+    let id = submit(&op, spec("store-a", &cans_program(), Quantity::Fill, 1)).await;
+    within(30, "two items placed", async {
+        while job(&op, &id).await.progress.placed < 2 {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    })
+    .await;
+    first.kill();
+    let killed_at = std::time::Instant::now();
+    // The coordinator notices within the lease and re-queues the job.
+    within(10, "job re-queued", async {
+        while job(&op, &id).await.state != JobState::Queued {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    })
+    .await;
+    assert!(killed_at.elapsed() <= Duration::from_secs(4), "lost robot noticed after {:?}", killed_at.elapsed());
+    let record = job(&op, &id).await;
+    let placed_by_first = world.placed(&record.job);
+    assert!(placed_by_first >= 2);
+    let second = Agent::spawn("fetch-2", "store-a", &coordinator.endpoints, PER_ITEM, &world);
+    let record = wait_all_ended(&op, std::slice::from_ref(&id), 30).await.remove(0);
+    assert_eq!(record.state, JobState::Completed { robot: RobotId::new("fetch-2").unwrap(), attempt: 2 });
+    let names: Vec<&str> = record.history.iter().map(|t| t.state.name()).collect();
+    assert_eq!(names, ["queued", "assigned", "running", "queued", "assigned", "running", "completed"]);
+    // Every slot filled once: the 30 slots are full, and the second robot
+    // placed exactly what the first left empty.
+    assert_eq!(world.placed(&record.job), 30);
+    let summary = second.stop().await;
+    assert_eq!(summary.items_placed as usize, 30 - placed_by_first, "{summary:?}");
+    within(10, "shutdown", coordinator.shutdown()).await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn high_priority_job_submitted_last_is_served_first() {
+    let dir = tempfile::tempdir().unwrap();
+    let coordinator = start_coordinator(dir.path()).await;
+    let world = SimWorld::new();
+    let op = operator(&coordinator.endpoints).await;
+    call(&op, Request::UploadProgram(boxes_program())).await.unwrap();
+    let low_1 = submit(&op, spec("store-a", &boxes_program(), Quantity::Fill, 1)).await;
+    let low_2 = submit(&op, spec("store-a", &boxes_program(), Quantity::Fill, 1)).await;
+    let high = submit(&op, spec("store-a", &boxes_program(), Quantity::Fill, 9)).await;
+    let agent = Agent::spawn("fetch-1", "store-a", &coordinator.endpoints, PER_ITEM, &world);
+    let records = wait_all_ended(&op, &[low_1.clone(), low_2.clone(), high.clone()], 30).await;
+    let assigned_at = |r: &JobRecord| r.history.iter().find(|t| t.state.name() == "assigned").unwrap().at_ms;
+    let mut order: Vec<(u64, JobId)> = records.iter().map(|r| (assigned_at(r), r.job.id.clone())).collect();
+    order.sort();
+    assert_eq!(order.into_iter().map(|(_, id)| id).collect::<Vec<_>>(), [high, low_1, low_2]);
+    agent.stop().await;
+    within(10, "shutdown", coordinator.shutdown()).await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn program_taught_in_store_a_is_executed_by_a_robot_in_store_b() {
+    let dir = tempfile::tempdir().unwrap();
+    let coordinator = start_coordinator(dir.path()).await;
+    let world = SimWorld::new();
+    let op = operator(&coordinator.endpoints).await;
+    let program = cans_program();
+    assert_eq!(program.provenance.store.as_str(), "store-a");
+    call(&op, Request::UploadProgram(program.clone())).await.unwrap();
+    let agent = Agent::spawn("fetch-9", "store-b", &coordinator.endpoints, PER_ITEM, &world);
+    let id = submit(&op, spec("store-b", &program, Quantity::Items(4), 1)).await;
+    let record = wait_all_ended(&op, &[id], 30).await.remove(0);
+    assert_eq!(record.state, JobState::Completed { robot: RobotId::new("fetch-9").unwrap(), attempt: 1 });
+    assert_eq!(world.placed(&record.job), 4);
+    agent.stop().await;
     within(10, "shutdown", coordinator.shutdown()).await.unwrap();
 }

@@ -71,7 +71,7 @@ async fn main() -> anyhow::Result<()> {
             anyhow::ensure!((10..=60_000).contains(&state_period_ms), "--state-period-ms must be between 10 and 60000");
             let mut config = AgentConfig::new(robot.parse().context("--robot")?, store.parse().context("--store")?, connect);
             config.state_period = Duration::from_millis(state_period_ms);
-            let robot = SimulatedRobot::new(Duration::from_secs_f64(seconds_per_item));
+            let robot = SimulatedRobot::standalone(Duration::from_secs_f64(seconds_per_item));
             let summary = robot_agent::run(config, robot, async {
                 let _ = tokio::signal::ctrl_c().await;
             })

@@ -11,7 +11,7 @@ use coordinator::{CoordinatorConfig, CoordinatorHandle};
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::Reply;
 use protocol::*;
-use robot_agent::sim::SimulatedRobot;
+use robot_agent::sim::{SimWorld, SimulatedRobot};
 use robot_agent::{transport, AgentConfig, AgentSummary};
 use tokio::sync::watch;
 
@@ -39,31 +39,48 @@ pub async fn start_coordinator(data: &Path) -> CoordinatorHandle {
     within(20, "coordinator start", coordinator::start(test_config(data))).await.expect("coordinator starts")
 }
 
-/// A simulated agent running in the background.
+/// A simulated agent running on a runtime of its own, so that killing it
+/// ends every task it spawned at once, as a crash of the robot would.
 pub struct Agent {
     stop: watch::Sender<bool>,
-    task: tokio::task::JoinHandle<Result<AgentSummary, robot_agent::AgentError>>,
+    task: Option<tokio::task::JoinHandle<Result<AgentSummary, robot_agent::AgentError>>>,
+    runtime: Option<tokio::runtime::Runtime>,
 }
 
 impl Agent {
-    pub fn spawn(robot: &str, store: &str, endpoints: &[String], per_item: Duration) -> Agent {
+    /// An agent whose robot acts in `world` (shared by the robots of a test).
+    pub fn spawn(robot: &str, store: &str, endpoints: &[String], per_item: Duration, world: &SimWorld) -> Agent {
         let mut config = AgentConfig::new(RobotId::new(robot).unwrap(), StoreId::new(store).unwrap(), endpoints.to_vec());
         config.state_period = Duration::from_millis(100);
         let (stop, mut stopped) = watch::channel(false);
-        let task = tokio::spawn(robot_agent::run(config, SimulatedRobot::new(per_item), async move {
+        let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().unwrap();
+        let task = runtime.spawn(robot_agent::run(config, SimulatedRobot::new(per_item, world.clone()), async move {
             let _ = stopped.wait_for(|s| *s).await;
         }));
-        Agent { stop, task }
+        Agent { stop, task: Some(task), runtime: Some(runtime) }
     }
 
-    pub async fn stop(self) -> AgentSummary {
+    /// Stops the agent gracefully and returns what it did.
+    pub async fn stop(mut self) -> AgentSummary {
         let _ = self.stop.send(true);
-        within(15, "agent stop", self.task).await.expect("agent task").expect("agent ran")
+        let task = self.task.take().unwrap();
+        within(15, "agent stop", task).await.expect("agent task").expect("agent ran")
     }
 
-    /// Kills the agent without a goodbye, as a crash would.
-    pub fn kill(self) {
-        self.task.abort();
+    /// Kills the agent without a goodbye: every task of its runtime ends.
+    pub fn kill(mut self) {
+        if let Some(runtime) = self.runtime.take() {
+            runtime.shutdown_background();
+        }
+    }
+}
+
+impl Drop for Agent {
+    fn drop(&mut self) {
+        // Dropping a runtime inside async code panics; this does not block.
+        if let Some(runtime) = self.runtime.take() {
+            runtime.shutdown_background();
+        }
     }
 }
 
@@ -83,10 +100,14 @@ pub fn boxes_program() -> ShelfProgram {
     coordinator::demo::sample_programs().into_iter().find(|p| p.id.as_str() == "cereal-boxes").unwrap()
 }
 
+/// A job spec at a shelf location of its own (a fresh aisle per call), so
+/// jobs never find their shelf already filled by another job.
 pub fn spec(store: &str, program: &ShelfProgram, quantity: Quantity, priority: u8) -> JobSpec {
+    static NEXT_AISLE: std::sync::atomic::AtomicU16 = std::sync::atomic::AtomicU16::new(1);
+    let aisle = NEXT_AISLE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     JobSpec {
         store: StoreId::new(store).unwrap(),
-        shelf: ShelfLocation { aisle: 1, bay: 1, board: 1, geometry: ShelfGeometry::default() },
+        shelf: ShelfLocation { aisle, bay: 1, board: 1, geometry: ShelfGeometry::default() },
         program: program.id.clone(),
         program_version: None,
         quantity,
