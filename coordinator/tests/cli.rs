@@ -67,3 +67,115 @@ fn bad_command_lines_give_clear_errors() {
         assert!(!stderr.contains("panicked"), "{args:?} panicked:\n{stderr}");
     }
 }
+
+mod crash {
+    //! The coordinator process killed with SIGKILL in the middle of a run
+    //! of 30 jobs, then restarted on the same data folder and port.
+
+    use std::path::Path;
+    use std::process::{Child, Command, Stdio};
+    use std::time::Duration;
+
+    use protocol::messages::client_to_coordinator::Request;
+    use protocol::messages::coordinator_to_client::Reply;
+    use protocol::*;
+    use robot_agent::sim::{SimWorld, SimulatedRobot};
+    use robot_agent::{transport, AgentConfig};
+    use tokio::sync::watch;
+
+    async fn within<T>(secs: u64, what: &str, f: impl std::future::IntoFuture<Output = T>) -> T {
+        tokio::time::timeout(Duration::from_secs(secs), f).await.unwrap_or_else(|_| panic!("timed out after {secs} s: {what}"))
+    }
+
+    fn serve(data: &Path, endpoint: &str) -> Child {
+        Command::new(env!("CARGO_BIN_EXE_coordinator"))
+            .args(["serve", "--data", data.to_str().unwrap(), "--listen", endpoint])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("coordinator starts")
+    }
+
+    async fn jobs(op: &zenoh::Session) -> Vec<JobRecord> {
+        match within(15, "list jobs", transport::request(op, &Request::ListJobs { offset: 0, limit: 500 }, Duration::from_secs(5))).await {
+            Ok(Reply::Jobs { jobs, .. }) => jobs,
+            _ => Vec::new(), // coordinator restarting
+        }
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn coordinator_killed_during_30_jobs_restarts_and_runs_each_job_once() {
+        let dir = tempfile::tempdir().unwrap();
+        let data = dir.path().join("data");
+        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        let mut child = serve(&data, &endpoint);
+        let endpoints = vec![endpoint.clone()];
+        let op = within(20, "operator", transport::open_client(&endpoints)).await.unwrap();
+        let program = coordinator::demo::sample_programs().into_iter().find(|p| p.id.as_str() == "cereal-boxes").unwrap();
+        within(15, "program", coordinator::demo::ensure_program(&op, &program)).await.unwrap();
+
+        let world = SimWorld::new();
+        let (stop, stopped) = watch::channel(false);
+        let mut agents = Vec::new();
+        for i in 1..=3 {
+            let mut config = AgentConfig::new(RobotId::new(format!("fetch-{i}")).unwrap(), StoreId::new("store-a").unwrap(), endpoints.clone());
+            config.state_period = Duration::from_millis(100);
+            let mut stopped = stopped.clone();
+            agents.push(tokio::spawn(robot_agent::run(config, SimulatedRobot::new(Duration::from_millis(60), world.clone()), async move {
+                let _ = stopped.wait_for(|s| *s).await;
+            })));
+        }
+        let mut ids = Vec::new();
+        for aisle in 1..=30u16 {
+            let spec = JobSpec {
+                store: StoreId::new("store-a").unwrap(),
+                shelf: ShelfLocation { aisle, bay: 1, board: 1, geometry: ShelfGeometry::default() },
+                program: program.id.clone(),
+                program_version: None,
+                quantity: Quantity::Fill,
+                priority: 1,
+                not_before_ms: None,
+                deadline_ms: None,
+            };
+            match within(15, "submit", transport::request(&op, &Request::SubmitJob(spec), Duration::from_secs(5))).await.unwrap() {
+                Reply::JobAccepted(id) => ids.push(id),
+                other => panic!("{other:?}"),
+            }
+        }
+        within(60, "some jobs done", async {
+            while jobs(&op).await.iter().filter(|r| matches!(r.state, JobState::Completed { .. })).count() < 5 {
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        })
+        .await;
+        child.kill().unwrap(); // SIGKILL: no shutdown, no final flush
+        child.wait().unwrap();
+        let mut child = serve(&data, &endpoint);
+
+        let records = within(120, "all 30 jobs end", async {
+            loop {
+                let records = jobs(&op).await;
+                if records.len() == 30 && records.iter().all(|r| r.state.is_terminal()) {
+                    return records;
+                }
+                tokio::time::sleep(Duration::from_millis(100)).await;
+            }
+        })
+        .await;
+        for record in &records {
+            assert!(matches!(record.state, JobState::Completed { .. }), "{}: {:?}", record.job.id, record.state);
+            let assignments = record.history.iter().filter(|t| t.state.name() == "assigned").count();
+            assert_eq!(assignments, 1, "{} was executed more than once: {:?}", record.job.id, record.history);
+            assert_eq!(world.placed(&record.job), 3, "{}", record.job.id);
+        }
+        let _ = stop.send(true);
+        let mut placed = 0;
+        for agent in agents {
+            placed += within(15, "agent stop", agent).await.unwrap().unwrap().items_placed;
+        }
+        assert_eq!(placed, 90, "every slot placed exactly once");
+        child.kill().unwrap();
+        child.wait().unwrap();
+    }
+}

@@ -91,6 +91,9 @@ pub const MISSING_ITEM_SHARE: f64 = 0.6;
 
 /// Estimates τ_M from `placements` of `product`. Non-finite coordinates
 /// are the caller's to reject (the session does); they are skipped here.
+///
+/// Neighbour searches run on index lists sorted by (row, level, x), so the
+/// cost is O(n log n) (70 objects in a few microseconds).
 pub fn estimate(product: &Product, placements: &[Placement]) -> Observation {
     let items: Vec<Placement> = placements.iter().copied().filter(|p| p.x.is_finite() && p.y.is_finite()).collect();
     let n = items.len();
@@ -105,39 +108,69 @@ pub fn estimate(product: &Product, placements: &[Placement]) -> Observation {
     let rows = group(&ys, ALIGN_SHARE * d, &mut order, &mut row_of);
     let stacks = items.iter().map(|p| p.stack).max().unwrap_or(0).saturating_add(1);
 
-    // Column gaps: each item to its nearest right-hand neighbour in the same
-    // row and level (rows are straight lines in every layout).
+    // Items sorted by (row, level, x): each (row, level) line is one run.
+    let mut by_line: Vec<usize> = (0..n).collect();
+    by_line.sort_unstable_by(|&a, &b| (row_of[a], items[a].stack).cmp(&(row_of[b], items[b].stack)).then(xs[a].total_cmp(&xs[b])));
+    // Start and end (exclusive) in `by_line` of each (row, level) run.
+    let mut lines: Vec<(u8, u8, usize, usize)> = Vec::new();
+    for (k, &i) in by_line.iter().enumerate() {
+        match lines.last_mut() {
+            Some(line) if (line.0, line.1) == (row_of[i], items[i].stack) => line.3 = k + 1,
+            _ => lines.push((row_of[i], items[i].stack, k, k + 1)),
+        }
+    }
+    let line_of = |row: u8, stack: u8| lines.iter().find(|l| (l.0, l.1) == (row, stack)).map(|l| &by_line[l.2..l.3]);
+
+    // Column gaps: consecutive items of a line (rows are straight lines in
+    // every layout). Items closer than the alignment tolerance are one
+    // column (a sloppy placement), not neighbours.
     let mut column_gaps = Vec::new();
-    for i in 0..n {
-        let nearest = (0..n)
-            .filter(|&j| row_of[j] == row_of[i] && items[j].stack == items[i].stack && xs[j] > xs[i] + ALIGN_SHARE * w)
-            .map(|j| xs[j] - xs[i])
-            .fold(f64::INFINITY, f64::min);
-        let gap = nearest - w;
-        if gap.is_finite() && gap <= MISSING_ITEM_SHARE * w {
-            column_gaps.push(gap);
+    for &(_, _, start, end) in &lines {
+        let line = &by_line[start..end];
+        let mut prev: Option<usize> = None;
+        for &i in line {
+            if let Some(p) = prev {
+                if xs[i] - xs[p] > ALIGN_SHARE * w {
+                    let gap = xs[i] - xs[p] - w;
+                    if gap <= MISSING_ITEM_SHARE * w {
+                        column_gaps.push(gap);
+                    }
+                    prev = Some(i);
+                }
+            } else {
+                prev = Some(i);
+            }
         }
     }
     let column_gap = classify(&column_gaps);
     let column_pitch = w + column_gap.map_or(0.0, |g| g.mean_m.max(0.0));
 
+    // The nearest |dx| from x to a sorted line of items.
+    let nearest_dx = |line: &[usize], x: f64| -> f64 {
+        let k = line.partition_point(|&j| xs[j] < x);
+        let mut best = f64::INFINITY;
+        for &j in line[k.saturating_sub(1)..(k + 1).min(line.len())].iter() {
+            best = best.min((xs[j] - x).abs());
+        }
+        best
+    };
+
     // Off-grid: ground-level items of adjacent rows offset by about half a
     // column pitch from their nearest neighbour in the row in front.
     let mut offsets_half = 0usize;
     let mut offsets_aligned = 0usize;
-    for i in 0..n {
-        if row_of[i] == 0 || items[i].stack != 0 {
+    for &(row, stack, start, end) in &lines {
+        if row == 0 || stack != 0 {
             continue;
         }
-        let dx = (0..n)
-            .filter(|&j| row_of[j] + 1 == row_of[i] && items[j].stack == 0)
-            .map(|j| (xs[i] - xs[j]).abs())
-            .fold(f64::INFINITY, f64::min);
-        let ratio = dx / column_pitch;
-        if (0.3..=0.7).contains(&ratio) {
-            offsets_half += 1;
-        } else if ratio < 0.2 {
-            offsets_aligned += 1;
+        let Some(front) = line_of(row - 1, 0) else { continue };
+        for &i in &by_line[start..end] {
+            let ratio = nearest_dx(front, xs[i]) / column_pitch;
+            if (0.3..=0.7).contains(&ratio) {
+                offsets_half += 1;
+            } else if ratio < 0.2 {
+                offsets_aligned += 1;
+            }
         }
     }
     let off_grid = offsets_half > offsets_aligned;
@@ -145,7 +178,7 @@ pub fn estimate(product: &Product, placements: &[Placement]) -> Observation {
     // Fold shifted rows back onto the grid, then count columns. Rows are
     // shifted alternately; the direction comes from row 1 against row 0.
     let folded: Vec<f64> = if off_grid {
-        let min_of = |r: u8| (0..n).filter(|&i| row_of[i] == r).map(|i| xs[i]).fold(f64::INFINITY, f64::min);
+        let min_of = |r: u8| line_of(r, 0).and_then(|l| l.first()).map_or(f64::INFINITY, |&i| xs[i]);
         let sign = if min_of(1) >= min_of(0) { 1.0 } else { -1.0 };
         (0..n).map(|i| if row_of[i] % 2 == 1 { xs[i] - sign * column_pitch / 2.0 } else { xs[i] }).collect()
     } else {
@@ -154,20 +187,25 @@ pub fn estimate(product: &Product, placements: &[Placement]) -> Observation {
     let mut column_of = vec![0u8; n];
     let columns = group(&folded, ALIGN_SHARE * w, &mut order, &mut column_of);
 
-    // Row gaps: straight behind in a grid, diagonal when nested.
+    // Row gaps, each item against the line in front of it at its level:
+    // straight ahead in a grid, diagonal when nested.
     let mut row_gaps = Vec::new();
-    for i in 0..n {
-        for j in 0..n {
-            if items[i].stack != items[j].stack || row_of[j] != row_of[i] + 1 {
-                continue;
-            }
+    for &(row, stack, start, end) in &lines {
+        if row == 0 {
+            continue;
+        }
+        let Some(front) = line_of(row - 1, stack) else { continue };
+        for &j in &by_line[start..end] {
             if off_grid {
-                let dist = ((xs[j] - xs[i]).powi(2) + (ys[j] - ys[i]).powi(2)).sqrt();
-                let gap = dist - w;
-                if gap <= MISSING_ITEM_SHARE * w && (xs[j] - xs[i]).abs() < column_pitch {
-                    row_gaps.push(gap);
+                let k = front.partition_point(|&i| xs[i] < xs[j]);
+                for &i in front[k.saturating_sub(1)..(k + 1).min(front.len())].iter() {
+                    let dist = ((xs[j] - xs[i]).powi(2) + (ys[j] - ys[i]).powi(2)).sqrt();
+                    let gap = dist - w;
+                    if gap <= MISSING_ITEM_SHARE * w && (xs[j] - xs[i]).abs() < column_pitch {
+                        row_gaps.push(gap);
+                    }
                 }
-            } else if column_of[j] == column_of[i] {
+            } else if let Some(&i) = front.iter().find(|&&i| column_of[i] == column_of[j]) {
                 let gap = ys[j] - ys[i] - d;
                 if gap <= MISSING_ITEM_SHARE * d {
                     row_gaps.push(gap);

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::strategies::Stats;
+use super::strategies::{ExampleCurves, Stats};
 
 type PlotResult = Result<(), String>;
 
@@ -57,7 +57,7 @@ pub fn steps_bar_chart(path: &Path, samples: usize, stats: &[(String, Stats)]) -
 
 /// Fig. 5: for each example, the ground truth's rank after each action,
 /// one line per strategy (dashed: "+select").
-pub fn learning_curves(path: &Path, examples: &[(String, Vec<(String, Vec<usize>)>)]) -> PlotResult {
+pub fn learning_curves(path: &Path, examples: &[ExampleCurves]) -> PlotResult {
     let root = SVGBackend::new(path, (1100, 820)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
     let root = root.titled("Rank of the ground truth after each teaching action", ("sans-serif", 22)).map_err(err)?;

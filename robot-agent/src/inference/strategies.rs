@@ -431,8 +431,16 @@ mod tests {
         assert_eq!(a.len(), 3949);
         let one_column = a.iter().filter(|&&i| space.get(i).columns == 1).count() as f64 / a.len() as f64;
         assert!((one_column - 0.57).abs() < 0.03, "{one_column}");
+        // The README's "44% of the data set is the prior's top guess".
+        let top = a.iter().filter(|&&i| (space.get(i).rows, space.get(i).columns, space.get(i).stacks) == (RowClass::Fill, 1, 1)).count() as f64 / a.len() as f64;
+        assert!((0.42..0.47).contains(&top), "{top}");
     }
 }
+
+/// One strategy's rank of the ground truth after each action.
+pub type RankCurve = (String, Vec<usize>);
+/// The curves of one example arrangement, with its title.
+pub type ExampleCurves = (String, Vec<RankCurve>);
 
 /// The result of [`evaluate_strategies`].
 #[derive(Debug, Clone)]
@@ -441,7 +449,7 @@ pub struct EvaluationReport {
     /// In Fig. 6 order: ND, ND+select, OD, …, PaS+select.
     pub stats: Vec<(String, Stats)>,
     /// Rank curves of the Fig. 5 examples: (title, [(strategy, ranks)]).
-    pub curves: Vec<(String, Vec<(String, Vec<usize>)>)>,
+    pub curves: Vec<ExampleCurves>,
 }
 
 impl EvaluationReport {
