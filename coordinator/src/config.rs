@@ -22,6 +22,7 @@ pub struct CoordinatorConfig {
     pub assign_timeout_ms: u64,
     pub restart_grace_ms: u64,
     pub dispatch_period_ms: u64,
+    pub prior_strength: f64,
 }
 
 impl Default for CoordinatorConfig {
@@ -34,6 +35,7 @@ impl Default for CoordinatorConfig {
             assign_timeout_ms: 10_000,
             restart_grace_ms: 5_000,
             dispatch_period_ms: 100,
+            prior_strength: 200.0,
         }
     }
 }
@@ -73,6 +75,9 @@ impl CoordinatorConfig {
         }
         if !(10..=10_000).contains(&self.dispatch_period_ms) {
             return bad(format!("dispatch_period_ms: {} outside 10..=10000", self.dispatch_period_ms));
+        }
+        if !(self.prior_strength.is_finite() && (1.0..=1e6).contains(&self.prior_strength)) {
+            return bad(format!("prior_strength: {} outside 1..=1000000", self.prior_strength));
         }
         if self.assign_timeout_ms < 100 || self.restart_grace_ms > 600_000 {
             return bad("assign_timeout_ms must be ≥ 100 and restart_grace_ms ≤ 600000".into());

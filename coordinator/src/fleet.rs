@@ -11,7 +11,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 use protocol::messages::client_to_coordinator::Request;
-use protocol::messages::coordinator_to_client::{ErrorKind, ProgramSummary, Reply};
+use protocol::messages::coordinator_to_client::{ErrorKind, FleetPrior, ProgramSummary, Reply};
+use protocol::ShelfProgram;
+use robot_agent::inference::prior::{PriorParams, FLEET_SPACE};
+use robot_agent::inference::{HypothesisSpace, Prior};
 use protocol::messages::coordinator_to_robot::Command;
 use protocol::messages::robot_to_coordinator::{JobEvent, JobReport};
 use protocol::{JobId, JobRecord, JobSpec, JobState, Progress, ProgramRef, Quantity, RestockJob, RobotId, RobotState, RobotStatus, StoreId, TimestampMs};
@@ -55,6 +58,8 @@ pub struct FleetRules {
     pub max_attempts: u32,
     pub assign_timeout_ms: u64,
     pub restart_grace_ms: u64,
+    /// α of the learned prior: how many confirmed programs Table I is worth.
+    pub prior_strength: f64,
 }
 
 struct RobotEntry {
@@ -77,6 +82,11 @@ pub struct Fleet {
     /// Jobs in flight when the store was loaded, awaiting reconciliation.
     in_flight_at_load: Vec<(JobId, u32)>,
     reconciled: bool,
+    space: HypothesisSpace,
+    table_i: Prior,
+    prior: FleetPrior,
+    /// Set when the prior changed and agents have not been told yet.
+    prior_changed: bool,
 }
 
 fn error(kind: ErrorKind, message: impl Into<String>) -> Reply {
@@ -109,7 +119,24 @@ impl Fleet {
                 (entry.state.robot.clone(), entry)
             })
             .collect();
-        let mut fleet = Fleet { store, rules, metrics, robots, jobs, started_ms: now, in_flight_at_load: Vec::new(), reconciled: false };
+        let space = HypothesisSpace::new(true);
+        let table_i = Prior::table_i(&space, PriorParams::default());
+        let prior = FleetPrior { revision: 0, space: FLEET_SPACE.into(), probabilities: table_i.probabilities().to_vec(), programs_learned: 0 };
+        let mut fleet = Fleet {
+            store,
+            rules,
+            metrics,
+            robots,
+            jobs,
+            started_ms: now,
+            in_flight_at_load: Vec::new(),
+            reconciled: false,
+            space,
+            table_i,
+            prior,
+            prior_changed: false,
+        };
+        fleet.relearn_prior()?;
         // Robots keep holding their in-flight jobs until reconciliation.
         let held: Vec<(RobotId, JobId, u32)> = fleet
             .jobs
@@ -126,6 +153,88 @@ impl Fleet {
             fleet.in_flight_at_load.push((job, attempt));
         }
         Ok(fleet)
+    }
+
+    /// Recomputes the fleet prior from the newest version of every stored
+    /// program (each program counts once): see [`Prior::learned`].
+    fn relearn_prior(&mut self) -> Result<(), StoreError> {
+        let mut counts = vec![0u32; self.space.len()];
+        let mut learned = 0u32;
+        for program in self.store.latest_programs()? {
+            if let Some(i) = self.space.classify(&program.goal) {
+                counts[i] += 1;
+                learned += 1;
+            }
+        }
+        let prior = Prior::learned(&self.table_i, &counts, self.rules.prior_strength).unwrap_or_else(|| self.table_i.clone());
+        if learned != self.prior.programs_learned || self.prior.revision == 0 {
+            self.prior = FleetPrior {
+                revision: self.prior.revision + 1,
+                space: FLEET_SPACE.into(),
+                probabilities: prior.probabilities().to_vec(),
+                programs_learned: learned,
+            };
+            self.prior_changed = true;
+        }
+        Ok(())
+    }
+
+    /// The current fleet prior.
+    pub fn prior(&self) -> &FleetPrior {
+        &self.prior
+    }
+
+    /// The prior, once after each change, for publishing to the agents.
+    pub fn take_prior_update(&mut self) -> Option<FleetPrior> {
+        std::mem::take(&mut self.prior_changed).then(|| self.prior.clone())
+    }
+
+    /// Stores a bundle of programs, all or nothing.
+    fn import(&mut self, mut programs: Vec<ShelfProgram>) -> Reply {
+        programs.sort_by(|a, b| (&a.id, a.version).cmp(&(&b.id, b.version)));
+        let mut fresh: Vec<&ShelfProgram> = Vec::new();
+        let mut unchanged = 0u32;
+        let mut next: BTreeMap<protocol::ProgramId, u32> = BTreeMap::new();
+        for program in &programs {
+            let existing = match self.store.program(&program.id, program.version) {
+                Ok(found) => found,
+                Err(e) => return store_error(e),
+            };
+            match existing {
+                Some(stored) if stored == *program => unchanged += 1,
+                Some(_) => {
+                    return error(ErrorKind::Conflict, format!("{} differs from the stored version; nothing imported", program.reference()));
+                }
+                None => {
+                    let expected = match next.get(&program.id) {
+                        Some(v) => *v,
+                        None => match self.store.latest_program(&program.id) {
+                            Ok(latest) => latest.map_or(1, |p| p.version + 1),
+                            Err(e) => return store_error(e),
+                        },
+                    };
+                    if program.version != expected {
+                        return error(
+                            ErrorKind::Conflict,
+                            format!("{}: the next version here is v{expected}; nothing imported", program.reference()),
+                        );
+                    }
+                    next.insert(program.id.clone(), expected + 1);
+                    fresh.push(program);
+                }
+            }
+        }
+        for program in &fresh {
+            if let Err(e) = self.store.put_program(program) {
+                // Checked above; only a storage failure gets here.
+                return store_error(e);
+            }
+        }
+        if let Err(e) = self.relearn_prior() {
+            tracing::error!(error = %e, "cannot relearn the prior");
+        }
+        tracing::info!(stored = fresh.len(), unchanged, "programs imported");
+        Reply::Imported { stored: fresh.len() as u32, unchanged }
     }
 
     pub fn metrics(&self) -> &Arc<Metrics> {
@@ -158,10 +267,20 @@ impl Fleet {
             Request::UploadProgram(program) => match self.store.put_program(&program) {
                 Ok(()) => {
                     tracing::info!(program = %program.reference(), "program stored");
+                    if let Err(e) = self.relearn_prior() {
+                        tracing::error!(error = %e, "cannot relearn the prior");
+                    }
                     Reply::ProgramStored(program.reference())
                 }
                 Err(e) => store_error(e),
             },
+            Request::ListProgramVersions(id) => match self.store.program_versions(&id) {
+                Ok(list) if list.is_empty() => error(ErrorKind::NotFound, format!("no program {id}")),
+                Ok(list) => Reply::ProgramVersions(list),
+                Err(e) => store_error(e),
+            },
+            Request::ImportPrograms(programs) => self.import(programs),
+            Request::GetPrior => Reply::Prior(self.prior.clone()),
             Request::GetProgram { id, version } => {
                 let found = match version {
                     Some(v) => self.store.program(&id, v),
@@ -593,7 +712,7 @@ mod tests {
     const T0: TimestampMs = 1_000_000;
 
     fn rules() -> FleetRules {
-        FleetRules { max_attempts: 2, assign_timeout_ms: 5_000, restart_grace_ms: 2_000 }
+        FleetRules { max_attempts: 2, assign_timeout_ms: 5_000, restart_grace_ms: 2_000, prior_strength: 200.0 }
     }
 
     fn fleet_with_program() -> Fleet {
@@ -770,6 +889,56 @@ mod tests {
         assert_eq!(fleet.job(&job).unwrap().progress, Progress { placed: 1, total: 3 });
         fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 2, JobEvent::Completed { placed: 2 }), T0 + 6);
         assert_eq!(fleet.job(&job).unwrap().progress, Progress { placed: 3, total: 3 });
+    }
+
+    #[test]
+    fn prior_learns_from_confirmed_programs() {
+        let mut fleet = fleet_with_program();
+        let first = fleet.take_prior_update().expect("initial prior announced");
+        assert_eq!(first.programs_learned, 1);
+        assert!(fleet.take_prior_update().is_none());
+        let mut cans = crate::demo::sample_programs()[0].clone();
+        let space = HypothesisSpace::new(true);
+        let i = space.classify(&cans.goal).unwrap();
+        fleet.handle_request(Request::UploadProgram(cans.clone()), T0);
+        let second = fleet.take_prior_update().expect("prior changed");
+        assert_eq!((second.revision, second.programs_learned), (first.revision + 1, 2));
+        assert!(second.probabilities[i] > first.probabilities[i]);
+        // A new version of the same program does not count twice.
+        cans.version = 2;
+        cans.provenance.parent_version = Some(1);
+        fleet.handle_request(Request::UploadProgram(cans), T0);
+        assert!(fleet.take_prior_update().is_none());
+    }
+
+    #[test]
+    fn import_is_all_or_nothing() {
+        let mut fleet = fleet_with_program();
+        let boxes = crate::demo::sample_programs()[1].clone();
+        let cans = crate::demo::sample_programs()[0].clone();
+        let mut boxes_v2 = boxes.clone();
+        boxes_v2.version = 2;
+        boxes_v2.provenance.parent_version = Some(1);
+        boxes_v2.goal.columns = 2;
+        // Same v1 again, a new v2 and a new program: stored 2, unchanged 1.
+        let (reply, _) = fleet.handle_request(Request::ImportPrograms(vec![boxes_v2.clone(), cans.clone(), boxes.clone()]), T0);
+        assert_eq!(reply, Reply::Imported { stored: 2, unchanged: 1 });
+        // A conflicting v1 makes the whole bundle fail: the new program in it is not stored.
+        let mut other = cans.clone();
+        other.id = ProgramId::new("soda").unwrap();
+        let mut clash = boxes.clone();
+        clash.goal.stacks = 1;
+        clash.goal.columns = 1;
+        let (reply, _) = fleet.handle_request(Request::ImportPrograms(vec![other.clone(), clash]), T0);
+        assert!(matches!(reply, Reply::Error { kind: ErrorKind::Conflict, .. }), "{reply:?}");
+        let (reply, _) = fleet.handle_request(Request::GetProgram { id: other.id.clone(), version: None }, T0);
+        assert!(matches!(reply, Reply::Error { kind: ErrorKind::NotFound, .. }));
+        // A gap in versions is refused too.
+        let mut v4 = boxes.clone();
+        v4.version = 4;
+        v4.provenance.parent_version = Some(2);
+        let (reply, _) = fleet.handle_request(Request::ImportPrograms(vec![v4]), T0);
+        assert!(matches!(reply, Reply::Error { kind: ErrorKind::Conflict, .. }), "{reply:?}");
     }
 
     #[test]

@@ -5,7 +5,7 @@ use std::future::Future;
 use std::sync::Arc;
 use std::time::Duration;
 
-use protocol::keys::{Channel, RobotKey, COORDINATOR_API};
+use protocol::keys::{Channel, RobotKey, COORDINATOR_API, FLEET_PRIOR};
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::{ErrorKind, Reply};
 use protocol::messages::robot_to_coordinator::RobotMessage;
@@ -78,7 +78,12 @@ async fn serve(
     metrics: Arc<Metrics>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<(), CoordinatorError> {
-    let rules = FleetRules { max_attempts: config.max_attempts, assign_timeout_ms: config.assign_timeout_ms, restart_grace_ms: config.restart_grace_ms };
+    let rules = FleetRules {
+        max_attempts: config.max_attempts,
+        assign_timeout_ms: config.assign_timeout_ms,
+        restart_grace_ms: config.restart_grace_ms,
+        prior_strength: config.prior_strength,
+    };
     let mut fleet = Fleet::load(store.clone(), rules, metrics.clone(), now_ms())?;
     let states = session.declare_subscriber(Channel::State.all_robots()).await?;
     let events = session.declare_subscriber(Channel::Event.all_robots()).await?;
@@ -186,6 +191,11 @@ async fn serve(
         }
         if dispatch {
             outbound.extend(fleet.dispatch(now_ms()));
+        }
+        if let Some(prior) = fleet.take_prior_update() {
+            if let Err(e) = session.put(FLEET_PRIOR, wire::encode(&Reply::Prior(prior))).congestion_control(CongestionControl::Block).await {
+                tracing::warn!(error = %e, "prior not published");
+            }
         }
         for Outbound { store, robot, command } in outbound {
             let key = RobotKey::new(&store, &robot, Channel::Command).to_string();

@@ -6,6 +6,7 @@
 //! shelf/<store>/robot/<robot>/command   coordinator → robot
 //! shelf/<store>/robot/<robot>/alive     the robot's liveliness token
 //! shelf/coordinator/api                 the coordinator's request queryable
+//! shelf/fleet/prior                     coordinator → agents, the learned prior
 //! ```
 //!
 //! Like zenoh's `kedefine!` formats, each key is a typed value with one
@@ -24,6 +25,8 @@ use crate::validate::ValidationError;
 pub const ROOT: &str = "shelf";
 /// The coordinator's API queryable.
 pub const COORDINATOR_API: &str = "shelf/coordinator/api";
+/// Where the coordinator publishes the fleet prior (a `Reply::Prior`).
+pub const FLEET_PRIOR: &str = "shelf/fleet/prior";
 
 /// The per-robot channels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

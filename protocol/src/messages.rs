@@ -138,7 +138,18 @@ pub mod client_to_coordinator {
         ListRobots,
         PauseRobot(RobotId),
         ResumeRobot(RobotId),
+        /// Every version of one program, oldest first.
+        ListProgramVersions(ProgramId),
+        /// Store a bundle of programs exported elsewhere: all or nothing.
+        /// A version already stored must be identical; new versions must
+        /// continue each program's sequence.
+        ImportPrograms(Vec<ShelfProgram>),
+        /// The fleet's current prior over arrangements.
+        GetPrior,
     }
+
+    /// Most programs one import may carry.
+    pub const MAX_IMPORT: usize = 1000;
 
     impl Validate for Request {
         fn validate(&self) -> Result<(), ValidationError> {
@@ -156,6 +167,15 @@ pub mod client_to_coordinator {
                 Request::GetJob(id) | Request::CancelJob(id) => id.validate(),
                 Request::ListJobs { limit, .. } => in_range("limit", (*limit).into(), 1.0, MAX_PAGE.into()),
                 Request::PauseRobot(id) | Request::ResumeRobot(id) => id.validate(),
+                Request::ListProgramVersions(id) => id.validate(),
+                Request::ImportPrograms(programs) => {
+                    if programs.is_empty() {
+                        return Err(ValidationError::Empty { field: "import.programs" });
+                    }
+                    crate::validate::bounded_len("import.programs", programs.len(), MAX_IMPORT)?;
+                    programs.validate()
+                }
+                Request::GetPrior => Ok(()),
             }
         }
     }
@@ -202,6 +222,43 @@ pub mod coordinator_to_client {
         Robots(Vec<RobotState>),
         Done,
         Error { kind: ErrorKind, message: String },
+        ProgramVersions(Vec<ShelfProgram>),
+        /// Import result: versions newly stored and versions already present.
+        Imported { stored: u32, unchanged: u32 },
+        Prior(FleetPrior),
+    }
+
+    /// The fleet's prior over arrangements, as weights in the enumeration
+    /// order of the agents' hypothesis space (`space` names it). Published
+    /// on [`crate::keys::FLEET_PRIOR`] whenever it changes.
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    pub struct FleetPrior {
+        /// Grows with every change.
+        pub revision: u64,
+        /// The hypothesis space the weights are ordered by.
+        pub space: String,
+        /// Normalized probabilities, one per hypothesis.
+        pub probabilities: Vec<f64>,
+        /// Confirmed programs the prior has learned from.
+        pub programs_learned: u32,
+    }
+
+    impl Validate for FleetPrior {
+        fn validate(&self) -> Result<(), ValidationError> {
+            crate::validate::text("prior.space", &self.space, 64)?;
+            crate::validate::bounded_len("prior.probabilities", self.probabilities.len(), 4096)?;
+            if self.probabilities.is_empty() {
+                return Err(ValidationError::Empty { field: "prior.probabilities" });
+            }
+            for p in &self.probabilities {
+                crate::validate::in_range("prior.probabilities", *p, 0.0, 1.0)?;
+            }
+            let total: f64 = self.probabilities.iter().sum();
+            if (total - 1.0).abs() > 1e-6 {
+                return Err(ValidationError::Invalid { field: "prior.probabilities", reason: format!("sum {total}, expected 1") });
+            }
+            Ok(())
+        }
     }
 
     impl Validate for Reply {
@@ -214,7 +271,9 @@ pub mod coordinator_to_client {
                 Reply::Job(record) => record.validate(),
                 Reply::Jobs { jobs, .. } => jobs.validate(),
                 Reply::Robots(robots) => robots.validate(),
-                Reply::Done | Reply::Error { .. } => Ok(()),
+                Reply::Done | Reply::Error { .. } | Reply::Imported { .. } => Ok(()),
+                Reply::ProgramVersions(list) => list.validate(),
+                Reply::Prior(prior) => prior.validate(),
             }
         }
     }

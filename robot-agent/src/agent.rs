@@ -9,7 +9,8 @@ use std::time::{Duration, Instant};
 
 use protocol::keys::{Channel, RobotKey};
 use protocol::messages::client_to_coordinator::Request;
-use protocol::messages::coordinator_to_client::Reply;
+use protocol::keys::FLEET_PRIOR;
+use protocol::messages::coordinator_to_client::{FleetPrior, Reply};
 use protocol::messages::coordinator_to_robot::Command;
 use protocol::messages::robot_to_coordinator::{JobEvent, JobReport, RobotMessage, SlotIndex};
 use protocol::{now_ms, wire, JobId, ProgramRef, Progress, RestockJob, RobotId, RobotState, RobotStatus, ShelfProgram, StoreId};
@@ -62,6 +63,9 @@ pub struct AgentSummary {
     pub report_retries: u64,
     /// Reports still undelivered when the agent stopped.
     pub reports_undelivered: usize,
+    /// The newest fleet prior received (teaching sessions on this robot
+    /// rank with it).
+    pub prior: Option<FleetPrior>,
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -91,6 +95,7 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
     let token = session.liveliness().declare_token(key(Channel::Alive)).await?;
     let commands = session.declare_subscriber(key(Channel::Command)).await?;
     let state_pub = session.declare_publisher(key(Channel::State)).await?;
+    let prior_updates = session.declare_subscriber(FLEET_PRIOR).await?;
     let (outbox, outbox_rx) = mpsc::unbounded_channel::<JobReport>();
     let delivery = tokio::spawn(deliver_reports(session.clone(), key(Channel::Event), config.request_timeout, outbox_rx));
     tracing::info!(robot = %config.robot, store = %config.store, "agent online");
@@ -99,6 +104,12 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
     let programs: ProgramCache = Arc::default();
     let (events_tx, mut events_rx) = mpsc::channel::<(JobId, u32, JobEvent)>(64);
     let mut summary = AgentSummary::default();
+    // The current prior on connect; later changes arrive on FLEET_PRIOR.
+    match transport::request(&session, &Request::GetPrior, config.request_timeout).await {
+        Ok(Reply::Prior(prior)) => summary.prior = accept_prior(prior, None),
+        Ok(other) => tracing::warn!(?other, "unexpected reply to the prior request"),
+        Err(error) => tracing::warn!(%error, "no fleet prior yet; using Table I"),
+    }
     let mut current: Option<Current> = None;
     let mut paused = false;
     let mut battery: f32 = 1.0;
@@ -172,6 +183,18 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
                     }
                 }
             }
+            sample = prior_updates.recv_async() => {
+                let Ok(sample) = sample else { break };
+                match wire::decode_valid::<Reply>(&sample.payload().to_bytes()) {
+                    Ok(Reply::Prior(prior)) => {
+                        if let Some(p) = accept_prior(prior, summary.prior.as_ref()) {
+                            tracing::info!(robot = %config.robot, revision = p.revision, learned = p.programs_learned, "fleet prior updated");
+                            summary.prior = Some(p);
+                        }
+                    }
+                    _ => tracing::warn!(robot = %config.robot, "malformed prior update dropped"),
+                }
+            }
             Some((job, attempt, event)) = events_rx.recv() => {
                 let Some(cur) = current.as_mut().filter(|c| c.job == job && c.attempt == attempt) else { continue };
                 let seq_now = cur.next_seq;
@@ -234,6 +257,20 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
     let _ = session.close().await;
     tracing::info!(robot = %config.robot, ?summary, "agent stopped");
     Ok(summary)
+}
+
+/// Keeps a prior only if it is for our hypothesis space and newer than the
+/// one held.
+fn accept_prior(prior: FleetPrior, held: Option<&FleetPrior>) -> Option<FleetPrior> {
+    let expected = crate::inference::HypothesisSpace::new(true).len();
+    if prior.space != crate::inference::prior::FLEET_SPACE || prior.probabilities.len() != expected {
+        tracing::warn!(space = prior.space, len = prior.probabilities.len(), "prior for another hypothesis space ignored");
+        return None;
+    }
+    match held {
+        Some(h) if h.revision >= prior.revision => None,
+        _ => Some(prior),
+    }
 }
 
 fn queue_report(outbox: &mpsc::UnboundedSender<JobReport>, robot: &RobotId, job: &JobId, attempt: u32, seq: u32, event: JobEvent) {

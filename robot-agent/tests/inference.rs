@@ -151,3 +151,44 @@ proptest! {
         prop_assert!(p > 0.0, "ground truth {:?} ruled out by {:?}", truth, session.view().observation);
     }
 }
+
+/// What a fleet prior buys: programs taught in a store whose habits differ
+/// from Table I (one-row spaced facings of 3 columns, and 2 columns stacked
+/// 4 high) get cheaper to teach as the prior learns from each confirmed
+/// program: from 2–3 actions to a single selection.
+#[test]
+fn teaching_gets_cheaper_as_the_fleet_prior_learns_a_stores_habits() {
+    use robot_agent::inference::strategies::Strategy as Teaching;
+    let space = HypothesisSpace::new(false);
+    let table_i = Prior::table_i(&space, PriorParams::default());
+    let habits = [
+        Hypothesis { rows: RowClass::One, columns: 3, stacks: 1, row_gap: None, column_gap: Some(GapClass::Spaced), layout: None },
+        Hypothesis { rows: RowClass::Fill, columns: 2, stacks: 4, row_gap: Some(GapClass::Touching), column_gap: Some(GapClass::Touching), layout: Some(Layout::Grid) },
+    ];
+    let habit_index: Vec<usize> = habits.iter().map(|h| space.index_of(h).unwrap()).collect();
+    let mut counts = vec![0u32; space.len()];
+    let mut steps = Vec::new();
+    for k in 0..100 {
+        let prior = Prior::learned(&table_i, &counts, 200.0).unwrap();
+        let teacher = Teacher::new(&space, &prior, EvalConfig::default());
+        let truth = habit_index[k % habits.len()];
+        steps.push(teacher.run(Teaching::Pas, true, truth).steps);
+        counts[truth] += 1; // the confirmed program is learned
+    }
+    // With the fleet's default strength α = 200, the store's habits reach
+    // the top 4 suggestions after a few dozen confirmed programs.
+    let mean = |s: &[u32]| f64::from(s.iter().sum::<u32>()) / s.len() as f64;
+    let (first, last) = (mean(&steps[..10]), mean(&steps[70..]));
+    assert!(first >= 2.0, "{steps:?}");
+    assert!(last <= 1.0, "late programs should need one step (a selection): {steps:?}");
+}
+
+#[test]
+fn goals_classify_into_their_hypothesis() {
+    let space = HypothesisSpace::new(true);
+    let goal = Arrangement { rows: Rows::Count(3), columns: 3, stacks: 1, layout: Layout::OffGrid, column_gap: Gap(0.02), ..Arrangement::default() };
+    let h = space.get(space.classify(&goal).unwrap());
+    assert_eq!(h, Hypothesis { rows: RowClass::Fill, columns: 3, stacks: 1, row_gap: Some(GapClass::Touching), column_gap: Some(GapClass::Spaced), layout: Some(Layout::OffGrid) });
+    let single = Arrangement { rows: Rows::Count(1), ..Arrangement::default() };
+    assert_eq!(space.get(space.classify(&single).unwrap()).rows, RowClass::One);
+}

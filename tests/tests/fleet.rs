@@ -295,3 +295,32 @@ async fn program_taught_in_store_a_is_executed_by_a_robot_in_store_b() {
     agent.stop().await;
     within(10, "shutdown", coordinator.shutdown()).await.unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn agents_receive_the_fleet_prior_on_connect_and_when_it_changes() {
+    let dir = tempfile::tempdir().unwrap();
+    let coordinator = start_coordinator(dir.path()).await;
+    let world = SimWorld::new();
+    let op = operator(&coordinator.endpoints).await;
+    call(&op, Request::UploadProgram(cans_program())).await.unwrap();
+    let agent = Agent::spawn("fetch-1", "store-a", &coordinator.endpoints, PER_ITEM, &world);
+    // Wait for the agent to be online, then teach a second program.
+    within(10, "robot online", async {
+        loop {
+            if let Ok(Reply::Robots(r)) = call(&op, Request::ListRobots).await {
+                if !r.is_empty() {
+                    break;
+                }
+            }
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    })
+    .await;
+    call(&op, Request::UploadProgram(boxes_program())).await.unwrap();
+    let Reply::Prior(current) = call(&op, Request::GetPrior).await.unwrap() else { panic!() };
+    assert_eq!(current.programs_learned, 2);
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let summary = agent.stop().await;
+    assert_eq!(summary.prior.expect("agent has the prior"), current);
+    within(10, "shutdown", coordinator.shutdown()).await.unwrap();
+}

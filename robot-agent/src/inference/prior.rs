@@ -93,6 +93,30 @@ impl Prior {
     }
 }
 
+/// The hypothesis space the fleet prior is expressed in: ours, with the row
+/// layout ([`HypothesisSpace::new`] with `true`).
+pub const FLEET_SPACE: &str = "tau-layout/1";
+
+impl Prior {
+    /// The prior learned from confirmed programs: the posterior mean of a
+    /// Dirichlet whose base measure is `base` with strength `alpha`,
+    ///
+    /// P(τ) = (α · P₀(τ) + c(τ)) / (α + N),
+    ///
+    /// where c(τ) counts confirmed programs whose goal falls in τ and N is
+    /// their total. With α = 200 the fleet's own programs weigh as much as
+    /// Table I once it has confirmed 200 of them; every hypothesis keeps a
+    /// non-zero probability. `None` if `counts` does not match the space or
+    /// `alpha` is not positive.
+    pub fn learned(base: &Prior, counts: &[u32], alpha: f64) -> Option<Prior> {
+        if counts.len() != base.len() || !(alpha.is_finite() && alpha > 0.0) {
+            return None;
+        }
+        let weights = base.probabilities.iter().zip(counts).map(|(p, &c)| alpha * p + f64::from(c)).collect();
+        Prior::from_weights(weights)
+    }
+}
+
 fn table_i_weight(h: &Hypothesis, p: &PriorParams, with_layout: bool) -> f64 {
     let cell = TABLE_I[usize::from(h.columns - 1)][usize::from(h.stacks - 1)];
     let mut w = if cell > 0.0 { cell } else { p.zero_cell };

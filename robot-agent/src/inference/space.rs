@@ -99,6 +99,31 @@ impl HypothesisSpace {
         self.hypotheses[index]
     }
 
+    /// The hypothesis a goal arrangement falls in: an exact count of two or
+    /// more rows counts as "fill" (the paper's n = 2), gaps become touching
+    /// or spaced, interleaving (outside the space) counts as a grid. `None`
+    /// only for an arrangement outside the bounds.
+    pub fn classify(&self, goal: &protocol::Arrangement) -> Option<usize> {
+        let rows = match goal.rows {
+            protocol::Rows::Count(1) => RowClass::One,
+            _ => RowClass::Fill,
+        };
+        let gap = |g: protocol::Gap| if g.is_touching() { GapClass::Touching } else { GapClass::Spaced };
+        let h = Hypothesis {
+            rows,
+            columns: goal.columns,
+            stacks: goal.stacks,
+            row_gap: (rows == RowClass::Fill).then(|| gap(goal.row_gap)),
+            column_gap: (goal.columns > 1).then(|| gap(goal.column_gap)),
+            layout: match (rows, self.with_layout, goal.layout) {
+                (RowClass::One, _, _) => None,
+                (RowClass::Fill, true, Layout::OffGrid) => Some(Layout::OffGrid),
+                (RowClass::Fill, _, _) => Some(Layout::Grid),
+            },
+        };
+        self.index_of(&h)
+    }
+
     /// The index of `h`, if it is in the space.
     pub fn index_of(&self, h: &Hypothesis) -> Option<usize> {
         self.hypotheses.iter().position(|x| x == h)
