@@ -10,8 +10,10 @@ pub enum CoordinatorError {
     Store(#[from] skill_store::StoreError),
     #[error("zenoh: {0}")]
     Zenoh(String),
-    #[error("agent: {0}")]
+    #[error(transparent)]
     Agent(#[from] robot_agent::AgentError),
+    #[error("bundle: {0}")]
+    Bundle(String),
 }
 
 impl From<zenoh::Error> for CoordinatorError {

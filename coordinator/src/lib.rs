@@ -13,8 +13,12 @@
 //! - [`server`]: the Zenoh event loop around [`fleet::Fleet`]; [`server::run`]
 //!   with graceful shutdown and [`server::start`] for embedding.
 //! - [`demo`]: the demo fleet (coordinator plus simulated agents).
+//! - [`client`]: a typed API client for operator tools (the CLI).
+//! - [`bundle`]: self-contained JSON bundles of programs (export/import).
 //! - [`error`]: the crate's error type.
 
+pub mod bundle;
+pub mod client;
 pub mod config;
 pub mod demo;
 pub mod error;

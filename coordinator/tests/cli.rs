@@ -179,3 +179,126 @@ mod crash {
         child.wait().unwrap();
     }
 }
+
+mod operator_cli {
+    //! `coordinator job|robots|program|priors` against a served coordinator.
+
+    use std::process::{Command, Stdio};
+    use std::time::Duration;
+
+    use coordinator::bundle::ProgramBundle;
+    use protocol::*;
+    use robot_agent::sim::SimulatedRobot;
+    use robot_agent::AgentConfig;
+
+    fn cli(endpoint: &str, args: &[&str]) -> (bool, String, String) {
+        let out = Command::new(env!("CARGO_BIN_EXE_coordinator"))
+            .args(args)
+            .args(["--connect", endpoint, "--timeout-s", "5"])
+            .output()
+            .expect("binary runs");
+        (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+    }
+
+    fn json(endpoint: &str, args: &[&str]) -> serde_json::Value {
+        let mut all = args.to_vec();
+        all.push("--json");
+        let (ok, stdout, stderr) = cli(endpoint, &all);
+        assert!(ok, "{args:?}: {stderr}");
+        serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{args:?}: {e}: {stdout}"))
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn operator_commands_manage_programs_jobs_and_robots() {
+        let dir = tempfile::tempdir().unwrap();
+        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        let mut server = Command::new(env!("CARGO_BIN_EXE_coordinator"))
+            .args(["serve", "--data", dir.path().join("data").to_str().unwrap(), "--listen", &endpoint])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(500));
+
+        // Import the sample programs from a bundle; again: nothing new.
+        let bundle_path = dir.path().join("samples.json");
+        std::fs::write(&bundle_path, ProgramBundle::new(coordinator::demo::sample_programs()).to_json()).unwrap();
+        let imported = json(&endpoint, &["program", "import", bundle_path.to_str().unwrap()]);
+        assert_eq!(imported, serde_json::json!({ "stored": 2, "unchanged": 0 }));
+        let again = json(&endpoint, &["program", "import", bundle_path.to_str().unwrap()]);
+        assert_eq!(again, serde_json::json!({ "stored": 0, "unchanged": 2 }));
+        // A conflicting bundle is rejected whole; a malformed file never leaves the machine.
+        let mut programs = coordinator::demo::sample_programs();
+        programs[0].goal.columns = 1;
+        let mut extra = programs[1].clone();
+        extra.id = ProgramId::new("soda-cans").unwrap();
+        programs.push(extra);
+        let conflict = dir.path().join("conflict.json");
+        std::fs::write(&conflict, ProgramBundle::new(programs).to_json()).unwrap();
+        let (ok, _, stderr) = cli(&endpoint, &["program", "import", conflict.to_str().unwrap()]);
+        assert!(!ok && stderr.contains("differs from the stored version"), "{stderr}");
+        let bad = dir.path().join("bad.json");
+        std::fs::write(&bad, b"{\"format\": 3}").unwrap();
+        let (ok, _, stderr) = cli(&endpoint, &["program", "import", bad.to_str().unwrap()]);
+        assert!(!ok && stderr.contains("not a program bundle"), "{stderr}");
+        let list = json(&endpoint, &["program", "list"]);
+        assert_eq!(list.as_array().unwrap().len(), 2, "the conflicting bundle's new program was not stored");
+        let cans = json(&endpoint, &["program", "list", "--product", "CAN"]);
+        assert_eq!(cans[0]["id"], "tin-cans");
+
+        // Export round-trips into a bundle with every version.
+        let out = dir.path().join("export.json");
+        let (ok, _, stderr) = cli(&endpoint, &["program", "export", "--out", out.to_str().unwrap()]);
+        assert!(ok, "{stderr}");
+        let exported = ProgramBundle::from_json(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        assert_eq!(exported.programs.len(), 2);
+
+        // Jobs: submit, list, show, cancel; a robot completes one.
+        let first = json(&endpoint, &["job", "submit", "--store", "store-a", "--program", "cereal-boxes", "--priority", "7"]);
+        let second = json(&endpoint, &["job", "submit", "--store", "store-a", "--program", "tin-cans", "--aisle", "2", "--start-in-s", "3600"]);
+        let (first, second) = (first["job"].as_str().unwrap().to_string(), second["job"].as_str().unwrap().to_string());
+        let (ok, _, stderr) = cli(&endpoint, &["job", "submit", "--store", "store-a", "--program", "nope"]);
+        assert!(!ok && stderr.contains("no program nope"), "{stderr}");
+        let (ok, _, stderr) = cli(&endpoint, &["job", "submit", "--store", "bad/store", "--program", "tin-cans"]);
+        assert!(!ok && stderr.contains("--store"), "{stderr}");
+
+        let (stop, mut stopped) = tokio::sync::watch::channel(false);
+        let mut config = AgentConfig::new(RobotId::new("fetch-1").unwrap(), StoreId::new("store-a").unwrap(), vec![endpoint.clone()]);
+        config.state_period = Duration::from_millis(100);
+        let agent = tokio::spawn(robot_agent::run(config, SimulatedRobot::standalone(Duration::from_millis(5)), async move {
+            let _ = stopped.wait_for(|s| *s).await;
+        }));
+        let deadline = std::time::Instant::now() + Duration::from_secs(30);
+        loop {
+            let record = json(&endpoint, &["job", "show", &first]);
+            if record["state"].get("Completed").is_some() {
+                break;
+            }
+            assert!(std::time::Instant::now() < deadline, "job did not complete: {record}");
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        // The second job waits for its start time; cancel it.
+        let (ok, stdout, _) = cli(&endpoint, &["job", "cancel", &second]);
+        assert!(ok && stdout.contains("cancelled"), "{stdout}");
+        let jobs = json(&endpoint, &["job", "list", "--state", "cancelled"]);
+        assert_eq!(jobs.as_array().unwrap().len(), 1);
+        let (ok, _, stderr) = cli(&endpoint, &["job", "cancel", &second]);
+        assert!(!ok && stderr.contains("already cancelled"), "{stderr}");
+        let (ok, table, _) = cli(&endpoint, &["job", "list"]);
+        assert!(ok && table.contains(&first) && table.contains("completed"), "{table}");
+
+        let robots = json(&endpoint, &["robots"]);
+        assert_eq!(robots[0]["robot"], "fetch-1");
+        let (ok, _, stderr) = cli(&endpoint, &["robot", "pause", "fetch-404"]);
+        assert!(!ok && stderr.contains("no robot fetch-404"), "{stderr}");
+        let priors = json(&endpoint, &["priors", "--top", "3"]);
+        assert_eq!(priors["programs_learned"], 2);
+        assert_eq!(priors["top"].as_array().unwrap().len(), 3);
+
+        let _ = stop.send(true);
+        let _ = tokio::time::timeout(Duration::from_secs(10), agent).await;
+        server.kill().unwrap();
+        server.wait().unwrap();
+    }
+}

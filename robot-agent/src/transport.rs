@@ -15,6 +15,12 @@ use crate::error::AgentError;
 /// configured addresses, and a lease short enough that the coordinator sees a
 /// lost robot within 3 s.
 pub fn client_config(endpoints: &[String]) -> Result<zenoh::Config, AgentError> {
+    client_config_with(endpoints, None)
+}
+
+/// [`client_config`] that gives up connecting after `connect_timeout`
+/// (`None`: retry forever, as robots do; tools give up).
+pub fn client_config_with(endpoints: &[String], connect_timeout: Option<Duration>) -> Result<zenoh::Config, AgentError> {
     if endpoints.is_empty() {
         return Err(AgentError::Config("at least one --connect endpoint is needed".into()));
     }
@@ -28,15 +34,33 @@ pub fn client_config(endpoints: &[String]) -> Result<zenoh::Config, AgentError> 
     set(&mut config, "scouting/multicast/enabled", "false".into())?;
     set(&mut config, "scouting/gossip/enabled", "false".into())?;
     set(&mut config, "transport/link/tx/lease", "3000".into())?;
-    // Keep retrying the router forever: a robot outlives coordinator restarts.
-    set(&mut config, "connect/timeout_ms", "-1".into())?;
-    set(&mut config, "connect/exit_on_failure", "false".into())?;
+    match connect_timeout {
+        // Keep retrying the router forever: a robot outlives coordinator restarts.
+        None => {
+            set(&mut config, "connect/timeout_ms", "-1".into())?;
+            set(&mut config, "connect/exit_on_failure", "false".into())?;
+        }
+        Some(t) => {
+            set(&mut config, "connect/timeout_ms", t.as_millis().max(1).to_string())?;
+            set(&mut config, "connect/exit_on_failure", "true".into())?;
+        }
+    }
     Ok(config)
 }
 
-/// Opens a client session to the coordinator.
+/// Opens a client session to the coordinator, waiting for it as long as it
+/// takes (robots).
 pub async fn open_client(endpoints: &[String]) -> Result<zenoh::Session, AgentError> {
     Ok(zenoh::open(client_config(endpoints)?).await?)
+}
+
+/// Opens a client session, failing if the coordinator cannot be reached
+/// within `timeout` (operator tools).
+pub async fn open_client_within(endpoints: &[String], timeout: Duration) -> Result<zenoh::Session, AgentError> {
+    zenoh::open(client_config_with(endpoints, Some(timeout))?)
+        .await
+        // Zenoh's message names its own source file; say it plainly.
+        .map_err(|_| AgentError::Zenoh(format!("cannot reach the coordinator at {} within {timeout:?}", endpoints.join(", "))))
 }
 
 /// Sends one request to the coordinator and waits for its reply. A refusal

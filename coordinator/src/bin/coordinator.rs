@@ -7,6 +7,8 @@ use clap::{Parser, Subcommand};
 use coordinator::demo::{run_demo, DemoOptions};
 use coordinator::CoordinatorConfig;
 
+mod operator;
+
 #[derive(Parser)]
 #[command(version, about = "shelf-fleet coordinator")]
 struct Cli {
@@ -52,13 +54,64 @@ enum Cmd {
         #[arg(long, default_value_t = 600)]
         timeout_s: u64,
     },
+    /// Restocking jobs on a running coordinator.
+    Job {
+        #[command(flatten)]
+        conn: operator::Connection,
+        #[command(subcommand)]
+        command: operator::JobCmd,
+    },
+    /// The fleet's robots on a running coordinator.
+    Robots {
+        #[command(flatten)]
+        conn: operator::Connection,
+    },
+    /// Pause or resume one robot.
+    Robot {
+        #[command(flatten)]
+        conn: operator::Connection,
+        #[command(subcommand)]
+        command: operator::RobotCmd,
+    },
+    /// The program library: list, show, export, import.
+    Program {
+        #[command(flatten)]
+        conn: operator::Connection,
+        #[command(subcommand)]
+        command: operator::ProgramCmd,
+    },
+    /// The fleet's learned prior over arrangements.
+    Priors {
+        #[command(flatten)]
+        conn: operator::Connection,
+        /// How many of the most likely arrangements to show.
+        #[arg(long, default_value_t = 10)]
+        top: usize,
+    },
 }
 
-#[tokio::main]
-async fn main() -> anyhow::Result<()> {
+/// Errors end the process with one clear line (and its causes), exit code 1.
+fn main() -> std::process::ExitCode {
+    let runtime = match tokio::runtime::Runtime::new() {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: cannot start the async runtime: {e}");
+            return std::process::ExitCode::FAILURE;
+        }
+    };
+    match runtime.block_on(run()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+async fn run() -> anyhow::Result<()> {
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,zenoh=error".into()))
         .init();
     match Cli::parse().command {
         Cmd::Serve { config, data, listen } => {
@@ -90,5 +143,10 @@ async fn main() -> anyhow::Result<()> {
             println!("{}", serde_json::to_string(&report)?);
             Ok(())
         }
+        Cmd::Job { conn, command } => operator::job(conn, command).await,
+        Cmd::Robots { conn } => operator::robots(conn).await,
+        Cmd::Robot { conn, command } => operator::robot(conn, command).await,
+        Cmd::Program { conn, command } => operator::program(conn, command).await,
+        Cmd::Priors { conn, top } => operator::priors(conn, top).await,
     }
 }

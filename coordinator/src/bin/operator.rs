@@ -1,0 +1,334 @@
+//! The operator commands: talk to a running coordinator over Zenoh and
+//! print human tables, or JSON with `--json`.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use coordinator::bundle::ProgramBundle;
+use coordinator::client::Client;
+use protocol::{JobId, JobSpec, ProgramId, Quantity, RobotId, ShelfGeometry, ShelfLocation, StoreId};
+use robot_agent::inference::prior::FLEET_SPACE;
+use robot_agent::inference::HypothesisSpace;
+
+#[derive(Args, Debug)]
+pub struct Connection {
+    /// The coordinator's Zenoh endpoint.
+    #[arg(long, default_value = "tcp/127.0.0.1:7447", global = true)]
+    connect: Vec<String>,
+    /// Print JSON instead of a table.
+    #[arg(long, global = true)]
+    json: bool,
+    /// Seconds to wait for the coordinator.
+    #[arg(long, default_value_t = 5, global = true)]
+    timeout_s: u64,
+}
+
+impl Connection {
+    async fn client(&self) -> anyhow::Result<Client> {
+        Ok(Client::connect(&self.connect, Duration::from_secs(self.timeout_s.clamp(1, 600))).await?)
+    }
+}
+
+#[derive(Subcommand, Debug)]
+pub enum JobCmd {
+    /// Queue a restocking job.
+    Submit {
+        #[arg(long)]
+        store: String,
+        #[arg(long)]
+        program: String,
+        /// Program version (default: the newest).
+        #[arg(long)]
+        version: Option<u32>,
+        #[arg(long, default_value_t = 1)]
+        aisle: u16,
+        #[arg(long, default_value_t = 1)]
+        bay: u16,
+        #[arg(long, default_value_t = 1)]
+        board: u8,
+        /// Shelf width, depth and clearance in metres.
+        #[arg(long, default_value_t = 1.0)]
+        width: f64,
+        #[arg(long, default_value_t = 0.40)]
+        depth: f64,
+        #[arg(long, default_value_t = 0.35)]
+        clearance: f64,
+        /// Place this many items (default: fill every empty slot).
+        #[arg(long)]
+        items: Option<u16>,
+        /// 0 (lowest) to 9.
+        #[arg(long, default_value_t = 5)]
+        priority: u8,
+        /// Do not start before this many seconds from now.
+        #[arg(long)]
+        start_in_s: Option<u64>,
+        /// Finish within this many seconds from now (orders the queue).
+        #[arg(long)]
+        deadline_in_s: Option<u64>,
+    },
+    /// List jobs.
+    List {
+        /// Only jobs in this state (queued, assigned, running, completed, failed, cancelled).
+        #[arg(long)]
+        state: Option<String>,
+        #[arg(long)]
+        store: Option<String>,
+    },
+    /// One job with its history.
+    Show { id: String },
+    /// Cancel a queued or running job (the robot stops after its current item).
+    Cancel { id: String },
+}
+
+#[derive(Subcommand, Debug)]
+pub enum RobotCmd {
+    Pause { id: String },
+    Resume { id: String },
+}
+
+#[derive(Subcommand, Debug)]
+pub enum ProgramCmd {
+    /// The newest version of every program.
+    List {
+        /// Only programs for this product (substring, case-insensitive).
+        #[arg(long)]
+        product: Option<String>,
+    },
+    /// One program (newest version, or --version), with all its versions.
+    Show {
+        id: String,
+        #[arg(long)]
+        version: Option<u32>,
+    },
+    /// Write programs (every version) to a bundle file.
+    Export {
+        /// Program ids (default: all).
+        ids: Vec<String>,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Store the programs of a bundle file: all or nothing.
+    Import { file: PathBuf },
+}
+
+fn seconds_from_now(s: u64) -> u64 {
+    protocol::now_ms().saturating_add(s.saturating_mul(1000))
+}
+
+fn age(at_ms: u64) -> String {
+    let s = protocol::now_ms().saturating_sub(at_ms) / 1000;
+    match s {
+        0..=59 => format!("{s}s ago"),
+        60..=3599 => format!("{}m ago", s / 60),
+        _ => format!("{}h ago", s / 3600),
+    }
+}
+
+pub async fn job(conn: Connection, command: JobCmd) -> anyhow::Result<()> {
+    let client = conn.client().await?;
+    match command {
+        JobCmd::Submit { store, program, version, aisle, bay, board, width, depth, clearance, items, priority, start_in_s, deadline_in_s } => {
+            let spec = JobSpec {
+                store: StoreId::new(store).context("--store")?,
+                shelf: ShelfLocation { aisle, bay, board, geometry: ShelfGeometry { width_m: width, depth_m: depth, clearance_m: clearance } },
+                program: ProgramId::new(program).context("--program")?,
+                program_version: version,
+                quantity: items.map_or(Quantity::Fill, Quantity::Items),
+                priority,
+                not_before_ms: start_in_s.map(seconds_from_now),
+                deadline_ms: deadline_in_s.map(seconds_from_now),
+            };
+            protocol::Validate::validate(&spec)?;
+            let id = client.submit(spec).await?;
+            if conn.json {
+                println!("{}", serde_json::json!({ "job": id }));
+            } else {
+                println!("queued {id}");
+            }
+        }
+        JobCmd::List { state, store } => {
+            let jobs: Vec<_> = client
+                .jobs()
+                .await?
+                .into_iter()
+                .filter(|r| state.as_deref().is_none_or(|s| r.state.name() == s))
+                .filter(|r| store.as_deref().is_none_or(|s| r.job.store.as_str() == s))
+                .collect();
+            if conn.json {
+                println!("{}", serde_json::to_string(&jobs)?);
+            } else {
+                println!("{:<12} {:<10} {:<22} {:<10} {:>3} {:<12} {:>9} {:>10}", "JOB", "STORE", "PROGRAM", "STATE", "PRI", "ROBOT", "PLACED", "CREATED");
+                for r in &jobs {
+                    println!(
+                        "{:<12} {:<10} {:<22} {:<10} {:>3} {:<12} {:>9} {:>10}",
+                        r.job.id.as_str(),
+                        r.job.store.as_str(),
+                        r.job.program.to_string(),
+                        r.state.name(),
+                        r.job.priority,
+                        r.state.robot().map(|x| x.to_string()).unwrap_or_else(|| "-".into()),
+                        format!("{}/{}", r.progress.placed, r.progress.total),
+                        age(r.job.created_ms)
+                    );
+                }
+                println!("{} job(s)", jobs.len());
+            }
+        }
+        JobCmd::Show { id } => {
+            let record = client.job(JobId::new(id).context("job id")?).await?;
+            if conn.json {
+                println!("{}", serde_json::to_string_pretty(&record)?);
+            } else {
+                let j = &record.job;
+                println!("{}  {}  store {}  {}  priority {}", j.id, record.state.name(), j.store, j.shelf, j.priority);
+                println!("program {}  quantity {:?}  placed {}/{}  attempt {}", j.program, j.quantity, record.progress.placed, record.progress.total, record.attempt);
+                for t in &record.history {
+                    println!("  {:>10}  {:?}", age(t.at_ms), t.state);
+                }
+            }
+        }
+        JobCmd::Cancel { id } => {
+            client.cancel(JobId::new(id.clone()).context("job id")?).await?;
+            if conn.json {
+                println!("{}", serde_json::json!({ "cancelled": id }));
+            } else {
+                println!("cancelled {id}");
+            }
+        }
+    }
+    client.close().await;
+    Ok(())
+}
+
+pub async fn robots(conn: Connection) -> anyhow::Result<()> {
+    let client = conn.client().await?;
+    let robots = client.robots().await?;
+    if conn.json {
+        println!("{}", serde_json::to_string(&robots)?);
+    } else {
+        println!("{:<12} {:<10} {:<9} {:>7} {:<16} {:>9} {:>10}", "ROBOT", "STORE", "STATUS", "BATTERY", "JOB", "PLACED", "SEEN");
+        for r in &robots {
+            println!(
+                "{:<12} {:<10} {:<9} {:>6.0}% {:<16} {:>9} {:>10}",
+                r.robot.as_str(),
+                r.store.as_str(),
+                r.status.name(),
+                r.battery * 100.0,
+                r.current_job.as_ref().map(|(j, a)| format!("{j}#{a}")).unwrap_or_else(|| "-".into()),
+                format!("{}/{}", r.progress.placed, r.progress.total),
+                age(r.at_ms)
+            );
+        }
+        println!("{} robot(s)", robots.len());
+    }
+    client.close().await;
+    Ok(())
+}
+
+pub async fn robot(conn: Connection, command: RobotCmd) -> anyhow::Result<()> {
+    let client = conn.client().await?;
+    let (id, pause) = match command {
+        RobotCmd::Pause { id } => (id, true),
+        RobotCmd::Resume { id } => (id, false),
+    };
+    client.pause(RobotId::new(id.clone()).context("robot id")?, pause).await?;
+    println!("{} {id}", if pause { "paused" } else { "resumed" });
+    client.close().await;
+    Ok(())
+}
+
+pub async fn program(conn: Connection, command: ProgramCmd) -> anyhow::Result<()> {
+    // A bundle is read and checked before anything is sent.
+    let bundle = match &command {
+        ProgramCmd::Import { file } => {
+            let text = std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
+            Some(ProgramBundle::from_json(&text).with_context(|| file.display().to_string())?)
+        }
+        _ => None,
+    };
+    let client = conn.client().await?;
+    match command {
+        ProgramCmd::List { product } => {
+            let wanted = product.map(|p| p.to_lowercase());
+            let list: Vec<_> = client.programs().await?.into_iter().filter(|p| wanted.as_ref().is_none_or(|w| p.product.to_lowercase().contains(w))).collect();
+            if conn.json {
+                println!("{}", serde_json::to_string(&list)?);
+            } else {
+                println!("{:<20} {:>7} {:<16} GOAL", "PROGRAM", "VERSION", "PRODUCT");
+                for p in &list {
+                    println!("{:<20} {:>7} {:<16} {}", p.id.as_str(), p.latest_version, p.product, p.goal);
+                }
+                println!("{} program(s)", list.len());
+            }
+        }
+        ProgramCmd::Show { id, version } => {
+            let id = ProgramId::new(id).context("program id")?;
+            let program = client.program(id.clone(), version).await?;
+            let versions = client.program_versions(id).await?;
+            if conn.json {
+                println!("{}", serde_json::to_string_pretty(&program)?);
+            } else {
+                println!("{}  {} ({:?}, {:.3} × {:.3} × {:.3} m)", program.reference(), program.product.name, program.product.shape, program.product.width_m, program.product.depth_m, program.product.height_m);
+                println!("goal: {}", program.goal);
+                for a in &program.actions {
+                    println!("action {:?}: {} steps {:?}", a.name, a.steps.len(), a.primitives);
+                }
+                println!("versions:");
+                for v in &versions {
+                    let p = &v.provenance;
+                    println!("  v{:<3} taught by {} in {} {}{}", v.version, p.robot, p.store, age(p.taught_at_ms), p.parent_version.map(|x| format!(", revises v{x}")).unwrap_or_default());
+                }
+            }
+        }
+        ProgramCmd::Export { ids, out } => {
+            let ids: Vec<ProgramId> = if ids.is_empty() {
+                client.programs().await?.into_iter().map(|p| p.id).collect()
+            } else {
+                ids.into_iter().map(|i| ProgramId::new(i).context("program id")).collect::<anyhow::Result<_>>()?
+            };
+            let mut programs = Vec::new();
+            for id in ids {
+                programs.extend(client.program_versions(id).await?);
+            }
+            let count = programs.len();
+            std::fs::write(&out, ProgramBundle::new(programs).to_json()).with_context(|| format!("writing {}", out.display()))?;
+            println!("exported {count} program version(s) to {}", out.display());
+        }
+        ProgramCmd::Import { .. } => {
+            let bundle = bundle.expect("read above");
+            let (stored, unchanged) = client.import(bundle.programs).await?;
+            if conn.json {
+                println!("{}", serde_json::json!({ "stored": stored, "unchanged": unchanged }));
+            } else {
+                println!("imported {stored} new program version(s), {unchanged} already present");
+            }
+        }
+    }
+    client.close().await;
+    Ok(())
+}
+
+pub async fn priors(conn: Connection, top: usize) -> anyhow::Result<()> {
+    let client = conn.client().await?;
+    let prior = client.prior().await?;
+    anyhow::ensure!(prior.space == FLEET_SPACE, "prior over unknown space {:?}", prior.space);
+    let space = HypothesisSpace::new(true);
+    anyhow::ensure!(prior.probabilities.len() == space.len(), "prior has {} entries, expected {}", prior.probabilities.len(), space.len());
+    let mut ranked: Vec<(usize, f64)> = prior.probabilities.iter().copied().enumerate().collect();
+    ranked.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+    if conn.json {
+        let list: Vec<_> = ranked.iter().take(top).map(|&(i, p)| serde_json::json!({ "arrangement": space.get(i), "probability": p })).collect();
+        println!("{}", serde_json::json!({ "revision": prior.revision, "programs_learned": prior.programs_learned, "top": list }));
+    } else {
+        println!("fleet prior revision {}, learned from {} confirmed program(s) on top of Table I", prior.revision, prior.programs_learned);
+        println!("{:>4} {:>8}  ARRANGEMENT (rows, columns, stacks, row gap, column gap, layout)", "RANK", "P");
+        for (rank, &(i, p)) in ranked.iter().take(top).enumerate() {
+            let h = space.get(i);
+            println!("{:>4} {:>7.2}%  {:?}, {}, {}, {:?}, {:?}, {:?}", rank + 1, p * 100.0, h.rows, h.columns, h.stacks, h.row_gap, h.column_gap, h.layout);
+        }
+    }
+    client.close().await;
+    Ok(())
+}
