@@ -914,7 +914,10 @@ mod tests {
     #[test]
     fn import_is_all_or_nothing() {
         let mut fleet = fleet_with_program();
-        let boxes = crate::demo::sample_programs()[1].clone();
+        // The stored copy: sample_programs() stamps the current time.
+        let Reply::Program(boxes) = fleet.handle_request(Request::GetProgram { id: ProgramId::new("cereal-boxes").unwrap(), version: Some(1) }, T0).0 else {
+            panic!()
+        };
         let cans = crate::demo::sample_programs()[0].clone();
         let mut boxes_v2 = boxes.clone();
         boxes_v2.version = 2;

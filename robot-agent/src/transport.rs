@@ -64,17 +64,34 @@ pub async fn open_client_within(endpoints: &[String], timeout: Duration) -> Resu
 }
 
 /// Sends one request to the coordinator and waits for its reply. A refusal
-/// (`Reply::Error`) becomes [`AgentError::Refused`].
+/// (`Reply::Error`) becomes [`AgentError::Refused`]. A query that finds no
+/// queryable (a coordinator still starting, or restarting) ends at once with
+/// no reply; it is retried every 100 ms until `timeout` has passed.
+/// Requests are idempotent or guarded by the coordinator (versions, ids), so
+/// a retry after a lost reply is harmless.
 pub async fn request(session: &zenoh::Session, request: &Request, timeout: Duration) -> Result<Reply, AgentError> {
-    let replies = session.get(COORDINATOR_API).payload(wire::encode(request)).timeout(timeout).await?;
-    let reply = match tokio::time::timeout(timeout + Duration::from_millis(200), replies.recv_async()).await {
-        Ok(Ok(reply)) => reply,
-        _ => return Err(AgentError::NoReply(timeout)),
-    };
-    let sample = reply.into_result().map_err(|e| AgentError::BadReply(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()))?;
-    let reply: Reply = wire::decode_valid(&sample.payload().to_bytes()).map_err(|e| AgentError::BadReply(e.to_string()))?;
-    match reply {
-        Reply::Error { kind, message } => Err(AgentError::Refused { kind, message }),
-        other => Ok(other),
+    let deadline = tokio::time::Instant::now() + timeout;
+    let payload = wire::encode(request);
+    loop {
+        let remaining = deadline.saturating_duration_since(tokio::time::Instant::now());
+        if remaining.is_zero() {
+            return Err(AgentError::NoReply(timeout));
+        }
+        let replies = session.get(COORDINATOR_API).payload(payload.clone()).timeout(remaining).await?;
+        let reply = match tokio::time::timeout(remaining + Duration::from_millis(200), replies.recv_async()).await {
+            Ok(Ok(reply)) => reply,
+            Ok(Err(_)) => {
+                // No queryable answered: wait a little and ask again.
+                tokio::time::sleep(Duration::from_millis(100).min(remaining)).await;
+                continue;
+            }
+            Err(_) => return Err(AgentError::NoReply(timeout)),
+        };
+        let sample = reply.into_result().map_err(|e| AgentError::BadReply(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()))?;
+        let reply: Reply = wire::decode_valid(&sample.payload().to_bytes()).map_err(|e| AgentError::BadReply(e.to_string()))?;
+        return match reply {
+            Reply::Error { kind, message } => Err(AgentError::Refused { kind, message }),
+            other => Ok(other),
+        };
     }
 }
