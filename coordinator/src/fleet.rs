@@ -392,6 +392,7 @@ impl Fleet {
     /// Matches queued jobs with idle robots: by priority (high first), then
     /// deadline (soonest first, none last), then age.
     pub fn dispatch(&mut self, now: TimestampMs) -> Vec<Outbound> {
+        self.explain_waiting(now);
         let mut queued: Vec<&JobRecord> = self
             .jobs
             .values()
@@ -428,6 +429,7 @@ impl Fleet {
                 job.quantity = Quantity::Items(remaining);
             }
             record.attempt += 1;
+            record.waiting = None;
             let attempt = record.attempt;
             record.transition(JobState::Assigned { robot: robot.clone(), attempt }, now);
             if let Err(e) = self.save(record) {
@@ -441,6 +443,37 @@ impl Fleet {
             out.push(Outbound { store: store_id, robot, command: Command::Assign { job, attempt } });
         }
         out
+    }
+
+    /// Records on every queued job why it is not running, from the robots
+    /// of its store; persisted only when the reason changes.
+    fn explain_waiting(&mut self, now: TimestampMs) {
+        let mut changed = Vec::new();
+        for record in self.jobs.values().filter(|r| r.state == JobState::Queued) {
+            let store = &record.job.store;
+            let robots: Vec<&RobotEntry> = self.robots.values().filter(|e| &e.state.store == store).collect();
+            let reason = if record.job.not_before_ms.is_some_and(|t| t > now) {
+                "waiting for its start time".to_string()
+            } else if robots.is_empty() {
+                format!("no robot in store {store}")
+            } else if !robots.iter().any(|e| e.online) {
+                format!("no robot of store {store} is online")
+            } else if robots.iter().filter(|e| e.online).all(|e| e.paused_by_operator) {
+                format!("every online robot of store {store} is paused")
+            } else {
+                format!("all {} online robot(s) of store {store} are busy", robots.iter().filter(|e| e.online).count())
+            };
+            if record.waiting.as_deref() != Some(reason.as_str()) {
+                let mut updated = record.clone();
+                updated.waiting = Some(reason);
+                changed.push(updated);
+            }
+        }
+        for record in changed {
+            if let Err(e) = self.save(record) {
+                tracing::error!(error = %e, "cannot persist a waiting reason");
+            }
+        }
     }
 
     /// Puts a held job back in the queue (robot lost, assignment timed out).
@@ -794,11 +827,17 @@ mod tests {
         let job = submit(&mut fleet, "store-b", 1, T0);
         bring_online(&mut fleet, "fetch-1", "store-a");
         assert!(fleet.dispatch(T0).is_empty());
+        assert_eq!(fleet.job(&job).unwrap().waiting.as_deref(), Some("no robot in store store-b"));
         bring_online(&mut fleet, "fetch-2", "store-b");
         assert_eq!(assigned(&fleet.dispatch(T0)), [("fetch-2".into(), job.to_string(), 1)]);
+        assert_eq!(fleet.job(&job).unwrap().waiting, None);
         // The robot now holds a job: nothing more goes to it.
-        submit(&mut fleet, "store-b", 1, T0);
+        let next = submit(&mut fleet, "store-b", 1, T0);
         assert!(fleet.dispatch(T0).is_empty());
+        assert_eq!(fleet.job(&next).unwrap().waiting.as_deref(), Some("all 1 online robot(s) of store store-b are busy"));
+        fleet.on_liveliness(sid("store-b"), rid("fetch-2"), false, T0 + 1);
+        fleet.dispatch(T0 + 2);
+        assert_eq!(fleet.job(&next).unwrap().waiting.as_deref(), Some("no robot of store store-b is online"));
     }
 
     #[test]

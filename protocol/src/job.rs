@@ -130,6 +130,9 @@ pub struct JobRecord {
     /// Items placed by earlier attempts: a retry of `Quantity::Items(n)` is
     /// assigned only the remainder.
     pub placed_before: u16,
+    /// Why a queued job is not assigned yet (no robot in the store, all
+    /// busy, waiting for its start time); `None` once assigned.
+    pub waiting: Option<String>,
     pub history: Vec<JobTransition>,
 }
 
@@ -142,6 +145,7 @@ impl JobRecord {
             attempt: 0,
             progress: Progress::default(),
             placed_before: 0,
+            waiting: None,
             history: vec![JobTransition { at_ms, state: JobState::Queued }],
         }
     }
@@ -212,6 +216,9 @@ impl Validate for JobRecord {
         self.job.validate()?;
         self.state.validate()?;
         self.progress.validate()?;
+        if let Some(w) = &self.waiting {
+            text("job.waiting", w, MAX_REASON_LEN)?;
+        }
         if self.placed_before > self.progress.placed {
             return Err(ValidationError::Invalid { field: "job.placed_before", reason: "more than placed in all".into() });
         }

@@ -324,3 +324,38 @@ async fn agents_receive_the_fleet_prior_on_connect_and_when_it_changes() {
     assert_eq!(summary.prior.expect("agent has the prior"), current);
     within(10, "shutdown", coordinator.shutdown()).await.unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn cancelling_a_running_job_stops_its_robot_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let coordinator = start_coordinator(dir.path()).await;
+    let world = SimWorld::new();
+    let op = operator(&coordinator.endpoints).await;
+    call(&op, Request::UploadProgram(cans_program())).await.unwrap();
+    let waiting = submit(&op, spec("store-a", &cans_program(), Quantity::Fill, 1)).await;
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    assert_eq!(job(&op, &waiting).await.waiting.as_deref(), Some("no robot in store store-a"));
+    let agent = Agent::spawn("fetch-1", "store-a", &coordinator.endpoints, Duration::from_millis(100), &world);
+    within(20, "job running", async {
+        while job(&op, &waiting).await.progress.placed < 2 {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    })
+    .await;
+    assert_eq!(call(&op, Request::CancelJob(waiting.clone())).await.unwrap(), Reply::Done);
+    // The robot stops after its current item and takes the next job.
+    let next = submit(&op, spec("store-a", &boxes_program_uploaded(&op).await, Quantity::Fill, 1)).await;
+    let records = wait_all_ended(&op, &[waiting.clone(), next], 30).await;
+    assert!(matches!(records[0].state, JobState::Cancelled { .. }));
+    assert!(matches!(records[1].state, JobState::Completed { .. }));
+    let placed = world.placed(&records[0].job);
+    assert!((2..30).contains(&placed), "cancelled job kept placing: {placed}");
+    let summary = agent.stop().await;
+    assert_eq!(summary.jobs_cancelled, 1);
+    within(10, "shutdown", coordinator.shutdown()).await.unwrap();
+}
+
+async fn boxes_program_uploaded(op: &zenoh::Session) -> ShelfProgram {
+    call(op, Request::UploadProgram(boxes_program())).await.unwrap();
+    boxes_program()
+}

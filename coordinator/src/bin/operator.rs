@@ -184,6 +184,9 @@ pub async fn job(conn: Connection, command: JobCmd) -> anyhow::Result<()> {
                 let j = &record.job;
                 println!("{}  {}  store {}  {}  priority {}", j.id, record.state.name(), j.store, j.shelf, j.priority);
                 println!("program {}  quantity {:?}  placed {}/{}  attempt {}", j.program, j.quantity, record.progress.placed, record.progress.total, record.attempt);
+                if let Some(why) = &record.waiting {
+                    println!("not assigned: {why}");
+                }
                 for t in &record.history {
                     println!("  {:>10}  {:?}", age(t.at_ms), t.state);
                 }
