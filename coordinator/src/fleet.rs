@@ -390,27 +390,30 @@ impl Fleet {
     }
 
     /// Matches queued jobs with idle robots: by priority (high first), then
-    /// deadline (soonest first, none last), then age.
+    /// deadline (soonest first, none last), then age. Idle robots are
+    /// indexed by store once per call, so a pass costs O(jobs + robots).
     pub fn dispatch(&mut self, now: TimestampMs) -> Vec<Outbound> {
-        self.explain_waiting(now);
         let mut queued: Vec<&JobRecord> = self
             .jobs
             .values()
             .filter(|r| r.state == JobState::Queued && r.job.not_before_ms.is_none_or(|t| t <= now))
             .collect();
+        if queued.is_empty() {
+            return Vec::new();
+        }
         queued.sort_by_key(|r| (std::cmp::Reverse(r.job.priority), r.job.deadline_ms.unwrap_or(u64::MAX), r.job.created_ms, r.job.id.clone()));
         let queued: Vec<JobId> = queued.into_iter().map(|r| r.job.id.clone()).collect();
+        let mut idle: BTreeMap<StoreId, Vec<RobotId>> = BTreeMap::new();
+        for e in self.robots.values().rev() {
+            if e.online && e.reported && !e.paused_by_operator && e.holding.is_none() && e.state.status == RobotStatus::Idle {
+                idle.entry(e.state.store.clone()).or_default().push(e.state.robot.clone());
+            }
+        }
         let mut out = Vec::new();
         for id in queued {
             let store_id = self.jobs[&id].job.store.clone();
-            let Some(robot) = self
-                .robots
-                .values()
-                .find(|e| {
-                    e.online && e.reported && !e.paused_by_operator && e.holding.is_none() && e.state.store == store_id && e.state.status == RobotStatus::Idle
-                })
-                .map(|e| e.state.robot.clone())
-            else {
+            // Robots in id order (the list was built reversed; pop takes the smallest).
+            let Some(robot) = idle.get_mut(&store_id).and_then(Vec::pop) else {
                 continue;
             };
             let mut record = self.jobs[&id].clone();
@@ -419,11 +422,12 @@ impl Fleet {
                 let remaining = n.saturating_sub(record.placed_before);
                 if remaining == 0 {
                     // Earlier attempts placed everything before they ended.
-                    let robot = record.history.iter().rev().find_map(|t| t.state.robot().cloned()).unwrap_or(robot);
-                    record.transition(JobState::Completed { robot, attempt: record.attempt }, now);
+                    let holder = record.history.iter().rev().find_map(|t| t.state.robot().cloned()).unwrap_or_else(|| robot.clone());
+                    record.transition(JobState::Completed { robot: holder, attempt: record.attempt }, now);
                     if let Err(e) = self.save(record) {
                         tracing::error!(job = %id, error = %e, "cannot persist completion");
                     }
+                    idle.entry(store_id).or_default().push(robot);
                     continue;
                 }
                 job.quantity = Quantity::Items(remaining);
@@ -437,31 +441,48 @@ impl Fleet {
                 continue;
             }
             Metrics::bump(&self.metrics.jobs_assigned);
-            let entry = self.robots.get_mut(&robot).expect("robot found above");
+            let entry = self.robots.get_mut(&robot).expect("robot indexed above");
             entry.holding = Some((id.clone(), attempt, now));
             tracing::info!(job = %id, %robot, attempt, "job assigned");
-            out.push(Outbound { store: store_id, robot, command: Command::Assign { job, attempt } });
+            out.push(Outbound { store: store_id, robot, command: Command::Assign { job, attempt, assigned_at_us: protocol::now_us() } });
         }
+        // Only jobs left waiting get a reason (one write when it changes).
+        self.explain_waiting(now);
         out
     }
 
     /// Records on every queued job why it is not running, from the robots
     /// of its store; persisted only when the reason changes.
     fn explain_waiting(&mut self, now: TimestampMs) {
+        if !self.jobs.values().any(|r| r.state == JobState::Queued) {
+            return;
+        }
+        // Per store: robots known, online, online and not paused.
+        let mut census: BTreeMap<&StoreId, (usize, usize, usize)> = BTreeMap::new();
+        for e in self.robots.values() {
+            let c = census.entry(&e.state.store).or_default();
+            c.0 += 1;
+            if e.online {
+                c.1 += 1;
+                if !e.paused_by_operator {
+                    c.2 += 1;
+                }
+            }
+        }
         let mut changed = Vec::new();
         for record in self.jobs.values().filter(|r| r.state == JobState::Queued) {
             let store = &record.job.store;
-            let robots: Vec<&RobotEntry> = self.robots.values().filter(|e| &e.state.store == store).collect();
+            let (known, online, active) = census.get(store).copied().unwrap_or_default();
             let reason = if record.job.not_before_ms.is_some_and(|t| t > now) {
                 "waiting for its start time".to_string()
-            } else if robots.is_empty() {
+            } else if known == 0 {
                 format!("no robot in store {store}")
-            } else if !robots.iter().any(|e| e.online) {
+            } else if online == 0 {
                 format!("no robot of store {store} is online")
-            } else if robots.iter().filter(|e| e.online).all(|e| e.paused_by_operator) {
+            } else if active == 0 {
                 format!("every online robot of store {store} is paused")
             } else {
-                format!("all {} online robot(s) of store {store} are busy", robots.iter().filter(|e| e.online).count())
+                format!("all {online} online robot(s) of store {store} are busy")
             };
             if record.waiting.as_deref() != Some(reason.as_str()) {
                 let mut updated = record.clone();
@@ -804,7 +825,7 @@ mod tests {
     fn assigned(out: &[Outbound]) -> Vec<(String, String, u32)> {
         out.iter()
             .filter_map(|o| match &o.command {
-                Command::Assign { job, attempt } => Some((o.robot.to_string(), job.id.to_string(), *attempt)),
+                Command::Assign { job, attempt, .. } => Some((o.robot.to_string(), job.id.to_string(), *attempt)),
                 _ => None,
             })
             .collect()
@@ -921,7 +942,7 @@ mod tests {
         fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 1, placed(1)), T0 + 2);
         fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 1, JobEvent::Failed { reason: "dropped an item".into(), placed: 1 }), T0 + 3);
         let out = fleet.dispatch(T0 + 4);
-        let Command::Assign { job: sent, attempt } = &out[0].command else { panic!("{out:?}") };
+        let Command::Assign { job: sent, attempt, .. } = &out[0].command else { panic!("{out:?}") };
         assert_eq!((sent.quantity, *attempt), (Quantity::Items(2), 2));
         // The second attempt counts on from the first.
         fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 2, JobEvent::Started { total: 2 }), T0 + 5);

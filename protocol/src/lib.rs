@@ -44,6 +44,14 @@ pub use wire::{decode, decode_valid, encode, WireError, MAX_MESSAGE_BYTES, PROTO
 /// Milliseconds since the Unix epoch: the one time base on the wire.
 pub type TimestampMs = u64;
 
+/// Microseconds since the Unix epoch.
+pub fn now_us() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_micros() as u64)
+        .unwrap_or(0)
+}
+
 /// The current wall-clock time in [`TimestampMs`].
 pub fn now_ms() -> TimestampMs {
     std::time::SystemTime::now()

@@ -92,8 +92,9 @@ pub mod coordinator_to_robot {
 
     #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
     pub enum Command {
-        /// Run `job`; reports carry `attempt`.
-        Assign { job: RestockJob, attempt: u32 },
+        /// Run `job`; reports carry `attempt`. `assigned_at_us` is when the
+        /// coordinator decided (µs since the epoch), for latency monitoring.
+        Assign { job: RestockJob, attempt: u32, assigned_at_us: u64 },
         /// Stop `job` cleanly after the current item.
         Cancel { job: JobId, attempt: u32 },
         /// Finish the current item, then take no new work.

@@ -150,7 +150,7 @@ fn robot_message() -> impl Strategy<Value = RobotMessage> {
 
 fn command() -> impl Strategy<Value = Command> {
     prop_oneof![
-        (restock_job(), 1u32..9).prop_map(|(job, attempt)| Command::Assign { job, attempt }),
+        (restock_job(), 1u32..9, any::<u64>()).prop_map(|(job, attempt, assigned_at_us)| Command::Assign { job, attempt, assigned_at_us }),
         (job_id(), 1u32..9).prop_map(|(job, attempt)| Command::Cancel { job, attempt }),
         Just(Command::Pause),
         Just(Command::Resume),

@@ -144,7 +144,7 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
                         summary.rejected_commands += 1;
                         tracing::warn!(robot = %config.robot, %error, "rejected command");
                     }
-                    Ok(Command::Assign { job, attempt }) => {
+                    Ok(Command::Assign { job, attempt, .. }) => {
                         if let Some(cur) = &current {
                             if cur.job == job.id && cur.attempt == attempt {
                                 continue; // duplicate delivery
