@@ -14,9 +14,11 @@
 //!   with graceful shutdown and [`server::start`] for embedding.
 //! - [`demo`]: the demo fleet (coordinator plus simulated agents).
 //! - [`client`]: a typed API client for operator tools (the CLI).
+//! - [`bench`]: the fleet benchmark (`coordinator bench-fleet`).
 //! - [`bundle`]: self-contained JSON bundles of programs (export/import).
 //! - [`error`]: the crate's error type.
 
+pub mod bench;
 pub mod bundle;
 pub mod client;
 pub mod config;

@@ -302,3 +302,20 @@ mod operator_cli {
         server.wait().unwrap();
     }
 }
+
+/// bench-fleet as a function (not a timing test): its JSON has every field
+/// and the robots complete every job submitted.
+#[test]
+fn bench_fleet_prints_its_report_and_completes_the_jobs() {
+    let out = coordinator(&["bench-fleet", "--robots", "20", "--rate", "5", "--seconds", "2", "--jobs-per-s", "5", "--sessions", "2", "--json"], Duration::from_secs(120));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    for key in ["robots", "state_msgs_per_s", "dropped", "dispatch_ms_p50", "dispatch_ms_p99", "jobs_completed", "coordinator_rss_mib", "raw_zenoh_rtt_ms_p50"] {
+        assert!(report.get(key).is_some(), "{key} missing in {report}");
+    }
+    assert_eq!(report["robots"], 20);
+    assert!(report["jobs_submitted"].as_u64().unwrap() >= 5);
+    assert_eq!(report["jobs_completed"], report["jobs_submitted"], "{report}");
+    assert!(report["state_received"].as_u64().unwrap() > 0);
+}

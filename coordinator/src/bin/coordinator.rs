@@ -80,6 +80,40 @@ enum Cmd {
         #[command(subcommand)]
         command: operator::ProgramCmd,
     },
+    /// Benchmark: N lightweight robots publishing state and taking jobs over
+    /// loopback Zenoh; prints one JSON object.
+    BenchFleet {
+        #[arg(long, default_value_t = 1000)]
+        robots: usize,
+        /// State messages per robot per second.
+        #[arg(long, default_value_t = 10.0)]
+        rate: f64,
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Jobs submitted per second.
+        #[arg(long, default_value_t = 50.0)]
+        jobs_per_s: f64,
+        /// Zenoh sessions the robots share.
+        #[arg(long, default_value_t = 4)]
+        sessions: usize,
+        /// Print JSON only (it is always the last line).
+        #[arg(long)]
+        json: bool,
+    },
+    /// The robot process of bench-fleet (started by it).
+    #[command(hide = true)]
+    BenchAgents {
+        #[arg(long)]
+        connect: Vec<String>,
+        #[arg(long)]
+        robots: usize,
+        #[arg(long)]
+        rate: f64,
+        #[arg(long)]
+        seconds: f64,
+        #[arg(long)]
+        sessions: usize,
+    },
     /// The fleet's learned prior over arrangements.
     Priors {
         #[command(flatten)]
@@ -148,5 +182,25 @@ async fn run() -> anyhow::Result<()> {
         Cmd::Robot { conn, command } => operator::robot(conn, command).await,
         Cmd::Program { conn, command } => operator::program(conn, command).await,
         Cmd::Priors { conn, top } => operator::priors(conn, top).await,
+        Cmd::BenchFleet { robots, rate, seconds, jobs_per_s, sessions, json } => {
+            anyhow::ensure!((1..=20_000).contains(&robots), "--robots must be between 1 and 20000");
+            anyhow::ensure!(rate.is_finite() && (0.1..=1000.0).contains(&rate), "--rate must be between 0.1 and 1000 Hz");
+            anyhow::ensure!(seconds.is_finite() && (1.0..=3600.0).contains(&seconds), "--seconds must be between 1 and 3600");
+            anyhow::ensure!(jobs_per_s.is_finite() && (0.0..=10_000.0).contains(&jobs_per_s), "--jobs-per-s must be between 0 and 10000");
+            anyhow::ensure!((1..=256).contains(&sessions), "--sessions must be between 1 and 256");
+            let exe = std::env::current_exe().context("locating this binary")?;
+            let options = coordinator::bench::FleetBenchOptions { robots, rate_hz: rate, seconds, jobs_per_s, sessions };
+            let report = coordinator::bench::run_bench(options, exe).await?;
+            if !json {
+                eprintln!("{robots} robots at {rate} Hz for {seconds} s: {:.0} state msgs/s, {} dropped, dispatch p50 {:.3} ms p99 {:.3} ms, RSS {:.1} MiB", report.state_msgs_per_s, report.dropped, report.dispatch_ms_p50, report.dispatch_ms_p99, report.coordinator_rss_mib);
+            }
+            println!("{}", serde_json::to_string(&report)?);
+            Ok(())
+        }
+        Cmd::BenchAgents { connect, robots, rate, seconds, sessions } => {
+            let report = coordinator::bench::run_agents(connect, robots, rate, seconds, sessions).await?;
+            println!("{}", serde_json::to_string(&report)?);
+            Ok(())
+        }
     }
 }
