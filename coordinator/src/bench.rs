@@ -296,6 +296,8 @@ pub async fn run_agents(endpoints: Vec<String>, robots: usize, rate_hz: f64, sec
                         progress: Progress::default(),
                         seq: robot.seq,
                         at_ms: now_ms(),
+                        aisle: 1,
+                        capabilities: Capabilities::fetch(),
                     };
                     if robot.state.put(wire::encode(&RobotMessage::State(state))).await.is_ok() {
                         sent += 1;

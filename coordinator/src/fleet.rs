@@ -87,6 +87,7 @@ pub struct Fleet {
     prior: FleetPrior,
     /// Set when the prior changed and agents have not been told yet.
     prior_changed: bool,
+    requirements: std::collections::HashMap<ProgramRef, (protocol::Product, Vec<protocol::Primitive>)>,
 }
 
 fn error(kind: ErrorKind, message: impl Into<String>) -> Reply {
@@ -135,6 +136,7 @@ impl Fleet {
             table_i,
             prior,
             prior_changed: false,
+            requirements: Default::default(),
         };
         fleet.relearn_prior()?;
         // Robots keep holding their in-flight jobs until reconciliation.
@@ -404,18 +406,37 @@ impl Fleet {
         queued.sort_by_key(|r| (std::cmp::Reverse(r.job.priority), r.job.deadline_ms.unwrap_or(u64::MAX), r.job.created_ms, r.job.id.clone()));
         let queued: Vec<JobId> = queued.into_iter().map(|r| r.job.id.clone()).collect();
         let mut idle: BTreeMap<StoreId, Vec<RobotId>> = BTreeMap::new();
-        for e in self.robots.values().rev() {
+        for e in self.robots.values() {
             if e.online && e.reported && !e.paused_by_operator && e.holding.is_none() && e.state.status == RobotStatus::Idle {
                 idle.entry(e.state.store.clone()).or_default().push(e.state.robot.clone());
             }
         }
         let mut out = Vec::new();
+        let mut incapable: BTreeMap<JobId, String> = BTreeMap::new();
         for id in queued {
             let store_id = self.jobs[&id].job.store.clone();
-            // Robots in id order (the list was built reversed; pop takes the smallest).
-            let Some(robot) = idle.get_mut(&store_id).and_then(Vec::pop) else {
-                continue;
-            };
+            let job_aisle = self.jobs[&id].job.shelf.aisle;
+            let Some((product, needed)) = self.requirements(&self.jobs[&id].job.program.clone()) else { continue };
+            // Nobody online in the store can run it: say so.
+            let online: Vec<&RobotEntry> = self.robots.values().filter(|e| e.online && e.state.store == store_id).collect();
+            if !online.is_empty() {
+                let reasons: Vec<String> = online.iter().filter_map(|e| e.state.capabilities.can_run(&product, &needed).err()).collect();
+                if reasons.len() == online.len() {
+                    incapable.insert(id.clone(), format!("no capable robot in store {store_id}: {}", reasons[0]));
+                    continue;
+                }
+            }
+            // The capable idle robot nearest the shelf's aisle, then by id.
+            let robots = &self.robots;
+            let Some(candidates) = idle.get_mut(&store_id) else { continue };
+            let best = candidates
+                .iter()
+                .enumerate()
+                .filter(|(_, r)| robots[*r].state.capabilities.can_run(&product, &needed).is_ok())
+                .min_by_key(|(_, r)| (robots[*r].state.aisle.abs_diff(job_aisle), (*r).clone()))
+                .map(|(i, _)| i);
+            let Some(best) = best else { continue };
+            let robot = candidates.remove(best);
             let mut record = self.jobs[&id].clone();
             let mut job = record.job.clone();
             if let Quantity::Items(n) = job.quantity {
@@ -427,7 +448,7 @@ impl Fleet {
                     if let Err(e) = self.save(record) {
                         tracing::error!(job = %id, error = %e, "cannot persist completion");
                     }
-                    idle.entry(store_id).or_default().push(robot);
+                    idle.entry(store_id).or_default().insert(0, robot);
                     continue;
                 }
                 job.quantity = Quantity::Items(remaining);
@@ -447,13 +468,39 @@ impl Fleet {
             out.push(Outbound { store: store_id, robot, command: Command::Assign { job, attempt, assigned_at_us: protocol::now_us() } });
         }
         // Only jobs left waiting get a reason (one write when it changes).
-        self.explain_waiting(now);
+        self.explain_waiting(now, &incapable);
         out
+    }
+
+    /// The product and action primitives a program needs, cached per
+    /// version (programs are immutable).
+    fn requirements(&mut self, program: &ProgramRef) -> Option<(protocol::Product, Vec<protocol::Primitive>)> {
+        if let Some(r) = self.requirements.get(program) {
+            return Some(r.clone());
+        }
+        match self.store.program(&program.id, program.version) {
+            Ok(Some(p)) => {
+                let mut needed: Vec<protocol::Primitive> = p.actions.iter().flat_map(|a| a.primitives.iter().copied()).collect();
+                needed.sort_by_key(|x| *x as u8);
+                needed.dedup();
+                let r = (p.product, needed);
+                self.requirements.insert(program.clone(), r.clone());
+                Some(r)
+            }
+            Ok(None) => {
+                tracing::error!(%program, "queued job's program is missing");
+                None
+            }
+            Err(e) => {
+                tracing::error!(%program, error = %e, "cannot read a job's program");
+                None
+            }
+        }
     }
 
     /// Records on every queued job why it is not running, from the robots
     /// of its store; persisted only when the reason changes.
-    fn explain_waiting(&mut self, now: TimestampMs) {
+    fn explain_waiting(&mut self, now: TimestampMs, incapable: &BTreeMap<JobId, String>) {
         if !self.jobs.values().any(|r| r.state == JobState::Queued) {
             return;
         }
@@ -475,6 +522,8 @@ impl Fleet {
             let (known, online, active) = census.get(store).copied().unwrap_or_default();
             let reason = if record.job.not_before_ms.is_some_and(|t| t > now) {
                 "waiting for its start time".to_string()
+            } else if let Some(why) = incapable.get(&record.job.id) {
+                why.clone()
             } else if known == 0 {
                 format!("no robot in store {store}")
             } else if online == 0 {
@@ -532,6 +581,8 @@ impl Fleet {
                 progress: Progress::default(),
                 seq: 0,
                 at_ms: now,
+                aisle: 0,
+                capabilities: protocol::Capabilities { max_grasp_m: 0.0, primitives: Vec::new() },
             },
             online: false,
             reported: false,
@@ -793,6 +844,8 @@ mod tests {
             progress: Progress::default(),
             seq,
             at_ms: T0,
+            aisle: 1,
+            capabilities: Capabilities::fetch(),
         }
     }
 
@@ -1002,6 +1055,37 @@ mod tests {
         v4.provenance.parent_version = Some(2);
         let (reply, _) = fleet.handle_request(Request::ImportPrograms(vec![v4]), T0);
         assert!(matches!(reply, Reply::Error { kind: ErrorKind::Conflict, .. }), "{reply:?}");
+    }
+
+    #[test]
+    fn jobs_go_to_the_nearest_capable_robot_or_say_why_not() {
+        let mut fleet = fleet_with_program();
+        let mut state = |robot: &str, aisle: u16, grasp: f32| {
+            let mut s = idle(robot, "store-a", 1);
+            s.aisle = aisle;
+            s.capabilities.max_grasp_m = grasp;
+            fleet.on_liveliness(sid("store-a"), rid(robot), true, T0);
+            fleet.on_state(&sid("store-a"), &rid(robot), s, T0);
+        };
+        // Cereal boxes are 70 mm at their narrow side.
+        state("fetch-1", 9, 0.10);
+        state("fetch-2", 2, 0.10);
+        state("fetch-3", 3, 0.05);
+        let job = submit(&mut fleet, "store-a", 1, T0); // shelf in aisle 1
+        let out = fleet.dispatch(T0);
+        assert_eq!(assigned(&out), [("fetch-2".into(), job.to_string(), 1)], "nearest capable robot");
+        // Only the small gripper is left idle, and fetch-1 is busy too once it takes the next.
+        let second = submit(&mut fleet, "store-a", 1, T0);
+        assert_eq!(assigned(&fleet.dispatch(T0)), [("fetch-1".into(), second.to_string(), 1)]);
+        let third = submit(&mut fleet, "store-a", 1, T0);
+        assert!(fleet.dispatch(T0).is_empty(), "fetch-3 cannot grasp a cereal box");
+        assert_eq!(fleet.job(&third).unwrap().waiting.as_deref(), Some("all 3 online robot(s) of store store-a are busy"));
+        // With only incapable robots online, the job says so.
+        fleet.on_liveliness(sid("store-a"), rid("fetch-1"), false, T0 + 1);
+        fleet.on_liveliness(sid("store-a"), rid("fetch-2"), false, T0 + 1);
+        fleet.dispatch(T0 + 2);
+        let waiting = fleet.job(&third).unwrap().waiting.clone().unwrap();
+        assert!(waiting.starts_with("no capable robot in store store-a: cereal box (70 mm) is wider than the gripper opens (50 mm)"), "{waiting}");
     }
 
     #[test]

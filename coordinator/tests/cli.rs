@@ -165,8 +165,11 @@ mod crash {
         .await;
         for record in &records {
             assert!(matches!(record.state, JobState::Completed { .. }), "{}: {:?}", record.job.id, record.state);
-            let assignments = record.history.iter().filter(|t| t.state.name() == "assigned").count();
-            assert_eq!(assignments, 1, "{} was executed more than once: {:?}", record.job.id, record.history);
+            // An assignment whose command died with the coordinator is
+            // re-queued after the restart grace; what must never happen is
+            // a job running twice.
+            let runs = record.history.iter().filter(|t| t.state.name() == "running").count();
+            assert_eq!(runs, 1, "{} ran more than once: {:?}", record.job.id, record.history);
             assert_eq!(world.placed(&record.job), 3, "{}", record.job.id);
         }
         let _ = stop.send(true);

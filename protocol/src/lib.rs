@@ -37,7 +37,7 @@ pub use ids::{JobId, ProgramId, RobotId, StoreId};
 pub use job::{JobRecord, JobSpec, JobState, JobTransition, Quantity, RestockJob, ShelfLocation};
 pub use product::{Product, Shape};
 pub use program::{Action, ActionStep, GripperState, Landmark, Primitive, ProgramRef, Provenance, ShelfProgram};
-pub use robot::{Progress, RobotState, RobotStatus};
+pub use robot::{Capabilities, Progress, RobotState, RobotStatus};
 pub use validate::{Validate, ValidationError};
 pub use wire::{decode, decode_valid, encode, WireError, MAX_MESSAGE_BYTES, PROTOCOL_VERSION};
 

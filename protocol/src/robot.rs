@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::ids::{JobId, RobotId, StoreId};
+use crate::program::Primitive;
 use crate::job::MAX_QUANTITY;
 use crate::validate::{in_range, Validate, ValidationError};
 use crate::TimestampMs;
@@ -47,6 +48,47 @@ impl Validate for Progress {
     }
 }
 
+/// What a robot can do, so jobs only go to robots that can run them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Capabilities {
+    /// Widest opening of the gripper, metres: a product is graspable if its
+    /// narrower horizontal side fits.
+    pub max_grasp_m: f32,
+    /// The manipulation primitives the robot's driver executes.
+    pub primitives: Vec<Primitive>,
+}
+
+impl Capabilities {
+    /// A Fetch: two prismatic fingers of 0–5 cm each (10 cm opening), and
+    /// every primitive of Table II.
+    pub fn fetch() -> Self {
+        Capabilities {
+            max_grasp_m: 0.10,
+            primitives: vec![Primitive::Pick, Primitive::PlaceFront, Primitive::PlaceTop, Primitive::PushLeft, Primitive::PushLeftFront],
+        }
+    }
+
+    /// Whether this robot can run a program for `product` whose actions
+    /// use `needed` primitives; `Err` says why not.
+    pub fn can_run(&self, product: &crate::Product, needed: &[Primitive]) -> Result<(), String> {
+        let narrow = product.width_m.min(product.depth_m);
+        if narrow > f64::from(self.max_grasp_m) + 1e-9 {
+            return Err(format!("{} ({:.0} mm) is wider than the gripper opens ({:.0} mm)", product.name, narrow * 1000.0, self.max_grasp_m * 1000.0));
+        }
+        if let Some(p) = needed.iter().find(|p| !self.primitives.contains(p)) {
+            return Err(format!("needs {p:?}, which the robot cannot do"));
+        }
+        Ok(())
+    }
+}
+
+impl Validate for Capabilities {
+    fn validate(&self) -> Result<(), ValidationError> {
+        in_range("capabilities.max_grasp_m", self.max_grasp_m.into(), 0.0, 1.0)?;
+        crate::validate::bounded_len("capabilities.primitives", self.primitives.len(), 16)
+    }
+}
+
 /// A robot's self-reported state. `seq` grows with every report so that a
 /// late, reordered report never overwrites a newer one.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -60,6 +102,9 @@ pub struct RobotState {
     pub progress: Progress,
     pub seq: u64,
     pub at_ms: TimestampMs,
+    /// The aisle the robot is in (for travel order).
+    pub aisle: u16,
+    pub capabilities: Capabilities,
 }
 
 impl Validate for RobotState {
@@ -70,6 +115,7 @@ impl Validate for RobotState {
         if let Some((job, _)) = &self.current_job {
             job.validate()?;
         }
+        self.capabilities.validate()?;
         self.progress.validate()
     }
 }

@@ -130,6 +130,8 @@ fn robot_state() -> impl Strategy<Value = RobotState> {
             progress: Progress { placed: total / 2, total },
             seq,
             at_ms,
+            aisle: 3,
+            capabilities: Capabilities::fetch(),
         })
 }
 
@@ -274,6 +276,8 @@ fn golden_state() -> RobotMessage {
         progress: Progress { placed: 3, total: 8 },
         seq: 300,
         at_ms: 1_700_000_000_000,
+        aisle: 4,
+        capabilities: Capabilities { max_grasp_m: 0.1, primitives: vec![Primitive::Pick, Primitive::PushLeft] },
     })
 }
 
@@ -283,7 +287,7 @@ fn golden_state() -> RobotMessage {
 fn golden_bytes_pin_the_wire_format() {
     let bytes = encode(&golden_state());
     let expected: &[u8] = &[
-        b'S', b'F', 1, // magic and version
+        b'S', b'F', 2, // magic and version
         0, // RobotMessage::State
         2, b'r', b'1', // robot
         2, b's', b'1', // store
@@ -293,11 +297,14 @@ fn golden_bytes_pin_the_wire_format() {
         3, 8, // progress
         0xac, 0x02, // seq 300 varint
         0x80, 0xd0, 0x95, 0xff, 0xbc, 0x31, // at_ms varint
+        4, // aisle
+        0xcd, 0xcc, 0xcc, 0x3d, // max_grasp_m 0.1f32, little endian
+        2, 0, 3, // primitives: [Pick, PushLeft]
     ];
     assert_eq!(bytes, expected, "got {bytes:?}");
 
     let cancel = encode(&Command::Cancel { job: JobId::new("j9").unwrap(), attempt: 3 });
-    assert_eq!(cancel, [b'S', b'F', 1, 1, 2, b'j', b'9', 3]);
+    assert_eq!(cancel, [b'S', b'F', 2, 1, 2, b'j', b'9', 3]);
 }
 
 #[test]

@@ -35,6 +35,10 @@ pub struct AgentConfig {
     /// (reported failed once contact returns), since the coordinator will
     /// have handed it to another robot by then.
     pub give_up_after: Duration,
+    /// The aisle the robot waits in when idle.
+    pub home_aisle: u16,
+    /// What the robot can do (advertised with its state).
+    pub capabilities: protocol::Capabilities,
 }
 
 impl AgentConfig {
@@ -46,6 +50,8 @@ impl AgentConfig {
             state_period: Duration::from_millis(500),
             request_timeout: Duration::from_secs(5),
             give_up_after: Duration::from_secs(30),
+            home_aisle: 1,
+            capabilities: protocol::Capabilities::fetch(),
         }
     }
 }
@@ -115,6 +121,8 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
     let mut battery: f32 = 1.0;
     let mut seq: u64 = 0;
     let mut last_contact = Instant::now();
+    // Where the robot is: its home aisle, or the aisle of the job it runs.
+    let mut aisle = config.home_aisle;
     let mut ticker = tokio::time::interval(config.state_period);
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     tokio::pin!(shutdown);
@@ -163,6 +171,7 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
                         let task = tokio::spawn(execute(
                             job.clone(), attempt, session.clone(), config.request_timeout, executor.clone(), programs.clone(), control_rx, events_tx.clone(),
                         ));
+                        aisle = job.shelf.aisle;
                         current = Some(Current { job: job.id, attempt, progress: Progress::default(), next_seq: 1, control: control_tx, task });
                         publish_state = true;
                     }
@@ -234,6 +243,8 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
                 progress: current.as_ref().map(|c| c.progress).unwrap_or_default(),
                 seq,
                 at_ms: now_ms(),
+                aisle,
+                capabilities: config.capabilities.clone(),
             };
             if let Err(error) = state_pub.put(wire::encode(&RobotMessage::State(state))).await {
                 tracing::warn!(robot = %config.robot, %error, "state not published");

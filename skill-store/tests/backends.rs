@@ -87,6 +87,8 @@ fn robots_are_recorded(store: &dyn Store) {
         progress: Progress::default(),
         seq: 1,
         at_ms: 5,
+        aisle: 2,
+        capabilities: Capabilities::fetch(),
     };
     store.put_robot(&state).unwrap();
     assert_eq!(store.robot(&state.robot).unwrap().unwrap(), state);

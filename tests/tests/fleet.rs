@@ -115,6 +115,8 @@ fn impostor_state(robot: &str) -> RobotState {
         progress: Progress::default(),
         seq: u64::MAX,
         at_ms: 0,
+        aisle: 1,
+        capabilities: Capabilities::fetch(),
     }
 }
 
