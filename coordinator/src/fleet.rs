@@ -1089,6 +1089,28 @@ mod tests {
     }
 
     #[test]
+    fn a_robot_back_from_an_outage_is_told_to_drop_its_stale_attempt() {
+        let mut fleet = fleet_with_program();
+        let job = submit(&mut fleet, "store-a", 1, T0);
+        bring_online(&mut fleet, "fetch-1", "store-a");
+        bring_online(&mut fleet, "fetch-2", "store-a");
+        fleet.dispatch(T0);
+        let first = fleet.job(&job).unwrap().state.robot().unwrap().to_string();
+        let second = if first == "fetch-1" { "fetch-2" } else { "fetch-1" };
+        fleet.on_liveliness(sid("store-a"), rid(&first), false, T0 + 10);
+        assert_eq!(assigned(&fleet.dispatch(T0 + 20)), [(second.to_string(), job.to_string(), 2)]);
+        // The first robot comes back, still working on attempt 1.
+        fleet.on_liveliness(sid("store-a"), rid(&first), true, T0 + 30);
+        let mut working = idle(&first, "store-a", 1);
+        working.status = RobotStatus::Working;
+        working.current_job = Some((job.clone(), 1));
+        let out = fleet.on_state(&sid("store-a"), &rid(&first), working, T0 + 40);
+        assert_eq!(out, [Outbound { store: sid("store-a"), robot: rid(&first), command: Command::Cancel { job: job.clone(), attempt: 1 } }]);
+        assert!(matches!(fleet.job(&job).unwrap().state, JobState::Assigned { attempt: 2, .. }));
+        assert!(fleet.dispatch(T0 + 50).is_empty(), "the job is not handed out twice");
+    }
+
+    #[test]
     fn cancel_stops_a_running_job_on_its_robot() {
         let mut fleet = fleet_with_program();
         let job = submit(&mut fleet, "store-a", 1, T0);
