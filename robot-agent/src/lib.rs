@@ -14,12 +14,14 @@
 //! - [`sim`]: the simulated robot used in tests and the demo.
 //! - [`transport`]: Zenoh session configuration and the request/reply
 //!   client for the coordinator's API.
+//! - [`process`]: the shared `main` of the binaries (clean error exits).
 //! - [`error`]: the crate's error type.
 
 pub mod agent;
 pub mod error;
 pub mod executor;
 pub mod inference;
+pub mod process;
 pub mod sim;
 pub mod transport;
 

@@ -61,22 +61,8 @@ enum Cmd {
     },
 }
 
-/// Errors end the process with one clear line (and its causes), exit code 1.
 fn main() -> std::process::ExitCode {
-    let runtime = match tokio::runtime::Runtime::new() {
-        Ok(rt) => rt,
-        Err(e) => {
-            eprintln!("error: cannot start the async runtime: {e}");
-            return std::process::ExitCode::FAILURE;
-        }
-    };
-    match runtime.block_on(run()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    robot_agent::process::main(run)
 }
 
 async fn run() -> anyhow::Result<()> {
