@@ -23,6 +23,9 @@ pub struct CoordinatorConfig {
     pub restart_grace_ms: u64,
     pub dispatch_period_ms: u64,
     pub prior_strength: f64,
+    /// Address of the HTTP API and dashboard (e.g. "127.0.0.1:8080";
+    /// port 0 picks a free port); `None`: no HTTP.
+    pub http: Option<String>,
 }
 
 impl Default for CoordinatorConfig {
@@ -36,6 +39,7 @@ impl Default for CoordinatorConfig {
             restart_grace_ms: 5_000,
             dispatch_period_ms: 100,
             prior_strength: 200.0,
+            http: None,
         }
     }
 }

@@ -29,6 +29,8 @@ pub struct DemoOptions {
     pub seconds_per_item: f64,
     /// Give up waiting for jobs after this long (with `exit_when_done`).
     pub timeout: Duration,
+    /// Address of the dashboard and HTTP API; `None`: none.
+    pub http: Option<String>,
 }
 
 impl Default for DemoOptions {
@@ -41,6 +43,7 @@ impl Default for DemoOptions {
             listen: "tcp/127.0.0.1:0".into(),
             seconds_per_item: 0.05,
             timeout: Duration::from_secs(600),
+            http: Some("127.0.0.1:8080".into()),
         }
     }
 }
@@ -121,10 +124,18 @@ pub async fn ensure_program(session: &zenoh::Session, program: &ShelfProgram) ->
 /// `shutdown` resolves.
 pub async fn run_demo(options: DemoOptions, shutdown: impl std::future::Future<Output = ()>) -> Result<DemoReport, CoordinatorError> {
     let started = Instant::now();
-    let config = CoordinatorConfig { data_dir: options.data_dir.clone(), listen: vec![options.listen.clone()], ..CoordinatorConfig::default() };
+    let config = CoordinatorConfig {
+        data_dir: options.data_dir.clone(),
+        listen: vec![options.listen.clone()],
+        http: options.http.clone(),
+        ..CoordinatorConfig::default()
+    };
     let coordinator = crate::server::start(config).await?;
     let endpoints = coordinator.endpoints.clone();
     println!("coordinator on {} (data in {})", endpoints.join(", "), options.data_dir.display());
+    if let Some(addr) = coordinator.http_addr {
+        println!("dashboard: http://{addr}/");
+    }
 
     let (stop_agents, agents_stopped) = watch::channel(false);
     let mut agents = Vec::new();

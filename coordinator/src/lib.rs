@@ -12,6 +12,7 @@
 //!   robots, restart reconciliation), free of I/O.
 //! - [`server`]: the Zenoh event loop around [`fleet::Fleet`]; [`server::run`]
 //!   with graceful shutdown and [`server::start`] for embedding.
+//! - [`http`]: the HTTP API and fleet page (`fn app(state) -> Router`).
 //! - [`demo`]: the demo fleet (coordinator plus simulated agents).
 //! - [`client`]: a typed API client for operator tools (the CLI).
 //! - [`bench`]: the fleet benchmark (`coordinator bench-fleet`).
@@ -25,6 +26,7 @@ pub mod config;
 pub mod demo;
 pub mod error;
 pub mod fleet;
+pub mod http;
 pub mod server;
 
 pub use config::CoordinatorConfig;

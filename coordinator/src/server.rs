@@ -18,17 +18,27 @@ use zenoh::sample::SampleKind;
 use crate::config::CoordinatorConfig;
 use crate::error::CoordinatorError;
 use crate::fleet::{Fleet, FleetRules, Metrics, Outbound};
+use crate::http::{ApiCall, AppState};
 
 /// A running coordinator, for tests and the demo.
 pub struct CoordinatorHandle {
     /// The endpoints it listens on (free ports resolved).
     pub endpoints: Vec<String>,
+    /// Where the HTTP API and dashboard listen, if configured.
+    pub http_addr: Option<std::net::SocketAddr>,
     pub metrics: Arc<Metrics>,
+    calls: tokio::sync::mpsc::Sender<ApiCall>,
     stop: Option<oneshot::Sender<()>>,
     task: tokio::task::JoinHandle<Result<(), CoordinatorError>>,
 }
 
 impl CoordinatorHandle {
+    /// The HTTP API bound to this coordinator, without a socket (for tests
+    /// and embedding).
+    pub fn app(&self) -> axum::Router {
+        crate::http::app(AppState::new(self.calls.clone()))
+    }
+
     /// Stops the coordinator gracefully and waits for it.
     pub async fn shutdown(mut self) -> Result<(), CoordinatorError> {
         if let Some(stop) = self.stop.take() {
@@ -54,19 +64,41 @@ pub async fn start(mut config: CoordinatorConfig) -> Result<CoordinatorHandle, C
     let (stop, stopped) = oneshot::channel();
     let endpoints = config.listen.clone();
     let task_metrics = metrics.clone();
+    let (calls_tx, calls_rx) = tokio::sync::mpsc::channel::<ApiCall>(256);
+    let (http_stop_tx, http_stop_rx) = tokio::sync::watch::channel(false);
+    let http_addr = match &config.http {
+        Some(addr) => {
+            let listener = tokio::net::TcpListener::bind(addr.as_str()).await.map_err(|e| CoordinatorError::Config(format!("http {addr}: {e}")))?;
+            let local = listener.local_addr().map_err(|e| CoordinatorError::Config(e.to_string()))?;
+            let app = crate::http::app(AppState::new(calls_tx.clone()));
+            let mut stop_rx = http_stop_rx;
+            tokio::spawn(async move {
+                let shutdown = async move {
+                    let _ = stop_rx.wait_for(|s| *s).await;
+                };
+                if let Err(e) = axum::serve(listener, app).with_graceful_shutdown(shutdown).await {
+                    tracing::error!(error = %e, "http server failed");
+                }
+            });
+            Some(local)
+        }
+        None => None,
+    };
     let task = tokio::spawn(async move {
-        serve(session, store, config, task_metrics, async {
+        let result = serve(session, store, config, task_metrics, calls_rx, async {
             let _ = stopped.await;
         })
-        .await
+        .await;
+        let _ = http_stop_tx.send(true);
+        result
     });
-    Ok(CoordinatorHandle { endpoints, metrics, stop: Some(stop), task })
+    Ok(CoordinatorHandle { endpoints, http_addr, metrics, calls: calls_tx, stop: Some(stop), task })
 }
 
 /// Runs the coordinator until `shutdown` resolves.
 pub async fn run(config: CoordinatorConfig, shutdown: impl Future<Output = ()> + Send + 'static) -> Result<(), CoordinatorError> {
     let handle = start(config).await?;
-    tracing::info!(endpoints = ?handle.endpoints, "coordinator listening");
+    tracing::info!(endpoints = ?handle.endpoints, http = ?handle.http_addr, "coordinator listening");
     shutdown.await;
     handle.shutdown().await
 }
@@ -76,6 +108,7 @@ async fn serve(
     store: Arc<dyn Store>,
     config: CoordinatorConfig,
     metrics: Arc<Metrics>,
+    mut http_calls: tokio::sync::mpsc::Receiver<ApiCall>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<(), CoordinatorError> {
     let rules = FleetRules {
@@ -167,6 +200,18 @@ async fn serve(
                         tracing::warn!(key = %sample.key_expr(), "malformed liveliness key");
                     }
                 }
+            }
+            Some((request, reply_to)) = http_calls.recv() => {
+                let reply = match protocol::Validate::validate(&request) {
+                    Ok(()) => {
+                        let (reply, out) = fleet.handle_request(request, now_ms());
+                        outbound = out;
+                        dispatch = true;
+                        reply
+                    }
+                    Err(e) => Reply::Error { kind: ErrorKind::BadRequest, message: e.to_string() },
+                };
+                let _ = reply_to.send(reply);
             }
             query = api.recv_async() => {
                 let Ok(query) = query else { break };

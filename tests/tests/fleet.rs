@@ -361,3 +361,123 @@ async fn boxes_program_uploaded(op: &zenoh::Session) -> ShelfProgram {
     call(op, Request::UploadProgram(boxes_program())).await.unwrap();
     boxes_program()
 }
+
+mod http_api {
+    //! The HTTP API through `app()`, without a socket: every route with good
+    //! and bad input.
+
+    use super::*;
+    use axum::body::Body;
+    use axum::http::{Method, Request as HttpRequest, StatusCode};
+    use tower::ServiceExt;
+
+    async fn send(app: &axum::Router, method: Method, uri: &str, body: Option<String>) -> (StatusCode, serde_json::Value) {
+        let mut builder = HttpRequest::builder().method(method).uri(uri);
+        if body.is_some() {
+            builder = builder.header("content-type", "application/json");
+        }
+        let request = builder.body(body.map(Body::from).unwrap_or_else(Body::empty)).unwrap();
+        let response = within(10, uri, app.clone().oneshot(request)).await.unwrap();
+        let status = response.status();
+        let bytes = axum::body::to_bytes(response.into_body(), 16 << 20).await.unwrap();
+        let value = serde_json::from_slice(&bytes).unwrap_or_else(|_| serde_json::Value::String(String::from_utf8_lossy(&bytes).into_owned()));
+        (status, value)
+    }
+
+    fn spec_json(store: &str, program: &str) -> String {
+        let mut s = spec(store, &cans_program(), Quantity::Items(2), 3);
+        s.program = ProgramId::new(program).unwrap();
+        serde_json::to_string(&s).unwrap()
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn every_route_answers_good_and_bad_input() {
+        let dir = tempfile::tempdir().unwrap();
+        let coordinator = start_coordinator(dir.path()).await;
+        let app = coordinator.app();
+        let world = SimWorld::new();
+
+        // Programs: import a bundle, list, one, versions, export; bad input.
+        let bundle = coordinator::bundle::ProgramBundle::new(coordinator::demo::sample_programs()).to_json();
+        let (status, body) = send(&app, Method::POST, "/api/programs/import", Some(bundle.clone())).await;
+        assert_eq!((status, body), (StatusCode::OK, serde_json::json!({ "stored": 2, "unchanged": 0 })));
+        let (status, body) = send(&app, Method::POST, "/api/programs/import", Some("{nope".into())).await;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{body}");
+        assert!(body["error"].as_str().unwrap().contains("not a program bundle"));
+        let (status, body) = send(&app, Method::GET, "/api/programs", None).await;
+        assert_eq!((status, body.as_array().unwrap().len()), (StatusCode::OK, 2));
+        let (status, body) = send(&app, Method::GET, "/api/programs/tin-cans", None).await;
+        assert_eq!((status, body["version"].clone()), (StatusCode::OK, serde_json::json!(1)));
+        assert_eq!(send(&app, Method::GET, "/api/programs/tin-cans?version=9", None).await.0, StatusCode::NOT_FOUND);
+        assert_eq!(send(&app, Method::GET, "/api/programs/tin-cans?version=zero", None).await.0, StatusCode::BAD_REQUEST);
+        assert_eq!(send(&app, Method::GET, "/api/programs/no-such", None).await.0, StatusCode::NOT_FOUND);
+        assert_eq!(send(&app, Method::GET, "/api/programs/bad%2Fid", None).await.0, StatusCode::BAD_REQUEST);
+        let (status, body) = send(&app, Method::GET, "/api/programs/cereal-boxes/versions", None).await;
+        assert_eq!((status, body.as_array().unwrap().len()), (StatusCode::OK, 1));
+        let (status, body) = send(&app, Method::GET, "/api/programs/export", None).await;
+        assert_eq!(status, StatusCode::OK);
+        assert_eq!(body["programs"].as_array().unwrap().len(), 2);
+
+        // Jobs: submit (201), bad JSON (400), unknown program (404), list with filters, one, cancel twice (409).
+        let (status, body) = send(&app, Method::POST, "/api/jobs", Some(spec_json("store-a", "tin-cans"))).await;
+        assert_eq!(status, StatusCode::CREATED, "{body}");
+        let first = body["job"].as_str().unwrap().to_string();
+        let (status, body) = send(&app, Method::POST, "/api/jobs", Some("{\"store\": 1}".into())).await;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{body}");
+        assert!(body["error"].as_str().unwrap().contains("invalid JSON body"));
+        assert_eq!(send(&app, Method::POST, "/api/jobs", Some(spec_json("store-a", "nope"))).await.0, StatusCode::NOT_FOUND);
+        let mut invalid: serde_json::Value = serde_json::from_str(&spec_json("store-a", "tin-cans")).unwrap();
+        invalid["priority"] = serde_json::json!(12);
+        let (status, body) = send(&app, Method::POST, "/api/jobs", Some(invalid.to_string())).await;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{body}");
+        let (status, body) = send(&app, Method::POST, "/api/jobs", Some(spec_json("store-b", "cereal-boxes"))).await;
+        assert_eq!(status, StatusCode::CREATED);
+        let second = body["job"].as_str().unwrap().to_string();
+        let (_, body) = send(&app, Method::GET, "/api/jobs?store=store-b", None).await;
+        assert_eq!(body["total"], 1);
+        assert_eq!(body["jobs"][0]["job"]["id"], second.as_str());
+        let (_, body) = send(&app, Method::GET, "/api/jobs?state=queued&limit=1", None).await;
+        assert_eq!((body["total"].clone(), body["jobs"].as_array().unwrap().len()), (serde_json::json!(2), 1));
+        assert_eq!(send(&app, Method::GET, "/api/jobs?limit=0", None).await.0, StatusCode::BAD_REQUEST);
+        assert_eq!(send(&app, Method::GET, "/api/jobs?offset=-1", None).await.0, StatusCode::BAD_REQUEST);
+        let (status, body) = send(&app, Method::GET, &format!("/api/jobs/{second}"), None).await;
+        assert_eq!(status, StatusCode::OK);
+        assert_eq!(body["waiting"], "no robot in store store-b");
+        assert_eq!(send(&app, Method::GET, "/api/jobs/job-999999", None).await.0, StatusCode::NOT_FOUND);
+        assert_eq!(send(&app, Method::POST, &format!("/api/jobs/{second}/cancel"), None).await.0, StatusCode::OK);
+        assert_eq!(send(&app, Method::POST, &format!("/api/jobs/{second}/cancel"), None).await.0, StatusCode::CONFLICT);
+
+        // Robots: a real agent completes the first job; list, one, pause, resume, unknown.
+        let agent = Agent::spawn("fetch-1", "store-a", &coordinator.endpoints, PER_ITEM, &world);
+        within(20, "job done over http", async {
+            loop {
+                let (_, body) = send(&app, Method::GET, &format!("/api/jobs/{first}"), None).await;
+                if body["state"].get("Completed").is_some() {
+                    break;
+                }
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+        })
+        .await;
+        let (status, body) = send(&app, Method::GET, "/api/robots", None).await;
+        assert_eq!((status, body[0]["robot"].clone()), (StatusCode::OK, serde_json::json!("fetch-1")));
+        assert_eq!(send(&app, Method::GET, "/api/robots/fetch-1", None).await.0, StatusCode::OK);
+        assert_eq!(send(&app, Method::GET, "/api/robots/fetch-404", None).await.0, StatusCode::NOT_FOUND);
+        assert_eq!(send(&app, Method::POST, "/api/robots/fetch-1/pause", None).await.0, StatusCode::OK);
+        assert_eq!(send(&app, Method::POST, "/api/robots/fetch-1/resume", None).await.0, StatusCode::OK);
+        assert_eq!(send(&app, Method::POST, "/api/robots/fetch-404/pause", None).await.0, StatusCode::NOT_FOUND);
+
+        // Priors, the page, unknown routes.
+        let (status, body) = send(&app, Method::GET, "/api/priors", None).await;
+        assert_eq!((status, body["programs_learned"].clone()), (StatusCode::OK, serde_json::json!(2)));
+        let (status, body) = send(&app, Method::GET, "/", None).await;
+        assert_eq!(status, StatusCode::OK);
+        assert!(body.as_str().unwrap().contains("<title>shelf-fleet</title>"));
+        assert_eq!(send(&app, Method::GET, "/api/nothing", None).await.0, StatusCode::NOT_FOUND);
+
+        agent.stop().await;
+        within(10, "shutdown", coordinator.shutdown()).await.unwrap();
+        // After shutdown the API says so instead of hanging.
+        assert_eq!(send(&app, Method::GET, "/api/robots", None).await.0, StatusCode::SERVICE_UNAVAILABLE);
+    }
+}

@@ -29,6 +29,9 @@ enum Cmd {
         /// Zenoh listen endpoint(s) (override the file).
         #[arg(long)]
         listen: Vec<String>,
+        /// Serve the HTTP API and dashboard on this address (e.g. 127.0.0.1:8080).
+        #[arg(long)]
+        http: Option<String>,
     },
     /// Run a demo fleet on localhost: coordinator, simulated robots, jobs.
     Demo {
@@ -53,6 +56,9 @@ enum Cmd {
         /// With --exit-when-done: give up after this many seconds.
         #[arg(long, default_value_t = 600)]
         timeout_s: u64,
+        /// Dashboard and HTTP API address ("off" for none; port 0 picks one).
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        http: String,
     },
     /// Restocking jobs on a running coordinator.
     Job {
@@ -134,7 +140,7 @@ async fn run() -> anyhow::Result<()> {
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,zenoh=error".into()))
         .init();
     match Cli::parse().command {
-        Cmd::Serve { config, data, listen } => {
+        Cmd::Serve { config, data, listen, http } => {
             let mut cfg = match &config {
                 Some(path) => CoordinatorConfig::from_file(path)?,
                 None => CoordinatorConfig::default(),
@@ -145,17 +151,24 @@ async fn run() -> anyhow::Result<()> {
             if !listen.is_empty() {
                 cfg.listen = listen;
             }
+            if http.is_some() {
+                cfg.http = http;
+            }
             let handle = coordinator::start(cfg).await.context("starting the coordinator")?;
             eprintln!("coordinator listening on {}", handle.endpoints.join(", "));
+            if let Some(addr) = handle.http_addr {
+                eprintln!("dashboard and API on http://{addr}/");
+            }
             let _ = tokio::signal::ctrl_c().await;
             handle.shutdown().await?;
             Ok(())
         }
-        Cmd::Demo { robots, jobs, exit_when_done, data, listen, seconds_per_item, timeout_s } => {
+        Cmd::Demo { robots, jobs, exit_when_done, data, listen, seconds_per_item, timeout_s, http } => {
             anyhow::ensure!((1..=1000).contains(&robots), "--robots must be between 1 and 1000");
             anyhow::ensure!(jobs <= 10_000, "--jobs must be at most 10000");
             anyhow::ensure!(seconds_per_item.is_finite() && (0.0..=60.0).contains(&seconds_per_item), "--seconds-per-item must be between 0 and 60");
-            let options = DemoOptions { robots, jobs, exit_when_done, data_dir: data, listen, seconds_per_item, timeout: std::time::Duration::from_secs(timeout_s) };
+            let http = (http != "off").then_some(http);
+            let options = DemoOptions { robots, jobs, exit_when_done, data_dir: data, listen, seconds_per_item, timeout: std::time::Duration::from_secs(timeout_s), http };
             let report = run_demo(options, async {
                 let _ = tokio::signal::ctrl_c().await;
             })
