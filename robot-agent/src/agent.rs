@@ -103,7 +103,12 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
     let state_pub = session.declare_publisher(key(Channel::State)).await?;
     let prior_updates = session.declare_subscriber(FLEET_PRIOR).await?;
     let (outbox, outbox_rx) = mpsc::unbounded_channel::<JobReport>();
-    let delivery = tokio::spawn(deliver_reports(session.clone(), key(Channel::Event), config.request_timeout, outbox_rx));
+    let (delivered_tx, mut delivered_rx) = mpsc::unbounded_channel::<(JobId, u32, u32)>();
+    let delivery = tokio::spawn(deliver_reports(session.clone(), key(Channel::Event), config.request_timeout, outbox_rx, delivered_tx));
+    // A finished job whose last report the coordinator has not acknowledged
+    // yet: the state keeps claiming it, so that the coordinator never sees
+    // an idle robot "holding" a job whose completion is still in flight.
+    let mut finishing: Option<(JobId, u32, u32)> = None;
     tracing::info!(robot = %config.robot, store = %config.store, "agent online");
 
     let executor = Arc::new(Mutex::new(executor));
@@ -223,23 +228,32 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
                 queue_report(&outbox, &config.robot, &job, attempt, seq_now, event);
                 if terminal {
                     current = None;
+                    finishing = Some((job, attempt, seq_now));
                 }
                 publish_state = true;
+            }
+            Some((job, attempt, seq)) = delivered_rx.recv() => {
+                if finishing.as_ref().is_some_and(|(j, a, s)| *j == job && *a == attempt && seq >= *s) {
+                    finishing = None;
+                    publish_state = true;
+                }
             }
         }
         if publish_state {
             seq += 1;
-            let status = match (&current, paused) {
+            let busy = current.is_some() || finishing.is_some();
+            let status = match (busy, paused) {
                 (_, true) => RobotStatus::Paused,
-                (Some(_), false) => RobotStatus::Working,
-                (None, false) => RobotStatus::Idle,
+                (true, false) => RobotStatus::Working,
+                (false, false) => RobotStatus::Idle,
             };
+            let claimed = current.as_ref().map(|c| (c.job.clone(), c.attempt)).or_else(|| finishing.as_ref().map(|(j, a, _)| (j.clone(), *a)));
             let state = RobotState {
                 robot: config.robot.clone(),
                 store: config.store.clone(),
                 status,
                 battery,
-                current_job: current.as_ref().map(|c| (c.job.clone(), c.attempt)),
+                current_job: claimed,
                 progress: current.as_ref().map(|c| c.progress).unwrap_or_default(),
                 seq,
                 at_ms: now_ms(),
@@ -301,7 +315,13 @@ struct DeliveryStats {
 /// acknowledges; an unacknowledged report is retried with backoff (100 ms
 /// doubling to 2 s) and everything behind it waits, so reports buffered
 /// during an outage are replayed in order once the coordinator is back.
-async fn deliver_reports(session: zenoh::Session, key: String, timeout: Duration, mut inbox: mpsc::UnboundedReceiver<JobReport>) -> DeliveryStats {
+async fn deliver_reports(
+    session: zenoh::Session,
+    key: String,
+    timeout: Duration,
+    mut inbox: mpsc::UnboundedReceiver<JobReport>,
+    delivered: mpsc::UnboundedSender<(JobId, u32, u32)>,
+) -> DeliveryStats {
     let mut queue: VecDeque<JobReport> = VecDeque::new();
     let mut stats = DeliveryStats::default();
     let mut backoff = Duration::from_millis(100);
@@ -323,7 +343,9 @@ async fn deliver_reports(session: zenoh::Session, key: String, timeout: Duration
         let payload = wire::encode(&RobotMessage::Job(front.clone()));
         match acknowledged(&session, &key, payload, timeout).await {
             Ok(()) => {
-                queue.pop_front();
+                if let Some(done) = queue.pop_front() {
+                    let _ = delivered.send((done.job, done.attempt, done.seq));
+                }
                 backoff = Duration::from_millis(100);
             }
             Err(why) => {

@@ -481,3 +481,28 @@ mod http_api {
         assert_eq!(send(&app, Method::GET, "/api/robots", None).await.0, StatusCode::SERVICE_UNAVAILABLE);
     }
 }
+
+/// Regression: an agent used to publish "idle" before its `Completed` report
+/// reached the coordinator; for a job longer than the reconcile grace, the
+/// coordinator then re-queued the finished job and ignored the late report.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_long_job_completes_once_although_idle_state_races_its_last_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let coordinator = start_coordinator(dir.path()).await;
+    let world = SimWorld::new();
+    let op = operator(&coordinator.endpoints).await;
+    call(&op, Request::UploadProgram(cans_program())).await.unwrap();
+    // 30 items × 120 ms = 3.6 s, longer than the 3 s reconcile grace.
+    let agent = Agent::spawn("fetch-1", "store-a", &coordinator.endpoints, Duration::from_millis(120), &world);
+    let id = submit(&op, spec("store-a", &cans_program(), Quantity::Fill, 1)).await;
+    let record = wait_all_ended(&op, std::slice::from_ref(&id), 30).await.remove(0);
+    // Let a few more state messages arrive: nothing may re-open the job.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let record_later = job(&op, &id).await;
+    assert_eq!(record, record_later);
+    let names: Vec<&str> = record.history.iter().map(|t| t.state.name()).collect();
+    assert_eq!(names, ["queued", "assigned", "running", "completed"]);
+    assert_eq!(record.progress, Progress { placed: 30, total: 30 });
+    agent.stop().await;
+    within(10, "shutdown", coordinator.shutdown()).await.unwrap();
+}
