@@ -93,6 +93,14 @@ impl Client {
         }
     }
 
+    /// The programs that restock one shelf location, newest first.
+    pub async fn programs_at_shelf(&self, store: protocol::StoreId, aisle: u16, bay: u16, board: u8) -> Result<Vec<ProgramSummary>, CoordinatorError> {
+        match self.call(Request::ProgramsAtShelf { store, aisle, bay, board }).await? {
+            Reply::Programs(list) => Ok(list),
+            other => Err(unexpected(other)),
+        }
+    }
+
     pub async fn program(&self, id: ProgramId, version: Option<u32>) -> Result<ShelfProgram, CoordinatorError> {
         match self.call(Request::GetProgram { id, version }).await? {
             Reply::Program(p) => Ok(p),

@@ -191,6 +191,30 @@ impl Fleet {
         std::mem::take(&mut self.prior_changed).then(|| self.prior.clone())
     }
 
+    /// The programs of the jobs run at one shelf location, newest first.
+    fn programs_at_shelf(&self, store: &StoreId, aisle: u16, bay: u16, board: u8) -> Reply {
+        let mut here: Vec<&JobRecord> = self
+            .jobs
+            .values()
+            .filter(|r| &r.job.store == store && (r.job.shelf.aisle, r.job.shelf.bay, r.job.shelf.board) == (aisle, bay, board))
+            .collect();
+        here.sort_by_key(|r| std::cmp::Reverse((r.job.created_ms, r.job.id.clone())));
+        let mut seen = std::collections::BTreeSet::new();
+        let mut list = Vec::new();
+        for record in here {
+            let program = &record.job.program;
+            if !seen.insert(program.id.clone()) {
+                continue;
+            }
+            match self.store.program(&program.id, program.version) {
+                Ok(Some(p)) => list.push(ProgramSummary { id: p.id, latest_version: p.version, product: p.product.name, goal: p.goal }),
+                Ok(None) => {}
+                Err(e) => return store_error(e),
+            }
+        }
+        Reply::Programs(list)
+    }
+
     /// Stores a bundle of programs, all or nothing.
     fn import(&mut self, mut programs: Vec<ShelfProgram>) -> Reply {
         programs.sort_by(|a, b| (&a.id, a.version).cmp(&(&b.id, b.version)));
@@ -282,6 +306,7 @@ impl Fleet {
                 Err(e) => store_error(e),
             },
             Request::ImportPrograms(programs) => self.import(programs),
+            Request::ProgramsAtShelf { store, aisle, bay, board } => self.programs_at_shelf(&store, aisle, bay, board),
             Request::GetPrior => Reply::Prior(self.prior.clone()),
             Request::GetProgram { id, version } => {
                 let found = match version {
@@ -1108,6 +1133,31 @@ mod tests {
         assert_eq!(out, [Outbound { store: sid("store-a"), robot: rid(&first), command: Command::Cancel { job: job.clone(), attempt: 1 } }]);
         assert!(matches!(fleet.job(&job).unwrap().state, JobState::Assigned { attempt: 2, .. }));
         assert!(fleet.dispatch(T0 + 50).is_empty(), "the job is not handed out twice");
+    }
+
+    #[test]
+    fn programs_are_addressed_by_shelf_location() {
+        let mut fleet = fleet_with_program();
+        fleet.handle_request(Request::UploadProgram(crate::demo::sample_programs()[0].clone()), T0);
+        let at = |fleet: &mut Fleet, aisle| match fleet.handle_request(Request::ProgramsAtShelf { store: sid("store-a"), aisle, bay: 1, board: 1 }, T0).0 {
+            Reply::Programs(list) => list.into_iter().map(|p| p.id.to_string()).collect::<Vec<_>>(),
+            other => panic!("{other:?}"),
+        };
+        assert!(at(&mut fleet, 1).is_empty());
+        submit(&mut fleet, "store-a", 1, T0); // cereal boxes at aisle 1
+        let spec = JobSpec {
+            store: sid("store-a"),
+            shelf: ShelfLocation { aisle: 1, bay: 1, board: 1, geometry: ShelfGeometry::default() },
+            program: ProgramId::new("tin-cans").unwrap(),
+            program_version: None,
+            quantity: Quantity::Fill,
+            priority: 1,
+            not_before_ms: None,
+            deadline_ms: None,
+        };
+        fleet.handle_request(Request::SubmitJob(spec), T0 + 5);
+        assert_eq!(at(&mut fleet, 1), ["tin-cans", "cereal-boxes"], "newest first");
+        assert!(at(&mut fleet, 2).is_empty());
     }
 
     #[test]

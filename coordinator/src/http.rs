@@ -214,9 +214,29 @@ async fn cancel_job(State(s): State<AppState>, Path(id): Path<String>) -> ApiRes
     json(serde_json::json!({ "cancelled": true }))
 }
 
-async fn list_programs(State(s): State<AppState>) -> ApiResult {
-    match s.call(Request::ListPrograms).await? {
-        Reply::Programs(list) => json(list),
+#[derive(Debug, Deserialize)]
+struct ProgramFilter {
+    product: Option<String>,
+    store: Option<String>,
+    aisle: Option<u16>,
+    bay: Option<u16>,
+    board: Option<u8>,
+}
+
+/// All programs, or those for a product (substring) or of one shelf
+/// location (`store`, `aisle`, `bay`, `board` together).
+async fn list_programs(State(s): State<AppState>, filter: Result<Query<ProgramFilter>, axum::extract::rejection::QueryRejection>) -> ApiResult {
+    let Query(f) = filter.map_err(|e| ApiError::bad_request(e.body_text()))?;
+    let request = match (f.store, f.aisle, f.bay, f.board) {
+        (None, None, None, None) => Request::ListPrograms,
+        (Some(store), Some(aisle), Some(bay), Some(board)) => {
+            Request::ProgramsAtShelf { store: protocol::StoreId::new(store).map_err(|e| ApiError::bad_request(e.to_string()))?, aisle, bay, board }
+        }
+        _ => return Err(ApiError::bad_request("a shelf is store, aisle, bay and board together")),
+    };
+    let wanted = f.product.map(|p| p.to_lowercase());
+    match s.call(request).await? {
+        Reply::Programs(list) => json(list.into_iter().filter(|p| wanted.as_ref().is_none_or(|w| p.product.to_lowercase().contains(w))).collect::<Vec<_>>()),
         other => Err(unexpected(other)),
     }
 }

@@ -291,6 +291,12 @@ mod operator_cli {
         assert!(!ok && stderr.contains("already cancelled"), "{stderr}");
         let (ok, table, _) = cli(&endpoint, &["job", "list"]);
         assert!(ok && table.contains(&first) && table.contains("completed"), "{table}");
+        // Programs addressed by shelf (the first job ran at store-a 1/1/1).
+        let at_shelf = json(&endpoint, &["program", "list", "--shelf", "store-a/1/1/1"]);
+        assert_eq!(at_shelf.as_array().unwrap().len(), 1);
+        assert_eq!(at_shelf[0]["id"], "cereal-boxes");
+        let (ok, _, stderr) = cli(&endpoint, &["program", "list", "--shelf", "store-a/1"]);
+        assert!(!ok && stderr.contains("STORE/AISLE/BAY/BOARD"), "{stderr}");
 
         let robots = json(&endpoint, &["robots"]);
         assert_eq!(robots[0]["robot"], "fetch-1");

@@ -117,7 +117,7 @@ pub mod coordinator_to_robot {
 /// from operator tools (jobs, robots).
 pub mod client_to_coordinator {
     use super::*;
-    use crate::ids::{JobId, ProgramId, RobotId};
+    use crate::ids::{JobId, ProgramId, RobotId, StoreId};
     use crate::job::JobSpec;
     use crate::program::ShelfProgram;
     use crate::validate::{in_range, Validate, ValidationError};
@@ -147,6 +147,9 @@ pub mod client_to_coordinator {
         ImportPrograms(Vec<ShelfProgram>),
         /// The fleet's current prior over arrangements.
         GetPrior,
+        /// The programs that restock one shelf location (those of the jobs
+        /// run there, newest first, each at the version last used there).
+        ProgramsAtShelf { store: StoreId, aisle: u16, bay: u16, board: u8 },
     }
 
     /// Most programs one import may carry.
@@ -177,6 +180,7 @@ pub mod client_to_coordinator {
                     programs.validate()
                 }
                 Request::GetPrior => Ok(()),
+                Request::ProgramsAtShelf { store, .. } => store.validate(),
             }
         }
     }

@@ -186,6 +186,9 @@ fn request() -> impl Strategy<Value = Request> {
         Just(Request::ListRobots),
         robot_id().prop_map(Request::PauseRobot),
         robot_id().prop_map(Request::ResumeRobot),
+        program_id().prop_map(Request::ListProgramVersions),
+        Just(Request::GetPrior),
+        (store_id(), any::<u16>(), any::<u16>(), any::<u8>()).prop_map(|(store, aisle, bay, board)| Request::ProgramsAtShelf { store, aisle, bay, board }),
     ]
 }
 

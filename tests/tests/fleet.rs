@@ -406,6 +406,9 @@ mod http_api {
         assert!(body["error"].as_str().unwrap().contains("not a program bundle"));
         let (status, body) = send(&app, Method::GET, "/api/programs", None).await;
         assert_eq!((status, body.as_array().unwrap().len()), (StatusCode::OK, 2));
+        let (_, body) = send(&app, Method::GET, "/api/programs?product=CEREAL", None).await;
+        assert_eq!(body.as_array().unwrap().len(), 1);
+        assert_eq!(send(&app, Method::GET, "/api/programs?store=store-a", None).await.0, StatusCode::BAD_REQUEST);
         let (status, body) = send(&app, Method::GET, "/api/programs/tin-cans", None).await;
         assert_eq!((status, body["version"].clone()), (StatusCode::OK, serde_json::json!(1)));
         assert_eq!(send(&app, Method::GET, "/api/programs/tin-cans?version=9", None).await.0, StatusCode::NOT_FOUND);
@@ -443,6 +446,12 @@ mod http_api {
         let (status, body) = send(&app, Method::GET, &format!("/api/jobs/{second}"), None).await;
         assert_eq!(status, StatusCode::OK);
         assert_eq!(body["waiting"], "no robot in store store-b");
+        // Programs addressed by shelf: the one run at the second job's location.
+        let shelf = &body["job"]["shelf"];
+        let uri = format!("/api/programs?store=store-b&aisle={}&bay={}&board={}", shelf["aisle"], shelf["bay"], shelf["board"]);
+        let (status, at_shelf) = send(&app, Method::GET, &uri, None).await;
+        assert_eq!(status, StatusCode::OK);
+        assert_eq!(at_shelf.as_array().unwrap().iter().map(|p| p["id"].as_str().unwrap()).collect::<Vec<_>>(), ["cereal-boxes"]);
         assert_eq!(send(&app, Method::GET, "/api/jobs/job-999999", None).await.0, StatusCode::NOT_FOUND);
         assert_eq!(send(&app, Method::POST, &format!("/api/jobs/{second}/cancel"), None).await.0, StatusCode::OK);
         assert_eq!(send(&app, Method::POST, &format!("/api/jobs/{second}/cancel"), None).await.0, StatusCode::CONFLICT);

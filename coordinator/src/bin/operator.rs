@@ -90,11 +90,14 @@ pub enum RobotCmd {
 
 #[derive(Subcommand, Debug)]
 pub enum ProgramCmd {
-    /// The newest version of every program.
+    /// The newest version of every program, or those of one shelf.
     List {
         /// Only programs for this product (substring, case-insensitive).
         #[arg(long)]
         product: Option<String>,
+        /// Only programs run at this shelf location: STORE/AISLE/BAY/BOARD.
+        #[arg(long)]
+        shelf: Option<String>,
     },
     /// One program (newest version, or --version), with all its versions.
     Show {
@@ -253,9 +256,20 @@ pub async fn program(conn: Connection, command: ProgramCmd) -> anyhow::Result<()
     };
     let client = conn.client().await?;
     match command {
-        ProgramCmd::List { product } => {
+        ProgramCmd::List { product, shelf } => {
             let wanted = product.map(|p| p.to_lowercase());
-            let list: Vec<_> = client.programs().await?.into_iter().filter(|p| wanted.as_ref().is_none_or(|w| p.product.to_lowercase().contains(w))).collect();
+            let all = match shelf {
+                Some(shelf) => {
+                    let parts: Vec<&str> = shelf.split('/').collect();
+                    let [store, aisle, bay, board] = parts.as_slice() else {
+                        anyhow::bail!("--shelf takes STORE/AISLE/BAY/BOARD, e.g. store-a/3/2/1");
+                    };
+                    let store = StoreId::new(*store).context("--shelf store")?;
+                    client.programs_at_shelf(store, aisle.parse().context("--shelf aisle")?, bay.parse().context("--shelf bay")?, board.parse().context("--shelf board")?).await?
+                }
+                None => client.programs().await?,
+            };
+            let list: Vec<_> = all.into_iter().filter(|p| wanted.as_ref().is_none_or(|w| p.product.to_lowercase().contains(w))).collect();
             if conn.json {
                 println!("{}", serde_json::to_string(&list)?);
             } else {
