@@ -39,7 +39,7 @@ impl Metrics {
     pub fn get(counter: &AtomicU64) -> u64 {
         counter.load(Ordering::Relaxed)
     }
-    fn bump(counter: &AtomicU64) {
+    pub fn bump(counter: &AtomicU64) {
         counter.fetch_add(1, Ordering::Relaxed);
     }
 }
@@ -824,11 +824,6 @@ impl Fleet {
         for id in orphaned {
             self.requeue(&id, "in flight at restart and not claimed by its robot", now);
         }
-    }
-
-    /// The reference of a job's program.
-    pub fn program_of(&self, id: &JobId) -> Option<ProgramRef> {
-        self.jobs.get(id).map(|r| r.job.program.clone())
     }
 }
 

@@ -147,7 +147,7 @@ async fn serve(
                         outbound = fleet.on_state(&key.store, &key.robot, state, now_ms());
                     }
                     Some((key, RobotMessage::Job(_))) => {
-                        metrics.rejected_messages.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        Metrics::bump(&metrics.rejected_messages);
                         tracing::warn!(key = %key, "job report on a state key rejected");
                     }
                     None => {}
@@ -161,7 +161,7 @@ async fn serve(
                         dispatch = true;
                     }
                     Some((key, RobotMessage::State(_))) => {
-                        metrics.rejected_messages.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        Metrics::bump(&metrics.rejected_messages);
                         tracing::warn!(key = %key, "state on an event key rejected");
                     }
                     None => {}
@@ -177,7 +177,7 @@ async fn serve(
                         Reply::Done
                     }
                     Some((key, RobotMessage::State(_))) => {
-                        metrics.rejected_messages.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        Metrics::bump(&metrics.rejected_messages);
                         tracing::warn!(key = %key, "state on an event key rejected");
                         Reply::Error { kind: ErrorKind::BadRequest, message: "state on an event key".into() }
                     }
@@ -196,7 +196,7 @@ async fn serve(
                         dispatch = true;
                     }
                     _ => {
-                        metrics.rejected_messages.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        Metrics::bump(&metrics.rejected_messages);
                         tracing::warn!(key = %sample.key_expr(), "malformed liveliness key");
                     }
                 }
@@ -224,7 +224,7 @@ async fn serve(
                         reply
                     }
                     Err(e) => {
-                        metrics.rejected_requests.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        Metrics::bump(&metrics.rejected_requests);
                         tracing::warn!(error = %e, "malformed request rejected");
                         Reply::Error { kind: ErrorKind::BadRequest, message: e.to_string() }
                     }
@@ -263,7 +263,7 @@ fn decode_robot_message(sample: &zenoh::sample::Sample, channel: Channel, metric
 
 fn decode_robot_payload(key_text: &str, payload: &[u8], channel: Channel, metrics: &Metrics) -> Option<(RobotKey, RobotMessage)> {
     let reject = |why: String| {
-        metrics.rejected_messages.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        Metrics::bump(&metrics.rejected_messages);
         tracing::warn!(key = key_text, why, "message rejected");
         None
     };

@@ -287,8 +287,8 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
 /// Keeps a prior only if it is for our hypothesis space and newer than the
 /// one held.
 fn accept_prior(prior: FleetPrior, held: Option<&FleetPrior>) -> Option<FleetPrior> {
-    let expected = crate::inference::HypothesisSpace::new(true).len();
-    if prior.space != crate::inference::prior::FLEET_SPACE || prior.probabilities.len() != expected {
+    use crate::inference::prior::{FLEET_SPACE, FLEET_SPACE_LEN};
+    if prior.space != FLEET_SPACE || prior.probabilities.len() != FLEET_SPACE_LEN {
         tracing::warn!(space = prior.space, len = prior.probabilities.len(), "prior for another hypothesis space ignored");
         return None;
     }

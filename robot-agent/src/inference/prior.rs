@@ -96,6 +96,8 @@ impl Prior {
 /// The hypothesis space the fleet prior is expressed in: ours, with the row
 /// layout ([`HypothesisSpace::new`] with `true`).
 pub const FLEET_SPACE: &str = "tau-layout/1";
+/// Hypotheses in [`FLEET_SPACE`] (checked against the enumeration in a test).
+pub const FLEET_SPACE_LEN: usize = 325;
 
 impl Prior {
     /// The prior learned from confirmed programs: the posterior mean of a
@@ -165,6 +167,11 @@ mod tests {
         let best = prior.probabilities().iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap().0;
         let h = space.get(best);
         assert_eq!((h.rows, h.columns, h.stacks, h.row_gap), (RowClass::Fill, 1, 1, Some(GapClass::Touching)));
+    }
+
+    #[test]
+    fn fleet_space_length_matches_its_enumeration() {
+        assert_eq!(HypothesisSpace::new(true).len(), FLEET_SPACE_LEN);
     }
 
     #[test]

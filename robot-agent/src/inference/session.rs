@@ -281,29 +281,19 @@ impl TeachingSession {
     }
 
     fn ambiguous(&self) -> Vec<Parameter> {
-        let live: Vec<&Hypothesis> = self.space.hypotheses().iter().zip(self.ranking.posterior()).filter(|(_, p)| **p > 0.0).map(|(h, _)| h).collect();
-        let Some(first) = live.first() else { return Vec::new() };
-        let mut out = Vec::new();
-        let differs = |f: &dyn Fn(&Hypothesis) -> String| live.iter().any(|h| f(h) != f(first));
-        if differs(&|h| format!("{:?}", h.rows)) {
-            out.push(Parameter::Rows);
+        let mut live = self.space.hypotheses().iter().zip(self.ranking.posterior()).filter(|(_, p)| **p > 0.0).map(|(h, _)| h);
+        let Some(first) = live.next() else { return Vec::new() };
+        let mut differs = [false; 6];
+        for h in live {
+            differs[0] |= h.rows != first.rows;
+            differs[1] |= h.columns != first.columns;
+            differs[2] |= h.stacks != first.stacks;
+            differs[3] |= h.row_gap != first.row_gap;
+            differs[4] |= h.column_gap != first.column_gap;
+            differs[5] |= h.layout != first.layout;
         }
-        if differs(&|h| h.columns.to_string()) {
-            out.push(Parameter::Columns);
-        }
-        if differs(&|h| h.stacks.to_string()) {
-            out.push(Parameter::Stacks);
-        }
-        if differs(&|h| format!("{:?}", h.row_gap)) {
-            out.push(Parameter::RowGap);
-        }
-        if differs(&|h| format!("{:?}", h.column_gap)) {
-            out.push(Parameter::ColumnGap);
-        }
-        if differs(&|h| format!("{:?}", h.layout)) {
-            out.push(Parameter::Layout);
-        }
-        out
+        let all = [Parameter::Rows, Parameter::Columns, Parameter::Stacks, Parameter::RowGap, Parameter::ColumnGap, Parameter::Layout];
+        all.into_iter().zip(differs).filter(|(_, d)| *d).map(|(p, _)| p).collect()
     }
 
     /// Turns a hypothesis into a goal: measured gaps in metres where they
