@@ -37,6 +37,7 @@ pub const TOUCHING_TOLERANCE_M: f32 = 0.005;
 /// Rows front to back: an exact count, or as many as the shelf depth holds
 /// (the paper's n = 2).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum Rows {
     Count(u8),
     FillDepth,
@@ -44,6 +45,7 @@ pub enum Rows {
 
 /// Distance between neighbouring items in metres; negative is overlap.
 #[derive(Debug, Clone, Copy, PartialEq, PartialOrd, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(transparent)]
 pub struct Gap(pub f32);
 
@@ -62,6 +64,7 @@ impl Gap {
 
 /// How consecutive rows sit relative to each other.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum Layout {
     /// Rows aligned behind each other (Fig. 3a).
     #[default]
@@ -75,6 +78,7 @@ pub enum Layout {
 
 /// Which way the product's label must face.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum LabelOrientation {
     /// Any orientation is fine (e.g. cylinders with a wrap-around label).
     #[default]
@@ -85,6 +89,7 @@ pub enum LabelOrientation {
 
 /// A goal shelf arrangement τ.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Arrangement {
     pub rows: Rows,
     pub columns: u8,
@@ -159,6 +164,7 @@ fn plural(n: u8) -> &'static str {
 /// The free space of one shelf location: board width and depth, and the
 /// clearance to the board above.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct ShelfGeometry {
     pub width_m: f64,
     pub depth_m: f64,
@@ -183,6 +189,7 @@ impl Validate for ShelfGeometry {
 /// One goal position: grid indices and the pose of the item's bottom centre
 /// in the shelf frame.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Slot {
     pub row: u8,
     pub column: u8,

@@ -18,6 +18,7 @@ pub const MAX_QUANTITY: u16 = 420;
 
 /// Where in a store a shelf location is, and its free space.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct ShelfLocation {
     pub aisle: u16,
     pub bay: u16,
@@ -39,6 +40,7 @@ impl Validate for ShelfLocation {
 
 /// How many items to place.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum Quantity {
     Items(u16),
     /// Fill every empty slot of the goal arrangement.
@@ -47,6 +49,7 @@ pub enum Quantity {
 
 /// What a client asks for; the coordinator turns it into a [`RestockJob`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct JobSpec {
     pub store: StoreId,
     pub shelf: ShelfLocation,
@@ -61,6 +64,7 @@ pub struct JobSpec {
 
 /// A restocking job as stored and sent to a robot.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct RestockJob {
     pub id: JobId,
     pub store: StoreId,
@@ -75,6 +79,7 @@ pub struct RestockJob {
 
 /// Where a job is in its life cycle.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum JobState {
     Queued,
     Assigned { robot: RobotId, attempt: u32 },
@@ -113,6 +118,7 @@ impl JobState {
 
 /// One timestamped state change.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct JobTransition {
     pub at_ms: TimestampMs,
     pub state: JobState,
@@ -120,6 +126,7 @@ pub struct JobTransition {
 
 /// A job with its current state, progress and full history.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct JobRecord {
     pub job: RestockJob,
     pub state: JobState,

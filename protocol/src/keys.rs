@@ -5,6 +5,7 @@
 //! shelf/<store>/robot/<robot>/event     robot → coordinator, job reports
 //! shelf/<store>/robot/<robot>/command   coordinator → robot
 //! shelf/<store>/robot/<robot>/alive     the robot's liveliness token
+//! shelf/<store>/robot/<robot>/teach     the robot's teaching-session queryable
 //! shelf/coordinator/api                 the coordinator's request queryable
 //! shelf/fleet/prior                     coordinator → agents, the learned prior
 //! ```
@@ -35,10 +36,11 @@ pub enum Channel {
     Event,
     Command,
     Alive,
+    Teach,
 }
 
 impl Channel {
-    pub const ALL: [Channel; 4] = [Channel::State, Channel::Event, Channel::Command, Channel::Alive];
+    pub const ALL: [Channel; 5] = [Channel::State, Channel::Event, Channel::Command, Channel::Alive, Channel::Teach];
 
     pub fn as_str(self) -> &'static str {
         match self {
@@ -46,6 +48,7 @@ impl Channel {
             Channel::Event => "event",
             Channel::Command => "command",
             Channel::Alive => "alive",
+            Channel::Teach => "teach",
         }
     }
 

@@ -16,6 +16,8 @@
 //! - [`program`]: shelf programs, actions, landmarks and gripper states.
 //! - [`job`]: restocking jobs, their states and history.
 //! - [`robot`]: robot state as published by agents.
+//! - [`teach`]: the teaching vocabulary (placements, estimate, specifications,
+//!   the view after each step) shared by robot, coordinator and dashboard.
 //! - [`messages`]: messages grouped by direction.
 //! - [`keys`]: the Zenoh key expressions, the only place they are spelled.
 //! - [`wire`]: versioned postcard encoding with bounded, strict decoding.
@@ -29,6 +31,7 @@ pub mod messages;
 pub mod product;
 pub mod program;
 pub mod robot;
+pub mod teach;
 pub mod validate;
 pub mod wire;
 

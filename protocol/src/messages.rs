@@ -13,6 +13,7 @@ pub mod robot_to_coordinator {
     use crate::validate::{in_range, text, Validate, ValidationError};
 
     #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
     pub enum RobotMessage {
         /// Periodic state, on the robot's `state` key.
         State(RobotState),
@@ -22,6 +23,7 @@ pub mod robot_to_coordinator {
 
     /// Grid index of a goal slot.
     #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+    #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
     pub struct SlotIndex {
         pub row: u8,
         pub column: u8,
@@ -30,6 +32,7 @@ pub mod robot_to_coordinator {
 
     /// What happened to a job. `placed`/`total` count items of this job.
     #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
     pub enum JobEvent {
         Started { total: u16 },
         Placed { slot: SlotIndex, placed: u16, total: u16 },
@@ -42,12 +45,46 @@ pub mod robot_to_coordinator {
     /// A job event from one attempt. `seq` is the robot's event counter for
     /// the attempt, so duplicates and reordering are detectable.
     #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
     pub struct JobReport {
         pub robot: RobotId,
         pub job: JobId,
         pub attempt: u32,
         pub seq: u32,
         pub event: JobEvent,
+    }
+
+    /// Why a teaching step was refused, so the dashboard can tell a bad
+    /// step (400) from a lost session (404) and a busy robot (409).
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+    #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+    pub enum TeachErrorKind {
+        /// The step is invalid or would rule out every arrangement.
+        Refused,
+        /// No such session on this robot (expired, closed or never started).
+        NoSession,
+        /// The robot holds as many sessions as it will.
+        Busy,
+    }
+
+    /// A robot's answer to a [`super::coordinator_to_robot::TeachRequest`],
+    /// the reply of its `teach` queryable.
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+    pub enum TeachReply {
+        View(crate::teach::TeachView),
+        Closed,
+        Error { kind: TeachErrorKind, message: String },
+    }
+
+    impl Validate for TeachReply {
+        fn validate(&self) -> Result<(), ValidationError> {
+            match self {
+                TeachReply::View(view) => view.validate(),
+                TeachReply::Closed => Ok(()),
+                TeachReply::Error { message, .. } => text("teach.message", message, MAX_REASON_LEN),
+            }
+        }
     }
 
     impl Validate for RobotMessage {
@@ -91,6 +128,7 @@ pub mod coordinator_to_robot {
     use crate::validate::{Validate, ValidationError};
 
     #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
     pub enum Command {
         /// Run `job`; reports carry `attempt`. `assigned_at_us` is when the
         /// coordinator decided (µs since the epoch), for latency monitoring.
@@ -100,6 +138,32 @@ pub mod coordinator_to_robot {
         /// Finish the current item, then take no new work.
         Pause,
         Resume,
+    }
+
+    /// A teaching session's step, sent as a query to the robot's `teach`
+    /// key: the robot hosts the session (it perceives the demonstrations).
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+    pub enum TeachRequest {
+        /// Opens session `session` for `product` on a shelf of `shelf`.
+        Start { session: u64, product: crate::Product, shelf: crate::ShelfGeometry },
+        Step { session: u64, step: crate::teach::TeachStep },
+        /// The current view, unchanged.
+        View { session: u64 },
+        Close { session: u64 },
+    }
+
+    impl Validate for TeachRequest {
+        fn validate(&self) -> Result<(), ValidationError> {
+            match self {
+                TeachRequest::Start { product, shelf, .. } => {
+                    product.validate()?;
+                    shelf.validate()
+                }
+                TeachRequest::Step { step, .. } => step.validate(),
+                TeachRequest::View { .. } | TeachRequest::Close { .. } => Ok(()),
+            }
+        }
     }
 
     impl Validate for Command {
@@ -126,6 +190,7 @@ pub mod client_to_coordinator {
     pub const MAX_PAGE: u32 = 500;
 
     #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
     pub enum Request {
         /// Store a new program version; its `version` must be the next one.
         UploadProgram(ShelfProgram),
@@ -197,6 +262,7 @@ pub mod coordinator_to_client {
 
     /// Why a request failed, so clients can react without parsing text.
     #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+    #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
     pub enum ErrorKind {
         /// The request was malformed or invalid.
         BadRequest,
@@ -209,6 +275,7 @@ pub mod coordinator_to_client {
 
     /// The newest version of a program, for listings.
     #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
     pub struct ProgramSummary {
         pub id: ProgramId,
         pub latest_version: u32,
@@ -217,6 +284,7 @@ pub mod coordinator_to_client {
     }
 
     #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
     pub enum Reply {
         ProgramStored(ProgramRef),
         Program(ShelfProgram),
@@ -237,6 +305,7 @@ pub mod coordinator_to_client {
     /// order of the agents' hypothesis space (`space` names it). Published
     /// on [`crate::keys::FLEET_PRIOR`] whenever it changes.
     #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
     pub struct FleetPrior {
         /// Grows with every change.
         pub revision: u64,

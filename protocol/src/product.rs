@@ -15,6 +15,7 @@ pub const MIN_DIMENSION_M: f64 = 0.005;
 
 /// The shape categories that cover 98.7% of the Freiburg data set.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum Shape {
     /// Rectangular prism: stackable, grid.
     Box,
@@ -43,6 +44,7 @@ impl Shape {
 /// A product with its footprint: width along the board (x), depth into the
 /// shelf (y), height (z), all in metres, as it stands with its label front.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Product {
     pub name: String,
     pub shape: Shape,

@@ -21,6 +21,7 @@ pub const MAX_STEP_DISTANCE_M: f64 = 2.0;
 
 /// What an end-effector pose is relative to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum Landmark {
     /// The item waiting at the pick station; never shifted.
     PickStation,
@@ -34,6 +35,7 @@ pub enum Landmark {
 
 /// Gripper command at a step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum GripperState {
     Open,
     Closed,
@@ -41,6 +43,7 @@ pub enum GripperState {
 
 /// The manipulation primitives of Table II; an action names those it performs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum Primitive {
     Pick,
     PlaceFront,
@@ -52,14 +55,17 @@ pub enum Primitive {
 /// One saved demonstration pose: the gripper pose in the landmark's frame and
 /// the gripper state once there.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct ActionStep {
     pub landmark: Landmark,
+    #[cfg_attr(feature = "openapi", schema(value_type = Object))]
     pub pose: Isometry3<f64>,
     pub gripper: GripperState,
 }
 
 /// A demonstrated action: a sparse sequence of landmark-relative poses.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Action {
     pub name: String,
     pub primitives: Vec<Primitive>,
@@ -68,6 +74,7 @@ pub struct Action {
 
 /// Who taught a version, where and when, and which version it revises.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Provenance {
     pub robot: RobotId,
     pub store: StoreId,
@@ -78,6 +85,7 @@ pub struct Provenance {
 /// A taught shelf program. Versions are immutable once stored; a change is a
 /// new version with `provenance.parent_version` set.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct ShelfProgram {
     pub id: ProgramId,
     pub version: u32,
@@ -95,6 +103,7 @@ impl ShelfProgram {
 
 /// Addresses one version of a program.
 #[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct ProgramRef {
     pub id: ProgramId,
     pub version: u32,

@@ -10,6 +10,7 @@ use crate::TimestampMs;
 
 /// What a robot is doing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum RobotStatus {
     Idle,
     Working,
@@ -36,6 +37,7 @@ impl RobotStatus {
 
 /// Items placed out of the job's total.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Progress {
     pub placed: u16,
     pub total: u16,
@@ -50,6 +52,7 @@ impl Validate for Progress {
 
 /// What a robot can do, so jobs only go to robots that can run them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Capabilities {
     /// Widest opening of the gripper, metres: a product is graspable if its
     /// narrower horizontal side fits.
@@ -92,6 +95,7 @@ impl Validate for Capabilities {
 /// A robot's self-reported state. `seq` grows with every report so that a
 /// late, reordered report never overwrites a newer one.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct RobotState {
     pub robot: RobotId,
     pub store: StoreId,

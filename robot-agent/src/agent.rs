@@ -11,8 +11,8 @@ use protocol::keys::{Channel, RobotKey};
 use protocol::messages::client_to_coordinator::Request;
 use protocol::keys::FLEET_PRIOR;
 use protocol::messages::coordinator_to_client::{FleetPrior, Reply};
-use protocol::messages::coordinator_to_robot::Command;
-use protocol::messages::robot_to_coordinator::{JobEvent, JobReport, RobotMessage, SlotIndex};
+use protocol::messages::coordinator_to_robot::{Command, TeachRequest};
+use protocol::messages::robot_to_coordinator::{JobEvent, JobReport, RobotMessage, SlotIndex, TeachErrorKind, TeachReply};
 use protocol::{now_ms, wire, JobId, ProgramRef, Progress, RestockJob, RobotId, RobotState, RobotStatus, ShelfProgram, StoreId};
 use tokio::sync::{mpsc, watch};
 
@@ -102,6 +102,8 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
     let commands = session.declare_subscriber(key(Channel::Command)).await?;
     let state_pub = session.declare_publisher(key(Channel::State)).await?;
     let prior_updates = session.declare_subscriber(FLEET_PRIOR).await?;
+    let teach_queries = session.declare_queryable(key(Channel::Teach)).await?;
+    let mut teaching = crate::teaching::TeachingHost::default();
     let (outbox, outbox_rx) = mpsc::unbounded_channel::<JobReport>();
     let (delivered_tx, mut delivered_rx) = mpsc::unbounded_channel::<(JobId, u32, u32)>();
     let delivery = tokio::spawn(deliver_reports(session.clone(), key(Channel::Event), config.request_timeout, outbox_rx, delivered_tx));
@@ -207,6 +209,21 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
                         }
                     }
                     _ => tracing::warn!(robot = %config.robot, "malformed prior update dropped"),
+                }
+            }
+            query = teach_queries.recv_async() => {
+                let Ok(query) = query else { break };
+                let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+                let reply = match wire::decode_valid::<TeachRequest>(&bytes) {
+                    Ok(request) => teaching.handle(request, summary.prior.as_ref(), Instant::now()),
+                    Err(error) => {
+                        summary.rejected_commands += 1;
+                        tracing::warn!(robot = %config.robot, %error, "rejected teaching request");
+                        TeachReply::Error { kind: TeachErrorKind::Refused, message: error.to_string() }
+                    }
+                };
+                if let Err(error) = query.reply(query.key_expr().clone(), wire::encode(&reply)).await {
+                    tracing::warn!(robot = %config.robot, %error, "teaching reply not sent");
                 }
             }
             Some((job, attempt, event)) = events_rx.recv() => {

@@ -12,6 +12,7 @@
 //! - [`inference`]: goal inference (paper Sec. III-B to III-D), the teaching
 //!   session, and the teaching-strategy evaluation (Sec. IV-A/B).
 //! - [`sim`]: the simulated robot used in tests and the demo.
+//! - [`teaching`]: the robot's teaching sessions, served on its `teach` key.
 //! - [`transport`]: Zenoh session configuration and the request/reply
 //!   client for the coordinator's API.
 //! - [`process`]: the shared `main` of the binaries (clean error exits).
@@ -23,6 +24,7 @@ pub mod executor;
 pub mod inference;
 pub mod process;
 pub mod sim;
+pub mod teaching;
 pub mod transport;
 
 pub use agent::{run, AgentConfig, AgentSummary};

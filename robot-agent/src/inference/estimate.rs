@@ -10,45 +10,10 @@
 //! neighbours (negative gaps) mark interleaved soft packs.
 
 use protocol::{Layout, Product};
-use serde::{Deserialize, Serialize};
 
 use super::space::GapClass;
 
-/// One placed object in the shelf frame: centre x (across), y (depth), yaw
-/// θ, and stack level (0 on the board).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Placement {
-    pub x: f64,
-    pub y: f64,
-    pub theta: f64,
-    pub stack: u8,
-}
-
-/// The measured gap between neighbours in one direction.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct GapObservation {
-    /// Majority class over neighbour pairs.
-    pub class: GapClass,
-    /// Mean gap in metres (negative: overlap).
-    pub mean_m: f64,
-    /// Neighbour pairs measured.
-    pub pairs: u16,
-}
-
-/// τ_M: what the placed objects show so far.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
-pub struct Observation {
-    pub objects: u16,
-    /// Alignment groups in depth (0 with no objects).
-    pub rows: u8,
-    /// Alignment groups across (after folding off-grid rows).
-    pub columns: u8,
-    pub stacks: u8,
-    pub row_gap: Option<GapObservation>,
-    pub column_gap: Option<GapObservation>,
-    /// `None` until there are neighbours in two rows (or overlapping items).
-    pub layout: Option<Layout>,
-}
+pub use protocol::teach::{GapObservation, Observation, Placement};
 
 /// Per-pair threshold between touching and spaced: above the protocol's
 /// 5 mm touching tolerance to absorb perception noise of a few millimetres.

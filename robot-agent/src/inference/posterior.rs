@@ -12,26 +12,9 @@ use serde::{Deserialize, Serialize};
 
 use super::estimate::Observation;
 use super::prior::Prior;
-use super::space::{GapClass, Hypothesis, HypothesisSpace, RowClass};
+use super::space::{Hypothesis, HypothesisSpace, RowClass};
 
-/// Direct specifications (hard constraints) and what the product allows.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Constraints {
-    pub rows: Option<RowClass>,
-    pub columns: Option<u8>,
-    pub stacks: Option<u8>,
-    pub row_gap: Option<GapClass>,
-    pub column_gap: Option<GapClass>,
-    pub layout: Option<Layout>,
-    /// False for products that cannot be stacked (Fig. 2): only s = 1.
-    pub stackable: bool,
-}
-
-impl Default for Constraints {
-    fn default() -> Self {
-        Constraints { rows: None, columns: None, stacks: None, row_gap: None, column_gap: None, layout: None, stackable: true }
-    }
-}
+pub use protocol::teach::Constraints;
 
 /// Whether `h` survives the observation and the specifications.
 pub fn consistent(h: &Hypothesis, obs: &Observation, c: &Constraints, space_has_layout: bool) -> bool {
@@ -156,6 +139,7 @@ impl Ranking {
 mod tests {
     use super::*;
     use crate::inference::prior::PriorParams;
+    use crate::inference::space::GapClass;
 
     #[test]
     fn empty_observation_ranks_the_prior() {

@@ -19,32 +19,11 @@ use super::posterior::{Constraints, Ranking, Suggestion};
 use super::prior::Prior;
 use super::space::{GapClass, Hypothesis, HypothesisSpace, RowClass};
 
-/// Suggestions shown to the user (the paper's interface shows four).
-pub const SUGGESTIONS: usize = 4;
+pub use protocol::teach::{Parameter, Value, MAX_PLACEMENTS, SUGGESTIONS};
+use protocol::teach::{TeachStep, TeachSuggestion, TeachView};
+
 /// The gap used for "spaced" when none was demonstrated.
 pub const DEFAULT_SPACED_GAP_M: f64 = 0.03;
-/// Most objects one demonstration may hold (a full 12 × 7 × 5 shelf).
-pub const MAX_PLACEMENTS: usize = 420;
-
-/// A parameter the user can specify.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub enum Parameter {
-    Rows,
-    Columns,
-    Stacks,
-    RowGap,
-    ColumnGap,
-    Layout,
-}
-
-/// A specified value.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub enum Value {
-    Rows(RowClass),
-    Count(u8),
-    Gap(GapClass),
-    Layout(Layout),
-}
 
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum TeachError {
@@ -97,7 +76,8 @@ pub struct TeachingSession {
     observation: Observation,
     ranking: Ranking,
     steps: u32,
-    confirmed: bool,
+    /// The goal, once confirmed.
+    confirmed: Option<Arrangement>,
 }
 
 impl TeachingSession {
@@ -116,7 +96,7 @@ impl TeachingSession {
         let constraints = Constraints { stackable: product.shape.stackable(), ..Constraints::default() };
         let observation = Observation::default();
         let ranking = Ranking::new(&space, &prior, &observation, &constraints).ok_or_else(|| TeachError::Contradiction("empty space".into()))?;
-        Ok(TeachingSession { space, prior, product, shelf, placements: Vec::new(), constraints, observation, ranking, steps: 0, confirmed: false })
+        Ok(TeachingSession { space, prior, product, shelf, placements: Vec::new(), constraints, observation, ranking, steps: 0, confirmed: None })
     }
 
     pub fn product(&self) -> &Product {
@@ -128,7 +108,7 @@ impl TeachingSession {
     }
 
     pub fn is_confirmed(&self) -> bool {
-        self.confirmed
+        self.confirmed.is_some()
     }
 
     fn max_stacks(&self) -> u8 {
@@ -137,7 +117,7 @@ impl TeachingSession {
 
     /// Tries a new state; commits it only if some arrangement survives.
     fn apply(&mut self, placements: Vec<Placement>, constraints: Constraints, why: impl FnOnce() -> String) -> Result<SessionView, TeachError> {
-        if self.confirmed {
+        if self.confirmed.is_some() {
             return Err(TeachError::Confirmed);
         }
         let observation = estimate(&self.product, &placements);
@@ -247,14 +227,15 @@ impl TeachingSession {
 
     /// Ends teaching with the most likely arrangement as the goal.
     pub fn confirm(&mut self) -> Result<Arrangement, TeachError> {
-        if self.confirmed {
+        if self.confirmed.is_some() {
             return Err(TeachError::Confirmed);
         }
         let best = self.ranking.top(&self.space, 1);
         let best = best.first().ok_or_else(|| TeachError::Contradiction("nothing to confirm".into()))?;
-        self.confirmed = true;
+        let goal = self.arrangement_of(&best.hypothesis);
+        self.confirmed = Some(goal);
         self.steps += 1;
-        Ok(self.arrangement_of(&best.hypothesis))
+        Ok(goal)
     }
 
     /// The current view.
@@ -273,6 +254,34 @@ impl TeachingSession {
             remaining: self.ranking.remaining(),
             steps: self.steps,
         }
+    }
+
+    /// The view as it crosses the wire (to the coordinator and dashboard).
+    pub fn teach_view(&self) -> TeachView {
+        let view = self.view();
+        TeachView {
+            observation: view.observation,
+            constraints: view.constraints,
+            suggestions: view.suggestions.iter().map(|s| TeachSuggestion { arrangement: s.arrangement, probability: s.probability }).collect(),
+            ambiguous: view.ambiguous,
+            remaining: view.remaining.min(u32::MAX as usize) as u32,
+            steps: view.steps,
+            placements: self.placements.clone(),
+            confirmed: self.confirmed,
+        }
+    }
+
+    /// Applies one step as the dashboard or robot interface sends it.
+    pub fn step(&mut self, step: TeachStep) -> Result<TeachView, TeachError> {
+        match step {
+            TeachStep::Demonstrate(p) => self.demonstrate(p).map(drop),
+            TeachStep::Undo => self.undo_demonstration().map(drop),
+            TeachStep::Specify { parameter, value } => self.specify(parameter, value).map(drop),
+            TeachStep::Unspecify(parameter) => self.unspecify(parameter).map(drop),
+            TeachStep::Select(index) => self.select(index.into()).map(drop),
+            TeachStep::Confirm => self.confirm().map(drop),
+        }?;
+        Ok(self.teach_view())
     }
 
     /// The ranking, for evaluation.

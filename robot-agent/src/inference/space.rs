@@ -13,19 +13,7 @@
 use protocol::arrangement::{MAX_COLUMNS, MAX_STACKS};
 use protocol::Layout;
 
-/// The paper's n: one row, or as many as the shelf's depth holds.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize)]
-pub enum RowClass {
-    One,
-    Fill,
-}
-
-/// The paper's binary gap d: 0 touching, 1 spaced.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize)]
-pub enum GapClass {
-    Touching,
-    Spaced,
-}
+pub use protocol::teach::{GapClass, RowClass};
 
 /// One candidate goal arrangement.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]

@@ -1,0 +1,196 @@
+//! The robot's teaching sessions, driven over its `teach` queryable.
+//!
+//! The robot hosts the sessions because it is the one that perceives the
+//! demonstrations; the dashboard's drag and drop reaches it as the same
+//! [`TeachStep`]s through the coordinator. Sessions rank over the fleet's
+//! hypothesis space with the newest fleet prior held when they start (Table
+//! I before any is received). A robot keeps a bounded number of sessions and
+//! forgets idle ones, so an abandoned browser tab costs nothing for long.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use protocol::messages::coordinator_to_client::FleetPrior;
+use protocol::messages::coordinator_to_robot::TeachRequest;
+use protocol::messages::robot_to_coordinator::{TeachErrorKind, TeachReply};
+
+use crate::inference::prior::{PriorParams, FLEET_SPACE_LEN};
+use crate::inference::{HypothesisSpace, Prior, TeachingSession};
+
+/// Sessions one robot holds at once.
+pub const MAX_SESSIONS: usize = 8;
+/// A session untouched this long is dropped.
+pub const SESSION_IDLE: Duration = Duration::from_secs(30 * 60);
+
+struct Held {
+    session: TeachingSession,
+    touched: Instant,
+}
+
+/// The teaching sessions of one robot.
+pub struct TeachingHost {
+    space: Arc<HypothesisSpace>,
+    table_i: Arc<Prior>,
+    /// The fleet prior by revision, converted once.
+    fleet: Option<(u64, Arc<Prior>)>,
+    sessions: HashMap<u64, Held>,
+}
+
+impl Default for TeachingHost {
+    fn default() -> Self {
+        let space = Arc::new(HypothesisSpace::new(true));
+        debug_assert_eq!(space.len(), FLEET_SPACE_LEN);
+        let table_i = Arc::new(Prior::table_i(&space, PriorParams::default()));
+        TeachingHost { space, table_i, fleet: None, sessions: HashMap::new() }
+    }
+}
+
+impl TeachingHost {
+    pub fn sessions(&self) -> usize {
+        self.sessions.len()
+    }
+
+    fn prior(&mut self, fleet: Option<&FleetPrior>) -> Arc<Prior> {
+        let Some(fleet) = fleet.filter(|p| p.probabilities.len() == self.space.len()) else {
+            return self.table_i.clone();
+        };
+        if self.fleet.as_ref().is_none_or(|(rev, _)| *rev != fleet.revision) {
+            match Prior::from_weights(fleet.probabilities.clone()) {
+                Some(prior) => self.fleet = Some((fleet.revision, Arc::new(prior))),
+                None => return self.table_i.clone(),
+            }
+        }
+        self.fleet.as_ref().map(|(_, p)| p.clone()).unwrap_or_else(|| self.table_i.clone())
+    }
+
+    /// Answers one request; `fleet` is the newest fleet prior the robot holds.
+    pub fn handle(&mut self, request: TeachRequest, fleet: Option<&FleetPrior>, now: Instant) -> TeachReply {
+        self.sessions.retain(|_, held| now.duration_since(held.touched) < SESSION_IDLE);
+        let refused = |message: String| TeachReply::Error { kind: TeachErrorKind::Refused, message };
+        match request {
+            TeachRequest::Start { session, product, shelf } => {
+                if !self.sessions.contains_key(&session) && self.sessions.len() >= MAX_SESSIONS {
+                    return TeachReply::Error { kind: TeachErrorKind::Busy, message: format!("this robot already holds {MAX_SESSIONS} teaching sessions") };
+                }
+                let prior = self.prior(fleet);
+                match TeachingSession::new(self.space.clone(), prior, product, shelf) {
+                    Ok(held) => {
+                        let view = held.teach_view();
+                        self.sessions.insert(session, Held { session: held, touched: now });
+                        TeachReply::View(view)
+                    }
+                    Err(e) => refused(e.to_string()),
+                }
+            }
+            TeachRequest::Step { session, step } => match self.sessions.get_mut(&session) {
+                Some(held) => {
+                    held.touched = now;
+                    match held.session.step(step) {
+                        Ok(view) => TeachReply::View(view),
+                        Err(e) => refused(e.to_string()),
+                    }
+                }
+                None => no_session(session),
+            },
+            TeachRequest::View { session } => match self.sessions.get_mut(&session) {
+                Some(held) => {
+                    held.touched = now;
+                    TeachReply::View(held.session.teach_view())
+                }
+                None => no_session(session),
+            },
+            TeachRequest::Close { session } => match self.sessions.remove(&session) {
+                Some(_) => TeachReply::Closed,
+                None => no_session(session),
+            },
+        }
+    }
+}
+
+fn no_session(session: u64) -> TeachReply {
+    TeachReply::Error { kind: TeachErrorKind::NoSession, message: format!("no teaching session {session} on this robot") }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::teach::{Parameter, Placement, TeachStep, Value};
+    use protocol::{Product, Shape, ShelfGeometry};
+
+    fn can() -> Product {
+        Product::new("soda can", Shape::Cylinder, 0.066, 0.066, 0.122).unwrap()
+    }
+
+    fn view(reply: TeachReply) -> protocol::teach::TeachView {
+        match reply {
+            TeachReply::View(v) => v,
+            other => panic!("expected a view, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_session_runs_from_start_to_confirm() {
+        let mut host = TeachingHost::default();
+        let now = Instant::now();
+        let v = view(host.handle(TeachRequest::Start { session: 1, product: can(), shelf: ShelfGeometry::default() }, None, now));
+        assert_eq!(v.suggestions.len(), 4);
+        for x in [0.033, 0.099] {
+            let p = Placement { x, y: 0.033, theta: 0.0, stack: 0 };
+            view(host.handle(TeachRequest::Step { session: 1, step: TeachStep::Demonstrate(p) }, None, now));
+        }
+        let v = view(host.handle(TeachRequest::Step { session: 1, step: TeachStep::Specify { parameter: Parameter::Stacks, value: Value::Count(2) } }, None, now));
+        assert!(v.suggestions.iter().all(|s| s.arrangement.stacks == 2));
+        view(host.handle(TeachRequest::Step { session: 1, step: TeachStep::Select(0) }, None, now));
+        let v = view(host.handle(TeachRequest::Step { session: 1, step: TeachStep::Confirm }, None, now));
+        let goal = v.confirmed.expect("confirmed");
+        assert_eq!(goal.stacks, 2);
+        assert!(goal.columns >= 2);
+        assert_eq!(v.placements.len(), 2);
+    }
+
+    #[test]
+    fn unknown_sessions_and_refused_steps_are_errors_that_change_nothing() {
+        let mut host = TeachingHost::default();
+        let now = Instant::now();
+        let r = host.handle(TeachRequest::View { session: 9 }, None, now);
+        assert!(matches!(r, TeachReply::Error { kind: TeachErrorKind::NoSession, .. }));
+        view(host.handle(TeachRequest::Start { session: 1, product: can(), shelf: ShelfGeometry::default() }, None, now));
+        let off = Placement { x: 5.0, y: 0.0, theta: 0.0, stack: 0 };
+        let r = host.handle(TeachRequest::Step { session: 1, step: TeachStep::Demonstrate(off) }, None, now);
+        assert!(matches!(r, TeachReply::Error { kind: TeachErrorKind::Refused, .. }), "{r:?}");
+        let v = view(host.handle(TeachRequest::View { session: 1 }, None, now));
+        assert!(v.placements.is_empty());
+        assert_eq!(host.handle(TeachRequest::Close { session: 1 }, None, now), TeachReply::Closed);
+        assert_eq!(host.sessions(), 0);
+    }
+
+    #[test]
+    fn sessions_are_bounded_and_idle_ones_expire() {
+        let mut host = TeachingHost::default();
+        let now = Instant::now();
+        for id in 0..MAX_SESSIONS as u64 {
+            view(host.handle(TeachRequest::Start { session: id, product: can(), shelf: ShelfGeometry::default() }, None, now));
+        }
+        let r = host.handle(TeachRequest::Start { session: 99, product: can(), shelf: ShelfGeometry::default() }, None, now);
+        assert!(matches!(r, TeachReply::Error { kind: TeachErrorKind::Busy, .. }));
+        let later = now + SESSION_IDLE + Duration::from_secs(1);
+        view(host.handle(TeachRequest::Start { session: 99, product: can(), shelf: ShelfGeometry::default() }, None, later));
+        assert_eq!(host.sessions(), 1);
+    }
+
+    #[test]
+    fn a_fleet_prior_reorders_the_first_suggestions() {
+        let mut host = TeachingHost::default();
+        let now = Instant::now();
+        let table = view(host.handle(TeachRequest::Start { session: 1, product: can(), shelf: ShelfGeometry::default() }, None, now));
+        // A prior that puts nearly all weight on the last hypothesis.
+        let mut probabilities = vec![1e-6; FLEET_SPACE_LEN];
+        probabilities[FLEET_SPACE_LEN - 1] = 1.0;
+        let total: f64 = probabilities.iter().sum();
+        let fleet = FleetPrior { revision: 3, space: crate::inference::prior::FLEET_SPACE.into(), probabilities: probabilities.iter().map(|p| p / total).collect(), programs_learned: 10 };
+        let learned = view(host.handle(TeachRequest::Start { session: 2, product: can(), shelf: ShelfGeometry::default() }, Some(&fleet), now));
+        assert_ne!(table.suggestions[0].arrangement, learned.suggestions[0].arrangement);
+        assert!(learned.suggestions[0].probability > 0.9);
+    }
+}
