@@ -23,6 +23,8 @@ pub struct CoordinatorConfig {
     pub restart_grace_ms: u64,
     pub dispatch_period_ms: u64,
     pub prior_strength: f64,
+    /// How long a teaching step waits for the robot's answer.
+    pub teach_timeout_ms: u64,
     /// Address of the HTTP API and dashboard (e.g. "127.0.0.1:8080";
     /// port 0 picks a free port); `None`: no HTTP.
     pub http: Option<String>,
@@ -39,6 +41,7 @@ impl Default for CoordinatorConfig {
             restart_grace_ms: 5_000,
             dispatch_period_ms: 100,
             prior_strength: 200.0,
+            teach_timeout_ms: 3000,
             http: None,
         }
     }
@@ -82,6 +85,9 @@ impl CoordinatorConfig {
         }
         if !(self.prior_strength.is_finite() && (1.0..=1e6).contains(&self.prior_strength)) {
             return bad(format!("prior_strength: {} outside 1..=1000000", self.prior_strength));
+        }
+        if !(100..=60_000).contains(&self.teach_timeout_ms) {
+            return bad(format!("teach_timeout_ms: {} outside 100..=60000", self.teach_timeout_ms));
         }
         if self.assign_timeout_ms < 100 || self.restart_grace_ms > 600_000 {
             return bad("assign_timeout_ms must be ≥ 100 and restart_grace_ms ≤ 600000".into());

@@ -7,7 +7,6 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::{ErrorKind, Reply};
 use protocol::*;
@@ -69,28 +68,14 @@ pub fn sample_programs() -> Vec<ShelfProgram> {
         taught_at_ms: now_ms(),
         parent_version: None,
     };
-    let pose = |x: f64, y: f64, z: f64| Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(0.0, std::f64::consts::FRAC_PI_2, 0.0));
-    let step = |landmark, p, gripper| ActionStep { landmark, pose: p, gripper };
-    // Pick from the station from above, carry, place from the front, retreat.
-    let pick_place = Action {
-        name: "pick and place from front".into(),
-        primitives: vec![Primitive::Pick, Primitive::PlaceFront],
-        steps: vec![
-            step(Landmark::PickStation, pose(0.0, 0.0, 0.15), GripperState::Open),
-            step(Landmark::PickStation, pose(0.0, 0.0, 0.05), GripperState::Closed),
-            step(Landmark::PickStation, pose(0.0, 0.0, 0.20), GripperState::Closed),
-            step(Landmark::Shelf, pose(0.0, -0.15, 0.06), GripperState::Closed),
-            step(Landmark::Shelf, pose(0.0, 0.0, 0.06), GripperState::Open),
-            step(Landmark::Shelf, pose(0.0, -0.20, 0.06), GripperState::Open),
-        ],
-    };
+    let pick_place = crate::teach::standard_actions();
     vec![
         ShelfProgram {
             id: ProgramId::new("tin-cans").expect("valid id"),
             version: 1,
             product: Product::new("tin can", Shape::Cylinder, 0.075, 0.075, 0.11).expect("valid product"),
             goal: Arrangement { rows: Rows::FillDepth, columns: 3, stacks: 2, ..Arrangement::default() },
-            actions: vec![pick_place.clone()],
+            actions: pick_place.clone(),
             provenance: provenance.clone(),
         },
         ShelfProgram {
@@ -98,7 +83,7 @@ pub fn sample_programs() -> Vec<ShelfProgram> {
             version: 1,
             product: Product::new("cereal box", Shape::Box, 0.19, 0.07, 0.28).expect("valid product"),
             goal: Arrangement { rows: Rows::Count(1), columns: 3, column_gap: Gap(0.01), label: LabelOrientation::Front, ..Arrangement::default() },
-            actions: vec![pick_place],
+            actions: pick_place,
             provenance,
         },
     ]

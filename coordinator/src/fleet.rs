@@ -6,7 +6,7 @@
 //! [`Outbound`] values; the server performs the sending. Keeping it free of
 //! Zenoh makes each rule testable on its own.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
@@ -72,6 +72,29 @@ struct RobotEntry {
     holding: Option<(JobId, u32, TimestampMs)>,
 }
 
+/// Ids of what changed, for the live event stream.
+#[derive(Default)]
+struct Changes {
+    jobs: BTreeSet<JobId>,
+    robots: BTreeSet<RobotId>,
+    programs: bool,
+}
+
+/// What changed since the last call of [`Fleet::take_changes`].
+#[derive(Debug, Default)]
+pub struct FleetChanges {
+    pub jobs: Vec<JobRecord>,
+    pub robots: Vec<RobotState>,
+    /// A program version was stored (the library and prior changed).
+    pub programs: bool,
+}
+
+impl FleetChanges {
+    pub fn is_empty(&self) -> bool {
+        self.jobs.is_empty() && self.robots.is_empty() && !self.programs
+    }
+}
+
 pub struct Fleet {
     store: Arc<dyn Store>,
     rules: FleetRules,
@@ -88,6 +111,8 @@ pub struct Fleet {
     /// Set when the prior changed and agents have not been told yet.
     prior_changed: bool,
     requirements: std::collections::HashMap<ProgramRef, (protocol::Product, Vec<protocol::Primitive>)>,
+    /// What changed since [`Fleet::take_changes`] was last called.
+    changes: Changes,
 }
 
 fn error(kind: ErrorKind, message: impl Into<String>) -> Reply {
@@ -137,6 +162,7 @@ impl Fleet {
             prior,
             prior_changed: false,
             requirements: Default::default(),
+            changes: Changes::default(),
         };
         fleet.relearn_prior()?;
         // Robots keep holding their in-flight jobs until reconciliation.
@@ -160,6 +186,8 @@ impl Fleet {
     /// Recomputes the fleet prior from the newest version of every stored
     /// program (each program counts once): see [`Prior::learned`].
     fn relearn_prior(&mut self) -> Result<(), StoreError> {
+        // Called whenever a program version was stored.
+        self.changes.programs = true;
         let mut counts = vec![0u32; self.space.len()];
         let mut learned = 0u32;
         for program in self.store.latest_programs()? {
@@ -280,8 +308,19 @@ impl Fleet {
         self.robots.values().map(|e| e.state.clone()).collect()
     }
 
+    /// The jobs and robots changed since the last call, as they are now.
+    pub fn take_changes(&mut self) -> FleetChanges {
+        let changes = std::mem::take(&mut self.changes);
+        FleetChanges {
+            jobs: changes.jobs.iter().filter_map(|id| self.jobs.get(id).cloned()).collect(),
+            robots: changes.robots.iter().filter_map(|id| self.robots.get(id).map(|e| e.state.clone())).collect(),
+            programs: changes.programs,
+        }
+    }
+
     fn save(&mut self, record: JobRecord) -> Result<(), StoreError> {
         self.store.put_job(&record)?;
+        self.changes.jobs.insert(record.job.id.clone());
         self.jobs.insert(record.job.id.clone(), record);
         Ok(())
     }
@@ -631,6 +670,7 @@ impl Fleet {
         entry.reported = false;
         entry.state.status = RobotStatus::Offline;
         entry.state.at_ms = now;
+        self.changes.robots.insert(robot.clone());
         let state = entry.state.clone();
         let held = entry.holding.take();
         if let Err(e) = self.store.put_robot(&state) {
@@ -662,6 +702,7 @@ impl Fleet {
             return out; // late or duplicate
         }
         let changed = entry.state.status != state.status || entry.state.current_job != state.current_job || !entry.reported;
+        self.changes.robots.insert(state.robot.clone());
         entry.state = state;
         entry.online = true;
         entry.reported = true;

@@ -12,7 +12,10 @@
 //!   robots, restart reconciliation), free of I/O.
 //! - [`server`]: the Zenoh event loop around [`fleet::Fleet`]; [`server::run`]
 //!   with graceful shutdown and [`server::start`] for embedding.
-//! - [`http`]: the HTTP API and fleet page (`fn app(state) -> Router`).
+//! - [`http`]: the HTTP API, its OpenAPI document, the event stream and the
+//!   dashboard (`fn app(state) -> Router`).
+//! - [`teach`]: teaching sessions opened from the dashboard, forwarded to
+//!   the robots that host them.
 //! - [`demo`]: the demo fleet (coordinator plus simulated agents).
 //! - [`client`]: a typed API client for operator tools (the CLI).
 //! - [`bench`]: the fleet benchmark (`coordinator bench-fleet`).
@@ -28,6 +31,7 @@ pub mod error;
 pub mod fleet;
 pub mod http;
 pub mod server;
+pub mod teach;
 
 pub use config::CoordinatorConfig;
 pub use error::CoordinatorError;

@@ -17,8 +17,9 @@ use zenoh::sample::SampleKind;
 
 use crate::config::CoordinatorConfig;
 use crate::error::CoordinatorError;
-use crate::fleet::{Fleet, FleetRules, Metrics, Outbound};
+use crate::fleet::{Fleet, FleetChanges, FleetRules, Metrics, Outbound};
 use crate::http::{ApiCall, AppState};
+use crate::teach::Teaching;
 
 /// A running coordinator, for tests and the demo.
 pub struct CoordinatorHandle {
@@ -27,7 +28,7 @@ pub struct CoordinatorHandle {
     /// Where the HTTP API and dashboard listen, if configured.
     pub http_addr: Option<std::net::SocketAddr>,
     pub metrics: Arc<Metrics>,
-    calls: tokio::sync::mpsc::Sender<ApiCall>,
+    app_state: AppState,
     stop: Option<oneshot::Sender<()>>,
     task: tokio::task::JoinHandle<Result<(), CoordinatorError>>,
 }
@@ -36,7 +37,7 @@ impl CoordinatorHandle {
     /// The HTTP API bound to this coordinator, without a socket (for tests
     /// and embedding).
     pub fn app(&self) -> axum::Router {
-        crate::http::app(AppState::new(self.calls.clone()))
+        crate::http::app(self.app_state.clone())
     }
 
     /// Stops the coordinator gracefully and waits for it.
@@ -66,11 +67,14 @@ pub async fn start(mut config: CoordinatorConfig) -> Result<CoordinatorHandle, C
     let task_metrics = metrics.clone();
     let (calls_tx, calls_rx) = tokio::sync::mpsc::channel::<ApiCall>(256);
     let (http_stop_tx, http_stop_rx) = tokio::sync::watch::channel(false);
+    let (changes_tx, _) = tokio::sync::broadcast::channel(crate::http::EVENT_BUFFER);
+    let teaching = Arc::new(Teaching::new(Some(session.clone()), Duration::from_millis(config.teach_timeout_ms)));
+    let app_state = AppState::connected(calls_tx.clone(), changes_tx.clone(), http_stop_rx.clone(), teaching);
     let http_addr = match &config.http {
         Some(addr) => {
             let listener = tokio::net::TcpListener::bind(addr.as_str()).await.map_err(|e| CoordinatorError::Config(format!("http {addr}: {e}")))?;
             let local = listener.local_addr().map_err(|e| CoordinatorError::Config(e.to_string()))?;
-            let app = crate::http::app(AppState::new(calls_tx.clone()));
+            let app = crate::http::app(app_state.clone());
             let mut stop_rx = http_stop_rx;
             tokio::spawn(async move {
                 let shutdown = async move {
@@ -85,14 +89,14 @@ pub async fn start(mut config: CoordinatorConfig) -> Result<CoordinatorHandle, C
         None => None,
     };
     let task = tokio::spawn(async move {
-        let result = serve(session, store, config, task_metrics, calls_rx, async {
+        let result = serve(session, store, config, task_metrics, calls_rx, changes_tx, async {
             let _ = stopped.await;
         })
         .await;
         let _ = http_stop_tx.send(true);
         result
     });
-    Ok(CoordinatorHandle { endpoints, http_addr, metrics, calls: calls_tx, stop: Some(stop), task })
+    Ok(CoordinatorHandle { endpoints, http_addr, metrics, app_state, stop: Some(stop), task })
 }
 
 /// Runs the coordinator until `shutdown` resolves.
@@ -109,6 +113,7 @@ async fn serve(
     config: CoordinatorConfig,
     metrics: Arc<Metrics>,
     mut http_calls: tokio::sync::mpsc::Receiver<ApiCall>,
+    changes: tokio::sync::broadcast::Sender<Arc<FleetChanges>>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<(), CoordinatorError> {
     let rules = FleetRules {
@@ -236,6 +241,11 @@ async fn serve(
         }
         if dispatch {
             outbound.extend(fleet.dispatch(now_ms()));
+        }
+        // The live feed of the dashboard; nothing is kept when nobody watches.
+        let changed = fleet.take_changes();
+        if !changed.is_empty() && changes.receiver_count() > 0 {
+            let _ = changes.send(Arc::new(changed));
         }
         if let Some(prior) = fleet.take_prior_update() {
             if let Err(e) = session.put(FLEET_PRIOR, wire::encode(&Reply::Prior(prior))).congestion_control(CongestionControl::Block).await {

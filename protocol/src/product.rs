@@ -77,3 +77,28 @@ impl Validate for Product {
         Ok(())
     }
 }
+
+/// The products of the paper's benchmark tasks (Table II) with typical
+/// retail dimensions: what a new store starts its catalogue with.
+pub fn table_ii_products() -> Vec<Product> {
+    let p = |name: &str, shape, w, d, h| Product { name: name.to_string(), shape, width_m: w, depth_m: d, height_m: h };
+    vec![
+        p("tin can", Shape::Cylinder, 0.075, 0.075, 0.11),
+        p("soda can", Shape::Cylinder, 0.066, 0.066, 0.122),
+        p("cereal box", Shape::Box, 0.19, 0.07, 0.28),
+        p("toothpaste", Shape::Box, 0.045, 0.19, 0.04),
+        p("candy bag", Shape::SoftPack, 0.12, 0.04, 0.18),
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn table_ii_products_are_valid() {
+        for product in table_ii_products() {
+            product.validate().unwrap_or_else(|e| panic!("{}: {e}", product.name));
+        }
+    }
+}
