@@ -809,3 +809,34 @@ async fn confirm(State(s): State<AppState>, Path(session): Path<u64>, body: Resu
     let _ = s.teaching.send(&meta, &TeachRequest::Close { session }).await;
     json(answer(session, &meta, view, Some(stored)))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use axum::body::Body;
+    use tower::ServiceExt;
+
+    /// Every operation of the OpenAPI document is served (none falls to the
+    /// "no such route" fallback or a wrong method), so the document cannot
+    /// promise what the router does not do.
+    #[tokio::test]
+    async fn every_documented_operation_is_routed() {
+        let (calls, _) = mpsc::channel(1);
+        let app = app(AppState::new(calls));
+        let doc = serde_json::to_value(openapi()).unwrap();
+        let mut operations = 0;
+        for (path, item) in doc["paths"].as_object().unwrap() {
+            let uri = path.replace("{id}", "x").replace("{session}", "1");
+            for method in item.as_object().unwrap().keys().filter(|m| ["get", "post", "delete"].contains(&m.as_str())) {
+                let request = axum::http::Request::builder().method(method.to_uppercase().as_str()).uri(&uri).body(Body::empty()).unwrap();
+                let response = app.clone().oneshot(request).await.unwrap();
+                let status = response.status();
+                let body = axum::body::to_bytes(response.into_body(), 1 << 20).await.unwrap();
+                let text = String::from_utf8_lossy(&body);
+                assert!(!text.contains("no such route") && status != StatusCode::METHOD_NOT_ALLOWED, "{method} {path}: {status} {text}");
+                operations += 1;
+            }
+        }
+        assert_eq!(operations, 26);
+    }
+}

@@ -1,0 +1,528 @@
+// The shelf-fleet dashboard: five pages over the coordinator's JSON API,
+// kept live by the /api/events stream. No framework and nothing fetched
+// from outside the coordinator.
+'use strict';
+
+const $ = id => document.getElementById(id);
+const esc = s => String(s ?? '').replace(/[&<>"']/g, c => ({ '&': '&amp;', '<': '&lt;', '>': '&gt;', '"': '&quot;', "'": '&#39;' }[c]));
+const stateName = s => (typeof s === 'string' ? s : Object.keys(s)[0]).toLowerCase();
+const stateRobot = s => (typeof s === 'string' ? '' : (Object.values(s)[0].robot || ''));
+const stateReason = s => (typeof s === 'string' ? '' : (Object.values(s)[0].reason || ''));
+const when = ms => ms ? new Date(ms).toLocaleTimeString() : '';
+const rowsText = r => typeof r === 'string' ? 'rows to depth' : `${r.Count} row${r.Count === 1 ? '' : 's'}`;
+
+async function api(method, path, body) {
+  const init = { method, headers: {} };
+  if (body !== undefined) { init.headers['content-type'] = 'application/json'; init.body = JSON.stringify(body); }
+  const res = await fetch(path, init);
+  const text = await res.text();
+  const data = text ? JSON.parse(text) : null;
+  if (!res.ok) throw new Error(data && data.error ? data.error : `${res.status} ${res.statusText}`);
+  return data;
+}
+
+// ------------------------------------------------------------ live model
+const model = { robots: new Map(), jobsDirty: true, programsDirty: true, shelvesDirty: true };
+let page = 'fleet';
+let renderQueued = false;
+
+function scheduleRender() {
+  if (renderQueued) return;
+  renderQueued = true;
+  setTimeout(() => { renderQueued = false; render(); }, 200);
+}
+
+async function loadRobots() {
+  const list = await api('GET', '/api/robots');
+  model.robots = new Map(list.map(r => [r.robot, r]));
+}
+
+function connectEvents() {
+  const source = new EventSource('/api/events');
+  source.onopen = () => $('live').classList.add('on');
+  source.onerror = () => $('live').classList.remove('on');
+  source.addEventListener('fleet', ev => {
+    const u = JSON.parse(ev.data);
+    for (const r of u.robots) model.robots.set(r.robot, r);
+    if (u.jobs.length) { model.jobsDirty = true; model.shelvesDirty = true; for (const j of u.jobs) jobCache.set(j.job.id, j); }
+    if (u.programs) { model.programsDirty = true; programCache.clear(); }
+    if (u.resync) { loadRobots().then(scheduleRender); model.jobsDirty = model.programsDirty = model.shelvesDirty = true; }
+    scheduleRender();
+  });
+}
+
+function summary() {
+  const robots = [...model.robots.values()];
+  const online = robots.filter(r => r.status !== 'Offline').length;
+  const working = robots.filter(r => r.status === 'Working').length;
+  $('summary').textContent = `${robots.length} robots · ${online} online · ${working} working`;
+}
+
+// ------------------------------------------------------------ pictures
+// Shelf frame: x from the left edge, y from the front edge, z up.
+function shelfPicture(shelf, product, slots, filled, view, opts = {}) {
+  const W = opts.width || 300;
+  const depthLike = view === 'top' ? shelf.depth_m : shelf.clearance_m;
+  const scale = W / shelf.width_m;
+  const H = Math.max(24, Math.round(depthLike * scale));
+  const round = product.shape === 'Cylinder' || product.shape === 'Cone';
+  let body = `<rect class="board" x="0" y="0" width="${W}" height="${H}"/>`;
+  const cells = view === 'top' ? topCells(slots) : slots;
+  cells.forEach((s, i) => {
+    const full = view === 'top' ? s.filled(filled) : (s.index ?? i) < filled;
+    const w = product.width_m * scale;
+    if (view === 'top') {
+      const d = product.depth_m * scale, cx = s.x * scale, cy = H - s.y * scale;
+      const label = s.stacks > 1 && w >= 30 ? `<text x="${cx}" y="${cy + 4}" font-size="10" text-anchor="middle" fill="#1e293b">×${s.count(filled)}/${s.stacks}</text>` : '';
+      body += round
+        ? `<ellipse class="slot${full ? ' full' : ''}" cx="${cx}" cy="${cy}" rx="${w / 2 - 0.5}" ry="${d / 2 - 0.5}"/>${label}`
+        : `<rect class="slot${full ? ' full' : ''}" x="${cx - w / 2 + 0.5}" y="${cy - d / 2 + 0.5}" width="${w - 1}" height="${d - 1}"/>${label}`;
+    } else {
+      const h = product.height_m * scale, x = s.x * scale - w / 2, y = H - (s.z * scale) - h;
+      body += `<rect class="slot${full ? ' full' : ''}" x="${x + 0.5}" y="${y + 0.5}" width="${w - 1}" height="${h - 1}" rx="${round ? 3 : 1}"/>`;
+    }
+  });
+  if (opts.extra) body += opts.extra(scale, H);
+  return `<svg class="shelf ${opts.cls || ''}" width="${W}" height="${H}" viewBox="0 0 ${W} ${H}" data-view="${view}">${body}</svg>`;
+}
+
+// The top view shows one cell per (row, column); slots are filled in order,
+// so a cell is full once its bottom slot is.
+function topCells(slots) {
+  const cells = new Map();
+  slots.forEach((s, index) => {
+    const key = `${s.row}/${s.column}`;
+    if (!cells.has(key)) cells.set(key, { x: s.x, y: s.y, indices: [] });
+    cells.get(key).indices.push(index);
+  });
+  return [...cells.values()].map(c => ({ ...c, stacks: c.indices.length,
+    filled: f => c.indices.some(i => i < f), count: f => c.indices.filter(i => i < f).length }));
+}
+
+function frontSlots(slots) {
+  // From the front only the frontmost row of each column shows; keep every
+  // stack of row 0 (the front row) and its filling index.
+  return slots.map((s, index) => ({ ...s, index })).filter(s => s.row === 0);
+}
+
+const pictureCache = new Map();
+async function layoutOf(goal, product, shelf) {
+  const key = JSON.stringify([goal, product, shelf]);
+  if (!pictureCache.has(key)) pictureCache.set(key, api('POST', '/api/layout', { goal, product, shelf }));
+  return pictureCache.get(key);
+}
+
+function pictures(shelf, product, pic, filled, width) {
+  if (pic.error) return `<div class="msg err">${esc(pic.error)}</div>`;
+  return `<div>${shelfPicture(shelf, product, frontSlots(pic.slots), filled, 'front', { width })}</div>
+    <div style="margin-top:4px">${shelfPicture(shelf, product, pic.slots, filled, 'top', { width })}</div>`;
+}
+
+// ------------------------------------------------------------ fleet page
+const ROBOTS_PER_PAGE = 48;
+let robotPage = 0;
+
+function renderFleet() {
+  const store = $('robot-store').value, status = $('robot-status').value, q = $('robot-search').value.trim().toLowerCase();
+  const robots = [...model.robots.values()].sort((a, b) => a.robot.localeCompare(b.robot));
+  const stores = [...new Set(robots.map(r => r.store))].sort();
+  const storeSel = $('robot-store');
+  if (storeSel.options.length - 1 !== stores.length) {
+    storeSel.innerHTML = '<option value="">all stores</option>' + stores.map(s => `<option value="${esc(s)}">${esc(s)}</option>`).join('');
+    storeSel.value = store;
+  }
+  const counts = {};
+  for (const r of robots) counts[r.status.toLowerCase()] = (counts[r.status.toLowerCase()] || 0) + 1;
+  $('robot-counts').innerHTML = Object.entries(counts).map(([k, v]) => `<span class="badge ${k}">${v} ${k}</span>`).join('');
+  const shown = robots.filter(r => (!store || r.store === store) && (!status || r.status.toLowerCase() === status) && (!q || r.robot.toLowerCase().includes(q)));
+  const pages = Math.max(1, Math.ceil(shown.length / ROBOTS_PER_PAGE));
+  robotPage = Math.min(robotPage, pages - 1);
+  $('robot-page').textContent = `${shown.length} shown · page ${robotPage + 1}/${pages}`;
+  $('robots').innerHTML = shown.slice(robotPage * ROBOTS_PER_PAGE, (robotPage + 1) * ROBOTS_PER_PAGE).map(r => {
+    const st = r.status.toLowerCase();
+    const pct = r.progress.total ? Math.round(100 * r.progress.placed / r.progress.total) : 0;
+    const job = r.current_job ? `job ${esc(r.current_job[0])} · ${r.progress.placed}/${r.progress.total} placed` : 'no job';
+    const action = st === 'offline' ? '' : st === 'paused'
+      ? `<button data-resume="${esc(r.robot)}">resume</button>` : `<button data-pause="${esc(r.robot)}">pause</button>`;
+    return `<div class="card ${st}" data-robot="${esc(r.robot)}">
+      <div class="name"><span>${esc(r.robot)}</span><span class="badge ${st}">${st}</span></div>
+      <div class="meta">${esc(r.store)} · aisle ${r.aisle} · battery ${Math.round(r.battery * 100)}%</div>
+      <div class="meta">${job}</div><div class="bar"><div style="width:${pct}%"></div></div>
+      <div class="meta" style="margin-top:6px;text-align:right">${action}</div></div>`;
+  }).join('');
+}
+
+$('robots').addEventListener('click', async ev => {
+  const pause = ev.target.dataset.pause, resume = ev.target.dataset.resume;
+  if (!pause && !resume) return;
+  ev.target.disabled = true;
+  try { await api('POST', `/api/robots/${encodeURIComponent(pause || resume)}/${pause ? 'pause' : 'resume'}`); }
+  catch (e) { alert(e.message); }
+});
+for (const id of ['robot-store', 'robot-status']) $(id).addEventListener('change', () => { robotPage = 0; renderFleet(); });
+$('robot-search').addEventListener('input', () => { robotPage = 0; renderFleet(); });
+$('robot-prev').onclick = () => { robotPage = Math.max(0, robotPage - 1); renderFleet(); };
+$('robot-next').onclick = () => { robotPage += 1; renderFleet(); };
+
+// ------------------------------------------------------------ jobs page
+const JOBS_PER_PAGE = 25;
+let jobOffset = 0;
+const jobCache = new Map();
+
+async function renderJobs() {
+  if (!model.jobsDirty) return;
+  model.jobsDirty = false;
+  const state = $('job-state').value;
+  const q = new URLSearchParams({ offset: jobOffset, limit: JOBS_PER_PAGE });
+  if (state) q.set('state', state);
+  const page = await api('GET', `/api/jobs?${q}`);
+  const pages = Math.max(1, Math.ceil(page.total / JOBS_PER_PAGE));
+  $('job-page').textContent = `${page.total} jobs · page ${Math.floor(jobOffset / JOBS_PER_PAGE) + 1}/${pages}`;
+  $('jobs').innerHTML = page.jobs.map(j => {
+    const st = stateName(j.state);
+    const ended = ['completed', 'failed', 'cancelled'].includes(st);
+    const robot = stateRobot(j.state) || (j.waiting ? `<span class="history">${esc(j.waiting)}</span>` : '');
+    const why = stateReason(j.state);
+    return `<tr data-job="${esc(j.job.id)}" data-state="${st}">
+      <td>${esc(j.job.id)}</td><td>${esc(j.job.store)}</td>
+      <td>${j.job.shelf.aisle}/${j.job.shelf.bay}/${j.job.shelf.board}</td>
+      <td>${esc(j.job.program.id)} v${j.job.program.version}</td>
+      <td><span class="badge ${st}">${st}</span>${why ? `<div class="history">${esc(why)}</div>` : ''}</td>
+      <td class="num">${j.job.priority}</td><td>${robot}</td>
+      <td class="num">${j.progress.placed}/${j.progress.total || (j.job.quantity.Items ?? 'fill')}</td>
+      <td class="num">${when(j.job.created_ms)}</td>
+      <td>${ended ? '' : `<button data-cancel="${esc(j.job.id)}">cancel</button>`}</td></tr>`;
+  }).join('');
+}
+
+$('jobs').addEventListener('click', async ev => {
+  const id = ev.target.dataset.cancel;
+  if (!id) return;
+  ev.target.disabled = true;
+  try { await api('POST', `/api/jobs/${encodeURIComponent(id)}/cancel`); model.jobsDirty = true; renderJobs(); }
+  catch (e) { alert(e.message); ev.target.disabled = false; }
+});
+$('job-state').onchange = () => { jobOffset = 0; model.jobsDirty = true; renderJobs(); };
+$('job-prev').onclick = () => { jobOffset = Math.max(0, jobOffset - JOBS_PER_PAGE); model.jobsDirty = true; renderJobs(); };
+$('job-next').onclick = () => { jobOffset += JOBS_PER_PAGE; model.jobsDirty = true; renderJobs(); };
+$('job-mode').onchange = () => $('job-items-label').classList.toggle('hidden', $('job-mode').value !== 'items');
+
+async function fillJobForm() {
+  const programs = await api('GET', '/api/programs');
+  const sel = $('job-program'), keep = sel.value;
+  sel.innerHTML = programs.map(p => `<option value="${esc(p.id)}">${esc(p.id)} (${esc(p.product)}, v${p.latest_version})</option>`).join('');
+  if (keep) sel.value = keep;
+  const stores = [...new Set([...model.robots.values()].map(r => r.store))].sort();
+  const ss = $('job-store'), keepStore = ss.value;
+  ss.innerHTML = stores.map(s => `<option value="${esc(s)}">${esc(s)}</option>`).join('');
+  if (keepStore) ss.value = keepStore;
+}
+
+$('job-form').addEventListener('submit', async ev => {
+  ev.preventDefault();
+  const f = new FormData(ev.target);
+  const spec = {
+    store: f.get('store'),
+    shelf: { aisle: +f.get('aisle'), bay: +f.get('bay'), board: +f.get('board'), geometry: { width_m: 1.0, depth_m: 0.4, clearance_m: 0.35 } },
+    program: f.get('program'), program_version: null,
+    quantity: f.get('mode') === 'fill' ? 'Fill' : { Items: +f.get('items') },
+    priority: +f.get('priority'), not_before_ms: null, deadline_ms: null,
+  };
+  const msg = $('job-msg');
+  try {
+    const r = await api('POST', '/api/jobs', spec);
+    msg.className = 'msg ok'; msg.textContent = `job ${r.job} queued`; msg.dataset.job = r.job;
+    model.jobsDirty = true; jobOffset = 0; renderJobs();
+  } catch (e) { msg.className = 'msg err'; msg.textContent = e.message; }
+});
+
+// ------------------------------------------------------------ shelves page
+const SHELVES_PER_PAGE = 24;
+let shelfPage = 0;
+const programCache = new Map();
+async function programAt(ref) {
+  const key = `${ref.id}@${ref.version}`;
+  if (!programCache.has(key)) programCache.set(key, api('GET', `/api/programs/${encodeURIComponent(ref.id)}?version=${ref.version}`));
+  return programCache.get(key);
+}
+
+async function renderShelves() {
+  if (!model.shelvesDirty) return;
+  model.shelvesDirty = false;
+  // Every job, newest first (the API pages by 500).
+  const jobs = [];
+  for (let offset = 0; ; offset += 500) {
+    const p = await api('GET', `/api/jobs?offset=${offset}&limit=500`);
+    jobs.push(...p.jobs);
+    if (jobs.length >= p.total || !p.jobs.length) break;
+  }
+  // One shelf per location; it shows the newest job's program and the items
+  // the jobs of that program placed there.
+  const shelves = new Map();
+  for (const j of jobs.sort((a, b) => b.job.created_ms - a.job.created_ms)) {
+    const key = `${j.job.store}/${j.job.shelf.aisle}/${j.job.shelf.bay}/${j.job.shelf.board}`;
+    if (!shelves.has(key)) shelves.set(key, { key, latest: j, placed: 0, active: false });
+    const s = shelves.get(key);
+    if (s.latest.job.program.id === j.job.program.id) s.placed += j.progress.placed;
+    if (['assigned', 'running'].includes(stateName(j.state))) s.active = true;
+  }
+  const list = [...shelves.values()].sort((a, b) => (b.active - a.active) || a.key.localeCompare(b.key));
+  const pages = Math.max(1, Math.ceil(list.length / SHELVES_PER_PAGE));
+  shelfPage = Math.min(shelfPage, pages - 1);
+  $('shelf-page').textContent = `${list.length} shelves · page ${shelfPage + 1}/${pages}`;
+  const html = await Promise.all(list.slice(shelfPage * SHELVES_PER_PAGE, (shelfPage + 1) * SHELVES_PER_PAGE).map(async s => {
+    const j = s.latest;
+    try {
+      const program = await programAt(j.job.program);
+      const pic = await layoutOf(program.goal, program.product, j.job.shelf.geometry);
+      const filled = Math.min(pic.slots.length, s.placed);
+      const st = stateName(j.state);
+      return `<div class="card ${s.active ? 'working' : 'idle'}" data-shelf="${esc(s.key)}" data-filled="${filled}">
+        <div class="name"><span>${esc(s.key)}</span><span class="badge ${st}">${st}</span></div>
+        <div class="meta">${esc(program.product.name)} · ${esc(pic.label)} · ${filled}/${pic.slots.length} slots filled</div>
+        ${pictures(j.job.shelf.geometry, program.product, pic, filled, 300)}</div>`;
+    } catch (e) { return `<div class="card fault"><div class="name">${esc(s.key)}</div><div class="msg err">${esc(e.message)}</div></div>`; }
+  }));
+  $('shelves').innerHTML = html.join('') || '<p>No shelf has been restocked yet.</p>';
+}
+$('shelf-prev').onclick = () => { shelfPage = Math.max(0, shelfPage - 1); model.shelvesDirty = true; renderShelves(); };
+$('shelf-next').onclick = () => { shelfPage += 1; model.shelvesDirty = true; renderShelves(); };
+
+// ------------------------------------------------------------ programs page
+const STANDARD_SHELF = { width_m: 1.0, depth_m: 0.4, clearance_m: 0.35 };
+
+async function renderPrograms() {
+  if (!model.programsDirty) return;
+  model.programsDirty = false;
+  const list = await api('GET', '/api/programs');
+  const cards = await Promise.all(list.map(async s => {
+    const versions = await api('GET', `/api/programs/${encodeURIComponent(s.id)}/versions`);
+    const p = versions[versions.length - 1];
+    const pic = await layoutOf(p.goal, p.product, STANDARD_SHELF);
+    const prov = p.provenance;
+    const history = versions.slice().reverse().map(v => `<div>v${v.version}: ${esc(rowsText(v.goal.rows))} × ${v.goal.columns} × ${v.goal.stacks}
+      · taught by ${esc(v.provenance.robot)} in ${esc(v.provenance.store)} ${new Date(v.provenance.taught_at_ms).toLocaleString()}${v.provenance.parent_version ? ` (revises v${v.provenance.parent_version})` : ''}
+      · <a href="/api/programs/${encodeURIComponent(v.id)}?version=${v.version}" target="_blank">json</a></div>`).join('');
+    return `<div class="card idle" data-program="${esc(p.id)}">
+      <div class="name"><span>${esc(p.id)}</span><span class="badge">v${p.version}</span></div>
+      <div class="meta">${esc(p.product.name)} (${esc(p.product.shape)}, ${Math.round(p.product.width_m * 1000)}×${Math.round(p.product.depth_m * 1000)}×${Math.round(p.product.height_m * 1000)} mm) · ${esc(pic.label)}</div>
+      <div class="meta">${p.actions.map(a => esc(a.name)).join(', ')} · last taught by ${esc(prov.robot)}</div>
+      ${pictures(STANDARD_SHELF, p.product, pic, pic.slots.length, 300)}
+      <details class="history"><summary>${versions.length} version${versions.length > 1 ? 's' : ''}</summary>${history}</details></div>`;
+  }));
+  $('programs').innerHTML = cards.join('') || '<p>No programs yet: teach one.</p>';
+}
+
+// ------------------------------------------------------------ teach page
+const teach = { answer: null, products: [] };
+
+async function fillTeachSetup() {
+  const robots = [...model.robots.values()].filter(r => r.status !== 'Offline').sort((a, b) => a.robot.localeCompare(b.robot));
+  const rs = $('teach-robot'), keep = rs.value;
+  rs.innerHTML = robots.map(r => `<option value="${esc(r.robot)}">${esc(r.robot)} (${esc(r.store)}, ${r.status.toLowerCase()})</option>`).join('');
+  if (keep) rs.value = keep;
+  if (!teach.products.length) {
+    teach.products = await api('GET', '/api/products');
+    $('teach-product').innerHTML = teach.products.map((p, i) => `<option value="${i}">${esc(p.name)}</option>`).join('');
+  }
+}
+
+$('teach-setup').addEventListener('submit', async ev => {
+  ev.preventDefault();
+  const product = teach.products[+$('teach-product').value];
+  const shelf = { width_m: +$('teach-width').value, depth_m: +$('teach-depth').value, clearance_m: +$('teach-clearance').value };
+  try {
+    if (teach.answer) await api('DELETE', `/api/teach/${teach.answer.session}`).catch(() => {});
+    const a = await api('POST', '/api/teach', { robot: $('teach-robot').value, product, shelf });
+    $('teach-msg').className = 'msg ok';
+    $('teach-msg').textContent = `session ${a.session} on ${a.robot}`;
+    $('teach-program').value = product.name.toLowerCase().replace(/[^a-z0-9]+/g, '-').replace(/^-|-$/g, '') + '-' + Date.now().toString(36);
+    $('teach-result').textContent = '';
+    showTeach(a);
+  } catch (e) { $('teach-msg').className = 'msg err'; $('teach-msg').textContent = e.message; }
+});
+
+function showTeach(a) {
+  teach.answer = a;
+  const work = $('teach-work');
+  work.classList.remove('hidden');
+  // For people nothing; for the browser test, when each step has landed.
+  work.dataset.steps = a.view.steps;
+  work.dataset.placed = a.view.placements.length;
+  const token = $('teach-token');
+  token.classList.toggle('round', a.product.shape === 'Cylinder' || a.product.shape === 'Cone');
+  token.textContent = a.product.name.split(' ')[0];
+  drawTeachShelf();
+  const v = a.view, o = v.observation, c = v.constraints;
+  const gap = g => g ? `${g.class.toLowerCase()} (${Math.round(g.mean_m * 1000)} mm)` : '–';
+  $('teach-estimate').innerHTML = `estimate: <b>${o.objects}</b> objects, <b>${o.rows}</b> rows × <b>${o.columns}</b> columns × <b>${o.stacks}</b> stacks,
+    row gap ${gap(o.row_gap)}, column gap ${gap(o.column_gap)} · ${v.remaining} arrangements remain`;
+  const value = { Rows: c.rows, Columns: c.columns, Stacks: c.stacks, RowGap: c.row_gap, ColumnGap: c.column_gap, Layout: c.layout };
+  for (const sel of document.querySelectorAll('#teach-specify select')) sel.value = value[sel.dataset.param] ?? '';
+  $('teach-suggestions').innerHTML = a.pictures.map((pic, i) => {
+    const p = v.suggestions[i].probability;
+    return `<figure class="suggestion" data-index="${i}" title="select this arrangement">
+      ${pic.error ? `<div class="msg err">${esc(pic.error)}</div>` : shelfPicture(a.shelf, a.product, frontSlots(pic.slots), pic.slots.length, 'front', { width: 230 })
+        + shelfPicture(a.shelf, a.product, pic.slots, pic.slots.length, 'top', { width: 230 })}
+      <figcaption><span class="p">${(100 * p).toFixed(p < 0.1 ? 1 : 0)}%</span> ${esc(pic.label)}</figcaption></figure>`;
+  }).join('');
+}
+
+function drawTeachShelf() {
+  const a = teach.answer;
+  const placed = a.view.placements;
+  const round = a.product.shape === 'Cylinder' || a.product.shape === 'Cone';
+  const extraTop = (scale, H) => placed.map((p, i) => {
+    const w = a.product.width_m * scale, d = a.product.depth_m * scale, cx = p.x * scale, cy = H - p.y * scale;
+    const label = p.stack ? `<text x="${cx}" y="${cy + 4}" font-size="10" text-anchor="middle">+${p.stack}</text>` : '';
+    return (round ? `<ellipse class="placed" data-i="${i}" cx="${cx}" cy="${cy}" rx="${w / 2}" ry="${d / 2}"/>`
+      : `<rect class="placed" data-i="${i}" x="${cx - w / 2}" y="${cy - d / 2}" width="${w}" height="${d}"/>`) + label;
+  }).join('');
+  const extraFront = (scale, H) => placed.map(p => {
+    const w = a.product.width_m * scale, h = a.product.height_m * scale;
+    return `<rect class="placed" x="${p.x * scale - w / 2}" y="${H - (p.stack + 1) * h}" width="${w}" height="${h}" opacity="${1 - Math.min(0.6, p.y / a.shelf.depth_m)}"/>`;
+  }).join('');
+  $('teach-shelf').innerHTML = shelfPicture(a.shelf, a.product, [], 0, 'top', { width: 520, cls: 'drop', extra: extraTop });
+  $('teach-front').innerHTML = `<div class="estimate" style="margin-top:6px">from the front</div>` + shelfPicture(a.shelf, a.product, [], 0, 'front', { width: 520, extra: extraFront });
+}
+
+// Where a drop at client (cx, cy) lands in the shelf frame, snapped: onto an
+// item (a stack), or against a neighbour closer than 2 cm (touching).
+function dropToPlacement(cx, cy) {
+  const a = teach.answer, svg = document.querySelector('#teach-shelf svg');
+  const box = svg.getBoundingClientRect();
+  const scale = box.width / a.shelf.width_m;
+  let x = (cx - box.left) / scale, y = (box.bottom - cy) / scale;
+  if (x < 0 || y < 0 || x > a.shelf.width_m || y > a.shelf.depth_m) return null;
+  const pw = a.product.width_m, pd = a.product.depth_m;
+  const placed = a.view.placements;
+  const under = placed.filter(p => Math.abs(p.x - x) < pw / 2 && Math.abs(p.y - y) < pd / 2);
+  if (under.length) {
+    const top = under.reduce((m, p) => (p.stack > m.stack ? p : m));
+    return { x: top.x, y: top.y, theta: 0, stack: top.stack + 1 };
+  }
+  x = Math.min(Math.max(x, pw / 2), a.shelf.width_m - pw / 2);
+  y = Math.min(Math.max(y, pd / 2), a.shelf.depth_m - pd / 2);
+  if ($('teach-snap').checked) {
+    const SNAP = 0.02;
+    const ground = placed.filter(p => p.stack === 0);
+    const sameRow = ground.filter(p => Math.abs(p.y - y) < pd / 2);
+    for (const p of sameRow) {
+      const gap = Math.abs(p.x - x) - pw;
+      if (gap < SNAP) { x = p.x + Math.sign(x - p.x || 1) * pw; y = p.y; break; }
+    }
+    const sameColumn = ground.filter(p => Math.abs(p.x - x) < pw / 2);
+    for (const p of sameColumn) {
+      const gap = Math.abs(p.y - y) - pd;
+      if (gap < SNAP) { y = p.y + Math.sign(y - p.y || 1) * pd; x = p.x; break; }
+    }
+    if (y - pd / 2 < SNAP) y = pd / 2; // against the front edge
+    x = Math.min(Math.max(x, pw / 2), a.shelf.width_m - pw / 2);
+    y = Math.min(Math.max(y, pd / 2), a.shelf.depth_m - pd / 2);
+  }
+  const r = v => Math.round(v * 10000) / 10000;
+  return { x: r(x), y: r(y), theta: 0, stack: 0 };
+}
+
+async function teachPost(path, body) {
+  const msg = $('teach-result');
+  try {
+    const a = await api('POST', `/api/teach/${teach.answer.session}/${path}`, body);
+    msg.className = 'msg'; msg.textContent = '';
+    showTeach(a);
+    return a;
+  } catch (e) { msg.className = 'msg err'; msg.textContent = e.message; showTeach(teach.answer); return null; }
+}
+
+async function dropAt(cx, cy) {
+  const p = dropToPlacement(cx, cy);
+  if (p) await teachPost('demonstrate', p);
+}
+
+// Pointer-based drag and drop: works with a mouse, a pen and on tablets.
+(function dragAndDrop() {
+  const token = $('teach-token');
+  let ghost = null;
+  token.addEventListener('pointerdown', ev => {
+    ev.preventDefault();
+    token.setPointerCapture(ev.pointerId);
+    ghost = token.cloneNode(true);
+    ghost.classList.add('ghost');
+    ghost.removeAttribute('id');
+    document.body.appendChild(ghost);
+    move(ev);
+  });
+  const move = ev => { if (ghost) { ghost.style.left = `${ev.clientX - 22}px`; ghost.style.top = `${ev.clientY - 22}px`; } };
+  token.addEventListener('pointermove', move);
+  token.addEventListener('pointerup', ev => {
+    if (!ghost) return;
+    ghost.remove(); ghost = null;
+    dropAt(ev.clientX, ev.clientY);
+  });
+  token.addEventListener('pointercancel', () => { if (ghost) { ghost.remove(); ghost = null; } });
+  // A tap on the shelf places an item there too.
+  $('teach-shelf').addEventListener('click', ev => dropAt(ev.clientX, ev.clientY));
+})();
+
+$('teach-undo').onclick = () => teachPost('undo');
+for (const sel of document.querySelectorAll('#teach-specify select')) {
+  sel.addEventListener('change', () => {
+    const parameter = sel.dataset.param, v = sel.value;
+    if (!v) return teachPost('unspecify', { parameter });
+    const value = parameter === 'Rows' ? { Rows: v } : (parameter === 'Columns' || parameter === 'Stacks') ? { Count: +v }
+      : parameter === 'Layout' ? { Layout: v } : { Gap: v };
+    teachPost('specify', { parameter, value });
+  });
+}
+$('teach-suggestions').addEventListener('click', ev => {
+  const fig = ev.target.closest('.suggestion');
+  if (fig) teachPost('select', { index: +fig.dataset.index });
+});
+$('teach-confirm').onclick = async () => {
+  const a = await teachPost('confirm', { program: $('teach-program').value.trim() });
+  if (a && a.program) {
+    $('teach-result').className = 'msg ok';
+    $('teach-result').innerHTML = `saved as <b id="teach-saved">${esc(a.program.id)} v${a.program.version}</b>, shared with the fleet ·
+      <a href="#programs">see the library</a> · <a href="#jobs" id="teach-schedule">schedule it</a>`;
+    $('teach-schedule').onclick = () => { setTimeout(() => { $('job-program').value = a.program.id; }, 300); };
+    teach.answer = null;
+    $('teach-work').classList.add('hidden');
+    model.programsDirty = true;
+  }
+};
+$('teach-cancel').onclick = async () => {
+  if (teach.answer) await api('DELETE', `/api/teach/${teach.answer.session}`).catch(() => {});
+  teach.answer = null;
+  $('teach-work').classList.add('hidden');
+};
+
+// ------------------------------------------------------------ routing
+async function render() {
+  summary();
+  try {
+    if (page === 'fleet') renderFleet();
+    else if (page === 'jobs') await renderJobs();
+    else if (page === 'shelves') await renderShelves();
+    else if (page === 'programs') await renderPrograms();
+  } catch (e) { $('summary').textContent = `error: ${e.message}`; }
+}
+
+async function show(name) {
+  page = ['fleet', 'jobs', 'shelves', 'programs', 'teach'].includes(name) ? name : 'fleet';
+  for (const s of document.querySelectorAll('.page')) s.classList.toggle('hidden', s.id !== `page-${page}`);
+  for (const a of document.querySelectorAll('#nav a')) a.classList.toggle('active', a.dataset.page === page);
+  model.jobsDirty = model.shelvesDirty = model.programsDirty = true;
+  if (page === 'jobs') await fillJobForm().catch(e => { $('job-msg').textContent = e.message; });
+  if (page === 'teach') await fillTeachSetup().catch(e => { $('teach-msg').textContent = e.message; });
+  render();
+}
+
+window.addEventListener('hashchange', () => show(location.hash.slice(1)));
+(async () => {
+  try { await loadRobots(); } catch (e) { $('summary').textContent = 'coordinator unreachable'; }
+  connectEvents();
+  await show(location.hash.slice(1));
+  // A slow safety net besides the event stream (e.g. behind a proxy that
+  // buffers it): refresh the visible page every 10 s.
+  setInterval(() => { model.jobsDirty = model.shelvesDirty = true; if (page === 'fleet') loadRobots().then(scheduleRender); else scheduleRender(); }, 10000);
+})();

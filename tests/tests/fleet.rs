@@ -2,6 +2,7 @@
 //! real Zenoh sessions over loopback TCP (fresh port, no scouting), every
 //! await bounded.
 
+mod browser;
 mod support;
 
 use std::sync::atomic::Ordering;
@@ -476,9 +477,100 @@ mod http_api {
         assert_eq!(send(&app, Method::POST, "/api/robots/fetch-1/resume", None).await.0, StatusCode::OK);
         assert_eq!(send(&app, Method::POST, "/api/robots/fetch-404/pause", None).await.0, StatusCode::NOT_FOUND);
 
+        // Teaching, hosted by the agent: start, demonstrate, specify, select,
+        // unspecify, undo, confirm; every bad step is refused and changes nothing.
+        let soda = serde_json::json!({ "name": "soda can", "shape": "Cylinder", "width_m": 0.066, "depth_m": 0.066, "height_m": 0.122 });
+        let start = serde_json::json!({ "robot": "fetch-1", "product": soda }).to_string();
+        let (status, body) = send(&app, Method::POST, "/api/teach", Some(start.clone())).await;
+        assert_eq!(status, StatusCode::CREATED, "{body}");
+        let session = body["session"].as_u64().unwrap();
+        assert_eq!(body["view"]["suggestions"].as_array().unwrap().len(), 4);
+        assert_eq!(body["pictures"].as_array().unwrap().len(), 4);
+        let unknown_robot = serde_json::json!({ "robot": "fetch-404", "product": soda }).to_string();
+        assert_eq!(send(&app, Method::POST, "/api/teach", Some(unknown_robot)).await.0, StatusCode::NOT_FOUND);
+        assert_eq!(send(&app, Method::POST, "/api/teach", Some("{\"robot\": 3}".into())).await.0, StatusCode::BAD_REQUEST);
+        let teach = |step: &str| format!("/api/teach/{session}/{step}");
+        for x in [0.033, 0.099] {
+            let placement = serde_json::json!({ "x": x, "y": 0.033, "theta": 0.0, "stack": 0 }).to_string();
+            let (status, body) = send(&app, Method::POST, &teach("demonstrate"), Some(placement)).await;
+            assert_eq!(status, StatusCode::OK, "{body}");
+        }
+        let off_shelf = serde_json::json!({ "x": 3.0, "y": 0.033, "theta": 0.0, "stack": 0 }).to_string();
+        let (status, body) = send(&app, Method::POST, &teach("demonstrate"), Some(off_shelf)).await;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{body}");
+        let wrong_kind = serde_json::json!({ "parameter": "Columns", "value": { "Gap": "Touching" } }).to_string();
+        assert_eq!(send(&app, Method::POST, &teach("specify"), Some(wrong_kind)).await.0, StatusCode::BAD_REQUEST);
+        let stacks = serde_json::json!({ "parameter": "Stacks", "value": { "Count": 2 } }).to_string();
+        let (status, body) = send(&app, Method::POST, &teach("specify"), Some(stacks)).await;
+        assert_eq!(status, StatusCode::OK, "{body}");
+        assert!(body["view"]["suggestions"].as_array().unwrap().iter().all(|s| s["arrangement"]["stacks"] == 2));
+        assert_eq!(body["view"]["placements"].as_array().unwrap().len(), 2, "the refused placement changed nothing");
+        assert_eq!(send(&app, Method::POST, &teach("select"), Some("{\"index\": 7}".into())).await.0, StatusCode::BAD_REQUEST);
+        let (status, body) = send(&app, Method::POST, &teach("select"), Some("{\"index\": 1}".into())).await;
+        assert_eq!(status, StatusCode::OK, "{body}");
+        let selected = body["view"]["suggestions"][0]["arrangement"].clone();
+        let (status, _) = send(&app, Method::POST, &teach("unspecify"), Some("{\"parameter\": \"Layout\"}".into())).await;
+        assert_eq!(status, StatusCode::OK);
+        let (status, body) = send(&app, Method::GET, &format!("/api/teach/{session}"), None).await;
+        assert_eq!((status, body["view"]["steps"].clone()), (StatusCode::OK, serde_json::json!(5)));
+        // The cereal-box program cannot take a soda-can goal.
+        let (status, body) = send(&app, Method::POST, &teach("confirm"), Some("{\"program\": \"cereal-boxes\"}".into())).await;
+        assert_eq!(status, StatusCode::CONFLICT, "{body}");
+        let (status, body) = send(&app, Method::POST, &teach("confirm"), Some("{\"program\": \"taught-soda\"}".into())).await;
+        assert_eq!(status, StatusCode::OK, "{body}");
+        assert_eq!(body["program"], serde_json::json!({ "id": "taught-soda", "version": 1 }));
+        assert_eq!(body["view"]["confirmed"], selected);
+        let (status, program) = send(&app, Method::GET, "/api/programs/taught-soda", None).await;
+        assert_eq!((status, program["goal"].clone(), program["provenance"]["robot"].clone()), (StatusCode::OK, selected, serde_json::json!("fetch-1")));
+        assert_eq!(send(&app, Method::GET, &format!("/api/teach/{session}"), None).await.0, StatusCode::NOT_FOUND);
+        assert_eq!(send(&app, Method::POST, "/api/teach/12/undo", None).await.0, StatusCode::NOT_FOUND);
+        assert_eq!(send(&app, Method::POST, "/api/teach/abc/undo", None).await.0, StatusCode::BAD_REQUEST);
+        let (status, body) = send(&app, Method::POST, "/api/teach", Some(start)).await;
+        assert_eq!(status, StatusCode::CREATED);
+        let second_session = body["session"].as_u64().unwrap();
+        assert_eq!(send(&app, Method::DELETE, &format!("/api/teach/{second_session}"), None).await.0, StatusCode::NO_CONTENT);
+        assert_eq!(send(&app, Method::DELETE, &format!("/api/teach/{second_session}"), None).await.0, StatusCode::NOT_FOUND);
+
+        // Layout pictures, the product catalogue, the OpenAPI document.
+        let layout = serde_json::json!({ "goal": program["goal"], "product": soda, "shelf": { "width_m": 1.0, "depth_m": 0.4, "clearance_m": 0.35 } });
+        let (status, body) = send(&app, Method::POST, "/api/layout", Some(layout.to_string())).await;
+        assert_eq!(status, StatusCode::OK, "{body}");
+        assert!(!body["slots"].as_array().unwrap().is_empty());
+        let too_small = serde_json::json!({ "goal": program["goal"], "product": soda, "shelf": { "width_m": 0.07, "depth_m": 0.4, "clearance_m": 0.35 } });
+        let (status, body) = send(&app, Method::POST, "/api/layout", Some(too_small.to_string())).await;
+        assert_eq!(status, StatusCode::OK);
+        assert!(body["error"].as_str().is_some_and(|e| e.contains("width")), "{body}");
+        let (status, _) = send(&app, Method::POST, "/api/layout", Some("{\"goal\": 1}".into())).await;
+        assert_eq!(status, StatusCode::BAD_REQUEST);
+        let (status, body) = send(&app, Method::GET, "/api/products", None).await;
+        let names: Vec<_> = body.as_array().unwrap().iter().map(|p| p["name"].as_str().unwrap().to_string()).collect();
+        assert_eq!(status, StatusCode::OK);
+        for name in ["tin can", "soda can", "cereal box", "toothpaste", "candy bag"] {
+            assert!(names.iter().any(|n| n == name), "{name} missing from {names:?}");
+        }
+        let (status, doc) = send(&app, Method::GET, "/api/openapi.json", None).await;
+        assert_eq!(status, StatusCode::OK);
+        assert_eq!(doc, serde_json::to_value(coordinator::http::openapi()).unwrap());
+
+        // The event stream: robot states arrive as `fleet` events.
+        let request = HttpRequest::builder().uri("/api/events").body(Body::empty()).unwrap();
+        let response = within(5, "event stream", app.clone().oneshot(request)).await.unwrap();
+        assert_eq!(response.headers()["content-type"], "text/event-stream");
+        let mut stream = response.into_body().into_data_stream();
+        let mut text = String::new();
+        within(5, "a fleet event naming fetch-1", async {
+            while !(text.contains("event: fleet") && text.contains("\"robot\":\"fetch-1\"")) {
+                let chunk = futures::StreamExt::next(&mut stream).await.expect("stream open").expect("chunk");
+                text.push_str(&String::from_utf8_lossy(&chunk));
+            }
+        })
+        .await;
+        drop(stream);
+
         // Priors, the page, unknown routes.
+        // The two imported programs and the one taught above.
         let (status, body) = send(&app, Method::GET, "/api/priors", None).await;
-        assert_eq!((status, body["programs_learned"].clone()), (StatusCode::OK, serde_json::json!(2)));
+        assert_eq!((status, body["programs_learned"].clone()), (StatusCode::OK, serde_json::json!(3)));
         let (status, body) = send(&app, Method::GET, "/", None).await;
         assert_eq!(status, StatusCode::OK);
         assert!(body.as_str().unwrap().contains("<title>shelf-fleet</title>"));

@@ -1,0 +1,248 @@
+//! The dashboard in a real headless Chromium, driven over WebDriver
+//! (chromedriver) from Rust, against a demo fleet on loopback: the fleet
+//! page lists the robots, a job submitted through the form completes, and
+//! a teaching flow (two demonstrations, one specification, one selection,
+//! confirm) ends with the new program in the library. A screenshot of each
+//! page is saved under `target/tmp/browser-screenshots/`.
+//!
+//! Without Chromium and chromedriver the test says so loudly; with `CI`
+//! set it fails, so CI never passes by skipping it.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use fantoccini::actions::{InputSource, MouseActions, PointerAction, MOUSE_BUTTON_LEFT};
+use fantoccini::{Client, ClientBuilder, Locator};
+use protocol::messages::client_to_coordinator::Request;
+use protocol::messages::coordinator_to_client::Reply;
+use robot_agent::sim::SimWorld;
+
+use crate::support::*;
+
+const CHROMIUM: &str = "/usr/bin/chromium";
+const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
+
+fn tool(var: &str, default: &str) -> Option<PathBuf> {
+    let path = std::env::var_os(var).map(PathBuf::from).unwrap_or_else(|| PathBuf::from(default));
+    path.exists().then_some(path)
+}
+
+/// Chromium and chromedriver, or `None` after saying loudly why not.
+fn browser_tools() -> Option<(PathBuf, PathBuf)> {
+    match (tool("CHROMIUM", CHROMIUM), tool("CHROMEDRIVER", CHROMEDRIVER)) {
+        (Some(chromium), Some(driver)) => Some((chromium, driver)),
+        _ => {
+            let message = "BROWSER TEST NOT RUN: Chromium and chromedriver are needed (apt-get install chromium chromium-driver, \
+                           or set CHROMIUM and CHROMEDRIVER)";
+            if std::env::var_os("CI").is_some() {
+                panic!("{message}; CI is set, so this is a failure");
+            }
+            eprintln!("\n{}\n{message}\n{}\n", "!".repeat(100), "!".repeat(100));
+            None
+        }
+    }
+}
+
+/// chromedriver on a fresh loopback port, killed on drop.
+struct Driver {
+    child: Child,
+    url: String,
+}
+
+impl Drop for Driver {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+async fn start_driver(path: &Path) -> Driver {
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let child = Command::new(path)
+        .arg(format!("--port={port}"))
+        .arg("--allowed-ips=127.0.0.1")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("chromedriver starts");
+    let driver = Driver { child, url: format!("http://127.0.0.1:{port}") };
+    within(20, "chromedriver listening", async {
+        while tokio::net::TcpStream::connect(("127.0.0.1", port)).await.is_err() {
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    })
+    .await;
+    driver
+}
+
+async fn open_browser(driver: &Driver, chromium: &Path, profile: &Path) -> Client {
+    let mut caps = serde_json::Map::new();
+    caps.insert(
+        "goog:chromeOptions".into(),
+        serde_json::json!({
+            "binary": chromium,
+            "args": [
+                "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking",
+                "--disable-component-update", "--disable-sync", "--disable-quic", "--window-size=1366,1000",
+                format!("--user-data-dir={}", profile.display()),
+            ],
+        }),
+    );
+    let connector = hyper_util::client::legacy::connect::HttpConnector::new();
+    within(60, "browser session", ClientBuilder::new(connector).capabilities(caps).connect(&driver.url)).await.expect("WebDriver session")
+}
+
+fn screenshots_dir() -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("browser-screenshots");
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+async fn screenshot(client: &Client, name: &str) {
+    let png = within(20, "screenshot", client.screenshot()).await.expect("screenshot");
+    let path = screenshots_dir().join(format!("{name}.png"));
+    std::fs::write(&path, png).unwrap();
+    eprintln!("screenshot: {}", path.display());
+}
+
+/// Polls `script` (a JS expression) until it is truthy.
+async fn until(client: &Client, secs: u64, what: &str, script: &str) -> serde_json::Value {
+    let body = format!("return {script};");
+    within(secs, what, async {
+        loop {
+            let value = client.execute(&body, vec![]).await.expect("script runs");
+            if !(value.is_null() || value == false || value == 0 || value == "") {
+                return value;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    })
+    .await
+}
+
+async fn find(client: &Client, css: &str) -> fantoccini::elements::Element {
+    within(15, css, client.wait().at_most(Duration::from_secs(14)).for_element(Locator::Css(css))).await.unwrap_or_else(|e| panic!("{css}: {e}"))
+}
+
+/// Drags the product token onto the shelf picture and drops it at shelf
+/// coordinates (`x` from the left, `y` from the front, metres).
+async fn drag_to_shelf(client: &Client, x: f64, y: f64) {
+    let token = find(client, "#teach-token").await;
+    let shelf = find(client, "#teach-shelf svg").await;
+    let (_, _, width, height) = shelf.rectangle().await.unwrap();
+    let scale = width / 1.0; // the session's shelf is 1 m wide
+    let (dx, dy) = (x * scale - width / 2.0, height / 2.0 - y * scale);
+    let drag = MouseActions::new("mouse".into())
+        .then(PointerAction::MoveToElement { element: token, duration: None, x: 0.0, y: 0.0 })
+        .then(PointerAction::Down { button: MOUSE_BUTTON_LEFT })
+        .then(PointerAction::MoveToElement { element: shelf.clone(), duration: Some(Duration::from_millis(150)), x: dx / 2.0, y: dy / 2.0 })
+        .then(PointerAction::MoveToElement { element: shelf, duration: Some(Duration::from_millis(150)), x: dx, y: dy })
+        .then(PointerAction::Up { button: MOUSE_BUTTON_LEFT });
+    within(15, "drag and drop", client.perform_actions(drag)).await.expect("actions");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_dashboard_shows_the_fleet_runs_a_job_and_teaches_a_program() {
+    let Some((chromium, chromedriver)) = browser_tools() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let mut config = test_config(dir.path());
+    config.http = Some("127.0.0.1:0".into());
+    let coordinator = within(20, "coordinator", coordinator::start(config)).await.unwrap();
+    let base = format!("http://{}", coordinator.http_addr.unwrap());
+    let world = SimWorld::new();
+    let per_item = Duration::from_millis(150);
+    let agents: Vec<_> = [("fetch-1", "store-a"), ("fetch-2", "store-a"), ("fetch-3", "store-b")]
+        .into_iter()
+        .map(|(robot, store)| Agent::spawn(robot, store, &coordinator.endpoints, per_item, &world))
+        .collect();
+    let op = operator(&coordinator.endpoints).await;
+    for program in coordinator::demo::sample_programs() {
+        assert!(matches!(call(&op, Request::UploadProgram(program)).await.unwrap(), Reply::ProgramStored(_)));
+    }
+
+    let driver = start_driver(&chromedriver).await;
+    let profile = tempfile::tempdir().unwrap();
+    let client = open_browser(&driver, &chromium, profile.path()).await;
+
+    // Fleet: a card per robot, live.
+    within(20, "fleet page", client.goto(&format!("{base}/#fleet"))).await.unwrap();
+    until(&client, 20, "three robot cards, online", "document.querySelectorAll('#robots .card.idle').length === 3").await;
+    screenshot(&client, "fleet").await;
+
+    // Jobs: submit through the form and watch it complete without a reload.
+    within(10, "jobs page", client.goto(&format!("{base}/#jobs"))).await.unwrap();
+    until(&client, 10, "program choices", "document.querySelectorAll('#job-program option').length >= 2").await;
+    find(&client, "#job-program").await.select_by_value("tin-cans").await.unwrap();
+    find(&client, "#job-store").await.select_by_value("store-a").await.unwrap();
+    find(&client, "#job-submit").await.click().await.unwrap();
+    let job = until(&client, 10, "job accepted", "document.getElementById('job-msg').dataset.job").await;
+    let job = job.as_str().unwrap().to_string();
+    // Meanwhile on the fleet page, a robot is at work on it.
+    within(10, "fleet page", client.goto(&format!("{base}/#fleet"))).await.unwrap();
+    until(&client, 20, "a working robot", &format!("[...document.querySelectorAll('#robots .card.working')].some(c => c.textContent.includes('{job}'))")).await;
+    screenshot(&client, "fleet-working").await;
+    within(10, "jobs page", client.goto(&format!("{base}/#jobs"))).await.unwrap();
+    until(&client, 60, "the job completes on the page", &format!("document.querySelector('#jobs tr[data-job=\"{job}\"][data-state=\"completed\"]')")).await;
+    screenshot(&client, "jobs").await;
+
+    // Shelves: the restocked shelf, every slot filled.
+    within(10, "shelves page", client.goto(&format!("{base}/#shelves"))).await.unwrap();
+    let filled = until(&client, 20, "the shelf picture", "document.querySelectorAll('#shelves .card svg .slot.full').length").await;
+    assert!(filled.as_u64().unwrap() > 0);
+    screenshot(&client, "shelves").await;
+
+    // Teach: two drag-and-drop demonstrations, one specification, one
+    // selection, confirm.
+    within(10, "teach page", client.goto(&format!("{base}/#teach"))).await.unwrap();
+    until(&client, 10, "robots to teach on", "document.querySelectorAll('#teach-robot option').length === 3").await;
+    until(&client, 10, "products", "document.querySelectorAll('#teach-product option').length >= 5").await;
+    let soda = client
+        .execute("return [...document.querySelectorAll('#teach-product option')].find(o => o.textContent === 'soda can').value;", vec![])
+        .await
+        .unwrap();
+    find(&client, "#teach-product").await.select_by_value(soda.as_str().unwrap()).await.unwrap();
+    find(&client, "#teach-start").await.click().await.unwrap();
+    until(&client, 15, "session open", "document.getElementById('teach-work').dataset.steps === '0'").await;
+    drag_to_shelf(&client, 0.06, 0.05).await;
+    until(&client, 15, "first demonstration", "document.getElementById('teach-work').dataset.placed === '1'").await;
+    drag_to_shelf(&client, 0.13, 0.05).await;
+    until(&client, 15, "second demonstration", "document.getElementById('teach-work').dataset.placed === '2'").await;
+    find(&client, "#teach-specify select[data-param=Stacks]").await.select_by_value("2").await.unwrap();
+    until(&client, 15, "specification", "document.getElementById('teach-work').dataset.steps === '3'").await;
+    let all_two = client
+        .execute("return [...document.querySelectorAll('#teach-suggestions figcaption')].every(f => f.textContent.includes('× 2 stacks'));", vec![])
+        .await
+        .unwrap();
+    assert_eq!(all_two, true, "every suggestion honours the specification");
+    assert_eq!(client.execute("return document.querySelectorAll('#teach-suggestions .suggestion').length;", vec![]).await.unwrap(), 4);
+    screenshot(&client, "teach").await;
+    find(&client, "#teach-suggestions .suggestion[data-index='1']").await.click().await.unwrap();
+    until(&client, 15, "selection", "document.getElementById('teach-work').dataset.steps === '4'").await;
+    screenshot(&client, "teach-selected").await;
+    let program = find(&client, "#teach-program").await;
+    program.clear().await.unwrap();
+    program.send_keys("browser-soda").await.unwrap();
+    find(&client, "#teach-confirm").await.click().await.unwrap();
+    until(&client, 15, "program saved", "document.getElementById('teach-saved')").await;
+
+    // Programs: the new program is in the library, with its picture.
+    within(10, "programs page", client.goto(&format!("{base}/#programs"))).await.unwrap();
+    until(&client, 20, "the taught program", "document.querySelector('#programs [data-program=\"browser-soda\"] svg')").await;
+    screenshot(&client, "programs").await;
+    match call(&op, Request::GetProgram { id: protocol::ProgramId::new("browser-soda").unwrap(), version: None }).await.unwrap() {
+        Reply::Program(p) => {
+            assert_eq!(p.product.name, "soda can");
+            assert_eq!(p.goal.stacks, 2);
+            assert!(p.goal.columns >= 2, "two demonstrated columns: {}", p.goal);
+        }
+        other => panic!("program not stored: {other:?}"),
+    }
+
+    within(10, "browser close", client.close()).await.unwrap();
+    drop(driver);
+    for agent in agents {
+        agent.stop().await;
+    }
+    within(10, "shutdown", coordinator.shutdown()).await.unwrap();
+}
