@@ -5,8 +5,9 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use proptest::prelude::*;
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::{ErrorKind, ProgramSummary, Reply};
-use protocol::messages::coordinator_to_robot::Command;
-use protocol::messages::robot_to_coordinator::{JobEvent, JobReport, RobotMessage, SlotIndex};
+use protocol::messages::coordinator_to_robot::{Command, TeachRequest};
+use protocol::messages::robot_to_coordinator::{JobEvent, JobReport, RobotMessage, SlotIndex, TeachErrorKind, TeachReply};
+use protocol::teach::{Constraints, GapClass, Observation, Parameter, Placement, RowClass, TeachStep, TeachSuggestion, TeachView, Value};
 use protocol::*;
 
 fn id_string() -> impl Strategy<Value = String> {
@@ -216,7 +217,66 @@ fn reply() -> impl Strategy<Value = Reply> {
     ]
 }
 
+fn placement() -> impl Strategy<Value = Placement> {
+    (0.0f64..2.0, 0.0f64..1.0, -3.0f64..3.0, 0u8..5).prop_map(|(x, y, theta, stack)| Placement { x, y, theta, stack })
+}
+
+fn teach_step() -> impl Strategy<Value = TeachStep> {
+    prop_oneof![
+        placement().prop_map(TeachStep::Demonstrate),
+        Just(TeachStep::Undo),
+        (1u8..=7).prop_map(|n| TeachStep::Specify { parameter: Parameter::Columns, value: Value::Count(n) }),
+        Just(TeachStep::Specify { parameter: Parameter::Rows, value: Value::Rows(RowClass::Fill) }),
+        Just(TeachStep::Specify { parameter: Parameter::RowGap, value: Value::Gap(GapClass::Spaced) }),
+        Just(TeachStep::Unspecify(Parameter::Layout)),
+        (0u8..4).prop_map(TeachStep::Select),
+        Just(TeachStep::Confirm),
+    ]
+}
+
+fn teach_request() -> impl Strategy<Value = TeachRequest> {
+    prop_oneof![
+        (any::<u64>(), product()).prop_map(|(session, product)| TeachRequest::Start { session, product, shelf: ShelfGeometry::default() }),
+        (any::<u64>(), teach_step()).prop_map(|(session, step)| TeachRequest::Step { session, step }),
+        any::<u64>().prop_map(|session| TeachRequest::View { session }),
+        any::<u64>().prop_map(|session| TeachRequest::Close { session }),
+    ]
+}
+
+fn teach_reply() -> impl Strategy<Value = TeachReply> {
+    let view = (prop::collection::vec((arrangement(), 0.0f64..1.0), 0..=4), prop::collection::vec(placement(), 0..10), any::<u32>(), prop::option::of(arrangement()))
+        .prop_map(|(suggestions, placements, steps, confirmed)| TeachView {
+            observation: Observation { objects: placements.len() as u16, rows: 1, columns: 2, stacks: 1, ..Observation::default() },
+            constraints: Constraints { columns: Some(2), ..Constraints::default() },
+            suggestions: suggestions.into_iter().map(|(arrangement, probability)| TeachSuggestion { arrangement, probability }).collect(),
+            ambiguous: vec![Parameter::Rows, Parameter::Stacks],
+            remaining: 12,
+            steps,
+            placements,
+            confirmed,
+        });
+    prop_oneof![
+        view.prop_map(TeachReply::View),
+        Just(TeachReply::Closed),
+        "[a-z][a-z ]{0,29}".prop_map(|message| TeachReply::Error { kind: TeachErrorKind::Refused, message }),
+    ]
+}
+
 proptest! {
+    #[test]
+    fn teach_requests_round_trip(msg in teach_request()) {
+        prop_assert!(msg.validate().is_ok(), "{:?}", msg.validate());
+        let bytes = encode(&msg);
+        prop_assert_eq!(decode_valid::<TeachRequest>(&bytes).unwrap(), msg);
+    }
+
+    #[test]
+    fn teach_replies_round_trip(msg in teach_reply()) {
+        prop_assert!(msg.validate().is_ok(), "{:?}", msg.validate());
+        let bytes = encode(&msg);
+        prop_assert_eq!(decode_valid::<TeachReply>(&bytes).unwrap(), msg);
+    }
+
     #[test]
     fn robot_messages_round_trip(msg in robot_message()) {
         prop_assert!(msg.validate().is_ok(), "{:?}", msg.validate());
@@ -257,6 +317,8 @@ proptest! {
         let _ = decode_valid::<Command>(&bytes);
         let _ = decode_valid::<Request>(&bytes);
         let _ = decode_valid::<Reply>(&bytes);
+        let _ = decode_valid::<TeachRequest>(&bytes);
+        let _ = decode_valid::<TeachReply>(&bytes);
     }
 
     /// Every strict prefix of a valid message is rejected.
@@ -308,6 +370,27 @@ fn golden_bytes_pin_the_wire_format() {
 
     let cancel = encode(&Command::Cancel { job: JobId::new("j9").unwrap(), attempt: 3 });
     assert_eq!(cancel, [b'S', b'F', 2, 1, 2, b'j', b'9', 3]);
+
+    let select = encode(&TeachRequest::Step { session: 300, step: TeachStep::Select(2) });
+    // TeachRequest::Step, session 300 varint, TeachStep::Select, index.
+    assert_eq!(select, [b'S', b'F', 2, 1, 0xac, 0x02, 4, 2]);
+    let columns = encode(&TeachStep::Specify { parameter: Parameter::Columns, value: Value::Count(3) });
+    assert_eq!(columns, [b'S', b'F', 2, 2, 1, 1, 3]);
+}
+
+#[test]
+fn teaching_steps_out_of_bounds_are_rejected() {
+    let bad = [
+        TeachStep::Select(4),
+        TeachStep::Specify { parameter: Parameter::Columns, value: Value::Count(8) },
+        TeachStep::Specify { parameter: Parameter::Stacks, value: Value::Gap(GapClass::Touching) },
+        TeachStep::Demonstrate(Placement { x: f64::NAN, y: 0.0, theta: 0.0, stack: 0 }),
+        TeachStep::Demonstrate(Placement { x: 0.1, y: 0.1, theta: 0.0, stack: 5 }),
+    ];
+    for step in bad {
+        let bytes = encode(&TeachRequest::Step { session: 1, step });
+        assert!(decode_valid::<TeachRequest>(&bytes).is_err(), "{step:?} accepted");
+    }
 }
 
 #[test]
