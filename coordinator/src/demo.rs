@@ -40,7 +40,7 @@ impl Default for DemoOptions {
             exit_when_done: false,
             data_dir: PathBuf::from("./demo-data"),
             listen: "tcp/127.0.0.1:0".into(),
-            seconds_per_item: 0.05,
+            seconds_per_item: 0.5,
             timeout: Duration::from_secs(600),
             http: Some("127.0.0.1:8080".into()),
         }

@@ -70,6 +70,8 @@ struct RobotEntry {
     paused_by_operator: bool,
     /// The job and attempt this robot holds, and since when.
     holding: Option<(JobId, u32, TimestampMs)>,
+    /// The battery level last sent to the live feed.
+    shown_battery: f32,
 }
 
 /// Ids of what changed, for the live event stream.
@@ -141,7 +143,7 @@ impl Fleet {
             .into_iter()
             .map(|mut state| {
                 state.status = RobotStatus::Offline;
-                let entry = RobotEntry { state, online: false, reported: false, paused_by_operator: false, holding: None };
+                let entry = RobotEntry { state, online: false, reported: false, paused_by_operator: false, holding: None, shown_battery: -1.0 };
                 (entry.state.robot.clone(), entry)
             })
             .collect();
@@ -652,6 +654,7 @@ impl Fleet {
             reported: false,
             paused_by_operator: false,
             holding: None,
+            shown_battery: -1.0,
         });
         if alive {
             tracing::info!(%robot, %store, "robot online");
@@ -697,12 +700,22 @@ impl Fleet {
             reported: false,
             paused_by_operator: false,
             holding: None,
+            shown_battery: -1.0,
         });
         if entry.reported && state.seq <= entry.state.seq {
             return out; // late or duplicate
         }
         let changed = entry.state.status != state.status || entry.state.current_job != state.current_job || !entry.reported;
-        self.changes.robots.insert(state.robot.clone());
+        // The live feed carries what a person can see change: not the
+        // sequence number, nor battery noise below one percent.
+        let visible = changed
+            || entry.state.progress != state.progress
+            || entry.state.aisle != state.aisle
+            || (entry.shown_battery - state.battery).abs() >= 0.01;
+        if visible {
+            entry.shown_battery = state.battery;
+            self.changes.robots.insert(state.robot.clone());
+        }
         entry.state = state;
         entry.online = true;
         entry.reported = true;
@@ -1245,5 +1258,28 @@ mod tests {
         fleet.tick(T0 + 2_500);
         assert!(matches!(fleet.job(&kept).unwrap().state, JobState::Assigned { attempt: 1, .. }));
         assert_eq!(fleet.job(&orphan).unwrap().state, JobState::Queued);
+    }
+
+    #[test]
+    fn the_live_feed_carries_visible_changes_only() {
+        let mut fleet = fleet_with_program();
+        bring_online(&mut fleet, "r1", "store-a");
+        let first = fleet.take_changes();
+        assert_eq!(first.robots.len(), 1);
+        assert!(first.programs, "loading learned the prior from the stored program");
+        // Ten periodic states with battery noise: nothing a person would see.
+        for seq in 2..12 {
+            let mut state = idle("r1", "store-a", seq);
+            state.battery = 1.0 - 0.0005 * seq as f32;
+            fleet.on_state(&sid("store-a"), &rid("r1"), state, T0);
+        }
+        assert!(fleet.take_changes().is_empty());
+        let mut charging = idle("r1", "store-a", 12);
+        charging.status = RobotStatus::Charging;
+        fleet.on_state(&sid("store-a"), &rid("r1"), charging, T0);
+        let changes = fleet.take_changes();
+        assert_eq!(changes.robots.iter().map(|r| r.status).collect::<Vec<_>>(), [RobotStatus::Charging]);
+        let job = submit(&mut fleet, "store-a", 1, T0);
+        assert_eq!(fleet.take_changes().jobs.iter().map(|j| j.job.id.clone()).collect::<Vec<_>>(), [job]);
     }
 }

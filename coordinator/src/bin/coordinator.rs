@@ -50,8 +50,9 @@ enum Cmd {
         /// Zenoh listen endpoint; port 0 picks a free port.
         #[arg(long, default_value = "tcp/127.0.0.1:0")]
         listen: String,
-        /// Simulated seconds per pick-and-place.
-        #[arg(long, default_value_t = 0.05)]
+        /// Simulated seconds per pick-and-place (slow enough to watch on the
+        /// dashboard; a real Fetch takes about 30).
+        #[arg(long, default_value_t = 0.5)]
         seconds_per_item: f64,
         /// With --exit-when-done: give up after this many seconds.
         #[arg(long, default_value_t = 600)]
