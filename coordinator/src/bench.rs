@@ -64,6 +64,12 @@ pub struct FleetBenchReport {
     pub raw_zenoh_one_way_ms_p50: f64,
     /// dispatch p50 over the raw one-way time.
     pub dispatch_overhead_ratio: f64,
+    /// The dashboard's event stream during the window: `fleet` events and
+    /// bytes per second one browser receives.
+    pub sse_events_per_s: f64,
+    pub sse_kib_per_s: f64,
+    /// `GET /api/robots` (every robot, as the fleet page loads it).
+    pub http_robots_ms_p50: f64,
 }
 
 /// What the robot process reports when it ends (one JSON line).
@@ -96,8 +102,15 @@ fn rss_mib() -> f64 {
 /// binary's `bench-agents`).
 pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf) -> Result<FleetBenchReport, CoordinatorError> {
     let data = std::env::temp_dir().join(format!("shelf-bench-{}-{}", std::process::id(), now_ms()));
-    let config = CoordinatorConfig { data_dir: data.clone(), listen: vec!["tcp/127.0.0.1:0".into()], dispatch_period_ms: 20, ..CoordinatorConfig::default() };
+    let config = CoordinatorConfig {
+        data_dir: data.clone(),
+        listen: vec!["tcp/127.0.0.1:0".into()],
+        dispatch_period_ms: 20,
+        http: Some("127.0.0.1:0".into()),
+        ..CoordinatorConfig::default()
+    };
     let coordinator = crate::server::start(config).await?;
+    let http = coordinator.http_addr.expect("http configured");
     let endpoint = coordinator.endpoints[0].clone();
     let op = transport::open_client(&coordinator.endpoints).await?;
     let program = crate::demo::sample_programs().into_iter().find(|p| p.id.as_str() == "cereal-boxes").expect("sample program");
@@ -149,8 +162,10 @@ pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf
     }
     rtts.sort_by(f64::total_cmp);
 
-    // The measured window: state flowing, jobs submitted at a steady rate.
+    // The measured window: state flowing, jobs submitted at a steady rate,
+    // one dashboard following the event stream.
     let window = Duration::from_secs_f64(options.seconds);
+    let sse = tokio::spawn(follow_events(http, window));
     let t0 = Instant::now();
     let mut submitted = 0usize;
     let mut aisle = 0u16;
@@ -173,6 +188,14 @@ pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf
         }
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
+    let (sse_events, sse_bytes) = sse.await.unwrap_or((0, 0));
+    let mut robots_ms = Vec::new();
+    for _ in 0..20 {
+        let t = Instant::now();
+        http_get(http, "/api/robots").await?;
+        robots_ms.push(t.elapsed().as_secs_f64() * 1000.0);
+    }
+    robots_ms.sort_by(f64::total_cmp);
     // Let assigned jobs finish, then stop the robots.
     tokio::time::sleep(Duration::from_millis(500)).await;
     op.put(STOP, vec![1]).await?;
@@ -213,7 +236,46 @@ pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf
         raw_zenoh_rtt_ms_p50: rtt,
         raw_zenoh_one_way_ms_p50: rtt / 2.0,
         dispatch_overhead_ratio: p50 / (rtt / 2.0),
+        sse_events_per_s: sse_events as f64 / options.seconds,
+        sse_kib_per_s: sse_bytes as f64 / 1024.0 / options.seconds,
+        http_robots_ms_p50: percentile(&robots_ms, 0.5),
     })
+}
+
+/// Reads the event stream for `window` as a browser would; returns the
+/// `fleet` events and bytes received.
+async fn follow_events(http: std::net::SocketAddr, window: Duration) -> (u64, u64) {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let Ok(mut stream) = tokio::net::TcpStream::connect(http).await else { return (0, 0) };
+    let request = format!("GET /api/events HTTP/1.1\r\nHost: {http}\r\nAccept: text/event-stream\r\n\r\n");
+    if stream.write_all(request.as_bytes()).await.is_err() {
+        return (0, 0);
+    }
+    let (mut events, mut bytes) = (0u64, 0u64);
+    let mut buf = vec![0u8; 1 << 16];
+    let deadline = tokio::time::Instant::now() + window;
+    while let Ok(Ok(n)) = tokio::time::timeout_at(deadline, stream.read(&mut buf)).await {
+        if n == 0 {
+            break;
+        }
+        bytes += n as u64;
+        events += buf[..n].windows(12).filter(|w| w == b"event: fleet").count() as u64;
+    }
+    (events, bytes)
+}
+
+/// One HTTP/1.1 GET with `Connection: close`; the body length.
+async fn http_get(http: std::net::SocketAddr, path: &str) -> Result<usize, CoordinatorError> {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let io = |e: std::io::Error| CoordinatorError::Config(format!("http {path}: {e}"));
+    let mut stream = tokio::net::TcpStream::connect(http).await.map_err(io)?;
+    stream.write_all(format!("GET {path} HTTP/1.1\r\nHost: {http}\r\nConnection: close\r\n\r\n").as_bytes()).await.map_err(io)?;
+    let mut body = Vec::new();
+    stream.read_to_end(&mut body).await.map_err(io)?;
+    if !body.starts_with(b"HTTP/1.1 200") {
+        return Err(CoordinatorError::Config(format!("http {path}: {}", String::from_utf8_lossy(&body[..body.len().min(80)]))));
+    }
+    Ok(body.len())
 }
 
 struct BenchRobot {

@@ -328,4 +328,7 @@ fn bench_fleet_prints_its_report_and_completes_the_jobs() {
     assert!(report["jobs_submitted"].as_u64().unwrap() >= 5);
     assert_eq!(report["jobs_completed"], report["jobs_submitted"], "{report}");
     assert!(report["state_received"].as_u64().unwrap() > 0);
+    // The dashboard's stream carried the jobs' progress while they ran.
+    assert!(report["sse_events_per_s"].as_f64().unwrap() > 0.0, "{report}");
+    assert!(report["http_robots_ms_p50"].as_f64().unwrap() > 0.0, "{report}");
 }

@@ -76,7 +76,7 @@ impl TeachingHost {
                 let prior = self.prior(fleet);
                 match TeachingSession::new(self.space.clone(), prior, product, shelf) {
                     Ok(held) => {
-                        let view = held.teach_view();
+                        let view = held.view();
                         self.sessions.insert(session, Held { session: held, touched: now });
                         TeachReply::View(view)
                     }
@@ -96,7 +96,7 @@ impl TeachingHost {
             TeachRequest::View { session } => match self.sessions.get_mut(&session) {
                 Some(held) => {
                     held.touched = now;
-                    TeachReply::View(held.session.teach_view())
+                    TeachReply::View(held.session.view())
                 }
                 None => no_session(session),
             },

@@ -558,14 +558,17 @@ mod http_api {
         assert_eq!(response.headers()["content-type"], "text/event-stream");
         let mut stream = response.into_body().into_data_stream();
         let mut text = String::new();
-        within(5, "a fleet event naming fetch-1", async {
-            while !(text.contains("event: fleet") && text.contains("\"robot\":\"fetch-1\"")) {
+        // An idle robot's periodic state changes nothing visible; pausing it does.
+        assert_eq!(send(&app, Method::POST, "/api/robots/fetch-1/pause", None).await.0, StatusCode::OK);
+        within(5, "a fleet event with fetch-1 paused", async {
+            while !(text.contains("event: fleet") && text.contains("\"robot\":\"fetch-1\",\"store\":\"store-a\",\"status\":\"Paused\"")) {
                 let chunk = futures::StreamExt::next(&mut stream).await.expect("stream open").expect("chunk");
                 text.push_str(&String::from_utf8_lossy(&chunk));
             }
         })
         .await;
         drop(stream);
+        assert_eq!(send(&app, Method::POST, "/api/robots/fetch-1/resume", None).await.0, StatusCode::OK);
 
         // Priors, the page, unknown routes.
         // The two imported programs and the one taught above.

@@ -27,5 +27,5 @@ pub mod strategies;
 pub use estimate::{estimate, GapObservation, Observation, Placement};
 pub use posterior::{Constraints, Ranking, Suggestion};
 pub use prior::{Prior, PriorParams};
-pub use session::{Parameter, SessionView, TeachError, TeachingSession, Value};
+pub use session::{Parameter, TeachError, TeachingSession, Value};
 pub use space::{GapClass, Hypothesis, HypothesisSpace, RowClass};

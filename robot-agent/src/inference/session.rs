@@ -2,7 +2,7 @@
 //! demonstrations) and the dashboard (drag and drop, drop-downs, the four
 //! suggestions, Fig. 7) drive.
 //!
-//! Every step returns a [`SessionView`]: the current estimate τ_M, the top 4
+//! Every step returns a [`TeachView`]: the current estimate τ_M, the top 4
 //! suggestions with probabilities and the parameters still ambiguous. A step
 //! that would leave no consistent arrangement, or a placement off the shelf,
 //! is refused with a [`TeachError`] and leaves the session unchanged.
@@ -11,7 +11,6 @@ use std::sync::Arc;
 
 use protocol::arrangement::{MAX_COLUMNS, MAX_GAP_M, MAX_OVERLAP_M, MAX_STACKS};
 use protocol::{Arrangement, Gap, LabelOrientation, Layout, Product, Rows, Shape, ShelfGeometry};
-use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use super::estimate::{estimate, Observation, Placement};
@@ -41,28 +40,6 @@ pub enum TeachError {
     Confirmed,
     #[error("too many placements (at most {MAX_PLACEMENTS})")]
     TooManyPlacements,
-}
-
-/// What the user sees after each step.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SessionView {
-    pub observation: Observation,
-    pub constraints: Constraints,
-    pub suggestions: Vec<ArrangementSuggestion>,
-    /// Parameters on which the consistent arrangements still disagree.
-    pub ambiguous: Vec<Parameter>,
-    /// Arrangements still consistent.
-    pub remaining: usize,
-    /// Actions taken so far (demonstrations, specifications, selections).
-    pub steps: u32,
-}
-
-/// A suggestion as a goal arrangement, with its probability.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct ArrangementSuggestion {
-    pub arrangement: Arrangement,
-    pub hypothesis: Hypothesis,
-    pub probability: f64,
 }
 
 #[derive(Debug, Clone)]
@@ -116,7 +93,7 @@ impl TeachingSession {
     }
 
     /// Tries a new state; commits it only if some arrangement survives.
-    fn apply(&mut self, placements: Vec<Placement>, constraints: Constraints, why: impl FnOnce() -> String) -> Result<SessionView, TeachError> {
+    fn apply(&mut self, placements: Vec<Placement>, constraints: Constraints, why: impl FnOnce() -> String) -> Result<TeachView, TeachError> {
         if self.confirmed.is_some() {
             return Err(TeachError::Confirmed);
         }
@@ -134,7 +111,7 @@ impl TeachingSession {
     }
 
     /// The user placed one more object (shelf frame).
-    pub fn demonstrate(&mut self, placement: Placement) -> Result<SessionView, TeachError> {
+    pub fn demonstrate(&mut self, placement: Placement) -> Result<TeachView, TeachError> {
         if ![placement.x, placement.y, placement.theta].iter().all(|v| v.is_finite()) {
             return Err(TeachError::NotFinite);
         }
@@ -164,7 +141,7 @@ impl TeachingSession {
     }
 
     /// Removes the last placement (the user took the object back).
-    pub fn undo_demonstration(&mut self) -> Result<SessionView, TeachError> {
+    pub fn undo_demonstration(&mut self) -> Result<TeachView, TeachError> {
         let mut placements = self.placements.clone();
         placements.pop();
         let constraints = self.constraints;
@@ -172,7 +149,7 @@ impl TeachingSession {
     }
 
     /// The user set a parameter.
-    pub fn specify(&mut self, parameter: Parameter, value: Value) -> Result<SessionView, TeachError> {
+    pub fn specify(&mut self, parameter: Parameter, value: Value) -> Result<TeachView, TeachError> {
         let mut c = self.constraints;
         let bad = |what: &str| Err(TeachError::BadValue(format!("{parameter:?} takes {what}, not {value:?}")));
         match (parameter, value) {
@@ -192,7 +169,7 @@ impl TeachingSession {
     }
 
     /// The user cleared a parameter.
-    pub fn unspecify(&mut self, parameter: Parameter) -> Result<SessionView, TeachError> {
+    pub fn unspecify(&mut self, parameter: Parameter) -> Result<TeachView, TeachError> {
         let mut c = self.constraints;
         match parameter {
             Parameter::Rows => c.rows = None,
@@ -207,7 +184,7 @@ impl TeachingSession {
 
     /// The user picked suggestion `index` (0-based) of the current top 4: it
     /// becomes fully specified.
-    pub fn select(&mut self, index: usize) -> Result<SessionView, TeachError> {
+    pub fn select(&mut self, index: usize) -> Result<TeachView, TeachError> {
         let top = self.ranking.top(&self.space, SUGGESTIONS);
         let Some(choice) = top.get(index) else {
             return Err(TeachError::NoSuchSuggestion { index, available: top.len() });
@@ -238,34 +215,21 @@ impl TeachingSession {
         Ok(goal)
     }
 
-    /// The current view.
-    pub fn view(&self) -> SessionView {
+    /// The current view: what the dashboard shows and the robot sends.
+    pub fn view(&self) -> TeachView {
         let suggestions = self
             .ranking
             .top(&self.space, SUGGESTIONS)
             .into_iter()
-            .map(|Suggestion { hypothesis, probability, .. }| ArrangementSuggestion { arrangement: self.arrangement_of(&hypothesis), hypothesis, probability })
+            .map(|Suggestion { hypothesis, probability, .. }| TeachSuggestion { arrangement: self.arrangement_of(&hypothesis), probability })
             .collect();
-        SessionView {
+        TeachView {
             observation: self.observation,
             constraints: self.constraints,
             suggestions,
             ambiguous: self.ambiguous(),
-            remaining: self.ranking.remaining(),
+            remaining: self.ranking.remaining().min(u32::MAX as usize) as u32,
             steps: self.steps,
-        }
-    }
-
-    /// The view as it crosses the wire (to the coordinator and dashboard).
-    pub fn teach_view(&self) -> TeachView {
-        let view = self.view();
-        TeachView {
-            observation: view.observation,
-            constraints: view.constraints,
-            suggestions: view.suggestions.iter().map(|s| TeachSuggestion { arrangement: s.arrangement, probability: s.probability }).collect(),
-            ambiguous: view.ambiguous,
-            remaining: view.remaining.min(u32::MAX as usize) as u32,
-            steps: view.steps,
             placements: self.placements.clone(),
             confirmed: self.confirmed,
         }
@@ -274,14 +238,13 @@ impl TeachingSession {
     /// Applies one step as the dashboard or robot interface sends it.
     pub fn step(&mut self, step: TeachStep) -> Result<TeachView, TeachError> {
         match step {
-            TeachStep::Demonstrate(p) => self.demonstrate(p).map(drop),
-            TeachStep::Undo => self.undo_demonstration().map(drop),
-            TeachStep::Specify { parameter, value } => self.specify(parameter, value).map(drop),
-            TeachStep::Unspecify(parameter) => self.unspecify(parameter).map(drop),
-            TeachStep::Select(index) => self.select(index.into()).map(drop),
-            TeachStep::Confirm => self.confirm().map(drop),
-        }?;
-        Ok(self.teach_view())
+            TeachStep::Demonstrate(p) => self.demonstrate(p),
+            TeachStep::Undo => self.undo_demonstration(),
+            TeachStep::Specify { parameter, value } => self.specify(parameter, value),
+            TeachStep::Unspecify(parameter) => self.unspecify(parameter),
+            TeachStep::Select(index) => self.select(index.into()),
+            TeachStep::Confirm => self.confirm().map(|_| self.view()),
+        }
     }
 
     /// The ranking, for evaluation.
@@ -363,13 +326,13 @@ mod tests {
         assert_eq!(v.suggestions.len(), 4);
         assert!(v.ambiguous.contains(&Parameter::Stacks));
         let v = s.specify(Parameter::Stacks, Value::Count(3)).unwrap();
-        assert!(v.suggestions.iter().all(|x| x.hypothesis.stacks == 3 && x.hypothesis.columns >= 2));
+        assert!(v.suggestions.iter().all(|x| x.arrangement.stacks == 3 && x.arrangement.columns >= 2));
         assert!(!v.ambiguous.contains(&Parameter::Stacks));
         let second = v.suggestions[1];
         let v = s.select(1).unwrap();
         assert_eq!(v.suggestions.len(), 1);
         assert_eq!(v.remaining, 1);
-        assert_eq!(v.suggestions[0].hypothesis, second.hypothesis);
+        assert_eq!(v.suggestions[0].arrangement, second.arrangement);
         let goal = s.confirm().unwrap();
         assert_eq!(goal, second.arrangement);
         assert_eq!(goal.stacks, 3);
@@ -417,6 +380,6 @@ mod tests {
     fn non_stackable_products_never_suggest_stacks() {
         let bottle = Product::new("bottle", Shape::Cone, 0.08, 0.08, 0.3).unwrap();
         let s = session(bottle);
-        assert!(s.view().suggestions.iter().all(|x| x.hypothesis.stacks == 1));
+        assert!(s.view().suggestions.iter().all(|x| x.arrangement.stacks == 1));
     }
 }
