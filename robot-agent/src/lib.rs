@@ -11,7 +11,11 @@
 //!   and whatever moves items (the simulator here, a real driver later).
 //! - [`inference`]: goal inference (paper Sec. III-B to III-D), the teaching
 //!   session, and the teaching-strategy evaluation (Sec. IV-A/B).
-//! - [`sim`]: the simulated robot used in tests and the demo.
+//! - [`fetch`]: the Fetch robot's kinematic facts (head chain, depth camera).
+//! - [`perception`]: shelf surfaces and objects from a depth cloud; PCD files.
+//! - [`tasks`]: the eight benchmark tasks of the paper's Table II.
+//! - [`sim`]: the simulated robot used in tests and the demo, and the
+//!   simulated shelf scene and head depth camera.
 //! - [`teaching`]: the robot's teaching sessions, served on its `teach` key.
 //! - [`transport`]: Zenoh session configuration and the request/reply
 //!   client for the coordinator's API.
@@ -21,9 +25,12 @@
 pub mod agent;
 pub mod error;
 pub mod executor;
+pub mod fetch;
 pub mod inference;
+pub mod perception;
 pub mod process;
 pub mod sim;
+pub mod tasks;
 pub mod teaching;
 pub mod transport;
 

@@ -59,6 +59,48 @@ enum Cmd {
         #[arg(long, default_value_t = 0.9)]
         fill_rows: f64,
     },
+    /// Write the simulated head-camera cloud of a Table II task as PCD.
+    SimScene {
+        /// Table II task, 1 to 8.
+        #[arg(long)]
+        task: u8,
+        /// Only the first K items of the arrangement (default: all).
+        #[arg(long)]
+        partial: Option<usize>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        out: PathBuf,
+        /// ascii, binary or binary_compressed.
+        #[arg(long, default_value = "binary_compressed")]
+        encoding: robot_agent::perception::pcd::Encoding,
+        /// Write the cloud in base_link instead of the camera frame.
+        #[arg(long)]
+        base_frame: bool,
+    },
+    /// Find the shelf surfaces and objects in a PCD file.
+    Perceive {
+        file: PathBuf,
+        /// The product on the shelf (a Table II product name).
+        #[arg(long)]
+        product: Option<String>,
+        /// The cloud is already in base_link (else: the camera frame, and the
+        /// dominant support plane is found).
+        #[arg(long)]
+        base_frame: bool,
+        #[arg(long)]
+        json: bool,
+    },
+    /// The perception pipeline over simulated frames of all Table II tasks.
+    BenchPerception {
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Timed runs per frame.
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 fn main() -> std::process::ExitCode {
@@ -109,6 +151,56 @@ async fn run() -> anyhow::Result<()> {
                     let paper = if name == "PaS+select" { "   (paper: 1.85)" } else { "" };
                     println!("{name:<12} {:>6.2} {:>6.2}{paper}", s.mean, s.sd);
                 }
+            }
+            Ok(())
+        }
+        Cmd::SimScene { task, partial, seed, out, encoding, base_frame } => {
+            let tasks = robot_agent::tasks::table_ii();
+            let task = tasks.iter().find(|t| t.id == task).with_context(|| format!("--task {task}: Table II has tasks 1 to {}", tasks.len()))?;
+            let total = task.items(&robot_agent::tasks::task_shelf());
+            let count = partial.unwrap_or(total);
+            anyhow::ensure!(count <= total, "--partial {count}: task {} has {total} items", task.id);
+            let (_, frame) = robot_agent::perception::bench::task_frame(task, count, seed);
+            let cloud = if base_frame { frame.cloud.transformed(&frame.camera_in_base) } else { frame.cloud };
+            robot_agent::perception::pcd::write(&out, &cloud, encoding)?;
+            eprintln!("task {} ({} of {total} items of {}): {} points, {} valid, written to {}", task.id, count, task.product.name, cloud.points.len(), cloud.valid_count(), out.display());
+            Ok(())
+        }
+        Cmd::Perceive { file, product, base_frame, json } => {
+            let cloud = robot_agent::perception::pcd::read(&file)?;
+            let product = match product {
+                Some(name) => Some(
+                    protocol::product::table_ii_products()
+                        .into_iter()
+                        .find(|p| p.name == name)
+                        .with_context(|| format!("--product {name:?}: one of tin can, soda can, cereal box, toothpaste, candy bag"))?,
+                ),
+                None => None,
+            };
+            let identity = nalgebra::Isometry3::identity();
+            let started = std::time::Instant::now();
+            let result = robot_agent::perception::perceive(&cloud, base_frame.then_some(&identity), product.as_ref(), &Default::default())?;
+            let ms = started.elapsed().as_secs_f64() * 1000.0;
+            if json {
+                println!("{}", serde_json::to_string(&result)?);
+            } else {
+                println!("{} points, {} in the workspace, {:.1} ms", cloud.points.len(), result.points_in_workspace, ms);
+                for (i, s) in result.surfaces.iter().enumerate() {
+                    println!("surface {i}: height {:.3} m, {:.2} × {:.2} m in view, {} points", s.height_m, s.width_m, s.depth_m, s.points);
+                }
+                for o in &result.objects {
+                    println!("object on surface {}: x {:.3} y {:.3} m, stack {}", o.surface, o.x, o.y, o.stack);
+                }
+            }
+            Ok(())
+        }
+        Cmd::BenchPerception { seed, repeats, json } => {
+            anyhow::ensure!((1..=1000).contains(&repeats), "--repeats must be between 1 and 1000");
+            let report = robot_agent::perception::bench::run(seed, repeats);
+            if json {
+                println!("{}", serde_json::to_string(&report)?);
+            } else {
+                println!("{}", serde_json::to_string_pretty(&report)?);
             }
             Ok(())
         }

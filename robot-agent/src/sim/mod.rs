@@ -10,6 +10,9 @@
 //! (simulated depth camera → perception → goal inference → landmark-relative
 //! actions → Fetch IK and trajectories); the runtime and protocol stay.
 
+pub mod camera;
+pub mod scene;
+
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;

@@ -1,0 +1,562 @@
+//! Perception (paper Sec. III-F): from one depth frame to the shelf
+//! surfaces and the objects on them, in the shelf frame that goal inference
+//! and action execution use.
+//!
+//! The pipeline, all in one pass or a few over the frame's points, at full
+//! resolution (no voxel grid):
+//! 1. Into the working frame: `base_link` when the camera pose is known;
+//!    otherwise the frame of the dominant support plane (RANSAC), x along
+//!    the camera's horizontal view, z up.
+//! 2. Crop to the workspace.
+//! 3. Horizontal surfaces: peaks of a 2 mm height histogram. A peak is an
+//!    object-top plane, not a board, when the objects' front faces are seen
+//!    just below its front outline; several boards are found at once.
+//! 4. Per board: a 5 mm height map of the points above it, each cell
+//!    quantized to a stack level by the product height (known, or measured
+//!    from the first object, as the paper does).
+//! 5. Objects: connected cells of one level; merged clusters of touching
+//!    objects (the paper's limitation 2) are split with the product's
+//!    footprint: erosion for round products, a footprint lattice for boxes,
+//!    then a Lloyd refinement of the centres.
+//! 6. A stack of level L yields L objects, levels 0 to L − 1.
+
+pub mod cloud;
+pub mod bench;
+pub mod pcd;
+
+use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use protocol::{Product, Shape};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use thiserror::Error;
+
+pub use cloud::OrganizedCloud;
+
+/// Why a frame could not be perceived.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum PerceptionError {
+    #[error("the cloud has no points")]
+    EmptyCloud,
+    #[error("the cloud has no valid (finite) point")]
+    NoValidPoints,
+    #[error("no horizontal support surface in view ({points} points in the workspace)")]
+    NoSurface { points: usize },
+    #[error("{name} ({width:.3} × {depth:.3} m) is larger than the shelf surface in view ({surface_width:.3} × {surface_depth:.3} m)")]
+    ProductTooLarge { name: String, width: f64, depth: f64, surface_width: f64, surface_depth: f64 },
+    #[error("invalid product: {0}")]
+    BadProduct(String),
+}
+
+/// Tunables, with the values the benchmark was measured with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PerceptionConfig {
+    /// Workspace in the working frame (metres): min and max corners.
+    pub crop_min: [f32; 3],
+    pub crop_max: [f32; 3],
+    /// Height histogram bin.
+    pub bin_m: f32,
+    /// Points a horizontal surface needs.
+    pub min_surface_points: usize,
+    /// Half thickness of a surface's band of points.
+    pub band_m: f32,
+    /// Points below this height above a surface belong to it, not to objects.
+    pub min_object_height_m: f32,
+    /// Height-map cell.
+    pub cell_m: f64,
+}
+
+impl Default for PerceptionConfig {
+    fn default() -> Self {
+        PerceptionConfig {
+            crop_min: [0.1, -1.5, 0.05],
+            crop_max: [2.0, 1.5, 2.2],
+            bin_m: 0.002,
+            min_surface_points: 400,
+            band_m: 0.006,
+            min_object_height_m: 0.012,
+            cell_m: 0.005,
+        }
+    }
+}
+
+/// A horizontal support surface (a board).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Surface {
+    /// Height in the working frame.
+    pub height_m: f64,
+    /// The board's shelf frame in the working frame: origin at the front
+    /// edge and the left end of the part in view, x to the right, y in.
+    #[serde(skip)]
+    pub frame: Isometry3<f64>,
+    /// Extent in view along the board and into the shelf.
+    pub width_m: f64,
+    pub depth_m: f64,
+    pub points: usize,
+}
+
+/// One perceived object.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PlacedObject {
+    /// Index into [`Perception::surfaces`].
+    pub surface: usize,
+    /// Bottom centre in the surface's shelf frame, yaw, stack level.
+    pub x: f64,
+    pub y: f64,
+    pub theta: f64,
+    pub stack: u8,
+    /// Width and depth of its footprint.
+    pub footprint: [f64; 2],
+    /// Its centre (bottom) in the working frame.
+    pub position: [f64; 3],
+}
+
+/// What one frame shows.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Perception {
+    pub surfaces: Vec<Surface>,
+    pub objects: Vec<PlacedObject>,
+    /// The product height stacks were counted with.
+    pub product_height_m: f64,
+    /// The working frame in the cloud's frame.
+    #[serde(skip)]
+    pub working_frame: Isometry3<f64>,
+    pub points_in_workspace: usize,
+}
+
+/// Perceives one frame. `camera_in_base`: the camera's pose (then the
+/// working frame is `base_link`); without it the dominant support plane is
+/// found and used. `product`: what stands on the shelf (its footprint splits
+/// touching objects and its height counts stacks); without it the first
+/// object found sets the height and footprint.
+pub fn perceive(cloud: &OrganizedCloud, camera_in_base: Option<&Isometry3<f64>>, product: Option<&Product>, config: &PerceptionConfig) -> Result<Perception, PerceptionError> {
+    if cloud.points.is_empty() {
+        return Err(PerceptionError::EmptyCloud);
+    }
+    if let Some(p) = product {
+        protocol::Validate::validate(p).map_err(|e| PerceptionError::BadProduct(e.to_string()))?;
+    }
+    // 1. The working frame.
+    let working_frame = match camera_in_base {
+        Some(pose) => *pose,
+        None => dominant_plane_frame(cloud)?,
+    };
+    let t = working_frame.cast::<f32>();
+    // 2. Crop, transforming as we go.
+    let (lo, hi) = (config.crop_min, config.crop_max);
+    let mut points: Vec<[f32; 3]> = Vec::with_capacity(cloud.points.len() / 2);
+    for p in &cloud.points {
+        if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
+            continue;
+        }
+        let q = t * Point3::new(p[0], p[1], p[2]);
+        if q.x >= lo[0] && q.x <= hi[0] && q.y >= lo[1] && q.y <= hi[1] && q.z >= lo[2] && q.z <= hi[2] {
+            points.push([q.x, q.y, q.z]);
+        }
+    }
+    if points.is_empty() && cloud.valid_count() == 0 {
+        return Err(PerceptionError::NoValidPoints);
+    }
+    // 3. Surfaces.
+    let surfaces = find_surfaces(&points, config);
+    if surfaces.is_empty() {
+        return Err(PerceptionError::NoSurface { points: points.len() });
+    }
+    if let Some(p) = product {
+        let widest = surfaces.iter().map(|s| (s.width_m, s.depth_m)).fold((0.0f64, 0.0f64), |a, b| (a.0.max(b.0), a.1.max(b.1)));
+        if p.width_m.min(p.depth_m) > widest.0.max(widest.1) || (p.width_m > widest.0 && p.depth_m > widest.0) {
+            return Err(PerceptionError::ProductTooLarge { name: p.name.clone(), width: p.width_m, depth: p.depth_m, surface_width: widest.0, surface_depth: widest.1 });
+        }
+    }
+    // 4–6. Objects per surface.
+    let mut objects = Vec::new();
+    let mut product_height = product.map(|p| p.height_m);
+    for (index, surface) in surfaces.iter().enumerate() {
+        let upper = surfaces.iter().map(|s| s.height_m).filter(|&h| h > surface.height_m + 0.05).fold(f64::INFINITY, f64::min);
+        objects.extend(objects_on(&points, index, surface, upper, product, &mut product_height, config));
+    }
+    Ok(Perception { surfaces, objects, product_height_m: product_height.unwrap_or(0.0), working_frame, points_in_workspace: points.len() })
+}
+
+/// A frame with z along the dominant plane's normal (towards the camera),
+/// origin on the plane below the camera, x along the camera's view.
+fn dominant_plane_frame(cloud: &OrganizedCloud) -> Result<Isometry3<f64>, PerceptionError> {
+    let valid: Vec<Vector3<f64>> = cloud.valid().step_by(7).map(|p| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))).collect();
+    if valid.len() < 3 {
+        return Err(if valid.is_empty() { PerceptionError::NoValidPoints } else { PerceptionError::NoSurface { points: valid.len() } });
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(0x5eed);
+    let sample: Vec<&Vector3<f64>> = (0..2000.min(valid.len())).map(|_| &valid[rng.random_range(0..valid.len())]).collect();
+    let mut best: Option<(usize, Vector3<f64>, f64)> = None;
+    for _ in 0..300 {
+        let (a, b, c) = (&valid[rng.random_range(0..valid.len())], &valid[rng.random_range(0..valid.len())], &valid[rng.random_range(0..valid.len())]);
+        let n = (b - a).cross(&(c - a));
+        if n.norm() < 1e-9 {
+            continue;
+        }
+        let n = n.normalize();
+        let d = -n.dot(a);
+        let inliers = sample.iter().filter(|p| (n.dot(p) + d).abs() < 0.01).count();
+        if best.as_ref().is_none_or(|(k, _, _)| inliers > *k) {
+            best = Some((inliers, n, d));
+        }
+    }
+    let Some((_, mut n, mut d)) = best else { return Err(PerceptionError::NoSurface { points: valid.len() }) };
+    // The camera (origin) is above the plane: orient the normal towards it.
+    if d < 0.0 {
+        n = -n;
+        d = -d;
+    }
+    // x: the optical axis (camera z) projected onto the plane.
+    let view = Vector3::z();
+    let mut x = view - n * view.dot(&n);
+    if x.norm() < 1e-6 {
+        x = Vector3::x() - n * n.x;
+    }
+    let x = x.normalize();
+    let y = n.cross(&x);
+    let rotation = Rotation3::from_basis_unchecked(&[x, y, n]);
+    // The plane point below the camera becomes the origin (height 0).
+    let origin = -n * d;
+    let plane_in_camera = Isometry3::from_parts(Translation3::from(origin), UnitQuaternion::from_rotation_matrix(&rotation));
+    Ok(plane_in_camera.inverse())
+}
+
+fn find_surfaces(points: &[[f32; 3]], config: &PerceptionConfig) -> Vec<Surface> {
+    let (zmin, zmax) = points.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), p| (a.min(p[2]), b.max(p[2])));
+    if !(zmax > zmin) {
+        return Vec::new();
+    }
+    let bins = ((zmax - zmin) / config.bin_m) as usize + 1;
+    let mut counts = vec![0u32; bins];
+    let mut sums = vec![0f64; bins];
+    for p in points {
+        let b = ((p[2] - zmin) / config.bin_m) as usize;
+        counts[b.min(bins - 1)] += 1;
+        sums[b.min(bins - 1)] += f64::from(p[2]);
+    }
+    let smooth = |i: usize| -> u32 { (i.saturating_sub(1)..=(i + 1).min(bins - 1)).map(|j| counts[j]).sum() };
+    let mut peaks = Vec::new();
+    for i in 0..bins {
+        let c = smooth(i);
+        if (c as usize) < config.min_surface_points {
+            continue;
+        }
+        let window = i.saturating_sub(5)..=(i + 5).min(bins - 1);
+        if window.clone().all(|j| smooth(j) < c || (smooth(j) == c && j >= i)) {
+            let range = i.saturating_sub(3)..=(i + 3).min(bins - 1);
+            let (n, s) = range.fold((0u32, 0f64), |(n, s), j| (n + counts[j], s + sums[j]));
+            peaks.push(s / f64::from(n.max(1)));
+        }
+    }
+    let mut surfaces: Vec<Surface> = Vec::new();
+    for z in peaks {
+        let z32 = z as f32;
+        // The band's outline on a 1 cm grid: per lateral column, the
+        // nearest (front) cell.
+        let (mut xmin, mut xmax, mut ymin, mut ymax, mut n) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY, 0usize);
+        for p in points.iter().filter(|p| (p[2] - z32).abs() <= config.band_m) {
+            xmin = xmin.min(p[0]);
+            xmax = xmax.max(p[0]);
+            ymin = ymin.min(p[1]);
+            ymax = ymax.max(p[1]);
+            n += 1;
+        }
+        if n < config.min_surface_points || (xmax - xmin) * (ymax - ymin) < 0.01 {
+            continue;
+        }
+        let columns = ((ymax - ymin) / 0.01) as usize + 1;
+        let mut front = vec![f32::INFINITY; columns];
+        for p in points.iter().filter(|p| (p[2] - z32).abs() <= config.band_m) {
+            let c = (((p[1] - ymin) / 0.01) as usize).min(columns - 1);
+            front[c] = front[c].min(p[0]);
+        }
+        // Object tops show their front faces just below the outline; a
+        // board's front edge has only air under it.
+        if let Some(below) = surfaces.last() {
+            // Between the surface below and 3.5 cm under this plane: a
+            // board's own front edge (2 cm thick) stays out of the window.
+            let floor = below.height_m as f32 + 0.003;
+            let top = if z32 - floor > 0.05 { z32 - 0.035 } else { z32 - 0.012 };
+            let mut faced = vec![false; columns];
+            for p in points.iter().filter(|p| p[2] >= floor.max(z32 - 0.08) && p[2] <= top && p[1] >= ymin && p[1] <= ymax) {
+                let c = (((p[1] - ymin) / 0.01) as usize).min(columns - 1);
+                if p[0] >= front[c] - 0.02 && p[0] <= front[c] + 0.005 {
+                    faced[c] = true;
+                }
+            }
+            let outlined = front.iter().filter(|f| f.is_finite()).count();
+            let with_faces = front.iter().zip(&faced).filter(|(f, k)| f.is_finite() && **k).count();
+            if outlined > 0 && with_faces * 2 > outlined {
+                continue;
+            }
+        }
+        let frame = Isometry3::from_parts(
+            Translation3::new(f64::from(xmin), f64::from(ymax), z),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -std::f64::consts::FRAC_PI_2),
+        );
+        surfaces.push(Surface { height_m: z, frame, width_m: f64::from(ymax - ymin), depth_m: f64::from(xmax - xmin), points: n });
+    }
+    surfaces
+}
+
+/// The footprint (width, depth) and whether it is round.
+fn footprint_of(product: Option<&Product>) -> Option<(f64, f64, bool)> {
+    product.map(|p| (p.width_m, p.depth_m, p.shape == Shape::Cylinder || p.shape == Shape::Cone))
+}
+
+/// Height map, levels, clusters and their split into objects, for the
+/// points above `surface` (and below the next surface up).
+fn objects_on(
+    points: &[[f32; 3]],
+    index: usize,
+    surface: &Surface,
+    upper: f64,
+    product: Option<&Product>,
+    product_height: &mut Option<f64>,
+    config: &PerceptionConfig,
+) -> Vec<PlacedObject> {
+    let cell = config.cell_m;
+    // Shelf-frame coordinates: u = along the board (right), w = depth.
+    let (x0, y0, z0) = (surface.frame.translation.x, surface.frame.translation.y, surface.height_m);
+    let width = surface.width_m + 0.04;
+    let depth = surface.depth_m + 0.3;
+    let (nu, nw) = ((width / cell) as usize + 1, (depth / cell) as usize + 1);
+    let mut height = vec![0f32; nu * nw];
+    let zlo = (z0 + f64::from(config.min_object_height_m)) as f32;
+    let zhi = (upper - 0.03).min(z0 + 1.0) as f32;
+    for p in points {
+        if p[2] <= zlo || p[2] >= zhi {
+            continue;
+        }
+        let u = y0 + 0.02 - f64::from(p[1]);
+        let w = f64::from(p[0]) - x0 + 0.02;
+        if u < 0.0 || w < 0.0 || u >= width || w >= depth {
+            continue;
+        }
+        let i = (w / cell) as usize * nu + (u / cell) as usize;
+        let h = p[2] - z0 as f32;
+        if h > height[i] {
+            height[i] = h;
+        }
+    }
+    // The product height: known, or the lowest clear top level in view.
+    let h_product = match *product_height {
+        Some(h) => h,
+        None => {
+            let mut tops: Vec<f32> = height.iter().copied().filter(|h| *h > 0.02).collect();
+            if tops.is_empty() {
+                return Vec::new();
+            }
+            tops.sort_by(f32::total_cmp);
+            let h = f64::from(tops[tops.len() / 10]);
+            *product_height = Some(h);
+            h
+        }
+    };
+    let level = |h: f32| -> u8 {
+        let l = (f64::from(h) / h_product).round();
+        if f64::from(h) < 0.35 * h_product {
+            0
+        } else {
+            l.clamp(1.0, 5.0) as u8
+        }
+    };
+    let levels: Vec<u8> = height.iter().map(|&h| level(h)).collect();
+    // Connected cells of one level (4-neighbourhood).
+    let mut label = vec![u32::MAX; nu * nw];
+    let mut clusters: Vec<(u8, Vec<usize>)> = Vec::new();
+    let mut stack = Vec::new();
+    for start in 0..levels.len() {
+        if levels[start] == 0 || label[start] != u32::MAX {
+            continue;
+        }
+        let l = levels[start];
+        let id = clusters.len() as u32;
+        let mut cells = Vec::new();
+        label[start] = id;
+        stack.push(start);
+        while let Some(c) = stack.pop() {
+            cells.push(c);
+            let (cu, cw) = (c % nu, c / nu);
+            let mut visit = |n: usize| {
+                if levels[n] == l && label[n] == u32::MAX {
+                    label[n] = id;
+                    stack.push(n);
+                }
+            };
+            if cu > 0 {
+                visit(c - 1);
+            }
+            if cu + 1 < nu {
+                visit(c + 1);
+            }
+            if cw > 0 {
+                visit(c - nu);
+            }
+            if cw + 1 < nw {
+                visit(c + nu);
+            }
+        }
+        clusters.push((l, cells));
+    }
+    // The footprint: known, or that of the first (smallest clear) cluster.
+    let (fw, fd, round) = footprint_of(product).unwrap_or_else(|| {
+        let smallest = clusters.iter().filter(|(_, c)| c.len() >= 20).min_by_key(|(_, c)| c.len());
+        match smallest {
+            Some((_, c)) => {
+                let (us, ws): (Vec<usize>, Vec<usize>) = c.iter().map(|&i| (i % nu, i / nu)).unzip();
+                let ext = |v: &[usize]| (v.iter().max().unwrap_or(&0) - v.iter().min().unwrap_or(&0) + 1) as f64 * cell;
+                (ext(&us), ext(&ws), false)
+            }
+            None => (0.05, 0.05, false),
+        }
+    });
+    let footprint_cells = if round { std::f64::consts::PI * fw * fd / 4.0 } else { fw * fd } / (cell * cell);
+    let centre = |c: usize| ((c % nu) as f64 * cell + cell / 2.0, (c / nu) as f64 * cell + cell / 2.0);
+    let mut objects = Vec::new();
+    for (l, cells) in &clusters {
+        if std::env::var_os("PERCEPTION_DEBUG").is_some() {
+            let (us, ws): (Vec<usize>, Vec<usize>) = cells.iter().map(|&i| (i % nu, i / nu)).unzip();
+            eprintln!("cluster level {l} cells {} u {}..{} w {}..{} (footprint {footprint_cells:.0})", cells.len(), us.iter().min().unwrap(), us.iter().max().unwrap(), ws.iter().min().unwrap(), ws.iter().max().unwrap());
+        }
+        if (cells.len() as f64) < 0.25 * footprint_cells {
+            continue; // a face fragment or noise
+        }
+        let seeds = split_cluster(cells, nu, nw, cell, fw, fd, round, footprint_cells, &label);
+        let seeds = refine(cells, seeds, &centre, fw.max(fd));
+        for (u, w) in seeds {
+            // Back to the shelf frame (undo the 2 cm margins).
+            let (x, y) = (u - 0.02, w - 0.02);
+            let position = [x0 + y, y0 - x, z0];
+            for s in 0..*l {
+                objects.push(PlacedObject { surface: index, x, y, theta: 0.0, stack: s, footprint: [fw, fd], position: [position[0], position[1], position[2] + s as f64 * h_product] });
+            }
+        }
+    }
+    objects
+}
+
+/// Initial centres of the objects in one cluster.
+#[allow(clippy::too_many_arguments)]
+fn split_cluster(cells: &[usize], nu: usize, nw: usize, cell: f64, fw: f64, fd: f64, round: bool, footprint_cells: f64, label: &[u32]) -> Vec<(f64, f64)> {
+    let centroid = |cs: &[usize]| {
+        let n = cs.len() as f64;
+        let (su, sw) = cs.iter().fold((0.0, 0.0), |(a, b), &c| (a + (c % nu) as f64, b + (c / nu) as f64));
+        ((su / n) * cell + cell / 2.0, (sw / n) * cell + cell / 2.0)
+    };
+    let estimate = (cells.len() as f64 / footprint_cells).round().max(1.0) as usize;
+    if estimate == 1 {
+        return vec![centroid(cells)];
+    }
+    let id = label[cells[0]];
+    if round {
+        // Erode: touching circles meet at a point, so a few cells of erosion
+        // part them; each remaining blob is one object.
+        let mut mask: Vec<bool> = vec![false; nu * nw];
+        for &c in cells {
+            mask[c] = true;
+        }
+        let radius = (0.25 * fw.min(fd) / 2.0 / cell).round().max(1.0) as usize;
+        for _ in 0..radius {
+            let before = mask.clone();
+            for &c in cells {
+                let (cu, cw) = (c % nu, c / nu);
+                let inside = |u: isize, w: isize| u >= 0 && w >= 0 && (u as usize) < nu && (w as usize) < nw && before[w as usize * nu + u as usize];
+                let (u, w) = (cu as isize, cw as isize);
+                if !(inside(u - 1, w) && inside(u + 1, w) && inside(u, w - 1) && inside(u, w + 1)) {
+                    mask[c] = false;
+                }
+            }
+        }
+        let mut seen = vec![false; nu * nw];
+        let mut seeds = Vec::new();
+        for &c in cells {
+            if !mask[c] || seen[c] {
+                continue;
+            }
+            let mut blob = Vec::new();
+            let mut stack = vec![c];
+            seen[c] = true;
+            while let Some(x) = stack.pop() {
+                blob.push(x);
+                let (xu, xw) = (x % nu, x / nu);
+                for (du, dw) in [(-1isize, 0isize), (1, 0), (0, -1), (0, 1)] {
+                    let (u, w) = (xu as isize + du, xw as isize + dw);
+                    if u >= 0 && w >= 0 && (u as usize) < nu && (w as usize) < nw {
+                        let n = w as usize * nu + u as usize;
+                        if mask[n] && !seen[n] {
+                            seen[n] = true;
+                            stack.push(n);
+                        }
+                    }
+                }
+            }
+            if blob.len() as f64 >= 0.1 * footprint_cells {
+                seeds.push(centroid(&blob));
+            }
+        }
+        if !seeds.is_empty() {
+            return seeds;
+        }
+    }
+    // A lattice of footprints from the cluster's front-left corner; a
+    // lattice cell at least half covered holds an object.
+    let (mut umin, mut umax, mut wmin, mut wmax) = (usize::MAX, 0, usize::MAX, 0);
+    for &c in cells {
+        umin = umin.min(c % nu);
+        umax = umax.max(c % nu);
+        wmin = wmin.min(c / nu);
+        wmax = wmax.max(c / nu);
+    }
+    let (u0, w0) = (umin as f64 * cell, wmin as f64 * cell);
+    let cols = (((umax - umin + 1) as f64 * cell) / fw).round().max(1.0) as usize;
+    let rows = (((wmax - wmin + 1) as f64 * cell) / fd).round().max(1.0) as usize;
+    let (pu, pw) = (((umax - umin + 1) as f64 * cell) / cols as f64, ((wmax - wmin + 1) as f64 * cell) / rows as f64);
+    let mut covered = vec![0usize; cols * rows];
+    for &c in cells {
+        let i = ((((c % nu) as f64 * cell - u0) / pu) as usize).min(cols - 1);
+        let j = ((((c / nu) as f64 * cell - w0) / pw) as usize).min(rows - 1);
+        covered[j * cols + i] += 1;
+    }
+    let per_cell = pu * pw / (cell * cell);
+    let seeds: Vec<(f64, f64)> = (0..rows)
+        .flat_map(|j| (0..cols).map(move |i| (i, j)))
+        .filter(|&(i, j)| covered[j * cols + i] as f64 >= 0.5 * per_cell)
+        .map(|(i, j)| (u0 + pu * (i as f64 + 0.5), w0 + pw * (j as f64 + 0.5)))
+        .collect();
+    let _ = id;
+    if seeds.is_empty() {
+        vec![centroid(cells)]
+    } else {
+        seeds
+    }
+}
+
+/// Lloyd steps: each cell goes to its nearest centre (within `reach`),
+/// each centre moves to the mean of its cells.
+fn refine(cells: &[usize], mut seeds: Vec<(f64, f64)>, centre: &dyn Fn(usize) -> (f64, f64), reach: f64) -> Vec<(f64, f64)> {
+    for _ in 0..3 {
+        let mut sums = vec![(0.0, 0.0, 0usize); seeds.len()];
+        for &c in cells {
+            let (u, w) = centre(c);
+            let (best, d2) = seeds
+                .iter()
+                .enumerate()
+                .map(|(i, s)| (i, (s.0 - u).powi(2) + (s.1 - w).powi(2)))
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .expect("at least one seed");
+            if d2 <= reach * reach {
+                sums[best].0 += u;
+                sums[best].1 += w;
+                sums[best].2 += 1;
+            }
+        }
+        for (s, (su, sw, n)) in seeds.iter_mut().zip(sums) {
+            if n > 0 {
+                *s = (su / n as f64, sw / n as f64);
+            }
+        }
+    }
+    seeds
+}

@@ -1,0 +1,156 @@
+//! The Fetch head depth camera in simulation: one ray per pixel of the
+//! 640 × 480 depth image, cast with parry3d against the scene's solids,
+//! with the sensor's range, a depth noise model and missing returns at
+//! grazing angles.
+//!
+//! Noise: axial σ(z) = 1.2 mm + 1.9 mm · (z − 0.4 m)² (z in metres), the
+//! structured-light model of Nguyen, Izadi and Lovell (2012) for Kinect-class
+//! sensors, plus 0.3 % random dropouts. A return is missing when the ray
+//! meets the surface at more than 80° from its normal.
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use parry3d::query::Ray;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::scene::{Scene, Solid};
+use crate::fetch::{HeadPose, Intrinsics, DEPTH_RANGE_M};
+use crate::perception::cloud::OrganizedCloud;
+
+/// Sensor behaviour beyond the geometry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DepthNoise {
+    /// σ = a + b · (z − 0.4)².
+    pub sigma_a_m: f64,
+    pub sigma_b: f64,
+    pub dropout: f64,
+    /// Largest angle between ray and surface normal that still returns.
+    pub max_incidence_rad: f64,
+}
+
+impl Default for DepthNoise {
+    fn default() -> Self {
+        DepthNoise { sigma_a_m: 0.0012, sigma_b: 0.0019, dropout: 0.003, max_incidence_rad: 80f64.to_radians() }
+    }
+}
+
+impl DepthNoise {
+    /// A perfect sensor (for geometry tests).
+    pub fn none() -> Self {
+        DepthNoise { sigma_a_m: 0.0, sigma_b: 0.0, dropout: 0.0, max_incidence_rad: std::f64::consts::FRAC_PI_2 }
+    }
+}
+
+/// The head camera at a head pose.
+#[derive(Debug, Clone, Copy)]
+pub struct DepthCamera {
+    pub intrinsics: Intrinsics,
+    pub head: HeadPose,
+    pub noise: DepthNoise,
+}
+
+/// One frame: the organized cloud in the camera's optical frame, and the
+/// camera pose in `base_link`.
+pub struct Frame {
+    pub cloud: OrganizedCloud,
+    pub camera_in_base: Isometry3<f64>,
+}
+
+impl DepthCamera {
+    pub fn head_camera(head: HeadPose) -> Self {
+        DepthCamera { intrinsics: Intrinsics::head_camera(), head, noise: DepthNoise::default() }
+    }
+
+    /// Renders `scene`; `seed` draws the noise.
+    pub fn capture(&self, scene: &Scene, seed: u64) -> Frame {
+        let pose = self.head.depth_optical_in_base();
+        let pose32 = pose.cast::<f32>();
+        let solids = scene.solids();
+        let k = self.intrinsics;
+        // Each solid is tested only by the pixels its bounding box covers.
+        let boxes: Vec<Option<(usize, usize, usize, usize)>> = solids.iter().map(|s| pixel_box(s, &pose, &k)).collect();
+        let mut candidates: Vec<Vec<u16>> = vec![Vec::new(); k.height];
+        for (i, b) in boxes.iter().enumerate() {
+            if let Some((_, v0, _, v1)) = b {
+                for row in candidates.iter_mut().take(*v1 + 1).skip(*v0) {
+                    row.push(i as u16);
+                }
+            }
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let origin = Point3::from(pose32.translation.vector);
+        let (near, far) = (DEPTH_RANGE_M.0 as f32, DEPTH_RANGE_M.1 as f32);
+        let cos_max = self.noise.max_incidence_rad.cos() as f32;
+        let mut points = vec![[f32::NAN; 3]; k.width * k.height];
+        for v in 0..k.height {
+            for u in 0..k.width {
+                let local = k.ray(u, v);
+                let dir = pose32.rotation * Vector3::new(local.x as f32, local.y as f32, local.z as f32);
+                let ray = Ray::new(origin, dir);
+                let mut best: Option<(f32, Vector3<f32>)> = None;
+                for &i in &candidates[v] {
+                    let Some((u0, _, u1, _)) = boxes[i as usize] else { continue };
+                    if u < u0 || u > u1 {
+                        continue;
+                    }
+                    let solid = &solids[i as usize];
+                    let limit = best.map_or(far * 1.5, |(t, _)| t);
+                    if let Some(hit) = solid.shape.cast_ray_and_get_normal(&solid.pose, &ray, limit, true) {
+                        if best.is_none_or(|(t, _)| hit.time_of_impact < t) {
+                            best = Some((hit.time_of_impact, hit.normal));
+                        }
+                    }
+                }
+                let Some((t, normal)) = best else { continue };
+                // Depth along the optical axis, as the sensor measures it.
+                let z = t * local.z as f32;
+                if z < near || z > far || (-dir.dot(&normal)) < cos_max || rng.random::<f64>() < self.noise.dropout {
+                    continue;
+                }
+                let sigma = self.noise.sigma_a_m + self.noise.sigma_b * (f64::from(z) - 0.4).powi(2);
+                let noisy = if sigma > 0.0 { z + (gaussian(&mut rng) * sigma) as f32 } else { z };
+                let scale = noisy / local.z as f32;
+                points[v * k.width + u] = [local.x as f32 * scale, local.y as f32 * scale, noisy];
+            }
+        }
+        Frame { cloud: OrganizedCloud { width: k.width, height: k.height, points }, camera_in_base: pose }
+    }
+}
+
+/// A standard normal draw (Box–Muller).
+fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
+    let u1: f64 = rng.random::<f64>().max(1e-12);
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+}
+
+/// The pixel rectangle (u0, v0, u1, v1) that a solid's bounding box
+/// projects to, or `None` if it is behind the camera or outside the image.
+fn pixel_box(solid: &Solid, camera: &Isometry3<f64>, k: &Intrinsics) -> Option<(usize, usize, usize, usize)> {
+    let aabb = solid.shape.compute_aabb(&solid.pose);
+    let (lo, hi) = (aabb.mins, aabb.maxs);
+    let inverse = camera.inverse();
+    let (mut u0, mut v0, mut u1, mut v1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+    for i in 0..8 {
+        let corner = Point3::new(
+            f64::from(if i & 1 == 0 { lo.x } else { hi.x }),
+            f64::from(if i & 2 == 0 { lo.y } else { hi.y }),
+            f64::from(if i & 4 == 0 { lo.z } else { hi.z }),
+        );
+        let c = inverse * corner;
+        if c.z <= 1e-3 {
+            // A corner behind the camera: the box may span the whole view.
+            return Some((0, 0, k.width - 1, k.height - 1));
+        }
+        let (u, v) = (k.fx * c.x / c.z + k.cx, k.fy * c.y / c.z + k.cy);
+        u0 = u0.min(u);
+        v0 = v0.min(v);
+        u1 = u1.max(u);
+        v1 = v1.max(v);
+    }
+    if u1 < 0.0 || v1 < 0.0 || u0 > (k.width - 1) as f64 || v0 > (k.height - 1) as f64 {
+        return None;
+    }
+    let clamp = |x: f64, max: usize| (x.floor().max(0.0) as usize).min(max);
+    Some((clamp(u0 - 1.0, k.width - 1), clamp(v0 - 1.0, k.height - 1), clamp(u1 + 1.0, k.width - 1), clamp(v1 + 1.0, k.height - 1)))
+}
