@@ -14,7 +14,7 @@ use crate::sim::scene::{arrangement_scene, Scene};
 use crate::tasks::{table_ii, task_shelf, BenchmarkTask};
 
 /// The torso height the robot perceives shelves from.
-pub const PERCEIVE_TORSO_M: f64 = 0.3;
+pub const PERCEIVE_TORSO_M: f64 = 0.38;
 
 /// A simulated frame of `task` with its first `count` items in place.
 pub fn task_frame(task: &BenchmarkTask, count: usize, seed: u64) -> (Scene, Frame) {

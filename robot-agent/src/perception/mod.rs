@@ -323,6 +323,7 @@ fn objects_on(
     let depth = surface.depth_m + 0.3;
     let (nu, nw) = ((width / cell) as usize + 1, (depth / cell) as usize + 1);
     let mut height = vec![0f32; nu * nw];
+
     let zlo = (z0 + f64::from(config.min_object_height_m)) as f32;
     let zhi = (upper - 0.03).min(z0 + 1.0) as f32;
     for p in points {
@@ -339,6 +340,7 @@ fn objects_on(
         if h > height[i] {
             height[i] = h;
         }
+
     }
     // The product height: known, or the lowest clear top level in view.
     let h_product = match *product_height {
@@ -419,12 +421,31 @@ fn objects_on(
         if std::env::var_os("PERCEPTION_DEBUG").is_some() {
             let (us, ws): (Vec<usize>, Vec<usize>) = cells.iter().map(|&i| (i % nu, i / nu)).unzip();
             eprintln!("cluster level {l} cells {} u {}..{} w {}..{} (footprint {footprint_cells:.0})", cells.len(), us.iter().min().unwrap(), us.iter().max().unwrap(), ws.iter().min().unwrap(), ws.iter().max().unwrap());
+            let mut per_u = vec![0; nu];
+            for u in &us { per_u[*u] += 1; }
+            eprintln!("  per u {:?}", &per_u[*us.iter().min().unwrap()..=*us.iter().max().unwrap()]);
         }
         if (cells.len() as f64) < 0.25 * footprint_cells {
             continue; // a face fragment or noise
         }
+        // A long strip much shallower than the product is the front edge of
+        // a board above, seen from below its top, not objects.
+        let (mut umin, mut umax, mut wmin, mut wmax) = (usize::MAX, 0, usize::MAX, 0);
+        for &c in cells {
+            umin = umin.min(c % nu);
+            umax = umax.max(c % nu);
+            wmin = wmin.min(c / nu);
+            wmax = wmax.max(c / nu);
+        }
+        let (extent_u, extent_w) = ((umax - umin + 1) as f64 * cell, (wmax - wmin + 1) as f64 * cell);
+        if extent_w < 0.5 * fd && extent_u > 2.0 * fw {
+            continue;
+        }
         let seeds = split_cluster(cells, nu, nw, cell, fw, fd, round, footprint_cells, &label);
         let seeds = refine(cells, seeds, &centre, fw.max(fd));
+        if std::env::var_os("PERCEPTION_DEBUG").is_some() {
+            eprintln!("  seeds {seeds:?}");
+        }
         for (u, w) in seeds {
             // Back to the shelf frame (undo the 2 cm margins).
             let (x, y) = (u - 0.02, w - 0.02);
@@ -457,7 +478,7 @@ fn split_cluster(cells: &[usize], nu: usize, nw: usize, cell: f64, fw: f64, fd: 
         for &c in cells {
             mask[c] = true;
         }
-        let radius = (0.25 * fw.min(fd) / 2.0 / cell).round().max(1.0) as usize;
+        let radius = (0.65 * fw.min(fd) / 2.0 / cell).ceil().max(1.0) as usize;
         for _ in 0..radius {
             let before = mask.clone();
             for &c in cells {
@@ -522,7 +543,7 @@ fn split_cluster(cells: &[usize], nu: usize, nw: usize, cell: f64, fw: f64, fd: 
     let per_cell = pu * pw / (cell * cell);
     let seeds: Vec<(f64, f64)> = (0..rows)
         .flat_map(|j| (0..cols).map(move |i| (i, j)))
-        .filter(|&(i, j)| covered[j * cols + i] as f64 >= 0.5 * per_cell)
+        .filter(|&(i, j)| covered[j * cols + i] as f64 >= 0.3 * per_cell)
         .map(|(i, j)| (u0 + pu * (i as f64 + 0.5), w0 + pw * (j as f64 + 0.5)))
         .collect();
     let _ = id;

@@ -173,7 +173,10 @@ pub(crate) fn to_f32(iso: &Isometry3<f64>) -> Isometry3<f32> {
 pub fn arrangement_scene(product: &Product, goal: &Arrangement, shelf: &ShelfGeometry, count: usize, seed: u64) -> Result<Scene, protocol::arrangement::LayoutError> {
     let slots = goal.slots(product, shelf)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let unit = ShelfUnit::gondola(shelf, 2, 0.80, 0.55);
+    // A second board above, far enough for the head camera to see the tops
+    // of the tallest products below it.
+    let mut unit = ShelfUnit::gondola(shelf, 2, 0.80, 0.70);
+    unit.board_tops_m[1] = 0.80 + 0.45;
     let mut scene = Scene::new(unit);
     for slot in slots.iter().take(count) {
         let jitter = |rng: &mut ChaCha8Rng, r: f64| rng.random_range(-r..=r);
