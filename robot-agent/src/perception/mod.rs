@@ -418,13 +418,6 @@ fn objects_on(
     let centre = |c: usize| ((c % nu) as f64 * cell + cell / 2.0, (c / nu) as f64 * cell + cell / 2.0);
     let mut objects = Vec::new();
     for (l, cells) in &clusters {
-        if std::env::var_os("PERCEPTION_DEBUG").is_some() {
-            let (us, ws): (Vec<usize>, Vec<usize>) = cells.iter().map(|&i| (i % nu, i / nu)).unzip();
-            eprintln!("cluster level {l} cells {} u {}..{} w {}..{} (footprint {footprint_cells:.0})", cells.len(), us.iter().min().unwrap(), us.iter().max().unwrap(), ws.iter().min().unwrap(), ws.iter().max().unwrap());
-            let mut per_u = vec![0; nu];
-            for u in &us { per_u[*u] += 1; }
-            eprintln!("  per u {:?}", &per_u[*us.iter().min().unwrap()..=*us.iter().max().unwrap()]);
-        }
         if (cells.len() as f64) < 0.25 * footprint_cells {
             continue; // a face fragment or noise
         }
@@ -443,9 +436,7 @@ fn objects_on(
         }
         let seeds = split_cluster(cells, nu, nw, cell, fw, fd, round, footprint_cells, &label);
         let seeds = refine(cells, seeds, &centre, fw.max(fd));
-        if std::env::var_os("PERCEPTION_DEBUG").is_some() {
-            eprintln!("  seeds {seeds:?}");
-        }
+        tracing::debug!(level = l, cells = cells.len(), objects = seeds.len(), "cluster split");
         for (u, w) in seeds {
             // Back to the shelf frame (undo the 2 cm margins).
             let (x, y) = (u - 0.02, w - 0.02);
@@ -478,7 +469,7 @@ fn split_cluster(cells: &[usize], nu: usize, nw: usize, cell: f64, fw: f64, fd: 
         for &c in cells {
             mask[c] = true;
         }
-        let radius = (0.65 * fw.min(fd) / 2.0 / cell).ceil().max(1.0) as usize;
+        let radius = (0.8 * fw.min(fd) / 2.0 / cell).ceil().max(1.0) as usize;
         for _ in 0..radius {
             let before = mask.clone();
             for &c in cells {
@@ -513,7 +504,7 @@ fn split_cluster(cells: &[usize], nu: usize, nw: usize, cell: f64, fw: f64, fd: 
                     }
                 }
             }
-            if blob.len() as f64 >= 0.1 * footprint_cells {
+            if blob.len() >= 3 {
                 seeds.push(centroid(&blob));
             }
         }
@@ -580,4 +571,107 @@ fn refine(cells: &[usize], mut seeds: Vec<(f64, f64)>, centre: &dyn Fn(usize) ->
         }
     }
     seeds
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::perception::bench::task_frame;
+    use crate::sim::camera::DepthCamera;
+    use crate::sim::scene::{arrangement_scene, Scene, ShelfUnit};
+    use crate::tasks::{table_ii, task_shelf};
+    use nalgebra::Point3;
+    use protocol::{Arrangement, Gap, Rows, ShelfGeometry};
+
+    /// Perceives `scene` from the standard viewpoint; returns the found
+    /// objects and the scene's true bottom centres (base_link).
+    fn perceive_scene(scene: &Scene, product: &Product, look_at: Point3<f64>) -> (Vec<PlacedObject>, Vec<(Point3<f64>, u8)>) {
+        let head = crate::fetch::HeadPose::looking_at(look_at.coords, bench::PERCEIVE_TORSO_M);
+        let frame = DepthCamera::head_camera(head).capture(scene, 11);
+        let found = perceive(&frame.cloud, Some(&frame.camera_in_base), Some(product), &PerceptionConfig::default()).unwrap().objects;
+        let truth = scene.objects.iter().map(|o| (scene.unit.shelf_frame(o.board) * Point3::new(o.x, o.y, o.z), o.stack)).collect();
+        (found, truth)
+    }
+
+    /// Every true object has one found object within 1 cm at its stack level.
+    fn assert_matches(found: &[PlacedObject], truth: &[(Point3<f64>, u8)]) {
+        assert_eq!(found.len(), truth.len(), "found {found:?}");
+        for (t, stack) in truth {
+            let best = found
+                .iter()
+                .filter(|f| f.stack == *stack)
+                .map(|f| ((f.position[0] - t.x).powi(2) + (f.position[1] - t.y).powi(2)).sqrt())
+                .fold(f64::INFINITY, f64::min);
+            assert!(best < 0.01, "object at {t} (stack {stack}): nearest found {best:.4} m away");
+        }
+    }
+
+    fn task_case(id: u8) {
+        let task = table_ii().into_iter().find(|t| t.id == id).unwrap();
+        let (scene, frame) = task_frame(&task, task.items(&task_shelf()), 5);
+        let found = perceive(&frame.cloud, Some(&frame.camera_in_base), Some(&task.product), &PerceptionConfig::default()).unwrap().objects;
+        let truth: Vec<_> = scene.objects.iter().map(|o| (scene.unit.shelf_frame(o.board) * Point3::new(o.x, o.y, o.z), o.stack)).collect();
+        assert_matches(&found, &truth);
+    }
+
+    #[test]
+    fn stacked_cans_are_counted_level_by_level() {
+        task_case(2); // (2, 2, 2) tin cans: four stacks of two
+    }
+
+    #[test]
+    fn touching_cylinders_are_split() {
+        task_case(3); // (1, 4, 1) tin cans, touching
+    }
+
+    #[test]
+    fn touching_boxes_are_split_by_their_footprint() {
+        let product = table_ii().into_iter().find(|t| t.id == 4).unwrap().product;
+        let goal = Arrangement { rows: Rows::Count(1), columns: 3, column_gap: Gap::TOUCHING, ..Arrangement::default() };
+        let scene = arrangement_scene(&product, &goal, &task_shelf(), 3, 3).unwrap();
+        let centre = scene.unit.shelf_frame(0) * Point3::new(0.29, 0.035, 0.0);
+        let (found, truth) = perceive_scene(&scene, &product, centre);
+        assert_matches(&found, &truth);
+    }
+
+    #[test]
+    fn an_empty_shelf_has_a_surface_and_no_objects() {
+        let scene = Scene::new(ShelfUnit::gondola(&ShelfGeometry::default(), 1, 0.8, 0.7));
+        let product = table_ii()[0].product.clone();
+        let centre = scene.unit.shelf_frame(0) * Point3::new(0.3, 0.2, 0.0);
+        let head = crate::fetch::HeadPose::looking_at(centre.coords, bench::PERCEIVE_TORSO_M);
+        let frame = DepthCamera::head_camera(head).capture(&scene, 1);
+        let p = perceive(&frame.cloud, Some(&frame.camera_in_base), Some(&product), &PerceptionConfig::default()).unwrap();
+        assert_eq!(p.surfaces.len(), 1);
+        assert!((p.surfaces[0].height_m - 0.8).abs() < 0.003, "{}", p.surfaces[0].height_m);
+        assert!(p.objects.is_empty(), "{:?}", p.objects);
+    }
+
+    #[test]
+    fn bad_clouds_are_typed_errors() {
+        let config = PerceptionConfig::default();
+        let empty = OrganizedCloud { width: 0, height: 0, points: Vec::new() };
+        assert_eq!(perceive(&empty, None, None, &config).unwrap_err(), PerceptionError::EmptyCloud);
+        let nan = OrganizedCloud { width: 4, height: 1, points: vec![[f32::NAN; 3]; 4] };
+        assert_eq!(perceive(&nan, Some(&Isometry3::identity()), None, &config).unwrap_err(), PerceptionError::NoValidPoints);
+        assert_eq!(perceive(&nan, None, None, &config).unwrap_err(), PerceptionError::NoValidPoints);
+        // A vertical wall only: no horizontal surface.
+        let wall: Vec<[f32; 3]> = (0..2000).map(|i| [1.0, (i % 40) as f32 * 0.01, 0.5 + (i / 40) as f32 * 0.01]).collect();
+        let wall = OrganizedCloud { width: 2000, height: 1, points: wall };
+        assert!(matches!(perceive(&wall, Some(&Isometry3::identity()), None, &config), Err(PerceptionError::NoSurface { .. })));
+        // A product bigger than the shelf in view.
+        let task = &table_ii()[0];
+        let (_, frame) = task_frame(task, 1, 1);
+        let huge = Product::new("pallet", Shape::Box, 0.9, 0.9, 0.5).unwrap();
+        assert!(matches!(perceive(&frame.cloud, Some(&frame.camera_in_base), Some(&huge), &config), Err(PerceptionError::ProductTooLarge { .. })));
+    }
+
+    #[test]
+    fn without_a_camera_pose_the_support_plane_is_found() {
+        let task = &table_ii()[0];
+        let (_, frame) = task_frame(task, task.items(&task_shelf()), 2);
+        let p = perceive(&frame.cloud, None, Some(&task.product), &PerceptionConfig { crop_min: [-3.0, -3.0, -0.05], crop_max: [3.0, 3.0, 2.0], ..PerceptionConfig::default() }).unwrap();
+        assert!(p.surfaces[0].height_m.abs() < 0.005, "the board is the plane: {}", p.surfaces[0].height_m);
+        assert_eq!(p.objects.len(), 4, "{:?}", p.objects);
+    }
 }
