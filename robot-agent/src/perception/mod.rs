@@ -434,7 +434,7 @@ fn objects_on(
         if extent_w < 0.5 * fd && extent_u > 2.0 * fw {
             continue;
         }
-        let seeds = split_cluster(cells, nu, nw, cell, fw, fd, round, footprint_cells, &label);
+        let seeds = split_cluster(cells, nu, nw, cell, fw, fd, round, footprint_cells);
         let seeds = refine(cells, seeds, &centre, fw.max(fd));
         tracing::debug!(level = l, cells = cells.len(), objects = seeds.len(), "cluster split");
         for (u, w) in seeds {
@@ -451,7 +451,7 @@ fn objects_on(
 
 /// Initial centres of the objects in one cluster.
 #[allow(clippy::too_many_arguments)]
-fn split_cluster(cells: &[usize], nu: usize, nw: usize, cell: f64, fw: f64, fd: f64, round: bool, footprint_cells: f64, label: &[u32]) -> Vec<(f64, f64)> {
+fn split_cluster(cells: &[usize], nu: usize, nw: usize, cell: f64, fw: f64, fd: f64, round: bool, footprint_cells: f64) -> Vec<(f64, f64)> {
     let centroid = |cs: &[usize]| {
         let n = cs.len() as f64;
         let (su, sw) = cs.iter().fold((0.0, 0.0), |(a, b), &c| (a + (c % nu) as f64, b + (c / nu) as f64));
@@ -461,59 +461,16 @@ fn split_cluster(cells: &[usize], nu: usize, nw: usize, cell: f64, fw: f64, fd: 
     if estimate == 1 {
         return vec![centroid(cells)];
     }
-    let id = label[cells[0]];
     if round {
-        // Erode: touching circles meet at a point, so a few cells of erosion
-        // part them; each remaining blob is one object.
-        let mut mask: Vec<bool> = vec![false; nu * nw];
-        for &c in cells {
-            mask[c] = true;
-        }
-        let radius = (0.8 * fw.min(fd) / 2.0 / cell).ceil().max(1.0) as usize;
-        for _ in 0..radius {
-            let before = mask.clone();
-            for &c in cells {
-                let (cu, cw) = (c % nu, c / nu);
-                let inside = |u: isize, w: isize| u >= 0 && w >= 0 && (u as usize) < nu && (w as usize) < nw && before[w as usize * nu + u as usize];
-                let (u, w) = (cu as isize, cw as isize);
-                if !(inside(u - 1, w) && inside(u + 1, w) && inside(u, w - 1) && inside(u, w + 1)) {
-                    mask[c] = false;
-                }
-            }
-        }
-        let mut seen = vec![false; nu * nw];
-        let mut seeds = Vec::new();
-        for &c in cells {
-            if !mask[c] || seen[c] {
-                continue;
-            }
-            let mut blob = Vec::new();
-            let mut stack = vec![c];
-            seen[c] = true;
-            while let Some(x) = stack.pop() {
-                blob.push(x);
-                let (xu, xw) = (x % nu, x / nu);
-                for (du, dw) in [(-1isize, 0isize), (1, 0), (0, -1), (0, 1)] {
-                    let (u, w) = (xu as isize + du, xw as isize + dw);
-                    if u >= 0 && w >= 0 && (u as usize) < nu && (w as usize) < nw {
-                        let n = w as usize * nu + u as usize;
-                        if mask[n] && !seen[n] {
-                            seen[n] = true;
-                            stack.push(n);
-                        }
-                    }
-                }
-            }
-            if blob.len() >= 3 {
-                seeds.push(centroid(&blob));
-            }
-        }
+        let seeds = disc_centres(cells, nu, nw, cell, fw.min(fd) / 2.0);
         if !seeds.is_empty() {
             return seeds;
         }
     }
-    // A lattice of footprints from the cluster's front-left corner; a
-    // lattice cell at least half covered holds an object.
+    // A lattice of footprints over the cluster's extent: n items along an
+    // extent E sit at a pitch of (E − size) / (n − 1), which holds for
+    // touching, spaced and overlapping (interleaved) neighbours alike. A
+    // lattice place whose footprint is at least 30 % covered holds an object.
     let (mut umin, mut umax, mut wmin, mut wmax) = (usize::MAX, 0, usize::MAX, 0);
     for &c in cells {
         umin = umin.min(c % nu);
@@ -522,22 +479,25 @@ fn split_cluster(cells: &[usize], nu: usize, nw: usize, cell: f64, fw: f64, fd: 
         wmax = wmax.max(c / nu);
     }
     let (u0, w0) = (umin as f64 * cell, wmin as f64 * cell);
-    let cols = (((umax - umin + 1) as f64 * cell) / fw).round().max(1.0) as usize;
-    let rows = (((wmax - wmin + 1) as f64 * cell) / fd).round().max(1.0) as usize;
-    let (pu, pw) = (((umax - umin + 1) as f64 * cell) / cols as f64, ((wmax - wmin + 1) as f64 * cell) / rows as f64);
-    let mut covered = vec![0usize; cols * rows];
-    for &c in cells {
-        let i = ((((c % nu) as f64 * cell - u0) / pu) as usize).min(cols - 1);
-        let j = ((((c / nu) as f64 * cell - w0) / pw) as usize).min(rows - 1);
-        covered[j * cols + i] += 1;
-    }
-    let per_cell = pu * pw / (cell * cell);
-    let seeds: Vec<(f64, f64)> = (0..rows)
+    let (eu, ew) = ((umax - umin + 1) as f64 * cell, (wmax - wmin + 1) as f64 * cell);
+    let cols = (eu / fw).round().max(1.0) as usize;
+    let rows = (ew / fd).round().max(1.0) as usize;
+    let pitch = |extent: f64, size: f64, n: usize| if n > 1 { (extent - size).max(0.0) / (n - 1) as f64 } else { 0.0 };
+    let (pu, pw) = (pitch(eu, fw, cols), pitch(ew, fd, rows));
+    let centres: Vec<(f64, f64)> = (0..rows)
         .flat_map(|j| (0..cols).map(move |i| (i, j)))
-        .filter(|&(i, j)| covered[j * cols + i] as f64 >= 0.3 * per_cell)
-        .map(|(i, j)| (u0 + pu * (i as f64 + 0.5), w0 + pw * (j as f64 + 0.5)))
+        .map(|(i, j)| (u0 + fw.min(eu) / 2.0 + pu * i as f64, w0 + fd.min(ew) / 2.0 + pw * j as f64))
         .collect();
-    let _ = id;
+    let mut covered = vec![0usize; centres.len()];
+    for &c in cells {
+        let (u, w) = ((c % nu) as f64 * cell + cell / 2.0, (c / nu) as f64 * cell + cell / 2.0);
+        for (k, (cu, cw)) in centres.iter().enumerate() {
+            if (u - cu).abs() <= fw / 2.0 && (w - cw).abs() <= fd / 2.0 {
+                covered[k] += 1;
+            }
+        }
+    }
+    let seeds: Vec<(f64, f64)> = centres.iter().zip(&covered).filter(|(_, n)| **n as f64 >= 0.3 * footprint_cells).map(|(c, _)| *c).collect();
     if seeds.is_empty() {
         vec![centroid(cells)]
     } else {
@@ -545,8 +505,59 @@ fn split_cluster(cells: &[usize], nu: usize, nw: usize, cell: f64, fw: f64, fd: 
     }
 }
 
-/// Lloyd steps: each cell goes to its nearest centre (within `reach`),
-/// each centre moves to the mean of its cells.
+/// Centres of touching discs of radius `radius` in a cluster: maxima of
+/// the distance to the cluster's outline (a disc's centre is `radius` deep,
+/// the contact between two discs is shallow), taken deepest first and at
+/// least 1.5 radii apart (touching centres are 2 apart).
+fn disc_centres(cells: &[usize], nu: usize, nw: usize, cell: f64, radius: f64) -> Vec<(f64, f64)> {
+    // Chamfer (3-4) distance transform over the cluster's bounding box.
+    let (mut umin, mut umax, mut wmin, mut wmax) = (usize::MAX, 0, usize::MAX, 0);
+    for &c in cells {
+        umin = umin.min(c % nu);
+        umax = umax.max(c % nu);
+        wmin = wmin.min(c / nu);
+        wmax = wmax.max(c / nu);
+    }
+    let _ = nw;
+    let (bw, bh) = (umax - umin + 3, wmax - wmin + 3);
+    const FAR: u32 = u32::MAX / 4;
+    let mut d = vec![0u32; bw * bh];
+    for &c in cells {
+        d[(c / nu - wmin + 1) * bw + (c % nu - umin + 1)] = FAR;
+    }
+    for y in 1..bh - 1 {
+        for x in 1..bw - 1 {
+            let i = y * bw + x;
+            if d[i] > 0 {
+                d[i] = d[i].min(d[i - 1] + 3).min(d[i - bw] + 3).min(d[i - bw - 1] + 4).min(d[i - bw + 1] + 4);
+            }
+        }
+    }
+    for y in (1..bh - 1).rev() {
+        for x in (1..bw - 1).rev() {
+            let i = y * bw + x;
+            if d[i] > 0 {
+                d[i] = d[i].min(d[i + 1] + 3).min(d[i + bw] + 3).min(d[i + bw + 1] + 4).min(d[i + bw - 1] + 4);
+            }
+        }
+    }
+    let r_cells = radius / cell;
+    let depth = |i: usize| f64::from(d[i]) / 3.0;
+    let mut candidates: Vec<usize> = (0..d.len()).filter(|&i| depth(i) >= 0.6 * r_cells).collect();
+    candidates.sort_by(|&a, &b| d[b].cmp(&d[a]).then(a.cmp(&b)));
+    let min_apart = 1.5 * r_cells;
+    let mut picked: Vec<(f64, f64)> = Vec::new();
+    for i in candidates {
+        let (x, y) = ((i % bw) as f64, (i / bw) as f64);
+        if picked.iter().all(|(px, py)| (px - x).hypot(py - y) >= min_apart) {
+            picked.push((x, y));
+        }
+    }
+    picked.into_iter().map(|(x, y)| ((x - 1.0 + umin as f64) * cell + cell / 2.0, (y - 1.0 + wmin as f64) * cell + cell / 2.0)).collect()
+}
+
+/// Lloyd steps: each cell goes to its nearest centre (if within
+/// `reach`), each centre moves to the mean of its cells.
 fn refine(cells: &[usize], mut seeds: Vec<(f64, f64)>, centre: &dyn Fn(usize) -> (f64, f64), reach: f64) -> Vec<(f64, f64)> {
     for _ in 0..3 {
         let mut sums = vec![(0.0, 0.0, 0usize); seeds.len()];
