@@ -42,6 +42,8 @@ pub struct FleetBenchOptions {
     pub jobs_per_s: f64,
     /// Zenoh sessions the robots share in the child process.
     pub sessions: usize,
+    /// Serve HTTP and follow the event stream as one dashboard would.
+    pub dashboard: bool,
 }
 
 /// The benchmark's result line.
@@ -106,11 +108,11 @@ pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf
         data_dir: data.clone(),
         listen: vec!["tcp/127.0.0.1:0".into()],
         dispatch_period_ms: 20,
-        http: Some("127.0.0.1:0".into()),
+        http: options.dashboard.then(|| "127.0.0.1:0".into()),
         ..CoordinatorConfig::default()
     };
     let coordinator = crate::server::start(config).await?;
-    let http = coordinator.http_addr.expect("http configured");
+    let http = coordinator.http_addr;
     let endpoint = coordinator.endpoints[0].clone();
     let op = transport::open_client(&coordinator.endpoints).await?;
     let program = crate::demo::sample_programs().into_iter().find(|p| p.id.as_str() == "cereal-boxes").expect("sample program");
@@ -165,7 +167,7 @@ pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf
     // The measured window: state flowing, jobs submitted at a steady rate,
     // one dashboard following the event stream.
     let window = Duration::from_secs_f64(options.seconds);
-    let sse = tokio::spawn(follow_events(http, window));
+    let sse = http.map(|http| tokio::spawn(follow_events(http, window)));
     let t0 = Instant::now();
     let mut submitted = 0usize;
     let mut aisle = 0u16;
@@ -188,12 +190,17 @@ pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf
         }
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
-    let (sse_events, sse_bytes) = sse.await.unwrap_or((0, 0));
+    let (sse_events, sse_bytes) = match sse {
+        Some(task) => task.await.unwrap_or((0, 0)),
+        None => (0, 0),
+    };
     let mut robots_ms = Vec::new();
-    for _ in 0..20 {
-        let t = Instant::now();
-        http_get(http, "/api/robots").await?;
-        robots_ms.push(t.elapsed().as_secs_f64() * 1000.0);
+    if let Some(http) = http {
+        for _ in 0..20 {
+            let t = Instant::now();
+            http_get(http, "/api/robots").await?;
+            robots_ms.push(t.elapsed().as_secs_f64() * 1000.0);
+        }
     }
     robots_ms.sort_by(f64::total_cmp);
     // Let assigned jobs finish, then stop the robots.

@@ -103,6 +103,9 @@ enum Cmd {
         /// Zenoh sessions the robots share.
         #[arg(long, default_value_t = 4)]
         sessions: usize,
+        /// No HTTP server and no dashboard following the event stream.
+        #[arg(long)]
+        no_dashboard: bool,
         /// Print JSON only (it is always the last line).
         #[arg(long)]
         json: bool,
@@ -182,14 +185,14 @@ async fn run() -> anyhow::Result<()> {
         Cmd::Robot { conn, command } => operator::robot(conn, command).await,
         Cmd::Program { conn, command } => operator::program(conn, command).await,
         Cmd::Priors { conn, top } => operator::priors(conn, top).await,
-        Cmd::BenchFleet { robots, rate, seconds, jobs_per_s, sessions, json } => {
+        Cmd::BenchFleet { robots, rate, seconds, jobs_per_s, sessions, no_dashboard, json } => {
             anyhow::ensure!((1..=20_000).contains(&robots), "--robots must be between 1 and 20000");
             anyhow::ensure!(rate.is_finite() && (0.1..=1000.0).contains(&rate), "--rate must be between 0.1 and 1000 Hz");
             anyhow::ensure!(seconds.is_finite() && (1.0..=3600.0).contains(&seconds), "--seconds must be between 1 and 3600");
             anyhow::ensure!(jobs_per_s.is_finite() && (0.0..=10_000.0).contains(&jobs_per_s), "--jobs-per-s must be between 0 and 10000");
             anyhow::ensure!((1..=256).contains(&sessions), "--sessions must be between 1 and 256");
             let exe = std::env::current_exe().context("locating this binary")?;
-            let options = coordinator::bench::FleetBenchOptions { robots, rate_hz: rate, seconds, jobs_per_s, sessions };
+            let options = coordinator::bench::FleetBenchOptions { robots, rate_hz: rate, seconds, jobs_per_s, sessions, dashboard: !no_dashboard };
             let report = coordinator::bench::run_bench(options, exe).await?;
             if !json {
                 eprintln!("{robots} robots at {rate} Hz for {seconds} s: {:.0} state msgs/s, {} dropped, dispatch p50 {:.3} ms p99 {:.3} ms, RSS {:.1} MiB", report.state_msgs_per_s, report.dropped, report.dispatch_ms_p50, report.dispatch_ms_p99, report.coordinator_rss_mib);

@@ -606,6 +606,10 @@ mod tests {
 
     /// Every true object has one found object within 1 cm at its stack level.
     fn assert_matches(found: &[PlacedObject], truth: &[(Point3<f64>, u8)]) {
+        assert_matches_within(found, truth, 0.01);
+    }
+
+    fn assert_matches_within(found: &[PlacedObject], truth: &[(Point3<f64>, u8)], tolerance_m: f64) {
         assert_eq!(found.len(), truth.len(), "found {found:?}");
         for (t, stack) in truth {
             let best = found
@@ -613,7 +617,7 @@ mod tests {
                 .filter(|f| f.stack == *stack)
                 .map(|f| ((f.position[0] - t.x).powi(2) + (f.position[1] - t.y).powi(2)).sqrt())
                 .fold(f64::INFINITY, f64::min);
-            assert!(best < 0.01, "object at {t} (stack {stack}): nearest found {best:.4} m away");
+            assert!(best < tolerance_m, "object at {t} (stack {stack}): nearest found {best:.4} m away");
         }
     }
 
@@ -633,6 +637,18 @@ mod tests {
     #[test]
     fn touching_cylinders_are_split() {
         task_case(3); // (1, 4, 1) tin cans, touching
+    }
+
+    /// Off-grid cylinders (task 6, rows nested in each other's hollows):
+    /// every can found; centres are within 2 cm today, short of the 1 cm
+    /// target (BENCHMARKS.md).
+    #[test]
+    fn off_grid_touching_cylinders_are_each_found() {
+        let task = table_ii().into_iter().find(|t| t.id == 6).unwrap();
+        let (scene, frame) = task_frame(&task, task.items(&task_shelf()), 1);
+        let found = perceive(&frame.cloud, Some(&frame.camera_in_base), Some(&task.product), &PerceptionConfig::default()).unwrap().objects;
+        let truth: Vec<_> = scene.objects.iter().map(|o| (scene.unit.shelf_frame(o.board) * Point3::new(o.x, o.y, o.z), o.stack)).collect();
+        assert_matches_within(&found, &truth, 0.02);
     }
 
     #[test]
