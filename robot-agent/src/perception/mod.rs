@@ -423,13 +423,7 @@ fn objects_on(
         }
         // A long strip much shallower than the product is the front edge of
         // a board above, seen from below its top, not objects.
-        let (mut umin, mut umax, mut wmin, mut wmax) = (usize::MAX, 0, usize::MAX, 0);
-        for &c in cells {
-            umin = umin.min(c % nu);
-            umax = umax.max(c % nu);
-            wmin = wmin.min(c / nu);
-            wmax = wmax.max(c / nu);
-        }
+        let (umin, umax, wmin, wmax) = cell_bounds(cells, nu);
         let (extent_u, extent_w) = ((umax - umin + 1) as f64 * cell, (wmax - wmin + 1) as f64 * cell);
         if extent_w < 0.5 * fd && extent_u > 2.0 * fw {
             continue;
@@ -447,6 +441,11 @@ fn objects_on(
         }
     }
     objects
+}
+
+/// The bounding box (u min, u max, w min, w max) of a cluster's cells.
+fn cell_bounds(cells: &[usize], nu: usize) -> (usize, usize, usize, usize) {
+    cells.iter().fold((usize::MAX, 0, usize::MAX, 0), |(u0, u1, w0, w1), &c| (u0.min(c % nu), u1.max(c % nu), w0.min(c / nu), w1.max(c / nu)))
 }
 
 /// Initial centres of the objects in one cluster.
@@ -471,13 +470,7 @@ fn split_cluster(cells: &[usize], nu: usize, nw: usize, cell: f64, fw: f64, fd: 
     // extent E sit at a pitch of (E − size) / (n − 1), which holds for
     // touching, spaced and overlapping (interleaved) neighbours alike. A
     // lattice place whose footprint is at least 30 % covered holds an object.
-    let (mut umin, mut umax, mut wmin, mut wmax) = (usize::MAX, 0, usize::MAX, 0);
-    for &c in cells {
-        umin = umin.min(c % nu);
-        umax = umax.max(c % nu);
-        wmin = wmin.min(c / nu);
-        wmax = wmax.max(c / nu);
-    }
+    let (umin, umax, wmin, wmax) = cell_bounds(cells, nu);
     let (u0, w0) = (umin as f64 * cell, wmin as f64 * cell);
     let (eu, ew) = ((umax - umin + 1) as f64 * cell, (wmax - wmin + 1) as f64 * cell);
     let cols = (eu / fw).round().max(1.0) as usize;
@@ -511,13 +504,7 @@ fn split_cluster(cells: &[usize], nu: usize, nw: usize, cell: f64, fw: f64, fd: 
 /// least 1.5 radii apart (touching centres are 2 apart).
 fn disc_centres(cells: &[usize], nu: usize, nw: usize, cell: f64, radius: f64) -> Vec<(f64, f64)> {
     // Chamfer (3-4) distance transform over the cluster's bounding box.
-    let (mut umin, mut umax, mut wmin, mut wmax) = (usize::MAX, 0, usize::MAX, 0);
-    for &c in cells {
-        umin = umin.min(c % nu);
-        umax = umax.max(c % nu);
-        wmin = wmin.min(c / nu);
-        wmax = wmax.max(c / nu);
-    }
+    let (umin, umax, wmin, wmax) = cell_bounds(cells, nu);
     let _ = nw;
     let (bw, bh) = (umax - umin + 3, wmax - wmin + 3);
     const FAR: u32 = u32::MAX / 4;
