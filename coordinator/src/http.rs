@@ -669,7 +669,7 @@ async fn start_teaching(State(s): State<AppState>, body: Result<Json<StartTeachi
         return Err(ApiError::conflict(format!("robot {} is offline", robot.robot)));
     }
     let meta = TeachMeta { robot: robot.robot, store: robot.store, product: start.product.clone(), shelf, started_ms: now_ms() };
-    let session = s.teaching.open(meta.clone()).ok_or_else(|| ApiError::conflict("too many teaching sessions"))?;
+    let session = s.teaching.open(meta.clone());
     let reply = s.teaching.send(&meta, &TeachRequest::Start { session, product: start.product, shelf }).await;
     match reply {
         Ok(TeachReply::View(view)) => Ok((StatusCode::CREATED, Json(answer(session, &meta, view, None))).into_response()),

@@ -72,17 +72,18 @@ impl Teaching {
         self.sessions.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
     }
 
-    /// Reserves a new session id for `meta`; `None` when too many are open.
-    pub fn open(&self, meta: TeachMeta) -> Option<u64> {
+    /// Reserves a new session id for `meta`. With [`MAX_TRACKED`] open, the
+    /// oldest is forgotten: its tab was most likely abandoned.
+    pub fn open(&self, meta: TeachMeta) -> u64 {
         let mut sessions = self.lock();
         if sessions.len() >= MAX_TRACKED {
-            // Forget the oldest: its tab was most likely abandoned.
-            let oldest = sessions.iter().min_by_key(|(_, m)| m.started_ms).map(|(id, _)| *id)?;
-            sessions.remove(&oldest);
+            if let Some(oldest) = sessions.iter().min_by_key(|(_, m)| m.started_ms).map(|(id, _)| *id) {
+                sessions.remove(&oldest);
+            }
         }
         let id = self.next.fetch_add(1, Ordering::Relaxed);
         sessions.insert(id, meta);
-        Some(id)
+        id
     }
 
     pub fn get(&self, session: u64) -> Option<TeachMeta> {

@@ -428,7 +428,7 @@ fn objects_on(
         if extent_w < 0.5 * fd && extent_u > 2.0 * fw {
             continue;
         }
-        let seeds = split_cluster(cells, nu, nw, cell, fw, fd, round, footprint_cells);
+        let seeds = split_cluster(cells, nu, cell, fw, fd, round, footprint_cells);
         let seeds = refine(cells, seeds, &centre, fw.max(fd));
         tracing::debug!(level = l, cells = cells.len(), objects = seeds.len(), "cluster split");
         for (u, w) in seeds {
@@ -449,8 +449,7 @@ fn cell_bounds(cells: &[usize], nu: usize) -> (usize, usize, usize, usize) {
 }
 
 /// Initial centres of the objects in one cluster.
-#[allow(clippy::too_many_arguments)]
-fn split_cluster(cells: &[usize], nu: usize, nw: usize, cell: f64, fw: f64, fd: f64, round: bool, footprint_cells: f64) -> Vec<(f64, f64)> {
+fn split_cluster(cells: &[usize], nu: usize, cell: f64, fw: f64, fd: f64, round: bool, footprint_cells: f64) -> Vec<(f64, f64)> {
     let centroid = |cs: &[usize]| {
         let n = cs.len() as f64;
         let (su, sw) = cs.iter().fold((0.0, 0.0), |(a, b), &c| (a + (c % nu) as f64, b + (c / nu) as f64));
@@ -461,7 +460,7 @@ fn split_cluster(cells: &[usize], nu: usize, nw: usize, cell: f64, fw: f64, fd: 
         return vec![centroid(cells)];
     }
     if round {
-        let seeds = disc_centres(cells, nu, nw, cell, fw.min(fd) / 2.0);
+        let seeds = disc_centres(cells, nu, cell, fw.min(fd) / 2.0);
         if !seeds.is_empty() {
             return seeds;
         }
@@ -502,10 +501,9 @@ fn split_cluster(cells: &[usize], nu: usize, nw: usize, cell: f64, fw: f64, fd: 
 /// the distance to the cluster's outline (a disc's centre is `radius` deep,
 /// the contact between two discs is shallow), taken deepest first and at
 /// least 1.5 radii apart (touching centres are 2 apart).
-fn disc_centres(cells: &[usize], nu: usize, nw: usize, cell: f64, radius: f64) -> Vec<(f64, f64)> {
+fn disc_centres(cells: &[usize], nu: usize, cell: f64, radius: f64) -> Vec<(f64, f64)> {
     // Chamfer (3-4) distance transform over the cluster's bounding box.
     let (umin, umax, wmin, wmax) = cell_bounds(cells, nu);
-    let _ = nw;
     let (bw, bh) = (umax - umin + 3, wmax - wmin + 3);
     const FAR: u32 = u32::MAX / 4;
     let mut d = vec![0u32; bw * bh];
