@@ -25,7 +25,8 @@ pub const HEAD_CAMERA_DEPTH_ORIGIN: [f64; 3] = [0.0, 0.045, 0.0];
 /// image size, horizontal field of view and the range it returns.
 pub const DEPTH_WIDTH: usize = 640;
 pub const DEPTH_HEIGHT: usize = 480;
-pub const DEPTH_HFOV_RAD: f64 = 1.0472;
+/// 60°, as the URDF states it (1.0472 rad).
+pub const DEPTH_HFOV_RAD: f64 = std::f64::consts::FRAC_PI_3;
 pub const DEPTH_RANGE_M: (f64, f64) = (0.35, 1.4);
 
 fn translation(v: [f64; 3]) -> Isometry3<f64> {

@@ -224,7 +224,7 @@ fn dominant_plane_frame(cloud: &OrganizedCloud) -> Result<Isometry3<f64>, Percep
 
 fn find_surfaces(points: &[[f32; 3]], config: &PerceptionConfig) -> Vec<Surface> {
     let (zmin, zmax) = points.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), p| (a.min(p[2]), b.max(p[2])));
-    if !(zmax > zmin) {
+    if zmax.partial_cmp(&zmin) != Some(std::cmp::Ordering::Greater) {
         return Vec::new();
     }
     let bins = ((zmax - zmin) / config.bin_m) as usize + 1;
@@ -428,8 +428,17 @@ fn objects_on(
         if extent_w < 0.5 * fd && extent_u > 2.0 * fw {
             continue;
         }
-        let seeds = split_cluster(cells, nu, cell, fw, fd, round, footprint_cells);
-        let seeds = refine(cells, seeds, &centre, fw.max(fd));
+        // The tops alone: contact lines and the hollows between nested cans
+        // show lower points, which blur the discs' outlines.
+        let top = f64::from(*l) * h_product;
+        let tops: Vec<usize> = cells.iter().copied().filter(|&c| (f64::from(height[c]) - top).abs() < 0.008).collect();
+        let seeds = split_cluster(cells, &tops, nu, cell, fw, fd, round, footprint_cells);
+        // Lloyd's nearest-centre cells suit discs; boxes keep their
+        // lattice, which overlapping (interleaved) footprints would pull off.
+        let mut seeds = if round { refine(cells, seeds, &centre, fw.max(fd)) } else { seeds };
+        if round {
+            seeds = disc_mean_shift(&tops, seeds, &centre, fw.min(fd) / 2.0);
+        }
         tracing::debug!(level = l, cells = cells.len(), objects = seeds.len(), "cluster split");
         for (u, w) in seeds {
             // Back to the shelf frame (undo the 2 cm margins).
@@ -449,7 +458,8 @@ fn cell_bounds(cells: &[usize], nu: usize) -> (usize, usize, usize, usize) {
 }
 
 /// Initial centres of the objects in one cluster.
-fn split_cluster(cells: &[usize], nu: usize, cell: f64, fw: f64, fd: f64, round: bool, footprint_cells: f64) -> Vec<(f64, f64)> {
+#[allow(clippy::too_many_arguments)]
+fn split_cluster(cells: &[usize], tops: &[usize], nu: usize, cell: f64, fw: f64, fd: f64, round: bool, footprint_cells: f64) -> Vec<(f64, f64)> {
     let centroid = |cs: &[usize]| {
         let n = cs.len() as f64;
         let (su, sw) = cs.iter().fold((0.0, 0.0), |(a, b), &c| (a + (c % nu) as f64, b + (c / nu) as f64));
@@ -460,26 +470,34 @@ fn split_cluster(cells: &[usize], nu: usize, cell: f64, fw: f64, fd: f64, round:
         return vec![centroid(cells)];
     }
     if round {
-        let seeds = disc_centres(cells, nu, cell, fw.min(fd) / 2.0);
+        let seeds = disc_centres(if tops.len() * 2 > cells.len() { tops } else { cells }, nu, cell, fw.min(fd) / 2.0, estimate);
         if !seeds.is_empty() {
             return seeds;
         }
     }
-    // A lattice of footprints over the cluster's extent: n items along an
-    // extent E sit at a pitch of (E − size) / (n − 1), which holds for
-    // touching, spaced and overlapping (interleaved) neighbours alike. A
-    // lattice place whose footprint is at least 30 % covered holds an object.
+    // A lattice of footprints, row by row. Each row has its own extent, so
+    // staggered rows keep their offset. Lines (rows of cells, or columns
+    // within a row) count only when well filled, so a stray cell or a
+    // sliver of a front face does not widen an extent.
     let (umin, umax, wmin, wmax) = cell_bounds(cells, nu);
-    let (u0, w0) = (umin as f64 * cell, wmin as f64 * cell);
-    let (eu, ew) = ((umax - umin + 1) as f64 * cell, (wmax - wmin + 1) as f64 * cell);
-    let cols = (eu / fw).round().max(1.0) as usize;
-    let rows = (ew / fd).round().max(1.0) as usize;
-    let pitch = |extent: f64, size: f64, n: usize| if n > 1 { (extent - size).max(0.0) / (n - 1) as f64 } else { 0.0 };
-    let (pu, pw) = (pitch(eu, fw, cols), pitch(ew, fd, rows));
-    let centres: Vec<(f64, f64)> = (0..rows)
-        .flat_map(|j| (0..cols).map(move |i| (i, j)))
-        .map(|(i, j)| (u0 + fw.min(eu) / 2.0 + pu * i as f64, w0 + fd.min(ew) / 2.0 + pw * j as f64))
-        .collect();
+    let mut per_row = vec![0usize; wmax - wmin + 1];
+    for &c in cells {
+        per_row[c / nu - wmin] += 1;
+    }
+    let fullest = per_row.iter().copied().max().unwrap_or(0);
+    let mut centres: Vec<(f64, f64)> = Vec::new();
+    for cw in line_lattice(&per_row, fullest, cell, fd) {
+        let cw = wmin as f64 * cell + cw;
+        // The row's core (its middle half) has no cells of the next row.
+        let half = fd / 4.0;
+        let core = |w: usize| (w as f64 * cell + cell / 2.0 - cw).abs() <= half;
+        let band_rows = (wmin..=wmax).filter(|&w| core(w)).count();
+        let mut per_column = vec![0usize; umax - umin + 1];
+        for &c in cells.iter().filter(|&&c| core(c / nu)) {
+            per_column[c % nu - umin] += 1;
+        }
+        centres.extend(line_lattice(&per_column, band_rows.max(1), cell, fw).into_iter().map(|cu| (umin as f64 * cell + cu, cw)));
+    }
     let mut covered = vec![0usize; centres.len()];
     for &c in cells {
         let (u, w) = ((c % nu) as f64 * cell + cell / 2.0, (c / nu) as f64 * cell + cell / 2.0);
@@ -497,19 +515,54 @@ fn split_cluster(cells: &[usize], nu: usize, cell: f64, fw: f64, fd: f64, round:
     }
 }
 
-/// Centres of touching discs of radius `radius` in a cluster: maxima of
-/// the distance to the cluster's outline (a disc's centre is `radius` deep,
-/// the contact between two discs is shallow), taken deepest first and at
-/// least 1.5 radii apart (touching centres are 2 apart).
-fn disc_centres(cells: &[usize], nu: usize, cell: f64, radius: f64) -> Vec<(f64, f64)> {
-    // Chamfer (3-4) distance transform over the cluster's bounding box.
+/// Centres (from the start of line 0) of items of `size` along a line of
+/// `cell`-wide places, each with `counts` cells of `full` across; a place
+/// is filled from a third full, and the end places count by how full they
+/// are, for an extent finer than a cell. n items over the
+/// filled extent E sit at a pitch of (E − size) / (n − 1), which holds for
+/// touching, spaced and overlapping (interleaved) neighbours alike; n is the
+/// fewest items whose footprints (give or take 1.5 cells of noise) explain
+/// 90 % of the filled places (fewer leave filled places between them; more
+/// would only overlap further).
+fn line_lattice(counts: &[usize], full: usize, cell: f64, size: f64) -> Vec<f64> {
+    let filled: Vec<bool> = counts.iter().map(|&n| n >= full.div_ceil(3)).collect();
+    let (Some(first), Some(last)) = (filled.iter().position(|&f| f), filled.iter().rposition(|&f| f)) else { return Vec::new() };
+    let fraction = |i: usize| (counts[i] as f64 / full.max(1) as f64).min(1.0);
+    let start = (first as f64 + 1.0 - fraction(first)) * cell;
+    let extent = (last as f64 + fraction(last)) * cell - start;
+    let occupied: Vec<f64> = (first..=last).filter(|&i| filled[i]).map(|i| i as f64 * cell + cell / 2.0).collect();
+    let most = ((extent / (0.4 * size)).ceil() as usize).max(1) + 1;
+    let lattice = |n: usize| -> Vec<f64> {
+        let pitch = if n > 1 { (extent - size).max(0.0) / (n - 1) as f64 } else { 0.0 };
+        (0..n).map(|i| start + size.min(extent) / 2.0 + pitch * i as f64).collect()
+    };
+    for n in 1..most {
+        let centres = lattice(n);
+        let explained = occupied.iter().filter(|&&x| centres.iter().any(|c| (x - c).abs() <= size / 2.0 + 1.5 * cell)).count();
+        if explained as f64 >= 0.9 * occupied.len() as f64 {
+            return centres;
+        }
+    }
+    lattice(most)
+}
+
+/// Centres of `count` touching discs of radius `radius` in a cluster.
+/// The cluster's outline is made of arcs of the outer discs: each outline
+/// cell votes for the places `radius` away (a Hough transform with the
+/// known radius), and the best-voted places at least 1.6 radii apart are the
+/// outer discs' centres. Discs inside the cluster (nested cans are
+/// surrounded by their neighbours, and their tops merge into one flat blob)
+/// take the places deep inside the cluster farthest from every centre found.
+fn disc_centres(cells: &[usize], nu: usize, cell: f64, radius: f64, count: usize) -> Vec<(f64, f64)> {
     let (umin, umax, wmin, wmax) = cell_bounds(cells, nu);
     let (bw, bh) = (umax - umin + 3, wmax - wmin + 3);
-    const FAR: u32 = u32::MAX / 4;
-    let mut d = vec![0u32; bw * bh];
+    let mut inside = vec![false; bw * bh];
     for &c in cells {
-        d[(c / nu - wmin + 1) * bw + (c % nu - umin + 1)] = FAR;
+        inside[(c / nu - wmin + 1) * bw + (c % nu - umin + 1)] = true;
     }
+    // Chamfer (3-4) distance to the outline.
+    const FAR: u32 = u32::MAX / 4;
+    let mut d: Vec<u32> = inside.iter().map(|&i| if i { FAR } else { 0 }).collect();
     for y in 1..bh - 1 {
         for x in 1..bw - 1 {
             let i = y * bw + x;
@@ -526,19 +579,89 @@ fn disc_centres(cells: &[usize], nu: usize, cell: f64, radius: f64) -> Vec<(f64,
             }
         }
     }
-    let r_cells = radius / cell;
-    let depth = |i: usize| f64::from(d[i]) / 3.0;
-    let mut candidates: Vec<usize> = (0..d.len()).filter(|&i| depth(i) >= 0.6 * r_cells).collect();
-    candidates.sort_by(|&a, &b| d[b].cmp(&d[a]).then(a.cmp(&b)));
-    let min_apart = 1.5 * r_cells;
+    let r = radius / cell;
+    let deep = |i: usize| f64::from(d[i]) / 3.0 >= 0.6 * r;
+    // Hough votes of the outline cells.
+    let reach = r.ceil() as i64 + 1;
+    let ring: Vec<(i64, i64)> = (-reach..=reach)
+        .flat_map(|dy| (-reach..=reach).map(move |dx| (dx, dy)))
+        .filter(|&(dx, dy)| (((dx * dx + dy * dy) as f64).sqrt() - r).abs() <= 0.5)
+        .collect();
+    let mut votes = vec![0u32; bw * bh];
+    for y in 1..bh - 1 {
+        for x in 1..bw - 1 {
+            let i = y * bw + x;
+            let outline = inside[i] && (!inside[i - 1] || !inside[i + 1] || !inside[i - bw] || !inside[i + bw]);
+            if !outline {
+                continue;
+            }
+            for &(dx, dy) in &ring {
+                let (tx, ty) = (x as i64 + dx, y as i64 + dy);
+                if tx >= 0 && ty >= 0 && (tx as usize) < bw && (ty as usize) < bh {
+                    votes[ty as usize * bw + tx as usize] += 1;
+                }
+            }
+        }
+    }
+    let min_apart = 1.6 * r;
+    let apart = |picked: &[(f64, f64)], x: f64, y: f64| picked.iter().map(|(px, py)| (px - x).hypot(py - y)).fold(f64::INFINITY, f64::min);
+    let mut candidates: Vec<usize> = (0..d.len()).filter(|&i| inside[i] && deep(i)).collect();
+    candidates.sort_by(|&a, &b| votes[b].cmp(&votes[a]).then(d[b].cmp(&d[a])).then(a.cmp(&b)));
+    // An outer disc shows at least a fifth of its circumference.
+    let enough = (0.2 * ring.len() as f64) as u32;
     let mut picked: Vec<(f64, f64)> = Vec::new();
-    for i in candidates {
+    for &i in &candidates {
+        if picked.len() >= count || votes[i] < enough {
+            break;
+        }
         let (x, y) = ((i % bw) as f64, (i / bw) as f64);
-        if picked.iter().all(|(px, py)| (px - x).hypot(py - y) >= min_apart) {
+        if apart(&picked, x, y) >= min_apart {
             picked.push((x, y));
         }
     }
+    while picked.len() < count {
+        let best = candidates
+            .iter()
+            .map(|&i| (i, apart(&picked, (i % bw) as f64, (i / bw) as f64)))
+            .filter(|&(_, a)| a >= min_apart)
+            .max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0)));
+        match best {
+            Some((i, _)) => picked.push(((i % bw) as f64, (i / bw) as f64)),
+            None => break,
+        }
+    }
     picked.into_iter().map(|(x, y)| ((x - 1.0 + umin as f64) * cell + cell / 2.0, (y - 1.0 + wmin as f64) * cell + cell / 2.0)).collect()
+}
+
+/// Fits discs of the known `radius` to the top cells: each centre moves
+/// to the mean of the top cells within `radius` of it (a flat-kernel mean
+/// shift), which settles on a disc's centre when its neighbours' tops lie
+/// outside the window, as touching or nested discs' do.
+fn disc_mean_shift(tops: &[usize], mut seeds: Vec<(f64, f64)>, centre: &dyn Fn(usize) -> (f64, f64), radius: f64) -> Vec<(f64, f64)> {
+    let r2 = radius * radius;
+    for s in seeds.iter_mut() {
+        for _ in 0..12 {
+            let (mut su, mut sw, mut n) = (0.0, 0.0, 0usize);
+            for &c in tops {
+                let (u, w) = centre(c);
+                if (u - s.0).powi(2) + (w - s.1).powi(2) <= r2 {
+                    su += u;
+                    sw += w;
+                    n += 1;
+                }
+            }
+            if n == 0 {
+                break;
+            }
+            let next = (su / n as f64, sw / n as f64);
+            let moved = (next.0 - s.0).hypot(next.1 - s.1);
+            *s = next;
+            if moved < 1e-4 {
+                break;
+            }
+        }
+    }
+    seeds
 }
 
 /// Lloyd steps: each cell goes to its nearest centre (if within
@@ -591,10 +714,7 @@ mod tests {
 
     /// Every true object has one found object within 1 cm at its stack level.
     fn assert_matches(found: &[PlacedObject], truth: &[(Point3<f64>, u8)]) {
-        assert_matches_within(found, truth, 0.01);
-    }
-
-    fn assert_matches_within(found: &[PlacedObject], truth: &[(Point3<f64>, u8)], tolerance_m: f64) {
+        let tolerance_m = 0.01;
         assert_eq!(found.len(), truth.len(), "found {found:?}");
         for (t, stack) in truth {
             let best = found
@@ -624,16 +744,18 @@ mod tests {
         task_case(3); // (1, 4, 1) tin cans, touching
     }
 
-    /// Off-grid cylinders (task 6, rows nested in each other's hollows):
-    /// every can found; centres are within 2 cm today, short of the 1 cm
-    /// target (BENCHMARKS.md).
+    /// Off-grid cylinders (rows nested in each other's hollows): the middle
+    /// can is surrounded on all sides and its top merges with theirs.
     #[test]
     fn off_grid_touching_cylinders_are_each_found() {
-        let task = table_ii().into_iter().find(|t| t.id == 6).unwrap();
-        let (scene, frame) = task_frame(&task, task.items(&task_shelf()), 1);
-        let found = perceive(&frame.cloud, Some(&frame.camera_in_base), Some(&task.product), &PerceptionConfig::default()).unwrap().objects;
-        let truth: Vec<_> = scene.objects.iter().map(|o| (scene.unit.shelf_frame(o.board) * Point3::new(o.x, o.y, o.z), o.stack)).collect();
-        assert_matches_within(&found, &truth, 0.02);
+        task_case(6); // tin cans
+        task_case(7); // soda cans
+    }
+
+    /// Interleaved soft packs: overlapping footprints in staggered rows.
+    #[test]
+    fn interleaved_bags_are_split_row_by_row() {
+        task_case(8);
     }
 
     #[test]

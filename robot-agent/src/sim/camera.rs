@@ -95,9 +95,9 @@ impl DepthCamera {
                     }
                     let solid = &solids[i as usize];
                     let limit = best.map_or(far * 1.5, |(t, _)| t);
-                    if let Some(hit) = solid.shape.cast_ray_and_get_normal(&solid.pose, &ray, limit, true) {
-                        if best.is_none_or(|(t, _)| hit.time_of_impact < t) {
-                            best = Some((hit.time_of_impact, hit.normal));
+                    if let Some((t, normal)) = cast(solid, &ray, limit) {
+                        if best.is_none_or(|(b, _)| t < b) {
+                            best = Some((t, normal));
                         }
                     }
                 }
@@ -115,6 +115,54 @@ impl DepthCamera {
         }
         Frame { cloud: OrganizedCloud { width: k.width, height: k.height, points }, camera_in_base: pose }
     }
+}
+
+/// The first hit of `ray` on `solid` within `limit`: time and normal.
+/// Cylinders are intersected in closed form: parry casts rays on them by
+/// GJK, whose tolerance puts rim hits millimetres outside the can, enough to
+/// bias perceived centres.
+fn cast(solid: &Solid, ray: &Ray, limit: f32) -> Option<(f32, Vector3<f32>)> {
+    match solid.shape.as_cylinder() {
+        Some(c) => cylinder_hit(c.half_height, c.radius, &solid.pose, ray, limit),
+        None => solid.shape.cast_ray_and_get_normal(&solid.pose, ray, limit, true).map(|h| (h.time_of_impact, h.normal)),
+    }
+}
+
+/// A ray against a solid cylinder with its axis along local y.
+fn cylinder_hit(half_height: f32, radius: f32, pose: &Isometry3<f32>, ray: &Ray, limit: f32) -> Option<(f32, Vector3<f32>)> {
+    let o = pose.inverse_transform_point(&ray.origin);
+    let d = pose.inverse_transform_vector(&ray.dir);
+    let mut best: Option<(f32, Vector3<f32>)> = None;
+    let mut consider = |t: f32, n: Vector3<f32>| {
+        if t >= 0.0 && t <= limit && best.is_none_or(|(b, _)| t < b) {
+            best = Some((t, n));
+        }
+    };
+    // The side: (o + t d) in x-z at distance `radius`, within the height.
+    let a = d.x * d.x + d.z * d.z;
+    if a > 1e-12 {
+        let b = 2.0 * (o.x * d.x + o.z * d.z);
+        let c = o.x * o.x + o.z * o.z - radius * radius;
+        let disc = b * b - 4.0 * a * c;
+        if disc >= 0.0 {
+            let t = (-b - disc.sqrt()) / (2.0 * a);
+            let p = o + d * t;
+            if p.y.abs() <= half_height {
+                consider(t, Vector3::new(p.x, 0.0, p.z) / radius);
+            }
+        }
+    }
+    // The caps.
+    if d.y.abs() > 1e-12 {
+        for (y, ny) in [(half_height, 1.0), (-half_height, -1.0)] {
+            let t = (y - o.y) / d.y;
+            let p = o + d * t;
+            if p.x * p.x + p.z * p.z <= radius * radius && d.y * ny < 0.0 {
+                consider(t, Vector3::new(0.0, ny, 0.0));
+            }
+        }
+    }
+    best.map(|(t, n)| (t, pose.rotation * n))
 }
 
 /// A standard normal draw (Box–Muller).
@@ -153,4 +201,35 @@ fn pixel_box(solid: &Solid, camera: &Isometry3<f64>, k: &Intrinsics) -> Option<(
     }
     let clamp = |x: f64, max: usize| (x.floor().max(0.0) as usize).min(max);
     Some((clamp(u0 - 1.0, k.width - 1), clamp(v0 - 1.0, k.height - 1), clamp(u1 + 1.0, k.width - 1), clamp(v1 + 1.0, k.height - 1)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::scene::ShelfUnit;
+    use protocol::{Product, Shape, ShelfGeometry};
+
+    /// Regression: parry's GJK ray cast put rim returns of cans up to 8 mm
+    /// outside the cylinder, which shifted every perceived can centre.
+    #[test]
+    fn cylinder_returns_lie_on_the_can() {
+        let can = Product::new("tin can", Shape::Cylinder, 0.075, 0.075, 0.11).unwrap();
+        let mut scene = Scene::new(ShelfUnit::gondola(&ShelfGeometry::default(), 1, 0.8, 0.7));
+        scene.place(&can, 0, 0.2, 0.1, 0.0);
+        let axis = scene.unit.shelf_frame(0) * Point3::new(0.2, 0.1, 0.0);
+        let head = HeadPose::looking_at(axis.coords, 0.38);
+        let camera = DepthCamera { noise: DepthNoise::none(), ..DepthCamera::head_camera(head) };
+        let frame = camera.capture(&scene, 1);
+        let on_can: Vec<Point3<f64>> = frame
+            .cloud
+            .valid()
+            .map(|p| frame.camera_in_base * Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
+            .filter(|p| p.z > axis.z + 0.005)
+            .collect();
+        assert!(on_can.len() > 1000, "{} points on the can", on_can.len());
+        for p in &on_can {
+            let r = (p.x - axis.x).hypot(p.y - axis.y);
+            assert!(r <= 0.0375 + 5e-4 && p.z <= axis.z + 0.11 + 5e-4, "a return off the can: r {r:.4}, z {:.4}", p.z - axis.z);
+        }
+    }
 }
