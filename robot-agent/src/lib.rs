@@ -27,6 +27,7 @@ pub mod error;
 pub mod executor;
 pub mod fetch;
 pub mod inference;
+pub mod motion;
 pub mod perception;
 pub mod process;
 pub mod sim;

@@ -101,6 +101,16 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Inverse kinematics of the Fetch arm on the TRAC-IK protocol: random
+    /// reachable poses, nominal seed, 1e-5 tolerance, 5 ms timeout.
+    BenchIk {
+        #[arg(long, default_value_t = 10_000)]
+        samples: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 fn main() -> std::process::ExitCode {
@@ -197,6 +207,16 @@ async fn run() -> anyhow::Result<()> {
         Cmd::BenchPerception { seed, repeats, json } => {
             anyhow::ensure!((1..=1000).contains(&repeats), "--repeats must be between 1 and 1000");
             let report = robot_agent::perception::bench::run(seed, repeats);
+            if json {
+                println!("{}", serde_json::to_string(&report)?);
+            } else {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            }
+            Ok(())
+        }
+        Cmd::BenchIk { samples, seed, json } => {
+            anyhow::ensure!((1..=10_000_000).contains(&samples), "--samples must be between 1 and 10,000,000");
+            let report = robot_agent::motion::bench::run(samples, seed);
             if json {
                 println!("{}", serde_json::to_string(&report)?);
             } else {

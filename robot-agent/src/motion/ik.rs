@@ -1,0 +1,207 @@
+//! Inverse kinematics of the Fetch arm with joint limits: damped least
+//! squares (Levenberg–Marquardt with an adaptive damping), joint limits
+//! enforced by clamping each step, and random restarts inside the limits
+//! when a descent stalls, until the tolerance is met or the time runs out.
+//! The first attempt starts from the caller's seed (a demonstration's joint
+//! angles), so nearby solutions come first.
+
+use std::time::{Duration, Instant};
+
+use nalgebra::{Isometry3, Matrix3, SMatrix, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use thiserror::Error;
+
+use super::kinematics::{forward_with_jacobian, joint_range, pose_error, ArmJoints, ARM_DOF, FETCH_ARM};
+
+/// Solver settings; the defaults are the benchmark protocol's (TRAC-IK's:
+/// 1e-5 tolerance, 5 ms timeout).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IkConfig {
+    /// Largest allowed component of the pose error (m and rad).
+    pub tolerance: f64,
+    pub timeout: Duration,
+    /// Steps before an attempt counts as stalled and restarts.
+    pub max_steps_per_attempt: usize,
+}
+
+impl Default for IkConfig {
+    fn default() -> Self {
+        IkConfig { tolerance: 1e-5, timeout: Duration::from_millis(5), max_steps_per_attempt: 40 }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum IkError {
+    #[error("no joint configuration within limits reaches the pose ({attempts} attempts in {elapsed_ms:.2} ms, best error {best_error:.2e})")]
+    NoSolution { attempts: usize, elapsed_ms: f64, best_error: f64 },
+}
+
+/// A solution and what it took.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IkSolution {
+    pub joints: ArmJoints,
+    pub attempts: usize,
+    pub steps: usize,
+}
+
+/// The joint-limited solver; owns the restart generator so runs are
+/// reproducible from its seed.
+#[derive(Debug, Clone)]
+pub struct IkSolver {
+    pub config: IkConfig,
+    rng: ChaCha8Rng,
+}
+
+impl IkSolver {
+    pub fn new(config: IkConfig, seed: u64) -> Self {
+        IkSolver { config, rng: ChaCha8Rng::seed_from_u64(seed) }
+    }
+
+    /// Joints placing `gripper_link` at `target` (in `torso_lift_link`).
+    pub fn solve(&mut self, target: &Isometry3<f64>, seed: &ArmJoints) -> Result<IkSolution, IkError> {
+        let start = Instant::now();
+        let target_r: Matrix3<f64> = *target.rotation.to_rotation_matrix().matrix();
+        let target_p: Vector3<f64> = target.translation.vector;
+        let mut q = clamp(*seed);
+        let (mut attempts, mut steps, mut best_error) = (1usize, 0usize, f64::INFINITY);
+        loop {
+            match self.descend(&mut q, &target_r, &target_p, &mut steps) {
+                Ok(()) => return Ok(IkSolution { joints: wrap(q), attempts, steps }),
+                Err(error) => best_error = best_error.min(error),
+            }
+            if start.elapsed() >= self.config.timeout {
+                return Err(IkError::NoSolution { attempts, elapsed_ms: start.elapsed().as_secs_f64() * 1e3, best_error });
+            }
+            attempts += 1;
+            q = self.random_joints();
+        }
+    }
+
+    /// Joints drawn uniformly within the limits.
+    pub fn random_joints(&mut self) -> ArmJoints {
+        std::array::from_fn(|i| {
+            let (lo, hi) = joint_range(&FETCH_ARM[i]);
+            self.rng.random_range(lo..=hi)
+        })
+    }
+
+    /// One damped descent from `q`; Err(final error) when it stalls.
+    fn descend(&self, q: &mut ArmJoints, target_r: &Matrix3<f64>, target_p: &Vector3<f64>, steps: &mut usize) -> Result<(), f64> {
+        let (r, p, mut jacobian) = forward_with_jacobian(q);
+        let mut error = pose_error(&r, &p, target_r, target_p);
+        let mut norm = error.norm_squared();
+        let mut damping = 1e-4;
+        for _ in 0..self.config.max_steps_per_attempt {
+            if error.amax() <= self.config.tolerance {
+                return Ok(());
+            }
+            *steps += 1;
+            let jjt: SMatrix<f64, 6, 6> = jacobian * jacobian.transpose() + SMatrix::<f64, 6, 6>::identity() * damping;
+            let Some(cholesky) = jjt.cholesky() else {
+                damping *= 10.0;
+                continue;
+            };
+            let dq = jacobian.transpose() * cholesky.solve(&error);
+            let mut next = *q;
+            for i in 0..ARM_DOF {
+                next[i] += dq[i];
+            }
+            let next = clamp(next);
+            let (r, p, j) = forward_with_jacobian(&next);
+            let e = pose_error(&r, &p, target_r, target_p);
+            let n = e.norm_squared();
+            if n < norm {
+                *q = next;
+                error = e;
+                norm = n;
+                jacobian = j;
+                damping = (damping * 0.2).max(1e-9);
+            } else {
+                damping *= 8.0;
+                if damping > 1e2 {
+                    break;
+                }
+            }
+        }
+        if error.amax() <= self.config.tolerance {
+            Ok(())
+        } else {
+            Err(error.amax())
+        }
+    }
+}
+
+/// Limited joints clamped into their limits.
+pub fn clamp(mut q: ArmJoints) -> ArmJoints {
+    for (v, joint) in q.iter_mut().zip(&FETCH_ARM) {
+        if let Some((lo, hi)) = joint.limits {
+            *v = v.clamp(lo, hi);
+        }
+    }
+    q
+}
+
+/// Continuous joints wrapped into (−π, π].
+pub fn wrap(mut q: ArmJoints) -> ArmJoints {
+    use std::f64::consts::{PI, TAU};
+    for (v, joint) in q.iter_mut().zip(&FETCH_ARM) {
+        if joint.limits.is_none() {
+            *v = (*v + PI).rem_euclid(TAU) - PI;
+            if *v <= -PI {
+                *v += TAU;
+            }
+        }
+    }
+    q
+}
+
+/// The nominal seed of the benchmark protocol: the middle of each range.
+pub fn nominal_joints() -> ArmJoints {
+    std::array::from_fn(|i| {
+        let (lo, hi) = joint_range(&FETCH_ARM[i]);
+        (lo + hi) / 2.0
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::motion::kinematics::forward;
+
+    #[test]
+    fn solutions_reach_the_pose_within_limits() {
+        let mut solver = IkSolver::new(IkConfig { timeout: Duration::from_millis(200), ..IkConfig::default() }, 1);
+        let mut sampler = IkSolver::new(IkConfig::default(), 2);
+        for _ in 0..200 {
+            let truth = sampler.random_joints();
+            let target = forward(&truth);
+            let s = solver.solve(&target, &nominal_joints()).expect("a reachable pose is solved");
+            let reached = forward(&s.joints);
+            assert!((reached.translation.vector - target.translation.vector).amax() <= 1e-5);
+            assert!(reached.rotation.angle_to(&target.rotation) <= 2e-5);
+            for (v, joint) in s.joints.iter().zip(&FETCH_ARM) {
+                let (lo, hi) = joint_range(joint);
+                assert!(*v >= lo - 1e-12 && *v <= hi + 1e-12, "{} = {v}", joint.name);
+            }
+        }
+    }
+
+    #[test]
+    fn an_unreachable_pose_is_an_error_not_a_hang() {
+        let mut solver = IkSolver::new(IkConfig::default(), 1);
+        let far = Isometry3::translation(3.0, 0.0, 0.0);
+        let t = Instant::now();
+        assert!(matches!(solver.solve(&far, &nominal_joints()), Err(IkError::NoSolution { .. })));
+        assert!(t.elapsed() < Duration::from_secs(2));
+    }
+
+    #[test]
+    fn a_seed_at_the_answer_returns_it() {
+        let q = [0.2, 0.3, -0.5, 1.0, 0.4, -0.6, 1.5];
+        let mut solver = IkSolver::new(IkConfig::default(), 1);
+        let s = solver.solve(&forward(&q), &q).unwrap();
+        assert_eq!((s.attempts, s.steps), (1, 0));
+        assert!(s.joints.iter().zip(&q).all(|(a, b)| (a - b).abs() < 1e-12), "{:?}", s.joints);
+    }
+}
