@@ -51,9 +51,14 @@ pub enum PerceptionError {
 /// Tunables, with the values the benchmark was measured with.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PerceptionConfig {
-    /// Workspace in the working frame (metres): min and max corners.
+    /// Workspace in `base_link` (metres), min and max corners, when the
+    /// camera pose is known.
     pub crop_min: [f32; 3],
     pub crop_max: [f32; 3],
+    /// Workspace in the support plane's frame (z up from the plane) when it
+    /// is not: the plane itself must stay in.
+    pub plane_crop_min: [f32; 3],
+    pub plane_crop_max: [f32; 3],
     /// Height histogram bin.
     pub bin_m: f32,
     /// Points a horizontal surface needs.
@@ -71,6 +76,8 @@ impl Default for PerceptionConfig {
         PerceptionConfig {
             crop_min: [0.1, -1.5, 0.05],
             crop_max: [2.0, 1.5, 2.2],
+            plane_crop_min: [-3.0, -3.0, -0.03],
+            plane_crop_max: [3.0, 3.0, 1.5],
             bin_m: 0.002,
             min_surface_points: 400,
             band_m: 0.006,
@@ -143,7 +150,7 @@ pub fn perceive(cloud: &OrganizedCloud, camera_in_base: Option<&Isometry3<f64>>,
     };
     let t = working_frame.cast::<f32>();
     // 2. Crop, transforming as we go.
-    let (lo, hi) = (config.crop_min, config.crop_max);
+    let (lo, hi) = if camera_in_base.is_some() { (config.crop_min, config.crop_max) } else { (config.plane_crop_min, config.plane_crop_max) };
     let mut points: Vec<[f32; 3]> = Vec::with_capacity(cloud.points.len() / 2);
     for p in &cloud.points {
         if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
@@ -178,8 +185,10 @@ pub fn perceive(cloud: &OrganizedCloud, camera_in_base: Option<&Isometry3<f64>>,
     Ok(Perception { surfaces, objects, product_height_m: product_height.unwrap_or(0.0), working_frame, points_in_workspace: points.len() })
 }
 
-/// A frame with z along the dominant plane's normal (towards the camera),
-/// origin on the plane below the camera, x along the camera's view.
+/// A frame with z along the dominant support plane's normal (towards the
+/// camera), origin on the plane below the camera, x across the board's
+/// front edge. The support plane is the largest one (RANSAC, 1 cm) facing
+/// up in the image: the camera is assumed to have little roll.
 fn dominant_plane_frame(cloud: &OrganizedCloud) -> Result<Isometry3<f64>, PerceptionError> {
     let valid: Vec<Vector3<f64>> = cloud.valid().step_by(7).map(|p| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))).collect();
     if valid.len() < 3 {
@@ -194,8 +203,18 @@ fn dominant_plane_frame(cloud: &OrganizedCloud) -> Result<Isometry3<f64>, Percep
         if n.norm() < 1e-9 {
             continue;
         }
-        let n = n.normalize();
-        let d = -n.dot(a);
+        let mut n = n.normalize();
+        let mut d = -n.dot(a);
+        if d < 0.0 {
+            n = -n;
+            d = -d;
+        }
+        // A support surface faces up in the image (optical −y), as it does
+        // for a head camera without roll; the product faces standing across
+        // the view do not.
+        if -n.y < 0.3 {
+            continue;
+        }
         let inliers = sample.iter().filter(|p| (n.dot(p) + d).abs() < 0.01).count();
         if best.as_ref().is_none_or(|(k, _, _)| inliers > *k) {
             best = Some((inliers, n, d));
@@ -219,7 +238,39 @@ fn dominant_plane_frame(cloud: &OrganizedCloud) -> Result<Isometry3<f64>, Percep
     // The plane point below the camera becomes the origin (height 0).
     let origin = -n * d;
     let plane_in_camera = Isometry3::from_parts(Translation3::from(origin), UnitQuaternion::from_rotation_matrix(&rotation));
-    Ok(plane_in_camera.inverse())
+    let camera_in_plane = plane_in_camera.inverse();
+    // Turn x to face the board's front edge: the direction in which the
+    // most plane points sit at the near end (a straight edge across it).
+    let on_plane: Vec<(f64, f64)> = valid
+        .iter()
+        .map(|p| camera_in_plane * Point3::from(*p))
+        .filter(|p| p.z.abs() < 0.01)
+        .map(|p| (p.x, p.y))
+        .collect();
+    let yaw = front_edge_yaw(&on_plane);
+    Ok(Isometry3::rotation(Vector3::z() * -yaw) * camera_in_plane)
+}
+
+/// The yaw (within ±60°) of the direction whose near end gathers the most
+/// points within 1 cm: a straight front edge lies across it.
+fn front_edge_yaw(points: &[(f64, f64)]) -> f64 {
+    if points.len() < 50 {
+        return 0.0;
+    }
+    let mut best = (0usize, 0.0f64);
+    for step in -60i32..=60 {
+        let yaw = f64::from(step).to_radians();
+        let (c, s) = (yaw.cos(), yaw.sin());
+        let mut along: Vec<f64> = points.iter().map(|(x, y)| x * c + y * s).collect();
+        let k = along.len() / 200;
+        let (_, near, _) = along.select_nth_unstable_by(k, f64::total_cmp);
+        let near = *near;
+        let count = along.iter().filter(|&&a| a < near + 0.01).count();
+        if count > best.0 {
+            best = (count, yaw);
+        }
+    }
+    best.1
 }
 
 fn find_surfaces(points: &[[f32; 3]], config: &PerceptionConfig) -> Vec<Surface> {
@@ -800,12 +851,27 @@ mod tests {
         assert!(matches!(perceive(&frame.cloud, Some(&frame.camera_in_base), Some(&huge), &config), Err(PerceptionError::ProductTooLarge { .. })));
     }
 
+    /// A recorded cloud comes in the camera frame: the support plane (not
+    /// the boxes' front faces) is found and turned to the board's edge, so
+    /// the layout comes out as on the shelf.
     #[test]
     fn without_a_camera_pose_the_support_plane_is_found() {
-        let task = &table_ii()[0];
-        let (_, frame) = task_frame(task, task.items(&task_shelf()), 2);
-        let p = perceive(&frame.cloud, None, Some(&task.product), &PerceptionConfig { crop_min: [-3.0, -3.0, -0.05], crop_max: [3.0, 3.0, 2.0], ..PerceptionConfig::default() }).unwrap();
-        assert!(p.surfaces[0].height_m.abs() < 0.005, "the board is the plane: {}", p.surfaces[0].height_m);
-        assert_eq!(p.objects.len(), 4, "{:?}", p.objects);
+        for id in [1u8, 4, 6] {
+            let task = table_ii().into_iter().find(|t| t.id == id).unwrap();
+            let (scene, frame) = task_frame(&task, task.items(&task_shelf()), 2);
+            let p = perceive(&frame.cloud, None, Some(&task.product), &PerceptionConfig::default()).unwrap();
+            assert!(p.surfaces[0].height_m.abs() < 0.005, "task {id}: the board is the plane: {}", p.surfaces[0].height_m);
+            assert_eq!(p.objects.len(), scene.objects.len(), "task {id}: {:?}", p.objects);
+            let pairs = |points: Vec<(f64, f64)>| {
+                let mut d: Vec<f64> = points.iter().enumerate().flat_map(|(i, a)| points[i + 1..].iter().map(move |b| (a.0 - b.0).hypot(a.1 - b.1))).collect();
+                d.sort_by(f64::total_cmp);
+                d
+            };
+            let found = pairs(p.objects.iter().map(|o| (o.x, o.y)).collect());
+            let truth = pairs(scene.objects.iter().map(|o| (o.x, o.y)).collect());
+            for (f, t) in found.iter().zip(&truth) {
+                assert!((f - t).abs() < 0.01, "task {id}: spacing {f:.4} against {t:.4}");
+            }
+        }
     }
 }
