@@ -101,6 +101,19 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Table II end to end in simulation: teach each task, execute it with
+    /// perception, inference, actions and motion, check the result.
+    BenchTasks {
+        #[arg(long, default_value_t = 20)]
+        runs: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Only this task (1–8).
+        #[arg(long)]
+        task: Option<u8>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Inverse kinematics of the Fetch arm on the TRAC-IK protocol: random
     /// reachable poses, nominal seed, 1e-5 tolerance, 5 ms timeout.
     BenchIk {
@@ -207,6 +220,17 @@ async fn run() -> anyhow::Result<()> {
         Cmd::BenchPerception { seed, repeats, json } => {
             anyhow::ensure!((1..=1000).contains(&repeats), "--repeats must be between 1 and 1000");
             let report = robot_agent::perception::bench::run(seed, repeats);
+            if json {
+                println!("{}", serde_json::to_string(&report)?);
+            } else {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            }
+            Ok(())
+        }
+        Cmd::BenchTasks { runs, seed, task, json } => {
+            anyhow::ensure!((1..=10_000).contains(&runs), "--runs must be between 1 and 10,000");
+            anyhow::ensure!(task.is_none_or(|t| (1..=8).contains(&t)), "--task must be between 1 and 8");
+            let report = robot_agent::motion::tasks_bench::run(runs, seed, task);
             if json {
                 println!("{}", serde_json::to_string(&report)?);
             } else {

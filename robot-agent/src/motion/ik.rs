@@ -78,6 +78,45 @@ impl IkSolver {
         }
     }
 
+    /// Up to `count` distinct solutions (the seeded one, then restarts),
+    /// those farthest from the joint limits first: a pose reached mid-range
+    /// leaves room for the moves that follow it.
+    pub fn solutions(&mut self, target: &Isometry3<f64>, seed: &ArmJoints, count: usize) -> Result<Vec<ArmJoints>, IkError> {
+        let first = self.solve(target, seed)?;
+        let mut found = vec![first.joints];
+        let start = Instant::now();
+        for _ in 1..count.max(1) * 2 {
+            if found.len() >= count || start.elapsed() >= self.config.timeout {
+                break;
+            }
+            let restart = self.random_joints();
+            if let Ok(s) = self.solve(target, &restart) {
+                let distinct = found.iter().all(|f| f.iter().zip(&s.joints).any(|(a, b)| (a - b).abs() > 0.2));
+                if distinct {
+                    found.push(s.joints);
+                }
+            }
+        }
+        found.sort_by(|a, b| limit_cost(a).total_cmp(&limit_cost(b)));
+        Ok(found)
+    }
+
+    /// Joints near `seed` placing the gripper at `target`: one long descent
+    /// from the seed, no restarts, for the small steps of a straight move
+    /// (a restart could land on another branch and swing the arm).
+    pub fn solve_near(&mut self, target: &Isometry3<f64>, seed: &ArmJoints) -> Result<IkSolution, IkError> {
+        let start = Instant::now();
+        let target_r: Matrix3<f64> = *target.rotation.to_rotation_matrix().matrix();
+        let target_p: Vector3<f64> = target.translation.vector;
+        let mut q = clamp(*seed);
+        let mut steps = 0;
+        let long = IkSolver { config: IkConfig { max_steps_per_attempt: self.config.max_steps_per_attempt * 5, ..self.config }, rng: self.rng.clone() };
+        match long.descend(&mut q, &target_r, &target_p, &mut steps) {
+            Ok(()) => Ok(IkSolution { joints: wrap_near(q, seed), attempts: 1, steps }),
+            Err(best_error) => Err(IkError::NoSolution { attempts: 1, elapsed_ms: start.elapsed().as_secs_f64() * 1e3, best_error }),
+        }
+    }
+
     /// Joints drawn uniformly within the limits.
     pub fn random_joints(&mut self) -> ArmJoints {
         std::array::from_fn(|i| {
@@ -151,6 +190,26 @@ pub fn wrap(mut q: ArmJoints) -> ArmJoints {
             if *v <= -PI {
                 *v += TAU;
             }
+        }
+    }
+    q
+}
+
+/// How close `q` is to its joint limits: the sum over the limited joints
+/// of the squared offset from mid-range, in half-ranges.
+pub fn limit_cost(q: &ArmJoints) -> f64 {
+    q.iter()
+        .zip(&FETCH_ARM)
+        .filter_map(|(v, j)| j.limits.map(|(lo, hi)| ((v - (lo + hi) / 2.0) / ((hi - lo) / 2.0)).powi(2)))
+        .sum()
+}
+
+/// Continuous joints turned by whole turns to lie nearest `reference`.
+pub fn wrap_near(mut q: ArmJoints, reference: &ArmJoints) -> ArmJoints {
+    use std::f64::consts::TAU;
+    for ((v, joint), r) in q.iter_mut().zip(&FETCH_ARM).zip(reference) {
+        if joint.limits.is_none() {
+            *v -= ((*v - r) / TAU).round() * TAU;
         }
     }
     q

@@ -5,8 +5,19 @@
 //! - [`kinematics`]: the torso and 7-DoF arm chain, forward kinematics and
 //!   the Jacobian.
 //! - [`ik`]: the joint-limited solver with restarts.
+//! - [`collision`]: the arm as convex shapes, checked with parry3d.
+//! - [`trajectory`]: time-parameterized joint trajectories.
+//! - [`driver`]: the [`driver::ArmDriver`] trait (the simulated Fetch is
+//!   in [`crate::sim::fetch`]).
+//! - [`execute`]: perceive, next slot, landmark-shifted actions, plan, run.
 //! - [`bench`]: `robot-agent bench-ik`, the TRAC-IK authors' protocol.
+//! - [`tasks_bench`]: `robot-agent bench-tasks`, Table II end to end.
 
 pub mod bench;
+pub mod collision;
+pub mod driver;
+pub mod execute;
 pub mod ik;
 pub mod kinematics;
+pub mod tasks_bench;
+pub mod trajectory;

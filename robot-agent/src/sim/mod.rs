@@ -11,6 +11,7 @@
 //! actions → Fetch IK and trajectories); the runtime and protocol stay.
 
 pub mod camera;
+pub mod fetch;
 pub mod scene;
 
 use std::collections::HashMap;

@@ -1,0 +1,228 @@
+//! Collision checks of the Fetch arm against the simulated world with
+//! parry3d. The arm is a few convex shapes in its link frames (upper arm,
+//! forearm and wrist as capsules, the gripper palm and fingers as boxes),
+//! tested against the shelf boards and the objects of the scene. A held
+//! object moves with the gripper and is checked too.
+//!
+//! The shapes are padded approximations of the Fetch links (their meshes
+//! in the URDF are for display): a few millimetres of margin make a pose
+//! that passes here safe on the real arm. Self-collision of the arm with
+//! the torso and base is not modelled; the shelf is in front of the robot
+//! and the actions keep the arm there.
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use parry3d::bounding_volume::BoundingVolume;
+use parry3d::query::intersection_test;
+use parry3d::shape::SharedShape;
+
+use super::kinematics::{frames, torso_in_base, ArmJoints, FETCH_ARM};
+use crate::sim::scene::{to_f32, Solid};
+
+/// Which part of the arm a shape belongs to (reported on contact).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ArmPart {
+    UpperArm,
+    Forearm,
+    Wrist,
+    Palm,
+    LeftFinger,
+    RightFinger,
+    HeldObject,
+}
+
+impl std::fmt::Display for ArmPart {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let name = match self {
+            ArmPart::UpperArm => "upper arm",
+            ArmPart::Forearm => "forearm",
+            ArmPart::Wrist => "wrist",
+            ArmPart::Palm => "gripper palm",
+            ArmPart::LeftFinger => "left finger",
+            ArmPart::RightFinger => "right finger",
+            ArmPart::HeldObject => "held object",
+        };
+        f.write_str(name)
+    }
+}
+
+/// What a shape is attached to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Attach {
+    /// The frame after arm joint `i` (0 = shoulder pan).
+    Link(usize),
+    Gripper,
+}
+
+struct PartShape {
+    part: ArmPart,
+    attach: Attach,
+    shape: SharedShape,
+    local: Isometry3<f32>,
+}
+
+/// Half the finger opening when fully open (each finger travels 5 cm; the
+/// fingers start 1.5 cm off the centre line).
+pub const FINGER_OPEN_HALF_M: f64 = 0.015425 + 0.05;
+/// Finger thickness (each finger's box is twice this half).
+pub const FINGER_HALF_THICKNESS_M: f64 = 0.007;
+
+/// Half the finger gap the gripper opens to around `product`: 12 mm of
+/// clearance each side, so releasing an item does not knock its touching
+/// neighbours.
+pub fn open_half_gap(product: &protocol::Product) -> f64 {
+    (product.width_m.min(product.depth_m) / 2.0 + 0.012).min(FINGER_OPEN_HALF_M)
+}
+
+/// The arm as convex shapes, with the fingers at `finger_half_gap_m` from
+/// the centre line.
+pub struct ArmBody {
+    parts: Vec<PartShape>,
+}
+
+impl ArmBody {
+    pub fn fetch(finger_half_gap_m: f64) -> Self {
+        let capsule = |length: f64, radius: f64| SharedShape::capsule(Point3::new(0.0, 0.0, 0.0), Point3::new(length as f32, 0.0, 0.0), radius as f32);
+        let upper = FETCH_ARM[2].origin[0] + FETCH_ARM[3].origin[0];
+        let fore = FETCH_ARM[4].origin[0] + FETCH_ARM[5].origin[0];
+        let wrist = FETCH_ARM[6].origin[0];
+        let g = finger_half_gap_m as f32;
+        let t = FINGER_HALF_THICKNESS_M as f32;
+        let finger = |side: f32| Isometry3::from_parts(Translation3::new(-0.005, side * (g + t), 0.0), UnitQuaternion::identity());
+        ArmBody {
+            parts: vec![
+                // The upper arm spans shoulder lift to elbow; the roll joint turns it about its own axis.
+                PartShape { part: ArmPart::UpperArm, attach: Attach::Link(1), shape: capsule(upper, 0.06), local: Isometry3::identity() },
+                PartShape { part: ArmPart::Forearm, attach: Attach::Link(3), shape: capsule(fore, 0.055), local: Isometry3::identity() },
+                // Stops short of the palm box, which covers the rest.
+                PartShape { part: ArmPart::Wrist, attach: Attach::Link(5), shape: capsule(wrist * 0.6, 0.05), local: Isometry3::identity() },
+                PartShape { part: ArmPart::Palm, attach: Attach::Gripper, shape: SharedShape::cuboid(0.045, 0.065, 0.035), local: Isometry3::translation(-0.1, 0.0, 0.0) },
+                PartShape { part: ArmPart::LeftFinger, attach: Attach::Gripper, shape: SharedShape::cuboid(0.05, t, 0.013), local: finger(1.0) },
+                PartShape { part: ArmPart::RightFinger, attach: Attach::Gripper, shape: SharedShape::cuboid(0.05, t, 0.013), local: finger(-1.0) },
+            ],
+        }
+    }
+}
+
+/// How far above a top-grasped item's centre the gripper holds it: the
+/// palm clear of its top, the fingertips clear of the board.
+pub fn top_grasp_offset(product: &protocol::Product) -> f64 {
+    (product.height_m / 2.0 - 0.06).max(0.05 - product.height_m / 2.0)
+}
+
+/// The pose (centre, square to the shelf) of an item the gripper at
+/// `gripper` closes on: at the grasp point for a side grasp, below it by
+/// [`top_grasp_offset`] when the gripper points down.
+pub fn grasped_item_pose(gripper: &Isometry3<f64>, product: &protocol::Product, square: &UnitQuaternion<f64>) -> Isometry3<f64> {
+    let down = (gripper.rotation * Vector3::x()).z < -0.7;
+    let offset = if down { top_grasp_offset(product) } else { 0.0 };
+    Isometry3::from_parts(Translation3::from(gripper.translation.vector - Vector3::z() * offset), *square)
+}
+
+/// What a held object looks like from the gripper.
+#[derive(Clone)]
+pub struct Held {
+    pub shape: SharedShape,
+    /// Its pose in `gripper_link`.
+    pub in_gripper: Isometry3<f32>,
+    /// Its index in the scene (skipped among the world's solids).
+    pub object: Option<usize>,
+}
+
+/// A contact found by a check.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Contact {
+    pub part: ArmPart,
+    /// The scene object hit, `None` for the shelf unit.
+    pub object: Option<usize>,
+}
+
+impl std::fmt::Display for Contact {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.object {
+            Some(i) => write!(f, "{} against object {i}", self.part),
+            None => write!(f, "{} against the shelf", self.part),
+        }
+    }
+}
+
+/// The world as the checks see it.
+pub struct CollisionWorld<'a> {
+    pub solids: &'a [Solid],
+    /// Scene objects the gripper may touch without it counting (the item
+    /// it just released and pushes).
+    pub allowed: Vec<usize>,
+    /// Scene objects the held item may press into: soft packs give way to
+    /// a soft pack placed overlapping them (interleaving).
+    pub yielding: Vec<usize>,
+}
+
+impl CollisionWorld<'_> {
+    /// The first contact of the arm at `q` (torso at `torso_lift_m`),
+    /// or `None` when it is free.
+    pub fn contact(&self, body: &ArmBody, held: Option<&Held>, torso_lift_m: f64, q: &ArmJoints) -> Option<Contact> {
+        let torso = torso_in_base(torso_lift_m);
+        let f = frames(q);
+        let pose_of = |attach: Attach| -> Isometry3<f32> {
+            let link = match attach {
+                Attach::Link(i) => f.links[i],
+                Attach::Gripper => f.gripper,
+            };
+            to_f32(&(torso * link))
+        };
+        let gripper = pose_of(Attach::Gripper);
+        let shapes = body.parts.iter().map(|p| (p.part, pose_of(p.attach) * p.local, &p.shape));
+        let held_shape = held.map(|h| (ArmPart::HeldObject, gripper * h.in_gripper, &h.shape));
+        for (part, pose, shape) in shapes.chain(held_shape) {
+            let aabb = shape.compute_aabb(&pose);
+            for solid in self.solids {
+                if let Some(i) = solid.object {
+                    if held.and_then(|h| h.object) == Some(i) {
+                        continue;
+                    }
+                    let finger = matches!(part, ArmPart::LeftFinger | ArmPart::RightFinger | ArmPart::Palm);
+                    if (finger && self.allowed.contains(&i)) || (part == ArmPart::HeldObject && self.yielding.contains(&i)) {
+                        continue;
+                    }
+                }
+                if !aabb.intersects(&solid.shape.compute_aabb(&solid.pose)) {
+                    continue;
+                }
+                if intersection_test(&pose, shape.as_ref(), &solid.pose, solid.shape.as_ref()).unwrap_or(true) {
+                    return Some(Contact { part, object: solid.object });
+                }
+            }
+        }
+        None
+    }
+
+    /// Checks the straight joint-space motion from `from` to `to` at steps
+    /// of at most `step_rad` on any joint; returns the fraction reached and
+    /// the contact at the first colliding configuration.
+    pub fn path_contact(&self, body: &ArmBody, held: Option<&Held>, torso_lift_m: f64, from: &ArmJoints, to: &ArmJoints, step_rad: f64) -> Option<(f64, Contact)> {
+        let largest = from.iter().zip(to).map(|(a, b)| (b - a).abs()).fold(0.0, f64::max);
+        let steps = ((largest / step_rad).ceil() as usize).max(1);
+        for k in 0..=steps {
+            let t = k as f64 / steps as f64;
+            let q: ArmJoints = std::array::from_fn(|i| from[i] + (to[i] - from[i]) * t);
+            if let Some(c) = self.contact(body, held, torso_lift_m, &q) {
+                return Some((t, c));
+            }
+        }
+        None
+    }
+}
+
+/// The gripper (`gripper_link`) pose in `base_link`.
+pub fn gripper_in_base(torso_lift_m: f64, q: &ArmJoints) -> Isometry3<f64> {
+    torso_in_base(torso_lift_m) * super::kinematics::forward(q)
+}
+
+/// Horizontal unit vector of a direction (for pushes).
+pub fn horizontal(v: Vector3<f64>) -> Vector3<f64> {
+    let h = Vector3::new(v.x, v.y, 0.0);
+    if h.norm() > 1e-9 {
+        h.normalize()
+    } else {
+        Vector3::zeros()
+    }
+}

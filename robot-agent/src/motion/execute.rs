@@ -1,0 +1,282 @@
+//! Executing a shelf program by demonstration (paper Sec. III-E/F): for
+//! each item, perceive the shelf (the perception pipeline on the head
+//! camera, not the simulator's truth), find the next empty slot of the goal
+//! arrangement, shift each demonstrated action to that slot's landmarks,
+//! keep the ones that are reachable (IK within limits, and a collision-free
+//! joint path through every pose), pick one at random (seeded), and run it
+//! through the driver as time-parameterized trajectories.
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use protocol::{Action, GripperState, Landmark, Product, Slot};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use thiserror::Error;
+
+use super::collision::{open_half_gap, ArmBody, CollisionWorld, Held};
+use super::driver::{ArmDriver, DriverError};
+use super::ik::{IkConfig, IkSolver};
+use super::kinematics::{torso_in_base, ArmJoints};
+use super::trajectory::time_parameterize;
+use crate::fetch::HeadPose;
+use crate::perception::{perceive, PerceptionConfig};
+use crate::sim::camera::DepthCamera;
+use crate::sim::fetch::SimulatedFetch;
+use crate::sim::scene::{product_shape, to_f32};
+
+/// Why an item could not be placed; names the slot.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum PlaceError {
+    #[error("slot (row {}, column {}, stack {}): no demonstrated action is reachable there ({reasons})", slot.row, slot.column, slot.stack)]
+    Unreachable { slot: Slot, reasons: String },
+    #[error("slot (row {}, column {}, stack {}): {error}", slot.row, slot.column, slot.stack)]
+    Driver { slot: Slot, error: DriverError },
+    #[error("perception failed: {0}")]
+    Perception(String),
+}
+
+/// A perceived object in board 0's shelf frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Seen {
+    pub x: f64,
+    pub y: f64,
+    pub stack: u8,
+}
+
+/// The torso lift that puts the shoulder 0.3 m above a board at
+/// `board_top_m`: the arm then reaches the front of the board with the
+/// gripper level and the back of a 40 cm board with the arm outstretched.
+pub fn torso_for_board(board_top_m: f64) -> f64 {
+    (board_top_m + 0.3 - 0.786).clamp(0.0, crate::fetch::TORSO_LIFT_RANGE.1)
+}
+
+/// Where the robot stands to work on `slot`: the unit's lateral offset
+/// that puts the slot just right of the shoulder.
+pub fn lateral_for_slot(width_m: f64, slot: &Slot) -> f64 {
+    slot.x - width_m / 2.0 - 0.05
+}
+
+/// Perceives board 0 of the fetch's scene with the head camera aimed at
+/// `look_at` (shelf frame).
+pub fn perceive_board(fetch: &SimulatedFetch, product: &Product, look_at: (f64, f64), seed: u64) -> Result<Vec<Seen>, PlaceError> {
+    let frame0 = fetch.scene.unit.shelf_frame(0);
+    let target = frame0 * Point3::new(look_at.0, look_at.1, 0.0);
+    let head = HeadPose::looking_at(target.coords, crate::perception::bench::PERCEIVE_TORSO_M);
+    let frame = DepthCamera::head_camera(head).capture(&fetch.scene, seed);
+    let p = perceive(&frame.cloud, Some(&frame.camera_in_base), Some(product), &PerceptionConfig::default()).map_err(|e| PlaceError::Perception(e.to_string()))?;
+    let inverse = frame0.inverse();
+    Ok(p
+        .objects
+        .iter()
+        .filter(|o| (o.position[2] - frame0.translation.z).abs() < 0.05 + f64::from(o.stack) * product.height_m)
+        .map(|o| {
+            let local = inverse * Point3::new(o.position[0], o.position[1], o.position[2]);
+            Seen { x: local.x, y: local.y, stack: o.stack }
+        })
+        .collect())
+}
+
+/// The perceived object filling `slot`, if any: the same stack level and
+/// within a third of the footprint.
+pub fn seen_at<'a>(seen: &'a [Seen], slot: &Slot, product: &Product) -> Option<&'a Seen> {
+    let reach = product.width_m.min(product.depth_m) / 3.0;
+    seen.iter().filter(|s| s.stack == slot.stack && (s.x - slot.x).hypot(s.y - slot.y) < reach).min_by(|a, b| (a.x - slot.x).hypot(a.y - slot.y).total_cmp(&(b.x - slot.x).hypot(b.y - slot.y)))
+}
+
+/// The first slot (in filling order) not yet filled whose support is there.
+pub fn next_empty<'a>(slots: &'a [Slot], seen: &[Seen], product: &Product) -> Option<&'a Slot> {
+    slots.iter().find(|s| seen_at(seen, s, product).is_none())
+}
+
+/// An action's poses in `base_link` for `slot`, or `None` when a landmark it
+/// needs (a neighbour) is not on the shelf.
+pub fn resolve(action: &Action, slot: &Slot, slots: &[Slot], seen: &[Seen], product: &Product, fetch: &SimulatedFetch) -> Option<Vec<(Isometry3<f64>, GripperState)>> {
+    let shelf = fetch.scene.unit.shelf_frame(0);
+    let at = |x: f64, y: f64, z: f64, theta: f64| shelf * Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta));
+    action
+        .steps
+        .iter()
+        .map(|step| {
+            let landmark = match step.landmark {
+                Landmark::PickStation => fetch.scene.pick_station,
+                Landmark::Shelf => at(slot.x, slot.y, slot.z, slot.theta),
+                Landmark::PlacedObject { row, column, stack } => {
+                    let (r, c, s) = (i16::from(slot.row) + i16::from(row), i16::from(slot.column) + i16::from(column), i16::from(slot.stack) + i16::from(stack));
+                    let neighbour = slots.iter().find(|n| i16::from(n.row) == r && i16::from(n.column) == c && i16::from(n.stack) == s)?;
+                    let o = seen_at(seen, neighbour, product)?;
+                    at(o.x, o.y, f64::from(o.stack) * product.height_m, neighbour.theta)
+                }
+            };
+            Some((landmark * step.pose, step.gripper))
+        })
+        .collect()
+}
+
+/// The joint plan of one action: per demonstrated pose, the joint
+/// waypoints that lead there and the gripper state once there.
+pub struct Plan {
+    pub segments: Vec<(Vec<ArmJoints>, GripperState)>,
+}
+
+/// Moves shorter than this between demonstrated poses follow a straight
+/// line in space (approaches, placements, pushes); longer ones are
+/// transits in joint space.
+const CARTESIAN_MOVE_M: f64 = 0.25;
+/// Spacing of the poses along a straight move.
+const CARTESIAN_STEP_M: f64 = 0.02;
+
+/// Plans `poses` from the fetch's current state; Err(reason) when a pose
+/// has no IK solution or a path collides.
+pub fn plan(fetch: &SimulatedFetch, ik: &mut IkSolver, poses: &[(Isometry3<f64>, GripperState)], product: &Product) -> Result<Plan, String> {
+    let torso = torso_in_base(fetch.torso_lift());
+    let inverse = torso.inverse();
+    let solids = fetch.scene.solids();
+    let world = CollisionWorld { solids: &solids, allowed: Vec::new(), yielding: fetch.yielding_to(product) };
+    let mut q = fetch.joints();
+    let mut gripper = GripperState::Open;
+    let mut held: Option<Held> = None;
+    let mut previous: Option<Isometry3<f64>> = None;
+    let mut segments = Vec::new();
+    for (k, (pose, state)) in poses.iter().enumerate() {
+        let targets: Vec<Isometry3<f64>> = match previous {
+            Some(from) if (pose.translation.vector - from.translation.vector).norm() < CARTESIAN_MOVE_M => {
+                let n = ((pose.translation.vector - from.translation.vector).norm() / CARTESIAN_STEP_M).ceil().max(1.0) as usize;
+                (1..=n).map(|i| from.lerp_slerp(pose, i as f64 / n as f64)).collect()
+            }
+            _ => vec![*pose],
+        };
+        let body = ArmBody::fetch(if gripper == GripperState::Open { open_half_gap(product) } else { product.width_m.min(product.depth_m) / 2.0 });
+        let chain = if targets.len() > 1 { straight_chain(ik, &inverse, &targets, &q, fetch.torso_lift()) } else { None };
+        let solutions: Vec<ArmJoints> = match chain {
+            Some(chain) => chain,
+            None if targets.len() > 1 => {
+                let end = ik.solve(&(inverse * pose), &q).map_err(|e| format!("pose {k}: {e}"))?;
+                if !follows_line(&q, &end.joints, previous.as_ref().expect("a straight move has a start"), pose, fetch.torso_lift()) {
+                    return Err(format!("pose {k}: no joint path follows the straight move"));
+                }
+                vec![end.joints]
+            }
+            None => transit(ik, &world, &body, held.as_ref(), fetch.torso_lift(), &q, &(inverse * pose)).map_err(|e| format!("pose {k}: {e}"))?,
+        };
+        let mut waypoints = Vec::with_capacity(solutions.len());
+        for joints in solutions {
+            let solution = super::ik::IkSolution { joints, attempts: 1, steps: 0 };
+            if let Some((t, contact)) = world.path_contact(&body, held.as_ref(), fetch.torso_lift(), &q, &solution.joints, 0.05) {
+                return Err(format!("path to pose {k} collides at {:.0} %: {contact}", t * 100.0));
+            }
+            q = solution.joints;
+            waypoints.push(q);
+        }
+        if gripper == GripperState::Open && *state == GripperState::Closed {
+            let shrunk = Product { width_m: product.width_m - 0.003, depth_m: product.depth_m - 0.003, height_m: product.height_m - 0.003, ..product.clone() };
+            let (shape, local) = product_shape(&shrunk);
+            let square = super::collision::grasped_item_pose(pose, product, &fetch.scene.unit.shelf_frame(0).rotation);
+            held = Some(Held { shape, in_gripper: to_f32(&(pose.inverse() * square)) * local, object: None });
+        } else if *state == GripperState::Open {
+            held = None;
+        }
+        gripper = *state;
+        previous = Some(*pose);
+        segments.push((waypoints, *state));
+    }
+    Ok(Plan { segments })
+}
+
+/// A collision-free joint path from `q` to some solution for `target`:
+/// straight to one of a few IK solutions (roomiest first), or by way of the
+/// tucked ready pose.
+fn transit(ik: &mut IkSolver, world: &CollisionWorld<'_>, body: &ArmBody, held: Option<&Held>, torso: f64, q: &ArmJoints, target: &Isometry3<f64>) -> Result<Vec<ArmJoints>, String> {
+    let candidates = ik.solutions(target, q, 6).map_err(|e| e.to_string())?;
+    let ready = crate::sim::fetch::READY_JOINTS;
+    let mut last = String::new();
+    for c in &candidates {
+        match world.path_contact(body, held, torso, q, c, 0.05) {
+            None => return Ok(vec![*c]),
+            Some((_, contact)) => last = contact.to_string(),
+        }
+    }
+    if world.path_contact(body, held, torso, q, &ready, 0.05).is_none() {
+        for c in &candidates {
+            match world.path_contact(body, held, torso, &ready, c, 0.05) {
+                None => return Ok(vec![ready, *c]),
+                Some((_, contact)) => last = contact.to_string(),
+            }
+        }
+    }
+    Err(format!("every joint path of {} solutions collides ({last})", candidates.len()))
+}
+
+/// Joints for each pose of a straight move, each a short descent from the
+/// one before; `None` when a step would leave the branch.
+fn straight_chain(ik: &mut IkSolver, inverse: &Isometry3<f64>, targets: &[Isometry3<f64>], start: &ArmJoints, _torso: f64) -> Option<Vec<ArmJoints>> {
+    let mut q = *start;
+    let mut out = Vec::with_capacity(targets.len());
+    for target in targets {
+        let s = ik.solve_near(&(inverse * target), &q).ok()?;
+        if s.joints.iter().zip(&q).any(|(a, b)| (a - b).abs() > 0.5) {
+            return None;
+        }
+        q = s.joints;
+        out.push(q);
+    }
+    Some(out)
+}
+
+/// Whether the straight joint path from `a` to `b` keeps the gripper
+/// within 1.5 cm of the straight line between the poses `from` and `to`.
+fn follows_line(a: &ArmJoints, b: &ArmJoints, from: &Isometry3<f64>, to: &Isometry3<f64>, torso: f64) -> bool {
+    let (p0, p1) = (from.translation.vector, to.translation.vector);
+    let line = p1 - p0;
+    (0..=10).all(|i| {
+        let t = f64::from(i) / 10.0;
+        let q: ArmJoints = std::array::from_fn(|j| a[j] + (b[j] - a[j]) * t);
+        let p = super::collision::gripper_in_base(torso, &q).translation.vector;
+        let along = if line.norm() > 1e-9 { ((p - p0).dot(&line) / line.norm_squared()).clamp(0.0, 1.0) } else { 0.0 };
+        (p - (p0 + line * along)).norm() <= 0.015
+    })
+}
+
+/// Fills `slot`: plans every action at it, picks a reachable one at
+/// random and executes it. Returns the chosen action's name and the
+/// seconds it took.
+pub fn place_one(fetch: &mut SimulatedFetch, ik: &mut IkSolver, rng: &mut ChaCha8Rng, actions: &[Action], slot: &Slot, slots: &[Slot], seen: &[Seen], product: &Product) -> Result<(String, f64), PlaceError> {
+    let mut reachable = Vec::new();
+    let mut reasons = Vec::new();
+    for action in actions {
+        let Some(poses) = resolve(action, slot, slots, seen, product, fetch) else {
+            reasons.push(format!("{}: a landmark is missing", action.name));
+            continue;
+        };
+        match plan(fetch, ik, &poses, product) {
+            Ok(p) => reachable.push((action.name.clone(), p)),
+            Err(reason) => reasons.push(format!("{}: {reason}", action.name)),
+        }
+    }
+    if reachable.is_empty() {
+        return Err(PlaceError::Unreachable { slot: *slot, reasons: reasons.join("; ") });
+    }
+    let (name, plan) = reachable.swap_remove(rng.random_range(0..reachable.len()));
+    let mut seconds = 0.0;
+    let driver_error = |error| PlaceError::Driver { slot: *slot, error };
+    for (index, (waypoints, state)) in plan.segments.iter().enumerate() {
+        tracing::trace!(segment = index, from = ?fetch.joints(), to = ?waypoints.last(), waypoints = waypoints.len(), "segment");
+        let mut path = vec![fetch.joints()];
+        path.extend(waypoints.iter().copied());
+        let trajectory = time_parameterize(&path, 0.6, 10);
+        seconds += fetch.follow(&trajectory).map_err(driver_error)?;
+        seconds += fetch.gripper(*state).map_err(driver_error)?;
+    }
+    // The arm stays where the action left it: the next action's transit
+    // starts there and is planned against the shelf as it is then.
+    fetch.end_action();
+    Ok((name, seconds))
+}
+
+/// The solver used for execution: the benchmark's settings with a longer
+/// budget (a pose that is reachable at all is found).
+pub fn execution_ik(seed: u64) -> IkSolver {
+    IkSolver::new(IkConfig { timeout: std::time::Duration::from_millis(20), ..IkConfig::default() }, seed)
+}
+
+pub fn rng(seed: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed)
+}
