@@ -64,13 +64,13 @@ struct PartShape {
 /// fingers start 1.5 cm off the centre line).
 pub const FINGER_OPEN_HALF_M: f64 = 0.015425 + 0.05;
 /// Finger thickness (each finger's box is twice this half).
-pub const FINGER_HALF_THICKNESS_M: f64 = 0.007;
+pub const FINGER_HALF_THICKNESS_M: f64 = 0.005;
 
-/// Half the finger gap the gripper opens to around `product`: 12 mm of
+/// Half the finger gap the gripper opens to around `product`: 5 mm of
 /// clearance each side, so releasing an item does not knock its touching
 /// neighbours.
 pub fn open_half_gap(product: &protocol::Product) -> f64 {
-    (product.width_m.min(product.depth_m) / 2.0 + 0.012).min(FINGER_OPEN_HALF_M)
+    (product.width_m.min(product.depth_m) / 2.0 + 0.005).min(FINGER_OPEN_HALF_M)
 }
 
 /// The arm as convex shapes, with the fingers at `finger_half_gap_m` from

@@ -43,10 +43,11 @@ pub struct Seen {
 }
 
 /// The torso lift that puts the shoulder 0.3 m above a board at
-/// `board_top_m`: the arm then reaches the front of the board with the
-/// gripper level and the back of a 40 cm board with the arm outstretched.
-pub fn torso_for_board(board_top_m: f64) -> f64 {
-    (board_top_m + 0.3 - 0.786).clamp(0.0, crate::fetch::TORSO_LIFT_RANGE.1)
+/// `board_top_m` (more for tall products, which are held higher): the arm
+/// then reaches the front of the board with the gripper level and the back
+/// of a 40 cm board with the arm outstretched.
+pub fn torso_for_board(board_top_m: f64, product: &Product) -> f64 {
+    (board_top_m + 0.3 - 0.786 + (product.height_m - 0.15).max(0.0)).clamp(0.0, crate::fetch::TORSO_LIFT_RANGE.1)
 }
 
 /// Where the robot stands to work on `slot`: the unit's lateral offset
@@ -235,10 +236,20 @@ fn follows_line(a: &ArmJoints, b: &ArmJoints, from: &Isometry3<f64>, to: &Isomet
     })
 }
 
+/// What one placement works from: the program's actions and product, the
+/// goal's slots and what perception saw.
+pub struct PlaceContext<'a> {
+    pub actions: &'a [Action],
+    pub product: &'a Product,
+    pub slots: &'a [Slot],
+    pub seen: &'a [Seen],
+}
+
 /// Fills `slot`: plans every action at it, picks a reachable one at
 /// random and executes it. Returns the chosen action's name and the
 /// seconds it took.
-pub fn place_one(fetch: &mut SimulatedFetch, ik: &mut IkSolver, rng: &mut ChaCha8Rng, actions: &[Action], slot: &Slot, slots: &[Slot], seen: &[Seen], product: &Product) -> Result<(String, f64), PlaceError> {
+pub fn place_one(fetch: &mut SimulatedFetch, ik: &mut IkSolver, rng: &mut ChaCha8Rng, context: &PlaceContext<'_>, slot: &Slot) -> Result<(String, f64), PlaceError> {
+    let PlaceContext { actions, product, slots, seen } = *context;
     let mut reachable = Vec::new();
     let mut reasons = Vec::new();
     for action in actions {
@@ -271,10 +282,11 @@ pub fn place_one(fetch: &mut SimulatedFetch, ik: &mut IkSolver, rng: &mut ChaCha
     Ok((name, seconds))
 }
 
-/// The solver used for execution: the benchmark's settings with a longer
-/// budget (a pose that is reachable at all is found).
+/// The solver used for execution: the benchmark's tolerance with a budget
+/// of attempts, not time (1,000 restarts find a reachable pose; the time
+/// limit only guards against a stall), so plans are the same in any build.
 pub fn execution_ik(seed: u64) -> IkSolver {
-    IkSolver::new(IkConfig { timeout: std::time::Duration::from_millis(20), ..IkConfig::default() }, seed)
+    IkSolver::new(IkConfig { timeout: std::time::Duration::from_secs(2), max_attempts: Some(1000), ..IkConfig::default() }, seed)
 }
 
 pub fn rng(seed: u64) -> ChaCha8Rng {

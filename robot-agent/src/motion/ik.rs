@@ -23,11 +23,15 @@ pub struct IkConfig {
     pub timeout: Duration,
     /// Steps before an attempt counts as stalled and restarts.
     pub max_steps_per_attempt: usize,
+    /// A cap on attempts besides the timeout: execution uses it so that
+    /// what is reachable does not depend on how fast the machine (or the
+    /// build) is.
+    pub max_attempts: Option<usize>,
 }
 
 impl Default for IkConfig {
     fn default() -> Self {
-        IkConfig { tolerance: 1e-5, timeout: Duration::from_millis(5), max_steps_per_attempt: 40 }
+        IkConfig { tolerance: 1e-5, timeout: Duration::from_millis(5), max_steps_per_attempt: 40, max_attempts: None }
     }
 }
 
@@ -70,7 +74,7 @@ impl IkSolver {
                 Ok(()) => return Ok(IkSolution { joints: wrap(q), attempts, steps }),
                 Err(error) => best_error = best_error.min(error),
             }
-            if start.elapsed() >= self.config.timeout {
+            if start.elapsed() >= self.config.timeout || self.config.max_attempts.is_some_and(|m| attempts >= m) {
                 return Err(IkError::NoSolution { attempts, elapsed_ms: start.elapsed().as_secs_f64() * 1e3, best_error });
             }
             attempts += 1;
@@ -86,7 +90,7 @@ impl IkSolver {
         let mut found = vec![first.joints];
         let start = Instant::now();
         for _ in 1..count.max(1) * 2 {
-            if found.len() >= count || start.elapsed() >= self.config.timeout {
+            if found.len() >= count || (self.config.max_attempts.is_none() && start.elapsed() >= self.config.timeout) {
                 break;
             }
             let restart = self.random_joints();

@@ -17,7 +17,7 @@ use serde::Serialize;
 
 use super::collision::{open_half_gap, top_grasp_offset, FINGER_HALF_THICKNESS_M};
 use super::driver::ArmDriver;
-use super::execute::{execution_ik, lateral_for_slot, next_empty, perceive_board, place_one, rng, seen_at, torso_for_board, PlaceError, Seen};
+use super::execute::{execution_ik, lateral_for_slot, next_empty, perceive_board, place_one, rng, seen_at, torso_for_board, PlaceContext, PlaceError, Seen};
 use crate::inference::prior::{Prior, PriorParams};
 use crate::inference::session::TeachingSession;
 use crate::inference::space::HypothesisSpace;
@@ -125,6 +125,12 @@ pub fn demonstrated_actions(task: &BenchmarkTask, goal: &Arrangement, shelf_yaw:
         Grasp::Side => (0.0, -0.12, 0.0),
         Grasp::Top { .. } => (0.0, 0.0, 0.10),
     };
+    // Where the item waits in front of its slot: side grasps hold it
+    // further out, clear of the board's edge with the fingers around it.
+    let front = match grasp {
+        Grasp::Side => -0.12,
+        Grasp::Top { .. } => -0.07,
+    };
     let pick = vec![
         step(Landmark::PickStation, at_station(approach.0, approach.1, lift + approach.2), GripperState::Open),
         step(Landmark::PickStation, at_station(0.0, 0.0, lift), GripperState::Closed),
@@ -145,12 +151,16 @@ pub fn demonstrated_actions(task: &BenchmarkTask, goal: &Arrangement, shelf_yaw:
         steps
     };
     let mut place_front = pick.clone();
-    place_front.extend([step(Landmark::Shelf, at(0.0, -0.12, z + 0.02), GripperState::Closed), step(Landmark::Shelf, at(0.0, 0.0, z), GripperState::Open)]);
+    place_front.extend([step(Landmark::Shelf, at(0.0, front, z + 0.02), GripperState::Closed), step(Landmark::Shelf, at(0.0, 0.0, z), GripperState::Open)]);
     place_front.extend(leave(Landmark::Shelf, 0.0));
     let mut actions = vec![Action { name: "pick, place from the front".into(), primitives: vec![Primitive::Pick, Primitive::PlaceFront], steps: place_front }];
     if task.primitives.contains(&Primitive::PlaceTop) {
         let mut place_top = pick.clone();
-        place_top.extend([step(Landmark::Shelf, at(0.0, 0.0, z + 0.08), GripperState::Closed), step(Landmark::Shelf, at(0.0, 0.0, z), GripperState::Open)]);
+        place_top.extend([
+            step(Landmark::Shelf, at(0.0, front, z + 0.08), GripperState::Closed),
+            step(Landmark::Shelf, at(0.0, 0.0, z + 0.08), GripperState::Closed),
+            step(Landmark::Shelf, at(0.0, 0.0, z), GripperState::Open),
+        ]);
         place_top.extend(leave(Landmark::Shelf, 0.0));
         actions = vec![Action { name: "pick, place from the top".into(), primitives: vec![Primitive::Pick, Primitive::PlaceTop], steps: place_top }];
     }
@@ -171,7 +181,7 @@ pub fn demonstrated_actions(task: &BenchmarkTask, goal: &Arrangement, shelf_yaw:
             Grasp::Top { .. } => 0.05,
         };
         let mut push = pick;
-        push.extend([step(left, at(short, -0.12, z + 0.02), GripperState::Closed), step(left, at(short, 0.0, z), GripperState::Open)]);
+        push.extend([step(left, at(short, front, z + 0.02), GripperState::Closed), step(left, at(short, 0.0, z), GripperState::Open)]);
         push.extend(leave(left, short));
         let closed = match grasp {
             Grasp::Side => GripperState::Open,
@@ -209,7 +219,9 @@ pub fn teach(task: &BenchmarkTask) -> Result<(Arrangement, ShelfGeometry), Strin
     // the next column, and one stacked on it: enough to see each gap.
     let first = slots[0];
     let shown: Vec<&Slot> = std::iter::once(&first)
-        .chain(slots.iter().find(|s| s.row != first.row && s.column == first.column && s.stack == 0))
+        // (In staggered layouts the next row's item is offset; the user
+        // specifies the rows instead.)
+        .chain(slots.iter().find(|s| task.goal.layout == protocol::Layout::Grid && s.row != first.row && s.column == first.column && s.stack == 0))
         .chain(slots.iter().find(|s| s.column != first.column && s.row == first.row && s.stack == 0))
         .chain(slots.iter().find(|s| s.stack == 1 && s.row == first.row && s.column == first.column))
         .collect();
@@ -266,7 +278,7 @@ pub fn run_task(task: &BenchmarkTask, seed: u64) -> Result<(usize, f64, f64), St
         let n = slots.len() as f64;
         slots.iter().fold((0.0, 0.0), |(a, b), s| (a + s.x / n, b + s.y / n))
     };
-    fetch.set_torso(torso_for_board(fetch.scene.unit.board_tops_m[0])).map_err(|e| e.to_string())?;
+    fetch.set_torso(torso_for_board(fetch.scene.unit.board_tops_m[0], &task.product)).map_err(|e| e.to_string())?;
     let look = |fetch: &SimulatedFetch, k: u64| -> Result<Vec<Seen>, String> { perceive_board(fetch, &task.product, centre, seed.wrapping_mul(31).wrapping_add(k)).map_err(|e| e.to_string()) };
     for k in 0..(slots.len() as u64 + 3) {
         // Perceive from in front of the arrangement, then work from in
@@ -278,7 +290,8 @@ pub fn run_task(task: &BenchmarkTask, seed: u64) -> Result<(usize, f64, f64), St
         let lateral = lateral_for_slot(fetch.scene.unit.width_m, &slot);
         fetch.simulated_s += (fetch.scene.unit.lateral_m - lateral).abs() / 0.5;
         fetch.scene.unit.lateral_m = lateral;
-        let (action, _) = place_one(&mut fetch, &mut ik, &mut choose, &actions, &slot, &slots, &seen, &task.product).map_err(|e: PlaceError| e.to_string())?;
+        let context = PlaceContext { actions: &actions, product: &task.product, slots: &slots, seen: &seen };
+        let (action, _) = place_one(&mut fetch, &mut ik, &mut choose, &context, &slot).map_err(|e: PlaceError| e.to_string())?;
         let truth: Vec<(f64, f64, u8)> = fetch.scene.objects.iter().map(|o| (o.x, o.y, o.stack)).collect();
         tracing::debug!(task = task.id, item = k, action, objects = ?truth, "placed");
     }
@@ -328,26 +341,96 @@ pub fn run(runs: usize, seed: u64, only: Option<u8>) -> TasksBenchReport {
     TasksBenchReport { tasks }
 }
 #[cfg(test)]
-mod probe {
+mod tests {
     use super::*;
-    use crate::motion::ik::nominal_joints;
+    use crate::motion::collision::{ArmBody, CollisionWorld, FINGER_OPEN_HALF_M};
+    use crate::motion::execute::execution_ik;
     use crate::motion::kinematics::torso_in_base;
+    use crate::sim::fetch::READY_JOINTS;
+
+    fn task(id: u8) -> BenchmarkTask {
+        table_ii().into_iter().find(|t| t.id == id).unwrap()
+    }
+
+    /// Perception, inference, landmark-shifted actions and motion, end to
+    /// end: four cans, 2 cm apart in depth.
     #[test]
-    fn probe_reach() {
-        let mut ik = crate::motion::execute::execution_ik(1);
-        for torso in [0.1, 0.15, 0.2, 0.25, 0.3] {
-            for d in [0.65, 0.7, 0.75] {
-                let mut row = format!("torso {torso} d {d}: ");
-                for (x, z) in [(d - 0.12, 0.88), (d - 0.12, 0.98), (d + 0.0375, 0.86), (d + 0.2, 0.86), (d + 0.32, 0.86), (d + 0.36, 0.86), (d + 0.32, 0.97), (d + 0.2, 1.1)] {
-                    for y in [0.0, -0.05, -0.1] {
-                        let pose = Isometry3::translation(x, y, z);
-                        let ok = ik.solve(&(torso_in_base(torso).inverse() * pose), &nominal_joints()).is_ok();
-                        row.push(if ok { '#' } else { '.' });
-                    }
-                    row.push(' ');
-                }
-                println!("{row}");
-            }
-        }
+    fn table_ii_task_1_runs_end_to_end() {
+        let (objects, error, seconds) = run_task(&task(1), 3).expect("task 1 succeeds");
+        assert_eq!(objects, 4);
+        assert!(error < 0.01 && seconds > 0.0, "{error} m, {seconds} s");
+    }
+
+    /// Touching cans: each is released short and pushed against its left
+    /// neighbour (found by perception), so pushes work in the simulator.
+    #[test]
+    fn touching_cans_are_pushed_into_place() {
+        let (objects, error, _) = run_task(&task(3), 5).expect("task 3 succeeds");
+        assert_eq!(objects, 4);
+        assert!(error < 0.01, "{error} m");
+    }
+
+    #[test]
+    fn the_ready_pose_is_clear_and_a_gripper_in_the_board_is_not() {
+        let scene = execution_scene();
+        let solids = scene.solids();
+        let world = CollisionWorld { solids: &solids, allowed: Vec::new(), yielding: Vec::new() };
+        let body = ArmBody::fetch(FINGER_OPEN_HALF_M);
+        assert_eq!(world.contact(&body, None, 0.3, &READY_JOINTS), None);
+        // The gripper 1 cm down into the board, pointing in.
+        let inside = scene.unit.shelf_frame(0) * Isometry3::from_parts(Translation3::new(0.5, 0.1, -0.01), Grasp::Side.rotation());
+        let q = execution_ik(1).solve(&(torso_in_base(0.3).inverse() * inside), &READY_JOINTS).expect("reachable").joints;
+        let contact = world.contact(&body, None, 0.3, &q).expect("inside the board");
+        assert_eq!(contact.object, None, "{contact}");
+    }
+
+    /// An item handed over at the station goes where the gripper takes it
+    /// and, released, settles on the board.
+    #[test]
+    fn a_grasped_item_follows_the_gripper_and_settles_on_release() {
+        use crate::motion::driver::ArmDriver;
+        use crate::motion::trajectory::time_parameterize;
+        let can = task(1).product;
+        let mut fetch = SimulatedFetch::new(execution_scene(), can.clone());
+        fetch.set_torso(0.3).unwrap();
+        let mut ik = execution_ik(2);
+        let torso = torso_in_base(0.3).inverse();
+        let station = Isometry3::from_parts(fetch.scene.pick_station.translation, fetch.scene.unit.shelf_frame(0).rotation * Grasp::Side.rotation());
+        let mut go = |fetch: &mut SimulatedFetch, target: &Isometry3<f64>| {
+            let q = ik.solve(&(torso * target), &fetch.joints()).unwrap().joints;
+            // Teleport-free: a real trajectory, but through free space here.
+            let t = time_parameterize(&[fetch.joints(), q], 1.0, 5);
+            fetch.scene.objects.is_empty().then_some(()).unwrap();
+            let _ = fetch.follow(&t);
+        };
+        go(&mut fetch, &station);
+        fetch.gripper(GripperState::Closed).unwrap();
+        assert!(fetch.holding());
+        let lateral = fetch.scene.unit.lateral_m;
+        let above = fetch.scene.unit.shelf_frame(0) * Isometry3::from_parts(Translation3::new(0.5 - lateral, 0.1, can.height_m / 2.0 + 0.01), Grasp::Side.rotation());
+        go(&mut fetch, &above);
+        fetch.gripper(GripperState::Open).unwrap();
+        assert!(!fetch.holding());
+        let placed = &fetch.scene.objects[0];
+        assert_eq!((placed.board, placed.stack, placed.z), (0, 0, 0.0));
+        assert!((placed.x - (0.5 - lateral)).abs() < 1e-6 && (placed.y - 0.1).abs() < 1e-6, "({}, {})", placed.x, placed.y);
+    }
+
+    /// A slot out of the arm's reach is an error naming the slot and why,
+    /// not a loop or a panic.
+    #[test]
+    fn an_unreachable_slot_names_the_slot_and_the_reason() {
+        let t = task(1);
+        let mut fetch = SimulatedFetch::new(execution_scene(), t.product.clone());
+        fetch.set_torso(0.3).unwrap();
+        let actions = demonstrated_actions(&t, &t.goal, &fetch.scene.unit.shelf_frame(0).rotation);
+        // The robot stands at the board's middle; the slot is at its far
+        // right corner, at the back: beyond the arm's reach.
+        let slot = Slot { row: 0, column: 9, stack: 0, x: 0.99, y: 0.39, z: 0.0, theta: 0.0 };
+        let context = PlaceContext { actions: &actions, product: &t.product, slots: &[slot], seen: &[] };
+        let error = crate::motion::execute::place_one(&mut fetch, &mut execution_ik(1), &mut crate::motion::execute::rng(1), &context, &slot).unwrap_err();
+        let text = error.to_string();
+        assert!(text.contains("row 0, column 9, stack 0") && text.contains("no demonstrated action is reachable"), "{text}");
+        assert!(fetch.scene.objects.is_empty());
     }
 }
