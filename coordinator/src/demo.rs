@@ -68,24 +68,21 @@ pub fn sample_programs() -> Vec<ShelfProgram> {
         taught_at_ms: now_ms(),
         parent_version: None,
     };
-    let pick_place = crate::teach::standard_actions();
+    let program = |id: &str, product: Product, goal: Arrangement| ShelfProgram {
+        id: ProgramId::new(id).expect("valid id"),
+        version: 1,
+        actions: crate::teach::standard_actions(&product, &goal),
+        product,
+        goal,
+        provenance: provenance.clone(),
+    };
     vec![
-        ShelfProgram {
-            id: ProgramId::new("tin-cans").expect("valid id"),
-            version: 1,
-            product: Product::new("tin can", Shape::Cylinder, 0.075, 0.075, 0.11).expect("valid product"),
-            goal: Arrangement { rows: Rows::FillDepth, columns: 3, stacks: 2, ..Arrangement::default() },
-            actions: pick_place.clone(),
-            provenance: provenance.clone(),
-        },
-        ShelfProgram {
-            id: ProgramId::new("cereal-boxes").expect("valid id"),
-            version: 1,
-            product: Product::new("cereal box", Shape::Box, 0.19, 0.07, 0.28).expect("valid product"),
-            goal: Arrangement { rows: Rows::Count(1), columns: 3, column_gap: Gap(0.01), label: LabelOrientation::Front, ..Arrangement::default() },
-            actions: pick_place,
-            provenance,
-        },
+        program("tin-cans", Product::new("tin can", Shape::Cylinder, 0.075, 0.075, 0.11).expect("valid product"), robot_agent::sim::demo_tin_cans()),
+        program(
+            "cereal-boxes",
+            Product::new("cereal box", Shape::Box, 0.19, 0.07, 0.28).expect("valid product"),
+            Arrangement { rows: Rows::Count(1), columns: 3, column_gap: Gap(0.01), label: LabelOrientation::Front, ..Arrangement::default() },
+        ),
     ]
 }
 
@@ -132,13 +129,13 @@ pub async fn run_demo(options: DemoOptions, shutdown: impl std::future::Future<O
         let store = StoreId::new(STORES[i % stores_used]).expect("valid id");
         let mut config = AgentConfig::new(robot, store, endpoints.clone());
         config.state_period = Duration::from_millis(250);
-        let sim = SimulatedRobot::new(Duration::from_secs_f64(options.seconds_per_item), world.clone());
+        let sim = SimulatedRobot::with_motion(Duration::from_secs_f64(options.seconds_per_item), world.clone(), i as u64 + 1);
         let mut stopped = agents_stopped.clone();
         agents.push(tokio::spawn(robot_agent::run(config, sim, async move {
             let _ = stopped.wait_for(|s| *s).await;
         })));
     }
-    println!("{} simulated robots in {} store(s) (simulated robots place items straight at their slots)", options.robots, stores_used);
+    println!("{} simulated robots in {} store(s): each perceives the shelf with its head camera and places items with its arm", options.robots, stores_used);
 
     let operator = transport::open_client(&endpoints).await?;
     let mut programs = Vec::new();

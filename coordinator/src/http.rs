@@ -797,7 +797,7 @@ async fn confirm(State(s): State<AppState>, Path(session): Path<u64>, body: Resu
         version: previous.as_ref().map_or(1, |p| p.version + 1),
         product: meta.product.clone(),
         goal,
-        actions: previous.as_ref().map_or_else(crate::teach::standard_actions, |p| p.actions.clone()),
+        actions: previous.as_ref().map_or_else(|| crate::teach::standard_actions(&meta.product, &goal), |p| p.actions.clone()),
         provenance: Provenance { robot: meta.robot.clone(), store: meta.store.clone(), taught_at_ms: now_ms(), parent_version: previous.as_ref().map(|p| p.version) },
     };
     let stored = match s.call(Request::UploadProgram(program)).await? {

@@ -14,8 +14,7 @@ use std::time::Duration;
 use protocol::keys::{Channel, RobotKey};
 use protocol::messages::coordinator_to_robot::TeachRequest;
 use protocol::messages::robot_to_coordinator::TeachReply;
-use nalgebra::{Isometry3, Translation3, UnitQuaternion};
-use protocol::{wire, Action, ActionStep, GripperState, Landmark, Primitive, Product, RobotId, ShelfGeometry, StoreId, TimestampMs};
+use protocol::{wire, Action, Product, RobotId, ShelfGeometry, StoreId, TimestampMs};
 
 /// Sessions the coordinator tracks at once (over all robots).
 pub const MAX_TRACKED: usize = 256;
@@ -113,24 +112,12 @@ impl Teaching {
     }
 }
 
-/// The fleet's standard action, demonstrated once and reused by programs
-/// taught from the dashboard (which teaches arrangements, not motions):
-/// pick from the station from above, carry, place from the front, retreat.
-/// A taught revision of a program keeps that program's own actions.
-pub fn standard_actions() -> Vec<Action> {
-    let pose = |x: f64, y: f64, z: f64| Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(0.0, std::f64::consts::FRAC_PI_2, 0.0));
-    let step = |landmark, p, gripper| ActionStep { landmark, pose: p, gripper };
-    // Pick from the station from above, carry, place from the front, retreat.
-    vec![Action {
-        name: "pick and place from front".into(),
-        primitives: vec![Primitive::Pick, Primitive::PlaceFront],
-        steps: vec![
-            step(Landmark::PickStation, pose(0.0, 0.0, 0.15), GripperState::Open),
-            step(Landmark::PickStation, pose(0.0, 0.0, 0.05), GripperState::Closed),
-            step(Landmark::PickStation, pose(0.0, 0.0, 0.20), GripperState::Closed),
-            step(Landmark::Shelf, pose(0.0, -0.15, 0.06), GripperState::Closed),
-            step(Landmark::Shelf, pose(0.0, 0.0, 0.06), GripperState::Open),
-            step(Landmark::Shelf, pose(0.0, -0.20, 0.06), GripperState::Open),
-        ],
-    }]
+/// The fleet's standard actions for `product` toward `goal`, demonstrated
+/// once and reused by programs taught from the dashboard (which teaches
+/// arrangements, not motions): pick from the station, place from the front
+/// (from the top for soft packs), and where the goal has columns, place
+/// short of the left neighbour and push against it. A taught revision of a
+/// program keeps that program's own actions.
+pub fn standard_actions(product: &Product, goal: &protocol::Arrangement) -> Vec<Action> {
+    robot_agent::motion::actions::standard_actions(product, goal, product.shape == protocol::Shape::SoftPack, goal.columns > 1)
 }

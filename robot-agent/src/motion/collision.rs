@@ -87,7 +87,8 @@ impl ArmBody {
         let wrist = FETCH_ARM[6].origin[0];
         let g = finger_half_gap_m as f32;
         let t = FINGER_HALF_THICKNESS_M as f32;
-        let finger = |side: f32| Isometry3::from_parts(Translation3::new(-0.005, side * (g + t), 0.0), UnitQuaternion::identity());
+        // Finger pads from the palm (6.5 cm behind the grasp centre) to 2.5 cm past it.
+        let finger = |side: f32| Isometry3::from_parts(Translation3::new(-0.02, side * (g + t), 0.0), UnitQuaternion::identity());
         ArmBody {
             parts: vec![
                 // The upper arm spans shoulder lift to elbow; the roll joint turns it about its own axis.
@@ -96,8 +97,8 @@ impl ArmBody {
                 // Stops short of the palm box, which covers the rest.
                 PartShape { part: ArmPart::Wrist, attach: Attach::Link(5), shape: capsule(wrist * 0.6, 0.05), local: Isometry3::identity() },
                 PartShape { part: ArmPart::Palm, attach: Attach::Gripper, shape: SharedShape::cuboid(0.045, 0.065, 0.035), local: Isometry3::translation(-0.1, 0.0, 0.0) },
-                PartShape { part: ArmPart::LeftFinger, attach: Attach::Gripper, shape: SharedShape::cuboid(0.05, t, 0.013), local: finger(1.0) },
-                PartShape { part: ArmPart::RightFinger, attach: Attach::Gripper, shape: SharedShape::cuboid(0.05, t, 0.013), local: finger(-1.0) },
+                PartShape { part: ArmPart::LeftFinger, attach: Attach::Gripper, shape: SharedShape::cuboid(0.045, t, 0.013), local: finger(1.0) },
+                PartShape { part: ArmPart::RightFinger, attach: Attach::Gripper, shape: SharedShape::cuboid(0.045, t, 0.013), local: finger(-1.0) },
             ],
         }
     }

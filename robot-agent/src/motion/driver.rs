@@ -29,6 +29,11 @@ pub trait ArmDriver {
     fn set_torso(&mut self, lift_m: f64) -> Result<f64, DriverError>;
     /// Follows `trajectory` from the current joints; returns seconds taken.
     fn follow(&mut self, trajectory: &JointTrajectory) -> Result<f64, DriverError>;
+    /// The gripper's last commanded state.
+    fn gripper_state(&self) -> GripperState;
+    /// Whether the closed gripper holds something (its fingers stopped on
+    /// an item rather than closing fully).
+    fn holding(&self) -> bool;
     /// Opens or closes the gripper; returns seconds taken.
     fn gripper(&mut self, state: GripperState) -> Result<f64, DriverError>;
 }

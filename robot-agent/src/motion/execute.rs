@@ -43,17 +43,47 @@ pub struct Seen {
 }
 
 /// The torso lift that puts the shoulder 0.3 m above a board at
-/// `board_top_m` (more for tall products, which are held higher): the arm
+/// `board_top_m` (more for tall products and stacks, which are held
+/// higher): the arm
 /// then reaches the front of the board with the gripper level and the back
 /// of a 40 cm board with the arm outstretched.
-pub fn torso_for_board(board_top_m: f64, product: &Product) -> f64 {
-    (board_top_m + 0.3 - 0.786 + (product.height_m - 0.15).max(0.0)).clamp(0.0, crate::fetch::TORSO_LIFT_RANGE.1)
+pub fn torso_for_board(board_top_m: f64, product: &Product, stacks: u8) -> f64 {
+    let tallest = product.height_m * f64::from(stacks.max(1));
+    (board_top_m + 0.3 - 0.786 + (tallest - 0.15).max(0.0)).clamp(0.0, crate::fetch::TORSO_LIFT_RANGE.1)
 }
 
 /// Where the robot stands to work on `slot`: the unit's lateral offset
 /// that puts the slot just right of the shoulder.
 pub fn lateral_for_slot(width_m: f64, slot: &Slot) -> f64 {
     slot.x - width_m / 2.0 - 0.05
+}
+
+/// How far from the board's front edge the robot perceives from, and
+/// stands for slots near the front.
+pub const STANDOFF_M: f64 = 0.70;
+
+/// Moves the robot (the unit, in `base_link`) to work on `slot`: beside
+/// it, and closer for slots deep in the shelf so they stay within 0.95 m of
+/// the base (the arm's comfortable reach at board height); returns the
+/// distance driven.
+pub fn stand_for_slot(unit: &mut crate::sim::scene::ShelfUnit, slot: &Slot) -> f64 {
+    let (lateral, distance) = (lateral_for_slot(unit.width_m, slot), (0.95 - slot.y).clamp(0.55, STANDOFF_M));
+    let driven = (unit.lateral_m - lateral).hypot(unit.distance_m - distance);
+    unit.lateral_m = lateral;
+    unit.distance_m = distance;
+    driven
+}
+
+/// Moves the robot to perceive the goal's slots: in front of their middle
+/// at the standoff distance; returns the distance driven.
+pub fn stand_to_perceive(unit: &mut crate::sim::scene::ShelfUnit, slots: &[Slot]) -> f64 {
+    let n = slots.len().max(1) as f64;
+    let x = slots.iter().map(|s| s.x).sum::<f64>() / n;
+    let lateral = lateral_for_slot(unit.width_m, &Slot { row: 0, column: 0, stack: 0, x, y: 0.0, z: 0.0, theta: 0.0 });
+    let driven = (unit.lateral_m - lateral).hypot(unit.distance_m - STANDOFF_M);
+    unit.lateral_m = lateral;
+    unit.distance_m = STANDOFF_M;
+    driven
 }
 
 /// Perceives board 0 of the fetch's scene with the head camera aimed at
@@ -268,18 +298,40 @@ pub fn place_one(fetch: &mut SimulatedFetch, ik: &mut IkSolver, rng: &mut ChaCha
     let (name, plan) = reachable.swap_remove(rng.random_range(0..reachable.len()));
     let mut seconds = 0.0;
     let driver_error = |error| PlaceError::Driver { slot: *slot, error };
+    let mut grasped = false;
     for (index, (waypoints, state)) in plan.segments.iter().enumerate() {
         tracing::trace!(segment = index, from = ?fetch.joints(), to = ?waypoints.last(), waypoints = waypoints.len(), "segment");
         let mut path = vec![fetch.joints()];
         path.extend(waypoints.iter().copied());
         let trajectory = time_parameterize(&path, 0.6, 10);
         seconds += fetch.follow(&trajectory).map_err(driver_error)?;
+        let closing = fetch.gripper_state() == GripperState::Open && *state == GripperState::Closed;
         seconds += fetch.gripper(*state).map_err(driver_error)?;
+        if closing && !grasped {
+            // The action's grasp (at the station) came up empty: stop
+            // rather than place nothing.
+            if !fetch.holding() {
+                return Err(driver_error(DriverError::NothingToGrasp));
+            }
+            grasped = true;
+        }
     }
     // The arm stays where the action left it: the next action's transit
     // starts there and is planned against the shelf as it is then.
     fetch.end_action();
     Ok((name, seconds))
+}
+
+/// The scene a robot works in at a shelf location of `shelf`'s size: a
+/// gondola with the board at 0.80 m and the next one at least 0.75 m above
+/// (room for top grasps), 0.70 m in front of the robot, and the pick
+/// station (the robot's tote, on a stand) just in front of it on the left.
+pub fn execution_scene(shelf: &protocol::ShelfGeometry) -> crate::sim::scene::Scene {
+    let mut unit = crate::sim::scene::ShelfUnit::gondola(shelf, 2, 0.80, 0.70);
+    unit.board_tops_m[1] = 0.80 + (shelf.clearance_m + 0.02).max(0.75);
+    let mut scene = crate::sim::scene::Scene::new(unit);
+    scene.pick_station = Isometry3::translation(0.60, 0.20, 0.88);
+    scene
 }
 
 /// The solver used for execution: the benchmark's tolerance with a budget

@@ -9,10 +9,12 @@
 //! - [`trajectory`]: time-parameterized joint trajectories.
 //! - [`driver`]: the [`driver::ArmDriver`] trait (the simulated Fetch is
 //!   in [`crate::sim::fetch`]).
+//! - [`actions`]: the standard demonstrated actions, landmark-relative.
 //! - [`execute`]: perceive, next slot, landmark-shifted actions, plan, run.
 //! - [`bench`]: `robot-agent bench-ik`, the TRAC-IK authors' protocol.
 //! - [`tasks_bench`]: `robot-agent bench-tasks`, Table II end to end.
 
+pub mod actions;
 pub mod bench;
 pub mod collision;
 pub mod driver;

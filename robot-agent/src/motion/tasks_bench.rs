@@ -10,20 +10,18 @@
 
 use std::sync::Arc;
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use protocol::teach::{GapClass, Parameter, Placement, RowClass, Value};
-use protocol::{Action, ActionStep, Arrangement, GripperState, Landmark, Primitive, Rows, ShelfGeometry, Slot};
+use protocol::{Action, Arrangement, Primitive, Rows, ShelfGeometry, Slot};
 use serde::Serialize;
 
-use super::collision::{open_half_gap, top_grasp_offset, FINGER_HALF_THICKNESS_M};
+use super::actions::standard_actions;
 use super::driver::ArmDriver;
-use super::execute::{execution_ik, lateral_for_slot, next_empty, perceive_board, place_one, rng, seen_at, torso_for_board, PlaceContext, PlaceError, Seen};
+use super::execute::{execution_scene, execution_ik, next_empty, stand_for_slot, stand_to_perceive, perceive_board, place_one, rng, seen_at, torso_for_board, PlaceContext, PlaceError, Seen};
 use crate::inference::prior::{Prior, PriorParams};
 use crate::inference::session::TeachingSession;
 use crate::inference::space::HypothesisSpace;
 use crate::sim::fetch::SimulatedFetch;
-use crate::sim::scene::{Scene, ShelfUnit};
-use crate::tasks::{table_ii, BenchmarkTask};
+use crate::tasks::{table_ii, task_shelf, BenchmarkTask};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct TaskReport {
@@ -44,158 +42,10 @@ pub struct TasksBenchReport {
     pub tasks: Vec<TaskReport>,
 }
 
-/// How the gripper holds the product: from the side (pointing into the
-/// shelf, fingers across the board) for round products, from the top
-/// (fingers across the narrower side of the footprint) for boxes and bags.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Grasp {
-    Side,
-    Top { fingers_along_depth: bool },
-}
-
-impl Grasp {
-    fn of(p: &protocol::Product) -> Self {
-        if p.shape.round() {
-            Grasp::Side
-        } else {
-            Grasp::Top { fingers_along_depth: p.depth_m <= p.width_m }
-        }
-    }
-
-    /// The gripper's orientation in the shelf's axes.
-    fn rotation(self) -> UnitQuaternion<f64> {
-        let (x, y) = match self {
-            Grasp::Side => (Vector3::y(), -Vector3::x()),
-            Grasp::Top { fingers_along_depth: true } => (-Vector3::z(), Vector3::y()),
-            Grasp::Top { fingers_along_depth: false } => (-Vector3::z(), Vector3::x()),
-        };
-        let m = nalgebra::Matrix3::from_columns(&[x, y, x.cross(&y)]);
-        UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(m))
-    }
-
-    /// Height of the gripper above the item's centre.
-    fn lift(self, p: &protocol::Product) -> f64 {
-        match self {
-            Grasp::Side => 0.0,
-            Grasp::Top { .. } => top_grasp_offset(p),
-        }
-    }
-
-    /// How far right of the item's right face the gripper's centre sits
-    /// when its left side (closed fingers, or the palm if it reaches down
-    /// beside the item) touches it.
-    fn push_reach(self, p: &protocol::Product) -> f64 {
-        let palm_beside = p.height_m > 0.105;
-        match self {
-            Grasp::Side => open_half_gap(p) + 2.0 * FINGER_HALF_THICKNESS_M,
-            Grasp::Top { fingers_along_depth: true } => if palm_beside { 0.035 } else { 0.013 },
-            Grasp::Top { fingers_along_depth: false } => if palm_beside { 0.065 } else { CLOSED_HALF_GAP_M + 2.0 * FINGER_HALF_THICKNESS_M },
-        }
-    }
-
-    /// How far left of the item's centre its open fingers reach (along the
-    /// board).
-    fn open_reach(self, p: &protocol::Product) -> f64 {
-        match self {
-            Grasp::Side | Grasp::Top { fingers_along_depth: false } => open_half_gap(p) + 2.0 * FINGER_HALF_THICKNESS_M,
-            Grasp::Top { fingers_along_depth: true } => 0.035,
-        }
-    }
-}
-
-/// Half the finger gap with the fingers closed on nothing.
-const CLOSED_HALF_GAP_M: f64 = 0.015425;
-
-/// The actions a user demonstrates for `task`: the pick from the station,
-/// then placing at the slot from the front (or from the top), and where
-/// Table II pushes, placing short of the left neighbour and pushing the item
-/// against it. Offsets are in the shelf's axes; the station's frame has the
-/// robot's, so its poses are turned by the shelf's yaw.
-pub fn demonstrated_actions(task: &BenchmarkTask, goal: &Arrangement, shelf_yaw: &UnitQuaternion<f64>) -> Vec<Action> {
-    let p = &task.product;
-    let grasp = Grasp::of(p);
-    let lift = grasp.lift(p);
-    let z = p.height_m / 2.0 + 0.004 + lift;
-    let rot = grasp.rotation();
-    let at = |x: f64, y: f64, z: f64| Isometry3::from_parts(Translation3::new(x, y, z), rot);
-    let at_station = |x: f64, y: f64, z: f64| Isometry3::from_parts(Translation3::from(shelf_yaw * Vector3::new(x, y, z)), shelf_yaw * rot);
-    let step = |landmark, pose, gripper| ActionStep { landmark, pose, gripper };
-    // Side grasps come in from the front, top grasps from above.
-    let approach = match grasp {
-        Grasp::Side => (0.0, -0.12, 0.0),
-        Grasp::Top { .. } => (0.0, 0.0, 0.10),
-    };
-    // Where the item waits in front of its slot: side grasps hold it
-    // further out, clear of the board's edge with the fingers around it.
-    let front = match grasp {
-        Grasp::Side => -0.12,
-        Grasp::Top { .. } => -0.07,
-    };
-    let pick = vec![
-        step(Landmark::PickStation, at_station(approach.0, approach.1, lift + approach.2), GripperState::Open),
-        step(Landmark::PickStation, at_station(0.0, 0.0, lift), GripperState::Closed),
-        step(Landmark::PickStation, at_station(0.0, 0.0, lift + 0.08), GripperState::Closed),
-    ];
-    // Clear of the item before backing out: side grasps slide out, top
-    // grasps rise until the fingertips clear its top.
-    let rise = match grasp {
-        Grasp::Side => 0.0,
-        Grasp::Top { .. } => p.height_m / 2.0 - lift + 0.055,
-    };
-    let leave = |landmark: Landmark, x: f64| {
-        let mut steps = Vec::new();
-        if rise > 0.0 {
-            steps.push(step(landmark, at(x, 0.0, z + rise), GripperState::Open));
-        }
-        steps.push(step(landmark, at(x, -0.12, z + rise + 0.02), GripperState::Open));
-        steps
-    };
-    let mut place_front = pick.clone();
-    place_front.extend([step(Landmark::Shelf, at(0.0, front, z + 0.02), GripperState::Closed), step(Landmark::Shelf, at(0.0, 0.0, z), GripperState::Open)]);
-    place_front.extend(leave(Landmark::Shelf, 0.0));
-    let mut actions = vec![Action { name: "pick, place from the front".into(), primitives: vec![Primitive::Pick, Primitive::PlaceFront], steps: place_front }];
-    if task.primitives.contains(&Primitive::PlaceTop) {
-        let mut place_top = pick.clone();
-        place_top.extend([
-            step(Landmark::Shelf, at(0.0, front, z + 0.08), GripperState::Closed),
-            step(Landmark::Shelf, at(0.0, 0.0, z + 0.08), GripperState::Closed),
-            step(Landmark::Shelf, at(0.0, 0.0, z), GripperState::Open),
-        ]);
-        place_top.extend(leave(Landmark::Shelf, 0.0));
-        actions = vec![Action { name: "pick, place from the top".into(), primitives: vec![Primitive::Pick, Primitive::PlaceTop], steps: place_top }];
-    }
-    if task.primitives.contains(&Primitive::PushLeft) {
-        // Relative to the left neighbour: released short of its goal, far
-        // enough for the opening fingers to clear the neighbour; then the
-        // closed gripper comes down on the item's right and pushes it left
-        // to its goal (touching: 4 mm past, into the stopped item, to be sure
-        // of the contact).
-        let pitch = p.width_m + f64::from(goal.column_gap.0.max(0.0));
-        let short = pitch + (grasp.open_reach(p) - p.width_m / 2.0 + 0.01).max(0.02);
-        let beside = p.width_m / 2.0 + grasp.push_reach(p);
-        let press = if goal.column_gap.is_touching() { 0.004 } else { 0.0 };
-        let left = Landmark::PlacedObject { row: 0, column: -1, stack: 0 };
-        // The push runs at the item's middle (side grasp) or low beside it.
-        let low = match grasp {
-            Grasp::Side => z,
-            Grasp::Top { .. } => 0.05,
-        };
-        let mut push = pick;
-        push.extend([step(left, at(short, front, z + 0.02), GripperState::Closed), step(left, at(short, 0.0, z), GripperState::Open)]);
-        push.extend(leave(left, short));
-        let closed = match grasp {
-            Grasp::Side => GripperState::Open,
-            Grasp::Top { .. } => GripperState::Closed,
-        };
-        push.extend([
-            step(left, at(short + beside + 0.01, -0.12, low + 0.02), closed),
-            step(left, at(short + beside + 0.01, 0.0, low), closed),
-            step(left, at(pitch + beside - press, 0.0, low), closed),
-            step(left, at(pitch + beside - press, -0.12, low + 0.02), closed),
-        ]);
-        actions.push(Action { name: "pick, place from the front, push left".into(), primitives: vec![Primitive::Pick, Primitive::PlaceFront, Primitive::PushLeft], steps: push });
-    }
-    actions
+/// The actions a user demonstrates for `task` (see
+/// [`standard_actions`]).
+pub fn demonstrated_actions(task: &BenchmarkTask, goal: &Arrangement) -> Vec<Action> {
+    standard_actions(&task.product, goal, task.primitives.contains(&Primitive::PlaceTop), task.primitives.contains(&Primitive::PushLeft))
 }
 
 /// A shelf as deep as `goal`'s rows need, so "rows to depth" (the
@@ -251,16 +101,8 @@ pub fn teach(task: &BenchmarkTask) -> Result<(Arrangement, ShelfGeometry), Strin
     Ok((goal, shelf))
 }
 
-/// The execution scene: a gondola with boards at 0.80 m and 1.55 m, 0.70 m
-/// in front of the robot, and the pick station (the robot's tote, on a
-/// stand) just in front of it on the left.
-pub fn execution_scene() -> Scene {
-    let mut unit = ShelfUnit::gondola(&crate::tasks::task_shelf(), 2, 0.80, 0.70);
-    unit.board_tops_m[1] = 1.55;
-    let mut scene = Scene::new(unit);
-    scene.pick_station = Isometry3::translation(0.60, 0.20, 0.88);
-    scene
-}
+/// The base's driving speed between stances (m/s).
+const BASE_SPEED: f64 = 0.5;
 
 /// One run: teach, execute to completion, check.
 pub fn run_task(task: &BenchmarkTask, seed: u64) -> Result<(usize, f64, f64), String> {
@@ -270,32 +112,30 @@ pub fn run_task(task: &BenchmarkTask, seed: u64) -> Result<(usize, f64, f64), St
     if slots.len() != truth.len() || slots.iter().zip(&truth).any(|(a, b)| (a.x - b.x).hypot(a.y - b.y) > 0.005 || a.stack != b.stack) {
         return Err(format!("taught {goal}, not the task's goal {}", task.goal));
     }
-    let mut fetch = SimulatedFetch::new(execution_scene(), task.product.clone());
-    let actions = demonstrated_actions(task, &goal, &fetch.scene.unit.shelf_frame(0).rotation);
+    let mut fetch = SimulatedFetch::new(execution_scene(&task_shelf()), task.product.clone());
+    let actions = demonstrated_actions(task, &goal);
     let mut ik = execution_ik(seed);
     let mut choose = rng(seed ^ 0xac7);
     let centre = {
         let n = slots.len() as f64;
         slots.iter().fold((0.0, 0.0), |(a, b), s| (a + s.x / n, b + s.y / n))
     };
-    fetch.set_torso(torso_for_board(fetch.scene.unit.board_tops_m[0], &task.product)).map_err(|e| e.to_string())?;
+    fetch.set_torso(torso_for_board(fetch.scene.unit.board_tops_m[0], &task.product, goal.stacks)).map_err(|e| e.to_string())?;
     let look = |fetch: &SimulatedFetch, k: u64| -> Result<Vec<Seen>, String> { perceive_board(fetch, &task.product, centre, seed.wrapping_mul(31).wrapping_add(k)).map_err(|e| e.to_string()) };
     for k in 0..(slots.len() as u64 + 3) {
         // Perceive from in front of the arrangement, then work from in
         // front of the slot.
-        fetch.scene.unit.lateral_m = lateral_for_slot(fetch.scene.unit.width_m, &Slot { x: centre.0, ..slots[0] });
+        fetch.simulated_s += stand_to_perceive(&mut fetch.scene.unit, &slots) / BASE_SPEED;
         let seen = look(&fetch, k)?;
         let Some(slot) = next_empty(&slots, &seen, &task.product).copied() else { break };
         tracing::debug!(task = task.id, item = k, row = slot.row, column = slot.column, stack = slot.stack, seen = ?seen, "next slot");
-        let lateral = lateral_for_slot(fetch.scene.unit.width_m, &slot);
-        fetch.simulated_s += (fetch.scene.unit.lateral_m - lateral).abs() / 0.5;
-        fetch.scene.unit.lateral_m = lateral;
+        fetch.simulated_s += stand_for_slot(&mut fetch.scene.unit, &slot) / BASE_SPEED;
         let context = PlaceContext { actions: &actions, product: &task.product, slots: &slots, seen: &seen };
         let (action, _) = place_one(&mut fetch, &mut ik, &mut choose, &context, &slot).map_err(|e: PlaceError| e.to_string())?;
         let truth: Vec<(f64, f64, u8)> = fetch.scene.objects.iter().map(|o| (o.x, o.y, o.stack)).collect();
         tracing::debug!(task = task.id, item = k, action, objects = ?truth, "placed");
     }
-    fetch.scene.unit.lateral_m = lateral_for_slot(fetch.scene.unit.width_m, &Slot { x: centre.0, ..slots[0] });
+    stand_to_perceive(&mut fetch.scene.unit, &slots);
     let seen = look(&fetch, 999)?;
     if !fetch.collisions.is_empty() {
         return Err(format!("collisions: {}", fetch.collisions.join("; ")));
@@ -343,6 +183,8 @@ pub fn run(runs: usize, seed: u64, only: Option<u8>) -> TasksBenchReport {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::{Isometry3, Translation3};
+    use protocol::GripperState;
     use crate::motion::collision::{ArmBody, CollisionWorld, FINGER_OPEN_HALF_M};
     use crate::motion::execute::execution_ik;
     use crate::motion::kinematics::torso_in_base;
@@ -372,13 +214,13 @@ mod tests {
 
     #[test]
     fn the_ready_pose_is_clear_and_a_gripper_in_the_board_is_not() {
-        let scene = execution_scene();
+        let scene = execution_scene(&task_shelf());
         let solids = scene.solids();
         let world = CollisionWorld { solids: &solids, allowed: Vec::new(), yielding: Vec::new() };
         let body = ArmBody::fetch(FINGER_OPEN_HALF_M);
         assert_eq!(world.contact(&body, None, 0.3, &READY_JOINTS), None);
         // The gripper 1 cm down into the board, pointing in.
-        let inside = scene.unit.shelf_frame(0) * Isometry3::from_parts(Translation3::new(0.5, 0.1, -0.01), Grasp::Side.rotation());
+        let inside = scene.unit.shelf_frame(0) * Isometry3::from_parts(Translation3::new(0.5, 0.1, -0.01), crate::motion::actions::Grasp::Side.rotation());
         let q = execution_ik(1).solve(&(torso_in_base(0.3).inverse() * inside), &READY_JOINTS).expect("reachable").joints;
         let contact = world.contact(&body, None, 0.3, &q).expect("inside the board");
         assert_eq!(contact.object, None, "{contact}");
@@ -391,11 +233,11 @@ mod tests {
         use crate::motion::driver::ArmDriver;
         use crate::motion::trajectory::time_parameterize;
         let can = task(1).product;
-        let mut fetch = SimulatedFetch::new(execution_scene(), can.clone());
+        let mut fetch = SimulatedFetch::new(execution_scene(&task_shelf()), can.clone());
         fetch.set_torso(0.3).unwrap();
         let mut ik = execution_ik(2);
         let torso = torso_in_base(0.3).inverse();
-        let station = Isometry3::from_parts(fetch.scene.pick_station.translation, fetch.scene.unit.shelf_frame(0).rotation * Grasp::Side.rotation());
+        let station = Isometry3::from_parts(fetch.scene.pick_station.translation, fetch.scene.unit.shelf_frame(0).rotation * crate::motion::actions::Grasp::Side.rotation());
         let mut go = |fetch: &mut SimulatedFetch, target: &Isometry3<f64>| {
             let q = ik.solve(&(torso * target), &fetch.joints()).unwrap().joints;
             // Teleport-free: a real trajectory, but through free space here.
@@ -407,7 +249,7 @@ mod tests {
         fetch.gripper(GripperState::Closed).unwrap();
         assert!(fetch.holding());
         let lateral = fetch.scene.unit.lateral_m;
-        let above = fetch.scene.unit.shelf_frame(0) * Isometry3::from_parts(Translation3::new(0.5 - lateral, 0.1, can.height_m / 2.0 + 0.01), Grasp::Side.rotation());
+        let above = fetch.scene.unit.shelf_frame(0) * Isometry3::from_parts(Translation3::new(0.5 - lateral, 0.1, can.height_m / 2.0 + 0.01), crate::motion::actions::Grasp::Side.rotation());
         go(&mut fetch, &above);
         fetch.gripper(GripperState::Open).unwrap();
         assert!(!fetch.holding());
@@ -421,9 +263,9 @@ mod tests {
     #[test]
     fn an_unreachable_slot_names_the_slot_and_the_reason() {
         let t = task(1);
-        let mut fetch = SimulatedFetch::new(execution_scene(), t.product.clone());
+        let mut fetch = SimulatedFetch::new(execution_scene(&task_shelf()), t.product.clone());
         fetch.set_torso(0.3).unwrap();
-        let actions = demonstrated_actions(&t, &t.goal, &fetch.scene.unit.shelf_frame(0).rotation);
+        let actions = demonstrated_actions(&t, &t.goal);
         // The robot stands at the board's middle; the slot is at its far
         // right corner, at the back: beyond the arm's reach.
         let slot = Slot { row: 0, column: 9, stack: 0, x: 0.99, y: 0.39, z: 0.0, theta: 0.0 };

@@ -52,9 +52,6 @@ impl SimulatedFetch {
         SimulatedFetch { scene, stock, torso: 0.3, q: READY_JOINTS, gripper: GripperState::Open, held: None, last_released: None, collisions: Vec::new(), simulated_s: 0.0 }
     }
 
-    pub fn holding(&self) -> bool {
-        self.held.is_some()
-    }
 
     /// Ends an action: the item it released is no longer the gripper's to
     /// push, so touching it from now on is a collision.
@@ -118,8 +115,41 @@ impl SimulatedFetch {
         }
         let (_, _, yaw) = local.rotation.euler_angles();
         self.scene.place(&item.product, board, x, y, yaw);
-        self.last_released = Some(self.scene.objects.len() - 1);
+        let i = self.scene.objects.len() - 1;
+        self.separate(i);
+        self.last_released = Some(i);
         Ok(())
+    }
+
+    /// A released item that would overlap a neighbour on its level is
+    /// pushed off it (solids do not interpenetrate; a soft pack gives way
+    /// instead, which interleaving relies on).
+    fn separate(&mut self, i: usize) {
+        if self.scene.objects[i].product.shape == Shape::SoftPack {
+            return;
+        }
+        for _ in 0..4 {
+            let me = self.scene.objects[i].clone();
+            let Some(other) = self.scene.objects.iter().enumerate().find(|(j, o)| *j != i && o.board == me.board && o.stack == me.stack && footprints_overlap(&me, o)).map(|(_, o)| o.clone()) else { return };
+            let (dx, dy) = (me.x - other.x, me.y - other.y);
+            let d = dx.hypot(dy).max(1e-9);
+            let round = matches!(me.product.shape, Shape::Cylinder | Shape::Cone) && matches!(other.product.shape, Shape::Cylinder | Shape::Cone);
+            let o = &mut self.scene.objects[i];
+            if round {
+                let overlap = (me.product.width_m + other.product.width_m) / 2.0 - d + 0.0005;
+                o.x += dx / d * overlap;
+                o.y += dy / d * overlap;
+            } else {
+                // Boxes: out along the axis of least overlap.
+                let ox = (me.product.width_m + other.product.width_m) / 2.0 - dx.abs() + 0.0005;
+                let oy = (me.product.depth_m + other.product.depth_m) / 2.0 - dy.abs() + 0.0005;
+                if ox < oy {
+                    o.x += ox * dx.signum();
+                } else {
+                    o.y += oy * dy.signum();
+                }
+            }
+        }
     }
 
     /// Slides objects the gripper moved into by the gripper's horizontal
@@ -142,33 +172,53 @@ impl SimulatedFetch {
         let o = &self.scene.objects[i];
         let frame = self.scene.unit.shelf_frame(o.board);
         let centre = frame * Point3::new(o.x, o.y, o.z);
-        if (centre.coords - to.translation.vector).dot(&step) <= 0.0 {
-            return; // moving away from it
+        // Only a gripper moving at the item pushes it (within 60° of the
+        // direction to its centre); sliding past it or backing off from it
+        // leaves it where it is.
+        let towards = Vector3::new(centre.x - to.translation.x, centre.y - to.translation.y, 0.0);
+        if towards.norm() < 1e-9 || towards.dot(&step) < 0.5 * towards.norm() * step.norm() {
+            return;
         }
-        let local_step = frame.inverse_transform_vector(&step);
-        let (x0, y0) = (o.x, o.y);
-        let blocked = |scene: &Scene, t: f64| {
-            let mut moved = scene.objects[i].clone();
-            moved.x = x0 + local_step.x * t;
-            moved.y = y0 + local_step.y * t;
-            scene.objects.iter().enumerate().any(|(j, other)| j != i && other.board == moved.board && other.stack == moved.stack && footprints_overlap(&moved, other))
-        };
-        let mut t = 1.0;
-        if blocked(&self.scene, 1.0) {
+        // Slide along the step; on meeting another item, keep sliding
+        // along it (the step less its part into the blocker), as a pushed
+        // can rolls off its neighbour.
+        let mut remaining = frame.inverse_transform_vector(&step);
+        for _ in 0..3 {
+            if remaining.xy().norm() < 1e-5 {
+                break;
+            }
+            let (x0, y0) = (self.scene.objects[i].x, self.scene.objects[i].y);
+            let blocker = |scene: &Scene, t: f64| {
+                let mut moved = scene.objects[i].clone();
+                moved.x = x0 + remaining.x * t;
+                moved.y = y0 + remaining.y * t;
+                scene.objects.iter().enumerate().find(|(j, other)| *j != i && other.board == moved.board && other.stack == moved.stack && footprints_overlap(&moved, other)).map(|(_, o)| (o.x, o.y))
+            };
+            let Some(_) = blocker(&self.scene, 1.0) else {
+                let o = &mut self.scene.objects[i];
+                o.x = x0 + remaining.x;
+                o.y = y0 + remaining.y;
+                break;
+            };
             let (mut lo, mut hi) = (0.0, 1.0);
             for _ in 0..16 {
                 let mid = (lo + hi) / 2.0;
-                if blocked(&self.scene, mid) {
+                if blocker(&self.scene, mid).is_some() {
                     hi = mid;
                 } else {
                     lo = mid;
                 }
             }
-            t = lo;
+            let (bx, by) = blocker(&self.scene, hi).expect("blocked at the contact");
+            let o = &mut self.scene.objects[i];
+            o.x = x0 + remaining.x * lo;
+            o.y = y0 + remaining.y * lo;
+            let left = remaining * (1.0 - lo);
+            let normal = Vector3::new(o.x - bx, o.y - by, 0.0);
+            let normal = if normal.norm() > 1e-9 { normal.normalize() } else { break };
+            let into = left.dot(&normal);
+            remaining = if into < 0.0 { left - normal * into } else { left };
         }
-        let o = &mut self.scene.objects[i];
-        o.x = x0 + local_step.x * t;
-        o.y = y0 + local_step.y * t;
     }
 }
 
@@ -239,16 +289,24 @@ impl ArmDriver for SimulatedFetch {
         Ok(seconds)
     }
 
+    fn holding(&self) -> bool {
+        self.held.is_some()
+    }
+
+    fn gripper_state(&self) -> GripperState {
+        self.gripper
+    }
+
     fn gripper(&mut self, state: GripperState) -> Result<f64, DriverError> {
         let seconds = (FINGER_RANGE_M.1 - FINGER_RANGE_M.0) / FINGER_MAX_VELOCITY;
         let gripper = gripper_in_base(self.torso, &self.q);
         match (self.gripper, state) {
             (GripperState::Open, GripperState::Closed) => {
-                let at_station = (gripper.translation.vector - self.scene.pick_station.translation.vector).norm() < 0.05;
+                // Upright and square to board 0's shelf frame.
+                let square = self.scene.unit.shelf_frame(0).rotation;
+                let item = crate::motion::collision::grasped_item_pose(&gripper, &self.stock, &square);
+                let at_station = (item.translation.vector - self.scene.pick_station.translation.vector).norm() < 0.03;
                 if at_station {
-                    // Upright and square to board 0's shelf frame.
-                    let square = self.scene.unit.shelf_frame(0).rotation;
-                    let item = crate::motion::collision::grasped_item_pose(&gripper, &self.stock, &square);
                     self.held = Some(HeldItem { product: self.stock.clone(), in_gripper: gripper.inverse() * item });
                 } else if let Some(i) = self.between_fingers(&gripper) {
                     let o = self.scene.objects.remove(i);

@@ -3,12 +3,17 @@
 //! The simulated world is shared by the robots of a process ([`SimWorld`]),
 //! so a robot taking over a job sees what is already on the shelf.
 //!
-//! WALKING-SKELETON SHORTCUT: this simulator places each item directly at
-//! its goal slot (computed from the program's arrangement, the product and
-//! the job's shelf geometry) with no perception and no arm motion. The
-//! perception and motion issues replace `place` with the real pipeline
-//! (simulated depth camera → perception → goal inference → landmark-relative
-//! actions → Fetch IK and trajectories); the runtime and protocol stay.
+//! Two ways to fill a slot:
+//! - [`SimulatedRobot::with_motion`] (the demo's): the whole pipeline on a
+//!   simulated shelf scene per shelf location. The head camera's cloud goes
+//!   through perception, the next empty slots come from what is seen, and
+//!   the program's demonstrated actions are shifted to the slot, planned
+//!   (IK, collision-free paths, trajectories) and executed by the
+//!   simulated Fetch ([`fetch`]).
+//! - [`SimulatedRobot::new`]: the walking skeleton's shortcut, which puts
+//!   the item straight at its slot with no perception and no arm. It is
+//!   kept for the fleet tests, which are about coordination and run
+//!   thousands of items.
 
 pub mod camera;
 pub mod fetch;
@@ -33,6 +38,8 @@ type ShelfKey = (StoreId, u16, u16, u8);
 #[derive(Clone, Default)]
 pub struct SimWorld {
     shelves: Arc<Mutex<HashMap<ShelfKey, ShelfContents>>>,
+    /// The physical scenes of robots that move their arm.
+    scenes: Arc<Mutex<HashMap<ShelfKey, scene::Scene>>>,
 }
 
 impl SimWorld {
@@ -49,9 +56,14 @@ impl SimWorld {
         self.shelves().get(&shelf_key(job)).map_or(0, HashMap::len)
     }
 
+    fn scenes(&self) -> std::sync::MutexGuard<'_, HashMap<ShelfKey, scene::Scene>> {
+        self.scenes.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
     /// Shoppers take every item off a shelf location.
     pub fn empty_shelf(&self, job: &RestockJob) {
         self.shelves().remove(&shelf_key(job));
+        self.scenes().remove(&shelf_key(job));
     }
 }
 
@@ -59,17 +71,41 @@ fn shelf_key(job: &RestockJob) -> ShelfKey {
     (job.store.clone(), job.shelf.aisle, job.shelf.bay, job.shelf.board)
 }
 
+/// The demo's tin-can arrangement: rows to the board's depth, three
+/// columns, stacks of two, all touching (30 cans on a standard board). The
+/// coordinator's demo teaches it; a test here fills it with the arm.
+pub fn demo_tin_cans() -> protocol::Arrangement {
+    protocol::Arrangement { rows: protocol::Rows::FillDepth, columns: 3, stacks: 2, ..protocol::Arrangement::default() }
+}
+
 /// A robot that places items at their slots after a fixed time per item.
 pub struct SimulatedRobot {
     /// Simulated duration of one pick-and-place.
     pub time_per_item: Duration,
     world: SimWorld,
+    motion: Option<Motion>,
+}
+
+/// The planning state of a robot that moves its arm.
+struct Motion {
+    ik: crate::motion::ik::IkSolver,
+    rng: rand_chacha::ChaCha8Rng,
+    frames: u64,
 }
 
 impl SimulatedRobot {
-    /// A robot in `world`.
+    /// A robot in `world` that puts items straight at their slots.
     pub fn new(time_per_item: Duration, world: SimWorld) -> Self {
-        SimulatedRobot { time_per_item, world }
+        SimulatedRobot { time_per_item, world, motion: None }
+    }
+
+    /// A robot in `world` that perceives the shelf and places each item
+    /// with the Fetch arm, reporting every `time_per_item` (the demo's
+    /// pace; the motion's own simulated duration is logged). `seed` makes
+    /// its choices reproducible.
+    pub fn with_motion(time_per_item: Duration, world: SimWorld, seed: u64) -> Self {
+        let motion = Motion { ik: crate::motion::execute::execution_ik(seed), rng: crate::motion::execute::rng(seed), frames: seed.wrapping_mul(1_000_003) };
+        SimulatedRobot { time_per_item, world, motion: Some(motion) }
     }
 
     /// A robot with a world of its own.
@@ -82,9 +118,70 @@ impl SimulatedRobot {
     }
 }
 
+/// Perceives the job's shelf with the head camera from in front of the
+/// goal's slots.
+fn look(fetch: &fetch::SimulatedFetch, program: &ShelfProgram, slots: &[Slot], frame: u64) -> Result<Vec<crate::motion::execute::Seen>, ExecError> {
+    let n = slots.len().max(1) as f64;
+    let centre = slots.iter().fold((0.0, 0.0), |(a, b), s| (a + s.x / n, b + s.y / n));
+    crate::motion::execute::perceive_board(fetch, &program.product, centre, frame).map_err(|e| ExecError::Layout(e.to_string()))
+}
+
+impl SimulatedRobot {
+    /// The robot at the job's shelf, in front of the goal's middle.
+    fn at_shelf(&self, job: &RestockJob, program: &ShelfProgram, slots: &[Slot]) -> fetch::SimulatedFetch {
+        let scene = self.world.scenes().remove(&shelf_key(job)).unwrap_or_else(|| crate::motion::execute::execution_scene(&job.shelf.geometry));
+        let mut fetch = fetch::SimulatedFetch::new(scene, program.product.clone());
+        crate::motion::execute::stand_to_perceive(&mut fetch.scene.unit, slots);
+        fetch
+    }
+
+    fn plan_by_perception(&mut self, job: &RestockJob, program: &ShelfProgram, slots: Vec<Slot>) -> Result<Vec<Slot>, ExecError> {
+        let fetch = self.at_shelf(job, program, &slots);
+        let frame = self.motion.as_mut().map_or(0, |m| {
+            m.frames += 1;
+            m.frames
+        });
+        let seen = look(&fetch, program, &slots, frame);
+        self.world.scenes().insert(shelf_key(job), fetch.scene);
+        let seen = seen?;
+        Ok(slots.into_iter().filter(|s| crate::motion::execute::seen_at(&seen, s, &program.product).is_none()).collect())
+    }
+
+    fn place_by_motion(&mut self, job: &RestockJob, program: &ShelfProgram, slot: &Slot) -> Result<(), ExecError> {
+        use crate::motion::driver::ArmDriver;
+        use crate::motion::execute::{place_one, seen_at, stand_for_slot, torso_for_board, PlaceContext};
+        let slots = program.goal.slots(&program.product, &job.shelf.geometry).map_err(|e| ExecError::Layout(e.to_string()))?;
+        let mut fetch = self.at_shelf(job, program, &slots);
+        let motion = self.motion.as_mut().expect("a motion robot");
+        motion.frames += 1;
+        let unreachable = |reason: String| ExecError::Unreachable { row: slot.row, column: slot.column, stack: slot.stack, reason };
+        let result = (|| {
+            let seen = look(&fetch, program, &slots, motion.frames)?;
+            if seen_at(&seen, slot, &program.product).is_some() {
+                return Err(unreachable("slot already occupied".into()));
+            }
+            fetch.set_torso(torso_for_board(fetch.scene.unit.board_tops_m[0], &program.product, program.goal.stacks)).map_err(|e| unreachable(e.to_string()))?;
+            stand_for_slot(&mut fetch.scene.unit, slot);
+            let context = PlaceContext { actions: &program.actions, product: &program.product, slots: &slots, seen: &seen };
+            let (action, seconds) = place_one(&mut fetch, &mut motion.ik, &mut motion.rng, &context, slot).map_err(|e| unreachable(e.to_string()))?;
+            tracing::debug!(row = slot.row, column = slot.column, stack = slot.stack, action, seconds, "placed by the arm");
+            Ok(())
+        })();
+        self.world.scenes().insert(shelf_key(job), fetch.scene);
+        result
+    }
+}
+
 impl JobExecutor for SimulatedRobot {
     fn plan(&mut self, job: &RestockJob, program: &ShelfProgram) -> Result<Vec<Slot>, ExecError> {
         let slots = program.goal.slots(&program.product, &job.shelf.geometry).map_err(|e| ExecError::Layout(e.to_string()))?;
+        if self.motion.is_some() {
+            let empty = self.plan_by_perception(job, program, slots)?;
+            return Ok(match job.quantity {
+                Quantity::Fill => empty,
+                Quantity::Items(n) => empty.into_iter().take(usize::from(n)).collect(),
+            });
+        }
         // "Perceive" the shelf: only empty slots are planned, in fill order.
         let shelves = self.world.shelves();
         let contents = shelves.get(&shelf_key(job));
@@ -95,7 +192,12 @@ impl JobExecutor for SimulatedRobot {
         })
     }
 
-    fn place(&mut self, job: &RestockJob, _program: &ShelfProgram, slot: &Slot) -> Result<Duration, ExecError> {
+    fn place(&mut self, job: &RestockJob, program: &ShelfProgram, slot: &Slot) -> Result<Duration, ExecError> {
+        if self.motion.is_some() {
+            self.place_by_motion(job, program, slot)?;
+            self.world.shelves().entry(shelf_key(job)).or_default().insert((slot.row, slot.column, slot.stack), *slot);
+            return Ok(self.time_per_item);
+        }
         let mut shelves = self.world.shelves();
         let contents = shelves.entry(shelf_key(job)).or_default();
         let at = |stack| (slot.row, slot.column, stack);
@@ -145,12 +247,31 @@ mod tests {
         let mut robot = SimulatedRobot::standalone(Duration::ZERO);
         let (job, program) = (job(Quantity::Fill), program());
         let slots = robot.plan(&job, &program).unwrap();
-        assert_eq!(slots.len(), 12);
+        assert_eq!(slots.len(), 30);
         for slot in &slots {
             robot.place(&job, &program, slot).unwrap();
         }
         assert_eq!(robot.world().placed(&job), 12);
         assert!(robot.plan(&job, &program).unwrap().is_empty(), "a full shelf needs nothing");
+    }
+
+    /// The demo's robots: perception, the program's actions and the arm,
+    /// through the executor interface, until the plan is empty.
+    #[test]
+    fn a_robot_with_an_arm_fills_the_demo_program() {
+        let mut program = program();
+        program.goal = crate::sim::demo_tin_cans();
+        program.actions = crate::motion::actions::standard_actions(&program.product, &program.goal, false, true);
+        let job = job(Quantity::Fill);
+        let mut robot = SimulatedRobot::with_motion(Duration::ZERO, SimWorld::new(), 1);
+        let slots = robot.plan(&job, &program).unwrap();
+        assert_eq!(slots.len(), 30);
+        for slot in &slots {
+            robot.place(&job, &program, slot).unwrap_or_else(|e| panic!("{e}"));
+        }
+        let left = robot.plan(&job, &program).unwrap();
+        let truth: Vec<_> = robot.world.scenes().values().flat_map(|s| s.objects.iter().map(|o| (o.x, o.y, o.stack))).collect();
+        assert!(left.is_empty(), "perception sees the shelf full: {left:?}; the scene holds {truth:?}");
     }
 
     #[test]
