@@ -139,7 +139,8 @@ async fn run() -> anyhow::Result<()> {
             anyhow::ensure!((10..=60_000).contains(&state_period_ms), "--state-period-ms must be between 10 and 60000");
             let mut config = AgentConfig::new(robot.parse().context("--robot")?, store.parse().context("--store")?, connect);
             config.state_period = Duration::from_millis(state_period_ms);
-            let robot = SimulatedRobot::standalone(Duration::from_secs_f64(seconds_per_item));
+            // Perceives its simulated shelves and places with the arm.
+            let robot = SimulatedRobot::with_motion(Duration::from_secs_f64(seconds_per_item), robot_agent::sim::SimWorld::new(), 1);
             let summary = robot_agent::run(config, robot, async {
                 let _ = tokio::signal::ctrl_c().await;
             })

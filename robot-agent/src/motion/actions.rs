@@ -89,8 +89,11 @@ pub fn standard_actions(p: &Product, goal: &Arrangement, place_top: bool, push_l
     let lift = grasp.lift(p);
     let z = p.height_m / 2.0 + 0.004 + lift;
     let rot = grasp.rotation();
-    let at = |x: f64, y: f64, z: f64| Isometry3::from_parts(Translation3::new(x, y, z), rot);
-    let at_station = |x: f64, y: f64, z: f64| Isometry3::from_parts(Translation3::from(shelf_yaw * Vector3::new(x, y, z)), shelf_yaw * rot);
+    // Poses are kept to the micrometre, as a recorded demonstration would
+    // be: short decimals survive a JSON round trip (program bundles) exactly.
+    let micro = |v: Vector3<f64>| v.map(|c| (c * 1e6).round() / 1e6);
+    let at = |x: f64, y: f64, z: f64| Isometry3::from_parts(Translation3::from(micro(Vector3::new(x, y, z))), rot);
+    let at_station = |x: f64, y: f64, z: f64| Isometry3::from_parts(Translation3::from(micro(shelf_yaw * Vector3::new(x, y, z))), shelf_yaw * rot);
     let step = |landmark, pose, gripper| ActionStep { landmark, pose, gripper };
     // Side grasps come in from the front, top grasps from above.
     let approach = match grasp {

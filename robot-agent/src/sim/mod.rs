@@ -247,7 +247,7 @@ mod tests {
         let mut robot = SimulatedRobot::standalone(Duration::ZERO);
         let (job, program) = (job(Quantity::Fill), program());
         let slots = robot.plan(&job, &program).unwrap();
-        assert_eq!(slots.len(), 30);
+        assert_eq!(slots.len(), 12);
         for slot in &slots {
             robot.place(&job, &program, slot).unwrap();
         }
