@@ -119,5 +119,5 @@ impl Teaching {
 /// short of the left neighbour and push against it. A taught revision of a
 /// program keeps that program's own actions.
 pub fn standard_actions(product: &Product, goal: &protocol::Arrangement) -> Vec<Action> {
-    robot_agent::motion::actions::standard_actions(product, goal, product.shape == protocol::Shape::SoftPack, goal.columns > 1)
+    robot_agent::motion::actions::standard_actions(product, goal, product.shape == protocol::Shape::SoftPack, goal.columns > 1, goal.layout == protocol::Layout::OffGrid)
 }

@@ -7,7 +7,7 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use protocol::{Action, ActionStep, Arrangement, GripperState, Landmark, Primitive, Product};
 
-use super::collision::{open_half_gap, top_grasp_offset, FINGER_HALF_THICKNESS_M};
+use super::collision::{open_half_gap, top_grasp_offset, FINGERTIP_M, FINGER_HALF_THICKNESS_M};
 
 /// The yaw of every board's shelf frame in `base_link` (x along the
 /// board, to the robot's right): the station's frame has the robot's axes.
@@ -78,12 +78,13 @@ impl Grasp {
 const CLOSED_HALF_GAP_M: f64 = 0.015425;
 
 /// The standard actions for `product` toward `goal`, as a user
-/// demonstrates them: the pick from the station,
+/// demonstrates them (`place_top`, `push_left`, `nest`: which of the
+/// optional actions to show): the pick from the station,
 /// then placing at the slot from the front (or from the top), and where
 /// Table II pushes, placing short of the left neighbour and pushing the item
 /// against it. Offsets are in the shelf's axes; the station's frame has the
 /// robot's, so its poses are turned by the shelf's yaw.
-pub fn standard_actions(p: &Product, goal: &Arrangement, place_top: bool, push_left: bool) -> Vec<Action> {
+pub fn standard_actions(p: &Product, goal: &Arrangement, place_top: bool, push_left: bool, nest: bool) -> Vec<Action> {
     let shelf_yaw = &shelf_yaw();
     let grasp = Grasp::of(p);
     let lift = grasp.lift(p);
@@ -155,7 +156,7 @@ pub fn standard_actions(p: &Product, goal: &Arrangement, place_top: bool, push_l
             Grasp::Side => z,
             Grasp::Top { .. } => 0.05,
         };
-        let mut push = pick;
+        let mut push = pick.clone();
         push.extend([step(left, at(short, front, z + 0.02), GripperState::Closed), step(left, at(short, 0.0, z), GripperState::Open)]);
         push.extend(leave(left, short));
         let closed = match grasp {
@@ -169,6 +170,31 @@ pub fn standard_actions(p: &Product, goal: &Arrangement, place_top: bool, push_l
             step(left, at(pitch + beside - press, -0.12, low + 0.02), closed),
         ]);
         actions.push(Action { name: "pick, place from the front, push left".into(), primitives: vec![Primitive::Pick, Primitive::PlaceFront, Primitive::PushLeft], steps: push });
+    }
+    if nest && grasp == Grasp::Side {
+        // Into a hollow between neighbours (off-grid rows nest in the row
+        // behind): released in front and to the right of the slot, clear
+        // of everything for the opening fingers; then the closed fingertips
+        // push the item from its front right, left and back into the
+        // hollow, where it slides along the cans it meets.
+        let r = p.width_m / 2.0;
+        let (dx, dy) = (-0.02, 0.03);
+        let norm = f64::hypot(dx, dy);
+        let (ux, uy) = (dx / norm, dy / norm);
+        let (rx, ry) = (-dx, -dy);
+        let tips = FINGERTIP_M;
+        let contact = (rx - ux * r, ry - uy * r);
+        let press = 0.003;
+        let mut steps = pick.clone();
+        steps.extend([
+            step(Landmark::Shelf, at(rx, front, z + 0.02), GripperState::Closed),
+            step(Landmark::Shelf, at(rx, ry, z), GripperState::Open),
+            step(Landmark::Shelf, at(rx, ry - 0.07, z), GripperState::Closed),
+            step(Landmark::Shelf, at(contact.0, contact.1 - tips - 0.005, z), GripperState::Closed),
+            step(Landmark::Shelf, at(contact.0 + dx + ux * press, contact.1 - tips + dy + uy * press, z), GripperState::Closed),
+            step(Landmark::Shelf, at(contact.0 + dx, contact.1 - tips + dy - 0.12, z + 0.02), GripperState::Closed),
+        ]);
+        actions.push(Action { name: "pick, place from the front, push left and back".into(), primitives: vec![Primitive::Pick, Primitive::PlaceFront, Primitive::PushLeftFront], steps });
     }
     actions
 }

@@ -63,6 +63,9 @@ struct PartShape {
 /// Half the finger opening when fully open (each finger travels 5 cm; the
 /// fingers start 1.5 cm off the centre line).
 pub const FINGER_OPEN_HALF_M: f64 = 0.015425 + 0.05;
+/// How far the fingertips reach past the grasp centre (along the
+/// gripper's pointing axis).
+pub const FINGERTIP_M: f64 = 0.025;
 /// Finger thickness (each finger's box is twice this half).
 pub const FINGER_HALF_THICKNESS_M: f64 = 0.005;
 
@@ -119,6 +122,38 @@ pub fn grasped_item_pose(gripper: &Isometry3<f64>, product: &protocol::Product, 
     Isometry3::from_parts(Translation3::from(gripper.translation.vector - Vector3::z() * offset), *square)
 }
 
+impl ArmBody {
+    /// The gripper's pose and every part's shape and pose in `base_link` at
+    /// `q` (torso at `torso_lift_m`).
+    pub fn posed(&self, torso_lift_m: f64, q: &ArmJoints) -> (Isometry3<f32>, Vec<(ArmPart, Isometry3<f32>, SharedShape)>) {
+        let torso = torso_in_base(torso_lift_m);
+        let f = frames(q);
+        let pose_of = |attach: Attach| -> Isometry3<f32> {
+            let link = match attach {
+                Attach::Link(i) => f.links[i],
+                Attach::Gripper => f.gripper,
+            };
+            to_f32(&(torso * link))
+        };
+        let parts = self.parts.iter().map(|p| (p.part, pose_of(p.attach) * p.local, p.shape.clone())).collect();
+        (pose_of(Attach::Gripper), parts)
+    }
+
+    /// The contact normals (horizontal, from the gripper towards the solid)
+    /// where the palm or a finger touches `solid` at `q`: the directions in
+    /// which the gripper can push it.
+    pub fn push_normals(&self, torso_lift_m: f64, q: &ArmJoints, solid: &Solid) -> Vec<Vector3<f64>> {
+        let (_, parts) = self.posed(torso_lift_m, q);
+        parts
+            .iter()
+            .filter(|(part, _, _)| matches!(part, ArmPart::Palm | ArmPart::LeftFinger | ArmPart::RightFinger))
+            .filter_map(|(_, pose, shape)| parry3d::query::contact(pose, shape.as_ref(), &solid.pose, solid.shape.as_ref(), 0.0).ok().flatten())
+            .map(|c| horizontal(c.normal1.into_inner().cast::<f64>()))
+            .filter(|n| n.norm() > 0.5)
+            .collect()
+    }
+}
+
 /// What a held object looks like from the gripper.
 #[derive(Clone)]
 pub struct Held {
@@ -161,17 +196,8 @@ impl CollisionWorld<'_> {
     /// The first contact of the arm at `q` (torso at `torso_lift_m`),
     /// or `None` when it is free.
     pub fn contact(&self, body: &ArmBody, held: Option<&Held>, torso_lift_m: f64, q: &ArmJoints) -> Option<Contact> {
-        let torso = torso_in_base(torso_lift_m);
-        let f = frames(q);
-        let pose_of = |attach: Attach| -> Isometry3<f32> {
-            let link = match attach {
-                Attach::Link(i) => f.links[i],
-                Attach::Gripper => f.gripper,
-            };
-            to_f32(&(torso * link))
-        };
-        let gripper = pose_of(Attach::Gripper);
-        let shapes = body.parts.iter().map(|p| (p.part, pose_of(p.attach) * p.local, &p.shape));
+        let (gripper, posed) = body.posed(torso_lift_m, q);
+        let shapes = posed.iter().map(|(part, pose, shape)| (*part, *pose, shape));
         let held_shape = held.map(|h| (ArmPart::HeldObject, gripper * h.in_gripper, &h.shape));
         for (part, pose, shape) in shapes.chain(held_shape) {
             let aabb = shape.compute_aabb(&pose);

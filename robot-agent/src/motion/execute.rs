@@ -158,6 +158,21 @@ const CARTESIAN_STEP_M: f64 = 0.02;
 /// Plans `poses` from the fetch's current state; Err(reason) when a pose
 /// has no IK solution or a path collides.
 pub fn plan(fetch: &SimulatedFetch, ik: &mut IkSolver, poses: &[(Isometry3<f64>, GripperState)], product: &Product) -> Result<Plan, String> {
+    // A straight move can fail from one arm posture and work from another:
+    // try the transits' other IK solutions before giving up.
+    let mut first_error = None;
+    for variant in 0..4 {
+        match plan_variant(fetch, ik, poses, product, variant) {
+            Ok(plan) => return Ok(plan),
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
+        }
+    }
+    Err(first_error.expect("tried at least once"))
+}
+
+fn plan_variant(fetch: &SimulatedFetch, ik: &mut IkSolver, poses: &[(Isometry3<f64>, GripperState)], product: &Product, variant: usize) -> Result<Plan, String> {
     let torso = torso_in_base(fetch.torso_lift());
     let inverse = torso.inverse();
     let solids = fetch.scene.solids();
@@ -186,7 +201,7 @@ pub fn plan(fetch: &SimulatedFetch, ik: &mut IkSolver, poses: &[(Isometry3<f64>,
                 }
                 vec![end.joints]
             }
-            None => transit(ik, &world, &body, held.as_ref(), fetch.torso_lift(), &q, &(inverse * pose)).map_err(|e| format!("pose {k}: {e}"))?,
+            None => transit(ik, &world, &body, held.as_ref(), fetch.torso_lift(), &q, &(inverse * pose), variant).map_err(|e| format!("pose {k}: {e}"))?,
         };
         let mut waypoints = Vec::with_capacity(solutions.len());
         for joints in solutions {
@@ -213,10 +228,14 @@ pub fn plan(fetch: &SimulatedFetch, ik: &mut IkSolver, poses: &[(Isometry3<f64>,
 }
 
 /// A collision-free joint path from `q` to some solution for `target`:
-/// straight to one of a few IK solutions (roomiest first), or by way of the
-/// tucked ready pose.
-fn transit(ik: &mut IkSolver, world: &CollisionWorld<'_>, body: &ArmBody, held: Option<&Held>, torso: f64, q: &ArmJoints, target: &Isometry3<f64>) -> Result<Vec<ArmJoints>, String> {
-    let candidates = ik.solutions(target, q, 6).map_err(|e| e.to_string())?;
+/// straight to one of a few IK solutions (roomiest first, or the
+/// `variant`-th), or by way of the tucked ready pose.
+#[allow(clippy::too_many_arguments)]
+fn transit(ik: &mut IkSolver, world: &CollisionWorld<'_>, body: &ArmBody, held: Option<&Held>, torso: f64, q: &ArmJoints, target: &Isometry3<f64>, variant: usize) -> Result<Vec<ArmJoints>, String> {
+    let mut candidates = ik.solutions(target, q, 6).map_err(|e| e.to_string())?;
+    // Variant k tries the k-th roomiest solution first.
+    let k = variant % candidates.len();
+    candidates.rotate_left(k);
     let ready = crate::sim::fetch::READY_JOINTS;
     let mut last = String::new();
     for c in &candidates {
@@ -282,21 +301,35 @@ pub fn place_one(fetch: &mut SimulatedFetch, ik: &mut IkSolver, rng: &mut ChaCha
     let PlaceContext { actions, product, slots, seen } = *context;
     let mut reachable = Vec::new();
     let mut reasons = Vec::new();
-    for action in actions {
-        let Some(poses) = resolve(action, slot, slots, seen, product, fetch) else {
-            reasons.push(format!("{}: a landmark is missing", action.name));
-            continue;
-        };
-        match plan(fetch, ik, &poses, product) {
-            Ok(p) => reachable.push((action.name.clone(), p)),
-            Err(reason) => reasons.push(format!("{}: {reason}", action.name)),
+    // Where it stands matters near the arm's limits: when nothing is
+    // reachable from the planned stance, the robot steps 8 cm either way.
+    let stance = fetch.scene.unit.lateral_m;
+    let mut stepped = 0.0;
+    for offset in [0.0, 0.08, -0.08] {
+        fetch.scene.unit.lateral_m = stance + offset;
+        stepped = offset;
+        for action in actions {
+            let Some(poses) = resolve(action, slot, slots, seen, product, fetch) else {
+                reasons.push(format!("{}: a landmark is missing", action.name));
+                continue;
+            };
+            match plan(fetch, ik, &poses, product) {
+                Ok(p) => reachable.push((action.name.clone(), p)),
+                Err(reason) => reasons.push(format!("{}: {reason}", action.name)),
+            }
+        }
+        if !reachable.is_empty() {
+            break;
         }
     }
     if reachable.is_empty() {
+        fetch.scene.unit.lateral_m = stance;
+        // The reasons from the planned stance say most.
+        reasons.truncate(actions.len());
         return Err(PlaceError::Unreachable { slot: *slot, reasons: reasons.join("; ") });
     }
     let (name, plan) = reachable.swap_remove(rng.random_range(0..reachable.len()));
-    let mut seconds = 0.0;
+    let mut seconds = stepped.abs() / 0.5;
     let driver_error = |error| PlaceError::Driver { slot: *slot, error };
     let mut grasped = false;
     for (index, (waypoints, state)) in plan.segments.iter().enumerate() {

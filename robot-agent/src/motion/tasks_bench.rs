@@ -45,7 +45,8 @@ pub struct TasksBenchReport {
 /// The actions a user demonstrates for `task` (see
 /// [`standard_actions`]).
 pub fn demonstrated_actions(task: &BenchmarkTask, goal: &Arrangement) -> Vec<Action> {
-    standard_actions(&task.product, goal, task.primitives.contains(&Primitive::PlaceTop), task.primitives.contains(&Primitive::PushLeft))
+    let nest = task.primitives.contains(&Primitive::PushLeftFront);
+    standard_actions(&task.product, goal, task.primitives.contains(&Primitive::PlaceTop), nest || task.primitives.contains(&Primitive::PushLeft), nest)
 }
 
 /// A shelf as deep as `goal`'s rows need, so "rows to depth" (the

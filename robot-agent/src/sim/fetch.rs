@@ -10,11 +10,11 @@
 //! the gripper a new item of the stocked product, upright and square to the
 //! shelf (the station itself is not a solid).
 
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use protocol::{GripperState, Product, Shape};
 
 use super::scene::{product_shape, to_f32, Scene};
-use crate::motion::collision::{gripper_in_base, open_half_gap, ArmBody, ArmPart, CollisionWorld, Held};
+use crate::motion::collision::{gripper_in_base, open_half_gap, ArmBody, CollisionWorld, Held};
 use crate::motion::driver::{ArmDriver, DriverError};
 use crate::motion::kinematics::{ArmJoints, FINGER_MAX_VELOCITY, FINGER_RANGE_M, TORSO_MAX_VELOCITY};
 use crate::motion::trajectory::JointTrajectory;
@@ -162,23 +162,16 @@ impl SimulatedFetch {
         }
         let Some(i) = self.last_released else { return };
         let solids = self.scene.solids();
-        // Only the released item counts here: the check runs on it alone.
-        let own: Vec<_> = solids.into_iter().filter(|s| s.object == Some(i)).collect();
-        let world = CollisionWorld { solids: &own, allowed: Vec::new(), yielding: Vec::new() };
-        let Some(contact) = world.contact(body, None, self.torso, &self.q) else { return };
-        if !matches!(contact.part, ArmPart::Palm | ArmPart::LeftFinger | ArmPart::RightFinger) {
+        let Some(item) = solids.iter().find(|s| s.object == Some(i)) else { return };
+        // Only a gripper moving into the item pushes it: along a contact
+        // normal within 60° of the step. Sliding past it or backing off
+        // leaves it where it is.
+        let normals = body.push_normals(self.torso, &self.q, item);
+        if !normals.iter().any(|n| n.dot(&step) >= 0.5 * step.norm()) {
             return;
         }
         let o = &self.scene.objects[i];
         let frame = self.scene.unit.shelf_frame(o.board);
-        let centre = frame * Point3::new(o.x, o.y, o.z);
-        // Only a gripper moving at the item pushes it (within 60° of the
-        // direction to its centre); sliding past it or backing off from it
-        // leaves it where it is.
-        let towards = Vector3::new(centre.x - to.translation.x, centre.y - to.translation.y, 0.0);
-        if towards.norm() < 1e-9 || towards.dot(&step) < 0.5 * towards.norm() * step.norm() {
-            return;
-        }
         // Slide along the step; on meeting another item, keep sliding
         // along it (the step less its part into the blocker), as a pushed
         // can rolls off its neighbour.

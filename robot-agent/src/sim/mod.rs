@@ -261,7 +261,7 @@ mod tests {
     fn a_robot_with_an_arm_fills_the_demo_program() {
         let mut program = program();
         program.goal = crate::sim::demo_tin_cans();
-        program.actions = crate::motion::actions::standard_actions(&program.product, &program.goal, false, true);
+        program.actions = crate::motion::actions::standard_actions(&program.product, &program.goal, false, true, false);
         let job = job(Quantity::Fill);
         let mut robot = SimulatedRobot::with_motion(Duration::ZERO, SimWorld::new(), 1);
         let slots = robot.plan(&job, &program).unwrap();
