@@ -184,7 +184,9 @@ pub fn standard_actions(p: &Product, goal: &Arrangement, place_top: bool, push_l
         let (rx, ry) = (-dx, -dy);
         let tips = FINGERTIP_M;
         let contact = (rx - ux * r, ry - uy * r);
-        let press = 0.003;
+        // Just past the slot: further, an item sliding along a neighbour
+        // overshoots the hollow.
+        let press = 0.001;
         let mut steps = pick.clone();
         steps.extend([
             step(Landmark::Shelf, at(rx, front, z + 0.02), GripperState::Closed),

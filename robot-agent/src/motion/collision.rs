@@ -122,10 +122,13 @@ pub fn grasped_item_pose(gripper: &Isometry3<f64>, product: &protocol::Product, 
     Isometry3::from_parts(Translation3::from(gripper.translation.vector - Vector3::z() * offset), *square)
 }
 
+/// A part of the arm, its pose in `base_link` and its shape.
+pub type PosedPart = (ArmPart, Isometry3<f32>, SharedShape);
+
 impl ArmBody {
     /// The gripper's pose and every part's shape and pose in `base_link` at
     /// `q` (torso at `torso_lift_m`).
-    pub fn posed(&self, torso_lift_m: f64, q: &ArmJoints) -> (Isometry3<f32>, Vec<(ArmPart, Isometry3<f32>, SharedShape)>) {
+    pub fn posed(&self, torso_lift_m: f64, q: &ArmJoints) -> (Isometry3<f32>, Vec<PosedPart>) {
         let torso = torso_in_base(torso_lift_m);
         let f = frames(q);
         let pose_of = |attach: Attach| -> Isometry3<f32> {

@@ -169,7 +169,7 @@ pub fn run(runs: usize, seed: u64, only: Option<u8>) -> TasksBenchReport {
                     seconds += s;
                 }
                 Err(reason) => {
-                    if reason.starts_with("collisions") {
+                    if reason.starts_with("collisions") || reason.contains("the arm hit something") {
                         report.collisions += 1;
                     }
                     report.first_failure.get_or_insert(reason);
