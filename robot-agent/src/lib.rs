@@ -13,9 +13,12 @@
 //!   session, and the teaching-strategy evaluation (Sec. IV-A/B).
 //! - [`fetch`]: the Fetch robot's kinematic facts (head chain, depth camera).
 //! - [`perception`]: shelf surfaces and objects from a depth cloud; PCD files.
+//! - [`motion`]: the Fetch arm's kinematics, IK, collision checks and
+//!   trajectories; the landmark-relative actions and their execution;
+//!   `bench-ik` and `bench-tasks`.
 //! - [`tasks`]: the eight benchmark tasks of the paper's Table II.
-//! - [`sim`]: the simulated robot used in tests and the demo, and the
-//!   simulated shelf scene and head depth camera.
+//! - [`sim`]: the simulated robots of the tests and the demo, the simulated
+//!   shelf scene, head depth camera and Fetch arm.
 //! - [`teaching`]: the robot's teaching sessions, served on its `teach` key.
 //! - [`transport`]: Zenoh session configuration and the request/reply
 //!   client for the coordinator's API.

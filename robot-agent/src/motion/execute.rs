@@ -191,7 +191,7 @@ fn plan_variant(fetch: &SimulatedFetch, ik: &mut IkSolver, poses: &[(Isometry3<f
             _ => vec![*pose],
         };
         let body = ArmBody::fetch(if gripper == GripperState::Open { open_half_gap(product) } else { product.width_m.min(product.depth_m) / 2.0 });
-        let chain = if targets.len() > 1 { straight_chain(ik, &inverse, &targets, &q, fetch.torso_lift()) } else { None };
+        let chain = if targets.len() > 1 { straight_chain(ik, &inverse, &targets, &q) } else { None };
         let solutions: Vec<ArmJoints> = match chain {
             Some(chain) => chain,
             None if targets.len() > 1 => {
@@ -257,7 +257,7 @@ fn transit(ik: &mut IkSolver, world: &CollisionWorld<'_>, body: &ArmBody, held: 
 
 /// Joints for each pose of a straight move, each a short descent from the
 /// one before; `None` when a step would leave the branch.
-fn straight_chain(ik: &mut IkSolver, inverse: &Isometry3<f64>, targets: &[Isometry3<f64>], start: &ArmJoints, _torso: f64) -> Option<Vec<ArmJoints>> {
+fn straight_chain(ik: &mut IkSolver, inverse: &Isometry3<f64>, targets: &[Isometry3<f64>], start: &ArmJoints) -> Option<Vec<ArmJoints>> {
     let mut q = *start;
     let mut out = Vec::with_capacity(targets.len());
     for target in targets {
