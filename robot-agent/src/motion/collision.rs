@@ -157,6 +157,11 @@ impl ArmBody {
     }
 }
 
+/// Half the finger gap when closed on `product` (across its narrower side).
+pub fn closed_half_gap(product: &protocol::Product) -> f64 {
+    product.width_m.min(product.depth_m) / 2.0
+}
+
 /// What a held object looks like from the gripper.
 #[derive(Clone)]
 pub struct Held {
@@ -165,6 +170,17 @@ pub struct Held {
     pub in_gripper: Isometry3<f32>,
     /// Its index in the scene (skipped among the world's solids).
     pub object: Option<usize>,
+}
+
+impl Held {
+    /// `product` held with its centre at `centre_in_gripper`, a millimetre
+    /// shy of its true size each side: a held item placed against its
+    /// neighbour touches it without that counting as a hit.
+    pub fn of(product: &protocol::Product, centre_in_gripper: &Isometry3<f64>) -> Self {
+        let shrunk = protocol::Product { width_m: product.width_m - 0.003, depth_m: product.depth_m - 0.003, height_m: product.height_m - 0.003, ..product.clone() };
+        let (shape, local) = crate::sim::scene::product_shape(&shrunk);
+        Held { shape, in_gripper: to_f32(centre_in_gripper) * local, object: None }
+    }
 }
 
 /// A contact found by a check.

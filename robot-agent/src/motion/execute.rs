@@ -12,7 +12,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use thiserror::Error;
 
-use super::collision::{open_half_gap, ArmBody, CollisionWorld, Held};
+use super::collision::{closed_half_gap, open_half_gap, ArmBody, CollisionWorld, Held};
 use super::driver::{ArmDriver, DriverError};
 use super::ik::{IkConfig, IkSolver};
 use super::kinematics::{torso_in_base, ArmJoints};
@@ -21,7 +21,6 @@ use crate::fetch::HeadPose;
 use crate::perception::{perceive, PerceptionConfig};
 use crate::sim::camera::DepthCamera;
 use crate::sim::fetch::SimulatedFetch;
-use crate::sim::scene::{product_shape, to_f32};
 
 /// Why an item could not be placed; names the slot.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -190,7 +189,7 @@ fn plan_variant(fetch: &SimulatedFetch, ik: &mut IkSolver, poses: &[(Isometry3<f
             }
             _ => vec![*pose],
         };
-        let body = ArmBody::fetch(if gripper == GripperState::Open { open_half_gap(product) } else { product.width_m.min(product.depth_m) / 2.0 });
+        let body = ArmBody::fetch(if gripper == GripperState::Open { open_half_gap(product) } else { closed_half_gap(product) });
         let chain = if targets.len() > 1 { straight_chain(ik, &inverse, &targets, &q) } else { None };
         let solutions: Vec<ArmJoints> = match chain {
             Some(chain) => chain,
@@ -213,10 +212,8 @@ fn plan_variant(fetch: &SimulatedFetch, ik: &mut IkSolver, poses: &[(Isometry3<f
             waypoints.push(q);
         }
         if gripper == GripperState::Open && *state == GripperState::Closed {
-            let shrunk = Product { width_m: product.width_m - 0.003, depth_m: product.depth_m - 0.003, height_m: product.height_m - 0.003, ..product.clone() };
-            let (shape, local) = product_shape(&shrunk);
             let square = super::collision::grasped_item_pose(pose, product, &fetch.scene.unit.shelf_frame(0).rotation);
-            held = Some(Held { shape, in_gripper: to_f32(&(pose.inverse() * square)) * local, object: None });
+            held = Some(Held::of(product, &(pose.inverse() * square)));
         } else if *state == GripperState::Open {
             held = None;
         }

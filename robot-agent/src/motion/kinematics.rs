@@ -6,7 +6,7 @@
 //! principal axis, so forward kinematics is seven translate-then-rotate
 //! steps; the geometric Jacobian comes out of the same pass.
 
-use nalgebra::{Isometry3, Matrix3, Matrix6x1, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Matrix6x1, Translation3, UnitQuaternion, Vector3};
 
 use crate::fetch::{TORSO_LIFT_ORIGIN, TORSO_LIFT_RANGE};
 
@@ -177,11 +177,6 @@ pub fn pose_error(r: &Matrix3<f64>, p: &Vector3<f64>, target_r: &Matrix3<f64>, t
         v * (angle / sin)
     };
     Matrix6x1::new(dp.x, dp.y, dp.z, w.x, w.y, w.z)
-}
-
-/// A point of `gripper_link` in `torso_lift_link`.
-pub fn gripper_point(q: &ArmJoints, local: Point3<f64>) -> Point3<f64> {
-    forward(q) * local
 }
 
 #[cfg(test)]

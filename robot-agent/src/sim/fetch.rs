@@ -13,8 +13,8 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use protocol::{GripperState, Product, Shape};
 
-use super::scene::{product_shape, to_f32, Scene};
-use crate::motion::collision::{gripper_in_base, open_half_gap, ArmBody, CollisionWorld, Held};
+use super::scene::Scene;
+use crate::motion::collision::{closed_half_gap, gripper_in_base, open_half_gap, ArmBody, CollisionWorld, Held};
 use crate::motion::driver::{ArmDriver, DriverError};
 use crate::motion::kinematics::{ArmJoints, FINGER_MAX_VELOCITY, FINGER_RANGE_M, TORSO_MAX_VELOCITY};
 use crate::motion::trajectory::JointTrajectory;
@@ -71,18 +71,12 @@ impl SimulatedFetch {
     fn body(&self) -> ArmBody {
         ArmBody::fetch(match self.gripper {
             GripperState::Open => open_half_gap(&self.stock),
-            GripperState::Closed => self.held.as_ref().map_or(0.016, |h| grip_half_width(&h.product)),
+            GripperState::Closed => self.held.as_ref().map_or(0.016, |h| closed_half_gap(&h.product)),
         })
     }
 
     fn held_shape(&self) -> Option<Held> {
-        self.held.as_ref().map(|h| {
-            // A millimetre shy of the true size: a held item placed against
-            // its neighbour touches it without that counting as a hit.
-            let shrunk = Product { width_m: h.product.width_m - 0.003, depth_m: h.product.depth_m - 0.003, height_m: h.product.height_m - 0.003, ..h.product.clone() };
-            let (shape, local) = product_shape(&shrunk);
-            Held { shape, in_gripper: to_f32(&h.in_gripper) * local, object: None }
-        })
+        self.held.as_ref().map(|h| Held::of(&h.product, &h.in_gripper))
     }
 
     /// The object centres between the fingers, nearest first.
@@ -213,11 +207,6 @@ impl SimulatedFetch {
             remaining = if into < 0.0 { left - normal * into } else { left };
         }
     }
-}
-
-/// Half the finger gap when closed on `product` (across its narrower side).
-fn grip_half_width(product: &Product) -> f64 {
-    product.width_m.min(product.depth_m) / 2.0
 }
 
 /// Footprints (discs for round products, boxes square to the shelf
