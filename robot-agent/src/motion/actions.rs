@@ -60,7 +60,7 @@ impl Grasp {
         match self {
             Grasp::Side => open_half_gap(p) + 2.0 * FINGER_HALF_THICKNESS_M,
             Grasp::Top { fingers_along_depth: true } => if palm_beside { 0.035 } else { 0.013 },
-            Grasp::Top { fingers_along_depth: false } => if palm_beside { 0.065 } else { CLOSED_HALF_GAP_M + 2.0 * FINGER_HALF_THICKNESS_M },
+            Grasp::Top { fingers_along_depth: false } => if palm_beside { 0.065 } else { 2.0 * FINGER_HALF_THICKNESS_M },
         }
     }
 
@@ -73,9 +73,6 @@ impl Grasp {
         }
     }
 }
-
-/// Half the finger gap with the fingers closed on nothing.
-const CLOSED_HALF_GAP_M: f64 = 0.015425;
 
 /// The standard actions for `product` toward `goal`, as a user
 /// demonstrates them (`place_top`, `push_left`, `nest`: which of the

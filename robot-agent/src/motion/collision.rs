@@ -60,20 +60,45 @@ struct PartShape {
     local: Isometry3<f32>,
 }
 
-/// Half the finger opening when fully open (each finger travels 5 cm; the
-/// fingers start 1.5 cm off the centre line).
-pub const FINGER_OPEN_HALF_M: f64 = 0.015425 + 0.05;
+/// How far each finger travels from the centre line: the Fetch gripper
+/// closes to touching pads and opens to 10 cm. (The URDF's 1.5 cm finger
+/// joint offset places the link frames; the pads' meshes sit inward of
+/// them.)
+pub const FINGER_TRAVEL_M: f64 = 0.05;
+/// Half the finger opening when fully open.
+pub const FINGER_OPEN_HALF_M: f64 = FINGER_TRAVEL_M;
 /// How far the fingertips reach past the grasp centre (along the
 /// gripper's pointing axis).
 pub const FINGERTIP_M: f64 = 0.025;
 /// Finger thickness (each finger's box is twice this half).
 pub const FINGER_HALF_THICKNESS_M: f64 = 0.005;
+/// A soft pack's crimped top seam, which the gripper pinches: the top of
+/// the bag (its outline in the scene) is film flattened to this height and
+/// half thickness. Holding the seam keeps the fingers within the bag's own
+/// outline, so they fit between interleaved bags that touch.
+pub const SEAM_HEIGHT_M: f64 = 0.015;
+pub const SEAM_HALF_THICKNESS_M: f64 = 0.002;
+
+/// Half the thickness the fingers close on: the narrower side of the
+/// footprint, or a soft pack's seam.
+fn held_half_width(product: &protocol::Product) -> f64 {
+    if product.shape == protocol::Shape::SoftPack {
+        SEAM_HALF_THICKNESS_M
+    } else {
+        product.width_m.min(product.depth_m) / 2.0
+    }
+}
 
 /// Half the finger gap the gripper opens to around `product`: 5 mm of
 /// clearance each side, so releasing an item does not knock its touching
 /// neighbours.
 pub fn open_half_gap(product: &protocol::Product) -> f64 {
-    (product.width_m.min(product.depth_m) / 2.0 + 0.005).min(FINGER_OPEN_HALF_M)
+    (held_half_width(product) + 0.005).min(FINGER_OPEN_HALF_M)
+}
+
+/// Half the finger gap when closed on `product`.
+pub fn closed_half_gap(product: &protocol::Product) -> f64 {
+    held_half_width(product)
 }
 
 /// The arm as convex shapes, with the fingers at `finger_half_gap_m` from
@@ -108,8 +133,12 @@ impl ArmBody {
 }
 
 /// How far above a top-grasped item's centre the gripper holds it: the
-/// palm clear of its top, the fingertips clear of the board.
+/// palm clear of its top, the fingertips clear of the board; a soft pack
+/// by its seam, the fingertips 2 mm above the seam's foot.
 pub fn top_grasp_offset(product: &protocol::Product) -> f64 {
+    if product.shape == protocol::Shape::SoftPack {
+        return product.height_m / 2.0 - SEAM_HEIGHT_M + 0.002 + FINGERTIP_M;
+    }
     (product.height_m / 2.0 - 0.06).max(0.05 - product.height_m / 2.0)
 }
 
@@ -155,11 +184,6 @@ impl ArmBody {
             .filter(|n| n.norm() > 0.5)
             .collect()
     }
-}
-
-/// Half the finger gap when closed on `product` (across its narrower side).
-pub fn closed_half_gap(product: &protocol::Product) -> f64 {
-    product.width_m.min(product.depth_m) / 2.0
 }
 
 /// What a held object looks like from the gripper.

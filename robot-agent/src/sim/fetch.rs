@@ -71,7 +71,7 @@ impl SimulatedFetch {
     fn body(&self) -> ArmBody {
         ArmBody::fetch(match self.gripper {
             GripperState::Open => open_half_gap(&self.stock),
-            GripperState::Closed => self.held.as_ref().map_or(0.016, |h| closed_half_gap(&h.product)),
+            GripperState::Closed => self.held.as_ref().map_or(0.0, |h| closed_half_gap(&h.product)),
         })
     }
 
@@ -79,18 +79,20 @@ impl SimulatedFetch {
         self.held.as_ref().map(|h| Held::of(&h.product, &h.in_gripper))
     }
 
-    /// The object centres between the fingers, nearest first.
+    /// The object between the fingers: the one whose centre is nearest
+    /// where a grasp here holds an item of its kind.
     fn between_fingers(&self, gripper: &Isometry3<f64>) -> Option<usize> {
-        let grasp = gripper.translation.vector;
         let solids = self.scene.solids();
         solids
             .iter()
             .filter_map(|s| s.object.map(|i| (i, s.pose.translation.vector.cast::<f64>())))
-            .filter(|(i, c)| {
-                let o = &self.scene.objects[*i];
-                (c.xy() - grasp.xy()).norm() < 0.025 && (c.z - grasp.z).abs() < o.product.height_m / 2.0
+            .filter_map(|(i, c)| {
+                let o = &self.scene.objects[i];
+                let held_at = crate::motion::collision::grasped_item_pose(gripper, &o.product, &UnitQuaternion::identity()).translation.vector;
+                let off = c - held_at;
+                (off.xy().norm() < 0.025 && off.z.abs() < o.product.height_m / 2.0).then_some((i, off.norm()))
             })
-            .min_by(|a, b| (a.1 - grasp).norm().total_cmp(&(b.1 - grasp).norm()))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(i, _)| i)
     }
 
