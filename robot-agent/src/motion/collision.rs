@@ -93,13 +93,32 @@ fn held_half_width(product: &protocol::Product) -> f64 {
 /// clearance each side, so releasing an item does not knock its touching
 /// neighbours.
 pub fn open_half_gap(product: &protocol::Product) -> f64 {
-    (held_half_width(product) + 0.005).min(FINGER_OPEN_HALF_M)
+    // A pinched seam needs only 2 mm to come free, and the bags around it
+    // are close.
+    let clearance = if product.shape == protocol::Shape::SoftPack { 0.002 } else { 0.005 };
+    (held_half_width(product) + clearance).min(FINGER_OPEN_HALF_M)
 }
 
 /// Half the finger gap when closed on `product`.
 pub fn closed_half_gap(product: &protocol::Product) -> f64 {
     held_half_width(product)
 }
+
+/// Half the finger gap of a gripper working with `product` in `state`:
+/// open around it, closed on it when `holding`, else closed on nothing.
+/// The planner and the simulated arm shape the fingers alike with this.
+pub fn finger_half_gap(state: protocol::GripperState, product: &protocol::Product, holding: bool) -> f64 {
+    match state {
+        protocol::GripperState::Open => open_half_gap(product),
+        protocol::GripperState::Closed if holding => closed_half_gap(product),
+        protocol::GripperState::Closed => 0.0,
+    }
+}
+
+/// The largest joint step between the configurations a path check tests:
+/// about 1 cm of gripper motion at full reach, so a contact cannot slip
+/// between two checks. The planner and the simulated arm use the same.
+pub const PATH_CHECK_STEP_RAD: f64 = 0.01;
 
 /// The arm as convex shapes, with the fingers at `finger_half_gap_m` from
 /// the centre line.

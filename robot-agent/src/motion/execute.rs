@@ -12,7 +12,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use thiserror::Error;
 
-use super::collision::{closed_half_gap, open_half_gap, ArmBody, CollisionWorld, Held};
+use super::collision::{finger_half_gap, ArmBody, CollisionWorld, Held, PATH_CHECK_STEP_RAD};
 use super::driver::{ArmDriver, DriverError};
 use super::ik::{IkConfig, IkSolver};
 use super::kinematics::{torso_in_base, ArmJoints};
@@ -21,6 +21,7 @@ use crate::fetch::HeadPose;
 use crate::perception::{perceive, PerceptionConfig};
 use crate::sim::camera::DepthCamera;
 use crate::sim::fetch::SimulatedFetch;
+use crate::sim::scene::{to_f32, Scene, SceneObject, Solid};
 
 /// Why an item could not be placed; names the slot.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -154,14 +155,33 @@ const CARTESIAN_MOVE_M: f64 = 0.25;
 /// Spacing of the poses along a straight move.
 const CARTESIAN_STEP_M: f64 = 0.02;
 
-/// Plans `poses` from the fetch's current state; Err(reason) when a pose
-/// has no IK solution or a path collides.
-pub fn plan(fetch: &SimulatedFetch, ik: &mut IkSolver, poses: &[(Isometry3<f64>, GripperState)], product: &Product) -> Result<Plan, String> {
+/// How far a perceived object's sides may be off (perception's centres
+/// are within a few millimetres): the planner trusts the footprints it sees
+/// only to this much, so touching neighbours leave room for the fingers.
+/// What it gets wrong beyond, the arm meets as a collision.
+pub const PERCEPTION_TOLERANCE_M: f64 = 0.0;
+
+/// The world the planner checks against: the shelf unit where the robot
+/// stands (it knows the shelf it works at) and the objects perception saw
+/// on board 0, not the simulator's truth.
+pub fn planning_scene(fetch: &SimulatedFetch, seen: &[Seen], product: &Product) -> Scene {
+    let mut scene = Scene::new(fetch.scene.unit.clone());
+    scene.pick_station = fetch.scene.pick_station;
+    let trusted = Product { width_m: product.width_m - 2.0 * PERCEPTION_TOLERANCE_M, depth_m: product.depth_m - 2.0 * PERCEPTION_TOLERANCE_M, ..product.clone() };
+    for s in seen {
+        scene.objects.push(SceneObject { product: trusted.clone(), board: 0, x: s.x, y: s.y, z: f64::from(s.stack) * product.height_m, theta: 0.0, stack: s.stack });
+    }
+    scene
+}
+
+/// Plans `poses` from the fetch's current state in the `world` it
+/// perceived; Err(reason) when a pose has no IK solution or a path collides.
+pub fn plan(fetch: &SimulatedFetch, world: &Scene, ik: &mut IkSolver, poses: &[(Isometry3<f64>, GripperState)], product: &Product) -> Result<Plan, String> {
     // A straight move can fail from one arm posture and work from another:
     // try the transits' other IK solutions before giving up.
     let mut first_error = None;
     for variant in 0..4 {
-        match plan_variant(fetch, ik, poses, product, variant) {
+        match plan_variant(fetch, world, ik, poses, product, variant) {
             Ok(plan) => return Ok(plan),
             Err(e) => {
                 first_error.get_or_insert(e);
@@ -171,13 +191,21 @@ pub fn plan(fetch: &SimulatedFetch, ik: &mut IkSolver, poses: &[(Isometry3<f64>,
     Err(first_error.expect("tried at least once"))
 }
 
-fn plan_variant(fetch: &SimulatedFetch, ik: &mut IkSolver, poses: &[(Isometry3<f64>, GripperState)], product: &Product, variant: usize) -> Result<Plan, String> {
+fn plan_variant(fetch: &SimulatedFetch, scene: &Scene, ik: &mut IkSolver, poses: &[(Isometry3<f64>, GripperState)], product: &Product, variant: usize) -> Result<Plan, String> {
     let torso = torso_in_base(fetch.torso_lift());
     let inverse = torso.inverse();
-    let solids = fetch.scene.solids();
-    let world = CollisionWorld { solids: &solids, allowed: Vec::new(), yielding: fetch.yielding_to(product) };
+    let mut solids = scene.solids();
+    let yielding = scene.yielding_to(product);
+    // The item this action releases joins the world where it is let go;
+    // the fingers may then touch it (to push it), as the simulator allows.
+    let released_index = scene.objects.len();
+    let mut released = false;
+    if fetch.holding() {
+        return Err("the gripper already holds an item".into());
+    }
+    // The fingers start as the last action left them.
     let mut q = fetch.joints();
-    let mut gripper = GripperState::Open;
+    let mut gripper = fetch.gripper_state();
     let mut held: Option<Held> = None;
     let mut previous: Option<Isometry3<f64>> = None;
     let mut segments = Vec::new();
@@ -189,7 +217,9 @@ fn plan_variant(fetch: &SimulatedFetch, ik: &mut IkSolver, poses: &[(Isometry3<f
             }
             _ => vec![*pose],
         };
-        let body = ArmBody::fetch(if gripper == GripperState::Open { open_half_gap(product) } else { closed_half_gap(product) });
+        let body = ArmBody::fetch(finger_half_gap(gripper, product, held.is_some()));
+        let allowed = if released && held.is_none() { vec![released_index] } else { Vec::new() };
+        let world = CollisionWorld { solids: &solids, allowed, yielding: yielding.clone() };
         let chain = if targets.len() > 1 { straight_chain(ik, &inverse, &targets, &q) } else { None };
         let solutions: Vec<ArmJoints> = match chain {
             Some(chain) => chain,
@@ -205,17 +235,24 @@ fn plan_variant(fetch: &SimulatedFetch, ik: &mut IkSolver, poses: &[(Isometry3<f
         let mut waypoints = Vec::with_capacity(solutions.len());
         for joints in solutions {
             let solution = super::ik::IkSolution { joints, attempts: 1, steps: 0 };
-            if let Some((t, contact)) = world.path_contact(&body, held.as_ref(), fetch.torso_lift(), &q, &solution.joints, 0.05) {
+            if let Some((t, contact)) = world.path_contact(&body, held.as_ref(), fetch.torso_lift(), &q, &solution.joints, PATH_CHECK_STEP_RAD) {
                 return Err(format!("path to pose {k} collides at {:.0} %: {contact}", t * 100.0));
             }
             q = solution.joints;
             waypoints.push(q);
         }
         if gripper == GripperState::Open && *state == GripperState::Closed {
+            // Closing at the station takes an item; elsewhere (a push with
+            // closed fingers) it closes on nothing.
             let square = super::collision::grasped_item_pose(pose, product, &fetch.scene.unit.shelf_frame(0).rotation);
-            held = Some(Held::of(product, &(pose.inverse() * square)));
+            if fetch.at_pick_station(&square) {
+                held = Some(Held::of(product, &(pose.inverse() * square)));
+            }
         } else if *state == GripperState::Open {
-            held = None;
+            if let Some(h) = held.take() {
+                solids.push(Solid { shape: h.shape, pose: to_f32(pose) * h.in_gripper, object: Some(released_index) });
+                released = true;
+            }
         }
         gripper = *state;
         previous = Some(*pose);
@@ -236,14 +273,14 @@ fn transit(ik: &mut IkSolver, world: &CollisionWorld<'_>, body: &ArmBody, held: 
     let ready = crate::sim::fetch::READY_JOINTS;
     let mut last = String::new();
     for c in &candidates {
-        match world.path_contact(body, held, torso, q, c, 0.05) {
+        match world.path_contact(body, held, torso, q, c, PATH_CHECK_STEP_RAD) {
             None => return Ok(vec![*c]),
             Some((_, contact)) => last = contact.to_string(),
         }
     }
-    if world.path_contact(body, held, torso, q, &ready, 0.05).is_none() {
+    if world.path_contact(body, held, torso, q, &ready, PATH_CHECK_STEP_RAD).is_none() {
         for c in &candidates {
-            match world.path_contact(body, held, torso, &ready, c, 0.05) {
+            match world.path_contact(body, held, torso, &ready, c, PATH_CHECK_STEP_RAD) {
                 None => return Ok(vec![ready, *c]),
                 Some((_, contact)) => last = contact.to_string(),
             }
@@ -310,7 +347,7 @@ pub fn place_one(fetch: &mut SimulatedFetch, ik: &mut IkSolver, rng: &mut ChaCha
                 reasons.push(format!("{}: a landmark is missing", action.name));
                 continue;
             };
-            match plan(fetch, ik, &poses, product) {
+            match plan(fetch, &planning_scene(fetch, seen, product), ik, &poses, product) {
                 Ok(p) => reachable.push((action.name.clone(), p)),
                 Err(reason) => reasons.push(format!("{}: {reason}", action.name)),
             }

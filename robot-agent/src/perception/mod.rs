@@ -374,6 +374,11 @@ fn objects_on(
     let depth = surface.depth_m + 0.3;
     let (nu, nw) = ((width / cell) as usize + 1, (depth / cell) as usize + 1);
     let mut height = vec![0f32; nu * nw];
+    // Where in its cell (in depth) a front face lies, and the farthest
+    // object point: the extent in depth is then measured to the
+    // millimetre, not the cell.
+    let mut near = vec![f32::INFINITY; nu * nw];
+    let mut far = vec![f32::NEG_INFINITY; nu * nw];
 
     let zlo = (z0 + f64::from(config.min_object_height_m)) as f32;
     let zhi = (upper - 0.03).min(z0 + 1.0) as f32;
@@ -391,7 +396,32 @@ fn objects_on(
         if h > height[i] {
             height[i] = h;
         }
-
+        far[i] = far[i].max(w as f32);
+    }
+    // A second pass for the faces: a cell's points below its top (by more
+    // than the noise) lie on a front face; their mean depth places the face
+    // to the millimetre (the nearest point alone leans forward by the noise).
+    let mut face_sum = vec![0f64; nu * nw];
+    let mut face_n = vec![0u32; nu * nw];
+    for p in points {
+        if p[2] <= zlo || p[2] >= zhi {
+            continue;
+        }
+        let u = y0 + 0.02 - f64::from(p[1]);
+        let w = f64::from(p[0]) - x0 + 0.02;
+        if u < 0.0 || w < 0.0 || u >= width || w >= depth {
+            continue;
+        }
+        let i = (w / cell) as usize * nu + (u / cell) as usize;
+        if p[2] - (z0 as f32) < height[i] - 0.01 {
+            face_sum[i] += w;
+            face_n[i] += 1;
+        }
+    }
+    for i in 0..near.len() {
+        if face_n[i] > 0 {
+            near[i] = (face_sum[i] / f64::from(face_n[i])) as f32;
+        }
     }
     // The product height: known, or the lowest clear top level in view.
     let h_product = match *product_height {
@@ -483,7 +513,7 @@ fn objects_on(
         // show lower points, which blur the discs' outlines.
         let top = f64::from(*l) * h_product;
         let tops: Vec<usize> = cells.iter().copied().filter(|&c| (f64::from(height[c]) - top).abs() < 0.008).collect();
-        let seeds = split_cluster(cells, &tops, nu, cell, fw, fd, round, footprint_cells);
+        let seeds = split_cluster(cells, &tops, nu, cell, (fw, fd), round, footprint_cells, (&near, &far));
         // Lloyd's nearest-centre cells suit discs; boxes keep their
         // lattice, which overlapping (interleaved) footprints would pull off.
         let mut seeds = if round { refine(cells, seeds, &centre, fw.max(fd)) } else { seeds };
@@ -510,14 +540,17 @@ fn cell_bounds(cells: &[usize], nu: usize) -> (usize, usize, usize, usize) {
 
 /// Initial centres of the objects in one cluster.
 #[allow(clippy::too_many_arguments)]
-fn split_cluster(cells: &[usize], tops: &[usize], nu: usize, cell: f64, fw: f64, fd: f64, round: bool, footprint_cells: f64) -> Vec<(f64, f64)> {
+fn split_cluster(cells: &[usize], tops: &[usize], nu: usize, cell: f64, (fw, fd): (f64, f64), round: bool, footprint_cells: f64, (near, far): (&[f32], &[f32])) -> Vec<(f64, f64)> {
     let centroid = |cs: &[usize]| {
         let n = cs.len() as f64;
         let (su, sw) = cs.iter().fold((0.0, 0.0), |(a, b), &c| (a + (c % nu) as f64, b + (c / nu) as f64));
         ((su / n) * cell + cell / 2.0, (sw / n) * cell + cell / 2.0)
     };
     let estimate = (cells.len() as f64 / footprint_cells).round().max(1.0) as usize;
-    if estimate == 1 {
+    // A lone disc's centroid is refined on its top afterwards; a lone box
+    // takes the lattice below, which places it from its edges (the centroid
+    // leans towards the front face the camera sees).
+    if estimate == 1 && round {
         return vec![centroid(cells)];
     }
     if round {
@@ -536,8 +569,26 @@ fn split_cluster(cells: &[usize], tops: &[usize], nu: usize, cell: f64, fw: f64,
         per_row[c / nu - wmin] += 1;
     }
     let fullest = per_row.iter().copied().max().unwrap_or(0);
+    // The depth extent from the points themselves: the median nearest
+    // point of the first well-filled line (the front faces) and the median
+    // farthest of the last.
+    let filled = |w: &usize| per_row[*w - wmin] >= fullest.div_ceil(3);
+    let median = |mut v: Vec<f32>| -> Option<f64> {
+        v.retain(|x| x.is_finite());
+        v.sort_by(f32::total_cmp);
+        v.get(v.len() / 2).map(|&x| f64::from(x))
+    };
+    let line_cells = |w: usize| cells.iter().copied().filter(move |&c| c / nu == w);
+    // The back edge shows on fewer cells (the tops' back rims curve away
+    // from the camera): a line a sixth full still marks it.
+    let reached = |w: &usize| per_row[*w - wmin] >= fullest.div_ceil(6);
+    let edges = (wmin..=wmax).find(filled).zip((wmin..=wmax).rev().find(reached)).and_then(|(first, last)| {
+        let front = median(line_cells(first).map(|c| near[c]).collect())?;
+        let back = median(line_cells(last).map(|c| far[c]).collect())?;
+        (back > front).then_some((front - wmin as f64 * cell, back - wmin as f64 * cell))
+    });
     let mut centres: Vec<(f64, f64)> = Vec::new();
-    for cw in line_lattice(&per_row, fullest, cell, fd) {
+    for cw in line_lattice(&per_row, fullest, cell, fd, edges) {
         let cw = wmin as f64 * cell + cw;
         // The row's core (its middle half) has no cells of the next row.
         let half = fd / 4.0;
@@ -547,7 +598,7 @@ fn split_cluster(cells: &[usize], tops: &[usize], nu: usize, cell: f64, fw: f64,
         for &c in cells.iter().filter(|&&c| core(c / nu)) {
             per_column[c % nu - umin] += 1;
         }
-        centres.extend(line_lattice(&per_column, band_rows.max(1), cell, fw).into_iter().map(|cu| (umin as f64 * cell + cu, cw)));
+        centres.extend(line_lattice(&per_column, band_rows.max(1), cell, fw, None).into_iter().map(|cu| (umin as f64 * cell + cu, cw)));
     }
     let mut covered = vec![0usize; centres.len()];
     for &c in cells {
@@ -574,18 +625,23 @@ fn split_cluster(cells: &[usize], tops: &[usize], nu: usize, cell: f64, fw: f64,
 /// touching, spaced and overlapping (interleaved) neighbours alike; n is the
 /// fewest items whose footprints (give or take 1.5 cells of noise) explain
 /// 90 % of the filled places (fewer leave filled places between them; more
-/// would only overlap further).
-fn line_lattice(counts: &[usize], full: usize, cell: f64, size: f64) -> Vec<f64> {
+/// would only overlap further). Measured `edges` (the depth axis, seen from
+/// the front) replace the cell estimate of the extent, and a lattice
+/// shorter than one item is then the front of an item whose back the
+/// camera cannot see: it is placed from the front edge.
+fn line_lattice(counts: &[usize], full: usize, cell: f64, size: f64, edges: Option<(f64, f64)>) -> Vec<f64> {
     let filled: Vec<bool> = counts.iter().map(|&n| n >= full.div_ceil(3)).collect();
     let (Some(first), Some(last)) = (filled.iter().position(|&f| f), filled.iter().rposition(|&f| f)) else { return Vec::new() };
     let fraction = |i: usize| (counts[i] as f64 / full.max(1) as f64).min(1.0);
-    let start = (first as f64 + 1.0 - fraction(first)) * cell;
-    let extent = (last as f64 + fraction(last)) * cell - start;
+    let (start, end) = edges.unwrap_or(((first as f64 + 1.0 - fraction(first)) * cell, (last as f64 + fraction(last)) * cell));
+    let extent = end - start;
+    let front_anchored = edges.is_some();
     let occupied: Vec<f64> = (first..=last).filter(|&i| filled[i]).map(|i| i as f64 * cell + cell / 2.0).collect();
     let most = ((extent / (0.4 * size)).ceil() as usize).max(1) + 1;
     let lattice = |n: usize| -> Vec<f64> {
         let pitch = if n > 1 { (extent - size).max(0.0) / (n - 1) as f64 } else { 0.0 };
-        (0..n).map(|i| start + size.min(extent) / 2.0 + pitch * i as f64).collect()
+        let first = if front_anchored { size / 2.0 } else { size.min(extent) / 2.0 };
+        (0..n).map(|i| start + first + pitch * i as f64).collect()
     };
     for n in 1..most {
         let centres = lattice(n);

@@ -14,7 +14,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use protocol::{GripperState, Product, Shape};
 
 use super::scene::Scene;
-use crate::motion::collision::{closed_half_gap, gripper_in_base, open_half_gap, ArmBody, CollisionWorld, Held};
+use crate::motion::collision::{finger_half_gap, gripper_in_base, ArmBody, CollisionWorld, Held, PATH_CHECK_STEP_RAD};
 use crate::motion::driver::{ArmDriver, DriverError};
 use crate::motion::kinematics::{ArmJoints, FINGER_MAX_VELOCITY, FINGER_RANGE_M, TORSO_MAX_VELOCITY};
 use crate::motion::trajectory::JointTrajectory;
@@ -59,20 +59,15 @@ impl SimulatedFetch {
         self.last_released = None;
     }
 
-    /// The scene objects a held `product` may press into: soft packs, when
-    /// it is one.
-    pub fn yielding_to(&self, product: &Product) -> Vec<usize> {
-        if product.shape != Shape::SoftPack {
-            return Vec::new();
-        }
-        self.scene.objects.iter().enumerate().filter(|(_, o)| o.product.shape == Shape::SoftPack).map(|(i, _)| i).collect()
+    /// Whether an item grasped with its centre at `item` is the station's:
+    /// closing there hands the gripper a new one.
+    pub fn at_pick_station(&self, item: &Isometry3<f64>) -> bool {
+        (item.translation.vector - self.scene.pick_station.translation.vector).norm() < 0.03
     }
 
     fn body(&self) -> ArmBody {
-        ArmBody::fetch(match self.gripper {
-            GripperState::Open => open_half_gap(&self.stock),
-            GripperState::Closed => self.held.as_ref().map_or(0.0, |h| closed_half_gap(&h.product)),
-        })
+        let product = self.held.as_ref().map_or(&self.stock, |h| &h.product);
+        ArmBody::fetch(finger_half_gap(self.gripper, product, self.held.is_some()))
     }
 
     fn held_shape(&self) -> Option<Held> {
@@ -250,22 +245,31 @@ impl ArmDriver for SimulatedFetch {
         let held = self.held_shape();
         let mut last = gripper_in_base(self.torso, &self.q);
         for point in &trajectory.points[1..] {
-            self.q = point.positions;
-            let now = gripper_in_base(self.torso, &self.q);
-            if self.held.is_none() {
-                self.push(&body, &last, &now);
-            }
-            last = now;
-            let solids = self.scene.solids();
-            let allowed = if self.held.is_none() { self.last_released.into_iter().collect() } else { Vec::new() };
-            let yielding = self.held.as_ref().map_or_else(Vec::new, |h| self.yielding_to(&h.product));
-            let world = CollisionWorld { solids: &solids, allowed, yielding };
-            if let Some(contact) = world.contact(&body, held.as_ref(), self.torso, &self.q) {
-                let g = now.translation.vector;
-                let what = format!("{contact}, gripper at ({:.3}, {:.3}, {:.3}) in base_link", g.x, g.y, g.z);
-                self.collisions.push(what.clone());
-                self.simulated_s += point.time_from_start_s;
-                return Err(DriverError::Collision { time_s: point.time_from_start_s, what });
+            // Between the trajectory's points the arm moves on a straight
+            // joint line: step along it as finely as the planner checks.
+            let from = self.q;
+            let largest = from.iter().zip(&point.positions).map(|(a, b)| (b - a).abs()).fold(0.0, f64::max);
+            let steps = ((largest / PATH_CHECK_STEP_RAD).ceil() as usize).max(1);
+            for k in 1..=steps {
+                let t = k as f64 / steps as f64;
+                self.q = std::array::from_fn(|i| from[i] + (point.positions[i] - from[i]) * t);
+                let now = gripper_in_base(self.torso, &self.q);
+                if self.held.is_none() {
+                    self.push(&body, &last, &now);
+                }
+                last = now;
+                let solids = self.scene.solids();
+                let allowed = if self.held.is_none() { self.last_released.into_iter().collect() } else { Vec::new() };
+                let yielding = self.held.as_ref().map_or_else(Vec::new, |h| self.scene.yielding_to(&h.product));
+                let world = CollisionWorld { solids: &solids, allowed, yielding };
+                if let Some(contact) = world.contact(&body, held.as_ref(), self.torso, &self.q) {
+                    let g = now.translation.vector;
+                    let what = format!("{contact}, gripper at ({:.3}, {:.3}, {:.3}) in base_link", g.x, g.y, g.z);
+                    tracing::debug!(collision = %what, from = ?from, to = ?point.positions, "the simulated arm hit something");
+                    self.collisions.push(what.clone());
+                    self.simulated_s += point.time_from_start_s;
+                    return Err(DriverError::Collision { time_s: point.time_from_start_s, what });
+                }
             }
         }
         let seconds = trajectory.duration_s();
@@ -289,8 +293,7 @@ impl ArmDriver for SimulatedFetch {
                 // Upright and square to board 0's shelf frame.
                 let square = self.scene.unit.shelf_frame(0).rotation;
                 let item = crate::motion::collision::grasped_item_pose(&gripper, &self.stock, &square);
-                let at_station = (item.translation.vector - self.scene.pick_station.translation.vector).norm() < 0.03;
-                if at_station {
+                if self.at_pick_station(&item) {
                     self.held = Some(HeldItem { product: self.stock.clone(), in_gripper: gripper.inverse() * item });
                 } else if let Some(i) = self.between_fingers(&gripper) {
                     let o = self.scene.objects.remove(i);
