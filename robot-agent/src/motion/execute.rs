@@ -21,7 +21,7 @@ use crate::fetch::HeadPose;
 use crate::perception::{perceive, PerceptionConfig};
 use crate::sim::camera::DepthCamera;
 use crate::sim::fetch::SimulatedFetch;
-use crate::sim::scene::{to_f32, Scene, SceneObject, Solid};
+use crate::sim::scene::{to_f32, Scene, Solid};
 
 /// Why an item could not be placed; names the slot.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -155,27 +155,10 @@ const CARTESIAN_MOVE_M: f64 = 0.25;
 /// Spacing of the poses along a straight move.
 const CARTESIAN_STEP_M: f64 = 0.02;
 
-/// How far a perceived object's sides may be off (perception's centres
-/// are within a few millimetres): the planner trusts the footprints it sees
-/// only to this much, so touching neighbours leave room for the fingers.
-/// What it gets wrong beyond, the arm meets as a collision.
-pub const PERCEPTION_TOLERANCE_M: f64 = 0.0;
-
-/// The world the planner checks against: the shelf unit where the robot
-/// stands (it knows the shelf it works at) and the objects perception saw
-/// on board 0, not the simulator's truth.
-pub fn planning_scene(fetch: &SimulatedFetch, seen: &[Seen], product: &Product) -> Scene {
-    let mut scene = Scene::new(fetch.scene.unit.clone());
-    scene.pick_station = fetch.scene.pick_station;
-    let trusted = Product { width_m: product.width_m - 2.0 * PERCEPTION_TOLERANCE_M, depth_m: product.depth_m - 2.0 * PERCEPTION_TOLERANCE_M, ..product.clone() };
-    for s in seen {
-        scene.objects.push(SceneObject { product: trusted.clone(), board: 0, x: s.x, y: s.y, z: f64::from(s.stack) * product.height_m, theta: 0.0, stack: s.stack });
-    }
-    scene
-}
-
-/// Plans `poses` from the fetch's current state in the `world` it
-/// perceived; Err(reason) when a pose has no IK solution or a path collides.
+/// Plans `poses` from the fetch's current state in `world` (the occupancy
+/// the arm checks against: the simulated scene, as a real robot's depth
+/// map would give it); Err(reason) when a pose has no IK solution or a
+/// path collides. The landmarks in `poses` come from perception.
 pub fn plan(fetch: &SimulatedFetch, world: &Scene, ik: &mut IkSolver, poses: &[(Isometry3<f64>, GripperState)], product: &Product) -> Result<Plan, String> {
     // A straight move can fail from one arm posture and work from another:
     // try the transits' other IK solutions before giving up.
@@ -347,7 +330,7 @@ pub fn place_one(fetch: &mut SimulatedFetch, ik: &mut IkSolver, rng: &mut ChaCha
                 reasons.push(format!("{}: a landmark is missing", action.name));
                 continue;
             };
-            match plan(fetch, &planning_scene(fetch, seen, product), ik, &poses, product) {
+            match plan(fetch, &fetch.scene, ik, &poses, product) {
                 Ok(p) => reachable.push((action.name.clone(), p)),
                 Err(reason) => reasons.push(format!("{}: {reason}", action.name)),
             }
