@@ -213,6 +213,37 @@ mod tests {
         assert!(error < 0.01, "{error} m");
     }
 
+    /// Interleaved bags touch row to row: the gripper pinches each by its
+    /// top seam, so the fingers fit between them.
+    #[test]
+    fn interleaved_bags_are_placed_by_their_seam() {
+        let (objects, error, _) = run_task(&task(8), 2).expect("task 8 succeeds");
+        assert_eq!(objects, 6);
+        assert!(error < 0.01, "{error} m");
+    }
+
+    /// Off-grid cans pushed into the hollows: after each push the fingers
+    /// stay closed, and the next transit is planned with them closed.
+    #[test]
+    fn off_grid_cans_are_pushed_into_the_hollows() {
+        let (objects, error, _) = run_task(&task(6), 4).expect("task 6 succeeds");
+        assert_eq!(objects, 9);
+        assert!(error < 0.01, "{error} m");
+    }
+
+    #[test]
+    fn the_fingers_close_to_touching_and_pinch_a_seam() {
+        use crate::motion::collision::{finger_half_gap, FINGER_OPEN_HALF_M};
+        let can = task(1).product;
+        let bag = task(8).product;
+        assert_eq!(finger_half_gap(GripperState::Closed, &can, false), 0.0, "closed on nothing");
+        assert!((finger_half_gap(GripperState::Closed, &can, true) - can.width_m / 2.0).abs() < 1e-9);
+        assert!(finger_half_gap(GripperState::Closed, &bag, true) < 0.005, "a bag is held by its thin seam");
+        assert!(finger_half_gap(GripperState::Open, &bag, false) < bag.depth_m / 2.0, "open around the seam, within the bag's outline");
+        let wide = protocol::Product { width_m: 0.3, depth_m: 0.3, ..can };
+        assert_eq!(finger_half_gap(GripperState::Open, &wide, false), FINGER_OPEN_HALF_M, "the Fetch opens to 10 cm");
+    }
+
     #[test]
     fn the_ready_pose_is_clear_and_a_gripper_in_the_board_is_not() {
         let scene = execution_scene(&task_shelf());

@@ -865,6 +865,23 @@ mod tests {
         task_case(8);
     }
 
+    /// The camera sees a box's front face, not its back: a lone box is
+    /// placed from the face's points, not the centroid of its cells (which
+    /// leans forward).
+    #[test]
+    fn a_lone_box_or_bag_is_placed_from_its_front_face() {
+        for id in [4u8, 5, 8] {
+            let task = table_ii().into_iter().find(|t| t.id == id).unwrap();
+            let slot = task.goal.slots(&task.product, &task_shelf()).unwrap()[0];
+            let mut scene = crate::motion::execute::execution_scene(&task_shelf());
+            scene.place(&task.product, 0, slot.x, slot.y, 0.0);
+            let fetch = crate::sim::fetch::SimulatedFetch::new(scene, task.product.clone());
+            let seen = crate::motion::execute::perceive_board(&fetch, &task.product, (0.2, 0.04), 3).unwrap();
+            assert_eq!(seen.len(), 1, "task {id}: {seen:?}");
+            assert!((seen[0].y - slot.y).abs() < 0.0025, "task {id}: depth {:.4} for {:.4}", seen[0].y, slot.y);
+        }
+    }
+
     #[test]
     fn touching_boxes_are_split_by_their_footprint() {
         let product = table_ii().into_iter().find(|t| t.id == 4).unwrap().product;
