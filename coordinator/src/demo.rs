@@ -87,11 +87,23 @@ pub fn sample_programs() -> Vec<ShelfProgram> {
 }
 
 /// Uploads `program` unless a version with that id already exists (a demo
-/// run on a kept data folder reuses what it taught before).
+/// run on a kept data folder reuses what it taught before, and what users
+/// taught since). A stored version with the same product and goal but
+/// actions of an older release gets a new version with today's actions:
+/// its poses were made for another gripper model and no longer plan.
 pub async fn ensure_program(session: &zenoh::Session, program: &ShelfProgram) -> Result<ProgramRef, AgentError> {
     let timeout = Duration::from_secs(5);
+    let mut program = program.clone();
     match transport::request(session, &Request::GetProgram { id: program.id.clone(), version: None }, timeout).await {
-        Ok(Reply::Program(existing)) => return Ok(existing.reference()),
+        Ok(Reply::Program(existing)) => {
+            let stale = existing.product == program.product && existing.goal == program.goal && existing.actions != program.actions;
+            if !stale {
+                return Ok(existing.reference());
+            }
+            tracing::info!(program = %existing.reference(), "the stored demo program has an older release's actions: storing a new version");
+            program.version = existing.version + 1;
+            program.provenance.parent_version = Some(existing.version);
+        }
         Err(AgentError::Refused { kind: ErrorKind::NotFound, .. }) => {}
         Ok(other) => return Err(AgentError::BadReply(format!("{other:?}"))),
         Err(e) => return Err(e),
