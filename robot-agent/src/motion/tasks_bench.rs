@@ -150,7 +150,10 @@ pub fn run_task(task: &BenchmarkTask, seed: u64) -> Result<(usize, f64, f64), St
         return Err(format!("{} objects on the board for {} slots", seen.len(), slots.len()));
     }
     if worst > 0.01 {
-        return Err(format!("an item {:.1} mm off its slot", worst * 1000.0));
+        // What the simulator knows, for the report: is it the item or the
+        // perception of it that is off?
+        let truth = slots.iter().map(|s| fetch.scene.objects.iter().filter(|o| o.stack == s.stack).map(|o| (o.x - s.x).hypot(o.y - s.y)).fold(f64::INFINITY, f64::min)).fold(0.0, f64::max);
+        return Err(format!("an item {:.1} mm off its slot as perceived ({:.1} mm in the simulator)", worst * 1000.0, truth * 1000.0));
     }
     Ok((slots.len(), worst, fetch.simulated_s))
 }

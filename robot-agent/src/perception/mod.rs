@@ -519,6 +519,7 @@ fn objects_on(
         let mut seeds = if round { refine(cells, seeds, &centre, fw.max(fd)) } else { seeds };
         if round {
             seeds = disc_mean_shift(&tops, seeds, &centre, fw.min(fd) / 2.0);
+            seeds = discs_from_front_faces(seeds, cells, &near, &face_n, nu, cell, fw.min(fd) / 2.0);
         }
         tracing::debug!(level = l, cells = cells.len(), objects = seeds.len(), "cluster split");
         for (u, w) in seeds {
@@ -766,6 +767,43 @@ fn disc_mean_shift(tops: &[usize], mut seeds: Vec<(f64, f64)>, centre: &dyn Fn(u
             if moved < 1e-4 {
                 break;
             }
+        }
+    }
+    seeds
+}
+
+/// Moves each disc in depth to fit its visible front face: the camera's
+/// depth noise smears a top towards the camera, so its mean shift leans
+/// forward; the face's points (their mean depth per cell) lie on the
+/// circle, and each face cell near the disc's front gives its centre's
+/// depth. Discs whose front is hidden (behind another row) keep theirs.
+fn discs_from_front_faces(mut seeds: Vec<(f64, f64)>, cells: &[usize], near: &[f32], face_n: &[u32], nu: usize, cell: f64, radius: f64) -> Vec<(f64, f64)> {
+    let before = seeds.clone();
+    for (k, s) in seeds.iter_mut().enumerate() {
+        let mut estimates: Vec<f64> = cells
+            .iter()
+            .filter(|&&c| face_n[c] >= 3)
+            .filter_map(|&c| {
+                let u = (c % nu) as f64 * cell + cell / 2.0;
+                let w = f64::from(near[c]);
+                let du = u - s.0;
+                // The front half of the circle, away from its sides (where
+                // depth changes fast with u), and this disc's own.
+                if du.abs() > radius * 0.6 || w > s.1 {
+                    return None;
+                }
+                let nearest = before.iter().enumerate().min_by(|a, b| ((a.1 .0 - u).hypot(a.1 .1 - w)).total_cmp(&(b.1 .0 - u).hypot(b.1 .1 - w))).map(|(i, _)| i);
+                (nearest == Some(k)).then(|| w + (radius * radius - du * du).sqrt())
+            })
+            .collect();
+        if estimates.len() < 3 {
+            continue;
+        }
+        estimates.sort_by(f64::total_cmp);
+        let w = estimates[estimates.len() / 2];
+        // A face far from the top's estimate is another object's.
+        if (w - s.1).abs() < 0.006 {
+            s.1 = w;
         }
     }
     seeds
