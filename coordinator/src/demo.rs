@@ -96,13 +96,9 @@ pub async fn ensure_program(session: &zenoh::Session, program: &ShelfProgram) ->
     let mut program = program.clone();
     match transport::request(session, &Request::GetProgram { id: program.id.clone(), version: None }, timeout).await {
         Ok(Reply::Program(existing)) => {
-            let stale = existing.product == program.product && existing.goal == program.goal && existing.actions != program.actions;
-            if !stale {
-                return Ok(existing.reference());
-            }
+            let Some(refreshed) = refreshed_sample(&existing, &program) else { return Ok(existing.reference()) };
             tracing::info!(program = %existing.reference(), "the stored demo program has an older release's actions: storing a new version");
-            program.version = existing.version + 1;
-            program.provenance.parent_version = Some(existing.version);
+            program = refreshed;
         }
         Err(AgentError::Refused { kind: ErrorKind::NotFound, .. }) => {}
         Ok(other) => return Err(AgentError::BadReply(format!("{other:?}"))),
@@ -112,6 +108,18 @@ pub async fn ensure_program(session: &zenoh::Session, program: &ShelfProgram) ->
         Reply::ProgramStored(reference) => Ok(reference),
         other => Err(AgentError::BadReply(format!("{other:?}"))),
     }
+}
+
+/// The next version of a stored demo program when it is `sample` with an
+/// older release's actions (same product and goal); `None` keeps `stored`
+/// (the same actions, or a program users have changed).
+pub fn refreshed_sample(stored: &ShelfProgram, sample: &ShelfProgram) -> Option<ShelfProgram> {
+    let stale = stored.product == sample.product && stored.goal == sample.goal && stored.actions != sample.actions;
+    stale.then(|| ShelfProgram {
+        version: stored.version + 1,
+        provenance: Provenance { parent_version: Some(stored.version), ..sample.provenance.clone() },
+        ..sample.clone()
+    })
 }
 
 /// Runs the demo until every job has ended (with `exit_when_done`) or until
@@ -230,4 +238,28 @@ pub async fn run_demo(options: DemoOptions, shutdown: impl std::future::Future<O
         jobs_failed: finished.values().filter(|s| matches!(s, JobState::Failed { .. })).count(),
         elapsed_s: (started.elapsed().as_secs_f64() * 1000.0).round() / 1000.0,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A demo-data folder kept from an older release held demo programs
+    /// whose poses no longer planned: every demo job failed.
+    #[test]
+    fn a_demo_program_with_an_older_releases_actions_gets_a_new_version() {
+        let sample = sample_programs().remove(0);
+        let mut stored = sample.clone();
+        stored.version = 3;
+        assert_eq!(refreshed_sample(&stored, &sample), None, "today's actions are kept");
+        stored.actions.truncate(1);
+        stored.actions[0].steps.pop();
+        let refreshed = refreshed_sample(&stored, &sample).expect("older actions are replaced");
+        assert_eq!((refreshed.version, refreshed.provenance.parent_version), (4, Some(3)));
+        assert_eq!(refreshed.actions, sample.actions);
+        refreshed.validate().expect("a valid program");
+        let mut taught = stored.clone();
+        taught.goal.columns = 5;
+        assert_eq!(refreshed_sample(&taught, &sample), None, "a program users changed is theirs");
+    }
 }

@@ -21,7 +21,7 @@ use crate::fetch::HeadPose;
 use crate::perception::{perceive, PerceptionConfig};
 use crate::sim::camera::DepthCamera;
 use crate::sim::fetch::SimulatedFetch;
-use crate::sim::scene::{to_f32, Scene, Solid};
+use crate::sim::scene::{to_f32, Solid};
 
 /// Why an item could not be placed; names the slot.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -155,16 +155,16 @@ const CARTESIAN_MOVE_M: f64 = 0.25;
 /// Spacing of the poses along a straight move.
 const CARTESIAN_STEP_M: f64 = 0.02;
 
-/// Plans `poses` from the fetch's current state in `world` (the occupancy
-/// the arm checks against: the simulated scene, as a real robot's depth
-/// map would give it); Err(reason) when a pose has no IK solution or a
-/// path collides. The landmarks in `poses` come from perception.
-pub fn plan(fetch: &SimulatedFetch, world: &Scene, ik: &mut IkSolver, poses: &[(Isometry3<f64>, GripperState)], product: &Product) -> Result<Plan, String> {
+/// Plans `poses` from the fetch's current state; Err(reason) when a pose
+/// has no IK solution or a path collides. The landmarks in `poses` come
+/// from perception; the occupancy the paths are checked against is the
+/// fetch's scene, as a real robot's depth map would give it.
+pub fn plan(fetch: &SimulatedFetch, ik: &mut IkSolver, poses: &[(Isometry3<f64>, GripperState)], product: &Product) -> Result<Plan, String> {
     // A straight move can fail from one arm posture and work from another:
     // try the transits' other IK solutions before giving up.
     let mut first_error = None;
     for variant in 0..4 {
-        match plan_variant(fetch, world, ik, poses, product, variant) {
+        match plan_variant(fetch, ik, poses, product, variant) {
             Ok(plan) => return Ok(plan),
             Err(e) => {
                 first_error.get_or_insert(e);
@@ -174,18 +174,19 @@ pub fn plan(fetch: &SimulatedFetch, world: &Scene, ik: &mut IkSolver, poses: &[(
     Err(first_error.expect("tried at least once"))
 }
 
-fn plan_variant(fetch: &SimulatedFetch, scene: &Scene, ik: &mut IkSolver, poses: &[(Isometry3<f64>, GripperState)], product: &Product, variant: usize) -> Result<Plan, String> {
+fn plan_variant(fetch: &SimulatedFetch, ik: &mut IkSolver, poses: &[(Isometry3<f64>, GripperState)], product: &Product, variant: usize) -> Result<Plan, String> {
+    let scene = &fetch.scene;
     let torso = torso_in_base(fetch.torso_lift());
     let inverse = torso.inverse();
+    if fetch.holding() {
+        return Err("the gripper already holds an item".into());
+    }
     let mut solids = scene.solids();
     let yielding = scene.yielding_to(product);
     // The item this action releases joins the world where it is let go;
     // the fingers may then touch it (to push it), as the simulator allows.
     let released_index = scene.objects.len();
     let mut released = false;
-    if fetch.holding() {
-        return Err("the gripper already holds an item".into());
-    }
     // The fingers start as the last action left them.
     let mut q = fetch.joints();
     let mut gripper = fetch.gripper_state();
@@ -330,7 +331,7 @@ pub fn place_one(fetch: &mut SimulatedFetch, ik: &mut IkSolver, rng: &mut ChaCha
                 reasons.push(format!("{}: a landmark is missing", action.name));
                 continue;
             };
-            match plan(fetch, &fetch.scene, ik, &poses, product) {
+            match plan(fetch, ik, &poses, product) {
                 Ok(p) => reachable.push((action.name.clone(), p)),
                 Err(reason) => reasons.push(format!("{}: {reason}", action.name)),
             }

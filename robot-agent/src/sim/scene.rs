@@ -133,7 +133,6 @@ impl Scene {
         self.objects.last().expect("just pushed")
     }
 
-    /// Every solid: boards (and lips) first, then the objects.
     /// The objects a held `product` may press into: soft packs, when it is
     /// one (interleaved bags overlap).
     pub fn yielding_to(&self, product: &Product) -> Vec<usize> {
@@ -143,6 +142,7 @@ impl Scene {
         self.objects.iter().enumerate().filter(|(_, o)| o.product.shape == protocol::Shape::SoftPack).map(|(i, _)| i).collect()
     }
 
+    /// Every solid: boards (and lips) first, then the objects.
     pub fn solids(&self) -> Vec<Solid> {
         let u = &self.unit;
         let mut solids = Vec::with_capacity(u.board_tops_m.len() * 2 + self.objects.len());
