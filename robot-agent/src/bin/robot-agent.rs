@@ -131,7 +131,8 @@ fn main() -> std::process::ExitCode {
 }
 
 async fn run() -> anyhow::Result<()> {
-    tracing_subscriber::fmt().with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,zenoh=warn".into())).init();
+    // Logs go to stderr: stdout carries the commands' JSON.
+    tracing_subscriber::fmt().with_writer(std::io::stderr).with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,zenoh=warn".into())).init();
     match Cli::parse().command {
         Cmd::Run { robot, store, connect, sim, seconds_per_item, state_period_ms } => {
             anyhow::ensure!(sim, "only the simulated robot is available in this build: pass --sim");

@@ -74,6 +74,13 @@ impl Grasp {
     }
 }
 
+/// A demonstrated offset kept to the micrometre, as a recorded
+/// demonstration is: short decimals survive a JSON round trip (program
+/// bundles) exactly.
+pub fn to_micrometres(v: Vector3<f64>) -> Vector3<f64> {
+    v.map(|c| (c * 1e6).round() / 1e6)
+}
+
 /// The standard actions for `product` toward `goal`, as a user
 /// demonstrates them (`place_top`, `push_left`, `nest`: which of the
 /// optional actions to show): the pick from the station,
@@ -87,9 +94,7 @@ pub fn standard_actions(p: &Product, goal: &Arrangement, place_top: bool, push_l
     let lift = grasp.lift(p);
     let z = p.height_m / 2.0 + 0.004 + lift;
     let rot = grasp.rotation();
-    // Poses are kept to the micrometre, as a recorded demonstration would
-    // be: short decimals survive a JSON round trip (program bundles) exactly.
-    let micro = |v: Vector3<f64>| v.map(|c| (c * 1e6).round() / 1e6);
+    let micro = to_micrometres;
     let at = |x: f64, y: f64, z: f64| Isometry3::from_parts(Translation3::from(micro(Vector3::new(x, y, z))), rot);
     let at_station = |x: f64, y: f64, z: f64| Isometry3::from_parts(Translation3::from(micro(shelf_yaw * Vector3::new(x, y, z))), shelf_yaw * rot);
     let step = |landmark, pose, gripper| ActionStep { landmark, pose, gripper };

@@ -118,28 +118,28 @@ pub fn next_empty<'a>(slots: &'a [Slot], seen: &[Seen], product: &Product) -> Op
     slots.iter().find(|s| seen_at(seen, s, product).is_none())
 }
 
+/// Where `landmark` is (in `base_link`) for work on `slot`: the pick
+/// station, the shelf at the slot, or the perceived item at the slot's grid
+/// offset; `None` when that item is not on the shelf.
+pub fn landmark_pose(landmark: Landmark, slot: &Slot, slots: &[Slot], seen: &[Seen], product: &Product, fetch: &SimulatedFetch) -> Option<Isometry3<f64>> {
+    let shelf = fetch.scene.unit.shelf_frame(0);
+    let at = |x: f64, y: f64, z: f64, theta: f64| shelf * Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta));
+    match landmark {
+        Landmark::PickStation => Some(fetch.scene.pick_station),
+        Landmark::Shelf => Some(at(slot.x, slot.y, slot.z, slot.theta)),
+        Landmark::PlacedObject { row, column, stack } => {
+            let (r, c, s) = (i16::from(slot.row) + i16::from(row), i16::from(slot.column) + i16::from(column), i16::from(slot.stack) + i16::from(stack));
+            let neighbour = slots.iter().find(|n| i16::from(n.row) == r && i16::from(n.column) == c && i16::from(n.stack) == s)?;
+            let o = seen_at(seen, neighbour, product)?;
+            Some(at(o.x, o.y, f64::from(o.stack) * product.height_m, neighbour.theta))
+        }
+    }
+}
+
 /// An action's poses in `base_link` for `slot`, or `None` when a landmark it
 /// needs (a neighbour) is not on the shelf.
 pub fn resolve(action: &Action, slot: &Slot, slots: &[Slot], seen: &[Seen], product: &Product, fetch: &SimulatedFetch) -> Option<Vec<(Isometry3<f64>, GripperState)>> {
-    let shelf = fetch.scene.unit.shelf_frame(0);
-    let at = |x: f64, y: f64, z: f64, theta: f64| shelf * Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta));
-    action
-        .steps
-        .iter()
-        .map(|step| {
-            let landmark = match step.landmark {
-                Landmark::PickStation => fetch.scene.pick_station,
-                Landmark::Shelf => at(slot.x, slot.y, slot.z, slot.theta),
-                Landmark::PlacedObject { row, column, stack } => {
-                    let (r, c, s) = (i16::from(slot.row) + i16::from(row), i16::from(slot.column) + i16::from(column), i16::from(slot.stack) + i16::from(stack));
-                    let neighbour = slots.iter().find(|n| i16::from(n.row) == r && i16::from(n.column) == c && i16::from(n.stack) == s)?;
-                    let o = seen_at(seen, neighbour, product)?;
-                    at(o.x, o.y, f64::from(o.stack) * product.height_m, neighbour.theta)
-                }
-            };
-            Some((landmark * step.pose, step.gripper))
-        })
-        .collect()
+    action.steps.iter().map(|step| Some((landmark_pose(step.landmark, slot, slots, seen, product, fetch)? * step.pose, step.gripper))).collect()
 }
 
 /// The joint plan of one action: per demonstrated pose, the joint
@@ -347,30 +347,39 @@ pub fn place_one(fetch: &mut SimulatedFetch, ik: &mut IkSolver, rng: &mut ChaCha
         return Err(PlaceError::Unreachable { slot: *slot, reasons: reasons.join("; ") });
     }
     let (name, plan) = reachable.swap_remove(rng.random_range(0..reachable.len()));
-    let mut seconds = stepped.abs() / 0.5;
-    let driver_error = |error| PlaceError::Driver { slot: *slot, error };
+    let (seconds, _) = follow_plan(fetch, &plan).map_err(|error| PlaceError::Driver { slot: *slot, error })?;
+    // The arm stays where the action left it: the next action's transit
+    // starts there and is planned against the shelf as it is then.
+    fetch.end_action();
+    Ok((name, seconds + stepped.abs() / 0.5))
+}
+
+/// Runs `plan` through the driver: each segment as a time-parameterized
+/// trajectory, then its gripper command. Returns the seconds it took and
+/// the gripper pose reached at the end of each segment.
+pub fn follow_plan(fetch: &mut SimulatedFetch, plan: &Plan) -> Result<(f64, Vec<Isometry3<f64>>), DriverError> {
+    let mut seconds = 0.0;
+    let mut reached = Vec::with_capacity(plan.segments.len());
     let mut grasped = false;
     for (index, (waypoints, state)) in plan.segments.iter().enumerate() {
         tracing::trace!(segment = index, from = ?fetch.joints(), to = ?waypoints.last(), waypoints = waypoints.len(), "segment");
         let mut path = vec![fetch.joints()];
         path.extend(waypoints.iter().copied());
         let trajectory = time_parameterize(&path, 0.6, 10);
-        seconds += fetch.follow(&trajectory).map_err(driver_error)?;
+        seconds += fetch.follow(&trajectory)?;
+        reached.push(super::collision::gripper_in_base(fetch.torso_lift(), &fetch.joints()));
         let closing = fetch.gripper_state() == GripperState::Open && *state == GripperState::Closed;
-        seconds += fetch.gripper(*state).map_err(driver_error)?;
+        seconds += fetch.gripper(*state)?;
         if closing && !grasped {
             // The action's grasp (at the station) came up empty: stop
             // rather than place nothing.
             if !fetch.holding() {
-                return Err(driver_error(DriverError::NothingToGrasp));
+                return Err(DriverError::NothingToGrasp);
             }
             grasped = true;
         }
     }
-    // The arm stays where the action left it: the next action's transit
-    // starts there and is planned against the shelf as it is then.
-    fetch.end_action();
-    Ok((name, seconds))
+    Ok((seconds, reached))
 }
 
 /// The scene a robot works in at a shelf location of `shelf`'s size: a

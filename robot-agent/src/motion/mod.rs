@@ -10,6 +10,8 @@
 //! - [`driver`]: the [`driver::ArmDriver`] trait (the simulated Fetch is
 //!   in [`crate::sim::fetch`]).
 //! - [`actions`]: the standard demonstrated actions, landmark-relative.
+//! - [`demonstration`]: kinesthetic demonstrations, their poses assigned
+//!   to the nearest landmark (or reassigned), into actions.
 //! - [`execute`]: perceive, next slot, landmark-shifted actions, plan, run.
 //! - [`bench`]: `robot-agent bench-ik`, the TRAC-IK authors' protocol.
 //! - [`tasks_bench`]: `robot-agent bench-tasks`, Table II end to end.
@@ -17,6 +19,7 @@
 pub mod actions;
 pub mod bench;
 pub mod collision;
+pub mod demonstration;
 pub mod driver;
 pub mod execute;
 pub mod ik;

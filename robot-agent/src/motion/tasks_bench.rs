@@ -8,15 +8,17 @@
 //! every slot filled (centres within 1 cm, on the right stack level),
 //! nothing else on the board, and no collision.
 
+use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use protocol::teach::{GapClass, Parameter, Placement, RowClass, Value};
-use protocol::{Action, Arrangement, Primitive, Rows, ShelfGeometry, Slot};
+use protocol::{Action, Arrangement, Landmark, Primitive, Rows, ShelfGeometry, Slot};
 use serde::Serialize;
 
 use super::actions::standard_actions;
 use super::driver::ArmDriver;
-use super::execute::{execution_scene, execution_ik, next_empty, stand_for_slot, stand_to_perceive, perceive_board, place_one, rng, seen_at, torso_for_board, PlaceContext, PlaceError, Seen};
+use super::demonstration::{assign, landmark_sites, record, DemonstrationError};
+use super::execute::{execution_scene, execution_ik, next_empty, perceive_board, place_one, resolve, rng, seen_at, stand_for_slot, stand_to_perceive, torso_for_board, PlaceContext, PlaceError, Seen};
 use crate::inference::prior::{Prior, PriorParams};
 use crate::inference::session::TeachingSession;
 use crate::inference::space::HypothesisSpace;
@@ -32,6 +34,9 @@ pub struct TaskReport {
     pub max_position_error_m: f64,
     pub collisions: usize,
     pub mean_seconds_simulated: f64,
+    /// How often each demonstrated action was chosen, over the successful
+    /// runs (an action the arm could not be guided through is absent).
+    pub actions_used: BTreeMap<String, usize>,
     /// The first failure's reason, if any run failed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub first_failure: Option<String>,
@@ -42,11 +47,94 @@ pub struct TasksBenchReport {
     pub tasks: Vec<TaskReport>,
 }
 
-/// The actions a user demonstrates for `task` (see
-/// [`standard_actions`]).
-pub fn demonstrated_actions(task: &BenchmarkTask, goal: &Arrangement) -> Vec<Action> {
+/// What the user's hand does for `task`'s actions (see
+/// [`standard_actions`]): the poses relative to the landmarks the user has
+/// in mind.
+pub fn shown_actions(task: &BenchmarkTask, goal: &Arrangement) -> Vec<Action> {
     let nest = task.primitives.contains(&Primitive::PushLeftFront);
     standard_actions(&task.product, goal, task.primitives.contains(&Primitive::PlaceTop), nest || task.primitives.contains(&Primitive::PushLeft), nest)
+}
+
+/// The actions a user demonstrates for `task` toward `goal` (its `slots`):
+/// each shown once with the simulated arm, kinesthetically, at the first
+/// slot where its landmarks are on the shelf (the slots before it filled).
+/// The saved poses are assigned to their nearest landmarks by the
+/// heuristic, and the steps the user meant for another landmark (the
+/// pushes, relative to the left neighbour) are reassigned, as on the
+/// teaching page.
+pub fn demonstrated_actions(task: &BenchmarkTask, goal: &Arrangement, slots: &[Slot], seed: u64) -> Result<Vec<Action>, String> {
+    let product = &task.product;
+    let mut ik = execution_ik(seed ^ 0xde30);
+    let centre = {
+        let n = slots.len() as f64;
+        slots.iter().fold((0.0, 0.0), |(a, b), s| (a + s.x / n, b + s.y / n))
+    };
+    shown_actions(task, goal)
+        .iter()
+        .map(|shown| {
+            let has_landmarks = |k: usize| {
+                shown.steps.iter().all(|step| match step.landmark {
+                    Landmark::PlacedObject { row, column, stack } => {
+                        let at = |a: u8, d: i8| i16::from(a) + i16::from(d);
+                        slots[..k].iter().any(|t| i16::from(t.row) == at(slots[k].row, row) && i16::from(t.column) == at(slots[k].column, column) && i16::from(t.stack) == at(slots[k].stack, stack))
+                    }
+                    _ => true,
+                })
+            };
+            // The user shows it where the arm reaches: the first slot with
+            // its landmarks on the shelf, or the next such one; stepping
+            // aside, like the executor, when the arm cannot reach from
+            // where the robot stands.
+            let mut demo = Err(DemonstrationError::Unreachable(format!("no slot has the landmarks of {}", shown.name)));
+            let mut at = None;
+            for k in (0..slots.len()).filter(|&k| has_landmarks(k)) {
+                let mut scene = execution_scene(&task_shelf());
+                for s in &slots[..k] {
+                    scene.place(product, 0, s.x, s.y, s.theta);
+                }
+                let mut fetch = SimulatedFetch::new(scene, product.clone());
+                fetch.set_torso(torso_for_board(fetch.scene.unit.board_tops_m[0], product, goal.stacks)).map_err(|e| e.to_string())?;
+                stand_to_perceive(&mut fetch.scene.unit, slots);
+                let seen = perceive_board(&fetch, product, centre, seed.wrapping_add(k as u64)).map_err(|e| e.to_string())?;
+                stand_for_slot(&mut fetch.scene.unit, &slots[k]);
+                let stance = fetch.scene.unit.lateral_m;
+                for offset in [0.0, 0.08, -0.08] {
+                    fetch.scene.unit.lateral_m = stance + offset;
+                    let Some(poses) = resolve(shown, &slots[k], slots, &seen, product, &fetch) else { break };
+                    demo = record(&mut fetch, &mut ik, &shown.name, &shown.primitives, &poses, product);
+                    if !matches!(demo, Err(DemonstrationError::Unreachable(_))) {
+                        break;
+                    }
+                }
+                if !matches!(demo, Err(DemonstrationError::Unreachable(_))) {
+                    at = Some((k, fetch, seen));
+                    break;
+                }
+            }
+            // An action the arm cannot be guided through anywhere is not
+            // part of the program (the user could not show it).
+            if let Err(DemonstrationError::Unreachable(reason)) = &demo {
+                tracing::warn!(task = task.id, action = shown.name, reason, "the action cannot be demonstrated; left out");
+                return Ok(None);
+            }
+            let demo = demo.map_err(|e| format!("{}: {e}", shown.name))?;
+            let (k, fetch, seen) = at.expect("a recorded demonstration has its slot");
+            let sites = landmark_sites(&fetch, &slots[k], slots, &seen, product);
+            let by_heuristic = assign(&demo, &sites, &[]).map_err(|e| format!("{}: {e}", shown.name))?;
+            let reassigned: Vec<(usize, Landmark)> =
+                by_heuristic.steps.iter().zip(&shown.steps).enumerate().filter(|(_, (got, meant))| got.landmark != meant.landmark).map(|(i, (_, meant))| (i, meant.landmark)).collect();
+            tracing::debug!(task = task.id, action = shown.name, slot = k, reassigned = reassigned.len(), "demonstrated");
+            assign(&demo, &sites, &reassigned).map(Some).map_err(|e| format!("{}: {e}", shown.name))
+        })
+        .collect::<Result<Vec<Option<Action>>, String>>()
+        .and_then(|shown| {
+            let actions: Vec<Action> = shown.into_iter().flatten().collect();
+            if actions.is_empty() {
+                Err(format!("task {}: no action could be demonstrated", task.id))
+            } else {
+                Ok(actions)
+            }
+        })
 }
 
 /// A shelf as deep as `goal`'s rows need, so "rows to depth" (the
@@ -105,18 +193,30 @@ pub fn teach(task: &BenchmarkTask) -> Result<(Arrangement, ShelfGeometry), Strin
 /// The base's driving speed between stances (m/s).
 const BASE_SPEED: f64 = 0.5;
 
-/// One run: teach, execute to completion, check.
-pub fn run_task(task: &BenchmarkTask, seed: u64) -> Result<(usize, f64, f64), String> {
+/// A successful run.
+#[derive(Debug, Clone)]
+pub struct TaskRun {
+    pub objects: usize,
+    /// The largest distance of a perceived item from its slot.
+    pub max_error_m: f64,
+    pub seconds_simulated: f64,
+    /// How often each demonstrated action was chosen.
+    pub actions_used: BTreeMap<String, usize>,
+}
+
+/// One run: teach, demonstrate the actions, execute to completion, check.
+pub fn run_task(task: &BenchmarkTask, seed: u64) -> Result<TaskRun, String> {
     let (goal, shelf) = teach(task)?;
     let slots = goal.slots(&task.product, &shelf).map_err(|e| e.to_string())?;
     let truth = task.goal.slots(&task.product, &shelf).map_err(|e| e.to_string())?;
     if slots.len() != truth.len() || slots.iter().zip(&truth).any(|(a, b)| (a.x - b.x).hypot(a.y - b.y) > 0.005 || a.stack != b.stack) {
         return Err(format!("taught {goal}, not the task's goal {}", task.goal));
     }
+    let actions = demonstrated_actions(task, &goal, &slots, seed)?;
     let mut fetch = SimulatedFetch::new(execution_scene(&task_shelf()), task.product.clone());
-    let actions = demonstrated_actions(task, &goal);
     let mut ik = execution_ik(seed);
     let mut choose = rng(seed ^ 0xac7);
+    let mut actions_used = BTreeMap::new();
     let centre = {
         let n = slots.len() as f64;
         slots.iter().fold((0.0, 0.0), |(a, b), s| (a + s.x / n, b + s.y / n))
@@ -133,6 +233,7 @@ pub fn run_task(task: &BenchmarkTask, seed: u64) -> Result<(usize, f64, f64), St
         fetch.simulated_s += stand_for_slot(&mut fetch.scene.unit, &slot) / BASE_SPEED;
         let context = PlaceContext { actions: &actions, product: &task.product, slots: &slots, seen: &seen };
         let (action, _) = place_one(&mut fetch, &mut ik, &mut choose, &context, &slot).map_err(|e: PlaceError| e.to_string())?;
+        *actions_used.entry(action.clone()).or_insert(0) += 1;
         let truth: Vec<(f64, f64, u8)> = fetch.scene.objects.iter().map(|o| (o.x, o.y, o.stack)).collect();
         tracing::debug!(task = task.id, item = k, action, objects = ?truth, "placed");
     }
@@ -155,21 +256,24 @@ pub fn run_task(task: &BenchmarkTask, seed: u64) -> Result<(usize, f64, f64), St
         let truth = slots.iter().map(|s| fetch.scene.objects.iter().filter(|o| o.stack == s.stack).map(|o| (o.x - s.x).hypot(o.y - s.y)).fold(f64::INFINITY, f64::min)).fold(0.0, f64::max);
         return Err(format!("an item {:.1} mm off its slot as perceived ({:.1} mm in the simulator)", worst * 1000.0, truth * 1000.0));
     }
-    Ok((slots.len(), worst, fetch.simulated_s))
+    Ok(TaskRun { objects: slots.len(), max_error_m: worst, seconds_simulated: fetch.simulated_s, actions_used })
 }
 
 pub fn run(runs: usize, seed: u64, only: Option<u8>) -> TasksBenchReport {
     let mut tasks = Vec::new();
     for task in table_ii().into_iter().filter(|t| only.is_none_or(|id| id == t.id)) {
-        let mut report = TaskReport { id: task.id, runs, successes: 0, objects: 0, max_position_error_m: 0.0, collisions: 0, mean_seconds_simulated: 0.0, first_failure: None };
+        let mut report = TaskReport { id: task.id, runs, successes: 0, objects: 0, max_position_error_m: 0.0, collisions: 0, mean_seconds_simulated: 0.0, actions_used: BTreeMap::new(), first_failure: None };
         let mut seconds = 0.0;
         for r in 0..runs {
             match run_task(&task, seed.wrapping_add(r as u64 * 7919 + u64::from(task.id))) {
-                Ok((objects, error, s)) => {
+                Ok(done) => {
                     report.successes += 1;
-                    report.objects = objects;
-                    report.max_position_error_m = report.max_position_error_m.max(error);
-                    seconds += s;
+                    report.objects = done.objects;
+                    report.max_position_error_m = report.max_position_error_m.max(done.max_error_m);
+                    seconds += done.seconds_simulated;
+                    for (action, n) in done.actions_used {
+                        *report.actions_used.entry(action).or_insert(0) += n;
+                    }
                 }
                 Err(reason) => {
                     if reason.starts_with("collisions") || reason.contains("the arm hit something") {
@@ -202,7 +306,7 @@ mod tests {
     /// end: four cans, 2 cm apart in depth.
     #[test]
     fn table_ii_task_1_runs_end_to_end() {
-        let (objects, error, seconds) = run_task(&task(1), 3).expect("task 1 succeeds");
+        let TaskRun { objects, max_error_m: error, seconds_simulated: seconds, .. } = run_task(&task(1), 3).expect("task 1 succeeds");
         assert_eq!(objects, 4);
         assert!(error < 0.01 && seconds > 0.0, "{error} m, {seconds} s");
     }
@@ -211,7 +315,7 @@ mod tests {
     /// neighbour (found by perception), so pushes work in the simulator.
     #[test]
     fn touching_cans_are_pushed_into_place() {
-        let (objects, error, _) = run_task(&task(3), 5).expect("task 3 succeeds");
+        let TaskRun { objects, max_error_m: error, .. } = run_task(&task(3), 5).expect("task 3 succeeds");
         assert_eq!(objects, 4);
         assert!(error < 0.01, "{error} m");
     }
@@ -220,7 +324,7 @@ mod tests {
     /// top seam, so the fingers fit between them.
     #[test]
     fn interleaved_bags_are_placed_by_their_seam() {
-        let (objects, error, _) = run_task(&task(8), 2).expect("task 8 succeeds");
+        let TaskRun { objects, max_error_m: error, .. } = run_task(&task(8), 2).expect("task 8 succeeds");
         assert_eq!(objects, 6);
         assert!(error < 0.01, "{error} m");
     }
@@ -229,7 +333,7 @@ mod tests {
     /// stay closed, and the next transit is planned with them closed.
     #[test]
     fn off_grid_cans_are_pushed_into_the_hollows() {
-        let (objects, error, _) = run_task(&task(6), 4).expect("task 6 succeeds");
+        let TaskRun { objects, max_error_m: error, .. } = run_task(&task(6), 4).expect("task 6 succeeds");
         assert_eq!(objects, 9);
         assert!(error < 0.01, "{error} m");
     }
@@ -300,7 +404,7 @@ mod tests {
         let t = task(1);
         let mut fetch = SimulatedFetch::new(execution_scene(&task_shelf()), t.product.clone());
         fetch.set_torso(0.3).unwrap();
-        let actions = demonstrated_actions(&t, &t.goal);
+        let actions = shown_actions(&t, &t.goal);
         // The robot stands at the board's middle; the slot is at its far
         // right corner, at the back: beyond the arm's reach.
         let slot = Slot { row: 0, column: 9, stack: 0, x: 0.99, y: 0.39, z: 0.0, theta: 0.0 };
