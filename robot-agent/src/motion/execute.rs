@@ -86,6 +86,18 @@ pub fn stand_to_perceive(unit: &mut crate::sim::scene::ShelfUnit, slots: &[Slot]
     driven
 }
 
+/// The middle of the goal's slots (shelf frame): where the head looks.
+pub fn slots_centre(slots: &[Slot]) -> (f64, f64) {
+    let n = slots.len().max(1) as f64;
+    slots.iter().fold((0.0, 0.0), |(a, b), s| (a + s.x / n, b + s.y / n))
+}
+
+/// The slot at a placed object's grid offset from `slot`, among `slots`.
+pub fn slot_at<'a>(slots: &'a [Slot], slot: &Slot, (row, column, stack): (i8, i8, i8)) -> Option<&'a Slot> {
+    let at = |a: u8, d: i8| i16::from(a) + i16::from(d);
+    slots.iter().find(|n| i16::from(n.row) == at(slot.row, row) && i16::from(n.column) == at(slot.column, column) && i16::from(n.stack) == at(slot.stack, stack))
+}
+
 /// Perceives board 0 of the fetch's scene with the head camera aimed at
 /// `look_at` (shelf frame).
 pub fn perceive_board(fetch: &SimulatedFetch, product: &Product, look_at: (f64, f64), seed: u64) -> Result<Vec<Seen>, PlaceError> {
@@ -128,8 +140,7 @@ pub fn landmark_pose(landmark: Landmark, slot: &Slot, slots: &[Slot], seen: &[Se
         Landmark::PickStation => Some(fetch.scene.pick_station),
         Landmark::Shelf => Some(at(slot.x, slot.y, slot.z, slot.theta)),
         Landmark::PlacedObject { row, column, stack } => {
-            let (r, c, s) = (i16::from(slot.row) + i16::from(row), i16::from(slot.column) + i16::from(column), i16::from(slot.stack) + i16::from(stack));
-            let neighbour = slots.iter().find(|n| i16::from(n.row) == r && i16::from(n.column) == c && i16::from(n.stack) == s)?;
+            let neighbour = slot_at(slots, slot, (row, column, stack))?;
             let o = seen_at(seen, neighbour, product)?;
             Some(at(o.x, o.y, f64::from(o.stack) * product.height_m, neighbour.theta))
         }

@@ -18,7 +18,7 @@ use serde::Serialize;
 use super::actions::standard_actions;
 use super::driver::ArmDriver;
 use super::demonstration::{assign, landmark_sites, record, DemonstrationError};
-use super::execute::{execution_scene, execution_ik, next_empty, perceive_board, place_one, resolve, rng, seen_at, stand_for_slot, stand_to_perceive, torso_for_board, PlaceContext, PlaceError, Seen};
+use super::execute::{execution_scene, execution_ik, next_empty, perceive_board, place_one, resolve, rng, seen_at, slot_at, slots_centre, stand_for_slot, stand_to_perceive, torso_for_board, PlaceContext, PlaceError, Seen};
 use crate::inference::prior::{Prior, PriorParams};
 use crate::inference::session::TeachingSession;
 use crate::inference::space::HypothesisSpace;
@@ -65,19 +65,13 @@ pub fn shown_actions(task: &BenchmarkTask, goal: &Arrangement) -> Vec<Action> {
 pub fn demonstrated_actions(task: &BenchmarkTask, goal: &Arrangement, slots: &[Slot], seed: u64) -> Result<Vec<Action>, String> {
     let product = &task.product;
     let mut ik = execution_ik(seed ^ 0xde30);
-    let centre = {
-        let n = slots.len() as f64;
-        slots.iter().fold((0.0, 0.0), |(a, b), s| (a + s.x / n, b + s.y / n))
-    };
+    let centre = slots_centre(slots);
     shown_actions(task, goal)
         .iter()
         .map(|shown| {
             let has_landmarks = |k: usize| {
                 shown.steps.iter().all(|step| match step.landmark {
-                    Landmark::PlacedObject { row, column, stack } => {
-                        let at = |a: u8, d: i8| i16::from(a) + i16::from(d);
-                        slots[..k].iter().any(|t| i16::from(t.row) == at(slots[k].row, row) && i16::from(t.column) == at(slots[k].column, column) && i16::from(t.stack) == at(slots[k].stack, stack))
-                    }
+                    Landmark::PlacedObject { row, column, stack } => slot_at(&slots[..k], &slots[k], (row, column, stack)).is_some(),
                     _ => true,
                 })
             };
@@ -217,10 +211,7 @@ pub fn run_task(task: &BenchmarkTask, seed: u64) -> Result<TaskRun, String> {
     let mut ik = execution_ik(seed);
     let mut choose = rng(seed ^ 0xac7);
     let mut actions_used = BTreeMap::new();
-    let centre = {
-        let n = slots.len() as f64;
-        slots.iter().fold((0.0, 0.0), |(a, b), s| (a + s.x / n, b + s.y / n))
-    };
+    let centre = slots_centre(&slots);
     fetch.set_torso(torso_for_board(fetch.scene.unit.board_tops_m[0], &task.product, goal.stacks)).map_err(|e| e.to_string())?;
     let look = |fetch: &SimulatedFetch, k: u64| -> Result<Vec<Seen>, String> { perceive_board(fetch, &task.product, centre, seed.wrapping_mul(31).wrapping_add(k)).map_err(|e| e.to_string()) };
     for k in 0..(slots.len() as u64 + 3) {

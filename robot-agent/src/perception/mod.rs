@@ -382,17 +382,20 @@ fn objects_on(
 
     let zlo = (z0 + f64::from(config.min_object_height_m)) as f32;
     let zhi = (upper - 0.03).min(z0 + 1.0) as f32;
-    for p in points {
+    // A point's cell, its depth and its height above the board, if it is an
+    // object point in the grid.
+    let cell_of = |p: &[f32; 3]| -> Option<(usize, f64, f32)> {
         if p[2] <= zlo || p[2] >= zhi {
-            continue;
+            return None;
         }
         let u = y0 + 0.02 - f64::from(p[1]);
         let w = f64::from(p[0]) - x0 + 0.02;
         if u < 0.0 || w < 0.0 || u >= width || w >= depth {
-            continue;
+            return None;
         }
-        let i = (w / cell) as usize * nu + (u / cell) as usize;
-        let h = p[2] - z0 as f32;
+        Some(((w / cell) as usize * nu + (u / cell) as usize, w, p[2] - z0 as f32))
+    };
+    for (i, w, h) in points.iter().filter_map(cell_of) {
         if h > height[i] {
             height[i] = h;
         }
@@ -403,17 +406,8 @@ fn objects_on(
     // to the millimetre (the nearest point alone leans forward by the noise).
     let mut face_sum = vec![0f64; nu * nw];
     let mut face_n = vec![0u32; nu * nw];
-    for p in points {
-        if p[2] <= zlo || p[2] >= zhi {
-            continue;
-        }
-        let u = y0 + 0.02 - f64::from(p[1]);
-        let w = f64::from(p[0]) - x0 + 0.02;
-        if u < 0.0 || w < 0.0 || u >= width || w >= depth {
-            continue;
-        }
-        let i = (w / cell) as usize * nu + (u / cell) as usize;
-        if p[2] - (z0 as f32) < height[i] - 0.01 {
+    for (i, w, h) in points.iter().filter_map(cell_of) {
+        if h < height[i] - 0.01 {
             face_sum[i] += w;
             face_n[i] += 1;
         }

@@ -121,9 +121,7 @@ impl SimulatedRobot {
 /// Perceives the job's shelf with the head camera from in front of the
 /// goal's slots.
 fn look(fetch: &fetch::SimulatedFetch, program: &ShelfProgram, slots: &[Slot], frame: u64) -> Result<Vec<crate::motion::execute::Seen>, ExecError> {
-    let n = slots.len().max(1) as f64;
-    let centre = slots.iter().fold((0.0, 0.0), |(a, b), s| (a + s.x / n, b + s.y / n));
-    crate::motion::execute::perceive_board(fetch, &program.product, centre, frame).map_err(|e| ExecError::Layout(e.to_string()))
+    crate::motion::execute::perceive_board(fetch, &program.product, crate::motion::execute::slots_centre(slots), frame).map_err(|e| ExecError::Layout(e.to_string()))
 }
 
 impl SimulatedRobot {
