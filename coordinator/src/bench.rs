@@ -17,11 +17,9 @@ use std::time::{Duration, Instant};
 
 use protocol::keys::{Channel, RobotKey};
 use protocol::messages::client_to_coordinator::Request;
-use protocol::messages::coordinator_to_client::Reply;
 use protocol::messages::coordinator_to_robot::Command;
 use protocol::messages::robot_to_coordinator::{JobEvent, JobReport, RobotMessage};
 use protocol::*;
-use robot_agent::transport;
 use serde::{Deserialize, Serialize};
 
 use crate::config::CoordinatorConfig;
@@ -100,6 +98,28 @@ fn rss_mib() -> f64 {
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
+/// The program the benchmark's jobs run: cereal boxes in a spaced row.
+/// The benchmark's robots are load generators that report items without
+/// moving an arm, so its one action is a bare pick at the station and a
+/// release at the slot (no demonstrated offsets); the coordinator stores
+/// and dispatches it like any program.
+pub fn bench_program() -> protocol::ShelfProgram {
+    use protocol::*;
+    let step = |landmark, gripper| ActionStep { landmark, pose: nalgebra::Isometry3::identity(), gripper };
+    ShelfProgram {
+        id: ProgramId::new("cereal-boxes").expect("a valid id"),
+        version: 1,
+        product: Product::new("cereal box", Shape::Box, 0.19, 0.07, 0.28).expect("a valid product"),
+        goal: Arrangement { rows: Rows::Count(1), columns: 3, column_gap: Gap(0.01), label: LabelOrientation::Front, ..Arrangement::default() },
+        actions: vec![Action {
+            name: "place from the front".into(),
+            primitives: vec![Primitive::Pick, Primitive::PlaceFront],
+            steps: vec![step(Landmark::PickStation, GripperState::Closed), step(Landmark::Shelf, GripperState::Open)],
+        }],
+        provenance: Provenance { robot: RobotId::new("bench").expect("a valid id"), store: StoreId::new(BENCH_STORE).expect("a valid id"), taught_at_ms: 0, parent_version: None },
+    }
+}
+
 /// Runs the benchmark: coordinator here, robots in `agent_command` (this
 /// binary's `bench-agents`).
 pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf) -> Result<FleetBenchReport, CoordinatorError> {
@@ -114,9 +134,9 @@ pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf
     let coordinator = crate::server::start(config).await?;
     let http = coordinator.http_addr;
     let endpoint = coordinator.endpoints[0].clone();
-    let op = transport::open_client(&coordinator.endpoints).await?;
-    let program = crate::demo::sample_programs().into_iter().find(|p| p.id.as_str() == "cereal-boxes").expect("sample program");
-    crate::demo::ensure_program(&op, &program).await?;
+    let op = fleet_link::open_client(&coordinator.endpoints).await?;
+    let program = bench_program();
+    fleet_link::request::<protocol::ProgramRef>(&op, &Request::UploadProgram(program.clone()), Duration::from_secs(5)).await?;
 
     let child = tokio::process::Command::new(agent_exe)
         .args([
@@ -141,7 +161,7 @@ pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf
     // Wait until every robot is online and has reported.
     let started_wait = Instant::now();
     loop {
-        if let Ok(Reply::Robots(r)) = transport::request(&op, &Request::ListRobots, Duration::from_secs(5)).await {
+        if let Ok(r) = fleet_link::request::<Vec<protocol::RobotState>>(&op, &Request::ListRobots, Duration::from_secs(5)).await {
             if r.iter().filter(|s| s.status == RobotStatus::Idle).count() >= options.robots {
                 break;
             }
@@ -185,7 +205,7 @@ pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf
                 not_before_ms: None,
                 deadline_ms: None,
             };
-            transport::request(&op, &Request::SubmitJob(spec), Duration::from_secs(5)).await?;
+            fleet_link::request::<protocol::JobId>(&op, &Request::SubmitJob(spec), Duration::from_secs(5)).await?;
             submitted += 1;
         }
         tokio::time::sleep(Duration::from_millis(5)).await;
@@ -300,7 +320,7 @@ pub async fn run_agents(endpoints: Vec<String>, robots: usize, rate_hz: f64, sec
     let store = StoreId::new(BENCH_STORE).expect("valid id");
     let mut opened = Vec::new();
     for _ in 0..sessions.max(1) {
-        opened.push(transport::open_client(&endpoints).await?);
+        opened.push(fleet_link::open_client(&endpoints).await?);
     }
     // Echo for the raw round trip.
     let echo_session = opened[0].clone();

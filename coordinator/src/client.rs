@@ -4,9 +4,8 @@
 use std::time::Duration;
 
 use protocol::messages::client_to_coordinator::Request;
-use protocol::messages::coordinator_to_client::{FleetPrior, ProgramSummary, Reply};
-use protocol::{JobId, JobRecord, JobSpec, ProgramId, ProgramRef, RobotId, RobotState, ShelfProgram};
-use robot_agent::{transport, AgentError};
+use protocol::messages::coordinator_to_client::{FleetPrior, FromReply, ImportCounts, ProgramSummary};
+use protocol::{JobId, JobPage, JobQuery, JobRecord, JobSpec, ProgramId, RobotId, RobotState, ShelfProgram, StoreId, MAX_JOB_PAGE};
 
 use crate::error::CoordinatorError;
 
@@ -15,126 +14,77 @@ pub struct Client {
     timeout: Duration,
 }
 
-fn unexpected(reply: Reply) -> CoordinatorError {
-    CoordinatorError::Agent(AgentError::BadReply(format!("unexpected reply {reply:?}")))
-}
-
 impl Client {
     /// Connects to the coordinator at `endpoints`; fails after `timeout`
     /// if it cannot be reached.
     pub async fn connect(endpoints: &[String], timeout: Duration) -> Result<Self, CoordinatorError> {
-        let session = tokio::time::timeout(timeout + Duration::from_secs(1), transport::open_client_within(endpoints, timeout))
-            .await
-            .map_err(|_| CoordinatorError::Zenoh(format!("no coordinator reachable at {} within {timeout:?}", endpoints.join(", "))))??;
+        let session = fleet_link::open_client_within(endpoints, timeout).await?;
         Ok(Client { session, timeout })
     }
 
-    async fn call(&self, request: Request) -> Result<Reply, CoordinatorError> {
-        Ok(transport::request(&self.session, &request, self.timeout).await?)
+    async fn call<T: FromReply>(&self, request: Request) -> Result<T, CoordinatorError> {
+        Ok(fleet_link::request::<T>(&self.session, &request, self.timeout).await?)
     }
 
     pub async fn submit(&self, spec: JobSpec) -> Result<JobId, CoordinatorError> {
-        match self.call(Request::SubmitJob(spec)).await? {
-            Reply::JobAccepted(id) => Ok(id),
-            other => Err(unexpected(other)),
-        }
+        self.call(Request::SubmitJob(spec)).await
     }
 
     pub async fn job(&self, id: JobId) -> Result<JobRecord, CoordinatorError> {
-        match self.call(Request::GetJob(id)).await? {
-            Reply::Job(record) => Ok(record),
-            other => Err(unexpected(other)),
-        }
+        self.call(Request::GetJob(id)).await
     }
 
-    /// Every job, fetched page by page.
-    pub async fn jobs(&self) -> Result<Vec<JobRecord>, CoordinatorError> {
+    /// The jobs matching `filter` (its offset and limit ignored), fetched
+    /// page by page.
+    pub async fn jobs(&self, filter: JobQuery) -> Result<Vec<JobRecord>, CoordinatorError> {
         let mut all = Vec::new();
         loop {
-            match self.call(Request::ListJobs { offset: all.len() as u32, limit: 500 }).await? {
-                Reply::Jobs { total, jobs } => {
-                    let done = jobs.is_empty() || all.len() + jobs.len() >= total as usize;
-                    all.extend(jobs);
-                    if done {
-                        return Ok(all);
-                    }
-                }
-                other => return Err(unexpected(other)),
+            let query = JobQuery { offset: all.len() as u32, limit: MAX_JOB_PAGE, ..filter.clone() };
+            let page: JobPage = self.call(Request::ListJobs(query)).await?;
+            let done = page.jobs.is_empty() || all.len() + page.jobs.len() >= page.total as usize;
+            all.extend(page.jobs);
+            if done {
+                return Ok(all);
             }
         }
     }
 
     pub async fn cancel(&self, id: JobId) -> Result<(), CoordinatorError> {
-        match self.call(Request::CancelJob(id)).await? {
-            Reply::Done => Ok(()),
-            other => Err(unexpected(other)),
-        }
+        self.call(Request::CancelJob(id)).await
     }
 
     pub async fn robots(&self) -> Result<Vec<RobotState>, CoordinatorError> {
-        match self.call(Request::ListRobots).await? {
-            Reply::Robots(robots) => Ok(robots),
-            other => Err(unexpected(other)),
-        }
+        self.call(Request::ListRobots).await
     }
 
     pub async fn pause(&self, robot: RobotId, pause: bool) -> Result<(), CoordinatorError> {
-        let request = if pause { Request::PauseRobot(robot) } else { Request::ResumeRobot(robot) };
-        match self.call(request).await? {
-            Reply::Done => Ok(()),
-            other => Err(unexpected(other)),
-        }
+        self.call(if pause { Request::PauseRobot(robot) } else { Request::ResumeRobot(robot) }).await
     }
 
     pub async fn programs(&self) -> Result<Vec<ProgramSummary>, CoordinatorError> {
-        match self.call(Request::ListPrograms).await? {
-            Reply::Programs(list) => Ok(list),
-            other => Err(unexpected(other)),
-        }
+        self.call(Request::ListPrograms).await
     }
 
     /// The programs that restock one shelf location, newest first.
-    pub async fn programs_at_shelf(&self, store: protocol::StoreId, aisle: u16, bay: u16, board: u8) -> Result<Vec<ProgramSummary>, CoordinatorError> {
-        match self.call(Request::ProgramsAtShelf { store, aisle, bay, board }).await? {
-            Reply::Programs(list) => Ok(list),
-            other => Err(unexpected(other)),
-        }
+    pub async fn programs_at_shelf(&self, store: StoreId, aisle: u16, bay: u16, board: u8) -> Result<Vec<ProgramSummary>, CoordinatorError> {
+        self.call(Request::ProgramsAtShelf { store, aisle, bay, board }).await
     }
 
     pub async fn program(&self, id: ProgramId, version: Option<u32>) -> Result<ShelfProgram, CoordinatorError> {
-        match self.call(Request::GetProgram { id, version }).await? {
-            Reply::Program(p) => Ok(p),
-            other => Err(unexpected(other)),
-        }
+        self.call(Request::GetProgram { id, version }).await
     }
 
     pub async fn program_versions(&self, id: ProgramId) -> Result<Vec<ShelfProgram>, CoordinatorError> {
-        match self.call(Request::ListProgramVersions(id)).await? {
-            Reply::ProgramVersions(list) => Ok(list),
-            other => Err(unexpected(other)),
-        }
+        self.call(Request::ListProgramVersions(id)).await
     }
 
-    pub async fn upload(&self, program: ShelfProgram) -> Result<ProgramRef, CoordinatorError> {
-        match self.call(Request::UploadProgram(program)).await? {
-            Reply::ProgramStored(r) => Ok(r),
-            other => Err(unexpected(other)),
-        }
-    }
-
-    /// Imports programs all or nothing; returns (stored, unchanged).
-    pub async fn import(&self, programs: Vec<ShelfProgram>) -> Result<(u32, u32), CoordinatorError> {
-        match self.call(Request::ImportPrograms(programs)).await? {
-            Reply::Imported { stored, unchanged } => Ok((stored, unchanged)),
-            other => Err(unexpected(other)),
-        }
+    /// Imports programs all or nothing.
+    pub async fn import(&self, programs: Vec<ShelfProgram>) -> Result<ImportCounts, CoordinatorError> {
+        self.call(Request::ImportPrograms(programs)).await
     }
 
     pub async fn prior(&self) -> Result<FleetPrior, CoordinatorError> {
-        match self.call(Request::GetPrior).await? {
-            Reply::Prior(p) => Ok(p),
-            other => Err(unexpected(other)),
-        }
+        self.call(Request::GetPrior).await
     }
 
     pub async fn close(self) {

@@ -3,7 +3,6 @@
 //! from the command line, and the Zenoh router configuration built from it.
 
 use std::path::{Path, PathBuf};
-use std::time::Duration;
 
 use serde::Deserialize;
 
@@ -35,7 +34,7 @@ impl Default for CoordinatorConfig {
         CoordinatorConfig {
             data_dir: PathBuf::from("./shelf-data"),
             listen: vec!["tcp/127.0.0.1:7447".into()],
-            lease_ms: 3000,
+            lease_ms: fleet_link::DEFAULT_LEASE_MS,
             max_attempts: 3,
             assign_timeout_ms: 10_000,
             restart_grace_ms: 5_000,
@@ -95,10 +94,6 @@ impl CoordinatorConfig {
         Ok(())
     }
 
-    pub fn assign_timeout(&self) -> Duration {
-        Duration::from_millis(self.assign_timeout_ms)
-    }
-
     /// Replaces every `:0` port with a free port on that address, so tests
     /// and the demo can ask for "any port" and still tell agents where to
     /// connect. (Zenoh's own listener would take port 0, but reading the
@@ -118,18 +113,7 @@ impl CoordinatorConfig {
     /// gossip scouting (nothing reaches addresses we were not given), and the
     /// configured lease.
     pub fn zenoh_config(&self) -> Result<zenoh::Config, CoordinatorError> {
-        let mut config = zenoh::Config::default();
-        let mut set = |key: &str, value: String| config.insert_json5(key, &value).map_err(|e| CoordinatorError::Config(format!("zenoh {key}: {e}")));
-        set("mode", "\"router\"".into())?;
-        set("listen/endpoints", serde_json::to_string(&self.listen).expect("strings serialize"))?;
-        set("connect/endpoints", "[]".into())?;
-        set("scouting/multicast/enabled", "false".into())?;
-        set("scouting/gossip/enabled", "false".into())?;
-        set("transport/link/tx/lease", self.lease_ms.to_string())?;
-        // The router serves agents that stay up across its restarts; do not
-        // give up on a busy listen address at once.
-        set("listen/timeout_ms", "5000".into())?;
-        Ok(config)
+        Ok(fleet_link::router_config(&self.listen, self.lease_ms)?)
     }
 }
 

@@ -11,7 +11,7 @@ pub enum CoordinatorError {
     #[error("zenoh: {0}")]
     Zenoh(String),
     #[error(transparent)]
-    Agent(#[from] robot_agent::AgentError),
+    Link(#[from] fleet_link::LinkError),
     #[error("bundle: {0}")]
     Bundle(String),
 }

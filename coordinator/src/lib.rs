@@ -6,17 +6,19 @@
 //! store, follows robots through their liveliness tokens, and persists every
 //! state change before acknowledging it.
 //!
+//! The demo fleet (this coordinator with simulated robots) lives in the
+//! `fleet-demo` crate: the coordinator does not depend on the robot's code.
+//!
 //! Layout:
 //! - [`config`]: configuration (commented default file) and Zenoh setup.
 //! - [`fleet`]: the decisions (intake, dispatch, progress, retries, lost
-//!   robots, restart reconciliation), free of I/O.
+//!   robots, restart reconciliation, taught programs), free of I/O.
 //! - [`server`]: the Zenoh event loop around [`fleet::Fleet`]; [`server::run`]
 //!   with graceful shutdown and [`server::start`] for embedding.
 //! - [`http`]: the HTTP API, its OpenAPI document, the event stream and the
 //!   dashboard (`fn app(state) -> Router`).
 //! - [`teach`]: teaching sessions opened from the dashboard, forwarded to
 //!   the robots that host them.
-//! - [`demo`]: the demo fleet (coordinator plus simulated agents).
 //! - [`client`]: a typed API client for operator tools (the CLI).
 //! - [`bench`]: the fleet benchmark (`coordinator bench-fleet`).
 //! - [`bundle`]: self-contained JSON bundles of programs (export/import).
@@ -26,7 +28,6 @@ pub mod bench;
 pub mod bundle;
 pub mod client;
 pub mod config;
-pub mod demo;
 pub mod error;
 pub mod fleet;
 pub mod http;

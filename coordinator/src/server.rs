@@ -47,12 +47,6 @@ impl CoordinatorHandle {
         }
         self.task.await.unwrap_or_else(|e| Err(CoordinatorError::Config(format!("coordinator task: {e}"))))
     }
-
-    /// Ends the coordinator abruptly, as a crash would: no final flush
-    /// beyond what every acknowledged write already did.
-    pub fn abort(self) {
-        self.task.abort();
-    }
 }
 
 /// Opens the store and the Zenoh session, then serves in the background.
@@ -107,6 +101,19 @@ pub async fn run(config: CoordinatorConfig, shutdown: impl Future<Output = ()> +
     handle.shutdown().await
 }
 
+/// The event loop's state: the fleet's decisions and the link that
+/// carries them out, with one method per event source.
+struct Server {
+    session: zenoh::Session,
+    fleet: Fleet,
+    metrics: Arc<Metrics>,
+    changes: tokio::sync::broadcast::Sender<Arc<FleetChanges>>,
+    /// Commands the current event produced.
+    outbound: Vec<Outbound>,
+    /// Whether the event may have made a job assignable.
+    dispatch: bool,
+}
+
 async fn serve(
     session: zenoh::Session,
     store: Arc<dyn Store>,
@@ -122,7 +129,7 @@ async fn serve(
         restart_grace_ms: config.restart_grace_ms,
         prior_strength: config.prior_strength,
     };
-    let mut fleet = Fleet::load(store.clone(), rules, metrics.clone(), now_ms())?;
+    let fleet = Fleet::load(store.clone(), rules, metrics.clone(), now_ms())?;
     let states = session.declare_subscriber(Channel::State.all_robots()).await?;
     let events = session.declare_subscriber(Channel::Event.all_robots()).await?;
     let alive = session.liveliness().declare_subscriber(Channel::Alive.all_robots()).history(true).await?;
@@ -134,135 +141,161 @@ async fn serve(
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     tokio::pin!(shutdown);
     tracing::info!(data = %config.data_dir.display(), endpoints = ?config.listen, "coordinator serving");
-
+    let mut server = Server { session: session.clone(), fleet, metrics, changes, outbound: Vec::new(), dispatch: false };
     loop {
-        let mut outbound: Vec<Outbound> = Vec::new();
-        let mut dispatch = false;
         tokio::select! {
             _ = &mut shutdown => break,
-            _ = ticker.tick() => {
-                let now = now_ms();
-                fleet.tick(now);
-                dispatch = true;
-            }
-            sample = states.recv_async() => {
-                let Ok(sample) = sample else { break };
-                match decode_robot_message(&sample, Channel::State, &metrics) {
-                    Some((key, RobotMessage::State(state))) => {
-                        outbound = fleet.on_state(&key.store, &key.robot, state, now_ms());
-                    }
-                    Some((key, RobotMessage::Job(_))) => {
-                        Metrics::bump(&metrics.rejected_messages);
-                        tracing::warn!(key = %key, "job report on a state key rejected");
-                    }
-                    None => {}
-                }
-            }
-            sample = events.recv_async() => {
-                let Ok(sample) = sample else { break };
-                match decode_robot_message(&sample, Channel::Event, &metrics) {
-                    Some((key, RobotMessage::Job(report))) => {
-                        fleet.on_report(&key.robot, report, now_ms());
-                        dispatch = true;
-                    }
-                    Some((key, RobotMessage::State(_))) => {
-                        Metrics::bump(&metrics.rejected_messages);
-                        tracing::warn!(key = %key, "state on an event key rejected");
-                    }
-                    None => {}
-                }
-            }
-            query = report_queries.recv_async() => {
-                let Ok(query) = query else { break };
-                let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-                let reply = match decode_robot_payload(query.key_expr().as_str(), &bytes, Channel::Event, &metrics) {
-                    Some((key, RobotMessage::Job(report))) => {
-                        fleet.on_report(&key.robot, report, now_ms());
-                        dispatch = true;
-                        Reply::Done
-                    }
-                    Some((key, RobotMessage::State(_))) => {
-                        Metrics::bump(&metrics.rejected_messages);
-                        tracing::warn!(key = %key, "state on an event key rejected");
-                        Reply::Error { kind: ErrorKind::BadRequest, message: "state on an event key".into() }
-                    }
-                    None => Reply::Error { kind: ErrorKind::BadRequest, message: "malformed report".into() },
-                };
-                // Persisted before acknowledged: on_report wrote the job through.
-                if let Err(e) = query.reply(query.key_expr().clone(), wire::encode(&reply)).await {
-                    tracing::warn!(error = %e, "report ack not sent");
-                }
-            }
-            sample = alive.recv_async() => {
-                let Ok(sample) = sample else { break };
-                match RobotKey::parse(sample.key_expr().as_str()) {
-                    Ok(key) if key.channel == Channel::Alive => {
-                        fleet.on_liveliness(key.store, key.robot, sample.kind() == SampleKind::Put, now_ms());
-                        dispatch = true;
-                    }
-                    _ => {
-                        Metrics::bump(&metrics.rejected_messages);
-                        tracing::warn!(key = %sample.key_expr(), "malformed liveliness key");
-                    }
-                }
-            }
-            Some((request, reply_to)) = http_calls.recv() => {
-                let reply = match protocol::Validate::validate(&request) {
-                    Ok(()) => {
-                        let (reply, out) = fleet.handle_request(request, now_ms());
-                        outbound = out;
-                        dispatch = true;
-                        reply
-                    }
-                    Err(e) => Reply::Error { kind: ErrorKind::BadRequest, message: e.to_string() },
-                };
-                let _ = reply_to.send(reply);
-            }
-            query = api.recv_async() => {
-                let Ok(query) = query else { break };
-                let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-                let reply = match wire::decode_valid::<Request>(&bytes) {
-                    Ok(request) => {
-                        let (reply, out) = fleet.handle_request(request, now_ms());
-                        outbound = out;
-                        dispatch = true;
-                        reply
-                    }
-                    Err(e) => {
-                        Metrics::bump(&metrics.rejected_requests);
-                        tracing::warn!(error = %e, "malformed request rejected");
-                        Reply::Error { kind: ErrorKind::BadRequest, message: e.to_string() }
-                    }
-                };
-                if let Err(e) = query.reply(query.key_expr().clone(), wire::encode(&reply)).await {
-                    tracing::warn!(error = %e, "reply not sent");
-                }
-            }
+            _ = ticker.tick() => server.on_tick(),
+            sample = states.recv_async() => match sample {
+                Ok(sample) => server.on_state(&sample),
+                Err(_) => break,
+            },
+            sample = events.recv_async() => match sample {
+                Ok(sample) => server.on_event(&sample),
+                Err(_) => break,
+            },
+            query = report_queries.recv_async() => match query {
+                Ok(query) => server.on_report_query(query).await,
+                Err(_) => break,
+            },
+            sample = alive.recv_async() => match sample {
+                Ok(sample) => server.on_liveliness(&sample),
+                Err(_) => break,
+            },
+            Some((request, reply_to)) = http_calls.recv() => server.on_http_call(request, reply_to),
+            query = api.recv_async() => match query {
+                Ok(query) => server.on_api_query(query).await,
+                Err(_) => break,
+            },
         }
-        if dispatch {
-            outbound.extend(fleet.dispatch(now_ms()));
-        }
-        // The live feed of the dashboard; nothing is kept when nobody watches.
-        let changed = fleet.take_changes();
-        if !changed.is_empty() && changes.receiver_count() > 0 {
-            let _ = changes.send(Arc::new(changed));
-        }
-        if let Some(prior) = fleet.take_prior_update() {
-            if let Err(e) = session.put(FLEET_PRIOR, wire::encode(&Reply::Prior(prior))).congestion_control(CongestionControl::Block).await {
-                tracing::warn!(error = %e, "prior not published");
-            }
-        }
-        for Outbound { store, robot, command } in outbound {
-            let key = RobotKey::new(&store, &robot, Channel::Command).to_string();
-            if let Err(e) = session.put(&key, wire::encode(&command)).congestion_control(CongestionControl::Block).await {
-                tracing::warn!(%key, error = %e, "command not sent");
-            }
-        }
+        server.after_event().await;
     }
     tracing::info!("coordinator shutting down");
     store.flush()?;
     let _ = session.close().await;
     Ok(())
+}
+
+impl Server {
+    fn on_tick(&mut self) {
+        self.fleet.tick(now_ms());
+        self.dispatch = true;
+    }
+
+    fn on_state(&mut self, sample: &zenoh::sample::Sample) {
+        match decode_robot_message(sample, Channel::State, &self.metrics) {
+            Some((key, RobotMessage::State(state))) => self.outbound = self.fleet.on_state(&key.store, &key.robot, state, now_ms()),
+            Some((key, RobotMessage::Job(_))) => {
+                Metrics::bump(&self.metrics.rejected_messages);
+                tracing::warn!(key = %key, "job report on a state key rejected");
+            }
+            None => {}
+        }
+    }
+
+    fn on_event(&mut self, sample: &zenoh::sample::Sample) {
+        match decode_robot_message(sample, Channel::Event, &self.metrics) {
+            Some((key, RobotMessage::Job(report))) => {
+                self.fleet.on_report(&key.robot, report, now_ms());
+                self.dispatch = true;
+            }
+            Some((key, RobotMessage::State(_))) => {
+                Metrics::bump(&self.metrics.rejected_messages);
+                tracing::warn!(key = %key, "state on an event key rejected");
+            }
+            None => {}
+        }
+    }
+
+    /// A report delivered as a query: acknowledged only once persisted
+    /// (`on_report` wrote the job through).
+    async fn on_report_query(&mut self, query: zenoh::query::Query) {
+        let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+        let reply = match decode_robot_payload(query.key_expr().as_str(), &bytes, Channel::Event, &self.metrics) {
+            Some((key, RobotMessage::Job(report))) => {
+                self.fleet.on_report(&key.robot, report, now_ms());
+                self.dispatch = true;
+                Reply::Done
+            }
+            Some((key, RobotMessage::State(_))) => {
+                Metrics::bump(&self.metrics.rejected_messages);
+                tracing::warn!(key = %key, "state on an event key rejected");
+                Reply::Error { kind: ErrorKind::BadRequest, message: "state on an event key".into() }
+            }
+            None => Reply::Error { kind: ErrorKind::BadRequest, message: "malformed report".into() },
+        };
+        if let Err(e) = query.reply(query.key_expr().clone(), wire::encode(&reply)).await {
+            tracing::warn!(error = %e, "report ack not sent");
+        }
+    }
+
+    fn on_liveliness(&mut self, sample: &zenoh::sample::Sample) {
+        match RobotKey::parse(sample.key_expr().as_str()) {
+            Ok(key) if key.channel == Channel::Alive => {
+                self.fleet.on_liveliness(key.store, key.robot, sample.kind() == SampleKind::Put, now_ms());
+                self.dispatch = true;
+            }
+            _ => {
+                Metrics::bump(&self.metrics.rejected_messages);
+                tracing::warn!(key = %sample.key_expr(), "malformed liveliness key");
+            }
+        }
+    }
+
+    fn handle(&mut self, request: Request) -> Reply {
+        let (reply, out) = self.fleet.handle_request(request, now_ms());
+        self.outbound = out;
+        self.dispatch = true;
+        reply
+    }
+
+    fn on_http_call(&mut self, request: Request, reply_to: oneshot::Sender<Reply>) {
+        let reply = match protocol::Validate::validate(&request) {
+            Ok(()) => self.handle(request),
+            Err(e) => Reply::Error { kind: ErrorKind::BadRequest, message: e.to_string() },
+        };
+        let _ = reply_to.send(reply);
+    }
+
+    async fn on_api_query(&mut self, query: zenoh::query::Query) {
+        let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+        let reply = match wire::decode_valid::<Request>(&bytes) {
+            Ok(request) => self.handle(request),
+            Err(e) => {
+                Metrics::bump(&self.metrics.rejected_requests);
+                tracing::warn!(error = %e, "malformed request rejected");
+                Reply::Error { kind: ErrorKind::BadRequest, message: e.to_string() }
+            }
+        };
+        if let Err(e) = query.reply(query.key_expr().clone(), wire::encode(&reply)).await {
+            tracing::warn!(error = %e, "reply not sent");
+        }
+    }
+
+    /// After every event: dispatch if it may have freed work, feed the
+    /// dashboard, publish a changed prior and send the commands.
+    async fn after_event(&mut self) {
+        let mut outbound = std::mem::take(&mut self.outbound);
+        if std::mem::take(&mut self.dispatch) {
+            outbound.extend(self.fleet.dispatch(now_ms()));
+        }
+        // The live feed of the dashboard; nothing is kept when nobody watches.
+        let changed = self.fleet.take_changes();
+        if !changed.is_empty() && self.changes.receiver_count() > 0 {
+            let _ = self.changes.send(Arc::new(changed));
+        }
+        if let Some(prior) = self.fleet.take_prior_update() {
+            if let Err(e) = self.session.put(FLEET_PRIOR, wire::encode(&Reply::Prior(prior))).congestion_control(CongestionControl::Block).await {
+                tracing::warn!(error = %e, "prior not published");
+            }
+        }
+        for Outbound { store, robot, command } in outbound {
+            let key = RobotKey::new(&store, &robot, Channel::Command).to_string();
+            if let Err(e) = self.session.put(&key, wire::encode(&command)).congestion_control(CongestionControl::Block).await {
+                tracing::warn!(%key, error = %e, "command not sent");
+            }
+        }
+    }
 }
 
 /// Decodes a message on a robot key; anything malformed is counted, logged

@@ -3,8 +3,10 @@
 //! The robot hosts the session (`robot_agent::teaching`); the coordinator
 //! only remembers which robot holds which session, for what product and
 //! shelf, and sends each step as a query to the robot's `teach` key. On
-//! confirmation the coordinator turns the robot's goal into a new program
-//! version, so it lands in the library and reaches the fleet like any other.
+//! confirmation the robot answers with the goal and the actions it performs
+//! it with; the fleet stores them as a program version
+//! (`Request::StoreTaught`), so it lands in the library and reaches the
+//! fleet like any other.
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -14,7 +16,8 @@ use std::time::Duration;
 use protocol::keys::{Channel, RobotKey};
 use protocol::messages::coordinator_to_robot::TeachRequest;
 use protocol::messages::robot_to_coordinator::TeachReply;
-use protocol::{wire, Action, Product, RobotId, ShelfGeometry, StoreId, TimestampMs};
+use fleet_link::LinkError;
+use protocol::{wire, Product, RobotId, ShelfGeometry, StoreId, TimestampMs};
 
 /// Sessions the coordinator tracks at once (over all robots).
 pub const MAX_TRACKED: usize = 256;
@@ -27,27 +30,6 @@ pub struct TeachMeta {
     pub product: Product,
     pub shelf: ShelfGeometry,
     pub started_ms: TimestampMs,
-}
-
-/// Why a step could not reach the robot or its answer was unusable.
-#[derive(Debug, Clone, PartialEq)]
-pub enum LinkError {
-    /// No Zenoh link (an HTTP app built without one).
-    NoLink,
-    /// The robot did not answer in time (offline, or no teach queryable).
-    NoAnswer(String),
-    /// The robot's answer did not decode.
-    BadAnswer(String),
-}
-
-impl std::fmt::Display for LinkError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            LinkError::NoLink => write!(f, "this coordinator has no link to robots"),
-            LinkError::NoAnswer(why) => write!(f, "the robot did not answer: {why}"),
-            LinkError::BadAnswer(why) => write!(f, "the robot's answer was malformed: {why}"),
-        }
-    }
 }
 
 /// The sessions and the link that reaches robots.
@@ -95,29 +77,8 @@ impl Teaching {
 
     /// Sends `request` to the robot of `meta` and waits for its answer.
     pub async fn send(&self, meta: &TeachMeta, request: &TeachRequest) -> Result<TeachReply, LinkError> {
-        let link = self.link.as_ref().ok_or(LinkError::NoLink)?;
+        let link = self.link.as_ref().ok_or_else(|| LinkError::NoResponder("this coordinator has no link to robots".into()))?;
         let key = RobotKey::new(&meta.store, &meta.robot, Channel::Teach).to_string();
-        let replies = link
-            .get(&key)
-            .payload(wire::encode(request))
-            .timeout(self.timeout)
-            .await
-            .map_err(|e| LinkError::NoAnswer(e.to_string()))?;
-        let reply = tokio::time::timeout(self.timeout + Duration::from_millis(200), replies.recv_async())
-            .await
-            .map_err(|_| LinkError::NoAnswer(format!("no reply within {} ms", self.timeout.as_millis())))?
-            .map_err(|_| LinkError::NoAnswer("no teaching session host on that robot".into()))?;
-        let sample = reply.into_result().map_err(|_| LinkError::BadAnswer("an error reply".into()))?;
-        wire::decode_valid::<TeachReply>(&sample.payload().to_bytes()).map_err(|e| LinkError::BadAnswer(e.to_string()))
+        fleet_link::query::<TeachReply>(link, &key, wire::encode(request), self.timeout).await
     }
-}
-
-/// The fleet's standard actions for `product` toward `goal`, demonstrated
-/// once and reused by programs taught from the dashboard (which teaches
-/// arrangements, not motions): pick from the station, place from the front
-/// (from the top for soft packs), and where the goal has columns, place
-/// short of the left neighbour and push against it. A taught revision of a
-/// program keeps that program's own actions.
-pub fn standard_actions(product: &Product, goal: &protocol::Arrangement) -> Vec<Action> {
-    robot_agent::motion::actions::standard_actions(product, goal, product.shape == protocol::Shape::SoftPack, goal.columns > 1, goal.layout == protocol::Layout::OffGrid)
 }

@@ -1,5 +1,8 @@
-//! The `coordinator` binary as a user runs it: the demo's JSON summary, and
-//! clear errors (never a panic) for bad command-line input.
+//! The `coordinator` binary as a user runs it: serving, crashing and
+//! restarting, the operator commands, the fleet benchmark, and clear errors
+//! (never a panic) for bad command-line input. The agents here are the
+//! simulator's shortcut robots (a dev-dependency: the coordinator itself
+//! does not depend on the robot's code).
 
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
@@ -23,28 +26,6 @@ fn coordinator(args: &[&str], timeout: Duration) -> Output {
 }
 
 #[test]
-fn demo_completes_every_job_and_prints_a_json_summary_last() {
-    let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("demo");
-    let out = coordinator(&["demo", "--robots", "2", "--jobs", "4", "--exit-when-done", "--seconds-per-item", "0.02", "--http", "127.0.0.1:0", "--data", data.to_str().unwrap()], Duration::from_secs(120));
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "stdout:\n{stdout}\nstderr:\n{}", String::from_utf8_lossy(&out.stderr));
-    let last = stdout.lines().last().expect("some output");
-    let summary: serde_json::Value = serde_json::from_str(last).expect("last line is JSON");
-    assert_eq!(summary["robots"], 2);
-    assert!(stdout.contains("dashboard: http://127.0.0.1:"), "{stdout}");
-    assert_eq!(summary["jobs_submitted"], 4);
-    assert_eq!(summary["jobs_completed"], 4, "{stdout}");
-    assert_eq!(summary["jobs_failed"], 0);
-    assert!(summary["elapsed_s"].as_f64().unwrap() > 0.0);
-    // The data folder is a real sled store that a second run reuses.
-    let again = coordinator(&["demo", "--robots", "1", "--jobs", "1", "--exit-when-done", "--seconds-per-item", "0.02", "--http", "off", "--data", data.to_str().unwrap()], Duration::from_secs(120));
-    assert!(again.status.success(), "{}", String::from_utf8_lossy(&again.stderr));
-    let last = String::from_utf8_lossy(&again.stdout).lines().last().unwrap().to_string();
-    assert_eq!(serde_json::from_str::<serde_json::Value>(&last).unwrap()["jobs_completed"], 1);
-}
-
-#[test]
 fn bad_command_lines_give_clear_errors() {
     let dir = tempfile::tempdir().unwrap();
     let not_a_folder = dir.path().join("file");
@@ -52,9 +33,6 @@ fn bad_command_lines_give_clear_errors() {
     let bad_config = dir.path().join("bad.json5");
     std::fs::write(&bad_config, b"{ lease_ms: \"soon\" }").unwrap();
     let cases: Vec<(Vec<&str>, &str)> = vec![
-        (vec!["demo", "--robots", "0"], "--robots"),
-        (vec!["demo", "--robots", "many"], "invalid value"),
-        (vec!["demo", "--seconds-per-item", "NaN"], "--seconds-per-item"),
         (vec!["serve", "--data", not_a_folder.to_str().unwrap(), "--listen", "tcp/127.0.0.1:0"], "not a folder"),
         (vec!["serve", "--config", bad_config.to_str().unwrap()], "lease_ms"),
         (vec!["serve", "--listen", "udp/1.2.3.4:5"], "only tcp"),
@@ -78,10 +56,9 @@ mod crash {
     use std::time::Duration;
 
     use protocol::messages::client_to_coordinator::Request;
-    use protocol::messages::coordinator_to_client::Reply;
     use protocol::*;
-    use robot_agent::sim::{SimWorld, SimulatedRobot};
-    use robot_agent::{transport, AgentConfig};
+    use robot_agent::sim::{ShortcutRobot, SimWorld};
+    use robot_agent::AgentConfig;
     use tokio::sync::watch;
 
     async fn within<T>(secs: u64, what: &str, f: impl std::future::IntoFuture<Output = T>) -> T {
@@ -98,8 +75,8 @@ mod crash {
     }
 
     async fn jobs(op: &zenoh::Session) -> Vec<JobRecord> {
-        match within(15, "list jobs", transport::request(op, &Request::ListJobs { offset: 0, limit: 500 }, Duration::from_secs(5))).await {
-            Ok(Reply::Jobs { jobs, .. }) => jobs,
+        match within(15, "list jobs", fleet_link::request::<JobPage>(op, &Request::ListJobs(JobQuery::page(0, MAX_JOB_PAGE)), Duration::from_secs(5))).await {
+            Ok(page) => page.jobs,
             _ => Vec::new(), // coordinator restarting
         }
     }
@@ -112,9 +89,9 @@ mod crash {
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let mut child = serve(&data, &endpoint);
         let endpoints = vec![endpoint.clone()];
-        let op = within(20, "operator", transport::open_client(&endpoints)).await.unwrap();
-        let program = coordinator::demo::sample_programs().into_iter().find(|p| p.id.as_str() == "cereal-boxes").unwrap();
-        within(15, "program", coordinator::demo::ensure_program(&op, &program)).await.unwrap();
+        let op = within(20, "operator", fleet_link::open_client(&endpoints)).await.unwrap();
+        let program = coordinator::bench::bench_program();
+        within(15, "program", fleet_link::request::<ProgramRef>(&op, &Request::UploadProgram(program.clone()), Duration::from_secs(5))).await.unwrap();
 
         let world = SimWorld::new();
         let (stop, stopped) = watch::channel(false);
@@ -123,7 +100,7 @@ mod crash {
             let mut config = AgentConfig::new(RobotId::new(format!("fetch-{i}")).unwrap(), StoreId::new("store-a").unwrap(), endpoints.clone());
             config.state_period = Duration::from_millis(100);
             let mut stopped = stopped.clone();
-            agents.push(tokio::spawn(robot_agent::run(config, SimulatedRobot::new(Duration::from_millis(60), world.clone()), async move {
+            agents.push(tokio::spawn(robot_agent::run(config, ShortcutRobot::new(Duration::from_millis(60), world.clone()), async move {
                 let _ = stopped.wait_for(|s| *s).await;
             })));
         }
@@ -139,10 +116,7 @@ mod crash {
                 not_before_ms: None,
                 deadline_ms: None,
             };
-            match within(15, "submit", transport::request(&op, &Request::SubmitJob(spec), Duration::from_secs(5))).await.unwrap() {
-                Reply::JobAccepted(id) => ids.push(id),
-                other => panic!("{other:?}"),
-            }
+            ids.push(within(15, "submit", fleet_link::request::<JobId>(&op, &Request::SubmitJob(spec), Duration::from_secs(5))).await.unwrap());
         }
         within(60, "some jobs done", async {
             while jobs(&op).await.iter().filter(|r| matches!(r.state, JobState::Completed { .. })).count() < 5 {
@@ -192,8 +166,20 @@ mod operator_cli {
 
     use coordinator::bundle::ProgramBundle;
     use protocol::*;
-    use robot_agent::sim::SimulatedRobot;
+    use robot_agent::sim::ShortcutRobot;
     use robot_agent::AgentConfig;
+
+    /// The benchmark's cereal-box program and a tin-can one like it.
+    fn sample_programs() -> Vec<ShelfProgram> {
+        let boxes = coordinator::bench::bench_program();
+        let cans = ShelfProgram {
+            id: ProgramId::new("tin-cans").unwrap(),
+            product: Product::new("tin can", Shape::Cylinder, 0.075, 0.075, 0.11).unwrap(),
+            goal: Arrangement { rows: Rows::FillDepth, columns: 3, stacks: 2, ..Arrangement::default() },
+            ..boxes.clone()
+        };
+        vec![cans, boxes]
+    }
 
     fn cli(endpoint: &str, args: &[&str]) -> (bool, String, String) {
         let out = Command::new(env!("CARGO_BIN_EXE_coordinator"))
@@ -227,13 +213,13 @@ mod operator_cli {
 
         // Import the sample programs from a bundle; again: nothing new.
         let bundle_path = dir.path().join("samples.json");
-        std::fs::write(&bundle_path, ProgramBundle::new(coordinator::demo::sample_programs()).to_json()).unwrap();
+        std::fs::write(&bundle_path, ProgramBundle::new(sample_programs()).to_json()).unwrap();
         let imported = json(&endpoint, &["program", "import", bundle_path.to_str().unwrap()]);
         assert_eq!(imported, serde_json::json!({ "stored": 2, "unchanged": 0 }));
         let again = json(&endpoint, &["program", "import", bundle_path.to_str().unwrap()]);
         assert_eq!(again, serde_json::json!({ "stored": 0, "unchanged": 2 }));
         // A conflicting bundle is rejected whole; a malformed file never leaves the machine.
-        let mut programs = coordinator::demo::sample_programs();
+        let mut programs = sample_programs();
         programs[0].goal.columns = 1;
         let mut extra = programs[1].clone();
         extra.id = ProgramId::new("soda-cans").unwrap();
@@ -270,7 +256,7 @@ mod operator_cli {
         let (stop, mut stopped) = tokio::sync::watch::channel(false);
         let mut config = AgentConfig::new(RobotId::new("fetch-1").unwrap(), StoreId::new("store-a").unwrap(), vec![endpoint.clone()]);
         config.state_period = Duration::from_millis(100);
-        let agent = tokio::spawn(robot_agent::run(config, SimulatedRobot::standalone(Duration::from_millis(5)), async move {
+        let agent = tokio::spawn(robot_agent::run(config, ShortcutRobot::standalone(Duration::from_millis(5)), async move {
             let _ = stopped.wait_for(|s| *s).await;
         }));
         let deadline = std::time::Instant::now() + Duration::from_secs(30);

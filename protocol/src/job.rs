@@ -95,16 +95,21 @@ impl JobState {
         matches!(self, JobState::Completed { .. } | JobState::Failed { .. } | JobState::Cancelled { .. })
     }
 
+    /// Which state this is, without its details.
+    pub fn kind(&self) -> JobStateKind {
+        match self {
+            JobState::Queued => JobStateKind::Queued,
+            JobState::Assigned { .. } => JobStateKind::Assigned,
+            JobState::Running { .. } => JobStateKind::Running,
+            JobState::Completed { .. } => JobStateKind::Completed,
+            JobState::Failed { .. } => JobStateKind::Failed,
+            JobState::Cancelled { .. } => JobStateKind::Cancelled,
+        }
+    }
+
     /// The short name shown in tables and the API.
     pub fn name(&self) -> &'static str {
-        match self {
-            JobState::Queued => "queued",
-            JobState::Assigned { .. } => "assigned",
-            JobState::Running { .. } => "running",
-            JobState::Completed { .. } => "completed",
-            JobState::Failed { .. } => "failed",
-            JobState::Cancelled { .. } => "cancelled",
-        }
+        self.kind().as_str()
     }
 
     /// The robot holding the job, if any.
@@ -231,5 +236,101 @@ impl Validate for JobRecord {
         }
         bounded_len("job.history", self.history.len(), 10_000)?;
         self.history.iter().try_for_each(|t| t.state.validate())
+    }
+}
+
+/// A job state without its details, as filters name it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[serde(rename_all = "lowercase")]
+pub enum JobStateKind {
+    Queued,
+    Assigned,
+    Running,
+    Completed,
+    Failed,
+    Cancelled,
+}
+
+impl JobStateKind {
+    pub const ALL: [JobStateKind; 6] = [Self::Queued, Self::Assigned, Self::Running, Self::Completed, Self::Failed, Self::Cancelled];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Queued => "queued",
+            Self::Assigned => "assigned",
+            Self::Running => "running",
+            Self::Completed => "completed",
+            Self::Failed => "failed",
+            Self::Cancelled => "cancelled",
+        }
+    }
+
+    /// The state named `name`, or an error listing the names.
+    pub fn parse(name: &str) -> Result<Self, String> {
+        Self::ALL.into_iter().find(|k| k.as_str() == name).ok_or_else(|| {
+            let names: Vec<&str> = Self::ALL.iter().map(|k| k.as_str()).collect();
+            format!("unknown state {name:?}; one of {}", names.join(", "))
+        })
+    }
+}
+
+/// Most records one job listing returns.
+pub const MAX_JOB_PAGE: u32 = 500;
+
+/// Which jobs a listing returns: filters, then one page of the matches.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct JobQuery {
+    pub state: Option<JobStateKind>,
+    pub store: Option<StoreId>,
+    /// Jobs restocking this aisle, bay or board.
+    pub aisle: Option<u16>,
+    pub bay: Option<u16>,
+    pub board: Option<u8>,
+    pub offset: u32,
+    /// 1 to [`MAX_JOB_PAGE`].
+    pub limit: u32,
+}
+
+impl JobQuery {
+    /// Every job, one page at `offset`.
+    pub fn page(offset: u32, limit: u32) -> Self {
+        JobQuery { offset, limit, ..JobQuery::default() }
+    }
+
+    pub fn matches(&self, record: &JobRecord) -> bool {
+        let shelf = &record.job.shelf;
+        self.state.is_none_or(|k| record.state.kind() == k)
+            && self.store.as_ref().is_none_or(|s| &record.job.store == s)
+            && self.aisle.is_none_or(|a| shelf.aisle == a)
+            && self.bay.is_none_or(|b| shelf.bay == b)
+            && self.board.is_none_or(|b| shelf.board == b)
+    }
+}
+
+impl Validate for JobQuery {
+    fn validate(&self) -> Result<(), ValidationError> {
+        if let Some(store) = &self.store {
+            store.validate()?;
+        }
+        in_range("limit", self.limit.into(), 1.0, MAX_JOB_PAGE.into())
+    }
+}
+
+/// One page of a job listing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct JobPage {
+    /// Jobs matching the query's filters.
+    pub total: u32,
+    pub offset: u32,
+    pub jobs: Vec<JobRecord>,
+}
+
+impl Validate for JobPage {
+    fn validate(&self) -> Result<(), ValidationError> {
+        bounded_len("jobs", self.jobs.len(), MAX_JOB_PAGE as usize)?;
+        self.jobs.validate()
     }
 }

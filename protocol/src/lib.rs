@@ -37,9 +37,9 @@ pub mod wire;
 
 pub use arrangement::{Arrangement, Gap, LabelOrientation, Layout, Rows, ShelfGeometry, Slot};
 pub use ids::{JobId, ProgramId, RobotId, StoreId};
-pub use job::{JobRecord, JobSpec, JobState, JobTransition, Quantity, RestockJob, ShelfLocation};
+pub use job::{JobPage, JobQuery, JobRecord, JobSpec, JobState, JobStateKind, JobTransition, Quantity, RestockJob, ShelfLocation, MAX_JOB_PAGE};
 pub use product::{Product, Shape};
-pub use program::{Action, ActionStep, GripperState, Landmark, Primitive, ProgramRef, Provenance, ShelfProgram};
+pub use program::{Action, ActionStep, GripperState, Landmark, Primitive, ProgramRef, Provenance, ShelfProgram, TaughtGoal};
 pub use robot::{Capabilities, Progress, RobotState, RobotStatus};
 pub use validate::{Validate, ValidationError};
 pub use wire::{decode, decode_valid, encode, WireError, MAX_MESSAGE_BYTES, PROTOCOL_VERSION};

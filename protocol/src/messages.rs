@@ -73,6 +73,10 @@ pub mod robot_to_coordinator {
     #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
     pub enum TeachReply {
         View(crate::teach::TeachView),
+        /// The session's goal is confirmed: the view, and the actions this
+        /// robot performs it with (its standard demonstrated actions for
+        /// the product and goal).
+        Confirmed { view: crate::teach::TeachView, actions: Vec<crate::program::Action> },
         Closed,
         Error { kind: TeachErrorKind, message: String },
     }
@@ -81,6 +85,14 @@ pub mod robot_to_coordinator {
         fn validate(&self) -> Result<(), ValidationError> {
             match self {
                 TeachReply::View(view) => view.validate(),
+                TeachReply::Confirmed { view, actions } => {
+                    view.validate()?;
+                    if view.confirmed.is_none() {
+                        return Err(ValidationError::Invalid { field: "teach.view", reason: "a confirmation without a goal".into() });
+                    }
+                    crate::validate::bounded_len("teach.actions", actions.len(), crate::program::MAX_ACTIONS)?;
+                    actions.validate()
+                }
                 TeachReply::Closed => Ok(()),
                 TeachReply::Error { message, .. } => text("teach.message", message, MAX_REASON_LEN),
             }
@@ -182,12 +194,9 @@ pub mod coordinator_to_robot {
 pub mod client_to_coordinator {
     use super::*;
     use crate::ids::{JobId, ProgramId, RobotId, StoreId};
-    use crate::job::JobSpec;
+    use crate::job::{JobQuery, JobSpec};
     use crate::program::ShelfProgram;
-    use crate::validate::{in_range, Validate, ValidationError};
-
-    /// Most records one list reply carries.
-    pub const MAX_PAGE: u32 = 500;
+    use crate::validate::{Validate, ValidationError};
 
     #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
     #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
@@ -199,7 +208,8 @@ pub mod client_to_coordinator {
         ListPrograms,
         SubmitJob(JobSpec),
         GetJob(JobId),
-        ListJobs { offset: u32, limit: u32 },
+        /// Jobs matching the query's filters, one page.
+        ListJobs(JobQuery),
         CancelJob(JobId),
         ListRobots,
         PauseRobot(RobotId),
@@ -215,6 +225,10 @@ pub mod client_to_coordinator {
         /// The programs that restock one shelf location (those of the jobs
         /// run there, newest first, each at the version last used there).
         ProgramsAtShelf { store: StoreId, aisle: u16, bay: u16, board: u8 },
+        /// Store a goal confirmed in a teaching session as the next version
+        /// of its program (the coordinator picks the version and keeps a
+        /// revised program's actions).
+        StoreTaught(crate::program::TaughtGoal),
     }
 
     /// Most programs one import may carry.
@@ -234,7 +248,7 @@ pub mod client_to_coordinator {
                 Request::ListPrograms | Request::ListRobots => Ok(()),
                 Request::SubmitJob(spec) => spec.validate(),
                 Request::GetJob(id) | Request::CancelJob(id) => id.validate(),
-                Request::ListJobs { limit, .. } => in_range("limit", (*limit).into(), 1.0, MAX_PAGE.into()),
+                Request::ListJobs(query) => query.validate(),
                 Request::PauseRobot(id) | Request::ResumeRobot(id) => id.validate(),
                 Request::ListProgramVersions(id) => id.validate(),
                 Request::ImportPrograms(programs) => {
@@ -246,6 +260,7 @@ pub mod client_to_coordinator {
                 }
                 Request::GetPrior => Ok(()),
                 Request::ProgramsAtShelf { store, .. } => store.validate(),
+                Request::StoreTaught(taught) => taught.validate(),
             }
         }
     }
@@ -255,7 +270,7 @@ pub mod client_to_coordinator {
 pub mod coordinator_to_client {
     use super::*;
     use crate::ids::{JobId, ProgramId};
-    use crate::job::JobRecord;
+    use crate::job::{JobPage, JobRecord};
     use crate::program::{ProgramRef, ShelfProgram};
     use crate::robot::RobotState;
     use crate::validate::{Validate, ValidationError};
@@ -291,14 +306,63 @@ pub mod coordinator_to_client {
         Programs(Vec<ProgramSummary>),
         JobAccepted(JobId),
         Job(JobRecord),
-        Jobs { total: u32, jobs: Vec<JobRecord> },
+        Jobs(JobPage),
         Robots(Vec<RobotState>),
         Done,
         Error { kind: ErrorKind, message: String },
         ProgramVersions(Vec<ShelfProgram>),
-        /// Import result: versions newly stored and versions already present.
-        Imported { stored: u32, unchanged: u32 },
+        Imported(ImportCounts),
         Prior(FleetPrior),
+    }
+
+    /// Import result: versions newly stored and versions already present.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+    #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+    pub struct ImportCounts {
+        pub stored: u32,
+        pub unchanged: u32,
+    }
+
+    /// The value a reply carries, for callers that know which reply their
+    /// request calls for: `Err` gives back any other reply.
+    pub trait FromReply: Sized {
+        fn from_reply(reply: Reply) -> Result<Self, Reply>;
+    }
+
+    macro_rules! from_reply {
+        ($($ty:ty => $variant:ident),* $(,)?) => {$(
+            impl FromReply for $ty {
+                fn from_reply(reply: Reply) -> Result<Self, Reply> {
+                    match reply {
+                        Reply::$variant(value) => Ok(value),
+                        other => Err(other),
+                    }
+                }
+            }
+        )*};
+    }
+
+    from_reply! {
+        ProgramRef => ProgramStored,
+        ShelfProgram => Program,
+        Vec<ProgramSummary> => Programs,
+        JobId => JobAccepted,
+        JobRecord => Job,
+        JobPage => Jobs,
+        Vec<RobotState> => Robots,
+        Vec<ShelfProgram> => ProgramVersions,
+        ImportCounts => Imported,
+        FleetPrior => Prior,
+    }
+
+    /// `Done`: the request was carried out and returns nothing.
+    impl FromReply for () {
+        fn from_reply(reply: Reply) -> Result<Self, Reply> {
+            match reply {
+                Reply::Done => Ok(()),
+                other => Err(other),
+            }
+        }
     }
 
     /// The fleet's prior over arrangements, as weights in the enumeration
@@ -343,9 +407,9 @@ pub mod coordinator_to_client {
                 Reply::Programs(list) => list.iter().try_for_each(|s| s.id.validate().and_then(|_| s.goal.validate())),
                 Reply::JobAccepted(id) => id.validate(),
                 Reply::Job(record) => record.validate(),
-                Reply::Jobs { jobs, .. } => jobs.validate(),
+                Reply::Jobs(page) => page.validate(),
                 Reply::Robots(robots) => robots.validate(),
-                Reply::Done | Reply::Error { .. } | Reply::Imported { .. } => Ok(()),
+                Reply::Done | Reply::Error { .. } | Reply::Imported(_) => Ok(()),
                 Reply::ProgramVersions(list) => list.validate(),
                 Reply::Prior(prior) => prior.validate(),
             }

@@ -99,6 +99,56 @@ impl ShelfProgram {
     pub fn reference(&self) -> ProgramRef {
         ProgramRef { id: self.id.clone(), version: self.version }
     }
+
+    /// Why a goal taught for `product` cannot become this program's next
+    /// version: a program is for one product.
+    pub fn refuses_revision_for(&self, product: &Product) -> Option<String> {
+        (self.product != *product).then(|| format!("program {} is for {}, this session teaches {}", self.id, self.product.name, product.name))
+    }
+}
+
+/// A goal confirmed in a teaching session, to be stored as program
+/// `program`: its first version, or the next one of an existing program
+/// for the same product.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct TaughtGoal {
+    pub program: ProgramId,
+    pub product: Product,
+    pub goal: Arrangement,
+    /// The actions of the robot that hosted the session, for a new program.
+    pub actions: Vec<Action>,
+    pub robot: RobotId,
+    pub store: StoreId,
+}
+
+impl TaughtGoal {
+    /// The program version this goal becomes after `previous` (the newest
+    /// stored version of the program, if any): a revision keeps the
+    /// program's own actions, which were demonstrated for it.
+    pub fn into_version(self, previous: Option<&ShelfProgram>, taught_at_ms: TimestampMs) -> ShelfProgram {
+        let provenance = Provenance { robot: self.robot, store: self.store, taught_at_ms, parent_version: previous.map(|p| p.version) };
+        ShelfProgram {
+            id: self.program,
+            version: previous.map_or(1, |p| p.version + 1),
+            product: self.product,
+            goal: self.goal,
+            actions: previous.map_or(self.actions, |p| p.actions.clone()),
+            provenance,
+        }
+    }
+}
+
+impl Validate for TaughtGoal {
+    fn validate(&self) -> Result<(), ValidationError> {
+        self.program.validate()?;
+        self.product.validate()?;
+        self.goal.validate()?;
+        bounded_len("taught.actions", self.actions.len(), MAX_ACTIONS)?;
+        self.actions.validate()?;
+        self.robot.validate()?;
+        self.store.validate()
+    }
 }
 
 /// Addresses one version of a program.

@@ -3,7 +3,7 @@
 //! steps to the robot) and the dashboard (Fig. 7: drag and drop, drop-downs,
 //! four suggestions, confirm).
 //!
-//! The inference itself lives in `robot_agent::inference`; these are only
+//! The inference itself lives in the `goal-inference` crate; these are only
 //! the values that cross process boundaries: placements, the estimate τ_M,
 //! the user's specifications and the view returned after each step.
 

@@ -10,8 +10,9 @@ use thiserror::Error;
 use crate::validate::{Validate, ValidationError};
 
 /// Bumped on every incompatible change of any message (2: robot state
-/// carries aisle and capabilities).
-pub const PROTOCOL_VERSION: u8 = 2;
+/// carries aisle and capabilities; 3: job queries with filters, typed
+/// import counts, confirmed teaching replies with the robot's actions).
+pub const PROTOCOL_VERSION: u8 = 3;
 /// Largest payload accepted (a full program is ~60 KiB; a page of 500 job
 /// records is well under this).
 pub const MAX_MESSAGE_BYTES: usize = 4 * 1024 * 1024;

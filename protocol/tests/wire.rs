@@ -177,12 +177,15 @@ fn job_spec() -> impl Strategy<Value = JobSpec> {
 
 fn request() -> impl Strategy<Value = Request> {
     prop_oneof![
+        (program_id(), product(), arrangement(), prop::collection::vec(step(), 1..3), robot_id(), store_id()).prop_map(|(program, product, goal, steps, robot, store)| {
+            Request::StoreTaught(TaughtGoal { program, product, goal, actions: vec![Action { name: "place".into(), primitives: vec![Primitive::Pick], steps }], robot, store })
+        }),
         program().prop_map(Request::UploadProgram),
         (program_id(), proptest::option::of(1u32..9)).prop_map(|(id, version)| Request::GetProgram { id, version }),
         Just(Request::ListPrograms),
         job_spec().prop_map(Request::SubmitJob),
         job_id().prop_map(Request::GetJob),
-        (any::<u32>(), 1u32..=500).prop_map(|(offset, limit)| Request::ListJobs { offset, limit }),
+        (any::<u32>(), 1u32..=500, prop::option::of(store_id()), prop::option::of(0usize..6), prop::option::of(any::<u16>())).prop_map(|(offset, limit, store, state, aisle)| Request::ListJobs(JobQuery { state: state.map(|k| JobStateKind::ALL[k]), store, aisle, offset, limit, ..JobQuery::default() })),
         job_id().prop_map(Request::CancelJob),
         Just(Request::ListRobots),
         robot_id().prop_map(Request::PauseRobot),
@@ -210,7 +213,7 @@ fn reply() -> impl Strategy<Value = Reply> {
         (program_id(), arrangement()).prop_map(|(id, goal)| Reply::Programs(vec![ProgramSummary { id, latest_version: 2, product: "can".into(), goal }])),
         job_id().prop_map(Reply::JobAccepted),
         job_record().prop_map(Reply::Job),
-        prop::collection::vec(job_record(), 0..3).prop_map(|jobs| Reply::Jobs { total: jobs.len() as u32, jobs }),
+        prop::collection::vec(job_record(), 0..3).prop_map(|jobs| Reply::Jobs(JobPage { total: jobs.len() as u32, offset: 0, jobs })),
         prop::collection::vec(robot_state(), 0..3).prop_map(Reply::Robots),
         Just(Reply::Done),
         "[a-z ]{0,30}".prop_map(|message| Reply::Error { kind: ErrorKind::NotFound, message }),
@@ -243,8 +246,8 @@ fn teach_request() -> impl Strategy<Value = TeachRequest> {
     ]
 }
 
-fn teach_reply() -> impl Strategy<Value = TeachReply> {
-    let view = (prop::collection::vec((arrangement(), 0.0f64..1.0), 0..=4), prop::collection::vec(placement(), 0..10), any::<u32>(), prop::option::of(arrangement()))
+fn teach_view() -> impl Strategy<Value = TeachView> {
+    (prop::collection::vec((arrangement(), 0.0f64..1.0), 0..=4), prop::collection::vec(placement(), 0..10), any::<u32>(), prop::option::of(arrangement()))
         .prop_map(|(suggestions, placements, steps, confirmed)| TeachView {
             observation: Observation { objects: placements.len() as u16, rows: 1, columns: 2, stacks: 1, ..Observation::default() },
             constraints: Constraints { columns: Some(2), ..Constraints::default() },
@@ -254,9 +257,18 @@ fn teach_reply() -> impl Strategy<Value = TeachReply> {
             steps,
             placements,
             confirmed,
-        });
+        })
+}
+
+fn teach_reply() -> impl Strategy<Value = TeachReply> {
+    let view = teach_view();
+    let confirmed = (teach_view(), arrangement(), prop::collection::vec(step(), 1..4)).prop_map(|(mut view, goal, steps)| {
+        view.confirmed = Some(goal);
+        TeachReply::Confirmed { view, actions: vec![Action { name: "place".into(), primitives: vec![Primitive::Pick], steps }] }
+    });
     prop_oneof![
         view.prop_map(TeachReply::View),
+        confirmed,
         Just(TeachReply::Closed),
         "[a-z][a-z ]{0,29}".prop_map(|message| TeachReply::Error { kind: TeachErrorKind::Refused, message }),
     ]
@@ -352,7 +364,7 @@ fn golden_state() -> RobotMessage {
 fn golden_bytes_pin_the_wire_format() {
     let bytes = encode(&golden_state());
     let expected: &[u8] = &[
-        b'S', b'F', 2, // magic and version
+        b'S', b'F', 3, // magic and version
         0, // RobotMessage::State
         2, b'r', b'1', // robot
         2, b's', b'1', // store
@@ -369,13 +381,13 @@ fn golden_bytes_pin_the_wire_format() {
     assert_eq!(bytes, expected, "got {bytes:?}");
 
     let cancel = encode(&Command::Cancel { job: JobId::new("j9").unwrap(), attempt: 3 });
-    assert_eq!(cancel, [b'S', b'F', 2, 1, 2, b'j', b'9', 3]);
+    assert_eq!(cancel, [b'S', b'F', 3, 1, 2, b'j', b'9', 3]);
 
     let select = encode(&TeachRequest::Step { session: 300, step: TeachStep::Select(2) });
     // TeachRequest::Step, session 300 varint, TeachStep::Select, index.
-    assert_eq!(select, [b'S', b'F', 2, 1, 0xac, 0x02, 4, 2]);
+    assert_eq!(select, [b'S', b'F', 3, 1, 0xac, 0x02, 4, 2]);
     let columns = encode(&TeachStep::Specify { parameter: Parameter::Columns, value: Value::Count(3) });
-    assert_eq!(columns, [b'S', b'F', 2, 2, 1, 1, 3]);
+    assert_eq!(columns, [b'S', b'F', 3, 2, 1, 1, 3]);
 }
 
 #[test]

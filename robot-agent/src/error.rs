@@ -1,19 +1,16 @@
 //! Errors of the agent library.
 
+use fleet_link::LinkError;
 use thiserror::Error;
 
 #[derive(Debug, Error)]
 pub enum AgentError {
+    #[error(transparent)]
+    Link(#[from] LinkError),
     #[error("zenoh: {0}")]
     Zenoh(String),
     #[error("invalid configuration: {0}")]
     Config(String),
-    #[error("no reply from the coordinator within {0:?}")]
-    NoReply(std::time::Duration),
-    #[error("bad reply from the coordinator: {0}")]
-    BadReply(String),
-    #[error("coordinator refused the request ({kind:?}): {message}")]
-    Refused { kind: protocol::messages::coordinator_to_client::ErrorKind, message: String },
 }
 
 impl From<zenoh::Error> for AgentError {

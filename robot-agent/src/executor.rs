@@ -2,8 +2,10 @@
 //!
 //! The runtime asks an executor to plan a job (which goal slots to fill, in
 //! order) and then to place one item at a time, reporting after each. The
-//! simulated robot in [`crate::sim`] is one implementation; the perception and
-//! motion pipeline of a real Fetch is another.
+//! Fetch executor ([`crate::fetch_executor::FetchExecutor`]) is the one a
+//! robot runs, over whatever devices it has (the simulator's or a real
+//! robot's); the simulator also offers a shortcut executor for tests that
+//! are about coordination and move thousands of items.
 
 use std::time::Duration;
 
@@ -20,6 +22,8 @@ pub enum ExecError {
     Unreachable { row: u8, column: u8, stack: u8, reason: String },
     #[error("pick station empty")]
     NoStock,
+    #[error("robot: {0}")]
+    Device(String),
 }
 
 pub trait JobExecutor: Send + 'static {

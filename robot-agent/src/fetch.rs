@@ -17,6 +17,8 @@ pub const HEAD_PAN_RANGE: (f64, f64) = (-1.57, 1.57);
 /// `head_tilt_joint` (about y, positive looks down) on `head_pan_link`.
 pub const HEAD_TILT_ORIGIN: [f64; 3] = [0.14253, 0.0, 0.057999];
 pub const HEAD_TILT_RANGE: (f64, f64) = (-0.76, 1.45);
+/// Both head joints' velocity limit (rad/s).
+pub const HEAD_JOINT_VELOCITY: f64 = 1.57;
 /// `head_camera_link` on `head_tilt_link`, and the depth frame on it.
 pub const HEAD_CAMERA_ORIGIN: [f64; 3] = [0.055, 0.0, 0.0225];
 pub const HEAD_CAMERA_DEPTH_ORIGIN: [f64; 3] = [0.0, 0.045, 0.0];
@@ -28,6 +30,19 @@ pub const DEPTH_HEIGHT: usize = 480;
 /// 60°, as the URDF states it (1.0472 rad).
 pub const DEPTH_HFOV_RAD: f64 = std::f64::consts::FRAC_PI_3;
 pub const DEPTH_RANGE_M: (f64, f64) = (0.35, 1.4);
+
+/// The torso height the robot perceives shelves from: the head sees over
+/// the front row's tops.
+pub const PERCEIVE_TORSO_M: f64 = 0.38;
+
+/// The pick station, the robot's tote on a stand in front of it on the
+/// left, in `base_link`: closing the gripper there takes the next item.
+pub const TOTE_IN_BASE_M: [f64; 3] = [0.60, 0.20, 0.88];
+
+/// [`TOTE_IN_BASE_M`] as a pose (upright, axes of `base_link`).
+pub fn tote_in_base() -> Isometry3<f64> {
+    Isometry3::translation(TOTE_IN_BASE_M[0], TOTE_IN_BASE_M[1], TOTE_IN_BASE_M[2])
+}
 
 fn translation(v: [f64; 3]) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::new(v[0], v[1], v[2]), UnitQuaternion::identity())

@@ -2,41 +2,49 @@
 //!
 //! Each Fetch robot runs one agent. It announces itself with a Zenoh
 //! liveliness token, publishes its state periodically, takes restocking jobs
-//! from the coordinator, fetches the job's shelf program, executes it and
-//! reports progress per placed item.
+//! from the coordinator, fetches the job's shelf program, executes it
+//! through the robot's devices and reports progress per placed item. It
+//! also hosts the teaching sessions opened from the dashboard.
 //!
-//! Layout:
-//! - [`agent`]: the runtime ([`agent::run`]) and its configuration.
+//! Layout (the robot's pipeline first; nothing in it names the simulator):
+//! - [`runtime`]: the agent's event loop ([`runtime::run`]) and its
+//!   configuration; jobs and report delivery.
 //! - [`executor`]: the [`executor::JobExecutor`] trait between the runtime
-//!   and whatever moves items (the simulator here, a real driver later).
-//! - [`inference`]: goal inference (paper Sec. III-B to III-D), the teaching
-//!   session, and the teaching-strategy evaluation (Sec. IV-A/B).
-//! - [`fetch`]: the Fetch robot's kinematic facts (head chain, depth camera).
+//!   and whatever moves items.
+//! - [`fetch_executor`]: the Fetch's executor over its devices: perceive,
+//!   next empty slot, landmarks, plan, execute.
+//! - [`devices`]: one trait per part of the robot (arm, gripper, torso,
+//!   head, depth camera, base) and the planning scene.
+//! - [`fetch`]: the Fetch robot's kinematic facts (head chain, depth camera,
+//!   tote).
+//! - [`motion`]: the arm's kinematics, IK, collision checks, planning and
+//!   trajectories; the landmark-relative actions and demonstrations.
 //! - [`perception`]: shelf surfaces and objects from a depth cloud; PCD files.
-//! - [`motion`]: the Fetch arm's kinematics, IK, collision checks and
-//!   trajectories; the landmark-relative actions and their execution;
-//!   `bench-ik` and `bench-tasks`.
-//! - [`tasks`]: the eight benchmark tasks of the paper's Table II.
-//! - [`sim`]: the simulated robots of the tests and the demo, the simulated
-//!   shelf scene, head depth camera and Fetch arm.
+//! - [`solids`]: the world as shapes, for collision checks and ray casts.
 //! - [`teaching`]: the robot's teaching sessions, served on its `teach` key.
-//! - [`transport`]: Zenoh session configuration and the request/reply
-//!   client for the coordinator's API.
-//! - [`process`]: the shared `main` of the binaries (clean error exits).
 //! - [`error`]: the crate's error type.
+//!
+//! Behind the `sim` feature (on by default):
+//! - [`sim`]: the simulator, one implementation of the device traits, and
+//!   the shortcut executor of the fleet tests.
+//! - [`evaluation`]: the benchmarks (Table II, perception, IK) and the
+//!   figures of the teaching-strategy evaluation.
 
-pub mod agent;
+pub mod devices;
 pub mod error;
 pub mod executor;
 pub mod fetch;
-pub mod inference;
+pub mod fetch_executor;
 pub mod motion;
 pub mod perception;
-pub mod process;
-pub mod sim;
-pub mod tasks;
+pub mod runtime;
+pub mod solids;
 pub mod teaching;
-pub mod transport;
 
-pub use agent::{run, AgentConfig, AgentSummary};
+#[cfg(feature = "sim")]
+pub mod evaluation;
+#[cfg(feature = "sim")]
+pub mod sim;
+
 pub use error::AgentError;
+pub use runtime::{run, AgentConfig, AgentSummary};

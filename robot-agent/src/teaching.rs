@@ -15,8 +15,9 @@ use protocol::messages::coordinator_to_client::FleetPrior;
 use protocol::messages::coordinator_to_robot::TeachRequest;
 use protocol::messages::robot_to_coordinator::{TeachErrorKind, TeachReply};
 
-use crate::inference::prior::{PriorParams, FLEET_SPACE_LEN};
-use crate::inference::{HypothesisSpace, Prior, TeachingSession};
+use goal_inference::prior::{PriorParams, FLEET_SPACE_LEN};
+use goal_inference::{HypothesisSpace, Prior, TeachingSession};
+use protocol::teach::TeachStep;
 
 /// Sessions one robot holds at once.
 pub const MAX_SESSIONS: usize = 8;
@@ -86,7 +87,14 @@ impl TeachingHost {
             TeachRequest::Step { session, step } => match self.sessions.get_mut(&session) {
                 Some(held) => {
                     held.touched = now;
+                    let confirming = step == TeachStep::Confirm;
                     match held.session.step(step) {
+                        // The goal is the user's; how this robot performs
+                        // it is its own: its standard actions.
+                        Ok(view) if confirming => match view.confirmed {
+                            Some(goal) => TeachReply::Confirmed { actions: crate::motion::actions::taught_goal_actions(held.session.product(), &goal), view },
+                            None => refused("the session confirmed no goal".into()),
+                        },
                         Ok(view) => TeachReply::View(view),
                         Err(e) => refused(e.to_string()),
                     }
@@ -115,7 +123,7 @@ fn no_session(session: u64) -> TeachReply {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use protocol::teach::{Parameter, Placement, TeachStep, Value};
+    use protocol::teach::{Parameter, Placement, Value};
     use protocol::{Product, Shape, ShelfGeometry};
 
     fn can() -> Product {
@@ -142,8 +150,13 @@ mod tests {
         let v = view(host.handle(TeachRequest::Step { session: 1, step: TeachStep::Specify { parameter: Parameter::Stacks, value: Value::Count(2) } }, None, now));
         assert!(v.suggestions.iter().all(|s| s.arrangement.stacks == 2));
         view(host.handle(TeachRequest::Step { session: 1, step: TeachStep::Select(0) }, None, now));
-        let v = view(host.handle(TeachRequest::Step { session: 1, step: TeachStep::Confirm }, None, now));
+        let (v, actions) = match host.handle(TeachRequest::Step { session: 1, step: TeachStep::Confirm }, None, now) {
+            TeachReply::Confirmed { view, actions } => (view, actions),
+            other => panic!("expected a confirmation, got {other:?}"),
+        };
         let goal = v.confirmed.expect("confirmed");
+        assert_eq!(actions, crate::motion::actions::taught_goal_actions(&can(), &goal), "the robot's own actions for the goal");
+        assert!(protocol::Validate::validate(&TeachReply::Confirmed { view: v.clone(), actions }).is_ok());
         assert_eq!(goal.stacks, 2);
         assert!(goal.columns >= 2);
         assert_eq!(v.placements.len(), 2);
@@ -188,7 +201,7 @@ mod tests {
         let mut probabilities = vec![1e-6; FLEET_SPACE_LEN];
         probabilities[FLEET_SPACE_LEN - 1] = 1.0;
         let total: f64 = probabilities.iter().sum();
-        let fleet = FleetPrior { revision: 3, space: crate::inference::prior::FLEET_SPACE.into(), probabilities: probabilities.iter().map(|p| p / total).collect(), programs_learned: 10 };
+        let fleet = FleetPrior { revision: 3, space: goal_inference::prior::FLEET_SPACE.into(), probabilities: probabilities.iter().map(|p| p / total).collect(), programs_learned: 10 };
         let learned = view(host.handle(TeachRequest::Start { session: 2, product: can(), shelf: ShelfGeometry::default() }, Some(&fleet), now));
         assert_ne!(table.suggestions[0].arrangement, learned.suggestions[0].arrangement);
         assert!(learned.suggestions[0].probability > 0.9);

@@ -13,7 +13,7 @@ use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::{ErrorKind, Reply};
 use protocol::messages::robot_to_coordinator::RobotMessage;
 use protocol::*;
-use robot_agent::AgentError;
+use fleet_link::LinkError;
 use robot_agent::sim::SimWorld;
 use support::*;
 
@@ -186,8 +186,8 @@ async fn bad_requests_get_clear_errors_and_change_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let coordinator = start_coordinator(dir.path()).await;
     let op = operator(&coordinator.endpoints).await;
-    let refused = |r: Result<Reply, AgentError>| match r {
-        Err(AgentError::Refused { kind, message }) => (kind, message),
+    let refused = |r: Result<Reply, LinkError>| match r {
+        Err(LinkError::Refused { kind, message }) => (kind, message),
         other => panic!("expected a refusal, got {other:?}"),
     };
     // Unknown program, unknown job, wrong version, duplicate version.
@@ -213,8 +213,8 @@ async fn bad_requests_get_clear_errors_and_change_nothing() {
     let (kind, message) = refused(call(&op, Request::SubmitJob(tiny)).await);
     assert_eq!(kind, ErrorKind::BadRequest);
     assert!(message.contains("width"), "{message}");
-    match call(&op, Request::ListJobs { offset: 0, limit: 10 }).await.unwrap() {
-        Reply::Jobs { total, .. } => assert_eq!(total, 0),
+    match call(&op, Request::ListJobs(JobQuery::page(0, 10))).await.unwrap() {
+        Reply::Jobs(page) => assert_eq!(page.total, 0),
         other => panic!("{other:?}"),
     }
     within(10, "shutdown", coordinator.shutdown()).await.unwrap();
@@ -399,7 +399,7 @@ mod http_api {
         let world = SimWorld::new();
 
         // Programs: import a bundle, list, one, versions, export; bad input.
-        let bundle = coordinator::bundle::ProgramBundle::new(coordinator::demo::sample_programs()).to_json();
+        let bundle = coordinator::bundle::ProgramBundle::new(fleet_demo::sample_programs()).to_json();
         let (status, body) = send(&app, Method::POST, "/api/programs/import", Some(bundle.clone())).await;
         assert_eq!((status, body), (StatusCode::OK, serde_json::json!({ "stored": 2, "unchanged": 0 })));
         let (status, body) = send(&app, Method::POST, "/api/programs/import", Some("{nope".into())).await;

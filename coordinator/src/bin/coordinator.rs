@@ -1,10 +1,11 @@
-//! `coordinator`: serve the fleet, or run the demo fleet.
+//! `coordinator`: serve the fleet, administer it, and benchmark it. The
+//! demo fleet (a coordinator with simulated robots) is the `fleet-demo`
+//! crate's binary.
 
 use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use coordinator::demo::{run_demo, DemoOptions};
 use coordinator::CoordinatorConfig;
 
 mod operator;
@@ -32,34 +33,6 @@ enum Cmd {
         /// Serve the HTTP API and dashboard on this address (e.g. 127.0.0.1:8080).
         #[arg(long)]
         http: Option<String>,
-    },
-    /// Run a demo fleet on localhost: coordinator, simulated robots, jobs.
-    Demo {
-        /// Number of simulated robots (spread over two stores).
-        #[arg(long, default_value_t = 3)]
-        robots: usize,
-        /// Number of restocking jobs to submit.
-        #[arg(long, default_value_t = 6)]
-        jobs: usize,
-        /// Stop when every job has ended and print a JSON summary last.
-        #[arg(long)]
-        exit_when_done: bool,
-        /// Data folder (sled).
-        #[arg(long, default_value = "./demo-data")]
-        data: PathBuf,
-        /// Zenoh listen endpoint; port 0 picks a free port.
-        #[arg(long, default_value = "tcp/127.0.0.1:0")]
-        listen: String,
-        /// Simulated seconds per pick-and-place (slow enough to watch on the
-        /// dashboard; a real Fetch takes about 30).
-        #[arg(long, default_value_t = 0.5)]
-        seconds_per_item: f64,
-        /// With --exit-when-done: give up after this many seconds.
-        #[arg(long, default_value_t = 600)]
-        timeout_s: u64,
-        /// Dashboard and HTTP API address ("off" for none; port 0 picks one).
-        #[arg(long, default_value = "127.0.0.1:8080")]
-        http: String,
     },
     /// Restocking jobs on a running coordinator.
     Job {
@@ -135,7 +108,7 @@ enum Cmd {
 }
 
 fn main() -> std::process::ExitCode {
-    robot_agent::process::main(run)
+    fleet_link::process::main(run)
 }
 
 async fn run() -> anyhow::Result<()> {
@@ -165,19 +138,6 @@ async fn run() -> anyhow::Result<()> {
             }
             let _ = tokio::signal::ctrl_c().await;
             handle.shutdown().await?;
-            Ok(())
-        }
-        Cmd::Demo { robots, jobs, exit_when_done, data, listen, seconds_per_item, timeout_s, http } => {
-            anyhow::ensure!((1..=1000).contains(&robots), "--robots must be between 1 and 1000");
-            anyhow::ensure!(jobs <= 10_000, "--jobs must be at most 10000");
-            anyhow::ensure!(seconds_per_item.is_finite() && (0.0..=60.0).contains(&seconds_per_item), "--seconds-per-item must be between 0 and 60");
-            let http = (http != "off").then_some(http);
-            let options = DemoOptions { robots, jobs, exit_when_done, data_dir: data, listen, seconds_per_item, timeout: std::time::Duration::from_secs(timeout_s), http };
-            let report = run_demo(options, async {
-                let _ = tokio::signal::ctrl_c().await;
-            })
-            .await?;
-            println!("{}", serde_json::to_string(&report)?);
             Ok(())
         }
         Cmd::Job { conn, command } => operator::job(conn, command).await,

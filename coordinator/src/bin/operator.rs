@@ -9,8 +9,8 @@ use clap::{Args, Subcommand};
 use coordinator::bundle::ProgramBundle;
 use coordinator::client::Client;
 use protocol::{JobId, JobSpec, ProgramId, Quantity, RobotId, ShelfGeometry, ShelfLocation, StoreId};
-use robot_agent::inference::prior::FLEET_SPACE;
-use robot_agent::inference::HypothesisSpace;
+use goal_inference::prior::FLEET_SPACE;
+use goal_inference::HypothesisSpace;
 
 #[derive(Args, Debug)]
 pub struct Connection {
@@ -152,13 +152,12 @@ pub async fn job(conn: Connection, command: JobCmd) -> anyhow::Result<()> {
             }
         }
         JobCmd::List { state, store } => {
-            let jobs: Vec<_> = client
-                .jobs()
-                .await?
-                .into_iter()
-                .filter(|r| state.as_deref().is_none_or(|s| r.state.name() == s))
-                .filter(|r| store.as_deref().is_none_or(|s| r.job.store.as_str() == s))
-                .collect();
+            let filter = protocol::JobQuery {
+                state: state.as_deref().map(protocol::JobStateKind::parse).transpose().map_err(anyhow::Error::msg)?,
+                store: store.map(protocol::StoreId::new).transpose().context("--store")?,
+                ..protocol::JobQuery::default()
+            };
+            let jobs = client.jobs(filter).await?;
             if conn.json {
                 println!("{}", serde_json::to_string(&jobs)?);
             } else {
@@ -315,7 +314,7 @@ pub async fn program(conn: Connection, command: ProgramCmd) -> anyhow::Result<()
         }
         ProgramCmd::Import { .. } => {
             let bundle = bundle.expect("read above");
-            let (stored, unchanged) = client.import(bundle.programs).await?;
+            let protocol::messages::coordinator_to_client::ImportCounts { stored, unchanged } = client.import(bundle.programs).await?;
             if conn.json {
                 println!("{}", serde_json::json!({ "stored": stored, "unchanged": unchanged }));
             } else {

@@ -88,6 +88,15 @@ pub fn to_micrometres(v: Vector3<f64>) -> Vector3<f64> {
 /// Table II pushes, placing short of the left neighbour and pushing the item
 /// against it. Offsets are in the shelf's axes; the station's frame has the
 /// robot's, so its poses are turned by the shelf's yaw.
+/// The actions this robot performs a goal taught on the teach page with
+/// (which teaches arrangements, not motions): pick from the station, place
+/// from the front (from the top for soft packs), and where the goal has
+/// columns, place short of the left neighbour and push against it; for
+/// off-grid rows, push left and back into the hollow.
+pub fn taught_goal_actions(product: &Product, goal: &Arrangement) -> Vec<Action> {
+    standard_actions(product, goal, product.shape == protocol::Shape::SoftPack, goal.columns > 1, goal.layout == protocol::Layout::OffGrid)
+}
+
 pub fn standard_actions(p: &Product, goal: &Arrangement, place_top: bool, push_left: bool, nest: bool) -> Vec<Action> {
     let shelf_yaw = &shelf_yaw();
     let grasp = Grasp::of(p);

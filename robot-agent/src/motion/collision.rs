@@ -1,4 +1,4 @@
-//! Collision checks of the Fetch arm against the simulated world with
+//! Collision checks of the Fetch arm against the planning scene with
 //! parry3d. The arm is a few convex shapes in its link frames (upper arm,
 //! forearm and wrist as capsules, the gripper palm and fingers as boxes),
 //! tested against the shelf boards and the objects of the scene. A held
@@ -16,7 +16,7 @@ use parry3d::query::intersection_test;
 use parry3d::shape::SharedShape;
 
 use super::kinematics::{frames, torso_in_base, ArmJoints, FETCH_ARM};
-use crate::sim::scene::{to_f32, Solid};
+use crate::solids::{to_f32, Solid};
 
 /// Which part of the arm a shape belongs to (reported on contact).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -221,7 +221,7 @@ impl Held {
     /// neighbour touches it without that counting as a hit.
     pub fn of(product: &protocol::Product, centre_in_gripper: &Isometry3<f64>) -> Self {
         let shrunk = protocol::Product { width_m: product.width_m - 0.003, depth_m: product.depth_m - 0.003, height_m: product.height_m - 0.003, ..product.clone() };
-        let (shape, local) = crate::sim::scene::product_shape(&shrunk);
+        let (shape, local) = crate::solids::product_shape(&shrunk);
         Held { shape, in_gripper: to_f32(centre_in_gripper) * local, object: None }
     }
 }

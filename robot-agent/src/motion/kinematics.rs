@@ -76,6 +76,10 @@ pub const FINGER_MAX_VELOCITY: f64 = 0.05;
 /// Torso speed (m/s).
 pub const TORSO_MAX_VELOCITY: f64 = 0.1;
 
+/// Where the arm rests between actions and travels: tucked beside the
+/// torso's front.
+pub const READY_JOINTS: ArmJoints = [1.32, 1.40, -0.2, 1.72, 0.0, 1.66, 0.0];
+
 /// The range a joint's angle is drawn from or clamped to: its limits, or
 /// one turn either way for a continuous joint.
 pub fn joint_range(joint: &ArmJoint) -> (f64, f64) {

@@ -13,9 +13,11 @@ use parry3d::query::Ray;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::scene::{Scene, Solid};
+use super::scene::Scene;
+use crate::devices::Frame;
 use crate::fetch::{HeadPose, Intrinsics, DEPTH_RANGE_M};
 use crate::perception::cloud::OrganizedCloud;
+use crate::solids::Solid;
 
 /// Sensor behaviour beyond the geometry.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -41,24 +43,17 @@ impl DepthNoise {
     }
 }
 
-/// The head camera at a head pose.
+/// The head camera at a head pose, rendering by ray casting.
 #[derive(Debug, Clone, Copy)]
-pub struct DepthCamera {
+pub struct RayCastCamera {
     pub intrinsics: Intrinsics,
     pub head: HeadPose,
     pub noise: DepthNoise,
 }
 
-/// One frame: the organized cloud in the camera's optical frame, and the
-/// camera pose in `base_link`.
-pub struct Frame {
-    pub cloud: OrganizedCloud,
-    pub camera_in_base: Isometry3<f64>,
-}
-
-impl DepthCamera {
+impl RayCastCamera {
     pub fn head_camera(head: HeadPose) -> Self {
-        DepthCamera { intrinsics: Intrinsics::head_camera(), head, noise: DepthNoise::default() }
+        RayCastCamera { intrinsics: Intrinsics::head_camera(), head, noise: DepthNoise::default() }
     }
 
     /// Renders `scene`; `seed` draws the noise.
@@ -218,7 +213,7 @@ mod tests {
         scene.place(&can, 0, 0.2, 0.1, 0.0);
         let axis = scene.unit.shelf_frame(0) * Point3::new(0.2, 0.1, 0.0);
         let head = HeadPose::looking_at(axis.coords, 0.38);
-        let camera = DepthCamera { noise: DepthNoise::none(), ..DepthCamera::head_camera(head) };
+        let camera = RayCastCamera { noise: DepthNoise::none(), ..RayCastCamera::head_camera(head) };
         let frame = camera.capture(&scene, 1);
         let on_can: Vec<Point3<f64>> = frame
             .cloud

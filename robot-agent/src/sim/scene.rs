@@ -1,7 +1,8 @@
 //! The physical simulated store shelf: a shelf unit with boards, a pick
 //! station, and products as solid parry3d shapes resting on a board or on
-//! each other. The same shapes serve ray casting (the depth camera) and,
-//! later, collision checks (motion).
+//! each other. The same shapes serve ray casting (the depth camera) and
+//! collision checks (the simulated arm, and the planning scene that stands
+//! in for a real robot's occupancy).
 //!
 //! Frames: the scene lives in `base_link` of a robot standing in front of
 //! the unit. Each board has a *shelf frame* (the protocol's): origin at the
@@ -10,7 +11,9 @@
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use parry3d::shape::SharedShape;
-use protocol::{Arrangement, Product, Shape, ShelfGeometry};
+
+use crate::solids::{product_shape, to_f32, Solid};
+use protocol::{Arrangement, Product, ShelfGeometry};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -64,34 +67,6 @@ pub struct SceneObject {
     pub stack: u8,
 }
 
-/// The collision and rendering shape of a product, centred at its
-/// geometric centre with z up.
-pub fn product_shape(product: &Product) -> (SharedShape, Isometry3<f32>) {
-    let (w, d, h) = (product.width_m as f32, product.depth_m as f32, product.height_m as f32);
-    // parry's cylinders and cones have their axis along y: turn them upright.
-    let upright = Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f32::consts::FRAC_PI_2));
-    match product.shape {
-        Shape::Box => (SharedShape::cuboid(w / 2.0, d / 2.0, h / 2.0), Isometry3::identity()),
-        Shape::Cylinder => (SharedShape::cylinder(h / 2.0, w / 2.0), upright),
-        Shape::Cone => (SharedShape::cone(h / 2.0, w / 2.0), upright),
-        Shape::SquarePyramid => {
-            let points = [
-                Point3::new(-w / 2.0, -d / 2.0, -h / 2.0),
-                Point3::new(w / 2.0, -d / 2.0, -h / 2.0),
-                Point3::new(w / 2.0, d / 2.0, -h / 2.0),
-                Point3::new(-w / 2.0, d / 2.0, -h / 2.0),
-                Point3::new(0.0, 0.0, h / 2.0),
-            ];
-            (SharedShape::convex_hull(&points).expect("a pyramid is convex"), Isometry3::identity())
-        }
-        Shape::SoftPack => {
-            // A bag: a box with rounded edges (a quarter of its thinnest side).
-            let r = (w.min(d).min(h) / 4.0).min(0.02);
-            (SharedShape::round_cuboid(w / 2.0 - r, d / 2.0 - r, h / 2.0 - r, r), Isometry3::identity())
-        }
-    }
-}
-
 /// The simulated shelf unit, its contents and the pick station.
 #[derive(Debug, Clone)]
 pub struct Scene {
@@ -99,15 +74,6 @@ pub struct Scene {
     pub objects: Vec<SceneObject>,
     /// Where new items wait, in `base_link` (a table beside the robot).
     pub pick_station: Isometry3<f64>,
-}
-
-/// A solid of the scene as the ray caster and collision checks see it.
-pub struct Solid {
-    pub shape: SharedShape,
-    /// Pose in `base_link`.
-    pub pose: Isometry3<f32>,
-    /// Index into [`Scene::objects`], `None` for the unit's boards.
-    pub object: Option<usize>,
 }
 
 impl Scene {
@@ -171,8 +137,16 @@ impl Scene {
     }
 }
 
-pub(crate) fn to_f32(iso: &Isometry3<f64>) -> Isometry3<f32> {
-    iso.cast::<f32>()
+/// The scene a robot works in at a shelf location of `shelf`'s size: a
+/// gondola with the board at 0.80 m and the next one at least 0.75 m above
+/// (room for top grasps), 0.70 m in front of the robot, and the pick
+/// station (the robot's tote) where the Fetch carries it.
+pub fn execution_scene(shelf: &ShelfGeometry) -> Scene {
+    let mut unit = ShelfUnit::gondola(shelf, 2, 0.80, 0.70);
+    unit.board_tops_m[1] = 0.80 + (shelf.clearance_m + 0.02).max(0.75);
+    let mut scene = Scene::new(unit);
+    scene.pick_station = crate::fetch::tote_in_base();
+    scene
 }
 
 /// A reproducible scene: `count` items of `goal`'s slots (in filling order,
@@ -198,7 +172,7 @@ pub fn arrangement_scene(product: &Product, goal: &Arrangement, shelf: &ShelfGeo
 #[cfg(test)]
 mod tests {
     use super::*;
-    use protocol::Rows;
+    use protocol::{Rows, Shape};
 
     fn can() -> Product {
         Product::new("tin can", Shape::Cylinder, 0.075, 0.075, 0.11).unwrap()

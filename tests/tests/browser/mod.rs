@@ -157,7 +157,7 @@ async fn the_dashboard_shows_the_fleet_runs_a_job_and_teaches_a_program() {
         .map(|(robot, store)| Agent::spawn(robot, store, &coordinator.endpoints, per_item, &world))
         .collect();
     let op = operator(&coordinator.endpoints).await;
-    for program in coordinator::demo::sample_programs() {
+    for program in fleet_demo::sample_programs() {
         assert!(matches!(call(&op, Request::UploadProgram(program)).await.unwrap(), Reply::ProgramStored(_)));
     }
 

@@ -11,8 +11,8 @@ use coordinator::{CoordinatorConfig, CoordinatorHandle};
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::Reply;
 use protocol::*;
-use robot_agent::sim::{SimWorld, SimulatedRobot};
-use robot_agent::{transport, AgentConfig, AgentSummary};
+use robot_agent::sim::{ShortcutRobot, SimWorld};
+use robot_agent::{AgentConfig, AgentSummary};
 use tokio::sync::watch;
 
 /// Awaits `future` for at most `secs` seconds, failing the test otherwise.
@@ -54,7 +54,7 @@ impl Agent {
         config.state_period = Duration::from_millis(100);
         let (stop, mut stopped) = watch::channel(false);
         let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().unwrap();
-        let task = runtime.spawn(robot_agent::run(config, SimulatedRobot::new(per_item, world.clone()), async move {
+        let task = runtime.spawn(robot_agent::run(config, ShortcutRobot::new(per_item, world.clone()), async move {
             let _ = stopped.wait_for(|s| *s).await;
         }));
         Agent { stop, task: Some(task), runtime: Some(runtime) }
@@ -85,19 +85,19 @@ impl Drop for Agent {
 }
 
 pub async fn operator(endpoints: &[String]) -> zenoh::Session {
-    within(20, "operator session", transport::open_client(endpoints)).await.expect("operator connects")
+    within(20, "operator session", fleet_link::open_client(endpoints)).await.expect("operator connects")
 }
 
-pub async fn call(session: &zenoh::Session, request: Request) -> Result<Reply, robot_agent::AgentError> {
-    within(15, "api request", transport::request(session, &request, Duration::from_secs(10))).await
+pub async fn call(session: &zenoh::Session, request: Request) -> Result<Reply, fleet_link::LinkError> {
+    within(15, "api request", fleet_link::request_reply(session, &request, Duration::from_secs(10))).await
 }
 
 pub fn cans_program() -> ShelfProgram {
-    coordinator::demo::sample_programs().into_iter().find(|p| p.id.as_str() == "tin-cans").unwrap()
+    fleet_demo::sample_programs().into_iter().find(|p| p.id.as_str() == "tin-cans").unwrap()
 }
 
 pub fn boxes_program() -> ShelfProgram {
-    coordinator::demo::sample_programs().into_iter().find(|p| p.id.as_str() == "cereal-boxes").unwrap()
+    fleet_demo::sample_programs().into_iter().find(|p| p.id.as_str() == "cereal-boxes").unwrap()
 }
 
 /// A job spec at a shelf location of its own (a fresh aisle per call), so

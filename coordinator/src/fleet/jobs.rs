@@ -1,0 +1,167 @@
+//! A job's life: intake, cancellation, re-queueing and the reports of the
+//! robot running it.
+
+use protocol::messages::coordinator_to_client::{ErrorKind, Reply};
+use protocol::messages::coordinator_to_robot::Command;
+use protocol::messages::robot_to_coordinator::{JobEvent, JobReport};
+use protocol::{JobId, JobRecord, JobSpec, JobState, Progress, RestockJob, RobotId, TimestampMs};
+
+use super::{error, store_error, Fleet, Metrics, Outbound};
+
+impl Fleet {
+    pub(super) fn submit(&mut self, spec: JobSpec, now: TimestampMs) -> Reply {
+        let program = match spec.program_version {
+            Some(v) => self.store.program(&spec.program, v),
+            None => self.store.latest_program(&spec.program),
+        };
+        let program = match program {
+            Ok(Some(p)) => p,
+            Ok(None) => return error(ErrorKind::NotFound, format!("no program {} to run", spec.program)),
+            Err(e) => return store_error(e),
+        };
+        // Reject at intake what can never run, rather than failing later.
+        if let Err(e) = program.goal.slots(&program.product, &spec.shelf.geometry) {
+            return error(ErrorKind::BadRequest, format!("program {} does not fit {}: {e}", program.reference(), spec.shelf));
+        }
+        let number = match self.store.next_job_number() {
+            Ok(n) => n,
+            Err(e) => return store_error(e),
+        };
+        let id = JobId::new(format!("job-{number:06}")).expect("generated ids are valid");
+        let job = RestockJob {
+            id: id.clone(),
+            store: spec.store,
+            shelf: spec.shelf,
+            program: program.reference(),
+            quantity: spec.quantity,
+            priority: spec.priority,
+            created_ms: now,
+            not_before_ms: spec.not_before_ms,
+            deadline_ms: spec.deadline_ms,
+        };
+        match self.save(JobRecord::queued(job, now)) {
+            Ok(()) => {
+                tracing::info!(job = %id, program = %program.reference(), "job queued");
+                Reply::JobAccepted(id)
+            }
+            Err(e) => store_error(e),
+        }
+    }
+    pub(super) fn cancel(&mut self, id: &JobId, now: TimestampMs, out: &mut Vec<Outbound>) -> Reply {
+        let Some(mut record) = self.jobs.get(id).cloned() else {
+            return error(ErrorKind::NotFound, format!("no job {id}"));
+        };
+        if record.state.is_terminal() {
+            return error(ErrorKind::Conflict, format!("job {id} is already {}", record.state.name()));
+        }
+        if let Some(robot) = record.state.robot().cloned() {
+            if let Some(entry) = self.robots.get_mut(&robot) {
+                entry.holding = None;
+                out.push(Outbound { store: entry.state.store.clone(), robot, command: Command::Cancel { job: id.clone(), attempt: record.attempt } });
+            }
+        }
+        record.transition(JobState::Cancelled { reason: "cancelled by operator".into() }, now);
+        match self.save(record) {
+            Ok(()) => Reply::Done,
+            Err(e) => store_error(e),
+        }
+    }
+    /// Puts a held job back in the queue (robot lost, assignment timed out).
+    pub(super) fn requeue(&mut self, id: &JobId, why: &str, now: TimestampMs) {
+        let Some(mut record) = self.jobs.get(id).cloned() else { return };
+        if record.state.is_terminal() || record.state == JobState::Queued {
+            return;
+        }
+        if let Some(robot) = record.state.robot() {
+            if let Some(entry) = self.robots.get_mut(robot) {
+                if entry.holding.as_ref().is_some_and(|(j, _, _)| j == id) {
+                    entry.holding = None;
+                }
+            }
+        }
+        tracing::warn!(job = %id, why, "job re-queued");
+        record.placed_before = record.progress.placed;
+        record.progress.total = record.progress.placed;
+        record.transition(JobState::Queued, now);
+        Metrics::bump(&self.metrics.jobs_requeued);
+        if let Err(e) = self.save(record) {
+            tracing::error!(job = %id, error = %e, "cannot persist re-queue");
+        }
+    }
+    /// A job report from a robot that arrived on `key_robot`'s event key.
+    pub fn on_report(&mut self, key_robot: &RobotId, report: JobReport, now: TimestampMs) {
+        if &report.robot != key_robot {
+            Metrics::bump(&self.metrics.rejected_messages);
+            tracing::warn!(key = %key_robot, payload = %report.robot, "report payload does not match its key");
+            return;
+        }
+        let Some(mut record) = self.jobs.get(&report.job).cloned() else {
+            Metrics::bump(&self.metrics.stale_reports);
+            tracing::warn!(job = %report.job, robot = %report.robot, "report for an unknown job");
+            return;
+        };
+        let holder_matches = record.state.robot() == Some(&report.robot);
+        if record.attempt != report.attempt || record.state.is_terminal() || !holder_matches {
+            Metrics::bump(&self.metrics.stale_reports);
+            tracing::debug!(job = %report.job, attempt = report.attempt, current = record.attempt, "stale report ignored");
+            return;
+        }
+        let robot = report.robot.clone();
+        let attempt = report.attempt;
+        let mut release = false;
+        match report.event {
+            JobEvent::Started { total } => {
+                let before = record.placed_before;
+                record.progress = Progress { placed: before, total: before.saturating_add(total) };
+                if matches!(record.state, JobState::Assigned { .. }) {
+                    record.transition(JobState::Running { robot: robot.clone(), attempt }, now);
+                }
+            }
+            JobEvent::Placed { placed, total, .. } => {
+                // Counts continue those of earlier attempts; reordered
+                // reports never move progress backwards.
+                let before = record.placed_before;
+                let (placed, total) = (before.saturating_add(placed), before.saturating_add(total));
+                record.progress = Progress { placed: placed.max(record.progress.placed).min(total), total };
+                if matches!(record.state, JobState::Assigned { .. }) {
+                    record.transition(JobState::Running { robot: robot.clone(), attempt }, now);
+                }
+            }
+            JobEvent::Completed { placed } => {
+                let placed = record.placed_before.saturating_add(placed);
+                record.progress.total = record.progress.total.max(placed);
+                record.progress.placed = placed.max(record.progress.placed).min(record.progress.total);
+                record.transition(JobState::Completed { robot: robot.clone(), attempt }, now);
+                release = true;
+                tracing::info!(job = %record.job.id, %robot, placed, "job completed");
+            }
+            JobEvent::Failed { reason, .. } => {
+                let failures = record.history.iter().filter(|t| matches!(t.state, JobState::Failed { .. })).count() as u32 + 1;
+                record.transition(JobState::Failed { reason: reason.clone(), attempt }, now);
+                if failures < self.rules.max_attempts {
+                    record.placed_before = record.progress.placed;
+                    record.progress.total = record.progress.placed;
+                    record.transition(JobState::Queued, now);
+                    tracing::warn!(job = %record.job.id, %robot, %reason, failures, "job failed; retrying");
+                } else {
+                    tracing::error!(job = %record.job.id, %robot, %reason, "job failed for good");
+                }
+                release = true;
+            }
+            JobEvent::Cancelled { .. } => {
+                record.transition(JobState::Cancelled { reason: format!("stopped on robot {robot}") }, now);
+                release = true;
+            }
+        }
+        if let Err(e) = self.save(record) {
+            tracing::error!(job = %report.job, error = %e, "cannot persist job report");
+        }
+        if release {
+            if let Some(entry) = self.robots.get_mut(&robot) {
+                if entry.holding.as_ref().is_some_and(|(j, a, _)| *j == report.job && *a == attempt) {
+                    entry.holding = None;
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,174 @@
+//! The coordinator's decisions, free of I/O: job intake, assignment, progress,
+//! retries, cancellation, robots coming and going, restart reconciliation.
+//!
+//! [`Fleet`] owns the in-memory view, writes every job change through to the
+//! [`Store`] before acknowledging it, and returns the commands to send as
+//! [`Outbound`] values; the server performs the sending. Keeping it free of
+//! Zenoh makes each rule testable on its own.
+//!
+//! One concern per file: [`requests`] routes API requests; [`jobs`] is a
+//! job's life (intake, cancel, re-queue, reports); [`dispatch`] matches
+//! jobs with robots; [`robots`] follows robots; [`restart`] is housekeeping
+//! and restart reconciliation; [`library`] the program library and
+//! imports; [`teach`] stores goals taught on the dashboard; [`prior`] the
+//! learned prior; [`feed`] the live feed's diff; [`metrics`] the counters.
+
+mod dispatch;
+mod feed;
+mod jobs;
+mod library;
+mod metrics;
+mod prior;
+mod requests;
+mod restart;
+mod robots;
+mod teach;
+#[cfg(test)]
+mod tests;
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use goal_inference::prior::{PriorParams, FLEET_SPACE};
+use goal_inference::{HypothesisSpace, Prior};
+use protocol::messages::coordinator_to_client::{ErrorKind, FleetPrior, Reply};
+use protocol::messages::coordinator_to_robot::Command;
+use protocol::{JobId, JobRecord, JobState, ProgramRef, RobotId, RobotState, RobotStatus, StoreId, TimestampMs};
+use skill_store::{Store, StoreError};
+
+pub use feed::FleetChanges;
+pub use metrics::Metrics;
+use feed::Changes;
+use robots::RobotEntry;
+
+/// A command for one robot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outbound {
+    pub store: StoreId,
+    pub robot: RobotId,
+    pub command: Command,
+}
+
+/// Rules the fleet runs by.
+#[derive(Debug, Clone)]
+pub struct FleetRules {
+    pub max_attempts: u32,
+    pub assign_timeout_ms: u64,
+    pub restart_grace_ms: u64,
+    /// α of the learned prior: how many confirmed programs Table I is worth.
+    pub prior_strength: f64,
+}
+
+pub struct Fleet {
+    store: Arc<dyn Store>,
+    rules: FleetRules,
+    metrics: Arc<Metrics>,
+    robots: BTreeMap<RobotId, RobotEntry>,
+    jobs: BTreeMap<JobId, JobRecord>,
+    started_ms: TimestampMs,
+    /// Jobs in flight when the store was loaded, awaiting reconciliation.
+    in_flight_at_load: Vec<(JobId, u32)>,
+    reconciled: bool,
+    space: HypothesisSpace,
+    table_i: Prior,
+    prior: FleetPrior,
+    /// Set when the prior changed and agents have not been told yet.
+    prior_changed: bool,
+    requirements: std::collections::HashMap<ProgramRef, (protocol::Product, Vec<protocol::Primitive>)>,
+    /// What changed since [`Fleet::take_changes`] was last called.
+    changes: Changes,
+}
+
+pub(crate) fn error(kind: ErrorKind, message: impl Into<String>) -> Reply {
+    Reply::Error { kind, message: message.into() }
+}
+
+pub(crate) fn store_error(e: StoreError) -> Reply {
+    match e {
+        StoreError::VersionExists { .. } | StoreError::VersionGap { .. } => error(ErrorKind::Conflict, e.to_string()),
+        StoreError::Invalid(_) => error(ErrorKind::BadRequest, e.to_string()),
+        other => {
+            tracing::error!(error = %other, "store failure");
+            error(ErrorKind::Internal, other.to_string())
+        }
+    }
+}
+
+impl Fleet {
+    /// Loads jobs and robots from the store. Robots start offline until
+    /// their liveliness token is seen; in-flight jobs wait for
+    /// [`Fleet::reconcile`] after the grace period.
+    pub fn load(store: Arc<dyn Store>, rules: FleetRules, metrics: Arc<Metrics>, now: TimestampMs) -> Result<Self, StoreError> {
+        let jobs = store.jobs()?.into_iter().map(|r| (r.job.id.clone(), r)).collect();
+        let robots = store
+            .robots()?
+            .into_iter()
+            .map(|mut state| {
+                state.status = RobotStatus::Offline;
+                let entry = RobotEntry { state, online: false, reported: false, paused_by_operator: false, holding: None, shown_battery: -1.0 };
+                (entry.state.robot.clone(), entry)
+            })
+            .collect();
+        let space = HypothesisSpace::new(true);
+        let table_i = Prior::table_i(&space, PriorParams::default());
+        let prior = FleetPrior { revision: 0, space: FLEET_SPACE.into(), probabilities: table_i.probabilities().to_vec(), programs_learned: 0 };
+        let mut fleet = Fleet {
+            store,
+            rules,
+            metrics,
+            robots,
+            jobs,
+            started_ms: now,
+            in_flight_at_load: Vec::new(),
+            reconciled: false,
+            space,
+            table_i,
+            prior,
+            prior_changed: false,
+            requirements: Default::default(),
+            changes: Changes::default(),
+        };
+        fleet.relearn_prior()?;
+        // Robots keep holding their in-flight jobs until reconciliation.
+        let held: Vec<(RobotId, JobId, u32)> = fleet
+            .jobs
+            .values()
+            .filter_map(|r| match &r.state {
+                JobState::Assigned { robot, attempt } | JobState::Running { robot, attempt } => Some((robot.clone(), r.job.id.clone(), *attempt)),
+                _ => None,
+            })
+            .collect();
+        for (robot, job, attempt) in held {
+            if let Some(entry) = fleet.robots.get_mut(&robot) {
+                entry.holding = Some((job.clone(), attempt, now));
+            }
+            fleet.in_flight_at_load.push((job, attempt));
+        }
+        Ok(fleet)
+    }
+
+    pub fn metrics(&self) -> &Arc<Metrics> {
+        &self.metrics
+    }
+
+    pub fn job(&self, id: &JobId) -> Option<&JobRecord> {
+        self.jobs.get(id)
+    }
+
+    pub fn jobs(&self) -> impl Iterator<Item = &JobRecord> {
+        self.jobs.values()
+    }
+
+    /// Robot states as last known (offline ones included).
+    pub fn robot_states(&self) -> Vec<RobotState> {
+        self.robots.values().map(|e| e.state.clone()).collect()
+    }
+
+    fn save(&mut self, record: JobRecord) -> Result<(), StoreError> {
+        self.store.put_job(&record)?;
+        self.changes.jobs.insert(record.job.id.clone());
+        self.jobs.insert(record.job.id.clone(), record);
+        Ok(())
+    }
+}
+

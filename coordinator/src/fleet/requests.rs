@@ -1,0 +1,92 @@
+//! Request routing: one API request to the rule that answers it.
+
+use protocol::messages::client_to_coordinator::Request;
+use protocol::messages::coordinator_to_client::{ErrorKind, ProgramSummary, Reply};
+use protocol::messages::coordinator_to_robot::Command;
+use protocol::{JobPage, JobQuery, TimestampMs};
+
+use super::{error, store_error, Fleet, Outbound};
+
+impl Fleet {
+    /// Answers one API request.
+    pub fn handle_request(&mut self, request: Request, now: TimestampMs) -> (Reply, Vec<Outbound>) {
+        let mut out = Vec::new();
+        let reply = match request {
+            Request::UploadProgram(program) => match self.store.put_program(&program) {
+                Ok(()) => {
+                    tracing::info!(program = %program.reference(), "program stored");
+                    if let Err(e) = self.relearn_prior() {
+                        tracing::error!(error = %e, "cannot relearn the prior");
+                    }
+                    Reply::ProgramStored(program.reference())
+                }
+                Err(e) => store_error(e),
+            },
+            Request::ListProgramVersions(id) => match self.store.program_versions(&id) {
+                Ok(list) if list.is_empty() => error(ErrorKind::NotFound, format!("no program {id}")),
+                Ok(list) => Reply::ProgramVersions(list),
+                Err(e) => store_error(e),
+            },
+            Request::ImportPrograms(programs) => self.import(programs),
+            Request::ProgramsAtShelf { store, aisle, bay, board } => self.programs_at_shelf(&store, aisle, bay, board),
+            Request::GetPrior => Reply::Prior(self.prior.clone()),
+            Request::StoreTaught(taught) => self.store_taught(taught, now),
+            Request::GetProgram { id, version } => {
+                let found = match version {
+                    Some(v) => self.store.program(&id, v),
+                    None => self.store.latest_program(&id),
+                };
+                match found {
+                    Ok(Some(p)) => Reply::Program(p),
+                    Ok(None) => error(ErrorKind::NotFound, format!("no program {id}{}", version.map(|v| format!(" version {v}")).unwrap_or_default())),
+                    Err(e) => store_error(e),
+                }
+            }
+            Request::ListPrograms => match self.store.latest_programs() {
+                Ok(list) => Reply::Programs(
+                    list.into_iter()
+                        .map(|p| ProgramSummary { id: p.id, latest_version: p.version, product: p.product.name, goal: p.goal })
+                        .collect(),
+                ),
+                Err(e) => store_error(e),
+            },
+            Request::SubmitJob(spec) => self.submit(spec, now),
+            Request::GetJob(id) => match self.jobs.get(&id) {
+                Some(r) => Reply::Job(r.clone()),
+                None => error(ErrorKind::NotFound, format!("no job {id}")),
+            },
+            Request::ListJobs(query) => Reply::Jobs(self.list_jobs(&query)),
+            Request::CancelJob(id) => self.cancel(&id, now, &mut out),
+            Request::ListRobots => Reply::Robots(self.robot_states()),
+            Request::PauseRobot(id) | Request::ResumeRobot(id) if !self.robots.contains_key(&id) => {
+                error(ErrorKind::NotFound, format!("no robot {id}"))
+            }
+            Request::PauseRobot(id) => {
+                let entry = self.robots.get_mut(&id).expect("checked above");
+                entry.paused_by_operator = true;
+                out.push(Outbound { store: entry.state.store.clone(), robot: id, command: Command::Pause });
+                Reply::Done
+            }
+            Request::ResumeRobot(id) => {
+                let entry = self.robots.get_mut(&id).expect("checked above");
+                entry.paused_by_operator = false;
+                out.push(Outbound { store: entry.state.store.clone(), robot: id, command: Command::Resume });
+                Reply::Done
+            }
+        };
+        (reply, out)
+    }
+
+    /// The jobs matching `query`'s filters, one page, in id order.
+    pub(super) fn list_jobs(&self, query: &JobQuery) -> JobPage {
+        let mut total = 0u32;
+        let mut jobs = Vec::new();
+        for record in self.jobs.values().filter(|r| query.matches(r)) {
+            if total >= query.offset && jobs.len() < query.limit as usize {
+                jobs.push(record.clone());
+            }
+            total += 1;
+        }
+        JobPage { total, offset: query.offset, jobs }
+    }
+}

@@ -1,0 +1,143 @@
+//! Robots coming and going: liveliness tokens, periodic states, and what a
+//! robot says it does reconciled with what the fleet thinks.
+
+use protocol::messages::coordinator_to_robot::Command;
+use protocol::{JobId, Progress, RobotId, RobotState, RobotStatus, StoreId, TimestampMs};
+
+use super::{Fleet, Metrics, Outbound};
+
+/// What the fleet knows of one robot.
+pub(super) struct RobotEntry {
+    pub(super) state: RobotState,
+    pub(super) online: bool,
+    /// Set once a state message arrived since the robot came online.
+    pub(super) reported: bool,
+    pub(super) paused_by_operator: bool,
+    /// The job and attempt this robot holds, and since when.
+    pub(super) holding: Option<(JobId, u32, TimestampMs)>,
+    /// The battery level last sent to the live feed.
+    pub(super) shown_battery: f32,
+}
+
+impl Fleet {
+    /// A robot's liveliness token appeared or disappeared.
+    pub fn on_liveliness(&mut self, store: StoreId, robot: RobotId, alive: bool, now: TimestampMs) {
+        let entry = self.robots.entry(robot.clone()).or_insert_with(|| RobotEntry {
+            state: RobotState {
+                robot: robot.clone(),
+                store: store.clone(),
+                status: RobotStatus::Offline,
+                battery: 0.0,
+                current_job: None,
+                progress: Progress::default(),
+                seq: 0,
+                at_ms: now,
+                aisle: 0,
+                capabilities: protocol::Capabilities { max_grasp_m: 0.0, primitives: Vec::new() },
+            },
+            online: false,
+            reported: false,
+            paused_by_operator: false,
+            holding: None,
+            shown_battery: -1.0,
+        });
+        if alive {
+            tracing::info!(%robot, %store, "robot online");
+            entry.online = true;
+            entry.reported = false;
+            // A restarted agent counts its state from 1 again.
+            entry.state.seq = 0;
+            return;
+        }
+        if entry.holding.is_some() {
+            tracing::warn!(%robot, "robot offline while holding a job");
+        } else {
+            tracing::info!(%robot, "robot offline");
+        }
+        entry.online = false;
+        entry.reported = false;
+        entry.state.status = RobotStatus::Offline;
+        entry.state.at_ms = now;
+        self.changes.robots.insert(robot.clone());
+        let state = entry.state.clone();
+        let held = entry.holding.take();
+        if let Err(e) = self.store.put_robot(&state) {
+            tracing::error!(%robot, error = %e, "cannot persist robot state");
+        }
+        if let Some((job, _, _)) = held {
+            self.requeue(&job, "robot went offline", now);
+        }
+    }
+    /// A robot's periodic state. `key_robot`/`key_store` come from the key
+    /// it arrived on and must match the payload.
+    pub fn on_state(&mut self, key_store: &StoreId, key_robot: &RobotId, state: RobotState, now: TimestampMs) -> Vec<Outbound> {
+        Metrics::bump(&self.metrics.state_messages);
+        if &state.robot != key_robot || &state.store != key_store {
+            Metrics::bump(&self.metrics.rejected_messages);
+            tracing::warn!(key = %format!("{key_store}/{key_robot}"), payload = %format!("{}/{}", state.store, state.robot), "state payload does not match its key");
+            return Vec::new();
+        }
+        let mut out = Vec::new();
+        let entry = self.robots.entry(state.robot.clone()).or_insert_with(|| RobotEntry {
+            state: state.clone(),
+            online: true,
+            reported: false,
+            paused_by_operator: false,
+            holding: None,
+            shown_battery: -1.0,
+        });
+        if entry.reported && state.seq <= entry.state.seq {
+            return out; // late or duplicate
+        }
+        let changed = entry.state.status != state.status || entry.state.current_job != state.current_job || !entry.reported;
+        // The live feed carries what a person can see change: not the
+        // sequence number, nor battery noise below one percent.
+        let visible = changed
+            || entry.state.progress != state.progress
+            || entry.state.aisle != state.aisle
+            || (entry.shown_battery - state.battery).abs() >= 0.01;
+        if visible {
+            entry.shown_battery = state.battery;
+            self.changes.robots.insert(state.robot.clone());
+        }
+        entry.state = state;
+        entry.online = true;
+        entry.reported = true;
+        if changed {
+            if let Err(e) = self.store.put_robot(&entry.state) {
+                tracing::error!(robot = %entry.state.robot, error = %e, "cannot persist robot state");
+            }
+        }
+        // Reconcile what the robot says it is doing with what we think.
+        let claimed = entry.state.current_job.clone();
+        let held = entry.holding.clone();
+        let robot = entry.state.robot.clone();
+        let store = entry.state.store.clone();
+        match (&held, &claimed) {
+            (Some((job, attempt, since)), None) if now.saturating_sub(*since) > self.rules.restart_grace_ms.max(3_000) => {
+                // The robot is idle but should hold a job: the assignment was
+                // lost (robot restarted, or the command never arrived).
+                let (job, attempt) = (job.clone(), *attempt);
+                if self.jobs.get(&job).is_some_and(|r| r.attempt == attempt) {
+                    self.requeue(&job, "robot is idle but held the job", now);
+                }
+            }
+            (held, Some((job, attempt))) => {
+                let ours = held.as_ref().is_some_and(|(j, a, _)| j == job && a == attempt);
+                let current = self.jobs.get(job).is_some_and(|r| r.attempt == *attempt && !r.state.is_terminal() && r.state.robot() == Some(&robot));
+                if !ours && current {
+                    // We lost track (e.g. after a restart) but the job is the
+                    // robot's: adopt it.
+                    if let Some(entry) = self.robots.get_mut(&robot) {
+                        entry.holding = Some((job.clone(), *attempt, now));
+                    }
+                } else if !ours && !current {
+                    // Working on something that is no longer its job.
+                    out.push(Outbound { store, robot, command: Command::Cancel { job: job.clone(), attempt: *attempt } });
+                }
+            }
+            _ => {}
+        }
+        out
+    }
+}

@@ -1,0 +1,32 @@
+//! Goals taught on the dashboard become program versions: the rule that
+//! picks the version, keeps a revised program's actions and refuses a
+//! program for another product lives here, not in the HTTP handler.
+
+use protocol::messages::coordinator_to_client::{ErrorKind, Reply};
+use protocol::{TaughtGoal, TimestampMs};
+
+use super::{error, store_error, Fleet};
+
+impl Fleet {
+    /// Stores `taught` as the next version of its program.
+    pub(super) fn store_taught(&mut self, taught: TaughtGoal, now: TimestampMs) -> Reply {
+        let previous = match self.store.latest_program(&taught.program) {
+            Ok(previous) => previous,
+            Err(e) => return store_error(e),
+        };
+        if let Some(why) = previous.as_ref().and_then(|p| p.refuses_revision_for(&taught.product)) {
+            return error(ErrorKind::Conflict, why);
+        }
+        let program = taught.into_version(previous.as_ref(), now);
+        match self.store.put_program(&program) {
+            Ok(()) => {
+                tracing::info!(program = %program.reference(), robot = %program.provenance.robot, "taught program stored");
+                if let Err(e) = self.relearn_prior() {
+                    tracing::error!(error = %e, "cannot relearn the prior");
+                }
+                Reply::ProgramStored(program.reference())
+            }
+            Err(e) => store_error(e),
+        }
+    }
+}

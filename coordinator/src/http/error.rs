@@ -1,0 +1,92 @@
+//! Error responses: JSON `{"error": "..."}` with 400 (bad input), 404
+//! (unknown id), 409 (conflict), 502 (a robot's malformed answer), 503
+//! (robot unreachable, or shutting down) or 500.
+
+use axum::extract::rejection::{JsonRejection, QueryRejection};
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use fleet_link::LinkError;
+use protocol::messages::coordinator_to_client::{ErrorKind, Reply};
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+/// The body of every error response.
+#[derive(Debug, Serialize, Deserialize, ToSchema)]
+pub struct ErrorBody {
+    pub error: String,
+}
+
+/// A JSON error with its status.
+#[derive(Debug)]
+pub struct ApiError {
+    pub(super) status: StatusCode,
+    message: String,
+}
+
+impl ApiError {
+    pub(super) fn bad_request(message: impl Into<String>) -> Self {
+        ApiError { status: StatusCode::BAD_REQUEST, message: message.into() }
+    }
+
+    pub(super) fn not_found(message: impl Into<String>) -> Self {
+        ApiError { status: StatusCode::NOT_FOUND, message: message.into() }
+    }
+
+    pub(super) fn conflict(message: impl Into<String>) -> Self {
+        ApiError { status: StatusCode::CONFLICT, message: message.into() }
+    }
+
+    pub(super) fn unavailable(message: impl Into<String>) -> Self {
+        ApiError { status: StatusCode::SERVICE_UNAVAILABLE, message: message.into() }
+    }
+
+    /// A reply of another shape than the request calls for: a bug.
+    pub(super) fn unexpected(reply: Reply) -> Self {
+        ApiError { status: StatusCode::INTERNAL_SERVER_ERROR, message: format!("unexpected reply {reply:?}") }
+    }
+
+    pub(super) fn from_kind(kind: ErrorKind, message: String) -> Self {
+        let status = match kind {
+            ErrorKind::BadRequest => StatusCode::BAD_REQUEST,
+            ErrorKind::NotFound => StatusCode::NOT_FOUND,
+            ErrorKind::Conflict => StatusCode::CONFLICT,
+            ErrorKind::Internal => StatusCode::INTERNAL_SERVER_ERROR,
+        };
+        ApiError { status, message }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        (self.status, Json(ErrorBody { error: self.message })).into_response()
+    }
+}
+
+impl From<JsonRejection> for ApiError {
+    fn from(rejection: JsonRejection) -> Self {
+        ApiError::bad_request(format!("invalid JSON body: {}", rejection.body_text()))
+    }
+}
+
+impl From<QueryRejection> for ApiError {
+    fn from(rejection: QueryRejection) -> Self {
+        ApiError::bad_request(rejection.body_text())
+    }
+}
+
+/// A robot that cannot be reached is 503; one that answers nonsense, 502.
+impl From<LinkError> for ApiError {
+    fn from(e: LinkError) -> Self {
+        match e {
+            LinkError::BadReply(_) | LinkError::Unexpected(_) | LinkError::ErrorReply(_) => ApiError { status: StatusCode::BAD_GATEWAY, message: format!("the robot's answer was malformed: {e}") },
+            _ => ApiError::unavailable(format!("the robot did not answer: {e}")),
+        }
+    }
+}
+
+pub(super) type ApiResult = Result<Response, ApiError>;
+
+pub(super) fn json<T: Serialize>(value: T) -> ApiResult {
+    Ok(Json(value).into_response())
+}

@@ -1,0 +1,74 @@
+//! `/api/events`: the live feed as server-sent events, coalesced per flush
+//! so 1,000 robots at 10 Hz stay a few small messages a second.
+
+use std::collections::BTreeMap;
+use std::convert::Infallible;
+use std::time::Duration;
+
+use axum::extract::State;
+use axum::response::sse::{Event, KeepAlive, Sse};
+use futures::Stream;
+use protocol::{JobRecord, RobotState};
+use serde::Serialize;
+use tokio::sync::broadcast;
+use utoipa::ToSchema;
+
+use super::AppState;
+
+/// How often the event stream flushes what changed: every page updates
+/// within a second, and 1,000 robots at 10 Hz become 4 messages a second.
+pub const EVENT_FLUSH: Duration = Duration::from_millis(250);
+/// Changes buffered per event-stream client before it must resynchronize.
+pub const EVENT_BUFFER: usize = 8192;
+
+/// One flush of the event stream: what changed since the last one.
+#[derive(Debug, Default, Serialize, ToSchema)]
+pub(super) struct FleetUpdate {
+    robots: Vec<RobotState>,
+    jobs: Vec<JobRecord>,
+    /// The program library (and so the prior) changed.
+    programs: bool,
+    /// Changes were dropped (a slow client): reload everything.
+    resync: bool,
+}
+
+/// Server-sent events: one `fleet` event (a [`FleetUpdate`]) at most every
+/// 250 ms while anything changes, each robot and job at its newest state.
+#[utoipa::path(get, path = "/api/events", tag = "fleet", responses((status = 200, description = "text/event-stream of `fleet` events", body = FleetUpdate, content_type = "text/event-stream")))]
+pub(super) async fn events(State(s): State<AppState>) -> Sse<impl Stream<Item = Result<Event, Infallible>>> {
+    let rx = s.changes.subscribe();
+    let mut tick = tokio::time::interval(EVENT_FLUSH);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let stream = futures::stream::unfold((rx, s.stopping.clone(), tick), |(mut rx, mut stopping, mut tick)| async move {
+        loop {
+            tokio::select! {
+                _ = tick.tick() => {}
+                _ = stopping.wait_for(|s| *s) => return None,
+            }
+            let mut robots = BTreeMap::new();
+            let mut jobs = BTreeMap::new();
+            let mut update = FleetUpdate::default();
+            loop {
+                match rx.try_recv() {
+                    Ok(changes) => {
+                        robots.extend(changes.robots.iter().map(|r| (r.robot.clone(), r.clone())));
+                        jobs.extend(changes.jobs.iter().map(|j| (j.job.id.clone(), j.clone())));
+                        update.programs |= changes.programs;
+                    }
+                    Err(broadcast::error::TryRecvError::Empty) => break,
+                    Err(broadcast::error::TryRecvError::Lagged(_)) => update.resync = true,
+                    Err(broadcast::error::TryRecvError::Closed) => return None,
+                }
+            }
+            update.robots = robots.into_values().collect();
+            update.jobs = jobs.into_values().collect();
+            if update.robots.is_empty() && update.jobs.is_empty() && !update.programs && !update.resync {
+                continue;
+            }
+            let event = Event::default().event("fleet").json_data(&update).unwrap_or_else(|_| Event::default().event("resync"));
+            return Some((Ok(event), (rx, stopping, tick)));
+        }
+    });
+    Sse::new(stream).keep_alive(KeepAlive::default())
+}
+

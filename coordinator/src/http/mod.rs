@@ -1,0 +1,174 @@
+//! The HTTP API, its OpenAPI document, the live event stream and the
+//! dashboard, served by the coordinator itself.
+//!
+//! [`app`] builds the router from an [`AppState`], so the API is tested
+//! without a socket. Every fleet handler turns the HTTP request into the
+//! same [`Request`] the Zenoh API takes and sends it to the coordinator's
+//! event loop, so both APIs share one code path (validation, store writes,
+//! dispatch, the fleet's rules). Teaching handlers forward steps to the
+//! robot hosting the session ([`crate::teach`]). Routes are registered
+//! through `utoipa-axum`, so the document at `/api/openapi.json` is
+//! generated from the handlers themselves.
+//!
+//! One file per resource group: [`robots`], [`jobs`], [`programs`],
+//! [`catalog`] (priors, products, layouts), [`events`] (the stream) and
+//! [`teach`]; [`error`] holds the error responses and [`extract`] the path
+//! parameters, validated once.
+
+mod catalog;
+mod error;
+mod events;
+mod extract;
+mod jobs;
+mod programs;
+mod robots;
+mod teach;
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use axum::http::header;
+use axum::response::Html;
+use axum::routing::get;
+use axum::{Json, Router};
+use protocol::messages::client_to_coordinator::Request;
+use protocol::messages::coordinator_to_client::{FromReply, Reply};
+use tokio::sync::{broadcast, mpsc, oneshot, watch};
+use utoipa::OpenApi;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+pub use error::{ApiError, ErrorBody};
+pub use events::{EVENT_BUFFER, EVENT_FLUSH};
+
+use crate::fleet::FleetChanges;
+use crate::teach::Teaching;
+
+/// A request for the event loop and where to send its reply.
+pub type ApiCall = (Request, oneshot::Sender<Reply>);
+
+/// What the handlers share: the channel into the coordinator's loop, the
+/// change feed, the teaching link and the shutdown signal.
+#[derive(Clone)]
+pub struct AppState {
+    calls: mpsc::Sender<ApiCall>,
+    changes: broadcast::Sender<Arc<FleetChanges>>,
+    stopping: watch::Receiver<bool>,
+    teaching: Arc<Teaching>,
+}
+
+impl AppState {
+    /// An app on the loop behind `calls`, with no change feed and no link to
+    /// robots (teaching answers 503).
+    pub fn new(calls: mpsc::Sender<ApiCall>) -> Self {
+        let (changes, _) = broadcast::channel(1);
+        let (_, stopping) = watch::channel(false);
+        AppState { calls, changes, stopping, teaching: Arc::new(Teaching::new(None, Duration::from_secs(1))) }
+    }
+
+    /// The full app of a running coordinator.
+    pub fn connected(calls: mpsc::Sender<ApiCall>, changes: broadcast::Sender<Arc<FleetChanges>>, stopping: watch::Receiver<bool>, teaching: Arc<Teaching>) -> Self {
+        AppState { calls, changes, stopping, teaching }
+    }
+
+    /// Sends one request to the event loop; its reply typed as the value
+    /// the request calls for, a refusal as its HTTP error.
+    async fn call<T: FromReply>(&self, request: Request) -> Result<T, ApiError> {
+        let (tx, rx) = oneshot::channel();
+        self.calls.send((request, tx)).await.map_err(|_| ApiError::unavailable("the coordinator is shutting down"))?;
+        match rx.await.map_err(|_| ApiError::unavailable("the coordinator is shutting down"))? {
+            Reply::Error { kind, message } => Err(ApiError::from_kind(kind, message)),
+            reply => T::from_reply(reply).map_err(ApiError::unexpected),
+        }
+    }
+}
+
+#[derive(OpenApi)]
+#[openapi(
+    info(title = "shelf-fleet coordinator", description = "Robots, restocking jobs, shelf programs, the fleet prior, teaching sessions and the live event stream."),
+    tags(
+        (name = "robots", description = "The fleet's robots and their state"),
+        (name = "jobs", description = "Restocking jobs: the queue, submission, cancellation"),
+        (name = "programs", description = "The shelf-program library, versions and bundles"),
+        (name = "teach", description = "Teaching sessions hosted by robots (Fig. 7 of the paper)"),
+        (name = "fleet", description = "Priors, products, layouts and the event stream"),
+    )
+)]
+struct ApiDoc;
+
+fn api_router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::with_openapi(ApiDoc::openapi())
+        .routes(routes!(robots::list_robots))
+        .routes(routes!(robots::one_robot))
+        .routes(routes!(robots::pause_robot))
+        .routes(routes!(robots::resume_robot))
+        .routes(routes!(jobs::list_jobs, jobs::submit_job))
+        .routes(routes!(jobs::one_job))
+        .routes(routes!(jobs::cancel_job))
+        .routes(routes!(programs::list_programs))
+        .routes(routes!(programs::export_programs))
+        .routes(routes!(programs::import_programs))
+        .routes(routes!(programs::one_program))
+        .routes(routes!(programs::program_versions))
+        .routes(routes!(catalog::priors))
+        .routes(routes!(catalog::products))
+        .routes(routes!(catalog::layout))
+        .routes(routes!(events::events))
+        .routes(routes!(teach::start_teaching))
+        .routes(routes!(teach::teaching_view, teach::close_teaching))
+        .routes(routes!(teach::demonstrate))
+        .routes(routes!(teach::undo))
+        .routes(routes!(teach::specify))
+        .routes(routes!(teach::unspecify))
+        .routes(routes!(teach::select))
+        .routes(routes!(teach::confirm))
+}
+
+/// The OpenAPI document of the HTTP API, built from the route handlers.
+pub fn openapi() -> utoipa::openapi::OpenApi {
+    api_router().split_for_parts().1
+}
+
+/// The router: JSON API under `/api`, the dashboard at `/`.
+pub fn app(state: AppState) -> Router {
+    let (router, api) = api_router().split_for_parts();
+    let api = Arc::new(api);
+    router
+        .route("/api/openapi.json", get(move || async move { Json(api.as_ref().clone()) }))
+        .route("/", get(|| async { Html(include_str!("../../web/index.html")) }))
+        .route("/app.js", get(|| async { ([(header::CONTENT_TYPE, "text/javascript; charset=utf-8")], include_str!("../../web/app.js")) }))
+        .route("/app.css", get(|| async { ([(header::CONTENT_TYPE, "text/css; charset=utf-8")], include_str!("../../web/app.css")) }))
+        .fallback(|| async { ApiError::not_found("no such route") })
+        .with_state(state)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use axum::body::Body;
+    use tower::ServiceExt;
+
+    /// Every operation of the OpenAPI document is served (none falls to the
+    /// "no such route" fallback or a wrong method), so the document cannot
+    /// promise what the router does not do.
+    #[tokio::test]
+    async fn every_documented_operation_is_routed() {
+        let (calls, _) = mpsc::channel(1);
+        let app = app(AppState::new(calls));
+        let doc = serde_json::to_value(openapi()).unwrap();
+        let mut operations = 0;
+        for (path, item) in doc["paths"].as_object().unwrap() {
+            let uri = path.replace("{id}", "x").replace("{session}", "1");
+            for method in item.as_object().unwrap().keys().filter(|m| ["get", "post", "delete"].contains(&m.as_str())) {
+                let request = axum::http::Request::builder().method(method.to_uppercase().as_str()).uri(&uri).body(Body::empty()).unwrap();
+                let response = app.clone().oneshot(request).await.unwrap();
+                let status = response.status();
+                let body = axum::body::to_bytes(response.into_body(), 1 << 20).await.unwrap();
+                let text = String::from_utf8_lossy(&body);
+                assert!(!text.contains("no such route") && status != axum::http::StatusCode::METHOD_NOT_ALLOWED, "{method} {path}: {status} {text}");
+                operations += 1;
+            }
+        }
+        assert_eq!(operations, 26);
+    }
+}

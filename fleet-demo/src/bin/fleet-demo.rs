@@ -1,0 +1,69 @@
+//! `fleet-demo`: a coordinator with simulated Fetch robots on localhost,
+//! two sample programs and a batch of jobs, with the dashboard.
+
+use std::path::PathBuf;
+
+use clap::Parser;
+use fleet_demo::{run_demo, DemoOptions};
+
+#[derive(Parser)]
+#[command(version, about = "shelf-fleet demo: a coordinator and simulated robots on localhost")]
+struct Cli {
+    /// Number of simulated robots (spread over two stores).
+    #[arg(long, default_value_t = 3)]
+    robots: usize,
+    /// Number of restocking jobs to submit.
+    #[arg(long, default_value_t = 6)]
+    jobs: usize,
+    /// Stop when every job has ended and print a JSON summary last.
+    #[arg(long)]
+    exit_when_done: bool,
+    /// Data folder (sled).
+    #[arg(long, default_value = "./demo-data")]
+    data: PathBuf,
+    /// Zenoh listen endpoint; port 0 picks a free port.
+    #[arg(long, default_value = "tcp/127.0.0.1:0")]
+    listen: String,
+    /// Simulated seconds per pick-and-place (slow enough to watch on the
+    /// dashboard; a real Fetch takes about 30).
+    #[arg(long, default_value_t = 0.5)]
+    seconds_per_item: f64,
+    /// With --exit-when-done: give up after this many seconds.
+    #[arg(long, default_value_t = 600)]
+    timeout_s: u64,
+    /// Dashboard and HTTP API address ("off" for none; port 0 picks one).
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    http: String,
+}
+
+fn main() -> std::process::ExitCode {
+    fleet_link::process::main(run)
+}
+
+async fn run() -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,zenoh=error".into()))
+        .init();
+    let cli = Cli::parse();
+    anyhow::ensure!((1..=1000).contains(&cli.robots), "--robots must be between 1 and 1000");
+    anyhow::ensure!(cli.jobs <= 10_000, "--jobs must be at most 10000");
+    anyhow::ensure!(cli.seconds_per_item.is_finite() && (0.0..=60.0).contains(&cli.seconds_per_item), "--seconds-per-item must be between 0 and 60");
+    let http = (cli.http != "off").then_some(cli.http);
+    let options = DemoOptions {
+        robots: cli.robots,
+        jobs: cli.jobs,
+        exit_when_done: cli.exit_when_done,
+        data_dir: cli.data,
+        listen: cli.listen,
+        seconds_per_item: cli.seconds_per_item,
+        timeout: std::time::Duration::from_secs(cli.timeout_s),
+        http,
+    };
+    let report = run_demo(options, async {
+        let _ = tokio::signal::ctrl_c().await;
+    })
+    .await?;
+    println!("{}", serde_json::to_string(&report)?);
+    Ok(())
+}

@@ -1,0 +1,19 @@
+//! The demo fleet: a coordinator, simulated Fetch robots in two stores,
+//! sample shelf programs and a batch of restocking jobs, all in one process
+//! on localhost. It is the one place that sees both the coordinator and the
+//! robot agent: each agent has its own Zenoh client session to the
+//! coordinator's router, exactly as a separate robot would, and runs the
+//! robot's own executor over the simulator's devices.
+//!
+//! - [`programs`]: the sample programs and how a kept data folder reuses
+//!   them.
+//! - [`run`]: [`run::run_demo`], the demo from start to its JSON summary.
+//! - [`error`]: [`DemoError`].
+
+pub mod error;
+pub mod programs;
+pub mod run;
+
+pub use error::DemoError;
+pub use programs::{ensure_program, refreshed_sample, sample_programs, STORES};
+pub use run::{run_demo, DemoOptions, DemoReport};

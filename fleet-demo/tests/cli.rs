@@ -1,0 +1,57 @@
+//! The `fleet-demo` binary as a user runs it: the demo's JSON summary, a
+//! second run on the same data folder, and clear errors for bad input.
+
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+fn demo(args: &[&str], timeout: Duration) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_fleet-demo"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("binary runs");
+    let start = Instant::now();
+    while child.try_wait().expect("wait").is_none() {
+        if start.elapsed() > timeout {
+            let _ = child.kill();
+            panic!("fleet-demo {args:?} did not finish within {timeout:?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    child.wait_with_output().expect("output")
+}
+
+#[test]
+fn demo_completes_every_job_and_prints_a_json_summary_last() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("demo");
+    let out = demo(&["--robots", "2", "--jobs", "4", "--exit-when-done", "--seconds-per-item", "0.02", "--http", "127.0.0.1:0", "--data", data.to_str().unwrap()], Duration::from_secs(120));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "stdout:\n{stdout}\nstderr:\n{}", String::from_utf8_lossy(&out.stderr));
+    let last = stdout.lines().last().expect("some output");
+    let summary: serde_json::Value = serde_json::from_str(last).expect("last line is JSON");
+    assert_eq!(summary["robots"], 2);
+    assert!(stdout.contains("dashboard: http://127.0.0.1:"), "{stdout}");
+    assert_eq!(summary["jobs_submitted"], 4);
+    assert_eq!(summary["jobs_completed"], 4, "{stdout}");
+    assert_eq!(summary["jobs_failed"], 0);
+    assert!(summary["elapsed_s"].as_f64().unwrap() > 0.0);
+    // The data folder is a real sled store that a second run reuses.
+    let again = demo(&["--robots", "1", "--jobs", "1", "--exit-when-done", "--seconds-per-item", "0.02", "--http", "off", "--data", data.to_str().unwrap()], Duration::from_secs(120));
+    assert!(again.status.success(), "{}", String::from_utf8_lossy(&again.stderr));
+    let last = String::from_utf8_lossy(&again.stdout).lines().last().unwrap().to_string();
+    assert_eq!(serde_json::from_str::<serde_json::Value>(&last).unwrap()["jobs_completed"], 1);
+}
+
+
+#[test]
+fn bad_command_lines_give_clear_errors() {
+    for (args, expected) in [(vec!["--robots", "0"], "--robots"), (vec!["--robots", "many"], "invalid value"), (vec!["--seconds-per-item", "NaN"], "--seconds-per-item")] {
+        let out = demo(&args, Duration::from_secs(30));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        assert!(stderr.contains(expected), "{args:?}: stderr lacks {expected:?}:\n{stderr}");
+        assert!(!stderr.contains("panicked"), "{args:?} panicked:\n{stderr}");
+    }
+}

@@ -1,0 +1,194 @@
+//! Property tests for the paper's statements about goal inference and the
+//! teaching strategies (Sec. III-C, IV-B).
+
+use std::sync::Arc;
+
+use proptest::prelude::*;
+use protocol::{Arrangement, Gap, Layout, Product, Rows, Shape, ShelfGeometry};
+use goal_inference::prior::PriorParams;
+use goal_inference::strategies::{EvalConfig, Strategy as Teaching, Teacher};
+use goal_inference::*;
+
+fn prior_params() -> impl Strategy<Value = PriorParams> {
+    (0.05f64..0.95, 0.001f64..0.2, 0.0001f64..0.05, 0.0001f64..0.05, 0.001f64..0.1).prop_map(|(fill_rows, zero_cell, row_spaced, column_spaced, off_grid)| {
+        PriorParams { fill_rows, zero_cell, row_spaced, column_spaced, off_grid }
+    })
+}
+
+/// The paper's n in the bound n + m + s − 2: 1 row, or 2 for "fill".
+fn paper_n(h: &Hypothesis) -> u32 {
+    if h.rows == RowClass::Fill {
+        2
+    } else {
+        1
+    }
+}
+
+#[test]
+fn every_arrangement_obeys_the_strategy_bounds_under_the_table_i_prior() {
+    let space = HypothesisSpace::new(false);
+    let prior = Prior::table_i(&space, PriorParams::default());
+    let teacher = Teacher::new(&space, &prior, EvalConfig::default());
+    for (i, h) in space.hypotheses().iter().enumerate() {
+        let od = teacher.run(Teaching::Od, false, i);
+        assert!(od.placements <= paper_n(h) + u32::from(h.columns) + u32::from(h.stacks) - 2, "{h:?}: {od:?}");
+        for s in [Teaching::Ns, Teaching::Pas] {
+            assert!(teacher.run(s, false, i).steps <= 5, "{s:?} on {h:?}");
+        }
+        for s in Teaching::ALL {
+            assert!(teacher.run(s, true, i).steps <= teacher.run(s, false, i).steps, "{s:?}+select worse on {h:?}");
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    #[test]
+    fn optimal_demonstration_never_needs_more_than_n_plus_m_plus_s_minus_2_placements(params in prior_params(), pick in 0usize..195) {
+        let space = HypothesisSpace::new(false);
+        let prior = Prior::table_i(&space, params);
+        let teacher = Teacher::new(&space, &prior, EvalConfig::default());
+        let h = space.get(pick);
+        for select in [false, true] {
+            let od = teacher.run(Teaching::Od, select, pick);
+            prop_assert!(od.placements <= paper_n(&h) + u32::from(h.columns) + u32::from(h.stacks) - 2, "{:?}: {:?}", h, od);
+        }
+    }
+
+    #[test]
+    fn specification_strategies_never_need_more_than_5_steps(params in prior_params(), pick in 0usize..195) {
+        let space = HypothesisSpace::new(false);
+        let prior = Prior::table_i(&space, params);
+        let teacher = Teacher::new(&space, &prior, EvalConfig::default());
+        for s in [Teaching::Ns, Teaching::Pas] {
+            for select in [false, true] {
+                prop_assert!(teacher.run(s, select, pick).steps <= 5);
+            }
+        }
+    }
+
+    #[test]
+    fn select_variants_are_never_worse(params in prior_params(), pick in 0usize..195) {
+        let space = HypothesisSpace::new(false);
+        let prior = Prior::table_i(&space, params);
+        let teacher = Teacher::new(&space, &prior, EvalConfig::default());
+        for s in Teaching::ALL {
+            prop_assert!(teacher.run(s, true, pick).steps <= teacher.run(s, false, pick).steps);
+        }
+    }
+
+    /// Any partial demonstration of the ground truth (objects resting on
+    /// what is below them, a few millimetres of noise) plus any true
+    /// specifications leaves the ground truth possible.
+    #[test]
+    fn the_ground_truth_is_never_given_zero_probability(
+        pick in 0usize..325,
+        params in prior_params(),
+        size in 0.05f64..0.12,
+        spaced in 0.015f64..0.025,
+        rows_filled in 2u8..4,
+        keep in prop::collection::vec(any::<bool>(), 420),
+        noise in prop::collection::vec(-0.002f64..0.002, 840),
+        specs in prop::collection::vec(any::<bool>(), 6),
+        prefix_len in 0usize..60,
+    ) {
+        let space = Arc::new(HypothesisSpace::new(true));
+        let prior = Arc::new(Prior::table_i(&space, params));
+        let truth = space.get(pick);
+        let off_grid = truth.layout == Some(Layout::OffGrid);
+        let product = if off_grid || pick % 2 == 0 {
+            Product::new("can", Shape::Cylinder, size, size, 0.1).unwrap()
+        } else {
+            Product::new("box", Shape::Box, size, size * 0.8, 0.1).unwrap()
+        };
+        let gap = |g: Option<GapClass>| Gap(if g == Some(GapClass::Spaced) { spaced as f32 } else { 0.0 });
+        let goal = Arrangement {
+            rows: if truth.rows == RowClass::Fill { Rows::Count(rows_filled) } else { Rows::Count(1) },
+            columns: truth.columns,
+            stacks: truth.stacks,
+            row_gap: gap(truth.row_gap),
+            column_gap: gap(truth.column_gap),
+            layout: truth.layout.unwrap_or(Layout::Grid),
+            ..Arrangement::default()
+        };
+        let shelf = ShelfGeometry { width_m: 2.0, depth_m: 1.0, clearance_m: 1.0 };
+        let mut slots = goal.slots(&product, &shelf).unwrap();
+        // Demonstration order: front row first, bottom level first.
+        slots.sort_by_key(|s| (s.stack, s.row, s.column));
+        let chosen: Vec<_> = if off_grid {
+            // Nested rows are demonstrated as a progression.
+            slots.iter().take(prefix_len).copied().collect()
+        } else {
+            let mut chosen: Vec<protocol::Slot> = Vec::new();
+            for (k, s) in slots.iter().enumerate() {
+                let supported = s.stack == 0 || chosen.iter().any(|c| (c.row, c.column, c.stack + 1) == (s.row, s.column, s.stack));
+                if keep[k] && supported {
+                    chosen.push(*s);
+                }
+            }
+            chosen
+        };
+        let mut session = TeachingSession::new(space.clone(), prior, product, shelf).unwrap();
+        for (k, s) in chosen.iter().enumerate() {
+            let p = Placement { x: s.x + noise[2 * k], y: s.y + noise[2 * k + 1], theta: 0.0, stack: s.stack };
+            prop_assert!(session.demonstrate(p).is_ok(), "placement {:?} refused for {:?}", p, truth);
+        }
+        let true_specs = [
+            (Parameter::Rows, Some(Value::Rows(truth.rows))),
+            (Parameter::Columns, Some(Value::Count(truth.columns))),
+            (Parameter::Stacks, Some(Value::Count(truth.stacks))),
+            (Parameter::RowGap, truth.row_gap.map(Value::Gap)),
+            (Parameter::ColumnGap, truth.column_gap.map(Value::Gap)),
+            (Parameter::Layout, truth.layout.map(Value::Layout)),
+        ];
+        for ((param, value), on) in true_specs.into_iter().zip(specs) {
+            if let (Some(value), true) = (value, on) {
+                prop_assert!(session.specify(param, value).is_ok(), "{:?}={:?} refused for {:?}", param, value, truth);
+            }
+        }
+        let p = session.ranking().posterior()[pick];
+        prop_assert!(p > 0.0, "ground truth {:?} ruled out by {:?}", truth, session.view().observation);
+    }
+}
+
+/// What a fleet prior buys: programs taught in a store whose habits differ
+/// from Table I (one-row spaced facings of 3 columns, and 2 columns stacked
+/// 4 high) get cheaper to teach as the prior learns from each confirmed
+/// program: from 2–3 actions to a single selection.
+#[test]
+fn teaching_gets_cheaper_as_the_fleet_prior_learns_a_stores_habits() {
+    use goal_inference::strategies::Strategy as Teaching;
+    let space = HypothesisSpace::new(false);
+    let table_i = Prior::table_i(&space, PriorParams::default());
+    let habits = [
+        Hypothesis { rows: RowClass::One, columns: 3, stacks: 1, row_gap: None, column_gap: Some(GapClass::Spaced), layout: None },
+        Hypothesis { rows: RowClass::Fill, columns: 2, stacks: 4, row_gap: Some(GapClass::Touching), column_gap: Some(GapClass::Touching), layout: Some(Layout::Grid) },
+    ];
+    let habit_index: Vec<usize> = habits.iter().map(|h| space.index_of(h).unwrap()).collect();
+    let mut counts = vec![0u32; space.len()];
+    let mut steps = Vec::new();
+    for k in 0..100 {
+        let prior = Prior::learned(&table_i, &counts, 200.0).unwrap();
+        let teacher = Teacher::new(&space, &prior, EvalConfig::default());
+        let truth = habit_index[k % habits.len()];
+        steps.push(teacher.run(Teaching::Pas, true, truth).steps);
+        counts[truth] += 1; // the confirmed program is learned
+    }
+    // With the fleet's default strength α = 200, the store's habits reach
+    // the top 4 suggestions after a few dozen confirmed programs.
+    let mean = |s: &[u32]| f64::from(s.iter().sum::<u32>()) / s.len() as f64;
+    let (first, last) = (mean(&steps[..10]), mean(&steps[70..]));
+    assert!(first >= 2.0, "{steps:?}");
+    assert!(last <= 1.0, "late programs should need one step (a selection): {steps:?}");
+}
+
+#[test]
+fn goals_classify_into_their_hypothesis() {
+    let space = HypothesisSpace::new(true);
+    let goal = Arrangement { rows: Rows::Count(3), columns: 3, stacks: 1, layout: Layout::OffGrid, column_gap: Gap(0.02), ..Arrangement::default() };
+    let h = space.get(space.classify(&goal).unwrap());
+    assert_eq!(h, Hypothesis { rows: RowClass::Fill, columns: 3, stacks: 1, row_gap: Some(GapClass::Touching), column_gap: Some(GapClass::Spaced), layout: Some(Layout::OffGrid) });
+    let single = Arrangement { rows: Rows::Count(1), ..Arrangement::default() };
+    assert_eq!(space.get(space.classify(&single).unwrap()).rows, RowClass::One);
+}

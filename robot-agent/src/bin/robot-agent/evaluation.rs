@@ -1,0 +1,156 @@
+//! The evaluation commands (with the `sim` feature): the teaching
+//! strategies, simulated scenes and the benchmarks.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Subcommand;
+use goal_inference::prior::PriorParams;
+use goal_inference::strategies::{evaluate_strategies, EvalConfig};
+use robot_agent::evaluation::{ik_bench, perception_bench, plot, tasks, tasks_bench};
+
+#[derive(Subcommand)]
+pub enum EvalCmd {
+    /// Evaluate the ten teaching strategies (paper Sec. IV-A/B, Fig. 5 and 6).
+    Strategies {
+        /// Arrangements drawn from the Table I prior.
+        #[arg(long, default_value_t = 3949)]
+        samples: usize,
+        /// Seed of the data set.
+        #[arg(long, default_value_t = 2019)]
+        seed: u64,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Write fig6-steps.svg and fig5-learning-curves.svg into this folder.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        /// P(rows fill the depth) of the prior (the paper gives no split).
+        #[arg(long, default_value_t = 0.9)]
+        fill_rows: f64,
+    },
+    /// Write the simulated head-camera cloud of a Table II task as PCD.
+    SimScene {
+        /// Table II task, 1 to 8.
+        #[arg(long)]
+        task: u8,
+        /// Only the first K items of the arrangement (default: all).
+        #[arg(long)]
+        partial: Option<usize>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        out: PathBuf,
+        /// ascii, binary or binary_compressed.
+        #[arg(long, default_value = "binary_compressed")]
+        encoding: robot_agent::perception::pcd::Encoding,
+        /// Write the cloud in base_link instead of the camera frame.
+        #[arg(long)]
+        base_frame: bool,
+    },
+    /// The perception pipeline over simulated frames of all Table II tasks.
+    BenchPerception {
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Timed runs per frame.
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Table II end to end in simulation: teach each task, execute it with
+    /// perception, inference, actions and motion, check the result.
+    BenchTasks {
+        #[arg(long, default_value_t = 20)]
+        runs: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Only this task (1–8).
+        #[arg(long)]
+        task: Option<u8>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Inverse kinematics of the Fetch arm on the TRAC-IK protocol: random
+    /// reachable poses, nominal seed, 1e-5 tolerance, 5 ms timeout.
+    BenchIk {
+        #[arg(long, default_value_t = 10_000)]
+        samples: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+pub fn run(command: EvalCmd) -> anyhow::Result<()> {
+    match command {
+        EvalCmd::Strategies { samples, seed, json, plot: plot_dir, fill_rows } => {
+            anyhow::ensure!((1..=1_000_000).contains(&samples), "--samples must be between 1 and 1000000");
+            anyhow::ensure!(fill_rows.is_finite() && (0.0..=1.0).contains(&fill_rows), "--fill-rows must be a probability");
+            let started = std::time::Instant::now();
+            let config = EvalConfig { samples, seed, ..EvalConfig::default() };
+            let report = evaluate_strategies(&config, PriorParams { fill_rows, ..PriorParams::default() });
+            if let Some(dir) = plot_dir {
+                std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+                plot::steps_bar_chart(&dir.join("fig6-steps.svg"), report.samples, &report.stats).map_err(anyhow::Error::msg)?;
+                plot::learning_curves(&dir.join("fig5-learning-curves.svg"), &report.curves).map_err(anyhow::Error::msg)?;
+                eprintln!("wrote {}/fig6-steps.svg and fig5-learning-curves.svg", dir.display());
+            }
+            if json {
+                println!("{}", report.to_json());
+            } else {
+                println!("{} arrangements drawn from Table I (seed {seed}), {:.2} s", report.samples, started.elapsed().as_secs_f64());
+                println!("{:<12} {:>6} {:>6}", "strategy", "mean", "sd");
+                for (name, s) in &report.stats {
+                    let paper = if name == "PaS+select" { "   (paper: 1.85)" } else { "" };
+                    println!("{name:<12} {:>6.2} {:>6.2}{paper}", s.mean, s.sd);
+                }
+            }
+            Ok(())
+        }
+        EvalCmd::SimScene { task, partial, seed, out, encoding, base_frame } => {
+            let tasks = tasks::table_ii();
+            let task = tasks.iter().find(|t| t.id == task).with_context(|| format!("--task {task}: Table II has tasks 1 to {}", tasks.len()))?;
+            let total = task.items(&tasks::task_shelf());
+            let count = partial.unwrap_or(total);
+            anyhow::ensure!(count <= total, "--partial {count}: task {} has {total} items", task.id);
+            let (_, frame) = perception_bench::task_frame(task, count, seed);
+            let cloud = if base_frame { frame.cloud.transformed(&frame.camera_in_base) } else { frame.cloud };
+            robot_agent::perception::pcd::write(&out, &cloud, encoding)?;
+            eprintln!("task {} ({} of {total} items of {}): {} points, {} valid, written to {}", task.id, count, task.product.name, cloud.points.len(), cloud.valid_count(), out.display());
+            Ok(())
+        }
+        EvalCmd::BenchPerception { seed, repeats, json } => {
+            anyhow::ensure!((1..=1000).contains(&repeats), "--repeats must be between 1 and 1000");
+            let report = perception_bench::run(seed, repeats);
+            if json {
+                println!("{}", serde_json::to_string(&report)?);
+            } else {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            }
+            Ok(())
+        }
+        EvalCmd::BenchTasks { runs, seed, task, json } => {
+            anyhow::ensure!((1..=10_000).contains(&runs), "--runs must be between 1 and 10,000");
+            anyhow::ensure!(task.is_none_or(|t| (1..=8).contains(&t)), "--task must be between 1 and 8");
+            let report = tasks_bench::run(runs, seed, task);
+            if json {
+                println!("{}", serde_json::to_string(&report)?);
+            } else {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            }
+            Ok(())
+        }
+        EvalCmd::BenchIk { samples, seed, json } => {
+            anyhow::ensure!((1..=10_000_000).contains(&samples), "--samples must be between 1 and 10,000,000");
+            let report = ik_bench::run(samples, seed);
+            if json {
+                println!("{}", serde_json::to_string(&report)?);
+            } else {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            }
+            Ok(())
+        }
+    }
+}

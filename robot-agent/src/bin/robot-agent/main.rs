@@ -1,0 +1,127 @@
+//! `robot-agent`: runs one robot's agent against a coordinator, perceives
+//! depth files, and (with the `sim` feature) runs the evaluations.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use robot_agent::AgentConfig;
+
+#[cfg(feature = "sim")]
+mod evaluation;
+
+#[derive(Parser)]
+#[command(version, about = "shelf-fleet robot agent")]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Connect to the coordinator and take restocking jobs.
+    Run {
+        /// Robot id, unique in the fleet.
+        #[arg(long)]
+        robot: String,
+        /// Store the robot works in.
+        #[arg(long)]
+        store: String,
+        /// Coordinator endpoint(s).
+        #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+        connect: Vec<String>,
+        /// Run the simulated robot.
+        #[arg(long)]
+        sim: bool,
+        /// Simulated seconds per pick-and-place.
+        #[arg(long, default_value_t = 0.2)]
+        seconds_per_item: f64,
+        /// State publication period in milliseconds.
+        #[arg(long, default_value_t = 500)]
+        state_period_ms: u64,
+    },
+    /// Find the shelf surfaces and objects in a PCD file.
+    Perceive {
+        file: PathBuf,
+        /// The product on the shelf (a Table II product name).
+        #[arg(long)]
+        product: Option<String>,
+        /// The cloud is already in base_link (else: the camera frame, and the
+        /// dominant support plane is found).
+        #[arg(long)]
+        base_frame: bool,
+        #[arg(long)]
+        json: bool,
+    },
+    #[cfg(feature = "sim")]
+    #[command(flatten)]
+    Evaluation(evaluation::EvalCmd),
+}
+
+fn main() -> std::process::ExitCode {
+    fleet_link::process::main(run)
+}
+
+async fn run() -> anyhow::Result<()> {
+    // Logs go to stderr: stdout carries the commands' JSON.
+    tracing_subscriber::fmt().with_writer(std::io::stderr).with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,zenoh=warn".into())).init();
+    match Cli::parse().command {
+        Cmd::Run { robot, store, connect, sim, seconds_per_item, state_period_ms } => {
+            anyhow::ensure!(sim, "only the simulated robot is available in this build: pass --sim");
+            #[cfg(not(feature = "sim"))]
+            anyhow::bail!("this build has no simulator (built without the `sim` feature) and no other driver");
+            anyhow::ensure!(seconds_per_item.is_finite() && (0.0..=600.0).contains(&seconds_per_item), "--seconds-per-item must be between 0 and 600");
+            anyhow::ensure!((10..=60_000).contains(&state_period_ms), "--state-period-ms must be between 10 and 60000");
+            let mut config = AgentConfig::new(robot.parse().context("--robot")?, store.parse().context("--store")?, connect);
+            config.state_period = Duration::from_millis(state_period_ms);
+            // Perceives its simulated shelves and places with the arm.
+            #[cfg(feature = "sim")]
+            let robot = robot_agent::sim::SimulatedRobot::new(Duration::from_secs_f64(seconds_per_item), robot_agent::sim::SimWorld::new(), 1);
+            #[cfg(feature = "sim")]
+            let summary = robot_agent::run(config, robot, async {
+                let _ = tokio::signal::ctrl_c().await;
+            })
+            .await?;
+            #[cfg(feature = "sim")]
+            println!("{}", serde_json::json!({
+                "jobs_completed": summary.jobs_completed,
+                "jobs_failed": summary.jobs_failed,
+                "jobs_cancelled": summary.jobs_cancelled,
+                "items_placed": summary.items_placed,
+                "rejected_commands": summary.rejected_commands,
+            }));
+            Ok(())
+        }
+        Cmd::Perceive { file, product, base_frame, json } => {
+            let cloud = robot_agent::perception::pcd::read(&file)?;
+            let product = match product {
+                Some(name) => Some(
+                    protocol::product::table_ii_products()
+                        .into_iter()
+                        .find(|p| p.name == name)
+                        .with_context(|| format!("--product {name:?}: one of tin can, soda can, cereal box, toothpaste, candy bag"))?,
+                ),
+                None => None,
+            };
+            let identity = nalgebra::Isometry3::identity();
+            let started = std::time::Instant::now();
+            let result = robot_agent::perception::perceive(&cloud, base_frame.then_some(&identity), product.as_ref(), &Default::default())?;
+            let ms = started.elapsed().as_secs_f64() * 1000.0;
+            if json {
+                println!("{}", serde_json::to_string(&result)?);
+            } else {
+                println!("{} points, {} in the workspace, {:.1} ms", cloud.points.len(), result.points_in_workspace, ms);
+                for (i, s) in result.surfaces.iter().enumerate() {
+                    println!("surface {i}: height {:.3} m, {:.2} × {:.2} m in view, {} points", s.height_m, s.width_m, s.depth_m, s.points);
+                }
+                for o in &result.objects {
+                    println!("object on surface {}: x {:.3} y {:.3} m, stack {}", o.surface, o.x, o.y, o.stack);
+                }
+            }
+            Ok(())
+        }
+        #[cfg(feature = "sim")]
+        Cmd::Evaluation(command) => evaluation::run(command),
+    }
+}

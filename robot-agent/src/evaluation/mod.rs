@@ -1,0 +1,18 @@
+//! Evaluation, never on the robot's runtime path: the benchmarks and
+//! figures the `robot-agent` binary's `bench-*`, `strategies` and
+//! `sim-scene` commands print. They run the robot's own pipeline on the
+//! simulator.
+//!
+//! - [`tasks`]: the eight benchmark tasks of the paper's Table II.
+//! - [`tasks_bench`]: `bench-tasks`, Table II end to end (teach,
+//!   demonstrate, execute, check).
+//! - [`perception_bench`]: `bench-perception`, the pipeline on simulated
+//!   frames of every task against the scene's truth.
+//! - [`ik_bench`]: `bench-ik`, the TRAC-IK authors' protocol.
+//! - [`plot`]: the SVG figures of the teaching-strategy evaluation.
+
+pub mod ik_bench;
+pub mod perception_bench;
+pub mod plot;
+pub mod tasks;
+pub mod tasks_bench;

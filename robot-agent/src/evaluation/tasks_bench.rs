@@ -1,0 +1,301 @@
+//! `robot-agent bench-tasks`: the eight tasks of Table II, each taught in
+//! code the way a user teaches through the teaching session (the first
+//! items demonstrated by hand, the grid specified, confirm) and given the
+//! demonstrated actions a user would show, then executed to completion by
+//! the simulated Fetch through perception, inference, actions and motion.
+//!
+//! A run succeeds when the perceived final arrangement matches the goal:
+//! every slot filled (centres within 1 cm, on the right stack level),
+//! nothing else on the board, and no collision.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use goal_inference::prior::{Prior, PriorParams};
+use goal_inference::session::TeachingSession;
+use goal_inference::space::HypothesisSpace;
+use protocol::teach::{GapClass, Parameter, Placement, RowClass, Value};
+use protocol::{Action, Arrangement, Landmark, Primitive, Product, Rows, ShelfGeometry, ShelfLocation, ShelfProgram, Slot, StoreId};
+use serde::Serialize;
+
+use super::tasks::{table_ii, task_shelf, BenchmarkTask};
+use crate::devices::{BaseDriver, Site};
+use crate::fetch_executor::{FetchConfig, FetchExecutor};
+use crate::motion::actions::standard_actions;
+use crate::motion::demonstration::{assign, landmark_sites, record, DemonstrationError, Shown};
+use crate::motion::execute::{execution_ik, resolve, seen_at, slot_at, stance_for_slot, PlaceContext, Seen};
+use crate::motion::ik::IkSolver;
+use crate::sim::scene::{execution_scene, Scene};
+use crate::sim::SimulatedFetch;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct TaskReport {
+    pub id: u8,
+    pub runs: usize,
+    pub successes: usize,
+    pub objects: usize,
+    pub max_position_error_m: f64,
+    pub collisions: usize,
+    pub mean_seconds_simulated: f64,
+    /// How often each demonstrated action was chosen, over the successful
+    /// runs (an action the arm could not be guided through is absent).
+    pub actions_used: BTreeMap<String, usize>,
+    /// The first failure's reason, if any run failed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub first_failure: Option<String>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct TasksBenchReport {
+    pub tasks: Vec<TaskReport>,
+}
+
+/// What the user's hand does for `task`'s actions (see
+/// [`standard_actions`]): the poses relative to the landmarks the user has
+/// in mind.
+pub fn shown_actions(task: &BenchmarkTask, goal: &Arrangement) -> Vec<Action> {
+    let nest = task.primitives.contains(&Primitive::PushLeftFront);
+    standard_actions(&task.product, goal, task.primitives.contains(&Primitive::PlaceTop), nest || task.primitives.contains(&Primitive::PushLeft), nest)
+}
+
+/// The shelf location the benchmark works at.
+pub fn bench_site() -> Site {
+    Site { store: StoreId::new("bench").expect("a valid id"), shelf: ShelfLocation { aisle: 1, bay: 1, board: 1, geometry: task_shelf() } }
+}
+
+/// A simulated Fetch at the bench site in front of `scene`, its camera's
+/// next frame drawn from `frame_seed`, running the robot's executor.
+pub fn bench_executor(scene: Scene, product: &Product, frame_seed: u64, config: FetchConfig) -> FetchExecutor<SimulatedFetch> {
+    let mut body = SimulatedFetch::at(scene, bench_site(), product.clone());
+    body.next_frame_seed = frame_seed;
+    FetchExecutor::new(body, config)
+}
+
+/// The actions a user demonstrates for `task` toward `goal` (its `slots`):
+/// each shown once with the simulated arm, kinesthetically, at the first
+/// slot where its landmarks are on the shelf (the slots before it filled).
+/// The saved poses are assigned to their nearest landmarks by the
+/// heuristic, and the steps the user meant for another landmark (the
+/// pushes, relative to the left neighbour) are reassigned, as on the
+/// teaching page.
+pub fn demonstrated_actions(task: &BenchmarkTask, goal: &Arrangement, slots: &[Slot], seed: u64) -> Result<Vec<Action>, String> {
+    let mut ik = execution_ik(seed ^ 0xde30);
+    let mut actions = Vec::new();
+    for shown in shown_actions(task, goal) {
+        if let Some(action) = demonstrate(task, goal, slots, seed, &mut ik, &shown)? {
+            actions.push(action);
+        }
+    }
+    if actions.is_empty() {
+        return Err(format!("task {}: no action could be demonstrated", task.id));
+    }
+    Ok(actions)
+}
+
+/// Shows `shown` where the arm reaches: the first slot with its landmarks
+/// on the shelf, or the next such one; stepping aside, like the executor,
+/// when the arm cannot reach from where the robot stands. `None` when the
+/// arm cannot be guided through it anywhere (the user could not show it,
+/// so it is not part of the program).
+fn demonstrate(task: &BenchmarkTask, goal: &Arrangement, slots: &[Slot], seed: u64, ik: &mut IkSolver, shown: &Action) -> Result<Option<Action>, String> {
+    let product = &task.product;
+    let has_landmarks = |k: usize| {
+        shown.steps.iter().all(|step| match step.landmark {
+            Landmark::PlacedObject { row, column, stack } => slot_at(&slots[..k], &slots[k], (row, column, stack)).is_some(),
+            _ => true,
+        })
+    };
+    let site = bench_site();
+    for k in (0..slots.len()).filter(|&k| has_landmarks(k)) {
+        let mut scene = execution_scene(&task_shelf());
+        for s in &slots[..k] {
+            scene.place(product, 0, s.x, s.y, s.theta);
+        }
+        let mut robot = bench_executor(scene, product, seed.wrapping_add(k as u64), FetchConfig::default());
+        let seen = robot.look_from_front(&site, product, slots).map_err(|e| e.to_string())?;
+        robot.torso_to_work(product, goal.stacks).map_err(|e| e.to_string())?;
+        robot.go_to(&site, stance_for_slot(site.shelf.geometry.width_m, &slots[k]), product).map_err(|e| e.to_string())?;
+        let stance = robot.devices().stance();
+        let context = PlaceContext { actions: std::slice::from_ref(shown), product, slots, seen: &seen };
+        let mut demo = Err(DemonstrationError::Unreachable(format!("no slot has the landmarks of {}", shown.name)));
+        for offset in [0.0, 0.08, -0.08] {
+            let step = crate::devices::Stance { lateral_m: stance.lateral_m + offset, ..stance };
+            robot.devices_mut().drive_to(&site, step).map_err(|e| e.to_string())?;
+            let frames = robot.landmark_frames();
+            let Some(poses) = resolve(shown, &slots[k], &context, &frames) else { break };
+            let pick = robot.config().pick_station;
+            demo = record(robot.devices_mut(), ik, pick, &Shown { name: &shown.name, primitives: &shown.primitives, poses: &poses }, product);
+            if !matches!(demo, Err(DemonstrationError::Unreachable(_))) {
+                break;
+            }
+        }
+        if matches!(demo, Err(DemonstrationError::Unreachable(_))) {
+            continue;
+        }
+        let demo = demo.map_err(|e| format!("{}: {e}", shown.name))?;
+        let sites = landmark_sites(&slots[k], &context, &robot.landmark_frames());
+        let by_heuristic = assign(&demo, &sites, &[]).map_err(|e| format!("{}: {e}", shown.name))?;
+        let reassigned: Vec<(usize, Landmark)> =
+            by_heuristic.steps.iter().zip(&shown.steps).enumerate().filter(|(_, (got, meant))| got.landmark != meant.landmark).map(|(i, (_, meant))| (i, meant.landmark)).collect();
+        tracing::debug!(task = task.id, action = shown.name, slot = k, reassigned = reassigned.len(), "demonstrated");
+        return assign(&demo, &sites, &reassigned).map(Some).map_err(|e| format!("{}: {e}", shown.name));
+    }
+    tracing::warn!(task = task.id, action = shown.name, "the action cannot be demonstrated; left out");
+    Ok(None)
+}
+
+/// A shelf as deep as `goal`'s rows need, so "rows to depth" (the
+/// paper's n = 2) holds exactly the Table II row count.
+pub fn teaching_shelf(task: &BenchmarkTask) -> ShelfGeometry {
+    let base = task_shelf();
+    let slots = task.goal.slots(&task.product, &base).expect("Table II fits");
+    let depth = slots.iter().map(|s| s.y).fold(0.0, f64::max) + task.product.depth_m / 2.0 + 0.0005;
+    ShelfGeometry { depth_m: depth.min(base.depth_m), ..base }
+}
+
+/// Teaches `task` through a teaching session: the first items placed by
+/// hand at their goal positions, then the grid specified, then confirm.
+pub fn teach(task: &BenchmarkTask) -> Result<(Arrangement, ShelfGeometry), String> {
+    let shelf = teaching_shelf(task);
+    let space = Arc::new(HypothesisSpace::new(true));
+    let prior = Arc::new(Prior::table_i(&space, PriorParams::default()));
+    let mut session = TeachingSession::new(space, prior, task.product.clone(), shelf).map_err(|e| e.to_string())?;
+    let slots = task.goal.slots(&task.product, &shelf).map_err(|e| e.to_string())?;
+    // The user shows the first item, its neighbour in the next row and in
+    // the next column, and one stacked on it: enough to see each gap.
+    let first = slots[0];
+    let shown: Vec<&Slot> = std::iter::once(&first)
+        // (In staggered layouts the next row's item is offset; the user
+        // specifies the rows instead.)
+        .chain(slots.iter().find(|s| task.goal.layout == protocol::Layout::Grid && s.row != first.row && s.column == first.column && s.stack == 0))
+        .chain(slots.iter().find(|s| s.column != first.column && s.row == first.row && s.stack == 0))
+        .chain(slots.iter().find(|s| s.stack == 1 && s.row == first.row && s.column == first.column))
+        .collect();
+    for s in shown {
+        session.demonstrate(Placement { x: s.x, y: s.y, theta: s.theta, stack: s.stack }).map_err(|e| e.to_string())?;
+    }
+    let g = &task.goal;
+    let rows = match g.rows {
+        Rows::Count(1) => RowClass::One,
+        _ => RowClass::Fill,
+    };
+    let gap = |d: f32| if d.abs() < 0.002 { GapClass::Touching } else { GapClass::Spaced };
+    let specs = [
+        (Parameter::Rows, Value::Rows(rows)),
+        (Parameter::Columns, Value::Count(g.columns)),
+        (Parameter::Stacks, Value::Count(g.stacks)),
+        (Parameter::Layout, Value::Layout(g.layout)),
+        (Parameter::RowGap, Value::Gap(gap(g.row_gap.0))),
+        (Parameter::ColumnGap, Value::Gap(gap(g.column_gap.0))),
+    ];
+    for (parameter, value) in specs {
+        // A parameter the demonstrations already fixed may refuse a
+        // redundant specification; the ranking keeps what it had then.
+        let _ = session.specify(parameter, value);
+    }
+    let goal = session.confirm().map_err(|e| e.to_string())?;
+    Ok((goal, shelf))
+}
+
+/// A successful run.
+#[derive(Debug, Clone)]
+pub struct TaskRun {
+    pub objects: usize,
+    /// The largest distance of a perceived item from its slot.
+    pub max_error_m: f64,
+    pub seconds_simulated: f64,
+    /// How often each demonstrated action was chosen.
+    pub actions_used: BTreeMap<String, usize>,
+}
+
+/// The program a benchmark run executes.
+fn bench_program(task: &BenchmarkTask, goal: Arrangement, actions: Vec<Action>) -> ShelfProgram {
+    let site = bench_site();
+    ShelfProgram {
+        id: protocol::ProgramId::new(format!("table-ii-{}", task.id)).expect("a valid id"),
+        version: 1,
+        product: task.product.clone(),
+        goal,
+        actions,
+        provenance: protocol::Provenance { robot: protocol::RobotId::new("bench").expect("a valid id"), store: site.store, taught_at_ms: 0, parent_version: None },
+    }
+}
+
+/// One run: teach, demonstrate the actions, execute to completion, check.
+pub fn run_task(task: &BenchmarkTask, seed: u64) -> Result<TaskRun, String> {
+    let (goal, shelf) = teach(task)?;
+    let slots = goal.slots(&task.product, &shelf).map_err(|e| e.to_string())?;
+    let truth = task.goal.slots(&task.product, &shelf).map_err(|e| e.to_string())?;
+    if slots.len() != truth.len() || slots.iter().zip(&truth).any(|(a, b)| (a.x - b.x).hypot(a.y - b.y) > 0.005 || a.stack != b.stack) {
+        return Err(format!("taught {goal}, not the task's goal {}", task.goal));
+    }
+    let program = bench_program(task, goal, demonstrated_actions(task, &goal, &slots, seed)?);
+    let frames_from = seed.wrapping_mul(31);
+    let config = FetchConfig { ik_seed: seed, choice_seed: seed ^ 0xac7, ..FetchConfig::default() };
+    let mut robot = bench_executor(execution_scene(&task_shelf()), &task.product, frames_from, config);
+    let site = bench_site();
+    let mut actions_used = BTreeMap::new();
+    for _ in 0..(slots.len() + 3) {
+        let Some((_, action)) = robot.fill_next(&site, &program, &slots).map_err(|e| e.to_string())? else { break };
+        *actions_used.entry(action).or_insert(0) += 1;
+    }
+    robot.devices_mut().next_frame_seed = frames_from.wrapping_add(999);
+    let seen = robot.look_from_front(&site, &task.product, &slots).map_err(|e| e.to_string())?;
+    let body = robot.devices();
+    if !body.collisions.is_empty() {
+        return Err(format!("collisions: {}", body.collisions.join("; ")));
+    }
+    let worst = check_final(&seen, &slots, &task.product, &body.scene())?;
+    Ok(TaskRun { objects: slots.len(), max_error_m: worst, seconds_simulated: body.simulated_s, actions_used })
+}
+
+/// The largest perceived distance of an item from its slot, or why the
+/// shelf does not show the goal: a slot empty, an extra object, or an item
+/// more than 1 cm off (with the simulator's own error beside it).
+fn check_final(seen: &[Seen], slots: &[Slot], product: &Product, scene: &Scene) -> Result<f64, String> {
+    let mut worst: f64 = 0.0;
+    for s in slots {
+        let Some(o) = seen_at(seen, s, product) else { return Err(format!("slot (row {}, column {}, stack {}) empty at the end", s.row, s.column, s.stack)) };
+        worst = worst.max((o.x - s.x).hypot(o.y - s.y));
+    }
+    if seen.len() != slots.len() {
+        return Err(format!("{} objects on the board for {} slots", seen.len(), slots.len()));
+    }
+    if worst > 0.01 {
+        // What the simulator knows, for the report: is it the item or the
+        // perception of it that is off?
+        let truth = slots.iter().map(|s| scene.objects.iter().filter(|o| o.stack == s.stack).map(|o| (o.x - s.x).hypot(o.y - s.y)).fold(f64::INFINITY, f64::min)).fold(0.0, f64::max);
+        return Err(format!("an item {:.1} mm off its slot as perceived ({:.1} mm in the simulator)", worst * 1000.0, truth * 1000.0));
+    }
+    Ok(worst)
+}
+
+pub fn run(runs: usize, seed: u64, only: Option<u8>) -> TasksBenchReport {
+    let mut tasks = Vec::new();
+    for task in table_ii().into_iter().filter(|t| only.is_none_or(|id| id == t.id)) {
+        let mut report = TaskReport { id: task.id, runs, successes: 0, objects: 0, max_position_error_m: 0.0, collisions: 0, mean_seconds_simulated: 0.0, actions_used: BTreeMap::new(), first_failure: None };
+        let mut seconds = 0.0;
+        for r in 0..runs {
+            match run_task(&task, seed.wrapping_add(r as u64 * 7919 + u64::from(task.id))) {
+                Ok(done) => {
+                    report.successes += 1;
+                    report.objects = done.objects;
+                    report.max_position_error_m = report.max_position_error_m.max(done.max_error_m);
+                    seconds += done.seconds_simulated;
+                    for (action, n) in done.actions_used {
+                        *report.actions_used.entry(action).or_insert(0) += n;
+                    }
+                }
+                Err(reason) => {
+                    if reason.starts_with("collisions") || reason.contains("the arm hit something") {
+                        report.collisions += 1;
+                    }
+                    report.first_failure.get_or_insert(reason);
+                }
+            }
+        }
+        report.mean_seconds_simulated = if report.successes > 0 { seconds / report.successes as f64 } else { 0.0 };
+        tasks.push(report);
+    }
+    TasksBenchReport { tasks }
+}

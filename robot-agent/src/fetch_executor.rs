@@ -1,0 +1,250 @@
+//! The Fetch executor: a restocking job carried out through the robot's
+//! device traits only (paper Sec. III-E/F). For each item: drive in front
+//! of the shelf, perceive it with the head camera, take the next empty slot
+//! of the goal, shift each demonstrated action to that slot's landmarks,
+//! plan the reachable ones against the planning scene, pick one at random
+//! (seeded) and execute it on the arm and gripper.
+//!
+//! The devices are the simulator's in the demo and the tests, and a real
+//! robot's drivers on a Fetch; this file cannot tell which.
+
+use std::time::Duration;
+
+use nalgebra::{Isometry3, Point3};
+use protocol::{Product, Quantity, RestockJob, ShelfProgram, Slot};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::devices::{FetchDevices, Site, Stance};
+use crate::executor::{ExecError, JobExecutor};
+use crate::motion::execute::{
+    execution_ik, follow_plan, next_empty, resolve, rng, seen_at, seen_on_board, slots_centre, stance_for_slot, stance_to_perceive, torso_for_board, LandmarkFrames, PlaceContext, PlaceError, Seen,
+};
+use crate::motion::ik::IkSolver;
+use crate::motion::plan::{plan, tuck, ArmStart, Plan, PlanningWorld};
+use crate::motion::trajectory::time_parameterize;
+use crate::perception::{perceive, PerceptionConfig};
+
+/// How the executor works, beyond its devices.
+#[derive(Debug, Clone)]
+pub struct FetchConfig {
+    /// The pick station (the robot's tote) in `base_link`.
+    pub pick_station: Isometry3<f64>,
+    pub perception: PerceptionConfig,
+    /// Reported to the runtime after each item as the time it took, for a
+    /// simulated robot that should look busy (a real robot's motions take
+    /// their own time: zero).
+    pub pace_per_item: Duration,
+    /// Seeds of the IK restarts and of the choice among reachable actions.
+    pub ik_seed: u64,
+    pub choice_seed: u64,
+}
+
+impl Default for FetchConfig {
+    fn default() -> Self {
+        FetchConfig {
+            pick_station: crate::fetch::tote_in_base(),
+            perception: PerceptionConfig::default(),
+            pace_per_item: Duration::ZERO,
+            ik_seed: 1,
+            choice_seed: 1,
+        }
+    }
+}
+
+/// How far the base steps aside when nothing is reachable from where it
+/// stands, and how fast it drives there (for the time estimate).
+pub const SIDE_STEP_M: f64 = 0.08;
+
+/// The executor over the devices `D`.
+pub struct FetchExecutor<D> {
+    devices: D,
+    ik: IkSolver,
+    rng: ChaCha8Rng,
+    config: FetchConfig,
+}
+
+impl<D: FetchDevices> FetchExecutor<D> {
+    pub fn new(devices: D, config: FetchConfig) -> Self {
+        FetchExecutor { devices, ik: execution_ik(config.ik_seed), rng: rng(config.choice_seed), config }
+    }
+
+    pub fn devices(&self) -> &D {
+        &self.devices
+    }
+
+    pub fn devices_mut(&mut self) -> &mut D {
+        &mut self.devices
+    }
+
+    pub fn config(&self) -> &FetchConfig {
+        &self.config
+    }
+
+    /// The IK solver (demonstrations plan with it too).
+    pub fn ik(&mut self) -> &mut IkSolver {
+        &mut self.ik
+    }
+
+    /// The arm as the next plan starts from it.
+    pub fn arm_start(&self) -> ArmStart {
+        let d = &self.devices;
+        ArmStart { joints: d.joints(), torso_lift_m: d.torso_lift(), gripper: d.gripper_state(), holding: d.holding() }
+    }
+
+    /// Where the landmarks are from where the robot stands.
+    pub fn landmark_frames(&self) -> LandmarkFrames {
+        LandmarkFrames { board: self.devices.board_frame(), pick_station: self.config.pick_station }
+    }
+
+    /// Drives to `stance` at `site`, tucking the arm first when the site
+    /// is another one (the arm never travels outstretched). Returns seconds.
+    pub fn go_to(&mut self, site: &Site, stance: Stance, product: &Product) -> Result<f64, ExecError> {
+        let mut seconds = 0.0;
+        if self.devices.site().is_some_and(|at| !at.same_board(site)) {
+            let waypoints = tuck(&self.arm_start(), &self.devices.obstacles(), product).map_err(ExecError::Device)?;
+            if !waypoints.is_empty() {
+                let mut path = vec![self.devices.joints()];
+                path.extend(waypoints);
+                seconds += self.devices.follow(&time_parameterize(&path, 0.6, 10)).map_err(|e| ExecError::Device(e.to_string()))?;
+            }
+        }
+        seconds += self.devices.drive_to(site, stance).map_err(|e| ExecError::Device(e.to_string()))?;
+        Ok(seconds)
+    }
+
+    /// Perceives the board in front of the robot with the head camera
+    /// aimed at `look_at` (shelf frame), from the perception torso height.
+    pub fn perceive(&mut self, product: &Product, look_at: (f64, f64)) -> Result<Vec<Seen>, PlaceError> {
+        let board = self.devices.board_frame();
+        let target = board * Point3::new(look_at.0, look_at.1, 0.0);
+        self.devices.set_torso(crate::fetch::PERCEIVE_TORSO_M).map_err(PlaceError::Device)?;
+        self.devices.look_at(target).map_err(PlaceError::Device)?;
+        let frame = self.devices.capture().map_err(PlaceError::Device)?;
+        let p = perceive(&frame.cloud, Some(&frame.camera_in_base), Some(product), &self.config.perception).map_err(|e| PlaceError::Perception(e.to_string()))?;
+        Ok(seen_on_board(&p, &board, product))
+    }
+
+    /// Drives in front of the goal's `slots` at `site` and perceives them.
+    pub fn look_from_front(&mut self, site: &Site, product: &Product, slots: &[Slot]) -> Result<Vec<Seen>, ExecError> {
+        self.go_to(site, stance_to_perceive(site.shelf.geometry.width_m, slots), product)?;
+        self.perceive(product, slots_centre(slots)).map_err(|e| ExecError::Layout(e.to_string()))
+    }
+
+    /// Raises the torso to work on a board holding `stacks` of `product`.
+    pub fn torso_to_work(&mut self, product: &Product, stacks: u8) -> Result<f64, ExecError> {
+        let top = self.devices.board_frame().translation.z;
+        self.devices.set_torso(torso_for_board(top, product, stacks)).map_err(|e| ExecError::Device(e.to_string()))
+    }
+
+    /// Plans every action of `context` at `slot` from where the robot
+    /// stands: the reachable ones with their plans, and why the others
+    /// are not.
+    fn plan_actions(&mut self, context: &PlaceContext<'_>, slot: &Slot) -> (Vec<(String, Plan)>, Vec<String>) {
+        let start = self.arm_start();
+        let frames = self.landmark_frames();
+        let obstacles = self.devices.obstacles();
+        let world = PlanningWorld { obstacles: &obstacles, pick_station: frames.pick_station, shelf_rotation: frames.board.rotation };
+        let (mut reachable, mut reasons) = (Vec::new(), Vec::new());
+        for action in context.actions {
+            let Some(poses) = resolve(action, slot, context, &frames) else {
+                reasons.push(format!("{}: a landmark is missing", action.name));
+                continue;
+            };
+            match plan(&start, &world, &mut self.ik, &poses, context.product) {
+                Ok(p) => reachable.push((action.name.clone(), p)),
+                Err(reason) => reasons.push(format!("{}: {reason}", action.name)),
+            }
+        }
+        (reachable, reasons)
+    }
+
+    /// Fills `slot`: plans every action at it, picks a reachable one at
+    /// random and executes it. Where nothing is reachable from the planned
+    /// stance, the robot steps aside 8 cm either way. Returns the chosen
+    /// action's name and the seconds it took.
+    pub fn place_one(&mut self, site: &Site, context: &PlaceContext<'_>, slot: &Slot) -> Result<(String, f64), PlaceError> {
+        let stance = self.devices.stance();
+        let mut seconds = 0.0;
+        let mut reasons = Vec::new();
+        let mut reachable = Vec::new();
+        for offset in [0.0, SIDE_STEP_M, -SIDE_STEP_M] {
+            let step = Stance { lateral_m: stance.lateral_m + offset, ..stance };
+            seconds += self.devices.drive_to(site, step).map_err(PlaceError::Device)?;
+            let (found, why) = self.plan_actions(context, slot);
+            reasons.extend(why);
+            reachable = found;
+            if !reachable.is_empty() {
+                break;
+            }
+        }
+        if reachable.is_empty() {
+            self.devices.drive_to(site, stance).map_err(PlaceError::Device)?;
+            // The reasons from the planned stance say most.
+            reasons.truncate(context.actions.len());
+            return Err(PlaceError::Unreachable { slot: *slot, reasons: reasons.join("; ") });
+        }
+        let (name, plan) = reachable.swap_remove(self.rng.random_range(0..reachable.len()));
+        let (moved, _) = follow_plan(&mut self.devices, &plan).map_err(|error| PlaceError::Driver { slot: *slot, error })?;
+        Ok((name, seconds + moved))
+    }
+
+    /// One item of `program` at `site`: perceive, take the next empty slot
+    /// of `slots`, stand beside it and place it. `None` when the goal is
+    /// complete. Returns the slot filled and the action chosen.
+    pub fn fill_next(&mut self, site: &Site, program: &ShelfProgram, slots: &[Slot]) -> Result<Option<(Slot, String)>, ExecError> {
+        let product = &program.product;
+        let seen = self.look_from_front(site, product, slots)?;
+        let Some(slot) = next_empty(slots, &seen, product).copied() else { return Ok(None) };
+        tracing::debug!(row = slot.row, column = slot.column, stack = slot.stack, ?seen, "next slot");
+        let action = self.place_at(site, program, slots, &seen, &slot)?;
+        Ok(Some((slot, action)))
+    }
+
+    /// Works on `slot` with the shelf as `seen`: the torso to the board,
+    /// the base beside the slot, then one action.
+    fn place_at(&mut self, site: &Site, program: &ShelfProgram, slots: &[Slot], seen: &[Seen], slot: &Slot) -> Result<String, ExecError> {
+        let unreachable = |reason: String| ExecError::Unreachable { row: slot.row, column: slot.column, stack: slot.stack, reason };
+        self.torso_to_work(&program.product, program.goal.stacks).map_err(|e| unreachable(e.to_string()))?;
+        self.go_to(site, stance_for_slot(site.shelf.geometry.width_m, slot), &program.product)?;
+        let context = PlaceContext { actions: &program.actions, product: &program.product, slots, seen };
+        let (action, seconds) = self.place_one(site, &context, slot).map_err(|e| unreachable(e.to_string()))?;
+        tracing::debug!(row = slot.row, column = slot.column, stack = slot.stack, action, seconds, "placed by the arm");
+        Ok(action)
+    }
+}
+
+/// The job's shelf location as a site the base drives to.
+pub fn site_of(job: &RestockJob) -> Site {
+    Site { store: job.store.clone(), shelf: job.shelf.clone() }
+}
+
+fn goal_slots(job: &RestockJob, program: &ShelfProgram) -> Result<Vec<Slot>, ExecError> {
+    program.goal.slots(&program.product, &job.shelf.geometry).map_err(|e| ExecError::Layout(e.to_string()))
+}
+
+impl<D: FetchDevices> JobExecutor for FetchExecutor<D> {
+    /// The goal's slots that perception sees empty, in filling order.
+    fn plan(&mut self, job: &RestockJob, program: &ShelfProgram) -> Result<Vec<Slot>, ExecError> {
+        let slots = goal_slots(job, program)?;
+        let seen = self.look_from_front(&site_of(job), &program.product, &slots)?;
+        let empty = slots.into_iter().filter(|s| seen_at(&seen, s, &program.product).is_none());
+        Ok(match job.quantity {
+            Quantity::Fill => empty.collect(),
+            Quantity::Items(n) => empty.take(usize::from(n)).collect(),
+        })
+    }
+
+    /// Perceives the shelf again (another robot or a shopper may have
+    /// changed it) and fills `slot` if it is still empty.
+    fn place(&mut self, job: &RestockJob, program: &ShelfProgram, slot: &Slot) -> Result<Duration, ExecError> {
+        let site = site_of(job);
+        let slots = goal_slots(job, program)?;
+        let seen = self.look_from_front(&site, &program.product, &slots)?;
+        if seen_at(&seen, slot, &program.product).is_some() {
+            return Err(ExecError::Unreachable { row: slot.row, column: slot.column, stack: slot.stack, reason: "slot already occupied".into() });
+        }
+        self.place_at(&site, program, &slots, &seen, slot)?;
+        Ok(self.config.pace_per_item)
+    }
+}

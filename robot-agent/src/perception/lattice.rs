@@ -1,0 +1,121 @@
+//! Splitting a merged cluster into products: discs for round products, a
+//! footprint lattice per row for boxes and bags (touching, spaced and
+//! interleaved alike).
+
+use super::discs::disc_centres;
+use super::height_map::cell_bounds;
+
+/// Initial centres of the objects in one cluster.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn split_cluster(cells: &[usize], tops: &[usize], nu: usize, cell: f64, (fw, fd): (f64, f64), round: bool, footprint_cells: f64, (near, far): (&[f32], &[f32])) -> Vec<(f64, f64)> {
+    let centroid = |cs: &[usize]| {
+        let n = cs.len() as f64;
+        let (su, sw) = cs.iter().fold((0.0, 0.0), |(a, b), &c| (a + (c % nu) as f64, b + (c / nu) as f64));
+        ((su / n) * cell + cell / 2.0, (sw / n) * cell + cell / 2.0)
+    };
+    let estimate = (cells.len() as f64 / footprint_cells).round().max(1.0) as usize;
+    // A lone disc's centroid is refined on its top afterwards; a lone box
+    // takes the lattice below, which places it from its edges (the centroid
+    // leans towards the front face the camera sees).
+    if estimate == 1 && round {
+        return vec![centroid(cells)];
+    }
+    if round {
+        let seeds = disc_centres(if tops.len() * 2 > cells.len() { tops } else { cells }, nu, cell, fw.min(fd) / 2.0, estimate);
+        if !seeds.is_empty() {
+            return seeds;
+        }
+    }
+    // A lattice of footprints, row by row. Each row has its own extent, so
+    // staggered rows keep their offset. Lines (rows of cells, or columns
+    // within a row) count only when well filled, so a stray cell or a
+    // sliver of a front face does not widen an extent.
+    let (umin, umax, wmin, wmax) = cell_bounds(cells, nu);
+    let mut per_row = vec![0usize; wmax - wmin + 1];
+    for &c in cells {
+        per_row[c / nu - wmin] += 1;
+    }
+    let fullest = per_row.iter().copied().max().unwrap_or(0);
+    // The depth extent from the points themselves: the median nearest
+    // point of the first well-filled line (the front faces) and the median
+    // farthest of the last.
+    let filled = |w: &usize| per_row[*w - wmin] >= fullest.div_ceil(3);
+    let median = |mut v: Vec<f32>| -> Option<f64> {
+        v.retain(|x| x.is_finite());
+        v.sort_by(f32::total_cmp);
+        v.get(v.len() / 2).map(|&x| f64::from(x))
+    };
+    let line_cells = |w: usize| cells.iter().copied().filter(move |&c| c / nu == w);
+    // The back edge shows on fewer cells (the tops' back rims curve away
+    // from the camera): a line a sixth full still marks it.
+    let reached = |w: &usize| per_row[*w - wmin] >= fullest.div_ceil(6);
+    let edges = (wmin..=wmax).find(filled).zip((wmin..=wmax).rev().find(reached)).and_then(|(first, last)| {
+        let front = median(line_cells(first).map(|c| near[c]).collect())?;
+        let back = median(line_cells(last).map(|c| far[c]).collect())?;
+        (back > front).then_some((front - wmin as f64 * cell, back - wmin as f64 * cell))
+    });
+    let mut centres: Vec<(f64, f64)> = Vec::new();
+    for cw in line_lattice(&per_row, fullest, cell, fd, edges) {
+        let cw = wmin as f64 * cell + cw;
+        // The row's core (its middle half) has no cells of the next row.
+        let half = fd / 4.0;
+        let core = |w: usize| (w as f64 * cell + cell / 2.0 - cw).abs() <= half;
+        let band_rows = (wmin..=wmax).filter(|&w| core(w)).count();
+        let mut per_column = vec![0usize; umax - umin + 1];
+        for &c in cells.iter().filter(|&&c| core(c / nu)) {
+            per_column[c % nu - umin] += 1;
+        }
+        centres.extend(line_lattice(&per_column, band_rows.max(1), cell, fw, None).into_iter().map(|cu| (umin as f64 * cell + cu, cw)));
+    }
+    let mut covered = vec![0usize; centres.len()];
+    for &c in cells {
+        let (u, w) = ((c % nu) as f64 * cell + cell / 2.0, (c / nu) as f64 * cell + cell / 2.0);
+        for (k, (cu, cw)) in centres.iter().enumerate() {
+            if (u - cu).abs() <= fw / 2.0 && (w - cw).abs() <= fd / 2.0 {
+                covered[k] += 1;
+            }
+        }
+    }
+    let seeds: Vec<(f64, f64)> = centres.iter().zip(&covered).filter(|(_, n)| **n as f64 >= 0.3 * footprint_cells).map(|(c, _)| *c).collect();
+    if seeds.is_empty() {
+        vec![centroid(cells)]
+    } else {
+        seeds
+    }
+}
+
+/// Centres (from the start of line 0) of items of `size` along a line of
+/// `cell`-wide places, each with `counts` cells of `full` across; a place
+/// is filled from a third full, and the end places count by how full they
+/// are, for an extent finer than a cell. n items over the
+/// filled extent E sit at a pitch of (E − size) / (n − 1), which holds for
+/// touching, spaced and overlapping (interleaved) neighbours alike; n is the
+/// fewest items whose footprints (give or take 1.5 cells of noise) explain
+/// 90 % of the filled places (fewer leave filled places between them; more
+/// would only overlap further). Measured `edges` (the depth axis, seen from
+/// the front) replace the cell estimate of the extent, and a lattice
+/// shorter than one item is then the front of an item whose back the
+/// camera cannot see: it is placed from the front edge.
+fn line_lattice(counts: &[usize], full: usize, cell: f64, size: f64, edges: Option<(f64, f64)>) -> Vec<f64> {
+    let filled: Vec<bool> = counts.iter().map(|&n| n >= full.div_ceil(3)).collect();
+    let (Some(first), Some(last)) = (filled.iter().position(|&f| f), filled.iter().rposition(|&f| f)) else { return Vec::new() };
+    let fraction = |i: usize| (counts[i] as f64 / full.max(1) as f64).min(1.0);
+    let (start, end) = edges.unwrap_or(((first as f64 + 1.0 - fraction(first)) * cell, (last as f64 + fraction(last)) * cell));
+    let extent = end - start;
+    let front_anchored = edges.is_some();
+    let occupied: Vec<f64> = (first..=last).filter(|&i| filled[i]).map(|i| i as f64 * cell + cell / 2.0).collect();
+    let most = ((extent / (0.4 * size)).ceil() as usize).max(1) + 1;
+    let lattice = |n: usize| -> Vec<f64> {
+        let pitch = if n > 1 { (extent - size).max(0.0) / (n - 1) as f64 } else { 0.0 };
+        let first = if front_anchored { size / 2.0 } else { size.min(extent) / 2.0 };
+        (0..n).map(|i| start + first + pitch * i as f64).collect()
+    };
+    for n in 1..most {
+        let centres = lattice(n);
+        let explained = occupied.iter().filter(|&&x| centres.iter().any(|c| (x - c).abs() <= size / 2.0 + 1.5 * cell)).count();
+        if explained as f64 >= 0.9 * occupied.len() as f64 {
+            return centres;
+        }
+    }
+    lattice(most)
+}

@@ -1,0 +1,397 @@
+//! The agent runtime: liveliness, periodic state, commands, job execution
+//! and progress reports, over one Zenoh client session.
+//!
+//! [`run`] declares the robot's keys and then loops over its event
+//! sources; the loop's state is an [`Agent`], with one method per source:
+//! the state timer, commands, fleet prior updates, teaching queries, the
+//! running job's events and the report deliveries.
+//!
+//! - [`job`]: one job attempt (program, plan, items).
+//! - [`reports`]: reports delivered in order, acknowledged by the
+//!   coordinator, retried across outages.
+
+pub mod job;
+pub mod reports;
+
+use std::future::Future;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use protocol::keys::{Channel, RobotKey, FLEET_PRIOR};
+use protocol::messages::client_to_coordinator::Request;
+use protocol::messages::coordinator_to_client::{FleetPrior, Reply};
+use protocol::messages::coordinator_to_robot::{Command, TeachRequest};
+use protocol::messages::robot_to_coordinator::{JobEvent, JobReport, RobotMessage, TeachErrorKind, TeachReply};
+use protocol::{now_ms, wire, JobId, Progress, RestockJob, RobotId, RobotState, RobotStatus, StoreId};
+use tokio::sync::{mpsc, watch};
+
+use crate::error::AgentError;
+use crate::executor::JobExecutor;
+use job::{Control, JobContext, ProgramCache};
+use reports::{deliver_reports, queue_report};
+
+/// How an agent runs.
+#[derive(Debug, Clone)]
+pub struct AgentConfig {
+    pub robot: RobotId,
+    pub store: StoreId,
+    /// Zenoh endpoints of the coordinator, e.g. `tcp/127.0.0.1:7447`.
+    pub connect: Vec<String>,
+    /// How often the state is published (and on every change).
+    pub state_period: Duration,
+    /// How long to wait for the coordinator's reply to a request.
+    pub request_timeout: Duration,
+    /// A job whose coordinator has been unreachable this long is given up
+    /// (reported failed once contact returns), since the coordinator will
+    /// have handed it to another robot by then.
+    pub give_up_after: Duration,
+    /// The aisle the robot waits in when idle.
+    pub home_aisle: u16,
+    /// What the robot can do (advertised with its state).
+    pub capabilities: protocol::Capabilities,
+}
+
+impl AgentConfig {
+    pub fn new(robot: RobotId, store: StoreId, connect: Vec<String>) -> Self {
+        AgentConfig {
+            robot,
+            store,
+            connect,
+            state_period: Duration::from_millis(500),
+            request_timeout: Duration::from_secs(5),
+            give_up_after: Duration::from_secs(30),
+            home_aisle: 1,
+            capabilities: protocol::Capabilities::fetch(),
+        }
+    }
+}
+
+/// What an agent did, returned when it shuts down.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct AgentSummary {
+    pub jobs_completed: u32,
+    pub jobs_failed: u32,
+    pub jobs_cancelled: u32,
+    pub items_placed: u64,
+    /// Commands that failed to decode or validate, and were dropped.
+    pub rejected_commands: u64,
+    /// Report deliveries that had to be retried (coordinator unreachable).
+    pub report_retries: u64,
+    /// Reports still undelivered when the agent stopped.
+    pub reports_undelivered: usize,
+    /// The newest fleet prior received (teaching sessions on this robot
+    /// rank with it).
+    pub prior: Option<FleetPrior>,
+}
+
+/// The job being executed.
+struct Current {
+    job: JobId,
+    attempt: u32,
+    progress: Progress,
+    next_seq: u32,
+    control: watch::Sender<Control>,
+    task: tokio::task::JoinHandle<()>,
+}
+
+/// The runtime loop's state.
+struct Agent<E> {
+    config: AgentConfig,
+    session: zenoh::Session,
+    executor: Arc<Mutex<E>>,
+    programs: ProgramCache,
+    teaching: crate::teaching::TeachingHost,
+    outbox: mpsc::UnboundedSender<JobReport>,
+    events: mpsc::Sender<(JobId, u32, JobEvent)>,
+    summary: AgentSummary,
+    current: Option<Current>,
+    /// A finished job whose last report the coordinator has not acknowledged
+    /// yet: the state keeps claiming it, so that the coordinator never sees
+    /// an idle robot "holding" a job whose completion is still in flight.
+    finishing: Option<(JobId, u32, u32)>,
+    paused: bool,
+    battery: f32,
+    seq: u64,
+    last_contact: Instant,
+    /// Where the robot is: its home aisle, or the aisle of the job it runs.
+    aisle: u16,
+}
+
+/// Runs the agent until `shutdown` resolves. A malformed command is logged,
+/// counted and dropped; it never stops the agent.
+pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: impl Future<Output = ()>) -> Result<AgentSummary, AgentError> {
+    let session = fleet_link::open_client(&config.connect).await?;
+    let key = |channel| RobotKey::new(&config.store, &config.robot, channel).to_string();
+    let token = session.liveliness().declare_token(key(Channel::Alive)).await?;
+    let commands = session.declare_subscriber(key(Channel::Command)).await?;
+    let state_pub = session.declare_publisher(key(Channel::State)).await?;
+    let prior_updates = session.declare_subscriber(FLEET_PRIOR).await?;
+    let teach_queries = session.declare_queryable(key(Channel::Teach)).await?;
+    let (outbox, outbox_rx) = mpsc::unbounded_channel::<JobReport>();
+    let (delivered_tx, mut delivered_rx) = mpsc::unbounded_channel::<(JobId, u32, u32)>();
+    let delivery = tokio::spawn(deliver_reports(session.clone(), key(Channel::Event), config.request_timeout, outbox_rx, delivered_tx));
+    let (events, mut events_rx) = mpsc::channel::<(JobId, u32, JobEvent)>(64);
+    tracing::info!(robot = %config.robot, store = %config.store, "agent online");
+    let mut agent = Agent {
+        aisle: config.home_aisle,
+        config,
+        session: session.clone(),
+        executor: Arc::new(Mutex::new(executor)),
+        programs: ProgramCache::default(),
+        teaching: crate::teaching::TeachingHost::default(),
+        outbox,
+        events,
+        summary: AgentSummary::default(),
+        current: None,
+        finishing: None,
+        paused: false,
+        battery: 1.0,
+        seq: 0,
+        last_contact: Instant::now(),
+    };
+    agent.fetch_prior().await;
+    let mut ticker = tokio::time::interval(agent.config.state_period);
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    tokio::pin!(shutdown);
+    loop {
+        let publish = tokio::select! {
+            _ = &mut shutdown => break,
+            _ = ticker.tick() => agent.on_tick().await,
+            sample = commands.recv_async() => match sample {
+                Ok(sample) => agent.on_command(&sample.payload().to_bytes()),
+                Err(_) => break,
+            },
+            sample = prior_updates.recv_async() => match sample {
+                Ok(sample) => agent.on_prior(&sample.payload().to_bytes()),
+                Err(_) => break,
+            },
+            query = teach_queries.recv_async() => match query {
+                Ok(query) => agent.on_teach_query(query).await,
+                Err(_) => break,
+            },
+            Some((job, attempt, event)) = events_rx.recv() => agent.on_job_event(job, attempt, event),
+            Some((job, attempt, seq)) = delivered_rx.recv() => agent.on_delivered(&job, attempt, seq),
+        };
+        if publish {
+            agent.publish_state(&state_pub).await;
+        }
+    }
+    let summary = agent.stop(delivery).await;
+    drop(token);
+    let _ = session.close().await;
+    tracing::info!(?summary, "agent stopped");
+    Ok(summary)
+}
+
+impl<E: JobExecutor> Agent<E> {
+    /// The current prior on connect; later changes arrive on FLEET_PRIOR.
+    async fn fetch_prior(&mut self) {
+        match fleet_link::request::<FleetPrior>(&self.session, &Request::GetPrior, self.config.request_timeout).await {
+            Ok(prior) => self.summary.prior = accept_prior(prior, None),
+            Err(error) => tracing::warn!(%error, "no fleet prior yet; using Table I"),
+        }
+    }
+
+    /// The state timer: battery, contact with the coordinator (a job held
+    /// through a long outage has been re-queued there, so stop it here).
+    async fn on_tick(&mut self) -> bool {
+        if self.current.is_none() {
+            self.battery = (self.battery + 0.002).min(1.0);
+        }
+        if self.session.info().routers_zid().await.next().is_some() {
+            self.last_contact = Instant::now();
+        } else if let Some(cur) = self.current.as_ref().filter(|_| self.last_contact.elapsed() > self.config.give_up_after) {
+            tracing::warn!(robot = %self.config.robot, job = %cur.job, "coordinator unreachable; giving the job up");
+            cur.control.send_modify(|c| c.give_up = true);
+        }
+        true
+    }
+
+    fn on_command(&mut self, bytes: &[u8]) -> bool {
+        match wire::decode_valid::<Command>(bytes) {
+            Err(error) => {
+                self.summary.rejected_commands += 1;
+                tracing::warn!(robot = %self.config.robot, %error, "rejected command");
+                false
+            }
+            Ok(Command::Assign { job, attempt, .. }) => self.on_assign(job, attempt),
+            Ok(Command::Cancel { job, attempt }) => {
+                if let Some(cur) = self.current.as_ref().filter(|c| c.job == job && c.attempt <= attempt) {
+                    cur.control.send_modify(|c| c.cancel = true);
+                }
+                false
+            }
+            Ok(Command::Pause) => self.set_paused(true),
+            Ok(Command::Resume) => self.set_paused(false),
+        }
+    }
+
+    fn set_paused(&mut self, paused: bool) -> bool {
+        self.paused = paused;
+        if let Some(cur) = &self.current {
+            cur.control.send_modify(|c| c.paused = paused);
+        }
+        true
+    }
+
+    fn refuse(&self, job: &RestockJob, attempt: u32, reason: String) -> bool {
+        queue_report(&self.outbox, &self.config.robot, &job.id, attempt, 1, JobEvent::Failed { reason, placed: 0 });
+        false
+    }
+
+    fn on_assign(&mut self, job: RestockJob, attempt: u32) -> bool {
+        if let Some(cur) = &self.current {
+            if cur.job == job.id && cur.attempt == attempt {
+                return false; // duplicate delivery
+            }
+            return self.refuse(&job, attempt, format!("robot busy with job {} (attempt {})", cur.job, cur.attempt));
+        }
+        if job.store != self.config.store {
+            return self.refuse(&job, attempt, format!("job is for store {}, robot is in {}", job.store, self.config.store));
+        }
+        tracing::info!(robot = %self.config.robot, job = %job.id, attempt, "job assigned");
+        let (control, control_rx) = watch::channel(Control { cancel: false, paused: self.paused, give_up: false });
+        let context = JobContext {
+            session: self.session.clone(),
+            timeout: self.config.request_timeout,
+            executor: self.executor.clone(),
+            programs: self.programs.clone(),
+            events: self.events.clone(),
+        };
+        self.aisle = job.shelf.aisle;
+        let id = job.id.clone();
+        let task = tokio::spawn(job::execute(job, attempt, context, control_rx));
+        self.current = Some(Current { job: id, attempt, progress: Progress::default(), next_seq: 1, control, task });
+        true
+    }
+
+    fn on_prior(&mut self, bytes: &[u8]) -> bool {
+        match wire::decode_valid::<Reply>(bytes) {
+            Ok(Reply::Prior(prior)) => {
+                if let Some(p) = accept_prior(prior, self.summary.prior.as_ref()) {
+                    tracing::info!(robot = %self.config.robot, revision = p.revision, learned = p.programs_learned, "fleet prior updated");
+                    self.summary.prior = Some(p);
+                }
+            }
+            _ => tracing::warn!(robot = %self.config.robot, "malformed prior update dropped"),
+        }
+        false
+    }
+
+    async fn on_teach_query(&mut self, query: zenoh::query::Query) -> bool {
+        let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+        let reply = match wire::decode_valid::<TeachRequest>(&bytes) {
+            Ok(request) => self.teaching.handle(request, self.summary.prior.as_ref(), Instant::now()),
+            Err(error) => {
+                self.summary.rejected_commands += 1;
+                tracing::warn!(robot = %self.config.robot, %error, "rejected teaching request");
+                TeachReply::Error { kind: TeachErrorKind::Refused, message: error.to_string() }
+            }
+        };
+        if let Err(error) = query.reply(query.key_expr().clone(), wire::encode(&reply)).await {
+            tracing::warn!(robot = %self.config.robot, %error, "teaching reply not sent");
+        }
+        false
+    }
+
+    fn on_job_event(&mut self, job: JobId, attempt: u32, event: JobEvent) -> bool {
+        let Some(cur) = self.current.as_mut().filter(|c| c.job == job && c.attempt == attempt) else { return false };
+        let seq_now = cur.next_seq;
+        cur.next_seq += 1;
+        let terminal = match &event {
+            JobEvent::Started { total } => {
+                cur.progress = Progress { placed: 0, total: *total };
+                false
+            }
+            JobEvent::Placed { placed, total, .. } => {
+                cur.progress = Progress { placed: *placed, total: *total };
+                self.summary.items_placed += 1;
+                self.battery = (self.battery - 0.004).max(0.05);
+                false
+            }
+            JobEvent::Completed { .. } => {
+                self.summary.jobs_completed += 1;
+                true
+            }
+            JobEvent::Failed { .. } => {
+                self.summary.jobs_failed += 1;
+                true
+            }
+            JobEvent::Cancelled { .. } => {
+                self.summary.jobs_cancelled += 1;
+                true
+            }
+        };
+        queue_report(&self.outbox, &self.config.robot, &job, attempt, seq_now, event);
+        if terminal {
+            self.current = None;
+            self.finishing = Some((job, attempt, seq_now));
+        }
+        true
+    }
+
+    fn on_delivered(&mut self, job: &JobId, attempt: u32, seq: u32) -> bool {
+        if self.finishing.as_ref().is_some_and(|(j, a, s)| j == job && *a == attempt && seq >= *s) {
+            self.finishing = None;
+            return true;
+        }
+        false
+    }
+
+    async fn publish_state(&mut self, publisher: &zenoh::pubsub::Publisher<'_>) {
+        self.seq += 1;
+        let busy = self.current.is_some() || self.finishing.is_some();
+        let status = match (busy, self.paused) {
+            (_, true) => RobotStatus::Paused,
+            (true, false) => RobotStatus::Working,
+            (false, false) => RobotStatus::Idle,
+        };
+        let claimed = self.current.as_ref().map(|c| (c.job.clone(), c.attempt)).or_else(|| self.finishing.as_ref().map(|(j, a, _)| (j.clone(), *a)));
+        let state = RobotState {
+            robot: self.config.robot.clone(),
+            store: self.config.store.clone(),
+            status,
+            battery: self.battery,
+            current_job: claimed,
+            progress: self.current.as_ref().map(|c| c.progress).unwrap_or_default(),
+            seq: self.seq,
+            at_ms: now_ms(),
+            aisle: self.aisle,
+            capabilities: self.config.capabilities.clone(),
+        };
+        if let Err(error) = publisher.put(wire::encode(&RobotMessage::State(state))).await {
+            tracing::warn!(robot = %self.config.robot, %error, "state not published");
+        }
+    }
+
+    /// Stops the running job and gives queued reports a moment to reach
+    /// the coordinator.
+    async fn stop(mut self, delivery: tokio::task::JoinHandle<reports::DeliveryStats>) -> AgentSummary {
+        if let Some(cur) = self.current.take() {
+            cur.task.abort();
+        }
+        drop(self.outbox);
+        match tokio::time::timeout(self.config.request_timeout, delivery).await {
+            Ok(Ok(stats)) => {
+                self.summary.report_retries = stats.retries;
+                self.summary.reports_undelivered = stats.undelivered;
+            }
+            _ => tracing::warn!(robot = %self.config.robot, "report delivery did not finish"),
+        }
+        self.summary
+    }
+}
+
+/// Keeps a prior only if it is for our hypothesis space and newer than the
+/// one held.
+fn accept_prior(prior: FleetPrior, held: Option<&FleetPrior>) -> Option<FleetPrior> {
+    use goal_inference::prior::{FLEET_SPACE, FLEET_SPACE_LEN};
+    if prior.space != FLEET_SPACE || prior.probabilities.len() != FLEET_SPACE_LEN {
+        tracing::warn!(space = prior.space, len = prior.probabilities.len(), "prior for another hypothesis space ignored");
+        return None;
+    }
+    match held {
+        Some(h) if h.revision >= prior.revision => None,
+        _ => Some(prior),
+    }
+}
