@@ -13,10 +13,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 use std::time::Duration;
 
+use fleet_link::LinkError;
 use protocol::keys::{Channel, RobotKey};
 use protocol::messages::coordinator_to_robot::TeachRequest;
 use protocol::messages::robot_to_coordinator::TeachReply;
-use fleet_link::LinkError;
 use protocol::{wire, Product, RobotId, ShelfGeometry, StoreId, TimestampMs};
 
 /// Sessions the coordinator tracks at once (over all robots).

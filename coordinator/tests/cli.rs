@@ -182,11 +182,7 @@ mod operator_cli {
     }
 
     fn cli(endpoint: &str, args: &[&str]) -> (bool, String, String) {
-        let out = Command::new(env!("CARGO_BIN_EXE_coordinator"))
-            .args(args)
-            .args(["--connect", endpoint, "--timeout-s", "5"])
-            .output()
-            .expect("binary runs");
+        let out = Command::new(env!("CARGO_BIN_EXE_coordinator")).args(args).args(["--connect", endpoint, "--timeout-s", "5"]).output().expect("binary runs");
         (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
     }
 
@@ -303,11 +299,15 @@ mod operator_cli {
 /// and the robots complete every job submitted.
 #[test]
 fn bench_fleet_prints_its_report_and_completes_the_jobs() {
-    let out = coordinator(&["bench-fleet", "--robots", "20", "--rate", "5", "--seconds", "2", "--jobs-per-s", "5", "--sessions", "2", "--json"], Duration::from_secs(120));
+    let out = coordinator(
+        &["bench-fleet", "--robots", "20", "--rate", "5", "--seconds", "2", "--jobs-per-s", "5", "--sessions", "2", "--json"],
+        Duration::from_secs(120),
+    );
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let report: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
-    for key in ["robots", "state_msgs_per_s", "dropped", "dispatch_ms_p50", "dispatch_ms_p99", "jobs_completed", "coordinator_rss_mib", "raw_zenoh_rtt_ms_p50"] {
+    for key in ["robots", "state_msgs_per_s", "dropped", "dispatch_ms_p50", "dispatch_ms_p99", "jobs_completed", "coordinator_rss_mib", "raw_zenoh_rtt_ms_p50"]
+    {
         assert!(report.get(key).is_some(), "{key} missing in {report}");
     }
     assert_eq!(report["robots"], 20);

@@ -8,7 +8,7 @@
 //! - [`programs`]: the sample programs and how a kept data folder reuses
 //!   them.
 //! - [`run`]: [`run::run_demo`], the demo from start to its JSON summary.
-//! - [`error`]: [`DemoError`].
+//! - [`error`]: the demo's error type, [`DemoError`].
 
 pub mod error;
 pub mod programs;

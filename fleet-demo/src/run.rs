@@ -89,7 +89,12 @@ impl Demo {
     /// The coordinator, one simulated robot agent per robot (spread over
     /// the stores, one physical world), and the operator's session.
     async fn start(options: DemoOptions) -> Result<Self, DemoError> {
-        let config = CoordinatorConfig { data_dir: options.data_dir.clone(), listen: vec![options.listen.clone()], http: options.http.clone(), ..CoordinatorConfig::default() };
+        let config = CoordinatorConfig {
+            data_dir: options.data_dir.clone(),
+            listen: vec![options.listen.clone()],
+            http: options.http.clone(),
+            ..CoordinatorConfig::default()
+        };
         let coordinator = coordinator::start(config).await?;
         let endpoints = coordinator.endpoints.clone();
         println!("coordinator on {} (data in {})", endpoints.join(", "), options.data_dir.display());
@@ -112,7 +117,10 @@ impl Demo {
                 let _ = stopped.wait_for(|s| *s).await;
             })));
         }
-        println!("{} simulated robots in {} store(s): each perceives the shelf with its head camera and places items with its arm", options.robots, stores_used);
+        println!(
+            "{} simulated robots in {} store(s): each perceives the shelf with its head camera and places items with its arm",
+            options.robots, stores_used
+        );
         let operator = fleet_link::open_client(&endpoints).await?;
         Ok(Demo { options, coordinator, operator, agents, stop_agents, stores_used })
     }
@@ -163,7 +171,14 @@ impl Demo {
                 }
                 let Ok(record) = fleet_link::request::<JobRecord>(&self.operator, &Request::GetJob(id.clone()), Duration::from_secs(5)).await else { continue };
                 let robot = record.state.robot().map(|r| format!(" on {r}")).unwrap_or_default();
-                let line = format!("{id} {} {} {}{robot}: {}/{} placed", record.job.store, record.job.program, record.state.name(), record.progress.placed, record.progress.total);
+                let line = format!(
+                    "{id} {} {} {}{robot}: {}/{} placed",
+                    record.job.store,
+                    record.job.program,
+                    record.state.name(),
+                    record.progress.placed,
+                    record.progress.total
+                );
                 if last_line.get(id) != Some(&line) {
                     println!("{line}");
                     last_line.insert(id.clone(), line);

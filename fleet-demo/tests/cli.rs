@@ -26,7 +26,10 @@ fn demo(args: &[&str], timeout: Duration) -> Output {
 fn demo_completes_every_job_and_prints_a_json_summary_last() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("demo");
-    let out = demo(&["--robots", "2", "--jobs", "4", "--exit-when-done", "--seconds-per-item", "0.02", "--http", "127.0.0.1:0", "--data", data.to_str().unwrap()], Duration::from_secs(120));
+    let out = demo(
+        &["--robots", "2", "--jobs", "4", "--exit-when-done", "--seconds-per-item", "0.02", "--http", "127.0.0.1:0", "--data", data.to_str().unwrap()],
+        Duration::from_secs(120),
+    );
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "stdout:\n{stdout}\nstderr:\n{}", String::from_utf8_lossy(&out.stderr));
     let last = stdout.lines().last().expect("some output");
@@ -38,16 +41,20 @@ fn demo_completes_every_job_and_prints_a_json_summary_last() {
     assert_eq!(summary["jobs_failed"], 0);
     assert!(summary["elapsed_s"].as_f64().unwrap() > 0.0);
     // The data folder is a real sled store that a second run reuses.
-    let again = demo(&["--robots", "1", "--jobs", "1", "--exit-when-done", "--seconds-per-item", "0.02", "--http", "off", "--data", data.to_str().unwrap()], Duration::from_secs(120));
+    let again = demo(
+        &["--robots", "1", "--jobs", "1", "--exit-when-done", "--seconds-per-item", "0.02", "--http", "off", "--data", data.to_str().unwrap()],
+        Duration::from_secs(120),
+    );
     assert!(again.status.success(), "{}", String::from_utf8_lossy(&again.stderr));
     let last = String::from_utf8_lossy(&again.stdout).lines().last().unwrap().to_string();
     assert_eq!(serde_json::from_str::<serde_json::Value>(&last).unwrap()["jobs_completed"], 1);
 }
 
-
 #[test]
 fn bad_command_lines_give_clear_errors() {
-    for (args, expected) in [(vec!["--robots", "0"], "--robots"), (vec!["--robots", "many"], "invalid value"), (vec!["--seconds-per-item", "NaN"], "--seconds-per-item")] {
+    for (args, expected) in
+        [(vec!["--robots", "0"], "--robots"), (vec!["--robots", "many"], "invalid value"), (vec!["--seconds-per-item", "NaN"], "--seconds-per-item")]
+    {
         let out = demo(&args, Duration::from_secs(30));
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success(), "{args:?} succeeded");

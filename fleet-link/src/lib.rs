@@ -9,7 +9,7 @@
 //!   the strict decode; [`query::request`] for the coordinator's API, typed
 //!   by the reply it expects.
 //! - [`process`]: the shared `main` of the binaries (clean error exits).
-//! - [`error`]: [`LinkError`].
+//! - [`error`]: the link's error type, [`LinkError`].
 
 pub mod config;
 pub mod error;

@@ -5,9 +5,9 @@
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use protocol::{Arrangement, Product, Rows, Shape, ShelfGeometry};
 use goal_inference::prior::PriorParams;
 use goal_inference::*;
+use protocol::{Arrangement, Product, Rows, Shape, ShelfGeometry};
 
 fn seventy_objects(product: &Product) -> Vec<Placement> {
     // 2 rows × 7 columns × 5 stacks = 70 tin cans.

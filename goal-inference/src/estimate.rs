@@ -54,6 +54,131 @@ fn classify(gaps: &[f64]) -> Option<GapObservation> {
 /// unfilled slot between the two, not spacing: it tells nothing about dⁿ, dᵐ.
 pub const MISSING_ITEM_SHARE: f64 = 0.6;
 
+/// The placements sorted into lines: items by (row, level, x), each
+/// (row, level) line one run.
+struct Lines {
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    row_of: Vec<u8>,
+    by_line: Vec<usize>,
+    /// (row, level, start, end) of each run in `by_line`.
+    runs: Vec<(u8, u8, usize, usize)>,
+}
+
+impl Lines {
+    fn new(items: &[Placement], row_of: Vec<u8>) -> Self {
+        let xs: Vec<f64> = items.iter().map(|p| p.x).collect();
+        let ys: Vec<f64> = items.iter().map(|p| p.y).collect();
+        let mut by_line: Vec<usize> = (0..items.len()).collect();
+        by_line.sort_unstable_by(|&a, &b| (row_of[a], items[a].stack).cmp(&(row_of[b], items[b].stack)).then(xs[a].total_cmp(&xs[b])));
+        let mut runs: Vec<(u8, u8, usize, usize)> = Vec::new();
+        for (k, &i) in by_line.iter().enumerate() {
+            match runs.last_mut() {
+                Some(line) if (line.0, line.1) == (row_of[i], items[i].stack) => line.3 = k + 1,
+                _ => runs.push((row_of[i], items[i].stack, k, k + 1)),
+            }
+        }
+        Lines { xs, ys, row_of, by_line, runs }
+    }
+
+    fn line_of(&self, row: u8, stack: u8) -> Option<&[usize]> {
+        self.runs.iter().find(|l| (l.0, l.1) == (row, stack)).map(|l| &self.by_line[l.2..l.3])
+    }
+
+    /// Column gaps: consecutive items of a line (rows are straight lines in
+    /// every layout). Items closer than the alignment tolerance are one
+    /// column (a sloppy placement), not neighbours.
+    fn column_gaps(&self, w: f64) -> Vec<f64> {
+        let mut gaps = Vec::new();
+        for &(_, _, start, end) in &self.runs {
+            let mut prev: Option<usize> = None;
+            for &i in &self.by_line[start..end] {
+                match prev {
+                    Some(p) if self.xs[i] - self.xs[p] > ALIGN_SHARE * w => {
+                        let gap = self.xs[i] - self.xs[p] - w;
+                        if gap <= MISSING_ITEM_SHARE * w {
+                            gaps.push(gap);
+                        }
+                        prev = Some(i);
+                    }
+                    Some(_) => {}
+                    None => prev = Some(i),
+                }
+            }
+        }
+        gaps
+    }
+
+    /// The nearest |dx| from x to a sorted line of items.
+    fn nearest_dx(&self, line: &[usize], x: f64) -> f64 {
+        let k = line.partition_point(|&j| self.xs[j] < x);
+        line[k.saturating_sub(1)..(k + 1).min(line.len())].iter().fold(f64::INFINITY, |best, &j| best.min((self.xs[j] - x).abs()))
+    }
+
+    /// Off-grid: ground-level items of adjacent rows offset by about half a
+    /// column pitch from their nearest neighbour in the row in front.
+    fn off_grid(&self, column_pitch: f64) -> bool {
+        let (mut half, mut aligned) = (0usize, 0usize);
+        for &(row, stack, start, end) in &self.runs {
+            if row == 0 || stack != 0 {
+                continue;
+            }
+            let Some(front) = self.line_of(row - 1, 0) else { continue };
+            for &i in &self.by_line[start..end] {
+                let ratio = self.nearest_dx(front, self.xs[i]) / column_pitch;
+                if (0.3..=0.7).contains(&ratio) {
+                    half += 1;
+                } else if ratio < 0.2 {
+                    aligned += 1;
+                }
+            }
+        }
+        half > aligned
+    }
+
+    /// The x of every item with shifted rows folded back onto the grid.
+    /// Rows are shifted alternately; the direction comes from row 1 against
+    /// row 0.
+    fn folded(&self, off_grid: bool, column_pitch: f64) -> Vec<f64> {
+        if !off_grid {
+            return self.xs.clone();
+        }
+        let min_of = |r: u8| self.line_of(r, 0).and_then(|l| l.first()).map_or(f64::INFINITY, |&i| self.xs[i]);
+        let sign = if min_of(1) >= min_of(0) { 1.0 } else { -1.0 };
+        (0..self.xs.len()).map(|i| if self.row_of[i] % 2 == 1 { self.xs[i] - sign * column_pitch / 2.0 } else { self.xs[i] }).collect()
+    }
+
+    /// Row gaps, each item against the line in front of it at its level:
+    /// straight ahead in a grid, diagonal when nested.
+    fn row_gaps(&self, (w, d): (f64, f64), off_grid: bool, column_of: &[u8], column_pitch: f64) -> Vec<f64> {
+        let mut gaps = Vec::new();
+        for &(row, stack, start, end) in &self.runs {
+            if row == 0 {
+                continue;
+            }
+            let Some(front) = self.line_of(row - 1, stack) else { continue };
+            for &j in &self.by_line[start..end] {
+                if off_grid {
+                    let k = front.partition_point(|&i| self.xs[i] < self.xs[j]);
+                    for &i in front[k.saturating_sub(1)..(k + 1).min(front.len())].iter() {
+                        let dist = ((self.xs[j] - self.xs[i]).powi(2) + (self.ys[j] - self.ys[i]).powi(2)).sqrt();
+                        let gap = dist - w;
+                        if gap <= MISSING_ITEM_SHARE * w && (self.xs[j] - self.xs[i]).abs() < column_pitch {
+                            gaps.push(gap);
+                        }
+                    }
+                } else if let Some(&i) = front.iter().find(|&&i| column_of[i] == column_of[j]) {
+                    let gap = self.ys[j] - self.ys[i] - d;
+                    if gap <= MISSING_ITEM_SHARE * d {
+                        gaps.push(gap);
+                    }
+                }
+            }
+        }
+        gaps
+    }
+}
+
 /// Estimates τ_M from `placements` of `product`. Non-finite coordinates
 /// are the caller's to reject (the session does); they are skipped here.
 ///
@@ -67,118 +192,17 @@ pub fn estimate(product: &Product, placements: &[Placement]) -> Observation {
     }
     let (w, d) = (product.width_m, product.depth_m);
     let mut order = Vec::with_capacity(n);
-    let xs: Vec<f64> = items.iter().map(|p| p.x).collect();
     let ys: Vec<f64> = items.iter().map(|p| p.y).collect();
     let mut row_of = vec![0u8; n];
     let rows = group(&ys, ALIGN_SHARE * d, &mut order, &mut row_of);
     let stacks = items.iter().map(|p| p.stack).max().unwrap_or(0).saturating_add(1);
-
-    // Items sorted by (row, level, x): each (row, level) line is one run.
-    let mut by_line: Vec<usize> = (0..n).collect();
-    by_line.sort_unstable_by(|&a, &b| (row_of[a], items[a].stack).cmp(&(row_of[b], items[b].stack)).then(xs[a].total_cmp(&xs[b])));
-    // Start and end (exclusive) in `by_line` of each (row, level) run.
-    let mut lines: Vec<(u8, u8, usize, usize)> = Vec::new();
-    for (k, &i) in by_line.iter().enumerate() {
-        match lines.last_mut() {
-            Some(line) if (line.0, line.1) == (row_of[i], items[i].stack) => line.3 = k + 1,
-            _ => lines.push((row_of[i], items[i].stack, k, k + 1)),
-        }
-    }
-    let line_of = |row: u8, stack: u8| lines.iter().find(|l| (l.0, l.1) == (row, stack)).map(|l| &by_line[l.2..l.3]);
-
-    // Column gaps: consecutive items of a line (rows are straight lines in
-    // every layout). Items closer than the alignment tolerance are one
-    // column (a sloppy placement), not neighbours.
-    let mut column_gaps = Vec::new();
-    for &(_, _, start, end) in &lines {
-        let line = &by_line[start..end];
-        let mut prev: Option<usize> = None;
-        for &i in line {
-            if let Some(p) = prev {
-                if xs[i] - xs[p] > ALIGN_SHARE * w {
-                    let gap = xs[i] - xs[p] - w;
-                    if gap <= MISSING_ITEM_SHARE * w {
-                        column_gaps.push(gap);
-                    }
-                    prev = Some(i);
-                }
-            } else {
-                prev = Some(i);
-            }
-        }
-    }
-    let column_gap = classify(&column_gaps);
+    let lines = Lines::new(&items, row_of);
+    let column_gap = classify(&lines.column_gaps(w));
     let column_pitch = w + column_gap.map_or(0.0, |g| g.mean_m.max(0.0));
-
-    // The nearest |dx| from x to a sorted line of items.
-    let nearest_dx = |line: &[usize], x: f64| -> f64 {
-        let k = line.partition_point(|&j| xs[j] < x);
-        let mut best = f64::INFINITY;
-        for &j in line[k.saturating_sub(1)..(k + 1).min(line.len())].iter() {
-            best = best.min((xs[j] - x).abs());
-        }
-        best
-    };
-
-    // Off-grid: ground-level items of adjacent rows offset by about half a
-    // column pitch from their nearest neighbour in the row in front.
-    let mut offsets_half = 0usize;
-    let mut offsets_aligned = 0usize;
-    for &(row, stack, start, end) in &lines {
-        if row == 0 || stack != 0 {
-            continue;
-        }
-        let Some(front) = line_of(row - 1, 0) else { continue };
-        for &i in &by_line[start..end] {
-            let ratio = nearest_dx(front, xs[i]) / column_pitch;
-            if (0.3..=0.7).contains(&ratio) {
-                offsets_half += 1;
-            } else if ratio < 0.2 {
-                offsets_aligned += 1;
-            }
-        }
-    }
-    let off_grid = offsets_half > offsets_aligned;
-
-    // Fold shifted rows back onto the grid, then count columns. Rows are
-    // shifted alternately; the direction comes from row 1 against row 0.
-    let folded: Vec<f64> = if off_grid {
-        let min_of = |r: u8| line_of(r, 0).and_then(|l| l.first()).map_or(f64::INFINITY, |&i| xs[i]);
-        let sign = if min_of(1) >= min_of(0) { 1.0 } else { -1.0 };
-        (0..n).map(|i| if row_of[i] % 2 == 1 { xs[i] - sign * column_pitch / 2.0 } else { xs[i] }).collect()
-    } else {
-        xs.clone()
-    };
+    let off_grid = lines.off_grid(column_pitch);
     let mut column_of = vec![0u8; n];
-    let columns = group(&folded, ALIGN_SHARE * w, &mut order, &mut column_of);
-
-    // Row gaps, each item against the line in front of it at its level:
-    // straight ahead in a grid, diagonal when nested.
-    let mut row_gaps = Vec::new();
-    for &(row, stack, start, end) in &lines {
-        if row == 0 {
-            continue;
-        }
-        let Some(front) = line_of(row - 1, stack) else { continue };
-        for &j in &by_line[start..end] {
-            if off_grid {
-                let k = front.partition_point(|&i| xs[i] < xs[j]);
-                for &i in front[k.saturating_sub(1)..(k + 1).min(front.len())].iter() {
-                    let dist = ((xs[j] - xs[i]).powi(2) + (ys[j] - ys[i]).powi(2)).sqrt();
-                    let gap = dist - w;
-                    if gap <= MISSING_ITEM_SHARE * w && (xs[j] - xs[i]).abs() < column_pitch {
-                        row_gaps.push(gap);
-                    }
-                }
-            } else if let Some(&i) = front.iter().find(|&&i| column_of[i] == column_of[j]) {
-                let gap = ys[j] - ys[i] - d;
-                if gap <= MISSING_ITEM_SHARE * d {
-                    row_gaps.push(gap);
-                }
-            }
-        }
-    }
-    let row_gap = classify(&row_gaps);
+    let columns = group(&lines.folded(off_grid, column_pitch), ALIGN_SHARE * w, &mut order, &mut column_of);
+    let row_gap = classify(&lines.row_gaps((w, d), off_grid, &column_of, column_pitch));
     let overlapping = |g: &Option<GapObservation>| g.is_some_and(|g| g.mean_m < -TOUCH_THRESHOLD_M);
     let layout = if overlapping(&column_gap) || (!off_grid && overlapping(&row_gap)) {
         Some(Layout::Interleaved)

@@ -406,7 +406,16 @@ mod tests {
     fn commonest_arrangement_costs_nothing() {
         let (space, prior) = setup();
         let teacher = Teacher::new(&space, &prior, EvalConfig::default());
-        let truth = space.index_of(&Hypothesis { rows: RowClass::Fill, columns: 1, stacks: 1, row_gap: Some(GapClass::Touching), column_gap: None, layout: Some(Layout::Grid) }).unwrap();
+        let truth = space
+            .index_of(&Hypothesis {
+                rows: RowClass::Fill,
+                columns: 1,
+                stacks: 1,
+                row_gap: Some(GapClass::Touching),
+                column_gap: None,
+                layout: Some(Layout::Grid),
+            })
+            .unwrap();
         for s in Strategy::ALL {
             assert_eq!(teacher.run(s, false, truth).steps, 0);
         }
@@ -432,7 +441,8 @@ mod tests {
         let one_column = a.iter().filter(|&&i| space.get(i).columns == 1).count() as f64 / a.len() as f64;
         assert!((one_column - 0.57).abs() < 0.03, "{one_column}");
         // The README's "44% of the data set is the prior's top guess".
-        let top = a.iter().filter(|&&i| (space.get(i).rows, space.get(i).columns, space.get(i).stacks) == (RowClass::Fill, 1, 1)).count() as f64 / a.len() as f64;
+        let top =
+            a.iter().filter(|&&i| (space.get(i).rows, space.get(i).columns, space.get(i).stacks) == (RowClass::Fill, 1, 1)).count() as f64 / a.len() as f64;
         assert!((0.42..0.47).contains(&top), "{top}");
     }
 }

@@ -3,16 +3,15 @@
 
 use std::sync::Arc;
 
-use proptest::prelude::*;
-use protocol::{Arrangement, Gap, Layout, Product, Rows, Shape, ShelfGeometry};
 use goal_inference::prior::PriorParams;
 use goal_inference::strategies::{EvalConfig, Strategy as Teaching, Teacher};
 use goal_inference::*;
+use proptest::prelude::*;
+use protocol::{Arrangement, Gap, Layout, Product, Rows, Shape, ShelfGeometry};
 
 fn prior_params() -> impl Strategy<Value = PriorParams> {
-    (0.05f64..0.95, 0.001f64..0.2, 0.0001f64..0.05, 0.0001f64..0.05, 0.001f64..0.1).prop_map(|(fill_rows, zero_cell, row_spaced, column_spaced, off_grid)| {
-        PriorParams { fill_rows, zero_cell, row_spaced, column_spaced, off_grid }
-    })
+    (0.05f64..0.95, 0.001f64..0.2, 0.0001f64..0.05, 0.0001f64..0.05, 0.001f64..0.1)
+        .prop_map(|(fill_rows, zero_cell, row_spaced, column_spaced, off_grid)| PriorParams { fill_rows, zero_cell, row_spaced, column_spaced, off_grid })
 }
 
 /// The paper's n in the bound n + m + s − 2: 1 row, or 2 for "fill".
@@ -163,7 +162,14 @@ fn teaching_gets_cheaper_as_the_fleet_prior_learns_a_stores_habits() {
     let table_i = Prior::table_i(&space, PriorParams::default());
     let habits = [
         Hypothesis { rows: RowClass::One, columns: 3, stacks: 1, row_gap: None, column_gap: Some(GapClass::Spaced), layout: None },
-        Hypothesis { rows: RowClass::Fill, columns: 2, stacks: 4, row_gap: Some(GapClass::Touching), column_gap: Some(GapClass::Touching), layout: Some(Layout::Grid) },
+        Hypothesis {
+            rows: RowClass::Fill,
+            columns: 2,
+            stacks: 4,
+            row_gap: Some(GapClass::Touching),
+            column_gap: Some(GapClass::Touching),
+            layout: Some(Layout::Grid),
+        },
     ];
     let habit_index: Vec<usize> = habits.iter().map(|h| space.index_of(h).unwrap()).collect();
     let mut counts = vec![0u32; space.len()];
@@ -188,7 +194,17 @@ fn goals_classify_into_their_hypothesis() {
     let space = HypothesisSpace::new(true);
     let goal = Arrangement { rows: Rows::Count(3), columns: 3, stacks: 1, layout: Layout::OffGrid, column_gap: Gap(0.02), ..Arrangement::default() };
     let h = space.get(space.classify(&goal).unwrap());
-    assert_eq!(h, Hypothesis { rows: RowClass::Fill, columns: 3, stacks: 1, row_gap: Some(GapClass::Touching), column_gap: Some(GapClass::Spaced), layout: Some(Layout::OffGrid) });
+    assert_eq!(
+        h,
+        Hypothesis {
+            rows: RowClass::Fill,
+            columns: 3,
+            stacks: 1,
+            row_gap: Some(GapClass::Touching),
+            column_gap: Some(GapClass::Spaced),
+            layout: Some(Layout::OffGrid)
+        }
+    );
     let single = Arrangement { rows: Rows::Count(1), ..Arrangement::default() };
     assert_eq!(space.get(space.classify(&single).unwrap()).rows, RowClass::One);
 }

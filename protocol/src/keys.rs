@@ -111,7 +111,16 @@ mod tests {
 
     #[test]
     fn malformed_keys_are_rejected() {
-        for bad in ["", "shelf", "shelf/a/robot/b", "shelf/a/robot/b/c", "x/a/robot/b/state", "shelf/a/bot/b/state", "shelf/a/robot/b/state/x", "shelf/*/robot/b/state"] {
+        for bad in [
+            "",
+            "shelf",
+            "shelf/a/robot/b",
+            "shelf/a/robot/b/c",
+            "x/a/robot/b/state",
+            "shelf/a/bot/b/state",
+            "shelf/a/robot/b/state/x",
+            "shelf/*/robot/b/state",
+        ] {
             assert!(RobotKey::parse(bad).is_err(), "{bad:?} accepted");
         }
     }

@@ -34,12 +34,25 @@ pub mod robot_to_coordinator {
     #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
     #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
     pub enum JobEvent {
-        Started { total: u16 },
-        Placed { slot: SlotIndex, placed: u16, total: u16 },
-        Completed { placed: u16 },
-        Failed { reason: String, placed: u16 },
+        Started {
+            total: u16,
+        },
+        Placed {
+            slot: SlotIndex,
+            placed: u16,
+            total: u16,
+        },
+        Completed {
+            placed: u16,
+        },
+        Failed {
+            reason: String,
+            placed: u16,
+        },
         /// The robot stopped the job because the coordinator cancelled it.
-        Cancelled { placed: u16 },
+        Cancelled {
+            placed: u16,
+        },
     }
 
     /// A job event from one attempt. `seq` is the robot's event counter for
@@ -76,9 +89,15 @@ pub mod robot_to_coordinator {
         /// The session's goal is confirmed: the view, and the actions this
         /// robot performs it with (its standard demonstrated actions for
         /// the product and goal).
-        Confirmed { view: crate::teach::TeachView, actions: Vec<crate::program::Action> },
+        Confirmed {
+            view: crate::teach::TeachView,
+            actions: Vec<crate::program::Action>,
+        },
         Closed,
-        Error { kind: TeachErrorKind, message: String },
+        Error {
+            kind: TeachErrorKind,
+            message: String,
+        },
     }
 
     impl Validate for TeachReply {
@@ -144,9 +163,16 @@ pub mod coordinator_to_robot {
     pub enum Command {
         /// Run `job`; reports carry `attempt`. `assigned_at_us` is when the
         /// coordinator decided (µs since the epoch), for latency monitoring.
-        Assign { job: RestockJob, attempt: u32, assigned_at_us: u64 },
+        Assign {
+            job: RestockJob,
+            attempt: u32,
+            assigned_at_us: u64,
+        },
         /// Stop `job` cleanly after the current item.
-        Cancel { job: JobId, attempt: u32 },
+        Cancel {
+            job: JobId,
+            attempt: u32,
+        },
         /// Finish the current item, then take no new work.
         Pause,
         Resume,
@@ -158,11 +184,22 @@ pub mod coordinator_to_robot {
     #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
     pub enum TeachRequest {
         /// Opens session `session` for `product` on a shelf of `shelf`.
-        Start { session: u64, product: crate::Product, shelf: crate::ShelfGeometry },
-        Step { session: u64, step: crate::teach::TeachStep },
+        Start {
+            session: u64,
+            product: crate::Product,
+            shelf: crate::ShelfGeometry,
+        },
+        Step {
+            session: u64,
+            step: crate::teach::TeachStep,
+        },
         /// The current view, unchanged.
-        View { session: u64 },
-        Close { session: u64 },
+        View {
+            session: u64,
+        },
+        Close {
+            session: u64,
+        },
     }
 
     impl Validate for TeachRequest {
@@ -204,7 +241,10 @@ pub mod client_to_coordinator {
         /// Store a new program version; its `version` must be the next one.
         UploadProgram(ShelfProgram),
         /// One version, or the newest with `version: None`.
-        GetProgram { id: ProgramId, version: Option<u32> },
+        GetProgram {
+            id: ProgramId,
+            version: Option<u32>,
+        },
         ListPrograms,
         SubmitJob(JobSpec),
         GetJob(JobId),
@@ -224,7 +264,12 @@ pub mod client_to_coordinator {
         GetPrior,
         /// The programs that restock one shelf location (those of the jobs
         /// run there, newest first, each at the version last used there).
-        ProgramsAtShelf { store: StoreId, aisle: u16, bay: u16, board: u8 },
+        ProgramsAtShelf {
+            store: StoreId,
+            aisle: u16,
+            bay: u16,
+            board: u8,
+        },
         /// Store a goal confirmed in a teaching session as the next version
         /// of its program (the coordinator picks the version and keeps a
         /// revised program's actions).
@@ -325,6 +370,8 @@ pub mod coordinator_to_client {
 
     /// The value a reply carries, for callers that know which reply their
     /// request calls for: `Err` gives back any other reply.
+    // The unexpected reply is handed back whole, only on the error path.
+    #[allow(clippy::result_large_err)]
     pub trait FromReply: Sized {
         fn from_reply(reply: Reply) -> Result<Self, Reply>;
     }

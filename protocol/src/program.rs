@@ -183,10 +183,7 @@ impl Validate for Landmark {
             in_range("landmark.column", column.into(), -7.0, 7.0)?;
             in_range("landmark.stack", stack.into(), -5.0, 5.0)?;
             if (row, column, stack) == (0, 0, 0) {
-                return Err(ValidationError::Invalid {
-                    field: "landmark",
-                    reason: "an item cannot be its own landmark (offset 0,0,0)".into(),
-                });
+                return Err(ValidationError::Invalid { field: "landmark", reason: "an item cannot be its own landmark (offset 0,0,0)".into() });
             }
         }
         Ok(())
@@ -243,10 +240,7 @@ impl Validate for ShelfProgram {
         bounded_len("program.actions", self.actions.len(), MAX_ACTIONS)?;
         self.actions.validate()?;
         if self.goal.stacks > 1 && !self.product.shape.stackable() {
-            return Err(ValidationError::Invalid {
-                field: "program.goal.stacks",
-                reason: format!("{:?} products cannot be stacked", self.product.shape),
-            });
+            return Err(ValidationError::Invalid { field: "program.goal.stacks", reason: format!("{:?} products cannot be stacked", self.product.shape) });
         }
         if self.goal.layout == crate::Layout::Interleaved && self.product.shape != crate::Shape::SoftPack {
             return Err(ValidationError::Invalid { field: "program.goal.layout", reason: "only soft packs interleave".into() });

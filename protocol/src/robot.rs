@@ -3,8 +3,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::ids::{JobId, RobotId, StoreId};
-use crate::program::Primitive;
 use crate::job::MAX_QUANTITY;
+use crate::program::Primitive;
 use crate::validate::{in_range, Validate, ValidationError};
 use crate::TimestampMs;
 

@@ -194,7 +194,10 @@ pub enum TeachStep {
     Demonstrate(Placement),
     /// Take back the last demonstration.
     Undo,
-    Specify { parameter: Parameter, value: Value },
+    Specify {
+        parameter: Parameter,
+        value: Value,
+    },
     Unspecify(Parameter),
     /// Pick suggestion `index` (0-based) of the current top four.
     Select(u8),

@@ -75,8 +75,8 @@ fn step() -> impl Strategy<Value = ActionStep> {
 }
 
 fn program() -> impl Strategy<Value = ShelfProgram> {
-    (program_id(), 1u32..100, product(), arrangement(), prop::collection::vec(step(), 1..6), robot_id(), store_id(), any::<u64>())
-        .prop_map(|(id, version, product, mut goal, steps, robot, store, at)| {
+    (program_id(), 1u32..100, product(), arrangement(), prop::collection::vec(step(), 1..6), robot_id(), store_id(), any::<u64>()).prop_map(
+        |(id, version, product, mut goal, steps, robot, store, at)| {
             if !product.shape.stackable() {
                 goal.stacks = 1;
             }
@@ -88,7 +88,8 @@ fn program() -> impl Strategy<Value = ShelfProgram> {
                 actions: vec![Action { name: "place".into(), primitives: vec![Primitive::Pick, Primitive::PlaceFront], steps }],
                 provenance: Provenance { robot, store, taught_at_ms: at, parent_version: version.checked_sub(1).filter(|v| *v > 0) },
             }
-        })
+        },
+    )
 }
 
 fn shelf() -> impl Strategy<Value = ShelfLocation> {
@@ -121,8 +122,8 @@ fn restock_job() -> impl Strategy<Value = RestockJob> {
 }
 
 fn robot_state() -> impl Strategy<Value = RobotState> {
-    (robot_id(), store_id(), 0usize..6, 0.0f32..=1.0, proptest::option::of((job_id(), 1u32..9)), 0u16..=420, any::<u64>(), any::<u64>())
-        .prop_map(|(robot, store, status, battery, current_job, total, seq, at_ms)| RobotState {
+    (robot_id(), store_id(), 0usize..6, 0.0f32..=1.0, proptest::option::of((job_id(), 1u32..9)), 0u16..=420, any::<u64>(), any::<u64>()).prop_map(
+        |(robot, store, status, battery, current_job, total, seq, at_ms)| RobotState {
             robot,
             store,
             status: [RobotStatus::Idle, RobotStatus::Working, RobotStatus::Paused, RobotStatus::Charging, RobotStatus::Fault, RobotStatus::Offline][status],
@@ -133,7 +134,8 @@ fn robot_state() -> impl Strategy<Value = RobotState> {
             at_ms,
             aisle: 3,
             capabilities: Capabilities::fetch(),
-        })
+        },
+    )
 }
 
 fn robot_message() -> impl Strategy<Value = RobotMessage> {
@@ -146,8 +148,13 @@ fn robot_message() -> impl Strategy<Value = RobotMessage> {
     ];
     prop_oneof![
         robot_state().prop_map(RobotMessage::State),
-        (robot_id(), job_id(), 1u32..9, any::<u32>(), event)
-            .prop_map(|(robot, job, attempt, seq, event)| RobotMessage::Job(JobReport { robot, job, attempt, seq, event })),
+        (robot_id(), job_id(), 1u32..9, any::<u32>(), event).prop_map(|(robot, job, attempt, seq, event)| RobotMessage::Job(JobReport {
+            robot,
+            job,
+            attempt,
+            seq,
+            event
+        })),
     ]
 }
 
@@ -177,15 +184,33 @@ fn job_spec() -> impl Strategy<Value = JobSpec> {
 
 fn request() -> impl Strategy<Value = Request> {
     prop_oneof![
-        (program_id(), product(), arrangement(), prop::collection::vec(step(), 1..3), robot_id(), store_id()).prop_map(|(program, product, goal, steps, robot, store)| {
-            Request::StoreTaught(TaughtGoal { program, product, goal, actions: vec![Action { name: "place".into(), primitives: vec![Primitive::Pick], steps }], robot, store })
-        }),
+        (program_id(), product(), arrangement(), prop::collection::vec(step(), 1..3), robot_id(), store_id()).prop_map(
+            |(program, product, goal, steps, robot, store)| {
+                Request::StoreTaught(TaughtGoal {
+                    program,
+                    product,
+                    goal,
+                    actions: vec![Action { name: "place".into(), primitives: vec![Primitive::Pick], steps }],
+                    robot,
+                    store,
+                })
+            }
+        ),
         program().prop_map(Request::UploadProgram),
         (program_id(), proptest::option::of(1u32..9)).prop_map(|(id, version)| Request::GetProgram { id, version }),
         Just(Request::ListPrograms),
         job_spec().prop_map(Request::SubmitJob),
         job_id().prop_map(Request::GetJob),
-        (any::<u32>(), 1u32..=500, prop::option::of(store_id()), prop::option::of(0usize..6), prop::option::of(any::<u16>())).prop_map(|(offset, limit, store, state, aisle)| Request::ListJobs(JobQuery { state: state.map(|k| JobStateKind::ALL[k]), store, aisle, offset, limit, ..JobQuery::default() })),
+        (any::<u32>(), 1u32..=500, prop::option::of(store_id()), prop::option::of(0usize..6), prop::option::of(any::<u16>())).prop_map(
+            |(offset, limit, store, state, aisle)| Request::ListJobs(JobQuery {
+                state: state.map(|k| JobStateKind::ALL[k]),
+                store,
+                aisle,
+                offset,
+                limit,
+                ..JobQuery::default()
+            })
+        ),
         job_id().prop_map(Request::CancelJob),
         Just(Request::ListRobots),
         robot_id().prop_map(Request::PauseRobot),
@@ -368,13 +393,13 @@ fn golden_bytes_pin_the_wire_format() {
         0, // RobotMessage::State
         2, b'r', b'1', // robot
         2, b's', b'1', // store
-        1, // RobotStatus::Working
+        1,    // RobotStatus::Working
         0x00, 0x00, 0x00, 0x3f, // battery 0.5f32, little endian
         1, 2, b'j', b'1', 2, // Some(("j1", 2))
         3, 8, // progress
         0xac, 0x02, // seq 300 varint
         0x80, 0xd0, 0x95, 0xff, 0xbc, 0x31, // at_ms varint
-        4, // aisle
+        4,    // aisle
         0xcd, 0xcc, 0xcc, 0x3d, // max_grasp_m 0.1f32, little endian
         2, 0, 3, // primitives: [Pick, PushLeft]
     ];

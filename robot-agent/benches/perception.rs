@@ -3,8 +3,8 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use robot_agent::evaluation::perception_bench::task_frame;
-use robot_agent::perception::{perceive, PerceptionConfig};
 use robot_agent::evaluation::tasks::{table_ii, task_shelf};
+use robot_agent::perception::{perceive, PerceptionConfig};
 
 fn perception(c: &mut Criterion) {
     let task = table_ii().into_iter().find(|t| t.id == 2).expect("task 2");

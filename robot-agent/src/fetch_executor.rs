@@ -18,7 +18,8 @@ use rand_chacha::ChaCha8Rng;
 use crate::devices::{FetchDevices, Site, Stance};
 use crate::executor::{ExecError, JobExecutor};
 use crate::motion::execute::{
-    execution_ik, follow_plan, next_empty, resolve, rng, seen_at, seen_on_board, slots_centre, stance_for_slot, stance_to_perceive, torso_for_board, LandmarkFrames, PlaceContext, PlaceError, Seen,
+    execution_ik, follow_plan, next_empty, resolve, rng, seen_at, seen_on_board, slots_centre, stance_for_slot, stance_to_perceive, torso_for_board,
+    LandmarkFrames, PlaceContext, PlaceError, Seen,
 };
 use crate::motion::ik::IkSolver;
 use crate::motion::plan::{plan, tuck, ArmStart, Plan, PlanningWorld};
@@ -121,7 +122,8 @@ impl<D: FetchDevices> FetchExecutor<D> {
         self.devices.set_torso(crate::fetch::PERCEIVE_TORSO_M).map_err(PlaceError::Device)?;
         self.devices.look_at(target).map_err(PlaceError::Device)?;
         let frame = self.devices.capture().map_err(PlaceError::Device)?;
-        let p = perceive(&frame.cloud, Some(&frame.camera_in_base), Some(product), &self.config.perception).map_err(|e| PlaceError::Perception(e.to_string()))?;
+        let p =
+            perceive(&frame.cloud, Some(&frame.camera_in_base), Some(product), &self.config.perception).map_err(|e| PlaceError::Perception(e.to_string()))?;
         Ok(seen_on_board(&p, &board, product))
     }
 

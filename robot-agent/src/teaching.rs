@@ -147,7 +147,8 @@ mod tests {
             let p = Placement { x, y: 0.033, theta: 0.0, stack: 0 };
             view(host.handle(TeachRequest::Step { session: 1, step: TeachStep::Demonstrate(p) }, None, now));
         }
-        let v = view(host.handle(TeachRequest::Step { session: 1, step: TeachStep::Specify { parameter: Parameter::Stacks, value: Value::Count(2) } }, None, now));
+        let v =
+            view(host.handle(TeachRequest::Step { session: 1, step: TeachStep::Specify { parameter: Parameter::Stacks, value: Value::Count(2) } }, None, now));
         assert!(v.suggestions.iter().all(|s| s.arrangement.stacks == 2));
         view(host.handle(TeachRequest::Step { session: 1, step: TeachStep::Select(0) }, None, now));
         let (v, actions) = match host.handle(TeachRequest::Step { session: 1, step: TeachStep::Confirm }, None, now) {
@@ -201,7 +202,12 @@ mod tests {
         let mut probabilities = vec![1e-6; FLEET_SPACE_LEN];
         probabilities[FLEET_SPACE_LEN - 1] = 1.0;
         let total: f64 = probabilities.iter().sum();
-        let fleet = FleetPrior { revision: 3, space: goal_inference::prior::FLEET_SPACE.into(), probabilities: probabilities.iter().map(|p| p / total).collect(), programs_learned: 10 };
+        let fleet = FleetPrior {
+            revision: 3,
+            space: goal_inference::prior::FLEET_SPACE.into(),
+            probabilities: probabilities.iter().map(|p| p / total).collect(),
+            programs_learned: 10,
+        };
         let learned = view(host.handle(TeachRequest::Start { session: 2, product: can(), shelf: ShelfGeometry::default() }, Some(&fleet), now));
         assert_ne!(table.suggestions[0].arrangement, learned.suggestions[0].arrangement);
         assert!(learned.suggestions[0].probability > 0.9);

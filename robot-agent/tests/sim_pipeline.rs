@@ -5,6 +5,7 @@
 
 use nalgebra::{Isometry3, Translation3};
 use protocol::GripperState;
+use protocol::Slot;
 use robot_agent::devices::{ArmDriver, BaseDriver, GripperDriver, Occupancy, TorsoDriver};
 use robot_agent::evaluation::tasks::{table_ii, task_shelf, BenchmarkTask};
 use robot_agent::evaluation::tasks_bench::{bench_executor, bench_site, run_task, shown_actions, TaskRun};
@@ -16,7 +17,6 @@ use robot_agent::motion::execute::{execution_ik, resolve, stance_for_slot, Place
 use robot_agent::motion::kinematics::{torso_in_base, READY_JOINTS};
 use robot_agent::motion::trajectory::time_parameterize;
 use robot_agent::sim::scene::execution_scene;
-use protocol::Slot;
 
 fn task(id: u8) -> BenchmarkTask {
     table_ii().into_iter().find(|t| t.id == id).unwrap()
@@ -155,7 +155,9 @@ fn a_recorded_demonstration_gives_back_the_action_shown() {
     let context = PlaceContext { actions: std::slice::from_ref(&shown), product: &task.product, slots: &slots, seen: &seen };
     let poses = resolve(&shown, &slots[0], &context, &robot.landmark_frames()).unwrap();
     let pick = robot.config().pick_station;
-    let demo = record(robot.devices_mut(), &mut execution_ik(1), pick, &Shown { name: &shown.name, primitives: &shown.primitives, poses: &poses }, &task.product).unwrap();
+    let demo =
+        record(robot.devices_mut(), &mut execution_ik(1), pick, &Shown { name: &shown.name, primitives: &shown.primitives, poses: &poses }, &task.product)
+            .unwrap();
     assert_eq!(robot.devices().scene().objects.len(), 1, "the demonstration placed the item");
     let action = assign(&demo, &landmark_sites(&slots[0], &context, &robot.landmark_frames()), &[]).unwrap();
     assert_eq!(action.steps.len(), shown.steps.len());

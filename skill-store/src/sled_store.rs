@@ -53,12 +53,8 @@ impl SledStore {
                 return Err(StoreError::Foreign { path, found: format!("format {:?}", String::from_utf8_lossy(&found)) });
             }
             None => {
-                let names: Vec<String> = db
-                    .tree_names()
-                    .into_iter()
-                    .map(|n| String::from_utf8_lossy(&n).into_owned())
-                    .filter(|n| n != "__sled__default" && n != "meta")
-                    .collect();
+                let names: Vec<String> =
+                    db.tree_names().into_iter().map(|n| String::from_utf8_lossy(&n).into_owned()).filter(|n| n != "__sled__default" && n != "meta").collect();
                 if !db.is_empty() || !names.is_empty() {
                     return Err(StoreError::Foreign { path, found: format!("no format marker; trees {names:?}") });
                 }
@@ -93,9 +89,9 @@ impl SledStore {
     /// Decodes one record; a corrupt one is counted, logged and reported.
     fn decode<T: DeserializeOwned + Validate>(&self, tree: &'static str, key: &[u8], value: &[u8]) -> Result<T> {
         let result = match value.split_first() {
-            Some((&RECORD_VERSION, body)) => postcard::from_bytes::<T>(body)
-                .map_err(|e| e.to_string())
-                .and_then(|v| v.validate().map(|_| v).map_err(|e| e.to_string())),
+            Some((&RECORD_VERSION, body)) => {
+                postcard::from_bytes::<T>(body).map_err(|e| e.to_string()).and_then(|v| v.validate().map(|_| v).map_err(|e| e.to_string()))
+            }
             Some((other, _)) => Err(format!("unknown record version {other}")),
             None => Err("empty record".into()),
         };
@@ -109,7 +105,11 @@ impl SledStore {
 
     /// Listings skip corrupt records (counted and logged by `decode`) so that
     /// one bad record does not hide all the good ones.
-    fn decode_all<T: DeserializeOwned + Validate>(&self, tree: &'static str, iter: impl Iterator<Item = sled::Result<(sled::IVec, sled::IVec)>>) -> Result<Vec<T>> {
+    fn decode_all<T: DeserializeOwned + Validate>(
+        &self,
+        tree: &'static str,
+        iter: impl Iterator<Item = sled::Result<(sled::IVec, sled::IVec)>>,
+    ) -> Result<Vec<T>> {
         let mut out = Vec::new();
         for entry in iter {
             let (key, value) = entry?;

@@ -155,7 +155,10 @@ async fn run() -> anyhow::Result<()> {
             let options = coordinator::bench::FleetBenchOptions { robots, rate_hz: rate, seconds, jobs_per_s, sessions, dashboard: !no_dashboard };
             let report = coordinator::bench::run_bench(options, exe).await?;
             if !json {
-                eprintln!("{robots} robots at {rate} Hz for {seconds} s: {:.0} state msgs/s, {} dropped, dispatch p50 {:.3} ms p99 {:.3} ms, RSS {:.1} MiB", report.state_msgs_per_s, report.dropped, report.dispatch_ms_p50, report.dispatch_ms_p99, report.coordinator_rss_mib);
+                eprintln!(
+                    "{robots} robots at {rate} Hz for {seconds} s: {:.0} state msgs/s, {} dropped, dispatch p50 {:.3} ms p99 {:.3} ms, RSS {:.1} MiB",
+                    report.state_msgs_per_s, report.dropped, report.dispatch_ms_p50, report.dispatch_ms_p99, report.coordinator_rss_mib
+                );
             }
             println!("{}", serde_json::to_string(&report)?);
             Ok(())

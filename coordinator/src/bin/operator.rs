@@ -8,9 +8,9 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 use coordinator::bundle::ProgramBundle;
 use coordinator::client::Client;
-use protocol::{JobId, JobSpec, ProgramId, Quantity, RobotId, ShelfGeometry, ShelfLocation, StoreId};
 use goal_inference::prior::FLEET_SPACE;
 use goal_inference::HypothesisSpace;
+use protocol::{JobId, JobSpec, ProgramId, Quantity, RobotId, ShelfGeometry, ShelfLocation, StoreId};
 
 #[derive(Args, Debug)]
 pub struct Connection {
@@ -185,7 +185,10 @@ pub async fn job(conn: Connection, command: JobCmd) -> anyhow::Result<()> {
             } else {
                 let j = &record.job;
                 println!("{}  {}  store {}  {}  priority {}", j.id, record.state.name(), j.store, j.shelf, j.priority);
-                println!("program {}  quantity {:?}  placed {}/{}  attempt {}", j.program, j.quantity, record.progress.placed, record.progress.total, record.attempt);
+                println!(
+                    "program {}  quantity {:?}  placed {}/{}  attempt {}",
+                    j.program, j.quantity, record.progress.placed, record.progress.total, record.attempt
+                );
                 if let Some(why) = &record.waiting {
                     println!("not assigned: {why}");
                 }
@@ -255,49 +258,8 @@ pub async fn program(conn: Connection, command: ProgramCmd) -> anyhow::Result<()
     };
     let client = conn.client().await?;
     match command {
-        ProgramCmd::List { product, shelf } => {
-            let wanted = product.map(|p| p.to_lowercase());
-            let all = match shelf {
-                Some(shelf) => {
-                    let parts: Vec<&str> = shelf.split('/').collect();
-                    let [store, aisle, bay, board] = parts.as_slice() else {
-                        anyhow::bail!("--shelf takes STORE/AISLE/BAY/BOARD, e.g. store-a/3/2/1");
-                    };
-                    let store = StoreId::new(*store).context("--shelf store")?;
-                    client.programs_at_shelf(store, aisle.parse().context("--shelf aisle")?, bay.parse().context("--shelf bay")?, board.parse().context("--shelf board")?).await?
-                }
-                None => client.programs().await?,
-            };
-            let list: Vec<_> = all.into_iter().filter(|p| wanted.as_ref().is_none_or(|w| p.product.to_lowercase().contains(w))).collect();
-            if conn.json {
-                println!("{}", serde_json::to_string(&list)?);
-            } else {
-                println!("{:<20} {:>7} {:<16} GOAL", "PROGRAM", "VERSION", "PRODUCT");
-                for p in &list {
-                    println!("{:<20} {:>7} {:<16} {}", p.id.as_str(), p.latest_version, p.product, p.goal);
-                }
-                println!("{} program(s)", list.len());
-            }
-        }
-        ProgramCmd::Show { id, version } => {
-            let id = ProgramId::new(id).context("program id")?;
-            let program = client.program(id.clone(), version).await?;
-            let versions = client.program_versions(id).await?;
-            if conn.json {
-                println!("{}", serde_json::to_string_pretty(&program)?);
-            } else {
-                println!("{}  {} ({:?}, {:.3} × {:.3} × {:.3} m)", program.reference(), program.product.name, program.product.shape, program.product.width_m, program.product.depth_m, program.product.height_m);
-                println!("goal: {}", program.goal);
-                for a in &program.actions {
-                    println!("action {:?}: {} steps {:?}", a.name, a.steps.len(), a.primitives);
-                }
-                println!("versions:");
-                for v in &versions {
-                    let p = &v.provenance;
-                    println!("  v{:<3} taught by {} in {} {}{}", v.version, p.robot, p.store, age(p.taught_at_ms), p.parent_version.map(|x| format!(", revises v{x}")).unwrap_or_default());
-                }
-            }
-        }
+        ProgramCmd::List { product, shelf } => list_programs(&client, conn.json, product, shelf).await?,
+        ProgramCmd::Show { id, version } => show_program(&client, conn.json, id, version).await?,
         ProgramCmd::Export { ids, out } => {
             let ids: Vec<ProgramId> = if ids.is_empty() {
                 client.programs().await?.into_iter().map(|p| p.id).collect()
@@ -323,6 +285,58 @@ pub async fn program(conn: Connection, command: ProgramCmd) -> anyhow::Result<()
         }
     }
     client.close().await;
+    Ok(())
+}
+
+/// `program list`: every program, or those of a product or a shelf.
+async fn list_programs(client: &Client, json: bool, product: Option<String>, shelf: Option<String>) -> anyhow::Result<()> {
+    let wanted = product.map(|p| p.to_lowercase());
+    let all = match shelf {
+        Some(shelf) => {
+            let parts: Vec<&str> = shelf.split('/').collect();
+            let [store, aisle, bay, board] = parts.as_slice() else {
+                anyhow::bail!("--shelf takes STORE/AISLE/BAY/BOARD, e.g. store-a/3/2/1");
+            };
+            let store = StoreId::new(*store).context("--shelf store")?;
+            let (aisle, bay, board) = (aisle.parse().context("--shelf aisle")?, bay.parse().context("--shelf bay")?, board.parse().context("--shelf board")?);
+            client.programs_at_shelf(store, aisle, bay, board).await?
+        }
+        None => client.programs().await?,
+    };
+    let list: Vec<_> = all.into_iter().filter(|p| wanted.as_ref().is_none_or(|w| p.product.to_lowercase().contains(w))).collect();
+    if json {
+        println!("{}", serde_json::to_string(&list)?);
+        return Ok(());
+    }
+    println!("{:<20} {:>7} {:<16} GOAL", "PROGRAM", "VERSION", "PRODUCT");
+    for p in &list {
+        println!("{:<20} {:>7} {:<16} {}", p.id.as_str(), p.latest_version, p.product, p.goal);
+    }
+    println!("{} program(s)", list.len());
+    Ok(())
+}
+
+/// `program show`: one version, its actions and every version's provenance.
+async fn show_program(client: &Client, json: bool, id: String, version: Option<u32>) -> anyhow::Result<()> {
+    let id = ProgramId::new(id).context("program id")?;
+    let program = client.program(id.clone(), version).await?;
+    let versions = client.program_versions(id).await?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&program)?);
+        return Ok(());
+    }
+    let p = &program.product;
+    println!("{}  {} ({:?}, {:.3} × {:.3} × {:.3} m)", program.reference(), p.name, p.shape, p.width_m, p.depth_m, p.height_m);
+    println!("goal: {}", program.goal);
+    for a in &program.actions {
+        println!("action {:?}: {} steps {:?}", a.name, a.steps.len(), a.primitives);
+    }
+    println!("versions:");
+    for v in &versions {
+        let p = &v.provenance;
+        let revises = p.parent_version.map(|x| format!(", revises v{x}")).unwrap_or_default();
+        println!("  v{:<3} taught by {} in {} {}{revises}", v.version, p.robot, p.store, age(p.taught_at_ms));
+    }
     Ok(())
 }
 

@@ -14,11 +14,7 @@ impl Fleet {
     /// deadline (soonest first, none last), then age. Idle robots are
     /// indexed by store once per call, so a pass costs O(jobs + robots).
     pub fn dispatch(&mut self, now: TimestampMs) -> Vec<Outbound> {
-        let mut queued: Vec<&JobRecord> = self
-            .jobs
-            .values()
-            .filter(|r| r.state == JobState::Queued && r.job.not_before_ms.is_none_or(|t| t <= now))
-            .collect();
+        let mut queued: Vec<&JobRecord> = self.jobs.values().filter(|r| r.state == JobState::Queued && r.job.not_before_ms.is_none_or(|t| t <= now)).collect();
         if queued.is_empty() {
             return Vec::new();
         }

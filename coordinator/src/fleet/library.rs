@@ -11,11 +11,8 @@ use super::{error, store_error, Fleet};
 impl Fleet {
     /// The programs of the jobs run at one shelf location, newest first.
     pub(super) fn programs_at_shelf(&self, store: &StoreId, aisle: u16, bay: u16, board: u8) -> Reply {
-        let mut here: Vec<&JobRecord> = self
-            .jobs
-            .values()
-            .filter(|r| &r.job.store == store && (r.job.shelf.aisle, r.job.shelf.bay, r.job.shelf.board) == (aisle, bay, board))
-            .collect();
+        let mut here: Vec<&JobRecord> =
+            self.jobs.values().filter(|r| &r.job.store == store && (r.job.shelf.aisle, r.job.shelf.bay, r.job.shelf.board) == (aisle, bay, board)).collect();
         here.sort_by_key(|r| std::cmp::Reverse((r.job.created_ms, r.job.id.clone())));
         let mut seen = std::collections::BTreeSet::new();
         let mut list = Vec::new();
@@ -57,10 +54,7 @@ impl Fleet {
                         },
                     };
                     if program.version != expected {
-                        return error(
-                            ErrorKind::Conflict,
-                            format!("{}: the next version here is v{expected}; nothing imported", program.reference()),
-                        );
+                        return error(ErrorKind::Conflict, format!("{}: the next version here is v{expected}; nothing imported", program.reference()));
                     }
                     next.insert(program.id.clone(), expected + 1);
                     fresh.push(program);

@@ -36,9 +36,9 @@ use protocol::messages::coordinator_to_robot::Command;
 use protocol::{JobId, JobRecord, JobState, ProgramRef, RobotId, RobotState, RobotStatus, StoreId, TimestampMs};
 use skill_store::{Store, StoreError};
 
+use feed::Changes;
 pub use feed::FleetChanges;
 pub use metrics::Metrics;
-use feed::Changes;
 use robots::RobotEntry;
 
 /// A command for one robot.
@@ -171,4 +171,3 @@ impl Fleet {
         Ok(())
     }
 }
-

@@ -44,9 +44,7 @@ impl Fleet {
             }
             Request::ListPrograms => match self.store.latest_programs() {
                 Ok(list) => Reply::Programs(
-                    list.into_iter()
-                        .map(|p| ProgramSummary { id: p.id, latest_version: p.version, product: p.product.name, goal: p.goal })
-                        .collect(),
+                    list.into_iter().map(|p| ProgramSummary { id: p.id, latest_version: p.version, product: p.product.name, goal: p.goal }).collect(),
                 ),
                 Err(e) => store_error(e),
             },
@@ -58,9 +56,7 @@ impl Fleet {
             Request::ListJobs(query) => Reply::Jobs(self.list_jobs(&query)),
             Request::CancelJob(id) => self.cancel(&id, now, &mut out),
             Request::ListRobots => Reply::Robots(self.robot_states()),
-            Request::PauseRobot(id) | Request::ResumeRobot(id) if !self.robots.contains_key(&id) => {
-                error(ErrorKind::NotFound, format!("no robot {id}"))
-            }
+            Request::PauseRobot(id) | Request::ResumeRobot(id) if !self.robots.contains_key(&id) => error(ErrorKind::NotFound, format!("no robot {id}")),
             Request::PauseRobot(id) => {
                 let entry = self.robots.get_mut(&id).expect("checked above");
                 entry.paused_by_operator = true;

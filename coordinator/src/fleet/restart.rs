@@ -39,9 +39,11 @@ impl Fleet {
             .filter_map(|(id, attempt)| self.jobs.get(id).filter(|r| r.attempt == *attempt))
             .filter(|r| matches!(r.state, JobState::Assigned { .. } | JobState::Running { .. }))
             .filter(|r| {
-                let claimed = r.state.robot().and_then(|id| self.robots.get(id)).is_some_and(|e| {
-                    e.online && e.reported && e.state.current_job.as_ref() == Some(&(r.job.id.clone(), r.attempt))
-                });
+                let claimed = r
+                    .state
+                    .robot()
+                    .and_then(|id| self.robots.get(id))
+                    .is_some_and(|e| e.online && e.reported && e.state.current_job.as_ref() == Some(&(r.job.id.clone(), r.attempt)));
                 !claimed
             })
             .map(|r| r.job.id.clone())

@@ -92,10 +92,8 @@ impl Fleet {
         let changed = entry.state.status != state.status || entry.state.current_job != state.current_job || !entry.reported;
         // The live feed carries what a person can see change: not the
         // sequence number, nor battery noise below one percent.
-        let visible = changed
-            || entry.state.progress != state.progress
-            || entry.state.aisle != state.aisle
-            || (entry.shown_battery - state.battery).abs() >= 0.01;
+        let visible =
+            changed || entry.state.progress != state.progress || entry.state.aisle != state.aisle || (entry.shown_battery - state.battery).abs() >= 0.01;
         if visible {
             entry.shown_battery = state.battery;
             self.changes.robots.insert(state.robot.clone());

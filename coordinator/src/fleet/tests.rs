@@ -1,8 +1,8 @@
 //! The fleet's rules, each on its own.
 use super::*;
 use protocol::messages::client_to_coordinator::Request;
-use protocol::messages::robot_to_coordinator::{JobEvent, JobReport};
 use protocol::messages::robot_to_coordinator::SlotIndex;
+use protocol::messages::robot_to_coordinator::{JobEvent, JobReport};
 use protocol::*;
 use skill_store::MemoryStore;
 

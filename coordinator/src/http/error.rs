@@ -79,7 +79,9 @@ impl From<QueryRejection> for ApiError {
 impl From<LinkError> for ApiError {
     fn from(e: LinkError) -> Self {
         match e {
-            LinkError::BadReply(_) | LinkError::Unexpected(_) | LinkError::ErrorReply(_) => ApiError { status: StatusCode::BAD_GATEWAY, message: format!("the robot's answer was malformed: {e}") },
+            LinkError::BadReply(_) | LinkError::Unexpected(_) | LinkError::ErrorReply(_) => {
+                ApiError { status: StatusCode::BAD_GATEWAY, message: format!("the robot's answer was malformed: {e}") }
+            }
             _ => ApiError::unavailable(format!("the robot did not answer: {e}")),
         }
     }

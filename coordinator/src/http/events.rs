@@ -71,4 +71,3 @@ pub(super) async fn events(State(s): State<AppState>) -> Sse<impl Stream<Item = 
     });
     Sse::new(stream).keep_alive(KeepAlive::default())
 }
-

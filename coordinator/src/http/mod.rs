@@ -67,7 +67,12 @@ impl AppState {
     }
 
     /// The full app of a running coordinator.
-    pub fn connected(calls: mpsc::Sender<ApiCall>, changes: broadcast::Sender<Arc<FleetChanges>>, stopping: watch::Receiver<bool>, teaching: Arc<Teaching>) -> Self {
+    pub fn connected(
+        calls: mpsc::Sender<ApiCall>,
+        changes: broadcast::Sender<Arc<FleetChanges>>,
+        stopping: watch::Receiver<bool>,
+        teaching: Arc<Teaching>,
+    ) -> Self {
         AppState { calls, changes, stopping, teaching }
     }
 

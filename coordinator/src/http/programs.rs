@@ -34,7 +34,9 @@ pub(super) async fn list_programs(State(s): State<AppState>, filter: Result<Quer
     let Query(f) = filter?;
     let request = match (f.store, f.aisle, f.bay, f.board) {
         (None, None, None, None) => Request::ListPrograms,
-        (Some(store), Some(aisle), Some(bay), Some(board)) => Request::ProgramsAtShelf { store: StoreId::new(store).map_err(|e| ApiError::bad_request(e.to_string()))?, aisle, bay, board },
+        (Some(store), Some(aisle), Some(bay), Some(board)) => {
+            Request::ProgramsAtShelf { store: StoreId::new(store).map_err(|e| ApiError::bad_request(e.to_string()))?, aisle, bay, board }
+        }
         _ => return Err(ApiError::bad_request("a shelf is store, aisle, bay and board together")),
     };
     let wanted = f.product.map(|p| p.to_lowercase());

@@ -226,4 +226,3 @@ pub(super) async fn confirm(State(s): State<AppState>, Id(session): Id<u64>, bod
     let _ = s.teaching.send(&meta, &TeachRequest::Close { session }).await;
     json(answer(session, &meta, view, Some(stored)))
 }
-

@@ -91,11 +91,7 @@ pub fn run(seed: u64, repeats: usize) -> PerceptionBenchReport {
                 Err(_) => Vec::new(),
             };
             // Ground truth: bottom centres in base_link.
-            let truth: Vec<(Point3<f64>, u8)> = scene
-                .objects
-                .iter()
-                .map(|o| (scene.unit.shelf_frame(o.board) * Point3::new(o.x, o.y, o.z), o.stack))
-                .collect();
+            let truth: Vec<(Point3<f64>, u8)> = scene.objects.iter().map(|o| (scene.unit.shelf_frame(o.board) * Point3::new(o.x, o.y, o.z), o.stack)).collect();
             let mut used = vec![false; truth.len()];
             for f in &found {
                 let p = Point3::new(f.position[0], f.position[1], f.position[2]);

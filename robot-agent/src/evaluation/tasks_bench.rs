@@ -135,8 +135,14 @@ fn demonstrate(task: &BenchmarkTask, goal: &Arrangement, slots: &[Slot], seed: u
         let demo = demo.map_err(|e| format!("{}: {e}", shown.name))?;
         let sites = landmark_sites(&slots[k], &context, &robot.landmark_frames());
         let by_heuristic = assign(&demo, &sites, &[]).map_err(|e| format!("{}: {e}", shown.name))?;
-        let reassigned: Vec<(usize, Landmark)> =
-            by_heuristic.steps.iter().zip(&shown.steps).enumerate().filter(|(_, (got, meant))| got.landmark != meant.landmark).map(|(i, (_, meant))| (i, meant.landmark)).collect();
+        let reassigned: Vec<(usize, Landmark)> = by_heuristic
+            .steps
+            .iter()
+            .zip(&shown.steps)
+            .enumerate()
+            .filter(|(_, (got, meant))| got.landmark != meant.landmark)
+            .map(|(i, (_, meant))| (i, meant.landmark))
+            .collect();
         tracing::debug!(task = task.id, action = shown.name, slot = k, reassigned = reassigned.len(), "demonstrated");
         return assign(&demo, &sites, &reassigned).map(Some).map_err(|e| format!("{}: {e}", shown.name));
     }
@@ -217,7 +223,12 @@ fn bench_program(task: &BenchmarkTask, goal: Arrangement, actions: Vec<Action>) 
         product: task.product.clone(),
         goal,
         actions,
-        provenance: protocol::Provenance { robot: protocol::RobotId::new("bench").expect("a valid id"), store: site.store, taught_at_ms: 0, parent_version: None },
+        provenance: protocol::Provenance {
+            robot: protocol::RobotId::new("bench").expect("a valid id"),
+            store: site.store,
+            taught_at_ms: 0,
+            parent_version: None,
+        },
     }
 }
 
@@ -264,7 +275,10 @@ fn check_final(seen: &[Seen], slots: &[Slot], product: &Product, scene: &Scene) 
     if worst > 0.01 {
         // What the simulator knows, for the report: is it the item or the
         // perception of it that is off?
-        let truth = slots.iter().map(|s| scene.objects.iter().filter(|o| o.stack == s.stack).map(|o| (o.x - s.x).hypot(o.y - s.y)).fold(f64::INFINITY, f64::min)).fold(0.0, f64::max);
+        let truth = slots
+            .iter()
+            .map(|s| scene.objects.iter().filter(|o| o.stack == s.stack).map(|o| (o.x - s.x).hypot(o.y - s.y)).fold(f64::INFINITY, f64::min))
+            .fold(0.0, f64::max);
         return Err(format!("an item {:.1} mm off its slot as perceived ({:.1} mm in the simulator)", worst * 1000.0, truth * 1000.0));
     }
     Ok(worst)
@@ -273,7 +287,17 @@ fn check_final(seen: &[Seen], slots: &[Slot], product: &Product, scene: &Scene) 
 pub fn run(runs: usize, seed: u64, only: Option<u8>) -> TasksBenchReport {
     let mut tasks = Vec::new();
     for task in table_ii().into_iter().filter(|t| only.is_none_or(|id| id == t.id)) {
-        let mut report = TaskReport { id: task.id, runs, successes: 0, objects: 0, max_position_error_m: 0.0, collisions: 0, mean_seconds_simulated: 0.0, actions_used: BTreeMap::new(), first_failure: None };
+        let mut report = TaskReport {
+            id: task.id,
+            runs,
+            successes: 0,
+            objects: 0,
+            max_position_error_m: 0.0,
+            collisions: 0,
+            mean_seconds_simulated: 0.0,
+            actions_used: BTreeMap::new(),
+            first_failure: None,
+        };
         let mut seconds = 0.0;
         for r in 0..runs {
             match run_task(&task, seed.wrapping_add(r as u64 * 7919 + u64::from(task.id))) {

@@ -59,8 +59,20 @@ impl Grasp {
         let palm_beside = p.height_m > 0.105;
         match self {
             Grasp::Side => open_half_gap(p) + 2.0 * FINGER_HALF_THICKNESS_M,
-            Grasp::Top { fingers_along_depth: true } => if palm_beside { 0.035 } else { 0.013 },
-            Grasp::Top { fingers_along_depth: false } => if palm_beside { 0.065 } else { 2.0 * FINGER_HALF_THICKNESS_M },
+            Grasp::Top { fingers_along_depth: true } => {
+                if palm_beside {
+                    0.035
+                } else {
+                    0.013
+                }
+            }
+            Grasp::Top { fingers_along_depth: false } => {
+                if palm_beside {
+                    0.065
+                } else {
+                    2.0 * FINGER_HALF_THICKNESS_M
+                }
+            }
         }
     }
 
@@ -81,13 +93,6 @@ pub fn to_micrometres(v: Vector3<f64>) -> Vector3<f64> {
     v.map(|c| (c * 1e6).round() / 1e6)
 }
 
-/// The standard actions for `product` toward `goal`, as a user
-/// demonstrates them (`place_top`, `push_left`, `nest`: which of the
-/// optional actions to show): the pick from the station,
-/// then placing at the slot from the front (or from the top), and where
-/// Table II pushes, placing short of the left neighbour and pushing the item
-/// against it. Offsets are in the shelf's axes; the station's frame has the
-/// robot's, so its poses are turned by the shelf's yaw.
 /// The actions this robot performs a goal taught on the teach page with
 /// (which teaches arrangements, not motions): pick from the station, place
 /// from the front (from the top for soft packs), and where the goal has
@@ -97,98 +102,151 @@ pub fn taught_goal_actions(product: &Product, goal: &Arrangement) -> Vec<Action>
     standard_actions(product, goal, product.shape == protocol::Shape::SoftPack, goal.columns > 1, goal.layout == protocol::Layout::OffGrid)
 }
 
+/// The standard actions for `product` toward `goal`, as a user
+/// demonstrates them (`place_top`, `push_left`, `nest`: which of the
+/// optional actions to show): the pick from the station,
+/// then placing at the slot from the front (or from the top), and where
+/// Table II pushes, placing short of the left neighbour and pushing the item
+/// against it. Offsets are in the shelf's axes; the station's frame has the
+/// robot's, so its poses are turned by the shelf's yaw.
 pub fn standard_actions(p: &Product, goal: &Arrangement, place_top: bool, push_left: bool, nest: bool) -> Vec<Action> {
-    let shelf_yaw = &shelf_yaw();
-    let grasp = Grasp::of(p);
-    let lift = grasp.lift(p);
-    let z = p.height_m / 2.0 + 0.004 + lift;
-    let rot = grasp.rotation();
-    let micro = to_micrometres;
-    let at = |x: f64, y: f64, z: f64| Isometry3::from_parts(Translation3::from(micro(Vector3::new(x, y, z))), rot);
-    let at_station = |x: f64, y: f64, z: f64| Isometry3::from_parts(Translation3::from(micro(shelf_yaw * Vector3::new(x, y, z))), shelf_yaw * rot);
-    let step = |landmark, pose, gripper| ActionStep { landmark, pose, gripper };
-    // Side grasps come in from the front, top grasps from above.
-    let approach = match grasp {
-        Grasp::Side => (0.0, -0.12, 0.0),
-        Grasp::Top { .. } => (0.0, 0.0, 0.10),
-    };
-    // Where the item waits in front of its slot: side grasps hold it
-    // further out, clear of the board's edge with the fingers around it.
-    let front = match grasp {
-        Grasp::Side => -0.12,
-        Grasp::Top { .. } => -0.07,
-    };
-    let pick = vec![
-        step(Landmark::PickStation, at_station(approach.0, approach.1, lift + approach.2), GripperState::Open),
-        step(Landmark::PickStation, at_station(0.0, 0.0, lift), GripperState::Closed),
-        step(Landmark::PickStation, at_station(0.0, 0.0, lift + 0.08), GripperState::Closed),
-    ];
-    // Clear of the item before backing out: side grasps slide out, top
-    // grasps rise until the fingertips clear its top.
-    let rise = match grasp {
-        Grasp::Side => 0.0,
-        Grasp::Top { .. } => p.height_m / 2.0 - lift + 0.035,
-    };
-    let leave = |landmark: Landmark, x: f64| {
-        let mut steps = Vec::new();
-        if rise > 0.0 {
-            steps.push(step(landmark, at(x, 0.0, z + rise), GripperState::Open));
-        }
-        steps.push(step(landmark, at(x, -0.12, z + rise + 0.02), GripperState::Open));
-        steps
-    };
-    let mut place_front = pick.clone();
-    place_front.extend([step(Landmark::Shelf, at(0.0, front, z + 0.02), GripperState::Closed), step(Landmark::Shelf, at(0.0, 0.0, z), GripperState::Open)]);
-    place_front.extend(leave(Landmark::Shelf, 0.0));
-    let mut actions = vec![Action { name: "pick, place from the front".into(), primitives: vec![Primitive::Pick, Primitive::PlaceFront], steps: place_front }];
-    if place_top {
-        let mut place_top = pick.clone();
-        place_top.extend([
-            step(Landmark::Shelf, at(0.0, front, z + 0.08), GripperState::Closed),
-            step(Landmark::Shelf, at(0.0, 0.0, z + 0.08), GripperState::Closed),
-            step(Landmark::Shelf, at(0.0, 0.0, z), GripperState::Open),
-        ]);
-        place_top.extend(leave(Landmark::Shelf, 0.0));
-        actions = vec![Action { name: "pick, place from the top".into(), primitives: vec![Primitive::Pick, Primitive::PlaceTop], steps: place_top }];
-    }
+    let poses = Poses::of(p);
+    let mut actions = vec![if place_top { poses.place_top() } else { poses.place_front() }];
     if push_left {
-        // Relative to the left neighbour: released short of its goal, far
-        // enough for the opening fingers to clear the neighbour; then the
-        // closed gripper comes down on the item's right and pushes it left
-        // to its goal (touching: 4 mm past, into the stopped item, to be sure
-        // of the contact).
+        actions.push(poses.push_left(goal));
+    }
+    if nest && poses.grasp == Grasp::Side {
+        actions.push(poses.nest());
+    }
+    actions
+}
+
+fn step(landmark: Landmark, pose: Isometry3<f64>, gripper: GripperState) -> ActionStep {
+    ActionStep { landmark, pose, gripper }
+}
+
+/// The gripper poses of one product's actions.
+struct Poses<'a> {
+    product: &'a Product,
+    grasp: Grasp,
+    rotation: UnitQuaternion<f64>,
+    /// The grasp's height above the item's centre.
+    lift: f64,
+    /// The gripper's height above the slot when the item stands there.
+    z: f64,
+    /// Where the item waits in front of its slot: side grasps hold it
+    /// further out, clear of the board's edge with the fingers around it.
+    front: f64,
+    /// How far the open gripper rises before backing out: side grasps slide
+    /// out, top grasps rise until the fingertips clear the item's top.
+    rise: f64,
+}
+
+impl<'a> Poses<'a> {
+    fn of(product: &'a Product) -> Self {
+        let grasp = Grasp::of(product);
+        let lift = grasp.lift(product);
+        let (front, rise) = match grasp {
+            Grasp::Side => (-0.12, 0.0),
+            Grasp::Top { .. } => (-0.07, product.height_m / 2.0 - lift + 0.035),
+        };
+        Poses { product, grasp, rotation: grasp.rotation(), lift, z: product.height_m / 2.0 + 0.004 + lift, front, rise }
+    }
+
+    /// A pose relative to a shelf landmark.
+    fn at(&self, x: f64, y: f64, z: f64) -> Isometry3<f64> {
+        Isometry3::from_parts(Translation3::from(to_micrometres(Vector3::new(x, y, z))), self.rotation)
+    }
+
+    /// A pose relative to the station, whose frame has the robot's axes.
+    fn at_station(&self, x: f64, y: f64, z: f64) -> Isometry3<f64> {
+        let yaw = shelf_yaw();
+        Isometry3::from_parts(Translation3::from(to_micrometres(yaw * Vector3::new(x, y, z))), yaw * self.rotation)
+    }
+
+    /// Approach, close on the item and lift it, at the station: side grasps
+    /// come in from the front, top grasps from above.
+    fn pick(&self) -> Vec<ActionStep> {
+        let approach = match self.grasp {
+            Grasp::Side => (0.0, -0.12, 0.0),
+            Grasp::Top { .. } => (0.0, 0.0, 0.10),
+        };
+        vec![
+            step(Landmark::PickStation, self.at_station(approach.0, approach.1, self.lift + approach.2), GripperState::Open),
+            step(Landmark::PickStation, self.at_station(0.0, 0.0, self.lift), GripperState::Closed),
+            step(Landmark::PickStation, self.at_station(0.0, 0.0, self.lift + 0.08), GripperState::Closed),
+        ]
+    }
+
+    /// Clear of the released item, then back out.
+    fn leave(&self, landmark: Landmark, x: f64) -> Vec<ActionStep> {
+        let mut steps = Vec::new();
+        if self.rise > 0.0 {
+            steps.push(step(landmark, self.at(x, 0.0, self.z + self.rise), GripperState::Open));
+        }
+        steps.push(step(landmark, self.at(x, -0.12, self.z + self.rise + 0.02), GripperState::Open));
+        steps
+    }
+
+    fn place_front(&self) -> Action {
+        let mut steps = self.pick();
+        steps.extend([
+            step(Landmark::Shelf, self.at(0.0, self.front, self.z + 0.02), GripperState::Closed),
+            step(Landmark::Shelf, self.at(0.0, 0.0, self.z), GripperState::Open),
+        ]);
+        steps.extend(self.leave(Landmark::Shelf, 0.0));
+        Action { name: "pick, place from the front".into(), primitives: vec![Primitive::Pick, Primitive::PlaceFront], steps }
+    }
+
+    fn place_top(&self) -> Action {
+        let z = self.z;
+        let mut steps = self.pick();
+        steps.extend([
+            step(Landmark::Shelf, self.at(0.0, self.front, z + 0.08), GripperState::Closed),
+            step(Landmark::Shelf, self.at(0.0, 0.0, z + 0.08), GripperState::Closed),
+            step(Landmark::Shelf, self.at(0.0, 0.0, z), GripperState::Open),
+        ]);
+        steps.extend(self.leave(Landmark::Shelf, 0.0));
+        Action { name: "pick, place from the top".into(), primitives: vec![Primitive::Pick, Primitive::PlaceTop], steps }
+    }
+
+    /// Relative to the left neighbour: released short of its goal, far
+    /// enough for the opening fingers to clear the neighbour; then the
+    /// closed gripper comes down on the item's right and pushes it left to
+    /// its goal (touching: 4 mm past, into the stopped item, to be sure of
+    /// the contact).
+    fn push_left(&self, goal: &Arrangement) -> Action {
+        let (p, z) = (self.product, self.z);
         let pitch = p.width_m + f64::from(goal.column_gap.0.max(0.0));
-        let short = pitch + (grasp.open_reach(p) - p.width_m / 2.0 + 0.02).max(0.03);
-        let beside = p.width_m / 2.0 + grasp.push_reach(p);
+        let short = pitch + (self.grasp.open_reach(p) - p.width_m / 2.0 + 0.02).max(0.03);
+        let beside = p.width_m / 2.0 + self.grasp.push_reach(p);
         let press = if goal.column_gap.is_touching() { 0.004 } else { 0.0 };
         let left = Landmark::PlacedObject { row: 0, column: -1, stack: 0 };
         // The push runs at the item's middle (side grasp) or low beside it.
-        let low = match grasp {
-            Grasp::Side => z,
-            Grasp::Top { .. } => 0.05,
+        let (low, closed) = match self.grasp {
+            Grasp::Side => (z, GripperState::Open),
+            Grasp::Top { .. } => (0.05, GripperState::Closed),
         };
-        let mut push = pick.clone();
-        push.extend([step(left, at(short, front, z + 0.02), GripperState::Closed), step(left, at(short, 0.0, z), GripperState::Open)]);
-        push.extend(leave(left, short));
-        let closed = match grasp {
-            Grasp::Side => GripperState::Open,
-            Grasp::Top { .. } => GripperState::Closed,
-        };
-        push.extend([
-            step(left, at(short + beside + 0.01, -0.12, low + 0.02), closed),
-            step(left, at(short + beside + 0.01, 0.0, low), closed),
-            step(left, at(pitch + beside - press, 0.0, low), closed),
-            step(left, at(pitch + beside - press, -0.12, low + 0.02), closed),
+        let mut steps = self.pick();
+        steps.extend([step(left, self.at(short, self.front, z + 0.02), GripperState::Closed), step(left, self.at(short, 0.0, z), GripperState::Open)]);
+        steps.extend(self.leave(left, short));
+        steps.extend([
+            step(left, self.at(short + beside + 0.01, -0.12, low + 0.02), closed),
+            step(left, self.at(short + beside + 0.01, 0.0, low), closed),
+            step(left, self.at(pitch + beside - press, 0.0, low), closed),
+            step(left, self.at(pitch + beside - press, -0.12, low + 0.02), closed),
         ]);
-        actions.push(Action { name: "pick, place from the front, push left".into(), primitives: vec![Primitive::Pick, Primitive::PlaceFront, Primitive::PushLeft], steps: push });
+        Action { name: "pick, place from the front, push left".into(), primitives: vec![Primitive::Pick, Primitive::PlaceFront, Primitive::PushLeft], steps }
     }
-    if nest && grasp == Grasp::Side {
-        // Into a hollow between neighbours (off-grid rows nest in the row
-        // behind): released in front and to the right of the slot, clear
-        // of everything for the opening fingers; then the closed fingertips
-        // push the item from its front right, left and back into the
-        // hollow, where it slides along the cans it meets.
-        let r = p.width_m / 2.0;
+
+    /// Into a hollow between neighbours (off-grid rows nest in the row
+    /// behind): released in front and to the right of the slot, clear of
+    /// everything for the opening fingers; then the closed fingertips push
+    /// the item from its front right, left and back into the hollow, where
+    /// it slides along the cans it meets.
+    fn nest(&self) -> Action {
+        let z = self.z;
+        let r = self.product.width_m / 2.0;
         let (dx, dy) = (-0.02, 0.03);
         let norm = f64::hypot(dx, dy);
         let (ux, uy) = (dx / norm, dy / norm);
@@ -198,17 +256,19 @@ pub fn standard_actions(p: &Product, goal: &Arrangement, place_top: bool, push_l
         // Just past the slot: further, an item sliding along a neighbour
         // overshoots the hollow.
         let press = 0.001;
-        let mut steps = pick.clone();
+        let mut steps = self.pick();
         steps.extend([
-            step(Landmark::Shelf, at(rx, front, z + 0.02), GripperState::Closed),
-            step(Landmark::Shelf, at(rx, ry, z), GripperState::Open),
-            step(Landmark::Shelf, at(rx, ry - 0.07, z), GripperState::Closed),
-            step(Landmark::Shelf, at(contact.0, contact.1 - tips - 0.005, z), GripperState::Closed),
-            step(Landmark::Shelf, at(contact.0 + dx + ux * press, contact.1 - tips + dy + uy * press, z), GripperState::Closed),
-            step(Landmark::Shelf, at(contact.0 + dx, contact.1 - tips + dy - 0.12, z + 0.02), GripperState::Closed),
+            step(Landmark::Shelf, self.at(rx, self.front, z + 0.02), GripperState::Closed),
+            step(Landmark::Shelf, self.at(rx, ry, z), GripperState::Open),
+            step(Landmark::Shelf, self.at(rx, ry - 0.07, z), GripperState::Closed),
+            step(Landmark::Shelf, self.at(contact.0, contact.1 - tips - 0.005, z), GripperState::Closed),
+            step(Landmark::Shelf, self.at(contact.0 + dx + ux * press, contact.1 - tips + dy + uy * press, z), GripperState::Closed),
+            step(Landmark::Shelf, self.at(contact.0 + dx, contact.1 - tips + dy - 0.12, z + 0.02), GripperState::Closed),
         ]);
-        actions.push(Action { name: "pick, place from the front, push left and back".into(), primitives: vec![Primitive::Pick, Primitive::PlaceFront, Primitive::PushLeftFront], steps });
+        Action {
+            name: "pick, place from the front, push left and back".into(),
+            primitives: vec![Primitive::Pick, Primitive::PlaceFront, Primitive::PushLeftFront],
+            steps,
+        }
     }
-    actions
 }
-

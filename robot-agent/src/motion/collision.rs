@@ -143,7 +143,12 @@ impl ArmBody {
                 PartShape { part: ArmPart::Forearm, attach: Attach::Link(3), shape: capsule(fore, 0.055), local: Isometry3::identity() },
                 // Stops short of the palm box, which covers the rest.
                 PartShape { part: ArmPart::Wrist, attach: Attach::Link(5), shape: capsule(wrist * 0.6, 0.05), local: Isometry3::identity() },
-                PartShape { part: ArmPart::Palm, attach: Attach::Gripper, shape: SharedShape::cuboid(0.045, 0.065, 0.035), local: Isometry3::translation(-0.1, 0.0, 0.0) },
+                PartShape {
+                    part: ArmPart::Palm,
+                    attach: Attach::Gripper,
+                    shape: SharedShape::cuboid(0.045, 0.065, 0.035),
+                    local: Isometry3::translation(-0.1, 0.0, 0.0),
+                },
                 PartShape { part: ArmPart::LeftFinger, attach: Attach::Gripper, shape: SharedShape::cuboid(0.045, t, 0.013), local: finger(1.0) },
                 PartShape { part: ArmPart::RightFinger, attach: Attach::Gripper, shape: SharedShape::cuboid(0.045, t, 0.013), local: finger(-1.0) },
             ],
@@ -220,7 +225,8 @@ impl Held {
     /// shy of its true size each side: a held item placed against its
     /// neighbour touches it without that counting as a hit.
     pub fn of(product: &protocol::Product, centre_in_gripper: &Isometry3<f64>) -> Self {
-        let shrunk = protocol::Product { width_m: product.width_m - 0.003, depth_m: product.depth_m - 0.003, height_m: product.height_m - 0.003, ..product.clone() };
+        let shrunk =
+            protocol::Product { width_m: product.width_m - 0.003, depth_m: product.depth_m - 0.003, height_m: product.height_m - 0.003, ..product.clone() };
         let (shape, local) = crate::solids::product_shape(&shrunk);
         Held { shape, in_gripper: to_f32(centre_in_gripper) * local, object: None }
     }
@@ -287,7 +293,15 @@ impl CollisionWorld<'_> {
     /// Checks the straight joint-space motion from `from` to `to` at steps
     /// of at most `step_rad` on any joint; returns the fraction reached and
     /// the contact at the first colliding configuration.
-    pub fn path_contact(&self, body: &ArmBody, held: Option<&Held>, torso_lift_m: f64, from: &ArmJoints, to: &ArmJoints, step_rad: f64) -> Option<(f64, Contact)> {
+    pub fn path_contact(
+        &self,
+        body: &ArmBody,
+        held: Option<&Held>,
+        torso_lift_m: f64,
+        from: &ArmJoints,
+        to: &ArmJoints,
+        step_rad: f64,
+    ) -> Option<(f64, Contact)> {
         let largest = from.iter().zip(to).map(|(a, b)| (b - a).abs()).fold(0.0, f64::max);
         let steps = ((largest / step_rad).ceil() as usize).max(1);
         for k in 0..=steps {

@@ -84,7 +84,10 @@ pub fn assign(demo: &Demonstration, sites: &[LandmarkSite], reassigned: &[(usize
                 Some(&(_, landmark)) => sites.iter().find(|s| s.landmark == landmark).ok_or(DemonstrationError::UnknownLandmark { step: k, landmark })?,
                 None => {
                     let distance = |s: &LandmarkSite| (s.pose.translation.vector - pose.translation.vector).norm();
-                    let nearest = sites.iter().min_by(|a, b| distance(a).total_cmp(&distance(b))).ok_or(DemonstrationError::NoLandmark { step: k, nearest_m: f64::INFINITY })?;
+                    let nearest = sites
+                        .iter()
+                        .min_by(|a, b| distance(a).total_cmp(&distance(b)))
+                        .ok_or(DemonstrationError::NoLandmark { step: k, nearest_m: f64::INFINITY })?;
                     if distance(nearest) > LANDMARK_REACH_M {
                         return Err(DemonstrationError::NoLandmark { step: k, nearest_m: distance(nearest) });
                     }
@@ -113,7 +116,13 @@ pub struct Shown<'a> {
 /// really grasps and releases), and each pose it reached is saved (forward
 /// kinematics of its joints, not the target). The pick station is at
 /// `pick_station` (`base_link`).
-pub fn record<D: FetchDevices>(devices: &mut D, ik: &mut IkSolver, pick_station: Isometry3<f64>, shown: &Shown<'_>, product: &Product) -> Result<Demonstration, DemonstrationError> {
+pub fn record<D: FetchDevices>(
+    devices: &mut D,
+    ik: &mut IkSolver,
+    pick_station: Isometry3<f64>,
+    shown: &Shown<'_>,
+    product: &Product,
+) -> Result<Demonstration, DemonstrationError> {
     let Shown { name, primitives, poses } = *shown;
     let start = ArmStart { joints: devices.joints(), torso_lift_m: devices.torso_lift(), gripper: devices.gripper_state(), holding: devices.holding() };
     let obstacles = devices.obstacles();
@@ -160,7 +169,10 @@ mod tests {
         assert!(matches!(assign(&far, &sites(), &[]), Err(DemonstrationError::NoLandmark { step: 0, nearest_m }) if nearest_m > LANDMARK_REACH_M));
         let action = assign(&far, &sites(), &[(0, Landmark::PickStation)]).unwrap();
         assert_eq!(action.steps[0].landmark, Landmark::PickStation);
-        assert!((sites()[0].pose * action.steps[0].pose).translation.vector.metric_distance(&at(0.0, 1.0, 0.3).translation.vector) < 1e-9, "reassigning keeps the saved pose");
+        assert!(
+            (sites()[0].pose * action.steps[0].pose).translation.vector.metric_distance(&at(0.0, 1.0, 0.3).translation.vector) < 1e-9,
+            "reassigning keeps the saved pose"
+        );
     }
 
     #[test]

@@ -82,7 +82,9 @@ pub fn slots_centre(slots: &[Slot]) -> (f64, f64) {
 /// The slot at a placed object's grid offset from `slot`, among `slots`.
 pub fn slot_at<'a>(slots: &'a [Slot], slot: &Slot, (row, column, stack): (i8, i8, i8)) -> Option<&'a Slot> {
     let at = |a: u8, d: i8| i16::from(a) + i16::from(d);
-    slots.iter().find(|n| i16::from(n.row) == at(slot.row, row) && i16::from(n.column) == at(slot.column, column) && i16::from(n.stack) == at(slot.stack, stack))
+    slots
+        .iter()
+        .find(|n| i16::from(n.row) == at(slot.row, row) && i16::from(n.column) == at(slot.column, column) && i16::from(n.stack) == at(slot.stack, stack))
 }
 
 /// The perceived objects standing on the board (directly or stacked), in
@@ -104,7 +106,9 @@ pub fn seen_on_board(perception: &Perception, board: &Isometry3<f64>, product: &
 /// within a third of the footprint.
 pub fn seen_at<'a>(seen: &'a [Seen], slot: &Slot, product: &Product) -> Option<&'a Seen> {
     let reach = product.width_m.min(product.depth_m) / 3.0;
-    seen.iter().filter(|s| s.stack == slot.stack && (s.x - slot.x).hypot(s.y - slot.y) < reach).min_by(|a, b| (a.x - slot.x).hypot(a.y - slot.y).total_cmp(&(b.x - slot.x).hypot(b.y - slot.y)))
+    seen.iter()
+        .filter(|s| s.stack == slot.stack && (s.x - slot.x).hypot(s.y - slot.y) < reach)
+        .min_by(|a, b| (a.x - slot.x).hypot(a.y - slot.y).total_cmp(&(b.x - slot.x).hypot(b.y - slot.y)))
 }
 
 /// The first slot (in filling order) not yet filled.
@@ -134,7 +138,9 @@ pub struct PlaceContext<'a> {
 /// station, the shelf at the slot, or the perceived item at the slot's grid
 /// offset; `None` when that item is not on the shelf.
 pub fn landmark_pose(landmark: Landmark, slot: &Slot, context: &PlaceContext<'_>, frames: &LandmarkFrames) -> Option<Isometry3<f64>> {
-    let at = |x: f64, y: f64, z: f64, theta: f64| frames.board * Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta));
+    let at = |x: f64, y: f64, z: f64, theta: f64| {
+        frames.board * Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta))
+    };
     match landmark {
         Landmark::PickStation => Some(frames.pick_station),
         Landmark::Shelf => Some(at(slot.x, slot.y, slot.z, slot.theta)),

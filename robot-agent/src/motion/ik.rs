@@ -202,10 +202,7 @@ pub fn wrap(mut q: ArmJoints) -> ArmJoints {
 /// How close `q` is to its joint limits: the sum over the limited joints
 /// of the squared offset from mid-range, in half-ranges.
 pub fn limit_cost(q: &ArmJoints) -> f64 {
-    q.iter()
-        .zip(&FETCH_ARM)
-        .filter_map(|(v, j)| j.limits.map(|(lo, hi)| ((v - (lo + hi) / 2.0) / ((hi - lo) / 2.0)).powi(2)))
-        .sum()
+    q.iter().zip(&FETCH_ARM).filter_map(|(v, j)| j.limits.map(|(lo, hi)| ((v - (lo + hi) / 2.0) / ((hi - lo) / 2.0)).powi(2))).sum()
 }
 
 /// Continuous joints turned by whole turns to lie nearest `reference`.

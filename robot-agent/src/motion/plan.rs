@@ -54,7 +54,13 @@ const CARTESIAN_STEP_M: f64 = 0.02;
 /// Plans `poses` from `start`; Err(reason) when a pose has no IK solution
 /// or a path collides. The landmarks in `poses` come from perception; the
 /// occupancy the paths are checked against is the planning scene's.
-pub fn plan(start: &ArmStart, world: &PlanningWorld<'_>, ik: &mut IkSolver, poses: &[(Isometry3<f64>, GripperState)], product: &Product) -> Result<Plan, String> {
+pub fn plan(
+    start: &ArmStart,
+    world: &PlanningWorld<'_>,
+    ik: &mut IkSolver,
+    poses: &[(Isometry3<f64>, GripperState)],
+    product: &Product,
+) -> Result<Plan, String> {
     // A straight move can fail from one arm posture and work from another:
     // try the transits' other IK solutions before giving up.
     let mut first_error = None;
@@ -82,7 +88,14 @@ struct Planning {
     previous: Option<Isometry3<f64>>,
 }
 
-fn plan_variant(start: &ArmStart, world: &PlanningWorld<'_>, ik: &mut IkSolver, poses: &[(Isometry3<f64>, GripperState)], product: &Product, variant: usize) -> Result<Plan, String> {
+fn plan_variant(
+    start: &ArmStart,
+    world: &PlanningWorld<'_>,
+    ik: &mut IkSolver,
+    poses: &[(Isometry3<f64>, GripperState)],
+    product: &Product,
+    variant: usize,
+) -> Result<Plan, String> {
     if start.holding {
         return Err("the gripper already holds an item".into());
     }
@@ -116,7 +129,16 @@ impl Planning {
     /// The collision-checked joint waypoints from the current joints to
     /// pose `k`.
     #[allow(clippy::too_many_arguments)]
-    fn waypoints_to(&mut self, k: usize, pose: &Isometry3<f64>, ik: &mut IkSolver, inverse: &Isometry3<f64>, torso: f64, product: &Product, variant: usize) -> Result<Vec<ArmJoints>, String> {
+    fn waypoints_to(
+        &mut self,
+        k: usize,
+        pose: &Isometry3<f64>,
+        ik: &mut IkSolver,
+        inverse: &Isometry3<f64>,
+        torso: f64,
+        product: &Product,
+        variant: usize,
+    ) -> Result<Vec<ArmJoints>, String> {
         let targets: Vec<Isometry3<f64>> = match self.previous {
             Some(from) if (pose.translation.vector - from.translation.vector).norm() < CARTESIAN_MOVE_M => {
                 let n = ((pose.translation.vector - from.translation.vector).norm() / CARTESIAN_STEP_M).ceil().max(1.0) as usize;
@@ -174,7 +196,16 @@ impl Planning {
 /// straight to one of a few IK solutions (roomiest first, or the
 /// `variant`-th), or by way of the tucked ready pose.
 #[allow(clippy::too_many_arguments)]
-fn transit(ik: &mut IkSolver, world: &CollisionWorld<'_>, body: &ArmBody, held: Option<&Held>, torso: f64, q: &ArmJoints, target: &Isometry3<f64>, variant: usize) -> Result<Vec<ArmJoints>, String> {
+fn transit(
+    ik: &mut IkSolver,
+    world: &CollisionWorld<'_>,
+    body: &ArmBody,
+    held: Option<&Held>,
+    torso: f64,
+    q: &ArmJoints,
+    target: &Isometry3<f64>,
+    variant: usize,
+) -> Result<Vec<ArmJoints>, String> {
     let mut candidates = ik.solutions(target, q, 6).map_err(|e| e.to_string())?;
     // Variant k tries the k-th roomiest solution first.
     let k = variant % candidates.len();

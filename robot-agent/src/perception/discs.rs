@@ -128,7 +128,15 @@ pub(super) fn disc_mean_shift(tops: &[usize], mut seeds: Vec<(f64, f64)>, centre
 /// forward; the face's points (their mean depth per cell) lie on the
 /// circle, and each face cell near the disc's front gives its centre's
 /// depth. Discs whose front is hidden (behind another row) keep theirs.
-pub(super) fn discs_from_front_faces(mut seeds: Vec<(f64, f64)>, cells: &[usize], near: &[f32], face_n: &[u32], nu: usize, cell: f64, radius: f64) -> Vec<(f64, f64)> {
+pub(super) fn discs_from_front_faces(
+    mut seeds: Vec<(f64, f64)>,
+    cells: &[usize],
+    near: &[f32],
+    face_n: &[u32],
+    nu: usize,
+    cell: f64,
+    radius: f64,
+) -> Vec<(f64, f64)> {
     let before = seeds.clone();
     for (k, s) in seeds.iter_mut().enumerate() {
         let mut estimates: Vec<f64> = cells
@@ -143,7 +151,8 @@ pub(super) fn discs_from_front_faces(mut seeds: Vec<(f64, f64)>, cells: &[usize]
                 if du.abs() > radius * 0.6 || w > s.1 {
                     return None;
                 }
-                let nearest = before.iter().enumerate().min_by(|a, b| ((a.1 .0 - u).hypot(a.1 .1 - w)).total_cmp(&(b.1 .0 - u).hypot(b.1 .1 - w))).map(|(i, _)| i);
+                let nearest =
+                    before.iter().enumerate().min_by(|a, b| ((a.1 .0 - u).hypot(a.1 .1 - w)).total_cmp(&(b.1 .0 - u).hypot(b.1 .1 - w))).map(|(i, _)| i);
                 (nearest == Some(k)).then(|| w + (radius * radius - du * du).sqrt())
             })
             .collect();

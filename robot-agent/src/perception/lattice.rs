@@ -7,7 +7,16 @@ use super::height_map::cell_bounds;
 
 /// Initial centres of the objects in one cluster.
 #[allow(clippy::too_many_arguments)]
-pub(super) fn split_cluster(cells: &[usize], tops: &[usize], nu: usize, cell: f64, (fw, fd): (f64, f64), round: bool, footprint_cells: f64, (near, far): (&[f32], &[f32])) -> Vec<(f64, f64)> {
+pub(super) fn split_cluster(
+    cells: &[usize],
+    tops: &[usize],
+    nu: usize,
+    cell: f64,
+    (fw, fd): (f64, f64),
+    round: bool,
+    footprint_cells: f64,
+    (near, far): (&[f32], &[f32]),
+) -> Vec<(f64, f64)> {
     let centroid = |cs: &[usize]| {
         let n = cs.len() as f64;
         let (su, sw) = cs.iter().fold((0.0, 0.0), |(a, b), &c| (a + (c % nu) as f64, b + (c / nu) as f64));
@@ -26,6 +35,12 @@ pub(super) fn split_cluster(cells: &[usize], tops: &[usize], nu: usize, cell: f6
             return seeds;
         }
     }
+    box_lattice(cells, nu, cell, (fw, fd), footprint_cells, (near, far)).unwrap_or_else(|| vec![centroid(cells)])
+}
+
+/// A lattice of footprints over a cluster's cells, row by row; `None` when
+/// no lattice place is covered enough.
+fn box_lattice(cells: &[usize], nu: usize, cell: f64, (fw, fd): (f64, f64), footprint_cells: f64, (near, far): (&[f32], &[f32])) -> Option<Vec<(f64, f64)>> {
     // A lattice of footprints, row by row. Each row has its own extent, so
     // staggered rows keep their offset. Lines (rows of cells, or columns
     // within a row) count only when well filled, so a stray cell or a
@@ -77,11 +92,7 @@ pub(super) fn split_cluster(cells: &[usize], tops: &[usize], nu: usize, cell: f6
         }
     }
     let seeds: Vec<(f64, f64)> = centres.iter().zip(&covered).filter(|(_, n)| **n as f64 >= 0.3 * footprint_cells).map(|(c, _)| *c).collect();
-    if seeds.is_empty() {
-        vec![centroid(cells)]
-    } else {
-        seeds
-    }
+    (!seeds.is_empty()).then_some(seeds)
 }
 
 /// Centres (from the start of line 0) of items of `size` along a line of

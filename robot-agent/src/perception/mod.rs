@@ -138,7 +138,12 @@ pub struct Perception {
 /// found and used. `product`: what stands on the shelf (its footprint splits
 /// touching objects and its height counts stacks); without it the first
 /// object found sets the height and footprint.
-pub fn perceive(cloud: &OrganizedCloud, camera_in_base: Option<&Isometry3<f64>>, product: Option<&Product>, config: &PerceptionConfig) -> Result<Perception, PerceptionError> {
+pub fn perceive(
+    cloud: &OrganizedCloud,
+    camera_in_base: Option<&Isometry3<f64>>,
+    product: Option<&Product>,
+    config: &PerceptionConfig,
+) -> Result<Perception, PerceptionError> {
     if cloud.points.is_empty() {
         return Err(PerceptionError::EmptyCloud);
     }
@@ -174,7 +179,13 @@ pub fn perceive(cloud: &OrganizedCloud, camera_in_base: Option<&Isometry3<f64>>,
     if let Some(p) = product {
         let widest = surfaces.iter().map(|s| (s.width_m, s.depth_m)).fold((0.0f64, 0.0f64), |a, b| (a.0.max(b.0), a.1.max(b.1)));
         if p.width_m.min(p.depth_m) > widest.0.max(widest.1) || (p.width_m > widest.0 && p.depth_m > widest.0) {
-            return Err(PerceptionError::ProductTooLarge { name: p.name.clone(), width: p.width_m, depth: p.depth_m, surface_width: widest.0, surface_depth: widest.1 });
+            return Err(PerceptionError::ProductTooLarge {
+                name: p.name.clone(),
+                width: p.width_m,
+                depth: p.depth_m,
+                surface_width: widest.0,
+                surface_depth: widest.1,
+            });
         }
     }
     // 4–6. Objects per surface.

@@ -79,9 +79,10 @@ pub fn write(path: &Path, cloud: &OrganizedCloud, encoding: Encoding) -> Result<
         Encoding::Binary => DataKind::Binary,
         Encoding::BinaryCompressed => DataKind::BinaryCompressed,
     };
-    let mut writer: DynWriter<_> = WriterInit { width: cloud.width as u64, height: cloud.height as u64, viewpoint: Default::default(), data_kind, schema: Some(schema), version: None }
-        .create(path)
-        .map_err(format)?;
+    let mut writer: DynWriter<_> =
+        WriterInit { width: cloud.width as u64, height: cloud.height as u64, viewpoint: Default::default(), data_kind, schema: Some(schema), version: None }
+            .create(path)
+            .map_err(format)?;
     for p in &cloud.points {
         writer.push(&DynRecord(vec![Field::F32(vec![p[0]]), Field::F32(vec![p[1]]), Field::F32(vec![p[2]])])).map_err(format)?;
     }
@@ -95,7 +96,11 @@ mod tests {
     #[test]
     fn every_encoding_round_trips_an_organized_cloud_with_holes() {
         let dir = tempfile::tempdir().unwrap();
-        let cloud = OrganizedCloud { width: 3, height: 2, points: vec![[0.1, 0.2, 0.3], [f32::NAN; 3], [1.0, -2.0, 3.5], [0.0, 0.0, 0.0], [4.25, 5.5, -6.0], [1e-3, 2e-3, 3e-3]] };
+        let cloud = OrganizedCloud {
+            width: 3,
+            height: 2,
+            points: vec![[0.1, 0.2, 0.3], [f32::NAN; 3], [1.0, -2.0, 3.5], [0.0, 0.0, 0.0], [4.25, 5.5, -6.0], [1e-3, 2e-3, 3e-3]],
+        };
         for encoding in [Encoding::Ascii, Encoding::Binary, Encoding::BinaryCompressed] {
             let path = dir.path().join(format!("{encoding:?}.pcd"));
             write(&path, &cloud, encoding).unwrap();

@@ -63,12 +63,7 @@ pub(super) fn dominant_plane_frame(cloud: &OrganizedCloud) -> Result<Isometry3<f
     let camera_in_plane = plane_in_camera.inverse();
     // Turn x to face the board's front edge: the direction in which the
     // most plane points sit at the near end (a straight edge across it).
-    let on_plane: Vec<(f64, f64)> = valid
-        .iter()
-        .map(|p| camera_in_plane * Point3::from(*p))
-        .filter(|p| p.z.abs() < 0.01)
-        .map(|p| (p.x, p.y))
-        .collect();
+    let on_plane: Vec<(f64, f64)> = valid.iter().map(|p| camera_in_plane * Point3::from(*p)).filter(|p| p.z.abs() < 0.01).map(|p| (p.x, p.y)).collect();
     let yaw = front_edge_yaw(&on_plane);
     Ok(Isometry3::rotation(Vector3::z() * -yaw) * camera_in_plane)
 }

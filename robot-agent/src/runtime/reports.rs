@@ -29,7 +29,13 @@ pub struct DeliveryStats {
 /// doubling to 2 s) and everything behind it waits, so reports buffered
 /// during an outage are replayed in order once the coordinator is back.
 /// Each delivered report's (job, attempt, seq) goes to `delivered`.
-pub async fn deliver_reports(session: zenoh::Session, key: String, timeout: Duration, mut inbox: mpsc::UnboundedReceiver<JobReport>, delivered: mpsc::UnboundedSender<(JobId, u32, u32)>) -> DeliveryStats {
+pub async fn deliver_reports(
+    session: zenoh::Session,
+    key: String,
+    timeout: Duration,
+    mut inbox: mpsc::UnboundedReceiver<JobReport>,
+    delivered: mpsc::UnboundedSender<(JobId, u32, u32)>,
+) -> DeliveryStats {
     let mut queue: VecDeque<JobReport> = VecDeque::new();
     let mut stats = DeliveryStats::default();
     let mut backoff = Duration::from_millis(100);

@@ -132,7 +132,9 @@ impl SimulatedFetch {
         let centre = gripper * item.in_gripper;
         let bottom = centre.translation.vector - Vector3::new(0.0, 0.0, item.product.height_m / 2.0);
         let unit = &scene.unit;
-        let board = (0..unit.board_tops_m.len()).filter(|&b| unit.board_tops_m[b] <= bottom.z + 0.01).max_by(|a, b| unit.board_tops_m[*a].total_cmp(&unit.board_tops_m[*b]));
+        let board = (0..unit.board_tops_m.len())
+            .filter(|&b| unit.board_tops_m[b] <= bottom.z + 0.01)
+            .max_by(|a, b| unit.board_tops_m[*a].total_cmp(&unit.board_tops_m[*b]));
         let Some(board) = board else { return Err(DeviceError::Rejected("released below every board".into())) };
         let local = unit.shelf_frame(board).inverse() * centre;
         let (x, y) = (local.translation.x, local.translation.y);
@@ -159,7 +161,11 @@ impl SimulatedFetch {
             let o = scene.objects.remove(i);
             self.last_released = None;
             let frame = scene.unit.shelf_frame(o.board);
-            let centre = frame * Isometry3::from_parts(Translation3::new(o.x, o.y, o.z + o.product.height_m / 2.0), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), o.theta));
+            let centre = frame
+                * Isometry3::from_parts(
+                    Translation3::new(o.x, o.y, o.z + o.product.height_m / 2.0),
+                    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), o.theta),
+                );
             self.held = Some(HeldItem { product: o.product, in_gripper: gripper.inverse() * centre });
         }
     }

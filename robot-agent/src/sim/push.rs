@@ -19,7 +19,15 @@ pub fn separate(scene: &mut Scene, i: usize) {
     }
     for _ in 0..4 {
         let me = scene.objects[i].clone();
-        let Some(other) = scene.objects.iter().enumerate().find(|(j, o)| *j != i && o.board == me.board && o.stack == me.stack && footprints_overlap(&me, o)).map(|(_, o)| o.clone()) else { return };
+        let Some(other) = scene
+            .objects
+            .iter()
+            .enumerate()
+            .find(|(j, o)| *j != i && o.board == me.board && o.stack == me.stack && footprints_overlap(&me, o))
+            .map(|(_, o)| o.clone())
+        else {
+            return;
+        };
         let (dx, dy) = (me.x - other.x, me.y - other.y);
         let d = dx.hypot(dy).max(1e-9);
         let round = matches!(me.product.shape, Shape::Cylinder | Shape::Cone) && matches!(other.product.shape, Shape::Cylinder | Shape::Cone);
@@ -72,7 +80,12 @@ pub fn push_released(scene: &mut Scene, i: usize, body: &ArmBody, torso: f64, q:
             let mut moved = scene.objects[i].clone();
             moved.x = x0 + remaining.x * t;
             moved.y = y0 + remaining.y * t;
-            scene.objects.iter().enumerate().find(|(j, other)| *j != i && other.board == moved.board && other.stack == moved.stack && footprints_overlap(&moved, other)).map(|(_, o)| (o.x, o.y))
+            scene
+                .objects
+                .iter()
+                .enumerate()
+                .find(|(j, other)| *j != i && other.board == moved.board && other.stack == moved.stack && footprints_overlap(&moved, other))
+                .map(|(_, o)| (o.x, o.y))
         };
         let Some(_) = blocker(scene, 1.0) else {
             let o = &mut scene.objects[i];

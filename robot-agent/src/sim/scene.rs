@@ -116,7 +116,11 @@ impl Scene {
             let frame = u.shelf_frame(board);
             let centre = frame * Point3::new(u.width_m / 2.0, u.depth_m / 2.0, -u.board_thickness_m / 2.0);
             let half = [u.width_m / 2.0, u.depth_m / 2.0, u.board_thickness_m / 2.0].map(|v| v as f32);
-            solids.push(Solid { shape: SharedShape::cuboid(half[0], half[1], half[2]), pose: to_f32(&Isometry3::from_parts(Translation3::from(centre.coords), frame.rotation)), object: None });
+            solids.push(Solid {
+                shape: SharedShape::cuboid(half[0], half[1], half[2]),
+                pose: to_f32(&Isometry3::from_parts(Translation3::from(centre.coords), frame.rotation)),
+                object: None,
+            });
             if u.lip_m > 0.0 {
                 let lip = frame * Point3::new(u.width_m / 2.0, 0.005, u.lip_m / 2.0);
                 solids.push(Solid {
@@ -130,7 +134,10 @@ impl Scene {
             let (shape, local) = product_shape(&o.product);
             let frame = u.shelf_frame(o.board);
             let at = frame
-                * Isometry3::from_parts(Translation3::new(o.x, o.y, o.z + o.product.height_m / 2.0), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), o.theta));
+                * Isometry3::from_parts(
+                    Translation3::new(o.x, o.y, o.z + o.product.height_m / 2.0),
+                    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), o.theta),
+                );
             solids.push(Solid { shape, pose: to_f32(&at) * local, object: Some(i) });
         }
         solids
@@ -153,7 +160,13 @@ pub fn execution_scene(shelf: &ShelfGeometry) -> Scene {
 /// back row first) of `product` on board 0 of a unit sized by `shelf`,
 /// each placed with the small errors of a real placement (±1.5 mm, ±1°)
 /// drawn from `seed`.
-pub fn arrangement_scene(product: &Product, goal: &Arrangement, shelf: &ShelfGeometry, count: usize, seed: u64) -> Result<Scene, protocol::arrangement::LayoutError> {
+pub fn arrangement_scene(
+    product: &Product,
+    goal: &Arrangement,
+    shelf: &ShelfGeometry,
+    count: usize,
+    seed: u64,
+) -> Result<Scene, protocol::arrangement::LayoutError> {
     let slots = goal.slots(product, shelf)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     // A second board above, far enough for the head camera to see the tops

@@ -197,10 +197,8 @@ async fn the_dashboard_shows_the_fleet_runs_a_job_and_teaches_a_program() {
     within(10, "teach page", client.goto(&format!("{base}/#teach"))).await.unwrap();
     until(&client, 10, "robots to teach on", "document.querySelectorAll('#teach-robot option').length === 3").await;
     until(&client, 10, "products", "document.querySelectorAll('#teach-product option').length >= 5").await;
-    let soda = client
-        .execute("return [...document.querySelectorAll('#teach-product option')].find(o => o.textContent === 'soda can').value;", vec![])
-        .await
-        .unwrap();
+    let soda =
+        client.execute("return [...document.querySelectorAll('#teach-product option')].find(o => o.textContent === 'soda can').value;", vec![]).await.unwrap();
     find(&client, "#teach-product").await.select_by_value(soda.as_str().unwrap()).await.unwrap();
     find(&client, "#teach-start").await.click().await.unwrap();
     until(&client, 15, "session open", "document.getElementById('teach-work').dataset.steps === '0'").await;

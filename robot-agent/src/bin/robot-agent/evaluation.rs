@@ -118,7 +118,15 @@ pub fn run(command: EvalCmd) -> anyhow::Result<()> {
             let (_, frame) = perception_bench::task_frame(task, count, seed);
             let cloud = if base_frame { frame.cloud.transformed(&frame.camera_in_base) } else { frame.cloud };
             robot_agent::perception::pcd::write(&out, &cloud, encoding)?;
-            eprintln!("task {} ({} of {total} items of {}): {} points, {} valid, written to {}", task.id, count, task.product.name, cloud.points.len(), cloud.valid_count(), out.display());
+            eprintln!(
+                "task {} ({} of {total} items of {}): {} points, {} valid, written to {}",
+                task.id,
+                count,
+                task.product.name,
+                cloud.points.len(),
+                cloud.valid_count(),
+                out.display()
+            );
             Ok(())
         }
         EvalCmd::BenchPerception { seed, repeats, json } => {

@@ -65,33 +65,18 @@ fn main() -> std::process::ExitCode {
 
 async fn run() -> anyhow::Result<()> {
     // Logs go to stderr: stdout carries the commands' JSON.
-    tracing_subscriber::fmt().with_writer(std::io::stderr).with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,zenoh=warn".into())).init();
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,zenoh=warn".into()))
+        .init();
     match Cli::parse().command {
         Cmd::Run { robot, store, connect, sim, seconds_per_item, state_period_ms } => {
             anyhow::ensure!(sim, "only the simulated robot is available in this build: pass --sim");
-            #[cfg(not(feature = "sim"))]
-            anyhow::bail!("this build has no simulator (built without the `sim` feature) and no other driver");
             anyhow::ensure!(seconds_per_item.is_finite() && (0.0..=600.0).contains(&seconds_per_item), "--seconds-per-item must be between 0 and 600");
             anyhow::ensure!((10..=60_000).contains(&state_period_ms), "--state-period-ms must be between 10 and 60000");
             let mut config = AgentConfig::new(robot.parse().context("--robot")?, store.parse().context("--store")?, connect);
             config.state_period = Duration::from_millis(state_period_ms);
-            // Perceives its simulated shelves and places with the arm.
-            #[cfg(feature = "sim")]
-            let robot = robot_agent::sim::SimulatedRobot::new(Duration::from_secs_f64(seconds_per_item), robot_agent::sim::SimWorld::new(), 1);
-            #[cfg(feature = "sim")]
-            let summary = robot_agent::run(config, robot, async {
-                let _ = tokio::signal::ctrl_c().await;
-            })
-            .await?;
-            #[cfg(feature = "sim")]
-            println!("{}", serde_json::json!({
-                "jobs_completed": summary.jobs_completed,
-                "jobs_failed": summary.jobs_failed,
-                "jobs_cancelled": summary.jobs_cancelled,
-                "items_placed": summary.items_placed,
-                "rejected_commands": summary.rejected_commands,
-            }));
-            Ok(())
+            run_simulated(config, Duration::from_secs_f64(seconds_per_item)).await
         }
         Cmd::Perceive { file, product, base_frame, json } => {
             let cloud = robot_agent::perception::pcd::read(&file)?;
@@ -124,4 +109,31 @@ async fn run() -> anyhow::Result<()> {
         #[cfg(feature = "sim")]
         Cmd::Evaluation(command) => evaluation::run(command),
     }
+}
+
+/// Runs the agent on the simulator's devices: it perceives its simulated
+/// shelves and places with the arm.
+#[cfg(feature = "sim")]
+async fn run_simulated(config: AgentConfig, per_item: Duration) -> anyhow::Result<()> {
+    let robot = robot_agent::sim::SimulatedRobot::new(per_item, robot_agent::sim::SimWorld::new(), 1);
+    let summary = robot_agent::run(config, robot, async {
+        let _ = tokio::signal::ctrl_c().await;
+    })
+    .await?;
+    println!(
+        "{}",
+        serde_json::json!({
+            "jobs_completed": summary.jobs_completed,
+            "jobs_failed": summary.jobs_failed,
+            "jobs_cancelled": summary.jobs_cancelled,
+            "items_placed": summary.items_placed,
+            "rejected_commands": summary.rejected_commands,
+        })
+    );
+    Ok(())
+}
+
+#[cfg(not(feature = "sim"))]
+async fn run_simulated(_config: AgentConfig, _per_item: Duration) -> anyhow::Result<()> {
+    anyhow::bail!("this build has no simulator (built without the `sim` feature) and no other driver")
 }

@@ -1,0 +1,176 @@
+//! The robot process of the benchmark: many lightweight robots that
+//! publish state and take jobs, timing each assignment's arrival.
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use protocol::keys::{Channel, RobotKey};
+use protocol::messages::coordinator_to_robot::Command;
+use protocol::messages::robot_to_coordinator::{JobEvent, JobReport, RobotMessage};
+use protocol::*;
+
+use super::{AgentLoadReport, BENCH_STORE, PING, PONG, STOP};
+use crate::error::CoordinatorError;
+
+struct BenchRobot {
+    id: RobotId,
+    state: zenoh::pubsub::Publisher<'static>,
+    event_key: String,
+    seq: u64,
+    busy: Option<(JobId, u32)>,
+}
+
+/// An assignment as a robot received it: which robot, the latency (µs), the
+/// job and its attempt.
+type Received = (usize, u64, JobId, u32);
+
+/// The robots of the process and what they listen on.
+struct LoadFleet {
+    store: StoreId,
+    sessions: Vec<zenoh::Session>,
+    robots: Vec<BenchRobot>,
+    // Held for the robots' lifetime.
+    _tokens: Vec<zenoh::liveliness::LivelinessToken>,
+    _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    _echo: zenoh::pubsub::Subscriber<()>,
+    stop: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    assignments: tokio::sync::mpsc::UnboundedReceiver<Received>,
+}
+
+impl LoadFleet {
+    /// `robots` robots over `sessions` Zenoh sessions, each with its
+    /// liveliness token, state publisher and command subscriber; an echo
+    /// for the raw round trip.
+    async fn open(endpoints: &[String], robots: usize, sessions: usize) -> Result<Self, CoordinatorError> {
+        let store = StoreId::new(BENCH_STORE).expect("valid id");
+        let mut opened = Vec::new();
+        for _ in 0..sessions.max(1) {
+            opened.push(fleet_link::open_client(endpoints).await?);
+        }
+        let echo_session = opened[0].clone();
+        let echo = opened[0]
+            .declare_subscriber(PING)
+            .callback(move |sample| {
+                let s = echo_session.clone();
+                let payload = sample.payload().to_bytes().into_owned();
+                tokio::spawn(async move {
+                    let _ = s.put(PONG, payload).await;
+                });
+            })
+            .await?;
+        let stop = opened[0].declare_subscriber(STOP).await?;
+        let (assign_tx, assignments) = tokio::sync::mpsc::unbounded_channel::<Received>();
+        let (mut fleet, mut tokens, mut subscribers) = (Vec::with_capacity(robots), Vec::with_capacity(robots), Vec::with_capacity(robots));
+        for i in 0..robots {
+            let session = &opened[i % opened.len()];
+            let id = RobotId::new(format!("bench-{i:05}")).expect("valid id");
+            let key = |c| RobotKey::new(&store, &id, c).to_string();
+            tokens.push(session.liveliness().declare_token(key(Channel::Alive)).await?);
+            let tx = assign_tx.clone();
+            let on_command = move |sample: zenoh::sample::Sample| {
+                let received = now_us();
+                if let Ok(Command::Assign { job, attempt, assigned_at_us }) = wire::decode_valid::<Command>(&sample.payload().to_bytes()) {
+                    let _ = tx.send((i, received.saturating_sub(assigned_at_us), job.id, attempt));
+                }
+            };
+            subscribers.push(session.declare_subscriber(key(Channel::Command)).callback(on_command).await?);
+            let state = session.declare_publisher(key(Channel::State)).await?;
+            let event_key = key(Channel::Event);
+            fleet.push(BenchRobot { id, state, event_key, seq: 0, busy: None });
+        }
+        Ok(LoadFleet { store, sessions: opened, robots: fleet, _tokens: tokens, _subscribers: subscribers, _echo: echo, stop, assignments })
+    }
+
+    /// One state message from every robot; returns how many were sent.
+    async fn publish_states(&mut self) -> u64 {
+        let mut sent = 0;
+        for robot in self.robots.iter_mut() {
+            robot.seq += 1;
+            let state = RobotState {
+                robot: robot.id.clone(),
+                store: self.store.clone(),
+                status: if robot.busy.is_some() { RobotStatus::Working } else { RobotStatus::Idle },
+                battery: 0.9,
+                current_job: robot.busy.clone(),
+                progress: Progress::default(),
+                seq: robot.seq,
+                at_ms: now_ms(),
+                aisle: 1,
+                capabilities: Capabilities::fetch(),
+            };
+            if robot.state.put(wire::encode(&RobotMessage::State(state))).await.is_ok() {
+                sent += 1;
+            }
+        }
+        sent
+    }
+
+    /// Robot `i` works on `job`: reports Started and Completed as
+    /// acknowledged queries, then tells `finished`.
+    fn work(
+        &mut self,
+        i: usize,
+        job: JobId,
+        attempt: u32,
+        done: &Arc<AtomicU64>,
+        finished: &tokio::sync::mpsc::UnboundedSender<usize>,
+    ) -> tokio::task::JoinHandle<()> {
+        let robot = &mut self.robots[i];
+        robot.busy = Some((job.clone(), attempt));
+        let session = self.sessions[i % self.sessions.len()].clone();
+        let (key, id, done, finished) = (robot.event_key.clone(), robot.id.clone(), done.clone(), finished.clone());
+        tokio::spawn(async move {
+            for (seq, event) in [(1, JobEvent::Started { total: 3 }), (2, JobEvent::Completed { placed: 3 })] {
+                let report = RobotMessage::Job(JobReport { robot: id.clone(), job: job.clone(), attempt, seq, event });
+                if let Ok(replies) = session.get(&key).payload(wire::encode(&report)).timeout(Duration::from_secs(5)).await {
+                    let _ = replies.recv_async().await;
+                }
+            }
+            done.fetch_add(1, Ordering::Relaxed);
+            let _ = finished.send(i);
+        })
+    }
+}
+
+/// The robot process of the benchmark: `robots` lightweight robots over
+/// `sessions` Zenoh sessions, state at `rate_hz` until the benchmark says
+/// stop (or `seconds` × 3 + 120 s at the most).
+pub async fn run_agents(endpoints: Vec<String>, robots: usize, rate_hz: f64, seconds: f64, sessions: usize) -> Result<AgentLoadReport, CoordinatorError> {
+    let mut fleet = LoadFleet::open(&endpoints, robots, sessions).await?;
+    let latencies = Arc::new(Mutex::new(Vec::new()));
+    let done = Arc::new(AtomicU64::new(0));
+    let (finished_tx, mut finished_rx) = tokio::sync::mpsc::unbounded_channel::<usize>();
+    let mut ticker = tokio::time::interval(Duration::from_secs_f64(1.0 / rate_hz));
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+    let start = Instant::now();
+    let mut sent = 0u64;
+    let mut in_flight: HashMap<usize, tokio::task::JoinHandle<()>> = HashMap::new();
+    let limit = Duration::from_secs_f64(seconds * 3.0 + 120.0);
+    while start.elapsed() < limit {
+        tokio::select! {
+            _ = fleet.stop.recv_async() => break,
+            _ = ticker.tick() => sent += fleet.publish_states().await,
+            Some((i, latency, job, attempt)) = fleet.assignments.recv() => {
+                latencies.lock().unwrap_or_else(|p| p.into_inner()).push(latency);
+                in_flight.insert(i, fleet.work(i, job, attempt, &done, &finished_tx));
+            }
+            Some(i) = finished_rx.recv() => {
+                fleet.robots[i].busy = None;
+                in_flight.remove(&i);
+            }
+        }
+    }
+    let publish_s = start.elapsed().as_secs_f64();
+    for (_, task) in in_flight {
+        let _ = tokio::time::timeout(Duration::from_secs(5), task).await;
+    }
+    let sessions = std::mem::take(&mut fleet.sessions);
+    drop(fleet);
+    for s in sessions {
+        let _ = s.close().await;
+    }
+    let dispatch_us = std::mem::take(&mut *latencies.lock().unwrap_or_else(|p| p.into_inner()));
+    Ok(AgentLoadReport { state_sent: sent, publish_s, dispatch_us, jobs_done: done.load(Ordering::Relaxed) })
+}

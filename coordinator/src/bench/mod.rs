@@ -1,0 +1,196 @@
+//! `coordinator bench-fleet`: many lightweight simulated robots against one
+//! coordinator over loopback Zenoh.
+//!
+//! The coordinator runs in this process; the robots run in a child process
+//! (`coordinator bench-agents`, spread over a few Zenoh client sessions).
+//! Each robot declares its liveliness token, publishes its state at the
+//! given rate and takes jobs: on an assignment it records the latency from
+//! the coordinator's decision (`assigned_at_us`, same clock) to its arrival,
+//! then reports `Started` and `Completed` as acknowledged queries. The
+//! benchmark also measures the raw Zenoh put → subscriber → put round trip
+//! between the two processes, so every run shows our overhead as a ratio.
+
+mod load;
+mod measure;
+
+use std::time::Duration;
+
+use protocol::messages::client_to_coordinator::Request;
+use protocol::*;
+use serde::{Deserialize, Serialize};
+
+pub use load::run_agents;
+
+use crate::config::CoordinatorConfig;
+use crate::error::CoordinatorError;
+use crate::fleet::Metrics;
+
+pub(crate) const PING: &str = "shelf/bench/ping";
+pub(crate) const PONG: &str = "shelf/bench/pong";
+pub(crate) const STOP: &str = "shelf/bench/stop";
+pub(crate) const BENCH_STORE: &str = "bench-store";
+
+#[derive(Debug, Clone)]
+pub struct FleetBenchOptions {
+    pub robots: usize,
+    pub rate_hz: f64,
+    pub seconds: f64,
+    /// Jobs submitted per second during the run.
+    pub jobs_per_s: f64,
+    /// Zenoh sessions the robots share in the child process.
+    pub sessions: usize,
+    /// Serve HTTP and follow the event stream as one dashboard would.
+    pub dashboard: bool,
+}
+
+/// The benchmark's result line.
+#[derive(Debug, Clone, Serialize)]
+pub struct FleetBenchReport {
+    pub robots: usize,
+    pub rate_hz: f64,
+    pub seconds: f64,
+    pub state_msgs_per_s: f64,
+    pub state_sent: u64,
+    pub state_received: u64,
+    pub dropped: u64,
+    pub dispatch_ms_p50: f64,
+    pub dispatch_ms_p99: f64,
+    pub dispatches: usize,
+    pub jobs_submitted: usize,
+    pub jobs_completed: usize,
+    pub coordinator_rss_mib: f64,
+    pub raw_zenoh_rtt_ms_p50: f64,
+    pub raw_zenoh_one_way_ms_p50: f64,
+    /// dispatch p50 over the raw one-way time.
+    pub dispatch_overhead_ratio: f64,
+    /// The dashboard's event stream during the window: `fleet` events and
+    /// bytes per second one browser receives.
+    pub sse_events_per_s: f64,
+    pub sse_kib_per_s: f64,
+    /// `GET /api/robots` (every robot, as the fleet page loads it).
+    pub http_robots_ms_p50: f64,
+}
+
+/// What the robot process reports when it ends (one JSON line).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct AgentLoadReport {
+    pub state_sent: u64,
+    /// How long the robots published, seconds.
+    pub publish_s: f64,
+    /// Assignment latencies, microseconds.
+    pub dispatch_us: Vec<u64>,
+    pub jobs_done: u64,
+}
+
+pub(crate) fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((sorted.len() - 1) as f64 * q).round() as usize;
+    sorted[i]
+}
+
+fn rss_mib() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("VmRSS:")).and_then(|l| l.split_whitespace().nth(1)).and_then(|kb| kb.parse::<f64>().ok()))
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+/// The program the benchmark's jobs run: cereal boxes in a spaced row.
+/// The benchmark's robots are load generators that report items without
+/// moving an arm, so its one action is a bare pick at the station and a
+/// release at the slot (no demonstrated offsets); the coordinator stores
+/// and dispatches it like any program.
+pub fn bench_program() -> protocol::ShelfProgram {
+    use protocol::*;
+    let step = |landmark, gripper| ActionStep { landmark, pose: nalgebra::Isometry3::identity(), gripper };
+    ShelfProgram {
+        id: ProgramId::new("cereal-boxes").expect("a valid id"),
+        version: 1,
+        product: Product::new("cereal box", Shape::Box, 0.19, 0.07, 0.28).expect("a valid product"),
+        goal: Arrangement { rows: Rows::Count(1), columns: 3, column_gap: Gap(0.01), label: LabelOrientation::Front, ..Arrangement::default() },
+        actions: vec![Action {
+            name: "place from the front".into(),
+            primitives: vec![Primitive::Pick, Primitive::PlaceFront],
+            steps: vec![step(Landmark::PickStation, GripperState::Closed), step(Landmark::Shelf, GripperState::Open)],
+        }],
+        provenance: Provenance {
+            robot: RobotId::new("bench").expect("a valid id"),
+            store: StoreId::new(BENCH_STORE).expect("a valid id"),
+            taught_at_ms: 0,
+            parent_version: None,
+        },
+    }
+}
+
+/// Runs the benchmark: coordinator here, robots in `agent_exe` (this
+/// binary's `bench-agents`).
+pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf) -> Result<FleetBenchReport, CoordinatorError> {
+    let data = std::env::temp_dir().join(format!("shelf-bench-{}-{}", std::process::id(), now_ms()));
+    let config = CoordinatorConfig {
+        data_dir: data.clone(),
+        listen: vec!["tcp/127.0.0.1:0".into()],
+        dispatch_period_ms: 20,
+        http: options.dashboard.then(|| "127.0.0.1:0".into()),
+        ..CoordinatorConfig::default()
+    };
+    let coordinator = crate::server::start(config).await?;
+    let http = coordinator.http_addr;
+    let op = fleet_link::open_client(&coordinator.endpoints).await?;
+    let program = bench_program();
+    fleet_link::request::<ProgramRef>(&op, &Request::UploadProgram(program.clone()), Duration::from_secs(5)).await?;
+    let child = measure::spawn_load(&agent_exe, &coordinator.endpoints[0], &options)?;
+    measure::wait_online(&op, options.robots).await?;
+    let rtts = measure::raw_round_trips(&op, 500).await?;
+    // The measured window: state flowing, jobs submitted at a steady rate,
+    // one dashboard following the event stream.
+    let window = Duration::from_secs_f64(options.seconds);
+    let sse = http.map(|http| tokio::spawn(measure::follow_events(http, window)));
+    let submitted = measure::submit_steadily(&op, &program, options.jobs_per_s, window).await?;
+    let (sse_events, sse_bytes) = match sse {
+        Some(task) => task.await.unwrap_or((0, 0)),
+        None => (0, 0),
+    };
+    let robots_ms = match http {
+        Some(http) => measure::time_gets(http, "/api/robots", 20).await?,
+        None => Vec::new(),
+    };
+    // Let assigned jobs finish, then stop the robots.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    op.put(STOP, vec![1]).await?;
+    let load = measure::load_report(child).await?;
+    // States still in flight when the robots stopped.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    // Only the bench robots publish state: every message counts.
+    let received = Metrics::get(&coordinator.metrics.state_messages);
+    let rss = rss_mib();
+    let mut dispatch: Vec<f64> = load.dispatch_us.iter().map(|&us| us as f64 / 1000.0).collect();
+    dispatch.sort_by(f64::total_cmp);
+    let _ = op.close().await;
+    coordinator.shutdown().await?;
+    let _ = std::fs::remove_dir_all(&data);
+    let rtt = percentile(&rtts, 0.5);
+    let p50 = percentile(&dispatch, 0.5);
+    Ok(FleetBenchReport {
+        robots: options.robots,
+        rate_hz: options.rate_hz,
+        seconds: options.seconds,
+        state_msgs_per_s: received as f64 / load.publish_s.max(1e-9),
+        state_sent: load.state_sent,
+        state_received: received,
+        dropped: load.state_sent.saturating_sub(received),
+        dispatch_ms_p50: p50,
+        dispatch_ms_p99: percentile(&dispatch, 0.99),
+        dispatches: dispatch.len(),
+        jobs_submitted: submitted,
+        jobs_completed: load.jobs_done as usize,
+        coordinator_rss_mib: (rss * 10.0).round() / 10.0,
+        raw_zenoh_rtt_ms_p50: rtt,
+        raw_zenoh_one_way_ms_p50: rtt / 2.0,
+        dispatch_overhead_ratio: p50 / (rtt / 2.0),
+        sse_events_per_s: sse_events as f64 / options.seconds,
+        sse_kib_per_s: sse_bytes as f64 / 1024.0 / options.seconds,
+        http_robots_ms_p50: percentile(&robots_ms, 0.5),
+    })
+}
