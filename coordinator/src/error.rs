@@ -6,8 +6,8 @@ use thiserror::Error;
 pub enum CoordinatorError {
     #[error("configuration: {0}")]
     Config(String),
-    #[error("store: {0}")]
-    Store(#[from] skill_store::StoreError),
+    #[error("storage: {0}")]
+    Storage(#[from] skill_store::StorageError),
     #[error("zenoh: {0}")]
     Zenoh(String),
     #[error(transparent)]

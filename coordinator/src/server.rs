@@ -10,7 +10,7 @@ use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::{ErrorKind, Reply};
 use protocol::messages::robot_to_coordinator::RobotMessage;
 use protocol::{now_ms, wire};
-use skill_store::{SledStore, Store};
+use skill_store::{SledStorage, Storage};
 use tokio::sync::oneshot;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
@@ -53,7 +53,7 @@ impl CoordinatorHandle {
 pub async fn start(mut config: CoordinatorConfig) -> Result<CoordinatorHandle, CoordinatorError> {
     config.check()?;
     config.resolve_free_ports()?;
-    let store: Arc<dyn Store> = Arc::new(SledStore::open(&config.data_dir)?);
+    let store: Arc<dyn Storage> = Arc::new(SledStorage::open(&config.data_dir)?);
     let metrics = Arc::new(Metrics::default());
     let session = zenoh::open(config.zenoh_config()?).await?;
     let (stop, stopped) = oneshot::channel();
@@ -116,7 +116,7 @@ struct Server {
 
 async fn serve(
     session: zenoh::Session,
-    store: Arc<dyn Store>,
+    store: Arc<dyn Storage>,
     config: CoordinatorConfig,
     metrics: Arc<Metrics>,
     mut http_calls: tokio::sync::mpsc::Receiver<ApiCall>,

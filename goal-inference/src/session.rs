@@ -84,10 +84,6 @@ impl TeachingSession {
         &self.placements
     }
 
-    pub fn is_confirmed(&self) -> bool {
-        self.confirmed.is_some()
-    }
-
     fn max_stacks(&self) -> u8 {
         ((self.shelf.clearance_m / self.product.height_m).floor() as u8).clamp(1, MAX_STACKS)
     }

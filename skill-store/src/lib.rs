@@ -1,28 +1,29 @@
 //! Persistence for the coordinator: shelf programs (every version kept),
 //! restocking jobs with their state history, and robot records.
 //!
-//! The [`Store`] trait has two backends with the same behaviour, checked by
-//! the same tests: [`MemoryStore`] for tests and tools, and [`SledStore`], a
+//! The [`Storage`] trait (not "store": a store here is a retail store) has two
+//! backends with the same behaviour, checked by
+//! the same tests: [`MemoryStorage`] for tests and tools, and [`SledStorage`], a
 //! sled database in a folder, for the coordinator. Writes of programs and
 //! jobs are flushed to disk before they return, so anything the coordinator
 //! acknowledges survives a crash.
 //!
 //! Layout:
-//! - [`Store`] and [`StoreError`]: the interface and its errors.
+//! - [`Storage`] and [`StorageError`]: the interface and its errors.
 //! - [`memory`]: the in-memory backend.
 //! - [`sled_store`]: the sled backend and its on-disk format.
 
 mod memory;
 mod sled_store;
 
-pub use memory::MemoryStore;
-pub use sled_store::{SledStore, STORE_FORMAT};
+pub use memory::MemoryStorage;
+pub use sled_store::{SledStorage, STORE_FORMAT};
 
 use protocol::{JobId, JobRecord, ProgramId, RobotId, RobotState, ShelfProgram};
 use thiserror::Error;
 
 #[derive(Debug, Error)]
-pub enum StoreError {
+pub enum StorageError {
     #[error("cannot open the store at {path}: {reason}")]
     Open { path: String, reason: String },
     #[error("{path} holds a database that is not a shelf-fleet store ({found})")]
@@ -39,17 +40,17 @@ pub enum StoreError {
     Invalid(#[from] protocol::ValidationError),
 }
 
-impl From<sled::Error> for StoreError {
+impl From<sled::Error> for StorageError {
     fn from(e: sled::Error) -> Self {
-        StoreError::Io(e.to_string())
+        StorageError::Io(e.to_string())
     }
 }
 
-pub type Result<T> = std::result::Result<T, StoreError>;
+pub type Result<T> = std::result::Result<T, StorageError>;
 
 /// What the coordinator persists. Every method is safe to call from several
 /// threads; each write is atomic per record.
-pub trait Store: Send + Sync + 'static {
+pub trait Storage: Send + Sync + 'static {
     /// Stores a new program version. Versions start at 1 and grow by one;
     /// an existing version is never overwritten.
     fn put_program(&self, program: &ShelfProgram) -> Result<()>;
@@ -84,8 +85,8 @@ pub trait Store: Send + Sync + 'static {
 pub(crate) fn check_next_version(id: &ProgramId, latest: Option<u32>, version: u32) -> Result<()> {
     let expected = latest.map_or(1, |v| v + 1);
     match latest {
-        Some(v) if version <= v => Err(StoreError::VersionExists { id: id.clone(), version }),
-        _ if version != expected => Err(StoreError::VersionGap { id: id.clone(), expected, got: version }),
+        Some(v) if version <= v => Err(StorageError::VersionExists { id: id.clone(), version }),
+        _ if version != expected => Err(StorageError::VersionGap { id: id.clone(), expected, got: version }),
         _ => Ok(()),
     }
 }

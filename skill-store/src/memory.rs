@@ -6,7 +6,7 @@ use std::sync::Mutex;
 
 use protocol::{JobId, JobRecord, ProgramId, RobotId, RobotState, ShelfProgram, Validate};
 
-use crate::{check_next_version, Result, Store};
+use crate::{check_next_version, Result, Storage};
 
 #[derive(Default)]
 struct Tables {
@@ -17,12 +17,12 @@ struct Tables {
 
 /// Keeps everything in process memory; lost on exit.
 #[derive(Default)]
-pub struct MemoryStore {
+pub struct MemoryStorage {
     tables: Mutex<Tables>,
     job_counter: AtomicU64,
 }
 
-impl MemoryStore {
+impl MemoryStorage {
     pub fn new() -> Self {
         Self::default()
     }
@@ -33,7 +33,7 @@ impl MemoryStore {
     }
 }
 
-impl Store for MemoryStore {
+impl Storage for MemoryStorage {
     fn put_program(&self, program: &ShelfProgram) -> Result<()> {
         program.validate()?;
         let mut tables = self.tables();

@@ -14,14 +14,14 @@ use protocol::{JobId, JobRecord, ProgramId, RobotId, RobotState, ShelfProgram, V
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
-use crate::{check_next_version, Result, Store, StoreError};
+use crate::{check_next_version, Result, Storage, StorageError};
 
 /// Written into every store; a database without it is foreign.
 pub const STORE_FORMAT: &str = "shelf-fleet-store/1";
 const RECORD_VERSION: u8 = 1;
 
 /// A sled database in one folder.
-pub struct SledStore {
+pub struct SledStorage {
     db: sled::Db,
     programs: sled::Tree,
     jobs: sled::Tree,
@@ -31,7 +31,7 @@ pub struct SledStore {
     program_lock: std::sync::Mutex<()>,
 }
 
-impl SledStore {
+impl SledStorage {
     /// Opens (or creates) the store in `dir`. A folder holding a corrupt
     /// database, or a sled database of some other program, is an error that
     /// says so; nothing in it is changed.
@@ -39,30 +39,30 @@ impl SledStore {
         let dir = dir.as_ref();
         let path = dir.display().to_string();
         if dir.exists() && !dir.is_dir() {
-            return Err(StoreError::Open { path, reason: "not a folder".into() });
+            return Err(StorageError::Open { path, reason: "not a folder".into() });
         }
         // sled panics on some corrupt files instead of returning an error;
         // contain it so the caller sees a clear message.
         let db = std::panic::catch_unwind(|| sled::Config::new().path(dir).open())
-            .map_err(|_| StoreError::Open { path: path.clone(), reason: "the database files are corrupt".into() })?
-            .map_err(|e| StoreError::Open { path: path.clone(), reason: e.to_string() })?;
+            .map_err(|_| StorageError::Open { path: path.clone(), reason: "the database files are corrupt".into() })?
+            .map_err(|e| StorageError::Open { path: path.clone(), reason: e.to_string() })?;
         let meta = db.open_tree("meta")?;
         match meta.get("format")? {
             Some(found) if found.as_ref() == STORE_FORMAT.as_bytes() => {}
             Some(found) => {
-                return Err(StoreError::Foreign { path, found: format!("format {:?}", String::from_utf8_lossy(&found)) });
+                return Err(StorageError::Foreign { path, found: format!("format {:?}", String::from_utf8_lossy(&found)) });
             }
             None => {
                 let names: Vec<String> =
                     db.tree_names().into_iter().map(|n| String::from_utf8_lossy(&n).into_owned()).filter(|n| n != "__sled__default" && n != "meta").collect();
                 if !db.is_empty() || !names.is_empty() {
-                    return Err(StoreError::Foreign { path, found: format!("no format marker; trees {names:?}") });
+                    return Err(StorageError::Foreign { path, found: format!("no format marker; trees {names:?}") });
                 }
                 meta.insert("format", STORE_FORMAT.as_bytes())?;
                 db.flush()?;
             }
         }
-        Ok(SledStore {
+        Ok(SledStorage {
             programs: db.open_tree("programs")?,
             jobs: db.open_tree("jobs")?,
             robots: db.open_tree("robots")?,
@@ -99,7 +99,7 @@ impl SledStore {
             self.corrupt.fetch_add(1, Ordering::Relaxed);
             let key = String::from_utf8_lossy(key).into_owned();
             tracing::warn!(tree, key, reason, "corrupt record");
-            StoreError::Corrupt { tree, key, reason }
+            StorageError::Corrupt { tree, key, reason }
         })
     }
 
@@ -136,7 +136,7 @@ fn encode<T: Serialize>(value: &T) -> Vec<u8> {
     postcard::to_extend(value, vec![RECORD_VERSION]).expect("records serialize")
 }
 
-impl Store for SledStore {
+impl Storage for SledStorage {
     fn put_program(&self, program: &ShelfProgram) -> Result<()> {
         program.validate()?;
         let _guard = self.program_lock.lock().unwrap_or_else(|p| p.into_inner());
@@ -228,7 +228,7 @@ impl Store for SledStore {
 }
 
 #[cfg(test)]
-impl SledStore {
+impl SledStorage {
     /// Writes raw bytes under a job key, to test corrupt-record handling.
     pub(crate) fn put_raw_job(&self, key: &str, value: &[u8]) {
         self.jobs.insert(key.as_bytes(), value).unwrap();
@@ -242,12 +242,12 @@ mod tests {
     #[test]
     fn corrupt_records_are_skipped_counted_and_reported() {
         let dir = tempfile::tempdir().unwrap();
-        let store = SledStore::open(dir.path()).unwrap();
+        let store = SledStorage::open(dir.path()).unwrap();
         store.put_raw_job("job-bad", b"\x01\xff\xff\xff");
         store.put_raw_job("job-old", b"\x07abc");
         assert!(store.jobs().unwrap().is_empty());
         assert_eq!(store.corrupt_records(), 2);
         let err = store.job(&JobId::new("job-bad").unwrap()).unwrap_err();
-        assert!(matches!(err, StoreError::Corrupt { tree: "jobs", .. }), "{err}");
+        assert!(matches!(err, StorageError::Corrupt { tree: "jobs", .. }), "{err}");
     }
 }

@@ -1,7 +1,7 @@
 //! The same behaviour tests run against both backends.
 
 use protocol::*;
-use skill_store::{MemoryStore, SledStore, Store, StoreError};
+use skill_store::{MemoryStorage, SledStorage, Storage, StorageError};
 
 fn program(id: &str, version: u32) -> ShelfProgram {
     ShelfProgram {
@@ -36,7 +36,7 @@ fn job(n: u32) -> JobRecord {
     )
 }
 
-fn every_version_is_kept(store: &dyn Store) {
+fn every_version_is_kept(store: &dyn Storage) {
     for v in 1..=3 {
         store.put_program(&program("cans", v)).unwrap();
     }
@@ -50,18 +50,18 @@ fn every_version_is_kept(store: &dyn Store) {
     assert_eq!(latest.iter().map(|p| (p.id.as_str().to_string(), p.version)).collect::<Vec<_>>(), vec![("boxes".into(), 1), ("cans".into(), 3)]);
 }
 
-fn versions_are_never_overwritten_or_skipped(store: &dyn Store) {
+fn versions_are_never_overwritten_or_skipped(store: &dyn Storage) {
     store.put_program(&program("cans", 1)).unwrap();
-    assert!(matches!(store.put_program(&program("cans", 1)), Err(StoreError::VersionExists { .. })));
-    assert!(matches!(store.put_program(&program("cans", 3)), Err(StoreError::VersionGap { expected: 2, .. })));
-    assert!(matches!(store.put_program(&program("other", 2)), Err(StoreError::VersionGap { expected: 1, .. })));
+    assert!(matches!(store.put_program(&program("cans", 1)), Err(StorageError::VersionExists { .. })));
+    assert!(matches!(store.put_program(&program("cans", 3)), Err(StorageError::VersionGap { expected: 2, .. })));
+    assert!(matches!(store.put_program(&program("other", 2)), Err(StorageError::VersionGap { expected: 1, .. })));
     let mut bad = program("cans", 2);
     bad.goal.columns = 0;
-    assert!(matches!(store.put_program(&bad), Err(StoreError::Invalid(_))));
+    assert!(matches!(store.put_program(&bad), Err(StorageError::Invalid(_))));
     assert_eq!(store.program_versions(&ProgramId::new("cans").unwrap()).unwrap().len(), 1);
 }
 
-fn jobs_keep_their_history(store: &dyn Store) {
+fn jobs_keep_their_history(store: &dyn Storage) {
     let mut record = job(1);
     store.put_job(&record).unwrap();
     record.transition(JobState::Assigned { robot: RobotId::new("fetch-1").unwrap(), attempt: 1 }, 20);
@@ -77,7 +77,7 @@ fn jobs_keep_their_history(store: &dyn Store) {
     assert!(b > a);
 }
 
-fn robots_are_recorded(store: &dyn Store) {
+fn robots_are_recorded(store: &dyn Storage) {
     let state = RobotState {
         robot: RobotId::new("fetch-1").unwrap(),
         store: StoreId::new("store-a").unwrap(),
@@ -98,12 +98,12 @@ fn robots_are_recorded(store: &dyn Store) {
 macro_rules! shared_tests {
     ($($name:ident),*) => {
         mod memory {
-            $(#[test] fn $name() { super::$name(&skill_store::MemoryStore::new()); })*
+            $(#[test] fn $name() { super::$name(&skill_store::MemoryStorage::new()); })*
         }
         mod sled_backend {
             $(#[test] fn $name() {
                 let dir = tempfile::tempdir().unwrap();
-                super::$name(&skill_store::SledStore::open(dir.path()).unwrap());
+                super::$name(&skill_store::SledStorage::open(dir.path()).unwrap());
             })*
         }
     };
@@ -115,16 +115,16 @@ shared_tests!(every_version_is_kept, versions_are_never_overwritten_or_skipped, 
 fn sled_store_survives_reopen() {
     let dir = tempfile::tempdir().unwrap();
     {
-        let store = SledStore::open(dir.path()).unwrap();
+        let store = SledStorage::open(dir.path()).unwrap();
         store.put_program(&program("cans", 1)).unwrap();
         store.put_job(&job(1)).unwrap();
     }
-    let store = SledStore::open(dir.path()).unwrap();
+    let store = SledStorage::open(dir.path()).unwrap();
     assert_eq!(store.latest_programs().unwrap().len(), 1);
     assert_eq!(store.jobs().unwrap().len(), 1);
     let n = store.next_job_number().unwrap();
     drop(store);
-    let store = SledStore::open(dir.path()).unwrap();
+    let store = SledStorage::open(dir.path()).unwrap();
     assert!(store.next_job_number().unwrap() > n, "job numbers repeat after reopen");
 }
 
@@ -136,8 +136,8 @@ fn foreign_sled_database_is_refused() {
         db.insert("someone", "else").unwrap();
         db.flush().unwrap();
     }
-    let err = SledStore::open(dir.path()).err().expect("foreign database accepted");
-    assert!(matches!(err, StoreError::Foreign { .. }), "{err}");
+    let err = SledStorage::open(dir.path()).err().expect("foreign database accepted");
+    assert!(matches!(err, StorageError::Foreign { .. }), "{err}");
     // Nothing was changed: the foreign data is still there.
     let db = sled::open(dir.path()).unwrap();
     assert_eq!(db.get("someone").unwrap().unwrap().as_ref(), b"else");
@@ -147,12 +147,12 @@ fn foreign_sled_database_is_refused() {
 fn corrupt_database_files_give_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();
     {
-        let store = SledStore::open(dir.path()).unwrap();
+        let store = SledStorage::open(dir.path()).unwrap();
         store.put_program(&program("cans", 1)).unwrap();
     }
     std::fs::write(dir.path().join("conf"), b"\xff\xfe garbage").unwrap();
-    let err = SledStore::open(dir.path()).err().expect("corrupt database accepted");
-    assert!(matches!(err, StoreError::Open { .. }), "{err}");
+    let err = SledStorage::open(dir.path()).err().expect("corrupt database accepted");
+    assert!(matches!(err, StorageError::Open { .. }), "{err}");
 }
 
 #[test]
@@ -160,11 +160,11 @@ fn a_file_instead_of_a_folder_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("data");
     std::fs::write(&file, b"x").unwrap();
-    assert!(matches!(SledStore::open(&file), Err(StoreError::Open { .. })));
+    assert!(matches!(SledStorage::open(&file), Err(StorageError::Open { .. })));
 }
 
 #[test]
 fn memory_store_is_a_store() {
-    let store: Box<dyn Store> = Box::new(MemoryStore::new());
+    let store: Box<dyn Storage> = Box::new(MemoryStorage::new());
     assert!(store.jobs().unwrap().is_empty());
 }

@@ -92,7 +92,7 @@ impl Fleet {
         if let Some(r) = self.requirements.get(program) {
             return Some(r.clone());
         }
-        match self.store.program(&program.id, program.version) {
+        match self.storage.program(&program.id, program.version) {
             Ok(Some(p)) => {
                 let mut needed: Vec<protocol::Primitive> = p.actions.iter().flat_map(|a| a.primitives.iter().copied()).collect();
                 needed.sort_by_key(|x| *x as u8);

@@ -11,8 +11,8 @@ use super::{error, store_error, Fleet, Metrics, Outbound};
 impl Fleet {
     pub(super) fn submit(&mut self, spec: JobSpec, now: TimestampMs) -> Reply {
         let program = match spec.program_version {
-            Some(v) => self.store.program(&spec.program, v),
-            None => self.store.latest_program(&spec.program),
+            Some(v) => self.storage.program(&spec.program, v),
+            None => self.storage.latest_program(&spec.program),
         };
         let program = match program {
             Ok(Some(p)) => p,
@@ -23,7 +23,7 @@ impl Fleet {
         if let Err(e) = program.goal.slots(&program.product, &spec.shelf.geometry) {
             return error(ErrorKind::BadRequest, format!("program {} does not fit {}: {e}", program.reference(), spec.shelf));
         }
-        let number = match self.store.next_job_number() {
+        let number = match self.storage.next_job_number() {
             Ok(n) => n,
             Err(e) => return store_error(e),
         };

@@ -21,7 +21,7 @@ impl Fleet {
             if !seen.insert(program.id.clone()) {
                 continue;
             }
-            match self.store.program(&program.id, program.version) {
+            match self.storage.program(&program.id, program.version) {
                 Ok(Some(p)) => list.push(ProgramSummary { id: p.id, latest_version: p.version, product: p.product.name, goal: p.goal }),
                 Ok(None) => {}
                 Err(e) => return store_error(e),
@@ -36,7 +36,7 @@ impl Fleet {
         let mut unchanged = 0u32;
         let mut next: BTreeMap<protocol::ProgramId, u32> = BTreeMap::new();
         for program in &programs {
-            let existing = match self.store.program(&program.id, program.version) {
+            let existing = match self.storage.program(&program.id, program.version) {
                 Ok(found) => found,
                 Err(e) => return store_error(e),
             };
@@ -48,7 +48,7 @@ impl Fleet {
                 None => {
                     let expected = match next.get(&program.id) {
                         Some(v) => *v,
-                        None => match self.store.latest_program(&program.id) {
+                        None => match self.storage.latest_program(&program.id) {
                             Ok(latest) => latest.map_or(1, |p| p.version + 1),
                             Err(e) => return store_error(e),
                         },
@@ -62,7 +62,7 @@ impl Fleet {
             }
         }
         for program in &fresh {
-            if let Err(e) = self.store.put_program(program) {
+            if let Err(e) = self.storage.put_program(program) {
                 // Checked above; only a storage failure gets here.
                 return store_error(e);
             }

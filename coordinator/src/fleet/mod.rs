@@ -34,7 +34,7 @@ use goal_inference::{HypothesisSpace, Prior};
 use protocol::messages::coordinator_to_client::{ErrorKind, FleetPrior, Reply};
 use protocol::messages::coordinator_to_robot::Command;
 use protocol::{JobId, JobRecord, JobState, ProgramRef, RobotId, RobotState, RobotStatus, StoreId, TimestampMs};
-use skill_store::{Store, StoreError};
+use skill_store::{Storage, StorageError};
 
 use feed::Changes;
 pub use feed::FleetChanges;
@@ -60,7 +60,7 @@ pub struct FleetRules {
 }
 
 pub struct Fleet {
-    store: Arc<dyn Store>,
+    storage: Arc<dyn Storage>,
     rules: FleetRules,
     metrics: Arc<Metrics>,
     robots: BTreeMap<RobotId, RobotEntry>,
@@ -83,10 +83,10 @@ pub(crate) fn error(kind: ErrorKind, message: impl Into<String>) -> Reply {
     Reply::Error { kind, message: message.into() }
 }
 
-pub(crate) fn store_error(e: StoreError) -> Reply {
+pub(crate) fn store_error(e: StorageError) -> Reply {
     match e {
-        StoreError::VersionExists { .. } | StoreError::VersionGap { .. } => error(ErrorKind::Conflict, e.to_string()),
-        StoreError::Invalid(_) => error(ErrorKind::BadRequest, e.to_string()),
+        StorageError::VersionExists { .. } | StorageError::VersionGap { .. } => error(ErrorKind::Conflict, e.to_string()),
+        StorageError::Invalid(_) => error(ErrorKind::BadRequest, e.to_string()),
         other => {
             tracing::error!(error = %other, "store failure");
             error(ErrorKind::Internal, other.to_string())
@@ -98,9 +98,9 @@ impl Fleet {
     /// Loads jobs and robots from the store. Robots start offline until
     /// their liveliness token is seen; in-flight jobs wait for
     /// [`Fleet::reconcile`] after the grace period.
-    pub fn load(store: Arc<dyn Store>, rules: FleetRules, metrics: Arc<Metrics>, now: TimestampMs) -> Result<Self, StoreError> {
-        let jobs = store.jobs()?.into_iter().map(|r| (r.job.id.clone(), r)).collect();
-        let robots = store
+    pub fn load(storage: Arc<dyn Storage>, rules: FleetRules, metrics: Arc<Metrics>, now: TimestampMs) -> Result<Self, StorageError> {
+        let jobs = storage.jobs()?.into_iter().map(|r| (r.job.id.clone(), r)).collect();
+        let robots = storage
             .robots()?
             .into_iter()
             .map(|mut state| {
@@ -113,7 +113,7 @@ impl Fleet {
         let table_i = Prior::table_i(&space, PriorParams::default());
         let prior = FleetPrior { revision: 0, space: FLEET_SPACE.into(), probabilities: table_i.probabilities().to_vec(), programs_learned: 0 };
         let mut fleet = Fleet {
-            store,
+            storage,
             rules,
             metrics,
             robots,
@@ -164,8 +164,8 @@ impl Fleet {
         self.robots.values().map(|e| e.state.clone()).collect()
     }
 
-    fn save(&mut self, record: JobRecord) -> Result<(), StoreError> {
-        self.store.put_job(&record)?;
+    fn save(&mut self, record: JobRecord) -> Result<(), StorageError> {
+        self.storage.put_job(&record)?;
         self.changes.jobs.insert(record.job.id.clone());
         self.jobs.insert(record.job.id.clone(), record);
         Ok(())

@@ -3,7 +3,7 @@
 
 use goal_inference::Prior;
 use protocol::messages::coordinator_to_client::FleetPrior;
-use skill_store::StoreError;
+use skill_store::StorageError;
 
 use super::Fleet;
 use goal_inference::prior::FLEET_SPACE;
@@ -11,12 +11,12 @@ use goal_inference::prior::FLEET_SPACE;
 impl Fleet {
     /// Recomputes the fleet prior from the newest version of every stored
     /// program (each program counts once): see [`Prior::learned`].
-    pub(super) fn relearn_prior(&mut self) -> Result<(), StoreError> {
+    pub(super) fn relearn_prior(&mut self) -> Result<(), StorageError> {
         // Called whenever a program version was stored.
         self.changes.programs = true;
         let mut counts = vec![0u32; self.space.len()];
         let mut learned = 0u32;
-        for program in self.store.latest_programs()? {
+        for program in self.storage.latest_programs()? {
             if let Some(i) = self.space.classify(&program.goal) {
                 counts[i] += 1;
                 learned += 1;

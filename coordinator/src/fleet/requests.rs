@@ -12,7 +12,7 @@ impl Fleet {
     pub fn handle_request(&mut self, request: Request, now: TimestampMs) -> (Reply, Vec<Outbound>) {
         let mut out = Vec::new();
         let reply = match request {
-            Request::UploadProgram(program) => match self.store.put_program(&program) {
+            Request::UploadProgram(program) => match self.storage.put_program(&program) {
                 Ok(()) => {
                     tracing::info!(program = %program.reference(), "program stored");
                     if let Err(e) = self.relearn_prior() {
@@ -22,7 +22,7 @@ impl Fleet {
                 }
                 Err(e) => store_error(e),
             },
-            Request::ListProgramVersions(id) => match self.store.program_versions(&id) {
+            Request::ListProgramVersions(id) => match self.storage.program_versions(&id) {
                 Ok(list) if list.is_empty() => error(ErrorKind::NotFound, format!("no program {id}")),
                 Ok(list) => Reply::ProgramVersions(list),
                 Err(e) => store_error(e),
@@ -33,8 +33,8 @@ impl Fleet {
             Request::StoreTaught(taught) => self.store_taught(taught, now),
             Request::GetProgram { id, version } => {
                 let found = match version {
-                    Some(v) => self.store.program(&id, v),
-                    None => self.store.latest_program(&id),
+                    Some(v) => self.storage.program(&id, v),
+                    None => self.storage.latest_program(&id),
                 };
                 match found {
                     Ok(Some(p)) => Reply::Program(p),
@@ -42,7 +42,7 @@ impl Fleet {
                     Err(e) => store_error(e),
                 }
             }
-            Request::ListPrograms => match self.store.latest_programs() {
+            Request::ListPrograms => match self.storage.latest_programs() {
                 Ok(list) => Reply::Programs(
                     list.into_iter().map(|p| ProgramSummary { id: p.id, latest_version: p.version, product: p.product.name, goal: p.goal }).collect(),
                 ),

@@ -61,7 +61,7 @@ impl Fleet {
         self.changes.robots.insert(robot.clone());
         let state = entry.state.clone();
         let held = entry.holding.take();
-        if let Err(e) = self.store.put_robot(&state) {
+        if let Err(e) = self.storage.put_robot(&state) {
             tracing::error!(%robot, error = %e, "cannot persist robot state");
         }
         if let Some((job, _, _)) = held {
@@ -102,7 +102,7 @@ impl Fleet {
         entry.online = true;
         entry.reported = true;
         if changed {
-            if let Err(e) = self.store.put_robot(&entry.state) {
+            if let Err(e) = self.storage.put_robot(&entry.state) {
                 tracing::error!(robot = %entry.state.robot, error = %e, "cannot persist robot state");
             }
         }

@@ -10,7 +10,7 @@ use super::{error, store_error, Fleet};
 impl Fleet {
     /// Stores `taught` as the next version of its program.
     pub(super) fn store_taught(&mut self, taught: TaughtGoal, now: TimestampMs) -> Reply {
-        let previous = match self.store.latest_program(&taught.program) {
+        let previous = match self.storage.latest_program(&taught.program) {
             Ok(previous) => previous,
             Err(e) => return store_error(e),
         };
@@ -18,7 +18,7 @@ impl Fleet {
             return error(ErrorKind::Conflict, why);
         }
         let program = taught.into_version(previous.as_ref(), now);
-        match self.store.put_program(&program) {
+        match self.storage.put_program(&program) {
             Ok(()) => {
                 tracing::info!(program = %program.reference(), robot = %program.provenance.robot, "taught program stored");
                 if let Err(e) = self.relearn_prior() {

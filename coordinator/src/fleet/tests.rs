@@ -4,7 +4,7 @@ use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::robot_to_coordinator::SlotIndex;
 use protocol::messages::robot_to_coordinator::{JobEvent, JobReport};
 use protocol::*;
-use skill_store::MemoryStore;
+use skill_store::MemoryStorage;
 
 const T0: TimestampMs = 1_000_000;
 
@@ -27,7 +27,7 @@ fn rules() -> FleetRules {
 }
 
 fn fleet_with_program() -> Fleet {
-    let store: Arc<dyn Store> = Arc::new(MemoryStore::new());
+    let store: Arc<dyn Storage> = Arc::new(MemoryStorage::new());
     store.put_program(&samples()[1]).unwrap();
     Fleet::load(store, rules(), Arc::default(), T0).unwrap()
 }
@@ -369,7 +369,7 @@ fn assignment_not_started_in_time_is_taken_back() {
 
 #[test]
 fn after_restart_unclaimed_jobs_are_requeued_and_claimed_ones_kept() {
-    let store: Arc<dyn Store> = Arc::new(MemoryStore::new());
+    let store: Arc<dyn Storage> = Arc::new(MemoryStorage::new());
     store.put_program(&samples()[1]).unwrap();
     let (kept, orphan) = {
         let mut fleet = Fleet::load(store.clone(), rules(), Arc::default(), T0).unwrap();
