@@ -7,7 +7,7 @@ use axum::http::StatusCode;
 use axum::response::IntoResponse;
 use axum::Json;
 use protocol::messages::client_to_coordinator::Request;
-use protocol::{JobId, JobPage, JobQuery, JobRecord, JobStateKind, StoreId, Validate, MAX_JOB_PAGE};
+use protocol::{JobId, JobPage, JobQuery, JobRecord, JobStateKind, StoreId, MAX_JOB_PAGE};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
@@ -60,7 +60,7 @@ pub(super) struct JobAccepted {
     responses((status = 201, body = JobAccepted), (status = 400, body = ErrorBody), (status = 404, description = "No such program", body = ErrorBody)))]
 pub(super) async fn submit_job(State(s): State<AppState>, body: Result<Json<protocol::JobSpec>, JsonRejection>) -> ApiResult {
     let Json(spec) = body?;
-    spec.validate().map_err(|e| ApiError::bad_request(e.to_string()))?;
+    // Validated once, by the event loop, like a request over Zenoh.
     let job = s.call::<JobId>(Request::SubmitJob(spec)).await?;
     Ok((StatusCode::CREATED, Json(JobAccepted { job })).into_response())
 }

@@ -7,7 +7,7 @@ use axum::http::header;
 use axum::response::IntoResponse;
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::{ImportCounts, ProgramSummary};
-use protocol::{ProgramId, ShelfProgram, StoreId, Validate};
+use protocol::{ProgramId, ShelfProgram, StoreId};
 use serde::Deserialize;
 use utoipa::IntoParams;
 
@@ -56,9 +56,7 @@ pub(super) struct VersionQuery {
     responses((status = 200, body = ShelfProgram), (status = 400, body = ErrorBody), (status = 404, body = ErrorBody)))]
 pub(super) async fn one_program(State(s): State<AppState>, Id(id): Id<ProgramId>, q: Result<Query<VersionQuery>, QueryRejection>) -> ApiResult {
     let Query(q) = q?;
-    let request = Request::GetProgram { id, version: q.version };
-    request.validate().map_err(|e| ApiError::bad_request(e.to_string()))?;
-    json(s.call::<ShelfProgram>(request).await?)
+    json(s.call::<ShelfProgram>(Request::GetProgram { id, version: q.version }).await?)
 }
 
 /// Every version of one program, oldest first.

@@ -201,7 +201,7 @@ pub(super) struct Confirmation {
     responses((status = 200, body = TeachAnswer), (status = 400, body = ErrorBody), (status = 404, body = ErrorBody), (status = 409, description = "The program is for another product", body = ErrorBody)))]
 pub(super) async fn confirm(State(s): State<AppState>, Id(session): Id<u64>, body: Result<Json<Confirmation>, JsonRejection>) -> ApiResult {
     let Json(c) = body?;
-    c.program.validate().map_err(|e| ApiError::bad_request(e.to_string()))?;
+    // The program id is validated by the event loop with the requests below.
     let meta = s.teaching.get(session).ok_or_else(|| ApiError::not_found(format!("no teaching session {session}")))?;
     // The fleet's rule, checked before the robot's session is spent on it.
     match s.call::<ShelfProgram>(Request::GetProgram { id: c.program.clone(), version: None }).await {

@@ -128,12 +128,23 @@ impl HeightMap {
             while let Some(c) = stack.pop() {
                 cells.push(c);
                 let (cu, cw) = (c % nu, c / nu);
-                let neighbours = [(cu > 0).then(|| c - 1), (cu + 1 < nu).then(|| c + 1), (cw > 0).then(|| c - nu), (cw + 1 < nw).then(|| c + nu)];
-                for n in neighbours.into_iter().flatten() {
+                let mut visit = |n: usize| {
                     if levels[n] == l && label[n] == u32::MAX {
                         label[n] = id;
                         stack.push(n);
                     }
+                };
+                if cu > 0 {
+                    visit(c - 1);
+                }
+                if cu + 1 < nu {
+                    visit(c + 1);
+                }
+                if cw > 0 {
+                    visit(c - nu);
+                }
+                if cw + 1 < nw {
+                    visit(c + nu);
                 }
             }
             clusters.push((l, cells));
