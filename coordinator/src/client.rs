@@ -15,10 +15,11 @@ pub struct Client {
 }
 
 impl Client {
-    /// Connects to the coordinator at `endpoints`; fails after `timeout`
-    /// if it cannot be reached.
-    pub async fn connect(endpoints: &[String], timeout: Duration) -> Result<Self, CoordinatorError> {
-        let session = fleet_link::open_client_within(endpoints, timeout).await?;
+    /// Connects to the coordinator at `endpoints` (as the operator of
+    /// `credentials` on a secured link); fails after `timeout` if it cannot
+    /// be reached.
+    pub async fn connect(endpoints: &[String], timeout: Duration, credentials: Option<&fleet_link::Credentials>) -> Result<Self, CoordinatorError> {
+        let session = fleet_link::open_client_within(endpoints, timeout, credentials).await?;
         Ok(Client { session, timeout })
     }
 
@@ -85,6 +86,35 @@ impl Client {
 
     pub async fn prior(&self) -> Result<FleetPrior, CoordinatorError> {
         self.call(Request::GetPrior).await
+    }
+
+    /// Admin: signs `csr_pem` as `member`'s link certificate.
+    pub async fn enroll(&self, member: protocol::Member, csr_pem: String) -> Result<protocol::Enrolment, CoordinatorError> {
+        self.call(Request::Enroll { member, csr_pem }).await
+    }
+
+    pub async fn revoke(&self, member: protocol::Member) -> Result<(), CoordinatorError> {
+        self.call(Request::Revoke(member)).await
+    }
+
+    pub async fn credentials(&self) -> Result<Vec<protocol::CredentialRecord>, CoordinatorError> {
+        self.call(Request::ListCredentials).await
+    }
+
+    pub async fn issue_token(&self, name: protocol::AccessName, role: protocol::Role) -> Result<protocol::IssuedToken, CoordinatorError> {
+        self.call(Request::IssueToken { name, role }).await
+    }
+
+    pub async fn revoke_token(&self, name: protocol::AccessName) -> Result<(), CoordinatorError> {
+        self.call(Request::RevokeToken(name)).await
+    }
+
+    pub async fn tokens(&self) -> Result<Vec<protocol::TokenInfo>, CoordinatorError> {
+        self.call(Request::ListTokens).await
+    }
+
+    pub async fn audit(&self, offset: u64, limit: u32) -> Result<protocol::AuditPage, CoordinatorError> {
+        self.call(Request::ListAudit { offset, limit }).await
     }
 
     pub async fn close(self) {

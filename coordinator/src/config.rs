@@ -27,13 +27,39 @@ pub struct CoordinatorConfig {
     /// Address of the HTTP API and dashboard (e.g. "127.0.0.1:8080";
     /// port 0 picks a free port); `None`: no HTTP.
     pub http: Option<String>,
+    /// How the fleet link is secured.
+    pub link_security: LinkSecurity,
+    /// The host names and addresses members dial, written into the
+    /// router's certificate.
+    pub tls_names: Vec<String>,
+}
+
+/// How the fleet link is secured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LinkSecurity {
+    /// Mutual TLS with the fleet's CA and access control per member
+    /// (`tls/` endpoints).
+    Mtls,
+    /// Plain TCP, no access control: only for a coordinator whose port no
+    /// one else can reach (tests on loopback).
+    None,
+}
+
+impl LinkSecurity {
+    fn scheme(self) -> &'static str {
+        match self {
+            LinkSecurity::Mtls => "tls/",
+            LinkSecurity::None => "tcp/",
+        }
+    }
 }
 
 impl Default for CoordinatorConfig {
     fn default() -> Self {
         CoordinatorConfig {
             data_dir: PathBuf::from("./shelf-data"),
-            listen: vec!["tcp/127.0.0.1:7447".into()],
+            listen: vec!["tls/127.0.0.1:7447".into()],
             lease_ms: fleet_link::DEFAULT_LEASE_MS,
             max_attempts: 3,
             assign_timeout_ms: 10_000,
@@ -42,6 +68,8 @@ impl Default for CoordinatorConfig {
             prior_strength: 200.0,
             teach_timeout_ms: 3000,
             http: None,
+            link_security: LinkSecurity::Mtls,
+            tls_names: vec!["localhost".into(), "127.0.0.1".into()],
         }
     }
 }
@@ -70,8 +98,12 @@ impl CoordinatorConfig {
         if self.listen.is_empty() {
             return bad("listen: at least one endpoint".into());
         }
-        if let Some(e) = self.listen.iter().find(|e| !e.starts_with("tcp/")) {
-            return bad(format!("listen: {e:?}: only tcp/<host>:<port> endpoints are built in"));
+        let scheme = self.link_security.scheme();
+        if let Some(e) = self.listen.iter().find(|e| !e.starts_with(scheme)) {
+            return bad(format!("listen: {e:?}: link_security {:?} takes {scheme}<host>:<port> endpoints", self.link_security));
+        }
+        if self.link_security == LinkSecurity::Mtls && self.tls_names.is_empty() {
+            return bad("tls_names: at least one host name or address for the router's certificate".into());
         }
         if !(500..=60_000).contains(&self.lease_ms) {
             return bad(format!("lease_ms: {} outside 500..=60000", self.lease_ms));
@@ -100,20 +132,30 @@ impl CoordinatorConfig {
     /// bound port back needs its unstable API.)
     pub fn resolve_free_ports(&mut self) -> Result<(), CoordinatorError> {
         for endpoint in &mut self.listen {
-            let Some(addr) = endpoint.strip_prefix("tcp/") else { continue };
+            let Some((scheme, addr)) = endpoint.split_once('/') else { continue };
             let Some(host) = addr.strip_suffix(":0") else { continue };
             let listener = std::net::TcpListener::bind((host, 0)).map_err(|e| CoordinatorError::Config(format!("{endpoint}: {e}")))?;
             let port = listener.local_addr().map_err(|e| CoordinatorError::Config(e.to_string()))?.port();
-            *endpoint = format!("tcp/{host}:{port}");
+            *endpoint = format!("{scheme}/{host}:{port}");
         }
         Ok(())
     }
 
     /// The Zenoh router configuration: listen on `listen`, no multicast or
-    /// gossip scouting (nothing reaches addresses we were not given), and the
-    /// configured lease.
-    pub fn zenoh_config(&self) -> Result<zenoh::Config, CoordinatorError> {
-        Ok(fleet_link::router_config(&self.listen, self.lease_ms)?)
+    /// gossip scouting (nothing reaches addresses we were not given), the
+    /// configured lease, and the link's security.
+    pub fn zenoh_config(&self, security: Option<&fleet_link::RouterSecurity<'_>>) -> Result<zenoh::Config, CoordinatorError> {
+        Ok(fleet_link::router_config(&self.listen, self.lease_ms, security)?)
+    }
+
+    /// Where the link's certificate authority and router credentials live.
+    pub fn pki_dir(&self) -> PathBuf {
+        self.data_dir.join("pki")
+    }
+
+    /// Where `serve` writes the credential its own host's tools use.
+    pub fn admin_credentials_dir(&self) -> PathBuf {
+        self.data_dir.join("credentials").join(crate::security::ADMIN_NAME)
     }
 }
 
@@ -125,12 +167,12 @@ mod tests {
     fn default_file_parses_to_the_built_in_defaults() {
         let parsed = CoordinatorConfig::from_json5(DEFAULT_CONFIG_FILE).unwrap();
         assert_eq!(parsed, CoordinatorConfig::default());
-        parsed.zenoh_config().unwrap();
+        parsed.zenoh_config(None).unwrap();
     }
 
     #[test]
     fn bad_config_is_a_clear_error() {
-        for text in ["{ lease_ms: 1 }", "{ listen: [] }", "{ listen: [\"udp/1.2.3.4:5\"] }", "{ unknown_key: 1 }", "{ max_attempts: \"x\" }", "not json"] {
+        for text in ["{ lease_ms: 1 }", "{ listen: [] }", "{ listen: [\"udp/1.2.3.4:5\"] }", "{ listen: [\"tcp/127.0.0.1:5\"] }", "{ link_security: \"none\", listen: [\"tls/127.0.0.1:5\"] }", "{ link_security: \"maybe\" }", "{ unknown_key: 1 }", "{ max_attempts: \"x\" }", "not json"] {
             let err = CoordinatorConfig::from_json5(text).unwrap_err();
             assert!(matches!(err, CoordinatorError::Config(_)), "{text}: {err}");
         }
@@ -138,7 +180,7 @@ mod tests {
 
     #[test]
     fn port_zero_is_replaced_by_a_free_port() {
-        let mut config = CoordinatorConfig { listen: vec!["tcp/127.0.0.1:0".into()], ..Default::default() };
+        let mut config = CoordinatorConfig { listen: vec!["tcp/127.0.0.1:0".into()], link_security: LinkSecurity::None, ..Default::default() };
         config.resolve_free_ports().unwrap();
         assert!(!config.listen[0].ends_with(":0"), "{:?}", config.listen);
     }

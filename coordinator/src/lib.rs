@@ -17,6 +17,8 @@
 //!   with graceful shutdown and [`server::start`] for embedding.
 //! - [`http`]: the HTTP API, its OpenAPI document, the event stream and the
 //!   dashboard (`fn app(state) -> Router`).
+//! - [`security`]: the fleet's CA, enrolment and revocation, the link's
+//!   access control, API tokens and the audit log.
 //! - [`teach`]: teaching sessions opened from the dashboard, forwarded to
 //!   the robots that host them.
 //! - [`client`]: a typed API client for operator tools (the CLI).
@@ -31,6 +33,7 @@ pub mod config;
 pub mod error;
 pub mod fleet;
 pub mod http;
+pub mod security;
 pub mod server;
 pub mod teach;
 

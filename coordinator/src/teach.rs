@@ -34,7 +34,8 @@ pub struct TeachMeta {
 
 /// The sessions and the link that reaches robots.
 pub struct Teaching {
-    link: Option<zenoh::Session>,
+    /// The link to robots; replaced when the coordinator reopens it.
+    link: std::sync::RwLock<Option<zenoh::Session>>,
     timeout: Duration,
     sessions: Mutex<HashMap<u64, TeachMeta>>,
     next: AtomicU64,
@@ -46,7 +47,12 @@ impl Teaching {
     pub fn new(link: Option<zenoh::Session>, timeout: Duration) -> Self {
         // Ids start from the clock so a restarted coordinator does not reuse
         // ids robots still hold sessions under.
-        Teaching { link, timeout, sessions: Mutex::new(HashMap::new()), next: AtomicU64::new(protocol::now_us()) }
+        Teaching { link: std::sync::RwLock::new(link), timeout, sessions: Mutex::new(HashMap::new()), next: AtomicU64::new(protocol::now_us()) }
+    }
+
+    /// The session to send steps on from now on.
+    pub fn set_link(&self, link: Option<zenoh::Session>) {
+        *self.link.write().unwrap_or_else(|p| p.into_inner()) = link;
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<u64, TeachMeta>> {
@@ -77,8 +83,9 @@ impl Teaching {
 
     /// Sends `request` to the robot of `meta` and waits for its answer.
     pub async fn send(&self, meta: &TeachMeta, request: &TeachRequest) -> Result<TeachReply, LinkError> {
-        let link = self.link.as_ref().ok_or_else(|| LinkError::NoResponder("this coordinator has no link to robots".into()))?;
+        let link = self.link.read().unwrap_or_else(|p| p.into_inner()).clone();
+        let link = link.ok_or_else(|| LinkError::NoResponder("this coordinator has no link to robots".into()))?;
         let key = RobotKey::new(&meta.store, &meta.robot, Channel::Teach).to_string();
-        fleet_link::query::<TeachReply>(link, &key, wire::encode(request), self.timeout).await
+        fleet_link::query::<TeachReply>(&link, &key, wire::encode(request), self.timeout).await
     }
 }

@@ -89,7 +89,7 @@ mod crash {
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let mut child = serve(&data, &endpoint);
         let endpoints = vec![endpoint.clone()];
-        let op = within(20, "operator", fleet_link::open_client(&endpoints)).await.unwrap();
+        let op = within(20, "operator", fleet_link::open_client(&endpoints, None)).await.unwrap();
         let program = coordinator::bench::bench_program();
         within(15, "program", fleet_link::request::<ProgramRef>(&op, &Request::UploadProgram(program.clone()), Duration::from_secs(5))).await.unwrap();
 

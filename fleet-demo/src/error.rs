@@ -8,4 +8,6 @@ pub enum DemoError {
     Coordinator(#[from] coordinator::CoordinatorError),
     #[error(transparent)]
     Link(#[from] fleet_link::LinkError),
+    #[error("{0}")]
+    Agent(String),
 }

@@ -5,8 +5,10 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+use coordinator::config::LinkSecurity;
 use coordinator::{CoordinatorConfig, CoordinatorHandle};
 use protocol::messages::client_to_coordinator::Request;
+use protocol::messages::coordinator_to_client::Reply;
 use protocol::*;
 use robot_agent::sim::{SimWorld, SimulatedRobot};
 use robot_agent::{AgentConfig, AgentError, AgentSummary};
@@ -37,7 +39,7 @@ impl Default for DemoOptions {
             jobs: 6,
             exit_when_done: false,
             data_dir: PathBuf::from("./demo-data"),
-            listen: "tcp/127.0.0.1:0".into(),
+            listen: "tls/127.0.0.1:0".into(),
             seconds_per_item: 0.5,
             timeout: Duration::from_secs(600),
             http: Some("127.0.0.1:8080".into()),
@@ -86,20 +88,21 @@ pub async fn run_demo(options: DemoOptions, shutdown: impl std::future::Future<O
 }
 
 impl Demo {
-    /// The coordinator, one simulated robot agent per robot (spread over
-    /// the stores, one physical world), and the operator's session.
+    /// The coordinator (its fleet link secured by mutual TLS), one enrolled
+    /// simulated robot agent per robot (spread over the stores, one
+    /// physical world), the operator's session, and an operator and a
+    /// viewer token for the dashboard.
     async fn start(options: DemoOptions) -> Result<Self, DemoError> {
-        let config = CoordinatorConfig {
-            data_dir: options.data_dir.clone(),
-            listen: vec![options.listen.clone()],
-            http: options.http.clone(),
-            ..CoordinatorConfig::default()
-        };
+        let plain = options.listen.starts_with("tcp/");
+        let link_security = if plain { LinkSecurity::None } else { LinkSecurity::Mtls };
+        let config = CoordinatorConfig { data_dir: options.data_dir.clone(), listen: vec![options.listen.clone()], http: options.http.clone(), link_security, ..CoordinatorConfig::default() };
         let coordinator = coordinator::start(config).await?;
         let endpoints = coordinator.endpoints.clone();
         println!("coordinator on {} (data in {})", endpoints.join(", "), options.data_dir.display());
+        let credentials = options.data_dir.join("credentials");
+        let tokens = write_tokens(&coordinator, &credentials).await?;
         if let Some(addr) = coordinator.http_addr {
-            println!("dashboard: http://{addr}/");
+            println!("dashboard: http://{addr}/ (log in with the token in {})", tokens.display());
         }
         let (stop_agents, agents_stopped) = watch::channel(false);
         let stores_used = STORES.len().min(options.robots.max(1));
@@ -109,7 +112,11 @@ impl Demo {
         for i in 0..options.robots {
             let robot = RobotId::new(format!("fetch-{}", i + 1)).expect("valid id");
             let store = StoreId::new(STORES[i % stores_used]).expect("valid id");
-            let mut config = AgentConfig::new(robot, store, endpoints.clone());
+            let mut config = if plain {
+                AgentConfig::new(robot, store, endpoints.clone())
+            } else {
+                AgentConfig::from_credentials(enroll(&coordinator, robot, store, &credentials).await?).map_err(|e| DemoError::Agent(e.to_string()))?
+            };
             config.state_period = Duration::from_millis(250);
             let sim = SimulatedRobot::new(Duration::from_secs_f64(options.seconds_per_item), world.clone(), i as u64 + 1);
             let mut stopped = agents_stopped.clone();
@@ -117,11 +124,9 @@ impl Demo {
                 let _ = stopped.wait_for(|s| *s).await;
             })));
         }
-        println!(
-            "{} simulated robots in {} store(s): each perceives the shelf with its head camera and places items with its arm",
-            options.robots, stores_used
-        );
-        let operator = fleet_link::open_client(&endpoints).await?;
+        let how = if plain { "plain link" } else { "each enrolled on the mutual-TLS link" };
+        println!("{} simulated robots in {} store(s), {how}: each perceives the shelf with its head camera and places items with its arm", options.robots, stores_used);
+        let operator = fleet_link::open_client(&endpoints, coordinator.admin_credentials.as_ref()).await?;
         Ok(Demo { options, coordinator, operator, agents, stop_agents, stores_used })
     }
 
@@ -211,4 +216,34 @@ impl Demo {
         self.coordinator.shutdown().await?;
         Ok(())
     }
+}
+
+/// Enrols `robot` of `store` on the coordinator's link and writes its
+/// bundle under `credentials/robots/`.
+async fn enroll(coordinator: &CoordinatorHandle, robot: RobotId, store: StoreId, credentials: &std::path::Path) -> Result<fleet_link::Credentials, DemoError> {
+    let dir = credentials.join("robots").join(robot.as_str());
+    let (csr, key) = coordinator::security::pki::new_request()?;
+    let member = Member::Robot { robot, store };
+    match coordinator.call(Request::Enroll { member, csr_pem: csr }).await? {
+        Reply::Enrolled(enrolment) => Ok(coordinator::security::write_bundle(&dir, &enrolment, &key)?),
+        other => Err(DemoError::Agent(format!("enrolment refused: {other:?}"))),
+    }
+}
+
+/// Issues the demo's operator and viewer tokens and writes them to
+/// `credentials/{operator,viewer}.token` (owner-only); returns the
+/// operator's path.
+async fn write_tokens(coordinator: &CoordinatorHandle, credentials: &std::path::Path) -> Result<std::path::PathBuf, DemoError> {
+    std::fs::create_dir_all(credentials).map_err(|e| DemoError::Agent(format!("{}: {e}", credentials.display())))?;
+    let mut operator_path = credentials.join("operator.token");
+    for (name, role) in [("demo-operator", Role::Operator), ("demo-viewer", Role::Viewer)] {
+        let request = Request::IssueToken { name: AccessName::new(name).expect("a valid name"), role };
+        let Reply::TokenIssued(issued) = coordinator.call(request).await? else { return Err(DemoError::Agent("token refused".into())) };
+        let path = credentials.join(format!("{}.token", role.as_str()));
+        fleet_link::credentials::write_private(&path, &format!("{}\n", issued.token)).map_err(|e| DemoError::Agent(format!("{}: {e}", path.display())))?;
+        if role == Role::Operator {
+            operator_path = path;
+        }
+    }
+    Ok(operator_path)
 }

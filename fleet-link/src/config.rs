@@ -3,8 +3,10 @@
 //! is given, and with the link lease below, so a lost peer is noticed
 //! within it.
 
+use std::path::Path;
 use std::time::Duration;
 
+use crate::credentials::Credentials;
 use crate::error::LinkError;
 
 /// The link lease (ms): a robot whose link is silent this long is lost.
@@ -25,11 +27,42 @@ fn no_scouting(config: &mut zenoh::Config) -> Result<(), LinkError> {
     set(config, "scouting/gossip/enabled", "false")
 }
 
+fn path_value(path: &Path) -> Result<String, LinkError> {
+    let text = path.to_str().ok_or_else(|| LinkError::Config(format!("{}: not a UTF-8 path", path.display())))?;
+    Ok(serde_json::to_string(text).expect("strings serialize"))
+}
+
+/// Mutual TLS on the link: the fleet CA as the only trusted root, and this
+/// side's certificate and key (`listen_*` for the router, `connect_*` for a
+/// member).
+fn mutual_tls(config: &mut zenoh::Config, side: &str, ca: &Path, certificate: &Path, private_key: &Path) -> Result<(), LinkError> {
+    set(config, "transport/link/tls/root_ca_certificate", &path_value(ca)?)?;
+    set(config, &format!("transport/link/tls/{side}_certificate"), &path_value(certificate)?)?;
+    set(config, &format!("transport/link/tls/{side}_private_key"), &path_value(private_key)?)?;
+    set(config, "transport/link/tls/enable_mtls", "true")?;
+    // A member checks that the router's certificate names the host it dialled.
+    set(config, "transport/link/tls/verify_name_on_connect", "true")
+}
+
+/// The router's side of a secured link: its certificate and key, the fleet
+/// CA, and the access control (Zenoh's `access_control` block) that admits
+/// each member to its own keys.
+pub struct RouterSecurity<'a> {
+    pub ca: &'a Path,
+    pub certificate: &'a Path,
+    pub private_key: &'a Path,
+    pub access_control: serde_json::Value,
+}
+
 /// A client-mode configuration connecting to `endpoints` (e.g.
 /// `tcp/127.0.0.1:7447`). With `connect_timeout` `None` it retries the
 /// router forever, as robots do (they outlive coordinator restarts); tools
 /// give up after the timeout.
-pub fn client_config(endpoints: &[String], connect_timeout: Option<Duration>) -> Result<zenoh::Config, LinkError> {
+///
+/// With `credentials` the link is mutual TLS (`tls/` endpoints) as that
+/// member; without, plain TCP (tests and a coordinator run without
+/// security on loopback).
+pub fn client_config(endpoints: &[String], connect_timeout: Option<Duration>, credentials: Option<&Credentials>) -> Result<zenoh::Config, LinkError> {
     if endpoints.is_empty() {
         return Err(LinkError::Config("at least one --connect endpoint is needed".into()));
     }
@@ -38,6 +71,9 @@ pub fn client_config(endpoints: &[String], connect_timeout: Option<Duration>) ->
     set(&mut config, "connect/endpoints", &endpoint_list(endpoints))?;
     no_scouting(&mut config)?;
     set(&mut config, "transport/link/tx/lease", &DEFAULT_LEASE_MS.to_string())?;
+    if let Some(c) = credentials {
+        mutual_tls(&mut config, "connect", &c.ca(), &c.certificate(), &c.private_key())?;
+    }
     match connect_timeout {
         None => {
             set(&mut config, "connect/timeout_ms", "-1")?;
@@ -52,8 +88,9 @@ pub fn client_config(endpoints: &[String], connect_timeout: Option<Duration>) ->
 }
 
 /// The coordinator's router configuration: listen on `listen`, connect to
-/// nobody, and the lease `lease_ms`.
-pub fn router_config(listen: &[String], lease_ms: u64) -> Result<zenoh::Config, LinkError> {
+/// nobody, and the lease `lease_ms`; with `security`, mutual TLS and access
+/// control.
+pub fn router_config(listen: &[String], lease_ms: u64, security: Option<&RouterSecurity<'_>>) -> Result<zenoh::Config, LinkError> {
     let mut config = zenoh::Config::default();
     set(&mut config, "mode", "\"router\"")?;
     set(&mut config, "listen/endpoints", &endpoint_list(listen))?;
@@ -61,20 +98,24 @@ pub fn router_config(listen: &[String], lease_ms: u64) -> Result<zenoh::Config, 
     no_scouting(&mut config)?;
     set(&mut config, "transport/link/tx/lease", &lease_ms.to_string())?;
     set(&mut config, "listen/timeout_ms", &ROUTER_LISTEN_TIMEOUT_MS.to_string())?;
+    if let Some(s) = security {
+        mutual_tls(&mut config, "listen", s.ca, s.certificate, s.private_key)?;
+        set(&mut config, "access_control", &s.access_control.to_string())?;
+    }
     Ok(config)
 }
 
 /// Opens a client session to the coordinator, waiting for it as long as it
 /// takes (robots).
-pub async fn open_client(endpoints: &[String]) -> Result<zenoh::Session, LinkError> {
-    Ok(zenoh::open(client_config(endpoints, None)?).await?)
+pub async fn open_client(endpoints: &[String], credentials: Option<&Credentials>) -> Result<zenoh::Session, LinkError> {
+    Ok(zenoh::open(client_config(endpoints, None, credentials)?).await?)
 }
 
 /// Opens a client session, failing if the coordinator cannot be reached
 /// within `timeout` (operator tools).
-pub async fn open_client_within(endpoints: &[String], timeout: Duration) -> Result<zenoh::Session, LinkError> {
+pub async fn open_client_within(endpoints: &[String], timeout: Duration, credentials: Option<&Credentials>) -> Result<zenoh::Session, LinkError> {
     let unreachable = || LinkError::Unreachable { endpoints: endpoints.join(", "), timeout };
-    let config = client_config(endpoints, Some(timeout))?;
+    let config = client_config(endpoints, Some(timeout), credentials)?;
     match tokio::time::timeout(timeout + Duration::from_secs(1), zenoh::open(config)).await {
         // Zenoh's own message names its source file; say it plainly.
         Ok(Ok(session)) => Ok(session),
@@ -88,9 +129,9 @@ mod tests {
 
     #[test]
     fn configurations_build_and_refuse_an_empty_endpoint_list() {
-        client_config(&["tcp/127.0.0.1:7447".into()], None).unwrap();
-        client_config(&["tcp/127.0.0.1:7447".into()], Some(Duration::from_secs(1))).unwrap();
-        router_config(&["tcp/127.0.0.1:7447".into()], DEFAULT_LEASE_MS).unwrap();
-        assert!(matches!(client_config(&[], None), Err(LinkError::Config(_))));
+        client_config(&["tcp/127.0.0.1:7447".into()], None, None).unwrap();
+        client_config(&["tcp/127.0.0.1:7447".into()], Some(Duration::from_secs(1)), None).unwrap();
+        router_config(&["tcp/127.0.0.1:7447".into()], DEFAULT_LEASE_MS, None).unwrap();
+        assert!(matches!(client_config(&[], None, None), Err(LinkError::Config(_))));
     }
 }

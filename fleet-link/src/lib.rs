@@ -5,6 +5,8 @@
 //! - [`config`]: session configurations, with the link's defaults named in
 //!   one place ([`config::DEFAULT_LEASE_MS`]): scouting off, so a session
 //!   reaches only the endpoints it is given.
+//! - [`credentials`]: credential bundles (CA, certificate, key, identity,
+//!   endpoints) for the mutual-TLS link.
 //! - [`query`]: one query and its reply: the get, its timeout and grace,
 //!   the strict decode; [`query::request`] for the coordinator's API, typed
 //!   by the reply it expects.
@@ -12,10 +14,12 @@
 //! - [`error`]: the link's error type, [`LinkError`].
 
 pub mod config;
+pub mod credentials;
 pub mod error;
 pub mod process;
 pub mod query;
 
-pub use config::{client_config, open_client, open_client_within, router_config, DEFAULT_LEASE_MS};
+pub use config::{client_config, open_client, open_client_within, router_config, RouterSecurity, DEFAULT_LEASE_MS};
+pub use credentials::{BundleInfo, Credentials, Identity};
 pub use error::LinkError;
-pub use query::{query, request, request_reply};
+pub use query::{query, request, request_on, request_reply, request_reply_on};

@@ -36,6 +36,12 @@ pub async fn query<T: DeserializeOwned + Validate>(session: &zenoh::Session, key
 /// the coordinator (versions, ids), so a retry after a lost reply is
 /// harmless.
 pub async fn request_reply(session: &zenoh::Session, request: &Request, timeout: Duration) -> Result<Reply, LinkError> {
+    request_reply_on(session, COORDINATOR_API, request, timeout).await
+}
+
+/// [`request_reply`] on another of the coordinator's API keys (a robot
+/// asks on its own key, `shelf/<store>/robot/<robot>/api`).
+pub async fn request_reply_on(session: &zenoh::Session, key: &str, request: &Request, timeout: Duration) -> Result<Reply, LinkError> {
     let deadline = tokio::time::Instant::now() + timeout;
     let payload = wire::encode(request);
     loop {
@@ -43,7 +49,7 @@ pub async fn request_reply(session: &zenoh::Session, request: &Request, timeout:
         if remaining.is_zero() {
             return Err(LinkError::NoReply(timeout));
         }
-        match query::<Reply>(session, COORDINATOR_API, payload.clone(), remaining).await {
+        match query::<Reply>(session, key, payload.clone(), remaining).await {
             Err(LinkError::NoResponder(_)) => tokio::time::sleep(Duration::from_millis(100).min(remaining)).await,
             Err(LinkError::NoReply(_)) => return Err(LinkError::NoReply(timeout)),
             Err(other) => return Err(other),
@@ -56,6 +62,11 @@ pub async fn request_reply(session: &zenoh::Session, request: &Request, timeout:
 /// [`request_reply`], typed by the reply the request calls for: any other
 /// reply is [`LinkError::Unexpected`].
 pub async fn request<T: FromReply>(session: &zenoh::Session, request: &Request, timeout: Duration) -> Result<T, LinkError> {
-    let reply = request_reply(session, request, timeout).await?;
+    request_on(session, COORDINATOR_API, request, timeout).await
+}
+
+/// [`request`] on another of the coordinator's API keys.
+pub async fn request_on<T: FromReply>(session: &zenoh::Session, key: &str, request: &Request, timeout: Duration) -> Result<T, LinkError> {
+    let reply = request_reply_on(session, key, request, timeout).await?;
     T::from_reply(reply).map_err(|other| LinkError::Unexpected(format!("{other:?}")))
 }

@@ -90,6 +90,11 @@ id_type!(
     ProgramId,
     "program id"
 );
+id_type!(
+    /// The name of an API token or an operator credential (e.g. "night-shift").
+    AccessName,
+    "access name"
+);
 
 #[cfg(test)]
 mod tests {

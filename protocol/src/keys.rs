@@ -6,7 +6,8 @@
 //! shelf/<store>/robot/<robot>/command   coordinator → robot
 //! shelf/<store>/robot/<robot>/alive     the robot's liveliness token
 //! shelf/<store>/robot/<robot>/teach     the robot's teaching-session queryable
-//! shelf/coordinator/api                 the coordinator's request queryable
+//! shelf/<store>/robot/<robot>/api       the coordinator's queryable for that robot's requests
+//! shelf/coordinator/api                 the coordinator's request queryable (operators)
 //! shelf/fleet/prior                     coordinator → agents, the learned prior
 //! ```
 //!
@@ -37,10 +38,13 @@ pub enum Channel {
     Command,
     Alive,
     Teach,
+    /// The robot's own requests (programs, the prior): on a key of its own,
+    /// so the link's access control knows who asks.
+    Api,
 }
 
 impl Channel {
-    pub const ALL: [Channel; 5] = [Channel::State, Channel::Event, Channel::Command, Channel::Alive, Channel::Teach];
+    pub const ALL: [Channel; 6] = [Channel::State, Channel::Event, Channel::Command, Channel::Alive, Channel::Teach, Channel::Api];
 
     pub fn as_str(self) -> &'static str {
         match self {
@@ -49,6 +53,7 @@ impl Channel {
             Channel::Command => "command",
             Channel::Alive => "alive",
             Channel::Teach => "teach",
+            Channel::Api => "api",
         }
     }
 

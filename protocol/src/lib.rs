@@ -8,7 +8,8 @@
 //! [`wire::encode`] / [`wire::decode`].
 //!
 //! Layout:
-//! - [`ids`]: validated identifiers (robot, store, job, program).
+//! - [`ids`]: validated identifiers (robot, store, job, program, access name).
+//! - [`access`]: API roles and tokens, link credentials and the audit log.
 //! - [`arrangement`]: τ = (rows, columns, stacks, gaps) plus the extensions
 //!   (continuous gaps, off-grid, interleaved, label orientation) and the slot
 //!   geometry that turns an arrangement into poses on a shelf.
@@ -23,6 +24,7 @@
 //! - [`wire`]: versioned postcard encoding with bounded, strict decoding.
 //! - [`validate`]: the [`Validate`] trait every inbound message implements.
 
+pub mod access;
 pub mod arrangement;
 pub mod ids;
 pub mod job;
@@ -36,7 +38,8 @@ pub mod validate;
 pub mod wire;
 
 pub use arrangement::{Arrangement, Gap, LabelOrientation, Layout, Rows, ShelfGeometry, Slot};
-pub use ids::{JobId, ProgramId, RobotId, StoreId};
+pub use access::{AuditEntry, AuditPage, CredentialRecord, Enrolment, IssuedToken, Member, Role, TokenInfo, MAX_AUDIT_PAGE};
+pub use ids::{AccessName, JobId, ProgramId, RobotId, StoreId};
 pub use job::{JobPage, JobQuery, JobRecord, JobSpec, JobState, JobStateKind, JobTransition, Quantity, RestockJob, ShelfLocation, MAX_JOB_PAGE};
 pub use product::{Product, Shape};
 pub use program::{Action, ActionStep, GripperState, Landmark, Primitive, ProgramRef, Provenance, ShelfProgram, TaughtGoal};

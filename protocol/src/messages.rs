@@ -274,6 +274,20 @@ pub mod client_to_coordinator {
         /// of its program (the coordinator picks the version and keeps a
         /// revised program's actions).
         StoreTaught(crate::program::TaughtGoal),
+        /// Admin: issue a link certificate for `member`, signing the
+        /// request `csr_pem` (its key stays with the member); a robot
+        /// enrolled before gets a new generation and loses the old one.
+        Enroll { member: crate::access::Member, csr_pem: String },
+        /// Admin: revoke every credential of `member`, for good.
+        Revoke(crate::access::Member),
+        /// Admin: the link credentials issued, revoked ones included.
+        ListCredentials,
+        /// Admin: a new API token (shown once in the reply).
+        IssueToken { name: crate::ids::AccessName, role: crate::access::Role },
+        RevokeToken(crate::ids::AccessName),
+        ListTokens,
+        /// Admin: the audit log, newest first.
+        ListAudit { offset: u64, limit: u32 },
     }
 
     /// Most programs one import may carry.
@@ -306,6 +320,14 @@ pub mod client_to_coordinator {
                 Request::GetPrior => Ok(()),
                 Request::ProgramsAtShelf { store, .. } => store.validate(),
                 Request::StoreTaught(taught) => taught.validate(),
+                Request::Enroll { member, csr_pem } => {
+                    member.validate()?;
+                    crate::validate::pem("enroll.csr", csr_pem, crate::access::MAX_PEM_LEN)
+                }
+                Request::Revoke(member) => member.validate(),
+                Request::IssueToken { name, .. } | Request::RevokeToken(name) => name.validate(),
+                Request::ListCredentials | Request::ListTokens => Ok(()),
+                Request::ListAudit { limit, .. } => crate::validate::in_range("limit", (*limit).into(), 1.0, crate::access::MAX_AUDIT_PAGE.into()),
             }
         }
     }
@@ -358,6 +380,11 @@ pub mod coordinator_to_client {
         ProgramVersions(Vec<ShelfProgram>),
         Imported(ImportCounts),
         Prior(FleetPrior),
+        Enrolled(crate::access::Enrolment),
+        Credentials(Vec<crate::access::CredentialRecord>),
+        TokenIssued(crate::access::IssuedToken),
+        Tokens(Vec<crate::access::TokenInfo>),
+        Audit(crate::access::AuditPage),
     }
 
     /// Import result: versions newly stored and versions already present.
@@ -400,6 +427,11 @@ pub mod coordinator_to_client {
         Vec<ShelfProgram> => ProgramVersions,
         ImportCounts => Imported,
         FleetPrior => Prior,
+        crate::access::Enrolment => Enrolled,
+        Vec<crate::access::CredentialRecord> => Credentials,
+        crate::access::IssuedToken => TokenIssued,
+        Vec<crate::access::TokenInfo> => Tokens,
+        crate::access::AuditPage => Audit,
     }
 
     /// `Done`: the request was carried out and returns nothing.
@@ -459,6 +491,11 @@ pub mod coordinator_to_client {
                 Reply::Done | Reply::Error { .. } | Reply::Imported(_) => Ok(()),
                 Reply::ProgramVersions(list) => list.validate(),
                 Reply::Prior(prior) => prior.validate(),
+                Reply::Enrolled(e) => e.validate(),
+                Reply::Credentials(list) => list.validate(),
+                Reply::TokenIssued(t) => t.info.validate(),
+                Reply::Tokens(list) => list.validate(),
+                Reply::Audit(page) => page.validate(),
             }
         }
     }

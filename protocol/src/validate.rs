@@ -63,6 +63,21 @@ pub(crate) fn bounded_len(field: &'static str, count: usize, max: usize) -> Resu
     Ok(())
 }
 
+/// A PEM document (certificate, signing request): bounded ASCII lines
+/// between BEGIN and END markers.
+pub(crate) fn pem(field: &'static str, value: &str, max: usize) -> Result<(), ValidationError> {
+    if value.len() > max {
+        return Err(ValidationError::TooLong { field, len: value.len(), max });
+    }
+    if let Some(ch) = value.chars().find(|c| !(c.is_ascii_graphic() || matches!(c, ' ' | '\n' | '\r'))) {
+        return Err(ValidationError::BadChar { field, ch });
+    }
+    if !value.trim_start().starts_with("-----BEGIN ") || !value.trim_end().ends_with("-----") {
+        return Err(ValidationError::Invalid { field, reason: "not a PEM document".into() });
+    }
+    Ok(())
+}
+
 /// A free-text field (product name, failure reason): non-empty, bounded, no
 /// control characters.
 pub(crate) fn text(field: &'static str, value: &str, max: usize) -> Result<(), ValidationError> {

@@ -10,12 +10,17 @@
 //!
 //! Layout:
 //! - [`Storage`] and [`StorageError`]: the interface and its errors.
+//! - [`access`]: link credentials, API tokens and the audit log
+//!   ([`AccessStorage`], a supertrait of [`Storage`]).
 //! - [`memory`]: the in-memory backend.
 //! - [`sled_store`]: the sled backend and its on-disk format.
 
+pub mod access;
 mod memory;
+mod sled_access;
 mod sled_store;
 
+pub use access::{AccessStorage, StoredToken};
 pub use memory::MemoryStorage;
 pub use sled_store::{SledStorage, STORE_FORMAT};
 
@@ -50,7 +55,7 @@ pub type Result<T> = std::result::Result<T, StorageError>;
 
 /// What the coordinator persists. Every method is safe to call from several
 /// threads; each write is atomic per record.
-pub trait Storage: Send + Sync + 'static {
+pub trait Storage: AccessStorage + Send + Sync + 'static {
     /// Stores a new program version. Versions start at 1 and grow by one;
     /// an existing version is never overwritten.
     fn put_program(&self, program: &ShelfProgram) -> Result<()>;

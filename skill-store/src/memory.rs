@@ -4,8 +4,9 @@ use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 
-use protocol::{JobId, JobRecord, ProgramId, RobotId, RobotState, ShelfProgram, Validate};
+use protocol::{AccessName, AuditEntry, AuditPage, CredentialRecord, JobId, JobRecord, ProgramId, RobotId, RobotState, ShelfProgram, Validate};
 
+use crate::access::{credential_key, AccessStorage, StoredToken, MAX_AUDIT_ENTRIES};
 use crate::{check_next_version, Result, Storage};
 
 #[derive(Default)]
@@ -13,6 +14,10 @@ struct Tables {
     programs: BTreeMap<ProgramId, Vec<ShelfProgram>>,
     jobs: BTreeMap<JobId, JobRecord>,
     robots: BTreeMap<RobotId, RobotState>,
+    credentials: BTreeMap<Vec<u8>, CredentialRecord>,
+    tokens: BTreeMap<AccessName, StoredToken>,
+    audit: std::collections::VecDeque<AuditEntry>,
+    audit_seq: u64,
 }
 
 /// Keeps everything in process memory; lost on exit.
@@ -97,5 +102,48 @@ impl Storage for MemoryStorage {
 
     fn flush(&self) -> Result<()> {
         Ok(())
+    }
+}
+
+impl AccessStorage for MemoryStorage {
+    fn put_credential(&self, record: &CredentialRecord) -> Result<()> {
+        record.validate()?;
+        self.tables().credentials.insert(credential_key(record), record.clone());
+        Ok(())
+    }
+
+    fn credentials(&self) -> Result<Vec<CredentialRecord>> {
+        Ok(self.tables().credentials.values().cloned().collect())
+    }
+
+    fn put_token(&self, token: &StoredToken) -> Result<()> {
+        token.validate()?;
+        self.tables().tokens.insert(token.info.name.clone(), token.clone());
+        Ok(())
+    }
+
+    fn delete_token(&self, name: &AccessName) -> Result<bool> {
+        Ok(self.tables().tokens.remove(name).is_some())
+    }
+
+    fn tokens(&self) -> Result<Vec<StoredToken>> {
+        Ok(self.tables().tokens.values().cloned().collect())
+    }
+
+    fn append_audit(&self, mut entry: AuditEntry) -> Result<u64> {
+        let mut tables = self.tables();
+        tables.audit_seq += 1;
+        entry.seq = tables.audit_seq;
+        tables.audit.push_back(entry);
+        while tables.audit.len() as u64 > MAX_AUDIT_ENTRIES {
+            tables.audit.pop_front();
+        }
+        Ok(tables.audit_seq)
+    }
+
+    fn audit(&self, offset: u64, limit: u32) -> Result<AuditPage> {
+        let tables = self.tables();
+        let entries = tables.audit.iter().rev().skip(offset as usize).take(limit as usize).cloned().collect();
+        Ok(AuditPage { total: tables.audit.len() as u64, entries })
     }
 }

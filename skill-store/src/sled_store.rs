@@ -72,6 +72,17 @@ impl SledStorage {
         })
     }
 
+    /// A tree of the store (opened on first use).
+    pub(crate) fn tree(&self, name: &str) -> Result<sled::Tree> {
+        Ok(self.db.open_tree(name)?)
+    }
+
+    /// Makes every write so far durable.
+    pub(crate) fn flush_all(&self) -> Result<()> {
+        self.db.flush()?;
+        Ok(())
+    }
+
     fn program_key(id: &ProgramId, version: u32) -> Vec<u8> {
         let mut key = Vec::with_capacity(id.as_str().len() + 5);
         key.extend_from_slice(id.as_str().as_bytes());
@@ -87,7 +98,7 @@ impl SledStorage {
     }
 
     /// Decodes one record; a corrupt one is counted, logged and reported.
-    fn decode<T: DeserializeOwned + Validate>(&self, tree: &'static str, key: &[u8], value: &[u8]) -> Result<T> {
+    pub(crate) fn decode<T: DeserializeOwned + Validate>(&self, tree: &'static str, key: &[u8], value: &[u8]) -> Result<T> {
         let result = match value.split_first() {
             Some((&RECORD_VERSION, body)) => {
                 postcard::from_bytes::<T>(body).map_err(|e| e.to_string()).and_then(|v| v.validate().map(|_| v).map_err(|e| e.to_string()))
@@ -105,7 +116,7 @@ impl SledStorage {
 
     /// Listings skip corrupt records (counted and logged by `decode`) so that
     /// one bad record does not hide all the good ones.
-    fn decode_all<T: DeserializeOwned + Validate>(
+    pub(crate) fn decode_all<T: DeserializeOwned + Validate>(
         &self,
         tree: &'static str,
         iter: impl Iterator<Item = sled::Result<(sled::IVec, sled::IVec)>>,
@@ -131,7 +142,7 @@ impl SledStorage {
     }
 }
 
-fn encode<T: Serialize>(value: &T) -> Vec<u8> {
+pub(crate) fn encode<T: Serialize>(value: &T) -> Vec<u8> {
     // Our record types always serialize (no unsupported serde features).
     postcard::to_extend(value, vec![RECORD_VERSION]).expect("records serialize")
 }

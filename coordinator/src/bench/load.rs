@@ -47,7 +47,7 @@ impl LoadFleet {
         let store = StoreId::new(BENCH_STORE).expect("valid id");
         let mut opened = Vec::new();
         for _ in 0..sessions.max(1) {
-            opened.push(fleet_link::open_client(endpoints).await?);
+            opened.push(fleet_link::open_client(endpoints, None).await?);
         }
         let echo_session = opened[0].clone();
         let echo = opened[0]

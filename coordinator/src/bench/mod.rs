@@ -131,13 +131,14 @@ pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf
     let config = CoordinatorConfig {
         data_dir: data.clone(),
         listen: vec!["tcp/127.0.0.1:0".into()],
+        link_security: crate::config::LinkSecurity::None,
         dispatch_period_ms: 20,
         http: options.dashboard.then(|| "127.0.0.1:0".into()),
         ..CoordinatorConfig::default()
     };
     let coordinator = crate::server::start(config).await?;
     let http = coordinator.http_addr;
-    let op = fleet_link::open_client(&coordinator.endpoints).await?;
+    let op = fleet_link::open_client(&coordinator.endpoints, None).await?;
     let program = bench_program();
     fleet_link::request::<ProgramRef>(&op, &Request::UploadProgram(program.clone()), Duration::from_secs(5)).await?;
     let child = measure::spawn_load(&agent_exe, &coordinator.endpoints[0], &options)?;

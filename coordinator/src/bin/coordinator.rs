@@ -8,6 +8,7 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use coordinator::CoordinatorConfig;
 
+mod access;
 mod operator;
 
 #[derive(Parser)]
@@ -30,9 +31,14 @@ enum Cmd {
         /// Zenoh listen endpoint(s) (override the file).
         #[arg(long)]
         listen: Vec<String>,
-        /// Serve the HTTP API and dashboard on this address (e.g. 127.0.0.1:8080).
+        /// Serve the HTTP API and dashboard on this address (e.g. 8080 or
+        /// 127.0.0.1:8080; a bare port binds 127.0.0.1).
         #[arg(long)]
         http: Option<String>,
+        /// The fleet link's security: mtls (default) or none (plain TCP,
+        /// for a coordinator no one else can reach).
+        #[arg(long)]
+        link_security: Option<String>,
     },
     /// Restocking jobs on a running coordinator.
     Job {
@@ -97,6 +103,20 @@ enum Cmd {
         #[arg(long)]
         sessions: usize,
     },
+    /// API tokens for the dashboard and HTTP API (admins).
+    Token {
+        #[command(flatten)]
+        conn: operator::Connection,
+        #[command(subcommand)]
+        command: access::TokenCmd,
+    },
+    /// Every change operators made, newest first (admins).
+    Audit {
+        #[command(flatten)]
+        conn: operator::Connection,
+        #[arg(long, default_value_t = 50)]
+        limit: u32,
+    },
     /// The fleet's learned prior over arrangements.
     Priors {
         #[command(flatten)]
@@ -117,7 +137,7 @@ async fn run() -> anyhow::Result<()> {
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,zenoh=error".into()))
         .init();
     match Cli::parse().command {
-        Cmd::Serve { config, data, listen, http } => {
+        Cmd::Serve { config, data, listen, http, link_security } => {
             let mut cfg = match &config {
                 Some(path) => CoordinatorConfig::from_file(path)?,
                 None => CoordinatorConfig::default(),
@@ -128,11 +148,22 @@ async fn run() -> anyhow::Result<()> {
             if !listen.is_empty() {
                 cfg.listen = listen;
             }
-            if http.is_some() {
-                cfg.http = http;
+            if let Some(http) = http {
+                // A bare port binds loopback only: exposing the API is a choice.
+                cfg.http = Some(if http.contains(':') { http } else { format!("127.0.0.1:{http}") });
+            }
+            if let Some(mode) = link_security {
+                cfg.link_security = match mode.as_str() {
+                    "mtls" => coordinator::config::LinkSecurity::Mtls,
+                    "none" => coordinator::config::LinkSecurity::None,
+                    other => anyhow::bail!("--link-security {other:?}: mtls or none"),
+                };
             }
             let handle = coordinator::start(cfg).await.context("starting the coordinator")?;
             eprintln!("coordinator listening on {}", handle.endpoints.join(", "));
+            if let Some(admin) = &handle.admin_credentials {
+                eprintln!("operator credentials for this host's tools in {}", admin.dir.display());
+            }
             if let Some(addr) = handle.http_addr {
                 eprintln!("dashboard and API on http://{addr}/");
             }
@@ -145,6 +176,8 @@ async fn run() -> anyhow::Result<()> {
         Cmd::Robot { conn, command } => operator::robot(conn, command).await,
         Cmd::Program { conn, command } => operator::program(conn, command).await,
         Cmd::Priors { conn, top } => operator::priors(conn, top).await,
+        Cmd::Token { conn, command } => access::token(conn, command).await,
+        Cmd::Audit { conn, limit } => access::audit(conn, limit).await,
         Cmd::BenchFleet { robots, rate, seconds, jobs_per_s, sessions, no_dashboard, json } => {
             anyhow::ensure!((1..=20_000).contains(&robots), "--robots must be between 1 and 20000");
             anyhow::ensure!(rate.is_finite() && (0.1..=1000.0).contains(&rate), "--rate must be between 0.1 and 1000 Hz");

@@ -8,26 +8,57 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 use coordinator::bundle::ProgramBundle;
 use coordinator::client::Client;
+use fleet_link::Credentials;
 use goal_inference::prior::FLEET_SPACE;
 use goal_inference::HypothesisSpace;
 use protocol::{JobId, JobSpec, ProgramId, Quantity, RobotId, ShelfGeometry, ShelfLocation, StoreId};
 
 #[derive(Args, Debug)]
 pub struct Connection {
-    /// The coordinator's Zenoh endpoint.
-    #[arg(long, default_value = "tcp/127.0.0.1:7447", global = true)]
+    /// The coordinator's Zenoh endpoint (default: the one the credentials
+    /// name).
+    #[arg(long, global = true)]
     connect: Vec<String>,
+    /// The operator credential bundle to connect with (default:
+    /// DATA/credentials/admin, which `serve` writes).
+    #[arg(long, global = true)]
+    credentials: Option<PathBuf>,
+    /// The coordinator's data folder, for its operator credential.
+    #[arg(long, global = true, default_value = "./shelf-data")]
+    data: PathBuf,
     /// Print JSON instead of a table.
     #[arg(long, global = true)]
-    json: bool,
+    pub json: bool,
     /// Seconds to wait for the coordinator.
     #[arg(long, default_value_t = 5, global = true)]
     timeout_s: u64,
 }
 
 impl Connection {
-    async fn client(&self) -> anyhow::Result<Client> {
-        Ok(Client::connect(&self.connect, Duration::from_secs(self.timeout_s.clamp(1, 600))).await?)
+    /// The credential bundle to use: the one given, else `serve`'s own in
+    /// the data folder when there is one; none for a plain `tcp/` link.
+    fn credentials(&self) -> anyhow::Result<Option<Credentials>> {
+        if let Some(dir) = &self.credentials {
+            return Ok(Some(Credentials::load(dir)?));
+        }
+        let default = self.data.join("credentials").join(coordinator::security::ADMIN_NAME);
+        let plain = !self.connect.is_empty() && self.connect.iter().all(|e| e.starts_with("tcp/"));
+        if plain || !default.join(fleet_link::credentials::INFO_FILE).exists() {
+            return Ok(None);
+        }
+        Ok(Some(Credentials::load(&default)?))
+    }
+
+    pub async fn client(&self) -> anyhow::Result<Client> {
+        let credentials = self.credentials()?;
+        let endpoints = match (&credentials, self.connect.is_empty()) {
+            (_, false) => self.connect.clone(),
+            (Some(c), true) => c.info.endpoints.clone(),
+            (None, true) => anyhow::bail!(
+                "no credentials: pass --credentials DIR (an operator bundle), --data DIR (the coordinator's data folder, whose credentials/admin `serve` writes), or --connect tcp/HOST:PORT for a coordinator without link security"
+            ),
+        };
+        Ok(Client::connect(&endpoints, Duration::from_secs(self.timeout_s.clamp(1, 600)), credentials.as_ref()).await?)
     }
 }
 
@@ -86,6 +117,19 @@ pub enum JobCmd {
 pub enum RobotCmd {
     Pause { id: String },
     Resume { id: String },
+    /// Issue a robot's link credentials: writes a bundle (certificate, key,
+    /// the fleet CA, the endpoint) for `robot-agent run --credentials DIR`.
+    Enroll {
+        id: String,
+        #[arg(long)]
+        store: String,
+        /// Where to write the bundle (default: ./credentials/ID).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Cut a robot off the fleet link, for good (within seconds, without a
+    /// restart of the coordinator or the other robots).
+    Revoke { id: String },
 }
 
 #[derive(Subcommand, Debug)]
@@ -120,7 +164,7 @@ fn seconds_from_now(s: u64) -> u64 {
     protocol::now_ms().saturating_add(s.saturating_mul(1000))
 }
 
-fn age(at_ms: u64) -> String {
+pub fn age(at_ms: u64) -> String {
     let s = protocol::now_ms().saturating_sub(at_ms) / 1000;
     match s {
         0..=59 => format!("{s}s ago"),
@@ -236,11 +280,13 @@ pub async fn robots(conn: Connection) -> anyhow::Result<()> {
 }
 
 pub async fn robot(conn: Connection, command: RobotCmd) -> anyhow::Result<()> {
-    let client = conn.client().await?;
     let (id, pause) = match command {
         RobotCmd::Pause { id } => (id, true),
         RobotCmd::Resume { id } => (id, false),
+        RobotCmd::Enroll { id, store, out } => return crate::access::enroll(conn, id, store, out).await,
+        RobotCmd::Revoke { id } => return crate::access::revoke(conn, id).await,
     };
+    let client = conn.client().await?;
     client.pause(RobotId::new(id.clone()).context("robot id")?, pause).await?;
     println!("{} {id}", if pause { "paused" } else { "resumed" });
     client.close().await;

@@ -91,16 +91,19 @@ impl Fleet {
     /// A job report from a robot that arrived on `key_robot`'s event key.
     pub fn on_report(&mut self, key_robot: &RobotId, report: JobReport, now: TimestampMs) {
         if &report.robot != key_robot {
-            Metrics::bump(&self.metrics.rejected_messages);
-            tracing::warn!(key = %key_robot, payload = %report.robot, "report payload does not match its key");
+            self.metrics.refuse(&self.metrics.rejected_messages, key_robot.as_str(), "a report naming another robot", &report.robot);
             return;
         }
         let Some(mut record) = self.jobs.get(&report.job).cloned() else {
-            Metrics::bump(&self.metrics.stale_reports);
-            tracing::warn!(job = %report.job, robot = %report.robot, "report for an unknown job");
+            self.metrics.refuse(&self.metrics.stale_reports, key_robot.as_str(), "a report for an unknown job", &report.job);
             return;
         };
         let holder_matches = record.state.robot() == Some(&report.robot);
+        if !holder_matches && !record.state.is_terminal() {
+            // Reporting on another robot's job.
+            self.metrics.refuse(&self.metrics.stale_reports, key_robot.as_str(), "a report on a job the robot does not hold", &report.job);
+            return;
+        }
         if record.attempt != report.attempt || record.state.is_terminal() || !holder_matches {
             Metrics::bump(&self.metrics.stale_reports);
             tracing::debug!(job = %report.job, attempt = report.attempt, current = record.attempt, "stale report ignored");

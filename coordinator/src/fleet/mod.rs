@@ -105,7 +105,7 @@ impl Fleet {
             .into_iter()
             .map(|mut state| {
                 state.status = RobotStatus::Offline;
-                let entry = RobotEntry { state, online: false, reported: false, paused_by_operator: false, holding: None, shown_battery: -1.0 };
+                let entry = RobotEntry { state, online: false, reported: false, paused_by_operator: false, holding: None, shown_battery: -1.0, awaiting_link: None };
                 (entry.state.robot.clone(), entry)
             })
             .collect();

@@ -31,6 +31,14 @@ impl Fleet {
             Request::ProgramsAtShelf { store, aisle, bay, board } => self.programs_at_shelf(&store, aisle, bay, board),
             Request::GetPrior => Reply::Prior(self.prior.clone()),
             Request::StoreTaught(taught) => self.store_taught(taught, now),
+            // The server's security answers these before the fleet sees them.
+            Request::Enroll { .. }
+            | Request::Revoke(_)
+            | Request::ListCredentials
+            | Request::IssueToken { .. }
+            | Request::RevokeToken(_)
+            | Request::ListTokens
+            | Request::ListAudit { .. } => error(ErrorKind::BadRequest, "an access request reached the fleet"),
             Request::GetProgram { id, version } => {
                 let found = match version {
                     Some(v) => self.storage.program(&id, v),

@@ -17,6 +17,9 @@ pub(super) struct RobotEntry {
     pub(super) holding: Option<(JobId, u32, TimestampMs)>,
     /// The battery level last sent to the live feed.
     pub(super) shown_battery: f32,
+    /// Since when the robot has been expected back after the coordinator
+    /// reopened the link (`None`: not expected).
+    pub(super) awaiting_link: Option<TimestampMs>,
 }
 
 impl Fleet {
@@ -40,9 +43,11 @@ impl Fleet {
             paused_by_operator: false,
             holding: None,
             shown_battery: -1.0,
+            awaiting_link: None,
         });
         if alive {
             tracing::info!(%robot, %store, "robot online");
+            entry.awaiting_link = None;
             entry.online = true;
             entry.reported = false;
             // A restarted agent counts its state from 1 again.
@@ -73,8 +78,8 @@ impl Fleet {
     pub fn on_state(&mut self, key_store: &StoreId, key_robot: &RobotId, state: RobotState, now: TimestampMs) -> Vec<Outbound> {
         Metrics::bump(&self.metrics.state_messages);
         if &state.robot != key_robot || &state.store != key_store {
-            Metrics::bump(&self.metrics.rejected_messages);
-            tracing::warn!(key = %format!("{key_store}/{key_robot}"), payload = %format!("{}/{}", state.store, state.robot), "state payload does not match its key");
+            let payload = format!("{}/{}", state.store, state.robot);
+            self.metrics.refuse(&self.metrics.rejected_messages, &format!("{key_store}/{key_robot}"), "a state naming another robot", &payload);
             return Vec::new();
         }
         let mut out = Vec::new();
@@ -85,7 +90,9 @@ impl Fleet {
             paused_by_operator: false,
             holding: None,
             shown_battery: -1.0,
+            awaiting_link: None,
         });
+        entry.awaiting_link = None;
         if entry.reported && state.seq <= entry.state.seq {
             return out; // late or duplicate
         }
@@ -137,5 +144,29 @@ impl Fleet {
             _ => {}
         }
         out
+    }
+
+    /// The coordinator reopened the link: every online robot reconnects on
+    /// its own; one not back within the restart grace is lost.
+    pub fn link_restarted(&mut self, now: TimestampMs) {
+        for entry in self.robots.values_mut().filter(|e| e.online) {
+            entry.awaiting_link = Some(now);
+        }
+    }
+
+    /// Robots expected back after a link restart that did not come back in
+    /// time go offline (their jobs are re-queued).
+    pub(super) fn expire_link_waits(&mut self, now: TimestampMs) {
+        let grace = self.rules.restart_grace_ms;
+        let lost: Vec<(StoreId, RobotId)> = self
+            .robots
+            .values()
+            .filter(|e| e.awaiting_link.is_some_and(|since| now.saturating_sub(since) > grace))
+            .map(|e| (e.state.store.clone(), e.state.robot.clone()))
+            .collect();
+        for (store, robot) in lost {
+            tracing::warn!(%robot, "robot did not come back after the link was reopened");
+            self.on_liveliness(store, robot, false, now);
+        }
     }
 }

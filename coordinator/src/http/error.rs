@@ -1,6 +1,8 @@
-//! Error responses: JSON `{"error": "..."}` with 400 (bad input), 404
-//! (unknown id), 409 (conflict), 502 (a robot's malformed answer), 503
-//! (robot unreachable, or shutting down) or 500.
+//! Error responses: JSON `{"error": "..."}` with 400 (bad input), 401 (no
+//! or an unknown token), 403 (a role too weak), 404 (unknown id), 409
+//! (conflict), 413 (a body too large), 429 (too many changes or streams),
+//! 502 (a robot's malformed answer), 503 (robot unreachable, or shutting
+//! down) or 500.
 
 use axum::extract::rejection::{JsonRejection, QueryRejection};
 use axum::http::StatusCode;
@@ -25,6 +27,10 @@ pub struct ApiError {
 }
 
 impl ApiError {
+    pub(super) fn with_status(status: StatusCode, message: impl Into<String>) -> Self {
+        ApiError { status, message: message.into() }
+    }
+
     pub(super) fn bad_request(message: impl Into<String>) -> Self {
         ApiError { status: StatusCode::BAD_REQUEST, message: message.into() }
     }

@@ -6,13 +6,17 @@ use std::convert::Infallible;
 use std::time::Duration;
 
 use axum::extract::State;
+use axum::http::StatusCode;
 use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::Extension;
 use futures::Stream;
 use protocol::{JobRecord, RobotState};
 use serde::Serialize;
 use tokio::sync::broadcast;
 use utoipa::ToSchema;
 
+use super::auth::{Caller, STREAMS_PER_TOKEN};
+use super::error::ApiError;
 use super::AppState;
 
 /// How often the event stream flushes what changed: every page updates
@@ -34,12 +38,16 @@ pub(super) struct FleetUpdate {
 
 /// Server-sent events: one `fleet` event (a [`FleetUpdate`]) at most every
 /// 250 ms while anything changes, each robot and job at its newest state.
-#[utoipa::path(get, path = "/api/events", tag = "fleet", responses((status = 200, description = "text/event-stream of `fleet` events", body = FleetUpdate, content_type = "text/event-stream")))]
-pub(super) async fn events(State(s): State<AppState>) -> Sse<impl Stream<Item = Result<Event, Infallible>>> {
+#[utoipa::path(get, path = "/api/events", tag = "fleet", responses((status = 200, description = "text/event-stream of `fleet` events", body = FleetUpdate, content_type = "text/event-stream"), (status = 429, description = "This token follows too many streams")))]
+pub(super) async fn events(State(s): State<AppState>, Extension(Caller(caller)): Extension<Caller>) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>>>, ApiError> {
+    // The slot travels with the stream and is given back when it ends.
+    let slot = s.access.open_stream(&caller.name).ok_or_else(|| {
+        ApiError::with_status(StatusCode::TOO_MANY_REQUESTS, format!("token {} already follows {STREAMS_PER_TOKEN} event streams", caller.name))
+    })?;
     let rx = s.changes.subscribe();
     let mut tick = tokio::time::interval(EVENT_FLUSH);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    let stream = futures::stream::unfold((rx, s.stopping.clone(), tick), |(mut rx, mut stopping, mut tick)| async move {
+    let stream = futures::stream::unfold((rx, s.stopping.clone(), tick, slot), |(mut rx, mut stopping, mut tick, slot)| async move {
         loop {
             tokio::select! {
                 _ = tick.tick() => {}
@@ -66,8 +74,8 @@ pub(super) async fn events(State(s): State<AppState>) -> Sse<impl Stream<Item = 
                 continue;
             }
             let event = Event::default().event("fleet").json_data(&update).unwrap_or_else(|_| Event::default().event("resync"));
-            return Some((Ok(event), (rx, stopping, tick)));
+            return Some((Ok(event), (rx, stopping, tick, slot)));
         }
     });
-    Sse::new(stream).keep_alive(KeepAlive::default())
+    Ok(Sse::new(stream).keep_alive(KeepAlive::default()))
 }

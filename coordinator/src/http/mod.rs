@@ -15,6 +15,8 @@
 //! [`teach`]; [`error`] holds the error responses and [`extract`] the path
 //! parameters, validated once.
 
+mod audit;
+pub mod auth;
 mod catalog;
 mod error;
 mod events;
@@ -27,6 +29,7 @@ mod teach;
 use std::sync::Arc;
 use std::time::Duration;
 
+use axum::extract::DefaultBodyLimit;
 use axum::http::header;
 use axum::response::Html;
 use axum::routing::get;
@@ -41,29 +44,40 @@ use utoipa_axum::routes;
 pub use error::{ApiError, ErrorBody};
 pub use events::{EVENT_BUFFER, EVENT_FLUSH};
 
+use crate::bundle::MAX_BUNDLE_BYTES;
 use crate::fleet::FleetChanges;
+use crate::security::Security;
 use crate::teach::Teaching;
+
+/// The largest request body, but for a program bundle's.
+pub const MAX_BODY_BYTES: usize = 1 << 20;
 
 /// A request for the event loop and where to send its reply.
 pub type ApiCall = (Request, oneshot::Sender<Reply>);
 
 /// What the handlers share: the channel into the coordinator's loop, the
-/// change feed, the teaching link and the shutdown signal.
+/// change feed, the teaching link, the shutdown signal, the tokens and the
+/// audit log.
 #[derive(Clone)]
 pub struct AppState {
     calls: mpsc::Sender<ApiCall>,
     changes: broadcast::Sender<Arc<FleetChanges>>,
     stopping: watch::Receiver<bool>,
     teaching: Arc<Teaching>,
+    access: Arc<auth::Access>,
+    storage: Arc<dyn skill_store::Storage>,
 }
 
 impl AppState {
-    /// An app on the loop behind `calls`, with no change feed and no link to
-    /// robots (teaching answers 503).
+    /// An app on the loop behind `calls`, with no change feed, no link to
+    /// robots (teaching answers 503) and no token (every API call is 401).
     pub fn new(calls: mpsc::Sender<ApiCall>) -> Self {
         let (changes, _) = broadcast::channel(1);
         let (_, stopping) = watch::channel(false);
-        AppState { calls, changes, stopping, teaching: Arc::new(Teaching::new(None, Duration::from_secs(1))) }
+        let storage: Arc<dyn skill_store::Storage> = Arc::new(skill_store::MemoryStorage::new());
+        let security = Arc::new(Security::plain(storage.clone()).expect("an empty memory storage loads"));
+        let teaching = Arc::new(Teaching::new(None, Duration::from_secs(1)));
+        AppState { calls, changes, stopping, teaching, access: Arc::new(auth::Access::new(security)), storage }
     }
 
     /// The full app of a running coordinator.
@@ -72,8 +86,10 @@ impl AppState {
         changes: broadcast::Sender<Arc<FleetChanges>>,
         stopping: watch::Receiver<bool>,
         teaching: Arc<Teaching>,
+        security: Arc<Security>,
+        storage: Arc<dyn skill_store::Storage>,
     ) -> Self {
-        AppState { calls, changes, stopping, teaching }
+        AppState { calls, changes, stopping, teaching, access: Arc::new(auth::Access::new(security)), storage }
     }
 
     /// Sends one request to the event loop; its reply typed as the value
@@ -88,8 +104,22 @@ impl AppState {
     }
 }
 
+/// The bearer-token scheme, declared for every operation.
+struct BearerScheme;
+
+impl utoipa::Modify for BearerScheme {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityRequirement, SecurityScheme};
+        let components = openapi.components.get_or_insert_with(Default::default);
+        let scheme = HttpBuilder::new().scheme(HttpAuthScheme::Bearer).description(Some("An API token: viewer, operator or admin (`coordinator token issue`)")).build();
+        components.add_security_scheme("bearer", SecurityScheme::Http(scheme));
+        openapi.security = Some(vec![SecurityRequirement::new("bearer", Vec::<String>::new())]);
+    }
+}
+
 #[derive(OpenApi)]
 #[openapi(
+    modifiers(&BearerScheme),
     info(title = "shelf-fleet coordinator", description = "Robots, restocking jobs, shelf programs, the fleet prior, teaching sessions and the live event stream."),
     tags(
         (name = "robots", description = "The fleet's robots and their state"),
@@ -112,7 +142,8 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(jobs::cancel_job))
         .routes(routes!(programs::list_programs))
         .routes(routes!(programs::export_programs))
-        .routes(routes!(programs::import_programs))
+        // A bundle may be large; every other body is small.
+        .merge(OpenApiRouter::new().routes(routes!(programs::import_programs)).layer(DefaultBodyLimit::max(MAX_BUNDLE_BYTES)))
         .routes(routes!(programs::one_program))
         .routes(routes!(programs::program_versions))
         .routes(routes!(catalog::priors))
@@ -127,6 +158,8 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(teach::unspecify))
         .routes(routes!(teach::select))
         .routes(routes!(teach::confirm))
+        .routes(routes!(audit::whoami))
+        .routes(routes!(audit::audit_log))
 }
 
 /// The OpenAPI document of the HTTP API, built from the route handlers.
@@ -134,11 +167,14 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
     api_router().split_for_parts().1
 }
 
-/// The router: JSON API under `/api`, the dashboard at `/`.
+/// The router: JSON API under `/api` (every route behind a token), the
+/// dashboard at `/` and the OpenAPI document open.
 pub fn app(state: AppState) -> Router {
     let (router, api) = api_router().split_for_parts();
     let api = Arc::new(api);
     router
+        .route_layer(axum::middleware::from_fn_with_state(state.clone(), auth::authorize))
+        .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
         .route("/api/openapi.json", get(move || async move { Json(api.as_ref().clone()) }))
         .route("/", get(|| async { Html(include_str!("../../web/index.html")) }))
         .route("/app.js", get(|| async { ([(header::CONTENT_TYPE, "text/javascript; charset=utf-8")], include_str!("../../web/app.js")) }))

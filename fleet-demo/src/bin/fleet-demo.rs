@@ -21,8 +21,9 @@ struct Cli {
     /// Data folder (sled).
     #[arg(long, default_value = "./demo-data")]
     data: PathBuf,
-    /// Zenoh listen endpoint; port 0 picks a free port.
-    #[arg(long, default_value = "tcp/127.0.0.1:0")]
+    /// Zenoh listen endpoint; port 0 picks a free port. tls/ secures the
+    /// fleet link (robots enrolled with the demo's CA); tcp/ runs it plain.
+    #[arg(long, default_value = "tls/127.0.0.1:0")]
     listen: String,
     /// Simulated seconds per pick-and-place (slow enough to watch on the
     /// dashboard; a real Fetch takes about 30).

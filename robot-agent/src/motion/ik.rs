@@ -231,7 +231,9 @@ mod tests {
 
     #[test]
     fn solutions_reach_the_pose_within_limits() {
-        let mut solver = IkSolver::new(IkConfig { timeout: Duration::from_millis(200), ..IkConfig::default() }, 1);
+        // A budget of attempts, not time: the outcome must not depend on how
+        // loaded the machine is (the time limit only guards against a stall).
+        let mut solver = IkSolver::new(IkConfig { timeout: Duration::from_secs(30), max_attempts: Some(1000), ..IkConfig::default() }, 1);
         let mut sampler = IkSolver::new(IkConfig::default(), 2);
         for _ in 0..200 {
             let truth = sampler.random_joints();
@@ -249,11 +251,10 @@ mod tests {
 
     #[test]
     fn an_unreachable_pose_is_an_error_not_a_hang() {
-        let mut solver = IkSolver::new(IkConfig::default(), 1);
+        // The attempt budget ends the search (the 30 s limit never should).
+        let mut solver = IkSolver::new(IkConfig { timeout: Duration::from_secs(30), max_attempts: Some(50), ..IkConfig::default() }, 1);
         let far = Isometry3::translation(3.0, 0.0, 0.0);
-        let t = Instant::now();
-        assert!(matches!(solver.solve(&far, &nominal_joints()), Err(IkError::NoSolution { .. })));
-        assert!(t.elapsed() < Duration::from_secs(2));
+        assert!(matches!(solver.solve(&far, &nominal_joints()), Err(IkError::NoSolution { attempts: 50, .. })));
     }
 
     #[test]

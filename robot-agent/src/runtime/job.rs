@@ -28,6 +28,8 @@ pub type ProgramCache = Arc<Mutex<HashMap<ProgramRef, ShelfProgram>>>;
 /// What a job task needs besides the job.
 pub struct JobContext<E> {
     pub session: zenoh::Session,
+    /// The robot's own API key.
+    pub api_key: String,
     pub timeout: Duration,
     pub executor: Arc<Mutex<E>>,
     pub programs: ProgramCache,
@@ -35,12 +37,12 @@ pub struct JobContext<E> {
 }
 
 /// Fetches a program version, from the cache or the coordinator.
-async fn fetch_program(session: &zenoh::Session, timeout: Duration, cache: &ProgramCache, reference: &ProgramRef) -> Result<ShelfProgram, String> {
+async fn fetch_program(session: &zenoh::Session, api_key: &str, timeout: Duration, cache: &ProgramCache, reference: &ProgramRef) -> Result<ShelfProgram, String> {
     if let Some(p) = cache.lock().unwrap_or_else(|p| p.into_inner()).get(reference) {
         return Ok(p.clone());
     }
     let request = Request::GetProgram { id: reference.id.clone(), version: Some(reference.version) };
-    match fleet_link::request::<ShelfProgram>(session, &request, timeout).await {
+    match fleet_link::request_on::<ShelfProgram>(session, api_key, &request, timeout).await {
         Ok(program) if program.reference() == *reference => {
             cache.lock().unwrap_or_else(|p| p.into_inner()).insert(reference.clone(), program.clone());
             Ok(program)
@@ -78,7 +80,7 @@ pub async fn execute<E: JobExecutor>(job: RestockJob, attempt: u32, context: Job
             let _ = events.send((id, attempt, event)).await;
         }
     };
-    let program = match fetch_program(&context.session, context.timeout, &context.programs, &job.program).await {
+    let program = match fetch_program(&context.session, &context.api_key, context.timeout, &context.programs, &job.program).await {
         Ok(p) => p,
         Err(reason) => return send(JobEvent::Failed { reason, placed: 0 }).await,
     };

@@ -49,6 +49,8 @@ pub struct AgentConfig {
     pub home_aisle: u16,
     /// What the robot can do (advertised with its state).
     pub capabilities: protocol::Capabilities,
+    /// The robot's credentials for a secured link (`None`: plain TCP).
+    pub credentials: Option<fleet_link::Credentials>,
 }
 
 impl AgentConfig {
@@ -62,7 +64,24 @@ impl AgentConfig {
             give_up_after: Duration::from_secs(30),
             home_aisle: 1,
             capabilities: protocol::Capabilities::fetch(),
+            credentials: None,
         }
+    }
+
+    /// The configuration of the robot a credential bundle names: its id,
+    /// store and the coordinator's endpoints.
+    pub fn from_credentials(credentials: fleet_link::Credentials) -> Result<Self, AgentError> {
+        let fleet_link::Identity::Robot { robot, store } = credentials.info.identity.clone() else {
+            return Err(AgentError::Config(format!("the credentials in {} are not a robot's", credentials.dir.display())));
+        };
+        let mut config = AgentConfig::new(robot, store, credentials.info.endpoints.clone());
+        config.credentials = Some(credentials);
+        Ok(config)
+    }
+
+    /// The key the robot asks the coordinator on.
+    pub fn api_key(&self) -> String {
+        RobotKey::new(&self.store, &self.robot, Channel::Api).to_string()
     }
 }
 
@@ -120,7 +139,7 @@ struct Agent<E> {
 /// Runs the agent until `shutdown` resolves. A malformed command is logged,
 /// counted and dropped; it never stops the agent.
 pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: impl Future<Output = ()>) -> Result<AgentSummary, AgentError> {
-    let session = fleet_link::open_client(&config.connect).await?;
+    let session = fleet_link::open_client(&config.connect, config.credentials.as_ref()).await?;
     let key = |channel| RobotKey::new(&config.store, &config.robot, channel).to_string();
     let token = session.liveliness().declare_token(key(Channel::Alive)).await?;
     let commands = session.declare_subscriber(key(Channel::Command)).await?;
@@ -186,7 +205,7 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
 impl<E: JobExecutor> Agent<E> {
     /// The current prior on connect; later changes arrive on FLEET_PRIOR.
     async fn fetch_prior(&mut self) {
-        match fleet_link::request::<FleetPrior>(&self.session, &Request::GetPrior, self.config.request_timeout).await {
+        match fleet_link::request_on::<FleetPrior>(&self.session, &self.config.api_key(), &Request::GetPrior, self.config.request_timeout).await {
             Ok(prior) => self.summary.prior = accept_prior(prior, None),
             Err(error) => tracing::warn!(%error, "no fleet prior yet; using Table I"),
         }
@@ -252,6 +271,7 @@ impl<E: JobExecutor> Agent<E> {
         tracing::info!(robot = %self.config.robot, job = %job.id, attempt, "job assigned");
         let (control, control_rx) = watch::channel(Control { cancel: false, paused: self.paused, give_up: false });
         let context = JobContext {
+            api_key: self.config.api_key(),
             session: self.session.clone(),
             timeout: self.config.request_timeout,
             executor: self.executor.clone(),

@@ -28,6 +28,7 @@ pub fn test_config(data: &Path) -> CoordinatorConfig {
     CoordinatorConfig {
         data_dir: data.to_path_buf(),
         listen: vec!["tcp/127.0.0.1:0".into()],
+        link_security: coordinator::config::LinkSecurity::None,
         restart_grace_ms: 2_000,
         assign_timeout_ms: 5_000,
         dispatch_period_ms: 20,
@@ -85,7 +86,7 @@ impl Drop for Agent {
 }
 
 pub async fn operator(endpoints: &[String]) -> zenoh::Session {
-    within(20, "operator session", fleet_link::open_client(endpoints)).await.expect("operator connects")
+    within(20, "operator session", fleet_link::open_client(endpoints, None)).await.expect("operator connects")
 }
 
 pub async fn call(session: &zenoh::Session, request: Request) -> Result<Reply, fleet_link::LinkError> {

@@ -22,14 +22,19 @@ struct Cli {
 enum Cmd {
     /// Connect to the coordinator and take restocking jobs.
     Run {
-        /// Robot id, unique in the fleet.
+        /// The robot's credential bundle (`coordinator robot enroll`): its
+        /// id, store, the coordinator's endpoint and the link's TLS files.
         #[arg(long)]
-        robot: String,
-        /// Store the robot works in.
+        credentials: Option<std::path::PathBuf>,
+        /// Robot id, unique in the fleet (from the credentials by default).
         #[arg(long)]
-        store: String,
-        /// Coordinator endpoint(s).
-        #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+        robot: Option<String>,
+        /// Store the robot works in (from the credentials by default).
+        #[arg(long)]
+        store: Option<String>,
+        /// Coordinator endpoint(s) (from the credentials by default; a
+        /// tcp/ endpoint without credentials is a link without security).
+        #[arg(long)]
         connect: Vec<String>,
         /// Run the simulated robot.
         #[arg(long)]
@@ -70,11 +75,11 @@ async fn run() -> anyhow::Result<()> {
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,zenoh=warn".into()))
         .init();
     match Cli::parse().command {
-        Cmd::Run { robot, store, connect, sim, seconds_per_item, state_period_ms } => {
+        Cmd::Run { credentials, robot, store, connect, sim, seconds_per_item, state_period_ms } => {
             anyhow::ensure!(sim, "only the simulated robot is available in this build: pass --sim");
             anyhow::ensure!(seconds_per_item.is_finite() && (0.0..=600.0).contains(&seconds_per_item), "--seconds-per-item must be between 0 and 600");
             anyhow::ensure!((10..=60_000).contains(&state_period_ms), "--state-period-ms must be between 10 and 60000");
-            let mut config = AgentConfig::new(robot.parse().context("--robot")?, store.parse().context("--store")?, connect);
+            let mut config = agent_config(credentials, robot, store, connect)?;
             config.state_period = Duration::from_millis(state_period_ms);
             run_simulated(config, Duration::from_secs_f64(seconds_per_item)).await
         }
@@ -136,4 +141,30 @@ async fn run_simulated(config: AgentConfig, per_item: Duration) -> anyhow::Resul
 #[cfg(not(feature = "sim"))]
 async fn run_simulated(_config: AgentConfig, _per_item: Duration) -> anyhow::Result<()> {
     anyhow::bail!("this build has no simulator (built without the `sim` feature) and no other driver")
+}
+
+/// The agent's identity and link: from a credential bundle (flags
+/// override its id, store and endpoints), or from flags alone for a link
+/// without security.
+fn agent_config(credentials: Option<std::path::PathBuf>, robot: Option<String>, store: Option<String>, connect: Vec<String>) -> anyhow::Result<AgentConfig> {
+    let mut config = match credentials {
+        Some(dir) => AgentConfig::from_credentials(fleet_link::Credentials::load(&dir)?)?,
+        None => {
+            let (Some(robot), Some(store)) = (&robot, &store) else {
+                anyhow::bail!("pass --credentials DIR (from `coordinator robot enroll`), or --robot, --store and --connect tcp/HOST:PORT for a link without security")
+            };
+            let connect = if connect.is_empty() { vec!["tcp/127.0.0.1:7447".to_string()] } else { connect.clone() };
+            AgentConfig::new(robot.parse().context("--robot")?, store.parse().context("--store")?, connect)
+        }
+    };
+    if let Some(robot) = robot {
+        config.robot = robot.parse().context("--robot")?;
+    }
+    if let Some(store) = store {
+        config.store = store.parse().context("--store")?;
+    }
+    if !connect.is_empty() {
+        config.connect = connect;
+    }
+    Ok(config)
 }

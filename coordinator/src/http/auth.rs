@@ -1,0 +1,134 @@
+//! Who is calling: every API route wants a bearer token, and a role that
+//! allows the route (viewer reads, operator changes the fleet, admin
+//! imports and reads the audit log). Changes are rate-limited per token
+//! and written to the audit log with the token's name; event streams are
+//! bounded per token.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use axum::extract::{Request, State};
+use axum::http::{header, HeaderMap, HeaderValue, Method, StatusCode};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
+use protocol::{now_ms, AccessName, Role, TokenInfo};
+
+use super::error::ApiError;
+use super::AppState;
+use crate::security::tokens::TokenBook;
+use crate::security::Security;
+
+/// Changes one token may make per second, and in a burst.
+pub const CHANGES_PER_SECOND: f64 = 20.0;
+pub const CHANGE_BURST: f64 = 40.0;
+/// Event streams one token may hold open.
+pub const STREAMS_PER_TOKEN: usize = 4;
+
+/// The caller of a request, for handlers that need it.
+#[derive(Debug, Clone)]
+pub struct Caller(pub TokenInfo);
+
+struct Bucket {
+    tokens: f64,
+    at: Instant,
+}
+
+/// The tokens, the per-token limits and the audit log.
+pub struct Access {
+    pub tokens: Arc<TokenBook>,
+    security: Arc<Security>,
+    buckets: Mutex<HashMap<AccessName, Bucket>>,
+    streams: Arc<Mutex<HashMap<AccessName, usize>>>,
+}
+
+impl Access {
+    pub fn new(security: Arc<Security>) -> Self {
+        Access { tokens: security.tokens.clone(), security, buckets: Mutex::default(), streams: Arc::default() }
+    }
+
+    /// Takes one change from `name`'s bucket, if there is one left.
+    fn allow_change(&self, name: &AccessName) -> bool {
+        let mut buckets = self.buckets.lock().unwrap_or_else(|p| p.into_inner());
+        let now = Instant::now();
+        let bucket = buckets.entry(name.clone()).or_insert(Bucket { tokens: CHANGE_BURST, at: now });
+        bucket.tokens = (bucket.tokens + now.duration_since(bucket.at).as_secs_f64() * CHANGES_PER_SECOND).min(CHANGE_BURST);
+        bucket.at = now;
+        if bucket.tokens < 1.0 {
+            return false;
+        }
+        bucket.tokens -= 1.0;
+        true
+    }
+
+    /// A slot for one more event stream of `name`, released when dropped.
+    pub fn open_stream(&self, name: &AccessName) -> Option<StreamSlot> {
+        let mut streams = self.streams.lock().unwrap_or_else(|p| p.into_inner());
+        let open = streams.entry(name.clone()).or_insert(0);
+        if *open >= STREAMS_PER_TOKEN {
+            return None;
+        }
+        *open += 1;
+        Some(StreamSlot { name: name.clone(), streams: self.streams.clone() })
+    }
+}
+
+/// One open event stream; its slot is given back when the stream ends.
+pub struct StreamSlot {
+    name: AccessName,
+    streams: Arc<Mutex<HashMap<AccessName, usize>>>,
+}
+
+impl Drop for StreamSlot {
+    fn drop(&mut self) {
+        let mut streams = self.streams.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(open) = streams.get_mut(&self.name) {
+            *open = open.saturating_sub(1);
+        }
+    }
+}
+
+/// The role a route needs.
+pub fn required_role(method: &Method, path: &str) -> Role {
+    let reading = method == Method::GET || method == Method::HEAD;
+    if path.starts_with("/api/audit") || (path == "/api/programs/import" && !reading) {
+        Role::Admin
+    } else if reading || path == "/api/layout" {
+        Role::Viewer
+    } else {
+        Role::Operator
+    }
+}
+
+fn bearer(headers: &HeaderMap) -> Option<&str> {
+    headers.get(header::AUTHORIZATION)?.to_str().ok()?.strip_prefix("Bearer ").map(str::trim)
+}
+
+fn unauthorized(message: &str) -> Response {
+    let mut response = ApiError::with_status(StatusCode::UNAUTHORIZED, message).into_response();
+    response.headers_mut().insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+    response
+}
+
+/// The middleware of every API route.
+pub async fn authorize(State(s): State<AppState>, mut request: Request, next: Next) -> Response {
+    let (method, path) = (request.method().clone(), request.uri().path().to_string());
+    let Some(token) = bearer(request.headers()) else { return unauthorized("this route needs a bearer token (Authorization: Bearer ...)") };
+    let Some(caller) = s.access.tokens.verify(token) else { return unauthorized("unknown or revoked token") };
+    let needed = required_role(&method, &path);
+    if !caller.role.allows(needed) {
+        return ApiError::with_status(StatusCode::FORBIDDEN, format!("{} {path} needs the {} role; token {} is {}", method, needed.as_str(), caller.name, caller.role.as_str())).into_response();
+    }
+    let changing = method != Method::GET && method != Method::HEAD;
+    if changing && !s.access.allow_change(&caller.name) {
+        let mut response = ApiError::with_status(StatusCode::TOO_MANY_REQUESTS, format!("token {} makes changes too fast", caller.name)).into_response();
+        response.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
+        return response;
+    }
+    request.extensions_mut().insert(Caller(caller.clone()));
+    let response = next.run(request).await;
+    if changing {
+        s.access.security.audit(caller.name.as_str(), &format!("{method} {path}"), response.status().as_str(), now_ms());
+    }
+    response
+}

@@ -1,0 +1,340 @@
+//! The coordinator's event loop: one [`Fleet`], the link's event sources,
+//! and the HTTP API's calls, with one method per source. Every event ends
+//! with dispatch (when it may have freed work), the live feed, the prior
+//! and the commands it produced.
+
+use std::future::Future;
+use std::sync::Arc;
+use std::time::Duration;
+
+use protocol::keys::{Channel, RobotKey, FLEET_PRIOR};
+use protocol::messages::client_to_coordinator::Request;
+use protocol::messages::coordinator_to_client::{ErrorKind, Reply};
+use protocol::messages::robot_to_coordinator::RobotMessage;
+use protocol::{now_ms, wire};
+use tokio::sync::oneshot;
+use zenoh::qos::CongestionControl;
+use zenoh::query::Query;
+use zenoh::sample::{Sample, SampleKind};
+
+use super::link::Link;
+use crate::config::CoordinatorConfig;
+use crate::error::CoordinatorError;
+use crate::fleet::{Fleet, FleetChanges, Metrics, Outbound};
+use crate::http::ApiCall;
+use crate::security::Security;
+use crate::teach::Teaching;
+
+/// How long after an enrolment or revocation the link is reopened, so that
+/// several in a row cost one reconnection.
+const RELOAD_DELAY: Duration = Duration::from_millis(200);
+
+/// What the loop waits on.
+enum Event {
+    Shutdown,
+    Tick,
+    State(Sample),
+    JobEvent(Sample),
+    Report(Query),
+    Alive(Sample),
+    Http(Request, oneshot::Sender<Reply>),
+    Api(Query),
+    RobotApi(Query),
+    Reload,
+    LinkClosed,
+}
+
+/// The loop's state.
+pub(super) struct Server {
+    pub config: CoordinatorConfig,
+    pub link: Option<Link>,
+    pub fleet: Fleet,
+    pub metrics: Arc<Metrics>,
+    pub security: Arc<Security>,
+    pub teaching: Arc<Teaching>,
+    pub changes: tokio::sync::broadcast::Sender<Arc<FleetChanges>>,
+    /// Commands the current event produced.
+    outbound: Vec<Outbound>,
+    /// Whether the event may have made a job assignable.
+    dispatch: bool,
+    /// When to reopen the link with a new access control.
+    reload_at: Option<tokio::time::Instant>,
+}
+
+impl Server {
+    pub fn new(config: CoordinatorConfig, link: Link, fleet: Fleet, security: Arc<Security>, teaching: Arc<Teaching>, changes: tokio::sync::broadcast::Sender<Arc<FleetChanges>>) -> Self {
+        let metrics = fleet.metrics().clone();
+        Server { config, link: Some(link), fleet, metrics, security, teaching, changes, outbound: Vec::new(), dispatch: false, reload_at: None }
+    }
+
+    /// Runs until `shutdown` resolves or the link closes for good.
+    pub async fn run(mut self, mut http_calls: tokio::sync::mpsc::Receiver<ApiCall>, shutdown: impl Future<Output = ()>) -> Result<(), CoordinatorError> {
+        let mut ticker = tokio::time::interval(Duration::from_millis(self.config.dispatch_period_ms));
+        ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        tokio::pin!(shutdown);
+        tracing::info!(data = %self.config.data_dir.display(), endpoints = ?self.config.listen, "coordinator serving");
+        loop {
+            let event = {
+                let link = self.link.as_ref().expect("the link is open between events");
+                let reload = async {
+                    match self.reload_at {
+                        Some(at) => tokio::time::sleep_until(at).await,
+                        None => std::future::pending().await,
+                    }
+                };
+                tokio::select! {
+                    _ = &mut shutdown => Event::Shutdown,
+                    _ = ticker.tick() => Event::Tick,
+                    _ = reload => Event::Reload,
+                    s = link.states.recv_async() => s.map_or(Event::LinkClosed, Event::State),
+                    s = link.events.recv_async() => s.map_or(Event::LinkClosed, Event::JobEvent),
+                    q = link.reports.recv_async() => q.map_or(Event::LinkClosed, Event::Report),
+                    s = link.alive.recv_async() => s.map_or(Event::LinkClosed, Event::Alive),
+                    Some((request, reply_to)) = http_calls.recv() => Event::Http(request, reply_to),
+                    q = link.api.recv_async() => q.map_or(Event::LinkClosed, Event::Api),
+                    q = link.robot_api.recv_async() => q.map_or(Event::LinkClosed, Event::RobotApi),
+                }
+            };
+            match event {
+                Event::Shutdown | Event::LinkClosed => break,
+                Event::Tick => self.on_tick(),
+                Event::State(sample) => self.on_state(&sample),
+                Event::JobEvent(sample) => self.on_event(&sample),
+                Event::Report(query) => self.on_report_query(query).await,
+                Event::Alive(sample) => self.on_liveliness(&sample),
+                Event::Http(request, reply_to) => self.on_http_call(request, reply_to),
+                Event::Api(query) => self.on_api_query(query).await,
+                Event::RobotApi(query) => self.on_robot_api_query(query).await,
+                Event::Reload => self.reload_link().await?,
+            }
+            self.after_event().await;
+        }
+        tracing::info!("coordinator shutting down");
+        if let Some(link) = self.link.take() {
+            link.close().await;
+        }
+        Ok(())
+    }
+
+    fn on_tick(&mut self) {
+        self.fleet.tick(now_ms());
+        self.dispatch = true;
+    }
+
+    fn on_state(&mut self, sample: &Sample) {
+        match decode_robot_message(sample, Channel::State, &self.metrics) {
+            Some((key, RobotMessage::State(state))) => self.outbound = self.fleet.on_state(&key.store, &key.robot, state, now_ms()),
+            Some((key, RobotMessage::Job(_))) => self.metrics.refuse(&self.metrics.rejected_messages, &key.to_string(), "job report on a state key", &""),
+            None => {}
+        }
+    }
+
+    fn on_event(&mut self, sample: &Sample) {
+        match decode_robot_message(sample, Channel::Event, &self.metrics) {
+            Some((key, RobotMessage::Job(report))) => {
+                self.fleet.on_report(&key.robot, report, now_ms());
+                self.dispatch = true;
+            }
+            Some((key, RobotMessage::State(_))) => self.metrics.refuse(&self.metrics.rejected_messages, &key.to_string(), "state on an event key", &""),
+            None => {}
+        }
+    }
+
+    /// A report delivered as a query: acknowledged only once persisted
+    /// (`on_report` wrote the job through).
+    async fn on_report_query(&mut self, query: Query) {
+        let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+        let reply = match decode_robot_payload(query.key_expr().as_str(), &bytes, Channel::Event, &self.metrics) {
+            Some((key, RobotMessage::Job(report))) => {
+                self.fleet.on_report(&key.robot, report, now_ms());
+                self.dispatch = true;
+                Reply::Done
+            }
+            Some((key, RobotMessage::State(_))) => {
+                self.metrics.refuse(&self.metrics.rejected_messages, &key.to_string(), "state on an event key", &"");
+                Reply::Error { kind: ErrorKind::BadRequest, message: "state on an event key".into() }
+            }
+            None => Reply::Error { kind: ErrorKind::BadRequest, message: "malformed report".into() },
+        };
+        if let Err(e) = query.reply(query.key_expr().clone(), wire::encode(&reply)).await {
+            tracing::warn!(error = %e, "report ack not sent");
+        }
+    }
+
+    fn on_liveliness(&mut self, sample: &Sample) {
+        match RobotKey::parse(sample.key_expr().as_str()) {
+            Ok(key) if key.channel == Channel::Alive => {
+                self.fleet.on_liveliness(key.store, key.robot, sample.kind() == SampleKind::Put, now_ms());
+                self.dispatch = true;
+            }
+            _ => self.metrics.refuse(&self.metrics.rejected_messages, sample.key_expr().as_str(), "malformed liveliness key", &""),
+        }
+    }
+
+    /// One request, from an operator (Zenoh or HTTP) or the process itself:
+    /// access requests to [`Security`], everything else to the fleet. A
+    /// change is audited as `who` (HTTP calls are audited by the HTTP layer,
+    /// which knows the token).
+    fn handle(&mut self, request: Request, who: Option<&str>) -> Reply {
+        let now = now_ms();
+        let action = request_action(&request);
+        if let Some((reply, access_changed)) = self.security.handle(&request, now) {
+            if access_changed {
+                self.access_changed(&request, now);
+            }
+            if let (Some(action), Some(who)) = (action, who) {
+                self.security.audit(who, action, outcome(&reply), now);
+            }
+            return reply;
+        }
+        let (reply, out) = self.fleet.handle_request(request, now);
+        self.outbound = out;
+        self.dispatch = true;
+        if let (Some(action), Some(who)) = (action, who) {
+            self.security.audit(who, action, outcome(&reply), now);
+        }
+        reply
+    }
+
+    /// A member was enrolled or revoked: reopen the link with the new
+    /// access control shortly; a revoked robot is offline at once.
+    fn access_changed(&mut self, request: &Request, now: protocol::TimestampMs) {
+        self.reload_at = Some(tokio::time::Instant::now() + RELOAD_DELAY);
+        if let Request::Revoke(protocol::Member::Robot { robot, store }) = request {
+            self.fleet.on_liveliness(store.clone(), robot.clone(), false, now);
+            self.dispatch = true;
+        }
+    }
+
+    fn on_http_call(&mut self, request: Request, reply_to: oneshot::Sender<Reply>) {
+        let reply = match protocol::Validate::validate(&request) {
+            Ok(()) => self.handle(request, None),
+            Err(e) => Reply::Error { kind: ErrorKind::BadRequest, message: e.to_string() },
+        };
+        let _ = reply_to.send(reply);
+    }
+
+    async fn on_api_query(&mut self, query: Query) {
+        let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+        let reply = match wire::decode_valid::<Request>(&bytes) {
+            Ok(request) => self.handle(request, Some("operator link")),
+            Err(e) => {
+                self.metrics.refuse(&self.metrics.rejected_requests, query.key_expr().as_str(), "malformed request", &e);
+                Reply::Error { kind: ErrorKind::BadRequest, message: e.to_string() }
+            }
+        };
+        if let Err(e) = query.reply(query.key_expr().clone(), wire::encode(&reply)).await {
+            tracing::warn!(error = %e, "reply not sent");
+        }
+    }
+
+    /// A robot's own request, on its key: programs and the prior only.
+    async fn on_robot_api_query(&mut self, query: Query) {
+        let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+        let reply = match wire::decode_valid::<Request>(&bytes) {
+            Ok(request @ (Request::GetProgram { .. } | Request::GetPrior)) => self.fleet.handle_request(request, now_ms()).0,
+            Ok(_) => {
+                self.metrics.refuse(&self.metrics.rejected_requests, query.key_expr().as_str(), "a robot asked for more than programs and the prior", &"");
+                Reply::Error { kind: ErrorKind::BadRequest, message: "a robot may ask only for programs and the prior".into() }
+            }
+            Err(e) => {
+                self.metrics.refuse(&self.metrics.rejected_requests, query.key_expr().as_str(), "malformed request", &e);
+                Reply::Error { kind: ErrorKind::BadRequest, message: e.to_string() }
+            }
+        };
+        if let Err(e) = query.reply(query.key_expr().clone(), wire::encode(&reply)).await {
+            tracing::warn!(error = %e, "reply not sent");
+        }
+    }
+
+    /// Reopens the router session with the access control valid now.
+    async fn reload_link(&mut self) -> Result<(), CoordinatorError> {
+        self.reload_at = None;
+        if let Some(old) = self.link.take() {
+            old.close().await;
+        }
+        let link = super::link::Link::open(&self.config, &self.security).await?;
+        self.teaching.set_link(Some(link.session.clone()));
+        self.link = Some(link);
+        self.fleet.link_restarted(now_ms());
+        tracing::info!("fleet link reopened with the new access control");
+        Ok(())
+    }
+
+    /// After every event: dispatch if it may have freed work, feed the
+    /// dashboard, publish a changed prior and send the commands.
+    async fn after_event(&mut self) {
+        let mut outbound = std::mem::take(&mut self.outbound);
+        if std::mem::take(&mut self.dispatch) {
+            outbound.extend(self.fleet.dispatch(now_ms()));
+        }
+        // The live feed of the dashboard; nothing is kept when nobody watches.
+        let changed = self.fleet.take_changes();
+        if !changed.is_empty() && self.changes.receiver_count() > 0 {
+            let _ = self.changes.send(Arc::new(changed));
+        }
+        let Some(link) = self.link.as_ref() else { return };
+        if let Some(prior) = self.fleet.take_prior_update() {
+            if let Err(e) = link.session.put(FLEET_PRIOR, wire::encode(&Reply::Prior(prior))).congestion_control(CongestionControl::Block).await {
+                tracing::warn!(error = %e, "prior not published");
+            }
+        }
+        for Outbound { store, robot, command } in outbound {
+            let key = RobotKey::new(&store, &robot, Channel::Command).to_string();
+            if let Err(e) = link.session.put(&key, wire::encode(&command)).congestion_control(CongestionControl::Block).await {
+                tracing::warn!(%key, error = %e, "command not sent");
+            }
+        }
+    }
+}
+
+/// The audit log's name for a request that changes something; `None` for
+/// reads.
+fn request_action(request: &Request) -> Option<&'static str> {
+    Some(match request {
+        Request::UploadProgram(_) => "program upload",
+        Request::SubmitJob(_) => "job submit",
+        Request::CancelJob(_) => "job cancel",
+        Request::PauseRobot(_) => "robot pause",
+        Request::ResumeRobot(_) => "robot resume",
+        Request::ImportPrograms(_) => "program import",
+        Request::StoreTaught(_) => "program taught",
+        Request::Enroll { .. } => "link enroll",
+        Request::Revoke(_) => "link revoke",
+        Request::IssueToken { .. } => "token issue",
+        Request::RevokeToken(_) => "token revoke",
+        _ => return None,
+    })
+}
+
+fn outcome(reply: &Reply) -> &'static str {
+    match reply {
+        Reply::Error { kind: ErrorKind::BadRequest, .. } => "refused: bad request",
+        Reply::Error { kind: ErrorKind::NotFound, .. } => "refused: not found",
+        Reply::Error { kind: ErrorKind::Conflict, .. } => "refused: conflict",
+        Reply::Error { kind: ErrorKind::Internal, .. } => "failed",
+        _ => "done",
+    }
+}
+
+/// Decodes a message on a robot key; anything malformed is counted, logged
+/// and dropped.
+fn decode_robot_message(sample: &Sample, channel: Channel, metrics: &Metrics) -> Option<(RobotKey, RobotMessage)> {
+    decode_robot_payload(sample.key_expr().as_str(), &sample.payload().to_bytes(), channel, metrics)
+}
+
+fn decode_robot_payload(key_text: &str, payload: &[u8], channel: Channel, metrics: &Metrics) -> Option<(RobotKey, RobotMessage)> {
+    let reject = |reason: &'static str, detail: &dyn std::fmt::Display| {
+        metrics.refuse(&metrics.rejected_messages, key_text, reason, detail);
+        None
+    };
+    let key = match RobotKey::parse(key_text) {
+        Ok(key) if key.channel == channel => key,
+        Ok(_) => return reject("wrong channel", &""),
+        Err(e) => return reject("malformed key", &e),
+    };
+    match wire::decode_valid::<RobotMessage>(payload) {
+        Ok(message) => Some((key, message)),
+        Err(e) => reject("malformed message", &e),
+    }
+}

@@ -1,0 +1,150 @@
+//! The coordinator process: the storage, the fleet link (one Zenoh router
+//! session, mutual TLS and access control when secured), the HTTP API, and
+//! the [`crate::fleet::Fleet`] driven by one event loop.
+//!
+//! - [`link`]: the router session and what the coordinator declares on it.
+//! - [`event_loop`]: the loop's state, one method per event source.
+
+mod event_loop;
+mod link;
+
+use std::future::Future;
+use std::sync::Arc;
+use std::time::Duration;
+
+use fleet_link::Credentials;
+use protocol::messages::client_to_coordinator::Request;
+use protocol::messages::coordinator_to_client::Reply;
+use protocol::{now_ms, AccessName};
+use skill_store::{SledStorage, Storage};
+use tokio::sync::oneshot;
+
+use crate::config::{CoordinatorConfig, LinkSecurity};
+use crate::error::CoordinatorError;
+use crate::fleet::{Fleet, FleetRules, Metrics};
+use crate::http::{ApiCall, AppState};
+use crate::security::{Security, ADMIN_NAME};
+use crate::teach::Teaching;
+
+/// A running coordinator, for tests and the demo.
+pub struct CoordinatorHandle {
+    /// The endpoints it listens on (free ports resolved).
+    pub endpoints: Vec<String>,
+    /// Where the HTTP API and dashboard listen, if configured.
+    pub http_addr: Option<std::net::SocketAddr>,
+    pub metrics: Arc<Metrics>,
+    /// The operator credential of this host's tools (secured links only).
+    pub admin_credentials: Option<Credentials>,
+    pub security: Arc<Security>,
+    app_state: AppState,
+    calls: tokio::sync::mpsc::Sender<ApiCall>,
+    stop: Option<oneshot::Sender<()>>,
+    task: tokio::task::JoinHandle<Result<(), CoordinatorError>>,
+}
+
+impl CoordinatorHandle {
+    /// The HTTP API bound to this coordinator, without a socket (for tests
+    /// and embedding).
+    pub fn app(&self) -> axum::Router {
+        crate::http::app(self.app_state.clone())
+    }
+
+    /// Sends one request to the event loop, as the process itself (the demo
+    /// enrols its robots this way).
+    pub async fn call(&self, request: Request) -> Result<Reply, CoordinatorError> {
+        let (tx, rx) = oneshot::channel();
+        let closed = || CoordinatorError::Config("the coordinator has stopped".into());
+        self.calls.send((request, tx)).await.map_err(|_| closed())?;
+        rx.await.map_err(|_| closed())
+    }
+
+    /// Stops the coordinator gracefully and waits for it.
+    pub async fn shutdown(mut self) -> Result<(), CoordinatorError> {
+        if let Some(stop) = self.stop.take() {
+            let _ = stop.send(());
+        }
+        self.task.await.unwrap_or_else(|e| Err(CoordinatorError::Config(format!("coordinator task: {e}"))))
+    }
+}
+
+/// The link's security for `config`: the CA and the router's certificate,
+/// and this host's operator credential, when secured.
+fn open_security(config: &CoordinatorConfig, storage: Arc<dyn Storage>) -> Result<(Security, Option<Credentials>), CoordinatorError> {
+    match config.link_security {
+        LinkSecurity::None => Ok((Security::plain(storage)?, None)),
+        LinkSecurity::Mtls => {
+            let security = Security::mutual_tls(storage, &config.pki_dir(), &config.tls_names, config.listen.clone())?;
+            let admin = AccessName::new(ADMIN_NAME).expect("a valid name");
+            let credentials = security.ensure_operator(&admin, &config.admin_credentials_dir(), now_ms())?;
+            Ok((security, Some(credentials)))
+        }
+    }
+}
+
+/// Serves the HTTP API and dashboard on `addr` until `stop` says so.
+async fn serve_http(addr: &str, app_state: AppState, mut stop: tokio::sync::watch::Receiver<bool>) -> Result<std::net::SocketAddr, CoordinatorError> {
+    let listener = tokio::net::TcpListener::bind(addr).await.map_err(|e| CoordinatorError::Config(format!("http {addr}: {e}")))?;
+    let local = listener.local_addr().map_err(|e| CoordinatorError::Config(e.to_string()))?;
+    let app = crate::http::app(app_state);
+    tokio::spawn(async move {
+        let shutdown = async move {
+            let _ = stop.wait_for(|s| *s).await;
+        };
+        if let Err(e) = axum::serve(listener, app).with_graceful_shutdown(shutdown).await {
+            tracing::error!(error = %e, "http server failed");
+        }
+    });
+    Ok(local)
+}
+
+/// Opens the storage, the security and the link, then serves in the
+/// background.
+pub async fn start(mut config: CoordinatorConfig) -> Result<CoordinatorHandle, CoordinatorError> {
+    config.check()?;
+    config.resolve_free_ports()?;
+    let storage: Arc<dyn Storage> = Arc::new(SledStorage::open(&config.data_dir)?);
+    let metrics = Arc::new(Metrics::default());
+    let (security, admin_credentials) = open_security(&config, storage.clone())?;
+    let security = Arc::new(security);
+    let link = link::Link::open(&config, &security).await?;
+    let (stop, stopped) = oneshot::channel();
+    let (calls, calls_rx) = tokio::sync::mpsc::channel::<ApiCall>(256);
+    let (http_stop_tx, http_stop_rx) = tokio::sync::watch::channel(false);
+    let (changes, _) = tokio::sync::broadcast::channel(crate::http::EVENT_BUFFER);
+    let teaching = Arc::new(Teaching::new(Some(link.session.clone()), Duration::from_millis(config.teach_timeout_ms)));
+    let app_state = AppState::connected(calls.clone(), changes.clone(), http_stop_rx.clone(), teaching.clone(), security.clone(), storage.clone());
+    let http_addr = match &config.http {
+        Some(addr) => Some(serve_http(addr, app_state.clone(), http_stop_rx).await?),
+        None => None,
+    };
+    let rules = FleetRules {
+        max_attempts: config.max_attempts,
+        assign_timeout_ms: config.assign_timeout_ms,
+        restart_grace_ms: config.restart_grace_ms,
+        prior_strength: config.prior_strength,
+    };
+    let fleet = Fleet::load(storage.clone(), rules, metrics.clone(), now_ms())?;
+    let endpoints = config.listen.clone();
+    let server = event_loop::Server::new(config, link, fleet, security.clone(), teaching, changes);
+    let task = tokio::spawn(async move {
+        let result = server
+            .run(calls_rx, async {
+                let _ = stopped.await;
+            })
+            .await;
+        let _ = http_stop_tx.send(true);
+        if let Err(e) = storage.flush() {
+            tracing::error!(error = %e, "final flush failed");
+        }
+        result
+    });
+    Ok(CoordinatorHandle { endpoints, http_addr, metrics, admin_credentials, security, app_state, calls, stop: Some(stop), task })
+}
+
+/// Runs the coordinator until `shutdown` resolves.
+pub async fn run(config: CoordinatorConfig, shutdown: impl Future<Output = ()> + Send + 'static) -> Result<(), CoordinatorError> {
+    let handle = start(config).await?;
+    tracing::info!(endpoints = ?handle.endpoints, http = ?handle.http_addr, "coordinator listening");
+    shutdown.await;
+    handle.shutdown().await
+}
