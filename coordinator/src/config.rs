@@ -172,7 +172,17 @@ mod tests {
 
     #[test]
     fn bad_config_is_a_clear_error() {
-        for text in ["{ lease_ms: 1 }", "{ listen: [] }", "{ listen: [\"udp/1.2.3.4:5\"] }", "{ listen: [\"tcp/127.0.0.1:5\"] }", "{ link_security: \"none\", listen: [\"tls/127.0.0.1:5\"] }", "{ link_security: \"maybe\" }", "{ unknown_key: 1 }", "{ max_attempts: \"x\" }", "not json"] {
+        for text in [
+            "{ lease_ms: 1 }",
+            "{ listen: [] }",
+            "{ listen: [\"udp/1.2.3.4:5\"] }",
+            "{ listen: [\"tcp/127.0.0.1:5\"] }",
+            "{ link_security: \"none\", listen: [\"tls/127.0.0.1:5\"] }",
+            "{ link_security: \"maybe\" }",
+            "{ unknown_key: 1 }",
+            "{ max_attempts: \"x\" }",
+            "not json",
+        ] {
             let err = CoordinatorConfig::from_json5(text).unwrap_err();
             assert!(matches!(err, CoordinatorError::Config(_)), "{text}: {err}");
         }

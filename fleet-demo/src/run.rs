@@ -95,7 +95,13 @@ impl Demo {
     async fn start(options: DemoOptions) -> Result<Self, DemoError> {
         let plain = options.listen.starts_with("tcp/");
         let link_security = if plain { LinkSecurity::None } else { LinkSecurity::Mtls };
-        let config = CoordinatorConfig { data_dir: options.data_dir.clone(), listen: vec![options.listen.clone()], http: options.http.clone(), link_security, ..CoordinatorConfig::default() };
+        let config = CoordinatorConfig {
+            data_dir: options.data_dir.clone(),
+            listen: vec![options.listen.clone()],
+            http: options.http.clone(),
+            link_security,
+            ..CoordinatorConfig::default()
+        };
         let coordinator = coordinator::start(config).await?;
         let endpoints = coordinator.endpoints.clone();
         println!("coordinator on {} (data in {})", endpoints.join(", "), options.data_dir.display());
@@ -125,7 +131,10 @@ impl Demo {
             })));
         }
         let how = if plain { "plain link" } else { "each enrolled on the mutual-TLS link" };
-        println!("{} simulated robots in {} store(s), {how}: each perceives the shelf with its head camera and places items with its arm", options.robots, stores_used);
+        println!(
+            "{} simulated robots in {} store(s), {how}: each perceives the shelf with its head camera and places items with its arm",
+            options.robots, stores_used
+        );
         let operator = fleet_link::open_client(&endpoints, coordinator.admin_credentials.as_ref()).await?;
         Ok(Demo { options, coordinator, operator, agents, stop_agents, stores_used })
     }

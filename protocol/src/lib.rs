@@ -37,8 +37,8 @@ pub mod teach;
 pub mod validate;
 pub mod wire;
 
-pub use arrangement::{Arrangement, Gap, LabelOrientation, Layout, Rows, ShelfGeometry, Slot};
 pub use access::{AuditEntry, AuditPage, CredentialRecord, Enrolment, IssuedToken, Member, Role, TokenInfo, MAX_AUDIT_PAGE};
+pub use arrangement::{Arrangement, Gap, LabelOrientation, Layout, Rows, ShelfGeometry, Slot};
 pub use ids::{AccessName, JobId, ProgramId, RobotId, StoreId};
 pub use job::{JobPage, JobQuery, JobRecord, JobSpec, JobState, JobStateKind, JobTransition, Quantity, RestockJob, ShelfLocation, MAX_JOB_PAGE};
 pub use product::{Product, Shape};

@@ -277,17 +277,26 @@ pub mod client_to_coordinator {
         /// Admin: issue a link certificate for `member`, signing the
         /// request `csr_pem` (its key stays with the member); a robot
         /// enrolled before gets a new generation and loses the old one.
-        Enroll { member: crate::access::Member, csr_pem: String },
+        Enroll {
+            member: crate::access::Member,
+            csr_pem: String,
+        },
         /// Admin: revoke every credential of `member`, for good.
         Revoke(crate::access::Member),
         /// Admin: the link credentials issued, revoked ones included.
         ListCredentials,
         /// Admin: a new API token (shown once in the reply).
-        IssueToken { name: crate::ids::AccessName, role: crate::access::Role },
+        IssueToken {
+            name: crate::ids::AccessName,
+            role: crate::access::Role,
+        },
         RevokeToken(crate::ids::AccessName),
         ListTokens,
         /// Admin: the audit log, newest first.
-        ListAudit { offset: u64, limit: u32 },
+        ListAudit {
+            offset: u64,
+            limit: u32,
+        },
     }
 
     /// Most programs one import may carry.

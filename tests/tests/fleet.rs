@@ -4,6 +4,7 @@
 
 mod browser;
 mod http_api;
+mod security;
 mod support;
 
 use std::sync::atomic::Ordering;

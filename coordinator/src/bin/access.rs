@@ -20,7 +20,9 @@ pub enum TokenCmd {
         #[arg(long)]
         role: String,
     },
-    Revoke { name: String },
+    Revoke {
+        name: String,
+    },
     List,
 }
 
@@ -35,7 +37,10 @@ pub async fn enroll(conn: Connection, id: String, store: String, out: Option<Pat
     let dir = out.unwrap_or_else(|| PathBuf::from("credentials").join(&id));
     coordinator::security::write_bundle(&dir, &enrolment, &key)?;
     if conn.json {
-        println!("{}", serde_json::json!({ "robot": id, "common_name": enrolment.record.common_name, "generation": enrolment.record.generation, "bundle": dir }));
+        println!(
+            "{}",
+            serde_json::json!({ "robot": id, "common_name": enrolment.record.common_name, "generation": enrolment.record.generation, "bundle": dir })
+        );
     } else {
         println!("enrolled {id} as {} (generation {}); credentials in {}", enrolment.record.common_name, enrolment.record.generation, dir.display());
         println!("run it with: robot-agent run --credentials {} --sim", dir.display());

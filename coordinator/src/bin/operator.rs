@@ -115,8 +115,12 @@ pub enum JobCmd {
 
 #[derive(Subcommand, Debug)]
 pub enum RobotCmd {
-    Pause { id: String },
-    Resume { id: String },
+    Pause {
+        id: String,
+    },
+    Resume {
+        id: String,
+    },
     /// Issue a robot's link credentials: writes a bundle (certificate, key,
     /// the fleet CA, the endpoint) for `robot-agent run --credentials DIR`.
     Enroll {
@@ -129,7 +133,9 @@ pub enum RobotCmd {
     },
     /// Cut a robot off the fleet link, for good (within seconds, without a
     /// restart of the coordinator or the other robots).
-    Revoke { id: String },
+    Revoke {
+        id: String,
+    },
 }
 
 #[derive(Subcommand, Debug)]

@@ -90,6 +90,9 @@ impl Fleet {
     }
     /// A job report from a robot that arrived on `key_robot`'s event key.
     pub fn on_report(&mut self, key_robot: &RobotId, report: JobReport, now: TimestampMs) {
+        if !self.admits(key_robot) {
+            return;
+        }
         if &report.robot != key_robot {
             self.metrics.refuse(&self.metrics.rejected_messages, key_robot.as_str(), "a report naming another robot", &report.robot);
             return;

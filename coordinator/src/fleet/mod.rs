@@ -77,6 +77,9 @@ pub struct Fleet {
     requirements: std::collections::HashMap<ProgramRef, (protocol::Product, Vec<protocol::Primitive>)>,
     /// What changed since [`Fleet::take_changes`] was last called.
     changes: Changes,
+    /// On a secured link, the robots with a valid credential: anything from
+    /// another robot is refused. `None`: a plain link admits every robot.
+    admitted: Option<std::collections::BTreeSet<RobotId>>,
 }
 
 pub(crate) fn error(kind: ErrorKind, message: impl Into<String>) -> Reply {
@@ -105,7 +108,8 @@ impl Fleet {
             .into_iter()
             .map(|mut state| {
                 state.status = RobotStatus::Offline;
-                let entry = RobotEntry { state, online: false, reported: false, paused_by_operator: false, holding: None, shown_battery: -1.0, awaiting_link: None };
+                let entry =
+                    RobotEntry { state, online: false, reported: false, paused_by_operator: false, holding: None, shown_battery: -1.0, awaiting_link: None };
                 (entry.state.robot.clone(), entry)
             })
             .collect();
@@ -127,6 +131,7 @@ impl Fleet {
             prior_changed: false,
             requirements: Default::default(),
             changes: Changes::default(),
+            admitted: None,
         };
         fleet.relearn_prior()?;
         // Robots keep holding their in-flight jobs until reconciliation.

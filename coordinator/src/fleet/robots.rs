@@ -23,8 +23,38 @@ pub(super) struct RobotEntry {
 }
 
 impl Fleet {
+    /// From now on, only `robots` are admitted (a secured link's enrolled
+    /// robots).
+    pub fn admit_only(&mut self, robots: impl IntoIterator<Item = RobotId>) {
+        self.admitted = Some(robots.into_iter().collect());
+    }
+
+    /// A robot enrolled (`true`) or revoked (`false`); a revoked robot goes
+    /// offline at once and its job is re-queued.
+    pub fn set_admitted(&mut self, store: &StoreId, robot: &RobotId, admitted: bool, now: TimestampMs) {
+        let Some(set) = self.admitted.as_mut() else { return };
+        if admitted {
+            set.insert(robot.clone());
+        } else {
+            set.remove(robot);
+            self.on_liveliness(store.clone(), robot.clone(), false, now);
+        }
+    }
+
+    /// Whether `robot` may speak; a refusal is counted.
+    pub(super) fn admits(&self, robot: &RobotId) -> bool {
+        if self.admitted.as_ref().is_none_or(|set| set.contains(robot)) {
+            return true;
+        }
+        self.metrics.refuse(&self.metrics.rejected_messages, robot.as_str(), "a robot without a valid credential", &"");
+        false
+    }
+
     /// A robot's liveliness token appeared or disappeared.
     pub fn on_liveliness(&mut self, store: StoreId, robot: RobotId, alive: bool, now: TimestampMs) {
+        if alive && !self.admits(&robot) {
+            return;
+        }
         let entry = self.robots.entry(robot.clone()).or_insert_with(|| RobotEntry {
             state: RobotState {
                 robot: robot.clone(),
@@ -77,6 +107,9 @@ impl Fleet {
     /// it arrived on and must match the payload.
     pub fn on_state(&mut self, key_store: &StoreId, key_robot: &RobotId, state: RobotState, now: TimestampMs) -> Vec<Outbound> {
         Metrics::bump(&self.metrics.state_messages);
+        if !self.admits(key_robot) {
+            return Vec::new();
+        }
         if &state.robot != key_robot || &state.store != key_store {
             let payload = format!("{}/{}", state.store, state.robot);
             self.metrics.refuse(&self.metrics.rejected_messages, &format!("{key_store}/{key_robot}"), "a state naming another robot", &payload);

@@ -117,7 +117,11 @@ pub async fn authorize(State(s): State<AppState>, mut request: Request, next: Ne
     let Some(caller) = s.access.tokens.verify(token) else { return unauthorized("unknown or revoked token") };
     let needed = required_role(&method, &path);
     if !caller.role.allows(needed) {
-        return ApiError::with_status(StatusCode::FORBIDDEN, format!("{} {path} needs the {} role; token {} is {}", method, needed.as_str(), caller.name, caller.role.as_str())).into_response();
+        return ApiError::with_status(
+            StatusCode::FORBIDDEN,
+            format!("{} {path} needs the {} role; token {} is {}", method, needed.as_str(), caller.name, caller.role.as_str()),
+        )
+        .into_response();
     }
     let changing = method != Method::GET && method != Method::HEAD;
     if changing && !s.access.allow_change(&caller.name) {

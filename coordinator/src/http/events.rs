@@ -39,7 +39,10 @@ pub(super) struct FleetUpdate {
 /// Server-sent events: one `fleet` event (a [`FleetUpdate`]) at most every
 /// 250 ms while anything changes, each robot and job at its newest state.
 #[utoipa::path(get, path = "/api/events", tag = "fleet", responses((status = 200, description = "text/event-stream of `fleet` events", body = FleetUpdate, content_type = "text/event-stream"), (status = 429, description = "This token follows too many streams")))]
-pub(super) async fn events(State(s): State<AppState>, Extension(Caller(caller)): Extension<Caller>) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>>>, ApiError> {
+pub(super) async fn events(
+    State(s): State<AppState>,
+    Extension(Caller(caller)): Extension<Caller>,
+) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>>>, ApiError> {
     // The slot travels with the stream and is given back when it ends.
     let slot = s.access.open_stream(&caller.name).ok_or_else(|| {
         ApiError::with_status(StatusCode::TOO_MANY_REQUESTS, format!("token {} already follows {STREAMS_PER_TOKEN} event streams", caller.name))

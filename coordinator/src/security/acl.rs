@@ -59,10 +59,7 @@ fn robot_rules(r: &mut Rules, subject: &str, robot: &protocol::RobotId, store: &
 
 fn operator_rules(r: &mut Rules, subject: &str, extra: &[ExtraRule]) -> Vec<String> {
     let api = vec![COORDINATOR_API.to_string()];
-    let mut ids = vec![
-        r.allow(subject, &["ingress"], &["query"], &api),
-        r.allow(subject, &["egress"], &["reply", "declare_queryable"], &api),
-    ];
+    let mut ids = vec![r.allow(subject, &["ingress"], &["query"], &api), r.allow(subject, &["egress"], &["reply", "declare_queryable"], &api)];
     for e in extra {
         ids.push(r.allow(subject, &e.flows, &e.messages, &e.key_exprs));
     }

@@ -85,6 +85,20 @@ impl Security {
         self.link.is_some()
     }
 
+    /// The robots holding a valid credential.
+    pub fn enrolled_robots(&self) -> Result<Vec<protocol::RobotId>, CoordinatorError> {
+        Ok(self
+            .storage
+            .credentials()?
+            .into_iter()
+            .filter(|c| c.revoked_ms.is_none())
+            .filter_map(|c| match c.member {
+                Member::Robot { robot, .. } => Some(robot),
+                Member::Operator(_) => None,
+            })
+            .collect())
+    }
+
     /// What the router session opens with: TLS files and the access control
     /// of the credentials valid now.
     pub fn router_security(&self) -> Result<Option<(PathBuf, PathBuf, PathBuf, serde_json::Value)>, CoordinatorError> {
@@ -196,5 +210,6 @@ pub fn write_bundle(dir: &Path, enrolment: &Enrolment, key_pem: &str) -> Result<
         Member::Operator(name) => Identity::Operator { name: name.to_string() },
     };
     let info = BundleInfo { format: BUNDLE_FORMAT.into(), identity, common_name: enrolment.record.common_name.clone(), endpoints: enrolment.endpoints.clone() };
-    Credentials::write(dir, &info, &enrolment.ca_pem, &enrolment.certificate_pem, key_pem).map_err(|e| CoordinatorError::Config(format!("writing credentials to {}: {e}", dir.display())))
+    Credentials::write(dir, &info, &enrolment.ca_pem, &enrolment.certificate_pem, key_pem)
+        .map_err(|e| CoordinatorError::Config(format!("writing credentials to {}: {e}", dir.display())))
 }

@@ -62,7 +62,14 @@ pub(super) struct Server {
 }
 
 impl Server {
-    pub fn new(config: CoordinatorConfig, link: Link, fleet: Fleet, security: Arc<Security>, teaching: Arc<Teaching>, changes: tokio::sync::broadcast::Sender<Arc<FleetChanges>>) -> Self {
+    pub fn new(
+        config: CoordinatorConfig,
+        link: Link,
+        fleet: Fleet,
+        security: Arc<Security>,
+        teaching: Arc<Teaching>,
+        changes: tokio::sync::broadcast::Sender<Arc<FleetChanges>>,
+    ) -> Self {
         let metrics = fleet.metrics().clone();
         Server { config, link: Some(link), fleet, metrics, security, teaching, changes, outbound: Vec::new(), dispatch: false, reload_at: None }
     }
@@ -197,13 +204,16 @@ impl Server {
     }
 
     /// A member was enrolled or revoked: reopen the link with the new
-    /// access control shortly; a revoked robot is offline at once.
+    /// access control shortly; a revoked robot is refused and offline at
+    /// once (before the link reopens).
     fn access_changed(&mut self, request: &Request, now: protocol::TimestampMs) {
         self.reload_at = Some(tokio::time::Instant::now() + RELOAD_DELAY);
-        if let Request::Revoke(protocol::Member::Robot { robot, store }) = request {
-            self.fleet.on_liveliness(store.clone(), robot.clone(), false, now);
-            self.dispatch = true;
+        match request {
+            Request::Revoke(protocol::Member::Robot { robot, store }) => self.fleet.set_admitted(store, robot, false, now),
+            Request::Enroll { member: protocol::Member::Robot { robot, store }, .. } => self.fleet.set_admitted(store, robot, true, now),
+            _ => {}
         }
+        self.dispatch = true;
     }
 
     fn on_http_call(&mut self, request: Request, reply_to: oneshot::Sender<Reply>) {

@@ -123,7 +123,10 @@ pub async fn start(mut config: CoordinatorConfig) -> Result<CoordinatorHandle, C
         restart_grace_ms: config.restart_grace_ms,
         prior_strength: config.prior_strength,
     };
-    let fleet = Fleet::load(storage.clone(), rules, metrics.clone(), now_ms())?;
+    let mut fleet = Fleet::load(storage.clone(), rules, metrics.clone(), now_ms())?;
+    if security.is_secured() {
+        fleet.admit_only(security.enrolled_robots()?);
+    }
     let endpoints = config.listen.clone();
     let server = event_loop::Server::new(config, link, fleet, security.clone(), teaching, changes);
     let task = tokio::spawn(async move {

@@ -37,7 +37,13 @@ pub struct JobContext<E> {
 }
 
 /// Fetches a program version, from the cache or the coordinator.
-async fn fetch_program(session: &zenoh::Session, api_key: &str, timeout: Duration, cache: &ProgramCache, reference: &ProgramRef) -> Result<ShelfProgram, String> {
+async fn fetch_program(
+    session: &zenoh::Session,
+    api_key: &str,
+    timeout: Duration,
+    cache: &ProgramCache,
+    reference: &ProgramRef,
+) -> Result<ShelfProgram, String> {
     if let Some(p) = cache.lock().unwrap_or_else(|p| p.into_inner()).get(reference) {
         return Ok(p.clone());
     }

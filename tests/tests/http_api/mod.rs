@@ -6,8 +6,24 @@ use axum::body::Body;
 use axum::http::{Method, Request as HttpRequest, StatusCode};
 use tower::ServiceExt;
 
-async fn send(app: &axum::Router, method: Method, uri: &str, body: Option<String>) -> (StatusCode, serde_json::Value) {
+/// The app and the bearer token its requests carry.
+struct Api {
+    app: axum::Router,
+    token: Option<String>,
+}
+
+impl Api {
+    fn as_(&self, token: Option<&str>) -> Api {
+        Api { app: self.app.clone(), token: token.map(str::to_string) }
+    }
+}
+
+async fn send(api: &Api, method: Method, uri: &str, body: Option<String>) -> (StatusCode, serde_json::Value) {
+    let app = &api.app;
     let mut builder = HttpRequest::builder().method(method).uri(uri);
+    if let Some(token) = &api.token {
+        builder = builder.header("authorization", format!("Bearer {token}"));
+    }
     if body.is_some() {
         builder = builder.header("content-type", "application/json");
     }
@@ -29,7 +45,7 @@ fn spec_json(store: &str, program: &str) -> String {
 async fn every_route_answers_good_and_bad_input() {
     let dir = tempfile::tempdir().unwrap();
     let coordinator = start_coordinator(dir.path()).await;
-    let app = coordinator.app();
+    let app = Api { app: coordinator.app(), token: Some(issue_token(&coordinator, "test-admin", Role::Admin).await) };
     let world = SimWorld::new();
 
     // Programs: import a bundle, list, one, versions, export; bad input.
@@ -187,8 +203,9 @@ async fn every_route_answers_good_and_bad_input() {
     assert_eq!(doc, serde_json::to_value(coordinator::http::openapi()).unwrap());
 
     // The event stream: robot states arrive as `fleet` events.
-    let request = HttpRequest::builder().uri("/api/events").body(Body::empty()).unwrap();
-    let response = within(5, "event stream", app.clone().oneshot(request)).await.unwrap();
+    let request =
+        HttpRequest::builder().uri("/api/events").header("authorization", format!("Bearer {}", app.token.as_deref().unwrap())).body(Body::empty()).unwrap();
+    let response = within(5, "event stream", app.app.clone().oneshot(request)).await.unwrap();
     assert_eq!(response.headers()["content-type"], "text/event-stream");
     let mut stream = response.into_body().into_data_stream();
     let mut text = String::new();
@@ -217,4 +234,67 @@ async fn every_route_answers_good_and_bad_input() {
     within(10, "shutdown", coordinator.shutdown()).await.unwrap();
     // After shutdown the API says so instead of hanging.
     assert_eq!(send(&app, Method::GET, "/api/robots", None).await.0, StatusCode::SERVICE_UNAVAILABLE);
+}
+
+/// Who may do what: 401 without a token, 403 with too weak a role, the
+/// operator's job accepted; bodies over the limit are 413; the audit log
+/// names the token of every change and only admins read it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_mutating_route_wants_a_token_and_a_role_that_allows_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let coordinator = start_coordinator(dir.path()).await;
+    let app = coordinator.app();
+    let admin = issue_token(&coordinator, "ops-admin", Role::Admin).await;
+    let operator = issue_token(&coordinator, "night-shift", Role::Operator).await;
+    let viewer = issue_token(&coordinator, "store-manager", Role::Viewer).await;
+    let api = Api { app, token: None };
+    let bundle = coordinator::bundle::ProgramBundle::new(fleet_demo::sample_programs()).to_json();
+    assert_eq!(send(&api.as_(Some(&admin)), Method::POST, "/api/programs/import", Some(bundle.clone())).await.0, StatusCode::OK);
+    let job = spec_json("store-a", "tin-cans");
+    assert_eq!(send(&api, Method::POST, "/api/jobs", Some(job.clone())).await.0, StatusCode::UNAUTHORIZED);
+    assert_eq!(send(&api.as_(Some("sft_not-a-token")), Method::POST, "/api/jobs", Some(job.clone())).await.0, StatusCode::UNAUTHORIZED);
+    assert_eq!(send(&api.as_(Some(&viewer)), Method::POST, "/api/jobs", Some(job.clone())).await.0, StatusCode::FORBIDDEN);
+    let (status, body) = send(&api.as_(Some(&operator)), Method::POST, "/api/jobs", Some(job.clone())).await;
+    assert_eq!(status, StatusCode::CREATED, "{body}");
+    // Reading is a viewer's; importing, and the audit log, an admin's.
+    assert_eq!(send(&api.as_(Some(&viewer)), Method::GET, "/api/jobs", None).await.0, StatusCode::OK);
+    assert_eq!(send(&api, Method::GET, "/api/jobs", None).await.0, StatusCode::UNAUTHORIZED);
+    assert_eq!(send(&api.as_(Some(&operator)), Method::POST, "/api/programs/import", Some(bundle.clone())).await.0, StatusCode::FORBIDDEN);
+    assert_eq!(send(&api.as_(Some(&operator)), Method::GET, "/api/audit", None).await.0, StatusCode::FORBIDDEN);
+    let (status, me) = send(&api.as_(Some(&viewer)), Method::GET, "/api/whoami", None).await;
+    assert_eq!((status, me["role"].as_str()), (StatusCode::OK, Some("viewer")));
+    // Bodies: 1 MiB for a job, 32 MiB for a bundle.
+    let big = format!("{{\"pad\": \"{}\"}}", "x".repeat(2 << 20));
+    assert_eq!(send(&api.as_(Some(&operator)), Method::POST, "/api/jobs", Some(big.clone())).await.0, StatusCode::PAYLOAD_TOO_LARGE);
+    assert_eq!(
+        send(&api.as_(Some(&admin)), Method::POST, "/api/programs/import", Some(big)).await.0,
+        StatusCode::BAD_REQUEST,
+        "within the bundle limit: parsed, refused"
+    );
+    let huge = "x".repeat(33 << 20);
+    assert_eq!(send(&api.as_(Some(&admin)), Method::POST, "/api/programs/import", Some(huge)).await.0, StatusCode::PAYLOAD_TOO_LARGE);
+    // The audit log: the operator's job, the refused import, newest first.
+    let (status, audit) = send(&api.as_(Some(&admin)), Method::GET, "/api/audit?limit=50", None).await;
+    assert_eq!(status, StatusCode::OK);
+    let entries = audit["entries"].as_array().unwrap();
+    assert!(entries.iter().any(|e| e["who"] == "night-shift" && e["action"] == "POST /api/jobs" && e["outcome"] == "201"), "{audit}");
+    assert!(entries.iter().any(|e| e["who"] == "ops-admin" && e["action"] == "POST /api/programs/import"), "{audit}");
+    assert!(entries.windows(2).all(|w| w[0]["seq"].as_u64() > w[1]["seq"].as_u64()), "newest first");
+    // A revoked token stops working at once.
+    assert_eq!(coordinator.call(Request::RevokeToken(AccessName::new("night-shift").unwrap())).await.unwrap(), Reply::Done);
+    assert_eq!(send(&api.as_(Some(&operator)), Method::POST, "/api/jobs", Some(job)).await.0, StatusCode::UNAUTHORIZED);
+    // Event streams per token are bounded.
+    let open = |token: &str| {
+        let request = HttpRequest::builder().uri("/api/events").header("authorization", format!("Bearer {token}")).body(Body::empty()).unwrap();
+        api.app.clone().oneshot(request)
+    };
+    let mut streams = Vec::new();
+    for _ in 0..coordinator::http::auth::STREAMS_PER_TOKEN {
+        let response = within(5, "event stream", open(&viewer)).await.unwrap();
+        assert_eq!(response.status(), StatusCode::OK);
+        streams.push(response);
+    }
+    assert_eq!(within(5, "one stream too many", open(&viewer)).await.unwrap().status(), StatusCode::TOO_MANY_REQUESTS);
+    drop(streams);
+    within(10, "shutdown", coordinator.shutdown()).await.unwrap();
 }

@@ -51,7 +51,12 @@ pub struct Agent {
 impl Agent {
     /// An agent whose robot acts in `world` (shared by the robots of a test).
     pub fn spawn(robot: &str, store: &str, endpoints: &[String], per_item: Duration, world: &SimWorld) -> Agent {
-        let mut config = AgentConfig::new(RobotId::new(robot).unwrap(), StoreId::new(store).unwrap(), endpoints.to_vec());
+        Self::spawn_with(AgentConfig::new(RobotId::new(robot).unwrap(), StoreId::new(store).unwrap(), endpoints.to_vec()), per_item, world)
+    }
+
+    /// An agent of `config` (its link and credentials) whose robot acts in
+    /// `world`.
+    pub fn spawn_with(mut config: AgentConfig, per_item: Duration, world: &SimWorld) -> Agent {
         config.state_period = Duration::from_millis(100);
         let (stop, mut stopped) = watch::channel(false);
         let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().unwrap();
@@ -82,6 +87,15 @@ impl Drop for Agent {
         if let Some(runtime) = self.runtime.take() {
             runtime.shutdown_background();
         }
+    }
+}
+
+/// A new API token of `role` on `coordinator`.
+pub async fn issue_token(coordinator: &CoordinatorHandle, name: &str, role: Role) -> String {
+    let request = Request::IssueToken { name: AccessName::new(name).unwrap(), role };
+    match coordinator.call(request).await.expect("coordinator running") {
+        Reply::TokenIssued(issued) => issued.token,
+        other => panic!("token not issued: {other:?}"),
     }
 }
 

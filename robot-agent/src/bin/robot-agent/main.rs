@@ -151,7 +151,9 @@ fn agent_config(credentials: Option<std::path::PathBuf>, robot: Option<String>, 
         Some(dir) => AgentConfig::from_credentials(fleet_link::Credentials::load(&dir)?)?,
         None => {
             let (Some(robot), Some(store)) = (&robot, &store) else {
-                anyhow::bail!("pass --credentials DIR (from `coordinator robot enroll`), or --robot, --store and --connect tcp/HOST:PORT for a link without security")
+                anyhow::bail!(
+                    "pass --credentials DIR (from `coordinator robot enroll`), or --robot, --store and --connect tcp/HOST:PORT for a link without security"
+                )
             };
             let connect = if connect.is_empty() { vec!["tcp/127.0.0.1:7447".to_string()] } else { connect.clone() };
             AgentConfig::new(robot.parse().context("--robot")?, store.parse().context("--store")?, connect)
