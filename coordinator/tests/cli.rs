@@ -33,9 +33,11 @@ fn bad_command_lines_give_clear_errors() {
     let bad_config = dir.path().join("bad.json5");
     std::fs::write(&bad_config, b"{ lease_ms: \"soon\" }").unwrap();
     let cases: Vec<(Vec<&str>, &str)> = vec![
-        (vec!["serve", "--data", not_a_folder.to_str().unwrap(), "--listen", "tcp/127.0.0.1:0"], "not a folder"),
+        (vec!["serve", "--data", not_a_folder.to_str().unwrap(), "--listen", "tcp/127.0.0.1:0", "--link-security", "none"], "not a folder"),
+        (vec!["serve", "--listen", "tcp/127.0.0.1:0"], "takes tls/"),
+        (vec!["serve", "--link-security", "maybe"], "mtls or none"),
         (vec!["serve", "--config", bad_config.to_str().unwrap()], "lease_ms"),
-        (vec!["serve", "--listen", "udp/1.2.3.4:5"], "only tcp"),
+        (vec!["serve", "--listen", "udp/1.2.3.4:5"], "takes tls/"),
         (vec!["frobnicate"], "unrecognized subcommand"),
     ];
     for (args, expected) in cases {
@@ -67,7 +69,7 @@ mod crash {
 
     fn serve(data: &Path, endpoint: &str) -> Child {
         Command::new(env!("CARGO_BIN_EXE_coordinator"))
-            .args(["serve", "--data", data.to_str().unwrap(), "--listen", endpoint])
+            .args(["serve", "--data", data.to_str().unwrap(), "--listen", endpoint, "--link-security", "none"])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -200,7 +202,7 @@ mod operator_cli {
         let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let mut server = Command::new(env!("CARGO_BIN_EXE_coordinator"))
-            .args(["serve", "--data", dir.path().join("data").to_str().unwrap(), "--listen", &endpoint])
+            .args(["serve", "--data", dir.path().join("data").to_str().unwrap(), "--listen", &endpoint, "--link-security", "none"])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -317,4 +319,94 @@ fn bench_fleet_prints_its_report_and_completes_the_jobs() {
     // The dashboard's stream carried the jobs' progress while they ran.
     assert!(report["sse_events_per_s"].as_f64().unwrap() > 0.0, "{report}");
     assert!(report["http_robots_ms_p50"].as_f64().unwrap() > 0.0, "{report}");
+}
+
+mod secured_cli {
+    //! `serve` on its default, secured link and the access commands: enrol
+    //! a robot whose agent then works with the bundle, revoke it, issue,
+    //! list and revoke a token, read the audit log; the tools find the
+    //! operator credential `serve` wrote in its data folder.
+
+    use std::process::{Command, Stdio};
+    use std::time::Duration;
+
+    use protocol::*;
+    use robot_agent::sim::ShortcutRobot;
+    use robot_agent::AgentConfig;
+
+    fn cli(data: &std::path::Path, args: &[&str]) -> (bool, String, String) {
+        let out = Command::new(env!("CARGO_BIN_EXE_coordinator")).args(args).args(["--data", data.to_str().unwrap(), "--timeout-s", "5"]).output().expect("binary runs");
+        (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn the_access_commands_enrol_revoke_and_issue_tokens() {
+        let dir = tempfile::tempdir().unwrap();
+        let data = dir.path().join("data");
+        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        let endpoint = format!("tls/127.0.0.1:{port}");
+        let mut server = Command::new(env!("CARGO_BIN_EXE_coordinator"))
+            .args(["serve", "--data", data.to_str().unwrap(), "--listen", &endpoint])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let admin = data.join("credentials").join("admin").join("link.json");
+        for _ in 0..100 {
+            if admin.exists() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let mode = std::fs::metadata(data.join("pki").join("ca.key")).unwrap().permissions().mode() & 0o777;
+            assert_eq!(mode, 0o600, "the CA key is its owner's only");
+        }
+        let bundle = dir.path().join("fetch-7");
+        let (ok, stdout, stderr) = cli(&data, &["robot", "enroll", "fetch-7", "--store", "store-a", "--out", bundle.to_str().unwrap()]);
+        assert!(ok, "{stderr}");
+        assert!(stdout.contains("robot.store-a.fetch-7.g1"), "{stdout}");
+        // The bundle is all a robot needs: it joins and takes a job.
+        let config = AgentConfig::from_credentials(fleet_link::Credentials::load(&bundle).unwrap()).unwrap();
+        let (stop, mut stopped) = tokio::sync::watch::channel(false);
+        let agent = tokio::spawn(robot_agent::run(config, ShortcutRobot::standalone(Duration::from_millis(5)), async move {
+            let _ = stopped.wait_for(|s| *s).await;
+        }));
+        let (ok, stdout, stderr) = cli(&data, &["token", "issue", "--name", "night-shift", "--role", "operator"]);
+        assert!(ok && stdout.trim().starts_with("sft_"), "{stdout} {stderr}");
+        let (ok, stdout, _) = cli(&data, &["token", "list", "--json"]);
+        assert!(ok && stdout.contains("night-shift") && !stdout.contains("sft_"), "the list shows names, never tokens: {stdout}");
+        let mut online = false;
+        for _ in 0..100 {
+            let (_, stdout, _) = cli(&data, &["robots", "--json"]);
+            if stdout.contains("\"fetch-7\"") && stdout.contains("Idle") {
+                online = true;
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        assert!(online, "the enrolled robot came online");
+        let (ok, _, stderr) = cli(&data, &["robot", "revoke", "fetch-7"]);
+        assert!(ok, "{stderr}");
+        let (ok, _, stderr) = cli(&data, &["robot", "revoke", "fetch-7"]);
+        assert!(!ok && stderr.contains("no valid credential"), "{stderr}");
+        let (ok, _, _) = cli(&data, &["token", "revoke", "night-shift"]);
+        assert!(ok);
+        let (ok, stdout, stderr) = cli(&data, &["audit", "--json"]);
+        assert!(ok, "{stderr}");
+        let audit: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+        let actions: Vec<&str> = audit["entries"].as_array().unwrap().iter().map(|e| e["action"].as_str().unwrap()).collect();
+        for action in ["link enroll", "token issue", "link revoke", "token revoke"] {
+            assert!(actions.contains(&action), "{action} missing from {actions:?}");
+        }
+        // Without the credentials, the tools cannot reach a secured coordinator.
+        let out = Command::new(env!("CARGO_BIN_EXE_coordinator")).args(["robots", "--connect", &endpoint, "--data", "/nonexistent", "--timeout-s", "2"]).output().unwrap();
+        assert!(!out.status.success());
+        let _ = stop.send(true);
+        let _ = tokio::time::timeout(Duration::from_secs(10), agent).await;
+        server.kill().unwrap();
+        server.wait().unwrap();
+    }
 }

@@ -13,6 +13,13 @@ use crate::error::LinkError;
 pub const DEFAULT_LEASE_MS: u64 = 3000;
 /// How long the router keeps trying a busy listen address at start.
 pub const ROUTER_LISTEN_TIMEOUT_MS: u64 = 5000;
+/// Sessions the router admits at once: robots, operator tools and
+/// dashboards. Zenoh's own default (1,000) would turn the thousand-and-first
+/// robot of a large fleet away.
+pub const ROUTER_MAX_SESSIONS: usize = 10_000;
+/// Session handshakes the router runs at once (a whole fleet reconnecting
+/// after a coordinator restart arrives together).
+pub const ROUTER_ACCEPT_PENDING: usize = 1_000;
 
 fn set(config: &mut zenoh::Config, key: &str, value: &str) -> Result<(), LinkError> {
     config.insert_json5(key, value).map_err(|e| LinkError::Config(format!("zenoh {key}: {e}")))
@@ -98,6 +105,8 @@ pub fn router_config(listen: &[String], lease_ms: u64, security: Option<&RouterS
     no_scouting(&mut config)?;
     set(&mut config, "transport/link/tx/lease", &lease_ms.to_string())?;
     set(&mut config, "listen/timeout_ms", &ROUTER_LISTEN_TIMEOUT_MS.to_string())?;
+    set(&mut config, "transport/unicast/max_sessions", &ROUTER_MAX_SESSIONS.to_string())?;
+    set(&mut config, "transport/unicast/accept_pending", &ROUTER_ACCEPT_PENDING.to_string())?;
     if let Some(s) = security {
         mutual_tls(&mut config, "listen", s.ca, s.certificate, s.private_key)?;
         set(&mut config, "access_control", &s.access_control.to_string())?;

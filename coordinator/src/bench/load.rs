@@ -2,6 +2,7 @@
 //! publish state and take jobs, timing each assignment's arrival.
 
 use std::collections::HashMap;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -22,6 +23,11 @@ struct BenchRobot {
     busy: Option<(JobId, u32)>,
 }
 
+/// Robots publish on their own clocks, not all at once: each period is cut
+/// into this many phases and a robot publishes in its own (robot `i` in
+/// phase `i % PHASES`), as a fleet whose clocks are not aligned would.
+pub(super) const PHASES: usize = 10;
+
 /// An assignment as a robot received it: which robot, the latency (µs), the
 /// job and its attempt.
 type Received = (usize, u64, JobId, u32);
@@ -29,6 +35,8 @@ type Received = (usize, u64, JobId, u32);
 /// The robots of the process and what they listen on.
 struct LoadFleet {
     store: StoreId,
+    /// The benchmark's round trip and stop signal.
+    control: zenoh::Session,
     sessions: Vec<zenoh::Session>,
     robots: Vec<BenchRobot>,
     // Held for the robots' lifetime.
@@ -43,14 +51,11 @@ impl LoadFleet {
     /// `robots` robots over `sessions` Zenoh sessions, each with its
     /// liveliness token, state publisher and command subscriber; an echo
     /// for the raw round trip.
-    async fn open(endpoints: &[String], robots: usize, sessions: usize) -> Result<Self, CoordinatorError> {
+    async fn open(endpoints: &[String], robots: usize, sessions: usize, credentials: Option<&Path>) -> Result<Self, CoordinatorError> {
         let store = StoreId::new(BENCH_STORE).expect("valid id");
-        let mut opened = Vec::new();
-        for _ in 0..sessions.max(1) {
-            opened.push(fleet_link::open_client(endpoints, None).await?);
-        }
-        let echo_session = opened[0].clone();
-        let echo = opened[0]
+        let (control, opened) = open_sessions(endpoints, robots, sessions, credentials).await?;
+        let echo_session = control.clone();
+        let echo = control
             .declare_subscriber(PING)
             .callback(move |sample| {
                 let s = echo_session.clone();
@@ -60,12 +65,12 @@ impl LoadFleet {
                 });
             })
             .await?;
-        let stop = opened[0].declare_subscriber(STOP).await?;
+        let stop = control.declare_subscriber(STOP).await?;
         let (assign_tx, assignments) = tokio::sync::mpsc::unbounded_channel::<Received>();
         let (mut fleet, mut tokens, mut subscribers) = (Vec::with_capacity(robots), Vec::with_capacity(robots), Vec::with_capacity(robots));
         for i in 0..robots {
             let session = &opened[i % opened.len()];
-            let id = RobotId::new(format!("bench-{i:05}")).expect("valid id");
+            let id = bench_robot(i);
             let key = |c| RobotKey::new(&store, &id, c).to_string();
             tokens.push(session.liveliness().declare_token(key(Channel::Alive)).await?);
             let tx = assign_tx.clone();
@@ -80,13 +85,14 @@ impl LoadFleet {
             let event_key = key(Channel::Event);
             fleet.push(BenchRobot { id, state, event_key, seq: 0, busy: None });
         }
-        Ok(LoadFleet { store, sessions: opened, robots: fleet, _tokens: tokens, _subscribers: subscribers, _echo: echo, stop, assignments })
+        Ok(LoadFleet { store, control, sessions: opened, robots: fleet, _tokens: tokens, _subscribers: subscribers, _echo: echo, stop, assignments })
     }
 
-    /// One state message from every robot; returns how many were sent.
-    async fn publish_states(&mut self) -> u64 {
+    /// One state message from every robot of `phase` (of [`PHASES`]);
+    /// returns how many were sent.
+    async fn publish_states(&mut self, phase: usize) -> u64 {
         let mut sent = 0;
-        for robot in self.robots.iter_mut() {
+        for robot in self.robots.iter_mut().skip(phase).step_by(PHASES) {
             robot.seq += 1;
             let state = RobotState {
                 robot: robot.id.clone(),
@@ -134,15 +140,65 @@ impl LoadFleet {
     }
 }
 
+/// The control session (the benchmark's round trip and stop) and the
+/// robots' sessions. On a plain link `sessions` sessions, the first also
+/// the control; with `credentials` (a folder of bundles from
+/// [`super::enrol`]) one session per robot as that robot, and the control
+/// as the load's operator credential, since each identity may use only its
+/// own keys.
+async fn open_sessions(
+    endpoints: &[String],
+    robots: usize,
+    sessions: usize,
+    credentials: Option<&Path>,
+) -> Result<(zenoh::Session, Vec<zenoh::Session>), CoordinatorError> {
+    let Some(dir) = credentials else {
+        let mut opened = Vec::new();
+        for _ in 0..sessions.max(1) {
+            opened.push(fleet_link::open_client(endpoints, None).await?);
+        }
+        return Ok((opened[0].clone(), opened));
+    };
+    let bundle = |d: PathBuf| fleet_link::Credentials::load(&d).map_err(CoordinatorError::from);
+    let control = fleet_link::open_client(endpoints, Some(&bundle(super::enrol::load_dir(dir))?)).await?;
+    let mut opened = Vec::with_capacity(robots);
+    // TLS handshakes a few dozen at a time: a whole fleet connecting.
+    for chunk in (0..robots).collect::<Vec<_>>().chunks(50) {
+        let mut batch = Vec::new();
+        for &i in chunk {
+            let credentials = bundle(super::enrol::robot_dir(dir, &bench_robot(i)))?;
+            batch.push(async move { fleet_link::open_client(endpoints, Some(&credentials)).await });
+        }
+        for session in futures::future::join_all(batch).await {
+            opened.push(session?);
+        }
+    }
+    Ok((control, opened))
+}
+
+/// The benchmark's robot number `i`.
+pub(super) fn bench_robot(i: usize) -> RobotId {
+    RobotId::new(format!("bench-{i:05}")).expect("valid id")
+}
+
 /// The robot process of the benchmark: `robots` lightweight robots over
-/// `sessions` Zenoh sessions, state at `rate_hz` until the benchmark says
-/// stop (or `seconds` × 3 + 120 s at the most).
-pub async fn run_agents(endpoints: Vec<String>, robots: usize, rate_hz: f64, seconds: f64, sessions: usize) -> Result<AgentLoadReport, CoordinatorError> {
-    let mut fleet = LoadFleet::open(&endpoints, robots, sessions).await?;
+/// `sessions` Zenoh sessions (one each with `credentials`), state at
+/// `rate_hz` until the benchmark says stop (or `seconds` × 3 + 120 s at the
+/// most).
+pub async fn run_agents(
+    endpoints: Vec<String>,
+    robots: usize,
+    rate_hz: f64,
+    seconds: f64,
+    sessions: usize,
+    credentials: Option<PathBuf>,
+) -> Result<AgentLoadReport, CoordinatorError> {
+    let mut fleet = LoadFleet::open(&endpoints, robots, sessions, credentials.as_deref()).await?;
     let latencies = Arc::new(Mutex::new(Vec::new()));
     let done = Arc::new(AtomicU64::new(0));
     let (finished_tx, mut finished_rx) = tokio::sync::mpsc::unbounded_channel::<usize>();
-    let mut ticker = tokio::time::interval(Duration::from_secs_f64(1.0 / rate_hz));
+    let mut ticker = tokio::time::interval(Duration::from_secs_f64(1.0 / rate_hz / PHASES as f64));
+    let mut phase = 0usize;
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
     let start = Instant::now();
     let mut sent = 0u64;
@@ -151,7 +207,10 @@ pub async fn run_agents(endpoints: Vec<String>, robots: usize, rate_hz: f64, sec
     while start.elapsed() < limit {
         tokio::select! {
             _ = fleet.stop.recv_async() => break,
-            _ = ticker.tick() => sent += fleet.publish_states().await,
+            _ = ticker.tick() => {
+                sent += fleet.publish_states(phase).await;
+                phase = (phase + 1) % PHASES;
+            }
             Some((i, latency, job, attempt)) = fleet.assignments.recv() => {
                 latencies.lock().unwrap_or_else(|p| p.into_inner()).push(latency);
                 in_flight.insert(i, fleet.work(i, job, attempt, &done, &finished_tx));
@@ -166,7 +225,8 @@ pub async fn run_agents(endpoints: Vec<String>, robots: usize, rate_hz: f64, sec
     for (_, task) in in_flight {
         let _ = tokio::time::timeout(Duration::from_secs(5), task).await;
     }
-    let sessions = std::mem::take(&mut fleet.sessions);
+    let mut sessions = std::mem::take(&mut fleet.sessions);
+    sessions.push(fleet.control.clone());
     drop(fleet);
     for s in sessions {
         let _ = s.close().await;

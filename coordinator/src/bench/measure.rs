@@ -11,9 +11,19 @@ use super::{AgentLoadReport, FleetBenchOptions, BENCH_STORE, PING, PONG};
 use crate::error::CoordinatorError;
 
 /// Starts the robot process (`bench-agents`) against `endpoint`.
-pub(super) fn spawn_load(agent_exe: &std::path::Path, endpoint: &str, options: &FleetBenchOptions) -> Result<tokio::process::Child, CoordinatorError> {
-    tokio::process::Command::new(agent_exe)
-        .args(["bench-agents", "--connect", endpoint])
+/// With `credentials` (the enrolled bundles) each robot connects as itself.
+pub(super) fn spawn_load(
+    agent_exe: &std::path::Path,
+    endpoint: &str,
+    options: &FleetBenchOptions,
+    credentials: Option<&std::path::Path>,
+) -> Result<tokio::process::Child, CoordinatorError> {
+    let mut command = tokio::process::Command::new(agent_exe);
+    command.args(["bench-agents", "--connect", endpoint]);
+    if let Some(dir) = credentials {
+        command.arg("--credentials").arg(dir);
+    }
+    command
         .args(["--robots", &options.robots.to_string(), "--rate", &options.rate_hz.to_string()])
         .args(["--seconds", &options.seconds.to_string(), "--sessions", &options.sessions.to_string()])
         .stdout(std::process::Stdio::piped())
@@ -94,11 +104,11 @@ pub(super) async fn load_report(child: tokio::process::Child) -> Result<AgentLoa
 }
 
 /// `count` timed GETs of `path`, milliseconds, sorted.
-pub(super) async fn time_gets(http: std::net::SocketAddr, path: &str, count: usize) -> Result<Vec<f64>, CoordinatorError> {
+pub(super) async fn time_gets(http: std::net::SocketAddr, token: &str, path: &str, count: usize) -> Result<Vec<f64>, CoordinatorError> {
     let mut ms = Vec::with_capacity(count);
     for _ in 0..count {
         let t = Instant::now();
-        http_get(http, path).await?;
+        http_get(http, token, path).await?;
         ms.push(t.elapsed().as_secs_f64() * 1000.0);
     }
     ms.sort_by(f64::total_cmp);
@@ -107,10 +117,10 @@ pub(super) async fn time_gets(http: std::net::SocketAddr, path: &str, count: usi
 
 /// Reads the event stream for `window` as a browser would; returns the
 /// `fleet` events and bytes received.
-pub(super) async fn follow_events(http: std::net::SocketAddr, window: Duration) -> (u64, u64) {
+pub(super) async fn follow_events(http: std::net::SocketAddr, token: String, window: Duration) -> (u64, u64) {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     let Ok(mut stream) = tokio::net::TcpStream::connect(http).await else { return (0, 0) };
-    let request = format!("GET /api/events HTTP/1.1\r\nHost: {http}\r\nAccept: text/event-stream\r\n\r\n");
+    let request = format!("GET /api/events HTTP/1.1\r\nHost: {http}\r\nAuthorization: Bearer {token}\r\nAccept: text/event-stream\r\n\r\n");
     if stream.write_all(request.as_bytes()).await.is_err() {
         return (0, 0);
     }
@@ -128,11 +138,12 @@ pub(super) async fn follow_events(http: std::net::SocketAddr, window: Duration) 
 }
 
 /// One HTTP/1.1 GET with `Connection: close`; the body length.
-async fn http_get(http: std::net::SocketAddr, path: &str) -> Result<usize, CoordinatorError> {
+async fn http_get(http: std::net::SocketAddr, token: &str, path: &str) -> Result<usize, CoordinatorError> {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     let io = |e: std::io::Error| CoordinatorError::Config(format!("http {path}: {e}"));
     let mut stream = tokio::net::TcpStream::connect(http).await.map_err(io)?;
-    stream.write_all(format!("GET {path} HTTP/1.1\r\nHost: {http}\r\nConnection: close\r\n\r\n").as_bytes()).await.map_err(io)?;
+    let request = format!("GET {path} HTTP/1.1\r\nHost: {http}\r\nAuthorization: Bearer {token}\r\nConnection: close\r\n\r\n");
+    stream.write_all(request.as_bytes()).await.map_err(io)?;
     let mut body = Vec::new();
     stream.read_to_end(&mut body).await.map_err(io)?;
     if !body.starts_with(b"HTTP/1.1 200") {

@@ -9,7 +9,12 @@
 //! then reports `Started` and `Completed` as acknowledged queries. The
 //! benchmark also measures the raw Zenoh put → subscriber → put round trip
 //! between the two processes, so every run shows our overhead as a ratio.
+//!
+//! With `--secure` the link is the production one: mutual TLS with the
+//! fleet's CA and Zenoh access control, every robot enrolled and speaking
+//! on its own session with its own certificate.
 
+mod enrol;
 mod load;
 mod measure;
 
@@ -41,12 +46,22 @@ pub struct FleetBenchOptions {
     pub sessions: usize,
     /// Serve HTTP and follow the event stream as one dashboard would.
     pub dashboard: bool,
+    /// The secured link: mutual TLS and access control, every robot
+    /// enrolled and on a session of its own (`sessions` is then ignored).
+    pub secure: bool,
 }
 
 /// The benchmark's result line.
 #[derive(Debug, Clone, Serialize)]
 pub struct FleetBenchReport {
+    /// `mtls+acl` or `plain`.
+    pub link: &'static str,
     pub robots: usize,
+    /// Zenoh sessions the robots used.
+    pub sessions: usize,
+    /// From starting the robot process to every robot online, seconds
+    /// (TLS handshakes included when secured).
+    pub connect_s: f64,
     pub rate_hz: f64,
     pub seconds: f64,
     pub state_msgs_per_s: f64,
@@ -128,33 +143,49 @@ pub fn bench_program() -> protocol::ShelfProgram {
 /// binary's `bench-agents`).
 pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf) -> Result<FleetBenchReport, CoordinatorError> {
     let data = std::env::temp_dir().join(format!("shelf-bench-{}-{}", std::process::id(), now_ms()));
+    let (link_security, listen) = match options.secure {
+        true => (crate::config::LinkSecurity::Mtls, "tls/127.0.0.1:0"),
+        false => (crate::config::LinkSecurity::None, "tcp/127.0.0.1:0"),
+    };
     let config = CoordinatorConfig {
         data_dir: data.clone(),
-        listen: vec!["tcp/127.0.0.1:0".into()],
-        link_security: crate::config::LinkSecurity::None,
+        listen: vec![listen.into()],
+        link_security,
         dispatch_period_ms: 20,
         http: options.dashboard.then(|| "127.0.0.1:0".into()),
         ..CoordinatorConfig::default()
     };
-    let coordinator = crate::server::start(config).await?;
+    let coordinator = crate::server::start_with_extra_rules(config, enrol::round_trip_rules()).await?;
+    let bundles = data.join("bench-credentials");
+    if options.secure {
+        enrol::enroll_members(&coordinator, options.robots, &bundles).await?;
+        // The link reopens with the new access control once enrolment settles.
+        tokio::time::sleep(Duration::from_millis(1500)).await;
+    }
     let http = coordinator.http_addr;
-    let op = fleet_link::open_client(&coordinator.endpoints, None).await?;
+    let token = match coordinator.call(Request::IssueToken { name: AccessName::new("bench-viewer").expect("valid name"), role: Role::Viewer }).await? {
+        protocol::messages::coordinator_to_client::Reply::TokenIssued(issued) => issued.token,
+        other => return Err(CoordinatorError::Config(format!("bench token refused: {other:?}"))),
+    };
+    let op = fleet_link::open_client(&coordinator.endpoints, coordinator.admin_credentials.as_ref()).await?;
     let program = bench_program();
     fleet_link::request::<ProgramRef>(&op, &Request::UploadProgram(program.clone()), Duration::from_secs(5)).await?;
-    let child = measure::spawn_load(&agent_exe, &coordinator.endpoints[0], &options)?;
+    let connecting = std::time::Instant::now();
+    let child = measure::spawn_load(&agent_exe, &coordinator.endpoints[0], &options, options.secure.then_some(bundles.as_path()))?;
     measure::wait_online(&op, options.robots).await?;
+    let connect_s = connecting.elapsed().as_secs_f64();
     let rtts = measure::raw_round_trips(&op, 500).await?;
     // The measured window: state flowing, jobs submitted at a steady rate,
     // one dashboard following the event stream.
     let window = Duration::from_secs_f64(options.seconds);
-    let sse = http.map(|http| tokio::spawn(measure::follow_events(http, window)));
+    let sse = http.map(|http| tokio::spawn(measure::follow_events(http, token.clone(), window)));
     let submitted = measure::submit_steadily(&op, &program, options.jobs_per_s, window).await?;
     let (sse_events, sse_bytes) = match sse {
         Some(task) => task.await.unwrap_or((0, 0)),
         None => (0, 0),
     };
     let robots_ms = match http {
-        Some(http) => measure::time_gets(http, "/api/robots", 20).await?,
+        Some(http) => measure::time_gets(http, &token, "/api/robots", 20).await?,
         None => Vec::new(),
     };
     // Let assigned jobs finish, then stop the robots.
@@ -174,7 +205,10 @@ pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf
     let rtt = percentile(&rtts, 0.5);
     let p50 = percentile(&dispatch, 0.5);
     Ok(FleetBenchReport {
+        link: if options.secure { "mtls+acl" } else { "plain" },
         robots: options.robots,
+        sessions: if options.secure { options.robots } else { options.sessions },
+        connect_s: (connect_s * 100.0).round() / 100.0,
         rate_hz: options.rate_hz,
         seconds: options.seconds,
         state_msgs_per_s: received as f64 / load.publish_s.max(1e-9),

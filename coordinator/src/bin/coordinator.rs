@@ -85,6 +85,10 @@ enum Cmd {
         /// No HTTP server and no dashboard following the event stream.
         #[arg(long)]
         no_dashboard: bool,
+        /// The secured link: mutual TLS and access control, every robot
+        /// enrolled with a certificate and a session of its own.
+        #[arg(long)]
+        secure: bool,
         /// Print JSON only (it is always the last line).
         #[arg(long)]
         json: bool,
@@ -102,6 +106,9 @@ enum Cmd {
         seconds: f64,
         #[arg(long)]
         sessions: usize,
+        /// The enrolled bundles (secured link): one session per robot.
+        #[arg(long)]
+        credentials: Option<std::path::PathBuf>,
     },
     /// API tokens for the dashboard and HTTP API (admins).
     Token {
@@ -178,26 +185,26 @@ async fn run() -> anyhow::Result<()> {
         Cmd::Priors { conn, top } => operator::priors(conn, top).await,
         Cmd::Token { conn, command } => access::token(conn, command).await,
         Cmd::Audit { conn, limit } => access::audit(conn, limit).await,
-        Cmd::BenchFleet { robots, rate, seconds, jobs_per_s, sessions, no_dashboard, json } => {
+        Cmd::BenchFleet { robots, rate, seconds, jobs_per_s, sessions, no_dashboard, secure, json } => {
             anyhow::ensure!((1..=20_000).contains(&robots), "--robots must be between 1 and 20000");
             anyhow::ensure!(rate.is_finite() && (0.1..=1000.0).contains(&rate), "--rate must be between 0.1 and 1000 Hz");
             anyhow::ensure!(seconds.is_finite() && (1.0..=3600.0).contains(&seconds), "--seconds must be between 1 and 3600");
             anyhow::ensure!(jobs_per_s.is_finite() && (0.0..=10_000.0).contains(&jobs_per_s), "--jobs-per-s must be between 0 and 10000");
-            anyhow::ensure!((1..=256).contains(&sessions), "--sessions must be between 1 and 256");
+            anyhow::ensure!((1..=robots).contains(&sessions), "--sessions must be between 1 and --robots");
             let exe = std::env::current_exe().context("locating this binary")?;
-            let options = coordinator::bench::FleetBenchOptions { robots, rate_hz: rate, seconds, jobs_per_s, sessions, dashboard: !no_dashboard };
+            let options = coordinator::bench::FleetBenchOptions { robots, rate_hz: rate, seconds, jobs_per_s, sessions, dashboard: !no_dashboard, secure };
             let report = coordinator::bench::run_bench(options, exe).await?;
             if !json {
                 eprintln!(
-                    "{robots} robots at {rate} Hz for {seconds} s: {:.0} state msgs/s, {} dropped, dispatch p50 {:.3} ms p99 {:.3} ms, RSS {:.1} MiB",
-                    report.state_msgs_per_s, report.dropped, report.dispatch_ms_p50, report.dispatch_ms_p99, report.coordinator_rss_mib
+                    "{robots} robots ({} link, {} sessions) at {rate} Hz for {seconds} s: {:.0} state msgs/s, {} dropped, dispatch p50 {:.3} ms p99 {:.3} ms, RSS {:.1} MiB",
+                    report.link, report.sessions, report.state_msgs_per_s, report.dropped, report.dispatch_ms_p50, report.dispatch_ms_p99, report.coordinator_rss_mib
                 );
             }
             println!("{}", serde_json::to_string(&report)?);
             Ok(())
         }
-        Cmd::BenchAgents { connect, robots, rate, seconds, sessions } => {
-            let report = coordinator::bench::run_agents(connect, robots, rate, seconds, sessions).await?;
+        Cmd::BenchAgents { connect, robots, rate, seconds, sessions, credentials } => {
+            let report = coordinator::bench::run_agents(connect, robots, rate, seconds, sessions, credentials).await?;
             println!("{}", serde_json::to_string(&report)?);
             Ok(())
         }

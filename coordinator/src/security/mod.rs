@@ -29,7 +29,7 @@ use protocol::{AccessName, AuditEntry, CredentialRecord, Enrolment, Member, Time
 use skill_store::Storage;
 
 use crate::error::CoordinatorError;
-use acl::ExtraRule;
+pub use acl::ExtraRule;
 use pki::Pki;
 use tokens::TokenBook;
 

@@ -291,7 +291,10 @@ impl Server {
         }
         for Outbound { store, robot, command } in outbound {
             let key = RobotKey::new(&store, &robot, Channel::Command).to_string();
-            if let Err(e) = link.session.put(&key, wire::encode(&command)).congestion_control(CongestionControl::Block).await {
+            // Commands (assignments, pause, cancel) are few and urgent: sent
+            // at once, not batched, ahead of bulk traffic.
+            let put = link.session.put(&key, wire::encode(&command)).congestion_control(CongestionControl::Block);
+            if let Err(e) = put.priority(zenoh::qos::Priority::InteractiveHigh).express(true).await {
                 tracing::warn!(%key, error = %e, "command not sent");
             }
         }

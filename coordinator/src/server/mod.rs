@@ -23,7 +23,7 @@ use crate::config::{CoordinatorConfig, LinkSecurity};
 use crate::error::CoordinatorError;
 use crate::fleet::{Fleet, FleetRules, Metrics};
 use crate::http::{ApiCall, AppState};
-use crate::security::{Security, ADMIN_NAME};
+use crate::security::{ExtraRule, Security, ADMIN_NAME};
 use crate::teach::Teaching;
 
 /// A running coordinator, for tests and the demo.
@@ -69,11 +69,11 @@ impl CoordinatorHandle {
 
 /// The link's security for `config`: the CA and the router's certificate,
 /// and this host's operator credential, when secured.
-fn open_security(config: &CoordinatorConfig, storage: Arc<dyn Storage>) -> Result<(Security, Option<Credentials>), CoordinatorError> {
+fn open_security(config: &CoordinatorConfig, storage: Arc<dyn Storage>, extra_rules: Vec<ExtraRule>) -> Result<(Security, Option<Credentials>), CoordinatorError> {
     match config.link_security {
         LinkSecurity::None => Ok((Security::plain(storage)?, None)),
         LinkSecurity::Mtls => {
-            let security = Security::mutual_tls(storage, &config.pki_dir(), &config.tls_names, config.listen.clone())?;
+            let security = Security::mutual_tls(storage, &config.pki_dir(), &config.tls_names, config.listen.clone())?.with_extra_rules(extra_rules);
             let admin = AccessName::new(ADMIN_NAME).expect("a valid name");
             let credentials = security.ensure_operator(&admin, &config.admin_credentials_dir(), now_ms())?;
             Ok((security, Some(credentials)))
@@ -99,12 +99,18 @@ async fn serve_http(addr: &str, app_state: AppState, mut stop: tokio::sync::watc
 
 /// Opens the storage, the security and the link, then serves in the
 /// background.
-pub async fn start(mut config: CoordinatorConfig) -> Result<CoordinatorHandle, CoordinatorError> {
+pub async fn start(config: CoordinatorConfig) -> Result<CoordinatorHandle, CoordinatorError> {
+    start_with_extra_rules(config, Vec::new()).await
+}
+
+/// [`start`], with access rules every operator credential also gets on a
+/// secured link (the fleet benchmark's round-trip keys).
+pub async fn start_with_extra_rules(mut config: CoordinatorConfig, extra_rules: Vec<ExtraRule>) -> Result<CoordinatorHandle, CoordinatorError> {
     config.check()?;
     config.resolve_free_ports()?;
     let storage: Arc<dyn Storage> = Arc::new(SledStorage::open(&config.data_dir)?);
     let metrics = Arc::new(Metrics::default());
-    let (security, admin_credentials) = open_security(&config, storage.clone())?;
+    let (security, admin_credentials) = open_security(&config, storage.clone(), extra_rules)?;
     let security = Arc::new(security);
     let link = link::Link::open(&config, &security).await?;
     let (stop, stopped) = oneshot::channel();
