@@ -14,7 +14,7 @@ const rowsText = r => typeof r === 'string' ? 'rows to depth' : `${r.Count} row$
 async function api(method, path, body) {
   const init = { method, headers: {} };
   if (body !== undefined) { init.headers['content-type'] = 'application/json'; init.body = JSON.stringify(body); }
-  const res = await fetch(path, init);
+  const res = await authFetch(path, init);
   const text = await res.text();
   const data = text ? JSON.parse(text) : null;
   if (!res.ok) throw new Error(data && data.error ? data.error : `${res.status} ${res.statusText}`);
@@ -38,17 +38,15 @@ async function loadRobots() {
 }
 
 function connectEvents() {
-  const source = new EventSource('/api/events');
-  source.onopen = () => $('live').classList.add('on');
-  source.onerror = () => $('live').classList.remove('on');
-  source.addEventListener('fleet', ev => {
-    const u = JSON.parse(ev.data);
+  streamEvents('/api/events', (name, data) => {
+    if (name !== 'fleet') return;
+    const u = JSON.parse(data);
     for (const r of u.robots) model.robots.set(r.robot, r);
     if (u.jobs.length) { model.jobsDirty = true; model.shelvesDirty = true; for (const j of u.jobs) jobCache.set(j.job.id, j); }
     if (u.programs) { model.programsDirty = true; programCache.clear(); }
     if (u.resync) { loadRobots().then(scheduleRender); model.jobsDirty = model.programsDirty = model.shelvesDirty = true; }
     scheduleRender();
-  });
+  }, on => $('live').classList.toggle('on', on));
 }
 
 function summary() {
@@ -143,7 +141,7 @@ function renderFleet() {
     const pct = r.progress.total ? Math.round(100 * r.progress.placed / r.progress.total) : 0;
     const job = r.current_job ? `job ${esc(r.current_job[0])} · ${r.progress.placed}/${r.progress.total} placed` : 'no job';
     const action = st === 'offline' ? '' : st === 'paused'
-      ? `<button data-resume="${esc(r.robot)}">resume</button>` : `<button data-pause="${esc(r.robot)}">pause</button>`;
+      ? `<button class="needs-operator" data-resume="${esc(r.robot)}">resume</button>` : `<button class="needs-operator" data-pause="${esc(r.robot)}">pause</button>`;
     return `<div class="card ${st}" data-robot="${esc(r.robot)}">
       <div class="name"><span>${esc(r.robot)}</span><span class="badge ${st}">${st}</span></div>
       <div class="meta">${esc(r.store)} · aisle ${r.aisle} · battery ${Math.round(r.battery * 100)}%</div>
@@ -191,7 +189,7 @@ async function renderJobs() {
       <td class="num">${j.job.priority}</td><td>${robot}</td>
       <td class="num">${j.progress.placed}/${j.progress.total || (j.job.quantity.Items ?? 'fill')}</td>
       <td class="num">${when(j.job.created_ms)}</td>
-      <td>${ended ? '' : `<button data-cancel="${esc(j.job.id)}">cancel</button>`}</td></tr>`;
+      <td>${ended ? '' : `<button class="needs-operator" data-cancel="${esc(j.job.id)}">cancel</button>`}</td></tr>`;
   }).join('');
 }
 
@@ -302,7 +300,7 @@ async function renderPrograms() {
     const prov = p.provenance;
     const history = versions.slice().reverse().map(v => `<div>v${v.version}: ${esc(rowsText(v.goal.rows))} × ${v.goal.columns} × ${v.goal.stacks}
       · taught by ${esc(v.provenance.robot)} in ${esc(v.provenance.store)} ${new Date(v.provenance.taught_at_ms).toLocaleString()}${v.provenance.parent_version ? ` (revises v${v.provenance.parent_version})` : ''}
-      · <a href="/api/programs/${encodeURIComponent(v.id)}?version=${v.version}" target="_blank">json</a></div>`).join('');
+      · <a href="#programs" data-download="/api/programs/${encodeURIComponent(v.id)}?version=${v.version}" data-file="${esc(v.id)}-v${v.version}.json">json</a></div>`).join('');
     return `<div class="card idle" data-program="${esc(p.id)}">
       <div class="name"><span>${esc(p.id)}</span><span class="badge">v${p.version}</span></div>
       <div class="meta">${esc(p.product.name)} (${esc(p.product.shape)}, ${Math.round(p.product.width_m * 1000)}×${Math.round(p.product.depth_m * 1000)}×${Math.round(p.product.height_m * 1000)} mm) · ${esc(pic.label)}</div>
@@ -518,7 +516,17 @@ async function show(name) {
 }
 
 window.addEventListener('hashchange', () => show(location.hash.slice(1)));
+// Program downloads carry the token.
+document.addEventListener('click', ev => {
+  const link = ev.target.closest('[data-download]');
+  if (!link) return;
+  ev.preventDefault();
+  downloadWithToken(link.dataset.download, link.dataset.file).catch(e => alert(e.message));
+});
+$('logout').onclick = () => signOut('Signed out.');
+
 (async () => {
+  await signIn();
   try { await loadRobots(); } catch (e) { $('summary').textContent = 'coordinator unreachable'; }
   connectEvents();
   await show(location.hash.slice(1));

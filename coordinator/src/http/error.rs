@@ -71,6 +71,10 @@ impl IntoResponse for ApiError {
 
 impl From<JsonRejection> for ApiError {
     fn from(rejection: JsonRejection) -> Self {
+        // A body over the route's limit is 413, not a malformed one.
+        if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            return ApiError::with_status(StatusCode::PAYLOAD_TOO_LARGE, format!("body too large: {}", rejection.body_text()));
+        }
         ApiError::bad_request(format!("invalid JSON body: {}", rejection.body_text()))
     }
 }

@@ -179,6 +179,7 @@ pub fn app(state: AppState) -> Router {
         .route("/api/openapi.json", get(move || async move { Json(api.as_ref().clone()) }))
         .route("/", get(|| async { Html(include_str!("../../web/index.html")) }))
         .route("/app.js", get(|| async { ([(header::CONTENT_TYPE, "text/javascript; charset=utf-8")], include_str!("../../web/app.js")) }))
+        .route("/session.js", get(|| async { ([(header::CONTENT_TYPE, "text/javascript; charset=utf-8")], include_str!("../../web/session.js")) }))
         .route("/app.css", get(|| async { ([(header::CONTENT_TYPE, "text/css; charset=utf-8")], include_str!("../../web/app.css")) }))
         .fallback(|| async { ApiError::not_found("no such route") })
         .with_state(state)
@@ -211,6 +212,6 @@ mod tests {
                 operations += 1;
             }
         }
-        assert_eq!(operations, 26);
+        assert_eq!(operations, 28);
     }
 }

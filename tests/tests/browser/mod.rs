@@ -16,6 +16,7 @@ use fantoccini::actions::{InputSource, MouseActions, PointerAction, MOUSE_BUTTON
 use fantoccini::{Client, ClientBuilder, Locator};
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::Reply;
+use protocol::Role;
 use robot_agent::sim::SimWorld;
 
 use crate::support::*;
@@ -121,6 +122,13 @@ async fn until(client: &Client, secs: u64, what: &str, script: &str) -> serde_js
     .await
 }
 
+/// Types `token` into the sign-in page and waits for the dashboard.
+async fn sign_in(client: &Client, token: &str) {
+    find(client, "#login-token").await.send_keys(token).await.unwrap();
+    find(client, "#login-submit").await.click().await.unwrap();
+    until(client, 10, "signed in", "!document.getElementById('app').classList.contains('hidden')").await;
+}
+
 async fn find(client: &Client, css: &str) -> fantoccini::elements::Element {
     within(15, css, client.wait().at_most(Duration::from_secs(14)).for_element(Locator::Css(css))).await.unwrap_or_else(|e| panic!("{css}: {e}"))
 }
@@ -165,8 +173,15 @@ async fn the_dashboard_shows_the_fleet_runs_a_job_and_teaches_a_program() {
     let profile = tempfile::tempdir().unwrap();
     let client = open_browser(&driver, &chromium, profile.path()).await;
 
-    // Fleet: a card per robot, live.
+    // Sign in once with the operator's token; it stays in the tab's
+    // session storage, never in the URL.
+    let operator_token = issue_token(&coordinator, "browser-operator", Role::Operator).await;
+    let viewer_token = issue_token(&coordinator, "browser-viewer", Role::Viewer).await;
     within(20, "fleet page", client.goto(&format!("{base}/#fleet"))).await.unwrap();
+    sign_in(&client, &operator_token).await;
+    assert!(!client.current_url().await.unwrap().as_str().contains(&operator_token));
+
+    // Fleet: a card per robot, live.
     until(&client, 20, "three robot cards, online", "document.querySelectorAll('#robots .card.idle').length === 3").await;
     screenshot(&client, "fleet").await;
 
@@ -236,6 +251,16 @@ async fn the_dashboard_shows_the_fleet_runs_a_job_and_teaches_a_program() {
         }
         other => panic!("program not stored: {other:?}"),
     }
+
+    // A viewer sees the fleet but not the controls an operator has.
+    find(&client, "#logout").await.click().await.unwrap();
+    until(&client, 10, "signed out", "!document.getElementById('login').classList.contains('hidden')").await;
+    within(10, "jobs page", client.goto(&format!("{base}/#jobs"))).await.unwrap();
+    sign_in(&client, &viewer_token).await;
+    until(&client, 20, "the job list", &format!("document.querySelector('#jobs tr[data-job=\"{job}\"]')")).await;
+    let hidden = "[...document.querySelectorAll('#job-form, #nav a[data-page=teach], #jobs button, #robots button')].every(e => getComputedStyle(e).display === 'none')";
+    assert_eq!(client.execute(&format!("return {hidden};"), vec![]).await.unwrap(), true, "a viewer is offered no changes");
+    screenshot(&client, "viewer").await;
 
     within(10, "browser close", client.close()).await.unwrap();
     drop(driver);
