@@ -27,11 +27,22 @@ pub struct CoordinatorConfig {
     /// Address of the HTTP API and dashboard (e.g. "127.0.0.1:8080";
     /// port 0 picks a free port); `None`: no HTTP.
     pub http: Option<String>,
+    /// HTTPS for the API and dashboard: the certificate chain and private
+    /// key (PEM files) the operator gives; `None`: plain HTTP.
+    pub http_tls: Option<HttpTls>,
     /// How the fleet link is secured.
     pub link_security: LinkSecurity,
     /// The host names and addresses members dial, written into the
     /// router's certificate.
     pub tls_names: Vec<String>,
+}
+
+/// The HTTP API's certificate and key.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HttpTls {
+    pub certificate: PathBuf,
+    pub private_key: PathBuf,
 }
 
 /// How the fleet link is secured.
@@ -68,6 +79,7 @@ impl Default for CoordinatorConfig {
             prior_strength: 200.0,
             teach_timeout_ms: 3000,
             http: None,
+            http_tls: None,
             link_security: LinkSecurity::Mtls,
             tls_names: vec!["localhost".into(), "127.0.0.1".into()],
         }
@@ -101,6 +113,14 @@ impl CoordinatorConfig {
         let scheme = self.link_security.scheme();
         if let Some(e) = self.listen.iter().find(|e| !e.starts_with(scheme)) {
             return bad(format!("listen: {e:?}: link_security {:?} takes {scheme}<host>:<port> endpoints", self.link_security));
+        }
+        if let Some(tls) = &self.http_tls {
+            if self.http.is_none() {
+                return bad("http_tls: given without http (the address to serve HTTPS on)".into());
+            }
+            if let Some(missing) = [&tls.certificate, &tls.private_key].into_iter().find(|p| !p.is_file()) {
+                return bad(format!("http_tls: {}: no such file", missing.display()));
+            }
         }
         if self.link_security == LinkSecurity::Mtls && self.tls_names.is_empty() {
             return bad("tls_names: at least one host name or address for the router's certificate".into());

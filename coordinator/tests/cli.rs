@@ -330,12 +330,15 @@ mod secured_cli {
     use std::process::{Command, Stdio};
     use std::time::Duration;
 
-    use protocol::*;
     use robot_agent::sim::ShortcutRobot;
     use robot_agent::AgentConfig;
 
     fn cli(data: &std::path::Path, args: &[&str]) -> (bool, String, String) {
-        let out = Command::new(env!("CARGO_BIN_EXE_coordinator")).args(args).args(["--data", data.to_str().unwrap(), "--timeout-s", "5"]).output().expect("binary runs");
+        let out = Command::new(env!("CARGO_BIN_EXE_coordinator"))
+            .args(args)
+            .args(["--data", data.to_str().unwrap(), "--timeout-s", "5"])
+            .output()
+            .expect("binary runs");
         (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
     }
 
@@ -402,7 +405,10 @@ mod secured_cli {
             assert!(actions.contains(&action), "{action} missing from {actions:?}");
         }
         // Without the credentials, the tools cannot reach a secured coordinator.
-        let out = Command::new(env!("CARGO_BIN_EXE_coordinator")).args(["robots", "--connect", &endpoint, "--data", "/nonexistent", "--timeout-s", "2"]).output().unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_coordinator"))
+            .args(["robots", "--connect", &endpoint, "--data", "/nonexistent", "--timeout-s", "2"])
+            .output()
+            .unwrap();
         assert!(!out.status.success());
         let _ = stop.send(true);
         let _ = tokio::time::timeout(Duration::from_secs(10), agent).await;

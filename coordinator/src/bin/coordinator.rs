@@ -35,6 +35,9 @@ enum Cmd {
         /// 127.0.0.1:8080; a bare port binds 127.0.0.1).
         #[arg(long)]
         http: Option<String>,
+        /// HTTPS for the API: a PEM certificate chain and its private key.
+        #[arg(long, num_args = 2, value_names = ["CERT", "KEY"])]
+        http_tls: Option<Vec<PathBuf>>,
         /// The fleet link's security: mtls (default) or none (plain TCP,
         /// for a coordinator no one else can reach).
         #[arg(long)]
@@ -144,7 +147,7 @@ async fn run() -> anyhow::Result<()> {
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,zenoh=error".into()))
         .init();
     match Cli::parse().command {
-        Cmd::Serve { config, data, listen, http, link_security } => {
+        Cmd::Serve { config, data, listen, http, http_tls, link_security } => {
             let mut cfg = match &config {
                 Some(path) => CoordinatorConfig::from_file(path)?,
                 None => CoordinatorConfig::default(),
@@ -159,6 +162,10 @@ async fn run() -> anyhow::Result<()> {
                 // A bare port binds loopback only: exposing the API is a choice.
                 cfg.http = Some(if http.contains(':') { http } else { format!("127.0.0.1:{http}") });
             }
+            if let Some(paths) = http_tls {
+                let [certificate, private_key] = <[PathBuf; 2]>::try_from(paths).map_err(|_| anyhow::anyhow!("--http-tls takes CERT KEY"))?;
+                cfg.http_tls = Some(coordinator::config::HttpTls { certificate, private_key });
+            }
             if let Some(mode) = link_security {
                 cfg.link_security = match mode.as_str() {
                     "mtls" => coordinator::config::LinkSecurity::Mtls,
@@ -172,7 +179,7 @@ async fn run() -> anyhow::Result<()> {
                 eprintln!("operator credentials for this host's tools in {}", admin.dir.display());
             }
             if let Some(addr) = handle.http_addr {
-                eprintln!("dashboard and API on http://{addr}/");
+                eprintln!("dashboard and API on {}://{addr}/", if handle.https { "https" } else { "http" });
             }
             let _ = tokio::signal::ctrl_c().await;
             handle.shutdown().await?;

@@ -8,6 +8,9 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+/// When each (peer, reason) was last logged, and how many refusals since.
+type RefusalLog = HashMap<(String, &'static str), (Instant, u64)>;
+
 /// How often one peer's refusals of one reason are logged at most.
 pub const REFUSAL_LOG_PERIOD: Duration = Duration::from_secs(10);
 /// Peers and reasons remembered by the refusal log.
@@ -27,7 +30,7 @@ pub struct Metrics {
     pub jobs_assigned: AtomicU64,
     pub jobs_requeued: AtomicU64,
     pub state_messages: AtomicU64,
-    refusals: Mutex<HashMap<(String, &'static str), (Instant, u64)>>,
+    refusals: Mutex<RefusalLog>,
     /// Refusal log lines written.
     pub refusal_log_lines: AtomicU64,
 }

@@ -19,7 +19,7 @@ use protocol::{now_ms, AccessName};
 use skill_store::{SledStorage, Storage};
 use tokio::sync::oneshot;
 
-use crate::config::{CoordinatorConfig, LinkSecurity};
+use crate::config::{CoordinatorConfig, HttpTls, LinkSecurity};
 use crate::error::CoordinatorError;
 use crate::fleet::{Fleet, FleetRules, Metrics};
 use crate::http::{ApiCall, AppState};
@@ -32,6 +32,8 @@ pub struct CoordinatorHandle {
     pub endpoints: Vec<String>,
     /// Where the HTTP API and dashboard listen, if configured.
     pub http_addr: Option<std::net::SocketAddr>,
+    /// Whether that is HTTPS.
+    pub https: bool,
     pub metrics: Arc<Metrics>,
     /// The operator credential of this host's tools (secured links only).
     pub admin_credentials: Option<Credentials>,
@@ -69,7 +71,11 @@ impl CoordinatorHandle {
 
 /// The link's security for `config`: the CA and the router's certificate,
 /// and this host's operator credential, when secured.
-fn open_security(config: &CoordinatorConfig, storage: Arc<dyn Storage>, extra_rules: Vec<ExtraRule>) -> Result<(Security, Option<Credentials>), CoordinatorError> {
+fn open_security(
+    config: &CoordinatorConfig,
+    storage: Arc<dyn Storage>,
+    extra_rules: Vec<ExtraRule>,
+) -> Result<(Security, Option<Credentials>), CoordinatorError> {
     match config.link_security {
         LinkSecurity::None => Ok((Security::plain(storage)?, None)),
         LinkSecurity::Mtls => {
@@ -81,17 +87,41 @@ fn open_security(config: &CoordinatorConfig, storage: Arc<dyn Storage>, extra_ru
     }
 }
 
-/// Serves the HTTP API and dashboard on `addr` until `stop` says so.
-async fn serve_http(addr: &str, app_state: AppState, mut stop: tokio::sync::watch::Receiver<bool>) -> Result<std::net::SocketAddr, CoordinatorError> {
-    let listener = tokio::net::TcpListener::bind(addr).await.map_err(|e| CoordinatorError::Config(format!("http {addr}: {e}")))?;
+/// Serves the HTTP API and dashboard on `addr` (HTTPS with `tls`) until
+/// `stop` says so.
+async fn serve_http(
+    addr: &str,
+    tls: Option<&HttpTls>,
+    app_state: AppState,
+    mut stop: tokio::sync::watch::Receiver<bool>,
+) -> Result<std::net::SocketAddr, CoordinatorError> {
+    let listener = std::net::TcpListener::bind(addr).map_err(|e| CoordinatorError::Config(format!("http {addr}: {e}")))?;
+    listener.set_nonblocking(true).map_err(|e| CoordinatorError::Config(e.to_string()))?;
     let local = listener.local_addr().map_err(|e| CoordinatorError::Config(e.to_string()))?;
     let app = crate::http::app(app_state);
+    let Some(tls) = tls else {
+        let listener = tokio::net::TcpListener::from_std(listener).map_err(|e| CoordinatorError::Config(e.to_string()))?;
+        tokio::spawn(async move {
+            let shutdown = async move {
+                let _ = stop.wait_for(|s| *s).await;
+            };
+            if let Err(e) = axum::serve(listener, app).with_graceful_shutdown(shutdown).await {
+                tracing::error!(error = %e, "http server failed");
+            }
+        });
+        return Ok(local);
+    };
+    let unreadable = |e: std::io::Error| CoordinatorError::Config(format!("http_tls: {} / {}: {e}", tls.certificate.display(), tls.private_key.display()));
+    let rustls = axum_server::tls_rustls::RustlsConfig::from_pem_file(&tls.certificate, &tls.private_key).await.map_err(unreadable)?;
+    let handle = axum_server::Handle::new();
+    let server = axum_server::from_tcp_rustls(listener, rustls).map_err(unreadable)?.handle(handle.clone());
     tokio::spawn(async move {
-        let shutdown = async move {
-            let _ = stop.wait_for(|s| *s).await;
-        };
-        if let Err(e) = axum::serve(listener, app).with_graceful_shutdown(shutdown).await {
-            tracing::error!(error = %e, "http server failed");
+        let _ = stop.wait_for(|s| *s).await;
+        handle.graceful_shutdown(Some(Duration::from_secs(2)));
+    });
+    tokio::spawn(async move {
+        if let Err(e) = server.serve(app.into_make_service()).await {
+            tracing::error!(error = %e, "https server failed");
         }
     });
     Ok(local)
@@ -120,7 +150,7 @@ pub async fn start_with_extra_rules(mut config: CoordinatorConfig, extra_rules: 
     let teaching = Arc::new(Teaching::new(Some(link.session.clone()), Duration::from_millis(config.teach_timeout_ms)));
     let app_state = AppState::connected(calls.clone(), changes.clone(), http_stop_rx.clone(), teaching.clone(), security.clone(), storage.clone());
     let http_addr = match &config.http {
-        Some(addr) => Some(serve_http(addr, app_state.clone(), http_stop_rx).await?),
+        Some(addr) => Some(serve_http(addr, config.http_tls.as_ref(), app_state.clone(), http_stop_rx).await?),
         None => None,
     };
     let rules = FleetRules {
@@ -134,6 +164,7 @@ pub async fn start_with_extra_rules(mut config: CoordinatorConfig, extra_rules: 
         fleet.admit_only(security.enrolled_robots()?);
     }
     let endpoints = config.listen.clone();
+    let https = config.http_tls.is_some();
     let server = event_loop::Server::new(config, link, fleet, security.clone(), teaching, changes);
     let task = tokio::spawn(async move {
         let result = server
@@ -147,7 +178,7 @@ pub async fn start_with_extra_rules(mut config: CoordinatorConfig, extra_rules: 
         }
         result
     });
-    Ok(CoordinatorHandle { endpoints, http_addr, metrics, admin_credentials, security, app_state, calls, stop: Some(stop), task })
+    Ok(CoordinatorHandle { endpoints, http_addr, https, metrics, admin_credentials, security, app_state, calls, stop: Some(stop), task })
 }
 
 /// Runs the coordinator until `shutdown` resolves.

@@ -258,7 +258,8 @@ async fn the_dashboard_shows_the_fleet_runs_a_job_and_teaches_a_program() {
     within(10, "jobs page", client.goto(&format!("{base}/#jobs"))).await.unwrap();
     sign_in(&client, &viewer_token).await;
     until(&client, 20, "the job list", &format!("document.querySelector('#jobs tr[data-job=\"{job}\"]')")).await;
-    let hidden = "[...document.querySelectorAll('#job-form, #nav a[data-page=teach], #jobs button, #robots button')].every(e => getComputedStyle(e).display === 'none')";
+    let hidden =
+        "[...document.querySelectorAll('#job-form, #nav a[data-page=teach], #jobs button, #robots button')].every(e => getComputedStyle(e).display === 'none')";
     assert_eq!(client.execute(&format!("return {hidden};"), vec![]).await.unwrap(), true, "a viewer is offered no changes");
     screenshot(&client, "viewer").await;
 

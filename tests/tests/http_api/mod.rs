@@ -1,6 +1,8 @@
 //! The HTTP API through `app()`, without a socket: every route with good
 //! and bad input.
 
+mod https;
+
 use super::*;
 use axum::body::Body;
 use axum::http::{Method, Request as HttpRequest, StatusCode};
