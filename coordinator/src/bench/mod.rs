@@ -139,16 +139,19 @@ pub fn bench_program() -> protocol::ShelfProgram {
     }
 }
 
-/// Runs the benchmark: coordinator here, robots in `agent_exe` (this
-/// binary's `bench-agents`).
-pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf) -> Result<FleetBenchReport, CoordinatorError> {
-    let data = std::env::temp_dir().join(format!("shelf-bench-{}-{}", std::process::id(), now_ms()));
+/// The coordinator of the benchmark in `data`, with every member enrolled
+/// (bundles in `bundles`) when secured, and a viewer token for HTTP.
+async fn start_coordinator(
+    options: &FleetBenchOptions,
+    data: &std::path::Path,
+    bundles: &std::path::Path,
+) -> Result<(crate::server::CoordinatorHandle, String), CoordinatorError> {
     let (link_security, listen) = match options.secure {
         true => (crate::config::LinkSecurity::Mtls, "tls/127.0.0.1:0"),
         false => (crate::config::LinkSecurity::None, "tcp/127.0.0.1:0"),
     };
     let config = CoordinatorConfig {
-        data_dir: data.clone(),
+        data_dir: data.to_path_buf(),
         listen: vec![listen.into()],
         link_security,
         dispatch_period_ms: 20,
@@ -156,17 +159,25 @@ pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf
         ..CoordinatorConfig::default()
     };
     let coordinator = crate::server::start_with_extra_rules(config, enrol::round_trip_rules()).await?;
-    let bundles = data.join("bench-credentials");
     if options.secure {
-        enrol::enroll_members(&coordinator, options.robots, &bundles).await?;
+        enrol::enroll_members(&coordinator, options.robots, bundles).await?;
         // The link reopens with the new access control once enrolment settles.
         tokio::time::sleep(Duration::from_millis(1500)).await;
     }
+    let request = Request::IssueToken { name: AccessName::new("bench-viewer").expect("valid name"), role: Role::Viewer };
+    match coordinator.call(request).await? {
+        protocol::messages::coordinator_to_client::Reply::TokenIssued(issued) => Ok((coordinator, issued.token)),
+        other => Err(CoordinatorError::Config(format!("bench token refused: {other:?}"))),
+    }
+}
+
+/// Runs the benchmark: coordinator here, robots in `agent_exe` (this
+/// binary's `bench-agents`).
+pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf) -> Result<FleetBenchReport, CoordinatorError> {
+    let data = std::env::temp_dir().join(format!("shelf-bench-{}-{}", std::process::id(), now_ms()));
+    let bundles = data.join("bench-credentials");
+    let (coordinator, token) = start_coordinator(&options, &data, &bundles).await?;
     let http = coordinator.http_addr;
-    let token = match coordinator.call(Request::IssueToken { name: AccessName::new("bench-viewer").expect("valid name"), role: Role::Viewer }).await? {
-        protocol::messages::coordinator_to_client::Reply::TokenIssued(issued) => issued.token,
-        other => return Err(CoordinatorError::Config(format!("bench token refused: {other:?}"))),
-    };
     let op = fleet_link::open_client(&coordinator.endpoints, coordinator.admin_credentials.as_ref()).await?;
     let program = bench_program();
     fleet_link::request::<ProgramRef>(&op, &Request::UploadProgram(program.clone()), Duration::from_secs(5)).await?;

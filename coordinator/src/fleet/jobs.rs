@@ -88,30 +88,38 @@ impl Fleet {
             tracing::error!(job = %id, error = %e, "cannot persist re-queue");
         }
     }
-    /// A job report from a robot that arrived on `key_robot`'s event key.
-    pub fn on_report(&mut self, key_robot: &RobotId, report: JobReport, now: TimestampMs) {
+    /// The record `report` may change: the robot on whose key it came names
+    /// itself, holds the job, and reports its current attempt; anything else
+    /// is refused or ignored as stale, and counted.
+    fn reportable(&self, key_robot: &RobotId, report: &JobReport) -> Option<JobRecord> {
         if !self.admits(key_robot) {
-            return;
+            return None;
         }
         if &report.robot != key_robot {
             self.metrics.refuse(&self.metrics.rejected_messages, key_robot.as_str(), "a report naming another robot", &report.robot);
-            return;
+            return None;
         }
-        let Some(mut record) = self.jobs.get(&report.job).cloned() else {
+        let Some(record) = self.jobs.get(&report.job).cloned() else {
             self.metrics.refuse(&self.metrics.stale_reports, key_robot.as_str(), "a report for an unknown job", &report.job);
-            return;
+            return None;
         };
         let holder_matches = record.state.robot() == Some(&report.robot);
         if !holder_matches && !record.state.is_terminal() {
             // Reporting on another robot's job.
             self.metrics.refuse(&self.metrics.stale_reports, key_robot.as_str(), "a report on a job the robot does not hold", &report.job);
-            return;
+            return None;
         }
         if record.attempt != report.attempt || record.state.is_terminal() || !holder_matches {
             Metrics::bump(&self.metrics.stale_reports);
             tracing::debug!(job = %report.job, attempt = report.attempt, current = record.attempt, "stale report ignored");
-            return;
+            return None;
         }
+        Some(record)
+    }
+
+    /// A job report from a robot that arrived on `key_robot`'s event key.
+    pub fn on_report(&mut self, key_robot: &RobotId, report: JobReport, now: TimestampMs) {
+        let Some(mut record) = self.reportable(key_robot, &report) else { return };
         let robot = report.robot.clone();
         let attempt = report.attempt;
         let mut release = false;
