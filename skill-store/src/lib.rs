@@ -14,15 +14,24 @@
 //!   ([`AccessStorage`], a supertrait of [`Storage`]).
 //! - [`memory`]: the in-memory backend.
 //! - [`sled_store`]: the sled backend and its on-disk format.
+//! - [`integrity`]: record checksums and the generation witness that make
+//!   a damaged or rolled-back store refuse to open.
+//! - [`verify`]: checking every record (`coordinator store verify`).
+//! - [`backup`]: online backups and restore.
 
 pub mod access;
+pub mod backup;
+pub mod integrity;
 mod memory;
 mod sled_access;
 mod sled_store;
+pub mod verify;
 
 pub use access::{AccessStorage, StoredToken};
 pub use memory::MemoryStorage;
-pub use sled_store::{SledStorage, STORE_FORMAT};
+pub use backup::BackupSummary;
+pub use integrity::OpenVerdict;
+pub use sled_store::{OpenOptions, SledStorage, STORE_FORMAT};
 
 use protocol::{JobId, JobRecord, ProgramId, RobotId, RobotState, ShelfProgram};
 use thiserror::Error;
@@ -33,6 +42,10 @@ pub enum StorageError {
     Open { path: String, reason: String },
     #[error("{path} holds a database that is not a shelf-fleet store ({found})")]
     Foreign { path: String, found: String },
+    #[error("the store at {path} is damaged or older than what was acknowledged: {reason}; {advice}", advice = integrity::DAMAGE_ADVICE)]
+    Damaged { path: String, reason: String },
+    #[error("{0}")]
+    Unsupported(&'static str),
     #[error("storage failure: {0}")]
     Io(String),
     #[error("corrupt record {key:?} in {tree}: {reason}")]
@@ -80,6 +93,15 @@ pub trait Storage: AccessStorage + Send + Sync + 'static {
     fn robot(&self, id: &RobotId) -> Result<Option<RobotState>>;
     fn robots(&self) -> Result<Vec<RobotState>>;
 
+    /// The number of acknowledged writes so far (see [`integrity`]).
+    fn generation(&self) -> u64;
+    /// Bytes the store takes on disk (0 in memory).
+    fn size_on_disk(&self) -> u64;
+    /// Writes a consistent backup to `dest` while serving.
+    fn backup(&self, dest: &std::path::Path) -> Result<BackupSummary> {
+        let _ = dest;
+        Err(StorageError::Unsupported("this store keeps no files to back up"))
+    }
     /// Records that could not be decoded and were skipped by listings.
     fn corrupt_records(&self) -> u64;
     /// Makes every earlier write durable.

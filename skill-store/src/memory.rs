@@ -25,6 +25,7 @@ struct Tables {
 pub struct MemoryStorage {
     tables: Mutex<Tables>,
     job_counter: AtomicU64,
+    generation: AtomicU64,
 }
 
 impl MemoryStorage {
@@ -45,6 +46,7 @@ impl Storage for MemoryStorage {
         let versions = tables.programs.entry(program.id.clone()).or_default();
         check_next_version(&program.id, versions.last().map(|p| p.version), program.version)?;
         versions.push(program.clone());
+        self.generation.fetch_add(1, Ordering::Relaxed);
         Ok(())
     }
 
@@ -67,6 +69,7 @@ impl Storage for MemoryStorage {
     fn put_job(&self, record: &JobRecord) -> Result<()> {
         record.validate()?;
         self.tables().jobs.insert(record.job.id.clone(), record.clone());
+        self.generation.fetch_add(1, Ordering::Relaxed);
         Ok(())
     }
 
@@ -94,6 +97,14 @@ impl Storage for MemoryStorage {
 
     fn robots(&self) -> Result<Vec<RobotState>> {
         Ok(self.tables().robots.values().cloned().collect())
+    }
+
+    fn generation(&self) -> u64 {
+        self.generation.load(Ordering::Relaxed)
+    }
+
+    fn size_on_disk(&self) -> u64 {
+        0
     }
 
     fn corrupt_records(&self) -> u64 {

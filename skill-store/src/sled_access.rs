@@ -10,8 +10,7 @@ use crate::Result;
 impl AccessStorage for SledStorage {
     fn put_credential(&self, record: &CredentialRecord) -> Result<()> {
         protocol::Validate::validate(record)?;
-        self.tree("credentials")?.insert(credential_key(record), encode(record))?;
-        self.flush_all()
+        self.commit(&self.tree("credentials")?, &[(credential_key(record), Some(encode(record)))])
     }
 
     fn credentials(&self) -> Result<Vec<CredentialRecord>> {
@@ -21,13 +20,16 @@ impl AccessStorage for SledStorage {
 
     fn put_token(&self, token: &StoredToken) -> Result<()> {
         protocol::Validate::validate(token)?;
-        self.tree("tokens")?.insert(token.info.name.as_str().as_bytes(), encode(token))?;
-        self.flush_all()
+        self.commit(&self.tree("tokens")?, &[(token.info.name.as_str().as_bytes().to_vec(), Some(encode(token)))])
     }
 
     fn delete_token(&self, name: &AccessName) -> Result<bool> {
-        let existed = self.tree("tokens")?.remove(name.as_str().as_bytes())?.is_some();
-        self.flush_all()?;
+        let tree = self.tree("tokens")?;
+        let key = name.as_str().as_bytes().to_vec();
+        let existed = tree.contains_key(&key)?;
+        if existed {
+            self.commit(&tree, &[(key, None)])?;
+        }
         Ok(existed)
     }
 
@@ -40,11 +42,11 @@ impl AccessStorage for SledStorage {
         let tree = self.tree("audit")?;
         let seq = tree.last()?.map_or(1, |(k, _)| u64::from_be_bytes(k.as_ref().try_into().unwrap_or([0; 8])) + 1);
         entry.seq = seq;
-        tree.insert(seq.to_be_bytes(), encode(&entry))?;
+        let mut changes = vec![(seq.to_be_bytes().to_vec(), Some(encode(&entry)))];
         if seq > MAX_AUDIT_ENTRIES {
-            tree.remove((seq - MAX_AUDIT_ENTRIES).to_be_bytes())?;
+            changes.push(((seq - MAX_AUDIT_ENTRIES).to_be_bytes().to_vec(), None));
         }
-        self.flush_all()?;
+        self.commit(&tree, &changes)?;
         Ok(seq)
     }
 

@@ -1,75 +1,193 @@
 //! The sled backend.
 //!
-//! On-disk format: tree `meta` holds `format` = [`STORE_FORMAT`]; tree
-//! `programs` maps `<id> 0x00 <version u32 BE>` to a postcard
-//! [`ShelfProgram`] (big-endian versions sort numerically, and 0x00 cannot
-//! occur in an id, so one id's versions are one contiguous range); trees
-//! `jobs` and `robots` map ids to postcard records. Every value starts with a
-//! one-byte record version so that the format can evolve.
+//! On-disk format: tree `meta` holds `format` = [`STORE_FORMAT`] and
+//! `generation` (u64 BE, bumped with every acknowledged write, see
+//! [`crate::integrity`]); tree `programs` maps `<id> 0x00 <version u32 BE>`
+//! to a postcard [`ShelfProgram`] (big-endian versions sort numerically,
+//! and 0x00 cannot occur in an id, so one id's versions are one contiguous
+//! range); trees `jobs` and `robots` map ids to postcard records. Every
+//! value starts with a one-byte record version (2: followed by the body's
+//! CRC-32; 1: legacy, no checksum) so that the format can evolve.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
 
 use protocol::{JobId, JobRecord, ProgramId, RobotId, RobotState, ShelfProgram, Validate};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
+use sled::transaction::{ConflictableTransactionResult, TransactionError};
+use sled::Transactional;
 
+use crate::integrity::{self, OpenVerdict, Witness};
+use crate::verify;
 use crate::{check_next_version, Result, Storage, StorageError};
 
 /// Written into every store; a database without it is foreign.
 pub const STORE_FORMAT: &str = "shelf-fleet-store/1";
-const RECORD_VERSION: u8 = 1;
+pub(crate) const GENERATION_KEY: &str = "generation";
+
+/// How to open a store.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct OpenOptions {
+    /// Start on a store that is damaged or older than acknowledged
+    /// (skipping damaged records) instead of refusing.
+    pub accept_rollback: bool,
+}
+
+/// One key's change in an acknowledged write: a value, or removal.
+pub(crate) type Change = (Vec<u8>, Option<Vec<u8>>);
+
+struct CommitState {
+    witness: Witness,
+    generation: u64,
+}
 
 /// A sled database in one folder.
 pub struct SledStorage {
     db: sled::Db,
+    meta: sled::Tree,
     programs: sled::Tree,
     jobs: sled::Tree,
     robots: sled::Tree,
+    dir: PathBuf,
     corrupt: AtomicU64,
     // Serializes read-check-write of program versions.
-    program_lock: std::sync::Mutex<()>,
+    program_lock: Mutex<()>,
+    // Serializes acknowledged writes, so generations follow commit order
+    // and a backup sees no half-written state.
+    commit: Mutex<CommitState>,
+    generation: AtomicU64,
+    verdict: OpenVerdict,
 }
 
 impl SledStorage {
-    /// Opens (or creates) the store in `dir`. A folder holding a corrupt
-    /// database, or a sled database of some other program, is an error that
-    /// says so; nothing in it is changed.
+    /// Opens (or creates) the store in `dir`, refusing a damaged or rolled
+    /// back one (see [`SledStorage::open_with`]).
     pub fn open(dir: impl AsRef<Path>) -> Result<Self> {
+        Self::open_with(dir, OpenOptions::default())
+    }
+
+    /// Opens (or creates) the store in `dir`. A folder holding a corrupt
+    /// database, a sled database of some other program, a record whose
+    /// checksum fails or a store older than its witness is an error that
+    /// says so, and nothing in it is changed, unless `options` accepts a
+    /// rollback.
+    pub fn open_with(dir: impl AsRef<Path>, options: OpenOptions) -> Result<Self> {
         let dir = dir.as_ref();
         let path = dir.display().to_string();
-        if dir.exists() && !dir.is_dir() {
-            return Err(StorageError::Open { path, reason: "not a folder".into() });
-        }
-        // sled panics on some corrupt files instead of returning an error;
-        // contain it so the caller sees a clear message.
-        let db = std::panic::catch_unwind(|| sled::Config::new().path(dir).open())
-            .map_err(|_| StorageError::Open { path: path.clone(), reason: "the database files are corrupt".into() })?
-            .map_err(|e| StorageError::Open { path: path.clone(), reason: e.to_string() })?;
+        let db = open_db(dir)?;
         let meta = db.open_tree("meta")?;
-        match meta.get("format")? {
-            Some(found) if found.as_ref() == STORE_FORMAT.as_bytes() => {}
-            Some(found) => {
-                return Err(StorageError::Foreign { path, found: format!("format {:?}", String::from_utf8_lossy(&found)) });
+        let is_new = check_format(&db, &meta, &path)?;
+        let stored = read_generation(&meta)?;
+        let acknowledged = Witness::read_in(dir);
+        let scan = verify::scan_records(&db);
+        let mut problems = Vec::new();
+        match &acknowledged {
+            Err(e) => problems.push(e.clone()),
+            Ok(Some(ack)) if stored.unwrap_or(0) < *ack => problems.push(format!(
+                "it holds generation {} but generation {ack} was acknowledged (see {}): acknowledged writes are missing",
+                stored.unwrap_or(0),
+                dir.join(integrity::WITNESS_FILE).display()
+            )),
+            Ok(None) if stored.is_some_and(|g| g > 0) => problems.push(format!(
+                "its generation witness {} is missing (a copy of the store without it, or a damaged folder)",
+                dir.join(integrity::WITNESS_FILE).display()
+            )),
+            Ok(_) => {}
+        }
+        if !scan.damaged.is_empty() {
+            problems.push(scan.damage_summary());
+        }
+        let generation = stored.unwrap_or(0);
+        let restored = std::fs::read_to_string(dir.join(integrity::RESTORED_MARKER)).ok();
+        let verdict = if !problems.is_empty() {
+            if !options.accept_rollback {
+                return Err(StorageError::Damaged { path, reason: problems.join("; ") });
             }
-            None => {
-                let names: Vec<String> =
-                    db.tree_names().into_iter().map(|n| String::from_utf8_lossy(&n).into_owned()).filter(|n| n != "__sled__default" && n != "meta").collect();
-                if !db.is_empty() || !names.is_empty() {
-                    return Err(StorageError::Foreign { path, found: format!("no format marker; trees {names:?}") });
-                }
-                meta.insert("format", STORE_FORMAT.as_bytes())?;
-                db.flush()?;
-            }
+            OpenVerdict::RolledBack { store: generation, acknowledged: acknowledged.clone().ok().flatten(), skipped_records: scan.damaged_count }
+        } else if let Some(from) = restored {
+            OpenVerdict::Restored { from: from.trim().to_string(), generation }
+        } else if is_new {
+            OpenVerdict::Fresh
+        } else if stored.is_none() {
+            OpenVerdict::Adopted { generation }
+        } else {
+            OpenVerdict::Consistent { generation }
+        };
+        if is_new {
+            meta.insert("format", STORE_FORMAT.as_bytes())?;
+            db.flush()?;
+        }
+        let io = |e: std::io::Error| StorageError::Io(format!("{}: {e}", dir.join(integrity::WITNESS_FILE).display()));
+        let mut witness = Witness::open(dir).map_err(io)?;
+        if acknowledged.as_ref().ok().copied().flatten() != Some(generation) {
+            witness.reset(generation).map_err(io)?;
+        }
+        if matches!(verdict, OpenVerdict::Restored { .. }) {
+            let _ = std::fs::remove_file(dir.join(integrity::RESTORED_MARKER));
         }
         Ok(SledStorage {
             programs: db.open_tree("programs")?,
             jobs: db.open_tree("jobs")?,
             robots: db.open_tree("robots")?,
+            meta,
             db,
-            corrupt: AtomicU64::new(0),
-            program_lock: std::sync::Mutex::new(()),
+            dir: dir.to_path_buf(),
+            corrupt: AtomicU64::new(scan.damaged_count),
+            program_lock: Mutex::new(()),
+            commit: Mutex::new(CommitState { witness, generation }),
+            generation: AtomicU64::new(generation),
+            verdict,
         })
+    }
+
+    /// How the store compared with its witness when it was opened.
+    pub fn verdict(&self) -> &OpenVerdict {
+        &self.verdict
+    }
+
+    /// The store's folder.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    pub(crate) fn db(&self) -> &sled::Db {
+        &self.db
+    }
+
+    /// Applies `changes` to `tree` and bumps the generation in one sled
+    /// transaction, flushes, then records the generation in the witness:
+    /// when this returns the write is acknowledged.
+    pub(crate) fn commit(&self, tree: &sled::Tree, changes: &[Change]) -> Result<()> {
+        let mut state = self.commit.lock().unwrap_or_else(|p| p.into_inner());
+        let next = state.generation + 1;
+        (tree, &self.meta)
+            .transaction(|(t, m)| -> ConflictableTransactionResult<(), ()> {
+                for (key, value) in changes {
+                    match value {
+                        Some(v) => t.insert(key.as_slice(), v.as_slice())?,
+                        None => t.remove(key.as_slice())?,
+                    };
+                }
+                m.insert(GENERATION_KEY, &next.to_be_bytes())?;
+                Ok(())
+            })
+            .map_err(|e| match e {
+                TransactionError::Storage(e) => StorageError::from(e),
+                TransactionError::Abort(()) => StorageError::Io("transaction aborted".into()),
+            })?;
+        self.db.flush()?;
+        state.witness.write(next).map_err(|e| StorageError::Io(format!("generation witness: {e}")))?;
+        state.generation = next;
+        self.generation.store(next, Ordering::Release);
+        Ok(())
+    }
+
+    /// Runs `f` while no acknowledged write can happen (a consistent view).
+    pub(crate) fn quiesced<T>(&self, f: impl FnOnce(u64) -> T) -> T {
+        let state = self.commit.lock().unwrap_or_else(|p| p.into_inner());
+        f(state.generation)
     }
 
     /// A tree of the store (opened on first use).
@@ -77,11 +195,6 @@ impl SledStorage {
         Ok(self.db.open_tree(name)?)
     }
 
-    /// Makes every write so far durable.
-    pub(crate) fn flush_all(&self) -> Result<()> {
-        self.db.flush()?;
-        Ok(())
-    }
 
     fn program_key(id: &ProgramId, version: u32) -> Vec<u8> {
         let mut key = Vec::with_capacity(id.as_str().len() + 5);
@@ -99,13 +212,7 @@ impl SledStorage {
 
     /// Decodes one record; a corrupt one is counted, logged and reported.
     pub(crate) fn decode<T: DeserializeOwned + Validate>(&self, tree: &'static str, key: &[u8], value: &[u8]) -> Result<T> {
-        let result = match value.split_first() {
-            Some((&RECORD_VERSION, body)) => {
-                postcard::from_bytes::<T>(body).map_err(|e| e.to_string()).and_then(|v| v.validate().map(|_| v).map_err(|e| e.to_string()))
-            }
-            Some((other, _)) => Err(format!("unknown record version {other}")),
-            None => Err("empty record".into()),
-        };
+        let result = integrity::unseal(value).and_then(verify::decode_body::<T>);
         result.map_err(|reason| {
             self.corrupt.fetch_add(1, Ordering::Relaxed);
             let key = String::from_utf8_lossy(key).into_owned();
@@ -144,7 +251,50 @@ impl SledStorage {
 
 pub(crate) fn encode<T: Serialize>(value: &T) -> Vec<u8> {
     // Our record types always serialize (no unsupported serde features).
-    postcard::to_extend(value, vec![RECORD_VERSION]).expect("records serialize")
+    integrity::seal(&postcard::to_stdvec(value).expect("records serialize"))
+}
+
+/// Opens sled, turning its errors and panics on damaged files into a
+/// message that names the folder.
+fn open_db(dir: &Path) -> Result<sled::Db> {
+    let path = dir.display().to_string();
+    if dir.exists() && !dir.is_dir() {
+        return Err(StorageError::Open { path, reason: "not a folder".into() });
+    }
+    // sled panics on some corrupt files instead of returning an error;
+    // contain it so the caller sees a clear message.
+    let opened = std::panic::catch_unwind(|| sled::Config::new().path(dir).open());
+    match opened {
+        Err(_) => Err(StorageError::Damaged { path, reason: "sled cannot read its database files".into() }),
+        Ok(Err(sled::Error::Corruption { .. })) => Err(StorageError::Damaged { path, reason: "sled found its database files corrupt".into() }),
+        Ok(Err(sled::Error::Io(e))) if e.kind() == std::io::ErrorKind::WouldBlock || e.to_string().contains("lock") => {
+            Err(StorageError::Open { path, reason: format!("{e}: the store is in use (a running coordinator?)") })
+        }
+        Ok(Err(e)) => Err(StorageError::Open { path, reason: e.to_string() }),
+        Ok(Ok(db)) => Ok(db),
+    }
+}
+
+/// Checks the format marker: `Ok(true)` for an empty folder (a new store,
+/// marked once it is known to be sound), an error for a foreign database.
+fn check_format(db: &sled::Db, meta: &sled::Tree, path: &str) -> Result<bool> {
+    match meta.get("format")? {
+        Some(found) if found.as_ref() == STORE_FORMAT.as_bytes() => Ok(false),
+        Some(found) => Err(StorageError::Foreign { path: path.into(), found: format!("format {:?}", String::from_utf8_lossy(&found)) }),
+        None => {
+            let names: Vec<String> =
+                db.tree_names().into_iter().map(|n| String::from_utf8_lossy(&n).into_owned()).filter(|n| n != "__sled__default" && n != "meta").collect();
+            let has_records = names.iter().any(|n| db.open_tree(n).map(|t| !t.is_empty()).unwrap_or(true));
+            if !db.is_empty() || has_records {
+                return Err(StorageError::Foreign { path: path.into(), found: format!("no format marker; trees {names:?}") });
+            }
+            Ok(true)
+        }
+    }
+}
+
+pub(crate) fn read_generation(meta: &sled::Tree) -> Result<Option<u64>> {
+    Ok(meta.get(GENERATION_KEY)?.and_then(|v| v.as_ref().try_into().ok().map(u64::from_be_bytes)))
 }
 
 impl Storage for SledStorage {
@@ -153,9 +303,7 @@ impl Storage for SledStorage {
         let _guard = self.program_lock.lock().unwrap_or_else(|p| p.into_inner());
         let latest = self.latest_version_of(&program.id)?.map(|p| p.version);
         check_next_version(&program.id, latest, program.version)?;
-        self.programs.insert(Self::program_key(&program.id, program.version), encode(program))?;
-        self.db.flush()?;
-        Ok(())
+        self.commit(&self.programs, &[(Self::program_key(&program.id, program.version), Some(encode(program)))])
     }
 
     fn program(&self, id: &ProgramId, version: u32) -> Result<Option<ShelfProgram>> {
@@ -189,9 +337,7 @@ impl Storage for SledStorage {
 
     fn put_job(&self, record: &JobRecord) -> Result<()> {
         record.validate()?;
-        self.jobs.insert(record.job.id.as_str().as_bytes(), encode(record))?;
-        self.db.flush()?;
-        Ok(())
+        self.commit(&self.jobs, &[(record.job.id.as_str().as_bytes().to_vec(), Some(encode(record)))])
     }
 
     fn job(&self, id: &JobId) -> Result<Option<JobRecord>> {
@@ -226,6 +372,18 @@ impl Storage for SledStorage {
 
     fn robots(&self) -> Result<Vec<RobotState>> {
         self.decode_all("robots", self.robots.iter())
+    }
+
+    fn generation(&self) -> u64 {
+        self.generation.load(Ordering::Acquire)
+    }
+
+    fn size_on_disk(&self) -> u64 {
+        self.db.size_on_disk().unwrap_or(0)
+    }
+
+    fn backup(&self, dest: &Path) -> Result<crate::BackupSummary> {
+        self.backup_to(dest)
     }
 
     fn corrupt_records(&self) -> u64 {
