@@ -117,6 +117,12 @@ impl Client {
         self.call(Request::ListAudit { offset, limit }).await
     }
 
+    /// Has the coordinator write a consistent backup to `dest` (an absolute
+    /// path on its host).
+    pub async fn backup(&self, dest: String) -> Result<protocol::messages::coordinator_to_client::StoreBackup, CoordinatorError> {
+        self.call(Request::BackupStore { dest }).await
+    }
+
     pub async fn close(self) {
         let _ = self.session.close().await;
     }

@@ -35,6 +35,11 @@ pub struct CoordinatorConfig {
     /// The host names and addresses members dial, written into the
     /// router's certificate.
     pub tls_names: Vec<String>,
+    /// Start on a store that is damaged or older than acknowledged
+    /// (`serve --accept-rollback`): a decision for one start, never kept
+    /// in a file.
+    #[serde(skip)]
+    pub accept_rollback: bool,
 }
 
 /// The HTTP API's certificate and key.
@@ -69,6 +74,7 @@ impl LinkSecurity {
 impl Default for CoordinatorConfig {
     fn default() -> Self {
         CoordinatorConfig {
+            accept_rollback: false,
             data_dir: PathBuf::from("./shelf-data"),
             listen: vec!["tls/127.0.0.1:7447".into()],
             lease_ms: fleet_link::DEFAULT_LEASE_MS,

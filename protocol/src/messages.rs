@@ -297,7 +297,16 @@ pub mod client_to_coordinator {
             offset: u64,
             limit: u32,
         },
+        /// Operator link: a consistent backup of the store, written by the
+        /// coordinator to `dest` (an absolute path on its host, not yet
+        /// existing) while it keeps serving.
+        BackupStore {
+            dest: String,
+        },
     }
+
+    /// Longest backup path accepted.
+    pub const MAX_BACKUP_PATH: usize = 4096;
 
     /// Most programs one import may carry.
     pub const MAX_IMPORT: usize = 1000;
@@ -337,6 +346,13 @@ pub mod client_to_coordinator {
                 Request::IssueToken { name, .. } | Request::RevokeToken(name) => name.validate(),
                 Request::ListCredentials | Request::ListTokens => Ok(()),
                 Request::ListAudit { limit, .. } => crate::validate::in_range("limit", (*limit).into(), 1.0, crate::access::MAX_AUDIT_PAGE.into()),
+                Request::BackupStore { dest } => {
+                    crate::validate::text("backup.dest", dest, MAX_BACKUP_PATH)?;
+                    if !dest.starts_with('/') {
+                        return Err(ValidationError::Invalid { field: "backup.dest", reason: "must be an absolute path".into() });
+                    }
+                    Ok(())
+                }
             }
         }
     }
@@ -394,6 +410,18 @@ pub mod coordinator_to_client {
         TokenIssued(crate::access::IssuedToken),
         Tokens(Vec<crate::access::TokenInfo>),
         Audit(crate::access::AuditPage),
+        BackedUp(StoreBackup),
+    }
+
+    /// A backup the coordinator wrote: it holds every write acknowledged
+    /// up to `generation`.
+    #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+    #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+    pub struct StoreBackup {
+        pub path: String,
+        pub generation: u64,
+        pub records: u64,
+        pub bytes: u64,
     }
 
     /// Import result: versions newly stored and versions already present.
@@ -441,6 +469,7 @@ pub mod coordinator_to_client {
         crate::access::IssuedToken => TokenIssued,
         Vec<crate::access::TokenInfo> => Tokens,
         crate::access::AuditPage => Audit,
+        StoreBackup => BackedUp,
     }
 
     /// `Done`: the request was carried out and returns nothing.
@@ -505,6 +534,7 @@ pub mod coordinator_to_client {
                 Reply::TokenIssued(t) => t.info.validate(),
                 Reply::Tokens(list) => list.validate(),
                 Reply::Audit(page) => page.validate(),
+                Reply::BackedUp(b) => crate::validate::text("backup.path", &b.path, super::client_to_coordinator::MAX_BACKUP_PATH),
             }
         }
     }

@@ -142,7 +142,11 @@ fn restore_into(backup: &Path, dir: &Path) -> Result<BackupSummary> {
     let (generation, expected) = end;
     let trailing = read_frame(&mut input, backup)?.is_some();
     if trailing || expected != records || read_generation(&db.open_tree("meta")?)?.unwrap_or(0) != generation {
-        return Err(StorageError::Corrupt { tree: "backup", key: backup.display().to_string(), reason: format!("{records} records for {expected} announced, or frames after the end") });
+        return Err(StorageError::Corrupt {
+            tree: "backup",
+            key: backup.display().to_string(),
+            reason: format!("{records} records for {expected} announced, or frames after the end"),
+        });
     }
     db.flush()?;
     drop(db);

@@ -28,9 +28,9 @@ mod sled_store;
 pub mod verify;
 
 pub use access::{AccessStorage, StoredToken};
-pub use memory::MemoryStorage;
 pub use backup::BackupSummary;
 pub use integrity::OpenVerdict;
+pub use memory::MemoryStorage;
 pub use sled_store::{OpenOptions, SledStorage, STORE_FORMAT};
 
 use protocol::{JobId, JobRecord, ProgramId, RobotId, RobotState, ShelfProgram};

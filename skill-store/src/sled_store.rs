@@ -76,7 +76,13 @@ impl SledStorage {
     pub fn open_with(dir: impl AsRef<Path>, options: OpenOptions) -> Result<Self> {
         let dir = dir.as_ref();
         let path = dir.display().to_string();
-        let db = open_db(dir)?;
+        let db = match open_db(dir) {
+            Err(StorageError::Damaged { .. }) if options.accept_rollback => {
+                set_snapshots_aside(dir)?;
+                open_db(dir)?
+            }
+            other => other?,
+        };
         let meta = db.open_tree("meta")?;
         let is_new = check_format(&db, &meta, &path)?;
         let stored = read_generation(&meta)?;
@@ -195,7 +201,6 @@ impl SledStorage {
         Ok(self.db.open_tree(name)?)
     }
 
-
     fn program_key(id: &ProgramId, version: u32) -> Vec<u8> {
         let mut key = Vec::with_capacity(id.as_str().len() + 5);
         key.extend_from_slice(id.as_str().as_bytes());
@@ -256,7 +261,7 @@ pub(crate) fn encode<T: Serialize>(value: &T) -> Vec<u8> {
 
 /// Opens sled, turning its errors and panics on damaged files into a
 /// message that names the folder.
-fn open_db(dir: &Path) -> Result<sled::Db> {
+pub(crate) fn open_db(dir: &Path) -> Result<sled::Db> {
     let path = dir.display().to_string();
     if dir.exists() && !dir.is_dir() {
         return Err(StorageError::Open { path, reason: "not a folder".into() });
@@ -273,6 +278,23 @@ fn open_db(dir: &Path) -> Result<sled::Db> {
         Ok(Err(e)) => Err(StorageError::Open { path, reason: e.to_string() }),
         Ok(Ok(db)) => Ok(db),
     }
+}
+
+/// Moves sled's snapshot files into `damaged-snapshots/` so that sled
+/// rebuilds its state from the log (a rollback the operator accepted).
+fn set_snapshots_aside(dir: &Path) -> Result<()> {
+    let aside = dir.join("damaged-snapshots");
+    let io = |e: std::io::Error| StorageError::Io(format!("setting snapshots of {} aside: {e}", dir.display()));
+    std::fs::create_dir_all(&aside).map_err(io)?;
+    for entry in std::fs::read_dir(dir).map_err(io)? {
+        let entry = entry.map_err(io)?;
+        let name = entry.file_name();
+        if name.to_string_lossy().starts_with("snap.") {
+            std::fs::rename(entry.path(), aside.join(&name)).map_err(io)?;
+            tracing::warn!(file = %name.to_string_lossy(), "damaged sled snapshot set aside");
+        }
+    }
+    Ok(())
 }
 
 /// Checks the format marker: `Ok(true)` for an empty folder (a new store,

@@ -128,10 +128,14 @@ pub fn verify(dir: impl AsRef<Path>) -> Result<VerifyReport> {
     if !dir.is_dir() {
         return Err(StorageError::Open { path, reason: "no such folder".into() });
     }
-    let db = match std::panic::catch_unwind(|| sled::Config::new().path(dir).open()) {
-        Ok(Ok(db)) => db,
-        Ok(Err(e)) => return Err(StorageError::Open { path, reason: format!("{e} (a store in use by a running coordinator can be checked through `store backup`)") }),
-        Err(_) => return Err(StorageError::Damaged { path, reason: "sled cannot read its database files".into() }),
+    let db = match crate::sled_store::open_db(dir) {
+        Err(StorageError::Open { reason, .. }) if reason.contains("in use") => {
+            return Err(StorageError::Open {
+                path,
+                reason: format!("{reason}; a store in use can be checked through `store backup` and a verify of the restored backup"),
+            })
+        }
+        other => other?,
     };
     let meta = db.open_tree("meta")?;
     let mut problems = Vec::new();
@@ -149,7 +153,9 @@ pub fn verify(dir: impl AsRef<Path>) -> Result<VerifyReport> {
         }
     };
     match (generation, acknowledged) {
-        (g, Some(a)) if g.unwrap_or(0) < a => problems.push(format!("generation {} is older than the acknowledged {a}: acknowledged writes are missing", g.unwrap_or(0))),
+        (g, Some(a)) if g.unwrap_or(0) < a => {
+            problems.push(format!("generation {} is older than the acknowledged {a}: acknowledged writes are missing", g.unwrap_or(0)))
+        }
         (Some(g), None) if g > 0 => problems.push(format!("generation {g} but no witness ({} missing)", integrity::WITNESS_FILE)),
         _ => {}
     }

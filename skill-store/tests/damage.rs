@@ -38,9 +38,14 @@ fn store_with_jobs(dir: &Path, jobs: u32, writes: u32) {
     store.flush().unwrap();
 }
 
+/// sled preallocates its file: the damage goes into what it wrote.
+fn used_len(bytes: &[u8]) -> usize {
+    bytes.iter().rposition(|b| *b != 0).map_or(0, |i| i + 1)
+}
+
 fn flip_middle(path: &Path, count: usize) {
     let mut bytes = std::fs::read(path).unwrap();
-    let start = bytes.len() / 2;
+    let start = used_len(&bytes) / 2;
     for b in &mut bytes[start..start + count] {
         *b = !*b;
     }
@@ -48,8 +53,8 @@ fn flip_middle(path: &Path, count: usize) {
 }
 
 fn truncate_to_half(path: &Path) {
-    let len = std::fs::metadata(path).unwrap().len();
-    std::fs::OpenOptions::new().write(true).open(path).unwrap().set_len(len / 2).unwrap();
+    let used = used_len(&std::fs::read(path).unwrap()) as u64;
+    std::fs::OpenOptions::new().write(true).open(path).unwrap().set_len(used / 2).unwrap();
 }
 
 fn delete_snapshots(dir: &Path) -> usize {

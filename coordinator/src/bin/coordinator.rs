@@ -10,6 +10,7 @@ use coordinator::CoordinatorConfig;
 
 mod access;
 mod operator;
+mod store;
 
 #[derive(Parser)]
 #[command(version, about = "shelf-fleet coordinator")]
@@ -42,6 +43,16 @@ enum Cmd {
         /// for a coordinator no one else can reach).
         #[arg(long)]
         link_security: Option<String>,
+        /// Start even when the store is damaged or older than what was
+        /// acknowledged (damaged records are skipped; jobs acknowledged
+        /// since may be lost or run again).
+        #[arg(long)]
+        accept_rollback: bool,
+    },
+    /// The data folder's store: verify, backup, restore.
+    Store {
+        #[command(subcommand)]
+        command: store::StoreCmd,
     },
     /// Restocking jobs on a running coordinator.
     Job {
@@ -147,7 +158,7 @@ async fn run() -> anyhow::Result<()> {
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,zenoh=error".into()))
         .init();
     match Cli::parse().command {
-        Cmd::Serve { config, data, listen, http, http_tls, link_security } => {
+        Cmd::Serve { config, data, listen, http, http_tls, link_security, accept_rollback } => {
             let mut cfg = match &config {
                 Some(path) => CoordinatorConfig::from_file(path)?,
                 None => CoordinatorConfig::default(),
@@ -166,6 +177,7 @@ async fn run() -> anyhow::Result<()> {
                 let [certificate, private_key] = <[PathBuf; 2]>::try_from(paths).map_err(|_| anyhow::anyhow!("--http-tls takes CERT KEY"))?;
                 cfg.http_tls = Some(coordinator::config::HttpTls { certificate, private_key });
             }
+            cfg.accept_rollback = accept_rollback;
             if let Some(mode) = link_security {
                 cfg.link_security = match mode.as_str() {
                     "mtls" => coordinator::config::LinkSecurity::Mtls,
@@ -185,6 +197,7 @@ async fn run() -> anyhow::Result<()> {
             handle.shutdown().await?;
             Ok(())
         }
+        Cmd::Store { command } => store::store(command).await,
         Cmd::Job { conn, command } => operator::job(conn, command).await,
         Cmd::Robots { conn } => operator::robots(conn).await,
         Cmd::Robot { conn, command } => operator::robot(conn, command).await,

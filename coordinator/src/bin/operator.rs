@@ -35,6 +35,12 @@ pub struct Connection {
 }
 
 impl Connection {
+    /// This connection, with `data` as the coordinator's data folder.
+    pub fn with_data(mut self, data: PathBuf) -> Self {
+        self.data = data;
+        self
+    }
+
     /// The credential bundle to use: the one given, else `serve`'s own in
     /// the data folder when there is one; none for a plain `tcp/` link.
     fn credentials(&self) -> anyhow::Result<Option<Credentials>> {

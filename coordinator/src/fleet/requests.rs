@@ -1,7 +1,7 @@
 //! Request routing: one API request to the rule that answers it.
 
 use protocol::messages::client_to_coordinator::Request;
-use protocol::messages::coordinator_to_client::{ErrorKind, ProgramSummary, Reply};
+use protocol::messages::coordinator_to_client::{ErrorKind, ProgramSummary, Reply, StoreBackup};
 use protocol::messages::coordinator_to_robot::Command;
 use protocol::{JobPage, JobQuery, TimestampMs};
 
@@ -54,6 +54,13 @@ impl Fleet {
                 Ok(list) => Reply::Programs(
                     list.into_iter().map(|p| ProgramSummary { id: p.id, latest_version: p.version, product: p.product.name, goal: p.goal }).collect(),
                 ),
+                Err(e) => store_error(e),
+            },
+            Request::BackupStore { dest } => match self.storage.backup(std::path::Path::new(&dest)) {
+                Ok(b) => {
+                    tracing::info!(path = %b.path, generation = b.generation, records = b.records, "store backed up");
+                    Reply::BackedUp(StoreBackup { path: b.path, generation: b.generation, records: b.records, bytes: b.bytes })
+                }
                 Err(e) => store_error(e),
             },
             Request::SubmitJob(spec) => self.submit(spec, now),

@@ -316,6 +316,7 @@ fn request_action(request: &Request) -> Option<&'static str> {
         Request::Revoke(_) => "link revoke",
         Request::IssueToken { .. } => "token issue",
         Request::RevokeToken(_) => "token revoke",
+        Request::BackupStore { .. } => "store backup",
         _ => return None,
     })
 }

@@ -16,7 +16,7 @@ use fleet_link::Credentials;
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::Reply;
 use protocol::{now_ms, AccessName};
-use skill_store::{SledStorage, Storage};
+use skill_store::{OpenOptions, OpenVerdict, SledStorage, Storage};
 use tokio::sync::oneshot;
 
 use crate::config::{CoordinatorConfig, HttpTls, LinkSecurity};
@@ -138,7 +138,7 @@ pub async fn start(config: CoordinatorConfig) -> Result<CoordinatorHandle, Coord
 pub async fn start_with_extra_rules(mut config: CoordinatorConfig, extra_rules: Vec<ExtraRule>) -> Result<CoordinatorHandle, CoordinatorError> {
     config.check()?;
     config.resolve_free_ports()?;
-    let storage: Arc<dyn Storage> = Arc::new(SledStorage::open(&config.data_dir)?);
+    let storage: Arc<dyn Storage> = Arc::new(open_store(&config)?);
     let metrics = Arc::new(Metrics::default());
     let (security, admin_credentials) = open_security(&config, storage.clone(), extra_rules)?;
     let security = Arc::new(security);
@@ -179,6 +179,19 @@ pub async fn start_with_extra_rules(mut config: CoordinatorConfig, extra_rules: 
         result
     });
     Ok(CoordinatorHandle { endpoints, http_addr, https, metrics, admin_credentials, security, app_state, calls, stop: Some(stop), task })
+}
+
+/// Opens the data folder's store, refusing a damaged or rolled-back one
+/// unless the configuration accepts it, and says how it found the store.
+fn open_store(config: &CoordinatorConfig) -> Result<SledStorage, CoordinatorError> {
+    let store = SledStorage::open_with(&config.data_dir, OpenOptions { accept_rollback: config.accept_rollback })?;
+    let data = config.data_dir.display().to_string();
+    match store.verdict() {
+        OpenVerdict::RolledBack { .. } => tracing::error!(data, verdict = %store.verdict(), "store opened"),
+        OpenVerdict::Restored { .. } | OpenVerdict::Adopted { .. } => tracing::warn!(data, verdict = %store.verdict(), "store opened"),
+        _ => tracing::info!(data, verdict = %store.verdict(), "store opened"),
+    }
+    Ok(store)
 }
 
 /// Runs the coordinator until `shutdown` resolves.
