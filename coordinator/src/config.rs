@@ -18,6 +18,9 @@ pub struct CoordinatorConfig {
     pub listen: Vec<String>,
     pub lease_ms: u64,
     pub max_attempts: u32,
+    /// Most robots the registry holds (a bound on memory and on the
+    /// store under a flood of made-up robots).
+    pub max_robots: usize,
     pub assign_timeout_ms: u64,
     pub restart_grace_ms: u64,
     pub dispatch_period_ms: u64,
@@ -79,6 +82,7 @@ impl Default for CoordinatorConfig {
             listen: vec!["tls/127.0.0.1:7447".into()],
             lease_ms: fleet_link::DEFAULT_LEASE_MS,
             max_attempts: 3,
+            max_robots: 10_000,
             assign_timeout_ms: 10_000,
             restart_grace_ms: 5_000,
             dispatch_period_ms: 100,
@@ -136,6 +140,9 @@ impl CoordinatorConfig {
         }
         if !(1..=100).contains(&self.max_attempts) {
             return bad(format!("max_attempts: {} outside 1..=100", self.max_attempts));
+        }
+        if !(1..=100_000).contains(&self.max_robots) {
+            return bad(format!("max_robots: {} outside 1..=100000", self.max_robots));
         }
         if !(10..=10_000).contains(&self.dispatch_period_ms) {
             return bad(format!("dispatch_period_ms: {} outside 10..=10000", self.dispatch_period_ms));

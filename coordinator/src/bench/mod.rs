@@ -155,6 +155,7 @@ async fn start_coordinator(
         listen: vec![listen.into()],
         link_security,
         dispatch_period_ms: 20,
+        max_robots: options.robots.max(CoordinatorConfig::default().max_robots),
         http: options.dashboard.then(|| "127.0.0.1:0".into()),
         ..CoordinatorConfig::default()
     };

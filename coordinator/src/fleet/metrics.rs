@@ -1,12 +1,18 @@
-//! Counters an operator (and the tests) can read, and the refusal log:
-//! every refusal is counted; it is logged at most once per peer and reason
-//! every [`REFUSAL_LOG_PERIOD`], with how many there were since, so a flood
-//! of bad messages cannot flood the log.
+//! Counters an operator (and the tests) can read, scraped at `/metrics`
+//! (see `http::prometheus`), and the refusal log: every refusal is counted
+//! by reason; it is logged at most once per peer and reason every
+//! [`REFUSAL_LOG_PERIOD`], with how many there were since, and at most
+//! [`REFUSAL_LINES_PER_SECOND`] lines a second overall, so a flood of bad
+//! messages cannot flood the log.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
+
+use prometheus_client::metrics::counter::Counter;
+use prometheus_client::metrics::family::Family;
+use prometheus_client::metrics::histogram::{exponential_buckets, Histogram};
 
 /// When each (peer, reason) was last logged, and how many refusals since.
 type RefusalLog = HashMap<(String, &'static str), (Instant, u64)>;
@@ -15,9 +21,40 @@ type RefusalLog = HashMap<(String, &'static str), (Instant, u64)>;
 pub const REFUSAL_LOG_PERIOD: Duration = Duration::from_secs(10);
 /// Peers and reasons remembered by the refusal log.
 const REFUSAL_LOG_KEYS: usize = 4096;
+/// Refusal lines written per second at most, whatever the number of peers
+/// (a flood from many made-up peers stays a few lines a second).
+pub const REFUSAL_LINES_PER_SECOND: u32 = 5;
+
+/// The refusal log's overall budget: lines in the current second, and
+/// lines withheld since the last one written.
+#[derive(Debug)]
+struct LineBudget {
+    second: Instant,
+    lines: u32,
+    withheld: u64,
+}
+
+/// Latency buckets in seconds: 50 µs to about 1.6 s, doubling.
+fn latency_histogram() -> Histogram {
+    Histogram::new(exponential_buckets(0.000_05, 2.0, 16))
+}
+
+/// The fleet's sizes, taken by the loop once a second for the scrape.
+#[derive(Debug, Clone, Default)]
+pub struct FleetGauges {
+    pub jobs_by_state: Vec<(&'static str, u64)>,
+    pub robots_by_status: Vec<(&'static str, u64)>,
+    /// Jobs waiting for a robot.
+    pub queue_depth: u64,
+}
+
+/// The loop's events, by kind, as histogram labels.
+pub type LoopLabels = [(&'static str, &'static str); 1];
+/// An HTTP request's route, method and status.
+pub type HttpLabels = [(&'static str, String); 3];
 
 /// Counters an operator (and the tests) can read.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct Metrics {
     /// Messages on robot keys that failed to decode or validate, or whose
     /// payload disagreed with the key they came on.
@@ -31,11 +68,60 @@ pub struct Metrics {
     pub jobs_requeued: AtomicU64,
     pub state_messages: AtomicU64,
     refusals: Mutex<RefusalLog>,
+    budget: Mutex<Option<LineBudget>>,
+    /// Refusals by reason (reasons are a fixed set of texts).
+    reasons: Mutex<BTreeMap<&'static str, u64>>,
+    /// HTTP requests refused because the fleet loop's queue was full.
+    pub shed_requests: AtomicU64,
+    /// From an event reaching the loop to the commands it caused being sent.
+    pub dispatch_seconds: Histogram,
+    /// From a robot's report reaching the loop to its acknowledgement.
+    pub report_seconds: Histogram,
+    /// One loop iteration, by event kind.
+    pub loop_seconds: Family<LoopLabels, Histogram>,
+    pub http_requests: Family<HttpLabels, Counter>,
+    gauges: Mutex<FleetGauges>,
     /// Refusal log lines written.
     pub refusal_log_lines: AtomicU64,
 }
 
+impl Default for Metrics {
+    fn default() -> Self {
+        Metrics {
+            rejected_messages: AtomicU64::new(0),
+            rejected_requests: AtomicU64::new(0),
+            stale_reports: AtomicU64::new(0),
+            jobs_assigned: AtomicU64::new(0),
+            jobs_requeued: AtomicU64::new(0),
+            state_messages: AtomicU64::new(0),
+            refusals: Mutex::default(),
+            refusal_log_lines: AtomicU64::new(0),
+            budget: Mutex::default(),
+            reasons: Mutex::default(),
+            shed_requests: AtomicU64::new(0),
+            dispatch_seconds: latency_histogram(),
+            report_seconds: latency_histogram(),
+            loop_seconds: Family::new_with_constructor(latency_histogram),
+            http_requests: Family::default(),
+            gauges: Mutex::default(),
+        }
+    }
+}
+
 impl Metrics {
+    /// Refusals so far, by reason.
+    pub fn refusals_by_reason(&self) -> Vec<(&'static str, u64)> {
+        self.reasons.lock().unwrap_or_else(|p| p.into_inner()).iter().map(|(r, n)| (*r, *n)).collect()
+    }
+
+    pub fn gauges(&self) -> FleetGauges {
+        self.gauges.lock().unwrap_or_else(|p| p.into_inner()).clone()
+    }
+
+    pub fn set_gauges(&self, gauges: FleetGauges) {
+        *self.gauges.lock().unwrap_or_else(|p| p.into_inner()) = gauges;
+    }
+
     pub fn get(counter: &AtomicU64) -> u64 {
         counter.load(Ordering::Relaxed)
     }
@@ -48,6 +134,7 @@ impl Metrics {
     /// and `reason`.
     pub fn refuse(&self, counter: &AtomicU64, peer: &str, reason: &'static str, detail: &dyn std::fmt::Display) {
         Self::bump(counter);
+        *self.reasons.lock().unwrap_or_else(|p| p.into_inner()).entry(reason).or_insert(0) += 1;
         let now = Instant::now();
         let mut log = self.refusals.lock().unwrap_or_else(|p| p.into_inner());
         if log.len() >= REFUSAL_LOG_KEYS {
@@ -57,12 +144,30 @@ impl Metrics {
         let entry = log.entry(key).or_insert((now - REFUSAL_LOG_PERIOD, 0));
         entry.1 += 1;
         if now.duration_since(entry.0) >= REFUSAL_LOG_PERIOD {
+            let Some(withheld) = self.take_line(now) else { return };
             let count = std::mem::take(&mut entry.1);
             entry.0 = now;
             drop(log);
             Self::bump(&self.refusal_log_lines);
-            tracing::warn!(peer, reason, count, %detail, "refused (logged once per peer and reason every 10 s)");
+            tracing::warn!(peer, reason, count, withheld, %detail, "refused (logged once per peer and reason every 10 s; withheld: lines over the log's budget)");
         }
+    }
+
+    /// A line from the overall budget, with how many were withheld before
+    /// it; `None` when this second's lines are spent.
+    fn take_line(&self, now: Instant) -> Option<u64> {
+        let mut budget = self.budget.lock().unwrap_or_else(|p| p.into_inner());
+        let b = budget.get_or_insert(LineBudget { second: now, lines: 0, withheld: 0 });
+        if now.duration_since(b.second) >= Duration::from_secs(1) {
+            b.second = now;
+            b.lines = 0;
+        }
+        if b.lines >= REFUSAL_LINES_PER_SECOND {
+            b.withheld += 1;
+            return None;
+        }
+        b.lines += 1;
+        Some(std::mem::take(&mut b.withheld))
     }
 }
 
@@ -78,5 +183,15 @@ mod tests {
         }
         assert_eq!(Metrics::get(&metrics.rejected_messages), 10_000);
         assert_eq!(Metrics::get(&metrics.refusal_log_lines), 2, "one line per peer in the period");
+    }
+
+    #[test]
+    fn many_made_up_peers_stay_within_the_line_budget() {
+        let metrics = Metrics::default();
+        for i in 0..20_000 {
+            metrics.refuse(&metrics.rejected_messages, &format!("shelf/a/robot/made-up-{i}/state"), "malformed", &"bad bytes");
+        }
+        assert_eq!(Metrics::get(&metrics.rejected_messages), 20_000);
+        assert!(Metrics::get(&metrics.refusal_log_lines) <= u64::from(REFUSAL_LINES_PER_SECOND) * 2, "{}", Metrics::get(&metrics.refusal_log_lines));
     }
 }

@@ -38,7 +38,7 @@ use skill_store::{Storage, StorageError};
 
 use feed::Changes;
 pub use feed::FleetChanges;
-pub use metrics::Metrics;
+pub use metrics::{FleetGauges, HttpLabels, LoopLabels, Metrics};
 use robots::RobotEntry;
 
 /// A command for one robot.
@@ -57,6 +57,8 @@ pub struct FleetRules {
     pub restart_grace_ms: u64,
     /// α of the learned prior: how many confirmed programs Table I is worth.
     pub prior_strength: f64,
+    /// Most robots the registry holds; a new robot beyond it is refused.
+    pub max_robots: usize,
 }
 
 pub struct Fleet {
@@ -98,6 +100,22 @@ pub(crate) fn store_error(e: StorageError) -> Reply {
 }
 
 impl Fleet {
+    /// The fleet's sizes for the metrics scrape: jobs by state, robots by
+    /// status (offline when their link is gone), the queue's depth.
+    pub fn gauges(&self) -> FleetGauges {
+        let mut jobs: BTreeMap<&'static str, u64> = BTreeMap::new();
+        for record in self.jobs.values() {
+            *jobs.entry(record.state.name()).or_insert(0) += 1;
+        }
+        let mut robots: BTreeMap<&'static str, u64> = BTreeMap::new();
+        for entry in self.robots.values() {
+            let status = if entry.online { entry.state.status } else { protocol::RobotStatus::Offline };
+            *robots.entry(status.name()).or_insert(0) += 1;
+        }
+        let queue_depth = jobs.get(protocol::JobState::Queued.name()).copied().unwrap_or(0);
+        FleetGauges { jobs_by_state: jobs.into_iter().collect(), robots_by_status: robots.into_iter().collect(), queue_depth }
+    }
+
     /// Loads jobs and robots from the store. Robots start offline until
     /// their liveliness token is seen; in-flight jobs wait for
     /// [`Fleet::reconcile`] after the grace period.

@@ -55,6 +55,14 @@ impl Fleet {
         if alive && !self.admits(&robot) {
             return;
         }
+        if alive && !self.robots.contains_key(&robot) && self.robots.len() >= self.rules.max_robots {
+            let detail = format!("{} robots", self.robots.len());
+            self.metrics.refuse(&self.metrics.rejected_messages, "(new robots)", "the robot registry is full (max_robots)", &detail);
+            return;
+        }
+        if !alive && !self.robots.contains_key(&robot) {
+            return; // never admitted: nothing to take offline
+        }
         let entry = self.robots.entry(robot.clone()).or_insert_with(|| RobotEntry {
             state: RobotState {
                 robot: robot.clone(),
@@ -115,16 +123,13 @@ impl Fleet {
             self.metrics.refuse(&self.metrics.rejected_messages, &format!("{key_store}/{key_robot}"), "a state naming another robot", &payload);
             return Vec::new();
         }
+        // A robot exists once its liveliness token is seen: a state alone
+        // (a made-up id, a flood) adds nothing to the registry or the store.
+        let Some(entry) = self.robots.get_mut(key_robot).filter(|e| e.online) else {
+            self.metrics.refuse(&self.metrics.rejected_messages, "(robots without a liveliness token)", "a state from a robot that is not online", &key_robot);
+            return Vec::new();
+        };
         let mut out = Vec::new();
-        let entry = self.robots.entry(state.robot.clone()).or_insert_with(|| RobotEntry {
-            state: state.clone(),
-            online: true,
-            reported: false,
-            paused_by_operator: false,
-            holding: None,
-            shown_battery: -1.0,
-            awaiting_link: None,
-        });
         entry.awaiting_link = None;
         if entry.reported && state.seq <= entry.state.seq {
             return out; // late or duplicate

@@ -23,7 +23,7 @@ fn samples() -> Vec<ShelfProgram> {
 }
 
 fn rules() -> FleetRules {
-    FleetRules { max_attempts: 2, assign_timeout_ms: 5_000, restart_grace_ms: 2_000, prior_strength: 200.0 }
+    FleetRules { max_attempts: 2, assign_timeout_ms: 5_000, restart_grace_ms: 2_000, prior_strength: 200.0, max_robots: 100 }
 }
 
 fn fleet_with_program() -> Fleet {

@@ -23,6 +23,7 @@ mod events;
 mod extract;
 mod jobs;
 mod programs;
+pub mod prometheus;
 mod robots;
 mod teach;
 
@@ -66,6 +67,8 @@ pub struct AppState {
     teaching: Arc<Teaching>,
     access: Arc<auth::Access>,
     storage: Arc<dyn skill_store::Storage>,
+    metrics: Arc<crate::fleet::Metrics>,
+    registry: Arc<prometheus_client::registry::Registry>,
 }
 
 impl AppState {
@@ -77,7 +80,7 @@ impl AppState {
         let storage: Arc<dyn skill_store::Storage> = Arc::new(skill_store::MemoryStorage::new());
         let security = Arc::new(Security::plain(storage.clone()).expect("an empty memory storage loads"));
         let teaching = Arc::new(Teaching::new(None, Duration::from_secs(1)));
-        AppState { calls, changes, stopping, teaching, access: Arc::new(auth::Access::new(security)), storage }
+        Self::connected(calls, changes, stopping, teaching, security, storage, Arc::default())
     }
 
     /// The full app of a running coordinator.
@@ -88,15 +91,25 @@ impl AppState {
         teaching: Arc<Teaching>,
         security: Arc<Security>,
         storage: Arc<dyn skill_store::Storage>,
+        metrics: Arc<crate::fleet::Metrics>,
     ) -> Self {
-        AppState { calls, changes, stopping, teaching, access: Arc::new(auth::Access::new(security)), storage }
+        let registry = Arc::new(prometheus::registry(metrics.clone(), storage.clone(), calls.clone()));
+        AppState { calls, changes, stopping, teaching, access: Arc::new(auth::Access::new(security)), storage, metrics, registry }
     }
 
     /// Sends one request to the event loop; its reply typed as the value
     /// the request calls for, a refusal as its HTTP error.
     async fn call<T: FromReply>(&self, request: Request) -> Result<T, ApiError> {
         let (tx, rx) = oneshot::channel();
-        self.calls.send((request, tx)).await.map_err(|_| ApiError::unavailable("the coordinator is shutting down"))?;
+        // A full queue sheds the request (503, Retry-After) instead of
+        // queueing without bound.
+        self.calls.try_send((request, tx)).map_err(|e| match e {
+            mpsc::error::TrySendError::Full(_) => {
+                crate::fleet::Metrics::bump(&self.metrics.shed_requests);
+                ApiError::unavailable("the coordinator is busy; retry shortly")
+            }
+            mpsc::error::TrySendError::Closed(_) => ApiError::unavailable("the coordinator is shutting down"),
+        })?;
         match rx.await.map_err(|_| ApiError::unavailable("the coordinator is shutting down"))? {
             Reply::Error { kind, message } => Err(ApiError::from_kind(kind, message)),
             reply => T::from_reply(reply).map_err(ApiError::unexpected),
@@ -174,7 +187,9 @@ pub fn app(state: AppState) -> Router {
     let (router, api) = api_router().split_for_parts();
     let api = Arc::new(api);
     router
+        .route("/metrics", get(prometheus::scrape))
         .route_layer(axum::middleware::from_fn_with_state(state.clone(), auth::authorize))
+        .route_layer(axum::middleware::from_fn_with_state(state.clone(), prometheus::count_requests))
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
         .route("/api/openapi.json", get(move || async move { Json(api.as_ref().clone()) }))
         .route("/", get(|| async { Html(include_str!("../../web/index.html")) }))

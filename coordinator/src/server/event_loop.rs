@@ -5,7 +5,7 @@
 
 use std::future::Future;
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use protocol::keys::{Channel, RobotKey, FLEET_PRIOR};
 use protocol::messages::client_to_coordinator::Request;
@@ -29,6 +29,9 @@ use crate::teach::Teaching;
 /// several in a row cost one reconnection.
 const RELOAD_DELAY: Duration = Duration::from_millis(200);
 
+/// How often the fleet's gauges are taken for the metrics scrape.
+const GAUGE_PERIOD: Duration = Duration::from_secs(1);
+
 /// What the loop waits on.
 enum Event {
     Shutdown,
@@ -42,6 +45,25 @@ enum Event {
     RobotApi(Query),
     Reload,
     LinkClosed,
+}
+
+impl Event {
+    /// The event's kind, as a metrics label.
+    fn name(&self) -> &'static str {
+        match self {
+            Event::Shutdown => "shutdown",
+            Event::Tick => "tick",
+            Event::State(_) => "state",
+            Event::JobUpdate(_) => "job_update",
+            Event::Report(_) => "report",
+            Event::Alive(_) => "liveliness",
+            Event::Http(..) => "http",
+            Event::Api(_) => "api",
+            Event::RobotApi(_) => "robot_api",
+            Event::Reload => "reload",
+            Event::LinkClosed => "link_closed",
+        }
+    }
 }
 
 /// The loop's state.
@@ -59,6 +81,10 @@ pub(super) struct Server {
     dispatch: bool,
     /// When to reopen the link with a new access control.
     reload_at: Option<tokio::time::Instant>,
+    /// When the current event reached the loop (for the latency metrics).
+    event_started: Instant,
+    /// When the gauges were last taken.
+    gauges_at: Option<Instant>,
 }
 
 impl Server {
@@ -71,7 +97,20 @@ impl Server {
         changes: tokio::sync::broadcast::Sender<Arc<FleetChanges>>,
     ) -> Self {
         let metrics = fleet.metrics().clone();
-        Server { config, link: Some(link), fleet, metrics, security, teaching, changes, outbound: Vec::new(), dispatch: false, reload_at: None }
+        Server {
+            config,
+            link: Some(link),
+            fleet,
+            metrics,
+            security,
+            teaching,
+            changes,
+            outbound: Vec::new(),
+            dispatch: false,
+            reload_at: None,
+            event_started: Instant::now(),
+            gauges_at: None,
+        }
     }
 
     /// Runs until `shutdown` resolves or the link closes for good.
@@ -102,6 +141,8 @@ impl Server {
                     q = link.robot_api.recv_async() => q.map_or(Event::LinkClosed, Event::RobotApi),
                 }
             };
+            self.event_started = Instant::now();
+            let kind = event.name();
             match event {
                 Event::Shutdown | Event::LinkClosed => break,
                 Event::Tick => self.on_tick(),
@@ -115,6 +156,7 @@ impl Server {
                 Event::Reload => self.reload_link().await?,
             }
             self.after_event().await;
+            self.metrics.loop_seconds.get_or_create(&[("event", kind)]).observe(self.event_started.elapsed().as_secs_f64());
         }
         tracing::info!("coordinator shutting down");
         if let Some(link) = self.link.take() {
@@ -126,6 +168,10 @@ impl Server {
     fn on_tick(&mut self) {
         self.fleet.tick(now_ms());
         self.dispatch = true;
+        if self.gauges_at.is_none_or(|at| at.elapsed() >= GAUGE_PERIOD) {
+            self.gauges_at = Some(Instant::now());
+            self.metrics.set_gauges(self.fleet.gauges());
+        }
     }
 
     fn on_state(&mut self, sample: &Sample) {
@@ -166,6 +212,7 @@ impl Server {
         if let Err(e) = query.reply(query.key_expr().clone(), wire::encode(&reply)).await {
             tracing::warn!(error = %e, "report ack not sent");
         }
+        self.metrics.report_seconds.observe(self.event_started.elapsed().as_secs_f64());
     }
 
     fn on_liveliness(&mut self, sample: &Sample) {
@@ -271,12 +318,20 @@ impl Server {
         Ok(())
     }
 
-    /// After every event: dispatch if it may have freed work, feed the
-    /// dashboard, publish a changed prior and send the commands.
+    /// After every event: dispatch if it may have freed work, send the
+    /// commands (first: a robot waits on them), then feed the dashboard and
+    /// publish a changed prior.
     async fn after_event(&mut self) {
         let mut outbound = std::mem::take(&mut self.outbound);
         if std::mem::take(&mut self.dispatch) {
             outbound.extend(self.fleet.dispatch(now_ms()));
+        }
+        if let Some(link) = self.link.as_ref() {
+            let sent = !outbound.is_empty();
+            send_commands(link, outbound).await;
+            if sent {
+                self.metrics.dispatch_seconds.observe(self.event_started.elapsed().as_secs_f64());
+            }
         }
         // The live feed of the dashboard; nothing is kept when nobody watches.
         let changed = self.fleet.take_changes();
@@ -289,14 +344,18 @@ impl Server {
                 tracing::warn!(error = %e, "prior not published");
             }
         }
-        for Outbound { store, robot, command } in outbound {
-            let key = RobotKey::new(&store, &robot, Channel::Command).to_string();
-            // Commands (assignments, pause, cancel) are few and urgent: sent
-            // at once, not batched, ahead of bulk traffic.
-            let put = link.session.put(&key, wire::encode(&command)).congestion_control(CongestionControl::Block);
-            if let Err(e) = put.priority(zenoh::qos::Priority::InteractiveHigh).express(true).await {
-                tracing::warn!(%key, error = %e, "command not sent");
-            }
+    }
+}
+
+/// Sends commands (assignments, pause, cancel) to their robots.
+async fn send_commands(link: &Link, outbound: Vec<Outbound>) {
+    for Outbound { store, robot, command } in outbound {
+        let key = RobotKey::new(&store, &robot, Channel::Command).to_string();
+        // Commands are few and urgent: sent at once, not batched, ahead of
+        // bulk traffic.
+        let put = link.session.put(&key, wire::encode(&command)).congestion_control(CongestionControl::Block);
+        if let Err(e) = put.priority(zenoh::qos::Priority::InteractiveHigh).express(true).await {
+            tracing::warn!(%key, error = %e, "command not sent");
         }
     }
 }

@@ -148,7 +148,8 @@ pub async fn start_with_extra_rules(mut config: CoordinatorConfig, extra_rules: 
     let (http_stop_tx, http_stop_rx) = tokio::sync::watch::channel(false);
     let (changes, _) = tokio::sync::broadcast::channel(crate::http::EVENT_BUFFER);
     let teaching = Arc::new(Teaching::new(Some(link.session.clone()), Duration::from_millis(config.teach_timeout_ms)));
-    let app_state = AppState::connected(calls.clone(), changes.clone(), http_stop_rx.clone(), teaching.clone(), security.clone(), storage.clone());
+    let app_state =
+        AppState::connected(calls.clone(), changes.clone(), http_stop_rx.clone(), teaching.clone(), security.clone(), storage.clone(), metrics.clone());
     let http_addr = match &config.http {
         Some(addr) => Some(serve_http(addr, config.http_tls.as_ref(), app_state.clone(), http_stop_rx).await?),
         None => None,
@@ -158,6 +159,7 @@ pub async fn start_with_extra_rules(mut config: CoordinatorConfig, extra_rules: 
         assign_timeout_ms: config.assign_timeout_ms,
         restart_grace_ms: config.restart_grace_ms,
         prior_strength: config.prior_strength,
+        max_robots: config.max_robots,
     };
     let mut fleet = Fleet::load(storage.clone(), rules, metrics.clone(), now_ms())?;
     if security.is_secured() {

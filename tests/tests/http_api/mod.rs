@@ -2,6 +2,7 @@
 //! and bad input.
 
 mod https;
+mod metrics;
 
 use super::*;
 use axum::body::Body;
