@@ -3,6 +3,7 @@
 //! await bounded.
 
 mod browser;
+mod flood;
 mod http_api;
 mod security;
 mod support;

@@ -97,6 +97,10 @@ impl AppState {
         AppState { calls, changes, stopping, teaching, access: Arc::new(auth::Access::new(security)), storage, metrics, registry }
     }
 
+    pub(crate) fn storage(&self) -> &Arc<dyn skill_store::Storage> {
+        &self.storage
+    }
+
     /// Sends one request to the event loop; its reply typed as the value
     /// the request calls for, a refusal as its HTTP error.
     async fn call<T: FromReply>(&self, request: Request) -> Result<T, ApiError> {

@@ -51,6 +51,11 @@ impl CoordinatorHandle {
         crate::http::app(self.app_state.clone())
     }
 
+    /// Acknowledged writes in the store so far.
+    pub fn storage_generation(&self) -> u64 {
+        self.app_state.storage().generation()
+    }
+
     /// Sends one request to the event loop, as the process itself (the demo
     /// enrols its robots this way).
     pub async fn call(&self, request: Request) -> Result<Reply, CoordinatorError> {
