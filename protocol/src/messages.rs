@@ -303,6 +303,16 @@ pub mod client_to_coordinator {
         BackupStore {
             dest: String,
         },
+        /// Robot, on its own key: is this attempt of the job still mine?
+        /// `Done` if so, a `Conflict` error if the job was re-queued,
+        /// given to another robot, cancelled or ended. An agent asks before
+        /// the next item whenever its last answer is older than its fence
+        /// period, so a robot cut off longer than its lease never places an
+        /// item for a job that may have moved on.
+        ConfirmAttempt {
+            job: crate::ids::JobId,
+            attempt: u32,
+        },
     }
 
     /// Longest backup path accepted.
@@ -346,6 +356,7 @@ pub mod client_to_coordinator {
                 Request::IssueToken { name, .. } | Request::RevokeToken(name) => name.validate(),
                 Request::ListCredentials | Request::ListTokens => Ok(()),
                 Request::ListAudit { limit, .. } => crate::validate::in_range("limit", (*limit).into(), 1.0, crate::access::MAX_AUDIT_PAGE.into()),
+                Request::ConfirmAttempt { job, .. } => job.validate(),
                 Request::BackupStore { dest } => {
                     crate::validate::text("backup.dest", dest, MAX_BACKUP_PATH)?;
                     if !dest.starts_with('/') {

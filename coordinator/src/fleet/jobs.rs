@@ -47,6 +47,25 @@ impl Fleet {
             Err(e) => store_error(e),
         }
     }
+    /// A robot asks whether `attempt` of `job` is still its own (fencing).
+    pub fn confirm_attempt(&self, robot: &RobotId, job: &JobId, attempt: u32) -> Reply {
+        let Some(record) = self.jobs.get(job) else { return error(ErrorKind::NotFound, format!("no job {job}")) };
+        let online = self.robots.get(robot).is_some_and(|e| e.online);
+        if record.attempt == attempt && !record.state.is_terminal() && record.state.robot() == Some(robot) && online {
+            return Reply::Done;
+        }
+        let now = match &record.state {
+            s if s.is_terminal() => format!("it is {}", s.name()),
+            s => match s.robot() {
+                Some(r) if r != robot => format!("it is attempt {} on {r}", record.attempt),
+                _ if record.attempt != attempt => format!("it is at attempt {}", record.attempt),
+                _ if !online => "the robot is offline here".to_string(),
+                _ => format!("it is {}", s.name()),
+            },
+        };
+        error(ErrorKind::Conflict, format!("job {job} attempt {attempt} is no longer {robot}'s: {now}"))
+    }
+
     pub(super) fn cancel(&mut self, id: &JobId, now: TimestampMs, out: &mut Vec<Outbound>) -> Reply {
         let Some(mut record) = self.jobs.get(id).cloned() else {
             return error(ErrorKind::NotFound, format!("no job {id}"));

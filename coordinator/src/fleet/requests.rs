@@ -63,6 +63,7 @@ impl Fleet {
                 }
                 Err(e) => store_error(e),
             },
+            Request::ConfirmAttempt { .. } => error(ErrorKind::BadRequest, "only a robot confirms its attempts, on its own key"),
             Request::SubmitJob(spec) => self.submit(spec, now),
             Request::GetJob(id) => match self.jobs.get(&id) {
                 Some(r) => Reply::Job(r.clone()),

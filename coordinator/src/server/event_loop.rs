@@ -290,9 +290,13 @@ impl Server {
         let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
         let reply = match wire::decode_valid::<Request>(&bytes) {
             Ok(request @ (Request::GetProgram { .. } | Request::GetPrior)) => self.fleet.handle_request(request, now_ms()).0,
+            Ok(Request::ConfirmAttempt { job, attempt }) => match RobotKey::parse(query.key_expr().as_str()) {
+                Ok(key) => self.fleet.confirm_attempt(&key.robot, &job, attempt),
+                Err(e) => Reply::Error { kind: ErrorKind::BadRequest, message: e.to_string() },
+            },
             Ok(_) => {
                 self.metrics.refuse(&self.metrics.rejected_requests, query.key_expr().as_str(), "a robot asked for more than programs and the prior", &"");
-                Reply::Error { kind: ErrorKind::BadRequest, message: "a robot may ask only for programs and the prior".into() }
+                Reply::Error { kind: ErrorKind::BadRequest, message: "a robot may ask only for programs, the prior and its own attempts".into() }
             }
             Err(e) => {
                 self.metrics.refuse(&self.metrics.rejected_requests, query.key_expr().as_str(), "malformed request", &e);

@@ -5,7 +5,9 @@
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::time::{Duration, Instant};
+
+use fleet_link::LinkError;
 
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::robot_to_coordinator::{JobEvent, SlotIndex};
@@ -34,7 +36,12 @@ pub struct JobContext<E> {
     pub executor: Arc<Mutex<E>>,
     pub programs: ProgramCache,
     pub events: mpsc::Sender<(JobId, u32, JobEvent)>,
+    /// How long a confirmation of the attempt's ownership is trusted.
+    pub fence_period: Duration,
 }
+
+/// How often an unanswered confirmation is asked again.
+const FENCE_RETRY: Duration = Duration::from_millis(200);
 
 /// Fetches a program version, from the cache or the coordinator.
 async fn fetch_program(
@@ -77,6 +84,39 @@ async fn hold(control: &mut watch::Receiver<Control>, placed: u16) -> Option<Opt
     }
 }
 
+/// Fencing before the next item: when the last confirmation is older than
+/// the fence period, asks the coordinator whether the attempt is still this
+/// robot's, holding (a safe point: nothing in the gripper, before the next
+/// item) until it answers. `Some(event)` ends the job: it moved on, or the
+/// runtime cancelled or gave it up meanwhile.
+async fn fence<E>(context: &JobContext<E>, job: &JobId, attempt: u32, placed: u16, confirmed: &mut Instant, control: &mut watch::Receiver<Control>) -> Option<Option<JobEvent>> {
+    let request = Request::ConfirmAttempt { job: job.clone(), attempt };
+    let mut warned = false;
+    while confirmed.elapsed() >= context.fence_period {
+        match fleet_link::request_on::<()>(&context.session, &context.api_key, &request, context.timeout.min(Duration::from_secs(1))).await {
+            Ok(()) => *confirmed = Instant::now(),
+            Err(LinkError::Refused { message, .. }) => {
+                tracing::warn!(%job, attempt, %message, "fenced: the job moved on while this robot was cut off; stopping before the next item");
+                return Some(Some(JobEvent::Failed { reason: format!("fenced: {message}"), placed }));
+            }
+            Err(error) => {
+                if !warned {
+                    tracing::warn!(%job, attempt, %error, "cannot confirm the job with the coordinator; holding before the next item");
+                    warned = true;
+                }
+                if let Some(end) = hold(control, placed).await {
+                    return Some(end);
+                }
+                tokio::select! {
+                    _ = tokio::time::sleep(FENCE_RETRY) => {}
+                    _ = control.changed() => {}
+                }
+            }
+        }
+    }
+    None
+}
+
 /// Runs one job attempt, sending events to the runtime loop.
 pub async fn execute<E: JobExecutor>(job: RestockJob, attempt: u32, context: JobContext<E>, mut control: watch::Receiver<Control>) {
     let send = |event| {
@@ -99,8 +139,15 @@ pub async fn execute<E: JobExecutor>(job: RestockJob, attempt: u32, context: Job
     let total = slots.len() as u16;
     send(JobEvent::Started { total }).await;
     let mut placed = 0u16;
+    // The assignment itself is the first confirmation.
+    let mut confirmed = Instant::now();
     for slot in &slots {
         match hold(&mut control, placed).await {
+            Some(Some(end)) => return send(end).await,
+            Some(None) => return,
+            None => {}
+        }
+        match fence(&context, &job.id, attempt, placed, &mut confirmed, &mut control).await {
             Some(Some(end)) => return send(end).await,
             Some(None) => return,
             None => {}

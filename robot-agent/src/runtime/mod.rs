@@ -45,6 +45,12 @@ pub struct AgentConfig {
     /// (reported failed once contact returns), since the coordinator will
     /// have handed it to another robot by then.
     pub give_up_after: Duration,
+    /// Fencing: before the next item, an attempt whose ownership the
+    /// coordinator last confirmed longer ago than this is confirmed again,
+    /// and the robot holds until it is (or stops if it is not). Shorter
+    /// than the link lease, so a robot cut off long enough for its job to
+    /// be re-queued never places another item for it.
+    pub fence_period: Duration,
     /// The aisle the robot waits in when idle.
     pub home_aisle: u16,
     /// What the robot can do (advertised with its state).
@@ -62,6 +68,7 @@ impl AgentConfig {
             state_period: Duration::from_millis(500),
             request_timeout: Duration::from_secs(5),
             give_up_after: Duration::from_secs(30),
+            fence_period: Duration::from_secs(1),
             home_aisle: 1,
             capabilities: protocol::Capabilities::fetch(),
             credentials: None,
@@ -277,6 +284,7 @@ impl<E: JobExecutor> Agent<E> {
             executor: self.executor.clone(),
             programs: self.programs.clone(),
             events: self.events.clone(),
+            fence_period: self.config.fence_period,
         };
         self.aisle = job.shelf.aisle;
         let id = job.id.clone();

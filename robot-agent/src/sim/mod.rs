@@ -20,6 +20,7 @@ pub mod body;
 pub mod camera;
 pub mod push;
 pub mod scene;
+pub mod shared_world;
 pub mod shortcut;
 pub mod world;
 
@@ -28,6 +29,7 @@ use std::time::Duration;
 use protocol::{RestockJob, ShelfProgram, Slot};
 
 pub use body::SimulatedFetch;
+pub use shared_world::{SharedWorld, SharedWorldRobot};
 pub use shortcut::ShortcutRobot;
 pub use world::SimWorld;
 

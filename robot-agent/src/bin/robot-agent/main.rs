@@ -45,6 +45,11 @@ enum Cmd {
         /// State publication period in milliseconds.
         #[arg(long, default_value_t = 500)]
         state_period_ms: u64,
+        /// With --sim: the shortcut robot (no arm, no perception) on a
+        /// world kept in this file, which several agent processes share
+        /// (the chaos and fencing tests).
+        #[arg(long)]
+        shared_world: Option<PathBuf>,
     },
     /// Find the shelf surfaces and objects in a PCD file.
     Perceive {
@@ -75,13 +80,13 @@ async fn run() -> anyhow::Result<()> {
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,zenoh=warn".into()))
         .init();
     match Cli::parse().command {
-        Cmd::Run { credentials, robot, store, connect, sim, seconds_per_item, state_period_ms } => {
+        Cmd::Run { credentials, robot, store, connect, sim, seconds_per_item, state_period_ms, shared_world } => {
             anyhow::ensure!(sim, "only the simulated robot is available in this build: pass --sim");
             anyhow::ensure!(seconds_per_item.is_finite() && (0.0..=600.0).contains(&seconds_per_item), "--seconds-per-item must be between 0 and 600");
             anyhow::ensure!((10..=60_000).contains(&state_period_ms), "--state-period-ms must be between 10 and 60000");
             let mut config = agent_config(credentials, robot, store, connect)?;
             config.state_period = Duration::from_millis(state_period_ms);
-            run_simulated(config, Duration::from_secs_f64(seconds_per_item)).await
+            run_simulated(config, Duration::from_secs_f64(seconds_per_item), shared_world).await
         }
         Cmd::Perceive { file, product, base_frame, json } => {
             let cloud = robot_agent::perception::pcd::read(&file)?;
@@ -119,12 +124,14 @@ async fn run() -> anyhow::Result<()> {
 /// Runs the agent on the simulator's devices: it perceives its simulated
 /// shelves and places with the arm.
 #[cfg(feature = "sim")]
-async fn run_simulated(config: AgentConfig, per_item: Duration) -> anyhow::Result<()> {
-    let robot = robot_agent::sim::SimulatedRobot::new(per_item, robot_agent::sim::SimWorld::new(), 1);
-    let summary = robot_agent::run(config, robot, async {
+async fn run_simulated(config: AgentConfig, per_item: Duration, shared_world: Option<PathBuf>) -> anyhow::Result<()> {
+    let stop = async {
         let _ = tokio::signal::ctrl_c().await;
-    })
-    .await?;
+    };
+    let summary = match shared_world {
+        Some(path) => robot_agent::run(config.clone(), robot_agent::sim::SharedWorldRobot::new(path, config.robot.to_string(), per_item), stop).await?,
+        None => robot_agent::run(config, robot_agent::sim::SimulatedRobot::new(per_item, robot_agent::sim::SimWorld::new(), 1), stop).await?,
+    };
     println!(
         "{}",
         serde_json::json!({
@@ -139,7 +146,7 @@ async fn run_simulated(config: AgentConfig, per_item: Duration) -> anyhow::Resul
 }
 
 #[cfg(not(feature = "sim"))]
-async fn run_simulated(_config: AgentConfig, _per_item: Duration) -> anyhow::Result<()> {
+async fn run_simulated(_config: AgentConfig, _per_item: Duration, _shared_world: Option<PathBuf>) -> anyhow::Result<()> {
     anyhow::bail!("this build has no simulator (built without the `sim` feature) and no other driver")
 }
 
