@@ -89,7 +89,14 @@ async fn hold(control: &mut watch::Receiver<Control>, placed: u16) -> Option<Opt
 /// robot's, holding (a safe point: nothing in the gripper, before the next
 /// item) until it answers. `Some(event)` ends the job: it moved on, or the
 /// runtime cancelled or gave it up meanwhile.
-async fn fence<E>(context: &JobContext<E>, job: &JobId, attempt: u32, placed: u16, confirmed: &mut Instant, control: &mut watch::Receiver<Control>) -> Option<Option<JobEvent>> {
+async fn fence<E>(
+    context: &JobContext<E>,
+    job: &JobId,
+    attempt: u32,
+    placed: u16,
+    confirmed: &mut Instant,
+    control: &mut watch::Receiver<Control>,
+) -> Option<Option<JobEvent>> {
     let request = Request::ConfirmAttempt { job: job.clone(), attempt };
     let mut warned = false;
     while confirmed.elapsed() >= context.fence_period {
