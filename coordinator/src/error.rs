@@ -6,7 +6,9 @@ use thiserror::Error;
 pub enum CoordinatorError {
     #[error("configuration: {0}")]
     Config(String),
-    #[error("storage: {0}")]
+    // Transparent: the storage error names its folder and what to do, and
+    // error reports print each cause once.
+    #[error(transparent)]
     Storage(#[from] skill_store::StorageError),
     #[error("zenoh: {0}")]
     Zenoh(String),

@@ -78,6 +78,9 @@ async fn metrics_parse_with_prometheus_and_carry_the_fleet_counters() {
     let (status, kind, text) = scrape(&app, Some(&viewer)).await;
     assert_eq!(status, StatusCode::OK, "{text}");
     assert!(kind.starts_with("application/openmetrics-text"), "{kind}");
+    if let Some(path) = std::env::var_os("SHELF_METRICS_SAMPLE") {
+        std::fs::write(path, &text).unwrap(); // the README's sample scrape
+    }
     let Some(families) = parse_with_prometheus(&text) else { return };
 
     for (family, kind) in [
