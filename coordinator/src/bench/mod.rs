@@ -15,6 +15,7 @@
 //! on its own session with its own certificate.
 
 mod enrol;
+pub mod http_load;
 mod load;
 mod measure;
 

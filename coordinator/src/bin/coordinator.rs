@@ -107,6 +107,40 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Benchmark: GET /api/jobs at a fixed rate (open loop, from a second
+    /// process) against a coordinator holding many jobs; prints one JSON
+    /// object with the served latency, the shed requests and the RSS.
+    BenchHttp {
+        #[arg(long, default_value_t = 100_000)]
+        jobs: usize,
+        #[arg(long, default_value_t = 2000.0)]
+        rate: f64,
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        #[arg(long, default_value_t = 128)]
+        connections: usize,
+        #[arg(long, default_value = "/api/jobs?limit=100")]
+        path: String,
+        /// Keep the seeded store here for the next run.
+        #[arg(long)]
+        data: Option<PathBuf>,
+    },
+    /// The load process of bench-http (started by it).
+    #[command(hide = true)]
+    BenchHttpLoad {
+        #[arg(long)]
+        addr: String,
+        #[arg(long)]
+        token: String,
+        #[arg(long)]
+        path: String,
+        #[arg(long)]
+        rate: f64,
+        #[arg(long)]
+        seconds: f64,
+        #[arg(long)]
+        connections: usize,
+    },
     /// The robot process of bench-fleet (started by it).
     #[command(hide = true)]
     BenchAgents {
@@ -220,6 +254,23 @@ async fn run() -> anyhow::Result<()> {
                     report.link, report.sessions, report.state_msgs_per_s, report.dropped, report.dispatch_ms_p50, report.dispatch_ms_p99, report.coordinator_rss_mib
                 );
             }
+            println!("{}", serde_json::to_string(&report)?);
+            Ok(())
+        }
+        Cmd::BenchHttp { jobs, rate, seconds, connections, path, data } => {
+            anyhow::ensure!((1..=2_000_000).contains(&jobs), "--jobs must be between 1 and 2000000");
+            anyhow::ensure!(rate.is_finite() && (1.0..=100_000.0).contains(&rate), "--rate must be between 1 and 100000");
+            anyhow::ensure!(seconds.is_finite() && (1.0..=600.0).contains(&seconds), "--seconds must be between 1 and 600");
+            anyhow::ensure!((1..=4096).contains(&connections), "--connections must be between 1 and 4096");
+            anyhow::ensure!(path.starts_with('/'), "--path must start with /");
+            let exe = std::env::current_exe().context("locating this binary")?;
+            let options = coordinator::bench::http_load::HttpBenchOptions { jobs, rate, seconds, connections, path, data };
+            let report = coordinator::bench::http_load::run_http_bench(options, exe).await?;
+            println!("{}", serde_json::to_string(&report)?);
+            Ok(())
+        }
+        Cmd::BenchHttpLoad { addr, token, path, rate, seconds, connections } => {
+            let report = coordinator::bench::http_load::run_load(addr, token, path, rate, seconds, connections).await?;
             println!("{}", serde_json::to_string(&report)?);
             Ok(())
         }

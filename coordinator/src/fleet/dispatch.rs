@@ -4,17 +4,23 @@
 use std::collections::BTreeMap;
 
 use protocol::messages::coordinator_to_robot::Command;
-use protocol::{JobId, JobRecord, JobState, ProgramRef, Quantity, RobotId, RobotStatus, StoreId, TimestampMs};
+use protocol::{JobId, JobRecord, JobState, JobStateKind, ProgramRef, Quantity, RobotId, RobotStatus, StoreId, TimestampMs};
 
 use super::robots::RobotEntry;
 use super::{Fleet, Metrics, Outbound};
 
 impl Fleet {
+    /// The queued jobs, in id order.
+    fn queued(&self) -> impl Iterator<Item = &JobRecord> + '_ {
+        self.index.ids(JobStateKind::Queued).filter_map(|id| self.jobs.get(id))
+    }
+
     /// Matches queued jobs with idle robots: by priority (high first), then
     /// deadline (soonest first, none last), then age. Idle robots are
-    /// indexed by store once per call, so a pass costs O(jobs + robots).
+    /// indexed by store once per call, so a pass costs O(queued jobs +
+    /// robots), whatever the number of finished jobs.
     pub fn dispatch(&mut self, now: TimestampMs) -> Vec<Outbound> {
-        let mut queued: Vec<&JobRecord> = self.jobs.values().filter(|r| r.state == JobState::Queued && r.job.not_before_ms.is_none_or(|t| t <= now)).collect();
+        let mut queued: Vec<&JobRecord> = self.queued().filter(|r| r.job.not_before_ms.is_none_or(|t| t <= now)).collect();
         if queued.is_empty() {
             return Vec::new();
         }
@@ -114,7 +120,7 @@ impl Fleet {
     /// Records on every queued job why it is not running, from the robots
     /// of its store; persisted only when the reason changes.
     pub(super) fn explain_waiting(&mut self, now: TimestampMs, incapable: &BTreeMap<JobId, String>) {
-        if !self.jobs.values().any(|r| r.state == JobState::Queued) {
+        if self.index.count(JobStateKind::Queued) == 0 {
             return;
         }
         // Per store: robots known, online, online and not paused.
@@ -130,7 +136,7 @@ impl Fleet {
             }
         }
         let mut changed = Vec::new();
-        for record in self.jobs.values().filter(|r| r.state == JobState::Queued) {
+        for record in self.queued() {
             let store = &record.job.store;
             let (known, online, active) = census.get(store).copied().unwrap_or_default();
             let reason = if record.job.not_before_ms.is_some_and(|t| t > now) {

@@ -15,6 +15,7 @@
 
 mod dispatch;
 mod feed;
+mod index;
 mod jobs;
 mod library;
 mod metrics;
@@ -67,6 +68,8 @@ pub struct Fleet {
     metrics: Arc<Metrics>,
     robots: BTreeMap<RobotId, RobotEntry>,
     jobs: BTreeMap<JobId, JobRecord>,
+    /// The jobs' ids by state (kept by `save`).
+    index: index::JobIndex,
     started_ms: TimestampMs,
     /// Jobs in flight when the store was loaded, awaiting reconciliation.
     in_flight_at_load: Vec<(JobId, u32)>,
@@ -103,16 +106,13 @@ impl Fleet {
     /// The fleet's sizes for the metrics scrape: jobs by state, robots by
     /// status (offline when their link is gone), the queue's depth.
     pub fn gauges(&self) -> FleetGauges {
-        let mut jobs: BTreeMap<&'static str, u64> = BTreeMap::new();
-        for record in self.jobs.values() {
-            *jobs.entry(record.state.name()).or_insert(0) += 1;
-        }
+        let jobs: BTreeMap<&'static str, u64> = self.index.counts().map(|(k, n)| (k.as_str(), n as u64)).collect();
         let mut robots: BTreeMap<&'static str, u64> = BTreeMap::new();
         for entry in self.robots.values() {
             let status = if entry.online { entry.state.status } else { protocol::RobotStatus::Offline };
             *robots.entry(status.name()).or_insert(0) += 1;
         }
-        let queue_depth = jobs.get(protocol::JobState::Queued.name()).copied().unwrap_or(0);
+        let queue_depth = self.index.count(protocol::JobStateKind::Queued) as u64;
         FleetGauges { jobs_by_state: jobs.into_iter().collect(), robots_by_status: robots.into_iter().collect(), queue_depth }
     }
 
@@ -120,7 +120,11 @@ impl Fleet {
     /// their liveliness token is seen; in-flight jobs wait for
     /// [`Fleet::reconcile`] after the grace period.
     pub fn load(storage: Arc<dyn Storage>, rules: FleetRules, metrics: Arc<Metrics>, now: TimestampMs) -> Result<Self, StorageError> {
-        let jobs = storage.jobs()?.into_iter().map(|r| (r.job.id.clone(), r)).collect();
+        let jobs: BTreeMap<JobId, JobRecord> = storage.jobs()?.into_iter().map(|r| (r.job.id.clone(), r)).collect();
+        let mut index = index::JobIndex::default();
+        for record in jobs.values() {
+            index.moved(&record.job.id, None, record.state.kind());
+        }
         let robots = storage
             .robots()?
             .into_iter()
@@ -140,6 +144,7 @@ impl Fleet {
             metrics,
             robots,
             jobs,
+            index,
             started_ms: now,
             in_flight_at_load: Vec::new(),
             reconciled: false,
@@ -190,6 +195,8 @@ impl Fleet {
     fn save(&mut self, record: JobRecord) -> Result<(), StorageError> {
         self.storage.put_job(&record)?;
         self.changes.jobs.insert(record.job.id.clone());
+        let old = self.jobs.get(&record.job.id).map(|r| r.state.kind());
+        self.index.moved(&record.job.id, old, record.state.kind());
         self.jobs.insert(record.job.id.clone(), record);
         Ok(())
     }

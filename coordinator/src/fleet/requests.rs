@@ -3,7 +3,7 @@
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::{ErrorKind, ProgramSummary, Reply, StoreBackup};
 use protocol::messages::coordinator_to_robot::Command;
-use protocol::{JobPage, JobQuery, TimestampMs};
+use protocol::{JobPage, JobQuery, JobRecord, TimestampMs};
 
 use super::{error, store_error, Fleet, Outbound};
 
@@ -89,11 +89,29 @@ impl Fleet {
         (reply, out)
     }
 
-    /// The jobs matching `query`'s filters, one page, in id order.
+    /// The jobs matching `query`'s filters, one page, in id order. Without
+    /// filters, or filtered by state only, the page is read from the table
+    /// or the state's index and costs O(offset + limit), whatever the
+    /// number of jobs; other filters scan the candidates.
     pub(super) fn list_jobs(&self, query: &JobQuery) -> JobPage {
+        let by_state_only = query.store.is_none() && query.aisle.is_none() && query.bay.is_none() && query.board.is_none();
+        if by_state_only {
+            let (total, page): (usize, Vec<JobRecord>) = match query.state {
+                None => (self.jobs.len(), self.jobs.values().skip(query.offset as usize).take(query.limit as usize).cloned().collect()),
+                Some(kind) => (
+                    self.index.count(kind),
+                    self.index.ids(kind).skip(query.offset as usize).take(query.limit as usize).filter_map(|id| self.jobs.get(id)).cloned().collect(),
+                ),
+            };
+            return JobPage { total: total as u32, offset: query.offset, jobs: page };
+        }
+        let candidates: Box<dyn Iterator<Item = &JobRecord>> = match query.state {
+            Some(kind) => Box::new(self.index.ids(kind).filter_map(|id| self.jobs.get(id))),
+            None => Box::new(self.jobs.values()),
+        };
         let mut total = 0u32;
         let mut jobs = Vec::new();
-        for record in self.jobs.values().filter(|r| query.matches(r)) {
+        for record in candidates.filter(|r| query.matches(r)) {
             if total >= query.offset && jobs.len() < query.limit as usize {
                 jobs.push(record.clone());
             }

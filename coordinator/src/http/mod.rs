@@ -52,6 +52,10 @@ use crate::teach::Teaching;
 
 /// The largest request body, but for a program bundle's.
 pub const MAX_BODY_BYTES: usize = 1 << 20;
+/// API requests served at once; more are shed with 503 and Retry-After,
+/// so a burst costs a retry, not the latency of everyone (or memory).
+/// The event stream, long-lived, is bounded per token instead.
+pub const MAX_IN_FLIGHT: usize = 64;
 
 /// A request for the event loop and where to send its reply.
 pub type ApiCall = (Request, oneshot::Sender<Reply>);
@@ -69,6 +73,7 @@ pub struct AppState {
     storage: Arc<dyn skill_store::Storage>,
     metrics: Arc<crate::fleet::Metrics>,
     registry: Arc<prometheus_client::registry::Registry>,
+    in_flight: Arc<tokio::sync::Semaphore>,
 }
 
 impl AppState {
@@ -94,7 +99,8 @@ impl AppState {
         metrics: Arc<crate::fleet::Metrics>,
     ) -> Self {
         let registry = Arc::new(prometheus::registry(metrics.clone(), storage.clone(), calls.clone()));
-        AppState { calls, changes, stopping, teaching, access: Arc::new(auth::Access::new(security)), storage, metrics, registry }
+        let in_flight = Arc::new(tokio::sync::Semaphore::new(MAX_IN_FLIGHT));
+        AppState { calls, changes, stopping, teaching, access: Arc::new(auth::Access::new(security)), storage, metrics, registry, in_flight }
     }
 
     pub(crate) fn storage(&self) -> &Arc<dyn skill_store::Storage> {
@@ -193,6 +199,7 @@ pub fn app(state: AppState) -> Router {
     router
         .route("/metrics", get(prometheus::scrape))
         .route_layer(axum::middleware::from_fn_with_state(state.clone(), auth::authorize))
+        .route_layer(axum::middleware::from_fn_with_state(state.clone(), shed_load))
         .route_layer(axum::middleware::from_fn_with_state(state.clone(), prometheus::count_requests))
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
         .route("/api/openapi.json", get(move || async move { Json(api.as_ref().clone()) }))
@@ -202,6 +209,24 @@ pub fn app(state: AppState) -> Router {
         .route("/app.css", get(|| async { ([(header::CONTENT_TYPE, "text/css; charset=utf-8")], include_str!("../../web/app.css")) }))
         .fallback(|| async { ApiError::not_found("no such route") })
         .with_state(state)
+}
+
+/// Load shedding: past [`MAX_IN_FLIGHT`] requests in progress, answers
+/// 503 with `Retry-After` at once and counts it.
+async fn shed_load(
+    axum::extract::State(s): axum::extract::State<AppState>,
+    request: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> axum::response::Response {
+    use axum::response::IntoResponse;
+    if request.uri().path() == "/api/events" {
+        return next.run(request).await;
+    }
+    let Ok(_permit) = s.in_flight.clone().try_acquire_owned() else {
+        crate::fleet::Metrics::bump(&s.metrics.shed_requests);
+        return ApiError::unavailable("the coordinator is busy; retry shortly").into_response();
+    };
+    next.run(request).await
 }
 
 #[cfg(test)]
@@ -232,5 +257,34 @@ mod tests {
             }
         }
         assert_eq!(operations, 28);
+    }
+
+    /// Past the in-flight limit a request is shed at once with 503 and
+    /// Retry-After, and counted; nothing queues without bound.
+    #[tokio::test]
+    async fn requests_past_the_in_flight_limit_are_shed() {
+        let (calls, _loop_that_never_answers) = mpsc::channel(MAX_IN_FLIGHT * 2);
+        let queue = calls.clone();
+        let storage: Arc<dyn skill_store::Storage> = Arc::new(skill_store::MemoryStorage::new());
+        let security = Arc::new(Security::plain(storage.clone()).unwrap());
+        let token = security.tokens.issue(protocol::AccessName::new("viewer").unwrap(), protocol::Role::Viewer, 1).unwrap().token;
+        let (changes, _) = broadcast::channel(1);
+        let (_, stopping) = watch::channel(false);
+        let teaching = Arc::new(Teaching::new(None, Duration::from_secs(1)));
+        let metrics: Arc<crate::fleet::Metrics> = Arc::default();
+        let app = app(AppState::connected(calls, changes, stopping, teaching, security, storage, metrics.clone()));
+        let get = || axum::http::Request::builder().uri("/api/robots").header("authorization", format!("Bearer {token}")).body(Body::empty()).unwrap();
+        let waiting: Vec<_> = (0..MAX_IN_FLIGHT).map(|_| tokio::spawn(app.clone().oneshot(get()))).collect();
+        // Every permit is held by a request waiting on the loop.
+        while queue.max_capacity() - queue.capacity() < MAX_IN_FLIGHT {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+        let response = tokio::time::timeout(Duration::from_secs(5), app.clone().oneshot(get())).await.expect("shed at once").unwrap();
+        assert_eq!(response.status(), axum::http::StatusCode::SERVICE_UNAVAILABLE);
+        assert_eq!(response.headers()["retry-after"], "1");
+        assert_eq!(crate::fleet::Metrics::get(&metrics.shed_requests), 1);
+        for w in waiting {
+            w.abort();
+        }
     }
 }
