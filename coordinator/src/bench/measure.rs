@@ -49,6 +49,26 @@ pub(super) async fn wait_online(op: &zenoh::Session, robots: usize) -> Result<()
     }
 }
 
+/// Raw Zenoh round trips every 20 ms during `window`, under the fleet's
+/// load (the same run, the same processes), milliseconds, sorted.
+pub(super) async fn raw_round_trips_during(op: zenoh::Session, window: Duration) -> Result<Vec<f64>, CoordinatorError> {
+    let pongs = op.declare_subscriber(PONG).await?;
+    let mut rtts = Vec::new();
+    let end = Instant::now() + window;
+    let mut i = 1_000_000u32;
+    while Instant::now() < end {
+        let t = Instant::now();
+        op.put(PING, i.to_le_bytes().to_vec()).await?;
+        if tokio::time::timeout(Duration::from_secs(2), pongs.recv_async()).await.is_ok() {
+            rtts.push(t.elapsed().as_secs_f64() * 1000.0);
+        }
+        i += 1;
+        tokio::time::sleep(Duration::from_millis(20).saturating_sub(t.elapsed())).await;
+    }
+    rtts.sort_by(f64::total_cmp);
+    Ok(rtts)
+}
+
 /// Raw Zenoh put → subscriber → put round trips to the robot process and
 /// back, milliseconds, sorted.
 pub(super) async fn raw_round_trips(op: &zenoh::Session, count: u32) -> Result<Vec<f64>, CoordinatorError> {

@@ -76,6 +76,9 @@ pub struct FleetBenchReport {
     pub jobs_completed: usize,
     pub coordinator_rss_mib: f64,
     pub raw_zenoh_rtt_ms_p50: f64,
+    /// The raw round trip during the measured window, beside dispatch.
+    pub raw_zenoh_loaded_rtt_ms_p50: f64,
+    pub raw_zenoh_loaded_rtt_ms_p99: f64,
     pub raw_zenoh_one_way_ms_p50: f64,
     /// dispatch p50 over the raw one-way time.
     pub dispatch_overhead_ratio: f64,
@@ -192,11 +195,13 @@ pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf
     // one dashboard following the event stream.
     let window = Duration::from_secs_f64(options.seconds);
     let sse = http.map(|http| tokio::spawn(measure::follow_events(http, token.clone(), window)));
+    let under_load = tokio::spawn(measure::raw_round_trips_during(op.clone(), window));
     let submitted = measure::submit_steadily(&op, &program, options.jobs_per_s, window).await?;
     let (sse_events, sse_bytes) = match sse {
         Some(task) => task.await.unwrap_or((0, 0)),
         None => (0, 0),
     };
+    let loaded_rtts = under_load.await.map_err(|e| CoordinatorError::Config(e.to_string()))??;
     let robots_ms = match http {
         Some(http) => measure::time_gets(http, &token, "/api/robots", 20).await?,
         None => Vec::new(),
@@ -235,6 +240,8 @@ pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf
         jobs_completed: load.jobs_done as usize,
         coordinator_rss_mib: (rss * 10.0).round() / 10.0,
         raw_zenoh_rtt_ms_p50: rtt,
+        raw_zenoh_loaded_rtt_ms_p50: percentile(&loaded_rtts, 0.5),
+        raw_zenoh_loaded_rtt_ms_p99: percentile(&loaded_rtts, 0.99),
         raw_zenoh_one_way_ms_p50: rtt / 2.0,
         dispatch_overhead_ratio: p50 / (rtt / 2.0),
         sse_events_per_s: sse_events as f64 / options.seconds,

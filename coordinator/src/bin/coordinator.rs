@@ -250,8 +250,15 @@ async fn run() -> anyhow::Result<()> {
             let report = coordinator::bench::run_bench(options, exe).await?;
             if !json {
                 eprintln!(
-                    "{robots} robots ({} link, {} sessions) at {rate} Hz for {seconds} s: {:.0} state msgs/s, {} dropped, dispatch p50 {:.3} ms p99 {:.3} ms, RSS {:.1} MiB",
-                    report.link, report.sessions, report.state_msgs_per_s, report.dropped, report.dispatch_ms_p50, report.dispatch_ms_p99, report.coordinator_rss_mib
+                    "{robots} robots ({} link, {} sessions) at {rate} Hz for {seconds} s: {:.0} state msgs/s, {} dropped, dispatch p50 {:.3} ms p99 {:.3} ms, raw Zenoh RTT under load p99 {:.3} ms, RSS {:.1} MiB",
+                    report.link,
+                    report.sessions,
+                    report.state_msgs_per_s,
+                    report.dropped,
+                    report.dispatch_ms_p50,
+                    report.dispatch_ms_p99,
+                    report.raw_zenoh_loaded_rtt_ms_p99,
+                    report.coordinator_rss_mib
                 );
             }
             println!("{}", serde_json::to_string(&report)?);
