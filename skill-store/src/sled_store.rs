@@ -26,6 +26,10 @@ use crate::{check_next_version, Result, Storage, StorageError};
 /// Written into every store; a database without it is foreign.
 pub const STORE_FORMAT: &str = "shelf-fleet-store/1";
 pub(crate) const GENERATION_KEY: &str = "generation";
+/// sled's page cache (its default is 1 GiB): the coordinator keeps the
+/// jobs it serves in memory, and the open check reads every record once,
+/// which would otherwise fill the cache for good.
+const SLED_CACHE_BYTES: u64 = 32 << 20;
 
 /// How to open a store.
 #[derive(Debug, Clone, Copy, Default)]
@@ -148,6 +152,11 @@ impl SledStorage {
         })
     }
 
+    /// Jobs in the store, without reading them.
+    pub fn job_count(&self) -> usize {
+        self.jobs.len()
+    }
+
     /// How the store compared with its witness when it was opened.
     pub fn verdict(&self) -> &OpenVerdict {
         &self.verdict
@@ -268,7 +277,7 @@ pub(crate) fn open_db(dir: &Path) -> Result<sled::Db> {
     }
     // sled panics on some corrupt files instead of returning an error;
     // contain it so the caller sees a clear message.
-    let opened = std::panic::catch_unwind(|| sled::Config::new().path(dir).open());
+    let opened = std::panic::catch_unwind(|| sled::Config::new().path(dir).cache_capacity(SLED_CACHE_BYTES).open());
     match opened {
         Err(_) => Err(StorageError::Damaged { path, reason: "sled cannot read its database files".into() }),
         Ok(Err(sled::Error::Corruption { .. })) => Err(StorageError::Damaged { path, reason: "sled found its database files corrupt".into() }),

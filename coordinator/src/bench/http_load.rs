@@ -89,7 +89,7 @@ fn finished_job(n: usize) -> JobRecord {
 /// Puts finished jobs into the store in `dir` until it holds `count`.
 fn seed(dir: &std::path::Path, count: usize) -> Result<(), CoordinatorError> {
     let store = skill_store::SledStorage::open(dir)?;
-    let have = skill_store::Storage::jobs(&store)?.len();
+    let have = store.job_count();
     for n in have..count {
         skill_store::Storage::put_job(&store, &finished_job(n))?;
     }
