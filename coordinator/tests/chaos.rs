@@ -15,7 +15,10 @@ use std::time::{Duration, Instant};
 use protocol::messages::client_to_coordinator::Request;
 use protocol::*;
 use robot_agent::sim::SharedWorld;
+use support::within;
 use tokio::sync::watch;
+
+mod support;
 
 /// A child process, killed when dropped.
 struct Proc(Child);
@@ -66,10 +69,6 @@ fn agent(robot: &str, endpoint: &str, world: &Path) -> Proc {
         .spawn()
         .expect("agent starts");
     Proc(child)
-}
-
-async fn within<T>(secs: u64, what: &str, f: impl std::future::IntoFuture<Output = T>) -> T {
-    tokio::time::timeout(Duration::from_secs(secs), f).await.unwrap_or_else(|_| panic!("timed out after {secs} s: {what}"))
 }
 
 /// A TCP proxy to `target`; while `cut` is true every connection through
@@ -125,17 +124,11 @@ async fn submit(op: &zenoh::Session, count: u16) -> Vec<JobId> {
     within(20, "program", fleet_link::request::<ProgramRef>(op, &Request::UploadProgram(program.clone()), Duration::from_secs(5))).await.unwrap();
     let mut ids = Vec::new();
     for aisle in 1..=count {
-        let spec = JobSpec {
-            store: StoreId::new("store-a").unwrap(),
-            shelf: ShelfLocation { aisle, bay: 1, board: 1, geometry: ShelfGeometry::default() },
-            program: program.id.clone(),
-            program_version: None,
-            quantity: Quantity::Fill,
-            priority: 1,
-            not_before_ms: None,
-            deadline_ms: None,
-        };
-        ids.push(within(15, "submit", fleet_link::request::<JobId>(op, &Request::SubmitJob(spec), Duration::from_secs(5))).await.unwrap());
+        ids.push(
+            within(15, "submit", fleet_link::request::<JobId>(op, &Request::SubmitJob(support::fill_spec(&program, aisle)), Duration::from_secs(5)))
+                .await
+                .unwrap(),
+        );
     }
     ids
 }

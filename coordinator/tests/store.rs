@@ -11,6 +11,9 @@ use std::time::{Duration, Instant};
 use protocol::messages::client_to_coordinator::Request;
 use protocol::*;
 
+mod support;
+use support::{fill_spec, free_endpoint, within};
+
 fn run(args: &[&str]) -> Output {
     let mut child = Command::new(env!("CARGO_BIN_EXE_coordinator")).args(args).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("binary runs");
     let start = Instant::now();
@@ -28,11 +31,6 @@ fn text(out: &Output) -> String {
     format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr))
 }
 
-fn free_endpoint() -> String {
-    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-    format!("tcp/127.0.0.1:{port}")
-}
-
 fn serve(data: &Path, endpoint: &str, extra: &[&str]) -> Child {
     Command::new(env!("CARGO_BIN_EXE_coordinator"))
         .args(["serve", "--data", data.to_str().unwrap(), "--listen", endpoint, "--link-security", "none"])
@@ -41,23 +39,6 @@ fn serve(data: &Path, endpoint: &str, extra: &[&str]) -> Child {
         .stderr(Stdio::piped())
         .spawn()
         .expect("coordinator starts")
-}
-
-async fn within<T>(secs: u64, what: &str, f: impl std::future::IntoFuture<Output = T>) -> T {
-    tokio::time::timeout(Duration::from_secs(secs), f).await.unwrap_or_else(|_| panic!("timed out after {secs} s: {what}"))
-}
-
-fn spec(program: &ShelfProgram, aisle: u16) -> JobSpec {
-    JobSpec {
-        store: StoreId::new("store-a").unwrap(),
-        shelf: ShelfLocation { aisle, bay: 1, board: 1, geometry: ShelfGeometry::default() },
-        program: program.id.clone(),
-        program_version: None,
-        quantity: Quantity::Fill,
-        priority: 1,
-        not_before_ms: None,
-        deadline_ms: None,
-    }
 }
 
 /// Serves `data`, queues `jobs` jobs (no robots: they stay queued), backs
@@ -72,7 +53,7 @@ async fn queue_jobs(data: &Path, jobs: u16, backup: Option<&Path>) -> Vec<JobId>
     within(20, "program", fleet_link::request::<ProgramRef>(&op, &Request::UploadProgram(program.clone()), call)).await.unwrap();
     let mut ids = Vec::new();
     for aisle in 1..=jobs {
-        ids.push(within(15, "submit", fleet_link::request::<JobId>(&op, &Request::SubmitJob(spec(&program, aisle)), call)).await.unwrap());
+        ids.push(within(15, "submit", fleet_link::request::<JobId>(&op, &Request::SubmitJob(fill_spec(&program, aisle)), call)).await.unwrap());
     }
     if let Some(dest) = backup {
         let args = ["store", "backup", data.to_str().unwrap(), dest.to_str().unwrap(), "--connect", &endpoint];
@@ -85,7 +66,7 @@ async fn queue_jobs(data: &Path, jobs: u16, backup: Option<&Path>) -> Vec<JobId>
         assert!(out.status.success(), "backup while serving: {}", text(&out));
         assert!(text(&out).contains("running coordinator"), "{}", text(&out));
         // Acknowledged after the backup: not in it.
-        within(15, "submit", fleet_link::request::<JobId>(&op, &Request::SubmitJob(spec(&program, 999)), call)).await.unwrap();
+        within(15, "submit", fleet_link::request::<JobId>(&op, &Request::SubmitJob(fill_spec(&program, 999)), call)).await.unwrap();
     }
     op.close().await.unwrap();
     child.kill().unwrap();

@@ -128,6 +128,25 @@ fn decode_slot(slot: &[u8]) -> Option<u64> {
     (crc32fast::hash(&slot[..12]) == sum).then(|| u64::from_le_bytes(slot[4..12].try_into().expect("8 bytes")))
 }
 
+/// What is wrong with a store at generation `stored` whose witness in
+/// `dir` read as `acknowledged`, if anything: the one rule both opening
+/// and `store verify` apply.
+pub(crate) fn generation_problem(stored: Option<u64>, acknowledged: &Result<Option<u64>, String>, dir: &Path) -> Option<String> {
+    let witness = dir.join(WITNESS_FILE);
+    match acknowledged {
+        Err(e) => Some(e.clone()),
+        Ok(Some(ack)) if stored.unwrap_or(0) < *ack => Some(format!(
+            "generation {} is older than the acknowledged {ack} (see {}): acknowledged writes are missing",
+            stored.unwrap_or(0),
+            witness.display()
+        )),
+        Ok(None) if stored.is_some_and(|g| g > 0) => {
+            Some(format!("its generation witness {} is missing (a copy of the store without it, or a damaged folder)", witness.display()))
+        }
+        Ok(_) => None,
+    }
+}
+
 /// How a store compared with its witness when it was opened.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum OpenVerdict {

@@ -93,19 +93,7 @@ impl SledStorage {
         let acknowledged = Witness::read_in(dir);
         let scan = verify::scan_records(&db);
         let mut problems = Vec::new();
-        match &acknowledged {
-            Err(e) => problems.push(e.clone()),
-            Ok(Some(ack)) if stored.unwrap_or(0) < *ack => problems.push(format!(
-                "it holds generation {} but generation {ack} was acknowledged (see {}): acknowledged writes are missing",
-                stored.unwrap_or(0),
-                dir.join(integrity::WITNESS_FILE).display()
-            )),
-            Ok(None) if stored.is_some_and(|g| g > 0) => problems.push(format!(
-                "its generation witness {} is missing (a copy of the store without it, or a damaged folder)",
-                dir.join(integrity::WITNESS_FILE).display()
-            )),
-            Ok(_) => {}
-        }
+        problems.extend(integrity::generation_problem(stored, &acknowledged, dir));
         if !scan.damaged.is_empty() {
             problems.push(scan.damage_summary());
         }

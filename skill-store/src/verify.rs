@@ -145,20 +145,9 @@ pub fn verify(dir: impl AsRef<Path>) -> Result<VerifyReport> {
         None => problems.push("no format marker: empty, foreign or damaged".into()),
     }
     let generation = read_generation(&meta)?;
-    let acknowledged = match Witness::read_in(dir) {
-        Ok(a) => a,
-        Err(e) => {
-            problems.push(e);
-            None
-        }
-    };
-    match (generation, acknowledged) {
-        (g, Some(a)) if g.unwrap_or(0) < a => {
-            problems.push(format!("generation {} is older than the acknowledged {a}: acknowledged writes are missing", g.unwrap_or(0)))
-        }
-        (Some(g), None) if g > 0 => problems.push(format!("generation {g} but no witness ({} missing)", integrity::WITNESS_FILE)),
-        _ => {}
-    }
+    let witness = Witness::read_in(dir);
+    problems.extend(integrity::generation_problem(generation, &witness, dir));
+    let acknowledged = witness.ok().flatten();
     let records = scan_records(&db);
     if records.damaged_count > 0 {
         problems.push(records.damage_summary());
