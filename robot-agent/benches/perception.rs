@@ -4,14 +4,14 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use robot_agent::evaluation::perception_bench::task_frame;
 use robot_agent::evaluation::tasks::{table_ii, task_shelf};
-use robot_agent::perception::{perceive, PerceptionConfig};
+use robot_agent::perception::{perceive, CloudFrame, PerceptionConfig};
 
 fn perception(c: &mut Criterion) {
     let task = table_ii().into_iter().find(|t| t.id == 2).expect("task 2");
     let (_, frame) = task_frame(&task, task.items(&task_shelf()), 1);
     let config = PerceptionConfig::default();
     c.bench_function("perceive_640x480_task2", |b| {
-        b.iter(|| perceive(&frame.cloud, Some(&frame.camera_in_base), Some(&task.product), &config).expect("perceived"))
+        b.iter(|| perceive(&frame.cloud, CloudFrame::Camera(&frame.camera_in_base), Some(&task.product), &config).expect("perceived"))
     });
 }
 

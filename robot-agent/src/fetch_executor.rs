@@ -24,7 +24,7 @@ use crate::motion::execute::{
 use crate::motion::ik::IkSolver;
 use crate::motion::plan::{plan, tuck, ArmStart, Plan, PlanningWorld};
 use crate::motion::trajectory::time_parameterize;
-use crate::perception::{perceive, PerceptionConfig};
+use crate::perception::{perceive, CloudFrame, PerceptionConfig};
 
 /// How the executor works, beyond its devices.
 #[derive(Debug, Clone)]
@@ -122,8 +122,8 @@ impl<D: FetchDevices> FetchExecutor<D> {
         self.devices.set_torso(crate::fetch::PERCEIVE_TORSO_M).map_err(PlaceError::Device)?;
         self.devices.look_at(target).map_err(PlaceError::Device)?;
         let frame = self.devices.capture().map_err(PlaceError::Device)?;
-        let p =
-            perceive(&frame.cloud, Some(&frame.camera_in_base), Some(product), &self.config.perception).map_err(|e| PlaceError::Perception(e.to_string()))?;
+        let p = perceive(&frame.cloud, CloudFrame::Camera(&frame.camera_in_base), Some(product), &self.config.perception)
+            .map_err(|e| PlaceError::Perception(e.to_string()))?;
         Ok(seen_on_board(&p, &board, product))
     }
 

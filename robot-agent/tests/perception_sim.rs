@@ -9,7 +9,7 @@ use robot_agent::evaluation::tasks::{table_ii, task_shelf};
 use robot_agent::evaluation::tasks_bench::bench_executor;
 use robot_agent::fetch::{HeadPose, PERCEIVE_TORSO_M};
 use robot_agent::fetch_executor::FetchConfig;
-use robot_agent::perception::{perceive, PerceptionConfig, PerceptionError, PlacedObject};
+use robot_agent::perception::{perceive, CloudFrame, PerceptionConfig, PerceptionError, PlacedObject};
 use robot_agent::sim::camera::RayCastCamera;
 use robot_agent::sim::scene::{arrangement_scene, execution_scene, Scene, ShelfUnit};
 
@@ -18,7 +18,7 @@ use robot_agent::sim::scene::{arrangement_scene, execution_scene, Scene, ShelfUn
 fn perceive_scene(scene: &Scene, product: &Product, look_at: Point3<f64>) -> (Vec<PlacedObject>, Vec<(Point3<f64>, u8)>) {
     let head = HeadPose::looking_at(look_at.coords, PERCEIVE_TORSO_M);
     let frame = RayCastCamera::head_camera(head).capture(scene, 11);
-    let found = perceive(&frame.cloud, Some(&frame.camera_in_base), Some(product), &PerceptionConfig::default()).unwrap().objects;
+    let found = perceive(&frame.cloud, CloudFrame::Camera(&frame.camera_in_base), Some(product), &PerceptionConfig::default()).unwrap().objects;
     let truth = scene.objects.iter().map(|o| (scene.unit.shelf_frame(o.board) * Point3::new(o.x, o.y, o.z), o.stack)).collect();
     (found, truth)
 }
@@ -40,7 +40,7 @@ fn assert_matches(found: &[PlacedObject], truth: &[(Point3<f64>, u8)]) {
 fn task_case(id: u8) {
     let task = table_ii().into_iter().find(|t| t.id == id).unwrap();
     let (scene, frame) = task_frame(&task, task.items(&task_shelf()), 5);
-    let found = perceive(&frame.cloud, Some(&frame.camera_in_base), Some(&task.product), &PerceptionConfig::default()).unwrap().objects;
+    let found = perceive(&frame.cloud, CloudFrame::Camera(&frame.camera_in_base), Some(&task.product), &PerceptionConfig::default()).unwrap().objects;
     let truth: Vec<_> = scene.objects.iter().map(|o| (scene.unit.shelf_frame(o.board) * Point3::new(o.x, o.y, o.z), o.stack)).collect();
     assert_matches(&found, &truth);
 }
@@ -103,7 +103,7 @@ fn an_empty_shelf_has_a_surface_and_no_objects() {
     let centre = scene.unit.shelf_frame(0) * Point3::new(0.3, 0.2, 0.0);
     let head = HeadPose::looking_at(centre.coords, PERCEIVE_TORSO_M);
     let frame = RayCastCamera::head_camera(head).capture(&scene, 1);
-    let p = perceive(&frame.cloud, Some(&frame.camera_in_base), Some(&product), &PerceptionConfig::default()).unwrap();
+    let p = perceive(&frame.cloud, CloudFrame::Camera(&frame.camera_in_base), Some(&product), &PerceptionConfig::default()).unwrap();
     assert_eq!(p.surfaces.len(), 1);
     assert!((p.surfaces[0].height_m - 0.8).abs() < 0.003, "{}", p.surfaces[0].height_m);
     assert!(p.objects.is_empty(), "{:?}", p.objects);
@@ -115,7 +115,7 @@ fn a_product_larger_than_the_shelf_is_refused() {
     let task = &table_ii()[0];
     let (_, frame) = task_frame(task, 1, 1);
     let huge = Product::new("pallet", Shape::Box, 0.9, 0.9, 0.5).unwrap();
-    let result = perceive(&frame.cloud, Some(&frame.camera_in_base), Some(&huge), &PerceptionConfig::default());
+    let result = perceive(&frame.cloud, CloudFrame::Camera(&frame.camera_in_base), Some(&huge), &PerceptionConfig::default());
     assert!(matches!(result, Err(PerceptionError::ProductTooLarge { .. })));
 }
 
@@ -127,7 +127,7 @@ fn without_a_camera_pose_the_support_plane_is_found() {
     for id in [1u8, 4, 6] {
         let task = table_ii().into_iter().find(|t| t.id == id).unwrap();
         let (scene, frame) = task_frame(&task, task.items(&task_shelf()), 2);
-        let p = perceive(&frame.cloud, None, Some(&task.product), &PerceptionConfig::default()).unwrap();
+        let p = perceive(&frame.cloud, CloudFrame::CameraUnposed, Some(&task.product), &PerceptionConfig::default()).unwrap();
         assert!(p.surfaces[0].height_m.abs() < 0.005, "task {id}: the board is the plane: {}", p.surfaces[0].height_m);
         assert_eq!(p.objects.len(), scene.objects.len(), "task {id}: {:?}", p.objects);
         let pairs = |points: Vec<(f64, f64)>| {

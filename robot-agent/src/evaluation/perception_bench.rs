@@ -10,7 +10,7 @@ use serde::Serialize;
 use super::tasks::{table_ii, task_shelf, BenchmarkTask};
 use crate::devices::Frame;
 use crate::fetch::{HeadPose, PERCEIVE_TORSO_M};
-use crate::perception::{perceive, PerceptionConfig};
+use crate::perception::{perceive, CloudFrame, PerceptionConfig};
 use crate::sim::camera::RayCastCamera;
 use crate::sim::scene::{arrangement_scene, Scene};
 
@@ -81,7 +81,7 @@ pub fn run(seed: u64, repeats: usize) -> PerceptionBenchReport {
             let mut perception = None;
             for _ in 0..repeats.max(1) {
                 let t = Instant::now();
-                perception = Some(perceive(&frame.cloud, Some(&frame.camera_in_base), Some(&task.product), &config));
+                perception = Some(perceive(&frame.cloud, CloudFrame::Camera(&frame.camera_in_base), Some(&task.product), &config));
                 times.push(t.elapsed().as_secs_f64() * 1000.0);
             }
             report.scenes += 1;

@@ -92,8 +92,7 @@ pub fn slot_at<'a>(slots: &'a [Slot], slot: &Slot, (row, column, stack): (i8, i8
 pub fn seen_on_board(perception: &Perception, board: &Isometry3<f64>, product: &Product) -> Vec<Seen> {
     let inverse = board.inverse();
     perception
-        .objects
-        .iter()
+        .products()
         .filter(|o| (o.position[2] - board.translation.z).abs() < 0.05 + f64::from(o.stack) * product.height_m)
         .map(|o| {
             let local = inverse * Point3::new(o.position[0], o.position[1], o.position[2]);

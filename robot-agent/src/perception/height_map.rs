@@ -1,40 +1,66 @@
-//! Objects on one surface: a height map of the points above it, quantized
-//! to stack levels, connected cells of one level as clusters, and each
-//! cluster split into objects by the product's footprint.
+//! The points above one surface as a height map: per cell the highest
+//! point, the front face's depth and the point count. Cells of one stack
+//! level connect into clusters, which the product's footprint splits.
 
 use protocol::{Product, Shape};
 
 use super::discs::{disc_mean_shift, discs_from_front_faces, refine};
 use super::lattice::split_cluster;
-use super::{PerceptionConfig, PlacedObject, Surface};
+use super::{PerceptionConfig, Surface, WorkPoint};
 
 /// The footprint (width, depth) and whether it is round.
-fn footprint_of(product: Option<&Product>) -> Option<(f64, f64, bool)> {
-    product.map(|p| (p.width_m, p.depth_m, p.shape == Shape::Cylinder || p.shape == Shape::Cone))
+pub(super) fn footprint_of(product: &Product) -> (f64, f64, bool) {
+    (product.width_m, product.depth_m, product.shape == Shape::Cylinder || product.shape == Shape::Cone)
 }
 
 /// The points above one surface on a grid of `cell`-wide cells, in the
 /// shelf frame's axes: u along the board (right), w into the shelf, both
 /// with a 2 cm margin.
-struct HeightMap {
-    nu: usize,
-    nw: usize,
-    cell: f64,
+pub(super) struct HeightMap {
+    pub nu: usize,
+    pub nw: usize,
+    pub cell: f64,
     /// The highest point of each cell above the surface.
-    height: Vec<f32>,
+    pub height: Vec<f32>,
     /// Where in its cell (in depth) a front face lies, and the farthest
     /// object point: the extent in depth is then measured to the
     /// millimetre, not the cell.
-    near: Vec<f32>,
-    far: Vec<f32>,
+    pub near: Vec<f32>,
+    pub far: Vec<f32>,
     /// Points on each cell's front face.
-    face_n: Vec<u32>,
+    pub face_n: Vec<u32>,
+    /// Object points in each cell.
+    pub count: Vec<u16>,
+    /// A cell holds a point at the edge of the view.
+    pub at_edge: Vec<bool>,
+    /// A cell belongs to an object: it holds two points or more, or one
+    /// beside another such cell (a lone point is a flying pixel or noise;
+    /// a far top seen at a grazing angle has one point a cell).
+    pub occupied: Vec<bool>,
+    /// The map's placement: the surface frame's origin and height, the
+    /// heights kept and the map's extent.
+    origin: (f64, f64, f64),
+    zlo: f32,
+    zhi: f32,
+    extent: (f64, f64),
+}
+
+/// Where a point falls in the map.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum Place {
+    /// An object point: its cell, its place (u, w) and its height above
+    /// the board.
+    Object(usize, f64, f64, f32),
+    /// On the surface (or under the lowest object height), inside the map.
+    Surface,
+    /// Outside the map, or above the next surface's reach.
+    Outside,
 }
 
 impl HeightMap {
     /// The map of `points` above `surface` and below `upper` (the next
     /// surface up).
-    fn build(points: &[[f32; 3]], surface: &Surface, upper: f64, config: &PerceptionConfig) -> Self {
+    pub fn build(points: &[WorkPoint], surface: &Surface, upper: f64, config: &PerceptionConfig) -> Self {
         let cell = config.cell_m;
         let (x0, y0, z0) = (surface.frame.translation.x, surface.frame.translation.y, surface.height_m);
         let width = surface.width_m + 0.04;
@@ -48,37 +74,35 @@ impl HeightMap {
             near: vec![f32::INFINITY; nu * nw],
             far: vec![f32::NEG_INFINITY; nu * nw],
             face_n: vec![0u32; nu * nw],
+            count: vec![0u16; nu * nw],
+            at_edge: vec![false; nu * nw],
+            occupied: Vec::new(),
+            origin: (x0, y0, z0),
+            zlo: (z0 + f64::from(config.min_object_height_m)) as f32,
+            zhi: (upper - 0.03).min(z0 + 1.0) as f32,
+            extent: (width, depth),
         };
-        let zlo = (z0 + f64::from(config.min_object_height_m)) as f32;
-        let zhi = (upper - 0.03).min(z0 + 1.0) as f32;
-        // A point's cell, its depth and its height above the board, if it is
-        // an object point in the grid.
-        let cell_of = |p: &[f32; 3]| -> Option<(usize, f64, f32)> {
-            if p[2] <= zlo || p[2] >= zhi {
-                return None;
+        for wp in points {
+            if let Place::Object(i, _, w, h) = map.place(&wp.p) {
+                if h > map.height[i] {
+                    map.height[i] = h;
+                }
+                map.far[i] = map.far[i].max(w as f32);
+                map.count[i] = map.count[i].saturating_add(1);
+                map.at_edge[i] |= wp.at_edge;
             }
-            let u = y0 + 0.02 - f64::from(p[1]);
-            let w = f64::from(p[0]) - x0 + 0.02;
-            if u < 0.0 || w < 0.0 || u >= width || w >= depth {
-                return None;
-            }
-            Some(((w / cell) as usize * nu + (u / cell) as usize, w, p[2] - z0 as f32))
-        };
-        for (i, w, h) in points.iter().filter_map(cell_of) {
-            if h > map.height[i] {
-                map.height[i] = h;
-            }
-            map.far[i] = map.far[i].max(w as f32);
         }
         // A second pass for the faces: a cell's points below its top (by
         // more than the noise) lie on a front face; their mean depth places
         // the face to the millimetre (the nearest point alone leans forward
         // by the noise).
         let mut face_sum = vec![0f64; nu * nw];
-        for (i, w, h) in points.iter().filter_map(cell_of) {
-            if h < map.height[i] - 0.01 {
-                face_sum[i] += w;
-                map.face_n[i] += 1;
+        for wp in points {
+            if let Place::Object(i, _, w, h) = map.place(&wp.p) {
+                if h < map.height[i] - 0.01 {
+                    face_sum[i] += w;
+                    map.face_n[i] += 1;
+                }
             }
         }
         for ((near, &n), sum) in map.near.iter_mut().zip(&map.face_n).zip(&face_sum) {
@@ -86,23 +110,44 @@ impl HeightMap {
                 *near = (sum / f64::from(n)) as f32;
             }
         }
+        let count = &map.count;
+        map.occupied = (0..nu * nw)
+            .map(|i| {
+                let (u, w) = (i % nu, i / nu);
+                let beside = |ok: bool, j: usize| ok && count[j] > 0;
+                count[i] >= 2
+                    || (count[i] == 1
+                        && (beside(u > 0, i.wrapping_sub(1)) || beside(u + 1 < nu, i + 1) || beside(w > 0, i.wrapping_sub(nu)) || beside(w + 1 < nw, i + nu)))
+            })
+            .collect();
         map
     }
 
-    /// The lowest clear top level in view: the product height when it is
-    /// not known.
-    fn lowest_top(&self) -> Option<f64> {
-        let mut tops: Vec<f32> = self.height.iter().copied().filter(|h| *h > 0.02).collect();
-        if tops.is_empty() {
-            return None;
+    /// Where `p` (working frame) falls.
+    pub fn place(&self, p: &[f32; 3]) -> Place {
+        let (x0, y0, z0) = self.origin;
+        let u = y0 + 0.02 - f64::from(p[1]);
+        let w = f64::from(p[0]) - x0 + 0.02;
+        if u < 0.0 || w < 0.0 || u >= self.extent.0 || w >= self.extent.1 || p[2] >= self.zhi || p[2] < z0 as f32 - 0.03 {
+            return Place::Outside;
         }
-        tops.sort_by(f32::total_cmp);
-        Some(f64::from(tops[tops.len() / 10]))
+        if p[2] <= self.zlo {
+            return Place::Surface;
+        }
+        Place::Object((w / self.cell) as usize * self.nu + (u / self.cell) as usize, u, w, p[2] - z0 as f32)
+    }
+
+    /// Back from map coordinates (u, w) to the surface's shelf frame and
+    /// the working frame (bottom, on the surface).
+    pub fn to_shelf(&self, u: f64, w: f64) -> ((f64, f64), [f64; 3]) {
+        let (x0, y0, z0) = self.origin;
+        let (x, y) = (u - 0.02, w - 0.02);
+        ((x, y), [x0 + y, y0 - x, z0])
     }
 
     /// Connected cells of one stack level (4-neighbourhood), each cell's
     /// level its height in products of `h_product`.
-    fn clusters(&self, h_product: f64) -> Vec<(u8, Vec<usize>)> {
+    pub fn clusters(&self, h_product: f64) -> Vec<(u8, Vec<usize>)> {
         let (nu, nw) = (self.nu, self.nw);
         let level = |h: f32| -> u8 {
             let l = (f64::from(h) / h_product).round();
@@ -112,7 +157,7 @@ impl HeightMap {
                 l.clamp(1.0, 5.0) as u8
             }
         };
-        let levels: Vec<u8> = self.height.iter().map(|&h| level(h)).collect();
+        let levels: Vec<u8> = self.height.iter().zip(&self.occupied).map(|(&h, &o)| if o { level(h) } else { 0 }).collect();
         let mut label = vec![u32::MAX; nu * nw];
         let mut clusters: Vec<(u8, Vec<usize>)> = Vec::new();
         let mut stack = Vec::new();
@@ -151,34 +196,21 @@ impl HeightMap {
         }
         clusters
     }
-
-    /// The footprint of the smallest clear cluster, for an unknown product.
-    fn measured_footprint(&self, clusters: &[(u8, Vec<usize>)]) -> (f64, f64, bool) {
-        let smallest = clusters.iter().filter(|(_, c)| c.len() >= 20).min_by_key(|(_, c)| c.len());
-        match smallest {
-            Some((_, c)) => {
-                let (us, ws): (Vec<usize>, Vec<usize>) = c.iter().map(|&i| (i % self.nu, i / self.nu)).unzip();
-                let ext = |v: &[usize]| (v.iter().max().unwrap_or(&0) - v.iter().min().unwrap_or(&0) + 1) as f64 * self.cell;
-                (ext(&us), ext(&ws), false)
-            }
-            None => (0.05, 0.05, false),
-        }
-    }
 }
 
 /// The product's footprint as the split sees it.
-struct Footprint {
-    width: f64,
-    depth: f64,
-    round: bool,
+pub(super) struct Footprint {
+    pub width: f64,
+    pub depth: f64,
+    pub round: bool,
     /// Cells one product covers.
-    cells: f64,
+    pub cells: f64,
 }
 
 /// Object centres (u, w in the map) in one cluster of level `level`, or
 /// none when it is a face fragment, noise, or the front edge of a board
 /// above.
-fn centres_in(map: &HeightMap, level: u8, cells: &[usize], h_product: f64, f: &Footprint) -> Vec<(f64, f64)> {
+pub(super) fn centres_in(map: &HeightMap, level: u8, cells: &[usize], h_product: f64, f: &Footprint) -> Vec<(f64, f64)> {
     let (nu, cell) = (map.nu, map.cell);
     if (cells.len() as f64) < 0.25 * f.cells {
         return Vec::new();
@@ -204,57 +236,6 @@ fn centres_in(map: &HeightMap, level: u8, cells: &[usize], h_product: f64, f: &F
     let seeds = refine(cells, seeds, &centre, f.width.max(f.depth));
     let seeds = disc_mean_shift(&tops, seeds, &centre, f.width.min(f.depth) / 2.0);
     discs_from_front_faces(seeds, cells, &map.near, &map.face_n, nu, cell, f.width.min(f.depth) / 2.0)
-}
-
-/// Height map, levels, clusters and their split into objects, for the
-/// points above `surface` (and below the next surface up). The product
-/// height, when not known, is measured on the first surface and kept in
-/// `product_height` for the others.
-pub(super) fn objects_on(
-    points: &[[f32; 3]],
-    index: usize,
-    surface: &Surface,
-    upper: f64,
-    product: Option<&Product>,
-    product_height: &mut Option<f64>,
-    config: &PerceptionConfig,
-) -> Vec<PlacedObject> {
-    let map = HeightMap::build(points, surface, upper, config);
-    let h_product = match *product_height {
-        Some(h) => h,
-        None => match map.lowest_top() {
-            Some(h) => *product_height.insert(h),
-            None => return Vec::new(),
-        },
-    };
-    let clusters = map.clusters(h_product);
-    // The footprint: known, or that of the first (smallest clear) cluster.
-    let (width, depth, round) = footprint_of(product).unwrap_or_else(|| map.measured_footprint(&clusters));
-    let cells = if round { std::f64::consts::PI * width * depth / 4.0 } else { width * depth } / (map.cell * map.cell);
-    let footprint = Footprint { width, depth, round, cells };
-    let (x0, y0, z0) = (surface.frame.translation.x, surface.frame.translation.y, surface.height_m);
-    let mut objects = Vec::new();
-    for (l, cluster) in &clusters {
-        let seeds = centres_in(&map, *l, cluster, h_product, &footprint);
-        tracing::debug!(level = l, cells = cluster.len(), objects = seeds.len(), "cluster split");
-        for (u, w) in seeds {
-            // Back to the shelf frame (undo the 2 cm margins).
-            let (x, y) = (u - 0.02, w - 0.02);
-            let position = [x0 + y, y0 - x, z0];
-            for s in 0..*l {
-                objects.push(PlacedObject {
-                    surface: index,
-                    x,
-                    y,
-                    theta: 0.0,
-                    stack: s,
-                    footprint: [width, depth],
-                    position: [position[0], position[1], position[2] + s as f64 * h_product],
-                });
-            }
-        }
-    }
-    objects
 }
 
 /// The bounding box (u min, u max, w min, w max) of a cluster's cells.

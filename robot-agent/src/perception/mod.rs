@@ -7,25 +7,29 @@
 //! 1. Into the working frame: `base_link` when the camera pose is known;
 //!    otherwise the frame of the dominant support plane (RANSAC), x along
 //!    the camera's horizontal view, z up.
-//! 2. Crop to the workspace.
+//! 2. Crop to the workspace and the sensor's reliable range; what is cut
+//!    is background, counted.
 //! 3. Horizontal surfaces: peaks of a 2 mm height histogram. A peak is an
 //!    object-top plane, not a board, when the objects' front faces are seen
 //!    just below its front outline; several boards are found at once.
-//! 4. Per board: a 5 mm height map of the points above it, each cell
-//!    quantized to a stack level by the product height (known, or measured
-//!    from the first object, as the paper does).
-//! 5. Objects: connected cells of one level; merged clusters of touching
-//!    objects (the paper's limitation 2) are split with the product's
-//!    footprint: erosion for round products, a footprint lattice for boxes,
-//!    then a Lloyd refinement of the centres.
+//! 4. Per board: a 5 mm height map of the points above it (`height_map`),
+//!    and its connected segments (`segments`): one per object standing on
+//!    the board, whatever it is, with its oriented box.
+//! 5. With a known product (`objects`): cells quantized to stack levels by
+//!    its height; merged clusters of touching products (the paper's
+//!    limitation 2) split with its footprint (discs for round products, a
+//!    footprint lattice for boxes). A segment becomes products only when a
+//!    whole number of them explains it; otherwise it is an unknown object.
 //! 6. A stack of level L yields L objects, levels 0 to L − 1.
 
 pub mod cloud;
 mod discs;
 mod height_map;
 mod lattice;
+mod objects;
 pub mod pcd;
 mod plane;
+mod segments;
 mod surfaces;
 
 use nalgebra::{Isometry3, Point3};
@@ -42,12 +46,28 @@ pub enum PerceptionError {
     EmptyCloud,
     #[error("the cloud has no valid (finite) point")]
     NoValidPoints,
-    #[error("no horizontal support surface in view ({points} points in the workspace)")]
+    #[error("the cloud looks like millimetres, not metres: its median depth is {median:.0} (pass a cloud in metres)")]
+    Millimetres { median: f64 },
+    #[error("no support surface in view ({points} points in the workspace)")]
     NoSurface { points: usize },
     #[error("{name} ({width:.3} × {depth:.3} m) is larger than the shelf surface in view ({surface_width:.3} × {surface_depth:.3} m)")]
     ProductTooLarge { name: String, width: f64, depth: f64, surface_width: f64, surface_depth: f64 },
     #[error("invalid product: {0}")]
     BadProduct(String),
+}
+
+/// What frame the cloud's points are in.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CloudFrame<'a> {
+    /// The camera's optical frame, with the camera's pose in `base_link`:
+    /// the working frame is `base_link`.
+    Camera(&'a Isometry3<f64>),
+    /// The camera's optical frame without a pose: the support plane sets
+    /// the working frame.
+    CameraUnposed,
+    /// Already in `base_link` (a recorded, transformed cloud): no sensor
+    /// range applies and objects carry no camera position.
+    Base,
 }
 
 /// Tunables, with the values the benchmark was measured with.
@@ -61,6 +81,9 @@ pub struct PerceptionConfig {
     /// is not: the plane itself must stay in.
     pub plane_crop_min: [f32; 3],
     pub plane_crop_max: [f32; 3],
+    /// The sensor's reliable depth (camera z): farther points are
+    /// background. 1.4 m for the Fetch's Primesense Carmine 1.09.
+    pub max_range_m: f32,
     /// Height histogram bin.
     pub bin_m: f32,
     /// Points a horizontal surface needs.
@@ -71,6 +94,8 @@ pub struct PerceptionConfig {
     pub min_object_height_m: f32,
     /// Height-map cell.
     pub cell_m: f64,
+    /// Points an object needs.
+    pub min_object_points: usize,
 }
 
 impl Default for PerceptionConfig {
@@ -80,11 +105,13 @@ impl Default for PerceptionConfig {
             crop_max: [2.0, 1.5, 2.2],
             plane_crop_min: [-3.0, -3.0, -0.03],
             plane_crop_max: [3.0, 3.0, 1.5],
+            max_range_m: 1.4,
             bin_m: 0.002,
             min_surface_points: 400,
             band_m: 0.006,
             min_object_height_m: 0.012,
             cell_m: 0.005,
+            min_object_points: 60,
         }
     }
 }
@@ -104,9 +131,21 @@ pub struct Surface {
     pub points: usize,
 }
 
+/// Which mode produced an object.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ObjectKind {
+    /// One of the known product, its extents explained by a whole number
+    /// of it.
+    Product,
+    /// One connected segment standing on the surface, as a box.
+    Unknown,
+}
+
 /// One perceived object.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PlacedObject {
+    pub kind: ObjectKind,
     /// Index into [`Perception::surfaces`].
     pub surface: usize,
     /// Bottom centre in the surface's shelf frame, yaw, stack level.
@@ -114,10 +153,30 @@ pub struct PlacedObject {
     pub y: f64,
     pub theta: f64,
     pub stack: u8,
-    /// Width and depth of its footprint.
+    /// Width (along the yawed x) and depth of its footprint, and height.
     pub footprint: [f64; 2],
+    pub height_m: f64,
     /// Its centre (bottom) in the working frame.
     pub position: [f64; 3],
+    /// The centre of its box in the camera's optical frame, when the cloud
+    /// is in the camera frame (to point the head or the arm at it).
+    pub camera_xyz: Option<[f64; 3]>,
+    /// Points of the segment it came from.
+    pub points: usize,
+    /// It touches the image border, the sensor's range or the workspace:
+    /// part of it may be out of view.
+    pub truncated: bool,
+}
+
+/// Points that were not the surfaces or the objects on them.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct Background {
+    /// Farther than the sensor's reliable range.
+    pub beyond_range: usize,
+    /// Outside the workspace or every surface's extent, or below a surface.
+    pub outside_surfaces: usize,
+    /// In segments too small to be objects (noise, flying pixels).
+    pub noise: usize,
 }
 
 /// What one frame shows.
@@ -125,47 +184,75 @@ pub struct PlacedObject {
 pub struct Perception {
     pub surfaces: Vec<Surface>,
     pub objects: Vec<PlacedObject>,
-    /// The product height stacks were counted with.
+    /// The product height stacks were counted with (0 without a product).
     pub product_height_m: f64,
     /// The working frame in the cloud's frame.
     #[serde(skip)]
     pub working_frame: Isometry3<f64>,
     pub points_in_workspace: usize,
+    pub background: Background,
 }
 
-/// Perceives one frame. `camera_in_base`: the camera's pose (then the
-/// working frame is `base_link`); without it the dominant support plane is
-/// found and used. `product`: what stands on the shelf (its footprint splits
-/// touching objects and its height counts stacks); without it the first
-/// object found sets the height and footprint.
-pub fn perceive(
-    cloud: &OrganizedCloud,
-    camera_in_base: Option<&Isometry3<f64>>,
-    product: Option<&Product>,
-    config: &PerceptionConfig,
-) -> Result<Perception, PerceptionError> {
+impl Perception {
+    /// The objects of the known product.
+    pub fn products(&self) -> impl Iterator<Item = &PlacedObject> {
+        self.objects.iter().filter(|o| o.kind == ObjectKind::Product)
+    }
+
+    /// The objects that are not the product.
+    pub fn unknown(&self) -> impl Iterator<Item = &PlacedObject> {
+        self.objects.iter().filter(|o| o.kind == ObjectKind::Unknown)
+    }
+}
+
+/// A point in the working frame with what the crop knew of it: whether it
+/// lies at the edge of the view (image border, range limit).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct WorkPoint {
+    pub p: [f32; 3],
+    pub at_edge: bool,
+}
+
+/// Perceives one frame. `frame`: what the points are in (and so the
+/// working frame). `product`: what stands on the shelf; its footprint splits
+/// touching objects and its height counts stacks, and a segment no whole
+/// number of it explains is an unknown object. Without it, every segment is
+/// an unknown object.
+pub fn perceive(cloud: &OrganizedCloud, frame: CloudFrame<'_>, product: Option<&Product>, config: &PerceptionConfig) -> Result<Perception, PerceptionError> {
     if cloud.points.is_empty() {
         return Err(PerceptionError::EmptyCloud);
     }
     if let Some(p) = product {
         protocol::Validate::validate(p).map_err(|e| PerceptionError::BadProduct(e.to_string()))?;
     }
+    check_units(cloud)?;
     // 1. The working frame.
-    let working_frame = match camera_in_base {
-        Some(pose) => *pose,
-        None => plane::dominant_plane_frame(cloud)?,
+    let in_camera = !matches!(frame, CloudFrame::Base);
+    let max_range = if in_camera { config.max_range_m } else { f32::INFINITY };
+    let working_frame = match frame {
+        CloudFrame::Camera(pose) => *pose,
+        CloudFrame::Base => Isometry3::identity(),
+        CloudFrame::CameraUnposed => plane::dominant_plane_frame(cloud, max_range)?,
     };
     let t = working_frame.cast::<f32>();
     // 2. Crop, transforming as we go.
-    let (lo, hi) = if camera_in_base.is_some() { (config.crop_min, config.crop_max) } else { (config.plane_crop_min, config.plane_crop_max) };
-    let mut points: Vec<[f32; 3]> = Vec::with_capacity(cloud.points.len() / 2);
-    for p in &cloud.points {
+    let (lo, hi) = if matches!(frame, CloudFrame::CameraUnposed) { (config.plane_crop_min, config.plane_crop_max) } else { (config.crop_min, config.crop_max) };
+    let view_edge = ViewEdge::of(cloud);
+    let mut background = Background::default();
+    let mut points: Vec<WorkPoint> = Vec::with_capacity(cloud.points.len() / 2);
+    for (i, p) in cloud.points.iter().enumerate() {
         if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
+            continue;
+        }
+        if p[2] > max_range {
+            background.beyond_range += 1;
             continue;
         }
         let q = t * Point3::new(p[0], p[1], p[2]);
         if q.x >= lo[0] && q.x <= hi[0] && q.y >= lo[1] && q.y <= hi[1] && q.z >= lo[2] && q.z <= hi[2] {
-            points.push([q.x, q.y, q.z]);
+            points.push(WorkPoint { p: [q.x, q.y, q.z], at_edge: view_edge.at(i) || p[2] > max_range - 0.02 });
+        } else {
+            background.outside_surfaces += 1;
         }
     }
     if points.is_empty() && cloud.valid_count() == 0 {
@@ -190,12 +277,75 @@ pub fn perceive(
     }
     // 4–6. Objects per surface.
     let mut objects = Vec::new();
-    let mut product_height = product.map(|p| p.height_m);
+    let mut claimed = vec![false; points.len()];
     for (index, surface) in surfaces.iter().enumerate() {
         let upper = surfaces.iter().map(|s| s.height_m).filter(|&h| h > surface.height_m + 0.05).fold(f64::INFINITY, f64::min);
-        objects.extend(height_map::objects_on(&points, index, surface, upper, product, &mut product_height, config));
+        let found = objects::objects_on(&points, &mut claimed, index, surface, upper, product, config);
+        background.noise += found.noise_points;
+        objects.extend(found.objects);
     }
-    Ok(Perception { surfaces, objects, product_height_m: product_height.unwrap_or(0.0), working_frame, points_in_workspace: points.len() })
+    background.outside_surfaces += claimed.iter().filter(|c| !**c).count();
+    if in_camera {
+        let camera = working_frame.inverse();
+        for o in &mut objects {
+            let c = camera * Point3::new(o.position[0], o.position[1], o.position[2] + o.height_m / 2.0);
+            o.camera_xyz = Some([c.x, c.y, c.z]);
+        }
+    }
+    Ok(Perception { surfaces, objects, product_height_m: product.map_or(0.0, |p| p.height_m), working_frame, points_in_workspace: points.len(), background })
+}
+
+/// The edge of what the sensor saw: per row and column, the first and
+/// last valid pixel (a Kinect leaves a few columns at the border without
+/// returns, so the image border alone would not tell).
+struct ViewEdge {
+    width: usize,
+    rows: Vec<(usize, usize)>,
+    columns: Vec<(usize, usize)>,
+}
+
+impl ViewEdge {
+    fn of(cloud: &OrganizedCloud) -> Self {
+        let (width, height) = (cloud.width, cloud.height);
+        if height < 2 || width < 4 || width * height != cloud.points.len() {
+            return ViewEdge { width: 0, rows: Vec::new(), columns: Vec::new() };
+        }
+        let mut rows = vec![(usize::MAX, 0); height];
+        let mut columns = vec![(usize::MAX, 0); width];
+        for (i, p) in cloud.points.iter().enumerate() {
+            if p[2].is_finite() {
+                let (u, v) = (i % width, i / width);
+                rows[v] = (rows[v].0.min(u), rows[v].1.max(u));
+                columns[u] = (columns[u].0.min(v), columns[u].1.max(v));
+            }
+        }
+        ViewEdge { width, rows, columns }
+    }
+
+    /// Pixel `i` is within 2 pixels of the edge of the view.
+    fn at(&self, i: usize) -> bool {
+        if self.width == 0 {
+            return false;
+        }
+        let (u, v) = (i % self.width, i / self.width);
+        let (row, column) = (self.rows[v], self.columns[u]);
+        u < row.0 + 3 || u + 3 > row.1 || v < column.0 + 3 || v + 3 > column.1
+    }
+}
+
+/// A cloud in millimetres has depths in the hundreds: refuse it by name
+/// rather than find nothing in it.
+fn check_units(cloud: &OrganizedCloud) -> Result<(), PerceptionError> {
+    let mut depths: Vec<f32> = cloud.valid().step_by(97).map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()).collect();
+    if depths.is_empty() {
+        return Ok(());
+    }
+    let k = depths.len() / 2;
+    let (_, median, _) = depths.select_nth_unstable_by(k, f32::total_cmp);
+    if *median > 30.0 {
+        return Err(PerceptionError::Millimetres { median: f64::from(*median) });
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -206,13 +356,13 @@ mod tests {
     fn bad_clouds_are_typed_errors() {
         let config = PerceptionConfig::default();
         let empty = OrganizedCloud { width: 0, height: 0, points: Vec::new() };
-        assert_eq!(perceive(&empty, None, None, &config).unwrap_err(), PerceptionError::EmptyCloud);
+        assert_eq!(perceive(&empty, CloudFrame::CameraUnposed, None, &config).unwrap_err(), PerceptionError::EmptyCloud);
         let nan = OrganizedCloud { width: 4, height: 1, points: vec![[f32::NAN; 3]; 4] };
-        assert_eq!(perceive(&nan, Some(&Isometry3::identity()), None, &config).unwrap_err(), PerceptionError::NoValidPoints);
-        assert_eq!(perceive(&nan, None, None, &config).unwrap_err(), PerceptionError::NoValidPoints);
+        assert_eq!(perceive(&nan, CloudFrame::Base, None, &config).unwrap_err(), PerceptionError::NoValidPoints);
+        assert_eq!(perceive(&nan, CloudFrame::CameraUnposed, None, &config).unwrap_err(), PerceptionError::NoValidPoints);
         // A vertical wall only: no horizontal surface.
         let wall: Vec<[f32; 3]> = (0..2000).map(|i| [1.0, (i % 40) as f32 * 0.01, 0.5 + (i / 40) as f32 * 0.01]).collect();
         let wall = OrganizedCloud { width: 2000, height: 1, points: wall };
-        assert!(matches!(perceive(&wall, Some(&Isometry3::identity()), None, &config), Err(PerceptionError::NoSurface { .. })));
+        assert!(matches!(perceive(&wall, CloudFrame::Base, None, &config), Err(PerceptionError::NoSurface { .. })));
     }
 }

@@ -11,10 +11,11 @@ use super::{OrganizedCloud, PerceptionError};
 /// camera), origin on the plane below the camera, x across the board's
 /// front edge. The support plane is the largest one (RANSAC, 1 cm) facing
 /// up in the image: the camera is assumed to have little roll.
-pub(super) fn dominant_plane_frame(cloud: &OrganizedCloud) -> Result<Isometry3<f64>, PerceptionError> {
-    let valid: Vec<Vector3<f64>> = cloud.valid().step_by(7).map(|p| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))).collect();
+pub(super) fn dominant_plane_frame(cloud: &OrganizedCloud, max_range: f32) -> Result<Isometry3<f64>, PerceptionError> {
+    let valid: Vec<Vector3<f64>> =
+        cloud.valid().filter(|p| p[2] <= max_range).step_by(7).map(|p| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))).collect();
     if valid.len() < 3 {
-        return Err(if valid.is_empty() { PerceptionError::NoValidPoints } else { PerceptionError::NoSurface { points: valid.len() } });
+        return Err(if cloud.valid().next().is_none() { PerceptionError::NoValidPoints } else { PerceptionError::NoSurface { points: valid.len() } });
     }
     let mut rng = ChaCha8Rng::seed_from_u64(0x5eed);
     let sample: Vec<&Vector3<f64>> = (0..2000.min(valid.len())).map(|_| &valid[rng.random_range(0..valid.len())]).collect();
@@ -42,7 +43,11 @@ pub(super) fn dominant_plane_frame(cloud: &OrganizedCloud) -> Result<Isometry3<f
             best = Some((inliers, n, d));
         }
     }
-    let Some((_, mut n, mut d)) = best else { return Err(PerceptionError::NoSurface { points: valid.len() }) };
+    // A support plane holds a good part of the view; a few points that
+    // happen to lie on a plane are not one.
+    let Some((_, mut n, mut d)) = best.filter(|(inliers, _, _)| *inliers * 10 >= sample.len()) else {
+        return Err(PerceptionError::NoSurface { points: valid.len() });
+    };
     // The camera (origin) is above the plane: orient the normal towards it.
     if d < 0.0 {
         n = -n;
@@ -63,7 +68,10 @@ pub(super) fn dominant_plane_frame(cloud: &OrganizedCloud) -> Result<Isometry3<f
     let camera_in_plane = plane_in_camera.inverse();
     // Turn x to face the board's front edge: the direction in which the
     // most plane points sit at the near end (a straight edge across it).
-    let on_plane: Vec<(f64, f64)> = valid.iter().map(|p| camera_in_plane * Point3::from(*p)).filter(|p| p.z.abs() < 0.01).map(|p| (p.x, p.y)).collect();
+    // (A few thousand plane points place the edge as well as all of them.)
+    let stride = (valid.len() / 6000).max(1);
+    let on_plane: Vec<(f64, f64)> =
+        valid.iter().step_by(stride).map(|p| camera_in_plane * Point3::from(*p)).filter(|p| p.z.abs() < 0.01).map(|p| (p.x, p.y)).collect();
     let yaw = front_edge_yaw(&on_plane);
     Ok(Isometry3::rotation(Vector3::z() * -yaw) * camera_in_plane)
 }

@@ -3,10 +3,10 @@
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
-use super::{PerceptionConfig, Surface};
+use super::{PerceptionConfig, Surface, WorkPoint};
 
-pub(super) fn find_surfaces(points: &[[f32; 3]], config: &PerceptionConfig) -> Vec<Surface> {
-    let (zmin, zmax) = points.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), p| (a.min(p[2]), b.max(p[2])));
+pub(super) fn find_surfaces(points: &[WorkPoint], config: &PerceptionConfig) -> Vec<Surface> {
+    let (zmin, zmax) = points.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), p| (a.min(p.p[2]), b.max(p.p[2])));
     if zmax.partial_cmp(&zmin) != Some(std::cmp::Ordering::Greater) {
         return Vec::new();
     }
@@ -14,9 +14,9 @@ pub(super) fn find_surfaces(points: &[[f32; 3]], config: &PerceptionConfig) -> V
     let mut counts = vec![0u32; bins];
     let mut sums = vec![0f64; bins];
     for p in points {
-        let b = ((p[2] - zmin) / config.bin_m) as usize;
+        let b = ((p.p[2] - zmin) / config.bin_m) as usize;
         counts[b.min(bins - 1)] += 1;
-        sums[b.min(bins - 1)] += f64::from(p[2]);
+        sums[b.min(bins - 1)] += f64::from(p.p[2]);
     }
     let smooth = |i: usize| -> u32 { (i.saturating_sub(1)..=(i + 1).min(bins - 1)).map(|j| counts[j]).sum() };
     let mut peaks = Vec::new();
@@ -38,11 +38,11 @@ pub(super) fn find_surfaces(points: &[[f32; 3]], config: &PerceptionConfig) -> V
         // The band's outline on a 1 cm grid: per lateral column, the
         // nearest (front) cell.
         let (mut xmin, mut xmax, mut ymin, mut ymax, mut n) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY, 0usize);
-        for p in points.iter().filter(|p| (p[2] - z32).abs() <= config.band_m) {
-            xmin = xmin.min(p[0]);
-            xmax = xmax.max(p[0]);
-            ymin = ymin.min(p[1]);
-            ymax = ymax.max(p[1]);
+        for p in points.iter().filter(|p| (p.p[2] - z32).abs() <= config.band_m) {
+            xmin = xmin.min(p.p[0]);
+            xmax = xmax.max(p.p[0]);
+            ymin = ymin.min(p.p[1]);
+            ymax = ymax.max(p.p[1]);
             n += 1;
         }
         if n < config.min_surface_points || (xmax - xmin) * (ymax - ymin) < 0.01 {
@@ -50,9 +50,9 @@ pub(super) fn find_surfaces(points: &[[f32; 3]], config: &PerceptionConfig) -> V
         }
         let columns = ((ymax - ymin) / 0.01) as usize + 1;
         let mut front = vec![f32::INFINITY; columns];
-        for p in points.iter().filter(|p| (p[2] - z32).abs() <= config.band_m) {
-            let c = (((p[1] - ymin) / 0.01) as usize).min(columns - 1);
-            front[c] = front[c].min(p[0]);
+        for p in points.iter().filter(|p| (p.p[2] - z32).abs() <= config.band_m) {
+            let c = (((p.p[1] - ymin) / 0.01) as usize).min(columns - 1);
+            front[c] = front[c].min(p.p[0]);
         }
         // Object tops show their front faces just below the outline; a
         // board's front edge has only air under it.
@@ -62,9 +62,9 @@ pub(super) fn find_surfaces(points: &[[f32; 3]], config: &PerceptionConfig) -> V
             let floor = below.height_m as f32 + 0.003;
             let top = if z32 - floor > 0.05 { z32 - 0.035 } else { z32 - 0.012 };
             let mut faced = vec![false; columns];
-            for p in points.iter().filter(|p| p[2] >= floor.max(z32 - 0.08) && p[2] <= top && p[1] >= ymin && p[1] <= ymax) {
-                let c = (((p[1] - ymin) / 0.01) as usize).min(columns - 1);
-                if p[0] >= front[c] - 0.02 && p[0] <= front[c] + 0.005 {
+            for p in points.iter().filter(|p| p.p[2] >= floor.max(z32 - 0.08) && p.p[2] <= top && p.p[1] >= ymin && p.p[1] <= ymax) {
+                let c = (((p.p[1] - ymin) / 0.01) as usize).min(columns - 1);
+                if p.p[0] >= front[c] - 0.02 && p.p[0] <= front[c] + 0.005 {
                     faced[c] = true;
                 }
             }

@@ -6,6 +6,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
+use robot_agent::perception::CloudFrame;
 use robot_agent::AgentConfig;
 
 #[cfg(feature = "sim")]
@@ -99,9 +100,10 @@ async fn run() -> anyhow::Result<()> {
                 ),
                 None => None,
             };
-            let identity = nalgebra::Isometry3::identity();
+            let frame = if base_frame { CloudFrame::Base } else { CloudFrame::CameraUnposed };
             let started = std::time::Instant::now();
-            let result = robot_agent::perception::perceive(&cloud, base_frame.then_some(&identity), product.as_ref(), &Default::default())?;
+            let result =
+                robot_agent::perception::perceive(&cloud, frame, product.as_ref(), &Default::default()).with_context(|| format!("{}", file.display()))?;
             let ms = started.elapsed().as_secs_f64() * 1000.0;
             if json {
                 println!("{}", serde_json::to_string(&result)?);
