@@ -35,19 +35,12 @@ pub(super) fn find_surfaces(points: &[WorkPoint], config: &PerceptionConfig) -> 
     let mut surfaces: Vec<Surface> = Vec::new();
     for z in peaks {
         let z32 = z as f32;
-        // The band's outline on a 1 cm grid: per lateral column, the
-        // nearest (front) cell.
-        let (mut xmin, mut xmax, mut ymin, mut ymax, mut n) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY, 0usize);
-        for p in points.iter().filter(|p| (p.p[2] - z32).abs() <= config.band_m) {
-            xmin = xmin.min(p.p[0]);
-            xmax = xmax.max(p.p[0]);
-            ymin = ymin.min(p.p[1]);
-            ymax = ymax.max(p.p[1]);
-            n += 1;
-        }
+        let Some(((xmin, xmax, ymin, ymax, n), part)) = band_extent(points, z32, config.band_m) else { continue };
         if n < config.min_surface_points || (xmax - xmin) * (ymax - ymin) < 0.01 {
             continue;
         }
+        // The band's outline on a 1 cm grid: per lateral column, the
+        // nearest (front) cell.
         let columns = ((ymax - ymin) / 0.01) as usize + 1;
         let mut front = vec![f32::INFINITY; columns];
         for p in points.iter().filter(|p| (p.p[2] - z32).abs() <= config.band_m) {
@@ -74,6 +67,13 @@ pub(super) fn find_surfaces(points: &[WorkPoint], config: &PerceptionConfig) -> 
                 continue;
             }
         }
+        // The surface itself is the largest connected part of the band: a
+        // neighbouring bay's board at the same height, or a cart's side
+        // crossing the band, is not part of it.
+        let (xmin, xmax, ymin, ymax, n) = part;
+        if n < config.min_surface_points {
+            continue;
+        }
         let frame = Isometry3::from_parts(
             Translation3::new(f64::from(xmin), f64::from(ymax), z),
             UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -std::f64::consts::FRAC_PI_2),
@@ -81,4 +81,67 @@ pub(super) fn find_surfaces(points: &[WorkPoint], config: &PerceptionConfig) -> 
         surfaces.push(Surface { height_m: z, frame, width_m: f64::from(ymax - ymin), depth_m: f64::from(xmax - xmin), points: n });
     }
     surfaces
+}
+
+/// A bounding box (x min, x max, y min, y max) and its point count.
+type Extent = (f32, f32, f32, f32, usize);
+
+/// The extent of the band `z ± band`, and that of its largest 8-connected
+/// part on a 1 cm grid.
+fn band_extent(points: &[WorkPoint], z: f32, band: f32) -> Option<(Extent, Extent)> {
+    const CELL: f32 = 0.01;
+    let in_band = |p: &&WorkPoint| (p.p[2] - z).abs() <= band;
+    let (mut x0, mut x1, mut y0, mut y1, mut all) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY, 0usize);
+    for p in points.iter().filter(in_band) {
+        (x0, x1, y0, y1) = (x0.min(p.p[0]), x1.max(p.p[0]), y0.min(p.p[1]), y1.max(p.p[1]));
+        all += 1;
+    }
+    if x1 < x0 {
+        return None;
+    }
+    let (nx, ny) = (((x1 - x0) / CELL) as usize + 1, ((y1 - y0) / CELL) as usize + 1);
+    let cell_of = |p: &WorkPoint| (((p.p[0] - x0) / CELL) as usize).min(nx - 1) * ny + (((p.p[1] - y0) / CELL) as usize).min(ny - 1);
+    let mut count = vec![0u32; nx * ny];
+    for p in points.iter().filter(in_band) {
+        count[cell_of(p)] += 1;
+    }
+    let mut label = vec![u32::MAX; nx * ny];
+    let mut best: Option<(u32, usize)> = None;
+    let mut stack = Vec::new();
+    let mut next = 0u32;
+    for start in 0..count.len() {
+        if count[start] == 0 || label[start] != u32::MAX {
+            continue;
+        }
+        let mut total = 0usize;
+        label[start] = next;
+        stack.push(start);
+        while let Some(c) = stack.pop() {
+            total += count[c] as usize;
+            let (cx, cy) = ((c / ny) as i64, (c % ny) as i64);
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    let (x, y) = (cx + dx, cy + dy);
+                    if x < 0 || y < 0 || x >= nx as i64 || y >= ny as i64 {
+                        continue;
+                    }
+                    let n = x as usize * ny + y as usize;
+                    if count[n] > 0 && label[n] == u32::MAX {
+                        label[n] = next;
+                        stack.push(n);
+                    }
+                }
+            }
+        }
+        if best.is_none_or(|(_, t)| total > t) {
+            best = Some((next, total));
+        }
+        next += 1;
+    }
+    let (id, n) = best?;
+    let (mut a0, mut a1, mut b0, mut b1) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
+    for p in points.iter().filter(in_band).filter(|p| label[cell_of(p)] == id) {
+        (a0, a1, b0, b1) = (a0.min(p.p[0]), a1.max(p.p[0]), b0.min(p.p[1]), b1.max(p.p[1]));
+    }
+    Some(((x0, x1, y0, y1, all), (a0, a1, b0, b1, n)))
 }

@@ -3,14 +3,16 @@
 //! with the sensor's range, a depth noise model and missing returns at
 //! grazing angles.
 //!
-//! Noise: axial σ(z) = 1.2 mm + 1.9 mm · (z − 0.4 m)² (z in metres), the
-//! structured-light model of Nguyen, Izadi and Lovell (2012) for Kinect-class
-//! sensors, plus 0.3 % random dropouts. A return is missing when the ray
-//! meets the surface at more than 80° from its normal.
+//! What the sensor makes of the true depth is [`DepthNoise`] (`sensor`):
+//! the clean model (axial σ(z) = 1.2 mm + 1.9 mm · (z − 0.4 m)², the model
+//! of Nguyen, Izadi and Lovell (2012) for Kinect-class sensors, and 0.3 %
+//! random dropouts) or the structured-light one (shadows, flying pixels,
+//! edge dropouts, disparity quantization). A return is missing when the
+//! ray meets the surface at more than 80° from its normal.
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use parry3d::query::Ray;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::scene::Scene;
@@ -19,29 +21,7 @@ use crate::fetch::{HeadPose, Intrinsics, DEPTH_RANGE_M};
 use crate::perception::cloud::OrganizedCloud;
 use crate::solids::Solid;
 
-/// Sensor behaviour beyond the geometry.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DepthNoise {
-    /// σ = a + b · (z − 0.4)².
-    pub sigma_a_m: f64,
-    pub sigma_b: f64,
-    pub dropout: f64,
-    /// Largest angle between ray and surface normal that still returns.
-    pub max_incidence_rad: f64,
-}
-
-impl Default for DepthNoise {
-    fn default() -> Self {
-        DepthNoise { sigma_a_m: 0.0012, sigma_b: 0.0019, dropout: 0.003, max_incidence_rad: 80f64.to_radians() }
-    }
-}
-
-impl DepthNoise {
-    /// A perfect sensor (for geometry tests).
-    pub fn none() -> Self {
-        DepthNoise { sigma_a_m: 0.0, sigma_b: 0.0, dropout: 0.0, max_incidence_rad: std::f64::consts::FRAC_PI_2 }
-    }
-}
+pub use super::sensor::{DepthNoise, StructuredLight};
 
 /// The head camera at a head pose, rendering by ray casting.
 #[derive(Debug, Clone, Copy)]
@@ -76,7 +56,8 @@ impl RayCastCamera {
         let origin = Point3::from(pose32.translation.vector);
         let (near, far) = (DEPTH_RANGE_M.0 as f32, DEPTH_RANGE_M.1 as f32);
         let cos_max = self.noise.max_incidence_rad.cos() as f32;
-        let mut points = vec![[f32::NAN; 3]; k.width * k.height];
+        // The true depth image, then what the sensor makes of it.
+        let mut depth = vec![f32::NAN; k.width * k.height];
         for v in 0..k.height {
             for u in 0..k.width {
                 let local = k.ray(u, v);
@@ -99,13 +80,18 @@ impl RayCastCamera {
                 let Some((t, normal)) = best else { continue };
                 // Depth along the optical axis, as the sensor measures it.
                 let z = t * local.z as f32;
-                if z < near || z > far || (-dir.dot(&normal)) < cos_max || rng.random::<f64>() < self.noise.dropout {
-                    continue;
+                if (near..=far).contains(&z) && (-dir.dot(&normal)) >= cos_max {
+                    depth[v * k.width + u] = z;
                 }
-                let sigma = self.noise.sigma_a_m + self.noise.sigma_b * (f64::from(z) - 0.4).powi(2);
-                let noisy = if sigma > 0.0 { z + (gaussian(&mut rng) * sigma) as f32 } else { z };
-                let scale = noisy / local.z as f32;
-                points[v * k.width + u] = [local.x as f32 * scale, local.y as f32 * scale, noisy];
+            }
+        }
+        self.noise.apply(&mut depth, k.width, k.fx, &mut rng);
+        let mut points = vec![[f32::NAN; 3]; k.width * k.height];
+        for (i, z) in depth.iter().enumerate() {
+            if z.is_finite() && (near..=far).contains(z) {
+                let local = k.ray(i % k.width, i / k.width);
+                let scale = z / local.z as f32;
+                points[i] = [local.x as f32 * scale, local.y as f32 * scale, *z];
             }
         }
         Frame { cloud: OrganizedCloud { width: k.width, height: k.height, points }, camera_in_base: pose }
@@ -158,13 +144,6 @@ fn cylinder_hit(half_height: f32, radius: f32, pose: &Isometry3<f32>, ray: &Ray,
         }
     }
     best.map(|(t, n)| (t, pose.rotation * n))
-}
-
-/// A standard normal draw (Box–Muller).
-fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
-    let u1: f64 = rng.random::<f64>().max(1e-12);
-    let u2: f64 = rng.random();
-    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
 }
 
 /// The pixel rectangle (u0, v0, u1, v1) that a solid's bounding box

@@ -6,7 +6,10 @@
 //! - [`world`]: [`SimWorld`], the shelves of the simulated stores, shared
 //!   by the robots of a process.
 //! - [`scene`]: one shelf location's unit, boards and products as solids.
-//! - [`camera`]: the head depth camera, by ray casting, with a noise model.
+//! - [`camera`]: the head depth camera, by ray casting.
+//! - [`clutter`]: the floor, neighbouring bays, a cart and a foreign item.
+//! - [`sensor`]: what the depth sensor does to the true depth (clean or
+//!   structured light).
 //! - [`body`]: [`SimulatedFetch`], every device trait over the scene.
 //! - [`push`]: how released items are pushed and separated.
 //! - [`shortcut`]: [`ShortcutRobot`], an executor that puts items straight at
@@ -18,8 +21,10 @@
 
 pub mod body;
 pub mod camera;
+pub mod clutter;
 pub mod push;
 pub mod scene;
+pub mod sensor;
 pub mod shared_world;
 pub mod shortcut;
 pub mod world;

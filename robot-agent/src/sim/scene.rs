@@ -67,11 +67,22 @@ pub struct SceneObject {
     pub stack: u8,
 }
 
+/// Something fixed in the scene that is not the shelf unit or a product:
+/// the floor, the neighbouring bays, a cart, a foreign item on the board
+/// (see `clutter`). A box, posed in `base_link`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fixture {
+    pub name: &'static str,
+    pub pose: Isometry3<f64>,
+    pub half_extents: [f64; 3],
+}
+
 /// The simulated shelf unit, its contents and the pick station.
 #[derive(Debug, Clone)]
 pub struct Scene {
     pub unit: ShelfUnit,
     pub objects: Vec<SceneObject>,
+    pub fixtures: Vec<Fixture>,
     /// Where new items wait, in `base_link` (a table beside the robot).
     pub pick_station: Isometry3<f64>,
 }
@@ -79,7 +90,7 @@ pub struct Scene {
 impl Scene {
     pub fn new(unit: ShelfUnit) -> Self {
         let pick_station = Isometry3::translation(0.1, 0.55, 0.72);
-        Scene { unit, objects: Vec::new(), pick_station }
+        Scene { unit, objects: Vec::new(), fixtures: Vec::new(), pick_station }
     }
 
     /// Places `product` on `board` at (x, y, θ) of its shelf frame, on top
@@ -108,7 +119,8 @@ impl Scene {
         self.objects.iter().enumerate().filter(|(_, o)| o.product.shape == protocol::Shape::SoftPack).map(|(i, _)| i).collect()
     }
 
-    /// Every solid: boards (and lips) first, then the objects.
+    /// Every solid: boards (and lips) first, then the fixtures, then the
+    /// objects.
     pub fn solids(&self) -> Vec<Solid> {
         let u = &self.unit;
         let mut solids = Vec::with_capacity(u.board_tops_m.len() * 2 + self.objects.len());
@@ -129,6 +141,10 @@ impl Scene {
                     object: None,
                 });
             }
+        }
+        for f in &self.fixtures {
+            let half = f.half_extents.map(|v| v as f32);
+            solids.push(Solid { shape: SharedShape::cuboid(half[0], half[1], half[2]), pose: to_f32(&f.pose), object: None });
         }
         for (i, o) in self.objects.iter().enumerate() {
             let (shape, local) = product_shape(&o.product);

@@ -47,6 +47,10 @@ pub enum EvalCmd {
         /// Write the cloud in base_link instead of the camera frame.
         #[arg(long)]
         base_frame: bool,
+        /// The simulated sensor: clean, or realistic (structured light, in
+        /// a cluttered store).
+        #[arg(long, default_value = "realistic")]
+        sensor: robot_agent::sim::sensor::SensorModel,
     },
     /// The perception pipeline over simulated frames of all Table II tasks.
     BenchPerception {
@@ -109,13 +113,13 @@ pub fn run(command: EvalCmd) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        EvalCmd::SimScene { task, partial, seed, out, encoding, base_frame } => {
+        EvalCmd::SimScene { task, partial, seed, out, encoding, base_frame, sensor } => {
             let tasks = tasks::table_ii();
             let task = tasks.iter().find(|t| t.id == task).with_context(|| format!("--task {task}: Table II has tasks 1 to {}", tasks.len()))?;
             let total = task.items(&tasks::task_shelf());
             let count = partial.unwrap_or(total);
             anyhow::ensure!(count <= total, "--partial {count}: task {} has {total} items", task.id);
-            let (_, frame) = perception_bench::task_frame(task, count, seed);
+            let (_, frame) = perception_bench::task_frame_with(task, count, seed, sensor);
             let cloud = if base_frame { frame.cloud.transformed(&frame.camera_in_base) } else { frame.cloud };
             robot_agent::perception::pcd::write(&out, &cloud, encoding)?;
             eprintln!(
