@@ -17,6 +17,7 @@ use robot_agent::motion::execute::{execution_ik, resolve, stance_for_slot, Place
 use robot_agent::motion::kinematics::{torso_in_base, READY_JOINTS};
 use robot_agent::motion::trajectory::time_parameterize;
 use robot_agent::sim::scene::execution_scene;
+use robot_agent::sim::sensor::SensorModel;
 
 fn task(id: u8) -> BenchmarkTask {
     table_ii().into_iter().find(|t| t.id == id).unwrap()
@@ -26,7 +27,7 @@ fn task(id: u8) -> BenchmarkTask {
 /// end: four cans, 2 cm apart in depth.
 #[test]
 fn table_ii_task_1_runs_end_to_end() {
-    let TaskRun { objects, max_error_m: error, seconds_simulated: seconds, .. } = run_task(&task(1), 3).expect("task 1 succeeds");
+    let TaskRun { objects, max_error_m: error, seconds_simulated: seconds, .. } = run_task(&task(1), 3, SensorModel::Realistic).expect("task 1 succeeds");
     assert_eq!(objects, 4);
     assert!(error < 0.01 && seconds > 0.0, "{error} m, {seconds} s");
 }
@@ -35,7 +36,7 @@ fn table_ii_task_1_runs_end_to_end() {
 /// neighbour (found by perception), so pushes work in the simulator.
 #[test]
 fn touching_cans_are_pushed_into_place() {
-    let TaskRun { objects, max_error_m: error, .. } = run_task(&task(3), 5).expect("task 3 succeeds");
+    let TaskRun { objects, max_error_m: error, .. } = run_task(&task(3), 5, SensorModel::Realistic).expect("task 3 succeeds");
     assert_eq!(objects, 4);
     assert!(error < 0.01, "{error} m");
 }
@@ -44,7 +45,7 @@ fn touching_cans_are_pushed_into_place() {
 /// top seam, so the fingers fit between them.
 #[test]
 fn interleaved_bags_are_placed_by_their_seam() {
-    let TaskRun { objects, max_error_m: error, .. } = run_task(&task(8), 2).expect("task 8 succeeds");
+    let TaskRun { objects, max_error_m: error, .. } = run_task(&task(8), 2, SensorModel::Realistic).expect("task 8 succeeds");
     assert_eq!(objects, 6);
     assert!(error < 0.01, "{error} m");
 }
@@ -53,7 +54,7 @@ fn interleaved_bags_are_placed_by_their_seam() {
 /// stay closed, and the next transit is planned with them closed.
 #[test]
 fn off_grid_cans_are_pushed_into_the_hollows() {
-    let TaskRun { objects, max_error_m: error, .. } = run_task(&task(6), 4).expect("task 6 succeeds");
+    let TaskRun { objects, max_error_m: error, .. } = run_task(&task(6), 4, SensorModel::Realistic).expect("task 6 succeeds");
     assert_eq!(objects, 9);
     assert!(error < 0.01, "{error} m");
 }

@@ -25,7 +25,9 @@ use crate::motion::actions::standard_actions;
 use crate::motion::demonstration::{assign, landmark_sites, record, DemonstrationError, Shown};
 use crate::motion::execute::{execution_ik, resolve, seen_at, slot_at, stance_for_slot, PlaceContext, Seen};
 use crate::motion::ik::IkSolver;
+use crate::sim::clutter::add_clutter;
 use crate::sim::scene::{execution_scene, Scene};
+use crate::sim::sensor::SensorModel;
 use crate::sim::SimulatedFetch;
 
 #[derive(Debug, Clone, Serialize)]
@@ -47,6 +49,7 @@ pub struct TaskReport {
 
 #[derive(Debug, Clone, Serialize)]
 pub struct TasksBenchReport {
+    pub sensor: SensorModel,
     pub tasks: Vec<TaskReport>,
 }
 
@@ -66,7 +69,24 @@ pub fn bench_site() -> Site {
 /// A simulated Fetch at the bench site in front of `scene`, its camera's
 /// next frame drawn from `frame_seed`, running the robot's executor.
 pub fn bench_executor(scene: Scene, product: &Product, frame_seed: u64, config: FetchConfig) -> FetchExecutor<SimulatedFetch> {
+    bench_executor_with(scene, product, frame_seed, config, SensorModel::Clean, &[])
+}
+
+/// The same, seen by `sensor` (and, for the realistic one, in a cluttered
+/// store; `slots` keep the foreign item clear of the goal).
+pub fn bench_executor_with(
+    mut scene: Scene,
+    product: &Product,
+    frame_seed: u64,
+    config: FetchConfig,
+    sensor: SensorModel,
+    slots: &[Slot],
+) -> FetchExecutor<SimulatedFetch> {
+    if sensor.cluttered() {
+        add_clutter(&mut scene, product, slots);
+    }
     let mut body = SimulatedFetch::at(scene, bench_site(), product.clone());
+    body.noise = sensor.noise();
     body.next_frame_seed = frame_seed;
     FetchExecutor::new(body, config)
 }
@@ -233,7 +253,7 @@ fn bench_program(task: &BenchmarkTask, goal: Arrangement, actions: Vec<Action>) 
 }
 
 /// One run: teach, demonstrate the actions, execute to completion, check.
-pub fn run_task(task: &BenchmarkTask, seed: u64) -> Result<TaskRun, String> {
+pub fn run_task(task: &BenchmarkTask, seed: u64, sensor: SensorModel) -> Result<TaskRun, String> {
     let (goal, shelf) = teach(task)?;
     let slots = goal.slots(&task.product, &shelf).map_err(|e| e.to_string())?;
     let truth = task.goal.slots(&task.product, &shelf).map_err(|e| e.to_string())?;
@@ -243,7 +263,7 @@ pub fn run_task(task: &BenchmarkTask, seed: u64) -> Result<TaskRun, String> {
     let program = bench_program(task, goal, demonstrated_actions(task, &goal, &slots, seed)?);
     let frames_from = seed.wrapping_mul(31);
     let config = FetchConfig { ik_seed: seed, choice_seed: seed ^ 0xac7, ..FetchConfig::default() };
-    let mut robot = bench_executor(execution_scene(&task_shelf()), &task.product, frames_from, config);
+    let mut robot = bench_executor_with(execution_scene(&task_shelf()), &task.product, frames_from, config, sensor, &truth);
     let site = bench_site();
     let mut actions_used = BTreeMap::new();
     for _ in 0..(slots.len() + 3) {
@@ -284,7 +304,7 @@ fn check_final(seen: &[Seen], slots: &[Slot], product: &Product, scene: &Scene) 
     Ok(worst)
 }
 
-pub fn run(runs: usize, seed: u64, only: Option<u8>) -> TasksBenchReport {
+pub fn run(runs: usize, seed: u64, only: Option<u8>, sensor: SensorModel) -> TasksBenchReport {
     let mut tasks = Vec::new();
     for task in table_ii().into_iter().filter(|t| only.is_none_or(|id| id == t.id)) {
         let mut report = TaskReport {
@@ -300,7 +320,7 @@ pub fn run(runs: usize, seed: u64, only: Option<u8>) -> TasksBenchReport {
         };
         let mut seconds = 0.0;
         for r in 0..runs {
-            match run_task(&task, seed.wrapping_add(r as u64 * 7919 + u64::from(task.id))) {
+            match run_task(&task, seed.wrapping_add(r as u64 * 7919 + u64::from(task.id)), sensor) {
                 Ok(done) => {
                     report.successes += 1;
                     report.objects = done.objects;
@@ -321,5 +341,5 @@ pub fn run(runs: usize, seed: u64, only: Option<u8>) -> TasksBenchReport {
         report.mean_seconds_simulated = if report.successes > 0 { seconds / report.successes as f64 } else { 0.0 };
         tasks.push(report);
     }
-    TasksBenchReport { tasks }
+    TasksBenchReport { sensor, tasks }
 }

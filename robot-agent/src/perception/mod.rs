@@ -175,7 +175,10 @@ pub struct Background {
     pub beyond_range: usize,
     /// Outside the workspace or every surface's extent, or below a surface.
     pub outside_surfaces: usize,
-    /// In segments too small to be objects (noise, flying pixels).
+    /// Between a foreground and a background neighbour: a structured-light
+    /// sensor's mixed pixels at depth edges, floating in the air.
+    pub flying_pixels: usize,
+    /// In segments too small to be objects (noise).
     pub noise: usize,
 }
 
@@ -246,6 +249,10 @@ pub fn perceive(cloud: &OrganizedCloud, frame: CloudFrame<'_>, product: Option<&
         }
         if p[2] > max_range {
             background.beyond_range += 1;
+            continue;
+        }
+        if in_camera && view_edge.flying(cloud, i) {
+            background.flying_pixels += 1;
             continue;
         }
         let q = t * Point3::new(p[0], p[1], p[2]);
@@ -320,6 +327,23 @@ impl ViewEdge {
             }
         }
         ViewEdge { width, rows, columns }
+    }
+
+    /// Pixel `i` lies in depth between its two neighbours along a row or a
+    /// column, far from both: a mixed (flying) pixel. A surface seen at a
+    /// grazing angle changes depth by under 2 cm a pixel and stays.
+    fn flying(&self, cloud: &OrganizedCloud, i: usize) -> bool {
+        if self.width == 0 {
+            return false;
+        }
+        let z = cloud.points[i][2];
+        let jump = 0.02 + 0.005 * z * z;
+        let (u, v) = (i % self.width, i / self.width);
+        let between = |a: usize, b: usize| {
+            let (za, zb) = (cloud.points[a][2], cloud.points[b][2]);
+            za.is_finite() && zb.is_finite() && (z - za).abs() > jump && (z - zb).abs() > jump && (z - za).signum() != (z - zb).signum()
+        };
+        (u > 0 && u + 1 < self.width && between(i - 1, i + 1)) || (v > 0 && v + 1 < self.rows.len() && between(i - self.width, i + self.width))
     }
 
     /// Pixel `i` is within 2 pixels of the edge of the view.

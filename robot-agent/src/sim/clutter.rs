@@ -15,7 +15,7 @@ pub const FOREIGN_ITEM_M: [f64; 3] = [0.10, 0.08, 0.06];
 
 /// Adds the clutter to `scene`. `slots` (the goal's, on board 0) keep the
 /// foreign item clear of the arrangement and of the arm working on it: it
-/// stands at the back of the board, 20 cm right of the rightmost slot, or
+/// stands at the back of the board, 12 cm right of the rightmost slot, or
 /// nowhere when the board has no room there.
 pub fn add_clutter(scene: &mut Scene, product: &Product, slots: &[Slot]) {
     let unit = scene.unit.clone();
@@ -44,7 +44,7 @@ pub fn add_clutter(scene: &mut Scene, product: &Product, slots: &[Slot]) {
     scene.fixtures.push(boxed("carton", carton, [0.2, 0.15, 0.2]));
     // The foreign item on the board.
     let right = slots.iter().map(|s| s.x + product.width_m.max(product.depth_m) / 2.0).fold(0.0, f64::max);
-    let x = right + 0.2 + FOREIGN_ITEM_M[0] / 2.0;
+    let x = right + 0.12 + FOREIGN_ITEM_M[0] / 2.0;
     if x + FOREIGN_ITEM_M[0] / 2.0 <= unit.width_m - 0.02 {
         let centre = unit.shelf_frame(0) * Point3::new(x, unit.depth_m - 0.02 - FOREIGN_ITEM_M[1] / 2.0, FOREIGN_ITEM_M[2] / 2.0);
         scene.fixtures.push(boxed("foreign item", centre, FOREIGN_ITEM_M.map(|v| v / 2.0)));

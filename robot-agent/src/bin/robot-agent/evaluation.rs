@@ -72,6 +72,10 @@ pub enum EvalCmd {
         /// Only this task (1–8).
         #[arg(long)]
         task: Option<u8>,
+        /// The simulated head camera: realistic (structured light, in a
+        /// cluttered store) or clean.
+        #[arg(long, default_value = "realistic")]
+        sensor: robot_agent::sim::sensor::SensorModel,
         #[arg(long)]
         json: bool,
     },
@@ -143,10 +147,10 @@ pub fn run(command: EvalCmd) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        EvalCmd::BenchTasks { runs, seed, task, json } => {
+        EvalCmd::BenchTasks { runs, seed, task, sensor, json } => {
             anyhow::ensure!((1..=10_000).contains(&runs), "--runs must be between 1 and 10,000");
             anyhow::ensure!(task.is_none_or(|t| (1..=8).contains(&t)), "--task must be between 1 and 8");
-            let report = tasks_bench::run(runs, seed, task);
+            let report = tasks_bench::run(runs, seed, task, sensor);
             if json {
                 println!("{}", serde_json::to_string(&report)?);
             } else {
