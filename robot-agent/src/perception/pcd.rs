@@ -16,6 +16,109 @@ pub enum PcdError {
     Format { path: String, message: String },
     #[error("{path}: no x, y and z fields (fields: {fields})")]
     NoXyz { path: String, fields: String },
+    /// The header claims what the file cannot hold: refused before
+    /// anything of that size is allocated.
+    #[error("{path}: {message}")]
+    Header { path: String, message: String },
+}
+
+/// The most points a file may declare: 64 full-resolution frames' worth.
+pub const MAX_POINTS: u64 = 64 * 640 * 480;
+
+/// LZF encodes at most 264 bytes in a 3-byte back reference: no block
+/// decompresses to more than 88 times its size (rounded up, with room for
+/// a short tail).
+const LZF_MAX_RATIO: u64 = 90;
+
+/// What the header says, checked against the file's size.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct Header {
+    points: u64,
+}
+
+/// Reads and checks the header of `path` before the reader sees it: width ×
+/// height must equal the points, the points stay under [`MAX_POINTS`], and
+/// the data section must be able to hold them.
+fn check_header(path: &Path) -> Result<Header, String> {
+    use std::io::{BufRead, Read, Seek};
+    let file = std::fs::File::open(path).map_err(|e| e.to_string())?;
+    let file_len = file.metadata().map_err(|e| e.to_string())?.len();
+    let mut reader = std::io::BufReader::new(file);
+    let (mut width, mut height, mut points, mut data) = (None, None, None, None);
+    let (mut sizes, mut counts): (Vec<u64>, Vec<u64>) = (Vec::new(), Vec::new());
+    let mut header_len = 0u64;
+    let mut line = Vec::new();
+    for _ in 0..64 {
+        line.clear();
+        let n = reader.by_ref().take(4096).read_until(b'\n', &mut line).map_err(|e| e.to_string())?;
+        if n == 0 {
+            break;
+        }
+        header_len += n as u64;
+        let text = String::from_utf8_lossy(&line);
+        let mut words = text.split_whitespace();
+        let key = words.next().unwrap_or("");
+        let values: Vec<&str> = words.collect();
+        let number = |what: &str| -> Result<u64, String> {
+            values.first().and_then(|v| v.parse::<u64>().ok()).ok_or_else(|| format!("{what} is not a whole number: {:?}", text.trim()))
+        };
+        match key {
+            "WIDTH" => width = Some(number("WIDTH")?),
+            "HEIGHT" => height = Some(number("HEIGHT")?),
+            "POINTS" => points = Some(number("POINTS")?),
+            "SIZE" => sizes = values.iter().map(|v| v.parse().unwrap_or(0)).collect(),
+            "COUNT" => counts = values.iter().map(|v| v.parse().unwrap_or(0)).collect(),
+            "DATA" => {
+                data = values.first().map(|v| v.to_string());
+                break;
+            }
+            _ => {}
+        }
+    }
+    let data = data.ok_or("no DATA line in the header's first 64 lines: not a PCD file")?;
+    let (width, height) = (width.ok_or("the header has no WIDTH")?, height.ok_or("the header has no HEIGHT")?);
+    let cells = width.checked_mul(height).ok_or_else(|| format!("WIDTH {width} × HEIGHT {height} overflows"))?;
+    let points = points.unwrap_or(cells);
+    if cells != points {
+        return Err(format!("WIDTH {width} × HEIGHT {height} = {cells}, but POINTS says {points}"));
+    }
+    if points > MAX_POINTS {
+        return Err(format!("the header declares {points} points, more than the {MAX_POINTS} a file may hold"));
+    }
+    if counts.is_empty() {
+        counts = vec![1; sizes.len()];
+    }
+    let record_bytes: u64 = sizes.iter().zip(counts.iter().chain(std::iter::repeat(&1))).map(|(s, c)| s.saturating_mul(*c)).sum();
+    if record_bytes == 0 || record_bytes > 1024 {
+        return Err(format!("a point of {record_bytes} bytes (SIZE × COUNT): not a point cloud this reader takes"));
+    }
+    let data_len = file_len.saturating_sub(header_len);
+    let promised = points * record_bytes;
+    match data.as_str() {
+        "binary" if promised > data_len => Err(format!("the header promises {points} points ({promised} bytes), the file holds {data_len} bytes of data")),
+        "binary_compressed" => {
+            let mut sizes = [0u8; 8];
+            reader.seek(std::io::SeekFrom::Start(header_len)).map_err(|e| e.to_string())?;
+            reader.read_exact(&mut sizes).map_err(|_| format!("the compressed data ends inside its size fields ({data_len} bytes of data)"))?;
+            let compressed = u64::from(u32::from_le_bytes([sizes[0], sizes[1], sizes[2], sizes[3]]));
+            let uncompressed = u64::from(u32::from_le_bytes([sizes[4], sizes[5], sizes[6], sizes[7]]));
+            if compressed > data_len - 8 {
+                Err(format!("a compressed block of {compressed} bytes, but the file holds {} bytes after the header", data_len - 8))
+            } else if uncompressed != promised {
+                Err(format!("the header promises {points} points ({promised} bytes), the compressed block holds {uncompressed}"))
+            } else if uncompressed > compressed.saturating_mul(LZF_MAX_RATIO) + 64 {
+                Err(format!("{compressed} compressed bytes cannot hold {uncompressed} (LZF expands at most {LZF_MAX_RATIO}×)"))
+            } else {
+                Ok(Header { points })
+            }
+        }
+        // Every ASCII value takes a character and a separator.
+        "ascii" if points.saturating_mul(2 * sizes.len().max(1) as u64) > data_len => {
+            Err(format!("the header promises {points} points, the file holds {data_len} bytes of text"))
+        }
+        "binary" | "ascii" => Ok(Header { points }),
+        other => Err(format!("DATA {other:?}: one of ascii, binary, binary_compressed")),
+    }
 }
 
 /// The three encodings PCL writes.
@@ -51,6 +154,7 @@ fn value(field: &Field) -> Option<f32> {
 /// unorganized file becomes one row).
 pub fn read(path: &Path) -> Result<OrganizedCloud, PcdError> {
     let name = path.display().to_string();
+    let header = check_header(path).map_err(|message| PcdError::Header { path: name.clone(), message })?;
     let format = |e: pcd_rs::Error| PcdError::Format { path: name.clone(), message: e.to_string() };
     let reader = DynReader::open(path).map_err(format)?;
     let meta = reader.meta().clone();
@@ -59,7 +163,8 @@ pub fn read(path: &Path) -> Result<OrganizedCloud, PcdError> {
         let fields = meta.field_defs.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(" ");
         return Err(PcdError::NoXyz { path: name, fields });
     };
-    let mut points = Vec::with_capacity(meta.num_points as usize);
+    // The header was checked against the file's size: this is bounded.
+    let mut points = Vec::with_capacity(header.points.min(meta.num_points) as usize);
     for record in reader {
         let DynRecord(fields) = record.map_err(format)?;
         let get = |i: usize| fields.get(i).and_then(value).unwrap_or(f32::NAN);

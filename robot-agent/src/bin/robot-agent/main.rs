@@ -105,18 +105,50 @@ async fn run() -> anyhow::Result<()> {
             let result =
                 robot_agent::perception::perceive(&cloud, frame, product.as_ref(), &Default::default()).with_context(|| format!("{}", file.display()))?;
             let ms = started.elapsed().as_secs_f64() * 1000.0;
+            let mut out = String::new();
             if json {
-                println!("{}", serde_json::to_string(&result)?);
+                out = serde_json::to_string(&result)?;
             } else {
-                println!("{} points, {} in the workspace, {:.1} ms", cloud.points.len(), result.points_in_workspace, ms);
+                use std::fmt::Write;
+                let background = result.background;
+                writeln!(out, "{} points, {} in the workspace, {:.1} ms", cloud.points.len(), result.points_in_workspace, ms)?;
+                writeln!(
+                    out,
+                    "background: {} beyond {:.1} m, {} off the surfaces, {} flying pixels, {} noise",
+                    background.beyond_range,
+                    robot_agent::perception::PerceptionConfig::default().max_range_m,
+                    background.outside_surfaces,
+                    background.flying_pixels,
+                    background.noise
+                )?;
                 for (i, s) in result.surfaces.iter().enumerate() {
-                    println!("surface {i}: height {:.3} m, {:.2} × {:.2} m in view, {} points", s.height_m, s.width_m, s.depth_m, s.points);
+                    writeln!(out, "surface {i}: height {:.3} m, {:.2} × {:.2} m in view, {} points", s.height_m, s.width_m, s.depth_m, s.points)?;
                 }
                 for o in &result.objects {
-                    println!("object on surface {}: x {:.3} y {:.3} m, stack {}", o.surface, o.x, o.y, o.stack);
+                    let kind = match o.kind {
+                        robot_agent::perception::ObjectKind::Product => "product",
+                        robot_agent::perception::ObjectKind::Unknown => "unknown",
+                    };
+                    write!(
+                        out,
+                        "{kind} on surface {}: x {:.3} y {:.3} m, yaw {:.0}°, {:.3} × {:.3} × {:.3} m, stack {}, {} points",
+                        o.surface,
+                        o.x,
+                        o.y,
+                        o.theta.to_degrees(),
+                        o.footprint[0],
+                        o.footprint[1],
+                        o.height_m,
+                        o.stack,
+                        o.points
+                    )?;
+                    if let Some(c) = o.camera_xyz {
+                        write!(out, ", camera ({:.3}, {:.3}, {:.3})", c[0], c[1], c[2])?;
+                    }
+                    writeln!(out, "{}", if o.truncated { ", truncated" } else { "" })?;
                 }
             }
-            Ok(())
+            print_out(&out)
         }
         #[cfg(feature = "sim")]
         Cmd::Evaluation(command) => evaluation::run(command),
@@ -178,4 +210,16 @@ fn agent_config(credentials: Option<std::path::PathBuf>, robot: Option<String>, 
         config.connect = connect;
     }
     Ok(config)
+}
+
+/// Prints `text` (and a newline when it has none); a closed pipe (`| head`)
+/// ends the output quietly instead of a panic.
+fn print_out(text: &str) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut stdout = std::io::stdout().lock();
+    let result = stdout.write_all(text.as_bytes()).and_then(|()| if text.ends_with('\n') { Ok(()) } else { stdout.write_all(b"\n") });
+    match result.and_then(|()| stdout.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => Ok(other?),
+    }
 }
