@@ -285,9 +285,13 @@ pub fn run_task(task: &BenchmarkTask, seed: u64, sensor: SensorModel) -> Result<
 /// more than 1 cm off (with the simulator's own error beside it).
 fn check_final(seen: &[Seen], slots: &[Slot], product: &Product, scene: &Scene) -> Result<f64, String> {
     let mut worst: f64 = 0.0;
+    let mut worst_offset = (0.0, 0.0);
     for s in slots {
         let Some(o) = seen_at(seen, s, product) else { return Err(format!("slot (row {}, column {}, stack {}) empty at the end", s.row, s.column, s.stack)) };
-        worst = worst.max((o.x - s.x).hypot(o.y - s.y));
+        if (o.x - s.x).hypot(o.y - s.y) > worst {
+            worst = (o.x - s.x).hypot(o.y - s.y);
+            worst_offset = (o.x - s.x, o.y - s.y);
+        }
     }
     if seen.len() != slots.len() {
         return Err(format!("{} objects on the board for {} slots", seen.len(), slots.len()));
@@ -299,7 +303,13 @@ fn check_final(seen: &[Seen], slots: &[Slot], product: &Product, scene: &Scene) 
             .iter()
             .map(|s| scene.objects.iter().filter(|o| o.stack == s.stack).map(|o| (o.x - s.x).hypot(o.y - s.y)).fold(f64::INFINITY, f64::min))
             .fold(0.0, f64::max);
-        return Err(format!("an item {:.1} mm off its slot as perceived ({:.1} mm in the simulator)", worst * 1000.0, truth * 1000.0));
+        return Err(format!(
+            "an item {:.1} mm off its slot as perceived ({:+.1} mm along the board, {:+.1} mm in; {:.1} mm in the simulator)",
+            worst * 1000.0,
+            worst_offset.0 * 1000.0,
+            worst_offset.1 * 1000.0,
+            truth * 1000.0
+        ));
     }
     Ok(worst)
 }
@@ -334,6 +344,7 @@ pub fn run(runs: usize, seed: u64, only: Option<u8>, sensor: SensorModel) -> Tas
                     if reason.starts_with("collisions") || reason.contains("the arm hit something") {
                         report.collisions += 1;
                     }
+                    eprintln!("task {} run {r}: {reason}", task.id);
                     report.first_failure.get_or_insert(reason);
                 }
             }

@@ -329,21 +329,34 @@ impl ViewEdge {
         ViewEdge { width, rows, columns }
     }
 
-    /// Pixel `i` lies in depth between its two neighbours along a row or a
-    /// column, far from both: a mixed (flying) pixel. A surface seen at a
-    /// grazing angle changes depth by under 2 cm a pixel and stays.
+    /// Pixel `i` is a veil point: it lies behind a nearer neighbour almost
+    /// along the ray (within 10°), as the mixed (flying) pixels across a
+    /// depth edge do, which float in the air behind an object's outline.
+    /// The farther point of such a pair goes (the nearer one is the
+    /// object's outline); no surface the sensor returns is seen that
+    /// obliquely. The filter of ROS's `laser_filters` (ScanShadowsFilter),
+    /// on the image's rows and columns.
     fn flying(&self, cloud: &OrganizedCloud, i: usize) -> bool {
         if self.width == 0 {
             return false;
         }
-        let z = cloud.points[i][2];
-        let jump = 0.02 + 0.005 * z * z;
+        const COS_10_DEG: f32 = 0.984_807_7;
+        let p = cloud.points[i];
+        let range = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
         let (u, v) = (i % self.width, i / self.width);
-        let between = |a: usize, b: usize| {
-            let (za, zb) = (cloud.points[a][2], cloud.points[b][2]);
-            za.is_finite() && zb.is_finite() && (z - za).abs() > jump && (z - zb).abs() > jump && (z - za).signum() != (z - zb).signum()
+        let veiled_by = |j: usize| {
+            let q = cloud.points[j];
+            if !(q[2].is_finite() && p[2] - q[2] > 0.015) {
+                return false;
+            }
+            let d = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
+            let length = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            (d[0] * p[0] + d[1] * p[1] + d[2] * p[2]) > COS_10_DEG * length * range
         };
-        (u > 0 && u + 1 < self.width && between(i - 1, i + 1)) || (v > 0 && v + 1 < self.rows.len() && between(i - self.width, i + self.width))
+        (u > 0 && veiled_by(i - 1))
+            || (u + 1 < self.width && veiled_by(i + 1))
+            || (v > 0 && veiled_by(i - self.width))
+            || (v + 1 < self.rows.len() && veiled_by(i + self.width))
     }
 
     /// Pixel `i` is within 2 pixels of the edge of the view.
