@@ -251,12 +251,12 @@ pub fn perceive(cloud: &OrganizedCloud, frame: CloudFrame<'_>, product: Option<&
             background.beyond_range += 1;
             continue;
         }
-        if in_camera && view_edge.flying(cloud, i) {
-            background.flying_pixels += 1;
-            continue;
-        }
         let q = t * Point3::new(p[0], p[1], p[2]);
         if q.x >= lo[0] && q.x <= hi[0] && q.y >= lo[1] && q.y <= hi[1] && q.z >= lo[2] && q.z <= hi[2] {
+            if in_camera && view_edge.flying(cloud, i) {
+                background.flying_pixels += 1;
+                continue;
+            }
             points.push(WorkPoint { p: [q.x, q.y, q.z], at_edge: view_edge.at(i) || p[2] > max_range - 0.02 });
         } else {
             background.outside_surfaces += 1;
@@ -317,15 +317,21 @@ impl ViewEdge {
         if height < 2 || width < 4 || width * height != cloud.points.len() {
             return ViewEdge { width: 0, rows: Vec::new(), columns: Vec::new() };
         }
-        let mut rows = vec![(usize::MAX, 0); height];
-        let mut columns = vec![(usize::MAX, 0); width];
-        for (i, p) in cloud.points.iter().enumerate() {
-            if p[2].is_finite() {
-                let (u, v) = (i % width, i / width);
-                rows[v] = (rows[v].0.min(u), rows[v].1.max(u));
-                columns[u] = (columns[u].0.min(v), columns[u].1.max(v));
-            }
-        }
+        // Scanning in from each border stops at the first return, so this
+        // reads a few pixels a line, not the frame.
+        let valid = |u: usize, v: usize| cloud.points[v * width + u][2].is_finite();
+        let rows: Vec<(usize, usize)> = (0..height)
+            .map(|v| match (0..width).find(|&u| valid(u, v)) {
+                Some(first) => (first, (0..width).rev().find(|&u| valid(u, v)).unwrap_or(first)),
+                None => (usize::MAX, 0),
+            })
+            .collect();
+        let columns: Vec<(usize, usize)> = (0..width)
+            .map(|u| match (0..height).find(|&v| valid(u, v)) {
+                Some(first) => (first, (0..height).rev().find(|&v| valid(u, v)).unwrap_or(first)),
+                None => (usize::MAX, 0),
+            })
+            .collect();
         ViewEdge { width, rows, columns }
     }
 
@@ -342,16 +348,17 @@ impl ViewEdge {
         }
         const COS_10_DEG: f32 = 0.984_807_7;
         let p = cloud.points[i];
-        let range = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
         let (u, v) = (i % self.width, i / self.width);
         let veiled_by = |j: usize| {
             let q = cloud.points[j];
-            if !(q[2].is_finite() && p[2] - q[2] > 0.015) {
+            // (NaN fails the test too.)
+            if !(p[2] - q[2] > 0.015) {
                 return false;
             }
             let d = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
-            let length = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-            (d[0] * p[0] + d[1] * p[1] + d[2] * p[2]) > COS_10_DEG * length * range
+            let along = d[0] * p[0] + d[1] * p[1] + d[2] * p[2];
+            let (length2, range2) = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2], p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
+            along > 0.0 && along * along > COS_10_DEG * COS_10_DEG * length2 * range2
         };
         (u > 0 && veiled_by(i - 1))
             || (u + 1 < self.width && veiled_by(i + 1))

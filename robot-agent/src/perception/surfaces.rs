@@ -32,10 +32,31 @@ pub(super) fn find_surfaces(points: &[WorkPoint], config: &PerceptionConfig) -> 
             peaks.push(s / f64::from(n.max(1)));
         }
     }
+    // The points sorted by bin, so each peak visits only its band.
+    let mut starts = vec![0usize; bins + 1];
+    for (b, c) in counts.iter().enumerate() {
+        starts[b + 1] = starts[b] + *c as usize;
+    }
+    let mut fill = starts.clone();
+    let mut sorted = vec![0u32; points.len()];
+    for (i, p) in points.iter().enumerate() {
+        let b = (((p.p[2] - zmin) / config.bin_m) as usize).min(bins - 1);
+        sorted[fill[b]] = i as u32;
+        fill[b] += 1;
+    }
+    // The points whose height may lie in [lo, hi] (callers still test it).
+    let between = |lo: f32, hi: f32| -> Vec<WorkPoint> {
+        let bin = |z: f32| (((z - zmin) / config.bin_m).max(0.0) as usize).min(bins - 1);
+        if hi < lo {
+            return Vec::new();
+        }
+        sorted[starts[bin(lo)]..starts[bin(hi) + 1]].iter().map(|&i| points[i as usize]).collect()
+    };
     let mut surfaces: Vec<Surface> = Vec::new();
     for z in peaks {
         let z32 = z as f32;
-        let Some(((xmin, xmax, ymin, ymax, n), part)) = band_extent(points, z32, config.band_m) else { continue };
+        let band = &between(z32 - config.band_m, z32 + config.band_m);
+        let Some((xmin, xmax, ymin, ymax, n)) = extent(band, z32, config.band_m) else { continue };
         if n < config.min_surface_points || (xmax - xmin) * (ymax - ymin) < 0.01 {
             continue;
         }
@@ -43,7 +64,7 @@ pub(super) fn find_surfaces(points: &[WorkPoint], config: &PerceptionConfig) -> 
         // nearest (front) cell.
         let columns = ((ymax - ymin) / 0.01) as usize + 1;
         let mut front = vec![f32::INFINITY; columns];
-        for p in points.iter().filter(|p| (p.p[2] - z32).abs() <= config.band_m) {
+        for p in band.iter().filter(|p| (p.p[2] - z32).abs() <= config.band_m) {
             let c = (((p.p[1] - ymin) / 0.01) as usize).min(columns - 1);
             front[c] = front[c].min(p.p[0]);
         }
@@ -55,7 +76,8 @@ pub(super) fn find_surfaces(points: &[WorkPoint], config: &PerceptionConfig) -> 
             let floor = below.height_m as f32 + 0.003;
             let top = if z32 - floor > 0.05 { z32 - 0.035 } else { z32 - 0.012 };
             let mut faced = vec![false; columns];
-            for p in points.iter().filter(|p| p.p[2] >= floor.max(z32 - 0.08) && p.p[2] <= top && p.p[1] >= ymin && p.p[1] <= ymax) {
+            for p in between(floor.max(z32 - 0.08), top).iter().filter(|p| p.p[2] >= floor.max(z32 - 0.08) && p.p[2] <= top && p.p[1] >= ymin && p.p[1] <= ymax)
+            {
                 let c = (((p.p[1] - ymin) / 0.01) as usize).min(columns - 1);
                 if p.p[0] >= front[c] - 0.02 && p.p[0] <= front[c] + 0.005 {
                     faced[c] = true;
@@ -70,7 +92,7 @@ pub(super) fn find_surfaces(points: &[WorkPoint], config: &PerceptionConfig) -> 
         // The surface itself is the largest connected part of the band: a
         // neighbouring bay's board at the same height, or a cart's side
         // crossing the band, is not part of it.
-        let (xmin, xmax, ymin, ymax, n) = part;
+        let (xmin, xmax, ymin, ymax, n) = largest_part(band, z32, config.band_m, (xmin, xmax, ymin, ymax, n));
         if n < config.min_surface_points {
             continue;
         }
@@ -86,19 +108,22 @@ pub(super) fn find_surfaces(points: &[WorkPoint], config: &PerceptionConfig) -> 
 /// A bounding box (x min, x max, y min, y max) and its point count.
 type Extent = (f32, f32, f32, f32, usize);
 
-/// The extent of the band `z ± band`, and that of its largest 8-connected
-/// part on a 1 cm grid.
-fn band_extent(points: &[WorkPoint], z: f32, band: f32) -> Option<(Extent, Extent)> {
-    const CELL: f32 = 0.01;
-    let in_band = |p: &&WorkPoint| (p.p[2] - z).abs() <= band;
+/// The extent of the band `z ± band`.
+fn extent(points: &[WorkPoint], z: f32, band: f32) -> Option<Extent> {
     let (mut x0, mut x1, mut y0, mut y1, mut all) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY, 0usize);
-    for p in points.iter().filter(in_band) {
+    for p in points.iter().filter(|p| (p.p[2] - z).abs() <= band) {
         (x0, x1, y0, y1) = (x0.min(p.p[0]), x1.max(p.p[0]), y0.min(p.p[1]), y1.max(p.p[1]));
         all += 1;
     }
-    if x1 < x0 {
-        return None;
-    }
+    (x1 >= x0).then_some((x0, x1, y0, y1, all))
+}
+
+/// The extent of the largest 8-connected part of the band (whose whole
+/// extent is `whole`) on a 1 cm grid.
+fn largest_part(points: &[WorkPoint], z: f32, band: f32, whole: Extent) -> Extent {
+    const CELL: f32 = 0.01;
+    let in_band = |p: &&WorkPoint| (p.p[2] - z).abs() <= band;
+    let (x0, x1, y0, y1, _) = whole;
     let (nx, ny) = (((x1 - x0) / CELL) as usize + 1, ((y1 - y0) / CELL) as usize + 1);
     let cell_of = |p: &WorkPoint| (((p.p[0] - x0) / CELL) as usize).min(nx - 1) * ny + (((p.p[1] - y0) / CELL) as usize).min(ny - 1);
     let mut count = vec![0u32; nx * ny];
@@ -138,10 +163,10 @@ fn band_extent(points: &[WorkPoint], z: f32, band: f32) -> Option<(Extent, Exten
         }
         next += 1;
     }
-    let (id, n) = best?;
+    let Some((id, n)) = best else { return whole };
     let (mut a0, mut a1, mut b0, mut b1) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
     for p in points.iter().filter(in_band).filter(|p| label[cell_of(p)] == id) {
         (a0, a1, b0, b1) = (a0.min(p.p[0]), a1.max(p.p[0]), b0.min(p.p[1]), b1.max(p.p[1]));
     }
-    Some(((x0, x1, y0, y1, all), (a0, a1, b0, b1, n)))
+    (a0, a1, b0, b1, n)
 }
