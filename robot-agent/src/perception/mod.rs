@@ -302,37 +302,44 @@ pub fn perceive(cloud: &OrganizedCloud, frame: CloudFrame<'_>, product: Option<&
     Ok(Perception { surfaces, objects, product_height_m: product.map_or(0.0, |p| p.height_m), working_frame, points_in_workspace: points.len(), background })
 }
 
-/// The edge of what the sensor saw: per row and column, the first and
-/// last valid pixel (a Kinect leaves a few columns at the border without
-/// returns, so the image border alone would not tell).
+/// The edge of the sensor's view: the image border, moved in past the
+/// columns and rows at the border that hold no return at all (a Kinect
+/// leaves a band at its right border without depth), and, on each row and
+/// column, its first and last return when they lie near that border (an
+/// object cut by the border ends there). A pixel without a return inside
+/// the view (out of range, absorbed) is no edge.
 struct ViewEdge {
     width: usize,
-    rows: Vec<(usize, usize)>,
-    columns: Vec<(usize, usize)>,
+    height: usize,
+    /// The first and last columns and rows with returns.
+    columns: (usize, usize),
+    rows: (usize, usize),
+    /// Per row and per column, the first and last return.
+    row_ends: Vec<(usize, usize)>,
+    column_ends: Vec<(usize, usize)>,
 }
 
 impl ViewEdge {
+    /// How near the border a line's last return must be to be the edge.
+    const NEAR_BORDER: usize = 16;
+
     fn of(cloud: &OrganizedCloud) -> Self {
         let (width, height) = (cloud.width, cloud.height);
         if height < 2 || width < 4 || width * height != cloud.points.len() {
-            return ViewEdge { width: 0, rows: Vec::new(), columns: Vec::new() };
+            return ViewEdge { width: 0, height: 0, columns: (0, 0), rows: (0, 0), row_ends: Vec::new(), column_ends: Vec::new() };
         }
         // Scanning in from each border stops at the first return, so this
         // reads a few pixels a line, not the frame.
         let valid = |u: usize, v: usize| cloud.points[v * width + u][2].is_finite();
-        let rows: Vec<(usize, usize)> = (0..height)
-            .map(|v| match (0..width).find(|&u| valid(u, v)) {
-                Some(first) => (first, (0..width).rev().find(|&u| valid(u, v)).unwrap_or(first)),
-                None => (usize::MAX, 0),
-            })
-            .collect();
-        let columns: Vec<(usize, usize)> = (0..width)
-            .map(|u| match (0..height).find(|&v| valid(u, v)) {
-                Some(first) => (first, (0..height).rev().find(|&v| valid(u, v)).unwrap_or(first)),
-                None => (usize::MAX, 0),
-            })
-            .collect();
-        ViewEdge { width, rows, columns }
+        let ends = |n: usize, at: &dyn Fn(usize) -> bool| match (0..n).find(|&i| at(i)) {
+            Some(first) => (first, (0..n).rev().find(|&i| at(i)).unwrap_or(first)),
+            None => (usize::MAX / 2, 0),
+        };
+        let row_ends: Vec<(usize, usize)> = (0..height).map(|v| ends(width, &|u| valid(u, v))).collect();
+        let column_ends: Vec<(usize, usize)> = (0..width).map(|u| ends(height, &|v| valid(u, v))).collect();
+        let columns = (row_ends.iter().map(|e| e.0).min().unwrap_or(0), row_ends.iter().map(|e| e.1).max().unwrap_or(width - 1));
+        let rows = (column_ends.iter().map(|e| e.0).min().unwrap_or(0), column_ends.iter().map(|e| e.1).max().unwrap_or(height - 1));
+        ViewEdge { width, height, columns, rows, row_ends, column_ends }
     }
 
     /// Pixel `i` is a veil point: it lies behind a nearer neighbour almost
@@ -363,7 +370,7 @@ impl ViewEdge {
         (u > 0 && veiled_by(i - 1))
             || (u + 1 < self.width && veiled_by(i + 1))
             || (v > 0 && veiled_by(i - self.width))
-            || (v + 1 < self.rows.len() && veiled_by(i + self.width))
+            || (v + 1 < self.height && veiled_by(i + self.width))
     }
 
     /// Pixel `i` is within 2 pixels of the edge of the view.
@@ -372,8 +379,12 @@ impl ViewEdge {
             return false;
         }
         let (u, v) = (i % self.width, i / self.width);
-        let (row, column) = (self.rows[v], self.columns[u]);
-        u < row.0 + 3 || u + 3 > row.1 || v < column.0 + 3 || v + 3 > column.1
+        let (row, column) = (self.row_ends[v], self.column_ends[u]);
+        let near = Self::NEAR_BORDER;
+        (u < row.0 + 3 && row.0 < self.columns.0 + near)
+            || (u + 3 > row.1 && row.1 + near > self.columns.1)
+            || (v < column.0 + 3 && column.0 < self.rows.0 + near)
+            || (v + 3 > column.1 && column.1 + near > self.rows.1)
     }
 }
 

@@ -5,7 +5,8 @@
 
 use std::path::Path;
 
-use pcd_rs::{DataKind, DynReader, DynRecord, DynWriter, Field, Schema, ValueKind, WriterInit};
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use pcd_rs::{DataKind, DynReader, DynRecord, DynWriter, Field, Schema, ValueKind, ViewPoint, WriterInit};
 use thiserror::Error;
 
 use super::cloud::OrganizedCloud;
@@ -153,11 +154,22 @@ fn value(field: &Field) -> Option<f32> {
 /// Reads the x, y, z fields of a PCD file as an organized cloud (an
 /// unorganized file becomes one row).
 pub fn read(path: &Path) -> Result<OrganizedCloud, PcdError> {
+    read_with_viewpoint(path).map(|(cloud, _)| cloud)
+}
+
+/// The same, with the file's VIEWPOINT (the sensor's pose where the cloud
+/// was taken, PCL's `sensor_origin_` and `sensor_orientation_`) when it is
+/// not the identity: for our frames, the camera's pose in `base_link`.
+pub fn read_with_viewpoint(path: &Path) -> Result<(OrganizedCloud, Option<Isometry3<f64>>), PcdError> {
     let name = path.display().to_string();
     let header = check_header(path).map_err(|message| PcdError::Header { path: name.clone(), message })?;
     let format = |e: pcd_rs::Error| PcdError::Format { path: name.clone(), message: e.to_string() };
     let reader = DynReader::open(path).map_err(format)?;
     let meta = reader.meta().clone();
+    let v = &meta.viewpoint;
+    let rotation = UnitQuaternion::from_quaternion(Quaternion::new(v.qw, v.qx, v.qy, v.qz));
+    let pose = Isometry3::from_parts(Translation3::new(v.tx, v.ty, v.tz), rotation);
+    let viewpoint = (pose.translation.vector.norm() > 1e-9 || pose.rotation.angle() > 1e-9).then_some(pose);
     let index = |axis: &str| meta.field_defs.iter().position(|f| f.name == axis);
     let (Some(ix), Some(iy), Some(iz)) = (index("x"), index("y"), index("z")) else {
         let fields = meta.field_defs.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(" ");
@@ -171,21 +183,30 @@ pub fn read(path: &Path) -> Result<OrganizedCloud, PcdError> {
         points.push([get(ix), get(iy), get(iz)]);
     }
     let (width, height) = if meta.width * meta.height == points.len() as u64 { (meta.width as usize, meta.height as usize) } else { (points.len(), 1) };
-    Ok(OrganizedCloud { width, height, points })
+    Ok((OrganizedCloud { width, height, points }, viewpoint))
 }
 
 /// Writes `cloud` (x, y, z as F32) in `encoding`.
 pub fn write(path: &Path, cloud: &OrganizedCloud, encoding: Encoding) -> Result<(), PcdError> {
+    write_with_viewpoint(path, cloud, encoding, None)
+}
+
+/// The same, with `viewpoint` (the camera's pose) in the header.
+pub fn write_with_viewpoint(path: &Path, cloud: &OrganizedCloud, encoding: Encoding, viewpoint: Option<&Isometry3<f64>>) -> Result<(), PcdError> {
     let name = path.display().to_string();
     let format = |e: pcd_rs::Error| PcdError::Format { path: name.clone(), message: e.to_string() };
     let schema = Schema::from_iter([("x", ValueKind::F32, 1), ("y", ValueKind::F32, 1), ("z", ValueKind::F32, 1)]);
+    let viewpoint = viewpoint.map_or_else(Default::default, |pose| {
+        let (t, q) = (pose.translation.vector, pose.rotation.quaternion());
+        ViewPoint { tx: t.x, ty: t.y, tz: t.z, qw: q.w, qx: q.i, qy: q.j, qz: q.k }
+    });
     let data_kind = match encoding {
         Encoding::Ascii => DataKind::Ascii,
         Encoding::Binary => DataKind::Binary,
         Encoding::BinaryCompressed => DataKind::BinaryCompressed,
     };
     let mut writer: DynWriter<_> =
-        WriterInit { width: cloud.width as u64, height: cloud.height as u64, viewpoint: Default::default(), data_kind, schema: Some(schema), version: None }
+        WriterInit { width: cloud.width as u64, height: cloud.height as u64, viewpoint, data_kind, schema: Some(schema), version: None }
             .create(path)
             .map_err(format)?;
     for p in &cloud.points {

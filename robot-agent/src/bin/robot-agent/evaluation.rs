@@ -124,8 +124,10 @@ pub fn run(command: EvalCmd) -> anyhow::Result<()> {
             let count = partial.unwrap_or(total);
             anyhow::ensure!(count <= total, "--partial {count}: task {} has {total} items", task.id);
             let (_, frame) = perception_bench::task_frame_with(task, count, seed, sensor);
-            let cloud = if base_frame { frame.cloud.transformed(&frame.camera_in_base) } else { frame.cloud };
-            robot_agent::perception::pcd::write(&out, &cloud, encoding)?;
+            // In the camera frame, the header's VIEWPOINT carries the pose.
+            let (cloud, viewpoint) =
+                if base_frame { (frame.cloud.transformed(&frame.camera_in_base), None) } else { (frame.cloud, Some(frame.camera_in_base)) };
+            robot_agent::perception::pcd::write_with_viewpoint(&out, &cloud, encoding, viewpoint.as_ref())?;
             eprintln!(
                 "task {} ({} of {total} items of {}): {} points, {} valid, written to {}",
                 task.id,

@@ -62,6 +62,13 @@ enum Cmd {
         /// dominant support plane is found).
         #[arg(long)]
         base_frame: bool,
+        /// The file's VIEWPOINT is the camera's pose in base_link (as
+        /// `sim-scene` writes it): perceive in base_link.
+        #[arg(long, conflicts_with = "base_frame")]
+        viewpoint: bool,
+        /// Perceive the frame this many times and report the median time.
+        #[arg(long, default_value_t = 1)]
+        repeats: usize,
         #[arg(long)]
         json: bool,
     },
@@ -89,8 +96,14 @@ async fn run() -> anyhow::Result<()> {
             config.state_period = Duration::from_millis(state_period_ms);
             run_simulated(config, Duration::from_secs_f64(seconds_per_item), shared_world).await
         }
-        Cmd::Perceive { file, product, base_frame, json } => {
-            let cloud = robot_agent::perception::pcd::read(&file)?;
+        Cmd::Perceive { file, product, base_frame, viewpoint, repeats, json } => {
+            anyhow::ensure!((1..=1000).contains(&repeats), "--repeats must be between 1 and 1000");
+            let (cloud, pose) = robot_agent::perception::pcd::read_with_viewpoint(&file)?;
+            let pose = if viewpoint {
+                Some(pose.with_context(|| format!("{}: --viewpoint, but the file's VIEWPOINT is the identity", file.display()))?)
+            } else {
+                None
+            };
             let product = match product {
                 Some(name) => Some(
                     protocol::product::table_ii_products()
@@ -100,14 +113,28 @@ async fn run() -> anyhow::Result<()> {
                 ),
                 None => None,
             };
-            let frame = if base_frame { CloudFrame::Base } else { CloudFrame::CameraUnposed };
-            let started = std::time::Instant::now();
-            let result =
-                robot_agent::perception::perceive(&cloud, frame, product.as_ref(), &Default::default()).with_context(|| format!("{}", file.display()))?;
-            let ms = started.elapsed().as_secs_f64() * 1000.0;
+            let frame = match (&pose, base_frame) {
+                (Some(pose), _) => CloudFrame::Camera(pose),
+                (None, true) => CloudFrame::Base,
+                (None, false) => CloudFrame::CameraUnposed,
+            };
+            let mut times = Vec::with_capacity(repeats);
+            let mut result = None;
+            for _ in 0..repeats {
+                let started = std::time::Instant::now();
+                result = Some(
+                    robot_agent::perception::perceive(&cloud, frame, product.as_ref(), &Default::default()).with_context(|| format!("{}", file.display()))?,
+                );
+                times.push(started.elapsed().as_secs_f64() * 1000.0);
+            }
+            let result = result.expect("perceived at least once");
+            times.sort_by(f64::total_cmp);
+            let ms = times[times.len() / 2];
             let mut out = String::new();
             if json {
-                out = serde_json::to_string(&result)?;
+                let mut value = serde_json::to_value(&result)?;
+                value["ms_median"] = serde_json::json!(ms);
+                out = value.to_string();
             } else {
                 use std::fmt::Write;
                 let background = result.background;
