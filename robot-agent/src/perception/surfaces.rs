@@ -38,24 +38,24 @@ pub(super) fn find_surfaces(points: &[WorkPoint], config: &PerceptionConfig) -> 
         starts[b + 1] = starts[b] + *c as usize;
     }
     let mut fill = starts.clone();
-    let mut sorted = vec![0u32; points.len()];
-    for (i, p) in points.iter().enumerate() {
+    let mut sorted = vec![WorkPoint { p: [0.0; 3], at_edge: false }; points.len()];
+    for p in points {
         let b = (((p.p[2] - zmin) / config.bin_m) as usize).min(bins - 1);
-        sorted[fill[b]] = i as u32;
+        sorted[fill[b]] = *p;
         fill[b] += 1;
     }
     // The points whose height may lie in [lo, hi] (callers still test it).
-    let between = |lo: f32, hi: f32| -> Vec<WorkPoint> {
+    let between = |lo: f32, hi: f32| -> &[WorkPoint] {
         let bin = |z: f32| (((z - zmin) / config.bin_m).max(0.0) as usize).min(bins - 1);
         if hi < lo {
-            return Vec::new();
+            return &[];
         }
-        sorted[starts[bin(lo)]..starts[bin(hi) + 1]].iter().map(|&i| points[i as usize]).collect()
+        &sorted[starts[bin(lo)]..starts[bin(hi) + 1]]
     };
     let mut surfaces: Vec<Surface> = Vec::new();
     for z in peaks {
         let z32 = z as f32;
-        let band = &between(z32 - config.band_m, z32 + config.band_m);
+        let band = between(z32 - config.band_m, z32 + config.band_m);
         let Some((xmin, xmax, ymin, ymax, n)) = extent(band, z32, config.band_m) else { continue };
         if n < config.min_surface_points || (xmax - xmin) * (ymax - ymin) < 0.01 {
             continue;
