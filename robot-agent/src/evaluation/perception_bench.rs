@@ -143,30 +143,13 @@ pub fn run_sensor(sensor: SensorModel, seed: u64, repeats: usize) -> SensorRepor
             }
             // Ground truth: bottom centres in base_link.
             let truth: Vec<(Point3<f64>, u8)> = scene.objects.iter().map(|o| (scene.unit.shelf_frame(o.board) * Point3::new(o.x, o.y, o.z), o.stack)).collect();
-            let mut used = vec![false; truth.len()];
-            for f in &found {
-                let p = Point3::new(f.position[0], f.position[1], f.position[2]);
-                let nearest = truth
-                    .iter()
-                    .enumerate()
-                    .filter(|(i, _)| !used[*i])
-                    .map(|(i, (t, s))| (i, ((t.x - p.x).powi(2) + (t.y - p.y).powi(2)).sqrt() + if *s == f.stack { 0.0 } else { 1.0 }, *s))
-                    .min_by(|a, b| a.1.total_cmp(&b.1));
-                match nearest {
-                    Some((i, d, s)) if d < 1.0 + task.product.width_m.max(task.product.depth_m) / 2.0 => {
-                        used[i] = true;
-                        let planar = if s == f.stack { d } else { d - 1.0 };
-                        if s != f.stack {
-                            report.stack_errors += 1;
-                            result.stack_errors += 1;
-                        }
-                        errors.push(planar);
-                        result.max_center_error_m = result.max_center_error_m.max(planar);
-                    }
-                    _ => report.spurious += 1,
-                }
-            }
-            report.missed += used.iter().filter(|u| !**u).count();
+            let matching = match_products(&found, &truth, task.product.width_m.max(task.product.depth_m) / 2.0);
+            report.stack_errors += matching.stack_errors;
+            result.stack_errors += matching.stack_errors;
+            report.spurious += matching.spurious;
+            report.missed += matching.missed;
+            result.max_center_error_m = matching.errors.iter().copied().fold(result.max_center_error_m, f64::max);
+            errors.extend(matching.errors);
             report.objects_true += truth.len();
             report.objects_found += found.len();
             result.objects_true += truth.len();
@@ -179,4 +162,41 @@ pub fn run_sensor(sensor: SensorModel, seed: u64, repeats: usize) -> SensorRepor
     report.mean_center_error_m = if errors.is_empty() { 0.0 } else { errors.iter().sum::<f64>() / errors.len() as f64 };
     report.max_center_error_m = errors.iter().copied().fold(0.0, f64::max);
     report
+}
+
+/// How the found products match the true ones.
+struct Matching {
+    /// Planar centre errors of the matched ones.
+    errors: Vec<f64>,
+    stack_errors: usize,
+    spurious: usize,
+    missed: usize,
+}
+
+/// Each found product takes the nearest unmatched true object (a wrong
+/// stack level counts 1 m further), within `reach` of its centre.
+fn match_products(found: &[&PlacedObject], truth: &[(Point3<f64>, u8)], reach: f64) -> Matching {
+    let mut matching = Matching { errors: Vec::new(), stack_errors: 0, spurious: 0, missed: 0 };
+    let mut used = vec![false; truth.len()];
+    for f in found {
+        let p = Point3::new(f.position[0], f.position[1], f.position[2]);
+        let nearest = truth
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| !used[*i])
+            .map(|(i, (t, s))| (i, ((t.x - p.x).powi(2) + (t.y - p.y).powi(2)).sqrt() + if *s == f.stack { 0.0 } else { 1.0 }, *s))
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        match nearest {
+            Some((i, d, s)) if d < 1.0 + reach => {
+                used[i] = true;
+                if s != f.stack {
+                    matching.stack_errors += 1;
+                }
+                matching.errors.push(if s == f.stack { d } else { d - 1.0 });
+            }
+            _ => matching.spurious += 1,
+        }
+    }
+    matching.missed = used.iter().filter(|u| !**u).count();
+    matching
 }

@@ -358,8 +358,8 @@ impl ViewEdge {
         let (u, v) = (i % self.width, i / self.width);
         let veiled_by = |j: usize| {
             let q = cloud.points[j];
-            // (NaN fails the test too.)
-            if !(p[2] - q[2] > 0.015) {
+            // (A neighbour without a return, NaN, is no veil either.)
+            if p[2] - q[2] <= 0.015 || q[2].is_nan() {
                 return false;
             }
             let d = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];

@@ -5,33 +5,49 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 use super::{PerceptionConfig, Surface, WorkPoint};
 
+/// The points' height histogram: its lowest height, its bin counts, and
+/// the mean height of each peak.
+struct Histogram {
+    zmin: f32,
+    counts: Vec<u32>,
+    peaks: Vec<f64>,
+}
+
+impl Histogram {
+    fn of(points: &[WorkPoint], config: &PerceptionConfig) -> Option<Self> {
+        let (zmin, zmax) = points.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), p| (a.min(p.p[2]), b.max(p.p[2])));
+        if zmax.partial_cmp(&zmin) != Some(std::cmp::Ordering::Greater) {
+            return None;
+        }
+        let bins = ((zmax - zmin) / config.bin_m) as usize + 1;
+        let mut counts = vec![0u32; bins];
+        let mut sums = vec![0f64; bins];
+        for p in points {
+            let b = ((p.p[2] - zmin) / config.bin_m) as usize;
+            counts[b.min(bins - 1)] += 1;
+            sums[b.min(bins - 1)] += f64::from(p.p[2]);
+        }
+        let smooth = |i: usize| -> u32 { (i.saturating_sub(1)..=(i + 1).min(bins - 1)).map(|j| counts[j]).sum() };
+        let mut peaks = Vec::new();
+        for i in 0..bins {
+            let c = smooth(i);
+            if (c as usize) < config.min_surface_points {
+                continue;
+            }
+            let window = i.saturating_sub(5)..=(i + 5).min(bins - 1);
+            if window.clone().all(|j| smooth(j) < c || (smooth(j) == c && j >= i)) {
+                let range = i.saturating_sub(3)..=(i + 3).min(bins - 1);
+                let (n, s) = range.fold((0u32, 0f64), |(n, s), j| (n + counts[j], s + sums[j]));
+                peaks.push(s / f64::from(n.max(1)));
+            }
+        }
+        Some(Histogram { zmin, counts, peaks })
+    }
+}
+
 pub(super) fn find_surfaces(points: &[WorkPoint], config: &PerceptionConfig) -> Vec<Surface> {
-    let (zmin, zmax) = points.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), p| (a.min(p.p[2]), b.max(p.p[2])));
-    if zmax.partial_cmp(&zmin) != Some(std::cmp::Ordering::Greater) {
-        return Vec::new();
-    }
-    let bins = ((zmax - zmin) / config.bin_m) as usize + 1;
-    let mut counts = vec![0u32; bins];
-    let mut sums = vec![0f64; bins];
-    for p in points {
-        let b = ((p.p[2] - zmin) / config.bin_m) as usize;
-        counts[b.min(bins - 1)] += 1;
-        sums[b.min(bins - 1)] += f64::from(p.p[2]);
-    }
-    let smooth = |i: usize| -> u32 { (i.saturating_sub(1)..=(i + 1).min(bins - 1)).map(|j| counts[j]).sum() };
-    let mut peaks = Vec::new();
-    for i in 0..bins {
-        let c = smooth(i);
-        if (c as usize) < config.min_surface_points {
-            continue;
-        }
-        let window = i.saturating_sub(5)..=(i + 5).min(bins - 1);
-        if window.clone().all(|j| smooth(j) < c || (smooth(j) == c && j >= i)) {
-            let range = i.saturating_sub(3)..=(i + 3).min(bins - 1);
-            let (n, s) = range.fold((0u32, 0f64), |(n, s), j| (n + counts[j], s + sums[j]));
-            peaks.push(s / f64::from(n.max(1)));
-        }
-    }
+    let Some(Histogram { zmin, counts, peaks }) = Histogram::of(points, config) else { return Vec::new() };
+    let bins = counts.len();
     // The points sorted by bin, so each peak visits only its band.
     let mut starts = vec![0usize; bins + 1];
     for (b, c) in counts.iter().enumerate() {

@@ -96,87 +96,7 @@ async fn run() -> anyhow::Result<()> {
             config.state_period = Duration::from_millis(state_period_ms);
             run_simulated(config, Duration::from_secs_f64(seconds_per_item), shared_world).await
         }
-        Cmd::Perceive { file, product, base_frame, viewpoint, repeats, json } => {
-            anyhow::ensure!((1..=1000).contains(&repeats), "--repeats must be between 1 and 1000");
-            let (cloud, pose) = robot_agent::perception::pcd::read_with_viewpoint(&file)?;
-            let pose = if viewpoint {
-                Some(pose.with_context(|| format!("{}: --viewpoint, but the file's VIEWPOINT is the identity", file.display()))?)
-            } else {
-                None
-            };
-            let product = match product {
-                Some(name) => Some(
-                    protocol::product::table_ii_products()
-                        .into_iter()
-                        .find(|p| p.name == name)
-                        .with_context(|| format!("--product {name:?}: one of tin can, soda can, cereal box, toothpaste, candy bag"))?,
-                ),
-                None => None,
-            };
-            let frame = match (&pose, base_frame) {
-                (Some(pose), _) => CloudFrame::Camera(pose),
-                (None, true) => CloudFrame::Base,
-                (None, false) => CloudFrame::CameraUnposed,
-            };
-            let mut times = Vec::with_capacity(repeats);
-            let mut result = None;
-            for _ in 0..repeats {
-                let started = std::time::Instant::now();
-                result = Some(
-                    robot_agent::perception::perceive(&cloud, frame, product.as_ref(), &Default::default()).with_context(|| format!("{}", file.display()))?,
-                );
-                times.push(started.elapsed().as_secs_f64() * 1000.0);
-            }
-            let result = result.expect("perceived at least once");
-            times.sort_by(f64::total_cmp);
-            let ms = times[times.len() / 2];
-            let mut out = String::new();
-            if json {
-                let mut value = serde_json::to_value(&result)?;
-                value["ms_median"] = serde_json::json!(ms);
-                out = value.to_string();
-            } else {
-                use std::fmt::Write;
-                let background = result.background;
-                writeln!(out, "{} points, {} in the workspace, {:.1} ms", cloud.points.len(), result.points_in_workspace, ms)?;
-                writeln!(
-                    out,
-                    "background: {} beyond {:.1} m, {} off the surfaces, {} flying pixels, {} noise",
-                    background.beyond_range,
-                    robot_agent::perception::PerceptionConfig::default().max_range_m,
-                    background.outside_surfaces,
-                    background.flying_pixels,
-                    background.noise
-                )?;
-                for (i, s) in result.surfaces.iter().enumerate() {
-                    writeln!(out, "surface {i}: height {:.3} m, {:.2} × {:.2} m in view, {} points", s.height_m, s.width_m, s.depth_m, s.points)?;
-                }
-                for o in &result.objects {
-                    let kind = match o.kind {
-                        robot_agent::perception::ObjectKind::Product => "product",
-                        robot_agent::perception::ObjectKind::Unknown => "unknown",
-                    };
-                    write!(
-                        out,
-                        "{kind} on surface {}: x {:.3} y {:.3} m, yaw {:.0}°, {:.3} × {:.3} × {:.3} m, stack {}, {} points",
-                        o.surface,
-                        o.x,
-                        o.y,
-                        o.theta.to_degrees(),
-                        o.footprint[0],
-                        o.footprint[1],
-                        o.height_m,
-                        o.stack,
-                        o.points
-                    )?;
-                    if let Some(c) = o.camera_xyz {
-                        write!(out, ", camera ({:.3}, {:.3}, {:.3})", c[0], c[1], c[2])?;
-                    }
-                    writeln!(out, "{}", if o.truncated { ", truncated" } else { "" })?;
-                }
-            }
-            print_out(&out)
-        }
+        Cmd::Perceive { file, product, base_frame, viewpoint, repeats, json } => perceive_file(&file, product, base_frame, viewpoint, repeats, json),
         #[cfg(feature = "sim")]
         Cmd::Evaluation(command) => evaluation::run(command),
     }
@@ -237,6 +157,84 @@ fn agent_config(credentials: Option<std::path::PathBuf>, robot: Option<String>, 
         config.connect = connect;
     }
     Ok(config)
+}
+
+/// `perceive`: one PCD file through the pipeline, `repeats` times for the
+/// timing; the result as text or JSON.
+fn perceive_file(file: &std::path::Path, product: Option<String>, base_frame: bool, viewpoint: bool, repeats: usize, json: bool) -> anyhow::Result<()> {
+    anyhow::ensure!((1..=1000).contains(&repeats), "--repeats must be between 1 and 1000");
+    let (cloud, pose) = robot_agent::perception::pcd::read_with_viewpoint(file)?;
+    let pose = if viewpoint { Some(pose.with_context(|| format!("{}: --viewpoint, but the file's VIEWPOINT is the identity", file.display()))?) } else { None };
+    let product = match product {
+        Some(name) => Some(
+            protocol::product::table_ii_products()
+                .into_iter()
+                .find(|p| p.name == name)
+                .with_context(|| format!("--product {name:?}: one of tin can, soda can, cereal box, toothpaste, candy bag"))?,
+        ),
+        None => None,
+    };
+    let frame = match (&pose, base_frame) {
+        (Some(pose), _) => CloudFrame::Camera(pose),
+        (None, true) => CloudFrame::Base,
+        (None, false) => CloudFrame::CameraUnposed,
+    };
+    let mut times = Vec::with_capacity(repeats);
+    let mut result = None;
+    for _ in 0..repeats {
+        let started = std::time::Instant::now();
+        result = Some(robot_agent::perception::perceive(&cloud, frame, product.as_ref(), &Default::default()).with_context(|| format!("{}", file.display()))?);
+        times.push(started.elapsed().as_secs_f64() * 1000.0);
+    }
+    let result = result.expect("perceived at least once");
+    times.sort_by(f64::total_cmp);
+    let ms = times[times.len() / 2];
+    let mut out = String::new();
+    if json {
+        let mut value = serde_json::to_value(&result)?;
+        value["ms_median"] = serde_json::json!(ms);
+        out = value.to_string();
+    } else {
+        use std::fmt::Write;
+        let background = result.background;
+        writeln!(out, "{} points, {} in the workspace, {:.1} ms", cloud.points.len(), result.points_in_workspace, ms)?;
+        writeln!(
+            out,
+            "background: {} beyond {:.1} m, {} off the surfaces, {} flying pixels, {} noise",
+            background.beyond_range,
+            robot_agent::perception::PerceptionConfig::default().max_range_m,
+            background.outside_surfaces,
+            background.flying_pixels,
+            background.noise
+        )?;
+        for (i, s) in result.surfaces.iter().enumerate() {
+            writeln!(out, "surface {i}: height {:.3} m, {:.2} × {:.2} m in view, {} points", s.height_m, s.width_m, s.depth_m, s.points)?;
+        }
+        for o in &result.objects {
+            let kind = match o.kind {
+                robot_agent::perception::ObjectKind::Product => "product",
+                robot_agent::perception::ObjectKind::Unknown => "unknown",
+            };
+            write!(
+                out,
+                "{kind} on surface {}: x {:.3} y {:.3} m, yaw {:.0}°, {:.3} × {:.3} × {:.3} m, stack {}, {} points",
+                o.surface,
+                o.x,
+                o.y,
+                o.theta.to_degrees(),
+                o.footprint[0],
+                o.footprint[1],
+                o.height_m,
+                o.stack,
+                o.points
+            )?;
+            if let Some(c) = o.camera_xyz {
+                write!(out, ", camera ({:.3}, {:.3}, {:.3})", c[0], c[1], c[2])?;
+            }
+            writeln!(out, "{}", if o.truncated { ", truncated" } else { "" })?;
+        }
+    }
+    print_out(&out)
 }
 
 /// Prints `text` (and a newline when it has none); a closed pipe (`| head`)
