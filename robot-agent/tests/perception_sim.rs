@@ -142,3 +142,31 @@ fn without_a_camera_pose_the_support_plane_is_found() {
         }
     }
 }
+
+/// The realistic sensor in the cluttered store: the products are found as
+/// products, within 1 cm, and the foreign item on the board (a carton no
+/// whole number of cans explains) as the one unknown object there, never
+/// cut into can-sized pieces.
+#[test]
+fn a_foreign_item_among_the_products_is_an_unknown_object() {
+    use robot_agent::evaluation::perception_bench::task_frame_with;
+    use robot_agent::perception::ObjectKind;
+    use robot_agent::sim::clutter::foreign_item;
+    use robot_agent::sim::sensor::SensorModel;
+    for id in [2, 4, 8] {
+        let task = table_ii().into_iter().find(|t| t.id == id).unwrap();
+        let (scene, frame) = task_frame_with(&task, task.items(&task_shelf()), 9, SensorModel::Realistic);
+        let seen = perceive(&frame.cloud, CloudFrame::Camera(&frame.camera_in_base), Some(&task.product), &PerceptionConfig::default()).unwrap();
+        let board = scene.unit.shelf_frame(0).translation.z;
+        let on_board = |o: &&PlacedObject| (o.position[2] - board).abs() < 0.02 + f64::from(o.stack) * task.product.height_m;
+        let products: Vec<PlacedObject> = seen.products().filter(on_board).cloned().collect();
+        let truth: Vec<_> = scene.objects.iter().map(|o| (scene.unit.shelf_frame(o.board) * Point3::new(o.x, o.y, o.z), o.stack)).collect();
+        assert_matches(&products, &truth);
+        let unknown: Vec<&PlacedObject> = seen.unknown().filter(on_board).collect();
+        let item = foreign_item(&scene).expect("the realistic scene has a foreign item");
+        assert_eq!(unknown.len(), 1, "task {id}: {unknown:?}");
+        assert!((unknown[0].position[0] - item.x).hypot(unknown[0].position[1] - item.y) < 0.02, "task {id}: {:?} vs {item}", unknown[0]);
+        assert_eq!(unknown[0].kind, ObjectKind::Unknown);
+        assert!(seen.background.flying_pixels > 0, "the structured-light frame has veil points");
+    }
+}
