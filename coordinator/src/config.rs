@@ -23,6 +23,9 @@ pub struct CoordinatorConfig {
     pub max_robots: usize,
     pub assign_timeout_ms: u64,
     pub restart_grace_ms: u64,
+    /// How long a job taken back from its robot waits before another robot
+    /// gets it (the first may still act on its last confirmation).
+    pub holder_lease_ms: u64,
     pub dispatch_period_ms: u64,
     pub prior_strength: f64,
     /// How long a teaching step waits for the robot's answer.
@@ -85,6 +88,7 @@ impl Default for CoordinatorConfig {
             max_robots: 10_000,
             assign_timeout_ms: 10_000,
             restart_grace_ms: 5_000,
+            holder_lease_ms: 3_000,
             dispatch_period_ms: 100,
             prior_strength: 200.0,
             teach_timeout_ms: 3000,
@@ -152,6 +156,9 @@ impl CoordinatorConfig {
         }
         if !(100..=60_000).contains(&self.teach_timeout_ms) {
             return bad(format!("teach_timeout_ms: {} outside 100..=60000", self.teach_timeout_ms));
+        }
+        if self.holder_lease_ms > 600_000 {
+            return bad(format!("holder_lease_ms: {} above 600000", self.holder_lease_ms));
         }
         if self.assign_timeout_ms < 100 || self.restart_grace_ms > 600_000 {
             return bad("assign_timeout_ms must be ≥ 100 and restart_grace_ms ≤ 600000".into());

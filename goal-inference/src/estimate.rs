@@ -150,7 +150,15 @@ impl Lines {
 
     /// Row gaps, each item against the line in front of it at its level:
     /// straight ahead in a grid, diagonal when nested.
-    fn row_gaps(&self, (w, d): (f64, f64), off_grid: bool, column_of: &[u8], column_pitch: f64) -> Vec<f64> {
+    /// Gaps between each item and its neighbour in the row in front. Off
+    /// grid, that neighbour is diagonal: nested cylinders measure the
+    /// distance between centres (less a diameter), while interleaved soft
+    /// packs, whose rows are staggered but not nested, measure the depth
+    /// between rows (less a depth), as [`Arrangement::row_pitch`] lays them
+    /// out.
+    ///
+    /// [`Arrangement::row_pitch`]: protocol::Arrangement
+    fn row_gaps(&self, (w, d): (f64, f64), off_grid: bool, interleaved: bool, column_of: &[u8], column_pitch: f64) -> Vec<f64> {
         let mut gaps = Vec::new();
         for &(row, stack, start, end) in &self.runs {
             if row == 0 {
@@ -161,8 +169,11 @@ impl Lines {
                 if off_grid {
                     let k = front.partition_point(|&i| self.xs[i] < self.xs[j]);
                     for &i in front[k.saturating_sub(1)..(k + 1).min(front.len())].iter() {
-                        let dist = ((self.xs[j] - self.xs[i]).powi(2) + (self.ys[j] - self.ys[i]).powi(2)).sqrt();
-                        let gap = dist - w;
+                        let gap = if interleaved {
+                            self.ys[j] - self.ys[i] - d
+                        } else {
+                            ((self.xs[j] - self.xs[i]).powi(2) + (self.ys[j] - self.ys[i]).powi(2)).sqrt() - w
+                        };
                         if gap <= MISSING_ITEM_SHARE * w && (self.xs[j] - self.xs[i]).abs() < column_pitch {
                             gaps.push(gap);
                         }
@@ -202,8 +213,8 @@ pub fn estimate(product: &Product, placements: &[Placement]) -> Observation {
     let off_grid = lines.off_grid(column_pitch);
     let mut column_of = vec![0u8; n];
     let columns = group(&lines.folded(off_grid, column_pitch), ALIGN_SHARE * w, &mut order, &mut column_of);
-    let row_gap = classify(&lines.row_gaps((w, d), off_grid, &column_of, column_pitch));
     let overlapping = |g: &Option<GapObservation>| g.is_some_and(|g| g.mean_m < -TOUCH_THRESHOLD_M);
+    let row_gap = classify(&lines.row_gaps((w, d), off_grid, overlapping(&column_gap), &column_of, column_pitch));
     let layout = if overlapping(&column_gap) || (!off_grid && overlapping(&row_gap)) {
         Some(Layout::Interleaved)
     } else if off_grid {
@@ -259,6 +270,10 @@ mod tests {
         let obs = estimate(&bag, &placements(&goal, &bag));
         assert_eq!(obs.layout, Some(Layout::Interleaved));
         assert!(obs.column_gap.unwrap().mean_m < -0.02);
+        // Staggered rows that touch in depth: the row gap is the goal's 0,
+        // not the distance to the diagonal neighbour.
+        let rg = obs.row_gap.unwrap();
+        assert_eq!(rg.class, GapClass::Touching, "{rg:?}");
     }
 
     #[test]

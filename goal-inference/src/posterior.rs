@@ -38,6 +38,9 @@ pub fn consistent(h: &Hypothesis, obs: &Observation, c: &Constraints, space_has_
         match obs.layout {
             Some(Layout::OffGrid) if h.layout != Some(Layout::OffGrid) => return false,
             Some(Layout::Grid) if h.layout != Some(Layout::Grid) => return false,
+            // Interleaving counts as a grid (see `HypothesisSpace::classify`);
+            // an off-grid twin would be the same goal twice.
+            Some(Layout::Interleaved) if h.layout == Some(Layout::OffGrid) => return false,
             _ => {}
         }
     }

@@ -8,9 +8,11 @@
 //! placements (from the goal's slot geometry) passed through the estimator;
 //! specifications are hard constraints.
 //!
-//! Counting: step 0 is the prior alone, so a ground truth that the prior
-//! already ranks first costs 0 actions; the final confirmation is not
-//! counted. When a demonstration strategy has shown everything a
+//! Counting, two ways ([`Counting`]): from the prior (step 0 is the prior
+//! alone, so a ground truth that the prior already ranks first costs 0
+//! actions), and from the first action (every teaching takes at least one
+//! of the paper's three actions, demonstrate, specify or select, before the
+//! user may confirm). The final confirmation is never counted. When a demonstration strategy has shown everything a
 //! demonstration can show and τ* still is not first (e.g. "one row" versus
 //! "fill the depth", or 4 stacks versus the more common >4), the teacher
 //! corrects the top suggestion one parameter at a time by specification,
@@ -81,6 +83,17 @@ pub enum SpecParam {
 }
 
 const SPEC_ORDER: [SpecParam; 5] = [SpecParam::Rows, SpecParam::Columns, SpecParam::Stacks, SpecParam::RowGap, SpecParam::ColumnGap];
+
+/// Where the count of actions starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Counting {
+    /// The prior alone may already rank the ground truth first: 0 actions.
+    FromPrior,
+    /// The user acts at least once (demonstrate, specify or select) before
+    /// confirming; the minimum is 1.
+    FromFirstAction,
+}
 
 /// Evaluation settings.
 #[derive(Debug, Clone)]
@@ -158,7 +171,9 @@ impl<'a> Teacher<'a> {
         (0..self.config.samples)
             .map(|_| {
                 let u: f64 = rng.random::<f64>() * cumulative.last().copied().unwrap_or(1.0);
-                cumulative.partition_point(|&c| c < u).min(cumulative.len() - 1)
+                // The first entry whose cumulative mass exceeds u: never one the
+                // prior gives probability 0.
+                cumulative.partition_point(|&c| c <= u).min(cumulative.len() - 1)
             })
             .collect()
     }
@@ -251,8 +266,18 @@ impl<'a> Teacher<'a> {
         plan
     }
 
-    /// Runs one strategy on ground truth `truth_index`.
+    /// Runs one strategy on ground truth `truth_index`, counted from the
+    /// prior. The ground truth must be possible under the prior (every
+    /// member of [`Teacher::data_set`] is); see [`Teacher::run_counted`].
     pub fn run(&self, strategy: Strategy, select: bool, truth_index: usize) -> Outcome {
+        self.run_counted(strategy, select, truth_index, Counting::FromPrior).expect("the ground truth is possible under the prior")
+    }
+
+    /// Runs one strategy on ground truth `truth_index` with the given
+    /// counting; `None` when the prior gives the ground truth probability 0
+    /// (no teacher can reach it, e.g. one-row arrangements with
+    /// `fill_rows = 1.0`).
+    pub fn run_counted(&self, strategy: Strategy, select: bool, truth_index: usize, counting: Counting) -> Option<Outcome> {
         let truth = self.space.get(truth_index);
         let mut placements: Vec<Placement> = Vec::new();
         let mut constraints = Constraints::default();
@@ -265,9 +290,12 @@ impl<'a> Teacher<'a> {
             let obs = estimate(&self.product, &placements);
             let ok = ranking.update(self.space, self.prior, &obs, &constraints);
             debug_assert!(ok, "a consistent teacher never empties the space");
-            let rank = ranking.rank_of(truth_index).expect("the ground truth stays possible");
+            // True specifications and consistent placements never rule the
+            // ground truth out, so only a zero prior gets here.
+            let rank = ranking.rank_of(truth_index)?;
             ranks.push(rank);
-            if rank == 1 {
+            let may_confirm = counting == Counting::FromPrior || steps > 0;
+            if rank == 1 && may_confirm {
                 break;
             }
             if select && rank <= SUGGESTIONS {
@@ -297,16 +325,18 @@ impl<'a> Teacher<'a> {
             }
             steps += 1;
         }
-        Outcome { steps, placements: placed, ranks }
+        Some(Outcome { steps, placements: placed, ranks })
     }
 
-    /// Every strategy over the data set: name → steps per sample.
-    pub fn evaluate(&self, data: &[usize]) -> Vec<(String, Vec<u32>)> {
+    /// Every strategy over the data set: name → steps per sample (members
+    /// the prior rules out, which [`Teacher::data_set`] never draws, are
+    /// left out).
+    pub fn evaluate(&self, data: &[usize], counting: Counting) -> Vec<(String, Vec<u32>)> {
         let mut out = Vec::new();
         for strategy in Strategy::ALL {
             for select in [false, true] {
                 let name = if select { format!("{}+select", strategy.name()) } else { strategy.name().to_string() };
-                out.push((name, data.iter().map(|&t| self.run(strategy, select, t).steps).collect()));
+                out.push((name, data.iter().filter_map(|&t| self.run_counted(strategy, select, t, counting)).map(|o| o.steps).collect()));
             }
         }
         out
@@ -432,6 +462,39 @@ mod tests {
     }
 
     #[test]
+    fn counting_from_the_first_action_costs_at_least_one() {
+        let (space, prior) = setup();
+        let teacher = Teacher::new(&space, &prior, EvalConfig { samples: 300, ..EvalConfig::default() });
+        for truth in teacher.data_set() {
+            for s in Strategy::ALL {
+                for select in [false, true] {
+                    let from_prior = teacher.run_counted(s, select, truth, Counting::FromPrior).unwrap().steps;
+                    let from_first = teacher.run_counted(s, select, truth, Counting::FromFirstAction).unwrap().steps;
+                    assert_eq!(from_first, from_prior.max(1), "{s:?} select {select} on {:?}", space.get(truth));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_prior_that_rules_out_a_row_class_still_evaluates() {
+        // The paper's coding (every image "as many rows as possible") is
+        // fill_rows = 1.0; 0.0 is the opposite extreme.
+        for (fill_rows, ruled_out) in [(1.0, RowClass::One), (0.0, RowClass::Fill)] {
+            let report = evaluate_strategies(&EvalConfig { samples: 200, ..EvalConfig::default() }, PriorParams { fill_rows, ..PriorParams::default() });
+            assert_eq!(report.stats.len(), 10);
+            assert!(report.stats.iter().chain(&report.stats_from_first_action).all(|(_, s)| s.mean.is_finite() && s.mean >= 0.0));
+            assert!(report.stats_from_first_action.iter().all(|(_, s)| s.mean >= 1.0), "{:?}", report.stats_from_first_action);
+            let (space, _) = setup();
+            let ruled_out_examples: Vec<String> =
+                example_truths(&space).into_iter().filter(|&(_, i)| space.get(i).rows == ruled_out).map(|(title, _)| title).collect();
+            assert_eq!(report.impossible_examples, ruled_out_examples);
+            assert_eq!(report.curves.len() + report.impossible_examples.len(), 4);
+            assert_eq!(report.to_json()["fill_rows"], fill_rows);
+        }
+    }
+
+    #[test]
     fn data_set_is_reproducible_and_follows_the_prior() {
         let (space, prior) = setup();
         let teacher = Teacher::new(&space, &prior, EvalConfig::default());
@@ -456,18 +519,33 @@ pub type ExampleCurves = (String, Vec<RankCurve>);
 #[derive(Debug, Clone)]
 pub struct EvaluationReport {
     pub samples: usize,
-    /// In Fig. 6 order: ND, ND+select, OD, …, PaS+select.
+    /// P(fill the depth) of the prior used.
+    pub fill_rows: f64,
+    /// Counted from the prior, in Fig. 6 order: ND, ND+select, OD, …,
+    /// PaS+select.
     pub stats: Vec<(String, Stats)>,
+    /// The same, counted from the first action (at least one each).
+    pub stats_from_first_action: Vec<(String, Stats)>,
     /// Rank curves of the Fig. 5 examples: (title, [(strategy, ranks)]).
     pub curves: Vec<ExampleCurves>,
+    /// Fig. 5 examples the prior rules out (no curve to draw).
+    pub impossible_examples: Vec<String>,
 }
 
 impl EvaluationReport {
-    /// `{"samples":N,"strategies":{"ND":{"mean":…,"sd":…},…}}`
+    /// `{"samples":N,"fill_rows":p,"strategies":{"ND":{"mean":…,"sd":…},…},
+    /// "strategies_from_first_action":{…},"impossible_examples":[…]}`
     pub fn to_json(&self) -> serde_json::Value {
-        let strategies: serde_json::Map<String, serde_json::Value> =
-            self.stats.iter().map(|(name, s)| (name.clone(), serde_json::json!({ "mean": s.mean, "sd": s.sd }))).collect();
-        serde_json::json!({ "samples": self.samples, "strategies": strategies })
+        let table = |stats: &[(String, Stats)]| -> serde_json::Map<String, serde_json::Value> {
+            stats.iter().map(|(name, s)| (name.clone(), serde_json::json!({ "mean": s.mean, "sd": s.sd }))).collect()
+        };
+        serde_json::json!({
+            "samples": self.samples,
+            "fill_rows": self.fill_rows,
+            "strategies": table(&self.stats),
+            "strategies_from_first_action": table(&self.stats_from_first_action),
+            "impossible_examples": self.impossible_examples,
+        })
     }
 }
 
@@ -477,8 +555,11 @@ pub fn evaluate_strategies(config: &EvalConfig, prior_params: super::prior::Prio
     let prior = Prior::table_i(&space, prior_params);
     let teacher = Teacher::new(&space, &prior, config.clone());
     let data = teacher.data_set();
-    let stats = teacher.evaluate(&data).into_iter().map(|(name, steps)| (name, Stats::of(&steps))).collect();
-    let curves = example_truths(&space)
+    let stats_of = |counting| teacher.evaluate(&data, counting).into_iter().map(|(name, steps)| (name, Stats::of(&steps))).collect();
+    let stats = stats_of(Counting::FromPrior);
+    let stats_from_first_action = stats_of(Counting::FromFirstAction);
+    let (possible, impossible): (Vec<_>, Vec<_>) = example_truths(&space).into_iter().partition(|&(_, truth)| prior.probabilities()[truth] > 0.0);
+    let curves = possible
         .into_iter()
         .map(|(title, truth)| {
             let lines = Strategy::ALL
@@ -492,5 +573,6 @@ pub fn evaluate_strategies(config: &EvalConfig, prior_params: super::prior::Prio
             (title, lines)
         })
         .collect();
-    EvaluationReport { samples: data.len(), stats, curves }
+    let impossible_examples = impossible.into_iter().map(|(title, _)| title).collect();
+    EvaluationReport { samples: data.len(), fill_rows: prior_params.fill_rows, stats, stats_from_first_action, curves, impossible_examples }
 }

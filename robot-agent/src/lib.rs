@@ -22,6 +22,8 @@
 //! - [`perception`]: shelf surfaces and objects from a depth cloud; PCD files.
 //! - [`solids`]: the world as shapes, for collision checks and ray casts.
 //! - [`teaching`]: the robot's teaching sessions, served on its `teach` key.
+//! - [`shelf_inference`]: a program's goal from a stocked shelf (every
+//!   perceived product a demonstration).
 //! - [`error`]: the crate's error type.
 //!
 //! Behind the `sim` feature (on by default):
@@ -38,6 +40,7 @@ pub mod fetch_executor;
 pub mod motion;
 pub mod perception;
 pub mod runtime;
+pub mod shelf_inference;
 pub mod solids;
 pub mod teaching;
 

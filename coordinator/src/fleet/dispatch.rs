@@ -20,8 +20,12 @@ impl Fleet {
     /// indexed by store once per call, so a pass costs O(queued jobs +
     /// robots), whatever the number of finished jobs.
     pub fn dispatch(&mut self, now: TimestampMs) -> Vec<Outbound> {
-        let mut queued: Vec<&JobRecord> = self.queued().filter(|r| r.job.not_before_ms.is_none_or(|t| t <= now)).collect();
+        let lease = self.rules.holder_lease_ms;
+        let mut queued: Vec<&JobRecord> =
+            self.queued().filter(|r| r.job.not_before_ms.is_none_or(|t| t <= now) && lease_ends(r, lease).is_none_or(|t| t <= now)).collect();
         if queued.is_empty() {
+            // Jobs held back (start time, lease) still say why.
+            self.explain_waiting(now, &BTreeMap::new());
             return Vec::new();
         }
         queued.sort_by_key(|r| (std::cmp::Reverse(r.job.priority), r.job.deadline_ms.unwrap_or(u64::MAX), r.job.created_ms, r.job.id.clone()));
@@ -141,6 +145,10 @@ impl Fleet {
             let (known, online, active) = census.get(store).copied().unwrap_or_default();
             let reason = if record.job.not_before_ms.is_some_and(|t| t > now) {
                 "waiting for its start time".to_string()
+            } else if let Some(until) = lease_ends(record, self.rules.holder_lease_ms).filter(|&t| t > now) {
+                let holder = record.history.iter().rev().find_map(|t| t.state.robot().cloned());
+                let holder = holder.map_or_else(|| "its last robot".to_string(), |r| r.to_string());
+                format!("taken back from {holder}: waiting {} ms for its lease to run out", until - now)
             } else if let Some(why) = incapable.get(&record.job.id) {
                 why.clone()
             } else if known == 0 {
@@ -164,4 +172,15 @@ impl Fleet {
             }
         }
     }
+}
+
+/// When a job taken back from the robot that held it (lost, stalled, or
+/// unclaimed after a restart) may go to another: its last confirmation may
+/// still let the first robot finish an item. Read from the history (a
+/// held state followed by the queue), so it survives a restart. `None` for
+/// jobs never held, or re-queued by their robot's own failure report.
+pub(super) fn lease_ends(record: &JobRecord, lease_ms: u64) -> Option<TimestampMs> {
+    let [.., before, last] = record.history.as_slice() else { return None };
+    let taken_back = last.state == JobState::Queued && matches!(before.state, JobState::Assigned { .. } | JobState::Running { .. });
+    taken_back.then(|| last.at_ms.saturating_add(lease_ms))
 }

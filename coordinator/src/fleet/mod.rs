@@ -56,6 +56,9 @@ pub struct FleetRules {
     pub max_attempts: u32,
     pub assign_timeout_ms: u64,
     pub restart_grace_ms: u64,
+    /// A job taken back from its robot waits this long before another robot
+    /// gets it: the first may still be acting on its last confirmation.
+    pub holder_lease_ms: u64,
     /// α of the learned prior: how many confirmed programs Table I is worth.
     pub prior_strength: f64,
     /// Most robots the registry holds; a new robot beyond it is refused.

@@ -23,7 +23,7 @@ fn samples() -> Vec<ShelfProgram> {
 }
 
 fn rules() -> FleetRules {
-    FleetRules { max_attempts: 2, assign_timeout_ms: 5_000, restart_grace_ms: 2_000, prior_strength: 200.0, max_robots: 100 }
+    FleetRules { max_attempts: 2, assign_timeout_ms: 5_000, restart_grace_ms: 2_000, holder_lease_ms: 1_000, prior_strength: 200.0, max_robots: 100 }
 }
 
 fn fleet_with_program() -> Fleet {
@@ -174,7 +174,13 @@ fn lost_robot_has_its_job_requeued_for_another() {
     assert_eq!(fleet.job(&job).unwrap().state, JobState::Queued);
     assert_eq!(fleet.robot_states()[0].status, RobotStatus::Offline);
     bring_online(&mut fleet, "fetch-2", "store-a");
-    assert_eq!(assigned(&fleet.dispatch(T0 + 20)), [("fetch-2".into(), job.to_string(), 2)]);
+    // Not before the first robot's lease has run out: it may still be
+    // finishing an item on its last confirmation.
+    assert!(fleet.dispatch(T0 + 20).is_empty());
+    let waiting = fleet.job(&job).unwrap().waiting.clone().unwrap();
+    assert!(waiting.contains("taken back from fetch-1") && waiting.contains("lease"), "{waiting}");
+    assert!(fleet.dispatch(T0 + 10 + 999).is_empty());
+    assert_eq!(assigned(&fleet.dispatch(T0 + 10 + 1_000)), [("fetch-2".into(), job.to_string(), 2)]);
     // The first robot's late report from attempt 1 changes nothing.
     fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 1, JobEvent::Completed { placed: 3 }), T0 + 30);
     assert!(matches!(fleet.job(&job).unwrap().state, JobState::Assigned { attempt: 2, .. }));
@@ -304,7 +310,7 @@ fn a_robot_back_from_an_outage_is_told_to_drop_its_stale_attempt() {
     let first = fleet.job(&job).unwrap().state.robot().unwrap().to_string();
     let second = if first == "fetch-1" { "fetch-2" } else { "fetch-1" };
     fleet.on_liveliness(sid("store-a"), rid(&first), false, T0 + 10);
-    assert_eq!(assigned(&fleet.dispatch(T0 + 20)), [(second.to_string(), job.to_string(), 2)]);
+    assert_eq!(assigned(&fleet.dispatch(T0 + 10 + 1_000)), [(second.to_string(), job.to_string(), 2)]);
     // The first robot comes back, still working on attempt 1.
     fleet.on_liveliness(sid("store-a"), rid(&first), true, T0 + 30);
     let mut working = idle(&first, "store-a", 1);

@@ -163,6 +163,7 @@ pub async fn start_with_extra_rules(mut config: CoordinatorConfig, extra_rules: 
         max_attempts: config.max_attempts,
         assign_timeout_ms: config.assign_timeout_ms,
         restart_grace_ms: config.restart_grace_ms,
+        holder_lease_ms: config.holder_lease_ms,
         prior_strength: config.prior_strength,
         max_robots: config.max_robots,
     };

@@ -15,7 +15,7 @@ use crate::fetch::{HeadPose, PERCEIVE_TORSO_M};
 use crate::perception::{perceive, CloudFrame, ObjectKind, PerceptionConfig, PlacedObject};
 use crate::sim::camera::RayCastCamera;
 use crate::sim::clutter::{add_clutter, foreign_item};
-use crate::sim::scene::{arrangement_scene, Scene};
+use crate::sim::scene::{slots_scene, Scene};
 use crate::sim::sensor::SensorModel;
 
 /// A simulated frame of `task` with its first `count` items in place, by
@@ -26,8 +26,15 @@ pub fn task_frame(task: &BenchmarkTask, count: usize, seed: u64) -> (Scene, Fram
 
 /// The same, by `sensor` (and in its world).
 pub fn task_frame_with(task: &BenchmarkTask, count: usize, seed: u64, sensor: SensorModel) -> (Scene, Frame) {
+    let slots = task.goal.slots(&task.product, &task_shelf()).expect("Table II tasks fit their shelf");
+    task_frame_of(task, &slots[..count.min(slots.len())], seed, sensor)
+}
+
+/// The task's shelf holding its product in `stocked` (some of the goal's
+/// slots), seen from the head camera by `sensor`.
+pub fn task_frame_of(task: &BenchmarkTask, stocked: &[protocol::arrangement::Slot], seed: u64, sensor: SensorModel) -> (Scene, Frame) {
     let shelf = task_shelf();
-    let mut scene = arrangement_scene(&task.product, &task.goal, &shelf, count, seed).expect("Table II tasks fit their shelf");
+    let mut scene = slots_scene(&task.product, &shelf, stocked, seed);
     // Look at the middle of the finished arrangement's footprint.
     let slots = task.goal.slots(&task.product, &shelf).expect("fits");
     if sensor.cluttered() {

@@ -184,18 +184,36 @@ pub fn arrangement_scene(
     seed: u64,
 ) -> Result<Scene, protocol::arrangement::LayoutError> {
     let slots = goal.slots(product, shelf)?;
+    Ok(slots_scene(product, shelf, &slots[..count.min(slots.len())], seed))
+}
+
+/// A scene holding `product` in exactly `slots` (supports before what
+/// stands on them), with a little placement jitter.
+pub fn slots_scene(product: &Product, shelf: &ShelfGeometry, slots: &[protocol::arrangement::Slot], seed: u64) -> Scene {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     // A second board above, far enough for the head camera to see the tops
     // of the tallest products below it.
     let mut unit = ShelfUnit::gondola(shelf, 2, 0.80, 0.70);
     unit.board_tops_m[1] = 0.80 + 0.45;
     let mut scene = Scene::new(unit);
-    for slot in slots.iter().take(count) {
+    for slot in slots {
         let jitter = |rng: &mut ChaCha8Rng, r: f64| rng.random_range(-r..=r);
         let (dx, dy, dt) = (jitter(&mut rng, 0.0015), jitter(&mut rng, 0.0015), jitter(&mut rng, 1f64.to_radians()));
         scene.place(product, 0, slot.x + dx, slot.y + dy, slot.theta + dt);
     }
-    Ok(scene)
+    scene
+}
+
+/// The first `count` slots a teacher stocks to show an arrangement on a
+/// partly filled shelf (paper Sec. III-F, reuse): a corner growing along
+/// rows, columns and stacks at once, as in optimal demonstration, so the
+/// gaps and stacking are visible early. Supports come before what stands
+/// on them.
+pub fn teaching_corner(slots: &[protocol::arrangement::Slot], count: usize) -> Vec<protocol::arrangement::Slot> {
+    let mut ordered = slots.to_vec();
+    ordered.sort_by_key(|s| (u16::from(s.row) + u16::from(s.column) + u16::from(s.stack), s.stack, s.row, s.column));
+    ordered.truncate(count);
+    ordered
 }
 
 #[cfg(test)]

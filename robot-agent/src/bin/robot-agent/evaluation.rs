@@ -108,11 +108,19 @@ pub fn run(command: EvalCmd) -> anyhow::Result<()> {
             if json {
                 println!("{}", report.to_json());
             } else {
-                println!("{} arrangements drawn from Table I (seed {seed}), {:.2} s", report.samples, started.elapsed().as_secs_f64());
-                println!("{:<12} {:>6} {:>6}", "strategy", "mean", "sd");
-                for (name, s) in &report.stats {
+                println!(
+                    "{} arrangements drawn from Table I (seed {seed}, P(fill the depth) = {fill_rows}), {:.2} s",
+                    report.samples,
+                    started.elapsed().as_secs_f64()
+                );
+                println!("{:<12} {:>19} {:>25}", "", "from the prior", "from the first action");
+                println!("{:<12} {:>9} {:>9} {:>12} {:>12}", "strategy", "mean", "sd", "mean", "sd");
+                for ((name, s), (_, f)) in report.stats.iter().zip(&report.stats_from_first_action) {
                     let paper = if name == "PaS+select" { "   (paper: 1.85)" } else { "" };
-                    println!("{name:<12} {:>6.2} {:>6.2}{paper}", s.mean, s.sd);
+                    println!("{name:<12} {:>9.2} {:>9.2} {:>12.2} {:>12.2}{paper}", s.mean, s.sd, f.mean, f.sd);
+                }
+                for title in &report.impossible_examples {
+                    println!("Fig. 5 example {title}: probability 0 under this prior, no curve");
                 }
             }
             Ok(())

@@ -7,6 +7,7 @@ use std::time::Duration;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use robot_agent::perception::CloudFrame;
+use robot_agent::shelf_inference::Stocking;
 use robot_agent::AgentConfig;
 
 #[cfg(feature = "sim")]
@@ -72,6 +73,27 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Teach from a stocked shelf (paper Sec. III-F): every product
+    /// perceived on the board in a PCD file becomes a demonstration; prints
+    /// τ_M and the four most likely arrangements.
+    InferShelf {
+        file: PathBuf,
+        /// The product on the shelf (a Table II product name).
+        #[arg(long)]
+        product: String,
+        /// The file's VIEWPOINT is the camera's pose in base_link.
+        #[arg(long)]
+        viewpoint: bool,
+        /// Clear height above the board (m).
+        #[arg(long, default_value_t = 0.35)]
+        clearance: f64,
+        /// The shelf is partly stocked: suggest how to complete it (by
+        /// default it is full, and its counts are the arrangement's).
+        #[arg(long)]
+        partial: bool,
+        #[arg(long)]
+        json: bool,
+    },
     #[cfg(feature = "sim")]
     #[command(flatten)]
     Evaluation(evaluation::EvalCmd),
@@ -97,6 +119,10 @@ async fn run() -> anyhow::Result<()> {
             run_simulated(config, Duration::from_secs_f64(seconds_per_item), shared_world).await
         }
         Cmd::Perceive { file, product, base_frame, viewpoint, repeats, json } => perceive_file(&file, product, base_frame, viewpoint, repeats, json),
+        Cmd::InferShelf { file, product, viewpoint, clearance, partial, json } => {
+            let stocking = if partial { Stocking::Partial } else { Stocking::Full };
+            infer_shelf_file(&file, &product, viewpoint, clearance, stocking, json)
+        }
         #[cfg(feature = "sim")]
         Cmd::Evaluation(command) => evaluation::run(command),
     }
@@ -233,6 +259,56 @@ fn perceive_file(file: &std::path::Path, product: Option<String>, base_frame: bo
             }
             writeln!(out, "{}", if o.truncated { ", truncated" } else { "" })?;
         }
+    }
+    print_out(&out)
+}
+
+/// A Table II product by name.
+fn product_named(name: &str) -> anyhow::Result<protocol::Product> {
+    protocol::product::table_ii_products()
+        .into_iter()
+        .find(|p| p.name == name)
+        .with_context(|| format!("--product {name:?}: one of tin can, soda can, cereal box, toothpaste, candy bag"))
+}
+
+/// `infer-shelf`: perceive the file with the product known, and teach from
+/// what stands on the board.
+fn infer_shelf_file(file: &std::path::Path, product: &str, viewpoint: bool, clearance: f64, stocking: Stocking, json: bool) -> anyhow::Result<()> {
+    use std::fmt::Write;
+    anyhow::ensure!(clearance.is_finite() && (0.05..=3.0).contains(&clearance), "--clearance must be between 0.05 and 3 m");
+    let product = product_named(product)?;
+    let (cloud, pose) = robot_agent::perception::pcd::read_with_viewpoint(file)?;
+    let pose = if viewpoint { Some(pose.with_context(|| format!("{}: --viewpoint, but the file's VIEWPOINT is the identity", file.display()))?) } else { None };
+    let frame = pose.as_ref().map_or(CloudFrame::CameraUnposed, CloudFrame::Camera);
+    let seen = robot_agent::perception::perceive(&cloud, frame, Some(&product), &Default::default()).with_context(|| format!("{}", file.display()))?;
+    let space = std::sync::Arc::new(goal_inference::HypothesisSpace::new(true));
+    let prior = std::sync::Arc::new(goal_inference::Prior::table_i(&space, Default::default()));
+    let (_, inference) =
+        robot_agent::shelf_inference::infer_shelf(&seen, &product, space, prior, clearance, stocking).with_context(|| format!("{}", file.display()))?;
+    if json {
+        return print_out(&serde_json::to_string(&inference)?);
+    }
+    let mut out = String::new();
+    let o = &inference.view.observation;
+    writeln!(
+        out,
+        "{} {} on surface {} ({stocking:?} shelf; {} skipped, {} unknown objects)",
+        inference.demonstrations.len(),
+        product.name,
+        inference.surface,
+        inference.skipped.len(),
+        inference.unknown_objects
+    )?;
+    writeln!(
+        out,
+        "τ_M: {} rows, {} columns, {} stacks, row gap {:?}, column gap {:?}, layout {:?}",
+        o.rows, o.columns, o.stacks, o.row_gap, o.column_gap, o.layout
+    )?;
+    for (i, s) in inference.view.suggestions.iter().enumerate() {
+        writeln!(out, "{}. {} (p = {:.3})", i + 1, s.arrangement, s.probability)?;
+    }
+    for reason in &inference.skipped {
+        writeln!(out, "skipped {reason}")?;
     }
     print_out(&out)
 }
