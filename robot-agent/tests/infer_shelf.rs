@@ -48,9 +48,9 @@ fn a_stocked_shelf_teaches_its_own_arrangement() {
             ));
             let one_row_half = stocking == Stocking::Partial && task.goal.rows == protocol::Rows::Count(1);
             let overall = session.ranking().rank_of(truth);
-            if one_row_half && !overall.is_some_and(|r| r <= 16) {
+            if one_row_half && overall.is_none_or(|r| r > 16) {
                 report.push(format!("FAIL: the one-row arrangement {} must stay within the 16 most likely", task.goal));
-            } else if !one_row_half && !rank.is_some_and(|r| r < within) {
+            } else if !one_row_half && rank.is_none_or(|r| r >= within) {
                 report.push(format!("FAIL: the task's arrangement {} must be within the top {within}", task.goal));
             }
         }
