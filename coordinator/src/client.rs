@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::{FleetPrior, FromReply, ImportCounts, ProgramSummary};
-use protocol::{JobId, JobPage, JobQuery, JobRecord, JobSpec, ProgramId, RobotId, RobotState, ShelfProgram, StoreId, MAX_JOB_PAGE};
+use protocol::{JobId, JobPage, JobQuery, JobRecord, JobSpec, ProgramId, RobotId, RobotState, ShelfPage, ShelfProgram, ShelfQuery, StoreId, MAX_JOB_PAGE};
 
 use crate::error::CoordinatorError;
 
@@ -52,6 +52,11 @@ impl Client {
 
     pub async fn cancel(&self, id: JobId) -> Result<(), CoordinatorError> {
         self.call(Request::CancelJob(id)).await
+    }
+
+    /// One page of shelf locations.
+    pub async fn shelves(&self, query: ShelfQuery) -> Result<ShelfPage, CoordinatorError> {
+        self.call(Request::ListShelves(query)).await
     }
 
     pub async fn robots(&self) -> Result<Vec<RobotState>, CoordinatorError> {

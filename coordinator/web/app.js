@@ -42,7 +42,8 @@ function connectEvents() {
     if (name !== 'fleet') return;
     const u = JSON.parse(data);
     for (const r of u.robots) model.robots.set(r.robot, r);
-    if (u.jobs.length) { model.jobsDirty = true; model.shelvesDirty = true; for (const j of u.jobs) jobCache.set(j.job.id, j); }
+    if (u.jobs.length) { model.jobsDirty = true; for (const j of u.jobs) jobCache.set(j.job.id, j); }
+    if (u.shelves && u.shelves.length) model.shelvesDirty = true;
     if (u.programs) { model.programsDirty = true; programCache.clear(); }
     if (u.resync) { loadRobots().then(scheduleRender); model.jobsDirty = model.programsDirty = model.shelvesDirty = true; }
     scheduleRender();
@@ -247,39 +248,25 @@ async function programAt(ref) {
 async function renderShelves() {
   if (!model.shelvesDirty) return;
   model.shelvesDirty = false;
-  // Every job, newest first (the API pages by 500).
-  const jobs = [];
-  for (let offset = 0; ; offset += 500) {
-    const p = await api('GET', `/api/jobs?offset=${offset}&limit=500`);
-    jobs.push(...p.jobs);
-    if (jobs.length >= p.total || !p.jobs.length) break;
-  }
-  // One shelf per location; it shows the newest job's program and the items
-  // the jobs of that program placed there.
-  const shelves = new Map();
-  for (const j of jobs.sort((a, b) => b.job.created_ms - a.job.created_ms)) {
-    const key = `${j.job.store}/${j.job.shelf.aisle}/${j.job.shelf.bay}/${j.job.shelf.board}`;
-    if (!shelves.has(key)) shelves.set(key, { key, latest: j, placed: 0, active: false });
-    const s = shelves.get(key);
-    if (s.latest.job.program.id === j.job.program.id) s.placed += j.progress.placed;
-    if (['assigned', 'running'].includes(stateName(j.state))) s.active = true;
-  }
-  const list = [...shelves.values()].sort((a, b) => (b.active - a.active) || a.key.localeCompare(b.key));
-  const pages = Math.max(1, Math.ceil(list.length / SHELVES_PER_PAGE));
-  shelfPage = Math.min(shelfPage, pages - 1);
-  $('shelf-page').textContent = `${list.length} shelves · page ${shelfPage + 1}/${pages}`;
-  const html = await Promise.all(list.slice(shelfPage * SHELVES_PER_PAGE, (shelfPage + 1) * SHELVES_PER_PAGE).map(async s => {
-    const j = s.latest;
+  // One page of shelf records, kept by the coordinator (never rebuilt
+  // here from the job history).
+  const p = await api('GET', `/api/shelves?offset=${shelfPage * SHELVES_PER_PAGE}&limit=${SHELVES_PER_PAGE}`);
+  const pages = Math.max(1, Math.ceil(p.total / SHELVES_PER_PAGE));
+  if (shelfPage > pages - 1) { shelfPage = pages - 1; model.shelvesDirty = true; return renderShelves(); }
+  $('shelf-page').textContent = `${p.total} shelves · page ${shelfPage + 1}/${pages}`;
+  const html = await Promise.all(p.shelves.map(async s => {
+    const key = `${s.id.store}/${s.id.aisle}/${s.id.bay}/${s.id.board}`;
+    const active = !!s.active_job;
     try {
-      const program = await programAt(j.job.program);
-      const pic = await layoutOf(program.goal, program.product, j.job.shelf.geometry);
-      const filled = Math.min(pic.slots.length, s.placed);
-      const st = stateName(j.state);
-      return `<div class="card ${s.active ? 'working' : 'idle'}" data-shelf="${esc(s.key)}" data-filled="${filled}">
-        <div class="name"><span>${esc(s.key)}</span><span class="badge ${st}">${st}</span></div>
-        <div class="meta">${esc(program.product.name)} · ${esc(pic.label)} · ${filled}/${pic.slots.length} slots filled</div>
-        ${pictures(j.job.shelf.geometry, program.product, pic, filled, 300)}</div>`;
-    } catch (e) { return `<div class="card fault"><div class="name">${esc(s.key)}</div><div class="msg err">${esc(e.message)}</div></div>`; }
+      const program = await programAt(s.program);
+      const pic = await layoutOf(program.goal, program.product, s.geometry);
+      const filled = Math.min(pic.slots.length, s.filled.length);
+      const seen = s.seen_by && s.seen_by.Job ? ` · seen by ${esc(s.seen_by.Job.robot)}` : '';
+      return `<div class="card ${active ? 'working' : 'idle'}" data-shelf="${esc(key)}" data-filled="${filled}">
+        <div class="name"><span>${esc(key)}</span><span class="badge ${active ? 'running' : 'completed'}">${active ? esc(s.active_job) : 'idle'}</span></div>
+        <div class="meta">${esc(s.product)} · ${esc(pic.label)} · ${filled}/${s.slots} slots filled (${Math.round(100 * s.fill_ratio)}%)${seen}</div>
+        ${pictures(s.geometry, program.product, pic, filled, 300)}</div>`;
+    } catch (e) { return `<div class="card fault"><div class="name">${esc(key)}</div><div class="msg err">${esc(e.message)}</div></div>`; }
   }));
   $('shelves').innerHTML = html.join('') || '<p>No shelf has been restocked yet.</p>';
 }

@@ -255,6 +255,11 @@ pub enum JobStateKind {
 impl JobStateKind {
     pub const ALL: [JobStateKind; 6] = [Self::Queued, Self::Assigned, Self::Running, Self::Completed, Self::Failed, Self::Cancelled];
 
+    /// Completed, failed and cancelled.
+    pub fn is_terminal(self) -> bool {
+        matches!(self, JobStateKind::Completed | JobStateKind::Failed | JobStateKind::Cancelled)
+    }
+
     pub fn as_str(self) -> &'static str {
         match self {
             Self::Queued => "queued",

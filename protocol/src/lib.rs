@@ -17,6 +17,8 @@
 //! - [`program`]: shelf programs, actions, landmarks and gripper states.
 //! - [`job`]: restocking jobs, their states and history.
 //! - [`robot`]: robot state as published by agents.
+//! - [`shelf`]: shelf locations, their goal slots and what was last seen on
+//!   them.
 //! - [`teach`]: the teaching vocabulary (placements, estimate, specifications,
 //!   the view after each step) shared by robot, coordinator and dashboard.
 //! - [`messages`]: messages grouped by direction.
@@ -33,6 +35,7 @@ pub mod messages;
 pub mod product;
 pub mod program;
 pub mod robot;
+pub mod shelf;
 pub mod teach;
 pub mod validate;
 pub mod wire;
@@ -44,6 +47,7 @@ pub use job::{JobPage, JobQuery, JobRecord, JobSpec, JobState, JobStateKind, Job
 pub use product::{Product, Shape};
 pub use program::{Action, ActionStep, GripperState, Landmark, Primitive, ProgramRef, Provenance, ShelfProgram, TaughtGoal};
 pub use robot::{Capabilities, Progress, RobotState, RobotStatus};
+pub use shelf::{SeenBy, ShelfId, ShelfPage, ShelfQuery, ShelfRecord, MAX_SHELF_PAGE};
 pub use validate::{Validate, ValidationError};
 pub use wire::{decode, decode_valid, encode, WireError, MAX_MESSAGE_BYTES, PROTOCOL_VERSION};
 

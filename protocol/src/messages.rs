@@ -313,6 +313,11 @@ pub mod client_to_coordinator {
             job: crate::ids::JobId,
             attempt: u32,
         },
+        /// Shelf locations matching the query's filters, one page, in
+        /// location order.
+        ListShelves(crate::shelf::ShelfQuery),
+        /// One shelf location.
+        GetShelf(crate::shelf::ShelfId),
     }
 
     /// Longest backup path accepted.
@@ -336,6 +341,8 @@ pub mod client_to_coordinator {
                 Request::SubmitJob(spec) => spec.validate(),
                 Request::GetJob(id) | Request::CancelJob(id) => id.validate(),
                 Request::ListJobs(query) => query.validate(),
+                Request::ListShelves(query) => query.validate(),
+                Request::GetShelf(id) => id.store.validate(),
                 Request::PauseRobot(id) | Request::ResumeRobot(id) => id.validate(),
                 Request::ListProgramVersions(id) => id.validate(),
                 Request::ImportPrograms(programs) => {
@@ -422,6 +429,8 @@ pub mod coordinator_to_client {
         Tokens(Vec<crate::access::TokenInfo>),
         Audit(crate::access::AuditPage),
         BackedUp(StoreBackup),
+        Shelves(crate::shelf::ShelfPage),
+        Shelf(crate::shelf::ShelfRecord),
     }
 
     /// A backup the coordinator wrote: it holds every write acknowledged
@@ -481,6 +490,8 @@ pub mod coordinator_to_client {
         Vec<crate::access::TokenInfo> => Tokens,
         crate::access::AuditPage => Audit,
         StoreBackup => BackedUp,
+        crate::shelf::ShelfPage => Shelves,
+        crate::shelf::ShelfRecord => Shelf,
     }
 
     /// `Done`: the request was carried out and returns nothing.
@@ -546,6 +557,8 @@ pub mod coordinator_to_client {
                 Reply::Tokens(list) => list.validate(),
                 Reply::Audit(page) => page.validate(),
                 Reply::BackedUp(b) => crate::validate::text("backup.path", &b.path, super::client_to_coordinator::MAX_BACKUP_PATH),
+                Reply::Shelves(page) => page.validate(),
+                Reply::Shelf(shelf) => shelf.validate(),
             }
         }
     }

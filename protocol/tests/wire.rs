@@ -218,7 +218,31 @@ fn request() -> impl Strategy<Value = Request> {
         program_id().prop_map(Request::ListProgramVersions),
         Just(Request::GetPrior),
         (store_id(), any::<u16>(), any::<u16>(), any::<u8>()).prop_map(|(store, aisle, bay, board)| Request::ProgramsAtShelf { store, aisle, bay, board }),
+        (prop::option::of(store_id()), prop::option::of(any::<u16>()), prop::option::of(0.0f32..=1.0), any::<u32>(), 1u32..=500)
+            .prop_map(|(store, aisle, below, offset, limit)| Request::ListShelves(ShelfQuery { store, aisle, below, offset, limit, ..ShelfQuery::default() })),
+        (store_id(), any::<u16>(), any::<u16>(), any::<u8>()).prop_map(|(store, aisle, bay, board)| Request::GetShelf(ShelfId { store, aisle, bay, board })),
     ]
+}
+
+fn shelf_record() -> impl Strategy<Value = ShelfRecord> {
+    (store_id(), any::<u16>(), program_id(), prop::collection::vec((0u8..3, 0u8..7, 0u8..5), 0..10), proptest::option::of((job_id(), robot_id()))).prop_map(
+        |(store, aisle, program, filled, seen)| {
+            let mut shelf = ShelfRecord {
+                id: ShelfId { store, aisle, bay: 2, board: 1 },
+                geometry: ShelfGeometry::default(),
+                program: ProgramRef { id: program, version: 1 },
+                product: "tin can".into(),
+                slots: 105,
+                filled: Vec::new(),
+                fill_ratio: 0.0,
+                seen_ms: 7,
+                seen_by: seen.clone().map(|(job, robot)| SeenBy::Job { job, robot }),
+                active_job: seen.map(|(job, _)| job),
+            };
+            shelf.set_filled(filled.into_iter().map(|(row, column, stack)| SlotIndex { row, column, stack }).collect());
+            shelf
+        },
+    )
 }
 
 fn job_record() -> impl Strategy<Value = JobRecord> {
@@ -242,6 +266,8 @@ fn reply() -> impl Strategy<Value = Reply> {
         prop::collection::vec(robot_state(), 0..3).prop_map(Reply::Robots),
         Just(Reply::Done),
         "[a-z ]{0,30}".prop_map(|message| Reply::Error { kind: ErrorKind::NotFound, message }),
+        shelf_record().prop_map(Reply::Shelf),
+        prop::collection::vec(shelf_record(), 0..3).prop_map(|shelves| Reply::Shelves(ShelfPage { total: shelves.len() as u32, offset: 0, shelves })),
     ]
 }
 

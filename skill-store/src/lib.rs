@@ -33,7 +33,7 @@ pub use integrity::OpenVerdict;
 pub use memory::MemoryStorage;
 pub use sled_store::{OpenOptions, SledStorage, STORE_FORMAT};
 
-use protocol::{JobId, JobRecord, ProgramId, RobotId, RobotState, ShelfProgram};
+use protocol::{JobId, JobRecord, ProgramId, RobotId, RobotState, ShelfProgram, ShelfRecord};
 use thiserror::Error;
 
 #[derive(Debug, Error)]
@@ -92,6 +92,13 @@ pub trait Storage: AccessStorage + Send + Sync + 'static {
     fn put_robot(&self, state: &RobotState) -> Result<()>;
     fn robot(&self, id: &RobotId) -> Result<Option<RobotState>>;
     fn robots(&self) -> Result<Vec<RobotState>>;
+
+    /// Inserts or replaces a shelf record. Not flushed on its own: it is
+    /// derived from job reports, and written before the job write whose
+    /// flush makes both durable.
+    fn put_shelf(&self, shelf: &ShelfRecord) -> Result<()>;
+    /// Every shelf record, in location order.
+    fn shelves(&self) -> Result<Vec<ShelfRecord>>;
 
     /// The number of acknowledged writes so far (see [`integrity`]).
     fn generation(&self) -> u64;

@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 
-use protocol::{AccessName, AuditEntry, AuditPage, CredentialRecord, JobId, JobRecord, ProgramId, RobotId, RobotState, ShelfProgram, Validate};
+use protocol::{AccessName, AuditEntry, AuditPage, CredentialRecord, JobId, JobRecord, ProgramId, RobotId, RobotState, ShelfProgram, ShelfRecord, Validate};
 
 use crate::access::{credential_key, AccessStorage, StoredToken, MAX_AUDIT_ENTRIES};
 use crate::{check_next_version, Result, Storage};
@@ -14,6 +14,7 @@ struct Tables {
     programs: BTreeMap<ProgramId, Vec<ShelfProgram>>,
     jobs: BTreeMap<JobId, JobRecord>,
     robots: BTreeMap<RobotId, RobotState>,
+    shelves: BTreeMap<Vec<u8>, ShelfRecord>,
     credentials: BTreeMap<Vec<u8>, CredentialRecord>,
     tokens: BTreeMap<AccessName, StoredToken>,
     audit: std::collections::VecDeque<AuditEntry>,
@@ -97,6 +98,16 @@ impl Storage for MemoryStorage {
 
     fn robots(&self) -> Result<Vec<RobotState>> {
         Ok(self.tables().robots.values().cloned().collect())
+    }
+
+    fn put_shelf(&self, shelf: &ShelfRecord) -> Result<()> {
+        shelf.validate()?;
+        self.tables().shelves.insert(shelf.id.key(), shelf.clone());
+        Ok(())
+    }
+
+    fn shelves(&self) -> Result<Vec<ShelfRecord>> {
+        Ok(self.tables().shelves.values().cloned().collect())
     }
 
     fn generation(&self) -> u64 {

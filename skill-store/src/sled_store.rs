@@ -5,7 +5,8 @@
 //! [`crate::integrity`]); tree `programs` maps `<id> 0x00 <version u32 BE>`
 //! to a postcard [`ShelfProgram`] (big-endian versions sort numerically,
 //! and 0x00 cannot occur in an id, so one id's versions are one contiguous
-//! range); trees `jobs` and `robots` map ids to postcard records. Every
+//! range); trees `jobs` and `robots` map ids to postcard records, `shelves`
+//! locations (store, aisle, bay, board) to shelf records. Every
 //! value starts with a one-byte record version (2: followed by the body's
 //! CRC-32; 1: legacy, no checksum) so that the format can evolve.
 
@@ -13,7 +14,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 
-use protocol::{JobId, JobRecord, ProgramId, RobotId, RobotState, ShelfProgram, Validate};
+use protocol::{JobId, JobRecord, ProgramId, RobotId, RobotState, ShelfProgram, ShelfRecord, Validate};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 use sled::transaction::{ConflictableTransactionResult, TransactionError};
@@ -54,6 +55,7 @@ pub struct SledStorage {
     programs: sled::Tree,
     jobs: sled::Tree,
     robots: sled::Tree,
+    shelves: sled::Tree,
     dir: PathBuf,
     corrupt: AtomicU64,
     // Serializes read-check-write of program versions.
@@ -129,6 +131,7 @@ impl SledStorage {
             programs: db.open_tree("programs")?,
             jobs: db.open_tree("jobs")?,
             robots: db.open_tree("robots")?,
+            shelves: db.open_tree("shelves")?,
             meta,
             db,
             dir: dir.to_path_buf(),
@@ -391,6 +394,16 @@ impl Storage for SledStorage {
 
     fn robots(&self) -> Result<Vec<RobotState>> {
         self.decode_all("robots", self.robots.iter())
+    }
+
+    fn put_shelf(&self, shelf: &ShelfRecord) -> Result<()> {
+        shelf.validate()?;
+        self.shelves.insert(shelf.id.key(), encode(shelf))?;
+        Ok(())
+    }
+
+    fn shelves(&self) -> Result<Vec<ShelfRecord>> {
+        self.decode_all("shelves", self.shelves.iter())
     }
 
     fn generation(&self) -> u64 {

@@ -22,6 +22,8 @@ use crate::error::CoordinatorError;
 #[derive(Debug, Clone)]
 pub struct HttpBenchOptions {
     pub jobs: usize,
+    /// Shelf locations the jobs are spread over.
+    pub shelves: usize,
     pub rate: f64,
     pub seconds: f64,
     pub connections: usize,
@@ -48,6 +50,8 @@ pub struct LoadReport {
 #[derive(Debug, Clone, Serialize)]
 pub struct HttpBenchReport {
     pub jobs_in_store: usize,
+    /// Shelf locations the coordinator holds records of.
+    pub shelves_in_store: usize,
     pub path: String,
     pub rate: f64,
     pub seconds: f64,
@@ -59,11 +63,14 @@ pub struct HttpBenchReport {
     pub seed_seconds: f64,
 }
 
-fn finished_job(n: usize) -> JobRecord {
+/// Job `n` of a store with `shelves` locations: 4 boards a bay, 10 bays an
+/// aisle, jobs going round the locations.
+fn finished_job(n: usize, shelves: usize) -> JobRecord {
+    let s = n % shelves.max(1);
     let job = RestockJob {
         id: JobId::new(format!("job-{n:07}")).expect("a valid id"),
         store: StoreId::new(super::BENCH_STORE).expect("a valid id"),
-        shelf: ShelfLocation { aisle: (n % 40 + 1) as u16, bay: (n % 7 + 1) as u16, board: (n % 4 + 1) as u8, geometry: ShelfGeometry::default() },
+        shelf: ShelfLocation { aisle: (s / 40 + 1) as u16, bay: (s / 4 % 10 + 1) as u16, board: (s % 4 + 1) as u8, geometry: ShelfGeometry::default() },
         program: ProgramRef { id: ProgramId::new("cereal-boxes").expect("a valid id"), version: 1 },
         quantity: Quantity::Fill,
         priority: 5,
@@ -86,12 +93,19 @@ fn finished_job(n: usize) -> JobRecord {
     record
 }
 
-/// Puts finished jobs into the store in `dir` until it holds `count`.
-fn seed(dir: &std::path::Path, count: usize) -> Result<(), CoordinatorError> {
+/// Puts the jobs' program and finished jobs into the store in `dir` until
+/// it holds `count` (the coordinator makes the shelf records from them
+/// when it loads the store).
+fn seed(dir: &std::path::Path, count: usize, shelves: usize) -> Result<(), CoordinatorError> {
+    use skill_store::Storage;
     let store = skill_store::SledStorage::open(dir)?;
+    let program = super::bench_program();
+    if store.program(&program.id, program.version)?.is_none() {
+        store.put_program(&program)?;
+    }
     let have = store.job_count();
     for n in have..count {
-        skill_store::Storage::put_job(&store, &finished_job(n))?;
+        store.put_job(&finished_job(n, shelves))?;
     }
     Ok(())
 }
@@ -100,8 +114,8 @@ pub async fn run_http_bench(options: HttpBenchOptions, exe: PathBuf) -> Result<H
     let temp = tempfile_dir()?;
     let data = options.data.clone().unwrap_or_else(|| temp.join("data"));
     let seeding = Instant::now();
-    let (dir, count) = (data.clone(), options.jobs);
-    tokio::task::spawn_blocking(move || seed(&dir, count)).await.map_err(|e| CoordinatorError::Config(e.to_string()))??;
+    let (dir, count, shelves) = (data.clone(), options.jobs, options.shelves);
+    tokio::task::spawn_blocking(move || seed(&dir, count, shelves)).await.map_err(|e| CoordinatorError::Config(e.to_string()))??;
     let seed_seconds = seeding.elapsed().as_secs_f64();
     let config = CoordinatorConfig {
         data_dir: data,
@@ -111,6 +125,11 @@ pub async fn run_http_bench(options: HttpBenchOptions, exe: PathBuf) -> Result<H
         ..CoordinatorConfig::default()
     };
     let coordinator = crate::server::start(config).await?;
+    let listing = messages::client_to_coordinator::Request::ListShelves(ShelfQuery { limit: 1, ..Default::default() });
+    let shelves_in_store = match coordinator.call(listing).await? {
+        messages::coordinator_to_client::Reply::Shelves(page) => page.total as usize,
+        _ => 0,
+    };
     let token = coordinator.security.tokens.issue(AccessName::new("bench-http").expect("a valid name"), Role::Viewer, now_ms())?.token;
     let addr = coordinator.http_addr.ok_or_else(|| CoordinatorError::Config("no HTTP address".into()))?;
     let rss_start = super::rss_mib();
@@ -137,6 +156,7 @@ pub async fn run_http_bench(options: HttpBenchOptions, exe: PathBuf) -> Result<H
     let _ = std::fs::remove_dir_all(&temp);
     Ok(HttpBenchReport {
         jobs_in_store: options.jobs,
+        shelves_in_store,
         path: options.path,
         rate: options.rate,
         seconds: options.seconds,

@@ -10,6 +10,7 @@ use coordinator::CoordinatorConfig;
 
 mod access;
 mod operator;
+mod shelves;
 mod store;
 
 #[derive(Parser)]
@@ -66,6 +67,13 @@ enum Cmd {
         #[command(flatten)]
         conn: operator::Connection,
     },
+    /// Shelf locations and what is known to stand on them.
+    Shelves {
+        #[command(flatten)]
+        conn: operator::Connection,
+        #[command(flatten)]
+        filter: shelves::ShelfFilter,
+    },
     /// Pause or resume one robot.
     Robot {
         #[command(flatten)]
@@ -113,6 +121,9 @@ enum Cmd {
     BenchHttp {
         #[arg(long, default_value_t = 100_000)]
         jobs: usize,
+        /// Shelf locations the jobs are spread over.
+        #[arg(long, default_value_t = 10_000)]
+        shelves: usize,
         #[arg(long, default_value_t = 2000.0)]
         rate: f64,
         #[arg(long, default_value_t = 10.0)]
@@ -234,6 +245,7 @@ async fn run() -> anyhow::Result<()> {
         Cmd::Store { command } => store::store(command).await,
         Cmd::Job { conn, command } => operator::job(conn, command).await,
         Cmd::Robots { conn } => operator::robots(conn).await,
+        Cmd::Shelves { conn, filter } => shelves::shelves(conn, filter).await,
         Cmd::Robot { conn, command } => operator::robot(conn, command).await,
         Cmd::Program { conn, command } => operator::program(conn, command).await,
         Cmd::Priors { conn, top } => operator::priors(conn, top).await,
@@ -243,7 +255,7 @@ async fn run() -> anyhow::Result<()> {
             let options = coordinator::bench::FleetBenchOptions { robots, rate_hz: rate, seconds, jobs_per_s, sessions, dashboard: !no_dashboard, secure };
             bench_fleet(options, json).await
         }
-        Cmd::BenchHttp { jobs, rate, seconds, connections, path, data } => bench_http(jobs, rate, seconds, connections, path, data).await,
+        Cmd::BenchHttp { jobs, shelves, rate, seconds, connections, path, data } => bench_http(jobs, shelves, rate, seconds, connections, path, data).await,
         Cmd::BenchHttpLoad { addr, token, path, rate, seconds, connections } => {
             let report = coordinator::bench::http_load::run_load(addr, token, path, rate, seconds, connections).await?;
             println!("{}", serde_json::to_string(&report)?);
@@ -258,14 +270,15 @@ async fn run() -> anyhow::Result<()> {
 }
 
 /// `bench-http`: checks the options, runs the benchmark, prints its JSON.
-async fn bench_http(jobs: usize, rate: f64, seconds: f64, connections: usize, path: String, data: Option<PathBuf>) -> anyhow::Result<()> {
+async fn bench_http(jobs: usize, shelves: usize, rate: f64, seconds: f64, connections: usize, path: String, data: Option<PathBuf>) -> anyhow::Result<()> {
     anyhow::ensure!((1..=2_000_000).contains(&jobs), "--jobs must be between 1 and 2000000");
+    anyhow::ensure!((1..=2_000_000).contains(&shelves), "--shelves must be between 1 and 2000000");
     anyhow::ensure!(rate.is_finite() && (1.0..=100_000.0).contains(&rate), "--rate must be between 1 and 100000");
     anyhow::ensure!(seconds.is_finite() && (1.0..=600.0).contains(&seconds), "--seconds must be between 1 and 600");
     anyhow::ensure!((1..=4096).contains(&connections), "--connections must be between 1 and 4096");
     anyhow::ensure!(path.starts_with('/'), "--path must start with /");
     let exe = std::env::current_exe().context("locating this binary")?;
-    let options = coordinator::bench::http_load::HttpBenchOptions { jobs, rate, seconds, connections, path, data };
+    let options = coordinator::bench::http_load::HttpBenchOptions { jobs, shelves, rate, seconds, connections, path, data };
     let report = coordinator::bench::http_load::run_http_bench(options, exe).await?;
     println!("{}", serde_json::to_string(&report)?);
     Ok(())

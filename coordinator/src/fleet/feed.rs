@@ -3,7 +3,7 @@
 
 use std::collections::BTreeSet;
 
-use protocol::{JobId, JobRecord, RobotId, RobotState};
+use protocol::{JobId, JobRecord, RobotId, RobotState, ShelfId, ShelfRecord};
 
 use super::Fleet;
 
@@ -12,6 +12,7 @@ use super::Fleet;
 pub(super) struct Changes {
     pub(super) jobs: BTreeSet<JobId>,
     pub(super) robots: BTreeSet<RobotId>,
+    pub(super) shelves: BTreeSet<ShelfId>,
     pub(super) programs: bool,
 }
 /// What changed since the last call of [`Fleet::take_changes`].
@@ -19,12 +20,13 @@ pub(super) struct Changes {
 pub struct FleetChanges {
     pub jobs: Vec<JobRecord>,
     pub robots: Vec<RobotState>,
+    pub shelves: Vec<ShelfRecord>,
     /// A program version was stored (the library and prior changed).
     pub programs: bool,
 }
 impl FleetChanges {
     pub fn is_empty(&self) -> bool {
-        self.jobs.is_empty() && self.robots.is_empty() && !self.programs
+        self.jobs.is_empty() && self.robots.is_empty() && self.shelves.is_empty() && !self.programs
     }
 }
 impl Fleet {
@@ -34,6 +36,7 @@ impl Fleet {
         FleetChanges {
             jobs: changes.jobs.iter().filter_map(|id| self.jobs.get(id).cloned()).collect(),
             robots: changes.robots.iter().filter_map(|id| self.robots.get(id).map(|e| e.state.clone())).collect(),
+            shelves: changes.shelves.iter().filter_map(|id| self.shelves.get(id).cloned()).collect(),
             programs: changes.programs,
         }
     }

@@ -150,7 +150,8 @@ impl Fleet {
                     record.transition(JobState::Running { robot: robot.clone(), attempt }, now);
                 }
             }
-            JobEvent::Placed { placed, total, .. } => {
+            JobEvent::Placed { slot, placed, total } => {
+                self.shelf_slot_placed(&record.job, &robot, slot, now);
                 // Counts continue those of earlier attempts; reordered
                 // reports never move progress backwards.
                 let before = record.placed_before;

@@ -10,7 +10,8 @@
 //! job's life (intake, cancel, re-queue, reports); [`dispatch`] matches
 //! jobs with robots; [`robots`] follows robots; [`restart`] is housekeeping
 //! and restart reconciliation; [`library`] the program library and
-//! imports; [`teach`] stores goals taught on the dashboard; [`prior`] the
+//! imports; [`shelves`] the shelf locations' records; [`teach`] stores
+//! goals taught on the dashboard; [`prior`] the
 //! learned prior; [`feed`] the live feed's diff; [`metrics`] the counters.
 
 mod dispatch;
@@ -23,6 +24,9 @@ mod prior;
 mod requests;
 mod restart;
 mod robots;
+#[cfg(test)]
+mod shelf_tests;
+mod shelves;
 mod teach;
 #[cfg(test)]
 mod tests;
@@ -71,6 +75,8 @@ pub struct Fleet {
     metrics: Arc<Metrics>,
     robots: BTreeMap<RobotId, RobotEntry>,
     jobs: BTreeMap<JobId, JobRecord>,
+    /// Every shelf location jobs have restocked, in location order.
+    shelves: BTreeMap<protocol::ShelfId, protocol::ShelfRecord>,
     /// The jobs' ids by state (kept by `save`).
     index: index::JobIndex,
     started_ms: TimestampMs,
@@ -147,6 +153,7 @@ impl Fleet {
             metrics,
             robots,
             jobs,
+            shelves: BTreeMap::new(),
             index,
             started_ms: now,
             in_flight_at_load: Vec::new(),
@@ -160,6 +167,7 @@ impl Fleet {
             admitted: None,
         };
         fleet.relearn_prior()?;
+        fleet.load_shelves()?;
         // Robots keep holding their in-flight jobs until reconciliation.
         let held: Vec<(RobotId, JobId, u32)> = fleet
             .jobs
@@ -195,10 +203,13 @@ impl Fleet {
         self.robots.values().map(|e| e.state.clone()).collect()
     }
 
+    /// Writes a job change through to the store (its shelf first, so the
+    /// job's flush makes both durable), then to memory.
     fn save(&mut self, record: JobRecord) -> Result<(), StorageError> {
+        let old = self.jobs.get(&record.job.id).map(|r| r.state.kind());
+        self.track_shelf(old, &record);
         self.storage.put_job(&record)?;
         self.changes.jobs.insert(record.job.id.clone());
-        let old = self.jobs.get(&record.job.id).map(|r| r.state.kind());
         self.index.moved(&record.job.id, old, record.state.kind());
         self.jobs.insert(record.job.id.clone(), record);
         Ok(())

@@ -70,6 +70,11 @@ impl Fleet {
                 None => error(ErrorKind::NotFound, format!("no job {id}")),
             },
             Request::ListJobs(query) => Reply::Jobs(self.list_jobs(&query)),
+            Request::ListShelves(query) => Reply::Shelves(self.list_shelves(&query)),
+            Request::GetShelf(id) => match self.shelf(&id) {
+                Some(shelf) => Reply::Shelf(shelf.clone()),
+                None => error(ErrorKind::NotFound, format!("no shelf {id}: no job has restocked it")),
+            },
             Request::CancelJob(id) => self.cancel(&id, now, &mut out),
             Request::ListRobots => Reply::Robots(self.robot_states()),
             Request::PauseRobot(id) | Request::ResumeRobot(id) if !self.robots.contains_key(&id) => error(ErrorKind::NotFound, format!("no robot {id}")),

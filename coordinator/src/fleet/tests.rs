@@ -6,12 +6,12 @@ use protocol::messages::robot_to_coordinator::{JobEvent, JobReport};
 use protocol::*;
 use skill_store::MemoryStorage;
 
-const T0: TimestampMs = 1_000_000;
+pub(super) const T0: TimestampMs = 1_000_000;
 
 /// Two programs as the demo has them (tin cans stacked two high, rows to
 /// the depth; cereal boxes in a row), with the benchmark's bare action:
 /// the fleet's rules do not look into the poses.
-fn samples() -> Vec<ShelfProgram> {
+pub(super) fn samples() -> Vec<ShelfProgram> {
     let boxes = crate::bench::bench_program();
     let cans = ShelfProgram {
         id: ProgramId::new("tin-cans").unwrap(),
@@ -22,25 +22,25 @@ fn samples() -> Vec<ShelfProgram> {
     vec![cans, boxes]
 }
 
-fn rules() -> FleetRules {
+pub(super) fn rules() -> FleetRules {
     FleetRules { max_attempts: 2, assign_timeout_ms: 5_000, restart_grace_ms: 2_000, holder_lease_ms: 1_000, prior_strength: 200.0, max_robots: 100 }
 }
 
-fn fleet_with_program() -> Fleet {
+pub(super) fn fleet_with_program() -> Fleet {
     let store: Arc<dyn Storage> = Arc::new(MemoryStorage::new());
     store.put_program(&samples()[1]).unwrap();
     Fleet::load(store, rules(), Arc::default(), T0).unwrap()
 }
 
-fn rid(s: &str) -> RobotId {
+pub(super) fn rid(s: &str) -> RobotId {
     RobotId::new(s).unwrap()
 }
 
-fn sid(s: &str) -> StoreId {
+pub(super) fn sid(s: &str) -> StoreId {
     StoreId::new(s).unwrap()
 }
 
-fn idle(robot: &str, store: &str, seq: u64) -> RobotState {
+pub(super) fn idle(robot: &str, store: &str, seq: u64) -> RobotState {
     RobotState {
         robot: rid(robot),
         store: sid(store),
@@ -55,12 +55,12 @@ fn idle(robot: &str, store: &str, seq: u64) -> RobotState {
     }
 }
 
-fn bring_online(fleet: &mut Fleet, robot: &str, store: &str) {
+pub(super) fn bring_online(fleet: &mut Fleet, robot: &str, store: &str) {
     fleet.on_liveliness(sid(store), rid(robot), true, T0);
     fleet.on_state(&sid(store), &rid(robot), idle(robot, store, 1), T0);
 }
 
-fn submit(fleet: &mut Fleet, store: &str, priority: u8, now: TimestampMs) -> JobId {
+pub(super) fn submit(fleet: &mut Fleet, store: &str, priority: u8, now: TimestampMs) -> JobId {
     let spec = JobSpec {
         store: sid(store),
         shelf: ShelfLocation { aisle: 1, bay: 1, board: 1, geometry: ShelfGeometry::default() },
@@ -77,11 +77,11 @@ fn submit(fleet: &mut Fleet, store: &str, priority: u8, now: TimestampMs) -> Job
     }
 }
 
-fn report(robot: &str, job: &JobId, attempt: u32, event: JobEvent) -> JobReport {
+pub(super) fn report(robot: &str, job: &JobId, attempt: u32, event: JobEvent) -> JobReport {
     JobReport { robot: rid(robot), job: job.clone(), attempt, seq: 1, event }
 }
 
-fn assigned(out: &[Outbound]) -> Vec<(String, String, u32)> {
+pub(super) fn assigned(out: &[Outbound]) -> Vec<(String, String, u32)> {
     out.iter()
         .filter_map(|o| match &o.command {
             Command::Assign { job, attempt, .. } => Some((o.robot.to_string(), job.id.to_string(), *attempt)),

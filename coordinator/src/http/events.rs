@@ -30,6 +30,8 @@ pub const EVENT_BUFFER: usize = 8192;
 pub(super) struct FleetUpdate {
     robots: Vec<RobotState>,
     jobs: Vec<JobRecord>,
+    /// Shelf locations whose record changed.
+    shelves: Vec<protocol::ShelfRecord>,
     /// The program library (and so the prior) changed.
     programs: bool,
     /// Changes were dropped (a slow client): reload everything.
@@ -58,12 +60,14 @@ pub(super) async fn events(
             }
             let mut robots = BTreeMap::new();
             let mut jobs = BTreeMap::new();
+            let mut shelves = BTreeMap::new();
             let mut update = FleetUpdate::default();
             loop {
                 match rx.try_recv() {
                     Ok(changes) => {
                         robots.extend(changes.robots.iter().map(|r| (r.robot.clone(), r.clone())));
                         jobs.extend(changes.jobs.iter().map(|j| (j.job.id.clone(), j.clone())));
+                        shelves.extend(changes.shelves.iter().map(|s| (s.id.clone(), s.clone())));
                         update.programs |= changes.programs;
                     }
                     Err(broadcast::error::TryRecvError::Empty) => break,
@@ -73,7 +77,8 @@ pub(super) async fn events(
             }
             update.robots = robots.into_values().collect();
             update.jobs = jobs.into_values().collect();
-            if update.robots.is_empty() && update.jobs.is_empty() && !update.programs && !update.resync {
+            update.shelves = shelves.into_values().collect();
+            if update.robots.is_empty() && update.jobs.is_empty() && update.shelves.is_empty() && !update.programs && !update.resync {
                 continue;
             }
             let event = Event::default().event("fleet").json_data(&update).unwrap_or_else(|_| Event::default().event("resync"));

@@ -10,7 +10,7 @@
 //! through `utoipa-axum`, so the document at `/api/openapi.json` is
 //! generated from the handlers themselves.
 //!
-//! One file per resource group: [`robots`], [`jobs`], [`programs`],
+//! One file per resource group: [`robots`], [`jobs`], [`shelves`], [`programs`],
 //! [`catalog`] (priors, products, layouts), [`events`] (the stream) and
 //! [`teach`]; [`error`] holds the error responses and [`extract`] the path
 //! parameters, validated once.
@@ -25,6 +25,7 @@ mod jobs;
 mod programs;
 pub mod prometheus;
 mod robots;
+mod shelves;
 mod teach;
 
 use std::sync::Arc;
@@ -148,6 +149,7 @@ impl utoipa::Modify for BearerScheme {
     tags(
         (name = "robots", description = "The fleet's robots and their state"),
         (name = "jobs", description = "Restocking jobs: the queue, submission, cancellation"),
+        (name = "shelves", description = "Shelf locations: program, goal slots, what was last seen filled"),
         (name = "programs", description = "The shelf-program library, versions and bundles"),
         (name = "teach", description = "Teaching sessions hosted by robots (Fig. 7 of the paper)"),
         (name = "fleet", description = "Priors, products, layouts and the event stream"),
@@ -164,6 +166,8 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(jobs::list_jobs, jobs::submit_job))
         .routes(routes!(jobs::one_job))
         .routes(routes!(jobs::cancel_job))
+        .routes(routes!(shelves::list_shelves))
+        .routes(routes!(shelves::one_shelf))
         .routes(routes!(programs::list_programs))
         .routes(routes!(programs::export_programs))
         // A bundle may be large; every other body is small.
@@ -245,7 +249,8 @@ mod tests {
         let doc = serde_json::to_value(openapi()).unwrap();
         let mut operations = 0;
         for (path, item) in doc["paths"].as_object().unwrap() {
-            let uri = path.replace("{id}", "x").replace("{session}", "1");
+            let uri = path.replace("{id}", "x").replace("{session}", "1").replace("{store}", "x");
+            let uri = ["{aisle}", "{bay}", "{board}"].iter().fold(uri, |u, p| u.replace(p, "1"));
             for method in item.as_object().unwrap().keys().filter(|m| ["get", "post", "delete"].contains(&m.as_str())) {
                 let request = axum::http::Request::builder().method(method.to_uppercase().as_str()).uri(&uri).body(Body::empty()).unwrap();
                 let response = app.clone().oneshot(request).await.unwrap();
@@ -256,7 +261,7 @@ mod tests {
                 operations += 1;
             }
         }
-        assert_eq!(operations, 28);
+        assert_eq!(operations, 30);
     }
 
     /// Past the in-flight limit a request is shed at once with 503 and

@@ -1,0 +1,53 @@
+//! `coordinator shelves`: the shelf locations of a running coordinator,
+//! with what is known to stand on them.
+
+use clap::Args;
+use protocol::{ShelfQuery, StoreId, MAX_SHELF_PAGE};
+
+use crate::operator::{age, Connection};
+
+#[derive(Args, Debug)]
+pub struct ShelfFilter {
+    #[arg(long)]
+    store: Option<String>,
+    #[arg(long)]
+    aisle: Option<u16>,
+    #[arg(long)]
+    bay: Option<u16>,
+    #[arg(long)]
+    board: Option<u8>,
+    /// Only shelves filled below this ratio (0 to 1).
+    #[arg(long)]
+    below: Option<f32>,
+    /// Most shelves to print.
+    #[arg(long, default_value_t = 100)]
+    limit: u32,
+}
+
+pub async fn shelves(conn: Connection, filter: ShelfFilter) -> anyhow::Result<()> {
+    anyhow::ensure!((1..=MAX_SHELF_PAGE).contains(&filter.limit), "--limit must be between 1 and {MAX_SHELF_PAGE}");
+    anyhow::ensure!(filter.below.is_none_or(|b| (0.0..=1.0).contains(&b)), "--below must be a fill ratio between 0 and 1");
+    let store = filter.store.map(StoreId::new).transpose()?;
+    let query = ShelfQuery { store, aisle: filter.aisle, bay: filter.bay, board: filter.board, below: filter.below, offset: 0, limit: filter.limit };
+    let client = conn.client().await?;
+    let page = client.shelves(query).await?;
+    if conn.json {
+        println!("{}", serde_json::to_string(&page)?);
+    } else {
+        println!("{:<22} {:<14} {:<18} {:>9} {:<14} {:>10}", "SHELF", "PRODUCT", "PROGRAM", "FILLED", "JOB", "SEEN");
+        for s in &page.shelves {
+            println!(
+                "{:<22} {:<14} {:<18} {:>9} {:<14} {:>10}",
+                s.id.to_string(),
+                s.product,
+                format!("{}@{}", s.program.id, s.program.version),
+                format!("{}/{}", s.filled.len(), s.slots),
+                s.active_job.as_ref().map_or("-".to_string(), |j| j.to_string()),
+                age(s.seen_ms)
+            );
+        }
+        println!("{} of {} shelf location(s)", page.shelves.len(), page.total);
+    }
+    client.close().await;
+    Ok(())
+}

@@ -1,0 +1,166 @@
+//! Shelf locations as first-class state: a record per (store, aisle, bay,
+//! board) with its program, goal slots, the slots known filled and the open
+//! job restocking it, kept in step with the jobs.
+//!
+//! Every job change passes through [`Fleet::save`], which calls
+//! [`Fleet::track_shelf`] first: a new job makes (or re-programs) its
+//! shelf, a completed fill job fills every slot, a job's end frees the
+//! shelf. A robot's `Placed` report fills one slot. Shelf writes are not
+//! flushed on their own; the job write that follows makes both durable.
+
+use protocol::messages::robot_to_coordinator::SlotIndex;
+use protocol::{JobRecord, JobState, JobStateKind, Quantity, RestockJob, RobotId, SeenBy, ShelfId, ShelfPage, ShelfQuery, ShelfRecord, TimestampMs};
+
+use super::Fleet;
+
+/// The shelf a job restocks.
+pub(super) fn shelf_of(job: &RestockJob) -> ShelfId {
+    ShelfId { store: job.store.clone(), aisle: job.shelf.aisle, bay: job.shelf.bay, board: job.shelf.board }
+}
+
+impl Fleet {
+    /// Loads the shelf records; a store written before shelves were kept
+    /// gets them rebuilt from its jobs (in id order).
+    pub(super) fn load_shelves(&mut self) -> Result<(), skill_store::StorageError> {
+        let stored = self.storage.shelves()?;
+        if !stored.is_empty() || self.jobs.is_empty() {
+            self.shelves = stored.into_iter().map(|s| (s.id.clone(), s)).collect();
+            return Ok(());
+        }
+        let jobs: Vec<JobRecord> = self.jobs.values().cloned().collect();
+        for record in &jobs {
+            self.track_shelf(None, record);
+            if matches!(record.state, JobState::Completed { .. }) && record.job.quantity == Quantity::Fill {
+                continue; // every slot, done above
+            }
+            // Reports named their slots; the history keeps only counts, so
+            // a rebuilt shelf has the first `placed` goal slots filled.
+            let placed = usize::from(record.progress.placed);
+            let slots = goal_slot_indices(&self.storage, &record.job);
+            if let Some(shelf) = self.shelves.get_mut(&shelf_of(&record.job)).filter(|s| s.program == record.job.program) {
+                let mut filled = shelf.filled.clone();
+                filled.extend(slots.into_iter().take(placed));
+                shelf.set_filled(filled);
+            }
+        }
+        for shelf in self.shelves.values() {
+            self.storage.put_shelf(shelf)?;
+        }
+        tracing::info!(shelves = self.shelves.len(), "shelf records rebuilt from the jobs");
+        Ok(())
+    }
+
+    pub fn shelf(&self, id: &ShelfId) -> Option<&ShelfRecord> {
+        self.shelves.get(id)
+    }
+
+    /// The shelves matching `query`, one page, in location order.
+    pub(super) fn list_shelves(&self, query: &ShelfQuery) -> ShelfPage {
+        let mut total = 0u32;
+        let mut shelves = Vec::new();
+        for shelf in self.shelves.values().filter(|s| query.matches(s)) {
+            if total >= query.offset && shelves.len() < query.limit as usize {
+                shelves.push(shelf.clone());
+            }
+            total += 1;
+        }
+        ShelfPage { total, offset: query.offset, shelves }
+    }
+
+    /// Keeps the job's shelf in step with a job change (from state `old`,
+    /// `None` for a new job, to `new`) and writes it when it changed.
+    pub(super) fn track_shelf(&mut self, old: Option<JobStateKind>, new: &JobRecord) {
+        let id = shelf_of(&new.job);
+        let at = new.history.last().map_or(0, |t| t.at_ms);
+        let mut changed = false;
+        if old.is_none() {
+            changed |= self.shelf_for_job(&new.job, at);
+        }
+        let ended_now = new.state.is_terminal() && old.is_none_or(|o| !o.is_terminal());
+        if let Some(shelf) = self.shelves.get_mut(&id).filter(|_| ended_now) {
+            if shelf.active_job.as_ref() == Some(&new.job.id) {
+                shelf.active_job = None;
+                changed = true;
+            }
+            // A completed fill job filled every empty slot.
+            if let (JobState::Completed { robot, .. }, Quantity::Fill) = (&new.state, new.job.quantity) {
+                if shelf.program == new.job.program {
+                    let all = goal_slot_indices(&self.storage, &new.job);
+                    shelf.set_filled(all);
+                    shelf.seen_ms = at;
+                    shelf.seen_by = Some(SeenBy::Job { job: new.job.id.clone(), robot: robot.clone() });
+                    changed = true;
+                }
+            }
+        }
+        if changed {
+            self.write_shelf(&id);
+        }
+    }
+
+    /// A robot placed an item of `job` in `slot`.
+    pub(super) fn shelf_slot_placed(&mut self, job: &RestockJob, robot: &RobotId, slot: SlotIndex, now: TimestampMs) {
+        let id = shelf_of(job);
+        let Some(shelf) = self.shelves.get_mut(&id) else { return };
+        if shelf.program != job.program {
+            return; // the shelf has been re-programmed since
+        }
+        shelf.fill(slot);
+        shelf.seen_ms = now;
+        shelf.seen_by = Some(SeenBy::Job { job: job.id.clone(), robot: robot.clone() });
+        self.write_shelf(&id);
+    }
+
+    /// Makes the job's shelf exist with the job's program and open job;
+    /// another program's goal starts the shelf empty.
+    fn shelf_for_job(&mut self, job: &RestockJob, at: TimestampMs) -> bool {
+        let id = shelf_of(job);
+        let reprogrammed = self.shelves.get(&id).is_none_or(|s| s.program != job.program || s.geometry != job.shelf.geometry);
+        if reprogrammed {
+            let slots = goal_slot_indices(&self.storage, job);
+            let product = self.storage.program(&job.program.id, job.program.version).ok().flatten().map(|p| p.product.name).unwrap_or_default();
+            let kept: Vec<SlotIndex> = match self.shelves.get(&id) {
+                // A new version of the same goal keeps what stands there.
+                Some(old) if old.program.id == job.program.id && usize::from(old.slots) == slots.len() && old.geometry == job.shelf.geometry => {
+                    old.filled.clone()
+                }
+                _ => Vec::new(),
+            };
+            let mut shelf = ShelfRecord {
+                id: id.clone(),
+                geometry: job.shelf.geometry,
+                program: job.program.clone(),
+                product,
+                slots: slots.len() as u16,
+                filled: Vec::new(),
+                fill_ratio: 0.0,
+                seen_ms: at,
+                seen_by: None,
+                active_job: None,
+            };
+            shelf.set_filled(kept);
+            self.shelves.insert(id.clone(), shelf);
+        }
+        let shelf = self.shelves.get_mut(&id).expect("inserted above");
+        shelf.active_job = Some(job.id.clone());
+        true
+    }
+
+    fn write_shelf(&mut self, id: &ShelfId) {
+        let Some(shelf) = self.shelves.get(id) else { return };
+        self.changes.shelves.insert(id.clone());
+        if let Err(e) = self.storage.put_shelf(shelf) {
+            tracing::error!(shelf = %id, error = %e, "cannot persist a shelf record");
+        }
+    }
+}
+
+/// The grid indices of the job's goal slots, in fill order (empty when the
+/// program is gone or does not fit, which intake rules out).
+fn goal_slot_indices(storage: &std::sync::Arc<dyn skill_store::Storage>, job: &RestockJob) -> Vec<SlotIndex> {
+    let Ok(Some(program)) = storage.program(&job.program.id, job.program.version) else { return Vec::new() };
+    match program.goal.slots(&program.product, &job.shelf.geometry) {
+        Ok(slots) => slots.into_iter().map(|s| SlotIndex { row: s.row, column: s.column, stack: s.stack }).collect(),
+        Err(_) => Vec::new(),
+    }
+}

@@ -1,0 +1,58 @@
+//! `/api/shelves`: shelf locations with their program, goal slots and what
+//! was last seen on them, filtered and paged by the fleet.
+
+use axum::extract::rejection::{PathRejection, QueryRejection};
+use axum::extract::{Path, Query, State};
+use protocol::messages::client_to_coordinator::Request;
+use protocol::{ShelfId, ShelfPage, ShelfQuery, ShelfRecord, StoreId, MAX_SHELF_PAGE};
+use serde::Deserialize;
+use utoipa::IntoParams;
+
+use super::error::{json, ApiError, ApiResult, ErrorBody};
+use super::AppState;
+
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub(super) struct ShelfFilter {
+    store: Option<String>,
+    aisle: Option<u16>,
+    bay: Option<u16>,
+    board: Option<u8>,
+    /// Only shelves filled below this ratio (0 to 1), e.g. 0.7.
+    below: Option<f32>,
+    #[serde(default)]
+    offset: u32,
+    /// 1 to 500, default 100.
+    limit: Option<u32>,
+}
+
+impl ShelfFilter {
+    fn into_query(self) -> Result<ShelfQuery, ApiError> {
+        let store = self.store.map(StoreId::new).transpose().map_err(|e| ApiError::bad_request(e.to_string()))?;
+        let limit = self.limit.unwrap_or(100);
+        if limit == 0 || limit > MAX_SHELF_PAGE {
+            return Err(ApiError::bad_request(format!("limit must be between 1 and {MAX_SHELF_PAGE}")));
+        }
+        if self.below.is_some_and(|b| !(0.0..=1.0).contains(&b)) {
+            return Err(ApiError::bad_request("below must be a fill ratio between 0 and 1"));
+        }
+        Ok(ShelfQuery { store, aisle: self.aisle, bay: self.bay, board: self.board, below: self.below, offset: self.offset, limit })
+    }
+}
+
+/// Shelf locations in location order (store, aisle, bay, board).
+#[utoipa::path(get, path = "/api/shelves", tag = "shelves", params(ShelfFilter), responses((status = 200, body = ShelfPage), (status = 400, body = ErrorBody)))]
+pub(super) async fn list_shelves(State(s): State<AppState>, filter: Result<Query<ShelfFilter>, QueryRejection>) -> ApiResult {
+    let Query(filter) = filter?;
+    json(s.call::<ShelfPage>(Request::ListShelves(filter.into_query()?)).await?)
+}
+
+/// One shelf location.
+#[utoipa::path(get, path = "/api/shelves/{store}/{aisle}/{bay}/{board}", tag = "shelves",
+    params(("store" = String, Path), ("aisle" = u16, Path), ("bay" = u16, Path), ("board" = u8, Path)),
+    responses((status = 200, body = ShelfRecord), (status = 400, body = ErrorBody), (status = 404, body = ErrorBody)))]
+pub(super) async fn one_shelf(State(s): State<AppState>, path: Result<Path<(String, u16, u16, u8)>, PathRejection>) -> ApiResult {
+    let Path((store, aisle, bay, board)) = path.map_err(|e| ApiError::bad_request(e.body_text()))?;
+    let store = StoreId::new(store).map_err(|e| ApiError::bad_request(e.to_string()))?;
+    json(s.call::<ShelfRecord>(Request::GetShelf(ShelfId { store, aisle, bay, board })).await?)
+}
