@@ -26,6 +26,15 @@ pub struct CoordinatorConfig {
     /// How long a job taken back from its robot waits before another robot
     /// gets it (the first may still act on its last confirmation).
     pub holder_lease_ms: u64,
+    /// Most robots working in one aisle of a store at once.
+    pub robots_per_aisle: usize,
+    /// Charge a robot must still hold after a job and the drive back to
+    /// the dock (0 to 1).
+    pub battery_reserve: f32,
+    /// An idle robot below this charge is sent to the dock (0 to 1).
+    pub charge_below: f32,
+    /// What driving and items cost a battery (the agents' model).
+    pub energy: protocol::EnergyModel,
     pub dispatch_period_ms: u64,
     pub prior_strength: f64,
     /// How long a teaching step waits for the robot's answer.
@@ -89,6 +98,10 @@ impl Default for CoordinatorConfig {
             assign_timeout_ms: 10_000,
             restart_grace_ms: 5_000,
             holder_lease_ms: 3_000,
+            robots_per_aisle: 1,
+            battery_reserve: 0.15,
+            charge_below: 0.25,
+            energy: protocol::EnergyModel::default(),
             dispatch_period_ms: 100,
             prior_strength: 200.0,
             teach_timeout_ms: 3000,
@@ -156,6 +169,17 @@ impl CoordinatorConfig {
         }
         if !(100..=60_000).contains(&self.teach_timeout_ms) {
             return bad(format!("teach_timeout_ms: {} outside 100..=60000", self.teach_timeout_ms));
+        }
+        if self.robots_per_aisle == 0 || self.robots_per_aisle > 1000 {
+            return bad(format!("robots_per_aisle: {} outside 1..=1000", self.robots_per_aisle));
+        }
+        for (name, value) in [("battery_reserve", self.battery_reserve), ("charge_below", self.charge_below)] {
+            if !(value.is_finite() && (0.0..=1.0).contains(&value)) {
+                return bad(format!("{name}: {value} is not a charge between 0 and 1"));
+            }
+        }
+        if let Err(e) = protocol::Validate::validate(&self.energy) {
+            return bad(format!("energy: {e}"));
         }
         if self.holder_lease_ms > 600_000 {
             return bad(format!("holder_lease_ms: {} above 600000", self.holder_lease_ms));

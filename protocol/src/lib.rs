@@ -13,6 +13,7 @@
 //! - [`arrangement`]: τ = (rows, columns, stacks, gaps) plus the extensions
 //!   (continuous gaps, off-grid, interleaved, label orientation) and the slot
 //!   geometry that turns an arrangement into poses on a shelf.
+//! - [`energy`]: what driving and items cost a battery.
 //! - [`product`]: product shapes and dimensions.
 //! - [`program`]: shelf programs, actions, landmarks and gripper states.
 //! - [`job`]: restocking jobs, their states and history.
@@ -28,6 +29,7 @@
 
 pub mod access;
 pub mod arrangement;
+pub mod energy;
 pub mod ids;
 pub mod job;
 pub mod keys;
@@ -42,6 +44,7 @@ pub mod wire;
 
 pub use access::{AuditEntry, AuditPage, CredentialRecord, Enrolment, IssuedToken, Member, Role, TokenInfo, MAX_AUDIT_PAGE};
 pub use arrangement::{Arrangement, Gap, LabelOrientation, Layout, Rows, ShelfGeometry, Slot};
+pub use energy::{EnergyModel, AISLE_PITCH_M};
 pub use ids::{AccessName, JobId, ProgramId, RobotId, StoreId};
 pub use job::{JobPage, JobQuery, JobRecord, JobSpec, JobState, JobStateKind, JobTransition, Quantity, RestockJob, ShelfLocation, MAX_JOB_PAGE};
 pub use product::{Product, Shape};

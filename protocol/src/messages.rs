@@ -176,6 +176,8 @@ pub mod coordinator_to_robot {
         /// Finish the current item, then take no new work.
         Pause,
         Resume,
+        /// Drive to the dock and charge until full; no work meanwhile.
+        Charge,
     }
 
     /// A teaching session's step, sent as a query to the robot's `teach`
@@ -220,7 +222,7 @@ pub mod coordinator_to_robot {
             match self {
                 Command::Assign { job, .. } => job.validate(),
                 Command::Cancel { job, .. } => job.validate(),
-                Command::Pause | Command::Resume => Ok(()),
+                Command::Pause | Command::Resume | Command::Charge => Ok(()),
             }
         }
     }

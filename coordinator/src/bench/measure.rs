@@ -86,18 +86,18 @@ pub(super) async fn raw_round_trips(op: &zenoh::Session, count: u32) -> Result<V
 }
 
 /// Submits jobs of `program` at `jobs_per_s` for `window`, each at a shelf
-/// of its own; returns how many.
+/// of its own in a store of 40 aisles (so drives stay within a charge and
+/// one aisle is rarely asked for twice at once); returns how many.
 pub(super) async fn submit_steadily(op: &zenoh::Session, program: &ShelfProgram, jobs_per_s: f64, window: Duration) -> Result<usize, CoordinatorError> {
     let t0 = Instant::now();
     let mut submitted = 0usize;
-    let mut aisle = 0u16;
     while t0.elapsed() < window {
         let due = (t0.elapsed().as_secs_f64() * jobs_per_s) as usize;
         while submitted < due {
-            aisle = aisle.wrapping_add(1);
+            let (aisle, bay) = ((submitted % 40 + 1) as u16, (submitted / 40 % 60_000 + 1) as u16);
             let spec = JobSpec {
                 store: StoreId::new(BENCH_STORE).expect("valid id"),
-                shelf: ShelfLocation { aisle, bay: (submitted / 65535) as u16, board: 1, geometry: ShelfGeometry::default() },
+                shelf: ShelfLocation { aisle, bay, board: 1, geometry: ShelfGeometry::default() },
                 program: program.id.clone(),
                 program_version: None,
                 quantity: Quantity::Fill,

@@ -16,51 +16,78 @@ impl Fleet {
     }
 
     /// Matches queued jobs with idle robots: by priority (high first), then
-    /// deadline (soonest first, none last), then age. Idle robots are
+    /// deadline (soonest first, none last), then age. Idle robots below
+    /// `charge_below` go to the dock instead; a robot gets a job only if
+    /// its charge covers the job and the drive back plus the reserve; at
+    /// most `robots_per_aisle` robots work in one aisle. Idle robots are
     /// indexed by store once per call, so a pass costs O(queued jobs +
     /// robots), whatever the number of finished jobs.
     pub fn dispatch(&mut self, now: TimestampMs) -> Vec<Outbound> {
+        let mut out = self.send_low_robots_to_charge(now);
         let lease = self.rules.holder_lease_ms;
         let mut queued: Vec<&JobRecord> =
             self.queued().filter(|r| r.job.not_before_ms.is_none_or(|t| t <= now) && lease_ends(r, lease).is_none_or(|t| t <= now)).collect();
         if queued.is_empty() {
             // Jobs held back (start time, lease) still say why.
             self.explain_waiting(now, &BTreeMap::new());
-            return Vec::new();
+            return out;
         }
         queued.sort_by_key(|r| (std::cmp::Reverse(r.job.priority), r.job.deadline_ms.unwrap_or(u64::MAX), r.job.created_ms, r.job.id.clone()));
         let queued: Vec<JobId> = queued.into_iter().map(|r| r.job.id.clone()).collect();
         let mut idle: BTreeMap<StoreId, Vec<RobotId>> = BTreeMap::new();
         for e in self.robots.values() {
-            if e.online && e.reported && !e.paused_by_operator && e.holding.is_none() && e.state.status == RobotStatus::Idle {
+            if e.online && e.reported && !e.paused_by_operator && e.holding.is_none() && e.state.status == RobotStatus::Idle && e.charge_sent.is_none() {
                 idle.entry(e.state.store.clone()).or_default().push(e.state.robot.clone());
             }
         }
-        let mut out = Vec::new();
-        let mut incapable: BTreeMap<JobId, String> = BTreeMap::new();
+        let mut in_aisle = self.robots_per_aisle_now();
+        let mut held: BTreeMap<JobId, String> = BTreeMap::new();
         for id in queued {
             let store_id = self.jobs[&id].job.store.clone();
             let job_aisle = self.jobs[&id].job.shelf.aisle;
+            let working = in_aisle.get(&(store_id.clone(), job_aisle)).copied().unwrap_or(0);
+            if working >= self.rules.robots_per_aisle {
+                held.insert(id.clone(), format!("aisle {job_aisle} busy: {working} robot(s) working there (robots_per_aisle {})", self.rules.robots_per_aisle));
+                continue;
+            }
             let Some((product, needed)) = self.requirements(&self.jobs[&id].job.program.clone()) else { continue };
             // Nobody online in the store can run it: say so.
             let online: Vec<&RobotEntry> = self.robots.values().filter(|e| e.online && e.state.store == store_id).collect();
             if !online.is_empty() {
                 let reasons: Vec<String> = online.iter().filter_map(|e| e.state.capabilities.can_run(&product, &needed).err()).collect();
                 if reasons.len() == online.len() {
-                    incapable.insert(id.clone(), format!("no capable robot in store {store_id}: {}", reasons[0]));
+                    held.insert(id.clone(), format!("no capable robot in store {store_id}: {}", reasons[0]));
                     continue;
                 }
             }
-            // The capable idle robot nearest the shelf's aisle, then by id.
+            // The capable idle robot nearest the shelf's aisle, then by id,
+            // among those whose charge covers the job.
+            let items = self.items_left(&self.jobs[&id]);
+            let (energy, reserve) = (self.rules.energy, self.rules.battery_reserve);
             let robots = &self.robots;
             let Some(candidates) = idle.get_mut(&store_id) else { continue };
-            let best = candidates
-                .iter()
-                .enumerate()
-                .filter(|(_, r)| robots[*r].state.capabilities.can_run(&product, &needed).is_ok())
-                .min_by_key(|(_, r)| (robots[*r].state.aisle.abs_diff(job_aisle), (*r).clone()))
-                .map(|(i, _)| i);
-            let Some(best) = best else { continue };
+            let capable: Vec<(usize, &RobotId)> =
+                candidates.iter().enumerate().filter(|(_, r)| robots[*r].state.capabilities.can_run(&product, &needed).is_ok()).collect();
+            let charged = |r: &RobotId| robots[r].state.battery - energy.job_cost(robots[r].state.aisle, job_aisle, items) >= reserve;
+            let best =
+                capable.iter().filter(|(_, r)| charged(r)).min_by_key(|(_, r)| (robots[*r].state.aisle.abs_diff(job_aisle), (*r).clone())).map(|(i, _)| *i);
+            let Some(best) = best else {
+                if let Some((_, r)) = capable.iter().max_by(|a, b| robots[a.1].state.battery.total_cmp(&robots[b.1].state.battery)) {
+                    let e = &robots[*r].state;
+                    let need = energy.job_cost(e.aisle, job_aisle, items);
+                    held.insert(
+                        id.clone(),
+                        format!(
+                            "no idle robot has the charge for it: it needs {:.0}% plus the {:.0}% reserve; the best, {}, has {:.0}%",
+                            need * 100.0,
+                            reserve * 100.0,
+                            e.robot,
+                            e.battery * 100.0
+                        ),
+                    );
+                }
+                continue;
+            };
             let robot = candidates.remove(best);
             let mut record = self.jobs[&id].clone();
             let mut job = record.job.clone();
@@ -87,13 +114,62 @@ impl Fleet {
                 continue;
             }
             Metrics::bump(&self.metrics.jobs_assigned);
+            *in_aisle.entry((store_id.clone(), job_aisle)).or_default() += 1;
             let entry = self.robots.get_mut(&robot).expect("robot indexed above");
             entry.holding = Some((id.clone(), attempt, now));
             tracing::info!(job = %id, %robot, attempt, "job assigned");
             out.push(Outbound { store: store_id, robot, command: Command::Assign { job, attempt, assigned_at_us: protocol::now_us() } });
         }
         // Only jobs left waiting get a reason (one write when it changes).
-        self.explain_waiting(now, &incapable);
+        self.explain_waiting(now, &held);
+        out
+    }
+
+    /// Robots holding a job, per store and aisle of the job's shelf.
+    fn robots_per_aisle_now(&self) -> BTreeMap<(StoreId, u16), usize> {
+        let mut in_aisle = BTreeMap::new();
+        for (job, _, _) in self.robots.values().filter_map(|e| e.holding.as_ref()) {
+            if let Some(r) = self.jobs.get(job) {
+                *in_aisle.entry((r.job.store.clone(), r.job.shelf.aisle)).or_default() += 1;
+            }
+        }
+        in_aisle
+    }
+
+    /// Items a job still has to place: the remainder of a count, or the
+    /// shelf's empty slots for a fill job.
+    fn items_left(&self, record: &JobRecord) -> u16 {
+        match record.job.quantity {
+            Quantity::Items(n) => n.saturating_sub(record.placed_before),
+            Quantity::Fill => self
+                .shelf(&super::shelves::shelf_of(&record.job))
+                .filter(|s| s.program == record.job.program)
+                .map_or(protocol::job::MAX_QUANTITY, |s| s.slots.saturating_sub(s.filled.len() as u16)),
+        }
+    }
+
+    /// Sends idle robots below `charge_below` to the dock (again every
+    /// 10 s while they stay idle and low), and forgets the order once a
+    /// robot charges or is above the threshold.
+    fn send_low_robots_to_charge(&mut self, now: TimestampMs) -> Vec<Outbound> {
+        const RESEND_MS: u64 = 10_000;
+        let below = self.rules.charge_below;
+        let mut out = Vec::new();
+        for entry in self.robots.values_mut() {
+            let s = &entry.state;
+            if s.status == RobotStatus::Charging || s.battery >= below || !entry.online {
+                if s.battery >= below {
+                    entry.charge_sent = None;
+                }
+                continue;
+            }
+            let idle = entry.reported && entry.holding.is_none() && s.status == RobotStatus::Idle && !entry.paused_by_operator;
+            if idle && entry.charge_sent.is_none_or(|t| now.saturating_sub(t) >= RESEND_MS) {
+                tracing::info!(robot = %s.robot, battery = s.battery, "sent to charge");
+                entry.charge_sent = Some(now);
+                out.push(Outbound { store: s.store.clone(), robot: s.robot.clone(), command: Command::Charge });
+            }
+        }
         out
     }
     /// The product and action primitives a program needs, cached per
@@ -123,12 +199,13 @@ impl Fleet {
     }
     /// Records on every queued job why it is not running, from the robots
     /// of its store; persisted only when the reason changes.
-    pub(super) fn explain_waiting(&mut self, now: TimestampMs, incapable: &BTreeMap<JobId, String>) {
+    pub(super) fn explain_waiting(&mut self, now: TimestampMs, held: &BTreeMap<JobId, String>) {
         if self.index.count(JobStateKind::Queued) == 0 {
             return;
         }
-        // Per store: robots known, online, online and not paused.
-        let mut census: BTreeMap<&StoreId, (usize, usize, usize)> = BTreeMap::new();
+        // Per store: robots known, online, online and not paused, and of
+        // those, charging (or sent to).
+        let mut census: BTreeMap<&StoreId, (usize, usize, usize, usize)> = BTreeMap::new();
         for e in self.robots.values() {
             let c = census.entry(&e.state.store).or_default();
             c.0 += 1;
@@ -136,20 +213,23 @@ impl Fleet {
                 c.1 += 1;
                 if !e.paused_by_operator {
                     c.2 += 1;
+                    if e.holding.is_none() && (e.state.status == RobotStatus::Charging || e.charge_sent.is_some()) {
+                        c.3 += 1;
+                    }
                 }
             }
         }
         let mut changed = Vec::new();
         for record in self.queued() {
             let store = &record.job.store;
-            let (known, online, active) = census.get(store).copied().unwrap_or_default();
+            let (known, online, active, charging) = census.get(store).copied().unwrap_or_default();
             let reason = if record.job.not_before_ms.is_some_and(|t| t > now) {
                 "waiting for its start time".to_string()
             } else if let Some(until) = lease_ends(record, self.rules.holder_lease_ms).filter(|&t| t > now) {
                 let holder = record.history.iter().rev().find_map(|t| t.state.robot().cloned());
                 let holder = holder.map_or_else(|| "its last robot".to_string(), |r| r.to_string());
                 format!("taken back from {holder}: waiting {} ms for its lease to run out", until - now)
-            } else if let Some(why) = incapable.get(&record.job.id) {
+            } else if let Some(why) = held.get(&record.job.id) {
                 why.clone()
             } else if known == 0 {
                 format!("no robot in store {store}")
@@ -157,6 +237,8 @@ impl Fleet {
                 format!("no robot of store {store} is online")
             } else if active == 0 {
                 format!("every online robot of store {store} is paused")
+            } else if charging == active {
+                format!("every online robot of store {store} is charging (below charge_below {:.0}%)", self.rules.charge_below * 100.0)
             } else {
                 format!("all {online} online robot(s) of store {store} are busy")
             };

@@ -25,6 +25,8 @@ mod requests;
 mod restart;
 mod robots;
 #[cfg(test)]
+mod rules_tests;
+#[cfg(test)]
 mod shelf_tests;
 mod shelves;
 mod teach;
@@ -67,6 +69,33 @@ pub struct FleetRules {
     pub prior_strength: f64,
     /// Most robots the registry holds; a new robot beyond it is refused.
     pub max_robots: usize,
+    /// Most robots working in one aisle of a store at once.
+    pub robots_per_aisle: usize,
+    /// Charge a robot must still hold after a job (and the drive back to
+    /// the dock), 0 to 1.
+    pub battery_reserve: f32,
+    /// An idle robot below this charge is sent to the dock.
+    pub charge_below: f32,
+    /// What driving and items cost (the agents drain by the same model).
+    pub energy: protocol::EnergyModel,
+}
+
+impl FleetRules {
+    /// The defaults of [`crate::CoordinatorConfig`].
+    pub fn from_config(config: &crate::CoordinatorConfig) -> Self {
+        FleetRules {
+            max_attempts: config.max_attempts,
+            assign_timeout_ms: config.assign_timeout_ms,
+            restart_grace_ms: config.restart_grace_ms,
+            holder_lease_ms: config.holder_lease_ms,
+            prior_strength: config.prior_strength,
+            max_robots: config.max_robots,
+            robots_per_aisle: config.robots_per_aisle,
+            battery_reserve: config.battery_reserve,
+            charge_below: config.charge_below,
+            energy: config.energy,
+        }
+    }
 }
 
 pub struct Fleet {
@@ -139,8 +168,16 @@ impl Fleet {
             .into_iter()
             .map(|mut state| {
                 state.status = RobotStatus::Offline;
-                let entry =
-                    RobotEntry { state, online: false, reported: false, paused_by_operator: false, holding: None, shown_battery: -1.0, awaiting_link: None };
+                let entry = RobotEntry {
+                    state,
+                    online: false,
+                    reported: false,
+                    paused_by_operator: false,
+                    holding: None,
+                    shown_battery: -1.0,
+                    awaiting_link: None,
+                    charge_sent: None,
+                };
                 (entry.state.robot.clone(), entry)
             })
             .collect();

@@ -20,6 +20,8 @@ pub(super) struct RobotEntry {
     /// Since when the robot has been expected back after the coordinator
     /// reopened the link (`None`: not expected).
     pub(super) awaiting_link: Option<TimestampMs>,
+    /// When the robot was last sent to charge (resent if it stays idle).
+    pub(super) charge_sent: Option<TimestampMs>,
 }
 
 impl Fleet {
@@ -82,6 +84,7 @@ impl Fleet {
             holding: None,
             shown_battery: -1.0,
             awaiting_link: None,
+            charge_sent: None,
         });
         if alive {
             tracing::info!(%robot, %store, "robot online");

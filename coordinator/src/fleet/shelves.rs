@@ -46,6 +46,9 @@ impl Fleet {
         for shelf in self.shelves.values() {
             self.storage.put_shelf(shelf)?;
         }
+        // Nothing changed for a client that connects after the load.
+        self.changes.shelves.clear();
+        self.storage.flush()?;
         tracing::info!(shelves = self.shelves.len(), "shelf records rebuilt from the jobs");
         Ok(())
     }

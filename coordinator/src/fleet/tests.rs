@@ -23,13 +23,30 @@ pub(super) fn samples() -> Vec<ShelfProgram> {
 }
 
 pub(super) fn rules() -> FleetRules {
-    FleetRules { max_attempts: 2, assign_timeout_ms: 5_000, restart_grace_ms: 2_000, holder_lease_ms: 1_000, prior_strength: 200.0, max_robots: 100 }
+    FleetRules {
+        max_attempts: 2,
+        assign_timeout_ms: 5_000,
+        restart_grace_ms: 2_000,
+        holder_lease_ms: 1_000,
+        prior_strength: 200.0,
+        max_robots: 100,
+        // Most tests here put every job in aisle 1; the aisle rule has its
+        // own tests (rules_tests.rs).
+        robots_per_aisle: 1000,
+        battery_reserve: 0.15,
+        charge_below: 0.25,
+        energy: protocol::EnergyModel::default(),
+    }
 }
 
 pub(super) fn fleet_with_program() -> Fleet {
+    fleet_with_rules(rules())
+}
+
+pub(super) fn fleet_with_rules(rules: FleetRules) -> Fleet {
     let store: Arc<dyn Storage> = Arc::new(MemoryStorage::new());
     store.put_program(&samples()[1]).unwrap();
-    Fleet::load(store, rules(), Arc::default(), T0).unwrap()
+    Fleet::load(store, rules, Arc::default(), T0).unwrap()
 }
 
 pub(super) fn rid(s: &str) -> RobotId {

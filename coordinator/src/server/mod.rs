@@ -159,14 +159,7 @@ pub async fn start_with_extra_rules(mut config: CoordinatorConfig, extra_rules: 
         Some(addr) => Some(serve_http(addr, config.http_tls.as_ref(), app_state.clone(), http_stop_rx).await?),
         None => None,
     };
-    let rules = FleetRules {
-        max_attempts: config.max_attempts,
-        assign_timeout_ms: config.assign_timeout_ms,
-        restart_grace_ms: config.restart_grace_ms,
-        holder_lease_ms: config.holder_lease_ms,
-        prior_strength: config.prior_strength,
-        max_robots: config.max_robots,
-    };
+    let rules = FleetRules::from_config(&config);
     let mut fleet = Fleet::load(storage.clone(), rules, metrics.clone(), now_ms())?;
     if security.is_secured() {
         fleet.admit_only(security.enrolled_robots()?);

@@ -9,7 +9,10 @@
 //! - [`job`]: one job attempt (program, plan, items).
 //! - [`reports`]: reports delivered in order, acknowledged by the
 //!   coordinator, retried across outages.
+//! - [`battery`]: the simulated battery (drains per metre and item,
+//!   charges on the dock when the coordinator sends the robot there).
 
+pub mod battery;
 pub mod job;
 pub mod reports;
 
@@ -57,6 +60,10 @@ pub struct AgentConfig {
     pub capabilities: protocol::Capabilities,
     /// The robot's credentials for a secured link (`None`: plain TCP).
     pub credentials: Option<fleet_link::Credentials>,
+    /// What driving and items cost the simulated battery (the fleet's
+    /// model), and its charge at start.
+    pub energy: protocol::EnergyModel,
+    pub initial_battery: f32,
 }
 
 impl AgentConfig {
@@ -72,6 +79,8 @@ impl AgentConfig {
             home_aisle: 1,
             capabilities: protocol::Capabilities::fetch(),
             credentials: None,
+            energy: protocol::EnergyModel::default(),
+            initial_battery: 1.0,
         }
     }
 
@@ -136,7 +145,9 @@ struct Agent<E> {
     /// an idle robot "holding" a job whose completion is still in flight.
     finishing: Option<(JobId, u32, u32)>,
     paused: bool,
-    battery: f32,
+    battery: battery::Battery,
+    /// When the state timer last ran (for charging).
+    last_tick: Instant,
     seq: u64,
     last_contact: Instant,
     /// Where the robot is: its home aisle, or the aisle of the job it runs.
@@ -158,8 +169,10 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
     let delivery = tokio::spawn(deliver_reports(session.clone(), key(Channel::Event), config.request_timeout, outbox_rx, delivered_tx));
     let (events, mut events_rx) = mpsc::channel::<(JobId, u32, JobEvent)>(64);
     tracing::info!(robot = %config.robot, store = %config.store, "agent online");
+    let battery = battery::Battery::new(config.energy, config.initial_battery);
     let mut agent = Agent {
         aisle: config.home_aisle,
+        battery,
         config,
         session: session.clone(),
         executor: Arc::new(Mutex::new(executor)),
@@ -171,7 +184,7 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
         current: None,
         finishing: None,
         paused: false,
-        battery: 1.0,
+        last_tick: Instant::now(),
         seq: 0,
         last_contact: Instant::now(),
     };
@@ -221,9 +234,11 @@ impl<E: JobExecutor> Agent<E> {
     /// The state timer: battery, contact with the coordinator (a job held
     /// through a long outage has been re-queued there, so stop it here).
     async fn on_tick(&mut self) -> bool {
-        if self.current.is_none() {
-            self.battery = (self.battery + 0.002).min(1.0);
+        let now = Instant::now();
+        if self.battery.tick(now.duration_since(self.last_tick)) {
+            tracing::info!(robot = %self.config.robot, charge = self.battery.charge(), "charged; back to work");
         }
+        self.last_tick = now;
         if self.session.info().routers_zid().await.next().is_some() {
             self.last_contact = Instant::now();
         } else if let Some(cur) = self.current.as_ref().filter(|_| self.last_contact.elapsed() > self.config.give_up_after) {
@@ -249,7 +264,21 @@ impl<E: JobExecutor> Agent<E> {
             }
             Ok(Command::Pause) => self.set_paused(true),
             Ok(Command::Resume) => self.set_paused(false),
+            Ok(Command::Charge) => self.go_charge(),
         }
+    }
+
+    /// Drives to the dock (aisle 0) and charges until full; a robot with a
+    /// job finishes it first (the coordinator sends idle robots only).
+    fn go_charge(&mut self) -> bool {
+        if self.current.is_some() || self.battery.charging() {
+            return false;
+        }
+        tracing::info!(robot = %self.config.robot, charge = self.battery.charge(), "going to the dock to charge");
+        self.battery.drive(self.aisle, 0);
+        self.aisle = 0;
+        self.battery.dock();
+        true
     }
 
     fn set_paused(&mut self, paused: bool) -> bool {
@@ -275,6 +304,9 @@ impl<E: JobExecutor> Agent<E> {
         if job.store != self.config.store {
             return self.refuse(&job, attempt, format!("job is for store {}, robot is in {}", job.store, self.config.store));
         }
+        if self.battery.charging() {
+            return self.refuse(&job, attempt, format!("robot is charging ({:.0}%)", self.battery.charge() * 100.0));
+        }
         tracing::info!(robot = %self.config.robot, job = %job.id, attempt, "job assigned");
         let (control, control_rx) = watch::channel(Control { cancel: false, paused: self.paused, give_up: false });
         let context = JobContext {
@@ -286,6 +318,7 @@ impl<E: JobExecutor> Agent<E> {
             events: self.events.clone(),
             fence_period: self.config.fence_period,
         };
+        self.battery.drive(self.aisle, job.shelf.aisle);
         self.aisle = job.shelf.aisle;
         let id = job.id.clone();
         let task = tokio::spawn(job::execute(job, attempt, context, control_rx));
@@ -334,7 +367,7 @@ impl<E: JobExecutor> Agent<E> {
             JobEvent::Placed { placed, total, .. } => {
                 cur.progress = Progress { placed: *placed, total: *total };
                 self.summary.items_placed += 1;
-                self.battery = (self.battery - 0.004).max(0.05);
+                self.battery.item();
                 false
             }
             JobEvent::Completed { .. } => {
@@ -369,17 +402,18 @@ impl<E: JobExecutor> Agent<E> {
     async fn publish_state(&mut self, publisher: &zenoh::pubsub::Publisher<'_>) {
         self.seq += 1;
         let busy = self.current.is_some() || self.finishing.is_some();
-        let status = match (busy, self.paused) {
-            (_, true) => RobotStatus::Paused,
-            (true, false) => RobotStatus::Working,
-            (false, false) => RobotStatus::Idle,
+        let status = match (busy, self.paused, self.battery.charging()) {
+            (_, true, _) => RobotStatus::Paused,
+            (true, false, _) => RobotStatus::Working,
+            (false, false, true) => RobotStatus::Charging,
+            (false, false, false) => RobotStatus::Idle,
         };
         let claimed = self.current.as_ref().map(|c| (c.job.clone(), c.attempt)).or_else(|| self.finishing.as_ref().map(|(j, a, _)| (j.clone(), *a)));
         let state = RobotState {
             robot: self.config.robot.clone(),
             store: self.config.store.clone(),
             status,
-            battery: self.battery,
+            battery: self.battery.charge(),
             current_job: claimed,
             progress: self.current.as_ref().map(|c| c.progress).unwrap_or_default(),
             seq: self.seq,

@@ -1,0 +1,95 @@
+//! Battery and aisle rules of dispatch.
+use super::tests::*;
+use super::*;
+use protocol::messages::client_to_coordinator::Request;
+use protocol::messages::robot_to_coordinator::JobEvent;
+use protocol::*;
+
+fn submit_at(fleet: &mut Fleet, aisle: u16, bay: u16, quantity: Quantity) -> JobId {
+    let spec = JobSpec {
+        store: sid("store-a"),
+        shelf: ShelfLocation { aisle, bay, board: 1, geometry: ShelfGeometry::default() },
+        program: ProgramId::new("cereal-boxes").unwrap(),
+        program_version: None,
+        quantity,
+        priority: 1,
+        not_before_ms: None,
+        deadline_ms: None,
+    };
+    match fleet.handle_request(Request::SubmitJob(spec), T0).0 {
+        Reply::JobAccepted(id) => id,
+        other => panic!("{other:?}"),
+    }
+}
+
+fn report_state(fleet: &mut Fleet, robot: &str, seq: u64, status: RobotStatus, battery: f32, now: TimestampMs) -> Vec<Outbound> {
+    let state = RobotState { status, battery, ..idle(robot, "store-a", seq) };
+    fleet.on_state(&sid("store-a"), &rid(robot), state, now)
+}
+
+fn charge_orders(out: &[Outbound]) -> Vec<String> {
+    out.iter().filter(|o| o.command == Command::Charge).map(|o| o.robot.to_string()).collect()
+}
+
+#[test]
+fn a_low_robot_is_sent_to_charge_and_gets_work_once_charged() {
+    let mut fleet = fleet_with_program();
+    let job = submit_at(&mut fleet, 1, 1, Quantity::Fill);
+    bring_online(&mut fleet, "fetch-1", "store-a");
+    report_state(&mut fleet, "fetch-1", 2, RobotStatus::Idle, 0.2, T0);
+    let out = fleet.dispatch(T0 + 1);
+    assert_eq!(charge_orders(&out), ["fetch-1"]);
+    assert!(assigned(&out).is_empty(), "a robot below charge_below takes no job");
+    let waiting = fleet.job(&job).unwrap().waiting.clone().unwrap();
+    assert!(waiting.contains("charging"), "{waiting}");
+    // Not told again every pass.
+    assert!(charge_orders(&fleet.dispatch(T0 + 2)).is_empty());
+    // It charges on the dock, then reports idle and full.
+    report_state(&mut fleet, "fetch-1", 3, RobotStatus::Charging, 0.6, T0 + 3);
+    assert!(fleet.dispatch(T0 + 4).is_empty());
+    report_state(&mut fleet, "fetch-1", 4, RobotStatus::Idle, 0.98, T0 + 5);
+    assert_eq!(assigned(&fleet.dispatch(T0 + 6)), [("fetch-1".into(), job.to_string(), 1)]);
+}
+
+#[test]
+fn a_robot_whose_charge_cannot_cover_the_job_and_the_reserve_waits() {
+    let mut fleet = fleet_with_program();
+    // 40 items: 16% of a charge, plus 3 m back to the dock.
+    let job = submit_at(&mut fleet, 1, 1, Quantity::Items(40));
+    bring_online(&mut fleet, "fetch-1", "store-a");
+    report_state(&mut fleet, "fetch-1", 2, RobotStatus::Idle, 0.30, T0);
+    let out = fleet.dispatch(T0 + 1);
+    assert!(assigned(&out).is_empty() && charge_orders(&out).is_empty());
+    let waiting = fleet.job(&job).unwrap().waiting.clone().unwrap();
+    assert!(waiting.starts_with("no idle robot has the charge for it: it needs 16% plus the 15% reserve; the best, fetch-1, has 30%"), "{waiting}");
+    // A smaller job fits its charge and goes first.
+    let small = submit_at(&mut fleet, 2, 1, Quantity::Items(3));
+    assert_eq!(assigned(&fleet.dispatch(T0 + 2)), [("fetch-1".into(), small.to_string(), 1)]);
+    // A robot with the charge takes the big one.
+    bring_online(&mut fleet, "fetch-2", "store-a");
+    report_state(&mut fleet, "fetch-2", 2, RobotStatus::Idle, 0.35, T0 + 3);
+    assert_eq!(assigned(&fleet.dispatch(T0 + 4)), [("fetch-2".into(), job.to_string(), 1)]);
+}
+
+#[test]
+fn two_jobs_in_one_aisle_run_one_after_the_other() {
+    let mut fleet = fleet_with_rules(FleetRules { robots_per_aisle: 1, ..rules() });
+    let first = submit_at(&mut fleet, 4, 1, Quantity::Fill);
+    let second = submit_at(&mut fleet, 4, 2, Quantity::Fill);
+    let elsewhere = submit_at(&mut fleet, 5, 1, Quantity::Fill);
+    for robot in ["fetch-1", "fetch-2", "fetch-3"] {
+        bring_online(&mut fleet, robot, "store-a");
+    }
+    let out = assigned(&fleet.dispatch(T0 + 1));
+    let jobs: Vec<&str> = out.iter().map(|(_, j, _)| j.as_str()).collect();
+    assert_eq!(jobs, [first.as_str(), elsewhere.as_str()], "one robot per aisle; another aisle is not held up");
+    let waiting = fleet.job(&second).unwrap().waiting.clone().unwrap();
+    assert!(waiting.starts_with("aisle 4 busy"), "{waiting}");
+    assert!(assigned(&fleet.dispatch(T0 + 2)).is_empty());
+    // The first ends: the second goes.
+    let holder = out.iter().find(|(_, j, _)| j == first.as_str()).unwrap().0.clone();
+    fleet.on_report(&rid(&holder), report(&holder, &first, 1, JobEvent::Completed { placed: 3 }), T0 + 3);
+    let next = assigned(&fleet.dispatch(T0 + 4));
+    assert_eq!(next.len(), 1);
+    assert_eq!(next[0].1, second.to_string());
+}
