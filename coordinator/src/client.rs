@@ -59,6 +59,11 @@ impl Client {
         self.call(Request::ListShelves(query)).await
     }
 
+    /// Audits the shelves on the query's page; the audit jobs queued.
+    pub async fn scan(&self, query: ShelfQuery) -> Result<Vec<JobId>, CoordinatorError> {
+        self.call(Request::Scan(query)).await
+    }
+
     pub async fn robots(&self) -> Result<Vec<RobotState>, CoordinatorError> {
         self.call(Request::ListRobots).await
     }

@@ -35,6 +35,11 @@ pub struct CoordinatorConfig {
     pub charge_below: f32,
     /// What driving and items cost a battery (the agents' model).
     pub energy: protocol::EnergyModel,
+    /// An audit that finds a shelf filled below this ratio queues a fill
+    /// job (0 to 1), unless the store has its own value below.
+    pub restock_below: f32,
+    /// Per store: `restock_below`.
+    pub restock_below_by_store: std::collections::BTreeMap<String, f32>,
     pub dispatch_period_ms: u64,
     pub prior_strength: f64,
     /// How long a teaching step waits for the robot's answer.
@@ -102,6 +107,8 @@ impl Default for CoordinatorConfig {
             battery_reserve: 0.15,
             charge_below: 0.25,
             energy: protocol::EnergyModel::default(),
+            restock_below: 0.7,
+            restock_below_by_store: Default::default(),
             dispatch_period_ms: 100,
             prior_strength: 200.0,
             teach_timeout_ms: 3000,
@@ -173,7 +180,10 @@ impl CoordinatorConfig {
         if self.robots_per_aisle == 0 || self.robots_per_aisle > 1000 {
             return bad(format!("robots_per_aisle: {} outside 1..=1000", self.robots_per_aisle));
         }
-        for (name, value) in [("battery_reserve", self.battery_reserve), ("charge_below", self.charge_below)] {
+        let policies = self.restock_below_by_store.iter().map(|(store, v)| (store.as_str(), *v));
+        for (name, value) in
+            [("battery_reserve", self.battery_reserve), ("charge_below", self.charge_below), ("restock_below", self.restock_below)].into_iter().chain(policies)
+        {
             if !(value.is_finite() && (0.0..=1.0).contains(&value)) {
                 return bad(format!("{name}: {value} is not a charge between 0 and 1"));
             }

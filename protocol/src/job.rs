@@ -45,6 +45,9 @@ pub enum Quantity {
     Items(u16),
     /// Fill every empty slot of the goal arrangement.
     Fill,
+    /// An audit: perceive the shelf and report its empty slots; place
+    /// nothing (no arm motion).
+    Audit,
 }
 
 /// What a client asks for; the coordinator turns it into a [`RestockJob`].

@@ -53,6 +53,10 @@ pub mod robot_to_coordinator {
         Cancelled {
             placed: u16,
         },
+        /// An audit's finding: the goal slots the robot saw empty.
+        Audited {
+            empty: Vec<SlotIndex>,
+        },
     }
 
     /// A job event from one attempt. `seq` is the robot's event counter for
@@ -146,6 +150,7 @@ pub mod robot_to_coordinator {
                     text("report.reason", reason, MAX_REASON_LEN)?;
                     in_range("report.placed", (*placed).into(), 0.0, max)
                 }
+                JobEvent::Audited { empty } => crate::validate::bounded_len("report.empty", empty.len(), crate::job::MAX_QUANTITY.into()),
             }
         }
     }
@@ -320,6 +325,9 @@ pub mod client_to_coordinator {
         ListShelves(crate::shelf::ShelfQuery),
         /// One shelf location.
         GetShelf(crate::shelf::ShelfId),
+        /// Audit the known shelf locations the query matches (one page of
+        /// them): one audit job each. Replies with the jobs queued.
+        Scan(crate::shelf::ShelfQuery),
     }
 
     /// Longest backup path accepted.
@@ -343,7 +351,7 @@ pub mod client_to_coordinator {
                 Request::SubmitJob(spec) => spec.validate(),
                 Request::GetJob(id) | Request::CancelJob(id) => id.validate(),
                 Request::ListJobs(query) => query.validate(),
-                Request::ListShelves(query) => query.validate(),
+                Request::ListShelves(query) | Request::Scan(query) => query.validate(),
                 Request::GetShelf(id) => id.store.validate(),
                 Request::PauseRobot(id) | Request::ResumeRobot(id) => id.validate(),
                 Request::ListProgramVersions(id) => id.validate(),
@@ -421,7 +429,10 @@ pub mod coordinator_to_client {
         Jobs(JobPage),
         Robots(Vec<RobotState>),
         Done,
-        Error { kind: ErrorKind, message: String },
+        Error {
+            kind: ErrorKind,
+            message: String,
+        },
         ProgramVersions(Vec<ShelfProgram>),
         Imported(ImportCounts),
         Prior(FleetPrior),
@@ -433,6 +444,8 @@ pub mod coordinator_to_client {
         BackedUp(StoreBackup),
         Shelves(crate::shelf::ShelfPage),
         Shelf(crate::shelf::ShelfRecord),
+        /// Jobs queued by one request (a scan's audits).
+        Queued(Vec<JobId>),
     }
 
     /// A backup the coordinator wrote: it holds every write acknowledged
@@ -494,6 +507,7 @@ pub mod coordinator_to_client {
         StoreBackup => BackedUp,
         crate::shelf::ShelfPage => Shelves,
         crate::shelf::ShelfRecord => Shelf,
+        Vec<JobId> => Queued,
     }
 
     /// `Done`: the request was carried out and returns nothing.
@@ -561,6 +575,10 @@ pub mod coordinator_to_client {
                 Reply::BackedUp(b) => crate::validate::text("backup.path", &b.path, super::client_to_coordinator::MAX_BACKUP_PATH),
                 Reply::Shelves(page) => page.validate(),
                 Reply::Shelf(shelf) => shelf.validate(),
+                Reply::Queued(jobs) => {
+                    crate::validate::bounded_len("queued", jobs.len(), crate::shelf::MAX_SHELF_PAGE as usize)?;
+                    jobs.validate()
+                }
             }
         }
     }

@@ -54,6 +54,8 @@ impl ShelfId {
 pub enum SeenBy {
     /// A restocking job's reports.
     Job { job: JobId, robot: RobotId },
+    /// An audit: the robot perceived the board.
+    Audit { job: JobId, robot: RobotId },
 }
 
 /// One shelf location and what is known to stand on it.

@@ -145,6 +145,8 @@ fn robot_message() -> impl Strategy<Value = RobotMessage> {
         (0u16..=420).prop_map(|placed| JobEvent::Completed { placed }),
         ("[a-z ]{1,40}", 0u16..=420).prop_map(|(reason, placed)| JobEvent::Failed { reason: format!("x{reason}"), placed }),
         (0u16..=420).prop_map(|placed| JobEvent::Cancelled { placed }),
+        prop::collection::vec((0u8..3, 0u8..7, 0u8..5), 0..10)
+            .prop_map(|slots| JobEvent::Audited { empty: slots.into_iter().map(|(row, column, stack)| SlotIndex { row, column, stack }).collect() }),
     ];
     prop_oneof![
         robot_state().prop_map(RobotMessage::State),
@@ -221,6 +223,7 @@ fn request() -> impl Strategy<Value = Request> {
         (prop::option::of(store_id()), prop::option::of(any::<u16>()), prop::option::of(0.0f32..=1.0), any::<u32>(), 1u32..=500)
             .prop_map(|(store, aisle, below, offset, limit)| Request::ListShelves(ShelfQuery { store, aisle, below, offset, limit, ..ShelfQuery::default() })),
         (store_id(), any::<u16>(), any::<u16>(), any::<u8>()).prop_map(|(store, aisle, bay, board)| Request::GetShelf(ShelfId { store, aisle, bay, board })),
+        (prop::option::of(store_id()), 1u32..=500).prop_map(|(store, limit)| Request::Scan(ShelfQuery { store, limit, ..ShelfQuery::default() })),
     ]
 }
 
@@ -267,6 +270,7 @@ fn reply() -> impl Strategy<Value = Reply> {
         Just(Reply::Done),
         "[a-z ]{0,30}".prop_map(|message| Reply::Error { kind: ErrorKind::NotFound, message }),
         shelf_record().prop_map(Reply::Shelf),
+        prop::collection::vec(job_id(), 0..5).prop_map(Reply::Queued),
         prop::collection::vec(shelf_record(), 0..3).prop_map(|shelves| Reply::Shelves(ShelfPage { total: shelves.len() as u32, offset: 0, shelves })),
     ]
 }

@@ -232,7 +232,7 @@ impl<D: FetchDevices> JobExecutor for FetchExecutor<D> {
         let seen = self.look_from_front(&site_of(job), &program.product, &slots)?;
         let empty = slots.into_iter().filter(|s| seen_at(&seen, s, &program.product).is_none());
         Ok(match job.quantity {
-            Quantity::Fill => empty.collect(),
+            Quantity::Fill | Quantity::Audit => empty.collect(),
             Quantity::Items(n) => empty.take(usize::from(n)).collect(),
         })
     }

@@ -74,6 +74,14 @@ enum Cmd {
         #[command(flatten)]
         filter: shelves::ShelfFilter,
     },
+    /// Audit known shelves: a robot perceives each (no arm motion); shelves
+    /// below the store's restock_below get a fill job.
+    Scan {
+        #[command(flatten)]
+        conn: operator::Connection,
+        #[command(flatten)]
+        target: shelves::ScanTarget,
+    },
     /// Pause or resume one robot.
     Robot {
         #[command(flatten)]
@@ -246,6 +254,7 @@ async fn run() -> anyhow::Result<()> {
         Cmd::Job { conn, command } => operator::job(conn, command).await,
         Cmd::Robots { conn } => operator::robots(conn).await,
         Cmd::Shelves { conn, filter } => shelves::shelves(conn, filter).await,
+        Cmd::Scan { conn, target } => shelves::scan(conn, target).await,
         Cmd::Robot { conn, command } => operator::robot(conn, command).await,
         Cmd::Program { conn, command } => operator::program(conn, command).await,
         Cmd::Priors { conn, top } => operator::priors(conn, top).await,

@@ -51,3 +51,33 @@ pub async fn shelves(conn: Connection, filter: ShelfFilter) -> anyhow::Result<()
     client.close().await;
     Ok(())
 }
+
+/// `coordinator scan`: audit the known shelves of a store.
+#[derive(Args, Debug)]
+pub struct ScanTarget {
+    #[arg(long)]
+    store: String,
+    #[arg(long)]
+    aisle: Option<u16>,
+    #[arg(long)]
+    bay: Option<u16>,
+    #[arg(long)]
+    board: Option<u8>,
+}
+
+pub async fn scan(conn: Connection, target: ScanTarget) -> anyhow::Result<()> {
+    let store = StoreId::new(target.store)?;
+    let query = ShelfQuery { store: Some(store), aisle: target.aisle, bay: target.bay, board: target.board, below: None, offset: 0, limit: MAX_SHELF_PAGE };
+    let client = conn.client().await?;
+    let jobs = client.scan(query).await?;
+    if conn.json {
+        println!("{}", serde_json::to_string(&jobs)?);
+    } else {
+        for job in &jobs {
+            println!("{job}");
+        }
+        println!("{} audit job(s) queued", jobs.len());
+    }
+    client.close().await;
+    Ok(())
+}

@@ -141,6 +141,7 @@ impl Fleet {
     fn items_left(&self, record: &JobRecord) -> u16 {
         match record.job.quantity {
             Quantity::Items(n) => n.saturating_sub(record.placed_before),
+            Quantity::Audit => 0,
             Quantity::Fill => self
                 .shelf(&super::shelves::shelf_of(&record.job))
                 .filter(|s| s.program == record.job.program)

@@ -182,6 +182,7 @@ impl Fleet {
                 }
                 release = true;
             }
+            JobEvent::Audited { empty } => self.shelf_audited(&record.job, &robot, &empty, now),
             JobEvent::Cancelled { .. } => {
                 record.transition(JobState::Cancelled { reason: format!("stopped on robot {robot}") }, now);
                 release = true;

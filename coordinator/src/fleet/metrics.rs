@@ -66,6 +66,10 @@ pub struct Metrics {
     pub stale_reports: AtomicU64,
     pub jobs_assigned: AtomicU64,
     pub jobs_requeued: AtomicU64,
+    /// Audits reported (shelves perceived without arm motion).
+    pub audits: AtomicU64,
+    /// Restocking jobs queued because an audit found a shelf low.
+    pub jobs_from_audits: AtomicU64,
     pub state_messages: AtomicU64,
     refusals: Mutex<RefusalLog>,
     budget: Mutex<Option<LineBudget>>,
@@ -93,6 +97,8 @@ impl Default for Metrics {
             stale_reports: AtomicU64::new(0),
             jobs_assigned: AtomicU64::new(0),
             jobs_requeued: AtomicU64::new(0),
+            audits: AtomicU64::new(0),
+            jobs_from_audits: AtomicU64::new(0),
             state_messages: AtomicU64::new(0),
             refusals: Mutex::default(),
             refusal_log_lines: AtomicU64::new(0),

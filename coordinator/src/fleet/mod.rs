@@ -78,6 +78,10 @@ pub struct FleetRules {
     pub charge_below: f32,
     /// What driving and items cost (the agents drain by the same model).
     pub energy: protocol::EnergyModel,
+    /// An audit that finds a shelf filled below this ratio queues a fill
+    /// job; per store where `restock_below_by_store` names it.
+    pub restock_below: f32,
+    pub restock_below_by_store: BTreeMap<String, f32>,
 }
 
 impl FleetRules {
@@ -94,7 +98,14 @@ impl FleetRules {
             battery_reserve: config.battery_reserve,
             charge_below: config.charge_below,
             energy: config.energy,
+            restock_below: config.restock_below,
+            restock_below_by_store: config.restock_below_by_store.clone(),
         }
+    }
+
+    /// The store's `restock_below`.
+    pub fn restock_below_in(&self, store: &StoreId) -> f32 {
+        self.restock_below_by_store.get(store.as_str()).copied().unwrap_or(self.restock_below)
     }
 }
 

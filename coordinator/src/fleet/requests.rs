@@ -71,6 +71,7 @@ impl Fleet {
             },
             Request::ListJobs(query) => Reply::Jobs(self.list_jobs(&query)),
             Request::ListShelves(query) => Reply::Shelves(self.list_shelves(&query)),
+            Request::Scan(query) => self.scan(&query, now),
             Request::GetShelf(id) => match self.shelf(&id) {
                 Some(shelf) => Reply::Shelf(shelf.clone()),
                 None => error(ErrorKind::NotFound, format!("no shelf {id}: no job has restocked it")),

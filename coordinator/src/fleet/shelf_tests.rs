@@ -118,3 +118,63 @@ fn another_program_on_a_shelf_starts_it_empty() {
     fleet.handle_request(Request::CancelJob(cans), T0 + 6);
     assert_eq!(fleet.shelf(&shelf_a()).unwrap().active_job, None);
 }
+
+#[test]
+fn an_audit_that_finds_a_shelf_low_queues_one_restock() {
+    let mut fleet = fleet_with_program();
+    let fill = submit(&mut fleet, "store-a", 1, T0);
+    bring_online(&mut fleet, "fetch-1", "store-a");
+    fleet.dispatch(T0);
+    fleet.on_report(&rid("fetch-1"), report("fetch-1", &fill, 1, JobEvent::Completed { placed: 3 }), T0 + 1);
+    // Scan the store: one audit for the one known shelf; it claims nothing.
+    let Reply::Queued(audits) = fleet.handle_request(Request::Scan(ShelfQuery { store: Some(sid("store-a")), limit: 10, ..Default::default() }), T0 + 2).0
+    else {
+        panic!()
+    };
+    assert_eq!(audits.len(), 1);
+    assert_eq!(fleet.job(&audits[0]).unwrap().job.quantity, Quantity::Audit);
+    assert_eq!(fleet.shelf(&shelf_a()).unwrap().active_job, None);
+    // The robot's idle state after the fill job, then the audit.
+    fleet.on_state(&sid("store-a"), &rid("fetch-1"), idle("fetch-1", "store-a", 2), T0 + 2);
+    assert_eq!(assigned(&fleet.dispatch(T0 + 3)), [("fetch-1".into(), audits[0].to_string(), 1)]);
+    // Shoppers took two of the three boxes: 33% < 70%.
+    let empty = vec![SlotIndex { row: 0, column: 0, stack: 0 }, SlotIndex { row: 0, column: 2, stack: 0 }];
+    fleet.on_report(&rid("fetch-1"), report("fetch-1", &audits[0], 1, JobEvent::Audited { empty }), T0 + 4);
+    fleet.on_report(&rid("fetch-1"), report("fetch-1", &audits[0], 1, JobEvent::Completed { placed: 0 }), T0 + 5);
+    let shelf = fleet.shelf(&shelf_a()).unwrap().clone();
+    assert_eq!(shelf.filled, [SlotIndex { row: 0, column: 1, stack: 0 }]);
+    assert_eq!(shelf.seen_by, Some(SeenBy::Audit { job: audits[0].clone(), robot: rid("fetch-1") }));
+    let restock = shelf.active_job.clone().expect("the audit queued a restocking job");
+    let record = fleet.job(&restock).unwrap();
+    assert_eq!((record.job.quantity, record.state.clone()), (Quantity::Fill, JobState::Queued));
+    assert!(record.waiting.as_deref().unwrap().starts_with(&format!("queued by audit {}", audits[0])), "{:?}", record.waiting);
+    assert_eq!(Metrics::get(&fleet.metrics().jobs_from_audits), 1);
+    // A second audit while that job is open queues nothing more.
+    let Reply::Queued(again) = fleet.handle_request(Request::Scan(ShelfQuery { limit: 10, ..Default::default() }), T0 + 6).0 else { panic!() };
+    bring_online(&mut fleet, "fetch-2", "store-a");
+    let out = assigned(&fleet.dispatch(T0 + 7));
+    let holder = out.iter().find(|(_, j, _)| *j == again[0].to_string()).map(|(r, _, _)| r.clone()).expect("the second audit runs");
+    let empty = vec![SlotIndex { row: 0, column: 0, stack: 0 }];
+    fleet.on_report(&rid(&holder), report(&holder, &again[0], 1, JobEvent::Audited { empty }), T0 + 8);
+    let open: Vec<_> = fleet.jobs().filter(|r| r.job.quantity == Quantity::Fill && !r.state.is_terminal()).collect();
+    assert_eq!(open.len(), 1, "at most one open restocking job per shelf");
+    // A store without known shelves has nothing to scan, and says so.
+    let reply = fleet.handle_request(Request::Scan(ShelfQuery { store: Some(sid("store-b")), limit: 10, ..Default::default() }), T0 + 9).0;
+    assert!(matches!(reply, Reply::Error { kind: ErrorKind::NotFound, .. }), "{reply:?}");
+}
+
+#[test]
+fn an_audit_of_a_shelf_above_the_threshold_queues_nothing() {
+    let mut fleet = fleet_with_program();
+    let fill = submit(&mut fleet, "store-a", 1, T0);
+    bring_online(&mut fleet, "fetch-1", "store-a");
+    fleet.dispatch(T0);
+    fleet.on_report(&rid("fetch-1"), report("fetch-1", &fill, 1, JobEvent::Completed { placed: 3 }), T0 + 1);
+    let Reply::Queued(audits) = fleet.handle_request(Request::Scan(ShelfQuery { limit: 10, ..Default::default() }), T0 + 2).0 else { panic!() };
+    fleet.on_state(&sid("store-a"), &rid("fetch-1"), idle("fetch-1", "store-a", 2), T0 + 2);
+    fleet.dispatch(T0 + 3);
+    // Nothing taken: 100% is above 70%, nothing is queued.
+    fleet.on_report(&rid("fetch-1"), report("fetch-1", &audits[0], 1, JobEvent::Audited { empty: vec![] }), T0 + 4);
+    assert_eq!(fleet.shelf(&shelf_a()).unwrap().fill_ratio, 1.0);
+    assert_eq!(fleet.jobs().filter(|r| !r.state.is_terminal() && r.job.quantity == Quantity::Fill).count(), 0);
+}

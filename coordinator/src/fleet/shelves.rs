@@ -13,6 +13,11 @@ use protocol::{JobRecord, JobState, JobStateKind, Quantity, RestockJob, RobotId,
 
 use super::Fleet;
 
+/// Priority of restocking jobs that audits queue (0 to 9).
+pub const AUDIT_RESTOCK_PRIORITY: u8 = 5;
+/// Priority of audit jobs: below restocking, which they only inform.
+pub const AUDIT_PRIORITY: u8 = 2;
+
 /// The shelf a job restocks.
 pub(super) fn shelf_of(job: &RestockJob) -> ShelfId {
     ShelfId { store: job.store.clone(), aisle: job.shelf.aisle, bay: job.shelf.bay, board: job.shelf.board }
@@ -55,6 +60,34 @@ impl Fleet {
 
     pub fn shelf(&self, id: &ShelfId) -> Option<&ShelfRecord> {
         self.shelves.get(id)
+    }
+
+    /// Queues an audit job for each known shelf on `query`'s page.
+    pub(super) fn scan(&mut self, query: &ShelfQuery, now: TimestampMs) -> protocol::messages::coordinator_to_client::Reply {
+        use protocol::messages::coordinator_to_client::{ErrorKind, Reply};
+        let page = self.list_shelves(query);
+        if page.shelves.is_empty() {
+            return super::error(ErrorKind::NotFound, "no known shelf matches: shelves become known when a job restocks them");
+        }
+        let mut queued = Vec::new();
+        for shelf in page.shelves {
+            let spec = protocol::JobSpec {
+                store: shelf.id.store.clone(),
+                shelf: protocol::ShelfLocation { aisle: shelf.id.aisle, bay: shelf.id.bay, board: shelf.id.board, geometry: shelf.geometry },
+                program: shelf.program.id.clone(),
+                program_version: Some(shelf.program.version),
+                quantity: Quantity::Audit,
+                priority: AUDIT_PRIORITY,
+                not_before_ms: None,
+                deadline_ms: None,
+            };
+            match self.submit(spec, now) {
+                Reply::JobAccepted(id) => queued.push(id),
+                other => return other,
+            }
+        }
+        tracing::info!(audits = queued.len(), "scan queued");
+        Reply::Queued(queued)
     }
 
     /// The shelves matching `query`, one page, in location order.
@@ -115,9 +148,15 @@ impl Fleet {
     }
 
     /// Makes the job's shelf exist with the job's program and open job;
-    /// another program's goal starts the shelf empty.
+    /// another program's goal starts the shelf empty. An audit claims
+    /// nothing: it checks a known shelf (or starts one) and leaves its
+    /// program and open job alone.
     fn shelf_for_job(&mut self, job: &RestockJob, at: TimestampMs) -> bool {
         let id = shelf_of(job);
+        let audit = job.quantity == Quantity::Audit;
+        if audit && self.shelves.contains_key(&id) {
+            return false;
+        }
         let reprogrammed = self.shelves.get(&id).is_none_or(|s| s.program != job.program || s.geometry != job.shelf.geometry);
         if reprogrammed {
             let slots = goal_slot_indices(&self.storage, job);
@@ -145,8 +184,55 @@ impl Fleet {
             self.shelves.insert(id.clone(), shelf);
         }
         let shelf = self.shelves.get_mut(&id).expect("inserted above");
-        shelf.active_job = Some(job.id.clone());
+        if !audit {
+            shelf.active_job = Some(job.id.clone());
+        }
         true
+    }
+
+    /// An audit of `job`'s shelf found `empty` goal slots: the shelf's
+    /// contents are what the robot saw, and a shelf below its store's
+    /// `restock_below` gets a fill job, unless one is open already.
+    pub(super) fn shelf_audited(&mut self, job: &RestockJob, robot: &RobotId, empty: &[SlotIndex], now: TimestampMs) {
+        let id = shelf_of(job);
+        let Some(shelf) = self.shelves.get_mut(&id) else { return };
+        if shelf.program != job.program {
+            return; // re-programmed since the audit was sent
+        }
+        let all = goal_slot_indices(&self.storage, job);
+        shelf.set_filled(all.into_iter().filter(|s| !empty.contains(s)).collect());
+        shelf.seen_ms = now;
+        shelf.seen_by = Some(SeenBy::Audit { job: job.id.clone(), robot: robot.clone() });
+        let (ratio, open) = (shelf.fill_ratio, shelf.active_job.clone());
+        crate::fleet::Metrics::bump(&self.metrics.audits);
+        self.write_shelf(&id);
+        let threshold = self.rules.restock_below_in(&job.store);
+        if ratio >= threshold || open.is_some() {
+            return;
+        }
+        let spec = protocol::JobSpec {
+            store: job.store.clone(),
+            shelf: job.shelf.clone(),
+            program: job.program.id.clone(),
+            program_version: Some(job.program.version),
+            quantity: Quantity::Fill,
+            priority: AUDIT_RESTOCK_PRIORITY,
+            not_before_ms: None,
+            deadline_ms: None,
+        };
+        match self.submit(spec, now) {
+            protocol::messages::coordinator_to_client::Reply::JobAccepted(restock) => {
+                crate::fleet::Metrics::bump(&self.metrics.jobs_from_audits);
+                tracing::info!(shelf = %id, audit = %job.id, job = %restock, fill = ratio, threshold, "audit found the shelf low; restocking");
+                if let Some(mut record) = self.jobs.get(&restock).cloned() {
+                    record.waiting = Some(format!("queued by audit {} of {robot}: {:.0}% filled, below {:.0}%", job.id, ratio * 100.0, threshold * 100.0));
+                    if let Err(e) = self.save(record) {
+                        tracing::error!(job = %restock, error = %e, "cannot persist the audit's note");
+                    }
+                }
+            }
+            other => tracing::error!(shelf = %id, audit = %job.id, reply = ?other, "cannot queue the restocking an audit asked for"),
+        }
     }
 
     fn write_shelf(&mut self, id: &ShelfId) {

@@ -36,6 +36,8 @@ pub(super) fn rules() -> FleetRules {
         battery_reserve: 0.15,
         charge_below: 0.25,
         energy: protocol::EnergyModel::default(),
+        restock_below: 0.7,
+        restock_below_by_store: Default::default(),
     }
 }
 

@@ -168,6 +168,7 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(jobs::cancel_job))
         .routes(routes!(shelves::list_shelves))
         .routes(routes!(shelves::one_shelf))
+        .routes(routes!(shelves::scan))
         .routes(routes!(programs::list_programs))
         .routes(routes!(programs::export_programs))
         // A bundle may be large; every other body is small.
@@ -261,7 +262,7 @@ mod tests {
                 operations += 1;
             }
         }
-        assert_eq!(operations, 30);
+        assert_eq!(operations, 31);
     }
 
     /// Past the in-flight limit a request is shed at once with 503 and

@@ -85,6 +85,8 @@ impl Collector for FleetCollector {
         counter(&mut e, "stale_reports", "Job reports of an old attempt, a finished job or another robot's job", Metrics::get(&m.stale_reports))?;
         counter(&mut e, "jobs_assigned", "Job assignments sent", Metrics::get(&m.jobs_assigned))?;
         counter(&mut e, "jobs_requeued", "Jobs taken back and queued again", Metrics::get(&m.jobs_requeued))?;
+        counter(&mut e, "audits", "Shelf audits reported", Metrics::get(&m.audits))?;
+        counter(&mut e, "jobs_from_audits", "Restocking jobs queued by audits", Metrics::get(&m.jobs_from_audits))?;
         counter(&mut e, "shed_requests", "HTTP requests answered 503 because the fleet loop's queue was full", Metrics::get(&m.shed_requests))?;
         counter(&mut e, "refusal_log_lines", "Refusal lines written to the log", Metrics::get(&m.refusal_log_lines))?;
         labelled(&mut e, "refusals", "Refusals of messages and requests, by reason", MetricType::Counter, "reason", &m.refusals_by_reason())?;

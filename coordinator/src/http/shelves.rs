@@ -1,12 +1,15 @@
 //! `/api/shelves`: shelf locations with their program, goal slots and what
 //! was last seen on them, filtered and paged by the fleet.
 
-use axum::extract::rejection::{PathRejection, QueryRejection};
+use axum::extract::rejection::{JsonRejection, PathRejection, QueryRejection};
 use axum::extract::{Path, Query, State};
+use axum::http::StatusCode;
+use axum::response::IntoResponse;
+use axum::Json;
 use protocol::messages::client_to_coordinator::Request;
-use protocol::{ShelfId, ShelfPage, ShelfQuery, ShelfRecord, StoreId, MAX_SHELF_PAGE};
-use serde::Deserialize;
-use utoipa::IntoParams;
+use protocol::{JobId, ShelfId, ShelfPage, ShelfQuery, ShelfRecord, StoreId, MAX_SHELF_PAGE};
+use serde::{Deserialize, Serialize};
+use utoipa::{IntoParams, ToSchema};
 
 use super::error::{json, ApiError, ApiResult, ErrorBody};
 use super::AppState;
@@ -55,4 +58,32 @@ pub(super) async fn one_shelf(State(s): State<AppState>, path: Result<Path<(Stri
     let Path((store, aisle, bay, board)) = path.map_err(|e| ApiError::bad_request(e.body_text()))?;
     let store = StoreId::new(store).map_err(|e| ApiError::bad_request(e.to_string()))?;
     json(s.call::<ShelfRecord>(Request::GetShelf(ShelfId { store, aisle, bay, board })).await?)
+}
+
+/// Which known shelves to audit.
+#[derive(Debug, Deserialize, ToSchema)]
+pub(super) struct ScanBody {
+    store: String,
+    aisle: Option<u16>,
+    bay: Option<u16>,
+    board: Option<u8>,
+}
+
+#[derive(Serialize, ToSchema)]
+pub(super) struct ScanQueued {
+    /// One audit job per shelf (at most 500 a request).
+    jobs: Vec<JobId>,
+}
+
+/// Audit the known shelves of a store (or of one aisle, bay or board): a
+/// robot perceives each, without arm motion, and a shelf found below the
+/// store's `restock_below` gets a fill job.
+#[utoipa::path(post, path = "/api/scans", tag = "shelves", request_body = ScanBody,
+    responses((status = 201, body = ScanQueued), (status = 400, body = ErrorBody), (status = 404, description = "No known shelf matches", body = ErrorBody)))]
+pub(super) async fn scan(State(s): State<AppState>, body: Result<Json<ScanBody>, JsonRejection>) -> ApiResult {
+    let Json(b) = body?;
+    let store = StoreId::new(b.store).map_err(|e| ApiError::bad_request(e.to_string()))?;
+    let query = ShelfQuery { store: Some(store), aisle: b.aisle, bay: b.bay, board: b.board, below: None, offset: 0, limit: MAX_SHELF_PAGE };
+    let jobs = s.call::<Vec<JobId>>(Request::Scan(query)).await?;
+    Ok((StatusCode::CREATED, Json(ScanQueued { jobs })).into_response())
 }

@@ -370,6 +370,7 @@ fn request_action(request: &Request) -> Option<&'static str> {
     Some(match request {
         Request::UploadProgram(_) => "program upload",
         Request::SubmitJob(_) => "job submit",
+        Request::Scan(_) => "shelf scan",
         Request::CancelJob(_) => "job cancel",
         Request::PauseRobot(_) => "robot pause",
         Request::ResumeRobot(_) => "robot resume",

@@ -11,7 +11,7 @@ use fleet_link::LinkError;
 
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::robot_to_coordinator::{JobEvent, SlotIndex};
-use protocol::{JobId, ProgramRef, RestockJob, ShelfProgram};
+use protocol::{JobId, ProgramRef, Quantity, RestockJob, ShelfProgram};
 use tokio::sync::{mpsc, watch};
 
 use crate::executor::JobExecutor;
@@ -143,6 +143,14 @@ pub async fn execute<E: JobExecutor>(job: RestockJob, attempt: u32, context: Job
         Ok(slots) => slots,
         Err(e) => return send(JobEvent::Failed { reason: e.to_string(), placed: 0 }).await,
     };
+    if job.quantity == Quantity::Audit {
+        // The plan of an audit is the goal slots perceived empty: report
+        // them and place nothing.
+        send(JobEvent::Started { total: 0 }).await;
+        let empty = slots.iter().map(|s| SlotIndex { row: s.row, column: s.column, stack: s.stack }).collect();
+        send(JobEvent::Audited { empty }).await;
+        return send(JobEvent::Completed { placed: 0 }).await;
+    }
     let total = slots.len() as u16;
     send(JobEvent::Started { total }).await;
     let mut placed = 0u16;

@@ -370,6 +370,7 @@ impl<E: JobExecutor> Agent<E> {
                 self.battery.item();
                 false
             }
+            JobEvent::Audited { .. } => false,
             JobEvent::Completed { .. } => {
                 self.summary.jobs_completed += 1;
                 true

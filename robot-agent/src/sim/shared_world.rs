@@ -98,7 +98,7 @@ impl JobExecutor for SharedWorldRobot {
         let taken = world.shelves.get(&shelf_of(job)).cloned().unwrap_or_default();
         let empty = slots.into_iter().filter(|s| !taken.contains(&(s.row, s.column, s.stack)));
         Ok(match job.quantity {
-            Quantity::Fill => empty.collect(),
+            Quantity::Fill | Quantity::Audit => empty.collect(),
             Quantity::Items(n) => empty.take(usize::from(n)).collect(),
         })
     }

@@ -43,7 +43,7 @@ impl JobExecutor for ShortcutRobot {
         let contents = shelves.get(&key(job));
         let empty = slots.into_iter().filter(|s| contents.is_none_or(|c| !c.contains_key(&(s.row, s.column, s.stack))));
         Ok(match job.quantity {
-            Quantity::Fill => empty.collect(),
+            Quantity::Fill | Quantity::Audit => empty.collect(),
             Quantity::Items(n) => empty.take(usize::from(n)).collect(),
         })
     }
