@@ -2,6 +2,7 @@
 //! real Zenoh sessions over loopback TCP (fresh port, no scouting), every
 //! await bounded.
 
+mod audits;
 mod browser;
 mod flood;
 mod http_api;

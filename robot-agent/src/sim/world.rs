@@ -57,6 +57,18 @@ impl SimWorld {
         shared
     }
 
+    /// A shopper takes the item in grid slot `slot` of the shortcut robots'
+    /// shelf `key` (and what stood on it falls into their basket too);
+    /// returns how many items left the shelf.
+    pub fn take(&self, key: &ShelfKey, slot: (u8, u8, u8)) -> usize {
+        let mut shelves = self.shelves();
+        let Some(contents) = shelves.get_mut(key) else { return 0 };
+        let (row, column, stack) = slot;
+        let before = contents.len();
+        contents.retain(|&(r, c, s), _| !(r == row && c == column && s >= stack));
+        before - contents.len()
+    }
+
     /// Items on the job's shelf location: those the shortcut robots put
     /// there and the objects standing on its board.
     pub fn placed(&self, job: &RestockJob) -> usize {
