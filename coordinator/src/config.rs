@@ -40,6 +40,8 @@ pub struct CoordinatorConfig {
     pub restock_below: f32,
     /// Per store: `restock_below`.
     pub restock_below_by_store: std::collections::BTreeMap<String, f32>,
+    /// Per store: audit every known shelf every this many minutes.
+    pub audit_every_min_by_store: std::collections::BTreeMap<String, u64>,
     pub dispatch_period_ms: u64,
     pub prior_strength: f64,
     /// How long a teaching step waits for the robot's answer.
@@ -109,6 +111,7 @@ impl Default for CoordinatorConfig {
             energy: protocol::EnergyModel::default(),
             restock_below: 0.7,
             restock_below_by_store: Default::default(),
+            audit_every_min_by_store: Default::default(),
             dispatch_period_ms: 100,
             prior_strength: 200.0,
             teach_timeout_ms: 3000,
@@ -187,6 +190,9 @@ impl CoordinatorConfig {
             if !(value.is_finite() && (0.0..=1.0).contains(&value)) {
                 return bad(format!("{name}: {value} is not a charge between 0 and 1"));
             }
+        }
+        if let Some((store, minutes)) = self.audit_every_min_by_store.iter().find(|(_, m)| !(1..=10_080).contains(*m)) {
+            return bad(format!("audit_every_min_by_store.{store}: {minutes} outside 1..=10080 (a week)"));
         }
         if let Err(e) = protocol::Validate::validate(&self.energy) {
             return bad(format!("energy: {e}"));

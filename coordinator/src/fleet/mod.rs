@@ -82,6 +82,8 @@ pub struct FleetRules {
     /// job; per store where `restock_below_by_store` names it.
     pub restock_below: f32,
     pub restock_below_by_store: BTreeMap<String, f32>,
+    /// Per store: audit every known shelf every this many minutes.
+    pub audit_every_min_by_store: BTreeMap<String, u64>,
 }
 
 impl FleetRules {
@@ -100,6 +102,7 @@ impl FleetRules {
             energy: config.energy,
             restock_below: config.restock_below,
             restock_below_by_store: config.restock_below_by_store.clone(),
+            audit_every_min_by_store: config.audit_every_min_by_store.clone(),
         }
     }
 
@@ -131,6 +134,11 @@ pub struct Fleet {
     requirements: std::collections::HashMap<ProgramRef, (protocol::Product, Vec<protocol::Primitive>)>,
     /// What changed since [`Fleet::take_changes`] was last called.
     changes: Changes,
+    /// When each scheduled store was last audited (from start: the first
+    /// audit comes one period after the coordinator starts).
+    audited_at: BTreeMap<String, TimestampMs>,
+    /// Where each scheduled store's next page of shelves to audit starts.
+    audit_offset: BTreeMap<String, u32>,
     /// On a secured link, the robots with a valid credential: anything from
     /// another robot is refused. `None`: a plain link admits every robot.
     admitted: Option<std::collections::BTreeSet<RobotId>>,
@@ -202,6 +210,8 @@ impl Fleet {
             robots,
             jobs,
             shelves: BTreeMap::new(),
+            audited_at: BTreeMap::new(),
+            audit_offset: BTreeMap::new(),
             index,
             started_ms: now,
             in_flight_at_load: Vec::new(),

@@ -26,6 +26,7 @@ impl Fleet {
             self.requeue(&id, "robot did not start the job in time", now);
         }
         self.expire_link_waits(now);
+        self.scheduled_audits(now);
         if !self.reconciled && now.saturating_sub(self.started_ms) >= self.rules.restart_grace_ms {
             self.reconciled = true;
             self.reconcile(now);

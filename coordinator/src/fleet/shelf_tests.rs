@@ -178,3 +178,23 @@ fn an_audit_of_a_shelf_above_the_threshold_queues_nothing() {
     assert_eq!(fleet.shelf(&shelf_a()).unwrap().fill_ratio, 1.0);
     assert_eq!(fleet.jobs().filter(|r| !r.state.is_terminal() && r.job.quantity == Quantity::Fill).count(), 0);
 }
+
+#[test]
+fn a_store_with_an_audit_schedule_is_scanned_every_period() {
+    let mut schedule = std::collections::BTreeMap::new();
+    schedule.insert("store-a".to_string(), 1);
+    let mut fleet = fleet_with_rules(FleetRules { audit_every_min_by_store: schedule, ..rules() });
+    let fill = submit(&mut fleet, "store-a", 1, T0);
+    bring_online(&mut fleet, "fetch-1", "store-a");
+    fleet.dispatch(T0);
+    fleet.on_report(&rid("fetch-1"), report("fetch-1", &fill, 1, JobEvent::Completed { placed: 3 }), T0 + 1);
+    let audits = |fleet: &Fleet| fleet.jobs().filter(|r| r.job.quantity == Quantity::Audit).count();
+    fleet.tick(T0 + 59_999);
+    assert_eq!(audits(&fleet), 0, "not before a minute has passed since the start");
+    fleet.tick(T0 + 60_000);
+    assert_eq!(audits(&fleet), 1, "one audit per known shelf of the store");
+    fleet.tick(T0 + 61_000);
+    assert_eq!(audits(&fleet), 1);
+    fleet.tick(T0 + 120_000);
+    assert_eq!(audits(&fleet), 2);
+}

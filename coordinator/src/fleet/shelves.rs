@@ -62,6 +62,45 @@ impl Fleet {
         self.shelves.get(id)
     }
 
+    /// Scans the stores whose audit period (`audit_every_min_by_store`) has
+    /// passed since their last scheduled audit (or the start).
+    pub(super) fn scheduled_audits(&mut self, now: TimestampMs) {
+        let due: Vec<String> = self
+            .rules
+            .audit_every_min_by_store
+            .iter()
+            .filter(|(store, minutes)| now.saturating_sub(*self.audited_at.get(*store).unwrap_or(&self.started_ms)) >= *minutes * 60_000)
+            .map(|(store, _)| store.clone())
+            .collect();
+        for store in due {
+            self.audited_at.insert(store.clone(), now);
+            let Ok(id) = protocol::StoreId::new(store.clone()) else {
+                tracing::warn!(%store, "audit_every_min_by_store names an invalid store");
+                continue;
+            };
+            // One page of the store's shelves per period; a larger store
+            // is covered over the next periods.
+            let page = self.list_shelves(&ShelfQuery { store: Some(id), limit: protocol::MAX_SHELF_PAGE, ..Default::default() });
+            if page.shelves.is_empty() {
+                continue;
+            }
+            let offset = self.scheduled_offset(&store, page.total);
+            let query = ShelfQuery { store: page.shelves.first().map(|s| s.id.store.clone()), offset, limit: protocol::MAX_SHELF_PAGE, ..Default::default() };
+            match self.scan(&query, now) {
+                protocol::messages::coordinator_to_client::Reply::Queued(jobs) => tracing::info!(%store, audits = jobs.len(), "scheduled audit"),
+                other => tracing::warn!(%store, reply = ?other, "scheduled audit not queued"),
+            }
+        }
+    }
+
+    /// Where the store's next scheduled page of shelves starts.
+    fn scheduled_offset(&mut self, store: &str, total: u32) -> u32 {
+        let offset = self.audit_offset.get(store).copied().filter(|&o| o < total).unwrap_or(0);
+        let next = if offset + protocol::MAX_SHELF_PAGE >= total { 0 } else { offset + protocol::MAX_SHELF_PAGE };
+        self.audit_offset.insert(store.to_string(), next);
+        offset
+    }
+
     /// Queues an audit job for each known shelf on `query`'s page.
     pub(super) fn scan(&mut self, query: &ShelfQuery, now: TimestampMs) -> protocol::messages::coordinator_to_client::Reply {
         use protocol::messages::coordinator_to_client::{ErrorKind, Reply};

@@ -38,6 +38,7 @@ pub(super) fn rules() -> FleetRules {
         energy: protocol::EnergyModel::default(),
         restock_below: 0.7,
         restock_below_by_store: Default::default(),
+        audit_every_min_by_store: Default::default(),
     }
 }
 
