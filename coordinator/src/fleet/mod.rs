@@ -40,7 +40,7 @@ use goal_inference::prior::{PriorParams, FLEET_SPACE};
 use goal_inference::{HypothesisSpace, Prior};
 use protocol::messages::coordinator_to_client::{ErrorKind, FleetPrior, Reply};
 use protocol::messages::coordinator_to_robot::Command;
-use protocol::{JobId, JobRecord, JobState, ProgramRef, RobotId, RobotState, RobotStatus, StoreId, TimestampMs};
+use protocol::{JobId, JobRecord, JobState, ProgramRef, RobotId, RobotState, StoreId, TimestampMs};
 use skill_store::{Storage, StorageError};
 
 use feed::Changes;
@@ -185,18 +185,8 @@ impl Fleet {
         let robots = storage
             .robots()?
             .into_iter()
-            .map(|mut state| {
-                state.status = RobotStatus::Offline;
-                let entry = RobotEntry {
-                    state,
-                    online: false,
-                    reported: false,
-                    paused_by_operator: false,
-                    holding: None,
-                    shown_battery: -1.0,
-                    awaiting_link: None,
-                    charge_sent: None,
-                };
+            .map(|state| {
+                let entry = RobotEntry::offline(state);
                 (entry.state.robot.clone(), entry)
             })
             .collect();

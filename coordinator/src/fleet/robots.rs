@@ -24,6 +24,24 @@ pub(super) struct RobotEntry {
     pub(super) charge_sent: Option<TimestampMs>,
 }
 
+impl RobotEntry {
+    /// A robot known by its last `state`, offline until its liveliness
+    /// token is seen.
+    pub(super) fn offline(mut state: RobotState) -> Self {
+        state.status = RobotStatus::Offline;
+        RobotEntry {
+            state,
+            online: false,
+            reported: false,
+            paused_by_operator: false,
+            holding: None,
+            shown_battery: -1.0,
+            awaiting_link: None,
+            charge_sent: None,
+        }
+    }
+}
+
 impl Fleet {
     /// From now on, only `robots` are admitted (a secured link's enrolled
     /// robots).
@@ -65,8 +83,8 @@ impl Fleet {
         if !alive && !self.robots.contains_key(&robot) {
             return; // never admitted: nothing to take offline
         }
-        let entry = self.robots.entry(robot.clone()).or_insert_with(|| RobotEntry {
-            state: RobotState {
+        let entry = self.robots.entry(robot.clone()).or_insert_with(|| {
+            RobotEntry::offline(RobotState {
                 robot: robot.clone(),
                 store: store.clone(),
                 status: RobotStatus::Offline,
@@ -77,14 +95,7 @@ impl Fleet {
                 at_ms: now,
                 aisle: 0,
                 capabilities: protocol::Capabilities { max_grasp_m: 0.0, primitives: Vec::new() },
-            },
-            online: false,
-            reported: false,
-            paused_by_operator: false,
-            holding: None,
-            shown_battery: -1.0,
-            awaiting_link: None,
-            charge_sent: None,
+            })
         });
         if alive {
             tracing::info!(%robot, %store, "robot online");

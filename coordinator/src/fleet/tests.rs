@@ -28,17 +28,11 @@ pub(super) fn rules() -> FleetRules {
         assign_timeout_ms: 5_000,
         restart_grace_ms: 2_000,
         holder_lease_ms: 1_000,
-        prior_strength: 200.0,
         max_robots: 100,
         // Most tests here put every job in aisle 1; the aisle rule has its
         // own tests (rules_tests.rs).
         robots_per_aisle: 1000,
-        battery_reserve: 0.15,
-        charge_below: 0.25,
-        energy: protocol::EnergyModel::default(),
-        restock_below: 0.7,
-        restock_below_by_store: Default::default(),
-        audit_every_min_by_store: Default::default(),
+        ..FleetRules::from_config(&crate::CoordinatorConfig::default())
     }
 }
 
