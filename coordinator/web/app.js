@@ -182,8 +182,10 @@ async function renderJobs() {
     const ended = ['completed', 'failed', 'cancelled'].includes(st);
     const robot = stateRobot(j.state) || (j.waiting ? `<span class="history">${esc(j.waiting)}</span>` : '');
     const why = stateReason(j.state);
+    const audit = j.cause && j.cause.audit;
+    const cause = audit ? `<div class="history">from audit ${esc(audit.audit)}: ${audit.filled}/${audit.slots} filled</div>` : '';
     return `<tr data-job="${esc(j.job.id)}" data-state="${st}">
-      <td>${esc(j.job.id)}</td><td>${esc(j.job.store)}</td>
+      <td>${esc(j.job.id)}${cause}</td><td>${esc(j.job.store)}</td>
       <td>${j.job.shelf.aisle}/${j.job.shelf.bay}/${j.job.shelf.board}</td>
       <td>${esc(j.job.program.id)} v${j.job.program.version}</td>
       <td><span class="badge ${st}">${st}</span>${why ? `<div class="history">${esc(why)}</div>` : ''}</td>

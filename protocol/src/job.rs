@@ -149,6 +149,40 @@ pub struct JobRecord {
     /// busy, waiting for its start time); `None` once assigned.
     pub waiting: Option<String>,
     pub history: Vec<JobTransition>,
+    /// What made the coordinator create the job itself; `None` for a job a
+    /// client submitted.
+    #[serde(default)]
+    pub cause: Option<JobCause>,
+}
+
+/// Why the coordinator created a job on its own.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[serde(rename_all = "snake_case")]
+pub enum JobCause {
+    /// An audit found the shelf filled below its store's threshold.
+    Audit {
+        /// The audit job and the robot that ran it.
+        audit: JobId,
+        robot: RobotId,
+        /// When the robot reported what it saw.
+        seen_ms: TimestampMs,
+        /// Goal slots seen filled, of all the goal's slots.
+        filled: u16,
+        slots: u16,
+        /// The store's `restock_below`, in percent.
+        threshold_pct: u8,
+    },
+}
+
+impl std::fmt::Display for JobCause {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            JobCause::Audit { audit, robot, filled, slots, threshold_pct, .. } => {
+                write!(f, "queued by audit {audit} of {robot}: {filled} of {slots} slots filled, below {threshold_pct}%")
+            }
+        }
+    }
 }
 
 impl JobRecord {
@@ -162,6 +196,7 @@ impl JobRecord {
             placed_before: 0,
             waiting: None,
             history: vec![JobTransition { at_ms, state: JobState::Queued }],
+            cause: None,
         }
     }
 
@@ -238,6 +273,13 @@ impl Validate for JobRecord {
             return Err(ValidationError::Invalid { field: "job.placed_before", reason: "more than placed in all".into() });
         }
         bounded_len("job.history", self.history.len(), 10_000)?;
+        if let Some(JobCause::Audit { audit, robot, filled, slots, threshold_pct, .. }) = &self.cause {
+            audit.validate()?;
+            robot.validate()?;
+            if filled > slots || *threshold_pct > 100 {
+                return Err(ValidationError::Invalid { field: "job.cause", reason: "more slots filled than the goal has, or a threshold over 100%".into() });
+            }
+        }
         self.history.iter().try_for_each(|t| t.state.validate())
     }
 }

@@ -16,12 +16,14 @@
 //! - [`sled_store`]: the sled backend and its on-disk format.
 //! - [`integrity`]: record checksums and the generation witness that make
 //!   a damaged or rolled-back store refuse to open.
+//! - `legacy`: records in the layouts of earlier versions.
 //! - [`verify`]: checking every record (`coordinator store verify`).
 //! - [`backup`]: online backups and restore.
 
 pub mod access;
 pub mod backup;
 pub mod integrity;
+mod legacy;
 mod memory;
 mod sled_access;
 mod sled_store;

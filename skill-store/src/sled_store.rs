@@ -226,6 +226,16 @@ impl SledStorage {
         })
     }
 
+    /// A job record, in today's layout or an earlier one.
+    fn decode_job(&self, key: &[u8], value: &[u8]) -> Result<JobRecord> {
+        integrity::unseal(value).and_then(crate::legacy::decode_job).map_err(|reason| {
+            self.corrupt.fetch_add(1, Ordering::Relaxed);
+            let key = String::from_utf8_lossy(key).into_owned();
+            tracing::warn!(tree = "jobs", key, reason, "corrupt record");
+            StorageError::Corrupt { tree: "jobs", key, reason }
+        })
+    }
+
     /// Listings skip corrupt records (counted and logged by `decode`) so that
     /// one bad record does not hide all the good ones.
     pub(crate) fn decode_all<T: DeserializeOwned + Validate>(
@@ -364,13 +374,20 @@ impl Storage for SledStorage {
 
     fn job(&self, id: &JobId) -> Result<Option<JobRecord>> {
         match self.jobs.get(id.as_str().as_bytes())? {
-            Some(value) => Ok(Some(self.decode("jobs", id.as_str().as_bytes(), &value)?)),
+            Some(value) => Ok(Some(self.decode_job(id.as_str().as_bytes(), &value)?)),
             None => Ok(None),
         }
     }
 
     fn jobs(&self) -> Result<Vec<JobRecord>> {
-        self.decode_all("jobs", self.jobs.iter())
+        let mut out = Vec::new();
+        for entry in self.jobs.iter() {
+            let (key, value) = entry?;
+            if let Ok(record) = self.decode_job(&key, &value) {
+                out.push(record);
+            }
+        }
+        Ok(out)
     }
 
     fn next_job_number(&self) -> Result<u64> {

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use protocol::{AuditEntry, CredentialRecord, JobRecord, RobotState, ShelfProgram, ShelfRecord, Validate};
+use protocol::{AuditEntry, CredentialRecord, RobotState, ShelfProgram, ShelfRecord, Validate};
 use serde::de::DeserializeOwned;
 
 use crate::access::StoredToken;
@@ -49,7 +49,7 @@ impl RecordScan {
 
 fn check_record(tree: &str, body: &[u8]) -> std::result::Result<(), String> {
     match tree {
-        "jobs" => decode_body::<JobRecord>(body).map(drop),
+        "jobs" => crate::legacy::decode_job(body).map(drop),
         "programs" => decode_body::<ShelfProgram>(body).map(drop),
         "robots" => decode_body::<RobotState>(body).map(drop),
         "shelves" => decode_body::<ShelfRecord>(body).map(drop),

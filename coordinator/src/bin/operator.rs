@@ -248,6 +248,9 @@ pub async fn job(conn: Connection, command: JobCmd) -> anyhow::Result<()> {
                 if let Some(why) = &record.waiting {
                     println!("not assigned: {why}");
                 }
+                if let Some(cause) = &record.cause {
+                    println!("  {:>10}  {cause}", age(record.history.first().map_or(j.created_ms, |t| t.at_ms)));
+                }
                 for t in &record.history {
                     println!("  {:>10}  {:?}", age(t.at_ms), t.state);
                 }

@@ -145,9 +145,16 @@ fn an_audit_that_finds_a_shelf_low_queues_one_restock() {
     assert_eq!(shelf.filled, [SlotIndex { row: 0, column: 1, stack: 0 }]);
     assert_eq!(shelf.seen_by, Some(SeenBy::Audit { job: audits[0].clone(), robot: rid("fetch-1") }));
     let restock = shelf.active_job.clone().expect("the audit queued a restocking job");
-    let record = fleet.job(&restock).unwrap();
+    let record = fleet.job(&restock).unwrap().clone();
     assert_eq!((record.job.quantity, record.state.clone()), (Quantity::Fill, JobState::Queued));
     assert!(record.waiting.as_deref().unwrap().starts_with(&format!("queued by audit {}", audits[0])), "{:?}", record.waiting);
+    let cause = protocol::JobCause::Audit { audit: audits[0].clone(), robot: rid("fetch-1"), seen_ms: T0 + 4, filled: 1, slots: 3, threshold_pct: 70 };
+    assert_eq!(record.cause, Some(cause), "the job keeps the audit that caused it");
+    // It survives the dispatcher's waiting notes and a restart.
+    fleet.dispatch(T0 + 5);
+    assert_eq!(fleet.job(&restock).unwrap().cause, record.cause);
+    let restarted = Fleet::load(fleet.storage.clone(), rules(), Arc::default(), T0 + 5).unwrap();
+    assert_eq!(restarted.job(&restock).unwrap().cause, record.cause);
     assert_eq!(Metrics::get(&fleet.metrics().jobs_from_audits), 1);
     // A second audit while that job is open queues nothing more.
     let Reply::Queued(again) = fleet.handle_request(Request::Scan(ShelfQuery { limit: 10, ..Default::default() }), T0 + 6).0 else { panic!() };

@@ -239,7 +239,9 @@ impl Fleet {
             return; // re-programmed since the audit was sent
         }
         let all = goal_slot_indices(&self.storage, job);
+        let slots = all.len();
         shelf.set_filled(all.into_iter().filter(|s| !empty.contains(s)).collect());
+        let filled = shelf.filled.len();
         shelf.seen_ms = now;
         shelf.seen_by = Some(SeenBy::Audit { job: job.id.clone(), robot: robot.clone() });
         let (ratio, open) = (shelf.fill_ratio, shelf.active_job.clone());
@@ -264,7 +266,16 @@ impl Fleet {
                 crate::fleet::Metrics::bump(&self.metrics.jobs_from_audits);
                 tracing::info!(shelf = %id, audit = %job.id, job = %restock, fill = ratio, threshold, "audit found the shelf low; restocking");
                 if let Some(mut record) = self.jobs.get(&restock).cloned() {
-                    record.waiting = Some(format!("queued by audit {} of {robot}: {:.0}% filled, below {:.0}%", job.id, ratio * 100.0, threshold * 100.0));
+                    let cause = protocol::JobCause::Audit {
+                        audit: job.id.clone(),
+                        robot: robot.clone(),
+                        seen_ms: now,
+                        filled: u16::try_from(filled).unwrap_or(u16::MAX),
+                        slots: u16::try_from(slots).unwrap_or(u16::MAX),
+                        threshold_pct: (threshold * 100.0).round().clamp(0.0, 100.0) as u8,
+                    };
+                    record.waiting = Some(cause.to_string());
+                    record.cause = Some(cause);
                     if let Err(e) = self.save(record) {
                         tracing::error!(job = %restock, error = %e, "cannot persist the audit's note");
                     }

@@ -54,9 +54,9 @@ pub struct SimulatedFetch {
     q: ArmJoints,
     gripper: GripperState,
     held: Option<HeldItem>,
-    /// The object released last: the fingers may touch and push it until
-    /// the robot drives on.
-    last_released: Option<usize>,
+    /// The id of the object released last: the fingers may touch and push
+    /// it until the robot drives on.
+    last_released: Option<u64>,
     head: HeadPose,
     /// The depth camera's noise model.
     pub noise: DepthNoise,
@@ -145,7 +145,7 @@ impl SimulatedFetch {
         scene.place(&item.product, board, x, y, yaw);
         let i = scene.objects.len() - 1;
         separate(scene, i);
-        self.last_released = Some(i);
+        self.last_released = Some(scene.objects[i].id);
         Ok(())
     }
 
@@ -204,6 +204,8 @@ impl ArmDriver for SimulatedFetch {
         let mut scene = lock(&shared);
         scene.unit.lateral_m = self.stance.lateral_m;
         scene.unit.distance_m = self.stance.distance_m;
+        // A shopper may have taken it (or another item) since the release.
+        let released = self.last_released.and_then(|id| scene.index_of(id));
         let mut last = gripper_in_base(self.torso, &self.q);
         for point in &trajectory.points[1..] {
             // Between the trajectory's points the arm moves on a straight
@@ -216,13 +218,13 @@ impl ArmDriver for SimulatedFetch {
                 self.q = std::array::from_fn(|i| from[i] + (point.positions[i] - from[i]) * t);
                 let now = gripper_in_base(self.torso, &self.q);
                 if self.held.is_none() {
-                    if let Some(i) = self.last_released {
+                    if let Some(i) = released {
                         push_released(&mut scene, i, &body, self.torso, &self.q, &last, &now);
                     }
                 }
                 last = now;
                 let solids = scene.solids();
-                let allowed = if self.held.is_none() { self.last_released.into_iter().collect() } else { Vec::new() };
+                let allowed = if self.held.is_none() { released.into_iter().collect() } else { Vec::new() };
                 let yielding = self.held.as_ref().map_or_else(Vec::new, |h| scene.yielding_to(&h.product));
                 let world = CollisionWorld { solids: &solids, allowed, yielding };
                 if let Some(contact) = world.contact(&body, held.as_ref(), self.torso, &self.q) {

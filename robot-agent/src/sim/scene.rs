@@ -65,6 +65,8 @@ pub struct SceneObject {
     pub theta: f64,
     /// Stack level (0 on the board).
     pub stack: u8,
+    /// Unique in its scene: indices shift when a shopper takes an item.
+    pub id: u64,
 }
 
 /// Something fixed in the scene that is not the shelf unit or a product:
@@ -85,12 +87,14 @@ pub struct Scene {
     pub fixtures: Vec<Fixture>,
     /// Where new items wait, in `base_link` (a table beside the robot).
     pub pick_station: Isometry3<f64>,
+    /// The id the next object gets.
+    next_id: u64,
 }
 
 impl Scene {
     pub fn new(unit: ShelfUnit) -> Self {
         let pick_station = Isometry3::translation(0.1, 0.55, 0.72);
-        Scene { unit, objects: Vec::new(), fixtures: Vec::new(), pick_station }
+        Scene { unit, objects: Vec::new(), fixtures: Vec::new(), pick_station, next_id: 0 }
     }
 
     /// Places `product` on `board` at (x, y, θ) of its shelf frame, on top
@@ -106,8 +110,29 @@ impl Scene {
             Some(o) => (o.z + o.product.height_m, o.stack + 1),
             None => (0.0, 0),
         };
-        self.objects.push(SceneObject { product: product.clone(), board, x, y, z, theta, stack });
+        let id = self.next_id;
+        self.next_id += 1;
+        self.objects.push(SceneObject { product: product.clone(), board, x, y, z, theta, stack, id });
         self.objects.last().expect("just pushed")
+    }
+
+    /// The index of the object with `id`, if it is still in the scene.
+    pub fn index_of(&self, id: u64) -> Option<usize> {
+        self.objects.iter().position(|o| o.id == id)
+    }
+
+    /// Objects on `board` with nothing standing on them: what a shopper
+    /// can take without unstacking.
+    pub fn top_items(&self, board: usize) -> Vec<usize> {
+        let on = |upper: &SceneObject, lower: &SceneObject| {
+            upper.board == lower.board
+                && upper.stack > lower.stack
+                && (upper.x - lower.x).abs() < lower.product.width_m / 2.0
+                && (upper.y - lower.y).abs() < lower.product.depth_m / 2.0
+        };
+        (0..self.objects.len())
+            .filter(|&i| self.objects[i].board == board && !self.objects.iter().any(|upper| on(upper, &self.objects[i])))
+            .collect()
     }
 
     /// The objects a held `product` may press into: soft packs, when it is

@@ -1,0 +1,90 @@
+//! Records written by earlier versions, read into today's types: a store
+//! from before a field was added still opens, and its next write upgrades
+//! the record. postcard is positional, so each older layout is spelled out.
+
+use protocol::{JobRecord, JobState, JobTransition, Progress, RestockJob, Validate};
+use serde::Deserialize;
+
+/// A job record before `cause` (jobs the coordinator creates itself).
+#[derive(Deserialize)]
+struct JobRecordWithoutCause {
+    job: RestockJob,
+    state: JobState,
+    attempt: u32,
+    progress: Progress,
+    placed_before: u16,
+    waiting: Option<String>,
+    history: Vec<JobTransition>,
+}
+
+/// Decodes a job record body in today's layout or an older one.
+pub(crate) fn decode_job(body: &[u8]) -> Result<JobRecord, String> {
+    let current = postcard::from_bytes::<JobRecord>(body);
+    let record = match current {
+        Ok(record) => record,
+        Err(today) => match postcard::take_from_bytes::<JobRecordWithoutCause>(body) {
+            Ok((old, rest)) if rest.is_empty() => JobRecord {
+                job: old.job,
+                state: old.state,
+                attempt: old.attempt,
+                progress: old.progress,
+                placed_before: old.placed_before,
+                waiting: old.waiting,
+                history: old.history,
+                cause: None,
+            },
+            _ => return Err(today.to_string()),
+        },
+    };
+    record.validate().map_err(|e| e.to_string())?;
+    Ok(record)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::*;
+
+    fn record() -> JobRecord {
+        let job = RestockJob {
+            id: JobId::new("job-1").unwrap(),
+            store: StoreId::new("s").unwrap(),
+            shelf: ShelfLocation { aisle: 1, bay: 1, board: 1, geometry: ShelfGeometry::default() },
+            program: ProgramRef { id: ProgramId::new("p").unwrap(), version: 1 },
+            quantity: Quantity::Fill,
+            priority: 1,
+            created_ms: 5,
+            not_before_ms: None,
+            deadline_ms: None,
+        };
+        JobRecord::queued(job, 5)
+    }
+
+    #[test]
+    fn a_record_without_a_cause_reads_as_submitted_by_a_client() {
+        let mut bytes = postcard::to_stdvec(&record()).unwrap();
+        // Today's layout ends with the cause (`None`: one zero byte).
+        assert_eq!(bytes.pop(), Some(0));
+        assert_eq!(decode_job(&bytes).unwrap(), record());
+    }
+
+    #[test]
+    fn todays_records_keep_their_cause_and_bad_bytes_are_refused() {
+        let mut caused = record();
+        caused.cause = Some(JobCause::Audit {
+            audit: JobId::new("job-0").unwrap(),
+            robot: RobotId::new("fetch-1").unwrap(),
+            seen_ms: 4,
+            filled: 2,
+            slots: 10,
+            threshold_pct: 70,
+        });
+        let bytes = postcard::to_stdvec(&caused).unwrap();
+        assert_eq!(decode_job(&bytes).unwrap(), caused);
+        assert!(decode_job(&bytes[..bytes.len() - 3]).is_err());
+        let mut trailing = postcard::to_stdvec(&record()).unwrap();
+        trailing.pop();
+        trailing.extend_from_slice(&[7, 7]);
+        assert!(decode_job(&trailing).is_err());
+    }
+}
