@@ -12,6 +12,8 @@
 //!   structured light).
 //! - [`body`]: [`SimulatedFetch`], every device trait over the scene.
 //! - [`push`]: how released items are pushed and separated.
+//! - [`shoppers`]: shoppers taking items, and the truth audits are
+//!   measured against.
 //! - [`shortcut`]: [`ShortcutRobot`], an executor that puts items straight at
 //!   their slots, for the fleet tests.
 //!
@@ -26,6 +28,7 @@ pub mod push;
 pub mod scene;
 pub mod sensor;
 pub mod shared_world;
+pub mod shoppers;
 pub mod shortcut;
 pub mod world;
 
@@ -35,6 +38,7 @@ use protocol::{RestockJob, ShelfProgram, Slot};
 
 pub use body::SimulatedFetch;
 pub use shared_world::{SharedWorld, SharedWorldRobot};
+pub use shoppers::{StoreTally, Taken};
 pub use shortcut::ShortcutRobot;
 pub use world::SimWorld;
 
@@ -69,6 +73,11 @@ impl SimulatedRobot {
         self.executor.devices()
     }
 
+    /// The body, to change its sensor model or stock.
+    pub fn body_mut(&mut self) -> &mut SimulatedFetch {
+        self.executor.devices_mut()
+    }
+
     pub fn world(&self) -> &SimWorld {
         self.executor.devices().world()
     }
@@ -78,7 +87,12 @@ impl JobExecutor for SimulatedRobot {
     fn plan(&mut self, job: &RestockJob, program: &ShelfProgram) -> Result<Vec<Slot>, ExecError> {
         // The clerk fills the tote with the job's product.
         self.executor.devices_mut().stock = program.product.clone();
-        self.executor.plan(job, program)
+        let before = self.world().audit_truth(job, program);
+        let plan = self.executor.plan(job, program)?;
+        if let Some(before) = before {
+            self.world().record_audit(job, program, before, &plan);
+        }
+        Ok(plan)
     }
 
     fn place(&mut self, job: &RestockJob, program: &ShelfProgram, slot: &Slot) -> Result<Duration, ExecError> {

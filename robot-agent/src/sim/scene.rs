@@ -121,17 +121,19 @@ impl Scene {
         self.objects.iter().position(|o| o.id == id)
     }
 
-    /// Objects on `board` with nothing standing on them: what a shopper
-    /// can take without unstacking.
-    pub fn top_items(&self, board: usize) -> Vec<usize> {
-        let on = |upper: &SceneObject, lower: &SceneObject| {
-            upper.board == lower.board
-                && upper.stack > lower.stack
-                && (upper.x - lower.x).abs() < lower.product.width_m / 2.0
-                && (upper.y - lower.y).abs() < lower.product.depth_m / 2.0
-        };
+    /// What a shopper in the aisle takes from `board`: in each column, the
+    /// top item of the front-most stack (nothing stands on it, nothing is
+    /// in front of it).
+    pub fn shopper_items(&self, board: usize) -> Vec<usize> {
+        let over = |a: &SceneObject, b: &SceneObject| (a.x - b.x).abs() < b.product.width_m / 2.0;
+        let on = |upper: &SceneObject, lower: &SceneObject| upper.stack > lower.stack && over(upper, lower) && (upper.y - lower.y).abs() < lower.product.depth_m / 2.0;
+        let before = |front: &SceneObject, o: &SceneObject| over(front, o) && front.y < o.y - o.product.depth_m / 2.0;
+        let on_board: Vec<&SceneObject> = self.objects.iter().filter(|o| o.board == board).collect();
         (0..self.objects.len())
-            .filter(|&i| self.objects[i].board == board && !self.objects.iter().any(|upper| on(upper, &self.objects[i])))
+            .filter(|&i| {
+                let o = &self.objects[i];
+                o.board == board && !on_board.iter().any(|other| on(other, o) || before(other, o))
+            })
             .collect()
     }
 

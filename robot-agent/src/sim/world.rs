@@ -28,10 +28,12 @@ pub struct SimWorld {
     /// What the shortcut robots placed (no scene, no arm).
     shelves: Arc<Mutex<HashMap<ShelfKey, ShelfContents>>>,
     /// The physical scenes of the shelves that robots with arms work on.
-    scenes: Arc<Mutex<HashMap<ShelfKey, Arc<Mutex<Scene>>>>>,
+    pub(super) scenes: Arc<Mutex<HashMap<ShelfKey, Arc<Mutex<Scene>>>>>,
+    /// What shoppers took and what audits saw, against the truth.
+    pub(super) tally: Arc<Mutex<super::shoppers::StoreTally>>,
 }
 
-fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+pub(super) fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
