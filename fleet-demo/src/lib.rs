@@ -8,11 +8,14 @@
 //! - [`programs`]: the sample programs and how a kept data folder reuses
 //!   them.
 //! - [`run`]: [`run::run_demo`], the demo from start to its JSON summary.
+//! - [`shoppers`]: shoppers emptying the shelves, and the audit round
+//!   that finds it.
 //! - [`error`]: the demo's error type, [`DemoError`].
 
 pub mod error;
 pub mod programs;
 pub mod run;
+pub mod shoppers;
 
 pub use error::DemoError;
 pub use programs::{ensure_program, refreshed_sample, sample_programs, STORES};

@@ -30,6 +30,12 @@ pub struct DemoOptions {
     pub timeout: Duration,
     /// Address of the dashboard and HTTP API; `None`: none.
     pub http: Option<String>,
+    /// Items shoppers take per minute in each store (0: none).
+    pub shoppers_per_min: f64,
+    /// How often the demo's store manager scans every store's shelves.
+    pub audit_every: Duration,
+    /// Stop after this long, whatever the jobs are doing.
+    pub exit_after: Option<Duration>,
 }
 
 impl Default for DemoOptions {
@@ -43,6 +49,9 @@ impl Default for DemoOptions {
             seconds_per_item: 0.5,
             timeout: Duration::from_secs(600),
             http: Some("127.0.0.1:8080".into()),
+            shoppers_per_min: 0.0,
+            audit_every: Duration::from_secs(30),
+            exit_after: None,
         }
     }
 }
@@ -52,9 +61,29 @@ impl Default for DemoOptions {
 pub struct DemoReport {
     pub robots: usize,
     pub jobs_submitted: usize,
+    /// Of the jobs submitted.
     pub jobs_completed: usize,
     pub jobs_failed: usize,
     pub elapsed_s: f64,
+    /// Items shoppers took.
+    pub items_taken: u64,
+    /// Audits the simulator scored, and the goal slots they covered.
+    pub audits: u64,
+    pub slots_audited: u64,
+    /// Slots a shopper changed while a robot looked (not scored).
+    pub changed_while_audited: u64,
+    /// Slots empty in the simulator at each audit, those the robots
+    /// reported, and filled ones reported empty.
+    pub missing_true: u64,
+    pub missing_detected: u64,
+    pub false_missing: u64,
+    /// `missing_detected / missing_true` and `false_missing / slots_audited`.
+    pub detection_rate: f64,
+    pub false_missing_rate: f64,
+    /// Restocking jobs the coordinator queued from audits, and how many
+    /// of them completed.
+    pub restock_jobs_from_audits: usize,
+    pub restock_jobs_from_audits_completed: usize,
 }
 
 type AgentTask = tokio::task::JoinHandle<Result<AgentSummary, AgentError>>;
@@ -65,8 +94,11 @@ struct Demo {
     coordinator: CoordinatorHandle,
     operator: zenoh::Session,
     agents: Vec<AgentTask>,
+    /// Shoppers and the audit round.
+    store_loops: Vec<tokio::task::JoinHandle<()>>,
     stop_agents: watch::Sender<bool>,
     stores_used: usize,
+    world: SimWorld,
 }
 
 /// Runs the demo until every job has ended (with `exit_when_done`) or until
@@ -74,16 +106,32 @@ struct Demo {
 pub async fn run_demo(options: DemoOptions, shutdown: impl std::future::Future<Output = ()>) -> Result<DemoReport, DemoError> {
     let started = Instant::now();
     let robots = options.robots;
-    let demo = Demo::start(options).await?;
+    let mut demo = Demo::start(options).await?;
     let submitted = demo.submit_jobs().await?;
+    demo.start_store_loops();
     let finished = demo.follow(&submitted, started, shutdown).await;
+    let _ = demo.stop_agents.send(true);
+    let (from_audits, from_audits_completed) = demo.jobs_from_audits().await;
+    let tally = demo.world.tally();
     demo.stop().await?;
+    let round = |v: f64| (v * 1000.0).round() / 1000.0;
     Ok(DemoReport {
         robots,
         jobs_submitted: submitted.len(),
-        jobs_completed: finished.values().filter(|s| matches!(s, JobState::Completed { .. })).count(),
-        jobs_failed: finished.values().filter(|s| matches!(s, JobState::Failed { .. })).count(),
-        elapsed_s: (started.elapsed().as_secs_f64() * 1000.0).round() / 1000.0,
+        jobs_completed: submitted.iter().filter(|id| matches!(finished.get(*id), Some(JobState::Completed { .. }))).count(),
+        jobs_failed: submitted.iter().filter(|id| matches!(finished.get(*id), Some(JobState::Failed { .. }))).count(),
+        elapsed_s: round(started.elapsed().as_secs_f64()),
+        items_taken: tally.items_taken,
+        audits: tally.audits,
+        slots_audited: tally.slots_audited,
+        changed_while_audited: tally.changed_while_audited,
+        missing_true: tally.missing_true,
+        missing_detected: tally.missing_detected,
+        false_missing: tally.false_missing,
+        detection_rate: round(tally.detection_rate()),
+        false_missing_rate: round(tally.false_missing_rate()),
+        restock_jobs_from_audits: from_audits,
+        restock_jobs_from_audits_completed: from_audits_completed,
     })
 }
 
@@ -114,6 +162,7 @@ impl Demo {
         let stores_used = STORES.len().min(options.robots.max(1));
         // One physical world: robots of a store see each other's shelves.
         let world = SimWorld::new();
+        let world_handle = world.clone();
         let mut agents = Vec::new();
         for i in 0..options.robots {
             let robot = RobotId::new(format!("fetch-{}", i + 1)).expect("valid id");
@@ -136,7 +185,47 @@ impl Demo {
             options.robots, stores_used
         );
         let operator = fleet_link::open_client(&endpoints, coordinator.admin_credentials.as_ref()).await?;
-        Ok(Demo { options, coordinator, operator, agents, stop_agents, stores_used })
+        Ok(Demo { options, coordinator, operator, agents, store_loops: Vec::new(), stop_agents, stores_used, world: world_handle })
+    }
+
+    /// The stores the demo's robots work in.
+    fn stores(&self) -> Vec<StoreId> {
+        STORES[..self.stores_used].iter().map(|s| StoreId::new(*s).expect("valid id")).collect()
+    }
+
+    /// Starts the shoppers (with `--shoppers`) and the audit round that
+    /// finds what they took.
+    fn start_store_loops(&mut self) {
+        if self.options.shoppers_per_min <= 0.0 {
+            return;
+        }
+        let stop = self.stop_agents.subscribe();
+        println!(
+            "shoppers take {} items a minute in each store; every {} s the store manager scans its shelves",
+            self.options.shoppers_per_min,
+            self.options.audit_every.as_secs_f64()
+        );
+        let shoppers = crate::shoppers::shop(self.world.clone(), self.operator.clone(), self.stores(), self.options.shoppers_per_min, 7, stop.clone());
+        self.store_loops.push(tokio::spawn(shoppers));
+        self.store_loops.push(tokio::spawn(crate::shoppers::audit_round(self.operator.clone(), self.stores(), self.options.audit_every, stop)));
+    }
+
+    /// Restocking jobs queued by audits, and those completed.
+    async fn jobs_from_audits(&self) -> (usize, usize) {
+        let (mut queued, mut completed, mut offset) = (0, 0, 0);
+        loop {
+            let list = Request::ListJobs(JobQuery::page(offset, MAX_JOB_PAGE));
+            let Ok(page) = fleet_link::request::<JobPage>(&self.operator, &list, Duration::from_secs(5)).await else { break };
+            for record in page.jobs.iter().filter(|r| r.cause.is_some()) {
+                queued += 1;
+                completed += usize::from(matches!(record.state, JobState::Completed { .. }));
+            }
+            offset += page.jobs.len() as u32;
+            if page.jobs.is_empty() || offset >= page.total {
+                break;
+            }
+        }
+        (queued, completed)
     }
 
     /// Stores the sample programs and submits the jobs over them.
@@ -149,7 +238,8 @@ impl Demo {
         }
         let mut submitted = Vec::new();
         for j in 0..self.options.jobs {
-            let program = &programs[j % programs.len()];
+            // Each store gets both products in turn.
+            let program = &programs[(j + j / self.stores_used) % programs.len()];
             let spec = JobSpec {
                 store: StoreId::new(STORES[j % self.stores_used]).expect("valid id"),
                 shelf: ShelfLocation { aisle: (j % 5 + 1) as u16, bay: (j / 5 + 1) as u16, board: 2, geometry: ShelfGeometry::default() },
@@ -166,42 +256,54 @@ impl Demo {
         Ok(submitted)
     }
 
-    /// Prints each job's changes until every job has ended (with
-    /// `exit_when_done`), the timeout, or `shutdown`; returns the jobs that
-    /// ended.
+    /// Prints each job's changes (the submitted ones, and those audits and
+    /// the audit round add) until every submitted job has ended (with
+    /// `exit_when_done`), `exit_after`, the timeout, or `shutdown`; returns
+    /// the jobs that ended.
     async fn follow(&self, submitted: &[JobId], started: Instant, shutdown: impl std::future::Future<Output = ()>) -> BTreeMap<JobId, JobState> {
         tokio::pin!(shutdown);
         let mut last_line: BTreeMap<JobId, String> = BTreeMap::new();
         let mut finished: BTreeMap<JobId, JobState> = BTreeMap::new();
+        let mut followed: Vec<JobId> = submitted.to_vec();
+        // Jobs are listed in id order, new ones last.
+        let mut listed = 0u32;
         let mut poll = tokio::time::interval(Duration::from_millis(250));
-        loop {
+        for round in 0u64.. {
             tokio::select! {
                 _ = &mut shutdown => break,
                 _ = poll.tick() => {}
             }
-            for id in submitted {
+            if self.options.shoppers_per_min > 0.0 && round % 4 == 0 {
+                listed = self.discover(listed, &mut followed).await;
+            }
+            for id in &followed {
                 if finished.contains_key(id) {
                     continue;
                 }
                 let Ok(record) = fleet_link::request::<JobRecord>(&self.operator, &Request::GetJob(id.clone()), Duration::from_secs(5)).await else { continue };
                 let robot = record.state.robot().map(|r| format!(" on {r}")).unwrap_or_default();
-                let line = format!(
-                    "{id} {} {} {}{robot}: {}/{} placed",
-                    record.job.store,
-                    record.job.program,
-                    record.state.name(),
-                    record.progress.placed,
-                    record.progress.total
-                );
+                let what = match (&record.job.quantity, &record.cause) {
+                    (Quantity::Audit, _) => "audit".to_string(),
+                    (_, Some(cause)) => format!("restock ({cause})"),
+                    _ => format!("{}/{} placed", record.progress.placed, record.progress.total),
+                };
+                let line = format!("{id} {} {} {} {}{robot}: {what}", record.job.store, record.job.shelf, record.job.program, record.state.name());
                 if last_line.get(id) != Some(&line) {
                     println!("{line}");
                     last_line.insert(id.clone(), line);
                 }
                 if record.state.is_terminal() {
                     finished.insert(id.clone(), record.state);
+                    last_line.remove(id);
                 }
             }
-            if self.options.exit_when_done && finished.len() == submitted.len() {
+            if let Some(limit) = self.options.exit_after {
+                if started.elapsed() >= limit {
+                    break;
+                }
+                continue;
+            }
+            if self.options.exit_when_done && submitted.iter().all(|id| finished.contains_key(id)) {
                 break;
             }
             if self.options.exit_when_done && started.elapsed() > self.options.timeout {
@@ -212,8 +314,29 @@ impl Demo {
         finished
     }
 
+    /// Adds the jobs created since the first `listed` to `followed`;
+    /// returns how many are listed now.
+    async fn discover(&self, mut listed: u32, followed: &mut Vec<JobId>) -> u32 {
+        loop {
+            let list = Request::ListJobs(JobQuery::page(listed, MAX_JOB_PAGE));
+            let Ok(page) = fleet_link::request::<JobPage>(&self.operator, &list, Duration::from_secs(5)).await else { return listed };
+            for record in &page.jobs {
+                if !followed.contains(&record.job.id) {
+                    followed.push(record.job.id.clone());
+                }
+            }
+            listed += page.jobs.len() as u32;
+            if page.jobs.is_empty() || listed >= page.total {
+                return listed;
+            }
+        }
+    }
+
     async fn stop(self) -> Result<(), DemoError> {
         let _ = self.stop_agents.send(true);
+        for task in self.store_loops {
+            let _ = tokio::time::timeout(Duration::from_secs(10), task).await;
+        }
         for agent in self.agents {
             match tokio::time::timeout(Duration::from_secs(10), agent).await {
                 Ok(Ok(Ok(_summary))) => {}

@@ -11,14 +11,14 @@
 use std::time::Duration;
 
 use nalgebra::{Isometry3, Point3};
-use protocol::{Product, Quantity, RestockJob, ShelfProgram, Slot};
+use protocol::{Landmark, Product, Quantity, RestockJob, ShelfProgram, Slot};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::devices::{FetchDevices, Site, Stance};
 use crate::executor::{ExecError, JobExecutor};
 use crate::motion::execute::{
-    execution_ik, follow_plan, next_empty, resolve, rng, seen_at, seen_on_board, slots_centre, stance_for_slot, stance_to_perceive, torso_for_board,
+    execution_ik, follow_plan, next_empty, resolve, rng, seen_at, seen_on_board, slots_centre, stance_for_slot, stance_to_perceive, torso_for_board, BoardView,
     LandmarkFrames, PlaceContext, PlaceError, Seen,
 };
 use crate::motion::ik::IkSolver;
@@ -63,11 +63,14 @@ pub struct FetchExecutor<D> {
     ik: IkSolver,
     rng: ChaCha8Rng,
     config: FetchConfig,
+    /// Gripper poses (`base_link`) of the last action's pick approach,
+    /// which the arm reaches from the tucked pose: where the tuck may pass.
+    way_home: Vec<Isometry3<f64>>,
 }
 
 impl<D: FetchDevices> FetchExecutor<D> {
     pub fn new(devices: D, config: FetchConfig) -> Self {
-        FetchExecutor { devices, ik: execution_ik(config.ik_seed), rng: rng(config.choice_seed), config }
+        FetchExecutor { devices, ik: execution_ik(config.ik_seed), rng: rng(config.choice_seed), config, way_home: Vec::new() }
     }
 
     pub fn devices(&self) -> &D {
@@ -103,7 +106,7 @@ impl<D: FetchDevices> FetchExecutor<D> {
     pub fn go_to(&mut self, site: &Site, stance: Stance, product: &Product) -> Result<f64, ExecError> {
         let mut seconds = 0.0;
         if self.devices.site().is_some_and(|at| !at.same_board(site)) {
-            let waypoints = tuck(&self.arm_start(), &self.devices.obstacles(), product).map_err(ExecError::Device)?;
+            let waypoints = tuck(&self.arm_start(), &self.devices.obstacles(), product, &mut self.ik, None, &self.way_home).map_err(ExecError::Device)?;
             if !waypoints.is_empty() {
                 let mut path = vec![self.devices.joints()];
                 path.extend(waypoints);
@@ -117,6 +120,12 @@ impl<D: FetchDevices> FetchExecutor<D> {
     /// Perceives the board in front of the robot with the head camera
     /// aimed at `look_at` (shelf frame), from the perception torso height.
     pub fn perceive(&mut self, product: &Product, look_at: (f64, f64)) -> Result<Vec<Seen>, PlaceError> {
+        Ok(self.view_board(product, look_at, 0.0)?.seen)
+    }
+
+    /// [`Self::perceive`], keeping where the camera saw the board's
+    /// surfaces up to `height_m` above it.
+    pub fn view_board(&mut self, product: &Product, look_at: (f64, f64), height_m: f64) -> Result<BoardView, PlaceError> {
         let board = self.devices.board_frame();
         let target = board * Point3::new(look_at.0, look_at.1, 0.0);
         self.devices.set_torso(crate::fetch::PERCEIVE_TORSO_M).map_err(PlaceError::Device)?;
@@ -124,13 +133,25 @@ impl<D: FetchDevices> FetchExecutor<D> {
         let frame = self.devices.capture().map_err(PlaceError::Device)?;
         let p = perceive(&frame.cloud, CloudFrame::Camera(&frame.camera_in_base), Some(product), &self.config.perception)
             .map_err(|e| PlaceError::Perception(e.to_string()))?;
-        Ok(seen_on_board(&p, &board, product))
+        let seen = seen_on_board(&p, &board, product);
+        if height_m <= 0.0 {
+            return Ok(BoardView::new(seen, std::iter::empty(), &board, 0.0));
+        }
+        let camera = frame.camera_in_base;
+        let points = frame.cloud.valid().map(|q| camera * Point3::new(f64::from(q[0]), f64::from(q[1]), f64::from(q[2]))).collect::<Vec<_>>();
+        Ok(BoardView::new(seen, points.into_iter(), &board, height_m))
     }
 
     /// Drives in front of the goal's `slots` at `site` and perceives them.
     pub fn look_from_front(&mut self, site: &Site, product: &Product, slots: &[Slot]) -> Result<Vec<Seen>, ExecError> {
+        Ok(self.view_from_front(site, product, slots)?.seen)
+    }
+
+    /// [`Self::look_from_front`], keeping which slots were in view.
+    pub fn view_from_front(&mut self, site: &Site, product: &Product, slots: &[Slot]) -> Result<BoardView, ExecError> {
         self.go_to(site, stance_to_perceive(site.shelf.geometry.width_m, slots), product)?;
-        self.perceive(product, slots_centre(slots)).map_err(|e| ExecError::Layout(e.to_string()))
+        let tallest = slots.iter().map(|s| s.z).fold(0.0, f64::max) + product.height_m;
+        self.view_board(product, slots_centre(slots), tallest + 0.05).map_err(|e| ExecError::Layout(e.to_string()))
     }
 
     /// Raises the torso to work on a board holding `stacks` of `product`.
@@ -187,8 +208,41 @@ impl<D: FetchDevices> FetchExecutor<D> {
             return Err(PlaceError::Unreachable { slot: *slot, reasons: reasons.join("; ") });
         }
         let (name, plan) = reachable.swap_remove(self.rng.random_range(0..reachable.len()));
+        // The arm reaches the pick station from the tucked pose: a way home.
+        let frames = self.landmark_frames();
+        self.way_home = context
+            .actions
+            .iter()
+            .flat_map(|a| a.steps.iter())
+            .filter(|s| s.landmark == Landmark::PickStation)
+            .map(|s| frames.pick_station * s.pose)
+            .take(4)
+            .collect();
         let (moved, _) = follow_plan(&mut self.devices, &plan).map_err(|error| PlaceError::Driver { slot: *slot, error })?;
-        Ok((name, seconds + moved))
+        Ok((name, seconds + moved + self.tuck_after_release(context.product)))
+    }
+
+    /// Tucks the arm while the item just released (the newest object) may
+    /// still be touched: later, from another shelf's job or after a
+    /// shopper's visit, the way out may no longer be known. The item is
+    /// placed either way; an arm left out is tucked before the base drives.
+    fn tuck_after_release(&mut self, product: &Product) -> f64 {
+        let obstacles = self.devices.obstacles();
+        let released = obstacles.objects.checked_sub(1);
+        let waypoints = match tuck(&self.arm_start(), &obstacles, product, &mut self.ik, released, &self.way_home) {
+            Ok(waypoints) if !waypoints.is_empty() => waypoints,
+            Ok(_) => return 0.0,
+            Err(reason) => {
+                tracing::debug!(reason, "the arm stays out after the placement");
+                return 0.0;
+            }
+        };
+        let mut path = vec![self.devices.joints()];
+        path.extend(waypoints);
+        self.devices.follow(&time_parameterize(&path, 0.6, 10)).unwrap_or_else(|e| {
+            tracing::warn!(error = %e, "tucking after the placement failed");
+            0.0
+        })
     }
 
     /// One item of `program` at `site`: perceive, take the next empty slot
@@ -226,11 +280,18 @@ fn goal_slots(job: &RestockJob, program: &ShelfProgram) -> Result<Vec<Slot>, Exe
 }
 
 impl<D: FetchDevices> JobExecutor for FetchExecutor<D> {
-    /// The goal's slots that perception sees empty, in filling order.
+    /// The goal's slots that perception sees empty, in filling order. A
+    /// slot hidden from the camera (behind taller items) is left out: an
+    /// audit does not call it missing, and a fill does not reach into it.
     fn plan(&mut self, job: &RestockJob, program: &ShelfProgram) -> Result<Vec<Slot>, ExecError> {
         let slots = goal_slots(job, program)?;
-        let seen = self.look_from_front(&site_of(job), &program.product, &slots)?;
-        let empty = slots.into_iter().filter(|s| seen_at(&seen, s, &program.product).is_none());
+        let view = self.view_from_front(&site_of(job), &program.product, &slots)?;
+        let empty: Vec<Slot> = slots.iter().filter(|s| view.seen_empty(s, &program.product, &slots)).copied().collect();
+        let hidden = slots.iter().filter(|s| seen_at(&view.seen, s, &program.product).is_none()).count() - empty.len();
+        if hidden > 0 {
+            tracing::debug!(job = %job.id, hidden, "goal slots out of the camera's view");
+        }
+        let empty = empty.into_iter();
         Ok(match job.quantity {
             Quantity::Fill | Quantity::Audit => empty.collect(),
             Quantity::Items(n) => empty.take(usize::from(n)).collect(),

@@ -35,6 +35,17 @@ struct Cli {
     /// Dashboard and HTTP API address ("off" for none; port 0 picks one).
     #[arg(long, default_value = "127.0.0.1:8080")]
     http: String,
+    /// Shoppers: items taken per minute in each store, from the front of
+    /// the shelves; with it, the store manager scans every store's shelves
+    /// each --audit-every-s and audits queue the restocking.
+    #[arg(long, default_value_t = 0.0)]
+    shoppers: f64,
+    /// Seconds between audit rounds (with --shoppers).
+    #[arg(long, default_value_t = 30)]
+    audit_every_s: u64,
+    /// Stop after this many seconds and print the JSON summary last.
+    #[arg(long)]
+    exit_after_s: Option<u64>,
 }
 
 fn main() -> std::process::ExitCode {
@@ -50,6 +61,9 @@ async fn run() -> anyhow::Result<()> {
     anyhow::ensure!((1..=1000).contains(&cli.robots), "--robots must be between 1 and 1000");
     anyhow::ensure!(cli.jobs <= 10_000, "--jobs must be at most 10000");
     anyhow::ensure!(cli.seconds_per_item.is_finite() && (0.0..=60.0).contains(&cli.seconds_per_item), "--seconds-per-item must be between 0 and 60");
+    anyhow::ensure!(cli.shoppers.is_finite() && (0.0..=600.0).contains(&cli.shoppers), "--shoppers must be between 0 and 600 items a minute");
+    anyhow::ensure!((1..=86_400).contains(&cli.audit_every_s), "--audit-every-s must be between 1 and 86400");
+    anyhow::ensure!(cli.exit_after_s.is_none_or(|t| (1..=86_400).contains(&t)), "--exit-after-s must be between 1 and 86400");
     let http = (cli.http != "off").then_some(cli.http);
     let options = DemoOptions {
         robots: cli.robots,
@@ -60,6 +74,9 @@ async fn run() -> anyhow::Result<()> {
         seconds_per_item: cli.seconds_per_item,
         timeout: std::time::Duration::from_secs(cli.timeout_s),
         http,
+        shoppers_per_min: cli.shoppers,
+        audit_every: std::time::Duration::from_secs(cli.audit_every_s),
+        exit_after: cli.exit_after_s.map(std::time::Duration::from_secs),
     };
     let report = run_demo(options, async {
         let _ = tokio::signal::ctrl_c().await;

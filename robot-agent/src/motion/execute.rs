@@ -101,6 +101,70 @@ pub fn seen_on_board(perception: &Perception, board: &Isometry3<f64>, product: &
         .collect()
 }
 
+/// What one look at the board showed: the products on it, and where the
+/// camera saw a surface (1 cm cells of the board frame, by height), so
+/// that a slot hidden behind taller items is not taken for an empty one.
+#[derive(Debug, Clone, Default)]
+pub struct BoardView {
+    pub seen: Vec<Seen>,
+    surfaces: std::collections::HashSet<(i32, i32, i32)>,
+}
+
+/// Cells of a [`BoardView`]'s surface grid.
+const VIEW_CELL_M: f64 = 0.01;
+/// Surface cells a slot's footprint must show to count as seen.
+const MIN_VISIBLE_CELLS: usize = 3;
+
+fn cell(v: f64) -> i32 {
+    (v / VIEW_CELL_M).floor() as i32
+}
+
+impl BoardView {
+    /// The view of `points` (in `base_link`) over the board with `board`'s
+    /// shelf frame: returns from the board's top up to `height_m` above it.
+    pub fn new(seen: Vec<Seen>, points: impl Iterator<Item = Point3<f64>>, board: &Isometry3<f64>, height_m: f64) -> Self {
+        let inverse = board.inverse();
+        let surfaces = points.map(|p| inverse * p).filter(|p| (-0.01..=height_m).contains(&p.z)).map(|p| (cell(p.x), cell(p.y), cell(p.z))).collect();
+        BoardView { seen, surfaces }
+    }
+
+    /// Whether the camera saw what `slot`'s item would stand on (the board,
+    /// or the top of the item below) within a third of the product's
+    /// smaller side around the slot's centre. An item standing there hides
+    /// it, as do taller items in front.
+    pub fn sees(&self, slot: &Slot, product: &Product) -> bool {
+        let reach = product.width_m.min(product.depth_m) / 3.0;
+        let cells = (reach / VIEW_CELL_M).ceil() as i32;
+        let (cx, cy) = (cell(slot.x), cell(slot.y));
+        let (low, high) = (cell(slot.z - 0.01), cell(slot.z + 0.015));
+        let mut visible = 0;
+        for dx in -cells..=cells {
+            for dy in -cells..=cells {
+                let centre = ((f64::from(cx + dx) + 0.5) * VIEW_CELL_M, (f64::from(cy + dy) + 0.5) * VIEW_CELL_M);
+                let inside = (centre.0 - slot.x).hypot(centre.1 - slot.y) <= reach;
+                if inside && (low..=high).any(|z| self.surfaces.contains(&(cx + dx, cy + dy, z))) {
+                    visible += 1;
+                }
+            }
+        }
+        visible >= MIN_VISIBLE_CELLS
+    }
+
+    /// Whether `slot` (one of `slots`) is seen empty: nothing perceived
+    /// there, and what its item would stand on in view, or the slot below
+    /// seen empty (nothing stands on air).
+    pub fn seen_empty(&self, slot: &Slot, product: &Product, slots: &[Slot]) -> bool {
+        if seen_at(&self.seen, slot, product).is_some() {
+            return false;
+        }
+        if self.sees(slot, product) {
+            return true;
+        }
+        let below = slots.iter().find(|s| s.row == slot.row && s.column == slot.column && s.stack + 1 == slot.stack);
+        below.is_some_and(|b| self.seen_empty(b, product, slots))
+    }
+}
+
 /// The perceived object filling `slot`, if any: the same stack level and
 /// within a third of the footprint.
 pub fn seen_at<'a>(seen: &'a [Seen], slot: &Slot, product: &Product) -> Option<&'a Seen> {

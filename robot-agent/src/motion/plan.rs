@@ -259,16 +259,67 @@ fn follows_line(a: &ArmJoints, b: &ArmJoints, from: &Isometry3<f64>, to: &Isomet
     })
 }
 
-/// A collision-free straight joint path from `start` to the tucked pose,
-/// or why there is none: the arm is tucked before the base drives.
-pub fn tuck(start: &ArmStart, obstacles: &Obstacles, product: &Product) -> Result<Vec<ArmJoints>, String> {
+/// A collision-free joint path from `start` to the tucked pose, or why
+/// there is none: the arm is tucked before the base drives. Straight in
+/// joint space when that is free; otherwise the gripper first backs
+/// straight out of the shelf (toward the robot, rising a little), since
+/// from deep in a stocked shelf the straight joint path can sweep the
+/// forearm through the items.
+/// Failing that, by way of one of `via` (gripper poses in `base_link`
+/// that the arm reaches from the tucked pose, such as the pick station's
+/// approach). `released`: an object the fingers may touch (the item just
+/// let go).
+pub fn tuck(
+    start: &ArmStart,
+    obstacles: &Obstacles,
+    product: &Product,
+    ik: &mut IkSolver,
+    released: Option<usize>,
+    via: &[Isometry3<f64>],
+) -> Result<Vec<ArmJoints>, String> {
     if start.joints == READY_JOINTS {
         return Ok(Vec::new());
     }
     let body = ArmBody::fetch(finger_half_gap(start.gripper, product, false));
-    let world = CollisionWorld { solids: &obstacles.solids, allowed: Vec::new(), yielding: Vec::new() };
-    match world.path_contact(&body, None, start.torso_lift_m, &start.joints, &READY_JOINTS, PATH_CHECK_STEP_RAD) {
-        None => Ok(vec![READY_JOINTS]),
-        Some((t, contact)) => Err(format!("the arm cannot be tucked: the path collides at {:.0} %: {contact}", t * 100.0)),
+    let world = CollisionWorld { solids: &obstacles.solids, allowed: released.into_iter().collect(), yielding: Vec::new() };
+    let torso = start.torso_lift_m;
+    let free = |a: &ArmJoints, b: &ArmJoints| world.path_contact(&body, None, torso, a, b, PATH_CHECK_STEP_RAD);
+    let Some((t, contact)) = free(&start.joints, &READY_JOINTS) else { return Ok(vec![READY_JOINTS]) };
+    let inverse = torso_in_base(torso).inverse();
+    let from = gripper_in_base(torso, &start.joints);
+    let retreats = [0.1, 0.2, 0.3].into_iter().flat_map(|back| [0.05, 0.15, 0.25].map(|rise| (back, rise)));
+    for (back_m, rise_m) in retreats {
+        let steps = ((back_m as f64).hypot(rise_m) / 0.02_f64).round() as usize;
+        let targets: Vec<Isometry3<f64>> = (1..=steps)
+            .map(|i| {
+                let f = i as f64 / steps as f64;
+                let shift = nalgebra::Vector3::new(-back_m * f, 0.0, rise_m * f);
+                Isometry3::from_parts(nalgebra::Translation3::from(from.translation.vector + shift), from.rotation)
+            })
+            .collect();
+        let Some(chain) = straight_chain(ik, &inverse, &targets, &start.joints) else { continue };
+        let mut path = Vec::with_capacity(chain.len() + 1);
+        let mut q = start.joints;
+        for next in chain.into_iter().chain([READY_JOINTS]) {
+            if free(&q, &next).is_some() {
+                break;
+            }
+            path.push(next);
+            q = next;
+        }
+        if q == READY_JOINTS {
+            return Ok(path);
+        }
     }
+    for pose in via {
+        for variant in 0..4 {
+            let Ok(mut path) = transit(ik, &world, &body, None, torso, &start.joints, &(inverse * pose), variant) else { continue };
+            let last = *path.last().expect("a transit has an end");
+            if free(&last, &READY_JOINTS).is_none() {
+                path.push(READY_JOINTS);
+                return Ok(path);
+            }
+        }
+    }
+    Err(format!("the arm cannot be tucked: the path collides at {:.0} %: {contact}", t * 100.0))
 }

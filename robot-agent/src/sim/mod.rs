@@ -164,6 +164,35 @@ mod tests {
         assert_eq!(robot.world().placed(&job), 30);
     }
 
+    /// The arm left out over a stocked shelf backs out before it tucks:
+    /// the straight joint path to the tucked pose sweeps the forearm
+    /// through the boxes (the demo's jobs failed there).
+    #[test]
+    fn a_robot_moves_on_from_a_stocked_shelf_of_boxes() {
+        let world = SimWorld::new();
+        let mut robot = SimulatedRobot::new(Duration::ZERO, world, 3);
+        let mut boxes = program();
+        boxes.product = Product::new("cereal box", Shape::Box, 0.19, 0.07, 0.28).unwrap();
+        boxes.goal = Arrangement { rows: Rows::Count(1), columns: 3, column_gap: Gap(0.01), label: LabelOrientation::Front, ..Arrangement::default() };
+        boxes.actions = crate::motion::actions::taught_goal_actions(&boxes.product, &boxes.goal);
+        let mut cans = program();
+        cans.goal = demo_tin_cans();
+        cans.actions = crate::motion::actions::taught_goal_actions(&cans.product, &cans.goal);
+        let at_aisle = |aisle: u16, quantity: Quantity| {
+            let mut job = job(quantity);
+            job.shelf.aisle = aisle;
+            job
+        };
+        let jobs = [(at_aisle(1, Quantity::Fill), &cans), (at_aisle(2, Quantity::Fill), &boxes), (at_aisle(3, Quantity::Items(2)), &cans)];
+        for (job, program) in &jobs {
+            for slot in robot.plan(job, program).unwrap() {
+                robot.place(job, program, &slot).unwrap_or_else(|e| panic!("{} at aisle {}: {e}", program.product.name, job.shelf.aisle));
+            }
+        }
+        let placed: Vec<usize> = jobs.iter().map(|(job, _)| robot.world().placed(job)).collect();
+        assert_eq!(placed, [30, 3, 2]);
+    }
+
     #[test]
     fn quantity_caps_the_plan() {
         let mut robot = ShortcutRobot::standalone(Duration::ZERO);

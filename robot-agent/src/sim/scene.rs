@@ -126,7 +126,9 @@ impl Scene {
     /// in front of it).
     pub fn shopper_items(&self, board: usize) -> Vec<usize> {
         let over = |a: &SceneObject, b: &SceneObject| (a.x - b.x).abs() < b.product.width_m / 2.0;
-        let on = |upper: &SceneObject, lower: &SceneObject| upper.stack > lower.stack && over(upper, lower) && (upper.y - lower.y).abs() < lower.product.depth_m / 2.0;
+        let on = |upper: &SceneObject, lower: &SceneObject| {
+            upper.stack > lower.stack && over(upper, lower) && (upper.y - lower.y).abs() < lower.product.depth_m / 2.0
+        };
         let before = |front: &SceneObject, o: &SceneObject| over(front, o) && front.y < o.y - o.product.depth_m / 2.0;
         let on_board: Vec<&SceneObject> = self.objects.iter().filter(|o| o.board == board).collect();
         (0..self.objects.len())

@@ -73,12 +73,19 @@ impl SimWorld {
     /// One shopper in `store` takes a random item from the front;
     /// `None` when the store's shelves are bare.
     pub fn shop(&self, store: &StoreId, rng: &mut impl Rng) -> Option<Taken> {
-        let scenes: Vec<_> = lock(&self.scenes).iter().filter(|(k, _)| &k.0 == store).map(|(k, s)| (k.clone(), s.clone())).collect();
+        self.shop_where(store, rng, |_| true)
+    }
+
+    /// [`Self::shop`] on the shelves `open` lets shoppers reach (not those
+    /// a robot is working at, say).
+    pub fn shop_where(&self, store: &StoreId, rng: &mut impl Rng, open: impl Fn(&ShelfKey) -> bool) -> Option<Taken> {
+        let scenes: Vec<_> = lock(&self.scenes).iter().filter(|(k, _)| &k.0 == store && open(k)).map(|(k, s)| (k.clone(), s.clone())).collect();
         let mut guards: Vec<_> = scenes.iter().map(|(key, scene)| (key, lock(scene))).collect();
-        let in_scenes: Vec<(usize, usize)> = guards.iter().enumerate().flat_map(|(g, (_, scene))| scene.shopper_items(0).into_iter().map(move |i| (g, i))).collect();
+        let in_scenes: Vec<(usize, usize)> =
+            guards.iter().enumerate().flat_map(|(g, (_, scene))| scene.shopper_items(0).into_iter().map(move |i| (g, i))).collect();
         let mut shortcut = self.shelves();
         let mut on_shortcut: Vec<(ShelfKey, Index)> = Vec::new();
-        for (key, contents) in shortcut.iter().filter(|(k, _)| &k.0 == store) {
+        for (key, contents) in shortcut.iter().filter(|(k, _)| &k.0 == store && open(k)) {
             let front = |c: u8| contents.keys().filter(|k| k.1 == c).map(|k| k.0).min();
             let tops = contents.keys().filter(|&&(r, c, s)| !contents.contains_key(&(r, c, s + 1)) && front(c) == Some(r));
             on_shortcut.extend(tops.map(|&at| (key.clone(), at)));
@@ -119,7 +126,10 @@ impl SimWorld {
                 let scene = lock(&scene);
                 let reach = program.product.width_m.min(program.product.depth_m) / 3.0;
                 let filled = |slot: &&Slot| {
-                    scene.objects.iter().any(|o| o.board == 0 && o.stack == slot.stack && o.product.name == program.product.name && (o.x - slot.x).hypot(o.y - slot.y) < reach)
+                    scene
+                        .objects
+                        .iter()
+                        .any(|o| o.board == 0 && o.stack == slot.stack && o.product.name == program.product.name && (o.x - slot.x).hypot(o.y - slot.y) < reach)
                 };
                 goal.iter().filter(filled).map(index).collect()
             }
@@ -132,6 +142,9 @@ impl SimWorld {
     /// a shopper changed while the robot looked are left out.
     pub fn record_audit(&self, job: &RestockJob, program: &ShelfProgram, before: BTreeSet<Index>, reported: &[Slot]) {
         let (Some(after), Ok(goal)) = (self.audit_truth(job, program), program.goal.slots(&program.product, &job.shelf.geometry)) else { return };
+        for slot in goal.iter().filter(|s| reported.iter().any(|r| index(r) == index(s)) && after.contains(&index(s))) {
+            tracing::info!(shelf = ?(job.shelf.aisle, job.shelf.bay), slot = ?index(slot), nearest_m = self.nearest_offset(job, slot), "reported empty, truly filled");
+        }
         let reported: BTreeSet<Index> = reported.iter().map(index).collect();
         let steady: Vec<Index> = goal.iter().map(index).filter(|i| before.contains(i) == after.contains(i)).collect();
         let truly_empty: BTreeSet<Index> = steady.iter().copied().filter(|i| !after.contains(i)).collect();
@@ -142,6 +155,14 @@ impl SimWorld {
         tally.missing_true += truly_empty.len() as u64;
         tally.missing_detected += truly_empty.intersection(&reported).count() as u64;
         tally.false_missing += steady.iter().filter(|i| reported.contains(i) && !truly_empty.contains(i)).count() as u64;
+    }
+
+    /// How far the nearest object at `slot`'s stack level stands from it.
+    fn nearest_offset(&self, job: &RestockJob, slot: &Slot) -> f64 {
+        let key = (job.store.clone(), job.shelf.aisle, job.shelf.bay, job.shelf.board);
+        let Some(scene) = lock(&self.scenes).get(&key).cloned() else { return f64::NAN };
+        let scene = lock(&scene);
+        scene.objects.iter().filter(|o| o.stack == slot.stack).map(|o| (o.x - slot.x).hypot(o.y - slot.y)).fold(f64::INFINITY, f64::min)
     }
 
     /// The counts so far.
@@ -199,6 +220,29 @@ mod tests {
         let program = program();
         let slots = program.goal.slots(&program.product, &site().shelf.geometry).unwrap();
         world.insert_scene(&site(), slots_scene(&program.product, &site().shelf.geometry, &slots, 3));
+    }
+
+    /// Cans taken from the tops of stacks deep in the shelf, behind full
+    /// stacks: the camera cannot see those slots, so the audit calls none
+    /// of the cans still standing missing (it reported six before it knew
+    /// what it could see), and finds the gaps it can see.
+    #[test]
+    fn slots_hidden_behind_full_stacks_are_not_called_missing() {
+        let program = program();
+        let slots = program.goal.slots(&program.product, &site().shelf.geometry).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let tops: Vec<_> = slots.iter().filter(|s| s.stack == 1).map(index).collect();
+        let gone: BTreeSet<Index> = (0..8).map(|_| tops[rng.random_range(0..tops.len())]).collect();
+        let left: Vec<Slot> = slots.iter().filter(|s| !gone.contains(&index(s))).copied().collect();
+        let world = SimWorld::new();
+        world.insert_scene(&site(), slots_scene(&program.product, &site().shelf.geometry, &left, 4));
+        let mut robot = SimulatedRobot::new(Duration::ZERO, world.clone(), 2);
+        robot.plan(&audit(), &program).unwrap();
+        let tally = world.tally();
+        assert_eq!(tally.false_missing, 0, "{tally:?}");
+        assert_eq!(tally.missing_true, gone.len() as u64);
+        assert!(tally.missing_detected >= 1, "the front gaps are in view: {tally:?}");
+        eprintln!("hidden-slot audit: {tally:?}");
     }
 
     #[test]
