@@ -53,11 +53,53 @@ fn demo_completes_every_job_and_prints_a_json_summary_last() {
     assert_eq!(serde_json::from_str::<serde_json::Value>(&last).unwrap()["jobs_completed"], 1);
 }
 
+/// The store loop on its own: shoppers empty the shelves, the audit round
+/// finds it and the audits' restocking jobs refill them. The audits are
+/// scored against the simulator's truth.
+#[test]
+fn shoppers_audits_and_restocking_close_the_loop() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("demo");
+    let args = [
+        "--robots",
+        "2",
+        "--jobs",
+        "2",
+        "--shoppers",
+        "30",
+        "--audit-every-s",
+        "8",
+        "--exit-after-s",
+        "70",
+        "--seconds-per-item",
+        "0.02",
+        "--http",
+        "off",
+        "--data",
+        data.to_str().unwrap(),
+    ];
+    let out = demo(&args, Duration::from_secs(200));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "stdout:\n{stdout}\nstderr:\n{}", String::from_utf8_lossy(&out.stderr));
+    let summary: serde_json::Value = serde_json::from_str(stdout.lines().last().expect("some output")).expect("last line is JSON");
+    let count = |key: &str| summary[key].as_u64().unwrap_or_else(|| panic!("{key} missing: {summary}"));
+    assert!(count("items_taken") > 0, "{summary}");
+    assert!(count("audits") > 0 && count("missing_true") > 0, "{summary}");
+    assert!(count("restock_jobs_from_audits_completed") >= 1, "no audit led to a completed restocking: {summary}\n{stdout}");
+    assert!(count("missing_detected") as f64 >= 0.95 * count("missing_true") as f64, "{summary}");
+    assert!(count("false_missing") as f64 <= 0.02 * count("slots_audited") as f64, "{summary}");
+    assert!(stdout.contains("restock (queued by audit job-"), "the restocking job names its audit:\n{stdout}");
+}
+
 #[test]
 fn bad_command_lines_give_clear_errors() {
-    for (args, expected) in
-        [(vec!["--robots", "0"], "--robots"), (vec!["--robots", "many"], "invalid value"), (vec!["--seconds-per-item", "NaN"], "--seconds-per-item")]
-    {
+    for (args, expected) in [
+        (vec!["--robots", "0"], "--robots"),
+        (vec!["--robots", "many"], "invalid value"),
+        (vec!["--seconds-per-item", "NaN"], "--seconds-per-item"),
+        (vec!["--shoppers", "1000"], "--shoppers"),
+        (vec!["--exit-after-s", "0"], "--exit-after-s"),
+    ] {
         let out = demo(&args, Duration::from_secs(30));
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success(), "{args:?} succeeded");
