@@ -23,7 +23,7 @@ pub(crate) fn decode_job(body: &[u8]) -> Result<JobRecord, String> {
     let record = match current {
         Ok(record) => record,
         Err(today) => match postcard::take_from_bytes::<JobRecordWithoutCause>(body) {
-            Ok((old, rest)) if rest.is_empty() => JobRecord {
+            Ok((old, [])) => JobRecord {
                 job: old.job,
                 state: old.state,
                 attempt: old.attempt,

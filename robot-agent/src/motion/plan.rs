@@ -289,7 +289,7 @@ pub fn tuck(
     let from = gripper_in_base(torso, &start.joints);
     let retreats = [0.1, 0.2, 0.3].into_iter().flat_map(|back| [0.05, 0.15, 0.25].map(|rise| (back, rise)));
     for (back_m, rise_m) in retreats {
-        let steps = ((back_m as f64).hypot(rise_m) / 0.02_f64).round() as usize;
+        let steps = (f64::hypot(back_m, rise_m) / 0.02).round() as usize;
         let targets: Vec<Isometry3<f64>> = (1..=steps)
             .map(|i| {
                 let f = i as f64 / steps as f64;
