@@ -263,10 +263,16 @@ async function renderShelves() {
       const program = await programAt(s.program);
       const pic = await layoutOf(program.goal, program.product, s.geometry);
       const filled = Math.min(pic.slots.length, s.filled.length);
-      const seen = s.seen_by && s.seen_by.Job ? ` · seen by ${esc(s.seen_by.Job.robot)}` : '';
+      const by = s.seen_by && (s.seen_by.Job || s.seen_by.Audit);
+      const seen = by ? ` · seen by ${esc(by.robot)}${s.seen_by.Audit ? ' (audit)' : ''}` : '';
+      const untidy = [
+        s.hidden && s.hidden.length ? `${s.hidden.length} out of view` : '',
+        s.off_slot && s.off_slot.length ? `${s.off_slot.length} off their slot` : '',
+        s.foreign ? `${s.foreign} foreign` : '',
+      ].filter(Boolean).join(', ');
       return `<div class="card ${active ? 'working' : 'idle'}" data-shelf="${esc(key)}" data-filled="${filled}">
         <div class="name"><span>${esc(key)}</span><span class="badge ${active ? 'running' : 'completed'}">${active ? esc(s.active_job) : 'idle'}</span></div>
-        <div class="meta">${esc(s.product)} · ${esc(pic.label)} · ${filled}/${s.slots} slots filled (${Math.round(100 * s.fill_ratio)}%)${seen}</div>
+        <div class="meta">${esc(s.product)} · ${esc(pic.label)} · ${filled}/${s.slots} slots filled (${Math.round(100 * s.fill_ratio)}%)${seen}${untidy ? ` · <span class="untidy">${esc(untidy)}</span>` : ''}</div>
         ${pictures(s.geometry, program.product, pic, filled, 300)}</div>`;
     } catch (e) { return `<div class="card fault"><div class="name">${esc(key)}</div><div class="msg err">${esc(e.message)}</div></div>`; }
   }));

@@ -80,6 +80,11 @@ pub struct DemoReport {
     /// `missing_detected / missing_true` and `false_missing / slots_audited`.
     pub detection_rate: f64,
     pub false_missing_rate: f64,
+    /// Over all audits: goal slots out of the camera's view, items off
+    /// their slot, objects that were not the product.
+    pub hidden: u64,
+    pub off_slot: u64,
+    pub foreign: u64,
     /// Restocking jobs the coordinator queued from audits, and how many
     /// of them completed.
     pub restock_jobs_from_audits: usize,
@@ -130,6 +135,9 @@ pub async fn run_demo(options: DemoOptions, shutdown: impl std::future::Future<O
         false_missing: tally.false_missing,
         detection_rate: round(tally.detection_rate()),
         false_missing_rate: round(tally.false_missing_rate()),
+        hidden: tally.hidden,
+        off_slot: tally.off_slot,
+        foreign: tally.foreign,
         restock_jobs_from_audits: from_audits,
         restock_jobs_from_audits_completed: from_audits_completed,
     })

@@ -79,6 +79,14 @@ pub struct ShelfRecord {
     pub seen_by: Option<SeenBy>,
     /// The job restocking the shelf now, if any.
     pub active_job: Option<JobId>,
+    /// From the last audit: goal slots out of the camera's view, items
+    /// standing off their slot, and objects that are not the product.
+    #[serde(default)]
+    pub hidden: Vec<SlotIndex>,
+    #[serde(default)]
+    pub off_slot: Vec<SlotIndex>,
+    #[serde(default)]
+    pub foreign: u16,
 }
 
 impl ShelfRecord {
@@ -116,6 +124,8 @@ impl Validate for ShelfRecord {
         text("product", &self.product, 200)?;
         in_range("slots", self.slots.into(), 0.0, MAX_SHELF_SLOTS as f64)?;
         bounded_len("filled", self.filled.len(), MAX_SHELF_SLOTS)?;
+        bounded_len("hidden", self.hidden.len(), MAX_SHELF_SLOTS)?;
+        bounded_len("off_slot", self.off_slot.len(), MAX_SHELF_SLOTS)?;
         in_range("fill_ratio", self.fill_ratio.into(), 0.0, 1.0)
     }
 }
@@ -192,6 +202,9 @@ mod tests {
             seen_ms: 0,
             seen_by: None,
             active_job: None,
+            hidden: Vec::new(),
+            off_slot: Vec::new(),
+            foreign: 0,
         }
     }
 

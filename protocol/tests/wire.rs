@@ -6,7 +6,7 @@ use proptest::prelude::*;
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::{ErrorKind, ProgramSummary, Reply};
 use protocol::messages::coordinator_to_robot::{Command, TeachRequest};
-use protocol::messages::robot_to_coordinator::{JobEvent, JobReport, RobotMessage, SlotIndex, TeachErrorKind, TeachReply};
+use protocol::messages::robot_to_coordinator::{AuditFindings, JobEvent, JobReport, RobotMessage, SlotIndex, TeachErrorKind, TeachReply};
 use protocol::teach::{Constraints, GapClass, Observation, Parameter, Placement, RowClass, TeachStep, TeachSuggestion, TeachView, Value};
 use protocol::*;
 
@@ -147,6 +147,12 @@ fn robot_message() -> impl Strategy<Value = RobotMessage> {
         (0u16..=420).prop_map(|placed| JobEvent::Cancelled { placed }),
         prop::collection::vec((0u8..3, 0u8..7, 0u8..5), 0..10)
             .prop_map(|slots| JobEvent::Audited { empty: slots.into_iter().map(|(row, column, stack)| SlotIndex { row, column, stack }).collect() }),
+        (prop::collection::vec((0u8..3, 0u8..7, 0u8..5), 0..10), 0usize..4, any::<u16>()).prop_map(|(slots, split, foreign)| {
+            let slots: Vec<SlotIndex> = slots.into_iter().map(|(row, column, stack)| SlotIndex { row, column, stack }).collect();
+            let (empty, rest) = slots.split_at(split.min(slots.len()));
+            let (hidden, off_slot) = rest.split_at(rest.len() / 2);
+            JobEvent::Inspected(AuditFindings { empty: empty.to_vec(), hidden: hidden.to_vec(), off_slot: off_slot.to_vec(), foreign })
+        }),
     ];
     prop_oneof![
         robot_state().prop_map(RobotMessage::State),
@@ -241,6 +247,9 @@ fn shelf_record() -> impl Strategy<Value = ShelfRecord> {
                 seen_ms: 7,
                 seen_by: seen.clone().map(|(job, robot)| SeenBy::Job { job, robot }),
                 active_job: seen.map(|(job, _)| job),
+                hidden: vec![SlotIndex { row: 0, column: 1, stack: 0 }],
+                off_slot: Vec::new(),
+                foreign: aisle % 3,
             };
             shelf.set_filled(filled.into_iter().map(|(row, column, stack)| SlotIndex { row, column, stack }).collect());
             shelf

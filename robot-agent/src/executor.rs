@@ -9,6 +9,7 @@
 
 use std::time::Duration;
 
+use protocol::messages::robot_to_coordinator::{AuditFindings, SlotIndex};
 use protocol::{RestockJob, ShelfProgram, Slot};
 use thiserror::Error;
 
@@ -33,4 +34,11 @@ pub trait JobExecutor: Send + 'static {
     /// Places one item at `slot`. Returns how long it took (simulated or
     /// real) so the runtime can pace itself like the robot would.
     fn place(&mut self, job: &RestockJob, program: &ShelfProgram, slot: &Slot) -> Result<Duration, ExecError>;
+
+    /// Looks at the job's shelf and compares it with the goal (an audit:
+    /// no arm motion). By default the empty slots are the plan's.
+    fn audit(&mut self, job: &RestockJob, program: &ShelfProgram) -> Result<AuditFindings, ExecError> {
+        let empty = self.plan(job, program)?.iter().map(|s| SlotIndex { row: s.row, column: s.column, stack: s.stack }).collect();
+        Ok(AuditFindings { empty, ..AuditFindings::default() })
+    }
 }

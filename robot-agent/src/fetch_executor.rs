@@ -11,6 +11,7 @@
 use std::time::Duration;
 
 use nalgebra::{Isometry3, Point3};
+use protocol::messages::robot_to_coordinator::{AuditFindings, SlotIndex};
 use protocol::{Landmark, Product, Quantity, RestockJob, ShelfProgram, Slot};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -139,7 +140,14 @@ impl<D: FetchDevices> FetchExecutor<D> {
         }
         let camera = frame.camera_in_base;
         let points = frame.cloud.valid().map(|q| camera * Point3::new(f64::from(q[0]), f64::from(q[1]), f64::from(q[2]))).collect::<Vec<_>>();
-        Ok(BoardView::new(seen, points.into_iter(), &board, height_m))
+        let mut view = BoardView::new(seen, points.into_iter(), &board, height_m);
+        let inverse = board.inverse();
+        view.unknown = p
+            .unknown()
+            .map(|o| inverse * Point3::new(o.position[0], o.position[1], o.position[2]))
+            .filter(|local| (-0.05..=height_m).contains(&local.z))
+            .collect();
+        Ok(view)
     }
 
     /// Drives in front of the goal's `slots` at `site` and perceives them.
@@ -296,6 +304,30 @@ impl<D: FetchDevices> JobExecutor for FetchExecutor<D> {
             Quantity::Fill | Quantity::Audit => empty.collect(),
             Quantity::Items(n) => empty.take(usize::from(n)).collect(),
         })
+    }
+
+    /// One look from the front, compared with the goal: slots seen empty,
+    /// hidden, with their item off the slot, and foreign objects on the
+    /// board.
+    fn audit(&mut self, job: &RestockJob, program: &ShelfProgram) -> Result<AuditFindings, ExecError> {
+        let slots = goal_slots(job, program)?;
+        let view = self.view_from_front(&site_of(job), &program.product, &slots)?;
+        let product = &program.product;
+        let index = |s: &Slot| SlotIndex { row: s.row, column: s.column, stack: s.stack };
+        let mut findings = AuditFindings::default();
+        for slot in &slots {
+            if view.seen_empty(slot, product, &slots) {
+                findings.empty.push(index(slot));
+            } else if view.off_slot(slot, product) {
+                findings.off_slot.push(index(slot));
+            } else if seen_at(&view.seen, slot, product).is_none() {
+                findings.hidden.push(index(slot));
+            }
+        }
+        let geometry = &job.shelf.geometry;
+        let on_board = |p: &&Point3<f64>| (-0.02..=geometry.width_m + 0.02).contains(&p.x) && (-0.02..=geometry.depth_m + 0.02).contains(&p.y);
+        findings.foreign = u16::try_from(view.unknown.iter().filter(on_board).count()).unwrap_or(u16::MAX);
+        Ok(findings)
     }
 
     /// Perceives the shelf again (another robot or a shopper may have

@@ -2,7 +2,8 @@
 //! from before a field was added still opens, and its next write upgrades
 //! the record. postcard is positional, so each older layout is spelled out.
 
-use protocol::{JobRecord, JobState, JobTransition, Progress, RestockJob, Validate};
+use protocol::messages::robot_to_coordinator::SlotIndex;
+use protocol::{JobId, JobRecord, JobState, JobTransition, ProgramRef, Progress, RestockJob, SeenBy, ShelfGeometry, ShelfId, ShelfRecord, TimestampMs, Validate};
 use serde::Deserialize;
 
 /// A job record before `cause` (jobs the coordinator creates itself).
@@ -40,6 +41,48 @@ pub(crate) fn decode_job(body: &[u8]) -> Result<JobRecord, String> {
     Ok(record)
 }
 
+/// A shelf record before the audit details (hidden, off-slot, foreign).
+#[derive(Deserialize)]
+struct ShelfRecordWithoutAuditDetails {
+    id: ShelfId,
+    geometry: ShelfGeometry,
+    program: ProgramRef,
+    product: String,
+    slots: u16,
+    filled: Vec<SlotIndex>,
+    fill_ratio: f32,
+    seen_ms: TimestampMs,
+    seen_by: Option<SeenBy>,
+    active_job: Option<JobId>,
+}
+
+/// Decodes a shelf record body in today's layout or an older one.
+pub(crate) fn decode_shelf(body: &[u8]) -> Result<ShelfRecord, String> {
+    let record = match postcard::from_bytes::<ShelfRecord>(body) {
+        Ok(record) => record,
+        Err(today) => match postcard::take_from_bytes::<ShelfRecordWithoutAuditDetails>(body) {
+            Ok((old, [])) => ShelfRecord {
+                id: old.id,
+                geometry: old.geometry,
+                program: old.program,
+                product: old.product,
+                slots: old.slots,
+                filled: old.filled,
+                fill_ratio: old.fill_ratio,
+                seen_ms: old.seen_ms,
+                seen_by: old.seen_by,
+                active_job: old.active_job,
+                hidden: Vec::new(),
+                off_slot: Vec::new(),
+                foreign: 0,
+            },
+            _ => return Err(today.to_string()),
+        },
+    };
+    record.validate().map_err(|e| e.to_string())?;
+    Ok(record)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -66,6 +109,33 @@ mod tests {
         // Today's layout ends with the cause (`None`: one zero byte).
         assert_eq!(bytes.pop(), Some(0));
         assert_eq!(decode_job(&bytes).unwrap(), record());
+    }
+
+    #[test]
+    fn a_shelf_record_without_audit_details_reads_with_none() {
+        let shelf = ShelfRecord {
+            id: ShelfId { store: StoreId::new("s").unwrap(), aisle: 1, bay: 2, board: 3 },
+            geometry: ShelfGeometry::default(),
+            program: ProgramRef { id: ProgramId::new("p").unwrap(), version: 1 },
+            product: "tin can".into(),
+            slots: 4,
+            filled: vec![SlotIndex { row: 0, column: 0, stack: 0 }],
+            fill_ratio: 0.25,
+            seen_ms: 9,
+            seen_by: None,
+            active_job: None,
+            hidden: Vec::new(),
+            off_slot: Vec::new(),
+            foreign: 0,
+        };
+        let mut bytes = postcard::to_stdvec(&shelf).unwrap();
+        // Today's layout ends with two empty lists and a zero count.
+        assert_eq!(bytes.split_off(bytes.len() - 3), [0, 0, 0]);
+        assert_eq!(decode_shelf(&bytes).unwrap(), shelf);
+        let mut detailed = shelf.clone();
+        detailed.foreign = 2;
+        detailed.hidden = vec![SlotIndex { row: 1, column: 0, stack: 0 }];
+        assert_eq!(decode_shelf(&postcard::to_stdvec(&detailed).unwrap()).unwrap(), detailed);
     }
 
     #[test]

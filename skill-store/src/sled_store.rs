@@ -420,7 +420,19 @@ impl Storage for SledStorage {
     }
 
     fn shelves(&self) -> Result<Vec<ShelfRecord>> {
-        self.decode_all("shelves", self.shelves.iter())
+        let mut out = Vec::new();
+        for entry in self.shelves.iter() {
+            let (key, value) = entry?;
+            let decoded = integrity::unseal(&value).and_then(crate::legacy::decode_shelf);
+            match decoded {
+                Ok(shelf) => out.push(shelf),
+                Err(reason) => {
+                    self.corrupt.fetch_add(1, Ordering::Relaxed);
+                    tracing::warn!(tree = "shelves", key = %String::from_utf8_lossy(&key), reason, "corrupt record");
+                }
+            }
+        }
+        Ok(out)
     }
 
     fn generation(&self) -> u64 {

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use protocol::{AuditEntry, CredentialRecord, RobotState, ShelfProgram, ShelfRecord, Validate};
+use protocol::{AuditEntry, CredentialRecord, RobotState, ShelfProgram, Validate};
 use serde::de::DeserializeOwned;
 
 use crate::access::StoredToken;
@@ -52,7 +52,7 @@ fn check_record(tree: &str, body: &[u8]) -> std::result::Result<(), String> {
         "jobs" => crate::legacy::decode_job(body).map(drop),
         "programs" => decode_body::<ShelfProgram>(body).map(drop),
         "robots" => decode_body::<RobotState>(body).map(drop),
-        "shelves" => decode_body::<ShelfRecord>(body).map(drop),
+        "shelves" => crate::legacy::decode_shelf(body).map(drop),
         "credentials" => decode_body::<CredentialRecord>(body).map(drop),
         "tokens" => decode_body::<StoredToken>(body).map(drop),
         "audit" => decode_body::<AuditEntry>(body).map(drop),

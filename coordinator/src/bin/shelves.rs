@@ -34,10 +34,16 @@ pub async fn shelves(conn: Connection, filter: ShelfFilter) -> anyhow::Result<()
     if conn.json {
         println!("{}", serde_json::to_string(&page)?);
     } else {
-        println!("{:<22} {:<14} {:<18} {:>9} {:<14} {:>10}", "SHELF", "PRODUCT", "PROGRAM", "FILLED", "JOB", "SEEN");
+        println!("{:<22} {:<14} {:<18} {:>9} {:<14} {:>10}  NOTES", "SHELF", "PRODUCT", "PROGRAM", "FILLED", "JOB", "SEEN");
         for s in &page.shelves {
+            let notes = [(s.hidden.len(), "out of view"), (s.off_slot.len(), "off slot"), (usize::from(s.foreign), "foreign")]
+                .iter()
+                .filter(|(n, _)| *n > 0)
+                .map(|(n, what)| format!("{n} {what}"))
+                .collect::<Vec<_>>()
+                .join(", ");
             println!(
-                "{:<22} {:<14} {:<18} {:>9} {:<14} {:>10}",
+                "{:<22} {:<14} {:<18} {:>9} {:<14} {:>10}  {notes}",
                 s.id.to_string(),
                 s.product,
                 format!("{}@{}", s.program.id, s.program.version),

@@ -3,7 +3,7 @@
 
 use protocol::messages::coordinator_to_client::{ErrorKind, Reply};
 use protocol::messages::coordinator_to_robot::Command;
-use protocol::messages::robot_to_coordinator::{JobEvent, JobReport};
+use protocol::messages::robot_to_coordinator::{AuditFindings, JobEvent, JobReport};
 use protocol::{JobId, JobRecord, JobSpec, JobState, Progress, RestockJob, RobotId, TimestampMs};
 
 use super::{error, store_error, Fleet, Metrics, Outbound};
@@ -182,7 +182,8 @@ impl Fleet {
                 }
                 release = true;
             }
-            JobEvent::Audited { empty } => self.shelf_audited(&record.job, &robot, &empty, now),
+            JobEvent::Audited { empty } => self.shelf_audited(&record.job, &robot, &AuditFindings { empty, ..AuditFindings::default() }, now),
+            JobEvent::Inspected(findings) => self.shelf_audited(&record.job, &robot, &findings, now),
             JobEvent::Cancelled { .. } => {
                 record.transition(JobState::Cancelled { reason: format!("stopped on robot {robot}") }, now);
                 release = true;

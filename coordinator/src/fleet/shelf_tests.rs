@@ -2,7 +2,7 @@
 use super::tests::*;
 use super::*;
 use protocol::messages::client_to_coordinator::Request;
-use protocol::messages::robot_to_coordinator::{JobEvent, SlotIndex};
+use protocol::messages::robot_to_coordinator::{AuditFindings, JobEvent, SlotIndex};
 use protocol::*;
 
 fn shelf_a() -> ShelfId {
@@ -184,6 +184,28 @@ fn an_audit_of_a_shelf_above_the_threshold_queues_nothing() {
     fleet.on_report(&rid("fetch-1"), report("fetch-1", &audits[0], 1, JobEvent::Audited { empty: vec![] }), T0 + 4);
     assert_eq!(fleet.shelf(&shelf_a()).unwrap().fill_ratio, 1.0);
     assert_eq!(fleet.jobs().filter(|r| !r.state.is_terminal() && r.job.quantity == Quantity::Fill).count(), 0);
+}
+
+/// What an audit could not see is not counted filled, and what it found
+/// out of place is kept on the shelf record.
+#[test]
+fn an_audit_keeps_hidden_slots_items_off_their_slot_and_foreign_objects() {
+    let mut fleet = fleet_with_program();
+    let fill = submit(&mut fleet, "store-a", 1, T0);
+    bring_online(&mut fleet, "fetch-1", "store-a");
+    fleet.dispatch(T0);
+    fleet.on_report(&rid("fetch-1"), report("fetch-1", &fill, 1, JobEvent::Completed { placed: 3 }), T0 + 1);
+    let Reply::Queued(audits) = fleet.handle_request(Request::Scan(ShelfQuery { limit: 10, ..Default::default() }), T0 + 2).0 else { panic!() };
+    fleet.on_state(&sid("store-a"), &rid("fetch-1"), idle("fetch-1", "store-a", 2), T0 + 2);
+    fleet.dispatch(T0 + 3);
+    let slot = |column| SlotIndex { row: 0, column, stack: 0 };
+    let findings = AuditFindings { empty: vec![], hidden: vec![slot(0)], off_slot: vec![slot(2)], foreign: 2 };
+    fleet.on_report(&rid("fetch-1"), report("fetch-1", &audits[0], 1, JobEvent::Inspected(findings)), T0 + 4);
+    let shelf = fleet.shelf(&shelf_a()).unwrap();
+    assert_eq!(shelf.filled, [slot(1), slot(2)], "a hidden slot is not known filled; one off its slot still holds its item");
+    assert_eq!((shelf.hidden.clone(), shelf.off_slot.clone(), shelf.foreign), (vec![slot(0)], vec![slot(2)], 2));
+    // 2 of 3 is below 70%: the shelf gets a restocking job.
+    assert!(shelf.active_job.is_some());
 }
 
 #[test]

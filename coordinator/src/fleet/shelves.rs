@@ -8,7 +8,7 @@
 //! shelf. A robot's `Placed` report fills one slot. Shelf writes are not
 //! flushed on their own; the job write that follows makes both durable.
 
-use protocol::messages::robot_to_coordinator::SlotIndex;
+use protocol::messages::robot_to_coordinator::{AuditFindings, SlotIndex};
 use protocol::{JobRecord, JobState, JobStateKind, Quantity, RestockJob, RobotId, SeenBy, ShelfId, ShelfPage, ShelfQuery, ShelfRecord, TimestampMs};
 
 use super::Fleet;
@@ -218,6 +218,9 @@ impl Fleet {
                 seen_ms: at,
                 seen_by: None,
                 active_job: None,
+                hidden: Vec::new(),
+                off_slot: Vec::new(),
+                foreign: 0,
             };
             shelf.set_filled(kept);
             self.shelves.insert(id.clone(), shelf);
@@ -232,7 +235,12 @@ impl Fleet {
     /// An audit of `job`'s shelf found `empty` goal slots: the shelf's
     /// contents are what the robot saw, and a shelf below its store's
     /// `restock_below` gets a fill job, unless one is open already.
-    pub(super) fn shelf_audited(&mut self, job: &RestockJob, robot: &RobotId, empty: &[SlotIndex], now: TimestampMs) {
+    /// A robot's audit of `job`'s shelf: the record becomes what it saw
+    /// (goal slots seen empty or hidden are not counted filled; items off
+    /// their slot are, as they need straightening, not a refill), and a
+    /// shelf below the store's threshold gets a restocking job.
+    pub(super) fn shelf_audited(&mut self, job: &RestockJob, robot: &RobotId, findings: &AuditFindings, now: TimestampMs) {
+        let empty = &findings.empty;
         let id = shelf_of(job);
         let Some(shelf) = self.shelves.get_mut(&id) else { return };
         if shelf.program != job.program {
@@ -240,8 +248,15 @@ impl Fleet {
         }
         let all = goal_slot_indices(&self.storage, job);
         let slots = all.len();
-        shelf.set_filled(all.into_iter().filter(|s| !empty.contains(s)).collect());
+        shelf.set_filled(all.into_iter().filter(|s| !empty.contains(s) && !findings.hidden.contains(s)).collect());
         let filled = shelf.filled.len();
+        let bounded = |v: &Vec<SlotIndex>| v.iter().take(protocol::shelf::MAX_SHELF_SLOTS).copied().collect::<Vec<_>>();
+        shelf.hidden = bounded(&findings.hidden);
+        shelf.off_slot = bounded(&findings.off_slot);
+        shelf.foreign = findings.foreign;
+        if findings.foreign > 0 || !findings.off_slot.is_empty() {
+            tracing::info!(shelf = %id, foreign = findings.foreign, off_slot = findings.off_slot.len(), "audit found the shelf untidy");
+        }
         shelf.seen_ms = now;
         shelf.seen_by = Some(SeenBy::Audit { job: job.id.clone(), robot: robot.clone() });
         let (ratio, open) = (shelf.fill_ratio, shelf.active_job.clone());

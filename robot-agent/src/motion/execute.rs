@@ -107,6 +107,9 @@ pub fn seen_on_board(perception: &Perception, board: &Isometry3<f64>, product: &
 #[derive(Debug, Clone, Default)]
 pub struct BoardView {
     pub seen: Vec<Seen>,
+    /// Objects that are not the product, in the board's shelf frame (those
+    /// standing at the board's height, wherever along it).
+    pub unknown: Vec<Point3<f64>>,
     surfaces: std::collections::HashSet<(i32, i32, i32)>,
 }
 
@@ -125,7 +128,7 @@ impl BoardView {
     pub fn new(seen: Vec<Seen>, points: impl Iterator<Item = Point3<f64>>, board: &Isometry3<f64>, height_m: f64) -> Self {
         let inverse = board.inverse();
         let surfaces = points.map(|p| inverse * p).filter(|p| (-0.01..=height_m).contains(&p.z)).map(|p| (cell(p.x), cell(p.y), cell(p.z))).collect();
-        BoardView { seen, surfaces }
+        BoardView { seen, unknown: Vec::new(), surfaces }
     }
 
     /// Whether the camera saw what `slot`'s item would stand on (the board,
@@ -150,11 +153,20 @@ impl BoardView {
         visible >= MIN_VISIBLE_CELLS
     }
 
+    /// Whether an item stands near `slot` but off it: at its stack level,
+    /// beyond a third of the footprint from its centre (where it would fill
+    /// it) and within three quarters of it.
+    pub fn off_slot(&self, slot: &Slot, product: &Product) -> bool {
+        let side = product.width_m.min(product.depth_m);
+        seen_at(&self.seen, slot, product).is_none()
+            && self.seen.iter().any(|s| s.stack == slot.stack && (s.x - slot.x).hypot(s.y - slot.y) < 0.75 * side)
+    }
+
     /// Whether `slot` (one of `slots`) is seen empty: nothing perceived
-    /// there, and what its item would stand on in view, or the slot below
-    /// seen empty (nothing stands on air).
+    /// there or beside it, and what its item would stand on in view, or
+    /// the slot below seen empty (nothing stands on air).
     pub fn seen_empty(&self, slot: &Slot, product: &Product, slots: &[Slot]) -> bool {
-        if seen_at(&self.seen, slot, product).is_some() {
+        if seen_at(&self.seen, slot, product).is_some() || self.off_slot(slot, product) {
             return false;
         }
         if self.sees(slot, product) {

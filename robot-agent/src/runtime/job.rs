@@ -138,19 +138,23 @@ pub async fn execute<E: JobExecutor>(job: RestockJob, attempt: u32, context: Job
         Err(reason) => return send(JobEvent::Failed { reason, placed: 0 }).await,
     };
     let lock = || context.executor.lock().unwrap_or_else(|p| p.into_inner());
+    if job.quantity == Quantity::Audit {
+        // An audit looks and reports; it places nothing.
+        let findings = lock().audit(&job, &program);
+        return match findings {
+            Ok(findings) => {
+                send(JobEvent::Started { total: 0 }).await;
+                send(JobEvent::Inspected(findings)).await;
+                send(JobEvent::Completed { placed: 0 }).await
+            }
+            Err(e) => send(JobEvent::Failed { reason: e.to_string(), placed: 0 }).await,
+        };
+    }
     let plan = lock().plan(&job, &program);
     let slots = match plan {
         Ok(slots) => slots,
         Err(e) => return send(JobEvent::Failed { reason: e.to_string(), placed: 0 }).await,
     };
-    if job.quantity == Quantity::Audit {
-        // The plan of an audit is the goal slots perceived empty: report
-        // them and place nothing.
-        send(JobEvent::Started { total: 0 }).await;
-        let empty = slots.iter().map(|s| SlotIndex { row: s.row, column: s.column, stack: s.stack }).collect();
-        send(JobEvent::Audited { empty }).await;
-        return send(JobEvent::Completed { placed: 0 }).await;
-    }
     let total = slots.len() as u16;
     send(JobEvent::Started { total }).await;
     let mut placed = 0u16;

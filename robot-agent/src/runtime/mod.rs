@@ -370,7 +370,7 @@ impl<E: JobExecutor> Agent<E> {
                 self.battery.item();
                 false
             }
-            JobEvent::Audited { .. } => false,
+            JobEvent::Audited { .. } | JobEvent::Inspected(_) => false,
             JobEvent::Completed { .. } => {
                 self.summary.jobs_completed += 1;
                 true

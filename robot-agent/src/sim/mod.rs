@@ -34,6 +34,7 @@ pub mod world;
 
 use std::time::Duration;
 
+use protocol::messages::robot_to_coordinator::AuditFindings;
 use protocol::{RestockJob, ShelfProgram, Slot};
 
 pub use body::SimulatedFetch;
@@ -87,12 +88,18 @@ impl JobExecutor for SimulatedRobot {
     fn plan(&mut self, job: &RestockJob, program: &ShelfProgram) -> Result<Vec<Slot>, ExecError> {
         // The clerk fills the tote with the job's product.
         self.executor.devices_mut().stock = program.product.clone();
+        self.executor.plan(job, program)
+    }
+
+    /// The robot's own audit, scored against the simulator's truth.
+    fn audit(&mut self, job: &RestockJob, program: &ShelfProgram) -> Result<AuditFindings, ExecError> {
+        self.executor.devices_mut().stock = program.product.clone();
         let before = self.world().audit_truth(job, program);
-        let plan = self.executor.plan(job, program)?;
+        let findings = self.executor.audit(job, program)?;
         if let Some(before) = before {
-            self.world().record_audit(job, program, before, &plan);
+            self.world().record_audit(job, program, before, &findings);
         }
-        Ok(plan)
+        Ok(findings)
     }
 
     fn place(&mut self, job: &RestockJob, program: &ShelfProgram, slot: &Slot) -> Result<Duration, ExecError> {

@@ -10,6 +10,7 @@
 
 use std::collections::BTreeSet;
 
+use protocol::messages::robot_to_coordinator::AuditFindings;
 use protocol::{Quantity, RestockJob, ShelfProgram, Slot, StoreId};
 use rand::Rng;
 use serde::Serialize;
@@ -33,6 +34,11 @@ pub struct StoreTally {
     pub missing_detected: u64,
     /// Slots reported empty that held their item.
     pub false_missing: u64,
+    /// Slots the robots could not see, items they saw off their slot, and
+    /// objects that were not the product, over all audits.
+    pub hidden: u64,
+    pub off_slot: u64,
+    pub foreign: u64,
 }
 
 impl StoreTally {
@@ -140,12 +146,12 @@ impl SimWorld {
     /// Scores an audit of `job`: `before` is [`Self::audit_truth`] from
     /// before the robot looked, `reported` the slots it found empty. Slots
     /// a shopper changed while the robot looked are left out.
-    pub fn record_audit(&self, job: &RestockJob, program: &ShelfProgram, before: BTreeSet<Index>, reported: &[Slot]) {
+    pub fn record_audit(&self, job: &RestockJob, program: &ShelfProgram, before: BTreeSet<Index>, findings: &AuditFindings) {
         let (Some(after), Ok(goal)) = (self.audit_truth(job, program), program.goal.slots(&program.product, &job.shelf.geometry)) else { return };
-        for slot in goal.iter().filter(|s| reported.iter().any(|r| index(r) == index(s)) && after.contains(&index(s))) {
+        let reported: BTreeSet<Index> = findings.empty.iter().map(|s| (s.row, s.column, s.stack)).collect();
+        for slot in goal.iter().filter(|s| reported.contains(&index(s)) && after.contains(&index(s))) {
             tracing::info!(shelf = ?(job.shelf.aisle, job.shelf.bay), slot = ?index(slot), nearest_m = self.nearest_offset(job, slot), "reported empty, truly filled");
         }
-        let reported: BTreeSet<Index> = reported.iter().map(index).collect();
         let steady: Vec<Index> = goal.iter().map(index).filter(|i| before.contains(i) == after.contains(i)).collect();
         let truly_empty: BTreeSet<Index> = steady.iter().copied().filter(|i| !after.contains(i)).collect();
         let mut tally = lock(&self.tally);
@@ -155,6 +161,9 @@ impl SimWorld {
         tally.missing_true += truly_empty.len() as u64;
         tally.missing_detected += truly_empty.intersection(&reported).count() as u64;
         tally.false_missing += steady.iter().filter(|i| reported.contains(i) && !truly_empty.contains(i)).count() as u64;
+        tally.hidden += findings.hidden.len() as u64;
+        tally.off_slot += findings.off_slot.len() as u64;
+        tally.foreign += u64::from(findings.foreign);
     }
 
     /// How far the nearest object at `slot`'s stack level stands from it.
@@ -178,6 +187,7 @@ mod tests {
     use crate::executor::JobExecutor;
     use crate::sim::scene::slots_scene;
     use crate::sim::{demo_tin_cans, SimulatedRobot};
+    use protocol::messages::robot_to_coordinator::SlotIndex;
     use protocol::*;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
@@ -237,12 +247,54 @@ mod tests {
         let world = SimWorld::new();
         world.insert_scene(&site(), slots_scene(&program.product, &site().shelf.geometry, &left, 4));
         let mut robot = SimulatedRobot::new(Duration::ZERO, world.clone(), 2);
-        robot.plan(&audit(), &program).unwrap();
+        let findings = robot.audit(&audit(), &program).unwrap();
+        assert!(!findings.hidden.is_empty(), "{findings:?}");
         let tally = world.tally();
         assert_eq!(tally.false_missing, 0, "{tally:?}");
         assert_eq!(tally.missing_true, gone.len() as u64);
         assert!(tally.missing_detected >= 1, "the front gaps are in view: {tally:?}");
         eprintln!("hidden-slot audit: {tally:?}");
+    }
+
+    /// The audit of a scene of the cans in `rows` plus `extra` (product,
+    /// x, y) on the board, and the simulator's tally.
+    fn audit_scene(rows: std::ops::RangeInclusive<u8>, extra: &[(Product, f64, f64)]) -> (AuditFindings, StoreTally) {
+        let program = program();
+        let geometry = site().shelf.geometry;
+        let slots = program.goal.slots(&program.product, &geometry).unwrap();
+        let kept: Vec<Slot> = slots.iter().filter(|s| rows.contains(&s.row)).copied().collect();
+        let mut scene = slots_scene(&program.product, &geometry, &kept, 5);
+        for (product, x, y) in extra {
+            scene.place(product, 0, *x, *y, 0.3);
+        }
+        let world = SimWorld::new();
+        world.insert_scene(&site(), scene);
+        let mut robot = SimulatedRobot::new(Duration::ZERO, world.clone(), 6);
+        (robot.audit(&audit(), &program).unwrap(), world.tally())
+    }
+
+    /// A can pushed 3.5 cm off its slot is reported off the slot, and
+    /// neither its slot nor the next is called empty (a fill would hit it).
+    #[test]
+    fn an_audit_reports_items_off_their_slot() {
+        let (x, y) = (0.0375 + 0.035, 0.0375);
+        let (findings, tally) = audit_scene(1..=4, &[(program().product, x, y)]);
+        let at = |column: u8| SlotIndex { row: 0, column, stack: 0 };
+        assert!(findings.off_slot.contains(&at(0)), "{findings:?}");
+        assert!(!findings.empty.contains(&at(0)) && !findings.empty.contains(&at(1)), "a pushed can's slots called empty: {findings:?}");
+        assert_eq!(tally.false_missing, 0, "{tally:?}");
+    }
+
+    /// A sponge left on the board is counted as foreign. It stands apart
+    /// from the cans: perception cannot split a foreign item from products
+    /// it touches (or seems to touch, from the camera).
+    #[test]
+    fn an_audit_counts_foreign_objects() {
+        let sponge = Product::new("sponge", Shape::Box, 0.06, 0.045, 0.06).unwrap();
+        let (findings, _) = audit_scene(3..=4, &[(sponge, 0.19, 0.033)]);
+        assert_eq!(findings.foreign, 1, "{findings:?}");
+        let (clean, _) = audit_scene(3..=4, &[]);
+        assert_eq!(clean.foreign, 0, "{clean:?}");
     }
 
     #[test]
@@ -286,14 +338,15 @@ mod tests {
         }
         let mut robot = SimulatedRobot::new(Duration::ZERO, world.clone(), 5);
         robot.body_mut().noise = crate::sim::sensor::DepthNoise::realistic();
-        let empty = robot.plan(&audit(), &program()).unwrap();
+        let findings = robot.audit(&audit(), &program()).unwrap();
+        let empty = findings.empty.clone();
         let tally = world.tally();
         assert_eq!((tally.audits, tally.slots_audited, tally.missing_true), (1, 30, 11), "{tally:?}");
         assert_eq!((tally.missing_detected, tally.false_missing), (11, 0), "{tally:?}; reported {empty:?}");
         assert_eq!(empty.len(), 11);
         // Slots whose truth changed while the robot looked are not scored:
         // here every filled one, had the shelf been bare before the look.
-        world.record_audit(&audit(), &program(), BTreeSet::new(), &empty);
+        world.record_audit(&audit(), &program(), BTreeSet::new(), &findings);
         let again = world.tally();
         assert_eq!((again.slots_audited - tally.slots_audited, again.changed_while_audited), (11, 19));
         assert_eq!((again.missing_detected - tally.missing_detected, again.false_missing), (11, 0));
