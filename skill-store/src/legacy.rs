@@ -3,7 +3,9 @@
 //! the record. postcard is positional, so each older layout is spelled out.
 
 use protocol::messages::robot_to_coordinator::SlotIndex;
-use protocol::{JobId, JobRecord, JobState, JobTransition, ProgramRef, Progress, RestockJob, SeenBy, ShelfGeometry, ShelfId, ShelfRecord, TimestampMs, Validate};
+use protocol::{
+    JobId, JobRecord, JobState, JobTransition, ProgramRef, Progress, RestockJob, SeenBy, ShelfGeometry, ShelfId, ShelfRecord, TimestampMs, Validate,
+};
 use serde::Deserialize;
 
 /// A job record before `cause` (jobs the coordinator creates itself).

@@ -158,8 +158,7 @@ impl BoardView {
     /// it) and within three quarters of it.
     pub fn off_slot(&self, slot: &Slot, product: &Product) -> bool {
         let side = product.width_m.min(product.depth_m);
-        seen_at(&self.seen, slot, product).is_none()
-            && self.seen.iter().any(|s| s.stack == slot.stack && (s.x - slot.x).hypot(s.y - slot.y) < 0.75 * side)
+        seen_at(&self.seen, slot, product).is_none() && self.seen.iter().any(|s| s.stack == slot.stack && (s.x - slot.x).hypot(s.y - slot.y) < 0.75 * side)
     }
 
     /// Whether `slot` (one of `slots`) is seen empty: nothing perceived
