@@ -458,6 +458,8 @@ async function dropAt(cx, cy) {
 })();
 
 $('teach-undo').onclick = () => teachPost('undo');
+// The robot perceives the stocked shelf in front of it (paper Sec. III-F).
+$('teach-perceive').onclick = () => teachPost('perceive');
 for (const sel of document.querySelectorAll('#teach-specify select')) {
   sel.addEventListener('change', () => {
     const parameter = sel.dataset.param, v = sel.value;

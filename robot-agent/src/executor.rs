@@ -10,7 +10,8 @@
 use std::time::Duration;
 
 use protocol::messages::robot_to_coordinator::{AuditFindings, SlotIndex};
-use protocol::{RestockJob, ShelfProgram, Slot};
+use protocol::teach::Placement;
+use protocol::{Product, RestockJob, ShelfProgram, Slot};
 use thiserror::Error;
 
 /// Why a job could not be carried out. The message is sent to the
@@ -34,6 +35,14 @@ pub trait JobExecutor: Send + 'static {
     /// Places one item at `slot`. Returns how long it took (simulated or
     /// real) so the runtime can pace itself like the robot would.
     fn place(&mut self, job: &RestockJob, program: &ShelfProgram, slot: &Slot) -> Result<Duration, ExecError>;
+
+    /// The products of `product` on the shelf in front of the robot, in
+    /// that board's shelf frame (teaching from a stocked shelf). By default
+    /// the robot has no camera to do it with.
+    fn perceive_shelf(&mut self, product: &Product) -> Result<Vec<Placement>, ExecError> {
+        let _ = product;
+        Err(ExecError::Device("this robot cannot perceive a shelf for teaching".into()))
+    }
 
     /// Looks at the job's shelf and compares it with the goal (an audit:
     /// no arm motion). By default the empty slots are the plan's.

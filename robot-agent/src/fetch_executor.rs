@@ -12,6 +12,7 @@ use std::time::Duration;
 
 use nalgebra::{Isometry3, Point3};
 use protocol::messages::robot_to_coordinator::{AuditFindings, SlotIndex};
+use protocol::teach::Placement;
 use protocol::{Landmark, Product, Quantity, RestockJob, ShelfProgram, Slot};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -278,6 +279,11 @@ impl<D: FetchDevices> FetchExecutor<D> {
     }
 }
 
+/// Where along the board's depth the head looks when teaching from a
+/// shelf: the front part, where a teacher stocks first (the back is seen
+/// too, unless hidden behind).
+const LOOK_DEPTH: f64 = 0.3;
+
 /// The job's shelf location as a site the base drives to.
 pub fn site_of(job: &RestockJob) -> Site {
     Site { store: job.store.clone(), shelf: job.shelf.clone() }
@@ -304,6 +310,30 @@ impl<D: FetchDevices> JobExecutor for FetchExecutor<D> {
             Quantity::Fill | Quantity::Audit => empty.collect(),
             Quantity::Items(n) => empty.take(usize::from(n)).collect(),
         })
+    }
+
+    /// Every product on the board the robot stands at, as seen from where
+    /// it stands (head aimed at the board's middle).
+    fn perceive_shelf(&mut self, product: &Product) -> Result<Vec<Placement>, ExecError> {
+        let Some(site) = self.devices.site().cloned() else { return Err(ExecError::Device("the robot stands at no shelf".into())) };
+        let geometry = site.shelf.geometry;
+        // A wide board is seen in halves (the camera's field of view is
+        // about 57°), each from the perceiving stance in front of it.
+        let parts = if geometry.width_m > 0.6 { vec![0.25, 0.75] } else { vec![0.5] };
+        let mut seen: Vec<Seen> = Vec::new();
+        for part in parts {
+            let centre = Slot { row: 0, column: 0, stack: 0, x: geometry.width_m * part, y: geometry.depth_m * LOOK_DEPTH, z: 0.0, theta: 0.0 };
+            self.go_to(&site, stance_to_perceive(geometry.width_m, &[centre]), product)?;
+            let view = self.view_board(product, (centre.x, centre.y), 0.0).map_err(|e| ExecError::Layout(e.to_string()))?;
+            let reach = product.width_m.min(product.depth_m) / 3.0;
+            for s in view.seen {
+                if !seen.iter().any(|o| o.stack == s.stack && (o.x - s.x).hypot(o.y - s.y) < reach) {
+                    seen.push(s);
+                }
+            }
+        }
+        let on_board = |s: &&Seen| (0.0..=geometry.width_m).contains(&s.x) && (0.0..=geometry.depth_m).contains(&s.y);
+        Ok(seen.iter().filter(on_board).map(|s| Placement { x: s.x, y: s.y, theta: 0.0, stack: s.stack }).collect())
     }
 
     /// One look from the front, compared with the goal: slots seen empty,

@@ -65,6 +65,35 @@ impl TeachingHost {
         self.fleet.as_ref().map(|(_, p)| p.clone()).unwrap_or_else(|| self.table_i.clone())
     }
 
+    /// The product session `session` teaches, if the robot holds it.
+    pub fn product_of(&self, session: u64) -> Option<protocol::Product> {
+        self.sessions.get(&session).map(|held| held.session.product().clone())
+    }
+
+    /// Makes each of `seen` (the products perceived on the shelf) a
+    /// demonstration of `session`; one that contradicts the others is
+    /// skipped. Returns the view, or why nothing could be taught.
+    pub fn demonstrate_seen(&mut self, session: u64, seen: &[protocol::teach::Placement], now: Instant) -> TeachReply {
+        let Some(held) = self.sessions.get_mut(&session) else { return no_session(session) };
+        held.touched = now;
+        if seen.is_empty() {
+            let product = &held.session.product().name;
+            return TeachReply::Error { kind: TeachErrorKind::Refused, message: format!("no {product} on the shelf in front of the robot") };
+        }
+        // Supports before what stands on them, as a teacher places them.
+        let mut ordered = seen.to_vec();
+        ordered.sort_by(|a, b| (a.stack, a.y, a.x).partial_cmp(&(b.stack, b.y, b.x)).unwrap_or(std::cmp::Ordering::Equal));
+        let mut taught = 0;
+        for placement in ordered {
+            match held.session.step(TeachStep::Demonstrate(placement)) {
+                Ok(_) => taught += 1,
+                Err(e) => tracing::debug!(?placement, error = %e, "a perceived object was not taken as a demonstration"),
+            }
+        }
+        tracing::info!(session, seen = seen.len(), taught, "taught from the shelf in front of the robot");
+        TeachReply::View(held.session.view())
+    }
+
     /// Answers one request; `fleet` is the newest fleet prior the robot holds.
     pub fn handle(&mut self, request: TeachRequest, fleet: Option<&FleetPrior>, now: Instant) -> TeachReply {
         self.sessions.retain(|_, held| now.duration_since(held.touched) < SESSION_IDLE);
@@ -111,6 +140,11 @@ impl TeachingHost {
             TeachRequest::Close { session } => match self.sessions.remove(&session) {
                 Some(_) => TeachReply::Closed,
                 None => no_session(session),
+            },
+            // The runtime perceives first and calls `demonstrate_seen`.
+            TeachRequest::Perceive { session } => match self.sessions.contains_key(&session) {
+                true => refused("perceiving needs the robot's camera: ask the robot's runtime".into()),
+                false => no_session(session),
             },
         }
     }
@@ -211,5 +245,42 @@ mod tests {
         let learned = view(host.handle(TeachRequest::Start { session: 2, product: can(), shelf: ShelfGeometry::default() }, Some(&fleet), now));
         assert_ne!(table.suggestions[0].arrangement, learned.suggestions[0].arrangement);
         assert!(learned.suggestions[0].probability > 0.9);
+    }
+
+    /// "Perceive the shelf": a robot in front of a stocked shelf teaches
+    /// the session every product its camera sees, as drag and drop would,
+    /// and the suggestions follow.
+    #[test]
+    fn a_robot_teaches_from_the_shelf_in_front_of_it() {
+        use crate::executor::JobExecutor;
+        use crate::fetch_executor::{FetchConfig, FetchExecutor};
+        use crate::sim::scene::{slots_scene, teaching_corner};
+        use crate::sim::SimulatedFetch;
+        use protocol::{Arrangement, Rows, ShelfLocation, StoreId};
+        let product = can();
+        let shelf = ShelfGeometry::default();
+        let goal = Arrangement { rows: Rows::FillDepth, columns: 3, stacks: 2, ..Arrangement::default() };
+        let slots = goal.slots(&product, &shelf).unwrap();
+        let corner = teaching_corner(&slots, 7);
+        let site = crate::devices::Site { store: StoreId::new("s").unwrap(), shelf: ShelfLocation { aisle: 1, bay: 1, board: 1, geometry: shelf } };
+        let body = SimulatedFetch::at(slots_scene(&product, &shelf, &corner, 3), site, product.clone());
+        let mut robot = FetchExecutor::new(body, FetchConfig::default());
+        let seen = robot.perceive_shelf(&product).unwrap();
+        // Some stand behind stacks, out of the camera's view; each seen is
+        // one of the cans, within a third of its footprint.
+        assert!((5..=corner.len()).contains(&seen.len()), "{seen:?}");
+        for s in &seen {
+            assert!(corner.iter().any(|c| c.stack == s.stack && (c.x - s.x).hypot(c.y - s.y) < product.width_m / 3.0), "{s:?} is not one of the cans");
+        }
+        let mut host = TeachingHost::default();
+        view(host.handle(TeachRequest::Start { session: 4, product: product.clone(), shelf }, None, Instant::now()));
+        let taught = view(host.demonstrate_seen(4, &seen, Instant::now()));
+        assert_eq!(taught.placements.len(), seen.len());
+        assert_eq!(taught.suggestions.first().map(|s| s.arrangement), Some(goal), "{:?}", taught.suggestions);
+        // Nothing of the product in view is a clear refusal, not an empty lesson.
+        let empty = crate::devices::Site { store: StoreId::new("s").unwrap(), shelf: ShelfLocation { aisle: 2, bay: 1, board: 1, geometry: shelf } };
+        let mut bare = FetchExecutor::new(SimulatedFetch::at(slots_scene(&product, &shelf, &[], 3), empty, product.clone()), FetchConfig::default());
+        let nothing = bare.perceive_shelf(&product).unwrap();
+        assert!(matches!(host.demonstrate_seen(4, &nothing, Instant::now()), TeachReply::Error { kind: TeachErrorKind::Refused, .. }));
     }
 }

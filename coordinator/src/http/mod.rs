@@ -182,6 +182,7 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(teach::start_teaching))
         .routes(routes!(teach::teaching_view, teach::close_teaching))
         .routes(routes!(teach::demonstrate))
+        .routes(routes!(teach::perceive))
         .routes(routes!(teach::undo))
         .routes(routes!(teach::specify))
         .routes(routes!(teach::unspecify))

@@ -140,6 +140,17 @@ pub(super) async fn demonstrate(State(s): State<AppState>, Id(session): Id<u64>,
     teach_step(&s, session, TeachStep::Demonstrate(placement)).await
 }
 
+/// The robot perceives the shelf in front of it; every product it sees
+/// becomes a demonstration (paper Sec. III-F, reuse), as if placed by drag
+/// and drop. A contradicting one is skipped.
+#[utoipa::path(post, path = "/api/teach/{session}/perceive", tag = "teach", params(("session" = u64, Path, description = "Session id")),
+    responses((status = 200, body = TeachAnswer), (status = 400, description = "Nothing of the product in view, or no camera", body = ErrorBody), (status = 404, body = ErrorBody),
+        (status = 409, description = "The robot is working on a job", body = ErrorBody), (status = 503, description = "Robot unreachable", body = ErrorBody)))]
+pub(super) async fn perceive(State(s): State<AppState>, Id(session): Id<u64>) -> ApiResult {
+    let (meta, view) = teach_call(&s, session, TeachRequest::Perceive { session }).await?;
+    json(answer(session, &meta, view, None))
+}
+
 /// Take back the last demonstration.
 #[utoipa::path(post, path = "/api/teach/{session}/undo", tag = "teach", params(("session" = u64, Path, description = "Session id")),
     responses((status = 200, body = TeachAnswer), (status = 400, body = ErrorBody), (status = 404, body = ErrorBody)))]

@@ -49,6 +49,11 @@ pub enum TeachRequest {
     Close {
         session: u64,
     },
+    /// The robot perceives the shelf in front of it and every product it
+    /// sees becomes a demonstration of `session` (paper Sec. III-F, reuse).
+    Perceive {
+        session: u64,
+    },
 }
 
 impl Validate for TeachRequest {
@@ -59,7 +64,7 @@ impl Validate for TeachRequest {
                 shelf.validate()
             }
             TeachRequest::Step { step, .. } => step.validate(),
-            TeachRequest::View { .. } | TeachRequest::Close { .. } => Ok(()),
+            TeachRequest::View { .. } | TeachRequest::Close { .. } | TeachRequest::Perceive { .. } => Ok(()),
         }
     }
 }

@@ -342,6 +342,7 @@ impl<E: JobExecutor> Agent<E> {
     async fn on_teach_query(&mut self, query: zenoh::query::Query) -> bool {
         let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
         let reply = match wire::decode_valid::<TeachRequest>(&bytes) {
+            Ok(TeachRequest::Perceive { session }) => self.teach_from_shelf(session),
             Ok(request) => self.teaching.handle(request, self.summary.prior.as_ref(), Instant::now()),
             Err(error) => {
                 self.summary.rejected_commands += 1;
@@ -353,6 +354,23 @@ impl<E: JobExecutor> Agent<E> {
             tracing::warn!(robot = %self.config.robot, %error, "teaching reply not sent");
         }
         false
+    }
+
+    /// The robot perceives the shelf in front of it and teaches `session`
+    /// every product it sees. Not while it works on a job: the head and
+    /// the base are the job's.
+    fn teach_from_shelf(&mut self, session: u64) -> TeachReply {
+        let Some(product) = self.teaching.product_of(session) else {
+            return self.teaching.handle(TeachRequest::View { session }, None, Instant::now());
+        };
+        if let Some(current) = &self.current {
+            return TeachReply::Error { kind: TeachErrorKind::Busy, message: format!("the robot is working on {}", current.job) };
+        }
+        let seen = self.executor.lock().unwrap_or_else(|p| p.into_inner()).perceive_shelf(&product);
+        match seen {
+            Ok(seen) => self.teaching.demonstrate_seen(session, &seen, Instant::now()),
+            Err(e) => TeachReply::Error { kind: TeachErrorKind::Refused, message: e.to_string() },
+        }
     }
 
     fn on_job_event(&mut self, job: JobId, attempt: u32, event: JobEvent) -> bool {

@@ -91,6 +91,10 @@ impl JobExecutor for SimulatedRobot {
         self.executor.plan(job, program)
     }
 
+    fn perceive_shelf(&mut self, product: &protocol::Product) -> Result<Vec<protocol::teach::Placement>, ExecError> {
+        self.executor.perceive_shelf(product)
+    }
+
     /// The robot's own audit, scored against the simulator's truth.
     fn audit(&mut self, job: &RestockJob, program: &ShelfProgram) -> Result<AuditFindings, ExecError> {
         self.executor.devices_mut().stock = program.product.clone();
