@@ -108,7 +108,7 @@ impl<D: FetchDevices> FetchExecutor<D> {
     pub fn go_to(&mut self, site: &Site, stance: Stance, product: &Product) -> Result<f64, ExecError> {
         let mut seconds = 0.0;
         if self.devices.site().is_some_and(|at| !at.same_board(site)) {
-            let waypoints = tuck(&self.arm_start(), &self.devices.obstacles(), product, &mut self.ik, None, &self.way_home).map_err(ExecError::Device)?;
+            let waypoints = tuck(&self.arm_start(), &self.devices.obstacles(), product, &mut self.ik, &self.way_home).map_err(ExecError::Device)?;
             if !waypoints.is_empty() {
                 let mut path = vec![self.devices.joints()];
                 path.extend(waypoints);
@@ -231,14 +231,14 @@ impl<D: FetchDevices> FetchExecutor<D> {
         Ok((name, seconds + moved + self.tuck_after_release(context.product)))
     }
 
-    /// Tucks the arm while the item just released (the newest object) may
-    /// still be touched: later, from another shelf's job or after a
-    /// shopper's visit, the way out may no longer be known. The item is
-    /// placed either way; an arm left out is tucked before the base drives.
+    /// Tucks the arm right after a placement, touching nothing (a sweep
+    /// would push the item just released off its slot): later, from
+    /// another shelf's job or after a shopper's visit, the way out may no
+    /// longer be known. The item is placed either way; an arm left out is
+    /// tucked before the base drives.
     fn tuck_after_release(&mut self, product: &Product) -> f64 {
         let obstacles = self.devices.obstacles();
-        let released = obstacles.objects.checked_sub(1);
-        let waypoints = match tuck(&self.arm_start(), &obstacles, product, &mut self.ik, released, &self.way_home) {
+        let waypoints = match tuck(&self.arm_start(), &obstacles, product, &mut self.ik, &self.way_home) {
             Ok(waypoints) if !waypoints.is_empty() => waypoints,
             Ok(_) => return 0.0,
             Err(reason) => {

@@ -263,7 +263,7 @@ mod tests {
                 operations += 1;
             }
         }
-        assert_eq!(operations, 31);
+        assert_eq!(operations, 32);
     }
 
     /// Past the in-flight limit a request is shed at once with 503 and

@@ -267,21 +267,13 @@ fn follows_line(a: &ArmJoints, b: &ArmJoints, from: &Isometry3<f64>, to: &Isomet
 /// forearm through the items.
 /// Failing that, by way of one of `via` (gripper poses in `base_link`
 /// that the arm reaches from the tucked pose, such as the pick station's
-/// approach). `released`: an object the fingers may touch (the item just
-/// let go).
-pub fn tuck(
-    start: &ArmStart,
-    obstacles: &Obstacles,
-    product: &Product,
-    ik: &mut IkSolver,
-    released: Option<usize>,
-    via: &[Isometry3<f64>],
-) -> Result<Vec<ArmJoints>, String> {
+/// approach). It touches nothing, not even the item just released.
+pub fn tuck(start: &ArmStart, obstacles: &Obstacles, product: &Product, ik: &mut IkSolver, via: &[Isometry3<f64>]) -> Result<Vec<ArmJoints>, String> {
     if start.joints == READY_JOINTS {
         return Ok(Vec::new());
     }
     let body = ArmBody::fetch(finger_half_gap(start.gripper, product, false));
-    let world = CollisionWorld { solids: &obstacles.solids, allowed: released.into_iter().collect(), yielding: Vec::new() };
+    let world = CollisionWorld { solids: &obstacles.solids, allowed: Vec::new(), yielding: Vec::new() };
     let torso = start.torso_lift_m;
     let free = |a: &ArmJoints, b: &ArmJoints| world.path_contact(&body, None, torso, a, b, PATH_CHECK_STEP_RAD);
     let Some((t, contact)) = free(&start.joints, &READY_JOINTS) else { return Ok(vec![READY_JOINTS]) };
