@@ -250,6 +250,7 @@ mod tests {
     /// "Perceive the shelf": a robot in front of a stocked shelf teaches
     /// the session every product its camera sees, as drag and drop would,
     /// and the suggestions follow.
+    #[cfg(feature = "sim")]
     #[test]
     fn a_robot_teaches_from_the_shelf_in_front_of_it() {
         use crate::executor::JobExecutor;
