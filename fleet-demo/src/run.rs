@@ -10,7 +10,7 @@ use coordinator::{CoordinatorConfig, CoordinatorHandle};
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::Reply;
 use protocol::*;
-use robot_agent::sim::{SimWorld, SimulatedRobot};
+use robot_agent::sim::{SimWorld, SimulatedRobot, StoreTally};
 use robot_agent::{AgentConfig, AgentError, AgentSummary};
 use serde::Serialize;
 use tokio::sync::watch;
@@ -65,26 +65,13 @@ pub struct DemoReport {
     pub jobs_completed: usize,
     pub jobs_failed: usize,
     pub elapsed_s: f64,
-    /// Items shoppers took.
-    pub items_taken: u64,
-    /// Audits the simulator scored, and the goal slots they covered.
-    pub audits: u64,
-    pub slots_audited: u64,
-    /// Slots a shopper changed while a robot looked (not scored).
-    pub changed_while_audited: u64,
-    /// Slots empty in the simulator at each audit, those the robots
-    /// reported, and filled ones reported empty.
-    pub missing_true: u64,
-    pub missing_detected: u64,
-    pub false_missing: u64,
+    /// Items shoppers took and the audits scored against the simulator's
+    /// truth (its fields, flattened into the JSON line).
+    #[serde(flatten)]
+    pub store: StoreTally,
     /// `missing_detected / missing_true` and `false_missing / slots_audited`.
     pub detection_rate: f64,
     pub false_missing_rate: f64,
-    /// Over all audits: goal slots out of the camera's view, items off
-    /// their slot, objects that were not the product.
-    pub hidden: u64,
-    pub off_slot: u64,
-    pub foreign: u64,
     /// Restocking jobs the coordinator queued from audits, and how many
     /// of them completed.
     pub restock_jobs_from_audits: usize,
@@ -126,18 +113,9 @@ pub async fn run_demo(options: DemoOptions, shutdown: impl std::future::Future<O
         jobs_completed: submitted.iter().filter(|id| matches!(finished.get(*id), Some(JobState::Completed { .. }))).count(),
         jobs_failed: submitted.iter().filter(|id| matches!(finished.get(*id), Some(JobState::Failed { .. }))).count(),
         elapsed_s: round(started.elapsed().as_secs_f64()),
-        items_taken: tally.items_taken,
-        audits: tally.audits,
-        slots_audited: tally.slots_audited,
-        changed_while_audited: tally.changed_while_audited,
-        missing_true: tally.missing_true,
-        missing_detected: tally.missing_detected,
-        false_missing: tally.false_missing,
         detection_rate: round(tally.detection_rate()),
         false_missing_rate: round(tally.false_missing_rate()),
-        hidden: tally.hidden,
-        off_slot: tally.off_slot,
-        foreign: tally.foreign,
+        store: tally,
         restock_jobs_from_audits: from_audits,
         restock_jobs_from_audits_completed: from_audits_completed,
     })

@@ -20,27 +20,37 @@ struct JobRecordWithoutCause {
     history: Vec<JobTransition>,
 }
 
-/// Decodes a job record body in today's layout or an older one.
-pub(crate) fn decode_job(body: &[u8]) -> Result<JobRecord, String> {
-    let current = postcard::from_bytes::<JobRecord>(body);
-    let record = match current {
+/// Decodes `body` as today's `T`, or as the older layout `Old` (with no
+/// bytes left over) upgraded by `upgrade`; then validates it. The error is
+/// today's decoding error.
+fn decode_either<T, Old>(body: &[u8], upgrade: impl FnOnce(Old) -> T) -> Result<T, String>
+where
+    T: serde::de::DeserializeOwned + Validate,
+    Old: serde::de::DeserializeOwned,
+{
+    let record = match postcard::from_bytes::<T>(body) {
         Ok(record) => record,
-        Err(today) => match postcard::take_from_bytes::<JobRecordWithoutCause>(body) {
-            Ok((old, [])) => JobRecord {
-                job: old.job,
-                state: old.state,
-                attempt: old.attempt,
-                progress: old.progress,
-                placed_before: old.placed_before,
-                waiting: old.waiting,
-                history: old.history,
-                cause: None,
-            },
+        Err(today) => match postcard::take_from_bytes::<Old>(body) {
+            Ok((old, [])) => upgrade(old),
             _ => return Err(today.to_string()),
         },
     };
     record.validate().map_err(|e| e.to_string())?;
     Ok(record)
+}
+
+/// Decodes a job record body in today's layout or an older one.
+pub(crate) fn decode_job(body: &[u8]) -> Result<JobRecord, String> {
+    decode_either(body, |old: JobRecordWithoutCause| JobRecord {
+        job: old.job,
+        state: old.state,
+        attempt: old.attempt,
+        progress: old.progress,
+        placed_before: old.placed_before,
+        waiting: old.waiting,
+        history: old.history,
+        cause: None,
+    })
 }
 
 /// A shelf record before the audit details (hidden, off-slot, foreign).
@@ -60,29 +70,21 @@ struct ShelfRecordWithoutAuditDetails {
 
 /// Decodes a shelf record body in today's layout or an older one.
 pub(crate) fn decode_shelf(body: &[u8]) -> Result<ShelfRecord, String> {
-    let record = match postcard::from_bytes::<ShelfRecord>(body) {
-        Ok(record) => record,
-        Err(today) => match postcard::take_from_bytes::<ShelfRecordWithoutAuditDetails>(body) {
-            Ok((old, [])) => ShelfRecord {
-                id: old.id,
-                geometry: old.geometry,
-                program: old.program,
-                product: old.product,
-                slots: old.slots,
-                filled: old.filled,
-                fill_ratio: old.fill_ratio,
-                seen_ms: old.seen_ms,
-                seen_by: old.seen_by,
-                active_job: old.active_job,
-                hidden: Vec::new(),
-                off_slot: Vec::new(),
-                foreign: 0,
-            },
-            _ => return Err(today.to_string()),
-        },
-    };
-    record.validate().map_err(|e| e.to_string())?;
-    Ok(record)
+    decode_either(body, |old: ShelfRecordWithoutAuditDetails| ShelfRecord {
+        id: old.id,
+        geometry: old.geometry,
+        program: old.program,
+        product: old.product,
+        slots: old.slots,
+        filled: old.filled,
+        fill_ratio: old.fill_ratio,
+        seen_ms: old.seen_ms,
+        seen_by: old.seen_by,
+        active_job: old.active_job,
+        hidden: Vec::new(),
+        off_slot: Vec::new(),
+        foreign: 0,
+    })
 }
 
 #[cfg(test)]

@@ -170,8 +170,9 @@ fn an_audit_that_finds_a_shelf_low_queues_one_restock() {
     assert!(matches!(reply, Reply::Error { kind: ErrorKind::NotFound, .. }), "{reply:?}");
 }
 
-#[test]
-fn an_audit_of_a_shelf_above_the_threshold_queues_nothing() {
+/// A shelf filled by fetch-1, scanned, and the audit assigned to fetch-1
+/// (at T0 + 3): the fleet and the audit jobs.
+fn audit_assigned_after_a_fill() -> (Fleet, Vec<JobId>) {
     let mut fleet = fleet_with_program();
     let fill = submit(&mut fleet, "store-a", 1, T0);
     bring_online(&mut fleet, "fetch-1", "store-a");
@@ -180,6 +181,12 @@ fn an_audit_of_a_shelf_above_the_threshold_queues_nothing() {
     let Reply::Queued(audits) = fleet.handle_request(Request::Scan(ShelfQuery { limit: 10, ..Default::default() }), T0 + 2).0 else { panic!() };
     fleet.on_state(&sid("store-a"), &rid("fetch-1"), idle("fetch-1", "store-a", 2), T0 + 2);
     fleet.dispatch(T0 + 3);
+    (fleet, audits)
+}
+
+#[test]
+fn an_audit_of_a_shelf_above_the_threshold_queues_nothing() {
+    let (mut fleet, audits) = audit_assigned_after_a_fill();
     // Nothing taken: 100% is above 70%, nothing is queued.
     fleet.on_report(&rid("fetch-1"), report("fetch-1", &audits[0], 1, JobEvent::Audited { empty: vec![] }), T0 + 4);
     assert_eq!(fleet.shelf(&shelf_a()).unwrap().fill_ratio, 1.0);
@@ -190,14 +197,7 @@ fn an_audit_of_a_shelf_above_the_threshold_queues_nothing() {
 /// out of place is kept on the shelf record.
 #[test]
 fn an_audit_keeps_hidden_slots_items_off_their_slot_and_foreign_objects() {
-    let mut fleet = fleet_with_program();
-    let fill = submit(&mut fleet, "store-a", 1, T0);
-    bring_online(&mut fleet, "fetch-1", "store-a");
-    fleet.dispatch(T0);
-    fleet.on_report(&rid("fetch-1"), report("fetch-1", &fill, 1, JobEvent::Completed { placed: 3 }), T0 + 1);
-    let Reply::Queued(audits) = fleet.handle_request(Request::Scan(ShelfQuery { limit: 10, ..Default::default() }), T0 + 2).0 else { panic!() };
-    fleet.on_state(&sid("store-a"), &rid("fetch-1"), idle("fetch-1", "store-a", 2), T0 + 2);
-    fleet.dispatch(T0 + 3);
+    let (mut fleet, audits) = audit_assigned_after_a_fill();
     let slot = |column| SlotIndex { row: 0, column, stack: 0 };
     let findings = AuditFindings { empty: vec![], hidden: vec![slot(0)], off_slot: vec![slot(2)], foreign: 2 };
     fleet.on_report(&rid("fetch-1"), report("fetch-1", &audits[0], 1, JobEvent::Inspected(findings)), T0 + 4);
