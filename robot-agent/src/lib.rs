@@ -46,6 +46,8 @@ pub mod teaching;
 
 #[cfg(feature = "sim")]
 pub mod evaluation;
+#[cfg(feature = "ros")]
+pub mod ros;
 #[cfg(feature = "sim")]
 pub mod sim;
 
