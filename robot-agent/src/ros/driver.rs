@@ -122,7 +122,7 @@ struct Clients {
 
 /// The Fetch over ROS: every device trait.
 pub struct RosFetch {
-    runtime: tokio::runtime::Runtime,
+    runtime: NodeRuntime,
     _node: NodeHandle,
     clients: Arc<Clients>,
     heard: Shared,
@@ -140,9 +140,11 @@ impl RosFetch {
     /// Starts the node on `config.master_uri` and connects to the robot's
     /// controllers and sensors; fails when the master does not answer.
     pub fn connect(config: RosConfig) -> Result<Self, RosError> {
-        let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).thread_name("ros-driver").enable_all().build().map_err(|e| RosError::Node(e.to_string()))?;
+        let runtime = NodeRuntime::start()?;
         let heard: Shared = Arc::default();
-        let (node, clients) = runtime.block_on(async {
+        let (cfg, h) = (config.clone(), Arc::clone(&heard));
+        let (node, clients) = runtime.run(async move {
+            let (config, heard) = (cfg, h);
             let nh = tokio::time::timeout(config.timeouts.master * 3, NodeHandle::new(&config.master_uri, &config.node_name))
                 .await
                 .map_err(|_| RosError::Timeout { what: format!("the ROS master at {}", config.master_uri), after: config.timeouts.master * 3 })?
@@ -158,7 +160,7 @@ impl RosFetch {
             };
             Ok::<_, RosError>((nh, clients))
         })?;
-        runtime.spawn(watch_master(config.master_uri.clone(), config.node_name.clone(), config.timeouts.master, Arc::clone(&heard)));
+        runtime.handle.spawn(watch_master(config.master_uri.clone(), config.node_name.clone(), config.timeouts.master, Arc::clone(&heard)));
         Ok(RosFetch {
             runtime,
             _node: node,
@@ -178,11 +180,7 @@ impl RosFetch {
     /// calls come from the agent's own runtime, whose threads must not
     /// enter another one: the work is handed over, not blocked on.
     fn run<T: Send + 'static>(&self, work: impl Future<Output = T> + Send + 'static) -> T {
-        let (tx, rx) = std::sync::mpsc::channel();
-        self.runtime.spawn(async move {
-            let _ = tx.send(work.await);
-        });
-        rx.recv().expect("the driver's runtime runs until the driver drops")
+        self.runtime.run(work)
     }
 
     /// Fails when the master is gone: the robot's nodes may still talk,
@@ -237,6 +235,45 @@ impl RosFetch {
         let settled = self.settled_s;
         self.wait_for("joint states", |h| (h.joints_stamp_s >= settled).then_some(()))?;
         Ok(seconds)
+    }
+}
+
+/// The node's runtime, on a thread of its own: it is started, used and
+/// dropped from any context (the agent's async tasks included, where a
+/// runtime may be neither blocked on nor dropped).
+struct NodeRuntime {
+    handle: tokio::runtime::Handle,
+    _stop: tokio::sync::oneshot::Sender<()>,
+}
+
+impl NodeRuntime {
+    fn start() -> Result<Self, RosError> {
+        let (handle_tx, handle_rx) = std::sync::mpsc::channel();
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        std::thread::Builder::new()
+            .name("ros-driver".into())
+            .spawn(move || {
+                let runtime = match tokio::runtime::Builder::new_multi_thread().worker_threads(2).thread_name("ros-driver").enable_all().build() {
+                    Ok(runtime) => runtime,
+                    Err(e) => return drop(handle_tx.send(Err(e.to_string()))),
+                };
+                let _ = handle_tx.send(Ok(runtime.handle().clone()));
+                runtime.block_on(async {
+                    let _ = stopped.await;
+                });
+            })
+            .map_err(|e| RosError::Node(e.to_string()))?;
+        let handle = handle_rx.recv().map_err(|e| RosError::Node(e.to_string()))?.map_err(RosError::Node)?;
+        Ok(NodeRuntime { handle, _stop: stop })
+    }
+
+    /// Runs `work` on the node's runtime and waits for it.
+    fn run<T: Send + 'static>(&self, work: impl Future<Output = T> + Send + 'static) -> T {
+        let (tx, rx) = std::sync::mpsc::channel();
+        self.handle.spawn(async move {
+            let _ = tx.send(work.await);
+        });
+        rx.recv().expect("the driver's runtime runs until the driver drops")
     }
 }
 

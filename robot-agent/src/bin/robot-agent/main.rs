@@ -12,6 +12,8 @@ use robot_agent::AgentConfig;
 
 #[cfg(feature = "sim")]
 mod evaluation;
+#[cfg(feature = "ros")]
+mod ros;
 
 #[derive(Parser)]
 #[command(version, about = "shelf-fleet robot agent")]
@@ -38,9 +40,16 @@ enum Cmd {
         /// tcp/ endpoint without credentials is a link without security).
         #[arg(long)]
         connect: Vec<String>,
-        /// Run the simulated robot.
+        /// Run the simulated robot (same as --driver sim).
         #[arg(long)]
         sim: bool,
+        /// The robot's devices: `sim` (the simulator in this process) or
+        /// `ros` (the Fetch's ROS drivers; feature `ros`).
+        #[arg(long)]
+        driver: Option<String>,
+        /// With --driver ros: the robot's ROS master.
+        #[arg(long)]
+        ros_master: Option<String>,
         /// Simulated seconds per pick-and-place.
         #[arg(long, default_value_t = 0.2)]
         seconds_per_item: f64,
@@ -94,6 +103,17 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Serve the simulated Fetch as a ROS node (feature `ros`).
+    #[cfg(feature = "ros")]
+    FetchSim(ros::FetchSimArgs),
+    /// Dry run on the robot: move only the head and read one frame.
+    Check {
+        /// `ros`: the Fetch's ROS drivers.
+        #[arg(long, default_value = "ros")]
+        driver: String,
+        #[arg(long)]
+        ros_master: Option<String>,
+    },
     #[cfg(feature = "sim")]
     #[command(flatten)]
     Evaluation(evaluation::EvalCmd),
@@ -107,16 +127,32 @@ async fn run() -> anyhow::Result<()> {
     // Logs go to stderr: stdout carries the commands' JSON.
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,zenoh=warn".into()))
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,zenoh=warn,roslibrust=warn,roslibrust_ros1=warn".into()))
         .init();
     match Cli::parse().command {
-        Cmd::Run { credentials, robot, store, connect, sim, seconds_per_item, state_period_ms, shared_world } => {
-            anyhow::ensure!(sim, "only the simulated robot is available in this build: pass --sim");
+        Cmd::Run { credentials, robot, store, connect, sim, driver, ros_master, seconds_per_item, state_period_ms, shared_world } => {
+            let driver = match (sim, driver.as_deref()) {
+                (true, None | Some("sim")) | (false, Some("sim")) => "sim",
+                (false, Some("ros")) => "ros",
+                (false, None) => anyhow::bail!("choose the robot's devices: --sim (or --driver sim), or --driver ros"),
+                (_, Some(other)) => anyhow::bail!("--driver {other}: expected sim or ros (and not both --sim and --driver ros)"),
+            };
             anyhow::ensure!(seconds_per_item.is_finite() && (0.0..=600.0).contains(&seconds_per_item), "--seconds-per-item must be between 0 and 600");
             anyhow::ensure!((10..=60_000).contains(&state_period_ms), "--state-period-ms must be between 10 and 60000");
             let mut config = agent_config(credentials, robot, store, connect)?;
             config.state_period = Duration::from_millis(state_period_ms);
+            if driver == "ros" {
+                let master = ros_master.ok_or_else(|| anyhow::anyhow!("--driver ros needs --ros-master URI (or ROS_MASTER_URI)"))?;
+                return run_on_ros(config, &master).await;
+            }
             run_simulated(config, Duration::from_secs_f64(seconds_per_item), shared_world).await
+        }
+        #[cfg(feature = "ros")]
+        Cmd::FetchSim(args) => ros::fetch_sim(args).await,
+        Cmd::Check { driver, ros_master } => {
+            anyhow::ensure!(driver == "ros", "--driver {driver}: the dry run checks a robot's ROS drivers (ros)");
+            let master = ros_master.ok_or_else(|| anyhow::anyhow!("--driver ros needs --ros-master URI (or ROS_MASTER_URI)"))?;
+            check_on_ros(&master).await
         }
         Cmd::Perceive { file, product, base_frame, viewpoint, repeats, json } => perceive_file(&file, product, base_frame, viewpoint, repeats, json),
         Cmd::InferShelf { file, product, viewpoint, clearance, partial, json } => {
@@ -139,17 +175,40 @@ async fn run_simulated(config: AgentConfig, per_item: Duration, shared_world: Op
         Some(path) => robot_agent::run(config.clone(), robot_agent::sim::SharedWorldRobot::new(path, config.robot.to_string(), per_item), stop).await?,
         None => robot_agent::run(config, robot_agent::sim::SimulatedRobot::new(per_item, robot_agent::sim::SimWorld::new(), 1), stop).await?,
     };
-    println!(
-        "{}",
-        serde_json::json!({
-            "jobs_completed": summary.jobs_completed,
-            "jobs_failed": summary.jobs_failed,
-            "jobs_cancelled": summary.jobs_cancelled,
-            "items_placed": summary.items_placed,
-            "rejected_commands": summary.rejected_commands,
-        })
-    );
+    println!("{}", summary_json(&summary));
     Ok(())
+}
+
+/// What a finished agent prints.
+#[cfg(any(feature = "sim", feature = "ros"))]
+fn summary_json(summary: &robot_agent::AgentSummary) -> serde_json::Value {
+    serde_json::json!({
+        "jobs_completed": summary.jobs_completed,
+        "jobs_failed": summary.jobs_failed,
+        "jobs_cancelled": summary.jobs_cancelled,
+        "items_placed": summary.items_placed,
+        "rejected_commands": summary.rejected_commands,
+    })
+}
+
+#[cfg(feature = "ros")]
+async fn run_on_ros(config: AgentConfig, master: &str) -> anyhow::Result<()> {
+    ros::run_on_ros(config, master).await
+}
+
+#[cfg(not(feature = "ros"))]
+async fn run_on_ros(_config: AgentConfig, _master: &str) -> anyhow::Result<()> {
+    anyhow::bail!("this build has no ROS drivers: build with `--features ros`")
+}
+
+#[cfg(feature = "ros")]
+async fn check_on_ros(master: &str) -> anyhow::Result<()> {
+    ros::check(master).await
+}
+
+#[cfg(not(feature = "ros"))]
+async fn check_on_ros(_master: &str) -> anyhow::Result<()> {
+    anyhow::bail!("this build has no ROS drivers: build with `--features ros`")
 }
 
 #[cfg(not(feature = "sim"))]
