@@ -14,8 +14,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use roslibrust::ros1::{NodeHandle, Publisher};
 use roslibrust::codegen::integral_types::Time;
+use roslibrust::ros1::{NodeHandle, Publisher};
 use roslibrust::RosMessageType;
 use tokio::sync::{broadcast, watch};
 
@@ -281,7 +281,8 @@ where
                 known.retain(|(_, ended)| ended.is_none_or(|t| t.elapsed() < Duration::from_secs(5)));
                 known.iter().map(|(s, _)| s.clone()).collect()
             };
-            if status_pub.publish(&GoalStatusArray { header: Header { seq: 0, stamp: now_stamp(), frame_id: String::new() }, status_list: list }).await.is_err() {
+            if status_pub.publish(&GoalStatusArray { header: Header { seq: 0, stamp: now_stamp(), frame_id: String::new() }, status_list: list }).await.is_err()
+            {
                 return;
             }
         }

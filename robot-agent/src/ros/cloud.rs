@@ -92,7 +92,11 @@ pub fn from_ros(cloud: &PointCloud2) -> Result<OrganizedCloud, CloudError> {
     for v in 0..height {
         for u in 0..width {
             let at = v * row + u * step;
-            points.push([read(&cloud.data, at, &x, cloud.is_bigendian), read(&cloud.data, at, &y, cloud.is_bigendian), read(&cloud.data, at, &z, cloud.is_bigendian)]);
+            points.push([
+                read(&cloud.data, at, &x, cloud.is_bigendian),
+                read(&cloud.data, at, &y, cloud.is_bigendian),
+                read(&cloud.data, at, &z, cloud.is_bigendian),
+            ]);
         }
     }
     Ok(OrganizedCloud { width, height, points })
@@ -130,11 +134,17 @@ mod tests {
     use super::*;
 
     fn small() -> OrganizedCloud {
-        OrganizedCloud { width: 3, height: 2, points: vec![[0.1, 0.2, 1.0], [f32::NAN; 3], [0.3, -0.2, 1.5], [0.0, 0.0, 0.8], [1.0, 2.0, 3.0], [-1.0, 0.5, 2.0]] }
+        OrganizedCloud {
+            width: 3,
+            height: 2,
+            points: vec![[0.1, 0.2, 1.0], [f32::NAN; 3], [0.3, -0.2, 1.5], [0.0, 0.0, 0.8], [1.0, 2.0, 3.0], [-1.0, 0.5, 2.0]],
+        }
     }
 
     fn same(a: &OrganizedCloud, b: &OrganizedCloud) -> bool {
-        a.width == b.width && a.height == b.height && a.points.iter().zip(&b.points).all(|(p, q)| p.iter().zip(q).all(|(x, y)| x == y || (x.is_nan() && y.is_nan())))
+        a.width == b.width
+            && a.height == b.height
+            && a.points.iter().zip(&b.points).all(|(p, q)| p.iter().zip(q).all(|(x, y)| x == y || (x.is_nan() && y.is_nan())))
     }
 
     #[test]

@@ -30,15 +30,15 @@ use protocol::GripperState;
 use roslibrust::ros1::NodeHandle;
 
 use super::action::{status, ActionClient, FollowJointTrajectory, GripperCommand, MoveBase, Outcome, PointHead};
+use super::msgs::control_msgs::GripperCommand as GripperCommandMsg;
 use super::msgs::control_msgs::{FollowJointTrajectoryGoal, FollowJointTrajectoryResult, GripperCommandGoal};
 use super::msgs::geometry_msgs::{Point, PointStamped, PoseStamped, Vector3 as RosVector3};
-use super::msgs::moveit_msgs::PlanningSceneWorld;
 use super::msgs::move_base_msgs::MoveBaseGoal;
+use super::msgs::moveit_msgs::PlanningSceneWorld;
 use super::msgs::sensor_msgs::{JointState, PointCloud2};
 use super::msgs::std_msgs::Header;
 use super::msgs::tf2_msgs::TFMessage;
 use super::msgs::trajectory_msgs::{JointTrajectory as RosTrajectory, JointTrajectoryPoint};
-use super::msgs::control_msgs::GripperCommand as GripperCommandMsg;
 use super::names;
 use super::tf::{pose_of, TfBuffer};
 use super::time::{duration, now_stamp, ros_time_to_secs};
@@ -322,7 +322,10 @@ async fn listen(nh: &NodeHandle, heard: &Shared) -> Result<(), RosError> {
     let tf = nh.subscribe::<TFMessage>(names::TF_TOPIC, 100).await.map_err(|e| sub_err(names::TF_TOPIC, e.to_string()))?;
     let tf_static = nh.subscribe::<TFMessage>(names::TF_STATIC_TOPIC, 100).await.map_err(|e| sub_err(names::TF_STATIC_TOPIC, e.to_string()))?;
     let mut cloud = nh.subscribe::<PointCloud2>(names::CLOUD_TOPIC, 2).await.map_err(|e| sub_err(names::CLOUD_TOPIC, e.to_string()))?;
-    let mut world = nh.subscribe::<PlanningSceneWorld>(names::PLANNING_SCENE_WORLD_TOPIC, 10).await.map_err(|e| sub_err(names::PLANNING_SCENE_WORLD_TOPIC, e.to_string()))?;
+    let mut world = nh
+        .subscribe::<PlanningSceneWorld>(names::PLANNING_SCENE_WORLD_TOPIC, 10)
+        .await
+        .map_err(|e| sub_err(names::PLANNING_SCENE_WORLD_TOPIC, e.to_string()))?;
     let h = Arc::clone(heard);
     tokio::spawn(async move {
         while let Some(message) = joints.next().await {
@@ -405,10 +408,7 @@ impl ArmDriver for RosFetch {
     }
 
     fn follow(&mut self, trajectory: &JointTrajectory) -> Result<f64, DeviceError> {
-        let goal = trajectory_goal(
-            &names::ARM_JOINTS,
-            trajectory.points.iter().map(|p| (p.time_from_start_s, p.positions.to_vec(), p.velocities.to_vec())),
-        );
+        let goal = trajectory_goal(&names::ARM_JOINTS, trajectory.points.iter().map(|p| (p.time_from_start_s, p.positions.to_vec(), p.velocities.to_vec())));
         self.follow_on(false, goal, trajectory.duration_s())
     }
 }
@@ -488,7 +488,9 @@ impl DepthCamera for RosFetch {
         let stamp = ros_time_to_secs(&message.header.stamp);
         let frame_id = message.header.frame_id.trim_start_matches('/').to_owned();
         let camera_in_base = self
-            .wait_for("TF of the head camera", |h| h.tf.lookup(names::BASE_FRAME, &frame_id, Some(stamp)).filter(|(_, known)| *known >= stamp - 1e-6).map(|(pose, _)| pose))
+            .wait_for("TF of the head camera", |h| {
+                h.tf.lookup(names::BASE_FRAME, &frame_id, Some(stamp)).filter(|(_, known)| *known >= stamp - 1e-6).map(|(pose, _)| pose)
+            })
             .map_err(|_| DeviceError::Unavailable { device: "head camera", why: format!("no transform from {frame_id} to base_link at the cloud's stamp") })?;
         let cloud = super::cloud::from_ros(&message).map_err(|e| DeviceError::Unavailable { device: "head camera", why: e.to_string() })?;
         Ok(Frame { cloud, camera_in_base })
@@ -531,9 +533,8 @@ impl BaseDriver for RosFetch {
         }
         // Where the board is now, from localization's TF.
         let settled = self.settled_s;
-        self.board_in_base = self.wait_for("TF of the shelf", |h| {
-            h.tf.lookup(names::BASE_FRAME, &frame, None).filter(|(_, stamp)| *stamp >= settled).map(|(pose, _)| pose)
-        })?;
+        self.board_in_base =
+            self.wait_for("TF of the shelf", |h| h.tf.lookup(names::BASE_FRAME, &frame, None).filter(|(_, stamp)| *stamp >= settled).map(|(pose, _)| pose))?;
         self.site = Some(site.clone());
         self.stance = stance;
         Ok(started.elapsed().as_secs_f64())
@@ -591,7 +592,10 @@ mod tests {
             result: FollowJointTrajectoryResult { error_code, error_string: text.into() },
             stamp_s: 0.0,
         };
-        let hit = trajectory_outcome("arm controller", &outcome(status::ABORTED, FollowJointTrajectoryResult::PATH_TOLERANCE_VIOLATED, "the arm hit something at t = 1.25 s: board"));
+        let hit = trajectory_outcome(
+            "arm controller",
+            &outcome(status::ABORTED, FollowJointTrajectoryResult::PATH_TOLERANCE_VIOLATED, "the arm hit something at t = 1.25 s: board"),
+        );
         assert!(matches!(hit, Err(DeviceError::Collision { time_s, .. }) if time_s == 1.25));
         let refused = trajectory_outcome("arm controller", &outcome(status::REJECTED, FollowJointTrajectoryResult::INVALID_JOINTS, "joint names differ"));
         assert!(matches!(refused, Err(DeviceError::Rejected(why)) if why.contains("rejected") && why.contains("joint names differ")));

@@ -24,11 +24,11 @@ use super::action::{serve as serve_action, status, Finished, FollowJointTrajecto
 use super::msgs::control_msgs::{FollowJointTrajectoryGoal, FollowJointTrajectoryResult, GripperCommandResult};
 use super::msgs::geometry_msgs::TransformStamped;
 use super::msgs::move_base_msgs::MoveBaseResult;
+use super::msgs::moveit_msgs::PlanningSceneWorld;
 use super::msgs::sensor_msgs::{JointState, PointCloud2};
 use super::msgs::std_msgs::Header;
 use super::msgs::tf2_msgs::TFMessage;
 use super::msgs::trajectory_msgs::JointTrajectory as RosTrajectory;
-use super::msgs::moveit_msgs::PlanningSceneWorld;
 use super::names;
 use super::tf::{isometry_of_pose, transform_of};
 use super::time::{duration_secs, now_stamp};
@@ -62,7 +62,13 @@ pub struct FetchSimConfig {
 
 impl FetchSimConfig {
     pub fn new(master_uri: &str) -> Self {
-        FetchSimConfig { master_uri: master_uri.into(), node_name: "fetch_sim".into(), camera_hz: 5.0, default_geometry: ShelfGeometry::default(), faults: Faults::default() }
+        FetchSimConfig {
+            master_uri: master_uri.into(),
+            node_name: "fetch_sim".into(),
+            camera_hz: 5.0,
+            default_geometry: ShelfGeometry::default(),
+            faults: Faults::default(),
+        }
     }
 }
 
@@ -205,8 +211,14 @@ impl<D: FetchDevices> Robot<D> {
 }
 
 /// Serves `devices` as the Fetch on `config.master_uri` until `shutdown`.
-pub async fn serve<D: FetchDevices>(config: FetchSimConfig, devices: D, sites: SiteMap, shutdown: impl std::future::Future<Output = ()>) -> Result<(), RosError> {
-    let nh = NodeHandle::new(&config.master_uri, &config.node_name).await.map_err(|e| RosError::Node(format!("the ROS master at {}: {e}", config.master_uri)))?;
+pub async fn serve<D: FetchDevices>(
+    config: FetchSimConfig,
+    devices: D,
+    sites: SiteMap,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> Result<(), RosError> {
+    let nh =
+        NodeHandle::new(&config.master_uri, &config.node_name).await.map_err(|e| RosError::Node(format!("the ROS master at {}: {e}", config.master_uri)))?;
     let advertise_err = |topic: &str, e: String| RosError::Node(format!("{topic}: {e}"));
     let out = Outputs {
         joints: nh.advertise(names::JOINT_STATES_TOPIC, 50, false).await.map_err(|e| advertise_err(names::JOINT_STATES_TOPIC, e.to_string()))?,
@@ -215,7 +227,8 @@ pub async fn serve<D: FetchDevices>(config: FetchSimConfig, devices: D, sites: S
         world: nh.advertise(names::PLANNING_SCENE_WORLD_TOPIC, 10, true).await.map_err(|e| advertise_err(names::PLANNING_SCENE_WORLD_TOPIC, e.to_string()))?,
     };
     // The TF tree has no static part here; the topic exists for tools.
-    let _tf_static: Publisher<TFMessage> = nh.advertise(names::TF_STATIC_TOPIC, 10, true).await.map_err(|e| advertise_err(names::TF_STATIC_TOPIC, e.to_string()))?;
+    let _tf_static: Publisher<TFMessage> =
+        nh.advertise(names::TF_STATIC_TOPIC, 10, true).await.map_err(|e| advertise_err(names::TF_STATIC_TOPIC, e.to_string()))?;
     let (requests, mut inbox) = mpsc::channel::<Request>(16);
     let mut tasks = vec![
         tokio::spawn(serve_action::<FollowJointTrajectory, _, _>(nh.clone(), names::ARM_ACTION.into(), arm_handler(requests.clone()))),
@@ -232,11 +245,18 @@ pub async fn serve<D: FetchDevices>(config: FetchSimConfig, devices: D, sites: S
                         Ok((Ok(holding), t)) => Finished {
                             state: if holding { status::ABORTED } else { status::SUCCEEDED },
                             text: if holding { "stalled on an object".into() } else { String::new() },
-                            result: GripperCommandResult { position: if state == GripperState::Open { 0.1 } else { 0.0 }, effort: if holding { goal.command.max_effort } else { 0.0 }, stalled: holding, reached_goal: !holding },
+                            result: GripperCommandResult {
+                                position: if state == GripperState::Open { 0.1 } else { 0.0 },
+                                effort: if holding { goal.command.max_effort } else { 0.0 },
+                                stalled: holding,
+                                reached_goal: !holding,
+                            },
                             stamp: Some(t),
                         },
                         Ok((Err(e), t)) => Finished { state: status::ABORTED, text: e.to_string(), result: GripperCommandResult::default(), stamp: Some(t) },
-                        Err(_) => Finished { state: status::ABORTED, text: "the robot is shutting down".into(), result: GripperCommandResult::default(), stamp: None },
+                        Err(_) => {
+                            Finished { state: status::ABORTED, text: "the robot is shutting down".into(), result: GripperCommandResult::default(), stamp: None }
+                        }
                     }
                 }
             }
@@ -248,7 +268,12 @@ pub async fn serve<D: FetchDevices>(config: FetchSimConfig, devices: D, sites: S
                 async move {
                     let frame = goal.target.header.frame_id.trim_start_matches('/');
                     if frame != names::BASE_FRAME && !frame.is_empty() {
-                        return Finished { state: status::REJECTED, text: format!("targets in {frame} are not served; use base_link"), result: Default::default(), stamp: None };
+                        return Finished {
+                            state: status::REJECTED,
+                            text: format!("targets in {frame} are not served; use base_link"),
+                            result: Default::default(),
+                            stamp: None,
+                        };
                     }
                     let p = &goal.target.point;
                     let (tx, rx) = oneshot::channel();
@@ -265,7 +290,12 @@ pub async fn serve<D: FetchDevices>(config: FetchSimConfig, devices: D, sites: S
                 async move {
                     let frame = goal.target_pose.header.frame_id.trim_start_matches('/').to_owned();
                     let Some(site) = site_of_frame(&frame, &sites, geometry) else {
-                        return Finished { state: status::REJECTED, text: format!("{frame} is not a board of the store map"), result: MoveBaseResult::default(), stamp: None };
+                        return Finished {
+                            state: status::REJECTED,
+                            text: format!("{frame} is not a board of the store map"),
+                            result: MoveBaseResult::default(),
+                            stamp: None,
+                        };
                     };
                     let stance = super::driver::stance_of(&isometry_of_pose(&goal.target_pose.pose), site.shelf.geometry.width_m);
                     let (tx, rx) = oneshot::channel();
@@ -295,7 +325,8 @@ pub async fn serve<D: FetchDevices>(config: FetchSimConfig, devices: D, sites: S
         Ok(())
     }));
     drop(requests);
-    let mut robot = Robot { devices, head: HeadPose { torso_lift_m: 0.0, pan_rad: 0.0, tilt_rad: 0.0 }, arm_goals: 0, frames: 0, faults: config.faults.clone() };
+    let mut robot =
+        Robot { devices, head: HeadPose { torso_lift_m: 0.0, pan_rad: 0.0, tilt_rad: 0.0 }, arm_goals: 0, frames: 0, faults: config.faults.clone() };
     let mut camera = tokio::time::interval(Duration::from_secs_f64(1.0 / config.camera_hz.clamp(0.1, 30.0)));
     camera.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut state = tokio::time::interval(Duration::from_millis(100));
@@ -370,7 +401,12 @@ fn refuse(text: String) -> Finished<FollowJointTrajectoryResult> {
 
 fn arm_handler(
     requests: mpsc::Sender<Request>,
-) -> impl FnMut(FollowJointTrajectoryGoal, super::action::GoalHandle) -> std::pin::Pin<Box<dyn std::future::Future<Output = Finished<FollowJointTrajectoryResult>> + Send>> + Send + 'static {
+) -> impl FnMut(
+    FollowJointTrajectoryGoal,
+    super::action::GoalHandle,
+) -> std::pin::Pin<Box<dyn std::future::Future<Output = Finished<FollowJointTrajectoryResult>> + Send>>
+       + Send
+       + 'static {
     move |goal, _| {
         let requests = requests.clone();
         Box::pin(async move {
@@ -390,7 +426,12 @@ fn arm_handler(
 
 fn torso_handler(
     requests: mpsc::Sender<Request>,
-) -> impl FnMut(FollowJointTrajectoryGoal, super::action::GoalHandle) -> std::pin::Pin<Box<dyn std::future::Future<Output = Finished<FollowJointTrajectoryResult>> + Send>> + Send + 'static {
+) -> impl FnMut(
+    FollowJointTrajectoryGoal,
+    super::action::GoalHandle,
+) -> std::pin::Pin<Box<dyn std::future::Future<Output = Finished<FollowJointTrajectoryResult>> + Send>>
+       + Send
+       + 'static {
     move |goal, _| {
         let requests = requests.clone();
         Box::pin(async move {

@@ -20,5 +20,10 @@ pub async fn get_pid(master_uri: &str, caller: &str) -> Result<u32, String> {
         return Err(format!("unexpected answer: {}", text.lines().next().unwrap_or("")));
     }
     // ... <value><int>1234</int></value> (the third value of [code, status, pid]).
-    text.split("<int>").nth(2).or_else(|| text.split("<i4>").nth(2)).and_then(|s| s.split('<').next()).and_then(|s| s.trim().parse().ok()).ok_or_else(|| "no pid in the answer".to_owned())
+    text.split("<int>")
+        .nth(2)
+        .or_else(|| text.split("<i4>").nth(2))
+        .and_then(|s| s.split('<').next())
+        .and_then(|s| s.trim().parse().ok())
+        .ok_or_else(|| "no pid in the answer".to_owned())
 }

@@ -107,7 +107,11 @@ mod tests {
     use roslibrust::codegen::integral_types::Time;
 
     fn edge(parent: &str, child: &str, secs: i32, iso: Isometry3<f64>) -> TransformStamped {
-        TransformStamped { header: Header { seq: 0, stamp: Time { secs, nsecs: 0 }, frame_id: parent.into() }, child_frame_id: child.into(), transform: transform_of(&iso) }
+        TransformStamped {
+            header: Header { seq: 0, stamp: Time { secs, nsecs: 0 }, frame_id: parent.into() },
+            child_frame_id: child.into(),
+            transform: transform_of(&iso),
+        }
     }
 
     #[test]

@@ -127,7 +127,9 @@ async fn run() -> anyhow::Result<()> {
     // Logs go to stderr: stdout carries the commands' JSON.
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,zenoh=warn,roslibrust=warn,roslibrust_ros1=warn".into()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,zenoh=warn,roslibrust=warn,roslibrust_ros1=warn".into()),
+        )
         .init();
     match Cli::parse().command {
         Cmd::Run { credentials, robot, store, connect, sim, driver, ros_master, seconds_per_item, state_period_ms, shared_world } => {
