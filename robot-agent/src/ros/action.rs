@@ -253,6 +253,9 @@ pub struct Finished<R> {
     pub stamp: Option<Time>,
 }
 
+/// A goal the server has: its status, and when it ended.
+type KnownGoal = (GoalStatus, Option<Instant>);
+
 /// Serves action `ns`: runs `handler` on each goal, one at a time, and
 /// publishes status (5 Hz), feedback and results. Returns when the node
 /// shuts down.
@@ -270,7 +273,7 @@ where
     let mut cancels = nh.subscribe::<GoalID>(&format!("{ns}/cancel"), 10).await.map_err(|e| node_err("cancel", e.to_string()))?;
     // The goals known: (status, when it ended) — kept for a few seconds
     // after the end, as actionlib does, so late status readers see them.
-    let known: Arc<Mutex<Vec<(GoalStatus, Option<Instant>)>>> = Arc::new(Mutex::new(Vec::new()));
+    let known: Arc<Mutex<Vec<KnownGoal>>> = Arc::new(Mutex::new(Vec::new()));
     let status_known = Arc::clone(&known);
     let status_task = tokio::spawn(async move {
         let mut tick = tokio::time::interval(Duration::from_millis(200));

@@ -86,7 +86,7 @@ fn site_of_frame(frame: &str, sites: &SiteMap, geometry: ShelfGeometry) -> Optio
     let board = parts.next()?.parse().ok()?;
     let bay = parts.next()?.parse().ok()?;
     let aisle = parts.next()?.parse().ok()?;
-    let store = StoreId::new(&parts.next()?.replace('_', "-")).ok()?;
+    let store = StoreId::new(parts.next()?.replace('_', "-")).ok()?;
     Some(Site { store, shelf: ShelfLocation { aisle, bay, board, geometry } })
 }
 

@@ -136,7 +136,6 @@ mod tests {
     use super::*;
     use crate::solids::product_shape;
     use nalgebra::Translation3;
-    use parry3d::query::PointQuery;
     use protocol::{Product, Shape};
 
     /// Every product's shape comes back as the same solid: points inside
