@@ -82,7 +82,9 @@ impl TfBuffer {
                 Some(t) => history.iter().rev().find(|e| e.stamp_s <= t + 1e-6)?,
             };
             pose = edge.child_in_parent * pose;
-            known_until = known_until.min(history.back().map_or(f64::NEG_INFINITY, |e| e.stamp_s));
+            // A static edge (stamped −∞) is known at every stamp.
+            let newest = history.back().map_or(f64::NEG_INFINITY, |e| if e.stamp_s == f64::NEG_INFINITY { f64::INFINITY } else { e.stamp_s });
+            known_until = known_until.min(newest);
             name.clone_from(&edge.parent);
         }
         None
