@@ -79,6 +79,11 @@ impl<D: FetchDevices> FetchExecutor<D> {
         &self.devices
     }
 
+    /// The devices back (a harness reads what happened to them).
+    pub fn into_devices(self) -> D {
+        self.devices
+    }
+
     pub fn devices_mut(&mut self) -> &mut D {
         &mut self.devices
     }

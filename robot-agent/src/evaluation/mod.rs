@@ -16,3 +16,5 @@ pub mod perception_bench;
 pub mod plot;
 pub mod tasks;
 pub mod tasks_bench;
+#[cfg(feature = "ros")]
+pub mod tasks_ros;

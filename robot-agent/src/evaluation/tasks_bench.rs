@@ -19,7 +19,7 @@ use protocol::{Action, Arrangement, Landmark, Primitive, Product, Rows, ShelfGeo
 use serde::Serialize;
 
 use super::tasks::{table_ii, task_shelf, BenchmarkTask};
-use crate::devices::{BaseDriver, Site};
+use crate::devices::{BaseDriver, FetchDevices, Site};
 use crate::fetch_executor::{FetchConfig, FetchExecutor};
 use crate::motion::actions::standard_actions;
 use crate::motion::demonstration::{assign, landmark_sites, record, DemonstrationError, Shown};
@@ -39,6 +39,8 @@ pub struct TaskReport {
     pub max_position_error_m: f64,
     pub collisions: usize,
     pub mean_seconds_simulated: f64,
+    /// Wall-clock seconds per item placed, over the successful runs.
+    pub wall_s_per_item: f64,
     /// How often each demonstrated action was chosen, over the successful
     /// runs (an action the arm could not be guided through is absent).
     pub actions_used: BTreeMap<String, usize>,
@@ -50,6 +52,7 @@ pub struct TaskReport {
 #[derive(Debug, Clone, Serialize)]
 pub struct TasksBenchReport {
     pub sensor: SensorModel,
+    pub driver: BenchDriver,
     pub tasks: Vec<TaskReport>,
 }
 
@@ -75,20 +78,45 @@ pub fn bench_executor(scene: Scene, product: &Product, frame_seed: u64, config: 
 /// The same, seen by `sensor` (and, for the realistic one, in a cluttered
 /// store; `slots` keep the foreign item clear of the goal).
 pub fn bench_executor_with(
-    mut scene: Scene,
+    scene: Scene,
     product: &Product,
     frame_seed: u64,
     config: FetchConfig,
     sensor: SensorModel,
     slots: &[Slot],
 ) -> FetchExecutor<SimulatedFetch> {
+    FetchExecutor::new(bench_body(scene, product, frame_seed, sensor, slots), config)
+}
+
+/// The simulated Fetch of [`bench_executor_with`].
+pub fn bench_body(mut scene: Scene, product: &Product, frame_seed: u64, sensor: SensorModel, slots: &[Slot]) -> SimulatedFetch {
     if sensor.cluttered() {
         add_clutter(&mut scene, product, slots);
     }
     let mut body = SimulatedFetch::at(scene, bench_site(), product.clone());
     body.noise = sensor.noise();
     body.next_frame_seed = frame_seed;
-    FetchExecutor::new(body, config)
+    body
+}
+
+/// How the bench's executor reaches the simulated Fetch.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub enum BenchDriver {
+    /// The simulator's devices in this process.
+    InProcess,
+    /// Through the ROS drivers, the Fetch served on this ROS master.
+    Ros(String),
+}
+
+/// Fills the goal item by item; how often each action was chosen.
+fn fill_all<D: FetchDevices>(robot: &mut FetchExecutor<D>, program: &ShelfProgram, slots: &[Slot]) -> Result<BTreeMap<String, usize>, String> {
+    let site = bench_site();
+    let mut actions_used = BTreeMap::new();
+    for _ in 0..(slots.len() + 3) {
+        let Some((_, action)) = robot.fill_next(&site, program, slots).map_err(|e| e.to_string())? else { break };
+        *actions_used.entry(action).or_insert(0) += 1;
+    }
+    Ok(actions_used)
 }
 
 /// The actions a user demonstrates for `task` toward `goal` (its `slots`):
@@ -230,6 +258,9 @@ pub struct TaskRun {
     /// The largest distance of a perceived item from its slot.
     pub max_error_m: f64,
     pub seconds_simulated: f64,
+    /// Wall-clock seconds of the execution (teaching and demonstration
+    /// aside).
+    pub wall_s: f64,
     /// How often each demonstrated action was chosen.
     pub actions_used: BTreeMap<String, usize>,
 }
@@ -254,6 +285,11 @@ fn bench_program(task: &BenchmarkTask, goal: Arrangement, actions: Vec<Action>) 
 
 /// One run: teach, demonstrate the actions, execute to completion, check.
 pub fn run_task(task: &BenchmarkTask, seed: u64, sensor: SensorModel) -> Result<TaskRun, String> {
+    run_task_on(task, seed, sensor, &BenchDriver::InProcess)
+}
+
+/// [`run_task`], the execution through `driver`.
+pub fn run_task_on(task: &BenchmarkTask, seed: u64, sensor: SensorModel, driver: &BenchDriver) -> Result<TaskRun, String> {
     let (goal, shelf) = teach(task)?;
     let slots = goal.slots(&task.product, &shelf).map_err(|e| e.to_string())?;
     let truth = task.goal.slots(&task.product, &shelf).map_err(|e| e.to_string())?;
@@ -263,21 +299,34 @@ pub fn run_task(task: &BenchmarkTask, seed: u64, sensor: SensorModel) -> Result<
     let program = bench_program(task, goal, demonstrated_actions(task, &goal, &slots, seed)?);
     let frames_from = seed.wrapping_mul(31);
     let config = FetchConfig { ik_seed: seed, choice_seed: seed ^ 0xac7, ..FetchConfig::default() };
-    let mut robot = bench_executor_with(execution_scene(&task_shelf()), &task.product, frames_from, config, sensor, &truth);
+    let body = bench_body(execution_scene(&task_shelf()), &task.product, frames_from, sensor, &truth);
     let site = bench_site();
-    let mut actions_used = BTreeMap::new();
-    for _ in 0..(slots.len() + 3) {
-        let Some((_, action)) = robot.fill_next(&site, &program, &slots).map_err(|e| e.to_string())? else { break };
-        *actions_used.entry(action).or_insert(0) += 1;
-    }
-    robot.devices_mut().next_frame_seed = frames_from.wrapping_add(999);
-    let seen = robot.look_from_front(&site, &task.product, &slots).map_err(|e| e.to_string())?;
-    let body = robot.devices();
+    let started = std::time::Instant::now();
+    let (actions_used, seen, body) = match driver {
+        BenchDriver::InProcess => {
+            let mut robot = FetchExecutor::new(body, config);
+            let used = fill_all(&mut robot, &program, &slots)?;
+            robot.devices_mut().next_frame_seed = frames_from.wrapping_add(999);
+            let seen = robot.look_from_front(&site, &task.product, &slots).map_err(|e| e.to_string())?;
+            (used, seen, robot.into_devices())
+        }
+        #[cfg(not(feature = "ros"))]
+        BenchDriver::Ros(_) => return Err("this build has no ROS drivers (feature `ros`)".into()),
+        #[cfg(feature = "ros")]
+        BenchDriver::Ros(master) => super::tasks_ros::over_ros(master, body, config, |robot| {
+            let used = fill_all(robot, &program, &slots)?;
+            let seen = robot.look_from_front(&site, &task.product, &slots).map_err(|e| e.to_string())?;
+            Ok((used, seen))
+        })
+        .map(|((used, seen), body)| (used, seen, body))?,
+    };
+    let wall_s = started.elapsed().as_secs_f64();
+    let body = &body;
     if !body.collisions.is_empty() {
         return Err(format!("collisions: {}", body.collisions.join("; ")));
     }
     let worst = check_final(&seen, &slots, &task.product, &body.scene())?;
-    Ok(TaskRun { objects: slots.len(), max_error_m: worst, seconds_simulated: body.simulated_s, actions_used })
+    Ok(TaskRun { objects: slots.len(), max_error_m: worst, seconds_simulated: body.simulated_s, wall_s, actions_used })
 }
 
 /// The largest perceived distance of an item from its slot, or why the
@@ -314,7 +363,7 @@ fn check_final(seen: &[Seen], slots: &[Slot], product: &Product, scene: &Scene) 
     Ok(worst)
 }
 
-pub fn run(runs: usize, seed: u64, only: Option<u8>, sensor: SensorModel) -> TasksBenchReport {
+pub fn run(runs: usize, seed: u64, only: Option<u8>, sensor: SensorModel, driver: &BenchDriver) -> TasksBenchReport {
     let mut tasks = Vec::new();
     for task in table_ii().into_iter().filter(|t| only.is_none_or(|id| id == t.id)) {
         let mut report = TaskReport {
@@ -325,14 +374,17 @@ pub fn run(runs: usize, seed: u64, only: Option<u8>, sensor: SensorModel) -> Tas
             max_position_error_m: 0.0,
             collisions: 0,
             mean_seconds_simulated: 0.0,
+            wall_s_per_item: 0.0,
             actions_used: BTreeMap::new(),
             first_failure: None,
         };
-        let mut seconds = 0.0;
+        let (mut seconds, mut wall, mut items) = (0.0, 0.0, 0);
         for r in 0..runs {
-            match run_task(&task, seed.wrapping_add(r as u64 * 7919 + u64::from(task.id)), sensor) {
+            match run_task_on(&task, seed.wrapping_add(r as u64 * 7919 + u64::from(task.id)), sensor, driver) {
                 Ok(done) => {
                     report.successes += 1;
+                    wall += done.wall_s;
+                    items += done.objects;
                     report.objects = done.objects;
                     report.max_position_error_m = report.max_position_error_m.max(done.max_error_m);
                     seconds += done.seconds_simulated;
@@ -350,7 +402,8 @@ pub fn run(runs: usize, seed: u64, only: Option<u8>, sensor: SensorModel) -> Tas
             }
         }
         report.mean_seconds_simulated = if report.successes > 0 { seconds / report.successes as f64 } else { 0.0 };
+        report.wall_s_per_item = if items > 0 { wall / items as f64 } else { 0.0 };
         tasks.push(report);
     }
-    TasksBenchReport { sensor, tasks }
+    TasksBenchReport { sensor, driver: driver.clone(), tasks }
 }

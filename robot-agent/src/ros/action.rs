@@ -141,8 +141,9 @@ pub struct ActionClient<A: Action> {
     goal: Publisher<A::ActionGoal>,
     cancel: Publisher<GoalID>,
     results: broadcast::Sender<A::ActionResult>,
-    /// The goal ids in the server's last status message.
-    listed: watch::Receiver<Vec<String>>,
+    /// The goal ids in the server's last status message (`None` before
+    /// the first: the server is not connected yet).
+    listed: watch::Receiver<Option<Vec<String>>>,
     next_id: AtomicU64,
     _tasks: Vec<tokio::task::JoinHandle<()>>,
 }
@@ -155,7 +156,7 @@ impl<A: Action> ActionClient<A> {
         let mut result_sub = nh.subscribe::<A::ActionResult>(&format!("{ns}/result"), 10).await.map_err(|e| RosError::Node(format!("{ns}/result: {e}")))?;
         let mut status_sub = nh.subscribe::<GoalStatusArray>(&format!("{ns}/status"), 10).await.map_err(|e| RosError::Node(format!("{ns}/status: {e}")))?;
         let (results, _) = broadcast::channel(16);
-        let (listed_tx, listed) = watch::channel(Vec::new());
+        let (listed_tx, listed) = watch::channel(None);
         let sender = results.clone();
         let result_task = tokio::spawn(async move {
             while let Some(message) = result_sub.next().await {
@@ -170,7 +171,7 @@ impl<A: Action> ActionClient<A> {
         let status_task = tokio::spawn(async move {
             while let Some(message) = status_sub.next().await {
                 if let Ok(message) = message {
-                    let _ = listed_tx.send(message.status_list.into_iter().map(|s| s.goal_id.id).collect());
+                    let _ = listed_tx.send(Some(message.status_list.into_iter().map(|s| s.goal_id.id).collect()));
                 }
             }
         });
@@ -190,6 +191,12 @@ impl<A: Action> ActionClient<A> {
         &self.ns
     }
 
+    /// Waits up to `timeout` for the server's first status message.
+    pub async fn wait_for_server(&self, timeout: Duration) -> bool {
+        let mut listed = self.listed.clone();
+        tokio::time::timeout(timeout, listed.wait_for(|l| l.is_some())).await.is_ok_and(|r| r.is_ok())
+    }
+
     /// Sends `goal` and waits for its result. Past `timeout` the goal is
     /// cancelled and the call fails; so it does when the server never
     /// lists the goal (no server, or one that does not answer).
@@ -202,6 +209,12 @@ impl<A: Action> ActionClient<A> {
         let mut listed = self.listed.clone();
         let started = Instant::now();
         let deadline = tokio::time::Instant::now() + timeout;
+        // The server's status arriving shows our subscriptions to it (the
+        // result's among them) are connected: a result sent before that
+        // would be lost.
+        if tokio::time::timeout_at(deadline, listed.wait_for(|l| l.is_some())).await.is_err() {
+            return Err(RosError::Timeout { what: format!("{}: no action server (no status heard)", self.ns), after: started.elapsed() });
+        }
         self.goal.publish(&message).await.map_err(|e| RosError::Node(format!("{}/goal: {e}", self.ns)))?;
         let mut seen = false;
         let mut republish = tokio::time::interval(Duration::from_millis(250));
@@ -219,7 +232,7 @@ impl<A: Action> ActionClient<A> {
                     Err(broadcast::error::RecvError::Closed) => return Err(RosError::Node(format!("{}: the result subscription closed", self.ns))),
                 },
                 changed = listed.changed() => {
-                    if changed.is_ok() && listed.borrow().iter().any(|g| g == &id) {
+                    if changed.is_ok() && listed.borrow().as_ref().is_some_and(|l| l.iter().any(|g| g == &id)) {
                         seen = true;
                     }
                 },

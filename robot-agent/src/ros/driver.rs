@@ -123,8 +123,10 @@ struct Clients {
 /// The Fetch over ROS: every device trait.
 pub struct RosFetch {
     runtime: NodeRuntime,
-    _node: NodeHandle,
-    clients: Arc<Clients>,
+    /// The node and its action clients: taken on drop, so the node
+    /// unregisters from the master before its runtime stops.
+    node: Option<NodeHandle>,
+    clients: Option<Arc<Clients>>,
     heard: Shared,
     config: RosConfig,
     gripper: GripperState,
@@ -151,20 +153,21 @@ impl RosFetch {
                 .map_err(|e| RosError::Node(format!("the ROS master at {}: {e}", config.master_uri)))?;
             listen(&nh, &heard).await?;
             let node = &config.node_name;
+            let wait = config.timeouts.sensing;
             let clients = Clients {
-                arm: ActionClient::new(&nh, node, names::ARM_ACTION).await?,
-                torso: ActionClient::new(&nh, node, names::TORSO_ACTION).await?,
-                gripper: ActionClient::new(&nh, node, names::GRIPPER_ACTION).await?,
-                head: ActionClient::new(&nh, node, names::HEAD_ACTION).await?,
-                base: ActionClient::new(&nh, node, names::MOVE_BASE_ACTION).await?,
+                arm: connect_client(&nh, node, names::ARM_ACTION, wait).await?,
+                torso: connect_client(&nh, node, names::TORSO_ACTION, wait).await?,
+                gripper: connect_client(&nh, node, names::GRIPPER_ACTION, wait).await?,
+                head: connect_client(&nh, node, names::HEAD_ACTION, wait).await?,
+                base: connect_client(&nh, node, names::MOVE_BASE_ACTION, wait).await?,
             };
             Ok::<_, RosError>((nh, clients))
         })?;
         runtime.handle.spawn(watch_master(config.master_uri.clone(), config.node_name.clone(), config.timeouts.master, Arc::clone(&heard)));
         Ok(RosFetch {
             runtime,
-            _node: node,
-            clients: Arc::new(clients),
+            node: Some(node),
+            clients: Some(Arc::new(clients)),
             heard,
             config,
             gripper: GripperState::Open,
@@ -208,6 +211,10 @@ impl RosFetch {
         }
     }
 
+    fn clients(&self) -> Arc<Clients> {
+        Arc::clone(self.clients.as_ref().expect("the clients live until the driver drops"))
+    }
+
     /// Messages heard that did not decode.
     pub fn malformed(&self) -> u64 {
         lock(&self.heard).malformed
@@ -221,7 +228,7 @@ impl RosFetch {
     /// recorded as the state to wait for.
     fn follow_on(&mut self, torso: bool, goal: FollowJointTrajectoryGoal, seconds: f64) -> Result<f64, DeviceError> {
         self.master_alive()?;
-        let clients = Arc::clone(&self.clients);
+        let clients = self.clients();
         let timeout = Duration::from_secs_f64(seconds) + self.config.timeouts.trajectory_margin;
         let device = if torso { "torso controller" } else { "arm controller" };
         let outcome = self.run(async move {
@@ -235,6 +242,23 @@ impl RosFetch {
         let settled = self.settled_s;
         self.wait_for("joint states", |h| (h.joints_stamp_s >= settled).then_some(()))?;
         Ok(seconds)
+    }
+}
+
+impl Drop for RosFetch {
+    /// Drops the node on its runtime and lets it unregister its topics (a
+    /// master that keeps a dead node's topics sends every later subscriber
+    /// to it).
+    fn drop(&mut self) {
+        let (node, clients) = (self.node.take(), self.clients.take());
+        self.runtime.run(async move {
+            // Publishers first: each unregisters through the node, which
+            // must still be there.
+            drop(clients);
+            tokio::time::sleep(Duration::from_millis(200)).await;
+            drop(node);
+            tokio::time::sleep(Duration::from_millis(300)).await;
+        });
     }
 }
 
@@ -278,6 +302,7 @@ impl NodeRuntime {
 }
 
 fn to_device_error(device: &'static str, error: RosError) -> DeviceError {
+    tracing::warn!(device, %error, "a ROS call failed");
     match error {
         RosError::Timeout { after, .. } => DeviceError::Timeout { device, after },
         other => DeviceError::Unavailable { device, why: other.to_string() },
@@ -312,6 +337,20 @@ pub fn trajectory_goal(joint_names: &[&str], points: impl Iterator<Item = (f64, 
         },
         ..Default::default()
     }
+}
+
+/// A client of the action server at `ns`, once its status is heard. A
+/// subscription made while the server was still starting may miss it:
+/// the client is made anew once before the driver gives up.
+async fn connect_client<A: super::action::Action>(nh: &NodeHandle, node: &str, ns: &str, wait: Duration) -> Result<ActionClient<A>, RosError> {
+    for _ in 0..3 {
+        let client = ActionClient::<A>::new(nh, node, ns).await?;
+        if client.wait_for_server(wait).await {
+            return Ok(client);
+        }
+        tracing::info!(action = ns, "no status from the action server yet; subscribing again");
+    }
+    Err(RosError::Timeout { what: format!("the action server {ns} (is its controller running?)"), after: wait * 3 })
 }
 
 /// Subscribes to the robot's state: joints, TF, the camera and the
@@ -428,7 +467,7 @@ impl GripperDriver for RosFetch {
         // The Fetch gripper's gap: 0 (closed) to 0.1 m.
         let position = if state == GripperState::Open { 0.1 } else { 0.0 };
         let goal = GripperCommandGoal { command: GripperCommandMsg { position, max_effort: self.config.gripper_effort_n } };
-        let (clients, timeout) = (Arc::clone(&self.clients), self.config.timeouts.gripper);
+        let (clients, timeout) = (self.clients(), self.config.timeouts.gripper);
         let outcome = self.run(async move { clients.gripper.call(goal, timeout).await }).map_err(|e| to_device_error("gripper", e))?;
         self.settled_s = self.settled_s.max(outcome.stamp_s);
         // Closing on an item stalls the fingers: success for a grasp.
@@ -469,7 +508,7 @@ impl HeadDriver for RosFetch {
             min_duration: duration(0.0),
             max_velocity: crate::fetch::HEAD_JOINT_VELOCITY,
         };
-        let (clients, timeout) = (Arc::clone(&self.clients), self.config.timeouts.head);
+        let (clients, timeout) = (self.clients(), self.config.timeouts.head);
         let outcome = self.run(async move { clients.head.call(goal, timeout).await }).map_err(|e| to_device_error("head", e))?;
         self.settled_s = self.settled_s.max(outcome.stamp_s);
         if outcome.state != status::SUCCEEDED {
@@ -525,7 +564,7 @@ impl BaseDriver for RosFetch {
                 pose: pose_of(&base_in_board(stance, site.shelf.geometry.width_m)),
             },
         };
-        let (clients, timeout) = (Arc::clone(&self.clients), self.config.timeouts.base);
+        let (clients, timeout) = (self.clients(), self.config.timeouts.base);
         let outcome = self.run(async move { clients.base.call(goal, timeout).await }).map_err(|e| to_device_error("base", e))?;
         self.settled_s = self.settled_s.max(outcome.stamp_s);
         if outcome.state != status::SUCCEEDED {

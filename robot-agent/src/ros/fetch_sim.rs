@@ -210,13 +210,14 @@ impl<D: FetchDevices> Robot<D> {
     }
 }
 
-/// Serves `devices` as the Fetch on `config.master_uri` until `shutdown`.
+/// Serves `devices` as the Fetch on `config.master_uri` until `shutdown`;
+/// returns them (a harness reads what happened to them).
 pub async fn serve<D: FetchDevices>(
     config: FetchSimConfig,
     devices: D,
     sites: SiteMap,
     shutdown: impl std::future::Future<Output = ()>,
-) -> Result<(), RosError> {
+) -> Result<D, RosError> {
     let nh =
         NodeHandle::new(&config.master_uri, &config.node_name).await.map_err(|e| RosError::Node(format!("the ROS master at {}: {e}", config.master_uri)))?;
     let advertise_err = |topic: &str, e: String| RosError::Node(format!("{topic}: {e}"));
@@ -348,8 +349,15 @@ pub async fn serve<D: FetchDevices>(
     }
     for task in tasks {
         task.abort();
+        let _ = task.await;
     }
-    Ok(())
+    // The node unregisters its topics from the master once every handle
+    // is gone; give it the moment it needs.
+    drop((out, _tf_static));
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    drop(nh);
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    Ok(robot.devices)
 }
 
 /// A topic trajectory as the simulator's: the Fetch arm's joints (in any

@@ -76,6 +76,13 @@ pub enum EvalCmd {
         /// cluttered store) or clean.
         #[arg(long, default_value = "realistic")]
         sensor: robot_agent::sim::sensor::SensorModel,
+        /// `sim`: the simulator's devices in this process; `ros`: each
+        /// run's simulated Fetch served as a ROS node on --ros-master and
+        /// driven through the ROS drivers (feature `ros`).
+        #[arg(long, default_value = "sim")]
+        driver: String,
+        #[arg(long)]
+        ros_master: Option<String>,
         #[arg(long)]
         json: bool,
     },
@@ -157,10 +164,19 @@ pub fn run(command: EvalCmd) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        EvalCmd::BenchTasks { runs, seed, task, sensor, json } => {
+        EvalCmd::BenchTasks { runs, seed, task, sensor, driver, ros_master, json } => {
             anyhow::ensure!((1..=10_000).contains(&runs), "--runs must be between 1 and 10,000");
             anyhow::ensure!(task.is_none_or(|t| (1..=8).contains(&t)), "--task must be between 1 and 8");
-            let report = tasks_bench::run(runs, seed, task, sensor);
+            let driver = match driver.as_str() {
+                "sim" => tasks_bench::BenchDriver::InProcess,
+                "ros" => {
+                    let master = ros_master.ok_or_else(|| anyhow::anyhow!("--driver ros needs --ros-master URI"))?;
+                    anyhow::ensure!(cfg!(feature = "ros"), "this build has no ROS drivers: build with `--features ros`");
+                    tasks_bench::BenchDriver::Ros(master)
+                }
+                other => anyhow::bail!("--driver {other}: expected sim or ros"),
+            };
+            let report = tasks_bench::run(runs, seed, task, sensor, &driver);
             if json {
                 println!("{}", serde_json::to_string(&report)?);
             } else {

@@ -49,6 +49,7 @@ pub async fn fetch_sim(args: FetchSimArgs) -> anyhow::Result<()> {
     };
     tracing::info!(master = %config.master_uri, "serving the simulated Fetch over ROS");
     robot_agent::ros::fetch_sim::serve(config, body, Default::default(), stop).await?;
+    tracing::info!("the simulated Fetch stopped");
     Ok(())
 }
 
