@@ -339,16 +339,14 @@ pub fn trajectory_goal(joint_names: &[&str], points: impl Iterator<Item = (f64, 
     }
 }
 
-/// A client of the action server at `ns`, once its status is heard. A
-/// subscription made while the server was still starting may miss it:
-/// the client is made anew once before the driver gives up.
+/// A client of the action server at `ns`, once its status is heard
+/// (within three sensing timeouts: a controller still starting gets that
+/// long). The client is not made anew on failure: roslibrust cannot
+/// advertise a topic again while its earlier publication shuts down.
 async fn connect_client<A: super::action::Action>(nh: &NodeHandle, node: &str, ns: &str, wait: Duration) -> Result<ActionClient<A>, RosError> {
-    for _ in 0..3 {
-        let client = ActionClient::<A>::new(nh, node, ns).await?;
-        if client.wait_for_server(wait).await {
-            return Ok(client);
-        }
-        tracing::info!(action = ns, "no status from the action server yet; subscribing again");
+    let client = ActionClient::<A>::new(nh, node, ns).await?;
+    if client.wait_for_server(wait * 3).await {
+        return Ok(client);
     }
     Err(RosError::Timeout { what: format!("the action server {ns} (is its controller running?)"), after: wait * 3 })
 }
