@@ -351,66 +351,62 @@ async fn connect_client<A: super::action::Action>(nh: &NodeHandle, node: &str, n
     Err(RosError::Timeout { what: format!("the action server {ns} (is its controller running?)"), after: wait * 3 })
 }
 
-/// Subscribes to the robot's state: joints, TF, the camera and the
-/// planning scene.
-async fn listen(nh: &NodeHandle, heard: &Shared) -> Result<(), RosError> {
-    let sub_err = |topic: &str, e: String| RosError::Node(format!("{topic}: {e}"));
-    let mut joints = nh.subscribe::<JointState>(names::JOINT_STATES_TOPIC, 50).await.map_err(|e| sub_err(names::JOINT_STATES_TOPIC, e.to_string()))?;
-    let tf = nh.subscribe::<TFMessage>(names::TF_TOPIC, 100).await.map_err(|e| sub_err(names::TF_TOPIC, e.to_string()))?;
-    let tf_static = nh.subscribe::<TFMessage>(names::TF_STATIC_TOPIC, 100).await.map_err(|e| sub_err(names::TF_STATIC_TOPIC, e.to_string()))?;
-    let mut cloud = nh.subscribe::<PointCloud2>(names::CLOUD_TOPIC, 2).await.map_err(|e| sub_err(names::CLOUD_TOPIC, e.to_string()))?;
-    let mut world = nh
-        .subscribe::<PlanningSceneWorld>(names::PLANNING_SCENE_WORLD_TOPIC, 10)
-        .await
-        .map_err(|e| sub_err(names::PLANNING_SCENE_WORLD_TOPIC, e.to_string()))?;
-    let h = Arc::clone(heard);
+/// Subscribes to `topic` and records each message in what was heard;
+/// one that does not decode, or that `record` finds inconsistent, is
+/// counted as malformed.
+async fn record_each<T: roslibrust::RosMessageType + Send + 'static>(
+    nh: &NodeHandle,
+    topic: &str,
+    queue: usize,
+    heard: &Shared,
+    record: impl Fn(&mut Heard, T) -> bool + Send + 'static,
+) -> Result<(), RosError> {
+    let mut sub = nh.subscribe::<T>(topic, queue).await.map_err(|e| RosError::Node(format!("{topic}: {e}")))?;
+    let heard = Arc::clone(heard);
     tokio::spawn(async move {
-        while let Some(message) = joints.next().await {
-            let mut heard = lock(&h);
-            match message {
-                Ok(m) if m.name.len() == m.position.len() => {
-                    for (name, position) in m.name.into_iter().zip(m.position) {
-                        heard.joints.insert(name, position);
-                    }
-                    heard.joints_stamp_s = heard.joints_stamp_s.max(ros_time_to_secs(&m.header.stamp));
-                }
-                _ => heard.malformed += 1,
-            }
-        }
-    });
-    for (mut sub, is_static) in [(tf, false), (tf_static, true)] {
-        let h = Arc::clone(heard);
-        tokio::spawn(async move {
-            while let Some(message) = sub.next().await {
-                let mut heard = lock(&h);
-                match message {
-                    Ok(m) => m.transforms.iter().for_each(|t| heard.tf.insert(t, is_static)),
-                    Err(_) => heard.malformed += 1,
-                }
-            }
-        });
-    }
-    let h = Arc::clone(heard);
-    tokio::spawn(async move {
-        while let Some(message) = cloud.next().await {
-            let mut heard = lock(&h);
-            match message {
-                Ok(m) => heard.cloud = Some(Arc::new(m)),
-                Err(_) => heard.malformed += 1,
-            }
-        }
-    });
-    let h = Arc::clone(heard);
-    tokio::spawn(async move {
-        while let Some(message) = world.next().await {
-            let mut heard = lock(&h);
-            match message {
-                Ok(m) => heard.world = Some((ros_time_to_secs(&m.octomap.header.stamp), Arc::new(m))),
-                Err(_) => heard.malformed += 1,
+        while let Some(message) = sub.next().await {
+            let mut heard = lock(&heard);
+            let recorded = match message {
+                Ok(m) => record(&mut heard, m),
+                Err(_) => false,
+            };
+            if !recorded {
+                heard.malformed += 1;
             }
         }
     });
     Ok(())
+}
+
+/// Subscribes to the robot's state: joints, TF, the camera and the
+/// planning scene.
+async fn listen(nh: &NodeHandle, heard: &Shared) -> Result<(), RosError> {
+    record_each(nh, names::JOINT_STATES_TOPIC, 50, heard, |heard, m: JointState| {
+        if m.name.len() != m.position.len() {
+            return false;
+        }
+        heard.joints_stamp_s = heard.joints_stamp_s.max(ros_time_to_secs(&m.header.stamp));
+        heard.joints.extend(m.name.into_iter().zip(m.position));
+        true
+    })
+    .await?;
+    for (topic, is_static) in [(names::TF_TOPIC, false), (names::TF_STATIC_TOPIC, true)] {
+        record_each(nh, topic, 100, heard, move |heard, m: TFMessage| {
+            m.transforms.iter().for_each(|t| heard.tf.insert(t, is_static));
+            true
+        })
+        .await?;
+    }
+    record_each(nh, names::CLOUD_TOPIC, 2, heard, |heard, m: PointCloud2| {
+        heard.cloud = Some(Arc::new(m));
+        true
+    })
+    .await?;
+    record_each(nh, names::PLANNING_SCENE_WORLD_TOPIC, 10, heard, |heard, m: PlanningSceneWorld| {
+        heard.world = Some((ros_time_to_secs(&m.octomap.header.stamp), Arc::new(m)));
+        true
+    })
+    .await
 }
 
 /// Asks the master for its pid every second (XML-RPC `getPid`); two

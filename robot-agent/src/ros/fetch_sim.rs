@@ -232,8 +232,8 @@ pub async fn serve<D: FetchDevices>(
         nh.advertise(names::TF_STATIC_TOPIC, 10, true).await.map_err(|e| advertise_err(names::TF_STATIC_TOPIC, e.to_string()))?;
     let (requests, mut inbox) = mpsc::channel::<Request>(16);
     let mut tasks = vec![
-        tokio::spawn(serve_action::<FollowJointTrajectory, _, _>(nh.clone(), names::ARM_ACTION.into(), arm_handler(requests.clone()))),
-        tokio::spawn(serve_action::<FollowJointTrajectory, _, _>(nh.clone(), names::TORSO_ACTION.into(), torso_handler(requests.clone()))),
+        tokio::spawn(serve_action::<FollowJointTrajectory, _, _>(nh.clone(), names::ARM_ACTION.into(), trajectory_handler(requests.clone(), arm_request))),
+        tokio::spawn(serve_action::<FollowJointTrajectory, _, _>(nh.clone(), names::TORSO_ACTION.into(), trajectory_handler(requests.clone(), torso_request))),
         tokio::spawn(serve_action::<GripperCommand, _, _>(nh.clone(), names::GRIPPER_ACTION.into(), {
             let requests = requests.clone();
             move |goal: super::msgs::control_msgs::GripperCommandGoal, _| {
@@ -407,33 +407,33 @@ fn refuse(text: String) -> Finished<FollowJointTrajectoryResult> {
     }
 }
 
-fn arm_handler(
-    requests: mpsc::Sender<Request>,
-) -> impl FnMut(
-    FollowJointTrajectoryGoal,
-    super::action::GoalHandle,
-) -> std::pin::Pin<Box<dyn std::future::Future<Output = Finished<FollowJointTrajectoryResult>> + Send>>
-       + Send
-       + 'static {
-    move |goal, _| {
-        let requests = requests.clone();
-        Box::pin(async move {
-            let t = &goal.trajectory;
-            if t.joint_names.len() != ARM_DOF {
-                return refuse(format!("the arm controller drives {:?}, not {:?}", names::ARM_JOINTS, t.joint_names));
-            }
-            let Some(trajectory) = from_topic_trajectory(t) else {
-                return refuse(format!("the arm controller drives {:?}, not {:?}", names::ARM_JOINTS, t.joint_names));
-            };
-            let (tx, rx) = oneshot::channel();
-            let _ = requests.send(Request::Follow(trajectory, tx)).await;
-            trajectory_finish(rx.await)
-        })
+/// The answer channel of a motion request.
+type MotionReply = oneshot::Sender<(Result<f64, DeviceError>, Time)>;
+
+/// A controller's goal as the request it makes of the devices, or why
+/// the controller refuses it.
+type ToRequest = fn(&RosTrajectory, MotionReply) -> Result<Request, String>;
+
+fn arm_request(t: &RosTrajectory, reply: MotionReply) -> Result<Request, String> {
+    match from_topic_trajectory(t) {
+        Some(trajectory) if t.joint_names.len() == ARM_DOF => Ok(Request::Follow(trajectory, reply)),
+        _ => Err(format!("the arm controller drives {:?}, not {:?}", names::ARM_JOINTS, t.joint_names)),
     }
 }
 
-fn torso_handler(
+fn torso_request(t: &RosTrajectory, reply: MotionReply) -> Result<Request, String> {
+    if t.joint_names != [names::TORSO_JOINT] {
+        return Err(format!("the torso controller drives [{}], not {:?}", names::TORSO_JOINT, t.joint_names));
+    }
+    let lift = t.points.last().and_then(|p| p.positions.first().copied()).ok_or("an empty torso trajectory")?;
+    Ok(Request::Torso(lift, reply))
+}
+
+/// A FollowJointTrajectory server's handler: each goal becomes the
+/// request `to_request` makes of it.
+fn trajectory_handler(
     requests: mpsc::Sender<Request>,
+    to_request: ToRequest,
 ) -> impl FnMut(
     FollowJointTrajectoryGoal,
     super::action::GoalHandle,
@@ -443,16 +443,14 @@ fn torso_handler(
     move |goal, _| {
         let requests = requests.clone();
         Box::pin(async move {
-            let t = &goal.trajectory;
-            if t.joint_names != [names::TORSO_JOINT] {
-                return refuse(format!("the torso controller drives [{}], not {:?}", names::TORSO_JOINT, t.joint_names));
-            }
-            let Some(lift) = t.points.last().and_then(|p| p.positions.first().copied()) else {
-                return refuse("an empty torso trajectory".into());
-            };
             let (tx, rx) = oneshot::channel();
-            let _ = requests.send(Request::Torso(lift, tx)).await;
-            trajectory_finish(rx.await)
+            match to_request(&goal.trajectory, tx) {
+                Ok(request) => {
+                    let _ = requests.send(request).await;
+                    trajectory_finish(rx.await)
+                }
+                Err(why) => refuse(why),
+            }
         })
     }
 }

@@ -12,30 +12,31 @@ use super::time::ros_time_to_secs;
 /// How many transforms each frame keeps.
 const HISTORY: usize = 200;
 
+fn isometry(x: f64, y: f64, z: f64, q: &super::msgs::geometry_msgs::Quaternion) -> Isometry3<f64> {
+    Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_quaternion(Quaternion::new(q.w, q.x, q.y, q.z)))
+}
+
+fn quaternion_of(iso: &Isometry3<f64>) -> super::msgs::geometry_msgs::Quaternion {
+    let q = iso.rotation;
+    super::msgs::geometry_msgs::Quaternion { x: q.i, y: q.j, z: q.k, w: q.w }
+}
+
 pub fn isometry_of_transform(t: &Transform) -> Isometry3<f64> {
-    let q = UnitQuaternion::from_quaternion(Quaternion::new(t.rotation.w, t.rotation.x, t.rotation.y, t.rotation.z));
-    Isometry3::from_parts(Translation3::new(t.translation.x, t.translation.y, t.translation.z), q)
+    isometry(t.translation.x, t.translation.y, t.translation.z, &t.rotation)
 }
 
 pub fn transform_of(iso: &Isometry3<f64>) -> Transform {
-    let (v, q) = (iso.translation.vector, iso.rotation);
-    Transform {
-        translation: super::msgs::geometry_msgs::Vector3 { x: v.x, y: v.y, z: v.z },
-        rotation: super::msgs::geometry_msgs::Quaternion { x: q.i, y: q.j, z: q.k, w: q.w },
-    }
+    let v = iso.translation.vector;
+    Transform { translation: super::msgs::geometry_msgs::Vector3 { x: v.x, y: v.y, z: v.z }, rotation: quaternion_of(iso) }
 }
 
 pub fn isometry_of_pose(p: &Pose) -> Isometry3<f64> {
-    let q = UnitQuaternion::from_quaternion(Quaternion::new(p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z));
-    Isometry3::from_parts(Translation3::new(p.position.x, p.position.y, p.position.z), q)
+    isometry(p.position.x, p.position.y, p.position.z, &p.orientation)
 }
 
 pub fn pose_of(iso: &Isometry3<f64>) -> Pose {
-    let (v, q) = (iso.translation.vector, iso.rotation);
-    Pose {
-        position: super::msgs::geometry_msgs::Point { x: v.x, y: v.y, z: v.z },
-        orientation: super::msgs::geometry_msgs::Quaternion { x: q.i, y: q.j, z: q.k, w: q.w },
-    }
+    let v = iso.translation.vector;
+    Pose { position: super::msgs::geometry_msgs::Point { x: v.x, y: v.y, z: v.z }, orientation: quaternion_of(iso) }
 }
 
 struct Edge {
