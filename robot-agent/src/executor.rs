@@ -24,6 +24,8 @@ pub enum ExecError {
     Unreachable { row: u8, column: u8, stack: u8, reason: String },
     #[error("pick station empty")]
     NoStock,
+    #[error("cannot see the shelf: {0}")]
+    Perception(String),
     #[error("robot: {0}")]
     Device(String),
 }

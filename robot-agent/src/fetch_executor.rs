@@ -17,7 +17,7 @@ use protocol::{Landmark, Product, Quantity, RestockJob, ShelfProgram, Slot};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::devices::{FetchDevices, Site, Stance};
+use crate::devices::{DeviceError, FetchDevices, Site, Stance};
 use crate::executor::{ExecError, JobExecutor};
 use crate::motion::execute::{
     execution_ik, follow_plan, next_empty, resolve, rng, seen_at, seen_on_board, slots_centre, stance_for_slot, stance_to_perceive, torso_for_board, BoardView,
@@ -165,7 +165,7 @@ impl<D: FetchDevices> FetchExecutor<D> {
     pub fn view_from_front(&mut self, site: &Site, product: &Product, slots: &[Slot]) -> Result<BoardView, ExecError> {
         self.go_to(site, stance_to_perceive(site.shelf.geometry.width_m, slots), product)?;
         let tallest = slots.iter().map(|s| s.z).fold(0.0, f64::max) + product.height_m;
-        self.view_board(product, slots_centre(slots), tallest + 0.05).map_err(|e| ExecError::Layout(e.to_string()))
+        self.view_board(product, slots_centre(slots), tallest + 0.05).map_err(exec_error)
     }
 
     /// Raises the torso to work on a board holding `stacks` of `product`.
@@ -274,11 +274,10 @@ impl<D: FetchDevices> FetchExecutor<D> {
     /// Works on `slot` with the shelf as `seen`: the torso to the board,
     /// the base beside the slot, then one action.
     fn place_at(&mut self, site: &Site, program: &ShelfProgram, slots: &[Slot], seen: &[Seen], slot: &Slot) -> Result<String, ExecError> {
-        let unreachable = |reason: String| ExecError::Unreachable { row: slot.row, column: slot.column, stack: slot.stack, reason };
-        self.torso_to_work(&program.product, program.goal.stacks).map_err(|e| unreachable(e.to_string()))?;
+        self.torso_to_work(&program.product, program.goal.stacks)?;
         self.go_to(site, stance_for_slot(site.shelf.geometry.width_m, slot), &program.product)?;
         let context = PlaceContext { actions: &program.actions, product: &program.product, slots, seen };
-        let (action, seconds) = self.place_one(site, &context, slot).map_err(|e| unreachable(e.to_string()))?;
+        let (action, seconds) = self.place_one(site, &context, slot).map_err(exec_error)?;
         tracing::debug!(row = slot.row, column = slot.column, stack = slot.stack, action, seconds, "placed by the arm");
         Ok(action)
     }
@@ -288,6 +287,21 @@ impl<D: FetchDevices> FetchExecutor<D> {
 /// shelf: the front part, where a teacher stocks first (the back is seen
 /// too, unless hidden behind).
 const LOOK_DEPTH: f64 = 0.3;
+
+/// What a placement's failure tells the job: a slot no action reaches, or
+/// a motion that hit something or grasped nothing, is the slot's failure;
+/// a controller that refused, timed out or went away is the robot's, and
+/// a camera frame that could not be read is perception's.
+fn exec_error(error: PlaceError) -> ExecError {
+    let slot_failure = |slot: &Slot, reason: String| ExecError::Unreachable { row: slot.row, column: slot.column, stack: slot.stack, reason };
+    match error {
+        PlaceError::Unreachable { ref slot, ref reasons } => slot_failure(slot, format!("no demonstrated action is reachable there ({reasons})")),
+        PlaceError::Driver { slot, error: e @ (DeviceError::Collision { .. } | DeviceError::NothingToGrasp) } => slot_failure(&slot, e.to_string()),
+        e @ PlaceError::Driver { .. } => ExecError::Device(e.to_string()),
+        PlaceError::Device(e) => ExecError::Device(e.to_string()),
+        PlaceError::Perception(why) => ExecError::Perception(why),
+    }
+}
 
 /// The job's shelf location as a site the base drives to.
 pub fn site_of(job: &RestockJob) -> Site {
@@ -329,7 +343,7 @@ impl<D: FetchDevices> JobExecutor for FetchExecutor<D> {
         for part in parts {
             let centre = Slot { row: 0, column: 0, stack: 0, x: geometry.width_m * part, y: geometry.depth_m * LOOK_DEPTH, z: 0.0, theta: 0.0 };
             self.go_to(&site, stance_to_perceive(geometry.width_m, &[centre]), product)?;
-            let view = self.view_board(product, (centre.x, centre.y), 0.0).map_err(|e| ExecError::Layout(e.to_string()))?;
+            let view = self.view_board(product, (centre.x, centre.y), 0.0).map_err(exec_error)?;
             let reach = product.width_m.min(product.depth_m) / 3.0;
             for s in view.seen {
                 if !seen.iter().any(|o| o.stack == s.stack && (o.x - s.x).hypot(o.y - s.y) < reach) {

@@ -20,9 +20,8 @@
 //! (frames, TF, the planning scene) stamped no earlier than the last
 //! motion's result.
 
-use std::collections::HashMap;
 use std::future::Future;
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
@@ -30,17 +29,15 @@ use protocol::GripperState;
 use roslibrust::ros1::NodeHandle;
 
 use super::action::{status, ActionClient, FollowJointTrajectory, GripperCommand, MoveBase, Outcome, PointHead};
+use super::heard::{listen, lock, watch_master, Heard, Shared};
 use super::msgs::control_msgs::GripperCommand as GripperCommandMsg;
 use super::msgs::control_msgs::{FollowJointTrajectoryGoal, FollowJointTrajectoryResult, GripperCommandGoal};
 use super::msgs::geometry_msgs::{Point, PointStamped, PoseStamped, Vector3 as RosVector3};
 use super::msgs::move_base_msgs::MoveBaseGoal;
-use super::msgs::moveit_msgs::PlanningSceneWorld;
-use super::msgs::sensor_msgs::{JointState, PointCloud2};
 use super::msgs::std_msgs::Header;
-use super::msgs::tf2_msgs::TFMessage;
 use super::msgs::trajectory_msgs::{JointTrajectory as RosTrajectory, JointTrajectoryPoint};
 use super::names;
-use super::tf::{pose_of, TfBuffer};
+use super::tf::pose_of;
 use super::time::{duration, now_stamp, ros_time_to_secs};
 use super::RosError;
 use crate::devices::{ArmDriver, BaseDriver, DepthCamera, DeviceError, Frame, GripperDriver, HeadDriver, Obstacles, Occupancy, Site, Stance, TorsoDriver};
@@ -92,29 +89,18 @@ impl RosConfig {
     }
 }
 
-/// What the node has heard, kept by its subscriptions.
-#[derive(Default)]
-struct Heard {
-    joints: HashMap<String, f64>,
-    joints_stamp_s: f64,
-    cloud: Option<Arc<PointCloud2>>,
-    tf: TfBuffer,
-    world: Option<(f64, Arc<PlanningSceneWorld>)>,
-    /// Why the master is taken for gone, if it is.
-    master_down: Option<String>,
-    /// Messages that did not decode.
-    malformed: u64,
-}
-
-type Shared = Arc<Mutex<Heard>>;
-
-fn lock(heard: &Shared) -> std::sync::MutexGuard<'_, Heard> {
-    heard.lock().unwrap_or_else(|p| p.into_inner())
+/// Which FollowJointTrajectory controller a goal goes to.
+#[derive(Debug, Clone, Copy)]
+enum Controller {
+    Arm,
+    Torso,
+    ArmWithTorso,
 }
 
 struct Clients {
     arm: ActionClient<FollowJointTrajectory>,
     torso: ActionClient<FollowJointTrajectory>,
+    arm_with_torso: ActionClient<FollowJointTrajectory>,
     gripper: ActionClient<GripperCommand>,
     head: ActionClient<PointHead>,
     base: ActionClient<MoveBase>,
@@ -157,6 +143,7 @@ impl RosFetch {
             let clients = Clients {
                 arm: connect_client(&nh, node, names::ARM_ACTION, wait).await?,
                 torso: connect_client(&nh, node, names::TORSO_ACTION, wait).await?,
+                arm_with_torso: connect_client(&nh, node, names::ARM_WITH_TORSO_ACTION, wait).await?,
                 gripper: connect_client(&nh, node, names::GRIPPER_ACTION, wait).await?,
                 head: connect_client(&nh, node, names::HEAD_ACTION, wait).await?,
                 base: connect_client(&nh, node, names::MOVE_BASE_ACTION, wait).await?,
@@ -226,13 +213,21 @@ impl RosFetch {
 
     /// Follows a trajectory on one controller; the outcome's stamp is
     /// recorded as the state to wait for.
-    fn follow_on(&mut self, torso: bool, goal: FollowJointTrajectoryGoal, seconds: f64) -> Result<f64, DeviceError> {
+    fn follow_on(&mut self, controller: Controller, goal: FollowJointTrajectoryGoal, seconds: f64) -> Result<f64, DeviceError> {
         self.master_alive()?;
         let clients = self.clients();
         let timeout = Duration::from_secs_f64(seconds) + self.config.timeouts.trajectory_margin;
-        let device = if torso { "torso controller" } else { "arm controller" };
+        let device = match controller {
+            Controller::Arm => "arm controller",
+            Controller::Torso => "torso controller",
+            Controller::ArmWithTorso => "arm-with-torso controller",
+        };
         let outcome = self.run(async move {
-            let client = if torso { &clients.torso } else { &clients.arm };
+            let client = match controller {
+                Controller::Arm => &clients.arm,
+                Controller::Torso => &clients.torso,
+                Controller::ArmWithTorso => &clients.arm_with_torso,
+            };
             client.call(goal, timeout).await
         });
         let outcome = outcome.map_err(|e| to_device_error(device, e))?;
@@ -351,89 +346,6 @@ async fn connect_client<A: super::action::Action>(nh: &NodeHandle, node: &str, n
     Err(RosError::Timeout { what: format!("the action server {ns} (is its controller running?)"), after: wait * 3 })
 }
 
-/// Subscribes to `topic` and records each message in what was heard;
-/// one that does not decode, or that `record` finds inconsistent, is
-/// counted as malformed.
-async fn record_each<T: roslibrust::RosMessageType + Send + 'static>(
-    nh: &NodeHandle,
-    topic: &str,
-    queue: usize,
-    heard: &Shared,
-    record: impl Fn(&mut Heard, T) -> bool + Send + 'static,
-) -> Result<(), RosError> {
-    let mut sub = nh.subscribe::<T>(topic, queue).await.map_err(|e| RosError::Node(format!("{topic}: {e}")))?;
-    let heard = Arc::clone(heard);
-    tokio::spawn(async move {
-        while let Some(message) = sub.next().await {
-            let mut heard = lock(&heard);
-            let recorded = match message {
-                Ok(m) => record(&mut heard, m),
-                Err(_) => false,
-            };
-            if !recorded {
-                heard.malformed += 1;
-            }
-        }
-    });
-    Ok(())
-}
-
-/// Subscribes to the robot's state: joints, TF, the camera and the
-/// planning scene.
-async fn listen(nh: &NodeHandle, heard: &Shared) -> Result<(), RosError> {
-    record_each(nh, names::JOINT_STATES_TOPIC, 50, heard, |heard, m: JointState| {
-        if m.name.len() != m.position.len() {
-            return false;
-        }
-        heard.joints_stamp_s = heard.joints_stamp_s.max(ros_time_to_secs(&m.header.stamp));
-        heard.joints.extend(m.name.into_iter().zip(m.position));
-        true
-    })
-    .await?;
-    for (topic, is_static) in [(names::TF_TOPIC, false), (names::TF_STATIC_TOPIC, true)] {
-        record_each(nh, topic, 100, heard, move |heard, m: TFMessage| {
-            m.transforms.iter().for_each(|t| heard.tf.insert(t, is_static));
-            true
-        })
-        .await?;
-    }
-    record_each(nh, names::CLOUD_TOPIC, 2, heard, |heard, m: PointCloud2| {
-        heard.cloud = Some(Arc::new(m));
-        true
-    })
-    .await?;
-    record_each(nh, names::PLANNING_SCENE_WORLD_TOPIC, 10, heard, |heard, m: PlanningSceneWorld| {
-        heard.world = Some((ros_time_to_secs(&m.octomap.header.stamp), Arc::new(m)));
-        true
-    })
-    .await
-}
-
-/// Asks the master for its pid every second (XML-RPC `getPid`); two
-/// failures in a row mark it gone.
-async fn watch_master(uri: String, node: String, timeout: Duration, heard: Shared) {
-    let mut failures = 0;
-    loop {
-        tokio::time::sleep(Duration::from_secs(1)).await;
-        match tokio::time::timeout(timeout, super::master::get_pid(&uri, &node)).await {
-            Ok(Ok(_)) => {
-                failures = 0;
-                lock(&heard).master_down = None;
-            }
-            outcome => {
-                failures += 1;
-                if failures >= 2 {
-                    let why = match outcome {
-                        Ok(Err(e)) => format!("the ROS master at {uri} does not answer: {e}"),
-                        _ => format!("the ROS master at {uri} did not answer within {timeout:?}"),
-                    };
-                    lock(&heard).master_down = Some(why);
-                }
-            }
-        }
-    }
-}
-
 impl ArmDriver for RosFetch {
     fn joints(&self) -> ArmJoints {
         let heard = lock(&self.heard);
@@ -442,7 +354,23 @@ impl ArmDriver for RosFetch {
 
     fn follow(&mut self, trajectory: &JointTrajectory) -> Result<f64, DeviceError> {
         let goal = trajectory_goal(&names::ARM_JOINTS, trajectory.points.iter().map(|p| (p.time_from_start_s, p.positions.to_vec(), p.velocities.to_vec())));
-        self.follow_on(false, goal, trajectory.duration_s())
+        self.follow_on(Controller::Arm, goal, trajectory.duration_s())
+    }
+}
+
+impl RosFetch {
+    /// Follows `trajectory` with the torso held at `lift_m`, as one goal of
+    /// the Fetch's `arm_with_torso_controller` (the controller MoveIt's
+    /// arm-with-torso group drives).
+    pub fn follow_with_torso(&mut self, lift_m: f64, trajectory: &JointTrajectory) -> Result<f64, DeviceError> {
+        let joints: Vec<&str> = std::iter::once(names::TORSO_JOINT).chain(names::ARM_JOINTS).collect();
+        let with_lift = |values: &[f64]| std::iter::once(lift_m).chain(values.iter().copied()).collect::<Vec<_>>();
+        let goal = trajectory_goal(
+            &joints,
+            trajectory.points.iter().map(|p| (p.time_from_start_s, with_lift(&p.positions), std::iter::once(0.0).chain(p.velocities).collect())),
+        );
+        let moved = (lift_m - self.torso_lift()).abs() / TORSO_MAX_VELOCITY;
+        self.follow_on(Controller::ArmWithTorso, goal, trajectory.duration_s() + moved)
     }
 }
 
@@ -484,7 +412,7 @@ impl TorsoDriver for RosFetch {
         let from = self.torso_lift();
         let seconds = ((lift_m - from).abs() / TORSO_MAX_VELOCITY).max(0.05);
         let goal = trajectory_goal(&[names::TORSO_JOINT], [(0.0, vec![from], vec![0.0]), (seconds, vec![lift_m], vec![0.0])].into_iter());
-        self.follow_on(true, goal, seconds)
+        self.follow_on(Controller::Torso, goal, seconds)
     }
 }
 

@@ -11,6 +11,7 @@
 //! driver waits for state no older than the result).
 
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -46,6 +47,9 @@ pub struct Faults {
     pub arm_aborts_after: Option<usize>,
     /// The camera publishes this many frames, then stops.
     pub camera_stops_after: Option<usize>,
+    /// The camera stops for good once this is set (a harness cuts it at
+    /// the moment it chooses, e.g. mid-job).
+    pub camera_cut: Arc<AtomicBool>,
 }
 
 /// How the node runs.
@@ -95,6 +99,9 @@ fn site_of_frame(frame: &str, sites: &SiteMap, geometry: ShelfGeometry) -> Optio
 enum Request {
     Follow(JointTrajectory, oneshot::Sender<(Result<f64, DeviceError>, Time)>),
     Torso(f64, oneshot::Sender<(Result<f64, DeviceError>, Time)>),
+    /// The torso to a lift, then the arm along a trajectory (one goal of
+    /// `arm_with_torso_controller` whose torso holds one lift).
+    ArmWithTorso(f64, JointTrajectory, oneshot::Sender<(Result<f64, DeviceError>, Time)>),
     Gripper(GripperState, oneshot::Sender<(Result<bool, DeviceError>, Time)>),
     Head(Point3<f64>, oneshot::Sender<(Result<f64, DeviceError>, Time)>),
     Drive(Site, Stance, oneshot::Sender<(Result<f64, DeviceError>, Time)>),
@@ -153,7 +160,7 @@ impl<D: FetchDevices> Robot<D> {
 
     /// One camera frame, with the camera's TF at its stamp.
     async fn publish_frame(&mut self, out: &Outputs) {
-        if self.faults.camera_stops_after.is_some_and(|n| self.frames >= n) {
+        if self.faults.camera_stops_after.is_some_and(|n| self.frames >= n) || self.faults.camera_cut.load(Ordering::Relaxed) {
             return;
         }
         let frame = match self.devices.capture() {
@@ -171,20 +178,29 @@ impl<D: FetchDevices> Robot<D> {
         let _ = out.cloud.publish(&super::cloud::to_ros(&frame.cloud, header(&stamp, names::CAMERA_FRAME))).await;
     }
 
+    /// One arm goal, as the controller runs it (or aborts it, when a
+    /// fault says so).
+    fn follow(&mut self, mut trajectory: JointTrajectory) -> Result<f64, DeviceError> {
+        self.arm_goals += 1;
+        // A trajectory whose first point lies ahead starts from where the
+        // arm is, as the controller interpolates.
+        if trajectory.points.first().is_some_and(|p| p.time_from_start_s > 0.0) {
+            trajectory.points.insert(0, TrajectoryPoint { time_from_start_s: 0.0, positions: self.devices.joints(), velocities: [0.0; ARM_DOF] });
+        }
+        if self.faults.arm_aborts_after.is_some_and(|n| self.arm_goals > n) {
+            return Err(DeviceError::Rejected("fault injected: the arm controller aborts".into()));
+        }
+        self.devices.follow(&trajectory)
+    }
+
     fn handle(&mut self, request: &mut Option<Request>) -> Option<Box<dyn FnOnce(Time) + Send>> {
         Some(match request.take()? {
-            Request::Follow(mut trajectory, reply) => {
-                self.arm_goals += 1;
-                // A trajectory whose first point lies ahead starts from
-                // where the arm is, as the controller interpolates.
-                if trajectory.points.first().is_some_and(|p| p.time_from_start_s > 0.0) {
-                    trajectory.points.insert(0, TrajectoryPoint { time_from_start_s: 0.0, positions: self.devices.joints(), velocities: [0.0; ARM_DOF] });
-                }
-                let result = if self.faults.arm_aborts_after.is_some_and(|n| self.arm_goals > n) {
-                    Err(DeviceError::Rejected("fault injected: the arm controller aborts".into()))
-                } else {
-                    self.devices.follow(&trajectory)
-                };
+            Request::Follow(trajectory, reply) => {
+                let result = self.follow(trajectory);
+                Box::new(move |t| drop(reply.send((result, t))))
+            }
+            Request::ArmWithTorso(lift, trajectory, reply) => {
+                let result = self.devices.set_torso(lift).and_then(|lifted| Ok(lifted + self.follow(trajectory)?));
                 Box::new(move |t| drop(reply.send((result, t))))
             }
             Request::Torso(lift, reply) => {
@@ -234,6 +250,11 @@ pub async fn serve<D: FetchDevices>(
     let mut tasks = vec![
         tokio::spawn(serve_action::<FollowJointTrajectory, _, _>(nh.clone(), names::ARM_ACTION.into(), trajectory_handler(requests.clone(), arm_request))),
         tokio::spawn(serve_action::<FollowJointTrajectory, _, _>(nh.clone(), names::TORSO_ACTION.into(), trajectory_handler(requests.clone(), torso_request))),
+        tokio::spawn(serve_action::<FollowJointTrajectory, _, _>(
+            nh.clone(),
+            names::ARM_WITH_TORSO_ACTION.into(),
+            trajectory_handler(requests.clone(), arm_with_torso_request),
+        )),
         tokio::spawn(serve_action::<GripperCommand, _, _>(nh.clone(), names::GRIPPER_ACTION.into(), {
             let requests = requests.clone();
             move |goal: super::msgs::control_msgs::GripperCommandGoal, _| {
@@ -427,6 +448,25 @@ fn torso_request(t: &RosTrajectory, reply: MotionReply) -> Result<Request, Strin
     }
     let lift = t.points.last().and_then(|p| p.positions.first().copied()).ok_or("an empty torso trajectory")?;
     Ok(Request::Torso(lift, reply))
+}
+
+/// The arm and the torso in one goal. The simulator's devices move the
+/// torso only between arm motions, so the torso must hold one lift over
+/// the goal (what the agent's plans do); it is reached first.
+fn arm_with_torso_request(t: &RosTrajectory, reply: MotionReply) -> Result<Request, String> {
+    let torso = t.joint_names.iter().position(|n| n == names::TORSO_JOINT);
+    let (Some(torso), Some(trajectory)) = (torso, from_topic_trajectory(t)) else {
+        return Err(format!("the arm-with-torso controller drives {:?} and {}, not {:?}", names::ARM_JOINTS, names::TORSO_JOINT, t.joint_names));
+    };
+    if t.joint_names.len() != ARM_DOF + 1 {
+        return Err(format!("the arm-with-torso controller drives 8 joints, not {:?}", t.joint_names));
+    }
+    let lifts: Vec<f64> = t.points.iter().filter_map(|p| p.positions.get(torso).copied()).collect();
+    let lift = *lifts.first().ok_or("an empty trajectory")?;
+    if lifts.iter().any(|l| (l - lift).abs() > 1e-3) {
+        return Err("this simulated Fetch moves the torso only between arm motions: hold torso_lift_joint at one lift over the goal".into());
+    }
+    Ok(Request::ArmWithTorso(lift, trajectory, reply))
 }
 
 /// A FollowJointTrajectory server's handler: each goal becomes the

@@ -10,6 +10,7 @@
 //! - [`tf`]: a TF buffer, and poses to and from messages.
 //! - [`scene`]: the planning scene as MoveIt's `PlanningSceneWorld`.
 //! - [`master`]: the master's liveness check.
+//! - [`heard`]: the robot's state as the driver's node hears it.
 //! - [`driver`]: [`driver::RosFetch`], every device trait over ROS.
 //! - [`fetch_sim`]: the simulator's Fetch as a ROS node.
 
@@ -17,6 +18,7 @@ pub mod action;
 pub mod cloud;
 pub mod driver;
 pub mod fetch_sim;
+mod heard;
 pub mod master;
 pub mod msgs;
 pub mod names;

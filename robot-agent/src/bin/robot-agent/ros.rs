@@ -42,7 +42,7 @@ pub async fn fetch_sim(args: FetchSimArgs) -> anyhow::Result<()> {
     let mut config = FetchSimConfig::new(&args.ros_master);
     config.node_name = args.node;
     config.camera_hz = args.camera_hz;
-    config.faults = Faults { arm_aborts_after: args.arm_aborts_after, camera_stops_after: args.camera_stops_after };
+    config.faults = Faults { arm_aborts_after: args.arm_aborts_after, camera_stops_after: args.camera_stops_after, ..Faults::default() };
     anyhow::ensure!(config.camera_hz.is_finite() && config.camera_hz > 0.0, "--camera-hz must be positive");
     let stop = async {
         let _ = tokio::signal::ctrl_c().await;
