@@ -156,6 +156,14 @@ impl ArmBody {
     }
 }
 
+impl ArmBody {
+    /// The palm and fingers, each with its pose in `gripper_link` (what a
+    /// physics world moves as the gripper's kinematic bodies).
+    pub fn gripper_parts(&self) -> impl Iterator<Item = (ArmPart, &SharedShape, Isometry3<f32>)> {
+        self.parts.iter().filter(|p| matches!(p.attach, Attach::Gripper)).map(|p| (p.part, &p.shape, p.local))
+    }
+}
+
 /// How far above a top-grasped item's centre the gripper holds it: the
 /// palm clear of its top, the fingertips clear of the board; a soft pack
 /// by its seam, the fingertips 2 mm above the seam's foot.

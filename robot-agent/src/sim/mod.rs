@@ -12,6 +12,7 @@
 //!   structured light).
 //! - [`body`]: [`SimulatedFetch`], every device trait over the scene.
 //! - [`push`]: how released items are pushed and separated.
+//! - [`physics`]: the rigid-body world (rapier3d) of the second fidelity.
 //! - [`shoppers`]: shoppers taking items, and the truth audits are
 //!   measured against.
 //! - [`shortcut`]: [`ShortcutRobot`], an executor that puts items straight at
@@ -24,6 +25,7 @@
 pub mod body;
 pub mod camera;
 pub mod clutter;
+pub mod physics;
 pub mod push;
 pub mod scene;
 pub mod sensor;
