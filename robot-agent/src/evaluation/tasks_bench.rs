@@ -28,7 +28,7 @@ use crate::motion::ik::IkSolver;
 use crate::sim::clutter::add_clutter;
 use crate::sim::scene::{execution_scene, Scene};
 use crate::sim::sensor::SensorModel;
-use crate::sim::SimulatedFetch;
+use crate::sim::{Fidelity, SimulatedFetch};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct TaskReport {
@@ -53,6 +53,7 @@ pub struct TaskReport {
 pub struct TasksBenchReport {
     pub sensor: SensorModel,
     pub driver: BenchDriver,
+    pub fidelity: Fidelity,
     pub tasks: Vec<TaskReport>,
 }
 
@@ -89,13 +90,19 @@ pub fn bench_executor_with(
 }
 
 /// The simulated Fetch of [`bench_executor_with`].
-pub fn bench_body(mut scene: Scene, product: &Product, frame_seed: u64, sensor: SensorModel, slots: &[Slot]) -> SimulatedFetch {
+pub fn bench_body(scene: Scene, product: &Product, frame_seed: u64, sensor: SensorModel, slots: &[Slot]) -> SimulatedFetch {
+    bench_body_of(scene, product, frame_seed, sensor, slots, Fidelity::Kinematic)
+}
+
+/// [`bench_body`] at a given fidelity.
+pub fn bench_body_of(mut scene: Scene, product: &Product, frame_seed: u64, sensor: SensorModel, slots: &[Slot], fidelity: Fidelity) -> SimulatedFetch {
     if sensor.cluttered() {
         add_clutter(&mut scene, product, slots);
     }
     let mut body = SimulatedFetch::at(scene, bench_site(), product.clone());
     body.noise = sensor.noise();
     body.next_frame_seed = frame_seed;
+    body.physics = fidelity == Fidelity::Physics;
     body
 }
 
@@ -285,11 +292,11 @@ fn bench_program(task: &BenchmarkTask, goal: Arrangement, actions: Vec<Action>) 
 
 /// One run: teach, demonstrate the actions, execute to completion, check.
 pub fn run_task(task: &BenchmarkTask, seed: u64, sensor: SensorModel) -> Result<TaskRun, String> {
-    run_task_on(task, seed, sensor, &BenchDriver::InProcess)
+    run_task_on(task, seed, sensor, &BenchDriver::InProcess, Fidelity::Kinematic)
 }
 
 /// [`run_task`], the execution through `driver`.
-pub fn run_task_on(task: &BenchmarkTask, seed: u64, sensor: SensorModel, driver: &BenchDriver) -> Result<TaskRun, String> {
+pub fn run_task_on(task: &BenchmarkTask, seed: u64, sensor: SensorModel, driver: &BenchDriver, fidelity: Fidelity) -> Result<TaskRun, String> {
     let (goal, shelf) = teach(task)?;
     let slots = goal.slots(&task.product, &shelf).map_err(|e| e.to_string())?;
     let truth = task.goal.slots(&task.product, &shelf).map_err(|e| e.to_string())?;
@@ -299,7 +306,7 @@ pub fn run_task_on(task: &BenchmarkTask, seed: u64, sensor: SensorModel, driver:
     let program = bench_program(task, goal, demonstrated_actions(task, &goal, &slots, seed)?);
     let frames_from = seed.wrapping_mul(31);
     let config = FetchConfig { ik_seed: seed, choice_seed: seed ^ 0xac7, ..FetchConfig::default() };
-    let body = bench_body(execution_scene(&task_shelf()), &task.product, frames_from, sensor, &truth);
+    let body = bench_body_of(execution_scene(&task_shelf()), &task.product, frames_from, sensor, &truth, fidelity);
     let site = bench_site();
     let started = std::time::Instant::now();
     let (actions_used, seen, body) = match driver {
@@ -324,6 +331,9 @@ pub fn run_task_on(task: &BenchmarkTask, seed: u64, sensor: SensorModel, driver:
     let body = &body;
     if !body.collisions.is_empty() {
         return Err(format!("collisions: {}", body.collisions.join("; ")));
+    }
+    if fidelity == Fidelity::Physics {
+        check_settled(&body.scene(), &slots, &task.product, body.dropped)?;
     }
     let worst = check_final(&seen, &slots, &task.product, &body.scene())?;
     Ok(TaskRun { objects: slots.len(), max_error_m: worst, seconds_simulated: body.simulated_s, wall_s, actions_used })
@@ -363,7 +373,39 @@ fn check_final(seen: &[Seen], slots: &[Slot], product: &Product, scene: &Scene) 
     Ok(worst)
 }
 
-pub fn run(runs: usize, seed: u64, only: Option<u8>, sensor: SensorModel, driver: &BenchDriver) -> TasksBenchReport {
+/// The truth after physics: every slot holds an item within 1 cm and 10°
+/// of it, upright (under 5° of tilt), and nothing fell off the board; or
+/// which of these failed first.
+fn check_settled(scene: &Scene, slots: &[Slot], product: &Product, dropped: usize) -> Result<(), String> {
+    if dropped > 0 {
+        return Err(format!("dropped: {dropped} item(s) fell off the board"));
+    }
+    let round = matches!(product.shape, protocol::Shape::Cylinder | protocol::Shape::Cone);
+    for s in slots {
+        let at = |o: &&crate::sim::scene::SceneObject| o.board == 0 && o.stack == s.stack;
+        let nearest = scene.objects.iter().filter(at).min_by(|a, b| (a.x - s.x).hypot(a.y - s.y).total_cmp(&(b.x - s.x).hypot(b.y - s.y)));
+        let slot = format!("slot (row {}, column {}, stack {})", s.row, s.column, s.stack);
+        let Some(o) = nearest else { return Err(format!("{slot}: empty")) };
+        let off = (o.x - s.x).hypot(o.y - s.y);
+        if let Some(pose) = &o.settled {
+            let tilt = (pose.rotation * nalgebra::Vector3::z()).z.clamp(-1.0, 1.0).acos().to_degrees();
+            if tilt >= 5.0 {
+                return Err(format!("tipped: {slot}: its item leans {tilt:.0}°"));
+            }
+        }
+        if off > 0.01 {
+            return Err(format!("off its slot: {slot}: its item is {:.1} mm away", off * 1000.0));
+        }
+        let turned = (o.theta - s.theta).rem_euclid(std::f64::consts::PI);
+        let turned = turned.min(std::f64::consts::PI - turned).to_degrees();
+        if !round && turned > 10.0 {
+            return Err(format!("turned: {slot}: its item is turned {turned:.0}°"));
+        }
+    }
+    Ok(())
+}
+
+pub fn run(runs: usize, seed: u64, only: Option<u8>, sensor: SensorModel, driver: &BenchDriver, fidelity: Fidelity) -> TasksBenchReport {
     let mut tasks = Vec::new();
     for task in table_ii().into_iter().filter(|t| only.is_none_or(|id| id == t.id)) {
         let mut report = TaskReport {
@@ -380,7 +422,7 @@ pub fn run(runs: usize, seed: u64, only: Option<u8>, sensor: SensorModel, driver
         };
         let (mut seconds, mut wall, mut items) = (0.0, 0.0, 0);
         for r in 0..runs {
-            match run_task_on(&task, seed.wrapping_add(r as u64 * 7919 + u64::from(task.id)), sensor, driver) {
+            match run_task_on(&task, seed.wrapping_add(r as u64 * 7919 + u64::from(task.id)), sensor, driver, fidelity) {
                 Ok(done) => {
                     report.successes += 1;
                     wall += done.wall_s;
@@ -405,5 +447,5 @@ pub fn run(runs: usize, seed: u64, only: Option<u8>, sensor: SensorModel, driver
         report.wall_s_per_item = if items > 0 { wall / items as f64 } else { 0.0 };
         tasks.push(report);
     }
-    TasksBenchReport { sensor, driver: driver.clone(), tasks }
+    TasksBenchReport { sensor, driver: driver.clone(), fidelity, tasks }
 }

@@ -17,16 +17,18 @@
 
 use std::sync::{Arc, Mutex, MutexGuard};
 
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use protocol::{GripperState, Product, Shape};
 
 use super::camera::{DepthNoise, RayCastCamera};
+use super::physics::scene_world::{restack, world_of, write_back, Landed};
+use super::physics::{ItemId, PhysicsWorld};
 use super::push::{push_released, separate};
 use super::scene::Scene;
 use super::world::SimWorld;
 use crate::devices::{ArmDriver, BaseDriver, DepthCamera, DeviceError, Frame, GripperDriver, HeadDriver, Obstacles, Occupancy, Site, Stance, TorsoDriver};
 use crate::fetch::{HeadPose, HEAD_JOINT_VELOCITY, TORSO_LIFT_RANGE};
-use crate::motion::collision::{finger_half_gap, grasped_item_pose, gripper_in_base, ArmBody, CollisionWorld, Held, PATH_CHECK_STEP_RAD};
+use crate::motion::collision::{closed_half_gap, finger_half_gap, grasped_item_pose, gripper_in_base, ArmBody, CollisionWorld, Held, PATH_CHECK_STEP_RAD};
 use crate::motion::kinematics::{ArmJoints, FINGER_MAX_VELOCITY, FINGER_RANGE_M, READY_JOINTS, TORSO_MAX_VELOCITY};
 use crate::motion::plan::at_pick_station;
 use crate::motion::trajectory::JointTrajectory;
@@ -66,6 +68,11 @@ pub struct SimulatedFetch {
     pub collisions: Vec<String>,
     /// Seconds of simulated motion (arm, gripper, torso, head, base).
     pub simulated_s: f64,
+    /// Releases and pushes in the rigid-body world ([`super::physics`])
+    /// rather than kinematically.
+    pub physics: bool,
+    /// Items that fell off the board (physics only).
+    pub dropped: usize,
 }
 
 fn lock(scene: &Mutex<Scene>) -> MutexGuard<'_, Scene> {
@@ -92,6 +99,8 @@ impl SimulatedFetch {
             next_frame_seed: 0,
             collisions: Vec::new(),
             simulated_s: 0.0,
+            physics: false,
+            dropped: 0,
         }
     }
 
@@ -129,6 +138,9 @@ impl SimulatedFetch {
     /// Releases the held item where it is: onto the board below it, or
     /// the object under it.
     fn release(&mut self, scene: &mut Scene, item: HeldItem, gripper: &Isometry3<f64>) -> Result<(), DeviceError> {
+        if self.physics {
+            return self.release_in_physics(scene, item, gripper);
+        }
         let centre = gripper * item.in_gripper;
         let bottom = centre.translation.vector - Vector3::new(0.0, 0.0, item.product.height_m / 2.0);
         let unit = &scene.unit;
@@ -149,6 +161,37 @@ impl SimulatedFetch {
         Ok(())
     }
 
+    /// Releases the held item in the rigid-body world: the fingers open
+    /// just clear of it and it falls and settles as it will, with what it
+    /// lands on or knocks. One that falls off the board is gone (counted).
+    fn release_in_physics(&mut self, scene: &mut Scene, item: HeldItem, gripper: &Isometry3<f64>) -> Result<(), DeviceError> {
+        let centre = gripper * item.in_gripper;
+        let (mut world, mut items) = world_of(scene);
+        let held = world.add_item(&item.product, &centre);
+        world.add_gripper(gripper, closed_half_gap(&item.product));
+        world.grasp(held)?;
+        world.release_around();
+        world.run_for(0.2);
+        world.settle(2.0);
+        // A placeholder for the released item, posed from the world below.
+        scene.place(&item.product, 0, 0.0, 0.0, 0.0);
+        items.push(held);
+        let landed = write_back(&world, &items, scene, true);
+        self.simulated_s += world.time_s;
+        match landed.last() {
+            Some(Landed::OnBoard { index, .. }) => {
+                restack(scene, *index);
+                self.last_released = Some(scene.objects[*index].id);
+            }
+            _ => {
+                tracing::debug!(product = %item.product.name, "the released item fell off the board");
+                self.dropped += 1;
+                self.last_released = None;
+            }
+        }
+        Ok(())
+    }
+
     /// Closing the gripper: at the tote it takes a new item; on an object
     /// between the fingers it takes that one.
     fn grasp(&mut self, scene: &mut Scene, gripper: &Isometry3<f64>) {
@@ -160,12 +203,7 @@ impl SimulatedFetch {
         } else if let Some(i) = between_fingers(scene, gripper) {
             let o = scene.objects.remove(i);
             self.last_released = None;
-            let frame = scene.unit.shelf_frame(o.board);
-            let centre = frame
-                * Isometry3::from_parts(
-                    Translation3::new(o.x, o.y, o.z + o.product.height_m / 2.0),
-                    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), o.theta),
-                );
+            let centre = scene.unit.shelf_frame(o.board) * o.centre_in_shelf();
             self.held = Some(HeldItem { product: o.product, in_gripper: gripper.inverse() * centre });
         }
     }
@@ -207,7 +245,17 @@ impl ArmDriver for SimulatedFetch {
         // A shopper may have taken it (or another item) since the release.
         let released = self.last_released.and_then(|id| scene.index_of(id));
         let mut last = gripper_in_base(self.torso, &self.q);
+        // Under physics the fingers push the released item (and it what it
+        // touches) through contacts, stepped along the motion.
+        let mut physics = (self.physics && self.held.is_none() && released.is_some()).then(|| {
+            let (mut world, items) = world_of(&scene);
+            world.add_gripper(&last, finger_half_gap(self.gripper, &self.stock, false));
+            (world, items)
+        });
+        let mut previous_s = first.time_from_start_s;
         for point in &trajectory.points[1..] {
+            let step_s = (point.time_from_start_s - previous_s).max(0.0);
+            previous_s = point.time_from_start_s;
             // Between the trajectory's points the arm moves on a straight
             // joint line: step along it as finely as the planner checks.
             let from = self.q;
@@ -217,7 +265,12 @@ impl ArmDriver for SimulatedFetch {
                 let t = k as f64 / steps as f64;
                 self.q = std::array::from_fn(|i| from[i] + (point.positions[i] - from[i]) * t);
                 let now = gripper_in_base(self.torso, &self.q);
-                if self.held.is_none() {
+                if let Some((world, items)) = physics.as_mut() {
+                    let dt = step_s / steps as f64;
+                    world.start_gripper_motion(&now, dt);
+                    world.run_for(dt);
+                    write_back(world, items, &mut scene, false);
+                } else if self.held.is_none() {
                     if let Some(i) = released {
                         push_released(&mut scene, i, &body, self.torso, &self.q, &last, &now);
                     }
@@ -233,13 +286,29 @@ impl ArmDriver for SimulatedFetch {
                     tracing::debug!(collision = %what, from = ?from, to = ?point.positions, "the simulated arm hit something");
                     self.collisions.push(what.clone());
                     self.simulated_s += point.time_from_start_s;
+                    if let Some((world, items)) = physics.take() {
+                        self.settle_pushed(world, &items, &mut scene);
+                    }
                     return Err(DeviceError::Collision { time_s: point.time_from_start_s, what });
                 }
             }
         }
+        if let Some((world, items)) = physics {
+            self.settle_pushed(world, &items, &mut scene);
+        }
         let seconds = trajectory.duration_s();
         self.simulated_s += seconds;
         Ok(seconds)
+    }
+}
+
+impl SimulatedFetch {
+    /// After a motion under physics: what the fingers pushed comes to rest
+    /// (and whatever fell off the board is gone, counted).
+    fn settle_pushed(&mut self, mut world: PhysicsWorld, items: &[ItemId], scene: &mut Scene) {
+        world.settle(1.0);
+        let fell = write_back(&world, items, scene, true).iter().filter(|l| **l == Landed::Fell).count();
+        self.dropped += fell;
     }
 }
 

@@ -55,6 +55,19 @@ pub fn demo_tin_cans() -> protocol::Arrangement {
     protocol::Arrangement { rows: protocol::Rows::FillDepth, columns: 3, stacks: 2, ..protocol::Arrangement::default() }
 }
 
+/// How faithfully the simulator moves what the robot lets go of or
+/// touches.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Fidelity {
+    /// Released items go straight onto the board; pushes slide them by
+    /// the gripper's step ([`body`], [`push`]).
+    #[default]
+    Kinematic,
+    /// A rigid-body world ([`physics`]): items fall, settle, tip and slide.
+    Physics,
+}
+
 /// A simulated Fetch running the robot's executor.
 pub struct SimulatedRobot {
     executor: FetchExecutor<SimulatedFetch>,

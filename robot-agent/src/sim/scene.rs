@@ -67,6 +67,22 @@ pub struct SceneObject {
     pub stack: u8,
     /// Unique in its scene: indices shift when a shopper takes an item.
     pub id: u64,
+    /// Its centre's pose in the board's shelf frame when the physics world
+    /// left it other than upright (tipped, leaning); `None` when upright,
+    /// as the fields above say all.
+    pub settled: Option<Isometry3<f64>>,
+}
+
+impl SceneObject {
+    /// Its centre's pose in its board's shelf frame.
+    pub fn centre_in_shelf(&self) -> Isometry3<f64> {
+        self.settled.unwrap_or_else(|| {
+            Isometry3::from_parts(
+                Translation3::new(self.x, self.y, self.z + self.product.height_m / 2.0),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.theta),
+            )
+        })
+    }
 }
 
 /// Something fixed in the scene that is not the shelf unit or a product:
@@ -112,7 +128,7 @@ impl Scene {
         };
         let id = self.next_id;
         self.next_id += 1;
-        self.objects.push(SceneObject { product: product.clone(), board, x, y, z, theta, stack, id });
+        self.objects.push(SceneObject { product: product.clone(), board, x, y, z, theta, stack, id, settled: None });
         self.objects.last().expect("just pushed")
     }
 
@@ -177,12 +193,7 @@ impl Scene {
         }
         for (i, o) in self.objects.iter().enumerate() {
             let (shape, local) = product_shape(&o.product);
-            let frame = u.shelf_frame(o.board);
-            let at = frame
-                * Isometry3::from_parts(
-                    Translation3::new(o.x, o.y, o.z + o.product.height_m / 2.0),
-                    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), o.theta),
-                );
+            let at = u.shelf_frame(o.board) * o.centre_in_shelf();
             solids.push(Solid { shape, pose: to_f32(&at) * local, object: Some(i) });
         }
         solids

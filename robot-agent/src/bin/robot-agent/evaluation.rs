@@ -83,6 +83,11 @@ pub enum EvalCmd {
         driver: String,
         #[arg(long)]
         ros_master: Option<String>,
+        /// Releases and pushes in the rigid-body world (rapier3d): items
+        /// fall, settle, tip and slide, and each placement is judged by
+        /// where it came to rest.
+        #[arg(long)]
+        physics: bool,
         #[arg(long)]
         json: bool,
     },
@@ -164,7 +169,7 @@ pub fn run(command: EvalCmd) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        EvalCmd::BenchTasks { runs, seed, task, sensor, driver, ros_master, json } => {
+        EvalCmd::BenchTasks { runs, seed, task, sensor, driver, ros_master, physics, json } => {
             anyhow::ensure!((1..=10_000).contains(&runs), "--runs must be between 1 and 10,000");
             anyhow::ensure!(task.is_none_or(|t| (1..=8).contains(&t)), "--task must be between 1 and 8");
             let driver = match driver.as_str() {
@@ -176,7 +181,8 @@ pub fn run(command: EvalCmd) -> anyhow::Result<()> {
                 }
                 other => anyhow::bail!("--driver {other}: expected sim or ros"),
             };
-            let report = tasks_bench::run(runs, seed, task, sensor, &driver);
+            let fidelity = if physics { robot_agent::sim::Fidelity::Physics } else { robot_agent::sim::Fidelity::Kinematic };
+            let report = tasks_bench::run(runs, seed, task, sensor, &driver, fidelity);
             if json {
                 println!("{}", serde_json::to_string(&report)?);
             } else {

@@ -15,7 +15,7 @@ use nalgebra::{Isometry3, Translation3, Vector3};
 use protocol::GripperState;
 use rapier3d::prelude::*;
 
-use super::world::{to_f32, ItemId, PhysicsWorld, GRIPPER, ITEMS, TIME_STEP_S};
+use super::world::{item_groups, to_f32, ItemId, PhysicsWorld, GRIPPER, ITEMS, SOFT, TIME_STEP_S};
 use crate::devices::DeviceError;
 use crate::motion::collision::{closed_half_gap, open_half_gap, ArmBody, ArmPart, FINGER_OPEN_HALF_M};
 use crate::motion::kinematics::FINGER_MAX_VELOCITY;
@@ -94,8 +94,9 @@ impl Gripper {
     fn let_go(&mut self, world: &mut PhysicsWorld) {
         if let Some(grasp) = self.grasp.take() {
             world.joints.remove(grasp.joint, true);
-            let collider = world.items[grasp.item.0].collider;
-            world.colliders[collider].set_collision_groups(InteractionGroups::new(ITEMS, Group::ALL));
+            let item = &world.items[grasp.item.0];
+            let groups = item_groups(item.product.shape);
+            world.colliders[item.collider].set_collision_groups(groups);
         }
     }
 }
@@ -105,7 +106,7 @@ impl PhysicsWorld {
     /// from the centre line.
     pub fn add_gripper(&mut self, pose: &Isometry3<f64>, half_gap: f64) {
         let shapes = ArmBody::fetch(0.0);
-        let groups = InteractionGroups::new(GRIPPER, ITEMS);
+        let groups = InteractionGroups::new(GRIPPER, ITEMS | SOFT);
         let body_of =
             |world: &mut PhysicsWorld, at: Isometry3<f64>| world.bodies.insert(RigidBodyBuilder::kinematic_position_based().pose(to_f32(&at)).build());
         let palm = body_of(self, *pose);
@@ -164,7 +165,8 @@ impl PhysicsWorld {
         }
         let (palm, body, collider) = (self.gripper_mut().palm, self.items[item.0].body, self.items[item.0].collider);
         let handle = self.joints.insert(palm, body, joint.build(), true);
-        self.colliders[collider].set_collision_groups(InteractionGroups::new(ITEMS, ITEMS));
+        let groups = item_groups(product.shape);
+        self.colliders[collider].set_collision_groups(InteractionGroups::new(groups.memberships, groups.filter.difference(GRIPPER)));
         let gripper = self.gripper_mut();
         gripper.grasp = Some(Grasp { item, joint: handle, in_gripper });
         gripper.half_gap = closed_half_gap(&product);

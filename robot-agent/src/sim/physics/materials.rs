@@ -72,8 +72,10 @@ impl Material {
 /// the bag's filling moves inside its film, which shows as heavy damping
 /// (it settles where it lands, never bouncing or rolling on) and rounded
 /// edges 1 cm deep (its outline yields where it meets the board or a
-/// neighbour). A compound of small bodies would let neighbouring bags
-/// press into each other as well; one body keeps the step cheap.
+/// neighbour). Bags do not collide with one another: their filling gives
+/// way where neighbours press in (interleaved bags overlap by a few
+/// centimetres), as a compound of small bodies would, at one body's cost;
+/// against boards, other products and the gripper they are solid.
 fn soft(mass_kg: f64) -> Material {
     Material { mass_kg, friction: 0.5, pad_friction: 0.7, restitution: 0.0, damping: 4.0, rounding_m: 0.01 }
 }

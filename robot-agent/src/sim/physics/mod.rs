@@ -8,9 +8,12 @@
 //! - [`world`]: [`PhysicsWorld`]: fixed boards, dynamic products, the
 //!   fixed time step.
 //! - [`gripper`]: the gripper as kinematic bodies and the friction grasp.
+//! - [`scene_world`]: a simulated scene as a world, and the world's poses
+//!   written back to it.
 
 pub mod gripper;
 pub mod materials;
+pub mod scene_world;
 pub mod world;
 
 pub use materials::Material;

@@ -22,9 +22,19 @@ const REST_LINEAR_M_S: f64 = 0.002;
 const REST_ANGULAR_RAD_S: f64 = 0.02;
 
 /// Collision groups: the gripper does not touch the item it holds (the
-/// grasp joint carries it), everything else touches everything.
+/// grasp joint carries it), and soft packs do not touch one another (see
+/// [`super::materials`]); everything else touches everything.
 pub(super) const ITEMS: Group = Group::GROUP_1;
 pub(super) const GRIPPER: Group = Group::GROUP_2;
+pub(super) const SOFT: Group = Group::GROUP_3;
+
+/// The groups of an item of `shape` when nothing holds it.
+pub(super) fn item_groups(shape: Shape) -> InteractionGroups {
+    match shape {
+        Shape::SoftPack => InteractionGroups::new(SOFT, Group::ALL.difference(SOFT)),
+        _ => InteractionGroups::new(ITEMS, Group::ALL),
+    }
+}
 
 /// An item of the world, by the order it was added.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -236,6 +246,6 @@ fn item_collider(product: &Product, material: &Material) -> Collider {
         .mass(material.mass_kg as f32)
         .friction(material.friction as f32)
         .restitution(material.restitution as f32)
-        .collision_groups(InteractionGroups::new(ITEMS, Group::ALL))
+        .collision_groups(item_groups(product.shape))
         .build()
 }
