@@ -176,6 +176,7 @@ impl SimulatedFetch {
         // A placeholder for the released item, posed from the world below.
         scene.place(&item.product, 0, 0.0, 0.0, 0.0);
         items.push(held);
+        tracing::trace!(tilt = world.tilt_rad(held).to_degrees(), from = ?centre.translation.vector, to = ?world.pose(held).translation.vector, "released");
         let landed = write_back(&world, &items, scene, true);
         self.simulated_s += world.time_s;
         match landed.last() {
@@ -307,6 +308,11 @@ impl SimulatedFetch {
     /// (and whatever fell off the board is gone, counted).
     fn settle_pushed(&mut self, mut world: PhysicsWorld, items: &[ItemId], scene: &mut Scene) {
         world.settle(1.0);
+        for (i, item) in items.iter().enumerate() {
+            let before = scene.objects[i].clone();
+            let after = world.pose(*item).translation.vector;
+            tracing::trace!(object = before.id, tilt = world.tilt_rad(*item).to_degrees(), x = after.x, y = after.y, z = after.z, "after a push");
+        }
         let fell = write_back(&world, items, scene, true).iter().filter(|l| **l == Landed::Fell).count();
         self.dropped += fell;
     }

@@ -77,7 +77,13 @@ pub fn write_back(world: &PhysicsWorld, items: &[ItemId], scene: &mut Scene, dro
                 set_pose(scene, index, board, &centre, world.tilt_rad(*item));
                 landed.push(Landed::OnBoard { board, index });
             }
-            None => landed.push(Landed::Fell),
+            None => {
+                if drop_fallen {
+                    let t = centre.translation.vector;
+                    tracing::debug!(product = %product.name, x = t.x, y = t.y, z = t.z, "an item fell off its board");
+                }
+                landed.push(Landed::Fell)
+            }
         }
     }
     if !drop_fallen {
