@@ -153,9 +153,16 @@ impl PhysicsWorld {
         let gripper_pose = self.gripper_pose();
         let in_gripper = gripper_pose.inverse() * self.pose(item);
         let product = self.items[item.0].product.clone();
-        let reach = (product.width_m.max(product.depth_m)) / 2.0;
+        // The item's half extent along each of the gripper's axes (a top
+        // grasp holds it along x, a side grasp along z).
+        let half = Vector3::new(product.width_m, product.depth_m, product.height_m) / 2.0;
+        let r = in_gripper.rotation.to_rotation_matrix();
+        let extent = |i: usize| (0..3).map(|j| (r[(i, j)] * half[j]).abs()).sum::<f64>();
         let off = in_gripper.translation.vector;
-        if off.y.abs() > 0.01 || off.z.abs() > product.height_m / 2.0 || !(-0.065 - reach..=0.025 + reach).contains(&off.x) {
+        // Centred between the fingers, and overlapping the pads (6.5 cm
+        // behind the grasp centre to 2.5 cm past it, 1.3 cm either side).
+        let between = off.y.abs() <= 0.01 && off.z.abs() <= extent(2) + 0.013 && off.x - extent(0) <= 0.025 && off.x + extent(0) >= -0.065;
+        if !between {
             return Err(DeviceError::NothingToGrasp);
         }
         let limit = self.items[item.0].material.grasp_limit_n() as f32;
