@@ -387,11 +387,9 @@ fn check_settled(scene: &Scene, slots: &[Slot], product: &Product, dropped: usiz
         let slot = format!("slot (row {}, column {}, stack {})", s.row, s.column, s.stack);
         let Some(o) = nearest else { return Err(format!("{slot}: empty")) };
         let off = (o.x - s.x).hypot(o.y - s.y);
-        if let Some(pose) = &o.settled {
-            let tilt = (pose.rotation * nalgebra::Vector3::z()).z.clamp(-1.0, 1.0).acos().to_degrees();
-            if tilt >= 5.0 {
-                return Err(format!("tipped: {slot}: its item leans {tilt:.0}°"));
-            }
+        let tilt = o.tilt_rad().to_degrees();
+        if tilt >= 5.0 {
+            return Err(format!("tipped: {slot}: its item leans {tilt:.0}°"));
         }
         if off > 0.01 {
             return Err(format!("off its slot: {slot}: its item is {:.1} mm away", off * 1000.0));

@@ -185,7 +185,6 @@ impl SimulatedFetch {
                 self.last_released = Some(scene.objects[*index].id);
             }
             _ => {
-                tracing::debug!(product = %item.product.name, "the released item fell off the board");
                 self.dropped += 1;
                 self.last_released = None;
             }

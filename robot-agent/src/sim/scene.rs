@@ -74,6 +74,11 @@ pub struct SceneObject {
 }
 
 impl SceneObject {
+    /// How far it leans from upright (rad).
+    pub fn tilt_rad(&self) -> f64 {
+        self.settled.map_or(0.0, |pose| (pose.rotation * Vector3::z()).z.clamp(-1.0, 1.0).acos())
+    }
+
     /// Its centre's pose in its board's shelf frame.
     pub fn centre_in_shelf(&self) -> Isometry3<f64> {
         self.settled.unwrap_or_else(|| {
