@@ -10,7 +10,7 @@ use coordinator::{CoordinatorConfig, CoordinatorHandle};
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::Reply;
 use protocol::*;
-use robot_agent::sim::{SimWorld, SimulatedRobot, StoreTally};
+use robot_agent::sim::{Fidelity, SimWorld, SimulatedRobot, StoreTally};
 use robot_agent::{AgentConfig, AgentError, AgentSummary};
 use serde::Serialize;
 use tokio::sync::watch;
@@ -36,6 +36,9 @@ pub struct DemoOptions {
     pub audit_every: Duration,
     /// Stop after this long, whatever the jobs are doing.
     pub exit_after: Option<Duration>,
+    /// The simulated robots release and push items in the rigid-body
+    /// world (items can tip, slide and fall) rather than kinematically.
+    pub physics: bool,
 }
 
 impl Default for DemoOptions {
@@ -52,6 +55,7 @@ impl Default for DemoOptions {
             shoppers_per_min: 0.0,
             audit_every: Duration::from_secs(30),
             exit_after: None,
+            physics: false,
         }
     }
 }
@@ -159,15 +163,17 @@ impl Demo {
                 AgentConfig::from_credentials(enroll(&coordinator, robot, store, &credentials).await?).map_err(|e| DemoError::Agent(e.to_string()))?
             };
             config.state_period = Duration::from_millis(250);
-            let sim = SimulatedRobot::new(Duration::from_secs_f64(options.seconds_per_item), world.clone(), i as u64 + 1);
+            let fidelity = if options.physics { Fidelity::Physics } else { Fidelity::Kinematic };
+            let sim = SimulatedRobot::new(Duration::from_secs_f64(options.seconds_per_item), world.clone(), i as u64 + 1).with_fidelity(fidelity);
             let mut stopped = agents_stopped.clone();
             agents.push(tokio::spawn(robot_agent::run(config, sim, async move {
                 let _ = stopped.wait_for(|s| *s).await;
             })));
         }
         let how = if plain { "plain link" } else { "each enrolled on the mutual-TLS link" };
+        let world_kind = if options.physics { ", in a rigid-body world" } else { "" };
         println!(
-            "{} simulated robots in {} store(s), {how}: each perceives the shelf with its head camera and places items with its arm",
+            "{} simulated robots in {} store(s), {how}: each perceives the shelf with its head camera and places items with its arm{world_kind}",
             options.robots, stores_used
         );
         let operator = fleet_link::open_client(&endpoints, coordinator.admin_credentials.as_ref()).await?;

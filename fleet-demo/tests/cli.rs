@@ -53,6 +53,23 @@ fn demo_completes_every_job_and_prints_a_json_summary_last() {
     assert_eq!(serde_json::from_str::<serde_json::Value>(&last).unwrap()["jobs_completed"], 1);
 }
 
+/// The same fleet with every robot releasing and pushing in the
+/// rigid-body world: its jobs still complete.
+#[test]
+fn demo_on_physics_completes_its_jobs() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("demo");
+    let args = ["--physics", "--listen", "tcp/127.0.0.1:0", "--robots", "2", "--jobs", "2", "--exit-when-done", "--seconds-per-item", "0.02", "--http", "off"];
+    let out = demo(&[&args[..], &["--data", data.to_str().unwrap()]].concat(), Duration::from_secs(300));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "stdout:\n{stdout}\nstderr:\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("in a rigid-body world"), "{stdout}");
+    let summary: serde_json::Value = serde_json::from_str(stdout.lines().last().expect("some output")).expect("last line is JSON");
+    assert_eq!(summary["jobs_submitted"], 2);
+    assert_eq!(summary["jobs_completed"], 2, "{stdout}");
+    assert_eq!(summary["jobs_failed"], 0, "{stdout}");
+}
+
 /// The store loop on its own: shoppers empty the shelves, the audit round
 /// finds it and the audits' restocking jobs refill them. The audits are
 /// scored against the simulator's truth.

@@ -46,6 +46,10 @@ struct Cli {
     /// Stop after this many seconds and print the JSON summary last.
     #[arg(long)]
     exit_after_s: Option<u64>,
+    /// The robots release and push items in a rigid-body world, where
+    /// items can tip, slide and fall (slower than the kinematic default).
+    #[arg(long)]
+    physics: bool,
 }
 
 fn main() -> std::process::ExitCode {
@@ -77,6 +81,7 @@ async fn run() -> anyhow::Result<()> {
         shoppers_per_min: cli.shoppers,
         audit_every: std::time::Duration::from_secs(cli.audit_every_s),
         exit_after: cli.exit_after_s.map(std::time::Duration::from_secs),
+        physics: cli.physics,
     };
     let report = run_demo(options, async {
         let _ = tokio::signal::ctrl_c().await;

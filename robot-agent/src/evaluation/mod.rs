@@ -6,6 +6,8 @@
 //! - [`tasks`]: the eight benchmark tasks of the paper's Table II.
 //! - [`tasks_bench`]: `bench-tasks`, Table II end to end (teach,
 //!   demonstrate, execute, check).
+//! - [`task_outcome`]: the checks of a finished run and the kinds of
+//!   failure the bench counts.
 //! - [`perception_bench`]: `bench-perception`, the pipeline on simulated
 //!   frames of every task against the scene's truth.
 //! - [`ik_bench`]: `bench-ik`, the TRAC-IK authors' protocol.
@@ -14,6 +16,7 @@
 pub mod ik_bench;
 pub mod perception_bench;
 pub mod plot;
+pub mod task_outcome;
 pub mod tasks;
 pub mod tasks_bench;
 #[cfg(feature = "ros")]

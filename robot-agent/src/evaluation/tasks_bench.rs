@@ -18,12 +18,13 @@ use protocol::teach::{GapClass, Parameter, Placement, RowClass, Value};
 use protocol::{Action, Arrangement, Landmark, Primitive, Product, Rows, ShelfGeometry, ShelfLocation, ShelfProgram, Slot, StoreId};
 use serde::Serialize;
 
+use super::task_outcome::{check_final, check_settled, FailureKind, RunFailure};
 use super::tasks::{table_ii, task_shelf, BenchmarkTask};
 use crate::devices::{BaseDriver, FetchDevices, Site};
 use crate::fetch_executor::{FetchConfig, FetchExecutor};
 use crate::motion::actions::standard_actions;
 use crate::motion::demonstration::{assign, landmark_sites, record, DemonstrationError, Shown};
-use crate::motion::execute::{execution_ik, resolve, seen_at, slot_at, stance_for_slot, PlaceContext, Seen};
+use crate::motion::execute::{execution_ik, resolve, slot_at, stance_for_slot, PlaceContext};
 use crate::motion::ik::IkSolver;
 use crate::sim::clutter::add_clutter;
 use crate::sim::scene::{execution_scene, Scene};
@@ -44,6 +45,11 @@ pub struct TaskReport {
     /// How often each demonstrated action was chosen, over the successful
     /// runs (an action the arm could not be guided through is absent).
     pub actions_used: BTreeMap<String, usize>,
+    /// Placements made again at a slot already worked on (the shelf, as
+    /// perceived, still showed it empty or its item off), over every run.
+    pub retries: usize,
+    /// The failed runs by why they failed.
+    pub failures: BTreeMap<FailureKind, usize>,
     /// The first failure's reason, if any run failed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub first_failure: Option<String>,
@@ -115,15 +121,30 @@ pub enum BenchDriver {
     Ros(String),
 }
 
-/// Fills the goal item by item; how often each action was chosen.
-fn fill_all<D: FetchDevices>(robot: &mut FetchExecutor<D>, program: &ShelfProgram, slots: &[Slot]) -> Result<BTreeMap<String, usize>, String> {
+/// What filling the goal did: how often each action was chosen, and how
+/// many placements were at a slot already worked on.
+#[derive(Debug, Default)]
+struct Filled {
+    actions_used: BTreeMap<String, usize>,
+    retries: usize,
+}
+
+/// Fills the goal item by item, looking at the shelf before each: a slot
+/// still seen empty (its item fell, or lies off it) is worked on again,
+/// up to three extra placements in all.
+fn fill_all<D: FetchDevices>(robot: &mut FetchExecutor<D>, program: &ShelfProgram, slots: &[Slot]) -> Result<Filled, RunFailure> {
     let site = bench_site();
-    let mut actions_used = BTreeMap::new();
+    let mut filled = Filled::default();
+    let mut worked_on = std::collections::BTreeSet::new();
     for _ in 0..(slots.len() + 3) {
-        let Some((_, action)) = robot.fill_next(&site, program, slots).map_err(|e| e.to_string())? else { break };
-        *actions_used.entry(action).or_insert(0) += 1;
+        let next = robot.fill_next(&site, program, slots).map_err(|e| RunFailure::of_exec(&e).with_retries(filled.retries))?;
+        let Some((slot, action)) = next else { break };
+        if !worked_on.insert((slot.row, slot.column, slot.stack)) {
+            filled.retries += 1;
+        }
+        *filled.actions_used.entry(action).or_insert(0) += 1;
     }
-    Ok(actions_used)
+    Ok(filled)
 }
 
 /// The actions a user demonstrates for `task` toward `goal` (its `slots`):
@@ -270,6 +291,8 @@ pub struct TaskRun {
     pub wall_s: f64,
     /// How often each demonstrated action was chosen.
     pub actions_used: BTreeMap<String, usize>,
+    /// Placements at a slot already worked on.
+    pub retries: usize,
 }
 
 /// The program a benchmark run executes.
@@ -291,116 +314,55 @@ fn bench_program(task: &BenchmarkTask, goal: Arrangement, actions: Vec<Action>) 
 }
 
 /// One run: teach, demonstrate the actions, execute to completion, check.
-pub fn run_task(task: &BenchmarkTask, seed: u64, sensor: SensorModel) -> Result<TaskRun, String> {
+pub fn run_task(task: &BenchmarkTask, seed: u64, sensor: SensorModel) -> Result<TaskRun, RunFailure> {
     run_task_on(task, seed, sensor, &BenchDriver::InProcess, Fidelity::Kinematic)
 }
 
 /// [`run_task`], the execution through `driver`.
-pub fn run_task_on(task: &BenchmarkTask, seed: u64, sensor: SensorModel, driver: &BenchDriver, fidelity: Fidelity) -> Result<TaskRun, String> {
-    let (goal, shelf) = teach(task)?;
-    let slots = goal.slots(&task.product, &shelf).map_err(|e| e.to_string())?;
-    let truth = task.goal.slots(&task.product, &shelf).map_err(|e| e.to_string())?;
+pub fn run_task_on(task: &BenchmarkTask, seed: u64, sensor: SensorModel, driver: &BenchDriver, fidelity: Fidelity) -> Result<TaskRun, RunFailure> {
+    let teaching = |e: String| RunFailure::new(FailureKind::Teaching, e);
+    let (goal, shelf) = teach(task).map_err(teaching)?;
+    let slots = goal.slots(&task.product, &shelf).map_err(|e| teaching(e.to_string()))?;
+    let truth = task.goal.slots(&task.product, &shelf).map_err(|e| teaching(e.to_string()))?;
     if slots.len() != truth.len() || slots.iter().zip(&truth).any(|(a, b)| (a.x - b.x).hypot(a.y - b.y) > 0.005 || a.stack != b.stack) {
-        return Err(format!("taught {goal}, not the task's goal {}", task.goal));
+        return Err(teaching(format!("taught {goal}, not the task's goal {}", task.goal)));
     }
-    let program = bench_program(task, goal, demonstrated_actions(task, &goal, &slots, seed)?);
+    let program = bench_program(task, goal, demonstrated_actions(task, &goal, &slots, seed).map_err(teaching)?);
     let frames_from = seed.wrapping_mul(31);
     let config = FetchConfig { ik_seed: seed, choice_seed: seed ^ 0xac7, ..FetchConfig::default() };
     let body = bench_body_of(execution_scene(&task_shelf()), &task.product, frames_from, sensor, &truth, fidelity);
     let site = bench_site();
     let started = std::time::Instant::now();
-    let (actions_used, seen, body) = match driver {
+    let look = |e: crate::executor::ExecError| RunFailure::of_exec(&e);
+    let (filled, seen, body) = match driver {
         BenchDriver::InProcess => {
             let mut robot = FetchExecutor::new(body, config);
-            let used = fill_all(&mut robot, &program, &slots)?;
+            let filled = fill_all(&mut robot, &program, &slots)?;
             robot.devices_mut().next_frame_seed = frames_from.wrapping_add(999);
-            let seen = robot.look_from_front(&site, &task.product, &slots).map_err(|e| e.to_string())?;
-            (used, seen, robot.into_devices())
+            let seen = robot.look_from_front(&site, &task.product, &slots).map_err(look)?;
+            (filled, seen, robot.into_devices())
         }
         #[cfg(not(feature = "ros"))]
-        BenchDriver::Ros(_) => return Err("this build has no ROS drivers (feature `ros`)".into()),
+        BenchDriver::Ros(_) => return Err(RunFailure::new(FailureKind::Device, "this build has no ROS drivers (feature `ros`)")),
         #[cfg(feature = "ros")]
         BenchDriver::Ros(master) => super::tasks_ros::over_ros(master, body, config, |robot| {
-            let used = fill_all(robot, &program, &slots)?;
-            let seen = robot.look_from_front(&site, &task.product, &slots).map_err(|e| e.to_string())?;
-            Ok((used, seen))
+            let filled = fill_all(robot, &program, &slots)?;
+            let seen = robot.look_from_front(&site, &task.product, &slots).map_err(look)?;
+            Ok((filled, seen))
         })
-        .map(|((used, seen), body)| (used, seen, body))?,
+        .map(|((filled, seen), body)| (filled, seen, body))?,
     };
     let wall_s = started.elapsed().as_secs_f64();
     let body = &body;
+    let retries = filled.retries;
     if !body.collisions.is_empty() {
-        return Err(format!("collisions: {}", body.collisions.join("; ")));
+        return Err(RunFailure::new(FailureKind::Collision, format!("collisions: {}", body.collisions.join("; "))).with_retries(retries));
     }
     if fidelity == Fidelity::Physics {
-        check_settled(&body.scene(), &slots, &task.product, body.dropped)?;
+        check_settled(&body.scene(), &slots, &task.product, body.dropped, &body.disturbed).map_err(|f| f.with_retries(retries))?;
     }
-    let worst = check_final(&seen, &slots, &task.product, &body.scene())?;
-    Ok(TaskRun { objects: slots.len(), max_error_m: worst, seconds_simulated: body.simulated_s, wall_s, actions_used })
-}
-
-/// The largest perceived distance of an item from its slot, or why the
-/// shelf does not show the goal: a slot empty, an extra object, or an item
-/// more than 1 cm off (with the simulator's own error beside it).
-fn check_final(seen: &[Seen], slots: &[Slot], product: &Product, scene: &Scene) -> Result<f64, String> {
-    let mut worst: f64 = 0.0;
-    let mut worst_offset = (0.0, 0.0);
-    for s in slots {
-        let Some(o) = seen_at(seen, s, product) else { return Err(format!("slot (row {}, column {}, stack {}) empty at the end", s.row, s.column, s.stack)) };
-        if (o.x - s.x).hypot(o.y - s.y) > worst {
-            worst = (o.x - s.x).hypot(o.y - s.y);
-            worst_offset = (o.x - s.x, o.y - s.y);
-        }
-    }
-    if seen.len() != slots.len() {
-        return Err(format!("{} objects on the board for {} slots", seen.len(), slots.len()));
-    }
-    if worst > 0.01 {
-        // What the simulator knows, for the report: is it the item or the
-        // perception of it that is off?
-        let truth = slots
-            .iter()
-            .map(|s| scene.objects.iter().filter(|o| o.stack == s.stack).map(|o| (o.x - s.x).hypot(o.y - s.y)).fold(f64::INFINITY, f64::min))
-            .fold(0.0, f64::max);
-        return Err(format!(
-            "an item {:.1} mm off its slot as perceived ({:+.1} mm along the board, {:+.1} mm in; {:.1} mm in the simulator)",
-            worst * 1000.0,
-            worst_offset.0 * 1000.0,
-            worst_offset.1 * 1000.0,
-            truth * 1000.0
-        ));
-    }
-    Ok(worst)
-}
-
-/// The truth after physics: every slot holds an item within 1 cm and 10°
-/// of it, upright (under 5° of tilt), and nothing fell off the board; or
-/// which of these failed first.
-fn check_settled(scene: &Scene, slots: &[Slot], product: &Product, dropped: usize) -> Result<(), String> {
-    if dropped > 0 {
-        return Err(format!("dropped: {dropped} item(s) fell off the board"));
-    }
-    let round = matches!(product.shape, protocol::Shape::Cylinder | protocol::Shape::Cone);
-    for s in slots {
-        let at = |o: &&crate::sim::scene::SceneObject| o.board == 0 && o.stack == s.stack;
-        let nearest = scene.objects.iter().filter(at).min_by(|a, b| (a.x - s.x).hypot(a.y - s.y).total_cmp(&(b.x - s.x).hypot(b.y - s.y)));
-        let slot = format!("slot (row {}, column {}, stack {})", s.row, s.column, s.stack);
-        let Some(o) = nearest else { return Err(format!("{slot}: empty")) };
-        let off = (o.x - s.x).hypot(o.y - s.y);
-        let tilt = o.tilt_rad().to_degrees();
-        if tilt >= 5.0 {
-            return Err(format!("tipped: {slot}: its item leans {tilt:.0}°"));
-        }
-        if off > 0.01 {
-            return Err(format!("off its slot: {slot}: its item is {:.1} mm away", off * 1000.0));
-        }
-        let turned = (o.theta - s.theta).rem_euclid(std::f64::consts::PI);
-        let turned = turned.min(std::f64::consts::PI - turned).to_degrees();
-        if !round && turned > 10.0 {
-            return Err(format!("turned: {slot}: its item is turned {turned:.0}°"));
-        }
-    }
-    Ok(())
+    let worst = check_final(&seen, &slots, &task.product, &body.scene()).map_err(|f| f.with_retries(retries))?;
+    Ok(TaskRun { objects: slots.len(), max_error_m: worst, seconds_simulated: body.simulated_s, wall_s, actions_used: filled.actions_used, retries })
 }
 
 pub fn run(runs: usize, seed: u64, only: Option<u8>, sensor: SensorModel, driver: &BenchDriver, fidelity: Fidelity) -> TasksBenchReport {
@@ -416,6 +378,8 @@ pub fn run(runs: usize, seed: u64, only: Option<u8>, sensor: SensorModel, driver
             mean_seconds_simulated: 0.0,
             wall_s_per_item: 0.0,
             actions_used: BTreeMap::new(),
+            retries: 0,
+            failures: BTreeMap::new(),
             first_failure: None,
         };
         let (mut seconds, mut wall, mut items) = (0.0, 0.0, 0);
@@ -428,16 +392,19 @@ pub fn run(runs: usize, seed: u64, only: Option<u8>, sensor: SensorModel, driver
                     report.objects = done.objects;
                     report.max_position_error_m = report.max_position_error_m.max(done.max_error_m);
                     seconds += done.seconds_simulated;
+                    report.retries += done.retries;
                     for (action, n) in done.actions_used {
                         *report.actions_used.entry(action).or_insert(0) += n;
                     }
                 }
-                Err(reason) => {
-                    if reason.starts_with("collisions") || reason.contains("the arm hit something") {
+                Err(failure) => {
+                    if failure.kind == FailureKind::Collision {
                         report.collisions += 1;
                     }
-                    eprintln!("task {} run {r}: {reason}", task.id);
-                    report.first_failure.get_or_insert(reason);
+                    report.retries += failure.retries;
+                    *report.failures.entry(failure.kind).or_insert(0) += 1;
+                    eprintln!("task {} run {r}: {failure}", task.id);
+                    report.first_failure.get_or_insert(failure.to_string());
                 }
             }
         }

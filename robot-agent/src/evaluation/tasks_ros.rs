@@ -6,6 +6,7 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
+use super::task_outcome::{FailureKind, RunFailure};
 use crate::devices::BaseDriver;
 use crate::fetch_executor::{FetchConfig, FetchExecutor};
 use crate::ros::fetch_sim::{serve, FetchSimConfig};
@@ -24,11 +25,12 @@ pub fn over_ros<T>(
     master: &str,
     body: SimulatedFetch,
     config: FetchConfig,
-    work: impl FnOnce(&mut FetchExecutor<RosFetch>) -> Result<T, String>,
-) -> Result<(T, SimulatedFetch), String> {
+    work: impl FnOnce(&mut FetchExecutor<RosFetch>) -> Result<T, RunFailure>,
+) -> Result<(T, SimulatedFetch), RunFailure> {
+    let device = |e: String| RunFailure::new(FailureKind::Device, e);
     static RUN: AtomicU64 = AtomicU64::new(0);
     let run = RUN.fetch_add(1, Ordering::Relaxed);
-    let site = body.site().cloned().ok_or("the bench's Fetch stands at no site")?;
+    let site = body.site().cloned().ok_or_else(|| device("the bench's Fetch stands at no site".into()))?;
     let sites = Arc::new(Mutex::new(std::iter::once((names::board_frame(&site), site)).collect()));
     let mut sim_config = FetchSimConfig::new(master);
     sim_config.node_name = format!("bench_fetch_sim_{}_{run}", std::process::id());
@@ -37,11 +39,12 @@ pub fn over_ros<T>(
     let served = runtime().spawn(serve(sim_config, body, sites, async move {
         let _ = stopped.await;
     }));
-    let outcome =
-        RosFetch::connect(RosConfig::new(master, &format!("bench_agent_{}_{run}", std::process::id()))).map_err(|e| e.to_string()).and_then(|devices| {
+    let outcome = RosFetch::connect(RosConfig::new(master, &format!("bench_agent_{}_{run}", std::process::id()))).map_err(|e| device(e.to_string())).and_then(
+        |devices| {
             let mut executor = FetchExecutor::new(devices, config);
             work(&mut executor)
-        });
+        },
+    );
     let _ = stop.send(());
     // Waited for by handing over, not by blocking on the runtime: the
     // caller may itself be on a runtime's thread.
@@ -49,6 +52,6 @@ pub fn over_ros<T>(
     runtime().spawn(async move {
         let _ = tx.send(served.await);
     });
-    let body = rx.recv().map_err(|e| e.to_string())?.map_err(|e| e.to_string())?.map_err(|e| e.to_string())?;
+    let body = rx.recv().map_err(|e| device(e.to_string()))?.map_err(|e| device(e.to_string()))?.map_err(|e| device(e.to_string()))?;
     Ok((outcome?, body))
 }

@@ -244,15 +244,30 @@ impl<'a> Poses<'a> {
     /// everything for the opening fingers; then the closed fingertips push
     /// the item from its front right, left and back into the hollow, where
     /// it slides along the cans it meets.
+    ///
+    /// Taught again for physics, twice:
+    /// - first shown 2 cm right and 3 cm in front, a front-row can (its
+    ///   slot flush with the board's front edge) was let go with its centre
+    ///   3 mm inside the edge, leaned over it and fell off when pushed.
+    ///   Released 2.5 cm right and 2 cm in front, its centre is over the
+    ///   board by 13 mm or more (soda can);
+    /// - the fingertips' centre was first put at the point of the can's
+    ///   side that faces the push. Their flat face is 2 cm wide, so its
+    ///   left edge met the can first, further round, and sent it 5–10 mm
+    ///   deeper than the slot (into the row behind, or past a back-row
+    ///   slot). Now the face's left edge is put at that point: the can is
+    ///   pushed along the push.
     fn nest(&self) -> Action {
         let z = self.z;
         let r = self.product.width_m / 2.0;
-        let (dx, dy) = (-0.02, 0.03);
+        let (dx, dy) = (-0.025, 0.02);
         let norm = f64::hypot(dx, dy);
         let (ux, uy) = (dx / norm, dy / norm);
         let (rx, ry) = (-dx, -dy);
         let tips = FINGERTIP_M;
-        let contact = (rx - ux * r, ry - uy * r);
+        // The closed fingertips' face spans 2 finger thicknesses across.
+        let edge = 2.0 * FINGER_HALF_THICKNESS_M;
+        let contact = (rx - ux * r + edge, ry - uy * r);
         // Just past the slot: further, an item sliding along a neighbour
         // overshoots the hollow.
         let press = 0.001;

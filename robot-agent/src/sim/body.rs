@@ -73,6 +73,18 @@ pub struct SimulatedFetch {
     pub physics: bool,
     /// Items that fell off the board (physics only).
     pub dropped: usize,
+    /// Items a release or a push moved by more than [`DISTURBED_M`] other
+    /// than the one released or pushed (physics only), each with how far.
+    pub disturbed: Vec<String>,
+}
+
+/// How far a neighbour may be moved by an operation on another item
+/// before the shelf counts as disturbed.
+pub const DISTURBED_M: f64 = 0.01;
+
+/// Where each object of `scene` stands now, by id.
+fn positions(scene: &Scene) -> Vec<(u64, f64, f64)> {
+    scene.objects.iter().map(|o| (o.id, o.x, o.y)).collect()
 }
 
 fn lock(scene: &Mutex<Scene>) -> MutexGuard<'_, Scene> {
@@ -101,6 +113,7 @@ impl SimulatedFetch {
             simulated_s: 0.0,
             physics: false,
             dropped: 0,
+            disturbed: Vec::new(),
         }
     }
 
@@ -166,6 +179,7 @@ impl SimulatedFetch {
     /// lands on or knocks. One that falls off the board is gone (counted).
     fn release_in_physics(&mut self, scene: &mut Scene, item: HeldItem, gripper: &Isometry3<f64>) -> Result<(), DeviceError> {
         let centre = gripper * item.in_gripper;
+        let before = positions(scene);
         let (mut world, mut items) = world_of(scene);
         let held = world.add_item(&item.product, &centre);
         world.add_gripper(gripper, closed_half_gap(&item.product));
@@ -178,6 +192,7 @@ impl SimulatedFetch {
         items.push(held);
         tracing::trace!(tilt = world.tilt_rad(held).to_degrees(), from = ?centre.translation.vector, to = ?world.pose(held).translation.vector, "released");
         let landed = write_back(&world, &items, scene, true);
+        self.note_disturbed(scene, &before, None, "a release");
         self.simulated_s += world.time_s;
         match landed.last() {
             Some(Landed::OnBoard { index, .. }) => {
@@ -247,6 +262,8 @@ impl ArmDriver for SimulatedFetch {
         let mut last = gripper_in_base(self.torso, &self.q);
         // Under physics the fingers push the released item (and it what it
         // touches) through contacts, stepped along the motion.
+        let before = positions(&scene);
+        let pushed = self.last_released;
         let mut physics = (self.physics && self.held.is_none() && released.is_some()).then(|| {
             let (mut world, items) = world_of(&scene);
             world.add_gripper(&last, finger_half_gap(self.gripper, &self.stock, false));
@@ -288,6 +305,7 @@ impl ArmDriver for SimulatedFetch {
                     self.simulated_s += point.time_from_start_s;
                     if let Some((world, items)) = physics.take() {
                         self.settle_pushed(world, &items, &mut scene);
+                        self.note_disturbed(&scene, &before, pushed, "a push");
                     }
                     return Err(DeviceError::Collision { time_s: point.time_from_start_s, what });
                 }
@@ -295,6 +313,7 @@ impl ArmDriver for SimulatedFetch {
         }
         if let Some((world, items)) = physics {
             self.settle_pushed(world, &items, &mut scene);
+            self.note_disturbed(&scene, &before, pushed, "a push");
         }
         let seconds = trajectory.duration_s();
         self.simulated_s += seconds;
@@ -314,6 +333,20 @@ impl SimulatedFetch {
         }
         let fell = write_back(&world, items, scene, true).iter().filter(|l| **l == Landed::Fell).count();
         self.dropped += fell;
+    }
+
+    /// Notes every object other than `moved_on_purpose` (the released one
+    /// is new, so not in `before`) that `operation` moved by more than
+    /// [`DISTURBED_M`] from where it stood `before`.
+    fn note_disturbed(&mut self, scene: &Scene, before: &[(u64, f64, f64)], moved_on_purpose: Option<u64>, operation: &str) {
+        for o in &scene.objects {
+            let Some(&(_, x, y)) = before.iter().find(|(id, _, _)| *id == o.id) else { continue };
+            let moved = (o.x - x).hypot(o.y - y);
+            if Some(o.id) != moved_on_purpose && moved > DISTURBED_M {
+                tracing::debug!(object = o.id, moved_mm = moved * 1000.0, operation, "a neighbour was moved");
+                self.disturbed.push(format!("{operation} moved object {} by {:.1} mm", o.id, moved * 1000.0));
+            }
+        }
     }
 }
 

@@ -89,6 +89,13 @@ impl SimulatedRobot {
         self.executor.devices()
     }
 
+    /// The same robot, releasing and pushing in the rigid-body world
+    /// (`Fidelity::Physics`) or kinematically.
+    pub fn with_fidelity(mut self, fidelity: Fidelity) -> Self {
+        self.executor.devices_mut().physics = fidelity == Fidelity::Physics;
+        self
+    }
+
     /// The body, to change its sensor model or stock.
     pub fn body_mut(&mut self) -> &mut SimulatedFetch {
         self.executor.devices_mut()

@@ -61,6 +61,10 @@ enum Cmd {
         /// (the chaos and fencing tests).
         #[arg(long)]
         shared_world: Option<PathBuf>,
+        /// With --sim: release and push items in the rigid-body world
+        /// (items can tip, slide and fall) rather than kinematically.
+        #[arg(long, conflicts_with = "shared_world")]
+        physics: bool,
     },
     /// Find the shelf surfaces and objects in a PCD file.
     Perceive {
@@ -132,7 +136,7 @@ async fn run() -> anyhow::Result<()> {
         )
         .init();
     match Cli::parse().command {
-        Cmd::Run { credentials, robot, store, connect, sim, driver, ros_master, seconds_per_item, state_period_ms, shared_world } => {
+        Cmd::Run { credentials, robot, store, connect, sim, driver, ros_master, seconds_per_item, state_period_ms, shared_world, physics } => {
             let driver = match (sim, driver.as_deref()) {
                 (true, None | Some("sim")) | (false, Some("sim")) => "sim",
                 (false, Some("ros")) => "ros",
@@ -145,9 +149,10 @@ async fn run() -> anyhow::Result<()> {
             config.state_period = Duration::from_millis(state_period_ms);
             if driver == "ros" {
                 let master = ros_master.ok_or_else(|| anyhow::anyhow!("--driver ros needs --ros-master URI (or ROS_MASTER_URI)"))?;
+                anyhow::ensure!(!physics, "--physics is the simulator's: give it to fetch-sim, which serves the simulated Fetch over ROS");
                 return run_on_ros(config, &master).await;
             }
-            run_simulated(config, Duration::from_secs_f64(seconds_per_item), shared_world).await
+            run_simulated(config, Duration::from_secs_f64(seconds_per_item), shared_world, physics).await
         }
         #[cfg(feature = "ros")]
         Cmd::FetchSim(args) => ros::fetch_sim(args).await,
@@ -169,13 +174,17 @@ async fn run() -> anyhow::Result<()> {
 /// Runs the agent on the simulator's devices: it perceives its simulated
 /// shelves and places with the arm.
 #[cfg(feature = "sim")]
-async fn run_simulated(config: AgentConfig, per_item: Duration, shared_world: Option<PathBuf>) -> anyhow::Result<()> {
+async fn run_simulated(config: AgentConfig, per_item: Duration, shared_world: Option<PathBuf>, physics: bool) -> anyhow::Result<()> {
+    let fidelity = if physics { robot_agent::sim::Fidelity::Physics } else { robot_agent::sim::Fidelity::Kinematic };
     let stop = async {
         let _ = tokio::signal::ctrl_c().await;
     };
     let summary = match shared_world {
         Some(path) => robot_agent::run(config.clone(), robot_agent::sim::SharedWorldRobot::new(path, config.robot.to_string(), per_item), stop).await?,
-        None => robot_agent::run(config, robot_agent::sim::SimulatedRobot::new(per_item, robot_agent::sim::SimWorld::new(), 1), stop).await?,
+        None => {
+            robot_agent::run(config, robot_agent::sim::SimulatedRobot::new(per_item, robot_agent::sim::SimWorld::new(), 1).with_fidelity(fidelity), stop)
+                .await?
+        }
     };
     println!("{}", summary_json(&summary));
     Ok(())
@@ -214,7 +223,7 @@ async fn check_on_ros(_master: &str) -> anyhow::Result<()> {
 }
 
 #[cfg(not(feature = "sim"))]
-async fn run_simulated(_config: AgentConfig, _per_item: Duration, _shared_world: Option<PathBuf>) -> anyhow::Result<()> {
+async fn run_simulated(_config: AgentConfig, _per_item: Duration, _shared_world: Option<PathBuf>, _physics: bool) -> anyhow::Result<()> {
     anyhow::bail!("this build has no simulator (built without the `sim` feature) and no other driver")
 }
 

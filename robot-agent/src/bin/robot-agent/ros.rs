@@ -33,12 +33,17 @@ pub struct FetchSimArgs {
     /// Fault: the camera stops publishing after this many frames.
     #[arg(long)]
     pub camera_stops_after: Option<usize>,
+    /// Release and push items in the rigid-body world (items can tip,
+    /// slide and fall) rather than kinematically.
+    #[arg(long)]
+    pub physics: bool,
 }
 
 pub async fn fetch_sim(args: FetchSimArgs) -> anyhow::Result<()> {
     let stock = super::product_named(&args.stock)?;
     let mut body = robot_agent::sim::SimulatedFetch::new(robot_agent::sim::SimWorld::new(), stock);
     body.next_frame_seed = args.seed;
+    body.physics = args.physics;
     let mut config = FetchSimConfig::new(&args.ros_master);
     config.node_name = args.node;
     config.camera_hz = args.camera_hz;

@@ -157,3 +157,20 @@ fn the_same_calls_give_the_same_motion() {
     let run = || push_can(-0.02);
     assert_eq!(run(), run());
 }
+
+#[test]
+fn time_shorter_than_a_step_is_carried_not_lost() {
+    // A path cut into pieces a quarter of a step long: every fourth call
+    // steps, and the gripper keeps up with the arm.
+    let mut world = world_with_board();
+    world.add_gripper(&side_gripper(0.3, 0.2, 0.2), 0.03);
+    let start = world.gripper_pose();
+    let quarter = TIME_STEP_S / 4.0;
+    for k in 1..=400 {
+        world.start_gripper_motion(&(Translation3::new(0.0, 0.0001 * f64::from(k), 0.0) * start), quarter);
+        world.run_for(quarter);
+    }
+    assert!((world.time_s - 100.0 * TIME_STEP_S).abs() < 1e-9, "100 steps in 400 quarter steps, not {}", world.time_s / TIME_STEP_S);
+    let lag = 0.04 - (world.gripper_pose().translation.y - start.translation.y);
+    assert!(lag.abs() < 0.0005, "the gripper lags the arm by {lag:.4} m");
+}

@@ -63,6 +63,10 @@ pub struct PhysicsWorld {
     pub(super) gripper: Option<Gripper>,
     /// Simulated time (s).
     pub time_s: f64,
+    /// Time asked of [`PhysicsWorld::run_for`] but shorter than a step,
+    /// carried to the next call: a path cut into pieces shorter than a
+    /// step still moves the gripper in step with the arm.
+    owed_s: f64,
 }
 
 impl Default for PhysicsWorld {
@@ -96,6 +100,7 @@ impl PhysicsWorld {
             items: Vec::new(),
             gripper: None,
             time_s: 0.0,
+            owed_s: 0.0,
         }
     }
 
@@ -207,7 +212,11 @@ impl PhysicsWorld {
 
     /// Steps for `seconds` of simulated time.
     pub fn run_for(&mut self, seconds: f64) {
-        for _ in 0..(seconds / TIME_STEP_S).round() as usize {
+        self.owed_s += seconds.max(0.0);
+        // The small tolerance keeps a whole number of steps whole.
+        let steps = (self.owed_s / TIME_STEP_S + 1e-6).floor();
+        self.owed_s = (self.owed_s - steps * TIME_STEP_S).max(0.0);
+        for _ in 0..steps as usize {
             self.step();
         }
     }
