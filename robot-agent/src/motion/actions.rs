@@ -213,14 +213,19 @@ impl<'a> Poses<'a> {
     /// Relative to the left neighbour: released short of its goal, far
     /// enough for the opening fingers to clear the neighbour; then the
     /// closed gripper comes down on the item's right and pushes it left to
-    /// its goal (touching: 4 mm past, into the stopped item, to be sure of
+    /// its goal (touching: 1 mm past, into the stopped item, to be sure of
     /// the contact).
+    ///
+    /// Taught again for physics: the push first ended 4 mm past. Against
+    /// a touching neighbour that shoved the whole row 4 mm left with each
+    /// item, and after three pushes the first can stood 10–11 mm off its
+    /// slot (task 3). 1 mm past still closes the gap perception leaves.
     fn push_left(&self, goal: &Arrangement) -> Action {
         let (p, z) = (self.product, self.z);
         let pitch = p.width_m + f64::from(goal.column_gap.0.max(0.0));
         let short = pitch + (self.grasp.open_reach(p) - p.width_m / 2.0 + 0.02).max(0.03);
         let beside = p.width_m / 2.0 + self.grasp.push_reach(p);
-        let press = if goal.column_gap.is_touching() { 0.004 } else { 0.0 };
+        let press = if goal.column_gap.is_touching() { 0.001 } else { 0.0 };
         let left = Landmark::PlacedObject { row: 0, column: -1, stack: 0 };
         // The push runs at the item's middle (side grasp) or low beside it.
         let (low, closed) = match self.grasp {
