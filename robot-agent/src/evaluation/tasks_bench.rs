@@ -6,7 +6,12 @@
 //!
 //! A run succeeds when the perceived final arrangement matches the goal:
 //! every slot filled (centres within 1 cm, on the right stack level),
-//! nothing else on the board, and no collision.
+//! nothing else on the board, and no collision. Under physics
+//! (`--physics`) the world's truth decides as well: after settling, every
+//! item within 1 cm and 10° of its slot and tilted under 5°, nothing
+//! dropped and no neighbour moved over 1 cm; a final look that sees an
+//! item just over 1 cm off while the truth holds is counted beside the
+//! successes (`perceived_off_slot`), not as a failure.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -50,6 +55,9 @@ pub struct TaskReport {
     pub retries: usize,
     /// The failed runs by why they failed.
     pub failures: BTreeMap<FailureKind, usize>,
+    /// Under physics: successful runs (every item placed, by the world's
+    /// truth) whose final look saw an item more than 1 cm off its slot.
+    pub perceived_off_slot: usize,
     /// The first failure's reason, if any run failed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub first_failure: Option<String>,
@@ -293,6 +301,9 @@ pub struct TaskRun {
     pub actions_used: BTreeMap<String, usize>,
     /// Placements at a slot already worked on.
     pub retries: usize,
+    /// Under physics: the items were placed, but the final look saw one
+    /// more than 1 cm off its slot (why).
+    pub perceived_off: Option<String>,
 }
 
 /// The program a benchmark run executes.
@@ -358,11 +369,29 @@ pub fn run_task_on(task: &BenchmarkTask, seed: u64, sensor: SensorModel, driver:
     if !body.collisions.is_empty() {
         return Err(RunFailure::new(FailureKind::Collision, format!("collisions: {}", body.collisions.join("; "))).with_retries(retries));
     }
-    if fidelity == Fidelity::Physics {
+    let seen_as_goal = check_final(&seen, &slots, &task.product, &body.scene()).map_err(|f| f.with_retries(retries));
+    // Under physics the world's truth says whether the items were placed
+    // (the criterion); the final look is reported beside it.
+    // Without physics the scene is exact, and the look decides.
+    let (worst, perceived_off) = if fidelity == Fidelity::Physics {
         check_settled(&body.scene(), &slots, &task.product, body.dropped, &body.disturbed).map_err(|f| f.with_retries(retries))?;
-    }
-    let worst = check_final(&seen, &slots, &task.product, &body.scene()).map_err(|f| f.with_retries(retries))?;
-    Ok(TaskRun { objects: slots.len(), max_error_m: worst, seconds_simulated: body.simulated_s, wall_s, actions_used: filled.actions_used, retries })
+        match seen_as_goal {
+            Ok(worst) => (worst, None),
+            Err(f) if f.kind == FailureKind::PerceivedOffSlot => (0.0, Some(f.reason)),
+            Err(f) => return Err(f),
+        }
+    } else {
+        (seen_as_goal?, None)
+    };
+    Ok(TaskRun {
+        objects: slots.len(),
+        max_error_m: worst,
+        seconds_simulated: body.simulated_s,
+        wall_s,
+        actions_used: filled.actions_used,
+        retries,
+        perceived_off,
+    })
 }
 
 pub fn run(runs: usize, seed: u64, only: Option<u8>, sensor: SensorModel, driver: &BenchDriver, fidelity: Fidelity) -> TasksBenchReport {
@@ -380,6 +409,7 @@ pub fn run(runs: usize, seed: u64, only: Option<u8>, sensor: SensorModel, driver
             actions_used: BTreeMap::new(),
             retries: 0,
             failures: BTreeMap::new(),
+            perceived_off_slot: 0,
             first_failure: None,
         };
         let (mut seconds, mut wall, mut items) = (0.0, 0.0, 0);
@@ -393,6 +423,10 @@ pub fn run(runs: usize, seed: u64, only: Option<u8>, sensor: SensorModel, driver
                     report.max_position_error_m = report.max_position_error_m.max(done.max_error_m);
                     seconds += done.seconds_simulated;
                     report.retries += done.retries;
+                    if let Some(why) = &done.perceived_off {
+                        report.perceived_off_slot += 1;
+                        eprintln!("task {} run {r}: placed, but perceived off: {why}", task.id);
+                    }
                     for (action, n) in done.actions_used {
                         *report.actions_used.entry(action).or_insert(0) += n;
                     }

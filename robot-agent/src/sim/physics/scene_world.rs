@@ -11,9 +11,12 @@ use protocol::Product;
 use super::world::{ItemId, PhysicsWorld};
 use crate::sim::scene::Scene;
 
-/// Under this lean an item counts as upright (its pose is kept as
-/// position and yaw).
-const UPRIGHT_RAD: f64 = 0.02;
+/// Under this lean an item counts as exactly upright (its pose is kept as
+/// position and yaw); above it the whole pose is kept. Not more: each
+/// motion rebuilds the world from the scene, and an item stood upright
+/// again leaned again by the same small angle, moving its centre each
+/// time. A candy bag leaning 0.1° crept 0.17 mm a motion, 4 mm over a task.
+const UPRIGHT_RAD: f64 = 1e-6;
 
 /// The world of `scene`, and for each of its objects (in order) its item.
 pub fn world_of(scene: &Scene) -> (PhysicsWorld, Vec<ItemId>) {
