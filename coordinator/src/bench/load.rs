@@ -3,7 +3,6 @@
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -120,7 +119,7 @@ impl LoadFleet {
         i: usize,
         job: JobId,
         attempt: u32,
-        done: &Arc<AtomicU64>,
+        done: &Arc<Mutex<Done>>,
         finished: &tokio::sync::mpsc::UnboundedSender<usize>,
     ) -> tokio::task::JoinHandle<()> {
         let robot = &mut self.robots[i];
@@ -134,7 +133,7 @@ impl LoadFleet {
                     let _ = replies.recv_async().await;
                 }
             }
-            done.fetch_add(1, Ordering::Relaxed);
+            done.lock().unwrap_or_else(|p| p.into_inner()).record(job);
             let _ = finished.send(i);
         })
     }
@@ -195,7 +194,7 @@ pub async fn run_agents(
 ) -> Result<AgentLoadReport, CoordinatorError> {
     let mut fleet = LoadFleet::open(&endpoints, robots, sessions, credentials.as_deref()).await?;
     let latencies = Arc::new(Mutex::new(Vec::new()));
-    let done = Arc::new(AtomicU64::new(0));
+    let done = Arc::new(Mutex::new(Done::default()));
     let (finished_tx, mut finished_rx) = tokio::sync::mpsc::unbounded_channel::<usize>();
     let mut ticker = tokio::time::interval(Duration::from_secs_f64(1.0 / rate_hz / PHASES as f64));
     let mut phase = 0usize;
@@ -232,5 +231,21 @@ pub async fn run_agents(
         let _ = s.close().await;
     }
     let dispatch_us = std::mem::take(&mut *latencies.lock().unwrap_or_else(|p| p.into_inner()));
-    Ok(AgentLoadReport { state_sent: sent, publish_s, dispatch_us, jobs_done: done.load(Ordering::Relaxed) })
+    let done = std::mem::take(&mut *done.lock().unwrap_or_else(|p| p.into_inner()));
+    Ok(AgentLoadReport { state_sent: sent, publish_s, dispatch_us, jobs_done: done.jobs.len() as u64, job_runs: done.runs })
+}
+
+/// The work the load's robots finished: distinct jobs, and runs of them
+/// (a job the coordinator requeued and assigned again runs twice).
+#[derive(Default)]
+struct Done {
+    jobs: std::collections::HashSet<JobId>,
+    runs: u64,
+}
+
+impl Done {
+    fn record(&mut self, job: JobId) {
+        self.jobs.insert(job);
+        self.runs += 1;
+    }
 }

@@ -73,7 +73,13 @@ pub struct FleetBenchReport {
     pub dispatch_ms_p99: f64,
     pub dispatches: usize,
     pub jobs_submitted: usize,
+    /// Distinct jobs the robots finished.
     pub jobs_completed: usize,
+    /// Jobs worked, counting a job assigned again after a requeue each
+    /// time; beside it the coordinator's own counts.
+    pub job_runs: u64,
+    pub jobs_assigned: u64,
+    pub jobs_requeued: u64,
     pub coordinator_rss_mib: f64,
     pub raw_zenoh_rtt_ms_p50: f64,
     /// The raw round trip during the measured window, beside dispatch.
@@ -98,7 +104,11 @@ pub struct AgentLoadReport {
     pub publish_s: f64,
     /// Assignment latencies, microseconds.
     pub dispatch_us: Vec<u64>,
+    /// Distinct jobs the robots finished.
     pub jobs_done: u64,
+    /// Runs of jobs, a job assigned again after a requeue counted each time.
+    #[serde(default)]
+    pub job_runs: u64,
 }
 
 pub(crate) fn percentile(sorted: &[f64], q: f64) -> f64 {
@@ -214,6 +224,7 @@ pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf
     tokio::time::sleep(Duration::from_millis(500)).await;
     // Only the bench robots publish state: every message counts.
     let received = Metrics::get(&coordinator.metrics.state_messages);
+    let (jobs_assigned, jobs_requeued) = (Metrics::get(&coordinator.metrics.jobs_assigned), Metrics::get(&coordinator.metrics.jobs_requeued));
     let rss = rss_mib();
     let mut dispatch: Vec<f64> = load.dispatch_us.iter().map(|&us| us as f64 / 1000.0).collect();
     dispatch.sort_by(f64::total_cmp);
@@ -238,6 +249,9 @@ pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf
         dispatches: dispatch.len(),
         jobs_submitted: submitted,
         jobs_completed: load.jobs_done as usize,
+        job_runs: load.job_runs,
+        jobs_assigned,
+        jobs_requeued,
         coordinator_rss_mib: (rss * 10.0).round() / 10.0,
         raw_zenoh_rtt_ms_p50: rtt,
         raw_zenoh_loaded_rtt_ms_p50: percentile(&loaded_rtts, 0.5),
