@@ -4,7 +4,18 @@ use std::fmt::Display;
 use std::future::Future;
 use std::process::ExitCode;
 
-/// Runs `run` on a multi-threaded tokio runtime. An error ends the process
+/// The variable Zenoh reads its own thread pools from.
+pub const ZENOH_RUNTIME_ENV: &str = "ZENOH_RUNTIME";
+
+/// The binaries' Zenoh thread pools unless `ZENOH_RUNTIME` is set: two
+/// transmit workers instead of Zenoh's one. With a thousand TLS links one
+/// worker encrypts every command, state and keepalive in turn, and the
+/// dispatch tail (bench-fleet --secure) waited on it: p99 1.5-2.6 ms with
+/// one, 0.8-2.0 ms with two, on 2 vCPUs (BENCHMARKS.md).
+pub const ZENOH_RUNTIME_DEFAULT: &str = "(tx: (worker_threads: 2))";
+
+/// Runs `run` on a multi-threaded tokio runtime, Zenoh's pools set as
+/// [`ZENOH_RUNTIME_DEFAULT`] unless the environment says otherwise. An error ends the process
 /// with one clear line on stderr (with its causes, via the alternate
 /// format) and exit code 1, never a panic or a backtrace dump.
 pub fn main<F, Fut, E>(run: F) -> ExitCode
@@ -13,6 +24,11 @@ where
     Fut: Future<Output = Result<(), E>>,
     E: Display,
 {
+    if std::env::var_os(ZENOH_RUNTIME_ENV).is_none() {
+        // Before any thread exists: the variable is read once, on Zenoh's
+        // first use.
+        std::env::set_var(ZENOH_RUNTIME_ENV, ZENOH_RUNTIME_DEFAULT);
+    }
     let runtime = match tokio::runtime::Runtime::new() {
         Ok(rt) => rt,
         Err(e) => {

@@ -224,6 +224,9 @@ pub async fn run_agents(
     for (_, task) in in_flight {
         let _ = tokio::time::timeout(Duration::from_secs(5), task).await;
     }
+    // Closing a session discards what its transmit queue still holds: let
+    // the last states go out first, or the close itself counts as a drop.
+    tokio::time::sleep(Duration::from_millis(500)).await;
     let mut sessions = std::mem::take(&mut fleet.sessions);
     sessions.push(fleet.control.clone());
     drop(fleet);
