@@ -163,8 +163,8 @@ impl Demo {
                 AgentConfig::from_credentials(enroll(&coordinator, robot, store, &credentials).await?).map_err(|e| DemoError::Agent(e.to_string()))?
             };
             config.state_period = Duration::from_millis(250);
-            let fidelity = if options.physics { Fidelity::Physics } else { Fidelity::Kinematic };
-            let sim = SimulatedRobot::new(Duration::from_secs_f64(options.seconds_per_item), world.clone(), i as u64 + 1).with_fidelity(fidelity);
+            let sim = SimulatedRobot::new(Duration::from_secs_f64(options.seconds_per_item), world.clone(), i as u64 + 1)
+                .with_fidelity(Fidelity::physics_if(options.physics));
             let mut stopped = agents_stopped.clone();
             agents.push(tokio::spawn(robot_agent::run(config, sim, async move {
                 let _ = stopped.wait_for(|s| *s).await;

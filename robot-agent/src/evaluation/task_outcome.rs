@@ -82,10 +82,17 @@ impl RunFailure {
     }
 }
 
-/// The largest perceived distance of an item from its slot, or why the
-/// shelf does not show the goal: a slot empty, an extra object, or an item
-/// more than 1 cm off (with the simulator's own error beside it).
-pub fn check_final(seen: &[Seen], slots: &[Slot], product: &Product, scene: &Scene) -> Result<f64, RunFailure> {
+/// What the final look saw: the largest distance of an item from its
+/// slot, and when that is over 1 cm, the failure it makes.
+pub struct FinalLook {
+    pub worst_m: f64,
+    pub off_slot: Option<RunFailure>,
+}
+
+/// The final look, or why the shelf does not show the goal at all: a slot
+/// empty or an extra object. An item more than 1 cm off is reported with
+/// the simulator's own error beside it.
+pub fn check_final(seen: &[Seen], slots: &[Slot], product: &Product, scene: &Scene) -> Result<FinalLook, RunFailure> {
     let mut worst: f64 = 0.0;
     let mut worst_offset = (0.0, 0.0);
     for s in slots {
@@ -100,14 +107,14 @@ pub fn check_final(seen: &[Seen], slots: &[Slot], product: &Product, scene: &Sce
     if seen.len() != slots.len() {
         return Err(RunFailure::new(FailureKind::Extra, format!("{} objects on the board for {} slots", seen.len(), slots.len())));
     }
-    if worst > 0.01 {
+    let off_slot = (worst > 0.01).then(|| {
         // What the simulator knows, for the report: is it the item or the
         // perception of it that is off?
         let truth = slots
             .iter()
             .map(|s| scene.objects.iter().filter(|o| o.stack == s.stack).map(|o| (o.x - s.x).hypot(o.y - s.y)).fold(f64::INFINITY, f64::min))
             .fold(0.0, f64::max);
-        return Err(RunFailure::new(
+        RunFailure::new(
             FailureKind::PerceivedOffSlot,
             format!(
                 "an item {:.1} mm off its slot as perceived ({:+.1} mm along the board, {:+.1} mm in; {:.1} mm in the simulator)",
@@ -116,21 +123,21 @@ pub fn check_final(seen: &[Seen], slots: &[Slot], product: &Product, scene: &Sce
                 worst_offset.1 * 1000.0,
                 truth * 1000.0
             ),
-        ));
-    }
-    Ok(worst)
+        )
+    });
+    Ok(FinalLook { worst_m: worst, off_slot })
 }
 
 /// The truth after physics: nothing fell off the board, no operation moved
 /// a neighbour by more than 1 cm, and every slot holds an item within 1 cm
 /// and 10° of it, upright (under 5° of tilt); or which of these failed
 /// first.
-pub fn check_settled(scene: &Scene, slots: &[Slot], product: &Product, dropped: usize, disturbed: &[String]) -> Result<(), RunFailure> {
+pub fn check_settled(scene: &Scene, slots: &[Slot], product: &Product, dropped: usize, disturbed: (usize, Option<&str>)) -> Result<(), RunFailure> {
     if dropped > 0 {
         return Err(RunFailure::new(FailureKind::Dropped, format!("dropped: {dropped} item(s) fell off the board")));
     }
-    if let Some(first) = disturbed.first() {
-        return Err(RunFailure::new(FailureKind::PushedNeighbour, format!("pushed a neighbour: {first} ({} in all)", disturbed.len())));
+    if let (count @ 1.., first) = disturbed {
+        return Err(RunFailure::new(FailureKind::PushedNeighbour, format!("pushed a neighbour: {} ({count} in all)", first.unwrap_or("?"))));
     }
     let round = matches!(product.shape, protocol::Shape::Cylinder | protocol::Shape::Cone);
     for s in slots {

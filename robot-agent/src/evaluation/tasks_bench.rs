@@ -369,20 +369,22 @@ pub fn run_task_on(task: &BenchmarkTask, seed: u64, sensor: SensorModel, driver:
     if !body.collisions.is_empty() {
         return Err(RunFailure::new(FailureKind::Collision, format!("collisions: {}", body.collisions.join("; "))).with_retries(retries));
     }
-    let seen_as_goal = check_final(&seen, &slots, &task.product, &body.scene()).map_err(|f| f.with_retries(retries));
+    let look = check_final(&seen, &slots, &task.product, &body.scene()).map_err(|f| f.with_retries(retries));
     // Under physics the world's truth says whether the items were placed
-    // (the criterion); the final look is reported beside it.
-    // Without physics the scene is exact, and the look decides.
-    let (worst, perceived_off) = if fidelity == Fidelity::Physics {
-        check_settled(&body.scene(), &slots, &task.product, body.dropped, &body.disturbed).map_err(|f| f.with_retries(retries))?;
-        match seen_as_goal {
-            Ok(worst) => (worst, None),
-            Err(f) if f.kind == FailureKind::PerceivedOffSlot => (0.0, Some(f.reason)),
-            Err(f) => return Err(f),
-        }
-    } else {
-        (seen_as_goal?, None)
+    // (the criterion), and a look that sees one over 1 cm off is
+    // reported beside it. Without physics the scene is exact, and the look
+    // decides.
+    if fidelity == Fidelity::Physics {
+        let disturbed = (body.disturbed, body.first_disturbed.as_deref());
+        check_settled(&body.scene(), &slots, &task.product, body.dropped, disturbed).map_err(|f| f.with_retries(retries))?;
+    }
+    let look = look?;
+    let perceived_off = match (fidelity, look.off_slot) {
+        (_, None) => None,
+        (Fidelity::Physics, Some(off)) => Some(off.reason),
+        (Fidelity::Kinematic, Some(off)) => return Err(off.with_retries(retries)),
     };
+    let worst = look.worst_m;
     Ok(TaskRun {
         objects: slots.len(),
         max_error_m: worst,

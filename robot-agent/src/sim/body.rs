@@ -74,8 +74,10 @@ pub struct SimulatedFetch {
     /// Items that fell off the board (physics only).
     pub dropped: usize,
     /// Items a release or a push moved by more than [`DISTURBED_M`] other
-    /// than the one released or pushed (physics only), each with how far.
-    pub disturbed: Vec<String>,
+    /// than the one released or pushed (physics only): how many, and the
+    /// first (a count and one line, so a long run's memory stays bounded).
+    pub disturbed: usize,
+    pub first_disturbed: Option<String>,
 }
 
 /// How far a neighbour may be moved by an operation on another item
@@ -113,7 +115,8 @@ impl SimulatedFetch {
             simulated_s: 0.0,
             physics: false,
             dropped: 0,
-            disturbed: Vec::new(),
+            disturbed: 0,
+            first_disturbed: None,
         }
     }
 
@@ -262,12 +265,10 @@ impl ArmDriver for SimulatedFetch {
         let mut last = gripper_in_base(self.torso, &self.q);
         // Under physics the fingers push the released item (and it what it
         // touches) through contacts, stepped along the motion.
-        let before = positions(&scene);
-        let pushed = self.last_released;
         let mut physics = (self.physics && self.held.is_none() && released.is_some()).then(|| {
             let (mut world, items) = world_of(&scene);
             world.add_gripper(&last, finger_half_gap(self.gripper, &self.stock, false));
-            (world, items)
+            (world, items, positions(&scene))
         });
         let mut previous_s = first.time_from_start_s;
         for point in &trajectory.points[1..] {
@@ -282,7 +283,7 @@ impl ArmDriver for SimulatedFetch {
                 let t = k as f64 / steps as f64;
                 self.q = std::array::from_fn(|i| from[i] + (point.positions[i] - from[i]) * t);
                 let now = gripper_in_base(self.torso, &self.q);
-                if let Some((world, items)) = physics.as_mut() {
+                if let Some((world, items, _)) = physics.as_mut() {
                     let dt = step_s / steps as f64;
                     world.start_gripper_motion(&now, dt);
                     world.run_for(dt);
@@ -303,17 +304,15 @@ impl ArmDriver for SimulatedFetch {
                     tracing::debug!(collision = %what, from = ?from, to = ?point.positions, "the simulated arm hit something");
                     self.collisions.push(what.clone());
                     self.simulated_s += point.time_from_start_s;
-                    if let Some((world, items)) = physics.take() {
-                        self.settle_pushed(world, &items, &mut scene);
-                        self.note_disturbed(&scene, &before, pushed, "a push");
+                    if let Some((world, items, before)) = physics.take() {
+                        self.settle_pushed(world, &items, &mut scene, &before);
                     }
                     return Err(DeviceError::Collision { time_s: point.time_from_start_s, what });
                 }
             }
         }
-        if let Some((world, items)) = physics {
-            self.settle_pushed(world, &items, &mut scene);
-            self.note_disturbed(&scene, &before, pushed, "a push");
+        if let Some((world, items, before)) = physics {
+            self.settle_pushed(world, &items, &mut scene, &before);
         }
         let seconds = trajectory.duration_s();
         self.simulated_s += seconds;
@@ -323,8 +322,9 @@ impl ArmDriver for SimulatedFetch {
 
 impl SimulatedFetch {
     /// After a motion under physics: what the fingers pushed comes to rest
-    /// (and whatever fell off the board is gone, counted).
-    fn settle_pushed(&mut self, mut world: PhysicsWorld, items: &[ItemId], scene: &mut Scene) {
+    /// (whatever fell off the board is gone, counted), and a neighbour it
+    /// moved from where it stood `before` is noted.
+    fn settle_pushed(&mut self, mut world: PhysicsWorld, items: &[ItemId], scene: &mut Scene, before: &[(u64, f64, f64)]) {
         world.settle(1.0);
         for (i, item) in items.iter().enumerate() {
             let before = scene.objects[i].clone();
@@ -333,6 +333,7 @@ impl SimulatedFetch {
         }
         let fell = write_back(&world, items, scene, true).iter().filter(|l| **l == Landed::Fell).count();
         self.dropped += fell;
+        self.note_disturbed(scene, before, self.last_released, "a push");
     }
 
     /// Notes every object other than `moved_on_purpose` (the released one
@@ -344,7 +345,8 @@ impl SimulatedFetch {
             let moved = (o.x - x).hypot(o.y - y);
             if Some(o.id) != moved_on_purpose && moved > DISTURBED_M {
                 tracing::debug!(object = o.id, moved_mm = moved * 1000.0, operation, "a neighbour was moved");
-                self.disturbed.push(format!("{operation} moved object {} by {:.1} mm", o.id, moved * 1000.0));
+                self.disturbed += 1;
+                self.first_disturbed.get_or_insert_with(|| format!("{operation} moved object {} by {:.1} mm", o.id, moved * 1000.0));
             }
         }
     }

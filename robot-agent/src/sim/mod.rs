@@ -68,6 +68,17 @@ pub enum Fidelity {
     Physics,
 }
 
+impl Fidelity {
+    /// The fidelity a `--physics` flag asks for.
+    pub fn physics_if(physics: bool) -> Self {
+        if physics {
+            Fidelity::Physics
+        } else {
+            Fidelity::Kinematic
+        }
+    }
+}
+
 /// A simulated Fetch running the robot's executor.
 pub struct SimulatedRobot {
     executor: FetchExecutor<SimulatedFetch>,

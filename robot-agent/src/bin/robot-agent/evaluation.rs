@@ -181,7 +181,7 @@ pub fn run(command: EvalCmd) -> anyhow::Result<()> {
                 }
                 other => anyhow::bail!("--driver {other}: expected sim or ros"),
             };
-            let fidelity = if physics { robot_agent::sim::Fidelity::Physics } else { robot_agent::sim::Fidelity::Kinematic };
+            let fidelity = robot_agent::sim::Fidelity::physics_if(physics);
             let report = tasks_bench::run(runs, seed, task, sensor, &driver, fidelity);
             if json {
                 println!("{}", serde_json::to_string(&report)?);

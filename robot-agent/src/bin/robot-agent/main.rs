@@ -175,7 +175,7 @@ async fn run() -> anyhow::Result<()> {
 /// shelves and places with the arm.
 #[cfg(feature = "sim")]
 async fn run_simulated(config: AgentConfig, per_item: Duration, shared_world: Option<PathBuf>, physics: bool) -> anyhow::Result<()> {
-    let fidelity = if physics { robot_agent::sim::Fidelity::Physics } else { robot_agent::sim::Fidelity::Kinematic };
+    let fidelity = robot_agent::sim::Fidelity::physics_if(physics);
     let stop = async {
         let _ = tokio::signal::ctrl_c().await;
     };
