@@ -17,6 +17,14 @@ pub const ROUTER_LISTEN_TIMEOUT_MS: u64 = 5000;
 /// dashboards. Zenoh's own default (1,000) would turn the thousand-and-first
 /// robot of a large fleet away.
 pub const ROUTER_MAX_SESSIONS: usize = 10_000;
+/// How long (µs) a member's droppable message (a robot's periodic state)
+/// waits for room in its link's transmit queue before Zenoh drops it.
+/// Zenoh's default, 1 ms, is shorter than a busy 2-vCPU host can take to
+/// schedule the transmit task: a robot among a thousand TLS links lost
+/// about one state in 300,000 that way (bench-fleet --secure). 20 ms is a
+/// fifth of a 10 Hz state period: a state is still dropped on a link that
+/// really is congested, where the next one is worth more.
+pub const MEMBER_WAIT_BEFORE_DROP_US: u64 = 20_000;
 /// Session handshakes the router runs at once (a whole fleet reconnecting
 /// after a coordinator restart arrives together).
 pub const ROUTER_ACCEPT_PENDING: usize = 1_000;
@@ -78,6 +86,7 @@ pub fn client_config(endpoints: &[String], connect_timeout: Option<Duration>, cr
     set(&mut config, "connect/endpoints", &endpoint_list(endpoints))?;
     no_scouting(&mut config)?;
     set(&mut config, "transport/link/tx/lease", &DEFAULT_LEASE_MS.to_string())?;
+    set(&mut config, "transport/link/tx/queue/congestion_control/drop/wait_before_drop", &MEMBER_WAIT_BEFORE_DROP_US.to_string())?;
     if let Some(c) = credentials {
         mutual_tls(&mut config, "connect", &c.ca(), &c.certificate(), &c.private_key())?;
     }
@@ -142,5 +151,12 @@ mod tests {
         client_config(&["tcp/127.0.0.1:7447".into()], Some(Duration::from_secs(1)), None).unwrap();
         router_config(&["tcp/127.0.0.1:7447".into()], DEFAULT_LEASE_MS, None).unwrap();
         assert!(matches!(client_config(&[], None, None), Err(LinkError::Config(_))));
+    }
+
+    #[test]
+    fn members_wait_for_room_before_dropping_a_state() {
+        let config = client_config(&["tcp/127.0.0.1:7447".into()], None, None).unwrap();
+        let wait = config.get_json("transport/link/tx/queue/congestion_control/drop/wait_before_drop").unwrap();
+        assert_eq!(wait, MEMBER_WAIT_BEFORE_DROP_US.to_string());
     }
 }

@@ -24,8 +24,13 @@ struct BenchRobot {
 
 /// Robots publish on their own clocks, not all at once: each period is cut
 /// into this many phases and a robot publishes in its own (robot `i` in
-/// phase `i % PHASES`), as a fleet whose clocks are not aligned would.
-pub(super) const PHASES: usize = 10;
+/// phase `i % PHASES`), as a fleet whose clocks are not aligned would. At
+/// 10 Hz that is a tick a millisecond. With 10 phases a hundred robots
+/// published together every 10 ms, and those bursts kept a fixed phase to
+/// the benchmark's job submissions (every 20 ms): in some runs most
+/// dispatches met a burst and the p99 doubled (0.8 against 2.3 ms), an
+/// artefact of the load, not of the fleet.
+pub(super) const PHASES: usize = 100;
 
 /// An assignment as a robot received it: which robot, the latency (µs), the
 /// job and its attempt.
