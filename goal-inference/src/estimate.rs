@@ -190,6 +190,52 @@ impl Lines {
     }
 }
 
+/// The mean x of each column group, left to right (groups are numbered in
+/// order of x).
+fn column_centres(xs: &[f64], column_of: &[u8], groups: u8) -> Vec<f64> {
+    let mut sums = vec![(0.0, 0usize); usize::from(groups)];
+    for (&x, &c) in xs.iter().zip(column_of) {
+        let s = &mut sums[usize::from(c)];
+        *s = (s.0 + x, s.1 + 1);
+    }
+    sums.into_iter().map(|(sum, count)| sum / count.max(1) as f64).collect()
+}
+
+/// The columns a set of column centres spans, counting empty slots between
+/// them: a line with a hole (a shopper took an item, or the teacher left it
+/// for later) still spans the hole, as τ_M is the smallest arrangement that
+/// holds every item. Between neighbours `dx` apart lie `k` pitches: by the
+/// measured pitch when touching or spaced neighbours showed it; else the
+/// count that leaves the items touching, if one does (most shelves touch);
+/// else the fewest that leave no hole (gap ≤ [`MISSING_ITEM_SHARE`] of a
+/// width). A wide step that would need overlapping items to be a hole stays
+/// one step. Also returns the gaps those holes imply, for when no
+/// neighbours showed one.
+fn spanned_columns(centres: &[f64], w: f64, measured_pitch: Option<f64>) -> (u8, Vec<f64>) {
+    let mut columns = centres.len().min(1);
+    let mut implied = Vec::new();
+    for pair in centres.windows(2) {
+        let dx = pair[1] - pair[0];
+        let steps = match measured_pitch {
+            Some(pitch) if pitch > 0.0 => (dx / pitch).round().max(1.0) as usize,
+            _ => {
+                let fewest = (dx / ((1.0 + MISSING_ITEM_SHARE) * w)).ceil().max(1.0) as usize;
+                let touching = (dx / w).round().max(1.0) as usize;
+                let gap_of = |k: usize| dx / k as f64 - w;
+                let k = if touching > 1 && gap_of(touching).abs() <= TOUCH_THRESHOLD_M { touching } else { fewest };
+                if k > 1 && gap_of(k) >= -TOUCH_THRESHOLD_M {
+                    implied.push(gap_of(k));
+                    k
+                } else {
+                    1
+                }
+            }
+        };
+        columns += steps;
+    }
+    (columns.min(usize::from(u8::MAX)) as u8, implied)
+}
+
 /// Estimates τ_M from `placements` of `product`. Non-finite coordinates
 /// are the caller's to reject (the session does); they are skipped here.
 ///
@@ -212,7 +258,11 @@ pub fn estimate(product: &Product, placements: &[Placement]) -> Observation {
     let column_pitch = w + column_gap.map_or(0.0, |g| g.mean_m.max(0.0));
     let off_grid = lines.off_grid(column_pitch);
     let mut column_of = vec![0u8; n];
-    let columns = group(&lines.folded(off_grid, column_pitch), ALIGN_SHARE * w, &mut order, &mut column_of);
+    let folded = lines.folded(off_grid, column_pitch);
+    let groups = group(&folded, ALIGN_SHARE * w, &mut order, &mut column_of);
+    let measured_pitch = column_gap.map(|_| column_pitch);
+    let (columns, implied_gaps) = spanned_columns(&column_centres(&folded, &column_of, groups), w, measured_pitch);
+    let column_gap = column_gap.or_else(|| classify(&implied_gaps));
     let overlapping = |g: &Option<GapObservation>| g.is_some_and(|g| g.mean_m < -TOUCH_THRESHOLD_M);
     let row_gap = classify(&lines.row_gaps((w, d), off_grid, overlapping(&column_gap), &column_of, column_pitch));
     let layout = if overlapping(&column_gap) || (!off_grid && overlapping(&row_gap)) {
@@ -280,6 +330,39 @@ mod tests {
     fn a_missing_item_between_two_is_not_spacing() {
         // Columns 0 and 2 of a touching row: the hole is an unfilled slot.
         let obs = estimate(&can(), &[Placement { x: 0.0375, y: 0.0375, theta: 0.0, stack: 0 }, Placement { x: 0.1875, y: 0.0375, theta: 0.0, stack: 0 }]);
+        // τ_M spans the hole: three touching columns, the middle one empty.
+        assert_eq!(obs.columns, 3);
+        let gap = obs.column_gap.unwrap();
+        assert_eq!(gap.class, GapClass::Touching);
+        assert!(gap.mean_m.abs() < 1e-9, "{gap:?}");
+    }
+
+    #[test]
+    fn a_hole_in_a_spaced_row_counts_by_the_measured_pitch() {
+        // Columns 0, 1 and 3 of a row spaced 3 cm: the pitch the neighbours
+        // show puts two pitches between the last two.
+        let goal = Arrangement { rows: Rows::Count(1), columns: 4, column_gap: Gap(0.03), ..Arrangement::default() };
+        let mut items = placements(&goal, &can());
+        items.remove(2);
+        let obs = estimate(&can(), &items);
+        assert_eq!((obs.columns, obs.objects), (4, 3));
+        assert!((obs.column_gap.unwrap().mean_m - 0.03).abs() < 1e-9);
+    }
+
+    #[test]
+    fn two_missing_items_of_a_touching_row_are_two_slots() {
+        // Columns 0 and 3 of touching cans: two slots touching, not one
+        // slot with a half-width gap.
+        let obs = estimate(&can(), &[Placement { x: 0.0375, y: 0.0375, theta: 0.0, stack: 0 }, Placement { x: 0.2625, y: 0.0375, theta: 0.0, stack: 0 }]);
+        assert_eq!(obs.columns, 4);
+        assert_eq!(obs.column_gap.unwrap().class, GapClass::Touching);
+    }
+
+    #[test]
+    fn a_wide_step_that_no_hole_explains_is_one_column() {
+        // 5 cm apart, too far for neighbours; a hole would need overlapping
+        // cans, so this is a wide spacing, not a missing item.
+        let obs = estimate(&can(), &[Placement { x: 0.0375, y: 0.0375, theta: 0.0, stack: 0 }, Placement { x: 0.1625, y: 0.0375, theta: 0.0, stack: 0 }]);
         assert_eq!(obs.columns, 2);
         assert_eq!(obs.column_gap, None);
     }

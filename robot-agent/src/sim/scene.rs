@@ -261,6 +261,13 @@ pub fn teaching_corner(slots: &[protocol::arrangement::Slot], count: usize) -> V
     ordered
 }
 
+/// A shelf shoppers have half emptied: every other column taken whole
+/// (columns 1, 3, …), so the items left stand apart with empty slots
+/// between them, as on a store shelf between restocks.
+pub fn every_other_column(slots: &[protocol::arrangement::Slot]) -> Vec<protocol::arrangement::Slot> {
+    slots.iter().filter(|s| s.column % 2 == 0).copied().collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
