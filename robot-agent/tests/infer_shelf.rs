@@ -39,7 +39,11 @@ fn a_stocked_shelf_teaches_its_own_arrangement() {
         let truth = space.classify(&task.goal).expect("Table II is in the space");
         let slots = task.goal.slots(&task.product, &task_shelf()).unwrap();
         let total = slots.len();
-        let halves = [("full", slots.clone(), Stocking::Full, 1), ("shoppers' half", every_other_column(&slots), Stocking::Partial, 4), ("corner half", teaching_corner(&slots, total.div_ceil(2)), Stocking::Partial, 4)];
+        let halves = [
+            ("full", slots.clone(), Stocking::Full, 1),
+            ("shoppers' half", every_other_column(&slots), Stocking::Partial, 4),
+            ("corner half", teaching_corner(&slots, total.div_ceil(2)), Stocking::Partial, 4),
+        ];
         // A one-column shelf has no other column to take (task 1): its
         // halves are the corner's.
         for (pattern, stocked, stocking, within) in halves.into_iter().filter(|h| h.2 == Stocking::Full || h.1.len() < total) {
