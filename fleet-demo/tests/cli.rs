@@ -77,13 +77,11 @@ fn demo_on_physics_completes_its_jobs() {
 fn shoppers_audits_and_restocking_close_the_loop() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("demo");
-    // On a plain link: the loop is what this tests, and once in five debug
-    // runs the process died of SIGILL in zenoh's TLS link (drop of rustls
-    // ClientExtensions on a `tx` thread, no message); the demo test above
-    // covers the mutual-TLS link.
+    // On the demo's mutual-TLS link, under the load of the store loop: with
+    // Zenoh's unpatched TLS link, once in five debug runs this process died
+    // of SIGILL in rustls on a `tx` thread (eclipse-zenoh/zenoh#2557, which
+    // vendor/zenoh-link-tls fixes).
     let args = [
-        "--listen",
-        "tcp/127.0.0.1:0",
         "--robots",
         "2",
         "--jobs",
