@@ -26,10 +26,9 @@ struct BenchRobot {
 /// into this many phases and a robot publishes in its own (robot `i` in
 /// phase `i % PHASES`), as a fleet whose clocks are not aligned would. At
 /// 10 Hz that is a tick a millisecond. With 10 phases a hundred robots
-/// published together every 10 ms, and those bursts kept a fixed phase to
-/// the benchmark's job submissions (every 20 ms): in some runs most
-/// dispatches met a burst and the p99 doubled (0.8 against 2.3 ms), an
-/// artefact of the load, not of the fleet.
+/// published together every 10 ms, which no real fleet does, and the
+/// secured dispatch p99 swung from run to run between 0.8 and 2.3 ms; over
+/// 100 phases it stayed within 0.9–1.4 ms (BENCHMARKS.md).
 pub(super) const PHASES: usize = 100;
 
 /// An assignment as a robot received it: which robot, the latency (µs), the
