@@ -205,13 +205,17 @@ fn column_centres(xs: &[f64], column_of: &[u8], groups: u8) -> Vec<f64> {
 /// them: a line with a hole (a shopper took an item, or the teacher left it
 /// for later) still spans the hole, as τ_M is the smallest arrangement that
 /// holds every item. Between neighbours `dx` apart lie `k` pitches: by the
-/// measured pitch when touching or spaced neighbours showed it; else the
-/// count that leaves the items touching, if one does (most shelves touch);
-/// else the fewest that leave no hole (gap ≤ [`MISSING_ITEM_SHARE`] of a
-/// width). A wide step that would need overlapping items to be a hole stays
-/// one step. Also returns the gaps those holes imply, for when no
-/// neighbours showed one.
-fn spanned_columns(centres: &[f64], w: f64, measured_pitch: Option<f64>) -> (u8, Vec<f64>) {
+/// measured pitch when touching or spaced neighbours showed it, else the
+/// fewest that leave no hole (gap ≤ [`MISSING_ITEM_SHARE`] of a width).
+/// Any arrangement that holds the items has at least that many, so τ_M
+/// never rules the truth out; a wide step that would need overlapping
+/// items to be a hole stays one step.
+///
+/// Also returns the gaps those holes imply, but only where the count is the
+/// only one possible (one slot more would need overlapping items) and the
+/// product cannot overlap (soft packs interleave): five spaced pitches can
+/// also be six nearly touching ones, and then the gap is not known.
+fn spanned_columns(centres: &[f64], w: f64, measured_pitch: Option<f64>, may_overlap: bool) -> (u8, Vec<f64>) {
     let mut columns = centres.len().min(1);
     let mut implied = Vec::new();
     for pair in centres.windows(2) {
@@ -219,12 +223,12 @@ fn spanned_columns(centres: &[f64], w: f64, measured_pitch: Option<f64>) -> (u8,
         let steps = match measured_pitch {
             Some(pitch) if pitch > 0.0 => (dx / pitch).round().max(1.0) as usize,
             _ => {
-                let fewest = (dx / ((1.0 + MISSING_ITEM_SHARE) * w)).ceil().max(1.0) as usize;
-                let touching = (dx / w).round().max(1.0) as usize;
+                let k = (dx / ((1.0 + MISSING_ITEM_SHARE) * w)).ceil().max(1.0) as usize;
                 let gap_of = |k: usize| dx / k as f64 - w;
-                let k = if touching > 1 && gap_of(touching).abs() <= TOUCH_THRESHOLD_M { touching } else { fewest };
                 if k > 1 && gap_of(k) >= -TOUCH_THRESHOLD_M {
-                    implied.push(gap_of(k));
+                    if !may_overlap && gap_of(k + 1) < -TOUCH_THRESHOLD_M {
+                        implied.push(gap_of(k));
+                    }
                     k
                 } else {
                     1
@@ -261,7 +265,8 @@ pub fn estimate(product: &Product, placements: &[Placement]) -> Observation {
     let folded = lines.folded(off_grid, column_pitch);
     let groups = group(&folded, ALIGN_SHARE * w, &mut order, &mut column_of);
     let measured_pitch = column_gap.map(|_| column_pitch);
-    let (columns, implied_gaps) = spanned_columns(&column_centres(&folded, &column_of, groups), w, measured_pitch);
+    let may_overlap = product.shape == protocol::Shape::SoftPack;
+    let (columns, implied_gaps) = spanned_columns(&column_centres(&folded, &column_of, groups), w, measured_pitch, may_overlap);
     let column_gap = column_gap.or_else(|| classify(&implied_gaps));
     let overlapping = |g: &Option<GapObservation>| g.is_some_and(|g| g.mean_m < -TOUCH_THRESHOLD_M);
     let row_gap = classify(&lines.row_gaps((w, d), off_grid, overlapping(&column_gap), &column_of, column_pitch));
@@ -350,12 +355,23 @@ mod tests {
     }
 
     #[test]
-    fn two_missing_items_of_a_touching_row_are_two_slots() {
-        // Columns 0 and 3 of touching cans: two slots touching, not one
-        // slot with a half-width gap.
+    fn an_ambiguous_hole_counts_the_fewest_slots_and_no_gap() {
+        // Columns 0 and 3 of touching cans: two touching slots between them,
+        // or one with a half-width gap. τ_M takes the fewer (a lower bound
+        // any arrangement holding them meets) and leaves the gap unknown.
         let obs = estimate(&can(), &[Placement { x: 0.0375, y: 0.0375, theta: 0.0, stack: 0 }, Placement { x: 0.2625, y: 0.0375, theta: 0.0, stack: 0 }]);
-        assert_eq!(obs.columns, 4);
-        assert_eq!(obs.column_gap.unwrap().class, GapClass::Touching);
+        assert_eq!(obs.columns, 3);
+        assert_eq!(obs.column_gap, None);
+    }
+
+    #[test]
+    fn five_spaced_pitches_that_could_be_six_touching_leave_the_gap_unknown() {
+        // Columns 1 and 6 of 5 cm cans spaced 15 mm in different rows (the
+        // case proptest found): 5 × 65 mm is also 6 × 54 mm.
+        let can = Product::new("can", Shape::Cylinder, 0.05, 0.05, 0.1).unwrap();
+        let obs = estimate(&can, &[Placement { x: 0.415, y: 0.025, theta: 0.0, stack: 0 }, Placement { x: 0.09, y: 0.09, theta: 0.0, stack: 0 }]);
+        assert_eq!(obs.columns, 6);
+        assert_eq!(obs.column_gap, None);
     }
 
     #[test]
