@@ -61,7 +61,7 @@ mod tests {
 
     #[test]
     fn bundles_round_trip_and_bad_ones_are_rejected() {
-        let bundle = ProgramBundle::new(vec![crate::bench::bench_program()]);
+        let bundle = ProgramBundle::new(vec![protocol::samples::cereal_boxes_program()]);
         let text = bundle.to_json();
         assert_eq!(ProgramBundle::from_json(&text).unwrap(), bundle);
         assert!(ProgramBundle::from_json("{").is_err());

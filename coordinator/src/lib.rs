@@ -22,11 +22,12 @@
 //! - [`teach`]: teaching sessions opened from the dashboard, forwarded to
 //!   the robots that host them.
 //! - [`client`]: a typed API client for operator tools (the CLI).
-//! - [`bench`]: the fleet benchmark (`coordinator bench-fleet`).
 //! - [`bundle`]: self-contained JSON bundles of programs (export/import).
 //! - [`error`]: the crate's error type.
+//!
+//! The load benchmarks (`coordinator bench-fleet`, `bench-http`) are the
+//! binary's, in `src/bin/bench/`: an application of this library.
 
-pub mod bench;
 pub mod bundle;
 pub mod client;
 pub mod config;

@@ -5,24 +5,12 @@
 //! does not depend on the robot's code).
 
 use std::process::{Command, Output};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 fn coordinator(args: &[&str], timeout: Duration) -> Output {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_coordinator"))
-        .args(args)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("binary runs");
-    let start = Instant::now();
-    while child.try_wait().expect("wait").is_none() {
-        if start.elapsed() > timeout {
-            let _ = child.kill();
-            panic!("coordinator {args:?} did not finish within {timeout:?}");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    child.wait_with_output().expect("output")
+    let mut command = Command::new(env!("CARGO_BIN_EXE_coordinator"));
+    command.args(args);
+    test_support::run(command, timeout)
 }
 
 #[test]
@@ -59,8 +47,8 @@ mod crash {
 
     use protocol::messages::client_to_coordinator::Request;
     use protocol::*;
-    use robot_agent::sim::{ShortcutRobot, SimWorld};
     use robot_agent::AgentConfig;
+    use robot_sim::{ShortcutRobot, SimWorld};
     use tokio::sync::watch;
 
     async fn within<T>(secs: u64, what: &str, f: impl std::future::IntoFuture<Output = T>) -> T {
@@ -92,7 +80,7 @@ mod crash {
         let mut child = serve(&data, &endpoint);
         let endpoints = vec![endpoint.clone()];
         let op = within(20, "operator", fleet_link::open_client(&endpoints, None)).await.unwrap();
-        let program = coordinator::bench::bench_program();
+        let program = protocol::samples::cereal_boxes_program();
         within(15, "program", fleet_link::request::<ProgramRef>(&op, &Request::UploadProgram(program.clone()), Duration::from_secs(5))).await.unwrap();
 
         let world = SimWorld::new();
@@ -168,12 +156,12 @@ mod operator_cli {
 
     use coordinator::bundle::ProgramBundle;
     use protocol::*;
-    use robot_agent::sim::ShortcutRobot;
     use robot_agent::AgentConfig;
+    use robot_sim::ShortcutRobot;
 
     /// The benchmark's cereal-box program and a tin-can one like it.
     fn sample_programs() -> Vec<ShelfProgram> {
-        let boxes = coordinator::bench::bench_program();
+        let boxes = protocol::samples::cereal_boxes_program();
         let cans = ShelfProgram {
             id: ProgramId::new("tin-cans").unwrap(),
             product: Product::new("tin can", Shape::Cylinder, 0.075, 0.075, 0.11).unwrap(),
@@ -207,7 +195,11 @@ mod operator_cli {
             .stderr(Stdio::null())
             .spawn()
             .unwrap();
-        std::thread::sleep(Duration::from_millis(500));
+        // Serving once an operator command gets an answer.
+        let started = std::time::Instant::now();
+        while !cli(&endpoint, &["robots"]).0 {
+            assert!(started.elapsed() < Duration::from_secs(30), "the coordinator did not answer within 30 s");
+        }
 
         // Import the sample programs from a bundle; again: nothing new.
         let bundle_path = dir.path().join("samples.json");
@@ -330,8 +322,8 @@ mod secured_cli {
     use std::process::{Command, Stdio};
     use std::time::Duration;
 
-    use robot_agent::sim::ShortcutRobot;
     use robot_agent::AgentConfig;
+    use robot_sim::ShortcutRobot;
 
     fn cli(data: &std::path::Path, args: &[&str]) -> (bool, String, String) {
         let out = Command::new(env!("CARGO_BIN_EXE_coordinator"))

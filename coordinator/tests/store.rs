@@ -11,20 +11,13 @@ use std::time::{Duration, Instant};
 use protocol::messages::client_to_coordinator::Request;
 use protocol::*;
 
-mod support;
-use support::{fill_spec, free_endpoint, within};
+use protocol::samples::{fill_spec, SAMPLE_STORE};
+use test_support::{free_endpoint, within};
 
 fn run(args: &[&str]) -> Output {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_coordinator")).args(args).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("binary runs");
-    let start = Instant::now();
-    while child.try_wait().expect("wait").is_none() {
-        if start.elapsed() > Duration::from_secs(60) {
-            let _ = child.kill();
-            panic!("coordinator {args:?} did not finish");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    child.wait_with_output().expect("output")
+    let mut command = Command::new(env!("CARGO_BIN_EXE_coordinator"));
+    command.args(args);
+    test_support::run(command, Duration::from_secs(60))
 }
 
 fn text(out: &Output) -> String {
@@ -48,12 +41,12 @@ async fn queue_jobs(data: &Path, jobs: u16, backup: Option<&Path>) -> Vec<JobId>
     let mut child = serve(data, &endpoint, &[]);
     let endpoints = vec![endpoint.clone()];
     let op = within(20, "operator", fleet_link::open_client(&endpoints, None)).await.unwrap();
-    let program = coordinator::bench::bench_program();
+    let program = protocol::samples::cereal_boxes_program();
     let call = Duration::from_secs(5);
     within(20, "program", fleet_link::request::<ProgramRef>(&op, &Request::UploadProgram(program.clone()), call)).await.unwrap();
     let mut ids = Vec::new();
     for aisle in 1..=jobs {
-        ids.push(within(15, "submit", fleet_link::request::<JobId>(&op, &Request::SubmitJob(fill_spec(&program, aisle)), call)).await.unwrap());
+        ids.push(within(15, "submit", fleet_link::request::<JobId>(&op, &Request::SubmitJob(fill_spec(SAMPLE_STORE, &program, aisle)), call)).await.unwrap());
     }
     if let Some(dest) = backup {
         let args = ["store", "backup", data.to_str().unwrap(), dest.to_str().unwrap(), "--connect", &endpoint];
@@ -66,7 +59,7 @@ async fn queue_jobs(data: &Path, jobs: u16, backup: Option<&Path>) -> Vec<JobId>
         assert!(out.status.success(), "backup while serving: {}", text(&out));
         assert!(text(&out).contains("running coordinator"), "{}", text(&out));
         // Acknowledged after the backup: not in it.
-        within(15, "submit", fleet_link::request::<JobId>(&op, &Request::SubmitJob(fill_spec(&program, 999)), call)).await.unwrap();
+        within(15, "submit", fleet_link::request::<JobId>(&op, &Request::SubmitJob(fill_spec(SAMPLE_STORE, &program, 999)), call)).await.unwrap();
     }
     op.close().await.unwrap();
     child.kill().unwrap();
@@ -108,12 +101,16 @@ async fn serve_refuses_a_damaged_store_and_verify_names_the_damage() {
     assert_serve_refuses(&data);
 
     // Accepted on purpose: it starts, and the log says what it accepted.
-    let mut child = serve(&data, &free_endpoint(), &["--accept-rollback"]);
-    std::thread::sleep(Duration::from_secs(3));
-    assert!(child.try_wait().unwrap().is_none(), "--accept-rollback did not start");
-    child.kill().unwrap();
-    let out = child.wait_with_output().unwrap();
-    assert!(String::from_utf8_lossy(&out.stderr).contains("ROLLED BACK"), "{}", String::from_utf8_lossy(&out.stderr));
+    let mut command = Command::new(env!("CARGO_BIN_EXE_coordinator"));
+    command.args(["serve", "--data", data.to_str().unwrap(), "--listen", &free_endpoint(), "--link-security", "none", "--accept-rollback"]);
+    let mut child = test_support::Spawned::start(command);
+    let started = Instant::now();
+    while !child.stderr().contains("ROLLED BACK") {
+        assert!(child.try_status().is_none(), "--accept-rollback did not start: {}", child.stderr());
+        assert!(started.elapsed() < Duration::from_secs(30), "no ROLLED BACK line within 30 s: {}", child.stderr());
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(child.try_status().is_none(), "--accept-rollback stopped: {}", child.stderr());
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -29,7 +29,7 @@ pub fn sample_programs() -> Vec<ShelfProgram> {
         provenance: provenance.clone(),
     };
     vec![
-        program("tin-cans", Product::new("tin can", Shape::Cylinder, 0.075, 0.075, 0.11).expect("valid product"), robot_agent::sim::demo_tin_cans()),
+        program("tin-cans", Product::new("tin can", Shape::Cylinder, 0.075, 0.075, 0.11).expect("valid product"), robot_sim::demo_tin_cans()),
         program(
             "cereal-boxes",
             Product::new("cereal box", Shape::Box, 0.19, 0.07, 0.28).expect("valid product"),

@@ -10,8 +10,8 @@ use coordinator::{CoordinatorConfig, CoordinatorHandle};
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::Reply;
 use protocol::*;
-use robot_agent::sim::{Fidelity, SimWorld, SimulatedRobot, StoreTally};
 use robot_agent::{AgentConfig, AgentError, AgentSummary};
+use robot_sim::{Fidelity, SimWorld, SimulatedRobot, StoreTally};
 use serde::Serialize;
 use tokio::sync::watch;
 

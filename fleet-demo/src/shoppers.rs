@@ -8,7 +8,7 @@ use protocol::messages::coordinator_to_client::Reply;
 use protocol::{ShelfPage, ShelfQuery, StoreId};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use robot_agent::sim::SimWorld;
+use robot_sim::SimWorld;
 use tokio::sync::watch;
 
 /// Shoppers in every one of `stores`: each store loses one item every

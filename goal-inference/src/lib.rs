@@ -17,16 +17,15 @@
 //!   direct specification as hard constraints, top-k ranking.
 //! - [`session`]: the teaching session state machine (demonstrate, specify,
 //!   unspecify, select, confirm).
-//! - [`strategies`]: evaluation only, never on a robot's runtime path: the
-//!   ten teaching strategies of Sec. IV-A over a data set drawn from the
-//!   prior (Fig. 5, Fig. 6).
+//!
+//! The teaching-strategy evaluation of Sec. IV (Fig. 5, Fig. 6) is an
+//! application of this library and lives in the `evaluation` crate.
 
 pub mod estimate;
 pub mod posterior;
 pub mod prior;
 pub mod session;
 pub mod space;
-pub mod strategies;
 
 pub use estimate::{estimate, GapObservation, Observation, Placement};
 pub use posterior::{Constraints, Ranking, Suggestion};

@@ -26,6 +26,8 @@
 //! - [`keys`]: the Zenoh key expressions, the only place they are spelled.
 //! - [`wire`]: versioned postcard encoding with bounded, strict decoding.
 //! - [`validate`]: the [`Validate`] trait every inbound message implements.
+//! - [`samples`]: example values (a sample program, a fill job) for the
+//!   benchmarks and tests of every crate.
 
 pub mod access;
 pub mod arrangement;
@@ -37,6 +39,7 @@ pub mod messages;
 pub mod product;
 pub mod program;
 pub mod robot;
+pub mod samples;
 pub mod shelf;
 pub mod teach;
 pub mod validate;

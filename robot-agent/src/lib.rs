@@ -6,7 +6,7 @@
 //! through the robot's devices and reports progress per placed item. It
 //! also hosts the teaching sessions opened from the dashboard.
 //!
-//! Layout (the robot's pipeline first; nothing in it names the simulator):
+//! Layout:
 //! - [`runtime`]: the agent's event loop ([`runtime::run`]) and its
 //!   configuration; jobs and report delivery.
 //! - [`executor`]: the [`executor::JobExecutor`] trait between the runtime
@@ -26,11 +26,12 @@
 //!   perceived product a demonstration).
 //! - [`error`]: the crate's error type.
 //!
-//! Behind the `sim` feature (on by default):
-//! - [`sim`]: the simulator, one implementation of the device traits, and
-//!   the shortcut executor of the fleet tests.
-//! - [`evaluation`]: the benchmarks (Table II, perception, IK) and the
-//!   figures of the teaching-strategy evaluation.
+//! What runs beside it, each a crate of its own that depends on this one
+//! (never the other way, so the compiler holds the line):
+//! - `robot-sim`: the simulator, one implementation of the device traits;
+//! - `robot-ros`: the Fetch's ROS 1 drivers, another implementation;
+//! - `robot-cli`: the `robot-agent` binary, which picks the devices;
+//! - `evaluation`: the benchmarks (Table II, perception, IK) and figures.
 
 pub mod devices;
 pub mod error;
@@ -43,13 +44,6 @@ pub mod runtime;
 pub mod shelf_inference;
 pub mod solids;
 pub mod teaching;
-
-#[cfg(feature = "sim")]
-pub mod evaluation;
-#[cfg(feature = "ros")]
-pub mod ros;
-#[cfg(feature = "sim")]
-pub mod sim;
 
 pub use error::AgentError;
 pub use runtime::{run, AgentConfig, AgentSummary};

@@ -246,42 +246,4 @@ mod tests {
         assert_ne!(table.suggestions[0].arrangement, learned.suggestions[0].arrangement);
         assert!(learned.suggestions[0].probability > 0.9);
     }
-
-    /// "Perceive the shelf": a robot in front of a stocked shelf teaches
-    /// the session every product its camera sees, as drag and drop would,
-    /// and the suggestions follow.
-    #[cfg(feature = "sim")]
-    #[test]
-    fn a_robot_teaches_from_the_shelf_in_front_of_it() {
-        use crate::executor::JobExecutor;
-        use crate::fetch_executor::{FetchConfig, FetchExecutor};
-        use crate::sim::scene::{slots_scene, teaching_corner};
-        use crate::sim::SimulatedFetch;
-        use protocol::{Arrangement, Rows, ShelfLocation, StoreId};
-        let product = can();
-        let shelf = ShelfGeometry::default();
-        let goal = Arrangement { rows: Rows::FillDepth, columns: 3, stacks: 2, ..Arrangement::default() };
-        let slots = goal.slots(&product, &shelf).unwrap();
-        let corner = teaching_corner(&slots, 7);
-        let site = crate::devices::Site { store: StoreId::new("s").unwrap(), shelf: ShelfLocation { aisle: 1, bay: 1, board: 1, geometry: shelf } };
-        let body = SimulatedFetch::at(slots_scene(&product, &shelf, &corner, 3), site, product.clone());
-        let mut robot = FetchExecutor::new(body, FetchConfig::default());
-        let seen = robot.perceive_shelf(&product).unwrap();
-        // Some stand behind stacks, out of the camera's view; each seen is
-        // one of the cans, within a third of its footprint.
-        assert!((5..=corner.len()).contains(&seen.len()), "{seen:?}");
-        for s in &seen {
-            assert!(corner.iter().any(|c| c.stack == s.stack && (c.x - s.x).hypot(c.y - s.y) < product.width_m / 3.0), "{s:?} is not one of the cans");
-        }
-        let mut host = TeachingHost::default();
-        view(host.handle(TeachRequest::Start { session: 4, product: product.clone(), shelf }, None, Instant::now()));
-        let taught = view(host.demonstrate_seen(4, &seen, Instant::now()));
-        assert_eq!(taught.placements.len(), seen.len());
-        assert_eq!(taught.suggestions.first().map(|s| s.arrangement), Some(goal), "{:?}", taught.suggestions);
-        // Nothing of the product in view is a clear refusal, not an empty lesson.
-        let empty = crate::devices::Site { store: StoreId::new("s").unwrap(), shelf: ShelfLocation { aisle: 2, bay: 1, board: 1, geometry: shelf } };
-        let mut bare = FetchExecutor::new(SimulatedFetch::at(slots_scene(&product, &shelf, &[], 3), empty, product.clone()), FetchConfig::default());
-        let nothing = bare.perceive_shelf(&product).unwrap();
-        assert!(matches!(host.demonstrate_seen(4, &nothing, Instant::now()), TeachReply::Error { kind: TeachErrorKind::Refused, .. }));
-    }
 }

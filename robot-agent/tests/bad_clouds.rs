@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use robot_agent::perception::pcd::{self, Encoding};
+use robot_agent::perception::pcd;
 use robot_agent::perception::{perceive, CloudFrame, OrganizedCloud, PerceptionConfig, PerceptionError};
 
 fn header(fields: &str, width: &str, height: &str, points: &str, data: &str) -> String {
@@ -93,11 +93,6 @@ fn empty_nan_only_millimetre_and_planeless_clouds_are_named_errors() {
     let ball = OrganizedCloud { width: 200, height: 100, points: scattered };
     let e = perceive(&ball, CloudFrame::CameraUnposed, None, &config).unwrap_err();
     assert!(matches!(e, PerceptionError::NoSurface { .. }), "{e}");
-    // The command names the file and the cause.
-    let file = dir.path().join("in-millimetres.pcd");
-    pcd::write(&file, &millimetres, Encoding::Binary).unwrap();
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_robot-agent")).arg("perceive").arg(&file).output().unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
-    assert!(stderr.contains("in-millimetres.pcd") && stderr.contains("millimetres, not metres"), "{stderr}");
+    // (robot-cli's tests check that the `perceive` command names the file
+    // and this cause.)
 }

@@ -6,7 +6,6 @@ mod audits;
 mod browser;
 mod flood;
 mod http_api;
-mod ros;
 mod security;
 mod support;
 
@@ -19,7 +18,7 @@ use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::{ErrorKind, Reply};
 use protocol::messages::robot_to_coordinator::RobotMessage;
 use protocol::*;
-use robot_agent::sim::SimWorld;
+use robot_sim::SimWorld;
 use support::*;
 
 const PER_ITEM: Duration = Duration::from_millis(5);

@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 use coordinator::CoordinatorConfig;
 
 mod access;
+mod bench;
 mod operator;
 mod shelves;
 mod store;
@@ -261,17 +262,17 @@ async fn run() -> anyhow::Result<()> {
         Cmd::Token { conn, command } => access::token(conn, command).await,
         Cmd::Audit { conn, limit } => access::audit(conn, limit).await,
         Cmd::BenchFleet { robots, rate, seconds, jobs_per_s, sessions, no_dashboard, secure, json } => {
-            let options = coordinator::bench::FleetBenchOptions { robots, rate_hz: rate, seconds, jobs_per_s, sessions, dashboard: !no_dashboard, secure };
+            let options = bench::FleetBenchOptions { robots, rate_hz: rate, seconds, jobs_per_s, sessions, dashboard: !no_dashboard, secure };
             bench_fleet(options, json).await
         }
         Cmd::BenchHttp { jobs, shelves, rate, seconds, connections, path, data } => bench_http(jobs, shelves, rate, seconds, connections, path, data).await,
         Cmd::BenchHttpLoad { addr, token, path, rate, seconds, connections } => {
-            let report = coordinator::bench::http_load::run_load(addr, token, path, rate, seconds, connections).await?;
+            let report = bench::http_load::run_load(addr, token, path, rate, seconds, connections).await?;
             println!("{}", serde_json::to_string(&report)?);
             Ok(())
         }
         Cmd::BenchAgents { connect, robots, rate, seconds, sessions, credentials } => {
-            let report = coordinator::bench::run_agents(connect, robots, rate, seconds, sessions, credentials).await?;
+            let report = bench::run_agents(connect, robots, rate, seconds, sessions, credentials).await?;
             println!("{}", serde_json::to_string(&report)?);
             Ok(())
         }
@@ -287,23 +288,23 @@ async fn bench_http(jobs: usize, shelves: usize, rate: f64, seconds: f64, connec
     anyhow::ensure!((1..=4096).contains(&connections), "--connections must be between 1 and 4096");
     anyhow::ensure!(path.starts_with('/'), "--path must start with /");
     let exe = std::env::current_exe().context("locating this binary")?;
-    let options = coordinator::bench::http_load::HttpBenchOptions { jobs, shelves, rate, seconds, connections, path, data };
-    let report = coordinator::bench::http_load::run_http_bench(options, exe).await?;
+    let options = bench::http_load::HttpBenchOptions { jobs, shelves, rate, seconds, connections, path, data };
+    let report = bench::http_load::run_http_bench(options, exe).await?;
     println!("{}", serde_json::to_string(&report)?);
     Ok(())
 }
 
 /// `bench-fleet`: checks the options, runs the benchmark, prints its JSON
 /// (and a summary line unless `json`).
-async fn bench_fleet(options: coordinator::bench::FleetBenchOptions, json: bool) -> anyhow::Result<()> {
-    let coordinator::bench::FleetBenchOptions { robots, rate_hz: rate, seconds, jobs_per_s, sessions, .. } = options.clone();
+async fn bench_fleet(options: bench::FleetBenchOptions, json: bool) -> anyhow::Result<()> {
+    let bench::FleetBenchOptions { robots, rate_hz: rate, seconds, jobs_per_s, sessions, .. } = options.clone();
     anyhow::ensure!((1..=20_000).contains(&robots), "--robots must be between 1 and 20000");
     anyhow::ensure!(rate.is_finite() && (0.1..=1000.0).contains(&rate), "--rate must be between 0.1 and 1000 Hz");
     anyhow::ensure!(seconds.is_finite() && (1.0..=3600.0).contains(&seconds), "--seconds must be between 1 and 3600");
     anyhow::ensure!(jobs_per_s.is_finite() && (0.0..=10_000.0).contains(&jobs_per_s), "--jobs-per-s must be between 0 and 10000");
     anyhow::ensure!((1..=robots).contains(&sessions), "--sessions must be between 1 and --robots");
     let exe = std::env::current_exe().context("locating this binary")?;
-    let report = coordinator::bench::run_bench(options, exe).await?;
+    let report = bench::run_bench(options, exe).await?;
     if !json {
         eprintln!(
             "{robots} robots ({} link, {} sessions) at {rate} Hz for {seconds} s: {:.0} state msgs/s, {} dropped, dispatch p50 {:.3} ms p99 {:.3} ms, raw Zenoh RTT under load p99 {:.3} ms, RSS {:.1} MiB",

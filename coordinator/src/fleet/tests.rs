@@ -12,7 +12,7 @@ pub(super) const T0: TimestampMs = 1_000_000;
 /// the depth; cereal boxes in a row), with the benchmark's bare action:
 /// the fleet's rules do not look into the poses.
 pub(super) fn samples() -> Vec<ShelfProgram> {
-    let boxes = crate::bench::bench_program();
+    let boxes = protocol::samples::cereal_boxes_program();
     let cans = ShelfProgram {
         id: ProgramId::new("tin-cans").unwrap(),
         product: Product::new("tin can", Shape::Cylinder, 0.075, 0.075, 0.11).unwrap(),

@@ -6,7 +6,7 @@
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::Reply;
 use protocol::*;
-use robot_agent::sim::SimWorld;
+use robot_sim::SimWorld;
 
 use crate::support::*;
 

@@ -17,7 +17,7 @@ use fantoccini::{Client, ClientBuilder, Locator};
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::Reply;
 use protocol::Role;
-use robot_agent::sim::SimWorld;
+use robot_sim::SimWorld;
 
 use crate::support::*;
 

@@ -9,10 +9,11 @@ use protocol::*;
 use robot_agent::devices::{ArmDriver, TorsoDriver};
 use robot_agent::fetch_executor::{site_of, FetchConfig, FetchExecutor};
 use robot_agent::motion::trajectory::{JointTrajectory, TrajectoryPoint};
-use robot_agent::ros::fetch_sim::{Faults, FetchSimConfig, SiteMap};
-use robot_agent::ros::{names, RosConfig, RosError, RosFetch};
-use robot_agent::sim::{SimWorld, SimulatedFetch};
 use robot_agent::{AgentConfig, AgentSummary};
+use robot_ros::driver::Timeouts;
+use robot_ros::fetch_sim::{Faults, FetchSimConfig, SiteMap};
+use robot_ros::{names, RosConfig, RosError, RosFetch};
+use robot_sim::{SimWorld, SimulatedFetch};
 
 use super::skip;
 use crate::support::*;
@@ -66,7 +67,7 @@ async fn start_master() -> Option<Master> {
     let child = command.spawn().expect("roscore starts");
     let master = Master { child, uri, _home: home };
     let started = Instant::now();
-    while robot_agent::ros::master::get_pid(&master.uri, "fleet_tests").await.is_err() {
+    while robot_ros::master::get_pid(&master.uri, "fleet_tests").await.is_err() {
         assert!(started.elapsed() < Duration::from_secs(30), "roscore did not answer on {}", master.uri);
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
@@ -112,7 +113,7 @@ impl FetchSim {
         config.camera_hz = 10.0;
         config.faults = faults;
         let sites: SiteMap = Default::default();
-        let served = runtime.spawn(robot_agent::ros::fetch_sim::serve(config, body, sites, async move {
+        let served = runtime.spawn(robot_ros::fetch_sim::serve(config, body, sites, async move {
             let _ = stopped.await;
         }));
         FetchSim { runtime, stop, served }
@@ -129,7 +130,11 @@ impl FetchSim {
 
 /// The ROS drivers, connected from a blocking thread (they block).
 async fn connect_drivers(master: &Master, node: &str) -> RosFetch {
-    let config = RosConfig::new(&master.uri, node);
+    let mut config = RosConfig::new(&master.uri, node);
+    // A loaded CI machine (two cores, the build beside it) can take longer
+    // than the real robot's 3 s for a state or frame newer than a motion:
+    // the test's bounds, not the robot's.
+    config.timeouts = Timeouts { sensing: Duration::from_secs(10), head: Duration::from_secs(10), gripper: Duration::from_secs(10), ..Timeouts::default() };
     within(60, "the ROS drivers connect", tokio::task::spawn_blocking(move || RosFetch::connect(config))).await.unwrap().expect("the drivers connect")
 }
 

@@ -3,7 +3,6 @@
 
 #![allow(dead_code)]
 
-use std::future::IntoFuture;
 use std::path::Path;
 use std::time::Duration;
 
@@ -11,17 +10,11 @@ use coordinator::{CoordinatorConfig, CoordinatorHandle};
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::Reply;
 use protocol::*;
-use robot_agent::sim::{ShortcutRobot, SimWorld};
 use robot_agent::{AgentConfig, AgentSummary};
+use robot_sim::{ShortcutRobot, SimWorld};
 use tokio::sync::watch;
 
-/// Awaits `future` for at most `secs` seconds, failing the test otherwise.
-pub async fn within<T>(secs: u64, what: &str, future: impl IntoFuture<Output = T>) -> T {
-    match tokio::time::timeout(Duration::from_secs(secs), future).await {
-        Ok(value) => value,
-        Err(_) => panic!("timed out after {secs} s: {what}"),
-    }
-}
+pub use test_support::within;
 
 /// Coordinator settings for tests: a free loopback port, quick timers.
 pub fn test_config(data: &Path) -> CoordinatorConfig {
