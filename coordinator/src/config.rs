@@ -104,7 +104,7 @@ impl Default for CoordinatorConfig {
             max_robots: 10_000,
             assign_timeout_ms: 10_000,
             restart_grace_ms: 5_000,
-            holder_lease_ms: 3_000,
+            holder_lease_ms: fleet_link::DEFAULT_LEASE_MS,
             robots_per_aisle: 1,
             battery_reserve: 0.15,
             charge_below: 0.25,
@@ -200,6 +200,16 @@ impl CoordinatorConfig {
         if self.holder_lease_ms > 600_000 {
             return bad(format!("holder_lease_ms: {} above 600000", self.holder_lease_ms));
         }
+        // The rule that spans processes: agents trust a confirmation of their
+        // attempt for the fence period, so a job may pass to another robot
+        // only after that has run out.
+        if self.holder_lease_ms <= fleet_link::DEFAULT_FENCE_PERIOD_MS {
+            return bad(format!(
+                "holder_lease_ms: {} must exceed the agents' fence period ({} ms), or a robot cut off could still place an item for a job handed on",
+                self.holder_lease_ms,
+                fleet_link::DEFAULT_FENCE_PERIOD_MS
+            ));
+        }
         if self.assign_timeout_ms < 100 || self.restart_grace_ms > 600_000 {
             return bad("assign_timeout_ms must be ≥ 100 and restart_grace_ms ≤ 600000".into());
         }
@@ -261,6 +271,7 @@ mod tests {
             "{ link_security: \"maybe\" }",
             "{ unknown_key: 1 }",
             "{ max_attempts: \"x\" }",
+            "{ holder_lease_ms: 500 }",
             "not json",
         ] {
             let err = CoordinatorConfig::from_json5(text).unwrap_err();

@@ -10,7 +10,17 @@ use crate::credentials::Credentials;
 use crate::error::LinkError;
 
 /// The link lease (ms): a robot whose link is silent this long is lost.
+/// The coordinator's `holder_lease_ms` (how long a job taken back from its
+/// robot waits before another robot gets it) defaults to the same value:
+/// one lease, named once.
 pub const DEFAULT_LEASE_MS: u64 = 3000;
+/// How long (ms) an agent trusts the coordinator's last confirmation that
+/// it still holds its job attempt before it asks again and holds its arm
+/// until the answer (fencing). A rule across processes: it must stay
+/// below the coordinator's `holder_lease_ms`, so a robot cut off long
+/// enough for its job to be handed on never places another item for it.
+/// Both configurations check it when they load.
+pub const DEFAULT_FENCE_PERIOD_MS: u64 = 1000;
 /// How long the router keeps trying a busy listen address at start.
 pub const ROUTER_LISTEN_TIMEOUT_MS: u64 = 5000;
 /// Sessions the router admits at once: robots, operator tools and

@@ -56,9 +56,14 @@ enum Cmd {
         /// Simulated seconds per pick-and-place.
         #[arg(long, default_value_t = 0.2)]
         seconds_per_item: f64,
-        /// State publication period in milliseconds.
-        #[arg(long, default_value_t = 500)]
-        state_period_ms: u64,
+        /// The agent's settings file (JSON5; every key optional: see
+        /// robot-agent/config/agent.json5 for the keys and defaults).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// State publication period in milliseconds (overrides the
+        /// settings file; 500 by default).
+        #[arg(long)]
+        state_period_ms: Option<u64>,
         /// With --sim: the shortcut robot (no arm, no perception) on a
         /// world kept in this file, which several agent processes share
         /// (the chaos and fencing tests).
@@ -137,7 +142,7 @@ async fn run() -> anyhow::Result<()> {
         )
         .init();
     match Cli::parse().command {
-        Cmd::Run { credentials, robot, store, connect, sim, driver, ros_master, seconds_per_item, state_period_ms, shared_world, physics } => {
+        Cmd::Run { credentials, robot, store, connect, sim, driver, ros_master, seconds_per_item, config: settings_file, state_period_ms, shared_world, physics } => {
             let driver = match (sim, driver.as_deref()) {
                 (true, None | Some("sim")) | (false, Some("sim")) => "sim",
                 (false, Some("ros")) => "ros",
@@ -145,9 +150,16 @@ async fn run() -> anyhow::Result<()> {
                 (_, Some(other)) => anyhow::bail!("--driver {other}: expected sim or ros (and not both --sim and --driver ros)"),
             };
             anyhow::ensure!(seconds_per_item.is_finite() && (0.0..=600.0).contains(&seconds_per_item), "--seconds-per-item must be between 0 and 600");
-            anyhow::ensure!((10..=60_000).contains(&state_period_ms), "--state-period-ms must be between 10 and 60000");
+            let mut settings = match &settings_file {
+                Some(path) => robot_agent::runtime::settings::AgentSettings::from_file(path)?,
+                None => Default::default(),
+            };
+            if let Some(ms) = state_period_ms {
+                settings.state_period_ms = ms;
+                settings.check().context("--state-period-ms")?;
+            }
             let mut config = agent_config(credentials, robot, store, connect)?;
-            config.state_period = Duration::from_millis(state_period_ms);
+            config.apply(&settings);
             if driver == "ros" {
                 let master = ros_master.ok_or_else(|| anyhow::anyhow!("--driver ros needs --ros-master URI (or ROS_MASTER_URI)"))?;
                 anyhow::ensure!(!physics, "--physics is the simulator's: give it to fetch-sim, which serves the simulated Fetch over ROS");

@@ -171,7 +171,7 @@ impl Fleet {
         let robot = entry.state.robot.clone();
         let store = entry.state.store.clone();
         match (&held, &claimed) {
-            (Some((job, attempt, since)), None) if now.saturating_sub(*since) > self.rules.restart_grace_ms.max(3_000) => {
+            (Some((job, attempt, since)), None) if now.saturating_sub(*since) > self.rules.restart_grace_ms.max(fleet_link::DEFAULT_LEASE_MS) => {
                 // The robot is idle but should hold a job: the assignment was
                 // lost (robot restarted, or the command never arrived).
                 let (job, attempt) = (job.clone(), *attempt);

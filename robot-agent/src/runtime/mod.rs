@@ -9,12 +9,14 @@
 //! - [`job`]: one job attempt (program, plan, items).
 //! - [`reports`]: reports delivered in order, acknowledged by the
 //!   coordinator, retried across outages.
+//! - [`settings`]: the agent's settings file and its defaults.
 //! - [`battery`]: the simulated battery (drains per metre and item,
 //!   charges on the dock when the coordinator sends the robot there).
 
 pub mod battery;
 pub mod job;
 pub mod reports;
+pub mod settings;
 
 use std::future::Future;
 use std::sync::{Arc, Mutex};
@@ -68,20 +70,31 @@ pub struct AgentConfig {
 
 impl AgentConfig {
     pub fn new(robot: RobotId, store: StoreId, connect: Vec<String>) -> Self {
-        AgentConfig {
+        let mut config = AgentConfig {
             robot,
             store,
             connect,
-            state_period: Duration::from_millis(500),
-            request_timeout: Duration::from_secs(5),
-            give_up_after: Duration::from_secs(30),
-            fence_period: Duration::from_secs(1),
-            home_aisle: 1,
+            state_period: Duration::ZERO,
+            request_timeout: Duration::ZERO,
+            give_up_after: Duration::ZERO,
+            fence_period: Duration::ZERO,
+            home_aisle: 0,
             capabilities: protocol::Capabilities::fetch(),
             credentials: None,
             energy: protocol::EnergyModel::default(),
             initial_battery: 1.0,
-        }
+        };
+        config.apply(&settings::AgentSettings::default());
+        config
+    }
+
+    /// Takes the timers and the home aisle from `settings`.
+    pub fn apply(&mut self, settings: &settings::AgentSettings) {
+        self.state_period = settings.state_period();
+        self.request_timeout = settings.request_timeout();
+        self.give_up_after = settings.give_up_after();
+        self.fence_period = settings.fence_period();
+        self.home_aisle = settings.home_aisle;
     }
 
     /// The configuration of the robot a credential bundle names: its id,
