@@ -96,16 +96,7 @@ mod crash {
         }
         let mut ids = Vec::new();
         for aisle in 1..=30u16 {
-            let spec = JobSpec {
-                store: StoreId::new("store-a").unwrap(),
-                shelf: ShelfLocation { aisle, bay: 1, board: 1, geometry: ShelfGeometry::default() },
-                program: program.id.clone(),
-                program_version: None,
-                quantity: Quantity::Fill,
-                priority: 1,
-                not_before_ms: None,
-                deadline_ms: None,
-            };
+            let spec = protocol::samples::fill_spec("store-a", &program, aisle);
             ids.push(within(15, "submit", fleet_link::request::<JobId>(&op, &Request::SubmitJob(spec), Duration::from_secs(5))).await.unwrap());
         }
         within(60, "some jobs done", async {

@@ -20,7 +20,7 @@
 
 use std::collections::HashMap;
 
-use protocol::{Arrangement, Gap, Layout, Product, Rows, Shape, ShelfGeometry};
+use protocol::{Layout, Product, Shape, ShelfGeometry};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
@@ -180,16 +180,7 @@ impl<'a> Teacher<'a> {
 
     /// The ground truth's goal slots as placements, keyed by grid index.
     fn slots(&self, truth: &Hypothesis) -> HashMap<(u8, u8, u8), Placement> {
-        let gap = |g: Option<GapClass>| Gap(if g == Some(GapClass::Spaced) { self.config.spaced_gap_m as f32 } else { 0.0 });
-        let goal = Arrangement {
-            rows: Rows::Count(if truth.rows == RowClass::Fill { self.config.fill_rows } else { 1 }),
-            columns: truth.columns,
-            stacks: truth.stacks,
-            row_gap: gap(truth.row_gap),
-            column_gap: gap(truth.column_gap),
-            layout: truth.layout.unwrap_or(Layout::Grid),
-            ..Arrangement::default()
-        };
+        let goal = truth.example(self.config.fill_rows, self.config.spaced_gap_m);
         let shelf = ShelfGeometry { width_m: 2.0, depth_m: 1.0, clearance_m: 1.0 };
         goal.slots(&self.product, &shelf)
             .expect("evaluation shelf holds every arrangement")

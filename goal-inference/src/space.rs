@@ -29,6 +29,24 @@ pub struct Hypothesis {
     pub layout: Option<Layout>,
 }
 
+impl Hypothesis {
+    /// One arrangement this hypothesis stands for: `fill_rows` rows when
+    /// its rows fill the depth (else one), spaced gaps of `spaced_gap_m`
+    /// (touching ones of 0), its layout (grid when it has none).
+    pub fn example(&self, fill_rows: u8, spaced_gap_m: f64) -> protocol::Arrangement {
+        let gap = |g: Option<GapClass>| protocol::Gap(if g == Some(GapClass::Spaced) { spaced_gap_m as f32 } else { 0.0 });
+        protocol::Arrangement {
+            rows: protocol::Rows::Count(if self.rows == RowClass::Fill { fill_rows } else { 1 }),
+            columns: self.columns,
+            stacks: self.stacks,
+            row_gap: gap(self.row_gap),
+            column_gap: gap(self.column_gap),
+            layout: self.layout.unwrap_or(Layout::Grid),
+            ..protocol::Arrangement::default()
+        }
+    }
+}
+
 /// Every hypothesis, in tie-break order.
 #[derive(Debug, Clone)]
 pub struct HypothesisSpace {

@@ -41,16 +41,7 @@ proptest! {
         } else {
             Product::new("box", Shape::Box, size, size * 0.8, 0.1).unwrap()
         };
-        let gap = |g: Option<GapClass>| Gap(if g == Some(GapClass::Spaced) { spaced as f32 } else { 0.0 });
-        let goal = Arrangement {
-            rows: if truth.rows == RowClass::Fill { Rows::Count(rows_filled) } else { Rows::Count(1) },
-            columns: truth.columns,
-            stacks: truth.stacks,
-            row_gap: gap(truth.row_gap),
-            column_gap: gap(truth.column_gap),
-            layout: truth.layout.unwrap_or(Layout::Grid),
-            ..Arrangement::default()
-        };
+        let goal = truth.example(rows_filled, spaced);
         let shelf = ShelfGeometry { width_m: 2.0, depth_m: 1.0, clearance_m: 1.0 };
         let mut slots = goal.slots(&product, &shelf).unwrap();
         // Demonstration order: front row first, bottom level first.

@@ -142,7 +142,20 @@ async fn run() -> anyhow::Result<()> {
         )
         .init();
     match Cli::parse().command {
-        Cmd::Run { credentials, robot, store, connect, sim, driver, ros_master, seconds_per_item, config: settings_file, state_period_ms, shared_world, physics } => {
+        Cmd::Run {
+            credentials,
+            robot,
+            store,
+            connect,
+            sim,
+            driver,
+            ros_master,
+            seconds_per_item,
+            config: settings_file,
+            state_period_ms,
+            shared_world,
+            physics,
+        } => {
             let driver = match (sim, driver.as_deref()) {
                 (true, None | Some("sim")) | (false, Some("sim")) => "sim",
                 (false, Some("ros")) => "ros",

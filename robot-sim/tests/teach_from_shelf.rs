@@ -5,18 +5,13 @@ use std::time::Instant;
 
 use protocol::messages::coordinator_to_robot::TeachRequest;
 use protocol::messages::robot_to_coordinator::{TeachErrorKind, TeachReply};
-use protocol::{Product, Shape, ShelfGeometry};
+use protocol::ShelfGeometry;
 use robot_agent::teaching::TeachingHost;
 
-fn can() -> Product {
-    Product::new("soda can", Shape::Cylinder, 0.066, 0.066, 0.122).unwrap()
-}
-
-fn view(reply: TeachReply) -> protocol::teach::TeachView {
-    match reply {
-        TeachReply::View(v) => v,
-        other => panic!("expected a view, got {other:?}"),
-    }
+/// The session's view after a step; anything else fails the test.
+fn view_of(reply: TeachReply) -> protocol::teach::TeachView {
+    let TeachReply::View(view) = reply else { panic!("expected a view, got {reply:?}") };
+    view
 }
 
 /// "Perceive the shelf": a robot in front of a stocked shelf teaches
@@ -29,7 +24,7 @@ fn a_robot_teaches_from_the_shelf_in_front_of_it() {
     use robot_agent::fetch_executor::{FetchConfig, FetchExecutor};
     use robot_sim::scene::{slots_scene, teaching_corner};
     use robot_sim::SimulatedFetch;
-    let product = can();
+    let product = protocol::product::table_ii_products().into_iter().find(|p| p.name == "soda can").unwrap();
     let shelf = ShelfGeometry::default();
     let goal = Arrangement { rows: Rows::FillDepth, columns: 3, stacks: 2, ..Arrangement::default() };
     let slots = goal.slots(&product, &shelf).unwrap();
@@ -45,8 +40,8 @@ fn a_robot_teaches_from_the_shelf_in_front_of_it() {
         assert!(corner.iter().any(|c| c.stack == s.stack && (c.x - s.x).hypot(c.y - s.y) < product.width_m / 3.0), "{s:?} is not one of the cans");
     }
     let mut host = TeachingHost::default();
-    view(host.handle(TeachRequest::Start { session: 4, product: product.clone(), shelf }, None, Instant::now()));
-    let taught = view(host.demonstrate_seen(4, &seen, Instant::now()));
+    view_of(host.handle(TeachRequest::Start { session: 4, product: product.clone(), shelf }, None, Instant::now()));
+    let taught = view_of(host.demonstrate_seen(4, &seen, Instant::now()));
     assert_eq!(taught.placements.len(), seen.len());
     assert_eq!(taught.suggestions.first().map(|s| s.arrangement), Some(goal), "{:?}", taught.suggestions);
     // Nothing of the product in view is a clear refusal, not an empty lesson.

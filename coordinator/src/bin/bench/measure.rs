@@ -95,16 +95,8 @@ pub(super) async fn submit_steadily(op: &zenoh::Session, program: &ShelfProgram,
         let due = (t0.elapsed().as_secs_f64() * jobs_per_s) as usize;
         while submitted < due {
             let (aisle, bay) = ((submitted % 40 + 1) as u16, (submitted / 40 % 60_000 + 1) as u16);
-            let spec = JobSpec {
-                store: StoreId::new(BENCH_STORE).expect("valid id"),
-                shelf: ShelfLocation { aisle, bay, board: 1, geometry: ShelfGeometry::default() },
-                program: program.id.clone(),
-                program_version: None,
-                quantity: Quantity::Fill,
-                priority: 1,
-                not_before_ms: None,
-                deadline_ms: None,
-            };
+            let mut spec = protocol::samples::fill_spec(BENCH_STORE, program, aisle);
+            spec.shelf.bay = bay;
             fleet_link::request::<JobId>(op, &Request::SubmitJob(spec), Duration::from_secs(5)).await?;
             submitted += 1;
         }
