@@ -72,7 +72,7 @@ impl RunFailure {
             ExecError::Unreachable { reason, .. } if reason.contains("nothing between the fingers") => FailureKind::EmptyGrasp,
             ExecError::Unreachable { .. } | ExecError::Layout(_) => FailureKind::Unreachable,
             ExecError::Perception(_) => FailureKind::Perception,
-            ExecError::NoStock | ExecError::Device(_) => FailureKind::Device,
+            ExecError::NoStock | ExecError::Device(_) | ExecError::Fault(_) => FailureKind::Device,
         };
         RunFailure::new(kind, error.to_string())
     }

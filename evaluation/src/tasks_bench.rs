@@ -26,7 +26,9 @@ use serde::Serialize;
 use super::task_outcome::{check_final, check_settled, FailureKind, RunFailure};
 use super::tasks::{table_ii, task_shelf, BenchmarkTask};
 use robot_agent::devices::{BaseDriver, FetchDevices, Site};
+use robot_agent::executor::ExecError;
 use robot_agent::fetch_executor::{FetchConfig, FetchExecutor};
+use robot_agent::fill::{FillLoop, SkipReason};
 use robot_agent::motion::actions::standard_actions;
 use robot_agent::motion::demonstration::{assign, landmark_sites, record, DemonstrationError, Shown};
 use robot_agent::motion::execute::{execution_ik, resolve, slot_at, stance_for_slot, PlaceContext};
@@ -137,22 +139,29 @@ struct Filled {
     retries: usize,
 }
 
-/// Fills the goal item by item, looking at the shelf before each: a slot
-/// still seen empty (its item fell, or lies off it) is worked on again,
-/// up to three extra placements in all.
+/// Fills the goal with the fill loop every path runs
+/// ([`robot_agent::fill::FillLoop`] over
+/// [`FetchExecutor::place_next_at`], as a fleet job does): look, place at
+/// the next slot left, look again; a slot still seen empty is placed
+/// again within the loop's bound. A slot the loop skips fails the run
+/// with the skip's reason (on Table II's empty shelf nothing else fills
+/// a slot, and every slot must be reached).
 fn fill_all<D: FetchDevices>(robot: &mut FetchExecutor<D>, program: &ShelfProgram, slots: &[Slot]) -> Result<Filled, RunFailure> {
     let site = bench_site();
-    let mut filled = Filled::default();
-    let mut worked_on = std::collections::BTreeSet::new();
-    for _ in 0..(slots.len() + 3) {
-        let next = robot.fill_next(&site, program, slots).map_err(|e| RunFailure::of_exec(&e).with_retries(filled.retries))?;
-        let Some((slot, action)) = next else { break };
-        if !worked_on.insert((slot.row, slot.column, slot.stack)) {
-            filled.retries += 1;
-        }
-        *filled.actions_used.entry(action).or_insert(0) += 1;
+    let mut fill = FillLoop::new(slots.to_vec());
+    while !fill.is_done() {
+        let step = robot.place_next_at(&site, program, slots, fill.todo());
+        fill.on_step(step).map_err(|e| RunFailure::of_exec(&e).with_retries(usize::from(fill.retries)))?;
     }
-    Ok(filled)
+    let retries = usize::from(fill.retries);
+    if let Some((slot, reason)) = fill.skipped.first() {
+        let error = match reason {
+            SkipReason::Unreachable(why) => ExecError::Unreachable { row: slot.row, column: slot.column, stack: slot.stack, reason: why.clone() },
+            other => ExecError::Unreachable { row: slot.row, column: slot.column, stack: slot.stack, reason: other.to_string() },
+        };
+        return Err(RunFailure::of_exec(&error).with_retries(retries));
+    }
+    Ok(Filled { actions_used: fill.actions_used, retries })
 }
 
 /// The actions a user demonstrates for `task` toward `goal` (its `slots`):

@@ -92,6 +92,20 @@ pub enum JobState {
     Cancelled { reason: String },
 }
 
+/// For people: "assigned to fetch-3 (attempt 1)", "failed (attempt 2): …".
+impl std::fmt::Display for JobState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            JobState::Queued => write!(f, "queued"),
+            JobState::Assigned { robot, attempt } => write!(f, "assigned to {robot} (attempt {attempt})"),
+            JobState::Running { robot, attempt } => write!(f, "running on {robot} (attempt {attempt})"),
+            JobState::Completed { robot, attempt } => write!(f, "completed by {robot} (attempt {attempt})"),
+            JobState::Failed { reason, attempt } => write!(f, "failed (attempt {attempt}): {reason}"),
+            JobState::Cancelled { reason } => write!(f, "cancelled: {reason}"),
+        }
+    }
+}
+
 impl JobState {
     /// Completed, failed and cancelled jobs never change again.
     pub fn is_terminal(&self) -> bool {
@@ -153,6 +167,32 @@ pub struct JobRecord {
     /// client submitted.
     #[serde(default)]
     pub cause: Option<JobCause>,
+    /// What the fill left, by its robot's account: slots skipped with
+    /// their reasons, and the slots its final look verified.
+    #[serde(default)]
+    pub outcome: JobOutcome,
+}
+
+/// Most skipped slots a job record keeps (a shelf's slots at the most).
+pub const MAX_SKIPPED: usize = 512;
+
+/// A goal slot a fill left unfilled.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct SkippedSlot {
+    pub slot: crate::messages::robot_to_coordinator::SlotIndex,
+    pub reason: String,
+}
+
+/// What a fill left, beside its progress.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct JobOutcome {
+    /// Slots skipped (newest attempt's), at most [`MAX_SKIPPED`].
+    pub skipped: Vec<SkippedSlot>,
+    /// Slots placed that the final look saw on their slot; `None` before
+    /// a final look.
+    pub verified: Option<u16>,
 }
 
 /// Why the coordinator created a job on its own.
@@ -197,6 +237,7 @@ impl JobRecord {
             waiting: None,
             history: vec![JobTransition { at_ms, state: JobState::Queued }],
             cause: None,
+            outcome: JobOutcome::default(),
         }
     }
 
@@ -280,6 +321,8 @@ impl Validate for JobRecord {
                 return Err(ValidationError::Invalid { field: "job.cause", reason: "more slots filled than the goal has, or a threshold over 100%".into() });
             }
         }
+        bounded_len("job.outcome.skipped", self.outcome.skipped.len(), MAX_SKIPPED)?;
+        self.outcome.skipped.iter().try_for_each(|s| text("job.outcome.reason", &s.reason, MAX_REASON_LEN))?;
         self.history.iter().try_for_each(|t| t.state.validate())
     }
 }

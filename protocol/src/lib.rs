@@ -49,7 +49,10 @@ pub use access::{AuditEntry, AuditPage, CredentialRecord, Enrolment, IssuedToken
 pub use arrangement::{Arrangement, Gap, LabelOrientation, Layout, Rows, ShelfGeometry, Slot};
 pub use energy::{EnergyModel, AISLE_PITCH_M};
 pub use ids::{AccessName, JobId, ProgramId, RobotId, StoreId};
-pub use job::{JobCause, JobPage, JobQuery, JobRecord, JobSpec, JobState, JobStateKind, JobTransition, Quantity, RestockJob, ShelfLocation, MAX_JOB_PAGE};
+pub use job::{
+    JobCause, JobOutcome, JobPage, JobQuery, JobRecord, JobSpec, JobState, JobStateKind, JobTransition, Quantity, RestockJob, ShelfLocation, SkippedSlot,
+    MAX_JOB_PAGE,
+};
 pub use product::{Product, Shape};
 pub use program::{Action, ActionStep, GripperState, Landmark, Primitive, ProgramRef, Provenance, ShelfProgram, TaughtGoal};
 pub use robot::{Capabilities, Progress, RobotState, RobotStatus};

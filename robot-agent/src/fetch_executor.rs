@@ -8,8 +8,6 @@
 //! The devices are the simulator's in the demo and the tests, and a real
 //! robot's drivers on a Fetch; this file cannot tell which.
 
-use std::time::Duration;
-
 use nalgebra::{Isometry3, Point3};
 use protocol::messages::robot_to_coordinator::{AuditFindings, SlotIndex};
 use protocol::teach::Placement;
@@ -18,9 +16,9 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::devices::{DeviceError, FetchDevices, Site, Stance};
-use crate::executor::{ExecError, JobExecutor};
+use crate::executor::{Check, ExecError, JobExecutor, Step};
 use crate::motion::execute::{
-    execution_ik, follow_plan, next_empty, resolve, rng, seen_at, seen_on_board, slots_centre, stance_for_slot, stance_to_perceive, torso_for_board, BoardView,
+    execution_ik, follow_plan, resolve, rng, seen_at, seen_on_board, slots_centre, stance_for_slot, stance_to_perceive, torso_for_board, BoardView,
     LandmarkFrames, PlaceContext, PlaceError, Seen,
 };
 use crate::motion::ik::IkSolver;
@@ -34,10 +32,6 @@ pub struct FetchConfig {
     /// The pick station (the robot's tote) in `base_link`.
     pub pick_station: Isometry3<f64>,
     pub perception: PerceptionConfig,
-    /// Reported to the runtime after each item as the time it took, for a
-    /// simulated robot that should look busy (a real robot's motions take
-    /// their own time: zero).
-    pub pace_per_item: Duration,
     /// Seeds of the IK restarts and of the choice among reachable actions.
     pub ik_seed: u64,
     pub choice_seed: u64,
@@ -45,13 +39,7 @@ pub struct FetchConfig {
 
 impl Default for FetchConfig {
     fn default() -> Self {
-        FetchConfig {
-            pick_station: crate::fetch::tote_in_base(),
-            perception: PerceptionConfig::default(),
-            pace_per_item: Duration::ZERO,
-            ik_seed: 1,
-            choice_seed: 1,
-        }
+        FetchConfig { pick_station: crate::fetch::tote_in_base(), perception: PerceptionConfig::default(), ik_seed: 1, choice_seed: 1 }
     }
 }
 
@@ -259,16 +247,29 @@ impl<D: FetchDevices> FetchExecutor<D> {
         })
     }
 
-    /// One item of `program` at `site`: perceive, take the next empty slot
-    /// of `slots`, stand beside it and place it. `None` when the goal is
-    /// complete. Returns the slot filled and the action chosen.
-    pub fn fill_next(&mut self, site: &Site, program: &ShelfProgram, slots: &[Slot]) -> Result<Option<(Slot, String)>, ExecError> {
+    /// One step of the fill loop at `site` ([`JobExecutor::place_next`]):
+    /// look; `todo[0]` seen filled is reported, not worked on; otherwise
+    /// place an item there and look again to check it.
+    pub fn place_next_at(&mut self, site: &Site, program: &ShelfProgram, slots: &[Slot], todo: &[Slot]) -> Result<Step, ExecError> {
         let product = &program.product;
+        let Some(slot) = todo.first().copied() else { return Err(ExecError::Layout("nothing left to place".into())) };
         let seen = self.look_from_front(site, product, slots)?;
-        let Some(slot) = next_empty(slots, &seen, product).copied() else { return Ok(None) };
-        tracing::debug!(row = slot.row, column = slot.column, stack = slot.stack, ?seen, "next slot");
+        if seen_at(&seen, &slot, product).is_some() {
+            return Ok(Step::FilledMeanwhile { slot });
+        }
         let action = self.place_at(site, program, slots, &seen, &slot)?;
-        Ok(Some((slot, action)))
+        let view = self.view_from_front(site, product, slots)?;
+        let check = if seen_at(&view.seen, &slot, product).is_some() {
+            Check::OnSlot
+        } else if view.off_slot(&slot, product) {
+            Check::Off
+        } else if view.seen_empty(&slot, product, slots) {
+            Check::Empty
+        } else {
+            Check::Hidden
+        };
+        tracing::debug!(row = slot.row, column = slot.column, stack = slot.stack, ?check, "placed and looked again");
+        Ok(Step::Placed { slot, action, check })
     }
 
     /// Works on `slot` with the shelf as `seen`: the torso to the board,
@@ -379,16 +380,9 @@ impl<D: FetchDevices> JobExecutor for FetchExecutor<D> {
         Ok(findings)
     }
 
-    /// Perceives the shelf again (another robot or a shopper may have
-    /// changed it) and fills `slot` if it is still empty.
-    fn place(&mut self, job: &RestockJob, program: &ShelfProgram, slot: &Slot) -> Result<Duration, ExecError> {
-        let site = site_of(job);
+    /// One step of the fill loop at the job's shelf.
+    fn place_next(&mut self, job: &RestockJob, program: &ShelfProgram, todo: &[Slot]) -> Result<Step, ExecError> {
         let slots = goal_slots(job, program)?;
-        let seen = self.look_from_front(&site, &program.product, &slots)?;
-        if seen_at(&seen, slot, &program.product).is_some() {
-            return Err(ExecError::Unreachable { row: slot.row, column: slot.column, stack: slot.stack, reason: "slot already occupied".into() });
-        }
-        self.place_at(&site, program, &slots, &seen, slot)?;
-        Ok(self.config.pace_per_item)
+        self.place_next_at(&site_of(job), program, &slots, todo)
     }
 }

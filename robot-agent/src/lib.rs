@@ -11,6 +11,8 @@
 //!   configuration; jobs and report delivery.
 //! - [`executor`]: the [`executor::JobExecutor`] trait between the runtime
 //!   and whatever moves items.
+//! - [`fill`]: the fill loop's bookkeeping (retries, skipped slots,
+//!   verification), shared by the runtime and the benchmarks.
 //! - [`fetch_executor`]: the Fetch's executor over its devices: perceive,
 //!   next empty slot, landmarks, plan, execute.
 //! - [`devices`]: one trait per part of the robot (arm, gripper, torso,
@@ -38,6 +40,7 @@ pub mod error;
 pub mod executor;
 pub mod fetch;
 pub mod fetch_executor;
+pub mod fill;
 pub mod motion;
 pub mod perception;
 pub mod runtime;

@@ -5,8 +5,6 @@
 //! it analytically, and a base that reports the board frame from its
 //! stance. A restocking job runs through `JobExecutor` to the end.
 
-use std::time::Duration;
-
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use parry3d::shape::SharedShape;
 use protocol::*;
@@ -14,6 +12,7 @@ use robot_agent::devices::*;
 use robot_agent::executor::JobExecutor;
 use robot_agent::fetch::{tote_in_base, HeadPose, Intrinsics};
 use robot_agent::fetch_executor::{FetchConfig, FetchExecutor};
+use robot_agent::fill::FillLoop;
 use robot_agent::motion::collision::{grasped_item_pose, gripper_in_base};
 use robot_agent::motion::kinematics::{ArmJoints, READY_JOINTS};
 use robot_agent::motion::plan::at_pick_station;
@@ -262,15 +261,17 @@ fn a_job_runs_through_the_fetch_executor_on_devices_that_are_not_the_simulator()
     let mut executor = FetchExecutor::new(Doubles::new(product.clone(), shelf), FetchConfig::default());
     let slots = executor.plan(&job, &program).expect("the empty shelf is perceived and planned");
     assert_eq!(slots.len(), 2, "{slots:?}");
-    for slot in &slots {
-        let paced = executor.place(&job, &program, slot).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(paced, Duration::ZERO, "real devices take their own time");
+    // The fill loop every path runs: each step looks, places and looks again.
+    let mut fill = FillLoop::new(slots.clone());
+    while !fill.is_done() {
+        fill.on_step(executor.place_next(&job, &program, fill.todo())).unwrap_or_else(|e| panic!("{e}"));
     }
+    assert_eq!((fill.placed, fill.retries, fill.on_slot.len()), (2, 0, 2), "each item verified by the look after it");
     let devices = executor.devices();
     assert_eq!(devices.released.len(), 2, "one item per slot");
     for (slot, item) in slots.iter().zip(&devices.released) {
         assert!((item.x - slot.x).hypot(item.y - slot.y) < 0.01, "item at ({:.3}, {:.3}) for slot ({:.3}, {:.3})", item.x, item.y, slot.x, slot.y);
     }
-    assert!(devices.trajectories >= 4 && devices.frames == 3 && devices.looks == 3, "{} trajectories, {} frames", devices.trajectories, devices.frames);
+    assert!(devices.trajectories >= 4 && devices.frames == 5 && devices.looks == 5, "{} trajectories, {} frames", devices.trajectories, devices.frames);
     assert!(executor.plan(&job, &program).unwrap().is_empty(), "the camera shows the shelf full");
 }

@@ -46,7 +46,7 @@ pub use shoppers::{StoreTally, Taken};
 pub use shortcut::ShortcutRobot;
 pub use world::SimWorld;
 
-use robot_agent::executor::{ExecError, JobExecutor};
+use robot_agent::executor::{ExecError, JobExecutor, Step};
 use robot_agent::fetch_executor::{FetchConfig, FetchExecutor};
 
 /// The demo's tin-can arrangement: rows to the board's depth, three
@@ -83,6 +83,10 @@ impl Fidelity {
 /// A simulated Fetch running the robot's executor.
 pub struct SimulatedRobot {
     executor: FetchExecutor<SimulatedFetch>,
+    /// The demo's pace: wall time each step takes at the least, so the
+    /// dashboard has something to watch (the motion's own simulated time
+    /// is logged). Taken here: the runtime paces nothing.
+    time_per_item: Duration,
 }
 
 impl SimulatedRobot {
@@ -93,8 +97,8 @@ impl SimulatedRobot {
     pub fn new(time_per_item: Duration, world: SimWorld, seed: u64) -> Self {
         let mut body = SimulatedFetch::new(world, protocol::Product::new("empty tote", protocol::Shape::Box, 0.05, 0.05, 0.05).expect("a valid product"));
         body.next_frame_seed = seed.wrapping_mul(1_000_003).wrapping_add(1);
-        let config = FetchConfig { pace_per_item: time_per_item, ik_seed: seed, choice_seed: seed, ..FetchConfig::default() };
-        SimulatedRobot { executor: FetchExecutor::new(body, config) }
+        let config = FetchConfig { ik_seed: seed, choice_seed: seed, ..FetchConfig::default() };
+        SimulatedRobot { executor: FetchExecutor::new(body, config), time_per_item }
     }
 
     pub fn body(&self) -> &SimulatedFetch {
@@ -140,9 +144,12 @@ impl JobExecutor for SimulatedRobot {
         Ok(findings)
     }
 
-    fn place(&mut self, job: &RestockJob, program: &ShelfProgram, slot: &Slot) -> Result<Duration, ExecError> {
+    fn place_next(&mut self, job: &RestockJob, program: &ShelfProgram, todo: &[Slot]) -> Result<Step, ExecError> {
+        let started = std::time::Instant::now();
         self.executor.devices_mut().stock = program.product.clone();
-        self.executor.place(job, program, slot)
+        let step = self.executor.place_next(job, program, todo);
+        std::thread::sleep(self.time_per_item.saturating_sub(started.elapsed()));
+        step
     }
 }
 
@@ -150,6 +157,7 @@ impl JobExecutor for SimulatedRobot {
 mod tests {
     use super::*;
     use protocol::*;
+    use robot_agent::fill::FillLoop;
 
     fn job(quantity: Quantity) -> RestockJob {
         RestockJob {
@@ -176,15 +184,23 @@ mod tests {
         }
     }
 
+    /// The fill loop every path runs, to the end; a fault fails the test.
+    fn fill<E: JobExecutor>(robot: &mut E, job: &RestockJob, program: &ShelfProgram, slots: Vec<Slot>) -> FillLoop {
+        let mut fill = FillLoop::new(slots);
+        while !fill.is_done() {
+            fill.on_step(robot.place_next(job, program, fill.todo())).unwrap_or_else(|e| panic!("{} at aisle {}: {e}", program.product.name, job.shelf.aisle));
+        }
+        fill
+    }
+
     #[test]
     fn fills_every_slot_bottom_up() {
         let mut robot = ShortcutRobot::standalone(Duration::ZERO);
         let (job, program) = (job(Quantity::Fill), program());
         let slots = robot.plan(&job, &program).unwrap();
         assert_eq!(slots.len(), 12);
-        for slot in &slots {
-            robot.place(&job, &program, slot).unwrap();
-        }
+        let filled = fill(&mut robot, &job, &program, slots);
+        assert_eq!((filled.placed, filled.skipped.len()), (12, 0));
         assert_eq!(robot.world().placed(&job), 12);
         assert!(robot.plan(&job, &program).unwrap().is_empty(), "a full shelf needs nothing");
     }
@@ -200,9 +216,9 @@ mod tests {
         let mut robot = SimulatedRobot::new(Duration::ZERO, SimWorld::new(), 1);
         let slots = robot.plan(&job, &program).unwrap();
         assert_eq!(slots.len(), 30);
-        for slot in &slots {
-            robot.place(&job, &program, slot).unwrap_or_else(|e| panic!("{e}"));
-        }
+        let filled = fill(&mut robot, &job, &program, slots);
+        assert!(filled.skipped.is_empty(), "{:?}", filled.skipped);
+        assert_eq!(filled.on_slot.len(), 30, "each item verified by the look after it");
         let left = robot.plan(&job, &program).unwrap();
         let truth: Vec<_> = robot.body().scene().objects.iter().map(|o| (o.x, o.y, o.stack)).collect();
         assert!(left.is_empty(), "perception sees the shelf full: {left:?}; the scene holds {truth:?}");
@@ -230,9 +246,9 @@ mod tests {
         };
         let jobs = [(at_aisle(1, Quantity::Fill), &cans), (at_aisle(2, Quantity::Fill), &boxes), (at_aisle(3, Quantity::Items(2)), &cans)];
         for (job, program) in &jobs {
-            for slot in robot.plan(job, program).unwrap() {
-                robot.place(job, program, &slot).unwrap_or_else(|e| panic!("{} at aisle {}: {e}", program.product.name, job.shelf.aisle));
-            }
+            let slots = robot.plan(job, program).unwrap();
+            let filled = fill(&mut robot, job, program, slots);
+            assert!(filled.skipped.is_empty(), "{} at aisle {}: {:?}", program.product.name, job.shelf.aisle, filled.skipped);
         }
         let placed: Vec<usize> = jobs.iter().map(|(job, _)| robot.world().placed(job)).collect();
         assert_eq!(placed, [30, 3, 2]);
@@ -250,16 +266,18 @@ mod tests {
         let world = SimWorld::new();
         let (job, program) = (job(Quantity::Fill), program());
         let mut first = ShortcutRobot::new(Duration::ZERO, world.clone());
-        for slot in first.plan(&job, &program).unwrap().iter().take(5) {
-            first.place(&job, &program, slot).unwrap();
-        }
+        let planned = first.plan(&job, &program).unwrap();
+        fill(&mut first, &job, &program, planned[..5].to_vec());
         let mut second = ShortcutRobot::new(Duration::ZERO, world.clone());
         let rest = second.plan(&job, &program).unwrap();
         assert_eq!(rest.len(), 7);
-        for slot in &rest {
-            second.place(&job, &program, slot).unwrap();
-        }
+        fill(&mut second, &job, &program, rest.clone());
         assert_eq!(world.placed(&job), 12);
-        assert!(first.place(&job, &program, &rest[0]).is_err(), "occupied slot refilled");
+        // The first robot's plan still holds the slots the second filled:
+        // each is skipped, none refilled.
+        let stale = fill(&mut first, &job, &program, planned[5..].to_vec());
+        assert_eq!((stale.placed, stale.skipped.len()), (0, 7));
+        assert!(matches!(first.place_next(&job, &program, &rest[..1]), Ok(Step::FilledMeanwhile { .. })));
+        assert_eq!(world.placed(&job), 12);
     }
 }

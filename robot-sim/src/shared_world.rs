@@ -15,7 +15,7 @@ use std::time::Duration;
 use protocol::{Quantity, RestockJob, ShelfProgram, Slot};
 use serde::{Deserialize, Serialize};
 
-use robot_agent::executor::{ExecError, JobExecutor};
+use robot_agent::executor::{Check, ExecError, JobExecutor, Step};
 
 /// One placed item, or one refused for a taken slot.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -103,9 +103,18 @@ impl JobExecutor for SharedWorldRobot {
         })
     }
 
-    fn place(&mut self, job: &RestockJob, _program: &ShelfProgram, slot: &Slot) -> Result<Duration, ExecError> {
+    /// Puts an item at `todo[0]` in the shared file after the time per
+    /// item, unless another robot's placement is there (counted as a
+    /// conflict when it races this one).
+    fn place_next(&mut self, job: &RestockJob, _program: &ShelfProgram, todo: &[Slot]) -> Result<Step, ExecError> {
+        let Some(slot) = todo.first().copied() else { return Err(ExecError::Layout("nothing left to place".into())) };
         let shelf = shelf_of(job);
         let at = (slot.row, slot.column, slot.stack);
+        let read = SharedWorld::read(&self.path).map_err(|e| ExecError::Device(format!("shared world {}: {e}", self.path.display())))?;
+        if read.shelves.get(&shelf).is_some_and(|taken| taken.contains(&at)) {
+            return Ok(Step::FilledMeanwhile { slot });
+        }
+        std::thread::sleep(self.time_per_item);
         let placement = Placement { robot: self.robot.clone(), job: job.id.to_string(), shelf: shelf.clone(), slot: at };
         let placed = self.update(|world| {
             let taken = world.shelves.entry(shelf).or_default();
@@ -118,8 +127,8 @@ impl JobExecutor for SharedWorldRobot {
             true
         })?;
         if !placed {
-            return Err(ExecError::Unreachable { row: slot.row, column: slot.column, stack: slot.stack, reason: "slot already occupied".into() });
+            return Ok(Step::FilledMeanwhile { slot });
         }
-        Ok(self.time_per_item)
+        Ok(Step::Placed { slot, action: "shortcut".into(), check: Check::OnSlot })
     }
 }

@@ -8,7 +8,7 @@ use std::time::Duration;
 use protocol::{Quantity, RestockJob, ShelfProgram, Slot};
 
 use super::world::SimWorld;
-use robot_agent::executor::{ExecError, JobExecutor};
+use robot_agent::executor::{Check, ExecError, JobExecutor, Step};
 
 pub struct ShortcutRobot {
     /// Simulated duration of one pick-and-place.
@@ -48,17 +48,28 @@ impl JobExecutor for ShortcutRobot {
         })
     }
 
-    fn place(&mut self, job: &RestockJob, _program: &ShelfProgram, slot: &Slot) -> Result<Duration, ExecError> {
+    /// Puts an item straight at `todo[0]` after its time per item (taken
+    /// here, on the executor's thread), unless something already stands
+    /// there.
+    fn place_next(&mut self, job: &RestockJob, _program: &ShelfProgram, todo: &[Slot]) -> Result<Step, ExecError> {
+        let Some(slot) = todo.first().copied() else { return Err(ExecError::Layout("nothing left to place".into())) };
+        {
+            let shelves = self.world.shelves();
+            if shelves.get(&key(job)).is_some_and(|c| c.contains_key(&(slot.row, slot.column, slot.stack))) {
+                return Ok(Step::FilledMeanwhile { slot });
+            }
+        }
+        std::thread::sleep(self.time_per_item);
         let mut shelves = self.world.shelves();
         let contents: &mut HashMap<_, _> = shelves.entry(key(job)).or_default();
         let at = |stack| (slot.row, slot.column, stack);
         if contents.contains_key(&at(slot.stack)) {
-            return Err(ExecError::Unreachable { row: slot.row, column: slot.column, stack: slot.stack, reason: "slot already occupied".into() });
+            return Ok(Step::FilledMeanwhile { slot });
         }
         if slot.stack > 0 && !contents.contains_key(&at(slot.stack - 1)) {
             return Err(ExecError::Unreachable { row: slot.row, column: slot.column, stack: slot.stack, reason: "nothing below to stack on".into() });
         }
-        contents.insert(at(slot.stack), *slot);
-        Ok(self.time_per_item)
+        contents.insert(at(slot.stack), slot);
+        Ok(Step::Placed { slot, action: "shortcut".into(), check: Check::OnSlot })
     }
 }

@@ -71,6 +71,12 @@ impl SimWorld {
         before - contents.len()
     }
 
+    /// Someone outside the fleet (a clerk) puts an item at `slot` of the
+    /// shortcut robots' shelf `key`.
+    pub fn put(&self, key: &ShelfKey, slot: Slot) {
+        self.shelves().entry(key.clone()).or_default().insert((slot.row, slot.column, slot.stack), slot);
+    }
+
     /// Items on the job's shelf location: those the shortcut robots put
     /// there and the objects standing on its board.
     pub fn placed(&self, job: &RestockJob) -> usize {

@@ -20,6 +20,19 @@ struct JobRecordWithoutCause {
     history: Vec<JobTransition>,
 }
 
+/// A job record before `outcome` (skipped slots, the verified count).
+#[derive(Deserialize)]
+struct JobRecordWithoutOutcome {
+    job: RestockJob,
+    state: JobState,
+    attempt: u32,
+    progress: Progress,
+    placed_before: u16,
+    waiting: Option<String>,
+    history: Vec<JobTransition>,
+    cause: Option<protocol::JobCause>,
+}
+
 /// Decodes `body` as today's `T`, or as the older layout `Old` (with no
 /// bytes left over) upgraded by `upgrade`; then validates it. The error is
 /// today's decoding error.
@@ -39,9 +52,10 @@ where
     Ok(record)
 }
 
-/// Decodes a job record body in today's layout or an older one.
+/// Decodes a job record body in today's layout or an older one: without
+/// the outcome, or without the cause as well.
 pub(crate) fn decode_job(body: &[u8]) -> Result<JobRecord, String> {
-    decode_either(body, |old: JobRecordWithoutCause| JobRecord {
+    decode_either(body, |old: JobRecordWithoutOutcome| JobRecord {
         job: old.job,
         state: old.state,
         attempt: old.attempt,
@@ -49,7 +63,22 @@ pub(crate) fn decode_job(body: &[u8]) -> Result<JobRecord, String> {
         placed_before: old.placed_before,
         waiting: old.waiting,
         history: old.history,
-        cause: None,
+        cause: old.cause,
+        outcome: Default::default(),
+    })
+    .or_else(|today| {
+        decode_either(body, |old: JobRecordWithoutCause| JobRecord {
+            job: old.job,
+            state: old.state,
+            attempt: old.attempt,
+            progress: old.progress,
+            placed_before: old.placed_before,
+            waiting: old.waiting,
+            history: old.history,
+            cause: None,
+            outcome: Default::default(),
+        })
+        .map_err(|_| today)
     })
 }
 
@@ -110,9 +139,30 @@ mod tests {
     #[test]
     fn a_record_without_a_cause_reads_as_submitted_by_a_client() {
         let mut bytes = postcard::to_stdvec(&record()).unwrap();
-        // Today's layout ends with the cause (`None`: one zero byte).
-        assert_eq!(bytes.pop(), Some(0));
+        // Today's layout ends with the cause (`None`: one zero byte) and the
+        // outcome (no skipped slots, no verified count: two zero bytes).
+        assert_eq!(bytes.split_off(bytes.len() - 3), [0, 0, 0]);
         assert_eq!(decode_job(&bytes).unwrap(), record());
+    }
+
+    #[test]
+    fn a_record_without_an_outcome_keeps_its_cause() {
+        let mut caused = record();
+        caused.cause = Some(JobCause::Audit {
+            audit: JobId::new("job-0").unwrap(),
+            robot: RobotId::new("fetch-1").unwrap(),
+            seen_ms: 4,
+            filled: 2,
+            slots: 10,
+            threshold_pct: 70,
+        });
+        let mut bytes = postcard::to_stdvec(&caused).unwrap();
+        assert_eq!(bytes.split_off(bytes.len() - 2), [0, 0]);
+        assert_eq!(decode_job(&bytes).unwrap(), caused);
+        let mut skipped = caused.clone();
+        skipped.outcome =
+            JobOutcome { skipped: vec![SkippedSlot { slot: SlotIndex { row: 4, column: 2, stack: 0 }, reason: "unreachable".into() }], verified: Some(3) };
+        assert_eq!(decode_job(&postcard::to_stdvec(&skipped).unwrap()).unwrap(), skipped);
     }
 
     #[test]
@@ -155,7 +205,7 @@ mod tests {
         });
         let bytes = postcard::to_stdvec(&caused).unwrap();
         assert_eq!(decode_job(&bytes).unwrap(), caused);
-        assert!(decode_job(&bytes[..bytes.len() - 3]).is_err());
+        assert!(decode_job(&bytes[..bytes.len() - 5]).is_err());
         let mut trailing = postcard::to_stdvec(&record()).unwrap();
         trailing.pop();
         trailing.extend_from_slice(&[7, 7]);

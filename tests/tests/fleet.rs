@@ -6,6 +6,7 @@ mod audits;
 mod browser;
 mod flood;
 mod http_api;
+mod robot_loop;
 mod security;
 mod support;
 

@@ -252,7 +252,13 @@ pub async fn job(conn: Connection, command: JobCmd) -> anyhow::Result<()> {
                     println!("  {:>10}  {cause}", age(record.history.first().map_or(j.created_ms, |t| t.at_ms)));
                 }
                 for t in &record.history {
-                    println!("  {:>10}  {:?}", age(t.at_ms), t.state);
+                    println!("  {:>10}  {}", age(t.at_ms), t.state);
+                }
+                if let Some(verified) = record.outcome.verified {
+                    println!("verified by the final look: {verified} of {} placed", record.progress.placed);
+                }
+                for s in &record.outcome.skipped {
+                    println!("skipped row {}, column {}, stack {}: {}", s.slot.row, s.slot.column, s.slot.stack, s.reason);
                 }
             }
         }

@@ -144,6 +144,8 @@ impl Fleet {
         let mut release = false;
         match report.event {
             JobEvent::Started { total } => {
+                // The outcome is the newest attempt's.
+                record.outcome = protocol::JobOutcome::default();
                 let before = record.placed_before;
                 record.progress = Progress { placed: before, total: before.saturating_add(total) };
                 if matches!(record.state, JobState::Assigned { .. }) {
@@ -184,6 +186,13 @@ impl Fleet {
             }
             JobEvent::Audited { empty } => self.shelf_audited(&record.job, &robot, &AuditFindings { empty, ..AuditFindings::default() }, now),
             JobEvent::Inspected(findings) => self.shelf_audited(&record.job, &robot, &findings, now),
+            JobEvent::Skipped { slot, reason } => {
+                tracing::info!(job = %record.job.id, %robot, row = slot.row, column = slot.column, stack = slot.stack, %reason, "slot skipped");
+                if record.outcome.skipped.len() < protocol::job::MAX_SKIPPED {
+                    record.outcome.skipped.push(protocol::SkippedSlot { slot, reason });
+                }
+            }
+            JobEvent::Verified { verified } => record.outcome.verified = Some(verified.min(record.progress.placed)),
             JobEvent::Cancelled { .. } => {
                 record.transition(JobState::Cancelled { reason: format!("stopped on robot {robot}") }, now);
                 release = true;

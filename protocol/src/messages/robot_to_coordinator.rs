@@ -52,8 +52,20 @@ pub enum JobEvent {
     Audited {
         empty: Vec<SlotIndex>,
     },
-    /// An audit's findings, compared with the goal.
+    /// An audit's findings, compared with the goal; after a fill, the
+    /// final look's.
     Inspected(AuditFindings),
+    /// A goal slot the fill left unfilled, and why (filled by someone
+    /// else, no action reaches it, still empty after the retries).
+    Skipped {
+        slot: SlotIndex,
+        reason: String,
+    },
+    /// After a fill's final look: how many of the slots placed it saw
+    /// filled on their slot.
+    Verified {
+        verified: u16,
+    },
 }
 
 /// What an audit saw of a shelf, compared with its program's goal.
@@ -174,6 +186,8 @@ impl Validate for JobReport {
             }
             JobEvent::Audited { empty } => crate::validate::bounded_len("report.empty", empty.len(), crate::job::MAX_QUANTITY.into()),
             JobEvent::Inspected(findings) => findings.validate(),
+            JobEvent::Skipped { reason, .. } => text("report.reason", reason, MAX_REASON_LEN),
+            JobEvent::Verified { verified } => in_range("report.verified", (*verified).into(), 0.0, max),
         }
     }
 }

@@ -185,11 +185,6 @@ pub fn seen_at<'a>(seen: &'a [Seen], slot: &Slot, product: &Product) -> Option<&
         .min_by(|a, b| (a.x - slot.x).hypot(a.y - slot.y).total_cmp(&(b.x - slot.x).hypot(b.y - slot.y)))
 }
 
-/// The first slot (in filling order) not yet filled.
-pub fn next_empty<'a>(slots: &'a [Slot], seen: &[Seen], product: &Product) -> Option<&'a Slot> {
-    slots.iter().find(|s| seen_at(seen, s, product).is_none())
-}
-
 /// Where the landmarks are, in `base_link`, for work at one slot.
 #[derive(Debug, Clone, Copy)]
 pub struct LandmarkFrames {

@@ -1,7 +1,12 @@
 //! One job attempt on the robot: fetch the program (cached per version),
-//! plan the slots, place them one by one, and tell the runtime loop each
-//! event. Pause holds the job between items; cancel and give-up end it
-//! there.
+//! plan the slots, run the fill loop ([`crate::fill`]) step by step, end
+//! with one final look, and tell the runtime loop each event. Pause holds
+//! the job between items; cancel and give-up end it there.
+//!
+//! Every executor call runs on a blocking thread ([`on_robot`]): a motion
+//! of seconds (a ROS trajectory) never stalls the runtime's state,
+//! commands or teaching, and a panic in the executor fails the attempt
+//! ("robot software fault") instead of killing the job task unseen.
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -11,10 +16,11 @@ use fleet_link::LinkError;
 
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::robot_to_coordinator::{JobEvent, SlotIndex};
-use protocol::{JobId, ProgramRef, Quantity, RestockJob, ShelfProgram};
+use protocol::{JobId, ProgramRef, Quantity, RestockJob, ShelfProgram, Slot};
 use tokio::sync::{mpsc, watch};
 
-use crate::executor::JobExecutor;
+use crate::executor::{ExecError, JobExecutor};
+use crate::fill::{FillEvent, FillLoop};
 
 /// What the runtime tells a running job.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -124,6 +130,37 @@ async fn fence<E>(
     None
 }
 
+/// Runs `work` on the executor on a blocking thread. A panic becomes
+/// [`ExecError::Fault`]; the executor's lock, poisoned by it, is taken
+/// back by the next call (the robot stays available).
+pub async fn on_robot<E, T, F>(executor: &Arc<Mutex<E>>, work: F) -> Result<T, ExecError>
+where
+    E: JobExecutor,
+    T: Send + 'static,
+    F: FnOnce(&mut E) -> Result<T, ExecError> + Send + 'static,
+{
+    let executor = executor.clone();
+    let task = tokio::task::spawn_blocking(move || {
+        let mut executor = executor.lock().unwrap_or_else(|p| p.into_inner());
+        work(&mut executor)
+    });
+    match task.await {
+        Ok(result) => result,
+        Err(e) if e.is_panic() => {
+            let panic = e.into_panic();
+            let message = panic.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| panic.downcast_ref::<String>().cloned());
+            let message = message.unwrap_or_else(|| "a panic without a message".into());
+            tracing::error!(%message, "the executor panicked; the attempt fails");
+            Err(ExecError::Fault(message))
+        }
+        Err(e) => Err(ExecError::Fault(e.to_string())),
+    }
+}
+
+fn index(slot: &Slot) -> SlotIndex {
+    SlotIndex { row: slot.row, column: slot.column, stack: slot.stack }
+}
+
 /// Runs one job attempt, sending events to the runtime loop.
 pub async fn execute<E: JobExecutor>(job: RestockJob, attempt: u32, context: JobContext<E>, mut control: watch::Receiver<Control>) {
     let send = |event| {
@@ -134,14 +171,14 @@ pub async fn execute<E: JobExecutor>(job: RestockJob, attempt: u32, context: Job
         }
     };
     let program = match fetch_program(&context.session, &context.api_key, context.timeout, &context.programs, &job.program).await {
-        Ok(p) => p,
+        Ok(p) => Arc::new(p),
         Err(reason) => return send(JobEvent::Failed { reason, placed: 0 }).await,
     };
-    let lock = || context.executor.lock().unwrap_or_else(|p| p.into_inner());
+    let shared = Arc::new(job.clone());
+    let (j, p) = (shared.clone(), program.clone());
     if job.quantity == Quantity::Audit {
         // An audit looks and reports; it places nothing.
-        let findings = lock().audit(&job, &program);
-        return match findings {
+        return match on_robot(&context.executor, move |e| e.audit(&j, &p)).await {
             Ok(findings) => {
                 send(JobEvent::Started { total: 0 }).await;
                 send(JobEvent::Inspected(findings)).await;
@@ -150,34 +187,65 @@ pub async fn execute<E: JobExecutor>(job: RestockJob, attempt: u32, context: Job
             Err(e) => send(JobEvent::Failed { reason: e.to_string(), placed: 0 }).await,
         };
     }
-    let plan = lock().plan(&job, &program);
-    let slots = match plan {
+    let slots = match on_robot(&context.executor, move |e| e.plan(&j, &p)).await {
         Ok(slots) => slots,
         Err(e) => return send(JobEvent::Failed { reason: e.to_string(), placed: 0 }).await,
     };
     let total = slots.len() as u16;
     send(JobEvent::Started { total }).await;
-    let mut placed = 0u16;
+    let mut fill = FillLoop::new(slots);
     // The assignment itself is the first confirmation.
     let mut confirmed = Instant::now();
-    for slot in &slots {
-        match hold(&mut control, placed).await {
+    while !fill.is_done() {
+        match hold(&mut control, fill.slots_placed()).await {
             Some(Some(end)) => return send(end).await,
             Some(None) => return,
             None => {}
         }
-        match fence(&context, &job.id, attempt, placed, &mut confirmed, &mut control).await {
+        match fence(&context, &job.id, attempt, fill.slots_placed(), &mut confirmed, &mut control).await {
             Some(Some(end)) => return send(end).await,
             Some(None) => return,
             None => {}
         }
-        let outcome = lock().place(&job, &program, slot);
-        match outcome {
-            Ok(took) => tokio::time::sleep(took).await,
-            Err(e) => return send(JobEvent::Failed { reason: e.to_string(), placed }).await,
+        let (j, p, todo) = (shared.clone(), program.clone(), fill.todo().to_vec());
+        let step = on_robot(&context.executor, move |e| e.place_next(&j, &p, &todo)).await;
+        match fill.on_step(step) {
+            Ok(events) => {
+                for event in events {
+                    match event {
+                        FillEvent::Placed { slot, placed } => send(JobEvent::Placed { slot: index(&slot), placed: placed.min(total), total }).await,
+                        FillEvent::Skipped { slot, reason } => {
+                            tracing::info!(job = %job.id, row = slot.row, column = slot.column, stack = slot.stack, %reason, "slot skipped");
+                            send(JobEvent::Skipped { slot: index(&slot), reason: reason.to_string() }).await
+                        }
+                    }
+                }
+            }
+            Err(e) => return send(JobEvent::Failed { reason: e.to_string(), placed: fill.slots_placed().min(total) }).await,
         }
-        placed += 1;
-        send(JobEvent::Placed { slot: SlotIndex { row: slot.row, column: slot.column, stack: slot.stack }, placed, total }).await;
+    }
+    let placed = fill.slots_placed().min(total);
+    // The final look: what the coordinator records of the shelf, and what
+    // counts as verified.
+    let (j, p) = (shared.clone(), program.clone());
+    match on_robot(&context.executor, move |e| e.audit(&j, &p)).await {
+        Ok(findings) => {
+            let verified = fill.verified(&findings).min(placed);
+            send(JobEvent::Inspected(findings)).await;
+            send(JobEvent::Verified { verified }).await;
+        }
+        Err(e) => tracing::warn!(job = %job.id, error = %e, "the final look failed; the shelf record keeps the placements"),
+    }
+    if fill.nothing_reachable() {
+        let (slot, reason) = &fill.skipped[0];
+        let reason = format!(
+            "no goal slot is reachable with this program's actions ({} skipped; row {}, column {}, stack {}: {reason})",
+            fill.skipped.len(),
+            slot.row,
+            slot.column,
+            slot.stack
+        );
+        return send(JobEvent::Failed { reason, placed: 0 }).await;
     }
     send(JobEvent::Completed { placed }).await;
 }

@@ -355,7 +355,7 @@ impl<E: JobExecutor> Agent<E> {
     async fn on_teach_query(&mut self, query: zenoh::query::Query) -> bool {
         let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
         let reply = match wire::decode_valid::<TeachRequest>(&bytes) {
-            Ok(TeachRequest::Perceive { session }) => self.teach_from_shelf(session),
+            Ok(TeachRequest::Perceive { session }) => self.teach_from_shelf(session).await,
             Ok(request) => self.teaching.handle(request, self.summary.prior.as_ref(), Instant::now()),
             Err(error) => {
                 self.summary.rejected_commands += 1;
@@ -372,14 +372,15 @@ impl<E: JobExecutor> Agent<E> {
     /// The robot perceives the shelf in front of it and teaches `session`
     /// every product it sees. Not while it works on a job: the head and
     /// the base are the job's.
-    fn teach_from_shelf(&mut self, session: u64) -> TeachReply {
+    async fn teach_from_shelf(&mut self, session: u64) -> TeachReply {
         let Some(product) = self.teaching.product_of(session) else {
             return self.teaching.handle(TeachRequest::View { session }, None, Instant::now());
         };
         if let Some(current) = &self.current {
             return TeachReply::Error { kind: TeachErrorKind::Busy, message: format!("the robot is working on {}", current.job) };
         }
-        let seen = self.executor.lock().unwrap_or_else(|p| p.into_inner()).perceive_shelf(&product);
+        // On a blocking thread, as a job's steps: the look moves the head.
+        let seen = job::on_robot(&self.executor, move |e| e.perceive_shelf(&product)).await;
         match seen {
             Ok(seen) => self.teaching.demonstrate_seen(session, &seen, Instant::now()),
             Err(e) => TeachReply::Error { kind: TeachErrorKind::Refused, message: e.to_string() },
@@ -401,7 +402,7 @@ impl<E: JobExecutor> Agent<E> {
                 self.battery.item();
                 false
             }
-            JobEvent::Audited { .. } | JobEvent::Inspected(_) => false,
+            JobEvent::Audited { .. } | JobEvent::Inspected(_) | JobEvent::Skipped { .. } | JobEvent::Verified { .. } => false,
             JobEvent::Completed { .. } => {
                 self.summary.jobs_completed += 1;
                 true

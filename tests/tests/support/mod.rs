@@ -49,11 +49,16 @@ impl Agent {
 
     /// An agent of `config` (its link and credentials) whose robot acts in
     /// `world`.
-    pub fn spawn_with(mut config: AgentConfig, per_item: Duration, world: &SimWorld) -> Agent {
+    pub fn spawn_with(config: AgentConfig, per_item: Duration, world: &SimWorld) -> Agent {
+        Self::spawn_executor(config, ShortcutRobot::new(per_item, world.clone()))
+    }
+
+    /// An agent of `config` running `executor` (a test's own robot).
+    pub fn spawn_executor(mut config: AgentConfig, executor: impl robot_agent::executor::JobExecutor) -> Agent {
         config.state_period = Duration::from_millis(100);
         let (stop, mut stopped) = watch::channel(false);
         let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().unwrap();
-        let task = runtime.spawn(robot_agent::run(config, ShortcutRobot::new(per_item, world.clone()), async move {
+        let task = runtime.spawn(robot_agent::run(config, executor, async move {
             let _ = stopped.wait_for(|s| *s).await;
         }));
         Agent { stop, task: Some(task), runtime: Some(runtime) }
