@@ -7,6 +7,8 @@
 //! - [`tasks`]: the eight benchmark tasks of the paper's Table II.
 //! - [`tasks_bench`]: `bench-tasks`, Table II end to end (teach,
 //!   demonstrate, execute, check).
+//! - [`fleet_path`]: each Table II run as a job through a coordinator and
+//!   a robot agent, the path a store's robot takes.
 //! - [`task_outcome`]: the checks of a finished run and the kinds of
 //!   failure the bench counts.
 //! - [`perception_bench`]: `bench-perception`, the pipeline on simulated
@@ -16,6 +18,7 @@
 //!   set drawn from the prior (Fig. 5, Fig. 6).
 //! - [`plot`]: the SVG figures of the teaching-strategy evaluation.
 
+pub mod fleet_path;
 pub mod ik_bench;
 pub mod perception_bench;
 pub mod plot;

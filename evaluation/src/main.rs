@@ -17,7 +17,7 @@ struct Cli {
 }
 
 fn main() -> std::process::ExitCode {
-    fleet_link::process::main(|| async {
+    fleet_link::process::main_sync(|| {
         tracing_subscriber::fmt()
             .with_writer(std::io::stderr)
             .with_env_filter(
@@ -105,6 +105,12 @@ enum EvalCmd {
         /// Releases and pushes in the rigid-body world (rapier3d): items
         /// fall, settle, tip and slide, and each placement is judged by
         /// where it came to rest.
+        /// `fleet` (default): every run a job through a coordinator and a
+        /// robot agent over loopback Zenoh, the path a store's robot
+        /// takes; `direct`: the executor's fill loop called directly (the
+        /// earlier measurement; `--driver ros` runs here).
+        #[arg(long, default_value = "fleet")]
+        path: String,
         #[arg(long)]
         physics: bool,
         #[arg(long)]
@@ -188,7 +194,12 @@ fn run(command: EvalCmd) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        EvalCmd::BenchTasks { runs, seed, task, sensor, driver, ros_master, physics, json } => {
+        EvalCmd::BenchTasks { runs, seed, task, sensor, driver, ros_master, path, physics, json } => {
+            let path = match path.as_str() {
+                "fleet" => tasks_bench::BenchPath::Fleet,
+                "direct" => tasks_bench::BenchPath::Direct,
+                other => anyhow::bail!("--path {other}: expected fleet or direct"),
+            };
             anyhow::ensure!((1..=10_000).contains(&runs), "--runs must be between 1 and 10,000");
             anyhow::ensure!(task.is_none_or(|t| (1..=8).contains(&t)), "--task must be between 1 and 8");
             let driver = match driver.as_str() {
@@ -201,7 +212,7 @@ fn run(command: EvalCmd) -> anyhow::Result<()> {
                 other => anyhow::bail!("--driver {other}: expected sim or ros"),
             };
             let fidelity = robot_sim::Fidelity::physics_if(physics);
-            let report = tasks_bench::run(runs, seed, task, sensor, &driver, fidelity);
+            let report = tasks_bench::run(runs, seed, task, sensor, &driver, fidelity, path).map_err(anyhow::Error::msg)?;
             if json {
                 println!("{}", serde_json::to_string(&report)?);
             } else {

@@ -23,6 +23,7 @@ use protocol::teach::{GapClass, Parameter, Placement, RowClass, Value};
 use protocol::{Action, Arrangement, Landmark, Primitive, Product, Rows, ShelfGeometry, ShelfLocation, ShelfProgram, Slot, StoreId};
 use serde::Serialize;
 
+use super::fleet_path::FleetPath;
 use super::task_outcome::{check_final, check_settled, FailureKind, RunFailure};
 use super::tasks::{table_ii, task_shelf, BenchmarkTask};
 use robot_agent::devices::{BaseDriver, FetchDevices, Site};
@@ -55,6 +56,10 @@ pub struct TaskReport {
     /// Placements made again at a slot already worked on (the shelf, as
     /// perceived, still showed it empty or its item off), over every run.
     pub retries: usize,
+    /// Slots placed and slots the final look verified, over the
+    /// successful runs.
+    pub placed: usize,
+    pub verified: usize,
     /// The failed runs by why they failed.
     pub failures: BTreeMap<FailureKind, usize>,
     /// Under physics: successful runs (every item placed, by the world's
@@ -67,6 +72,8 @@ pub struct TaskReport {
 
 #[derive(Debug, Clone, Serialize)]
 pub struct TasksBenchReport {
+    /// `fleet`: every run a job through the coordinator and an agent.
+    pub path: BenchPath,
     pub sensor: SensorModel,
     pub driver: BenchDriver,
     pub fidelity: Fidelity,
@@ -129,6 +136,19 @@ pub enum BenchDriver {
     InProcess,
     /// Through the ROS drivers, the Fetch served on this ROS master.
     Ros(String),
+}
+
+/// Which loop a run goes through.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BenchPath {
+    /// The product's path: a job through a coordinator and a robot agent
+    /// (the runtime and executor a robot runs), over loopback Zenoh.
+    #[default]
+    Fleet,
+    /// The executor's fill loop called directly, beside the fleet (the
+    /// previous measurement, for comparison; the ROS driver runs here).
+    Direct,
 }
 
 /// What filling the goal did: how often each action was chosen, and how
@@ -310,6 +330,10 @@ pub struct TaskRun {
     pub actions_used: BTreeMap<String, usize>,
     /// Placements at a slot already worked on.
     pub retries: usize,
+    /// Slots placed, and those the run's own final look verified (the
+    /// fleet path's job reports both; the direct loop counts its own).
+    pub placed: usize,
+    pub verified: usize,
     /// Under physics: the items were placed, but the final look saw one
     /// more than 1 cm off its slot (why).
     pub perceived_off: Option<String>,
@@ -338,8 +362,21 @@ pub fn run_task(task: &BenchmarkTask, seed: u64, sensor: SensorModel) -> Result<
     run_task_on(task, seed, sensor, &BenchDriver::InProcess, Fidelity::Kinematic)
 }
 
-/// [`run_task`], the execution through `driver`.
+/// [`run_task`], the execution through `driver`, in the direct loop.
 pub fn run_task_on(task: &BenchmarkTask, seed: u64, sensor: SensorModel, driver: &BenchDriver, fidelity: Fidelity) -> Result<TaskRun, RunFailure> {
+    run_task_via(task, seed, sensor, driver, fidelity, None)
+}
+
+/// [`run_task_on`], as a job through `fleet` when given (the in-process
+/// driver only).
+pub fn run_task_via(
+    task: &BenchmarkTask,
+    seed: u64,
+    sensor: SensorModel,
+    driver: &BenchDriver,
+    fidelity: Fidelity,
+    fleet: Option<&mut FleetPath>,
+) -> Result<TaskRun, RunFailure> {
     let teaching = |e: String| RunFailure::new(FailureKind::Teaching, e);
     let (goal, shelf) = teach(task).map_err(teaching)?;
     let slots = goal.slots(&task.product, &shelf).map_err(|e| teaching(e.to_string()))?;
@@ -354,7 +391,26 @@ pub fn run_task_on(task: &BenchmarkTask, seed: u64, sensor: SensorModel, driver:
     let site = bench_site();
     let started = std::time::Instant::now();
     let look = |e: robot_agent::executor::ExecError| RunFailure::of_exec(&e);
+    let mut counted = None;
     let (filled, seen, body) = match driver {
+        BenchDriver::InProcess if fleet.is_some() => {
+            let fleet = fleet.expect("checked");
+            let robot = Arc::new(std::sync::Mutex::new(FetchExecutor::new(body, config)));
+            let done = fleet.run_job(&program, shelf, robot.clone())?;
+            let mut robot = Arc::try_unwrap(robot).ok().expect("the agent has stopped").into_inner().unwrap_or_else(|p| p.into_inner());
+            let retries = usize::try_from(done.placements).unwrap_or(usize::MAX).saturating_sub(usize::from(done.record.progress.placed));
+            if !matches!(done.record.state, protocol::JobState::Completed { .. }) {
+                return Err(super::fleet_path::failure_of(&done.record).with_retries(retries));
+            }
+            if let Some(skipped) = done.record.outcome.skipped.first() {
+                let reason = format!("row {}, column {}, stack {} skipped: {}", skipped.slot.row, skipped.slot.column, skipped.slot.stack, skipped.reason);
+                return Err(RunFailure::new(FailureKind::Unreachable, reason).with_retries(retries));
+            }
+            counted = Some((usize::from(done.record.progress.placed), done.record.outcome.verified.map_or(0, usize::from), done.wall_s));
+            robot.devices_mut().next_frame_seed = frames_from.wrapping_add(999);
+            let seen = robot.look_from_front(&site, &task.product, &slots).map_err(look)?;
+            (Filled { actions_used: BTreeMap::new(), retries }, seen, robot.into_devices())
+        }
         BenchDriver::InProcess => {
             let mut robot = FetchExecutor::new(body, config);
             let filled = fill_all(&mut robot, &program, &slots)?;
@@ -372,7 +428,7 @@ pub fn run_task_on(task: &BenchmarkTask, seed: u64, sensor: SensorModel, driver:
         })
         .map(|((filled, seen), body)| (filled, seen, body))?,
     };
-    let wall_s = started.elapsed().as_secs_f64();
+    let (placed, verified, wall_s) = counted.unwrap_or((slots.len(), slots.len(), started.elapsed().as_secs_f64()));
     let body = &body;
     let retries = filled.retries;
     if !body.collisions.is_empty() {
@@ -401,11 +457,23 @@ pub fn run_task_on(task: &BenchmarkTask, seed: u64, sensor: SensorModel, driver:
         wall_s,
         actions_used: filled.actions_used,
         retries,
+        placed,
+        verified,
         perceived_off,
     })
 }
 
-pub fn run(runs: usize, seed: u64, only: Option<u8>, sensor: SensorModel, driver: &BenchDriver, fidelity: Fidelity) -> TasksBenchReport {
+pub fn run(
+    runs: usize,
+    seed: u64,
+    only: Option<u8>,
+    sensor: SensorModel,
+    driver: &BenchDriver,
+    fidelity: Fidelity,
+    path: BenchPath,
+) -> Result<TasksBenchReport, String> {
+    let path = if *driver == BenchDriver::InProcess { path } else { BenchPath::Direct };
+    let mut fleet = if path == BenchPath::Fleet { Some(FleetPath::start()?) } else { None };
     let mut tasks = Vec::new();
     for task in table_ii().into_iter().filter(|t| only.is_none_or(|id| id == t.id)) {
         let mut report = TaskReport {
@@ -419,15 +487,19 @@ pub fn run(runs: usize, seed: u64, only: Option<u8>, sensor: SensorModel, driver
             wall_s_per_item: 0.0,
             actions_used: BTreeMap::new(),
             retries: 0,
+            placed: 0,
+            verified: 0,
             failures: BTreeMap::new(),
             perceived_off_slot: 0,
             first_failure: None,
         };
         let (mut seconds, mut wall, mut items) = (0.0, 0.0, 0);
         for r in 0..runs {
-            match run_task_on(&task, seed.wrapping_add(r as u64 * 7919 + u64::from(task.id)), sensor, driver, fidelity) {
+            match run_task_via(&task, seed.wrapping_add(r as u64 * 7919 + u64::from(task.id)), sensor, driver, fidelity, fleet.as_mut()) {
                 Ok(done) => {
                     report.successes += 1;
+                    report.placed += done.placed;
+                    report.verified += done.verified;
                     wall += done.wall_s;
                     items += done.objects;
                     report.objects = done.objects;
@@ -457,5 +529,5 @@ pub fn run(runs: usize, seed: u64, only: Option<u8>, sensor: SensorModel, driver
         report.wall_s_per_item = if items > 0 { wall / items as f64 } else { 0.0 };
         tasks.push(report);
     }
-    TasksBenchReport { sensor, driver: driver.clone(), fidelity, tasks }
+    Ok(TasksBenchReport { path, sensor, driver: driver.clone(), fidelity, tasks })
 }

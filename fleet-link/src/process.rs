@@ -24,11 +24,7 @@ where
     Fut: Future<Output = Result<(), E>>,
     E: Display,
 {
-    if std::env::var_os(ZENOH_RUNTIME_ENV).is_none() {
-        // Before any thread exists: the variable is read once, on Zenoh's
-        // first use.
-        std::env::set_var(ZENOH_RUNTIME_ENV, ZENOH_RUNTIME_DEFAULT);
-    }
+    set_zenoh_runtime_default();
     let runtime = match tokio::runtime::Runtime::new() {
         Ok(rt) => rt,
         Err(e) => {
@@ -37,6 +33,29 @@ where
         }
     };
     match runtime.block_on(run()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Sets [`ZENOH_RUNTIME_DEFAULT`] unless the environment says otherwise.
+fn set_zenoh_runtime_default() {
+    if std::env::var_os(ZENOH_RUNTIME_ENV).is_none() {
+        // Before any thread exists: the variable is read once, on Zenoh's
+        // first use.
+        std::env::set_var(ZENOH_RUNTIME_ENV, ZENOH_RUNTIME_DEFAULT);
+    }
+}
+
+/// [`main`] for a command that is not async itself (it may start runtimes
+/// of its own, which a runtime around it would forbid): the same Zenoh
+/// pools, the same one-line error and exit code.
+pub fn main_sync<E: Display>(run: impl FnOnce() -> Result<(), E>) -> ExitCode {
+    set_zenoh_runtime_default();
+    match run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
