@@ -20,17 +20,29 @@ struct JobRecordWithoutCause {
     history: Vec<JobTransition>,
 }
 
-/// A job record before `outcome` (skipped slots, the verified count).
+/// A job record before `outcome` (skipped slots, the verified count):
+/// the fields before `cause`, then the cause (postcard lays a nested
+/// struct's fields out as if they were the outer one's).
 #[derive(Deserialize)]
 struct JobRecordWithoutOutcome {
-    job: RestockJob,
-    state: JobState,
-    attempt: u32,
-    progress: Progress,
-    placed_before: u16,
-    waiting: Option<String>,
-    history: Vec<JobTransition>,
+    before: JobRecordWithoutCause,
     cause: Option<protocol::JobCause>,
+}
+
+impl JobRecordWithoutCause {
+    fn upgrade(self, cause: Option<protocol::JobCause>) -> JobRecord {
+        JobRecord {
+            job: self.job,
+            state: self.state,
+            attempt: self.attempt,
+            progress: self.progress,
+            placed_before: self.placed_before,
+            waiting: self.waiting,
+            history: self.history,
+            cause,
+            outcome: Default::default(),
+        }
+    }
 }
 
 /// Decodes `body` as today's `T`, or as the older layout `Old` (with no
@@ -55,31 +67,8 @@ where
 /// Decodes a job record body in today's layout or an older one: without
 /// the outcome, or without the cause as well.
 pub(crate) fn decode_job(body: &[u8]) -> Result<JobRecord, String> {
-    decode_either(body, |old: JobRecordWithoutOutcome| JobRecord {
-        job: old.job,
-        state: old.state,
-        attempt: old.attempt,
-        progress: old.progress,
-        placed_before: old.placed_before,
-        waiting: old.waiting,
-        history: old.history,
-        cause: old.cause,
-        outcome: Default::default(),
-    })
-    .or_else(|today| {
-        decode_either(body, |old: JobRecordWithoutCause| JobRecord {
-            job: old.job,
-            state: old.state,
-            attempt: old.attempt,
-            progress: old.progress,
-            placed_before: old.placed_before,
-            waiting: old.waiting,
-            history: old.history,
-            cause: None,
-            outcome: Default::default(),
-        })
-        .map_err(|_| today)
-    })
+    decode_either(body, |old: JobRecordWithoutOutcome| old.before.upgrade(old.cause))
+        .or_else(|today| decode_either(body, |old: JobRecordWithoutCause| old.upgrade(None)).map_err(|_| today))
 }
 
 /// A shelf record before the audit details (hidden, off-slot, foreign).
@@ -136,6 +125,20 @@ mod tests {
         JobRecord::queued(job, 5)
     }
 
+    /// A job an audit made the coordinator create.
+    fn caused_record() -> JobRecord {
+        let mut caused = record();
+        caused.cause = Some(JobCause::Audit {
+            audit: JobId::new("job-0").unwrap(),
+            robot: RobotId::new("fetch-1").unwrap(),
+            seen_ms: 4,
+            filled: 2,
+            slots: 10,
+            threshold_pct: 70,
+        });
+        caused
+    }
+
     #[test]
     fn a_record_without_a_cause_reads_as_submitted_by_a_client() {
         let mut bytes = postcard::to_stdvec(&record()).unwrap();
@@ -147,15 +150,7 @@ mod tests {
 
     #[test]
     fn a_record_without_an_outcome_keeps_its_cause() {
-        let mut caused = record();
-        caused.cause = Some(JobCause::Audit {
-            audit: JobId::new("job-0").unwrap(),
-            robot: RobotId::new("fetch-1").unwrap(),
-            seen_ms: 4,
-            filled: 2,
-            slots: 10,
-            threshold_pct: 70,
-        });
+        let caused = caused_record();
         let mut bytes = postcard::to_stdvec(&caused).unwrap();
         assert_eq!(bytes.split_off(bytes.len() - 2), [0, 0]);
         assert_eq!(decode_job(&bytes).unwrap(), caused);
@@ -194,15 +189,7 @@ mod tests {
 
     #[test]
     fn todays_records_keep_their_cause_and_bad_bytes_are_refused() {
-        let mut caused = record();
-        caused.cause = Some(JobCause::Audit {
-            audit: JobId::new("job-0").unwrap(),
-            robot: RobotId::new("fetch-1").unwrap(),
-            seen_ms: 4,
-            filled: 2,
-            slots: 10,
-            threshold_pct: 70,
-        });
+        let caused = caused_record();
         let bytes = postcard::to_stdvec(&caused).unwrap();
         assert_eq!(decode_job(&bytes).unwrap(), caused);
         assert!(decode_job(&bytes[..bytes.len() - 5]).is_err());
