@@ -126,20 +126,20 @@ impl Default for CoordinatorConfig {
 impl CoordinatorConfig {
     /// Parses a JSON5 configuration text and checks its values.
     pub fn from_json5(text: &str) -> Result<Self, CoordinatorError> {
-        // Through a JSON value so that a type error names its key.
-        let value: serde_json::Value = json5::from_str(text).map_err(|e| CoordinatorError::Config(format!("not JSON5: {e}")))?;
-        let config: CoordinatorConfig =
-            serde_path_to_error::deserialize(value).map_err(|e| CoordinatorError::Config(format!("{}: {}", e.path(), e.inner())))?;
-        config.check()?;
-        Ok(config)
+        Self::parse(text).map_err(CoordinatorError::Config)
     }
 
     pub fn from_file(path: &Path) -> Result<Self, CoordinatorError> {
-        let text = std::fs::read_to_string(path).map_err(|e| CoordinatorError::Config(format!("{}: {e}", path.display())))?;
-        Self::from_json5(&text).map_err(|e| match e {
-            CoordinatorError::Config(m) => CoordinatorError::Config(format!("{}: {m}", path.display())),
-            other => other,
-        })
+        fleet_link::config_file::read_with(path, Self::parse).map_err(CoordinatorError::Config)
+    }
+
+    fn parse(text: &str) -> Result<Self, String> {
+        let config: CoordinatorConfig = fleet_link::config_file::parse_json5(text)?;
+        config.check().map_err(|e| match e {
+            CoordinatorError::Config(m) => m,
+            other => other.to_string(),
+        })?;
+        Ok(config)
     }
 
     pub fn check(&self) -> Result<(), CoordinatorError> {

@@ -5,6 +5,7 @@
 //! - [`config`]: session configurations, with the link's defaults named in
 //!   one place ([`config::DEFAULT_LEASE_MS`]): scouting off, so a session
 //!   reaches only the endpoints it is given.
+//! - [`config_file`]: the JSON5 configuration files both sides read.
 //! - [`credentials`]: credential bundles (CA, certificate, key, identity,
 //!   endpoints) for the mutual-TLS link.
 //! - [`query`]: one query and its reply: the get, its timeout and grace,
@@ -14,6 +15,7 @@
 //! - [`error`]: the link's error type, [`LinkError`].
 
 pub mod config;
+pub mod config_file;
 pub mod credentials;
 pub mod error;
 pub mod process;

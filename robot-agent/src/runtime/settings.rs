@@ -39,17 +39,20 @@ impl Default for AgentSettings {
 impl AgentSettings {
     /// Parses a JSON5 settings text and checks its values.
     pub fn from_json5(text: &str) -> Result<Self, AgentError> {
-        let settings: AgentSettings = json5::from_str(text).map_err(|e| AgentError::Config(format!("not valid agent settings: {e}")))?;
-        settings.check()?;
-        Ok(settings)
+        Self::parse(text).map_err(AgentError::Config)
     }
 
     pub fn from_file(path: &Path) -> Result<Self, AgentError> {
-        let text = std::fs::read_to_string(path).map_err(|e| AgentError::Config(format!("{}: {e}", path.display())))?;
-        Self::from_json5(&text).map_err(|e| match e {
-            AgentError::Config(m) => AgentError::Config(format!("{}: {m}", path.display())),
-            other => other,
-        })
+        fleet_link::config_file::read_with(path, Self::parse).map_err(AgentError::Config)
+    }
+
+    fn parse(text: &str) -> Result<Self, String> {
+        let settings: AgentSettings = fleet_link::config_file::parse_json5(text)?;
+        settings.check().map_err(|e| match e {
+            AgentError::Config(m) => m,
+            other => other.to_string(),
+        })?;
+        Ok(settings)
     }
 
     /// Every value within its range, and the fence period below the lease.
@@ -111,8 +114,8 @@ mod tests {
             ("{ state_period_ms: 1 }", "state_period_ms"),
             ("{ home_aisle: 0 }", "home_aisle"),
             ("{ unknown_key: 1 }", "unknown_key"),
-            ("{ request_timeout_ms: \"soon\" }", "not valid"),
-            ("not json", "not valid"),
+            ("{ request_timeout_ms: \"soon\" }", "request_timeout_ms"),
+            ("not json", "not JSON5"),
         ] {
             let err = AgentSettings::from_json5(text).unwrap_err().to_string();
             assert!(err.contains(names), "{text}: {err}");
