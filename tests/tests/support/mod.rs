@@ -72,9 +72,13 @@ impl Agent {
     }
 
     /// Kills the agent without a goodbye: every task of its runtime ends.
+    /// A step the executor is in the middle of (on its blocking thread)
+    /// runs to its end first, as the arm of a robot whose computer died
+    /// would finish the motion it was sent: the world holds what the robot
+    /// did once this returns.
     pub fn kill(mut self) {
         if let Some(runtime) = self.runtime.take() {
-            runtime.shutdown_background();
+            tokio::task::block_in_place(|| runtime.shutdown_timeout(Duration::from_secs(10)));
         }
     }
 }
