@@ -103,22 +103,23 @@ impl JobExecutor for SharedWorldRobot {
         })
     }
 
-    /// Puts an item at `todo[0]` in the shared file after the time per
-    /// item, unless another robot's placement is there (counted as a
-    /// conflict when it races this one).
+    /// Puts an item at `todo[0]` in the shared file, unless another robot's
+    /// placement is there (a conflict, recorded), then takes the time per
+    /// item. The check and the
+    /// write are one update of the file, right after the runtime's fencing
+    /// check: the time an arm takes comes after, as the old runtime paced
+    /// it (a wait between the check and the write let a robot that had
+    /// lost its job write into a slot its successor had filled).
     fn place_next(&mut self, job: &RestockJob, _program: &ShelfProgram, todo: &[Slot]) -> Result<Step, ExecError> {
         let Some(slot) = todo.first().copied() else { return Err(ExecError::Layout("nothing left to place".into())) };
         let shelf = shelf_of(job);
         let at = (slot.row, slot.column, slot.stack);
-        let read = SharedWorld::read(&self.path).map_err(|e| ExecError::Device(format!("shared world {}: {e}", self.path.display())))?;
-        if read.shelves.get(&shelf).is_some_and(|taken| taken.contains(&at)) {
-            return Ok(Step::FilledMeanwhile { slot });
-        }
-        std::thread::sleep(self.time_per_item);
         let placement = Placement { robot: self.robot.clone(), job: job.id.to_string(), shelf: shelf.clone(), slot: at };
         let placed = self.update(|world| {
             let taken = world.shelves.entry(shelf).or_default();
             if taken.contains(&at) {
+                // Another robot worked this shelf while this one held the
+                // job: what the chaos tests look for.
                 world.conflicts.push(placement);
                 return false;
             }
@@ -129,6 +130,7 @@ impl JobExecutor for SharedWorldRobot {
         if !placed {
             return Ok(Step::FilledMeanwhile { slot });
         }
+        std::thread::sleep(self.time_per_item);
         Ok(Step::Placed { slot, action: "shortcut".into(), check: Check::OnSlot })
     }
 }

@@ -48,18 +48,12 @@ impl JobExecutor for ShortcutRobot {
         })
     }
 
-    /// Puts an item straight at `todo[0]` after its time per item (taken
-    /// here, on the executor's thread), unless something already stands
-    /// there.
+    /// Puts an item straight at `todo[0]`, unless something already stands
+    /// there, then takes its time per item (on the executor's thread): the
+    /// check and the placement come right after the runtime's fencing
+    /// check, as a real arm's release ends its motion.
     fn place_next(&mut self, job: &RestockJob, _program: &ShelfProgram, todo: &[Slot]) -> Result<Step, ExecError> {
         let Some(slot) = todo.first().copied() else { return Err(ExecError::Layout("nothing left to place".into())) };
-        {
-            let shelves = self.world.shelves();
-            if shelves.get(&key(job)).is_some_and(|c| c.contains_key(&(slot.row, slot.column, slot.stack))) {
-                return Ok(Step::FilledMeanwhile { slot });
-            }
-        }
-        std::thread::sleep(self.time_per_item);
         let mut shelves = self.world.shelves();
         let contents: &mut HashMap<_, _> = shelves.entry(key(job)).or_default();
         let at = |stack| (slot.row, slot.column, stack);
@@ -70,6 +64,8 @@ impl JobExecutor for ShortcutRobot {
             return Err(ExecError::Unreachable { row: slot.row, column: slot.column, stack: slot.stack, reason: "nothing below to stack on".into() });
         }
         contents.insert(at(slot.stack), slot);
+        drop(shelves);
+        std::thread::sleep(self.time_per_item);
         Ok(Step::Placed { slot, action: "shortcut".into(), check: Check::OnSlot })
     }
 }
