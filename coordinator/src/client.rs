@@ -85,6 +85,18 @@ impl Client {
         self.call(Request::GetProgram { id, version }).await
     }
 
+    /// The robot's reach check of a program version, `None` when it was
+    /// not taught on a robot.
+    pub async fn reach(&self, program: protocol::ProgramRef) -> Result<Option<protocol::ReachReport>, CoordinatorError> {
+        match self.call(Request::GetReach(program)).await {
+            Ok(report) => Ok(Some(report)),
+            Err(CoordinatorError::Link(fleet_link::LinkError::Refused { kind: protocol::messages::coordinator_to_client::ErrorKind::NotFound, .. })) => {
+                Ok(None)
+            }
+            Err(e) => Err(e),
+        }
+    }
+
     pub async fn program_versions(&self, id: ProgramId) -> Result<Vec<ShelfProgram>, CoordinatorError> {
         self.call(Request::ListProgramVersions(id)).await
     }

@@ -83,9 +83,16 @@ impl Teaching {
 
     /// Sends `request` to the robot of `meta` and waits for its answer.
     pub async fn send(&self, meta: &TeachMeta, request: &TeachRequest) -> Result<TeachReply, LinkError> {
+        self.send_with_timeout(meta, request, self.timeout).await
+    }
+
+    /// [`Self::send`], waiting at least `timeout` (a confirmation plans
+    /// every slot on the robot first).
+    pub async fn send_with_timeout(&self, meta: &TeachMeta, request: &TeachRequest, timeout: Duration) -> Result<TeachReply, LinkError> {
+        let timeout = timeout.max(self.timeout);
         let link = self.link.read().unwrap_or_else(|p| p.into_inner()).clone();
         let link = link.ok_or_else(|| LinkError::NoResponder("this coordinator has no link to robots".into()))?;
         let key = RobotKey::new(&meta.store, &meta.robot, Channel::Teach).to_string();
-        fleet_link::query::<TeachReply>(&link, &key, wire::encode(request), self.timeout).await
+        fleet_link::query::<TeachReply>(&link, &key, wire::encode(request), timeout).await
     }
 }

@@ -5,6 +5,7 @@
 //! simulated Fetch. The bench keeps a handle on the executor, so it can
 //! judge the world the job left.
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -25,12 +26,16 @@ use super::tasks_bench::bench_site;
 const JOB_TIMEOUT: Duration = Duration::from_secs(600);
 
 /// An executor the bench and the agent share: the agent runs jobs on it,
-/// the bench looks at its world afterwards.
-pub struct Shared<E>(pub Arc<Mutex<E>>);
+/// the bench looks at its world afterwards and counts the actions its
+/// placements used.
+pub struct Shared<E> {
+    robot: Arc<Mutex<E>>,
+    actions_used: Arc<Mutex<BTreeMap<String, usize>>>,
+}
 
 impl<E: JobExecutor> Shared<E> {
     fn lock(&self) -> std::sync::MutexGuard<'_, E> {
-        self.0.lock().unwrap_or_else(|p| p.into_inner())
+        self.robot.lock().unwrap_or_else(|p| p.into_inner())
     }
 }
 
@@ -40,7 +45,11 @@ impl<E: JobExecutor> JobExecutor for Shared<E> {
     }
 
     fn place_next(&mut self, job: &RestockJob, program: &ShelfProgram, todo: &[Slot]) -> Result<Step, ExecError> {
-        self.lock().place_next(job, program, todo)
+        let step = self.lock().place_next(job, program, todo);
+        if let Ok(Step::Placed { action, .. }) = &step {
+            *self.actions_used.lock().unwrap_or_else(|p| p.into_inner()).entry(action.clone()).or_insert(0) += 1;
+        }
+        step
     }
 
     fn perceive_shelf(&mut self, product: &Product) -> Result<Vec<Placement>, ExecError> {
@@ -50,6 +59,10 @@ impl<E: JobExecutor> JobExecutor for Shared<E> {
     fn audit(&mut self, job: &RestockJob, program: &ShelfProgram) -> Result<AuditFindings, ExecError> {
         self.lock().audit(job, program)
     }
+
+    fn reach_model(&self) -> Option<robot_agent::reach::ReachModel> {
+        self.lock().reach_model()
+    }
 }
 
 /// What one job of the fleet path did.
@@ -57,6 +70,8 @@ pub struct FleetRun {
     pub record: JobRecord,
     /// Placements the robot made (a retry counts again).
     pub placements: u64,
+    /// The actions those placements used.
+    pub actions_used: BTreeMap<String, usize>,
     /// From the submission to the job's end.
     pub wall_s: f64,
 }
@@ -109,7 +124,9 @@ impl FleetPath {
             config.state_period = Duration::from_millis(100);
             config.home_aisle = site.shelf.aisle;
             let (stop, mut stopped) = tokio::sync::watch::channel(false);
-            let agent = tokio::spawn(robot_agent::run(config, Shared(robot), async move {
+            let actions_used = Arc::new(Mutex::new(BTreeMap::new()));
+            let shared = Shared { robot, actions_used: actions_used.clone() };
+            let agent = tokio::spawn(robot_agent::run(config, shared, async move {
                 let _ = stopped.wait_for(|s| *s).await;
             }));
             let spec = JobSpec {
@@ -141,7 +158,8 @@ impl FleetPath {
             let wall_s = started.elapsed().as_secs_f64();
             let _ = stop.send(true);
             let summary = agent.await.map_err(|e| device(e.to_string()))?.map_err(|e| device(e.to_string()))?;
-            Ok(FleetRun { record, placements: summary.items_placed, wall_s })
+            let actions_used = std::mem::take(&mut *actions_used.lock().unwrap_or_else(|p| p.into_inner()));
+            Ok(FleetRun { record, placements: summary.items_placed, actions_used, wall_s })
         })
     }
 }

@@ -9,6 +9,8 @@
 //!   demonstrate, execute, check).
 //! - [`fleet_path`]: each Table II run as a job through a coordinator and
 //!   a robot agent, the path a store's robot takes.
+//! - [`journeys`]: `bench-journeys`, arrangements taught through the HTTP
+//!   teach API, then scheduled and run (teach to run).
 //! - [`task_outcome`]: the checks of a finished run and the kinds of
 //!   failure the bench counts.
 //! - [`perception_bench`]: `bench-perception`, the pipeline on simulated
@@ -20,6 +22,7 @@
 
 pub mod fleet_path;
 pub mod ik_bench;
+pub mod journeys;
 pub mod perception_bench;
 pub mod plot;
 pub mod strategies;

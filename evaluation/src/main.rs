@@ -102,17 +102,18 @@ enum EvalCmd {
         driver: String,
         #[arg(long)]
         ros_master: Option<String>,
-        /// Releases and pushes in the rigid-body world (rapier3d): items
-        /// fall, settle, tip and slide, and each placement is judged by
-        /// where it came to rest.
         /// `fleet` (default): every run a job through a coordinator and a
         /// robot agent over loopback Zenoh, the path a store's robot
         /// takes; `direct`: the executor's fill loop called directly (the
         /// earlier measurement; `--driver ros` runs here).
         #[arg(long, default_value = "fleet")]
         path: String,
+        /// Releases and pushes in the rigid-body world (rapier3d): items
+        /// fall, settle, tip and slide, and each placement is judged by
+        /// where it came to rest.
         #[arg(long)]
         physics: bool,
+        /// One JSON report on stdout instead of the table.
         #[arg(long)]
         json: bool,
     },
@@ -123,6 +124,17 @@ enum EvalCmd {
         samples: usize,
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Teach to run: arrangements of every Table II product taught through
+    /// the HTTP teach API as the page sends them, then scheduled and run
+    /// as fills by a simulated Fetch with an arm.
+    BenchJourneys {
+        /// Only the few cases the test command runs.
+        #[arg(long)]
+        small: bool,
+        /// One JSON report on stdout instead of a table.
         #[arg(long)]
         json: bool,
     },
@@ -217,6 +229,21 @@ fn run(command: EvalCmd) -> anyhow::Result<()> {
                 println!("{}", serde_json::to_string(&report)?);
             } else {
                 println!("{}", serde_json::to_string_pretty(&report)?);
+            }
+            Ok(())
+        }
+        EvalCmd::BenchJourneys { small, json } => {
+            let report = evaluation::journeys::run(&evaluation::journeys::matrix(small)).map_err(anyhow::Error::msg)?;
+            if json {
+                println!("{}", serde_json::to_string(&report)?);
+            } else {
+                for case in &report.cases {
+                    println!("{:<60} {}", case.case, serde_json::to_string(&case.outcome)?);
+                }
+                println!(
+                    "{} completed with every slot placed, {} refused at confirm ({} of them then ran as partial programs skipping exactly the named slots), {} failed ({} with nothing placed)",
+                    report.completed, report.refused, report.partial_runs_consistent, report.failed, report.failed_with_nothing_placed
+                );
             }
             Ok(())
         }

@@ -409,7 +409,7 @@ pub fn run_task_via(
             counted = Some((usize::from(done.record.progress.placed), done.record.outcome.verified.map_or(0, usize::from), done.wall_s));
             robot.devices_mut().next_frame_seed = frames_from.wrapping_add(999);
             let seen = robot.look_from_front(&site, &task.product, &slots).map_err(look)?;
-            (Filled { actions_used: BTreeMap::new(), retries }, seen, robot.into_devices())
+            (Filled { actions_used: done.actions_used, retries }, seen, robot.into_devices())
         }
         BenchDriver::InProcess => {
             let mut robot = FetchExecutor::new(body, config);

@@ -80,6 +80,11 @@ impl TeachingSession {
         &self.product
     }
 
+    /// The shelf the goal is taught for.
+    pub fn shelf(&self) -> &ShelfGeometry {
+        &self.shelf
+    }
+
     pub fn placements(&self) -> &[Placement] {
         &self.placements
     }

@@ -16,6 +16,8 @@
 //! - [`energy`]: what driving and items cost a battery.
 //! - [`product`]: product shapes and dimensions.
 //! - [`program`]: shelf programs, actions, landmarks and gripper states.
+//! - [`reach`]: which goal slots a program's actions reach, checked when
+//!   it is taught, and where its actions come from.
 //! - [`job`]: restocking jobs, their states and history.
 //! - [`robot`]: robot state as published by agents.
 //! - [`shelf`]: shelf locations, their goal slots and what was last seen on
@@ -38,6 +40,7 @@ pub mod keys;
 pub mod messages;
 pub mod product;
 pub mod program;
+pub mod reach;
 pub mod robot;
 pub mod samples;
 pub mod shelf;
@@ -55,6 +58,7 @@ pub use job::{
 };
 pub use product::{Product, Shape};
 pub use program::{Action, ActionStep, GripperState, Landmark, Primitive, ProgramRef, Provenance, ShelfProgram, TaughtGoal};
+pub use reach::{ActionSource, LibraryAction, ReachReport, UnreachedSlot};
 pub use robot::{Capabilities, Progress, RobotState, RobotStatus};
 pub use shelf::{SeenBy, ShelfId, ShelfPage, ShelfQuery, ShelfRecord, MAX_SHELF_PAGE};
 pub use validate::{Validate, ValidationError};

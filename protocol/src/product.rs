@@ -29,6 +29,18 @@ pub enum Shape {
     SoftPack,
 }
 
+impl std::fmt::Display for Shape {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Shape::Box => "box",
+            Shape::Cylinder => "cylinder",
+            Shape::SquarePyramid => "square pyramid",
+            Shape::Cone => "cone",
+            Shape::SoftPack => "soft pack",
+        })
+    }
+}
+
 impl Shape {
     /// Whether the top is flat enough to stack on (Fig. 2).
     pub fn stackable(self) -> bool {

@@ -120,22 +120,30 @@ pub struct TaughtGoal {
     pub actions: Vec<Action>,
     pub robot: RobotId,
     pub store: StoreId,
+    /// The robot's check of the goal's slots with these actions.
+    pub reach: crate::reach::ReachReport,
 }
 
 impl TaughtGoal {
     /// The program version this goal becomes after `previous` (the newest
     /// stored version of the program, if any): a revision keeps the
-    /// program's own actions, which were demonstrated for it.
+    /// program's own actions, which were demonstrated for it, and adds
+    /// the taught ones it lacks (an action the teacher added).
     pub fn into_version(self, previous: Option<&ShelfProgram>, taught_at_ms: TimestampMs) -> ShelfProgram {
         let provenance = Provenance { robot: self.robot, store: self.store, taught_at_ms, parent_version: previous.map(|p| p.version) };
-        ShelfProgram {
-            id: self.program,
-            version: previous.map_or(1, |p| p.version + 1),
-            product: self.product,
-            goal: self.goal,
-            actions: previous.map_or(self.actions, |p| p.actions.clone()),
-            provenance,
-        }
+        let actions = match previous {
+            None => self.actions,
+            Some(p) => {
+                let mut actions = p.actions.clone();
+                for a in self.actions {
+                    if actions.len() < MAX_ACTIONS && !actions.iter().any(|b| b.name == a.name) {
+                        actions.push(a);
+                    }
+                }
+                actions
+            }
+        };
+        ShelfProgram { id: self.program, version: previous.map_or(1, |p| p.version + 1), product: self.product, goal: self.goal, actions, provenance }
     }
 }
 
@@ -147,7 +155,8 @@ impl Validate for TaughtGoal {
         bounded_len("taught.actions", self.actions.len(), MAX_ACTIONS)?;
         self.actions.validate()?;
         self.robot.validate()?;
-        self.store.validate()
+        self.store.validate()?;
+        self.reach.validate()
     }
 }
 

@@ -201,6 +201,7 @@ fn request() -> impl Strategy<Value = Request> {
                     actions: vec![Action { name: "place".into(), primitives: vec![Primitive::Pick], steps }],
                     robot,
                     store,
+                    reach: reach_report(1),
                 })
             }
         ),
@@ -230,6 +231,7 @@ fn request() -> impl Strategy<Value = Request> {
             .prop_map(|(store, aisle, below, offset, limit)| Request::ListShelves(ShelfQuery { store, aisle, below, offset, limit, ..ShelfQuery::default() })),
         (store_id(), any::<u16>(), any::<u16>(), any::<u8>()).prop_map(|(store, aisle, bay, board)| Request::GetShelf(ShelfId { store, aisle, bay, board })),
         (prop::option::of(store_id()), 1u32..=500).prop_map(|(store, limit)| Request::Scan(ShelfQuery { store, limit, ..ShelfQuery::default() })),
+        (program_id(), 1u32..9).prop_map(|(id, version)| Request::GetReach(ProgramRef { id, version })),
     ]
 }
 
@@ -280,6 +282,7 @@ fn reply() -> impl Strategy<Value = Reply> {
         "[a-z ]{0,30}".prop_map(|message| Reply::Error { kind: ErrorKind::NotFound, message }),
         shelf_record().prop_map(Reply::Shelf),
         prop::collection::vec(job_id(), 0..5).prop_map(Reply::Queued),
+        (0u8..5).prop_map(|n| Reply::Reach(reach_report(n))),
         prop::collection::vec(shelf_record(), 0..3).prop_map(|shelves| Reply::Shelves(ShelfPage { total: shelves.len() as u32, offset: 0, shelves })),
     ]
 }
@@ -301,12 +304,35 @@ fn teach_step() -> impl Strategy<Value = TeachStep> {
     ]
 }
 
+/// A reach check naming `unreached` slots of a 24-slot goal.
+fn reach_report(unreached: u8) -> ReachReport {
+    ReachReport {
+        shelf: ShelfGeometry::default(),
+        slots: 24,
+        unreached: (0..unreached)
+            .map(|i| UnreachedSlot {
+                row: 3,
+                column: i,
+                stack: 0,
+                x_m: 0.1 * f32::from(i),
+                y_m: 0.35,
+                reason: "pick, place from the front: out of reach".into(),
+            })
+            .collect(),
+        checked: true,
+        accepted_partial: unreached > 0,
+        sources: vec![ActionSource::ShapeLibrary, ActionSource::AddedByTeacher],
+    }
+}
+
 fn teach_request() -> impl Strategy<Value = TeachRequest> {
     prop_oneof![
         (any::<u64>(), product()).prop_map(|(session, product)| TeachRequest::Start { session, product, shelf: ShelfGeometry::default() }),
         (any::<u64>(), teach_step()).prop_map(|(session, step)| TeachRequest::Step { session, step }),
         any::<u64>().prop_map(|session| TeachRequest::View { session }),
         any::<u64>().prop_map(|session| TeachRequest::Close { session }),
+        (any::<u64>(), any::<bool>()).prop_map(|(session, accept_partial)| TeachRequest::Confirm { session, accept_partial }),
+        (any::<u64>(), 0usize..4).prop_map(|(session, i)| TeachRequest::AddAction { session, action: LibraryAction::ALL[i] }),
     ]
 }
 
@@ -326,13 +352,15 @@ fn teach_view() -> impl Strategy<Value = TeachView> {
 
 fn teach_reply() -> impl Strategy<Value = TeachReply> {
     let view = teach_view();
-    let confirmed = (teach_view(), arrangement(), prop::collection::vec(step(), 1..4)).prop_map(|(mut view, goal, steps)| {
+    let confirmed = (teach_view(), arrangement(), prop::collection::vec(step(), 1..4), 0u8..5).prop_map(|(mut view, goal, steps, unreached)| {
         view.confirmed = Some(goal);
-        TeachReply::Confirmed { view, actions: vec![Action { name: "place".into(), primitives: vec![Primitive::Pick], steps }] }
+        TeachReply::Confirmed { view, actions: vec![Action { name: "place".into(), primitives: vec![Primitive::Pick], steps }], reach: reach_report(unreached) }
     });
+    let unreachable = (teach_view(), 1u8..5).prop_map(|(view, unreached)| TeachReply::Unreachable { view, reach: reach_report(unreached) });
     prop_oneof![
         view.prop_map(TeachReply::View),
         confirmed,
+        unreachable,
         Just(TeachReply::Closed),
         "[a-z][a-z ]{0,29}".prop_map(|message| TeachReply::Error { kind: TeachErrorKind::Refused, message }),
     ]

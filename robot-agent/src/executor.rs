@@ -84,6 +84,13 @@ pub trait JobExecutor: Send + 'static {
         Err(ExecError::Device("this robot cannot perceive a shelf for teaching".into()))
     }
 
+    /// The robot's kinematic model, to check a taught goal's slots when it
+    /// is confirmed ([`crate::reach`]). By default the robot has none and
+    /// reaches every slot unchecked (a simulated robot without an arm).
+    fn reach_model(&self) -> Option<crate::reach::ReachModel> {
+        None
+    }
+
     /// Looks at the job's shelf and compares it with the goal (an audit:
     /// no arm motion). By default the empty slots are the plan's.
     fn audit(&mut self, job: &RestockJob, program: &ShelfProgram) -> Result<AuditFindings, ExecError> {

@@ -380,6 +380,10 @@ impl<D: FetchDevices> JobExecutor for FetchExecutor<D> {
         Ok(findings)
     }
 
+    fn reach_model(&self) -> Option<crate::reach::ReachModel> {
+        Some(crate::reach::ReachModel::of(&self.config))
+    }
+
     /// One step of the fill loop at the job's shelf.
     fn place_next(&mut self, job: &RestockJob, program: &ShelfProgram, todo: &[Slot]) -> Result<Step, ExecError> {
         let slots = goal_slots(job, program)?;

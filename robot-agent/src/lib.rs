@@ -43,6 +43,7 @@ pub mod fetch_executor;
 pub mod fill;
 pub mod motion;
 pub mod perception;
+pub mod reach;
 pub mod runtime;
 pub mod shelf_inference;
 pub mod solids;

@@ -17,7 +17,12 @@ use protocol::messages::robot_to_coordinator::{TeachErrorKind, TeachReply};
 
 use goal_inference::prior::{PriorParams, FLEET_SPACE_LEN};
 use goal_inference::{HypothesisSpace, Prior, TeachingSession};
+use protocol::job::MAX_REASON_LEN;
+use protocol::reach::MAX_UNREACHED;
 use protocol::teach::TeachStep;
+use protocol::{ActionSource, LibraryAction, ReachReport, UnreachedSlot};
+
+use crate::reach::ReachModel;
 
 /// Sessions one robot holds at once.
 pub const MAX_SESSIONS: usize = 8;
@@ -27,6 +32,74 @@ pub const SESSION_IDLE: Duration = Duration::from_secs(30 * 60);
 struct Held {
     session: TeachingSession,
     touched: Instant,
+    /// Library actions the teacher added, in order.
+    added: Vec<LibraryAction>,
+}
+
+/// What a confirmation would store, before the robot checks its slots:
+/// the session's most likely goal and the actions it would be performed
+/// with, each with where it comes from.
+#[derive(Debug, Clone)]
+pub struct Candidate {
+    pub session: u64,
+    pub product: protocol::Product,
+    pub shelf: protocol::ShelfGeometry,
+    pub goal: protocol::Arrangement,
+    pub actions: Vec<protocol::Action>,
+    pub sources: Vec<ActionSource>,
+}
+
+impl Candidate {
+    /// The report of a robot that cannot check (no arm model).
+    pub fn unchecked(&self) -> Result<ReachReport, String> {
+        let slots = self.goal.slots(&self.product, &self.shelf).map_err(|e| e.to_string())?.len();
+        Ok(ReachReport {
+            shelf: self.shelf,
+            slots: u16::try_from(slots).unwrap_or(u16::MAX),
+            unreached: Vec::new(),
+            checked: false,
+            accepted_partial: false,
+            sources: self.sources.clone(),
+        })
+    }
+
+    /// The report of the robot's check with `model`.
+    pub fn check(&self, model: &ReachModel) -> Result<ReachReport, String> {
+        let slots = self.goal.slots(&self.product, &self.shelf).map_err(|e| e.to_string())?.len();
+        let unreached = model.unreached(&self.product, &self.goal, &self.actions, &self.shelf).map_err(|e| e.to_string())?;
+        let unreached = unreached
+            .into_iter()
+            .take(MAX_UNREACHED)
+            .map(|u| UnreachedSlot {
+                row: u.slot.row,
+                column: u.slot.column,
+                stack: u.slot.stack,
+                x_m: u.slot.x as f32,
+                y_m: u.slot.y as f32,
+                reason: clip(&u.reason, MAX_REASON_LEN),
+            })
+            .collect();
+        Ok(ReachReport {
+            shelf: self.shelf,
+            slots: u16::try_from(slots).unwrap_or(u16::MAX),
+            unreached,
+            checked: true,
+            accepted_partial: false,
+            sources: self.sources.clone(),
+        })
+    }
+}
+
+/// `text` cut to at most `max` bytes on a character boundary.
+fn clip(text: &str, max: usize) -> String {
+    if text.len() <= max {
+        return text.to_string();
+    }
+    let mut end = max.saturating_sub(3);
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!("{}...", &text[..end])
 }
 
 /// The teaching sessions of one robot.
@@ -107,26 +180,36 @@ impl TeachingHost {
                 match TeachingSession::new(self.space.clone(), prior, product, shelf) {
                     Ok(held) => {
                         let view = held.view();
-                        self.sessions.insert(session, Held { session: held, touched: now });
+                        self.sessions.insert(session, Held { session: held, touched: now, added: Vec::new() });
                         TeachReply::View(view)
                     }
                     Err(e) => refused(e.to_string()),
                 }
             }
             TeachRequest::Step { session, step } => match self.sessions.get_mut(&session) {
+                Some(_) if step == TeachStep::Confirm => self.confirm_unchecked(session, false, now),
                 Some(held) => {
                     held.touched = now;
-                    let confirming = step == TeachStep::Confirm;
                     match held.session.step(step) {
-                        // The goal is the user's; how this robot performs
-                        // it is its own: its standard actions.
-                        Ok(view) if confirming => match view.confirmed {
-                            Some(goal) => TeachReply::Confirmed { actions: crate::motion::actions::taught_goal_actions(held.session.product(), &goal), view },
-                            None => refused("the session confirmed no goal".into()),
-                        },
                         Ok(view) => TeachReply::View(view),
                         Err(e) => refused(e.to_string()),
                     }
+                }
+                None => no_session(session),
+            },
+            TeachRequest::Confirm { session, accept_partial } => self.confirm_unchecked(session, accept_partial, now),
+            TeachRequest::AddAction { session, action } => match self.sessions.get_mut(&session) {
+                Some(held) => {
+                    held.touched = now;
+                    let product = held.session.product().clone();
+                    let goal = held.session.view().suggestions.first().map(|s| s.arrangement).unwrap_or_default();
+                    if crate::motion::actions::library_action(&product, &goal, action).is_none() {
+                        return refused(format!("{} has no \"{}\" action in the shape library", product.name, action.describe()));
+                    }
+                    if !held.added.contains(&action) {
+                        held.added.push(action);
+                    }
+                    TeachReply::View(held.session.view())
                 }
                 None => no_session(session),
             },
@@ -146,6 +229,66 @@ impl TeachingHost {
                 true => refused("perceiving needs the robot's camera: ask the robot's runtime".into()),
                 false => no_session(session),
             },
+        }
+    }
+}
+
+impl TeachingHost {
+    /// The goal and actions confirming `session` would store; the reply
+    /// to send instead when there is nothing to confirm.
+    pub fn candidate(&mut self, session: u64, now: Instant) -> Result<Candidate, Box<TeachReply>> {
+        let Some(held) = self.sessions.get_mut(&session) else { return Err(Box::new(no_session(session))) };
+        held.touched = now;
+        let view = held.session.view();
+        if view.confirmed.is_some() {
+            return Err(Box::new(TeachReply::Error { kind: TeachErrorKind::Refused, message: "the session is already confirmed".into() }));
+        }
+        let Some(best) = view.suggestions.first() else {
+            return Err(Box::new(TeachReply::Error { kind: TeachErrorKind::Refused, message: "no arrangement to confirm".into() }));
+        };
+        let (product, goal) = (held.session.product().clone(), best.arrangement);
+        // The goal is the user's; how this robot performs it is its own:
+        // the shape library's actions, and those the teacher added.
+        let mut actions = crate::motion::actions::taught_goal_actions(&product, &goal);
+        let mut sources = vec![ActionSource::ShapeLibrary; actions.len()];
+        for which in &held.added {
+            if let Some(action) = crate::motion::actions::library_action(&product, &goal, *which) {
+                if actions.len() < protocol::program::MAX_ACTIONS && !actions.iter().any(|a| a.name == action.name) {
+                    actions.push(action);
+                    sources.push(ActionSource::AddedByTeacher);
+                }
+            }
+        }
+        Ok(Candidate { session, product, shelf: *held.session.shelf(), goal, actions, sources })
+    }
+
+    /// Confirms `candidate` after the robot's check `reach`: refused with
+    /// the unreached slots unless every slot is reached or the teacher
+    /// accepts a partial program.
+    pub fn confirm_checked(&mut self, candidate: Candidate, mut reach: ReachReport, accept_partial: bool, now: Instant) -> TeachReply {
+        let Some(held) = self.sessions.get_mut(&candidate.session) else { return no_session(candidate.session) };
+        held.touched = now;
+        if !reach.unreached.is_empty() && !accept_partial {
+            return TeachReply::Unreachable { view: held.session.view(), reach };
+        }
+        reach.accepted_partial = !reach.unreached.is_empty();
+        match held.session.step(TeachStep::Confirm) {
+            Ok(view) if view.confirmed == Some(candidate.goal) => TeachReply::Confirmed { view, actions: candidate.actions, reach },
+            Ok(_) => TeachReply::Error { kind: TeachErrorKind::Refused, message: "the session changed while its slots were checked".into() },
+            Err(e) => TeachReply::Error { kind: TeachErrorKind::Refused, message: e.to_string() },
+        }
+    }
+
+    /// Confirms without a kinematic check (a robot with no arm model, or
+    /// a host driven directly).
+    fn confirm_unchecked(&mut self, session: u64, accept_partial: bool, now: Instant) -> TeachReply {
+        let candidate = match self.candidate(session, now) {
+            Ok(c) => c,
+            Err(reply) => return *reply,
+        };
+        match candidate.unchecked() {
+            Ok(reach) => self.confirm_checked(candidate, reach, accept_partial, now),
+            Err(why) => TeachReply::Error { kind: TeachErrorKind::Refused, message: why },
         }
     }
 }
@@ -185,13 +328,14 @@ mod tests {
             view(host.handle(TeachRequest::Step { session: 1, step: TeachStep::Specify { parameter: Parameter::Stacks, value: Value::Count(2) } }, None, now));
         assert!(v.suggestions.iter().all(|s| s.arrangement.stacks == 2));
         view(host.handle(TeachRequest::Step { session: 1, step: TeachStep::Select(0) }, None, now));
-        let (v, actions) = match host.handle(TeachRequest::Step { session: 1, step: TeachStep::Confirm }, None, now) {
-            TeachReply::Confirmed { view, actions } => (view, actions),
+        let (v, actions, reach) = match host.handle(TeachRequest::Step { session: 1, step: TeachStep::Confirm }, None, now) {
+            TeachReply::Confirmed { view, actions, reach } => (view, actions, reach),
             other => panic!("expected a confirmation, got {other:?}"),
         };
         let goal = v.confirmed.expect("confirmed");
         assert_eq!(actions, crate::motion::actions::taught_goal_actions(&can(), &goal), "the robot's own actions for the goal");
-        assert!(protocol::Validate::validate(&TeachReply::Confirmed { view: v.clone(), actions }).is_ok());
+        assert!(protocol::Validate::validate(&TeachReply::Confirmed { view: v.clone(), actions, reach: reach.clone() }).is_ok());
+        assert!(!reach.checked && reach.unreached.is_empty(), "a host without an arm model confirms unchecked");
         assert_eq!(goal.stacks, 2);
         assert!(goal.columns >= 2);
         assert_eq!(v.placements.len(), 2);

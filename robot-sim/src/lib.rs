@@ -133,6 +133,10 @@ impl JobExecutor for SimulatedRobot {
         self.executor.perceive_shelf(product)
     }
 
+    fn reach_model(&self) -> Option<robot_agent::reach::ReachModel> {
+        self.executor.reach_model()
+    }
+
     /// The robot's own audit, scored against the simulator's truth.
     fn audit(&mut self, job: &RestockJob, program: &ShelfProgram) -> Result<AuditFindings, ExecError> {
         self.executor.devices_mut().stock = program.product.clone();

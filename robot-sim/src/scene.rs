@@ -210,8 +210,8 @@ impl Scene {
 /// (room for top grasps), 0.70 m in front of the robot, and the pick
 /// station (the robot's tote) where the Fetch carries it.
 pub fn execution_scene(shelf: &ShelfGeometry) -> Scene {
-    let mut unit = ShelfUnit::gondola(shelf, 2, 0.80, 0.70);
-    unit.board_tops_m[1] = 0.80 + (shelf.clearance_m + 0.02).max(0.75);
+    let mut unit = ShelfUnit::gondola(shelf, 2, robot_agent::reach::CHECKED_BOARD_TOP_M, 0.70);
+    unit.board_tops_m[1] = robot_agent::reach::CHECKED_BOARD_TOP_M + robot_agent::reach::overhead_m(shelf);
     let mut scene = Scene::new(unit);
     scene.pick_station = robot_agent::fetch::tote_in_base();
     scene

@@ -35,7 +35,7 @@ pub use integrity::OpenVerdict;
 pub use memory::MemoryStorage;
 pub use sled_store::{OpenOptions, SledStorage, STORE_FORMAT};
 
-use protocol::{JobId, JobRecord, ProgramId, RobotId, RobotState, ShelfProgram, ShelfRecord};
+use protocol::{JobId, JobRecord, ProgramId, ProgramRef, ReachReport, RobotId, RobotState, ShelfProgram, ShelfRecord};
 use thiserror::Error;
 
 #[derive(Debug, Error)]
@@ -80,6 +80,11 @@ pub trait Storage: AccessStorage + Send + Sync + 'static {
     fn program_versions(&self, id: &ProgramId) -> Result<Vec<ShelfProgram>>;
     /// The newest version of every program, by id.
     fn latest_programs(&self) -> Result<Vec<ShelfProgram>>;
+    /// Keeps the robot's reach check of a taught program version beside
+    /// it (replacing an earlier one).
+    fn put_reach(&self, program: &ProgramRef, report: &ReachReport) -> Result<()>;
+    /// The reach check of a program version, if it was taught on a robot.
+    fn reach(&self, program: &ProgramRef) -> Result<Option<ReachReport>>;
 
     /// Inserts or replaces a job record (durable on return).
     fn put_job(&self, record: &JobRecord) -> Result<()>;

@@ -4,7 +4,10 @@ use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 
-use protocol::{AccessName, AuditEntry, AuditPage, CredentialRecord, JobId, JobRecord, ProgramId, RobotId, RobotState, ShelfProgram, ShelfRecord, Validate};
+use protocol::{
+    AccessName, AuditEntry, AuditPage, CredentialRecord, JobId, JobRecord, ProgramId, ProgramRef, ReachReport, RobotId, RobotState, ShelfProgram, ShelfRecord,
+    Validate,
+};
 
 use crate::access::{credential_key, AccessStorage, StoredToken, MAX_AUDIT_ENTRIES};
 use crate::{check_next_version, Result, Storage};
@@ -15,6 +18,7 @@ struct Tables {
     jobs: BTreeMap<JobId, JobRecord>,
     robots: BTreeMap<RobotId, RobotState>,
     shelves: BTreeMap<Vec<u8>, ShelfRecord>,
+    reach: BTreeMap<ProgramRef, ReachReport>,
     credentials: BTreeMap<Vec<u8>, CredentialRecord>,
     tokens: BTreeMap<AccessName, StoredToken>,
     audit: std::collections::VecDeque<AuditEntry>,
@@ -61,6 +65,17 @@ impl Storage for MemoryStorage {
 
     fn program_versions(&self, id: &ProgramId) -> Result<Vec<ShelfProgram>> {
         Ok(self.tables().programs.get(id).cloned().unwrap_or_default())
+    }
+
+    fn put_reach(&self, program: &ProgramRef, report: &ReachReport) -> Result<()> {
+        report.validate()?;
+        self.tables().reach.insert(program.clone(), report.clone());
+        self.generation.fetch_add(1, Ordering::Relaxed);
+        Ok(())
+    }
+
+    fn reach(&self, program: &ProgramRef) -> Result<Option<ReachReport>> {
+        Ok(self.tables().reach.get(program).cloned())
     }
 
     fn latest_programs(&self) -> Result<Vec<ShelfProgram>> {

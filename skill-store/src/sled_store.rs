@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 
-use protocol::{JobId, JobRecord, ProgramId, RobotId, RobotState, ShelfProgram, ShelfRecord, Validate};
+use protocol::{JobId, JobRecord, ProgramId, ProgramRef, ReachReport, RobotId, RobotState, ShelfProgram, ShelfRecord, Validate};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 use sled::transaction::{ConflictableTransactionResult, TransactionError};
@@ -352,6 +352,19 @@ impl Storage for SledStorage {
 
     fn program_versions(&self, id: &ProgramId) -> Result<Vec<ShelfProgram>> {
         self.decode_all("programs", self.programs.scan_prefix(Self::program_prefix(id)))
+    }
+
+    fn put_reach(&self, program: &ProgramRef, report: &ReachReport) -> Result<()> {
+        report.validate()?;
+        self.commit(&self.tree("reach")?, &[(Self::program_key(&program.id, program.version), Some(encode(report)))])
+    }
+
+    fn reach(&self, program: &ProgramRef) -> Result<Option<ReachReport>> {
+        let key = Self::program_key(&program.id, program.version);
+        match self.tree("reach")?.get(&key)? {
+            Some(value) => Ok(Some(self.decode("reach", &key, &value)?)),
+            None => Ok(None),
+        }
     }
 
     fn latest_programs(&self) -> Result<Vec<ShelfProgram>> {

@@ -51,6 +51,7 @@ fn check_record(tree: &str, body: &[u8]) -> std::result::Result<(), String> {
     match tree {
         "jobs" => crate::legacy::decode_job(body).map(drop),
         "programs" => decode_body::<ShelfProgram>(body).map(drop),
+        "reach" => decode_body::<protocol::ReachReport>(body).map(drop),
         "robots" => decode_body::<RobotState>(body).map(drop),
         "shelves" => crate::legacy::decode_shelf(body).map(drop),
         "credentials" => decode_body::<CredentialRecord>(body).map(drop),

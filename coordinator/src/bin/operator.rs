@@ -388,15 +388,27 @@ async fn show_program(client: &Client, json: bool, id: String, version: Option<u
     let id = ProgramId::new(id).context("program id")?;
     let program = client.program(id.clone(), version).await?;
     let versions = client.program_versions(id).await?;
+    let reach = client.reach(program.reference()).await?;
     if json {
-        println!("{}", serde_json::to_string_pretty(&program)?);
+        println!("{}", serde_json::json!({ "program": program, "reach": reach }));
         return Ok(());
     }
     let p = &program.product;
-    println!("{}  {} ({:?}, {:.3} × {:.3} × {:.3} m)", program.reference(), p.name, p.shape, p.width_m, p.depth_m, p.height_m);
+    println!("{}  {} ({}, {:.3} × {:.3} × {:.3} m)", program.reference(), p.name, p.shape, p.width_m, p.depth_m, p.height_m);
     println!("goal: {}", program.goal);
-    for a in &program.actions {
-        println!("action {:?}: {} steps {:?}", a.name, a.steps.len(), a.primitives);
+    for (i, a) in program.actions.iter().enumerate() {
+        let source = reach.as_ref().and_then(|r| r.sources.get(i)).map_or_else(|| "imported or uploaded".to_string(), |s| s.to_string());
+        println!("action \"{}\": {} poses, from the {source}", a.name, a.steps.len());
+    }
+    match &reach {
+        None => println!("reach: not checked on a robot (uploaded or imported)"),
+        Some(r) => {
+            let s = &r.shelf;
+            println!("reach: {} on a {:.2} × {:.2} × {:.2} m shelf", r.summary(), s.width_m, s.depth_m, s.clearance_m);
+            for u in &r.unreached {
+                println!("  unreached: row {}, column {}, stack {} ({:.2}, {:.2} m): {}", u.row, u.column, u.stack, u.x_m, u.y_m, u.reason);
+            }
+        }
     }
     println!("versions:");
     for v in &versions {

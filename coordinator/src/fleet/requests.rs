@@ -31,6 +31,11 @@ impl Fleet {
             Request::ProgramsAtShelf { store, aisle, bay, board } => self.programs_at_shelf(&store, aisle, bay, board),
             Request::GetPrior => Reply::Prior(self.prior.clone()),
             Request::StoreTaught(taught) => self.store_taught(taught, now),
+            Request::GetReach(program) => match self.storage.reach(&program) {
+                Ok(Some(report)) => Reply::Reach(report),
+                Ok(None) => error(ErrorKind::NotFound, format!("program {program} was not checked on a robot when it was taught")),
+                Err(e) => store_error(e),
+            },
             // The server's security answers these before the fleet sees them.
             Request::Enroll { .. }
             | Request::Revoke(_)

@@ -3,7 +3,7 @@
 //! program for another product lives here, not in the HTTP handler.
 
 use protocol::messages::coordinator_to_client::{ErrorKind, Reply};
-use protocol::{TaughtGoal, TimestampMs};
+use protocol::{ActionSource, TaughtGoal, TimestampMs};
 
 use super::{error, store_error, Fleet};
 
@@ -17,10 +17,23 @@ impl Fleet {
         if let Some(why) = previous.as_ref().and_then(|p| p.refuses_revision_for(&taught.product)) {
             return error(ErrorKind::Conflict, why);
         }
+        let mut reach = taught.reach.clone();
+        let taught_actions = taught.actions.clone();
         let program = taught.into_version(previous.as_ref(), now);
+        // Where each of the stored program's actions comes from: a taught
+        // one as the robot said, one kept from the earlier version as
+        // demonstrated for the program.
+        reach.sources = program
+            .actions
+            .iter()
+            .map(|a| taught_actions.iter().position(|t| t.name == a.name).and_then(|i| reach.sources.get(i).copied()).unwrap_or(ActionSource::Demonstrated))
+            .collect();
         match self.storage.put_program(&program) {
             Ok(()) => {
-                tracing::info!(program = %program.reference(), robot = %program.provenance.robot, "taught program stored");
+                if let Err(e) = self.storage.put_reach(&program.reference(), &reach) {
+                    tracing::error!(program = %program.reference(), error = %e, "the reach check of a taught program was not kept");
+                }
+                tracing::info!(program = %program.reference(), robot = %program.provenance.robot, reach = %reach.summary(), "taught program stored");
                 if let Err(e) = self.relearn_prior() {
                     tracing::error!(error = %e, "cannot relearn the prior");
                 }

@@ -188,6 +188,8 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(teach::unspecify))
         .routes(routes!(teach::select))
         .routes(routes!(teach::confirm))
+        .routes(routes!(teach::add_action))
+        .routes(routes!(programs::program_reach))
         .routes(routes!(audit::whoami))
         .routes(routes!(audit::audit_log))
 }
@@ -263,7 +265,7 @@ mod tests {
                 operations += 1;
             }
         }
-        assert_eq!(operations, 32);
+        assert_eq!(operations, 34);
     }
 
     /// Past the in-flight limit a request is shed at once with 503 and

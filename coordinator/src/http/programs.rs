@@ -7,7 +7,7 @@ use axum::http::header;
 use axum::response::IntoResponse;
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::{ImportCounts, ProgramSummary};
-use protocol::{ProgramId, ShelfProgram, StoreId};
+use protocol::{ProgramId, ProgramRef, ReachReport, ShelfProgram, StoreId};
 use serde::Deserialize;
 use utoipa::IntoParams;
 
@@ -57,6 +57,19 @@ pub(super) struct VersionQuery {
 pub(super) async fn one_program(State(s): State<AppState>, Id(id): Id<ProgramId>, q: Result<Query<VersionQuery>, QueryRejection>) -> ApiResult {
     let Query(q) = q?;
     json(s.call::<ShelfProgram>(Request::GetProgram { id, version: q.version }).await?)
+}
+
+/// The robot's check of a program version's slots when it was taught: the
+/// slots no action reaches and where each action comes from.
+#[utoipa::path(get, path = "/api/programs/{id}/reach", tag = "programs", params(("id" = String, Path, description = "Program id"), VersionQuery),
+    responses((status = 200, body = ReachReport), (status = 400, body = ErrorBody), (status = 404, description = "No such program, or not taught on a robot", body = ErrorBody)))]
+pub(super) async fn program_reach(State(s): State<AppState>, Id(id): Id<ProgramId>, q: Result<Query<VersionQuery>, QueryRejection>) -> ApiResult {
+    let Query(q) = q?;
+    let version = match q.version {
+        Some(v) => v,
+        None => s.call::<ShelfProgram>(Request::GetProgram { id: id.clone(), version: None }).await?.version,
+    };
+    json(s.call::<ReachReport>(Request::GetReach(ProgramRef { id, version })).await?)
 }
 
 /// Every version of one program, oldest first.

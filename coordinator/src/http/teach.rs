@@ -11,7 +11,9 @@ use protocol::messages::coordinator_to_client::Reply;
 use protocol::messages::coordinator_to_robot::TeachRequest;
 use protocol::messages::robot_to_coordinator::{TeachErrorKind, TeachReply};
 use protocol::teach::{Parameter, Placement, TeachStep, TeachView, Value};
-use protocol::{now_ms, Product, ProgramId, ProgramRef, RobotId, RobotStatus, ShelfGeometry, ShelfProgram, StoreId, TaughtGoal, Validate};
+use protocol::{
+    now_ms, LibraryAction, Product, ProgramId, ProgramRef, ReachReport, RobotId, RobotStatus, ShelfGeometry, ShelfProgram, StoreId, TaughtGoal, Validate,
+};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
@@ -20,6 +22,10 @@ use super::error::{json, ApiError, ApiResult, ErrorBody};
 use super::extract::Id;
 use super::AppState;
 use crate::teach::TeachMeta;
+
+/// How long a confirmation waits for the robot: it plans every slot of
+/// the goal with its kinematics first.
+const CONFIRM_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(60);
 
 #[derive(Debug, Deserialize, ToSchema)]
 pub(super) struct StartTeaching {
@@ -43,11 +49,39 @@ pub(super) struct TeachAnswer {
     pictures: Vec<Picture>,
     /// The program version stored on confirmation.
     program: Option<ProgramRef>,
+    /// The robot's check of the goal's slots at confirmation: on a refusal
+    /// (422), the slots no action reaches.
+    reach: Option<ReachReport>,
+    /// Why the confirmation was refused (with `reach`).
+    refused: Option<String>,
 }
 
 fn answer(session: u64, meta: &TeachMeta, view: TeachView, program: Option<ProgramRef>) -> TeachAnswer {
     let pictures = view.suggestions.iter().map(|s| picture(s.arrangement, &meta.product, &meta.shelf)).collect();
-    TeachAnswer { session, robot: meta.robot.clone(), store: meta.store.clone(), product: meta.product.clone(), shelf: meta.shelf, view, pictures, program }
+    TeachAnswer {
+        session,
+        robot: meta.robot.clone(),
+        store: meta.store.clone(),
+        product: meta.product.clone(),
+        shelf: meta.shelf,
+        view,
+        pictures,
+        program,
+        reach: None,
+        refused: None,
+    }
+}
+
+/// What a refused confirmation tells the teacher.
+fn unreachable_message(reach: &ReachReport) -> String {
+    let first = reach.unreached.iter().take(3).map(|u| format!("row {}, column {}, stack {}", u.row, u.column, u.stack)).collect::<Vec<_>>().join("; ");
+    let more = reach.unreached.len().saturating_sub(3);
+    let more = if more > 0 { format!(" and {more} more") } else { String::new() };
+    format!(
+        "the robot cannot reach {} of the {} slots ({first}{more}) with this program's actions: add an action, change the arrangement, or save it as partial",
+        reach.unreached.len(),
+        reach.slots
+    )
 }
 
 fn teach_error(kind: TeachErrorKind, message: String) -> ApiError {
@@ -63,7 +97,7 @@ pub(super) async fn teach_call(s: &AppState, session: u64, request: TeachRequest
     let meta = s.teaching.get(session).ok_or_else(|| ApiError::not_found(format!("no teaching session {session}")))?;
     match s.teaching.send(&meta, &request).await? {
         TeachReply::View(view) => Ok((meta, view)),
-        TeachReply::Confirmed { view, .. } => Ok((meta, view)),
+        TeachReply::Confirmed { view, .. } | TeachReply::Unreachable { view, .. } => Ok((meta, view)),
         TeachReply::Error { kind: TeachErrorKind::NoSession, message } => {
             s.teaching.forget(session);
             Err(ApiError::not_found(message))
@@ -100,7 +134,7 @@ pub(super) async fn start_teaching(State(s): State<AppState>, body: Result<Json<
             s.teaching.forget(session);
             Err(teach_error(kind, message))
         }
-        Ok(TeachReply::Closed | TeachReply::Confirmed { .. }) => {
+        Ok(TeachReply::Closed | TeachReply::Confirmed { .. } | TeachReply::Unreachable { .. }) => {
             s.teaching.forget(session);
             Err(ApiError::unexpected(Reply::Done))
         }
@@ -204,12 +238,33 @@ pub(super) struct Confirmation {
     /// The program the goal is stored under: a new program, or the next
     /// version of an existing one for the same product.
     program: ProgramId,
+    /// Store the program even though some slots are out of the robot's
+    /// reach (jobs skip them); refused with 422 otherwise.
+    #[serde(default)]
+    accept_partial: bool,
+}
+
+#[derive(Debug, Deserialize, ToSchema)]
+pub(super) struct ActionChoice {
+    action: LibraryAction,
+}
+
+/// Add one of the shape library's actions to the program this session
+/// will confirm (e.g. a place from the top for back rows a place from the
+/// front does not reach).
+#[utoipa::path(post, path = "/api/teach/{session}/action", tag = "teach", params(("session" = u64, Path, description = "Session id")), request_body = ActionChoice,
+    responses((status = 200, body = TeachAnswer), (status = 400, description = "The product has no such action", body = ErrorBody), (status = 404, body = ErrorBody)))]
+pub(super) async fn add_action(State(s): State<AppState>, Id(session): Id<u64>, body: Result<Json<ActionChoice>, JsonRejection>) -> ApiResult {
+    let Json(choice) = body?;
+    let (meta, view) = teach_call(&s, session, TeachRequest::AddAction { session, action: choice.action }).await?;
+    json(answer(session, &meta, view, None))
 }
 
 /// Confirm the most likely arrangement: it becomes a program version in the
 /// library, shared with the fleet.
 #[utoipa::path(post, path = "/api/teach/{session}/confirm", tag = "teach", params(("session" = u64, Path, description = "Session id")), request_body = Confirmation,
-    responses((status = 200, body = TeachAnswer), (status = 400, body = ErrorBody), (status = 404, body = ErrorBody), (status = 409, description = "The program is for another product", body = ErrorBody)))]
+    responses((status = 200, body = TeachAnswer), (status = 400, body = ErrorBody), (status = 404, body = ErrorBody), (status = 409, description = "The program is for another product", body = ErrorBody),
+        (status = 422, description = "Slots out of the robot's reach: the answer names them (reach.unreached)", body = TeachAnswer)))]
 pub(super) async fn confirm(State(s): State<AppState>, Id(session): Id<u64>, body: Result<Json<Confirmation>, JsonRejection>) -> ApiResult {
     let Json(c) = body?;
     // The program id is validated by the event loop with the requests below.
@@ -224,16 +279,33 @@ pub(super) async fn confirm(State(s): State<AppState>, Id(session): Id<u64>, bod
         Err(e) if e.status == StatusCode::NOT_FOUND => {}
         Err(e) => return Err(e),
     }
-    let (view, actions) = match s.teaching.send(&meta, &TeachRequest::Step { session, step: TeachStep::Confirm }).await? {
-        TeachReply::Confirmed { view, actions } => (view, actions),
+    let request = TeachRequest::Confirm { session, accept_partial: c.accept_partial };
+    let (view, actions, reach) = match s.teaching.send_with_timeout(&meta, &request, CONFIRM_TIMEOUT).await? {
+        TeachReply::Confirmed { view, actions, reach } => (view, actions, reach),
+        TeachReply::Unreachable { view, reach } => {
+            let mut refused = answer(session, &meta, view, None);
+            refused.refused = Some(unreachable_message(&reach));
+            refused.reach = Some(reach);
+            return Ok((StatusCode::UNPROCESSABLE_ENTITY, Json(refused)).into_response());
+        }
         TeachReply::Error { kind, message } => return Err(teach_error(kind, message)),
-        other => return Err(ApiError::bad_request(format!("the robot did not confirm: {other:?}"))),
+        TeachReply::View(_) | TeachReply::Closed => return Err(ApiError::bad_request("the robot did not confirm the goal")),
     };
     let goal = view.confirmed.ok_or_else(|| ApiError::unexpected(Reply::Done))?;
-    let taught = TaughtGoal { program: c.program, product: meta.product.clone(), goal, actions, robot: meta.robot.clone(), store: meta.store.clone() };
+    let taught = TaughtGoal {
+        program: c.program,
+        product: meta.product.clone(),
+        goal,
+        actions,
+        robot: meta.robot.clone(),
+        store: meta.store.clone(),
+        reach: reach.clone(),
+    };
     let stored = s.call::<ProgramRef>(Request::StoreTaught(taught)).await?;
-    tracing::info!(session, program = %stored, robot = %meta.robot, "program taught from the dashboard");
+    tracing::info!(session, program = %stored, robot = %meta.robot, reach = %reach.summary(), "program taught from the dashboard");
     s.teaching.forget(session);
     let _ = s.teaching.send(&meta, &TeachRequest::Close { session }).await;
-    json(answer(session, &meta, view, Some(stored)))
+    let mut stored_answer = answer(session, &meta, view, Some(stored));
+    stored_answer.reach = Some(reach);
+    json(stored_answer)
 }

@@ -93,6 +93,9 @@ pub enum Request {
     /// Audit the known shelf locations the query matches (one page of
     /// them): one audit job each. Replies with the jobs queued.
     Scan(crate::shelf::ShelfQuery),
+    /// The reach check a program version was confirmed with, if it was
+    /// taught on a robot (`NotFound` otherwise).
+    GetReach(crate::program::ProgramRef),
 }
 
 /// Longest backup path accepted.
@@ -117,6 +120,7 @@ impl Validate for Request {
             Request::GetJob(id) | Request::CancelJob(id) => id.validate(),
             Request::ListJobs(query) => query.validate(),
             Request::ListShelves(query) | Request::Scan(query) => query.validate(),
+            Request::GetReach(program) => program.validate(),
             Request::GetShelf(id) => id.store.validate(),
             Request::PauseRobot(id) | Request::ResumeRobot(id) => id.validate(),
             Request::ListProgramVersions(id) => id.validate(),

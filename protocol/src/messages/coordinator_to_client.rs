@@ -58,6 +58,7 @@ pub enum Reply {
     Shelf(crate::shelf::ShelfRecord),
     /// Jobs queued by one request (a scan's audits).
     Queued(Vec<JobId>),
+    Reach(crate::reach::ReachReport),
 }
 
 /// A backup the coordinator wrote: it holds every write acknowledged
@@ -120,6 +121,7 @@ from_reply! {
     crate::shelf::ShelfPage => Shelves,
     crate::shelf::ShelfRecord => Shelf,
     Vec<JobId> => Queued,
+    crate::reach::ReachReport => Reach,
 }
 
 /// `Done`: the request was carried out and returns nothing.
@@ -191,6 +193,7 @@ impl Validate for Reply {
                 crate::validate::bounded_len("queued", jobs.len(), crate::shelf::MAX_SHELF_PAGE as usize)?;
                 jobs.validate()
             }
+            Reply::Reach(report) => report.validate(),
         }
     }
 }

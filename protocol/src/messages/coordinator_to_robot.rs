@@ -54,6 +54,21 @@ pub enum TeachRequest {
     Perceive {
         session: u64,
     },
+    /// Confirms the session's most likely arrangement once the robot has
+    /// checked every slot with its kinematics: refused
+    /// ([`super::robot_to_coordinator::TeachReply::Unreachable`]) when a
+    /// slot is out of reach, unless `accept_partial`. (`Step` with
+    /// `TeachStep::Confirm` is this with `accept_partial: false`.)
+    Confirm {
+        session: u64,
+        accept_partial: bool,
+    },
+    /// Adds one of the shape library's actions to the program the session
+    /// will confirm (e.g. a place from the top for the back rows).
+    AddAction {
+        session: u64,
+        action: crate::reach::LibraryAction,
+    },
 }
 
 impl Validate for TeachRequest {
@@ -64,7 +79,11 @@ impl Validate for TeachRequest {
                 shelf.validate()
             }
             TeachRequest::Step { step, .. } => step.validate(),
-            TeachRequest::View { .. } | TeachRequest::Close { .. } | TeachRequest::Perceive { .. } => Ok(()),
+            TeachRequest::View { .. }
+            | TeachRequest::Close { .. }
+            | TeachRequest::Perceive { .. }
+            | TeachRequest::Confirm { .. }
+            | TeachRequest::AddAction { .. } => Ok(()),
         }
     }
 }

@@ -124,17 +124,25 @@ pub enum TeachErrorKind {
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum TeachReply {
     View(crate::teach::TeachView),
-    /// The session's goal is confirmed: the view, and the actions this
-    /// robot performs it with (its standard demonstrated actions for
-    /// the product and goal).
+    /// The session's goal is confirmed: the view, the actions this robot
+    /// performs it with (the shape library's for the product and goal,
+    /// and those the teacher added), and the check of its slots.
     Confirmed {
         view: crate::teach::TeachView,
         actions: Vec<crate::program::Action>,
+        reach: crate::reach::ReachReport,
     },
     Closed,
     Error {
         kind: TeachErrorKind,
         message: String,
+    },
+    /// Not confirmed: `reach` names the slots no action reaches. The
+    /// teacher adds an action, changes the arrangement, or confirms it
+    /// as partial.
+    Unreachable {
+        view: crate::teach::TeachView,
+        reach: crate::reach::ReachReport,
     },
 }
 
@@ -142,7 +150,8 @@ impl Validate for TeachReply {
     fn validate(&self) -> Result<(), ValidationError> {
         match self {
             TeachReply::View(view) => view.validate(),
-            TeachReply::Confirmed { view, actions } => {
+            TeachReply::Confirmed { view, actions, reach } => {
+                reach.validate()?;
                 view.validate()?;
                 if view.confirmed.is_none() {
                     return Err(ValidationError::Invalid { field: "teach.view", reason: "a confirmation without a goal".into() });
@@ -151,6 +160,10 @@ impl Validate for TeachReply {
                 actions.validate()
             }
             TeachReply::Closed => Ok(()),
+            TeachReply::Unreachable { view, reach } => {
+                view.validate()?;
+                reach.validate()
+            }
             TeachReply::Error { message, .. } => text("teach.message", message, MAX_REASON_LEN),
         }
     }

@@ -121,6 +121,19 @@ pub fn standard_actions(p: &Product, goal: &Arrangement, place_top: bool, push_l
     actions
 }
 
+/// One of the shape library's actions for `p` toward `goal`, as a teacher
+/// adds it to a program; `None` where the product's grasp has no such
+/// action (only side-grasped round products nest into a hollow).
+pub fn library_action(p: &Product, goal: &Arrangement, which: protocol::LibraryAction) -> Option<Action> {
+    let poses = Poses::of(p);
+    match which {
+        protocol::LibraryAction::PlaceFront => Some(poses.place_front()),
+        protocol::LibraryAction::PlaceTop => Some(poses.place_top()),
+        protocol::LibraryAction::PushLeft => Some(poses.push_left(goal)),
+        protocol::LibraryAction::PushLeftBack => (poses.grasp == Grasp::Side).then(|| poses.nest()),
+    }
+}
+
 fn step(landmark: Landmark, pose: Isometry3<f64>, gripper: GripperState) -> ActionStep {
     ActionStep { landmark, pose, gripper }
 }

@@ -12,7 +12,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use thiserror::Error;
 
-use super::kinematics::{forward_with_jacobian, joint_range, pose_error, ArmJoints, ARM_DOF, FETCH_ARM};
+use super::kinematics::{forward_with_jacobian, joint_range, pose_error, ArmJoints, ARM_DOF, FETCH_ARM, GRIPPER_ORIGIN};
 
 /// Solver settings; the defaults are the benchmark protocol's (TRAC-IK's:
 /// 1e-5 tolerance, 5 ms timeout).
@@ -39,6 +39,33 @@ impl Default for IkConfig {
 pub enum IkError {
     #[error("no joint configuration within limits reaches the pose ({attempts} attempts in {elapsed_ms:.2} ms, best error {best_error:.2e})")]
     NoSolution { attempts: usize, elapsed_ms: f64, best_error: f64 },
+    #[error("the pose is {distance_m:.2} m from the shoulder, beyond the arm's {reach_m:.2} m")]
+    OutOfReach { distance_m: f64, reach_m: f64 },
+}
+
+/// How far the wrist's flex joint can be from the shoulder's pan joint:
+/// the links between them laid end to end. A pose puts that joint at a
+/// fixed point (the wrist's roll and the gripper lie along its axis), so
+/// a pose farther away has no solution and needs no search.
+fn wrist_reach_m() -> f64 {
+    FETCH_ARM[1..6].iter().map(|j| Vector3::from(j.origin).norm()).sum()
+}
+
+/// The wrist's flex joint placing `gripper_link` at `target`, and its
+/// distance from the shoulder's pan joint (both in `torso_lift_link`).
+fn wrist_distance_m(target_r: &Matrix3<f64>, target_p: &Vector3<f64>) -> f64 {
+    let along = FETCH_ARM[6].origin[0] + GRIPPER_ORIGIN[0];
+    let wrist = target_p - target_r * Vector3::x() * along;
+    (wrist - Vector3::from(FETCH_ARM[0].origin)).norm()
+}
+
+/// `Err` without a search when `target` is out of the arm's reach.
+fn within_reach(target_r: &Matrix3<f64>, target_p: &Vector3<f64>) -> Result<(), IkError> {
+    let (distance_m, reach_m) = (wrist_distance_m(target_r, target_p), wrist_reach_m());
+    if distance_m > reach_m + 1e-6 {
+        return Err(IkError::OutOfReach { distance_m, reach_m });
+    }
+    Ok(())
 }
 
 /// A solution and what it took.
@@ -67,6 +94,7 @@ impl IkSolver {
         let start = Instant::now();
         let target_r: Matrix3<f64> = *target.rotation.to_rotation_matrix().matrix();
         let target_p: Vector3<f64> = target.translation.vector;
+        within_reach(&target_r, &target_p)?;
         let mut q = clamp(*seed);
         let (mut attempts, mut steps, mut best_error) = (1usize, 0usize, f64::INFINITY);
         loop {
@@ -112,6 +140,7 @@ impl IkSolver {
         let start = Instant::now();
         let target_r: Matrix3<f64> = *target.rotation.to_rotation_matrix().matrix();
         let target_p: Vector3<f64> = target.translation.vector;
+        within_reach(&target_r, &target_p)?;
         let mut q = clamp(*seed);
         let mut steps = 0;
         let long = IkSolver { config: IkConfig { max_steps_per_attempt: self.config.max_steps_per_attempt * 5, ..self.config }, rng: self.rng.clone() };
@@ -251,10 +280,26 @@ mod tests {
 
     #[test]
     fn an_unreachable_pose_is_an_error_not_a_hang() {
-        // The attempt budget ends the search (the 30 s limit never should).
+        // The attempt budget ends the search (the 30 s limit never should):
+        // a pose within the links' reach, with the gripper pointing back
+        // into the arm's own shoulder.
         let mut solver = IkSolver::new(IkConfig { timeout: Duration::from_secs(30), max_attempts: Some(50), ..IkConfig::default() }, 1);
+        let inward = Isometry3::new(Vector3::new(0.0, 0.0, 0.35), Vector3::new(0.0, std::f64::consts::PI, 0.0));
+        assert!(matches!(solver.solve(&inward, &nominal_joints()), Err(IkError::NoSolution { attempts: 50, .. })));
+        // Out of the links' reach: refused without a search.
         let far = Isometry3::translation(3.0, 0.0, 0.0);
-        assert!(matches!(solver.solve(&far, &nominal_joints()), Err(IkError::NoSolution { attempts: 50, .. })));
+        assert!(matches!(solver.solve(&far, &nominal_joints()), Err(IkError::OutOfReach { .. })));
+        assert!(matches!(solver.solve_near(&far, &nominal_joints()), Err(IkError::OutOfReach { .. })));
+    }
+
+    #[test]
+    fn the_reach_bound_never_refuses_a_pose_the_arm_takes() {
+        let mut sampler = IkSolver::new(IkConfig::default(), 7);
+        for _ in 0..5000 {
+            let pose = forward(&sampler.random_joints());
+            let r = *pose.rotation.to_rotation_matrix().matrix();
+            assert!(within_reach(&r, &pose.translation.vector).is_ok(), "{pose}");
+        }
     }
 
     #[test]

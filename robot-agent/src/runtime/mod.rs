@@ -27,6 +27,7 @@ use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::{FleetPrior, Reply};
 use protocol::messages::coordinator_to_robot::{Command, TeachRequest};
 use protocol::messages::robot_to_coordinator::{JobEvent, JobReport, RobotMessage, TeachErrorKind, TeachReply};
+use protocol::teach::TeachStep;
 use protocol::{now_ms, wire, JobId, Progress, RestockJob, RobotId, RobotState, RobotStatus, StoreId};
 use tokio::sync::{mpsc, watch};
 
@@ -148,7 +149,11 @@ struct Agent<E> {
     session: zenoh::Session,
     executor: Arc<Mutex<E>>,
     programs: ProgramCache,
-    teaching: crate::teaching::TeachingHost,
+    teaching: Arc<std::sync::Mutex<crate::teaching::TeachingHost>>,
+    /// The robot's kinematic model for checking confirmed goals (none: it
+    /// reaches every slot unchecked), and the checks allowed at once.
+    reach: Option<crate::reach::ReachModel>,
+    reach_checks: Arc<tokio::sync::Semaphore>,
     outbox: mpsc::UnboundedSender<JobReport>,
     events: mpsc::Sender<(JobId, u32, JobEvent)>,
     summary: AgentSummary,
@@ -166,6 +171,9 @@ struct Agent<E> {
     /// Where the robot is: its home aisle, or the aisle of the job it runs.
     aisle: u16,
 }
+
+/// Goal checks a robot runs at once (each plans every slot of a goal).
+pub const MAX_REACH_CHECKS: usize = 2;
 
 /// Runs the agent until `shutdown` resolves. A malformed command is logged,
 /// counted and dropped; it never stops the agent.
@@ -188,9 +196,11 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
         battery,
         config,
         session: session.clone(),
+        reach: executor.reach_model(),
+        reach_checks: Arc::new(tokio::sync::Semaphore::new(MAX_REACH_CHECKS)),
         executor: Arc::new(Mutex::new(executor)),
         programs: ProgramCache::default(),
-        teaching: crate::teaching::TeachingHost::default(),
+        teaching: Arc::new(std::sync::Mutex::new(crate::teaching::TeachingHost::default())),
         outbox,
         events,
         summary: AgentSummary::default(),
@@ -356,7 +366,9 @@ impl<E: JobExecutor> Agent<E> {
         let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
         let reply = match wire::decode_valid::<TeachRequest>(&bytes) {
             Ok(TeachRequest::Perceive { session }) => self.teach_from_shelf(session).await,
-            Ok(request) => self.teaching.handle(request, self.summary.prior.as_ref(), Instant::now()),
+            Ok(TeachRequest::Confirm { session, accept_partial }) if self.reach.is_some() => return self.confirm_checked(session, accept_partial, query),
+            Ok(TeachRequest::Step { session, step: TeachStep::Confirm }) if self.reach.is_some() => return self.confirm_checked(session, false, query),
+            Ok(request) => self.host().handle(request, self.summary.prior.as_ref(), Instant::now()),
             Err(error) => {
                 self.summary.rejected_commands += 1;
                 tracing::warn!(robot = %self.config.robot, %error, "rejected teaching request");
@@ -369,12 +381,51 @@ impl<E: JobExecutor> Agent<E> {
         false
     }
 
+    fn host(&self) -> std::sync::MutexGuard<'_, crate::teaching::TeachingHost> {
+        self.teaching.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Confirms `session` once every slot of its goal is checked with the
+    /// robot's kinematics ([`crate::reach`]), answering `query` from a task
+    /// of its own: planning every slot takes seconds, and state, commands
+    /// and jobs keep flowing meanwhile.
+    fn confirm_checked(&mut self, session: u64, accept_partial: bool, query: zenoh::query::Query) -> bool {
+        let Some(model) = self.reach.clone() else { return false };
+        let teaching = self.teaching.clone();
+        let robot = self.config.robot.clone();
+        let permit = self.reach_checks.clone().try_acquire_owned();
+        tokio::spawn(async move {
+            let host = || teaching.lock().unwrap_or_else(|p| p.into_inner());
+            let candidate = host().candidate(session, Instant::now());
+            let reply = match (permit, candidate) {
+                (_, Err(reply)) => *reply,
+                (Err(_), Ok(_)) => TeachReply::Error { kind: TeachErrorKind::Busy, message: format!("the robot is already checking {MAX_REACH_CHECKS} goals") },
+                (Ok(_permit), Ok(candidate)) => {
+                    let checked = candidate.clone();
+                    match tokio::task::spawn_blocking(move || checked.check(&model)).await {
+                        Ok(Ok(reach)) => host().confirm_checked(candidate, reach, accept_partial, Instant::now()),
+                        Ok(Err(why)) => TeachReply::Error { kind: TeachErrorKind::Refused, message: why },
+                        Err(e) => TeachReply::Error { kind: TeachErrorKind::Refused, message: format!("robot software fault while checking the goal: {e}") },
+                    }
+                }
+            };
+            if let TeachReply::Unreachable { reach, .. } = &reply {
+                tracing::info!(%robot, session, unreached = reach.unreached.len(), slots = reach.slots, "confirmation refused: slots out of reach");
+            }
+            if let Err(error) = query.reply(query.key_expr().clone(), wire::encode(&reply)).await {
+                tracing::warn!(%robot, %error, "teaching reply not sent");
+            }
+        });
+        false
+    }
+
     /// The robot perceives the shelf in front of it and teaches `session`
     /// every product it sees. Not while it works on a job: the head and
     /// the base are the job's.
     async fn teach_from_shelf(&mut self, session: u64) -> TeachReply {
-        let Some(product) = self.teaching.product_of(session) else {
-            return self.teaching.handle(TeachRequest::View { session }, None, Instant::now());
+        let product = self.host().product_of(session);
+        let Some(product) = product else {
+            return self.host().handle(TeachRequest::View { session }, None, Instant::now());
         };
         if let Some(current) = &self.current {
             return TeachReply::Error { kind: TeachErrorKind::Busy, message: format!("the robot is working on {}", current.job) };
@@ -382,7 +433,7 @@ impl<E: JobExecutor> Agent<E> {
         // On a blocking thread, as a job's steps: the look moves the head.
         let seen = job::on_robot(&self.executor, move |e| e.perceive_shelf(&product)).await;
         match seen {
-            Ok(seen) => self.teaching.demonstrate_seen(session, &seen, Instant::now()),
+            Ok(seen) => self.host().demonstrate_seen(session, &seen, Instant::now()),
             Err(e) => TeachReply::Error { kind: TeachErrorKind::Refused, message: e.to_string() },
         }
     }
