@@ -17,7 +17,13 @@ async function api(method, path, body) {
   const res = await authFetch(path, init);
   const text = await res.text();
   const data = text ? JSON.parse(text) : null;
-  if (!res.ok) throw new Error(data && data.error ? data.error : `${res.status} ${res.statusText}`);
+  if (!res.ok) {
+    // The answer stays on the error: a refused confirmation (422) carries
+    // the teaching session and the slots the robot cannot reach.
+    const err = new Error(data && (data.error || data.refused) ? (data.error || data.refused) : `${res.status} ${res.statusText}`);
+    err.status = res.status; err.data = data;
+    throw err;
+  }
   return data;
 }
 
@@ -292,6 +298,8 @@ async function renderPrograms() {
     const versions = await api('GET', `/api/programs/${encodeURIComponent(s.id)}/versions`);
     const p = versions[versions.length - 1];
     const pic = await layoutOf(p.goal, p.product, STANDARD_SHELF);
+    // The robot's check when it was taught (404: uploaded or imported).
+    const reach = await api('GET', `/api/programs/${encodeURIComponent(p.id)}/reach?version=${p.version}`).catch(() => null);
     const prov = p.provenance;
     const history = versions.slice().reverse().map(v => `<div>v${v.version}: ${esc(rowsText(v.goal.rows))} × ${v.goal.columns} × ${v.goal.stacks}
       · taught by ${esc(v.provenance.robot)} in ${esc(v.provenance.store)} ${new Date(v.provenance.taught_at_ms).toLocaleString()}${v.provenance.parent_version ? ` (revises v${v.provenance.parent_version})` : ''}
@@ -299,7 +307,11 @@ async function renderPrograms() {
     return `<div class="card idle" data-program="${esc(p.id)}">
       <div class="name"><span>${esc(p.id)}</span><span class="badge">v${p.version}</span></div>
       <div class="meta">${esc(p.product.name)} (${esc(p.product.shape)}, ${Math.round(p.product.width_m * 1000)}×${Math.round(p.product.depth_m * 1000)}×${Math.round(p.product.height_m * 1000)} mm) · ${esc(pic.label)}</div>
-      <div class="meta">${p.actions.map(a => esc(a.name)).join(', ')} · last taught by ${esc(prov.robot)}</div>
+      <div class="meta">${p.actions.map(a => {
+        const o = reach && reach.actions.find(o => o.name === a.name);
+        return `${esc(ACTION_NAMES[a.name] || a.name)} (${esc(o ? SOURCE_NAMES[o.source] || o.source : 'imported')})`;
+      }).join(', ')} · last taught by ${esc(prov.robot)}</div>
+      <div class="meta reach-summary">${reach ? (reach.checked ? `reach: ${reach.slots - reach.unreached.length} of ${reach.slots} slots on the taught ${reach.shelf.width_m} × ${reach.shelf.depth_m} m shelf${reach.accepted_partial ? ' (saved as partial)' : ''}` : 'reach: not checked (no arm model)') : 'reach: not checked on a robot'}</div>
       ${pictures(STANDARD_SHELF, p.product, pic, pic.slots.length, 300)}
       <details class="history"><summary>${versions.length} version${versions.length > 1 ? 's' : ''}</summary>${history}</details></div>`;
   }));
@@ -307,7 +319,12 @@ async function renderPrograms() {
 }
 
 // ------------------------------------------------------------ teach page
-const teach = { answer: null, products: [] };
+// answer: the session after its last step; refusal: the robot's reach
+// check when it refused the confirmation; added: library actions the
+// teacher added to this session.
+const teach = { answer: null, products: [], refusal: null, added: [] };
+const ACTION_NAMES = { place_front: 'place from the front', place_top: 'place from the top', push_left: 'push left', push_left_back: 'push left and back' };
+const SOURCE_NAMES = { shape_library: 'shape library', added_by_teacher: 'added by you', demonstrated: 'demonstrated' };
 
 async function fillTeachSetup() {
   const robots = [...model.robots.values()].filter(r => r.status !== 'Offline').sort((a, b) => a.robot.localeCompare(b.robot));
@@ -331,6 +348,8 @@ $('teach-setup').addEventListener('submit', async ev => {
     $('teach-msg').textContent = `session ${a.session} on ${a.robot}`;
     $('teach-program').value = product.name.toLowerCase().replace(/[^a-z0-9]+/g, '-').replace(/^-|-$/g, '') + '-' + Date.now().toString(36);
     $('teach-result').textContent = '';
+    $('teach-done').textContent = '';
+    teach.refusal = null; teach.added = [];
     showTeach(a);
   } catch (e) { $('teach-msg').className = 'msg err'; $('teach-msg').textContent = e.message; }
 });
@@ -346,6 +365,7 @@ function showTeach(a) {
   token.classList.toggle('round', a.product.shape === 'Cylinder' || a.product.shape === 'Cone');
   token.textContent = a.product.name.split(' ')[0];
   drawTeachShelf();
+  showReach();
   const v = a.view, o = v.observation, c = v.constraints;
   const gap = g => g ? `${g.class.toLowerCase()} (${Math.round(g.mean_m * 1000)} mm)` : '–';
   $('teach-estimate').innerHTML = `estimate: <b>${o.objects}</b> objects, <b>${o.rows}</b> rows × <b>${o.columns}</b> columns × <b>${o.stacks}</b> stacks,
@@ -375,8 +395,33 @@ function drawTeachShelf() {
     const w = a.product.width_m * scale, h = a.product.height_m * scale;
     return `<rect class="placed" x="${p.x * scale - w / 2}" y="${H - (p.stack + 1) * h}" width="${w}" height="${h}" opacity="${1 - Math.min(0.6, p.y / a.shelf.depth_m)}"/>`;
   }).join('');
-  $('teach-shelf').innerHTML = shelfPicture(a.shelf, a.product, [], 0, 'top', { width: 520, cls: 'drop', extra: extraTop });
-  $('teach-front').innerHTML = `<div class="estimate" style="margin-top:6px">from the front</div>` + shelfPicture(a.shelf, a.product, [], 0, 'front', { width: 520, extra: extraFront });
+  // The slots the robot said it cannot reach, over what was demonstrated.
+  const unreached = teach.refusal ? teach.refusal.unreached : [];
+  const markTop = (scale, H) => unreached.map(u => {
+    const w = a.product.width_m * scale, d = a.product.depth_m * scale, cx = u.x_m * scale, cy = H - u.y_m * scale;
+    return `<rect class="unreached" x="${cx - w / 2}" y="${cy - d / 2}" width="${w}" height="${d}"><title>row ${u.row}, column ${u.column}, stack ${u.stack}: ${esc(u.reason)}</title></rect>`;
+  }).join('');
+  const markFront = (scale, H) => unreached.map(u => {
+    const w = a.product.width_m * scale, h = a.product.height_m * scale;
+    return `<rect class="unreached" x="${u.x_m * scale - w / 2}" y="${H - (u.stack + 1) * h}" width="${w}" height="${h}"><title>row ${u.row}, column ${u.column}, stack ${u.stack}</title></rect>`;
+  }).join('');
+  $('teach-shelf').innerHTML = shelfPicture(a.shelf, a.product, [], 0, 'top', { width: 520, cls: 'drop', extra: (sc, H) => extraTop(sc, H) + markTop(sc, H) });
+  $('teach-front').innerHTML = `<div class="estimate" style="margin-top:6px">from the front</div>` + shelfPicture(a.shelf, a.product, [], 0, 'front', { width: 520, extra: (sc, H) => extraFront(sc, H) + markFront(sc, H) });
+}
+
+// The robot's reach check after a refused confirmation, and the actions
+// the program would be performed with, each with where it comes from.
+function showReach() {
+  const r = teach.refusal, box = $('teach-reach');
+  box.classList.toggle('hidden', !r);
+  $('teach-work').dataset.unreached = r ? r.unreached.length : 0;
+  if (r) {
+    const slots = r.unreached.map(u => `<li>row ${u.row + 1}, column ${u.column + 1}, stack ${u.stack + 1}: ${esc(u.reason)}</li>`).join('');
+    $('teach-reach-text').innerHTML = `The robot can reach <b>${r.slots - r.unreached.length} of ${r.slots}</b> slots on this shelf; the red ones are out of reach:<ul class="unreached-list">${slots}</ul>`;
+  }
+  const actions = r ? r.actions.map(o => `${esc(ACTION_NAMES[o.name] || o.name)} (${esc(SOURCE_NAMES[o.source] || o.source)})`)
+    : teach.added.map(n => `${esc(ACTION_NAMES[n] || n)} (added by you)`);
+  $('teach-actions').innerHTML = actions.length ? `actions: ${actions.join(', ')}` : 'actions: the shape library\'s for this arrangement';
 }
 
 // Where a drop at client (cx, cy) lands in the shelf frame, snapped: onto an
@@ -422,9 +467,15 @@ async function teachPost(path, body) {
   try {
     const a = await api('POST', `/api/teach/${teach.answer.session}/${path}`, body);
     msg.className = 'msg'; msg.textContent = '';
+    // A step that may change the goal makes the last check stale.
+    if (path !== 'action') teach.refusal = null;
     showTeach(a);
     return a;
-  } catch (e) { msg.className = 'msg err'; msg.textContent = e.message; showTeach(teach.answer); return null; }
+  } catch (e) {
+    msg.className = 'msg err'; msg.textContent = e.message;
+    if (e.status === 422 && e.data && e.data.reach) { teach.refusal = e.data.reach; showTeach(e.data); } else showTeach(teach.answer);
+    return null;
+  }
 }
 
 async function dropAt(cx, cy) {
@@ -473,21 +524,41 @@ $('teach-suggestions').addEventListener('click', ev => {
   const fig = ev.target.closest('.suggestion');
   if (fig) teachPost('select', { index: +fig.dataset.index });
 });
-$('teach-confirm').onclick = async () => {
-  const a = await teachPost('confirm', { program: $('teach-program').value.trim() });
+async function confirmTeach(acceptPartial) {
+  const button = acceptPartial ? $('teach-partial') : $('teach-confirm');
+  button.disabled = true;
+  $('teach-result').className = 'msg'; $('teach-result').textContent = 'the robot checks every slot with its arm…';
+  const a = await teachPost('confirm', { program: $('teach-program').value.trim(), accept_partial: acceptPartial });
+  button.disabled = false;
   if (a && a.program) {
-    $('teach-result').className = 'msg ok';
-    $('teach-result').innerHTML = `saved as <b id="teach-saved">${esc(a.program.id)} v${a.program.version}</b>, shared with the fleet ·
+    // Shown outside the (now closed) session, so it stays visible.
+    const r = a.reach, reach = r ? ` · ${r.checked ? `${r.slots - r.unreached.length} of ${r.slots} slots reachable${r.accepted_partial ? ', saved as partial: jobs skip the others' : ''}` : 'not checked (no arm model)'}` : '';
+    const actions = r ? ` · actions: ${r.actions.map(o => `${esc(ACTION_NAMES[o.name] || o.name)} (${esc(SOURCE_NAMES[o.source] || o.source)})`).join(', ')}` : '';
+    $('teach-done').className = 'msg ok';
+    $('teach-done').innerHTML = `saved as <b id="teach-saved">${esc(a.program.id)} v${a.program.version}</b>, shared with the fleet${reach}${actions} ·
       <a href="#programs">see the library</a> · <a href="#jobs" id="teach-schedule">schedule it</a>`;
     $('teach-schedule').onclick = () => { setTimeout(() => { $('job-program').value = a.program.id; }, 300); };
-    teach.answer = null;
+    teach.answer = null; teach.refusal = null; teach.added = [];
+    $('teach-result').textContent = '';
     $('teach-work').classList.add('hidden');
     model.programsDirty = true;
+  }
+}
+$('teach-confirm').onclick = () => confirmTeach(false);
+$('teach-partial').onclick = () => confirmTeach(true);
+$('teach-add-top').onclick = async () => {
+  const a = await teachPost('action', { action: 'place_top' });
+  if (a) {
+    if (!teach.added.includes('place_top')) teach.added.push('place_top');
+    teach.refusal = null;
+    showTeach(a);
+    $('teach-result').className = 'msg ok';
+    $('teach-result').textContent = 'added "place from the top": confirm again and the robot checks the slots with it';
   }
 };
 $('teach-cancel').onclick = async () => {
   if (teach.answer) await api('DELETE', `/api/teach/${teach.answer.session}`).catch(() => {});
-  teach.answer = null;
+  teach.answer = null; teach.refusal = null; teach.added = [];
   $('teach-work').classList.add('hidden');
 };
 

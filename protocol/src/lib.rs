@@ -58,7 +58,7 @@ pub use job::{
 };
 pub use product::{Product, Shape};
 pub use program::{Action, ActionStep, GripperState, Landmark, Primitive, ProgramRef, Provenance, ShelfProgram, TaughtGoal};
-pub use reach::{ActionSource, LibraryAction, ReachReport, UnreachedSlot};
+pub use reach::{ActionOrigin, ActionSource, LibraryAction, ReachReport, UnreachedSlot};
 pub use robot::{Capabilities, Progress, RobotState, RobotStatus};
 pub use shelf::{SeenBy, ShelfId, ShelfPage, ShelfQuery, ShelfRecord, MAX_SHELF_PAGE};
 pub use validate::{Validate, ValidationError};

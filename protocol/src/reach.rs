@@ -67,6 +67,14 @@ impl std::fmt::Display for ActionSource {
     }
 }
 
+/// One of a program's actions by name, and where it comes from.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct ActionOrigin {
+    pub name: String,
+    pub source: ActionSource,
+}
+
 /// A goal slot that no action reaches, where it is on the shelf (m, the
 /// shelf frame) and the planner's reason.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -95,8 +103,9 @@ pub struct ReachReport {
     pub checked: bool,
     /// Saved as partial by the teacher: jobs skip the unreached slots.
     pub accepted_partial: bool,
-    /// Where each of the program's actions comes from, in their order.
-    pub sources: Vec<ActionSource>,
+    /// The program's actions, in their order, each with where it comes
+    /// from.
+    pub actions: Vec<ActionOrigin>,
 }
 
 impl ReachReport {
@@ -119,7 +128,10 @@ impl Validate for ReachReport {
     fn validate(&self) -> Result<(), ValidationError> {
         self.shelf.validate()?;
         bounded_len("reach.unreached", self.unreached.len(), MAX_UNREACHED.min(usize::from(self.slots)))?;
-        bounded_len("reach.sources", self.sources.len(), crate::program::MAX_ACTIONS)?;
+        bounded_len("reach.actions", self.actions.len(), crate::program::MAX_ACTIONS)?;
+        for action in &self.actions {
+            text("reach.action", &action.name, 64)?;
+        }
         for slot in &self.unreached {
             in_range("reach.x_m", slot.x_m.into(), -1.0, 10.0)?;
             in_range("reach.y_m", slot.y_m.into(), -1.0, 10.0)?;

@@ -321,7 +321,10 @@ fn reach_report(unreached: u8) -> ReachReport {
             .collect(),
         checked: true,
         accepted_partial: unreached > 0,
-        sources: vec![ActionSource::ShapeLibrary, ActionSource::AddedByTeacher],
+        actions: vec![
+            ActionOrigin { name: "place_front".into(), source: ActionSource::ShapeLibrary },
+            ActionOrigin { name: "place_top".into(), source: ActionSource::AddedByTeacher },
+        ],
     }
 }
 

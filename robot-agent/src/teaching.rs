@@ -20,7 +20,7 @@ use goal_inference::{HypothesisSpace, Prior, TeachingSession};
 use protocol::job::MAX_REASON_LEN;
 use protocol::reach::MAX_UNREACHED;
 use protocol::teach::TeachStep;
-use protocol::{ActionSource, LibraryAction, ReachReport, UnreachedSlot};
+use protocol::{ActionOrigin, ActionSource, LibraryAction, ReachReport, UnreachedSlot};
 
 use crate::reach::ReachModel;
 
@@ -50,6 +50,11 @@ pub struct Candidate {
 }
 
 impl Candidate {
+    /// The actions by name, each with where it comes from.
+    fn origins(&self) -> Vec<ActionOrigin> {
+        self.actions.iter().zip(&self.sources).map(|(a, s)| ActionOrigin { name: a.name.clone(), source: *s }).collect()
+    }
+
     /// The report of a robot that cannot check (no arm model).
     pub fn unchecked(&self) -> Result<ReachReport, String> {
         let slots = self.goal.slots(&self.product, &self.shelf).map_err(|e| e.to_string())?.len();
@@ -59,7 +64,7 @@ impl Candidate {
             unreached: Vec::new(),
             checked: false,
             accepted_partial: false,
-            sources: self.sources.clone(),
+            actions: self.origins(),
         })
     }
 
@@ -85,7 +90,7 @@ impl Candidate {
             unreached,
             checked: true,
             accepted_partial: false,
-            sources: self.sources.clone(),
+            actions: self.origins(),
         })
     }
 }

@@ -396,8 +396,11 @@ async fn show_program(client: &Client, json: bool, id: String, version: Option<u
     let p = &program.product;
     println!("{}  {} ({}, {:.3} × {:.3} × {:.3} m)", program.reference(), p.name, p.shape, p.width_m, p.depth_m, p.height_m);
     println!("goal: {}", program.goal);
-    for (i, a) in program.actions.iter().enumerate() {
-        let source = reach.as_ref().and_then(|r| r.sources.get(i)).map_or_else(|| "imported or uploaded".to_string(), |s| s.to_string());
+    for a in &program.actions {
+        let source = reach
+            .as_ref()
+            .and_then(|r| r.actions.iter().find(|o| o.name == a.name))
+            .map_or_else(|| "imported or uploaded".to_string(), |o| o.source.to_string());
         println!("action \"{}\": {} poses, from the {source}", a.name, a.steps.len());
     }
     match &reach {

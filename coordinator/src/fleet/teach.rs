@@ -3,7 +3,7 @@
 //! program for another product lives here, not in the HTTP handler.
 
 use protocol::messages::coordinator_to_client::{ErrorKind, Reply};
-use protocol::{ActionSource, TaughtGoal, TimestampMs};
+use protocol::{ActionOrigin, ActionSource, TaughtGoal, TimestampMs};
 
 use super::{error, store_error, Fleet};
 
@@ -18,15 +18,17 @@ impl Fleet {
             return error(ErrorKind::Conflict, why);
         }
         let mut reach = taught.reach.clone();
-        let taught_actions = taught.actions.clone();
         let program = taught.into_version(previous.as_ref(), now);
         // Where each of the stored program's actions comes from: a taught
         // one as the robot said, one kept from the earlier version as
         // demonstrated for the program.
-        reach.sources = program
+        reach.actions = program
             .actions
             .iter()
-            .map(|a| taught_actions.iter().position(|t| t.name == a.name).and_then(|i| reach.sources.get(i).copied()).unwrap_or(ActionSource::Demonstrated))
+            .map(|a| ActionOrigin {
+                name: a.name.clone(),
+                source: reach.actions.iter().find(|t| t.name == a.name).map_or(ActionSource::Demonstrated, |t| t.source),
+            })
             .collect();
         match self.storage.put_program(&program) {
             Ok(()) => {

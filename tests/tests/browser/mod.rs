@@ -2,7 +2,9 @@
 //! (chromedriver) from Rust, against a demo fleet on loopback: the fleet
 //! page lists the robots, a job submitted through the form completes, and
 //! a teaching flow (two demonstrations, one specification, one selection,
-//! confirm) ends with the new program in the library. A screenshot of each
+//! confirm) ends with the new program in the library; a goal whose back
+//! rows are out of the arm's reach is refused naming them, marked on the
+//! shelf, and saved after adding a place from the top (or as partial). A screenshot of each
 //! page is saved under `target/tmp/browser-screenshots/`.
 //!
 //! Without Chromium and chromedriver the test says so loudly; with `CI`
@@ -17,7 +19,9 @@ use fantoccini::{Client, ClientBuilder, Locator};
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::Reply;
 use protocol::Role;
-use robot_sim::SimWorld;
+use protocol::{RobotId, StoreId};
+use robot_agent::AgentConfig;
+use robot_sim::{SimWorld, SimulatedRobot};
 
 use crate::support::*;
 
@@ -160,10 +164,13 @@ async fn the_dashboard_shows_the_fleet_runs_a_job_and_teaches_a_program() {
     let base = format!("http://{}", coordinator.http_addr.unwrap());
     let world = SimWorld::new();
     let per_item = Duration::from_millis(150);
-    let agents: Vec<_> = [("fetch-1", "store-a"), ("fetch-2", "store-a"), ("fetch-3", "store-b")]
+    let mut agents: Vec<_> = [("fetch-1", "store-a"), ("fetch-2", "store-a")]
         .into_iter()
         .map(|(robot, store)| Agent::spawn(robot, store, &coordinator.endpoints, per_item, &world))
         .collect();
+    // One robot with an arm model: it checks a taught goal's slots.
+    let armed = AgentConfig::new(RobotId::new("fetch-3").unwrap(), StoreId::new("store-b").unwrap(), coordinator.endpoints.clone());
+    agents.push(Agent::spawn_executor(armed, SimulatedRobot::new(per_item, world.clone(), 3)));
     let op = operator(&coordinator.endpoints).await;
     for program in fleet_demo::sample_programs() {
         assert!(matches!(call(&op, Request::UploadProgram(program)).await.unwrap(), Reply::ProgramStored(_)));
@@ -238,6 +245,64 @@ async fn the_dashboard_shows_the_fleet_runs_a_job_and_teaches_a_program() {
     program.send_keys("browser-soda").await.unwrap();
     find(&client, "#teach-confirm").await.click().await.unwrap();
     until(&client, 15, "program saved", "document.getElementById('teach-saved')").await;
+
+    // Teach on the robot with an arm, on a deep shelf, an arrangement whose
+    // back rows are beyond it: the confirmation is refused naming them, the
+    // page marks them on the shelf, the teacher adds a place from the top
+    // and, if some slots are still out of reach, saves it as partial.
+    find(&client, "#teach-robot").await.select_by_value("fetch-3").await.unwrap();
+    let depth = find(&client, "#teach-depth").await;
+    depth.clear().await.unwrap();
+    depth.send_keys("0.55").await.unwrap();
+    find(&client, "#teach-start").await.click().await.unwrap();
+    until(&client, 15, "deep session open", "document.getElementById('teach-work').dataset.steps === '0' && !document.getElementById('teach-saved')").await;
+    drag_to_shelf(&client, 0.06, 0.05).await;
+    until(&client, 15, "demonstration", "document.getElementById('teach-work').dataset.placed === '1'").await;
+    find(&client, "#teach-specify select[data-param=Rows]").await.select_by_value("Fill").await.unwrap();
+    until(&client, 15, "rows", "document.getElementById('teach-work').dataset.steps === '2'").await;
+    find(&client, "#teach-specify select[data-param=Columns]").await.select_by_value("1").await.unwrap();
+    until(&client, 15, "columns", "document.getElementById('teach-work').dataset.steps === '3'").await;
+    find(&client, "#teach-specify select[data-param=Stacks]").await.select_by_value("1").await.unwrap();
+    until(&client, 15, "stacks", "document.getElementById('teach-work').dataset.steps === '4'").await;
+    let program = find(&client, "#teach-program").await;
+    program.clear().await.unwrap();
+    program.send_keys("browser-deep-soda").await.unwrap();
+    find(&client, "#teach-confirm").await.click().await.unwrap();
+    let marked = until(&client, 90, "the refusal", "+document.getElementById('teach-work').dataset.unreached || null").await;
+    let unreached = marked.as_u64().unwrap();
+    assert!(unreached > 0);
+    let drawn = client.execute("return document.querySelectorAll('#teach-shelf svg .unreached').length;", vec![]).await.unwrap();
+    assert_eq!(drawn.as_u64(), Some(unreached), "every unreachable slot is marked on the shelf");
+    let text = client.execute("return document.getElementById('teach-reach').textContent;", vec![]).await.unwrap();
+    assert!(text.as_str().unwrap().contains("out of reach"), "{text}");
+    screenshot(&client, "teach-unreachable").await;
+    find(&client, "#teach-add-top").await.click().await.unwrap();
+    until(&client, 15, "action added", "document.getElementById('teach-actions').textContent.includes('place from the top (added by you)')").await;
+    find(&client, "#teach-confirm").await.click().await.unwrap();
+    let outcome = until(
+        &client,
+        90,
+        "the second check",
+        "document.getElementById('teach-saved') ? 'saved' : (+document.getElementById('teach-work').dataset.unreached ? 'refused' : null)",
+    )
+    .await;
+    if outcome == "refused" {
+        let still = client.execute("return +document.getElementById('teach-work').dataset.unreached;", vec![]).await.unwrap();
+        assert!(still.as_u64().unwrap() <= unreached, "a place from the top reaches no fewer slots");
+        find(&client, "#teach-partial").await.click().await.unwrap();
+        until(&client, 90, "saved as partial", "document.getElementById('teach-saved')").await;
+    }
+    let saved = client.execute("return document.getElementById('teach-done').textContent;", vec![]).await.unwrap();
+    assert!(saved.as_str().unwrap().contains("place from the top (added by you)"), "{saved}");
+    screenshot(&client, "teach-saved").await;
+    match call(&op, Request::GetReach(protocol::ProgramRef { id: protocol::ProgramId::new("browser-deep-soda").unwrap(), version: 1 })).await.unwrap() {
+        Reply::Reach(r) => {
+            assert!(r.checked);
+            assert_eq!(r.accepted_partial, outcome == "refused", "{}", r.summary());
+            assert!(r.actions.iter().any(|o| o.name == "place_top" && o.source == protocol::ActionSource::AddedByTeacher), "{:?}", r.actions);
+        }
+        other => panic!("no reach report: {other:?}"),
+    }
 
     // Programs: the new program is in the library, with its picture.
     within(10, "programs page", client.goto(&format!("{base}/#programs"))).await.unwrap();
