@@ -66,9 +66,10 @@ function summary() {
 // ------------------------------------------------------------ pictures
 // Shelf frame: x from the left edge, y from the front edge, z up.
 function shelfPicture(shelf, product, slots, filled, view, opts = {}) {
-  const W = opts.width || 300;
   const depthLike = view === 'top' ? shelf.depth_m : shelf.clearance_m;
-  const scale = W / shelf.width_m;
+  // A deep or tall shelf is drawn narrower rather than off the screen.
+  const scale = Math.min((opts.width || 300) / shelf.width_m, (opts.maxHeight || 420) / depthLike);
+  const W = Math.round(shelf.width_m * scale);
   const H = Math.max(24, Math.round(depthLike * scale));
   const round = product.shape === 'Cylinder' || product.shape === 'Cone';
   let body = `<rect class="board" x="0" y="0" width="${W}" height="${H}"/>`;
@@ -405,8 +406,10 @@ function drawTeachShelf() {
     const w = a.product.width_m * scale, h = a.product.height_m * scale;
     return `<rect class="unreached" x="${u.x_m * scale - w / 2}" y="${H - (u.stack + 1) * h}" width="${w}" height="${h}"><title>row ${u.row}, column ${u.column}, stack ${u.stack}</title></rect>`;
   }).join('');
-  $('teach-shelf').innerHTML = shelfPicture(a.shelf, a.product, [], 0, 'top', { width: 520, cls: 'drop', extra: (sc, H) => extraTop(sc, H) + markTop(sc, H) });
-  $('teach-front').innerHTML = `<div class="estimate" style="margin-top:6px">from the front</div>` + shelfPicture(a.shelf, a.product, [], 0, 'front', { width: 520, extra: (sc, H) => extraFront(sc, H) + markFront(sc, H) });
+  // Both pictures at one scale, the top view at most 420 px high.
+  const width = Math.min(520, 420 * a.shelf.width_m / a.shelf.depth_m);
+  $('teach-shelf').innerHTML = shelfPicture(a.shelf, a.product, [], 0, 'top', { width, cls: 'drop', extra: (sc, H) => extraTop(sc, H) + markTop(sc, H) });
+  $('teach-front').innerHTML = `<div class="estimate" style="margin-top:6px">from the front</div>` + shelfPicture(a.shelf, a.product, [], 0, 'front', { width, maxHeight: 1e9, extra: (sc, H) => extraFront(sc, H) + markFront(sc, H) });
 }
 
 // The robot's reach check after a refused confirmation, and the actions

@@ -25,7 +25,11 @@ pub async fn query<T: DeserializeOwned + Validate>(session: &zenoh::Session, key
         Ok(Err(_)) => return Err(LinkError::NoResponder(key.to_string())),
         Err(_) => return Err(LinkError::NoReply(timeout)),
     };
-    let sample = reply.into_result().map_err(|e| LinkError::ErrorReply(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()))?;
+    let sample = reply.into_result().map_err(|e| match String::from_utf8_lossy(&e.payload().to_bytes()).into_owned() {
+        // Zenoh's own answer when the query's timeout passes first.
+        zenoh_timeout if zenoh_timeout == "Timeout" => LinkError::NoReply(timeout),
+        other => LinkError::ErrorReply(other),
+    })?;
     wire::decode_valid(&sample.payload().to_bytes()).map_err(|e| LinkError::BadReply(e.to_string()))
 }
 

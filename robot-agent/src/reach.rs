@@ -195,4 +195,17 @@ mod tests {
         assert_eq!(unreached.iter().filter(|u| u.slot.y > 0.5).count(), deep_slots, "every slot half a metre in is out of reach");
         assert!(unreached[0].reason.contains("beyond the arm's"), "the planner's reason: {}", unreached[0].reason);
     }
+
+    #[test]
+    fn a_place_from_the_top_reaches_no_fewer_slots() {
+        let p = product("soda can");
+        let deep = ShelfGeometry { width_m: 0.4, depth_m: 1.2, clearance_m: 0.35 };
+        let goal = Arrangement { rows: Rows::FillDepth, columns: 1, ..Arrangement::default() };
+        let mut actions = taught_goal_actions(&p, &goal);
+        let model = ReachModel::of(&FetchConfig::default());
+        let front = model.unreached(&p, &goal, &actions, &deep).unwrap();
+        actions.push(crate::motion::actions::library_action(&p, &goal, protocol::LibraryAction::PlaceTop).unwrap());
+        let both = model.unreached(&p, &goal, &actions, &deep).unwrap();
+        assert!(!both.is_empty() && both.len() <= front.len(), "{} then {}", front.len(), both.len());
+    }
 }

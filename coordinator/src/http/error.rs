@@ -1,8 +1,9 @@
 //! Error responses: JSON `{"error": "..."}` with 400 (bad input), 401 (no
 //! or an unknown token), 403 (a role too weak), 404 (unknown id), 409
 //! (conflict), 413 (a body too large), 429 (too many changes or streams),
-//! 502 (a robot's malformed answer), 503 (robot unreachable, or shutting
-//! down) or 500.
+//! 422 (a taught goal the robot cannot reach), 502 (a robot's malformed
+//! answer), 503 (robot unreachable, or shutting down), 504 (a robot too
+//! slow to answer) or 500.
 
 use axum::extract::rejection::{JsonRejection, QueryRejection};
 use axum::http::StatusCode;
@@ -90,12 +91,16 @@ impl From<QueryRejection> for ApiError {
     }
 }
 
-/// A robot that cannot be reached is 503; one that answers nonsense, 502.
+/// A robot that cannot be reached is 503, one too slow to answer 504, one
+/// that answers nonsense 502.
 impl From<LinkError> for ApiError {
     fn from(e: LinkError) -> Self {
         match e {
             LinkError::BadReply(_) | LinkError::Unexpected(_) | LinkError::ErrorReply(_) => {
                 ApiError { status: StatusCode::BAD_GATEWAY, message: format!("the robot's answer was malformed: {e}") }
+            }
+            LinkError::NoReply(after) => {
+                ApiError::with_status(StatusCode::GATEWAY_TIMEOUT, format!("the robot did not answer within {} s", after.as_secs_f64()))
             }
             _ => ApiError::unavailable(format!("the robot did not answer: {e}")),
         }

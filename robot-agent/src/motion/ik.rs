@@ -59,6 +59,12 @@ fn wrist_distance_m(target_r: &Matrix3<f64>, target_p: &Vector3<f64>) -> f64 {
     (wrist - Vector3::from(FETCH_ARM[0].origin)).norm()
 }
 
+/// `Err` when `target` (`gripper_link` in `torso_lift_link`) is out of
+/// the arm's reach: what [`IkSolver::solve`] refuses without a search.
+pub fn check_reach(target: &Isometry3<f64>) -> Result<(), IkError> {
+    within_reach(target.rotation.to_rotation_matrix().matrix(), &target.translation.vector)
+}
+
 /// `Err` without a search when `target` is out of the arm's reach.
 fn within_reach(target_r: &Matrix3<f64>, target_p: &Vector3<f64>) -> Result<(), IkError> {
     let (distance_m, reach_m) = (wrist_distance_m(target_r, target_p), wrist_reach_m());

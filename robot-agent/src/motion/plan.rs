@@ -7,7 +7,7 @@ use nalgebra::{Isometry3, UnitQuaternion};
 use protocol::{GripperState, Product};
 
 use super::collision::{finger_half_gap, grasped_item_pose, gripper_in_base, ArmBody, CollisionWorld, Held, PATH_CHECK_STEP_RAD};
-use super::ik::{IkSolution, IkSolver};
+use super::ik::{check_reach, IkError, IkSolution, IkSolver};
 use super::kinematics::{torso_in_base, ArmJoints, READY_JOINTS};
 use crate::devices::Obstacles;
 use crate::solids::{to_f32, Solid};
@@ -61,18 +61,45 @@ pub fn plan(
     poses: &[(Isometry3<f64>, GripperState)],
     product: &Product,
 ) -> Result<Plan, String> {
+    // A pose past the arm's reach fails every variant: say so before
+    // planning the poses ahead of it.
+    let inverse = torso_in_base(start.torso_lift_m).inverse();
+    for (k, (pose, _)) in poses.iter().enumerate() {
+        check_reach(&(inverse * pose)).map_err(|e| format!("pose {k}: {e}"))?;
+    }
     // A straight move can fail from one arm posture and work from another:
-    // try the transits' other IK solutions before giving up.
+    // try the transits' other IK solutions before giving up. A pose the
+    // IK's whole search found no solution for fails the others too.
     let mut first_error = None;
     for variant in 0..4 {
         match plan_variant(start, world, ik, poses, product, variant) {
             Ok(plan) => return Ok(plan),
-            Err(e) => {
+            Err(Failure::NoSolution(e)) => return Err(first_error.unwrap_or(e)),
+            Err(Failure::Path(e)) => {
                 first_error.get_or_insert(e);
             }
         }
     }
     Err(first_error.expect("tried at least once"))
+}
+
+/// Why one variant of a plan failed.
+enum Failure {
+    /// A pose has no joint solution: no other variant has one either.
+    NoSolution(String),
+    /// A path collides or leaves a straight line: another IK solution
+    /// on the way may not.
+    Path(String),
+}
+
+fn no_solution(k: usize, e: IkError) -> Failure {
+    Failure::NoSolution(format!("pose {k}: {e}"))
+}
+
+impl From<String> for Failure {
+    fn from(reason: String) -> Self {
+        Failure::Path(reason)
+    }
 }
 
 /// The state a plan tracks from pose to pose.
@@ -95,9 +122,9 @@ fn plan_variant(
     poses: &[(Isometry3<f64>, GripperState)],
     product: &Product,
     variant: usize,
-) -> Result<Plan, String> {
+) -> Result<Plan, Failure> {
     if start.holding {
-        return Err("the gripper already holds an item".into());
+        return Err(Failure::NoSolution("the gripper already holds an item".into()));
     }
     let torso = start.torso_lift_m;
     let inverse = torso_in_base(torso).inverse();
@@ -138,7 +165,7 @@ impl Planning {
         torso: f64,
         product: &Product,
         variant: usize,
-    ) -> Result<Vec<ArmJoints>, String> {
+    ) -> Result<Vec<ArmJoints>, Failure> {
         let targets: Vec<Isometry3<f64>> = match self.previous {
             Some(from) if (pose.translation.vector - from.translation.vector).norm() < CARTESIAN_MOVE_M => {
                 let n = ((pose.translation.vector - from.translation.vector).norm() / CARTESIAN_STEP_M).ceil().max(1.0) as usize;
@@ -153,19 +180,22 @@ impl Planning {
         let solutions: Vec<ArmJoints> = match chain {
             Some(chain) => chain,
             None if targets.len() > 1 => {
-                let end = ik.solve(&(inverse * pose), &self.q).map_err(|e| format!("pose {k}: {e}"))?;
+                let end = ik.solve(&(inverse * pose), &self.q).map_err(|e| no_solution(k, e))?;
                 if !follows_line(&self.q, &end.joints, self.previous.as_ref().expect("a straight move has a start"), pose, torso) {
-                    return Err(format!("pose {k}: no joint path follows the straight move"));
+                    return Err(format!("pose {k}: no joint path follows the straight move").into());
                 }
                 vec![end.joints]
             }
-            None => transit(ik, &world, &body, self.held.as_ref(), torso, &self.q, &(inverse * pose), variant).map_err(|e| format!("pose {k}: {e}"))?,
+            None => transit(ik, &world, &body, self.held.as_ref(), torso, &self.q, &(inverse * pose), variant).map_err(|e| match e {
+                Failure::NoSolution(e) => Failure::NoSolution(format!("pose {k}: {e}")),
+                Failure::Path(e) => Failure::Path(format!("pose {k}: {e}")),
+            })?,
         };
         let mut waypoints = Vec::with_capacity(solutions.len());
         for joints in solutions {
             let solution = IkSolution { joints, attempts: 1, steps: 0 };
             if let Some((t, contact)) = world.path_contact(&body, self.held.as_ref(), torso, &self.q, &solution.joints, PATH_CHECK_STEP_RAD) {
-                return Err(format!("path to pose {k} collides at {:.0} %: {contact}", t * 100.0));
+                return Err(format!("path to pose {k} collides at {:.0} %: {contact}", t * 100.0).into());
             }
             self.q = solution.joints;
             waypoints.push(self.q);
@@ -205,8 +235,8 @@ fn transit(
     q: &ArmJoints,
     target: &Isometry3<f64>,
     variant: usize,
-) -> Result<Vec<ArmJoints>, String> {
-    let mut candidates = ik.solutions(target, q, 6).map_err(|e| e.to_string())?;
+) -> Result<Vec<ArmJoints>, Failure> {
+    let mut candidates = ik.solutions(target, q, 6).map_err(|e| Failure::NoSolution(e.to_string()))?;
     // Variant k tries the k-th roomiest solution first.
     let k = variant % candidates.len();
     candidates.rotate_left(k);
@@ -226,7 +256,7 @@ fn transit(
             }
         }
     }
-    Err(format!("every joint path of {} solutions collides ({last})", candidates.len()))
+    Err(Failure::Path(format!("every joint path of {} solutions collides ({last})", candidates.len())))
 }
 
 /// Joints for each pose of a straight move, each a short descent from the

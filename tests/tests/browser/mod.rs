@@ -138,12 +138,13 @@ async fn find(client: &Client, css: &str) -> fantoccini::elements::Element {
 }
 
 /// Drags the product token onto the shelf picture and drops it at shelf
-/// coordinates (`x` from the left, `y` from the front, metres).
-async fn drag_to_shelf(client: &Client, x: f64, y: f64) {
+/// coordinates (`x` from the left, `y` from the front, metres) of a shelf
+/// `shelf_width` metres wide.
+async fn drag_to_shelf(client: &Client, shelf_width: f64, x: f64, y: f64) {
     let token = find(client, "#teach-token").await;
     let shelf = find(client, "#teach-shelf svg").await;
     let (_, _, width, height) = shelf.rectangle().await.unwrap();
-    let scale = width / 1.0; // the session's shelf is 1 m wide
+    let scale = width / shelf_width;
     let (dx, dy) = (x * scale - width / 2.0, height / 2.0 - y * scale);
     let drag = MouseActions::new("mouse".into())
         .then(PointerAction::MoveToElement { element: token, duration: None, x: 0.0, y: 0.0 })
@@ -224,9 +225,9 @@ async fn the_dashboard_shows_the_fleet_runs_a_job_and_teaches_a_program() {
     find(&client, "#teach-product").await.select_by_value(soda.as_str().unwrap()).await.unwrap();
     find(&client, "#teach-start").await.click().await.unwrap();
     until(&client, 15, "session open", "document.getElementById('teach-work').dataset.steps === '0'").await;
-    drag_to_shelf(&client, 0.06, 0.05).await;
+    drag_to_shelf(&client, 1.0, 0.06, 0.05).await;
     until(&client, 15, "first demonstration", "document.getElementById('teach-work').dataset.placed === '1'").await;
-    drag_to_shelf(&client, 0.13, 0.05).await;
+    drag_to_shelf(&client, 1.0, 0.13, 0.05).await;
     until(&client, 15, "second demonstration", "document.getElementById('teach-work').dataset.placed === '2'").await;
     find(&client, "#teach-specify select[data-param=Stacks]").await.select_by_value("2").await.unwrap();
     until(&client, 15, "specification", "document.getElementById('teach-work').dataset.steps === '3'").await;
@@ -251,12 +252,15 @@ async fn the_dashboard_shows_the_fleet_runs_a_job_and_teaches_a_program() {
     // page marks them on the shelf, the teacher adds a place from the top
     // and, if some slots are still out of reach, saves it as partial.
     find(&client, "#teach-robot").await.select_by_value("fetch-3").await.unwrap();
-    let depth = find(&client, "#teach-depth").await;
-    depth.clear().await.unwrap();
-    depth.send_keys("0.55").await.unwrap();
+    // 1.2 m deep: half a metre in is past the arm's summed reach.
+    for (field, value) in [("#teach-width", "0.4"), ("#teach-depth", "1.2")] {
+        let input = find(&client, field).await;
+        input.clear().await.unwrap();
+        input.send_keys(value).await.unwrap();
+    }
     find(&client, "#teach-start").await.click().await.unwrap();
     until(&client, 15, "deep session open", "document.getElementById('teach-work').dataset.steps === '0' && !document.getElementById('teach-saved')").await;
-    drag_to_shelf(&client, 0.06, 0.05).await;
+    drag_to_shelf(&client, 0.4, 0.06, 0.05).await;
     until(&client, 15, "demonstration", "document.getElementById('teach-work').dataset.placed === '1'").await;
     find(&client, "#teach-specify select[data-param=Rows]").await.select_by_value("Fill").await.unwrap();
     until(&client, 15, "rows", "document.getElementById('teach-work').dataset.steps === '2'").await;
@@ -268,7 +272,14 @@ async fn the_dashboard_shows_the_fleet_runs_a_job_and_teaches_a_program() {
     program.clear().await.unwrap();
     program.send_keys("browser-deep-soda").await.unwrap();
     find(&client, "#teach-confirm").await.click().await.unwrap();
-    let marked = until(&client, 90, "the refusal", "+document.getElementById('teach-work').dataset.unreached || null").await;
+    let marked = until(
+        &client,
+        90,
+        "the refusal",
+        "+document.getElementById('teach-work').dataset.unreached || (document.getElementById('teach-saved') ? 'saved without a refusal: ' + document.getElementById('teach-done').textContent : null) || (document.getElementById('teach-result').classList.contains('err') ? 'error: ' + document.getElementById('teach-result').textContent : null)",
+    )
+    .await;
+    assert!(marked.is_u64(), "expected a refusal naming unreached slots, got {marked}");
     let unreached = marked.as_u64().unwrap();
     assert!(unreached > 0);
     let drawn = client.execute("return document.querySelectorAll('#teach-shelf svg .unreached').length;", vec![]).await.unwrap();
@@ -283,9 +294,10 @@ async fn the_dashboard_shows_the_fleet_runs_a_job_and_teaches_a_program() {
         &client,
         90,
         "the second check",
-        "document.getElementById('teach-saved') ? 'saved' : (+document.getElementById('teach-work').dataset.unreached ? 'refused' : null)",
+        "document.getElementById('teach-saved') ? 'saved' : (+document.getElementById('teach-work').dataset.unreached ? 'refused' : (document.getElementById('teach-result').classList.contains('err') ? 'error: ' + document.getElementById('teach-result').textContent : null))",
     )
     .await;
+    assert!(outcome == "saved" || outcome == "refused", "{outcome}");
     if outcome == "refused" {
         let still = client.execute("return +document.getElementById('teach-work').dataset.unreached;", vec![]).await.unwrap();
         assert!(still.as_u64().unwrap() <= unreached, "a place from the top reaches no fewer slots");
@@ -299,7 +311,7 @@ async fn the_dashboard_shows_the_fleet_runs_a_job_and_teaches_a_program() {
         Reply::Reach(r) => {
             assert!(r.checked);
             assert_eq!(r.accepted_partial, outcome == "refused", "{}", r.summary());
-            assert!(r.actions.iter().any(|o| o.name == "place_top" && o.source == protocol::ActionSource::AddedByTeacher), "{:?}", r.actions);
+            assert!(r.actions.iter().any(|o| o.name.contains("place from the top") && o.source == protocol::ActionSource::AddedByTeacher), "{:?}", r.actions);
         }
         other => panic!("no reach report: {other:?}"),
     }
