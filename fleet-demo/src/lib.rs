@@ -10,12 +10,15 @@
 //! - [`run`]: [`run::run_demo`], the demo from start to its JSON summary.
 //! - [`shoppers`]: shoppers emptying the shelves, and the audit round
 //!   that finds it.
+//! - [`world_file`]: the simulated stores kept in the data folder, so a
+//!   restart continues from the shelves it left.
 //! - [`error`]: the demo's error type, [`DemoError`].
 
 pub mod error;
 pub mod programs;
 pub mod run;
 pub mod shoppers;
+pub mod world_file;
 
 pub use error::DemoError;
 pub use programs::{ensure_program, refreshed_sample, sample_programs, STORES};

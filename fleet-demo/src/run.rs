@@ -65,7 +65,10 @@ impl Default for DemoOptions {
 pub struct DemoReport {
     pub robots: usize,
     pub jobs_submitted: usize,
-    /// Of the jobs submitted.
+    /// Jobs an earlier run on the same data folder left unfinished, which
+    /// this run followed instead of submitting new ones.
+    pub jobs_resumed: usize,
+    /// Of the jobs submitted or resumed.
     pub jobs_completed: usize,
     pub jobs_failed: usize,
     pub elapsed_s: f64,
@@ -80,6 +83,12 @@ pub struct DemoReport {
     /// of them completed.
     pub restock_jobs_from_audits: usize,
     pub restock_jobs_from_audits_completed: usize,
+    /// Items standing on the simulated shelves at the end (kept in the
+    /// data folder for the next run).
+    pub items_on_shelves: usize,
+    /// A saved world that could not be read was set aside (1) and the run
+    /// started on empty shelves.
+    pub saved_world_rejected: usize,
 }
 
 type AgentTask = tokio::task::JoinHandle<Result<AgentSummary, AgentError>>;
@@ -95,6 +104,9 @@ struct Demo {
     stop_agents: watch::Sender<bool>,
     stores_used: usize,
     world: SimWorld,
+    /// Writes the world to the data folder while the demo runs.
+    saver: Option<tokio::task::JoinHandle<Option<String>>>,
+    saved_world_rejected: bool,
 }
 
 /// Runs the demo until every job has ended (with `exit_when_done`) or until
@@ -103,25 +115,39 @@ pub async fn run_demo(options: DemoOptions, shutdown: impl std::future::Future<O
     let started = Instant::now();
     let robots = options.robots;
     let mut demo = Demo::start(options).await?;
-    let submitted = demo.submit_jobs().await?;
+    // A data folder whose last run left jobs unfinished goes on with them
+    // (on the shelves that run left) rather than adding more.
+    let resumed = demo.unfinished_jobs().await;
+    let submitted = if resumed.is_empty() {
+        demo.submit_jobs().await?
+    } else {
+        println!("resuming {} unfinished job(s) from the last run on this data folder; submitting none", resumed.len());
+        Vec::new()
+    };
+    let followed: Vec<JobId> = resumed.iter().chain(&submitted).cloned().collect();
     demo.start_store_loops();
-    let finished = demo.follow(&submitted, started, shutdown).await;
+    let finished = demo.follow(&followed, started, shutdown).await;
     let _ = demo.stop_agents.send(true);
     let (from_audits, from_audits_completed) = demo.jobs_from_audits().await;
     let tally = demo.world.tally();
+    let saved_world_rejected = usize::from(demo.saved_world_rejected);
+    let world = demo.world.clone();
     demo.stop().await?;
     let round = |v: f64| (v * 1000.0).round() / 1000.0;
     Ok(DemoReport {
         robots,
         jobs_submitted: submitted.len(),
-        jobs_completed: submitted.iter().filter(|id| matches!(finished.get(*id), Some(JobState::Completed { .. }))).count(),
-        jobs_failed: submitted.iter().filter(|id| matches!(finished.get(*id), Some(JobState::Failed { .. }))).count(),
+        jobs_resumed: resumed.len(),
+        jobs_completed: followed.iter().filter(|id| matches!(finished.get(*id), Some(JobState::Completed { .. }))).count(),
+        jobs_failed: followed.iter().filter(|id| matches!(finished.get(*id), Some(JobState::Failed { .. }))).count(),
         elapsed_s: round(started.elapsed().as_secs_f64()),
         detection_rate: round(tally.detection_rate()),
         false_missing_rate: round(tally.false_missing_rate()),
         store: tally,
         restock_jobs_from_audits: from_audits,
         restock_jobs_from_audits_completed: from_audits_completed,
+        items_on_shelves: world.items_on_shelves(),
+        saved_world_rejected,
     })
 }
 
@@ -150,8 +176,9 @@ impl Demo {
         }
         let (stop_agents, agents_stopped) = watch::channel(false);
         let stores_used = STORES.len().min(options.robots.max(1));
-        // One physical world: robots of a store see each other's shelves.
-        let world = SimWorld::new();
+        // One physical world: robots of a store see each other's shelves;
+        // kept in the data folder, so a restart finds it as it was left.
+        let (world, saved_text, saved_world_rejected) = crate::world_file::load_world(&options.data_dir);
         let world_handle = world.clone();
         let mut agents = Vec::new();
         for i in 0..options.robots {
@@ -177,7 +204,8 @@ impl Demo {
             options.robots, stores_used
         );
         let operator = fleet_link::open_client(&endpoints, coordinator.admin_credentials.as_ref()).await?;
-        Ok(Demo { options, coordinator, operator, agents, store_loops: Vec::new(), stop_agents, stores_used, world: world_handle })
+        let saver = Some(tokio::spawn(crate::world_file::keep_saving(world_handle.clone(), options.data_dir.clone(), saved_text, agents_stopped.clone())));
+        Ok(Demo { options, coordinator, operator, agents, store_loops: Vec::new(), stop_agents, stores_used, world: world_handle, saver, saved_world_rejected })
     }
 
     /// The stores the demo's robots work in.
@@ -218,6 +246,22 @@ impl Demo {
             }
         }
         (queued, completed)
+    }
+
+    /// The jobs not yet ended (an earlier run's, on this data folder).
+    async fn unfinished_jobs(&self) -> Vec<JobId> {
+        let mut unfinished = Vec::new();
+        let mut offset = 0;
+        loop {
+            let list = Request::ListJobs(JobQuery::page(offset, MAX_JOB_PAGE));
+            let Ok(page) = fleet_link::request::<JobPage>(&self.operator, &list, Duration::from_secs(5)).await else { break };
+            unfinished.extend(page.jobs.iter().filter(|r| !r.state.is_terminal()).map(|r| r.job.id.clone()));
+            offset += page.jobs.len() as u32;
+            if page.jobs.is_empty() || offset >= page.total {
+                break;
+            }
+        }
+        unfinished
     }
 
     /// Stores the sample programs and submits the jobs over them.
@@ -335,6 +379,11 @@ impl Demo {
                 Ok(Ok(Err(e))) => tracing::warn!(error = %e, "agent ended with an error"),
                 _ => tracing::warn!("agent did not stop in time"),
             }
+        }
+        // The agents have stopped: the world is as they left it.
+        if let Some(saver) = self.saver {
+            let last = tokio::time::timeout(Duration::from_secs(10), saver).await.ok().and_then(Result::ok).flatten();
+            crate::world_file::save_now(&self.world, &self.options.data_dir, last.as_deref());
         }
         let _ = self.operator.close().await;
         self.coordinator.shutdown().await?;

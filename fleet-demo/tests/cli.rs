@@ -41,6 +41,47 @@ fn demo_completes_every_job_and_prints_a_json_summary_last() {
     assert_eq!(serde_json::from_str::<serde_json::Value>(&last).unwrap()["jobs_completed"], 1);
 }
 
+/// A demo stopped in the middle of a fill and started again on the same
+/// data folder continues on the shelves it left: it follows the unfinished
+/// job rather than submitting new ones, and the 30-slot tin-can shelf ends
+/// with 30 items on it, not 30 more.
+#[test]
+fn a_restarted_demo_keeps_its_world() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("demo");
+    let data = data.to_str().unwrap();
+    let common = ["--listen", "tcp/127.0.0.1:0", "--robots", "1", "--jobs", "1", "--http", "off", "--data", data];
+    let first = demo(&[&common[..], &["--seconds-per-item", "0.4", "--exit-after-s", "8"]].concat(), Duration::from_secs(120));
+    let stdout = String::from_utf8_lossy(&first.stdout);
+    assert!(first.status.success(), "stdout:\n{stdout}\nstderr:\n{}", String::from_utf8_lossy(&first.stderr));
+    let summary: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    let left = summary["items_on_shelves"].as_u64().unwrap();
+    assert!((1..30).contains(&left), "the first run stops in the middle of the fill: {left} items\n{stdout}");
+    assert_eq!(summary["jobs_completed"], 0, "{stdout}");
+    assert!(std::path::Path::new(data).join("sim-world.json").exists());
+
+    let second = demo(&[&common[..], &["--seconds-per-item", "0.02", "--exit-when-done"]].concat(), Duration::from_secs(240));
+    let stdout = String::from_utf8_lossy(&second.stdout);
+    assert!(second.status.success(), "stdout:\n{stdout}\nstderr:\n{}", String::from_utf8_lossy(&second.stderr));
+    assert!(stdout.contains(&format!("as the last run left them: {left} items")), "{stdout}");
+    let summary: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    assert_eq!((summary["jobs_resumed"].as_u64(), summary["jobs_submitted"].as_u64()), (Some(1), Some(0)), "{stdout}");
+    assert_eq!(summary["jobs_completed"], 1, "{stdout}");
+    assert_eq!(summary["items_on_shelves"], 30, "a 30-slot shelf holds 30 items: {stdout}");
+    let done = stdout.lines().filter(|l| l.contains(" completed")).last().unwrap_or_default();
+    assert!(done.contains("30/30 placed"), "{stdout}");
+
+    // A corrupt world file is set aside, said so, and the run goes on.
+    std::fs::write(std::path::Path::new(data).join("sim-world.json"), "{ half a world").unwrap();
+    let third = demo(&[&common[..], &["--seconds-per-item", "0.02", "--exit-when-done"]].concat(), Duration::from_secs(240));
+    assert!(third.status.success(), "{}", String::from_utf8_lossy(&third.stderr));
+    assert!(String::from_utf8_lossy(&third.stderr).contains("cannot be read"), "{}", String::from_utf8_lossy(&third.stderr));
+    let summary: serde_json::Value = serde_json::from_str(String::from_utf8_lossy(&third.stdout).lines().last().unwrap()).unwrap();
+    assert_eq!(summary["saved_world_rejected"], 1);
+    let aside = std::fs::read_dir(std::path::Path::new(data)).unwrap().filter_map(Result::ok).any(|e| e.file_name().to_string_lossy().contains("rejected-"));
+    assert!(aside, "the unreadable file is kept beside");
+}
+
 /// The same fleet with every robot releasing and pushing in the
 /// rigid-body world: its jobs still complete.
 #[test]

@@ -6,6 +6,8 @@
 //!
 //! - [`world`]: [`SimWorld`], the shelves of the simulated stores, shared
 //!   by the robots of a process.
+//! - [`saved_world`]: those shelves in a file, so a restarted demo finds
+//!   them as it left them.
 //! - [`scene`]: one shelf location's unit, boards and products as solids.
 //! - [`camera`]: the head depth camera, by ray casting.
 //! - [`clutter`]: the floor, neighbouring bays, a cart and a foreign item.
@@ -28,6 +30,7 @@ pub mod camera;
 pub mod clutter;
 pub mod physics;
 pub mod push;
+pub mod saved_world;
 pub mod scene;
 pub mod sensor;
 pub mod shared_world;

@@ -118,6 +118,13 @@ impl Scene {
         Scene { unit, objects: Vec::new(), fixtures: Vec::new(), pick_station, next_id: 0 }
     }
 
+    /// An execution scene (the robot's tote as pick station) of `unit`
+    /// holding `objects` as they were saved; new objects get later ids.
+    pub fn restored(unit: ShelfUnit, objects: Vec<SceneObject>) -> Self {
+        let next_id = objects.iter().map(|o| o.id + 1).max().unwrap_or(0);
+        Scene { unit, objects, fixtures: Vec::new(), pick_station: robot_agent::fetch::tote_in_base(), next_id }
+    }
+
     /// Places `product` on `board` at (x, y, θ) of its shelf frame, on top
     /// of whatever is there already (it settles onto the highest object
     /// whose footprint contains the point).

@@ -28,6 +28,9 @@ pub struct Control {
     pub cancel: bool,
     pub paused: bool,
     pub give_up: bool,
+    /// The agent is shutting down: end after the step in flight (its item
+    /// reported) and say nothing more; the coordinator takes the job back.
+    pub shut_down: bool,
 }
 
 /// Program versions already fetched (a version never changes).
@@ -75,6 +78,9 @@ async fn fetch_program(
 async fn hold(control: &mut watch::Receiver<Control>, placed: u16) -> Option<Option<JobEvent>> {
     loop {
         let c = *control.borrow_and_update();
+        if c.shut_down {
+            return Some(None);
+        }
         if c.give_up {
             return Some(Some(JobEvent::Failed { reason: "lost contact with the coordinator".into(), placed }));
         }

@@ -175,6 +175,10 @@ struct Agent<E> {
 /// Goal checks a robot runs at once (each plans every slot of a goal).
 pub const MAX_REACH_CHECKS: usize = 2;
 
+/// How long a stopping agent waits for the job's step in flight (an arm
+/// motion under way) to end and be reported.
+const STOP_GRACE: Duration = Duration::from_secs(30);
+
 /// Runs the agent until `shutdown` resolves. A malformed command is logged,
 /// counted and dropped; it never stops the agent.
 pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: impl Future<Output = ()>) -> Result<AgentSummary, AgentError> {
@@ -238,7 +242,7 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
             agent.publish_state(&state_pub).await;
         }
     }
-    let summary = agent.stop(delivery).await;
+    let summary = agent.stop(delivery, &mut events_rx).await;
     drop(token);
     let _ = session.close().await;
     tracing::info!(?summary, "agent stopped");
@@ -331,7 +335,7 @@ impl<E: JobExecutor> Agent<E> {
             return self.refuse(&job, attempt, format!("robot is charging ({:.0}%)", self.battery.charge() * 100.0));
         }
         tracing::info!(robot = %self.config.robot, job = %job.id, attempt, "job assigned");
-        let (control, control_rx) = watch::channel(Control { cancel: false, paused: self.paused, give_up: false });
+        let (control, control_rx) = watch::channel(Control { paused: self.paused, ..Control::default() });
         let context = JobContext {
             api_key: self.config.api_key(),
             session: self.session.clone(),
@@ -510,11 +514,32 @@ impl<E: JobExecutor> Agent<E> {
         }
     }
 
-    /// Stops the running job and gives queued reports a moment to reach
-    /// the coordinator.
-    async fn stop(mut self, delivery: tokio::task::JoinHandle<reports::DeliveryStats>) -> AgentSummary {
-        if let Some(cur) = self.current.take() {
-            cur.task.abort();
+    /// Lets the running job end after its step in flight (so an item the
+    /// arm has just put down is reported, not lost), then gives queued
+    /// reports a moment to reach the coordinator.
+    async fn stop(mut self, delivery: tokio::task::JoinHandle<reports::DeliveryStats>, events: &mut mpsc::Receiver<(JobId, u32, JobEvent)>) -> AgentSummary {
+        if let Some(cur) = self.current.as_mut() {
+            cur.control.send_modify(|c| c.shut_down = true);
+            let mut task = std::mem::replace(&mut cur.task, tokio::spawn(async {}));
+            let deadline = tokio::time::Instant::now() + STOP_GRACE;
+            loop {
+                tokio::select! {
+                    _ = &mut task => break,
+                    _ = tokio::time::sleep_until(deadline) => {
+                        tracing::warn!(robot = %self.config.robot, "the job's step in flight did not end in time; stopped");
+                        break;
+                    }
+                    Some((job, attempt, event)) = events.recv() => {
+                        self.on_job_event(job, attempt, event);
+                    }
+                }
+            }
+            // Events the task sent just before it ended.
+            while let Ok((job, attempt, event)) = events.try_recv() {
+                self.on_job_event(job, attempt, event);
+            }
+            task.abort();
+            self.current = None;
         }
         drop(self.outbox);
         match tokio::time::timeout(self.config.request_timeout, delivery).await {
