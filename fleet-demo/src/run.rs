@@ -78,6 +78,9 @@ pub struct DemoReport {
     pub store: StoreTally,
     /// `missing_detected / missing_true` and `false_missing / slots_audited`.
     pub detection_rate: f64,
+    /// `missing_detected / (missing_true - missing_hidden)`: of the missing
+    /// items the camera could see, the share found.
+    pub visible_detection_rate: f64,
     pub false_missing_rate: f64,
     /// Restocking jobs the coordinator queued from audits, and how many
     /// of them completed.
@@ -142,6 +145,7 @@ pub async fn run_demo(options: DemoOptions, shutdown: impl std::future::Future<O
         jobs_failed: followed.iter().filter(|id| matches!(finished.get(*id), Some(JobState::Failed { .. }))).count(),
         elapsed_s: round(started.elapsed().as_secs_f64()),
         detection_rate: round(tally.detection_rate()),
+        visible_detection_rate: round(tally.visible_detection_rate()),
         false_missing_rate: round(tally.false_missing_rate()),
         store: tally,
         restock_jobs_from_audits: from_audits,

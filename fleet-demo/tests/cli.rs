@@ -136,7 +136,12 @@ fn shoppers_audits_and_restocking_close_the_loop() {
     assert!(count("items_taken") > 0, "{summary}");
     assert!(count("audits") > 0 && count("missing_true") > 0, "{summary}");
     assert!(count("restock_jobs_from_audits_completed") >= 1, "no audit led to a completed restocking: {summary}\n{stdout}");
-    assert!(count("missing_detected") as f64 >= 0.95 * count("missing_true") as f64, "{summary}");
+    // A missing item is found, or said to be out of the camera's sight
+    // (behind the full stacks beside and in front of it): never claimed
+    // there. Of those in sight, at least 95 % are found.
+    let (missing, found, hidden) = (count("missing_true") as f64, count("missing_detected") as f64, count("missing_hidden") as f64);
+    assert!(found + hidden >= 0.97 * missing, "missing items claimed on the shelf: {summary}");
+    assert!(found >= 0.95 * (missing - hidden), "{summary}");
     assert!(count("false_missing") as f64 <= 0.02 * count("slots_audited") as f64, "{summary}");
     assert!(stdout.contains("restock (queued by audit job-"), "the restocking job names its audit:\n{stdout}");
 }

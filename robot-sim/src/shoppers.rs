@@ -32,6 +32,9 @@ pub struct StoreTally {
     pub missing_true: u64,
     /// Of those, the ones the robot reported empty.
     pub missing_detected: u64,
+    /// Of those, the ones the robot said it could not see (behind the
+    /// items in front): not claimed filled, not found missing either.
+    pub missing_hidden: u64,
     /// Slots reported empty that held their item.
     pub false_missing: u64,
     /// Slots the robots could not see, items they saw off their slot, and
@@ -48,6 +51,18 @@ impl StoreTally {
             1.0
         } else {
             self.missing_detected as f64 / self.missing_true as f64
+        }
+    }
+
+    /// `missing_detected` over the missing slots the camera could see
+    /// (1 when none was visible): the perception's recall, apart from
+    /// occlusion, which `missing_hidden` counts.
+    pub fn visible_detection_rate(&self) -> f64 {
+        let visible = self.missing_true.saturating_sub(self.missing_hidden);
+        if visible == 0 {
+            1.0
+        } else {
+            self.missing_detected as f64 / visible as f64
         }
     }
 
@@ -160,6 +175,7 @@ impl SimWorld {
         tally.changed_while_audited += (goal.len() - steady.len()) as u64;
         tally.missing_true += truly_empty.len() as u64;
         tally.missing_detected += truly_empty.intersection(&reported).count() as u64;
+        tally.missing_hidden += findings.hidden.iter().filter(|s| truly_empty.contains(&(s.row, s.column, s.stack))).count() as u64;
         tally.false_missing += steady.iter().filter(|i| reported.contains(i) && !truly_empty.contains(i)).count() as u64;
         tally.hidden += findings.hidden.len() as u64;
         tally.off_slot += findings.off_slot.len() as u64;
