@@ -1,6 +1,6 @@
 //! What driving and handling items cost a robot's battery, shared by the
 //! coordinator (which will not send a robot on a job it cannot finish) and
-//! the agents (whose simulated battery drains and charges by it).
+//! the simulator (whose robots' batteries drain and charge by it).
 
 use serde::{Deserialize, Serialize};
 

@@ -1,7 +1,8 @@
 //! The robot's parts as the planner and the executor see them: one trait
 //! per part, as ros_control and MoveIt expose a robot (trajectory
 //! controller, gripper, torso, head, camera, base), plus the planning
-//! scene the arm's paths are checked against.
+//! scene the arm's paths are checked against, and the power system the
+//! runtime reads the battery from.
 //!
 //! The executor ([`crate::fetch_executor::FetchExecutor`]) drives a robot
 //! only through these traits. The simulator implements every one of them
@@ -132,6 +133,18 @@ pub struct Obstacles {
 /// The robot's model of what surrounds the arm, from its depth sensing.
 pub trait Occupancy {
     fn obstacles(&self) -> Obstacles;
+}
+
+/// The robot's battery and its dock, as its power system reports them.
+/// The runtime reads it on its state timer, apart from the executor's
+/// thread, so an arm motion of seconds never delays the robot's state.
+pub trait PowerSystem: Send + Sync {
+    /// State of charge now, 0..1.
+    fn charge(&self) -> f32;
+    /// On the dock, charging: the robot takes no job until it leaves.
+    fn charging(&self) -> bool;
+    /// Goes to the dock and charges; the robot leaves it when full.
+    fn dock(&self);
 }
 
 /// Every part the Fetch executor drives.

@@ -91,6 +91,13 @@ pub trait JobExecutor: Send + 'static {
         None
     }
 
+    /// The robot's battery, read by the runtime's state timer. By default
+    /// none: a robot whose driver reports no battery is reported full and
+    /// is never sent to charge.
+    fn power(&self) -> Option<std::sync::Arc<dyn crate::devices::PowerSystem>> {
+        None
+    }
+
     /// Looks at the job's shelf and compares it with the goal (an audit:
     /// no arm motion). By default the empty slots are the plan's.
     fn audit(&mut self, job: &RestockJob, program: &ShelfProgram) -> Result<AuditFindings, ExecError> {

@@ -14,6 +14,8 @@
 //! - [`sensor`]: what the depth sensor does to the true depth (clean or
 //!   structured light).
 //! - [`body`]: [`SimulatedFetch`], every device trait over the scene.
+//! - [`battery`]: [`SimBattery`], the battery drained by driving and by
+//!   items, charged on the dock: the robot's power system.
 //! - [`push`]: how released items are pushed and separated.
 //! - [`physics`]: the rigid-body world (rapier3d) of the second fidelity.
 //! - [`shoppers`]: shoppers taking items, and the truth audits are
@@ -25,6 +27,7 @@
 //! [`FetchExecutor`] over a [`SimulatedFetch`], whose tote a simulated
 //! clerk loads with the job's product.
 
+pub mod battery;
 pub mod body;
 pub mod camera;
 pub mod clutter;
@@ -43,6 +46,7 @@ use std::time::Duration;
 use protocol::messages::robot_to_coordinator::AuditFindings;
 use protocol::{RestockJob, ShelfProgram, Slot};
 
+pub use battery::SimBattery;
 pub use body::SimulatedFetch;
 pub use shared_world::{SharedWorld, SharedWorldRobot};
 pub use shoppers::{StoreTally, Taken};
@@ -90,6 +94,8 @@ pub struct SimulatedRobot {
     /// dashboard has something to watch (the motion's own simulated time
     /// is logged). Taken here: the runtime paces nothing.
     time_per_item: Duration,
+    /// Drained as the base drives and the arm handles items.
+    battery: SimBattery,
 }
 
 impl SimulatedRobot {
@@ -101,7 +107,18 @@ impl SimulatedRobot {
         let mut body = SimulatedFetch::new(world, protocol::Product::new("empty tote", protocol::Shape::Box, 0.05, 0.05, 0.05).expect("a valid product"));
         body.next_frame_seed = seed.wrapping_mul(1_000_003).wrapping_add(1);
         let config = FetchConfig { ik_seed: seed, choice_seed: seed, ..FetchConfig::default() };
-        SimulatedRobot { executor: FetchExecutor::new(body, config), time_per_item }
+        let battery = SimBattery::new(protocol::EnergyModel::default(), 1.0, 0);
+        SimulatedRobot { executor: FetchExecutor::new(body, config), time_per_item, battery }
+    }
+
+    /// The same robot with a battery of `model` charged to `charge`.
+    pub fn with_battery(mut self, model: protocol::EnergyModel, charge: f32) -> Self {
+        self.battery = SimBattery::new(model, charge, 0);
+        self
+    }
+
+    pub fn battery(&self) -> &SimBattery {
+        &self.battery
     }
 
     pub fn body(&self) -> &SimulatedFetch {
@@ -129,7 +146,12 @@ impl JobExecutor for SimulatedRobot {
     fn plan(&mut self, job: &RestockJob, program: &ShelfProgram) -> Result<Vec<Slot>, ExecError> {
         // The clerk fills the tote with the job's product.
         self.executor.devices_mut().stock = program.product.clone();
+        self.battery.drive_to(job.shelf.aisle);
         self.executor.plan(job, program)
+    }
+
+    fn power(&self) -> Option<std::sync::Arc<dyn robot_agent::devices::PowerSystem>> {
+        Some(std::sync::Arc::new(self.battery.clone()))
     }
 
     fn perceive_shelf(&mut self, product: &protocol::Product) -> Result<Vec<protocol::teach::Placement>, ExecError> {
@@ -143,6 +165,7 @@ impl JobExecutor for SimulatedRobot {
     /// The robot's own audit, scored against the simulator's truth.
     fn audit(&mut self, job: &RestockJob, program: &ShelfProgram) -> Result<AuditFindings, ExecError> {
         self.executor.devices_mut().stock = program.product.clone();
+        self.battery.drive_to(job.shelf.aisle);
         let before = self.world().audit_truth(job, program);
         let findings = self.executor.audit(job, program)?;
         if let Some(before) = before {
@@ -155,6 +178,9 @@ impl JobExecutor for SimulatedRobot {
         let started = std::time::Instant::now();
         self.executor.devices_mut().stock = program.product.clone();
         let step = self.executor.place_next(job, program, todo);
+        if matches!(step, Ok(Step::Placed { .. })) {
+            self.battery.item();
+        }
         std::thread::sleep(self.time_per_item.saturating_sub(started.elapsed()));
         step
     }

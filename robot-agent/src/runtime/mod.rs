@@ -10,10 +10,11 @@
 //! - [`reports`]: reports delivered in order, acknowledged by the
 //!   coordinator, retried across outages.
 //! - [`settings`]: the agent's settings file and its defaults.
-//! - [`battery`]: the simulated battery (drains per metre and item,
-//!   charges on the dock when the coordinator sends the robot there).
+//!
+//! The battery is the robot's ([`crate::devices::PowerSystem`], from the
+//! executor): the runtime reports it and sends the robot to the dock when
+//! the coordinator says so; it models nothing itself.
 
-pub mod battery;
 pub mod job;
 pub mod reports;
 pub mod settings;
@@ -63,10 +64,6 @@ pub struct AgentConfig {
     pub capabilities: protocol::Capabilities,
     /// The robot's credentials for a secured link (`None`: plain TCP).
     pub credentials: Option<fleet_link::Credentials>,
-    /// What driving and items cost the simulated battery (the fleet's
-    /// model), and its charge at start.
-    pub energy: protocol::EnergyModel,
-    pub initial_battery: f32,
 }
 
 impl AgentConfig {
@@ -82,8 +79,6 @@ impl AgentConfig {
             home_aisle: 0,
             capabilities: protocol::Capabilities::fetch(),
             credentials: None,
-            energy: protocol::EnergyModel::default(),
-            initial_battery: 1.0,
         };
         config.apply(&settings::AgentSettings::default());
         config
@@ -163,9 +158,10 @@ struct Agent<E> {
     /// an idle robot "holding" a job whose completion is still in flight.
     finishing: Option<(JobId, u32, u32)>,
     paused: bool,
-    battery: battery::Battery,
-    /// When the state timer last ran (for charging).
-    last_tick: Instant,
+    /// The robot's battery (`None`: its driver reports none).
+    power: Option<Arc<dyn crate::devices::PowerSystem>>,
+    /// Whether the robot was charging at the last state tick.
+    was_charging: bool,
     seq: u64,
     last_contact: Instant,
     /// Where the robot is: its home aisle, or the aisle of the job it runs.
@@ -194,10 +190,10 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
     let delivery = tokio::spawn(deliver_reports(session.clone(), key(Channel::Event), config.request_timeout, outbox_rx, delivered_tx));
     let (events, mut events_rx) = mpsc::channel::<(JobId, u32, JobEvent)>(64);
     tracing::info!(robot = %config.robot, store = %config.store, "agent online");
-    let battery = battery::Battery::new(config.energy, config.initial_battery);
     let mut agent = Agent {
         aisle: config.home_aisle,
-        battery,
+        power: executor.power(),
+        was_charging: false,
         config,
         session: session.clone(),
         reach: executor.reach_model(),
@@ -211,7 +207,6 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
         current: None,
         finishing: None,
         paused: false,
-        last_tick: Instant::now(),
         seq: 0,
         last_contact: Instant::now(),
     };
@@ -261,11 +256,11 @@ impl<E: JobExecutor> Agent<E> {
     /// The state timer: battery, contact with the coordinator (a job held
     /// through a long outage has been re-queued there, so stop it here).
     async fn on_tick(&mut self) -> bool {
-        let now = Instant::now();
-        if self.battery.tick(now.duration_since(self.last_tick)) {
-            tracing::info!(robot = %self.config.robot, charge = self.battery.charge(), "charged; back to work");
+        let charging = self.charging();
+        if self.was_charging && !charging {
+            tracing::info!(robot = %self.config.robot, charge = self.charge(), "charged; back to work");
         }
-        self.last_tick = now;
+        self.was_charging = charging;
         if self.session.info().routers_zid().await.next().is_some() {
             self.last_contact = Instant::now();
         } else if let Some(cur) = self.current.as_ref().filter(|_| self.last_contact.elapsed() > self.config.give_up_after) {
@@ -298,14 +293,26 @@ impl<E: JobExecutor> Agent<E> {
     /// Drives to the dock (aisle 0) and charges until full; a robot with a
     /// job finishes it first (the coordinator sends idle robots only).
     fn go_charge(&mut self) -> bool {
-        if self.current.is_some() || self.battery.charging() {
+        let Some(power) = self.power.clone() else {
+            tracing::warn!(robot = %self.config.robot, "sent to charge, but this robot reports no battery");
+            return false;
+        };
+        if self.current.is_some() || power.charging() {
             return false;
         }
-        tracing::info!(robot = %self.config.robot, charge = self.battery.charge(), "going to the dock to charge");
-        self.battery.drive(self.aisle, 0);
+        tracing::info!(robot = %self.config.robot, charge = power.charge(), "going to the dock to charge");
         self.aisle = 0;
-        self.battery.dock();
+        power.dock();
         true
+    }
+
+    /// The battery's charge (1 for a robot that reports none).
+    fn charge(&self) -> f32 {
+        self.power.as_ref().map_or(1.0, |p| p.charge())
+    }
+
+    fn charging(&self) -> bool {
+        self.power.as_ref().is_some_and(|p| p.charging())
     }
 
     fn set_paused(&mut self, paused: bool) -> bool {
@@ -331,8 +338,8 @@ impl<E: JobExecutor> Agent<E> {
         if job.store != self.config.store {
             return self.refuse(&job, attempt, format!("job is for store {}, robot is in {}", job.store, self.config.store));
         }
-        if self.battery.charging() {
-            return self.refuse(&job, attempt, format!("robot is charging ({:.0}%)", self.battery.charge() * 100.0));
+        if self.charging() {
+            return self.refuse(&job, attempt, format!("robot is charging ({:.0}%)", self.charge() * 100.0));
         }
         tracing::info!(robot = %self.config.robot, job = %job.id, attempt, "job assigned");
         let (control, control_rx) = watch::channel(Control { paused: self.paused, ..Control::default() });
@@ -345,7 +352,6 @@ impl<E: JobExecutor> Agent<E> {
             events: self.events.clone(),
             fence_period: self.config.fence_period,
         };
-        self.battery.drive(self.aisle, job.shelf.aisle);
         self.aisle = job.shelf.aisle;
         let id = job.id.clone();
         let task = tokio::spawn(job::execute(job, attempt, context, control_rx));
@@ -454,7 +460,6 @@ impl<E: JobExecutor> Agent<E> {
             JobEvent::Placed { placed, total, .. } => {
                 cur.progress = Progress { placed: *placed, total: *total };
                 self.summary.items_placed += 1;
-                self.battery.item();
                 false
             }
             JobEvent::Audited { .. } | JobEvent::Inspected(_) | JobEvent::Skipped { .. } | JobEvent::Verified { .. } => false,
@@ -490,7 +495,7 @@ impl<E: JobExecutor> Agent<E> {
     async fn publish_state(&mut self, publisher: &zenoh::pubsub::Publisher<'_>) {
         self.seq += 1;
         let busy = self.current.is_some() || self.finishing.is_some();
-        let status = match (busy, self.paused, self.battery.charging()) {
+        let status = match (busy, self.paused, self.charging()) {
             (_, true, _) => RobotStatus::Paused,
             (true, false, _) => RobotStatus::Working,
             (false, false, true) => RobotStatus::Charging,
@@ -501,7 +506,7 @@ impl<E: JobExecutor> Agent<E> {
             robot: self.config.robot.clone(),
             store: self.config.store.clone(),
             status,
-            battery: self.battery.charge(),
+            battery: self.charge(),
             current_job: claimed,
             progress: self.current.as_ref().map(|c| c.progress).unwrap_or_default(),
             seq: self.seq,

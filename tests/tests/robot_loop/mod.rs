@@ -1,6 +1,7 @@
 //! The one robot loop as the fleet runs it: a slot someone else fills is
 //! skipped, not fatal; a panic in the executor fails the attempt and the
-//! robot goes on; the robot's state keeps flowing while the arm moves.
+//! robot goes on; the robot's state keeps flowing while the arm moves; the
+//! battery is the simulated robot's own.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
@@ -154,6 +155,50 @@ async fn the_robots_state_keeps_flowing_while_the_arm_moves() {
     assert_eq!(job(&op, &id).await.progress.placed, 0, "still in the motion");
     let record = wait_all_ended(&op, &[id], 30).await.remove(0);
     assert!(matches!(record.state, JobState::Completed { .. }), "{:?}", record.state);
+    agent.stop().await;
+    within(10, "shutdown", coordinator.shutdown()).await.unwrap();
+}
+
+/// The battery is the simulated robot's, not the runtime's: a robot that
+/// starts low is sent to the dock by the coordinator, reports Charging,
+/// leaves the dock charged and takes a job, which drains it again.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_low_robot_charges_on_its_own_battery_and_goes_back_to_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let coordinator = start_coordinator(dir.path()).await;
+    let model = EnergyModel { charge_per_s: 0.5, ..EnergyModel::default() };
+    let robot = robot_sim::SimulatedRobot::new(Duration::ZERO, SimWorld::new(), 1).with_battery(model, 0.1);
+    let battery = robot.battery().clone();
+    let agent = Agent::spawn_executor(config("fetch-7", &coordinator.endpoints), robot);
+    let op = operator(&coordinator.endpoints).await;
+    let state = |op: zenoh::Session| async move {
+        match call(&op, protocol::messages::client_to_coordinator::Request::ListRobots).await.unwrap() {
+            protocol::messages::coordinator_to_client::Reply::Robots(robots) => robots.into_iter().find(|r| r.robot.as_str() == "fetch-7"),
+            other => panic!("{other:?}"),
+        }
+    };
+    within(20, "sent to charge", async {
+        while !state(op.clone()).await.is_some_and(|s| s.status == RobotStatus::Charging) {
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    })
+    .await;
+    within(20, "charged and back", async {
+        while !state(op.clone()).await.is_some_and(|s| s.status == RobotStatus::Idle && s.battery >= robot_sim::battery::FULL) {
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    })
+    .await;
+    use robot_agent::devices::PowerSystem;
+    let charged = battery.charge();
+    let program = boxes_program();
+    call(&op, protocol::messages::client_to_coordinator::Request::UploadProgram(program.clone())).await.unwrap();
+    let id = submit(&op, spec("store-a", &program, Quantity::Items(2), 1)).await;
+    let record = wait_all_ended(&op, &[id], 60).await.remove(0);
+    assert!(matches!(record.state, JobState::Completed { .. }), "{:?}", record.state);
+    let spent = charged - battery.charge();
+    let expected = EnergyModel::metres_between(0, record.job.shelf.aisle) * model.per_metre + 2.0 * model.per_item;
+    assert!((spent - expected).abs() < 1e-4, "driving there and two items cost {expected}, the battery lost {spent}");
     agent.stop().await;
     within(10, "shutdown", coordinator.shutdown()).await.unwrap();
 }
