@@ -54,7 +54,7 @@ pub async fn keep_saving(world: SimWorld, data_dir: PathBuf, mut last: Option<St
             Ok(Err(e)) => {
                 failures += 1;
                 // Said once, then every hundredth time: bounded logs.
-                if failures == 1 || failures % 100 == 0 {
+                if failures == 1 || failures.is_multiple_of(100) {
                     tracing::warn!(path = %path.display(), error = %e, failures, "cannot save the simulated world");
                 }
             }

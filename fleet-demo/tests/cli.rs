@@ -68,7 +68,7 @@ fn a_restarted_demo_keeps_its_world() {
     assert_eq!((summary["jobs_resumed"].as_u64(), summary["jobs_submitted"].as_u64()), (Some(1), Some(0)), "{stdout}");
     assert_eq!(summary["jobs_completed"], 1, "{stdout}");
     assert_eq!(summary["items_on_shelves"], 30, "a 30-slot shelf holds 30 items: {stdout}");
-    let done = stdout.lines().filter(|l| l.contains(" completed")).last().unwrap_or_default();
+    let done = stdout.lines().rfind(|l| l.contains(" completed")).unwrap_or_default();
     assert!(done.contains("30/30 placed"), "{stdout}");
 
     // A corrupt world file is set aside, said so, and the run goes on.
