@@ -9,6 +9,10 @@ use protocol::{JobId, JobRecord, JobState, JobStateKind, ProgramRef, Quantity, R
 use super::robots::RobotEntry;
 use super::{Fleet, Metrics, Outbound};
 
+/// The charge a robot leaves the dock with, at least: a job that needs
+/// more than this and the reserve cannot run on one charge.
+const TOPPED_UP: f32 = 0.95;
+
 impl Fleet {
     /// The queued jobs, in id order.
     fn queued(&self) -> impl Iterator<Item = &JobRecord> + '_ {
@@ -42,6 +46,10 @@ impl Fleet {
         }
         let mut in_aisle = self.robots_per_aisle_now();
         let mut held: BTreeMap<JobId, String> = BTreeMap::new();
+        // Idle robots short of the charge a waiting job needs, which a full
+        // charge would cover: sent to top up once the pass is done, unless
+        // they got other work in it.
+        let mut top_up: Vec<RobotId> = Vec::new();
         for id in queued {
             let store_id = self.jobs[&id].job.store.clone();
             let job_aisle = self.jobs[&id].job.shelf.aisle;
@@ -75,10 +83,15 @@ impl Fleet {
                 if let Some((_, r)) = capable.iter().max_by(|a, b| robots[a.1].state.battery.total_cmp(&robots[b.1].state.battery)) {
                     let e = &robots[*r].state;
                     let need = energy.job_cost(e.aisle, job_aisle, items);
+                    let full = need + reserve <= TOPPED_UP;
+                    if full && !top_up.contains(&e.robot) {
+                        top_up.push(e.robot.clone());
+                    }
+                    let then = if full { format!("; {} goes to charge for it", e.robot) } else { " (more than a full charge: split the job)".into() };
                     held.insert(
                         id.clone(),
                         format!(
-                            "no idle robot has the charge for it: it needs {:.0}% plus the {:.0}% reserve; the best, {}, has {:.0}%",
+                            "no idle robot has the charge for it: it needs {:.0}% plus the {:.0}% reserve; the best, {}, has {:.0}%{then}",
                             need * 100.0,
                             reserve * 100.0,
                             e.robot,
@@ -120,6 +133,14 @@ impl Fleet {
             tracing::info!(job = %id, %robot, attempt, "job assigned");
             out.push(Outbound { store: store_id, robot, command: Command::Assign { job, attempt, assigned_at_us: protocol::now_us() } });
         }
+        for robot in top_up {
+            let Some(entry) = self.robots.get_mut(&robot) else { continue };
+            if entry.holding.is_none() && entry.charge_sent.is_none() && entry.state.status == RobotStatus::Idle {
+                tracing::info!(%robot, battery = entry.state.battery, "sent to charge for a waiting job");
+                entry.charge_sent = Some(now);
+                out.push(Outbound { store: entry.state.store.clone(), robot, command: Command::Charge });
+            }
+        }
         // Only jobs left waiting get a reason (one write when it changes).
         self.explain_waiting(now, &held);
         out
@@ -142,10 +163,12 @@ impl Fleet {
         match record.job.quantity {
             Quantity::Items(n) => n.saturating_sub(record.placed_before),
             Quantity::Audit => 0,
-            Quantity::Fill => self
-                .shelf(&super::shelves::shelf_of(&record.job))
-                .filter(|s| s.program == record.job.program)
-                .map_or(protocol::job::MAX_QUANTITY, |s| s.slots.saturating_sub(s.filled.len() as u16)),
+            // A shelf not yet seen with this program: all of the goal's
+            // slots on the job's shelf.
+            Quantity::Fill => match self.shelf(&super::shelves::shelf_of(&record.job)).filter(|s| s.program == record.job.program) {
+                Some(s) => s.slots.saturating_sub(s.filled.len() as u16),
+                None => self.goal_slots(&record.job.program, &record.job.shelf.geometry).unwrap_or(protocol::job::MAX_QUANTITY),
+            },
         }
     }
 
@@ -158,8 +181,17 @@ impl Fleet {
         let mut out = Vec::new();
         for entry in self.robots.values_mut() {
             let s = &entry.state;
-            if s.status == RobotStatus::Charging || s.battery >= below || !entry.online {
-                if s.battery >= below {
+            if s.status == RobotStatus::Charging || s.battery >= TOPPED_UP {
+                entry.charge_sent = None;
+                continue;
+            }
+            if !entry.online {
+                continue;
+            }
+            if s.battery >= below {
+                // Sent to top up for a waiting job: the order stands until
+                // the robot charges, and is given again if it was lost.
+                if entry.charge_sent.is_some_and(|t| now.saturating_sub(t) >= RESEND_MS) {
                     entry.charge_sent = None;
                 }
                 continue;
@@ -173,6 +205,12 @@ impl Fleet {
         }
         out
     }
+    /// How many slots `program`'s goal has on a shelf of `geometry`.
+    fn goal_slots(&self, program: &ProgramRef, geometry: &protocol::ShelfGeometry) -> Option<u16> {
+        let p = self.storage.program(&program.id, program.version).ok().flatten()?;
+        p.goal.slots(&p.product, geometry).ok().map(|slots| slots.len().min(usize::from(protocol::job::MAX_QUANTITY)) as u16)
+    }
+
     /// The product and action primitives a program needs, cached per
     /// version (programs are immutable).
     pub(super) fn requirements(&mut self, program: &ProgramRef) -> Option<(protocol::Product, Vec<protocol::Primitive>)> {

@@ -52,23 +52,58 @@ fn a_low_robot_is_sent_to_charge_and_gets_work_once_charged() {
 }
 
 #[test]
-fn a_robot_whose_charge_cannot_cover_the_job_and_the_reserve_waits() {
+fn a_robot_whose_charge_cannot_cover_the_job_and_the_reserve_tops_up_for_it() {
     let mut fleet = fleet_with_program();
     // 40 items: 16% of a charge, plus 3 m back to the dock.
     let job = submit_at(&mut fleet, 1, 1, Quantity::Items(40));
     bring_online(&mut fleet, "fetch-1", "store-a");
+    // A smaller job that fits its charge goes first.
+    let small = submit_at(&mut fleet, 2, 1, Quantity::Items(3));
     report_state(&mut fleet, "fetch-1", 2, RobotStatus::Idle, 0.30, T0);
     let out = fleet.dispatch(T0 + 1);
-    assert!(assigned(&out).is_empty() && charge_orders(&out).is_empty());
+    assert_eq!(assigned(&out), [("fetch-1".into(), small.to_string(), 1)]);
+    assert!(charge_orders(&out).is_empty(), "a robot given work is not sent to charge");
     let waiting = fleet.job(&job).unwrap().waiting.clone().unwrap();
     assert!(waiting.starts_with("no idle robot has the charge for it: it needs 16% plus the 15% reserve; the best, fetch-1, has 30%"), "{waiting}");
-    // A smaller job fits its charge and goes first.
-    let small = submit_at(&mut fleet, 2, 1, Quantity::Items(3));
-    assert_eq!(assigned(&fleet.dispatch(T0 + 2)), [("fetch-1".into(), small.to_string(), 1)]);
-    // A robot with the charge takes the big one.
-    bring_online(&mut fleet, "fetch-2", "store-a");
-    report_state(&mut fleet, "fetch-2", 2, RobotStatus::Idle, 0.35, T0 + 3);
-    assert_eq!(assigned(&fleet.dispatch(T0 + 4)), [("fetch-2".into(), job.to_string(), 1)]);
+    // Back from the small job, still short: it goes to charge for the big
+    // one rather than waiting beside it (above charge_below, it would
+    // never be sent otherwise), once, and takes it when charged.
+    fleet.on_report(&rid("fetch-1"), report("fetch-1", &small, 1, JobEvent::Completed { placed: 3 }), T0 + 2);
+    report_state(&mut fleet, "fetch-1", 3, RobotStatus::Idle, 0.29, T0 + 3);
+    let out = fleet.dispatch(T0 + 4);
+    assert!(assigned(&out).is_empty());
+    assert_eq!(charge_orders(&out), ["fetch-1"]);
+    assert!(fleet.job(&job).unwrap().waiting.clone().unwrap().contains("fetch-1 goes to charge for it"));
+    report_state(&mut fleet, "fetch-1", 4, RobotStatus::Idle, 0.29, T0 + 5);
+    assert!(fleet.dispatch(T0 + 6).is_empty(), "the order stands until the robot charges: no job, no second order");
+    report_state(&mut fleet, "fetch-1", 5, RobotStatus::Charging, 0.5, T0 + 7);
+    assert!(fleet.dispatch(T0 + 8).is_empty());
+    report_state(&mut fleet, "fetch-1", 6, RobotStatus::Idle, 0.98, T0 + 9);
+    assert_eq!(assigned(&fleet.dispatch(T0 + 10)), [("fetch-1".into(), job.to_string(), 1)]);
+}
+
+#[test]
+fn a_job_beyond_one_full_charge_waits_and_says_so() {
+    let mut fleet = fleet_with_program();
+    // 250 items: a whole charge before the reserve.
+    let job = submit_at(&mut fleet, 1, 1, Quantity::Items(250));
+    bring_online(&mut fleet, "fetch-1", "store-a");
+    report_state(&mut fleet, "fetch-1", 2, RobotStatus::Idle, 0.9, T0);
+    let out = fleet.dispatch(T0 + 1);
+    assert!(assigned(&out).is_empty() && charge_orders(&out).is_empty(), "no charging for a job no charge covers");
+    let waiting = fleet.job(&job).unwrap().waiting.clone().unwrap();
+    assert!(waiting.contains("more than a full charge"), "{waiting}");
+}
+
+#[test]
+fn a_fill_of_a_shelf_never_seen_costs_the_goals_slots() {
+    let mut fleet = fleet_with_program();
+    // The cereal boxes' goal: three boxes in a row, on a shelf with no
+    // record yet; a robot at 30% covers it.
+    let job = submit_at(&mut fleet, 1, 1, Quantity::Fill);
+    bring_online(&mut fleet, "fetch-1", "store-a");
+    report_state(&mut fleet, "fetch-1", 2, RobotStatus::Idle, 0.30, T0);
+    assert_eq!(assigned(&fleet.dispatch(T0 + 1)), [("fetch-1".into(), job.to_string(), 1)]);
 }
 
 #[test]
