@@ -220,7 +220,16 @@ impl<D: FetchDevices> FetchExecutor<D> {
             .map(|s| frames.pick_station * s.pose)
             .take(4)
             .collect();
-        let (moved, _) = follow_plan(&mut self.devices, &plan).map_err(|error| PlaceError::Driver { slot: *slot, error })?;
+        let moved = match follow_plan(&mut self.devices, &plan) {
+            Ok((moved, _)) => moved,
+            // The item is down: it counts as placed; the fault surfaces at
+            // the robot's next motion or look.
+            Err(e) if e.after_release => {
+                tracing::warn!(row = slot.row, column = slot.column, stack = slot.stack, error = %e, "the motion after the release failed; the item is placed");
+                return Ok((name, seconds));
+            }
+            Err(e) => return Err(PlaceError::Driver { slot: *slot, error: e.error }),
+        };
         Ok((name, seconds + moved + self.tuck_after_release(context.product)))
     }
 
@@ -258,7 +267,15 @@ impl<D: FetchDevices> FetchExecutor<D> {
             return Ok(Step::FilledMeanwhile { slot });
         }
         let action = self.place_at(site, program, slots, &seen, &slot)?;
-        let view = self.view_from_front(site, product, slots)?;
+        // The item is down: a look that fails now leaves it placed and
+        // unverified (the next step's look reports the camera's fault).
+        let view = match self.view_from_front(site, product, slots) {
+            Ok(view) => view,
+            Err(e) => {
+                tracing::warn!(row = slot.row, column = slot.column, stack = slot.stack, error = %e, "the look after the placement failed; placed, not verified");
+                return Ok(Step::Placed { slot, action, check: Check::Hidden });
+            }
+        };
         let check = if seen_at(&view.seen, &slot, product).is_some() {
             Check::OnSlot
         } else if view.off_slot(&slot, product) {

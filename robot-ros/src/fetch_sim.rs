@@ -50,6 +50,10 @@ pub struct Faults {
     /// The camera stops for good once this is set (a harness cuts it at
     /// the moment it chooses, e.g. mid-job).
     pub camera_cut: Arc<AtomicBool>,
+    /// The camera stops once the gripper has released this many items (a
+    /// point in a job fixed by the robot's own motions, not by a harness's
+    /// timing).
+    pub camera_stops_after_releases: Option<usize>,
 }
 
 /// How the node runs.
@@ -119,6 +123,8 @@ struct Robot<D> {
     devices: D,
     head: HeadPose,
     arm_goals: usize,
+    /// Items the gripper let go of.
+    releases: usize,
     frames: usize,
     faults: Faults,
 }
@@ -160,7 +166,8 @@ impl<D: FetchDevices> Robot<D> {
 
     /// One camera frame, with the camera's TF at its stamp.
     async fn publish_frame(&mut self, out: &Outputs) {
-        if self.faults.camera_stops_after.is_some_and(|n| self.frames >= n) || self.faults.camera_cut.load(Ordering::Relaxed) {
+        let cut = self.faults.camera_cut.load(Ordering::Relaxed) || self.faults.camera_stops_after_releases.is_some_and(|n| self.releases >= n);
+        if self.faults.camera_stops_after.is_some_and(|n| self.frames >= n) || cut {
             return;
         }
         let frame = match self.devices.capture() {
@@ -208,7 +215,11 @@ impl<D: FetchDevices> Robot<D> {
                 Box::new(move |t| drop(reply.send((result, t))))
             }
             Request::Gripper(state, reply) => {
+                let held = self.devices.holding();
                 let result = self.devices.gripper(state).map(|_| self.devices.holding());
+                if held && state == GripperState::Open && result.is_ok() {
+                    self.releases += 1;
+                }
                 Box::new(move |t| drop(reply.send((result, t))))
             }
             Request::Head(target, reply) => {
@@ -347,8 +358,14 @@ pub async fn serve<D: FetchDevices>(
         Ok(())
     }));
     drop(requests);
-    let mut robot =
-        Robot { devices, head: HeadPose { torso_lift_m: 0.0, pan_rad: 0.0, tilt_rad: 0.0 }, arm_goals: 0, frames: 0, faults: config.faults.clone() };
+    let mut robot = Robot {
+        devices,
+        head: HeadPose { torso_lift_m: 0.0, pan_rad: 0.0, tilt_rad: 0.0 },
+        arm_goals: 0,
+        releases: 0,
+        frames: 0,
+        faults: config.faults.clone(),
+    };
     let mut camera = tokio::time::interval(Duration::from_secs_f64(1.0 / config.camera_hz.clamp(0.1, 30.0)));
     camera.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut state = tokio::time::interval(Duration::from_millis(100));

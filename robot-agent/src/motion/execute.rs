@@ -230,7 +230,31 @@ pub fn resolve(action: &Action, slot: &Slot, context: &PlaceContext<'_>, frames:
 /// Runs `plan` through the drivers: each segment as a time-parameterized
 /// trajectory, then its gripper command. Returns the seconds it took and
 /// the gripper pose reached at the end of each segment.
-pub fn follow_plan<D: ArmDriver + GripperDriver + TorsoDriver + ?Sized>(devices: &mut D, plan: &Plan) -> Result<(f64, Vec<Isometry3<f64>>), DeviceError> {
+pub fn follow_plan<D: ArmDriver + GripperDriver + TorsoDriver + ?Sized>(devices: &mut D, plan: &Plan) -> Result<(f64, Vec<Isometry3<f64>>), FollowError> {
+    let mut released = false;
+    follow_segments(devices, plan, &mut released).map_err(|error| FollowError { error, after_release: released })
+}
+
+/// A plan that stopped part way: the device's error, and whether the
+/// gripper had already let go of the item it carried (the item is then
+/// on the shelf, whatever failed after).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FollowError {
+    pub error: DeviceError,
+    pub after_release: bool,
+}
+
+impl std::fmt::Display for FollowError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.error.fmt(f)
+    }
+}
+
+fn follow_segments<D: ArmDriver + GripperDriver + TorsoDriver + ?Sized>(
+    devices: &mut D,
+    plan: &Plan,
+    released: &mut bool,
+) -> Result<(f64, Vec<Isometry3<f64>>), DeviceError> {
     let mut seconds = 0.0;
     let mut reached = Vec::with_capacity(plan.segments.len());
     let mut grasped = false;
@@ -242,7 +266,11 @@ pub fn follow_plan<D: ArmDriver + GripperDriver + TorsoDriver + ?Sized>(devices:
         seconds += devices.follow(&trajectory)?;
         reached.push(gripper_in_base(devices.torso_lift(), &devices.joints()));
         let closing = devices.gripper_state() == GripperState::Open && *state == GripperState::Closed;
+        let opening = grasped && devices.gripper_state() == GripperState::Closed && *state == GripperState::Open;
         seconds += devices.gripper(*state)?;
+        if opening {
+            *released = true;
+        }
         if closing && !grasped {
             // The action's grasp (at the station) came up empty: stop
             // rather than place nothing.

@@ -1,6 +1,4 @@
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::Ordering;
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use protocol::messages::client_to_coordinator::Request;
@@ -213,10 +211,11 @@ async fn the_tools_see_a_fetch(master: &Master) {
 }
 
 /// How a scenario's robot misbehaves.
+#[derive(Clone, Copy)]
 enum Trouble {
     /// The arm controller aborts every goal after this many.
     ArmAbortsAfter(usize),
-    /// The head camera stops once the job has placed an item.
+    /// The head camera stops once the gripper has released the first item.
     CameraStops,
     /// The master dies once the job has placed an item.
     MasterDies,
@@ -227,22 +226,27 @@ enum Trouble {
 /// worked in.
 async fn job_with_trouble(master: &mut Master, op: &zenoh::Session, endpoints: &[String], robot: &str, store: &str, trouble: Trouble) -> (JobRecord, SimWorld) {
     let world = SimWorld::new();
-    let faults = Faults { arm_aborts_after: if let Trouble::ArmAbortsAfter(n) = trouble { Some(n) } else { None }, ..Faults::default() };
-    let camera = Arc::clone(&faults.camera_cut);
+    let faults = Faults {
+        arm_aborts_after: if let Trouble::ArmAbortsAfter(n) = trouble { Some(n) } else { None },
+        // Fixed by the robot's own motions: polling the job for its first
+        // item let a fast planner place the second before the cut.
+        camera_stops_after_releases: matches!(trouble, Trouble::CameraStops).then_some(1),
+        ..Faults::default()
+    };
     let sim = FetchSim::start(master, &world, &format!("fetch_sim_{robot}").replace('-', "_"), faults);
     let devices = connect_drivers(master, &format!("agent_{robot}").replace('-', "_")).await;
     let agent = RosAgent::spawn(devices, robot, store, endpoints);
-    let id = submit(op, spec(store, &cans_program(), Quantity::Items(2), 1)).await;
-    if matches!(trouble, Trouble::CameraStops | Trouble::MasterDies) {
+    // The master's loss is noticed within about two seconds (two missed
+    // polls): a longer job, so it is noticed before the job ends.
+    let items = if matches!(trouble, Trouble::MasterDies) { MASTER_JOB_ITEMS } else { 2 };
+    let id = submit(op, spec(store, &cans_program(), Quantity::Items(items), 1)).await;
+    if matches!(trouble, Trouble::MasterDies) {
         let started = Instant::now();
         while job(op, &id).await.progress.placed == 0 {
             assert!(started.elapsed() < Duration::from_secs(120), "no item placed before the trouble was to start");
             tokio::time::sleep(Duration::from_millis(50)).await;
         }
-        match trouble {
-            Trouble::CameraStops => camera.store(true, Ordering::Relaxed),
-            _ => master.kill(),
-        }
+        master.kill();
     }
     let record = wait_all_ended(op, &[id], 300).await.remove(0);
     agent.stop().await;
@@ -318,10 +322,17 @@ async fn the_robot_through_ros() {
         let (record, world) = job_with_trouble(&mut master, &op, &endpoints, robot, store, trouble).await;
         eprintln!("{robot}: {:?} after {:.1} s, {} placed", record.state, started.elapsed().as_secs_f64(), record.progress.placed);
         failed_because(&record, cause);
-        assert_eq!(record.progress.placed, 1, "{robot}: the trouble came after the first item");
+        if matches!(trouble, Trouble::MasterDies) {
+            assert!((1..MASTER_JOB_ITEMS).contains(&record.progress.placed), "{robot}: the master died after the first item, before the last");
+        } else {
+            assert_eq!(record.progress.placed, 1, "{robot}: the trouble came after the first item");
+        }
         assert_placed_once(&world, &record);
     }
 }
+
+/// Items of the job whose master dies after its first.
+const MASTER_JOB_ITEMS: u16 = 8;
 
 /// Arm goals the faulty controller runs before it aborts every later
 /// one: those of the first item, not the second's.
