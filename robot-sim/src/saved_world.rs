@@ -68,20 +68,8 @@ struct SavedShelf {
 #[serde(deny_unknown_fields)]
 struct SavedScene {
     key: SavedKey,
-    unit: SavedUnit,
+    unit: ShelfUnit,
     objects: Vec<SavedObject>,
-}
-
-#[derive(Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct SavedUnit {
-    width_m: f64,
-    depth_m: f64,
-    board_thickness_m: f64,
-    lip_m: f64,
-    board_tops_m: Vec<f64>,
-    distance_m: f64,
-    lateral_m: f64,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -128,18 +116,8 @@ impl SimWorld {
             .into_iter()
             .map(|(key, scene)| {
                 let scene = lock(&scene);
-                let u = &scene.unit;
-                let unit = SavedUnit {
-                    width_m: u.width_m,
-                    depth_m: u.depth_m,
-                    board_thickness_m: u.board_thickness_m,
-                    lip_m: u.lip_m,
-                    board_tops_m: u.board_tops_m.clone(),
-                    distance_m: u.distance_m,
-                    lateral_m: u.lateral_m,
-                };
                 let objects = scene.objects.iter().map(saved_object).collect();
-                SavedScene { key: key_of(&key), unit, objects }
+                SavedScene { key: key_of(&key), unit: scene.unit.clone(), objects }
             })
             .collect();
         scenes.sort_by(|a, b| a.key.cmp(&b.key));
@@ -215,15 +193,7 @@ fn restored_scene(saved: &SavedScene) -> Result<Scene, String> {
     if !sizes.iter().chain(&u.board_tops_m).all(|v| v.is_finite()) || u.width_m <= 0.0 || u.depth_m <= 0.0 || u.board_tops_m.is_empty() {
         return Err("the shelf unit's sizes are impossible".into());
     }
-    let unit = ShelfUnit {
-        width_m: u.width_m,
-        depth_m: u.depth_m,
-        board_thickness_m: u.board_thickness_m,
-        lip_m: u.lip_m,
-        board_tops_m: u.board_tops_m.clone(),
-        distance_m: u.distance_m,
-        lateral_m: u.lateral_m,
-    };
+    let unit = u.clone();
     let mut objects = Vec::with_capacity(saved.objects.len());
     for o in &saved.objects {
         o.product.validate().map_err(|e| format!("object {}: {e}", o.id))?;

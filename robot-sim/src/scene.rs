@@ -19,7 +19,8 @@ use robot_agent::solids::{product_shape, to_f32, Solid};
 
 /// A shelf unit: boards of one width and depth stacked at the given
 /// heights (top faces, metres above the floor), in front of the robot.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ShelfUnit {
     pub width_m: f64,
     pub depth_m: f64,
