@@ -91,15 +91,7 @@ impl FleetPath {
     pub fn start() -> Result<Self, String> {
         let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| e.to_string())?;
         let data = std::env::temp_dir().join(format!("shelf-bench-fleet-{}-{}", std::process::id(), protocol::now_us()));
-        let config = CoordinatorConfig {
-            data_dir: data.clone(),
-            listen: vec!["tcp/127.0.0.1:0".into()],
-            link_security: coordinator::config::LinkSecurity::None,
-            max_attempts: 1,
-            dispatch_period_ms: 20,
-            ..CoordinatorConfig::default()
-        };
-        let coordinator = runtime.block_on(coordinator::start(config)).map_err(|e| format!("the bench's coordinator: {e}"))?;
+        let coordinator = runtime.block_on(coordinator::start(bench_coordinator(&data))).map_err(|e| format!("the bench's coordinator: {e}"))?;
         Ok(FleetPath { runtime, coordinator: Some(coordinator), data, runs: 0 })
     }
 
@@ -191,4 +183,18 @@ pub fn failure_of(record: &JobRecord) -> RunFailure {
         FailureKind::Device
     };
     RunFailure::new(kind, reason)
+}
+
+/// The coordinator an evaluation runs its jobs on: loopback, a plain link,
+/// one attempt per job (a failure is the figure, not a retry), and a fast
+/// dispatch so the run measures the robot rather than the timer.
+pub fn bench_coordinator(data: &std::path::Path) -> CoordinatorConfig {
+    CoordinatorConfig {
+        data_dir: data.to_path_buf(),
+        listen: vec!["tcp/127.0.0.1:0".into()],
+        link_security: coordinator::config::LinkSecurity::None,
+        max_attempts: 1,
+        dispatch_period_ms: 20,
+        ..CoordinatorConfig::default()
+    }
 }

@@ -13,7 +13,6 @@ use std::time::{Duration, Instant};
 
 use axum::body::Body;
 use axum::http::{Method, Request as HttpRequest, StatusCode};
-use coordinator::config::CoordinatorConfig;
 use coordinator::CoordinatorHandle;
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::Reply;
@@ -175,15 +174,7 @@ pub fn run(cases: &[Case]) -> Result<Report, String> {
 }
 
 async fn run_on(cases: &[Case], data: &std::path::Path) -> Result<Report, String> {
-    let config = CoordinatorConfig {
-        data_dir: data.to_path_buf(),
-        listen: vec!["tcp/127.0.0.1:0".into()],
-        link_security: coordinator::config::LinkSecurity::None,
-        max_attempts: 1,
-        dispatch_period_ms: 20,
-        ..CoordinatorConfig::default()
-    };
-    let coordinator = coordinator::start(config).await.map_err(|e| format!("the journeys' coordinator: {e}"))?;
+    let coordinator = coordinator::start(crate::fleet_path::bench_coordinator(data)).await.map_err(|e| format!("the journeys' coordinator: {e}"))?;
     let token = match coordinator.call(Request::IssueToken { name: AccessName::new("journeys").expect("a valid name"), role: Role::Operator }).await {
         Ok(Reply::TokenIssued(issued)) => issued.token,
         other => return Err(format!("no token: {other:?}")),
