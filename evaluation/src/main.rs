@@ -134,6 +134,9 @@ enum EvalCmd {
         /// Only the few cases the test command runs.
         #[arg(long)]
         small: bool,
+        /// Only the cases whose name contains this (e.g. "soda can: fill depth").
+        #[arg(long)]
+        case: Option<String>,
         /// One JSON report on stdout instead of a table.
         #[arg(long)]
         json: bool,
@@ -232,8 +235,13 @@ fn run(command: EvalCmd) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        EvalCmd::BenchJourneys { small, json } => {
-            let report = evaluation::journeys::run(&evaluation::journeys::matrix(small)).map_err(anyhow::Error::msg)?;
+        EvalCmd::BenchJourneys { small, case, json } => {
+            let mut cases = evaluation::journeys::matrix(small);
+            if let Some(wanted) = &case {
+                cases.retain(|c| c.name().contains(wanted.as_str()));
+                anyhow::ensure!(!cases.is_empty(), "no case of the matrix is named like {wanted:?}");
+            }
+            let report = evaluation::journeys::run(&cases).map_err(anyhow::Error::msg)?;
             if json {
                 println!("{}", serde_json::to_string(&report)?);
             } else {

@@ -169,3 +169,37 @@ fn a_foreign_item_among_the_products_is_an_unknown_object() {
         assert!(seen.background.flying_pixels > 0, "the structured-light frame has veil points");
     }
 }
+
+/// An L of touching cans at the back of a deep board (a row of four and
+/// one in front of its first), as a fill leaves it, seen as the fill's
+/// look sees it, over a dozen placements and noise seeds: the vote can
+/// put one disc in the corner of the L and find room for only four
+/// (the whole L was then one unknown object); every can is still found
+/// on its slot.
+#[test]
+fn an_l_of_touching_cans_is_each_found_on_its_slot() {
+    use robot_agent::devices::Site;
+    use robot_agent::fetch_executor::FetchExecutor;
+    use robot_agent::motion::execute::seen_at;
+    use robot_sim::scene::slots_scene;
+    let product = protocol::product::table_ii_products().into_iter().find(|p| p.name == "tin can").unwrap();
+    let shelf = ShelfGeometry { width_m: 0.8, depth_m: 0.55, clearance_m: 0.40 };
+    let goal = Arrangement { rows: Rows::FillDepth, columns: 4, row_gap: Gap::TOUCHING, column_gap: Gap::TOUCHING, ..Arrangement::default() };
+    let slots = goal.slots(&product, &shelf).unwrap();
+    let back = slots.iter().map(|s| s.row).max().unwrap();
+    let stocked: Vec<_> = slots.iter().filter(|s| s.row == back || (s.row == back - 1 && s.column == 0)).copied().collect();
+    assert_eq!(stocked.len(), 5);
+    let site = Site { store: protocol::StoreId::new("s").unwrap(), shelf: protocol::ShelfLocation { aisle: 1, bay: 1, board: 1, geometry: shelf } };
+    let mut missed = Vec::new();
+    for seed in 0..12 {
+        let mut body = robot_sim::SimulatedFetch::at(slots_scene(&product, &shelf, &stocked, seed), site.clone(), product.clone());
+        body.next_frame_seed = seed;
+        let mut robot = FetchExecutor::new(body, FetchConfig::default());
+        let seen = robot.look_from_front(&site, &product, &slots).unwrap();
+        let found = stocked.iter().filter(|slot| seen_at(&seen, slot, &product).is_some()).count();
+        if found < stocked.len() || seen.len() != stocked.len() {
+            missed.push((seed, found, seen.len()));
+        }
+    }
+    assert!(missed.is_empty(), "(seed, cans seen on their slots, objects seen) where some of the 5 were missed: {missed:?}");
+}

@@ -18,11 +18,11 @@ use rand_chacha::ChaCha8Rng;
 use crate::devices::{DeviceError, FetchDevices, Site, Stance};
 use crate::executor::{Check, ExecError, JobExecutor, Step};
 use crate::motion::execute::{
-    execution_ik, follow_plan, resolve, rng, seen_at, seen_on_board, slots_centre, stance_for_slot, stance_to_perceive, torso_for_board, BoardView,
-    LandmarkFrames, PlaceContext, PlaceError, Seen,
+    execution_ik, follow_plan, resolve, rng, seen_at, seen_on_board, slots_centre, stance_for_slot, stance_to_perceive, torso_for_board, unsupported_release,
+    BoardView, LandmarkFrames, PlaceContext, PlaceError, Seen,
 };
 use crate::motion::ik::IkSolver;
-use crate::motion::plan::{plan, tuck, ArmStart, Plan, PlanningWorld};
+use crate::motion::plan::{plan, put_back, tuck, ArmStart, Plan, PlanningWorld};
 use crate::motion::trajectory::time_parameterize;
 use crate::perception::{perceive, CloudFrame, PerceptionConfig};
 
@@ -176,6 +176,10 @@ impl<D: FetchDevices> FetchExecutor<D> {
                 reasons.push(format!("{}: a landmark is missing", action.name));
                 continue;
             };
+            if let Some(why) = unsupported_release(&poses, slot, context, &frames.board) {
+                reasons.push(format!("{}: {why}", action.name));
+                continue;
+            }
             match plan(&start, &world, &mut self.ik, &poses, context.product) {
                 Ok(p) => reachable.push((action.name.clone(), p)),
                 Err(reason) => reasons.push(format!("{}: {reason}", action.name)),
@@ -190,7 +194,7 @@ impl<D: FetchDevices> FetchExecutor<D> {
     /// action's name and the seconds it took.
     pub fn place_one(&mut self, site: &Site, context: &PlaceContext<'_>, slot: &Slot) -> Result<(String, f64), PlaceError> {
         let stance = self.devices.stance();
-        let mut seconds = 0.0;
+        let mut seconds = self.put_back_held(context)?;
         let mut reasons = Vec::new();
         let mut reachable = Vec::new();
         for offset in [0.0, SIDE_STEP_M, -SIDE_STEP_M] {
@@ -228,9 +232,56 @@ impl<D: FetchDevices> FetchExecutor<D> {
                 tracing::warn!(row = slot.row, column = slot.column, stack = slot.stack, error = %e, "the motion after the release failed; the item is placed");
                 return Ok((name, seconds));
             }
-            Err(e) => return Err(PlaceError::Driver { slot: *slot, error: e.error }),
+            Err(e) => {
+                // An item still in the gripper would stop every later
+                // placement at its pick: it goes back in the tote now.
+                if let Err(why) = self.put_back_held(context) {
+                    tracing::warn!(error = %why, "the item the stopped placement held is still in the gripper");
+                }
+                return Err(PlaceError::Driver { slot: *slot, error: e.error });
+            }
         };
         Ok((name, seconds + moved + self.tuck_after_release(context.product)))
+    }
+
+    /// Puts an item the gripper still holds (its placement stopped by a
+    /// collision) back in the tote by the program's pick, backwards: the
+    /// arm tucks, goes above the station, opens at the grasp pose and
+    /// tucks again. Nothing to do with an empty gripper. Returns seconds.
+    fn put_back_held(&mut self, context: &PlaceContext<'_>) -> Result<f64, PlaceError> {
+        if !self.devices.holding() {
+            return Ok(0.0);
+        }
+        let product = context.product;
+        let frames = self.landmark_frames();
+        let pick =
+            context.actions.first().map(|a| a.steps.iter().filter(|s| s.landmark == Landmark::PickStation).take(3).collect::<Vec<_>>()).unwrap_or_default();
+        let [approach, grasp, lift] = pick[..] else {
+            return Err(PlaceError::Device(DeviceError::Rejected("the gripper holds an item and the program has no pick to put it back by".into())));
+        };
+        let station = |step: &protocol::ActionStep| frames.pick_station * step.pose;
+        let refused = |why: String| PlaceError::Device(DeviceError::Rejected(format!("the held item cannot be put back: {why}")));
+        let obstacles = self.devices.obstacles();
+        let mut seconds = 0.0;
+        let waypoints = tuck(&self.arm_start(), &obstacles, product, &mut self.ik, &[station(lift)]).map_err(refused)?;
+        if !waypoints.is_empty() {
+            let mut path = vec![self.devices.joints()];
+            path.extend(waypoints);
+            seconds += self.devices.follow(&time_parameterize(&path, 0.6, 10)).map_err(PlaceError::Device)?;
+        }
+        let world = PlanningWorld { obstacles: &obstacles, pick_station: frames.pick_station, shelf_rotation: frames.board.rotation };
+        let poses = [
+            (station(lift), protocol::GripperState::Closed),
+            (station(grasp), protocol::GripperState::Open),
+            (station(approach), protocol::GripperState::Open),
+        ];
+        let plan = put_back(&self.arm_start(), &world, &mut self.ik, &poses, product).map_err(refused)?;
+        seconds += follow_plan(&mut self.devices, &plan).map_err(|e| PlaceError::Device(e.error))?.0;
+        if self.devices.holding() {
+            return Err(refused("the gripper opened at the station and still holds it".into()));
+        }
+        tracing::info!("the item a stopped placement held is back in the tote");
+        Ok(seconds + self.tuck_after_release(product))
     }
 
     /// Tucks the arm right after a placement, touching nothing (a sweep

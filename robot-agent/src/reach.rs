@@ -19,7 +19,7 @@ use protocol::{Action, Arrangement, GripperState, Product, ShelfGeometry, Slot};
 
 use crate::devices::{Obstacles, Stance};
 use crate::fetch_executor::{FetchConfig, SIDE_STEP_M};
-use crate::motion::execute::{execution_ik, resolve, stance_for_slot, torso_for_board, LandmarkFrames, PlaceContext, Seen};
+use crate::motion::execute::{execution_ik, resolve, stance_for_slot, torso_for_board, unsupported_release, LandmarkFrames, PlaceContext, Seen};
 use crate::motion::kinematics::READY_JOINTS;
 use crate::motion::plan::{plan, ArmStart, PlanningWorld};
 use crate::solids::{product_shape, to_f32, Solid};
@@ -123,6 +123,10 @@ impl ReachModel {
                 reasons.push(format!("{}: a landmark is missing", action.name));
                 continue;
             };
+            if let Some(why) = unsupported_release(&poses, slot, context, &frames.board) {
+                reasons.push(format!("{}: {why}", action.name));
+                continue;
+            }
             match plan(&start, &world, ik, &poses, context.product) {
                 Ok(_) => return None,
                 Err(reason) => reasons.push(format!("{}: {reason}", action.name)),

@@ -77,6 +77,8 @@ pub struct SimulatedFetch {
     pub physics: bool,
     /// Items that fell off the board (physics only).
     pub dropped: usize,
+    /// Items let go at the pick station: back in the tote.
+    pub returned_to_tote: usize,
     /// Items a release or a push moved by more than [`DISTURBED_M`] other
     /// than the one released or pushed (physics only): how many, and the
     /// first (a count and one line, so a long run's memory stays bounded).
@@ -119,6 +121,7 @@ impl SimulatedFetch {
             simulated_s: 0.0,
             physics: false,
             dropped: 0,
+            returned_to_tote: 0,
             disturbed: 0,
             first_disturbed: None,
         }
@@ -376,7 +379,12 @@ impl GripperDriver for SimulatedFetch {
             (GripperState::Open, GripperState::Closed) => self.grasp(&mut scene, &gripper),
             (GripperState::Closed, GripperState::Open) => {
                 if let Some(item) = self.held.take() {
-                    self.release(&mut scene, item, &gripper)?;
+                    if at_pick_station(&scene.pick_station, &(gripper * item.in_gripper)) {
+                        // Let go at the station: back in the tote.
+                        self.returned_to_tote += 1;
+                    } else {
+                        self.release(&mut scene, item, &gripper)?;
+                    }
                 }
             }
             _ => {}

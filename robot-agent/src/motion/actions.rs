@@ -233,10 +233,16 @@ impl<'a> Poses<'a> {
     /// a touching neighbour that shoved the whole row 4 mm left with each
     /// item, and after three pushes the first can stood 10–11 mm off its
     /// slot (task 3). 1 mm past still closes the gap perception leaves.
+    ///
+    /// Taught again for stacks: let go 35 mm short (2 cm of room for the
+    /// opening fingers), a can of an upper level stood with its centre on
+    /// or past the rim of the one below (a soda can's top is 33 mm in
+    /// radius) and fell to the board. With 1 cm of room, still several
+    /// times perception's error, it is let go 25 mm short.
     fn push_left(&self, goal: &Arrangement) -> Action {
         let (p, z) = (self.product, self.z);
         let pitch = p.width_m + f64::from(goal.column_gap.0.max(0.0));
-        let short = pitch + (self.grasp.open_reach(p) - p.width_m / 2.0 + 0.02).max(0.03);
+        let short = pitch + (self.grasp.open_reach(p) - p.width_m / 2.0 + 0.01).max(0.025);
         let beside = p.width_m / 2.0 + self.grasp.push_reach(p);
         let press = if goal.column_gap.is_touching() { 0.001 } else { 0.0 };
         let left = Landmark::PlacedObject { row: 0, column: -1, stack: 0 };

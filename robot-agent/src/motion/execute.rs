@@ -185,6 +185,18 @@ pub fn seen_at<'a>(seen: &'a [Seen], slot: &Slot, product: &Product) -> Option<&
         .min_by(|a, b| (a.x - slot.x).hypot(a.y - slot.y).total_cmp(&(b.x - slot.x).hypot(b.y - slot.y)))
 }
 
+/// The perceived object standing for `slot`'s item as a landmark: the
+/// nearest at its stack level within half the footprint. Looser than
+/// [`seen_at`] (which decides whether the slot is filled): a neighbour a
+/// little off its slot, or a stack seen by a top a little off, is still
+/// the object to work against, and no other object stands that close.
+pub fn seen_as_landmark<'a>(seen: &'a [Seen], slot: &Slot, product: &Product) -> Option<&'a Seen> {
+    let reach = product.width_m.min(product.depth_m) / 2.0;
+    seen.iter()
+        .filter(|s| s.stack == slot.stack && (s.x - slot.x).hypot(s.y - slot.y) < reach)
+        .min_by(|a, b| (a.x - slot.x).hypot(a.y - slot.y).total_cmp(&(b.x - slot.x).hypot(b.y - slot.y)))
+}
+
 /// Where the landmarks are, in `base_link`, for work at one slot.
 #[derive(Debug, Clone, Copy)]
 pub struct LandmarkFrames {
@@ -215,7 +227,7 @@ pub fn landmark_pose(landmark: Landmark, slot: &Slot, context: &PlaceContext<'_>
         Landmark::Shelf => Some(at(slot.x, slot.y, slot.z, slot.theta)),
         Landmark::PlacedObject { row, column, stack } => {
             let neighbour = slot_at(context.slots, slot, (row, column, stack))?;
-            let o = seen_at(context.seen, neighbour, context.product)?;
+            let o = seen_as_landmark(context.seen, neighbour, context.product)?;
             Some(at(o.x, o.y, f64::from(o.stack) * context.product.height_m, neighbour.theta))
         }
     }
@@ -225,6 +237,29 @@ pub fn landmark_pose(landmark: Landmark, slot: &Slot, context: &PlaceContext<'_>
 /// needs (a neighbour) is not on the shelf.
 pub fn resolve(action: &Action, slot: &Slot, context: &PlaceContext<'_>, frames: &LandmarkFrames) -> Option<Vec<(Isometry3<f64>, GripperState)>> {
     action.steps.iter().map(|step| Some((landmark_pose(step.landmark, slot, context, frames)? * step.pose, step.gripper))).collect()
+}
+
+/// Why the action resolved at `slot` as `poses` cannot place there before
+/// any planning: on an upper level it lets the item go with its centre
+/// beyond the top of the one it would stand on (the one `seen` there, or
+/// the slot's), where it topples. A release short of the neighbour, to
+/// push the item there after, suits the board; on a stack only where the
+/// item below is wide enough. `None` when the release is over its support.
+pub fn unsupported_release(poses: &[(Isometry3<f64>, GripperState)], slot: &Slot, context: &PlaceContext<'_>, board: &Isometry3<f64>) -> Option<String> {
+    if slot.stack == 0 {
+        return None;
+    }
+    let product = context.product;
+    let release = poses.windows(2).find(|w| w[0].1 == GripperState::Closed && w[1].1 == GripperState::Open)?;
+    // The actions hold the item's centre under the gripper's tool point.
+    let at = board.inverse() * Point3::from(release[1].0.translation.vector);
+    let below = slot_at(context.slots, slot, (0, 0, -1)).and_then(|b| seen_as_landmark(context.seen, b, product)).map_or((slot.x, slot.y), |s| (s.x, s.y));
+    let (dx, dy) = (at.x - below.0, at.y - below.1);
+    let over = match product.shape {
+        protocol::Shape::Cylinder | protocol::Shape::Cone => dx.hypot(dy) < product.width_m.min(product.depth_m) / 2.0,
+        _ => dx.abs() < product.width_m / 2.0 && dy.abs() < product.depth_m / 2.0,
+    };
+    (!over).then(|| format!("it lets the item go {:.0} mm off the centre of the one below, beyond its top", dx.hypot(dy) * 1000.0))
 }
 
 /// Runs `plan` through the drivers: each segment as a time-parameterized

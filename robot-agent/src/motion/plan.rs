@@ -222,6 +222,52 @@ impl Planning {
     }
 }
 
+/// Plans putting the item the gripper holds back in the tote, when a
+/// collision stopped its placement: from where the arm is (tucked), by
+/// `poses` (a pick's station poses backwards, the gripper opening at the
+/// grasp pose), with the held item checked along the way.
+pub fn put_back(
+    start: &ArmStart,
+    world: &PlanningWorld<'_>,
+    ik: &mut IkSolver,
+    poses: &[(Isometry3<f64>, GripperState)],
+    product: &Product,
+) -> Result<Plan, String> {
+    let torso = start.torso_lift_m;
+    let inverse = torso_in_base(torso).inverse();
+    let gripper = gripper_in_base(torso, &start.joints);
+    let square = grasped_item_pose(&gripper, product, &world.shelf_rotation);
+    let mut last = None;
+    for variant in 0..4 {
+        let mut state = Planning {
+            solids: world.obstacles.solids.clone(),
+            yielding: Vec::new(),
+            released_index: world.obstacles.objects,
+            released: false,
+            q: start.joints,
+            gripper: GripperState::Closed,
+            held: Some(Held::of(product, &(gripper.inverse() * square))),
+            previous: None,
+        };
+        let mut segments = Vec::new();
+        let planned = poses.iter().enumerate().try_for_each(|(k, (pose, then))| {
+            let waypoints = state.waypoints_to(k, pose, ik, &inverse, torso, product, variant)?;
+            state.update_gripper(world, pose, *then, product);
+            state.previous = Some(*pose);
+            segments.push((waypoints, *then));
+            Ok(())
+        });
+        match planned {
+            Ok(()) => return Ok(Plan { segments }),
+            Err(Failure::NoSolution(e)) => return Err(last.unwrap_or(e)),
+            Err(Failure::Path(e)) => {
+                last.get_or_insert(e);
+            }
+        }
+    }
+    Err(last.expect("tried at least once"))
+}
+
 /// A collision-free joint path from `q` to some solution for `target`:
 /// straight to one of a few IK solutions (roomiest first, or the
 /// `variant`-th), or by way of the tucked ready pose.

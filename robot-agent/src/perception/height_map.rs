@@ -226,16 +226,81 @@ pub(super) fn centres_in(map: &HeightMap, level: u8, cells: &[usize], h_product:
     // show lower points, which blur the discs' outlines.
     let top = f64::from(level) * h_product;
     let tops: Vec<usize> = cells.iter().copied().filter(|&c| (f64::from(map.height[c]) - top).abs() < 0.008).collect();
-    let seeds = split_cluster(cells, &tops, nu, cell, (f.width, f.depth), f.round, f.cells, (&map.near, &map.far));
+    let estimate = (cells.len() as f64 / f.cells).round().max(1.0) as usize;
     if !f.round {
         // Boxes keep their lattice, which Lloyd's nearest-centre cells
         // would pull off where footprints overlap (interleaving).
-        return seeds;
+        return split_cluster(cells, &tops, nu, cell, (f.width, f.depth), f.round, f.cells, estimate, (&map.near, &map.far));
     }
     let centre = |c: usize| ((c % nu) as f64 * cell + cell / 2.0, (c / nu) as f64 * cell + cell / 2.0);
-    let seeds = refine(cells, seeds, &centre, f.width.max(f.depth));
-    let seeds = disc_mean_shift(&tops, seeds, &centre, f.width.min(f.depth) / 2.0);
-    discs_from_front_faces(seeds, cells, &map.near, &map.face_n, nu, cell, f.width.min(f.depth) / 2.0)
+    let radius = f.width.min(f.depth) / 2.0;
+    let discs = |seeds: Vec<(f64, f64)>| {
+        let seeds = refine(cells, seeds, &centre, f.width.max(f.depth));
+        let seeds = disc_mean_shift(&tops, seeds, &centre, radius);
+        discs_from_front_faces(seeds, cells, &map.near, &map.face_n, nu, cell, radius)
+    };
+    let mut found = discs(split_cluster(cells, &tops, nu, cell, (f.width, f.depth), f.round, f.cells, estimate, (&map.near, &map.far)));
+    // The vote can put one disc between two touching cans (at the corner
+    // of an L of them) and find no room for the other: a footprint's
+    // worth of the cluster then lies outside every disc. A disc is added
+    // where the uncovered cells are, and kept when it covers more of the
+    // cluster with every disc clear of the others.
+    for _ in 0..2 {
+        let share = covered_fraction(map, cells, &found, f);
+        if cells.len() as f64 * (1.0 - share) < 0.5 * f.cells {
+            break;
+        }
+        let Some(seed) = uncovered_seed(map, cells, &found, f) else { break };
+        let mut seeds = found.clone();
+        seeds.push(seed);
+        let more = discs(seeds);
+        let apart = more.iter().enumerate().all(|(i, a)| more[..i].iter().all(|b| (a.0 - b.0).hypot(a.1 - b.1) >= 1.6 * radius));
+        if !apart || covered_fraction(map, cells, &more, f) <= share {
+            break;
+        }
+        tracing::debug!(level, discs = more.len(), "a disc added where the cluster was unexplained");
+        found = more;
+    }
+    found
+}
+
+/// Where a disc missing from `centres` stands: around the uncovered cell
+/// of `cells` farthest from every centre, the mean of the uncovered cells
+/// within a footprint's radius of it.
+fn uncovered_seed(map: &HeightMap, cells: &[usize], centres: &[(f64, f64)], f: &Footprint) -> Option<(f64, f64)> {
+    let centre = |c: usize| ((c % map.nu) as f64 * map.cell + map.cell / 2.0, (c / map.nu) as f64 * map.cell + map.cell / 2.0);
+    let reach = f.width.max(f.depth) / 2.0 + 1.5 * map.cell;
+    let nearest = |(u, w): (f64, f64)| centres.iter().map(|&(cu, cw)| (u - cu).hypot(w - cw)).fold(f64::INFINITY, f64::min);
+    let uncovered: Vec<(f64, f64)> = cells.iter().map(|&c| centre(c)).filter(|&p| nearest(p) > reach).collect();
+    let far = uncovered.iter().copied().max_by(|a, b| nearest(*a).total_cmp(&nearest(*b)))?;
+    let radius = f.width.min(f.depth) / 2.0;
+    let near: Vec<&(f64, f64)> = uncovered.iter().filter(|p| (p.0 - far.0).hypot(p.1 - far.1) <= radius).collect();
+    let n = near.len() as f64;
+    Some((near.iter().map(|p| p.0).sum::<f64>() / n, near.iter().map(|p| p.1).sum::<f64>() / n))
+}
+
+/// The share of a segment's or cluster's cells the stacks' footprints
+/// must cover for the stacks to explain it.
+pub(super) const EXPLAINED_FRACTION: f64 = 0.85;
+
+/// The share of `cells` inside some footprint centred at `centres`, give
+/// or take 1.5 cells.
+pub(super) fn covered_fraction(map: &HeightMap, cells: &[usize], centres: &[(f64, f64)], f: &Footprint) -> f64 {
+    if cells.is_empty() {
+        return 1.0;
+    }
+    let slack = 1.5 * map.cell;
+    let inside = |(u, w): (f64, f64)| {
+        centres.iter().any(|&(cu, cw)| {
+            if f.round {
+                (u - cu).hypot(w - cw) <= f.width.max(f.depth) / 2.0 + slack
+            } else {
+                (u - cu).abs() <= f.width / 2.0 + slack && (w - cw).abs() <= f.depth / 2.0 + slack
+            }
+        })
+    };
+    let centre = |c: usize| ((c % map.nu) as f64 * map.cell + map.cell / 2.0, (c / map.nu) as f64 * map.cell + map.cell / 2.0);
+    cells.iter().filter(|&&c| inside(centre(c))).count() as f64 / cells.len() as f64
 }
 
 /// The bounding box (u min, u max, w min, w max) of a cluster's cells.

@@ -15,6 +15,7 @@ pub(super) fn split_cluster(
     (fw, fd): (f64, f64),
     round: bool,
     footprint_cells: f64,
+    estimate: usize,
     (near, far): (&[f32], &[f32]),
 ) -> Vec<(f64, f64)> {
     let centroid = |cs: &[usize]| {
@@ -22,7 +23,6 @@ pub(super) fn split_cluster(
         let (su, sw) = cs.iter().fold((0.0, 0.0), |(a, b), &c| (a + (c % nu) as f64, b + (c / nu) as f64));
         ((su / n) * cell + cell / 2.0, (sw / n) * cell + cell / 2.0)
     };
-    let estimate = (cells.len() as f64 / footprint_cells).round().max(1.0) as usize;
     // A lone disc's centroid is refined on its top afterwards; a lone box
     // takes the lattice below, which places it from its edges (the centroid
     // leans towards the front face the camera sees).

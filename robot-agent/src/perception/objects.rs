@@ -8,7 +8,7 @@
 
 use protocol::Product;
 
-use super::height_map::{centres_in, footprint_of, Footprint, HeightMap};
+use super::height_map::{centres_in, covered_fraction, footprint_of, Footprint, HeightMap, EXPLAINED_FRACTION};
 use super::segments::{oriented_box, segments, Segment};
 use super::{ObjectKind, PerceptionConfig, PlacedObject, Surface, WorkPoint};
 
@@ -111,22 +111,11 @@ fn explained(map: &HeightMap, segment: &Segment, splits: &[Split], product: &Pro
             return false;
         }
     }
-    let slack = 1.5 * map.cell;
     let centres: Vec<(f64, f64)> = splits.iter().flat_map(|s| s.centres.iter().copied()).collect();
-    let inside = |(u, w): (f64, f64)| {
-        centres.iter().any(|&(cu, cw)| {
-            if f.round {
-                (u - cu).hypot(w - cw) <= f.width.max(f.depth) / 2.0 + slack
-            } else {
-                (u - cu).abs() <= f.width / 2.0 + slack && (w - cw).abs() <= f.depth / 2.0 + slack
-            }
-        })
-    };
-    let centre = |c: usize| ((c % map.nu) as f64 * map.cell + map.cell / 2.0, (c / map.nu) as f64 * map.cell + map.cell / 2.0);
-    let covered = segment.cells.iter().filter(|&&c| inside(centre(c))).count();
-    let explained = covered as f64 >= 0.85 * segment.cells.len() as f64;
+    let share = covered_fraction(map, &segment.cells, &centres, f);
+    let explained = share >= EXPLAINED_FRACTION;
     if !explained {
-        tracing::debug!(cells = segment.cells.len(), covered, stacks = centres.len(), "segment unexplained: cells outside the footprints");
+        tracing::debug!(cells = segment.cells.len(), covered = share, stacks = centres.len(), "segment unexplained: cells outside the footprints");
     }
     explained
 }
