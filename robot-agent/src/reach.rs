@@ -200,6 +200,25 @@ mod tests {
         assert!(unreached[0].reason.contains("beyond the arm's"), "the planner's reason: {}", unreached[0].reason);
     }
 
+    /// A push short of the neighbour lets a narrow box go beside the one
+    /// below: on the upper level, where the place from the front meets the
+    /// neighbour, the slot is named with that reason; a can, wide enough,
+    /// is pushed on its stack.
+    #[test]
+    fn an_upper_item_let_go_beyond_the_one_below_is_named() {
+        let goal = Arrangement { rows: Rows::Count(1), columns: 2, stacks: 2, ..Arrangement::default() };
+        let model = ReachModel::of(&FetchConfig::default());
+        let shelf = ShelfGeometry::default();
+        let toothpaste = product("toothpaste");
+        let unreached = model.unreached(&toothpaste, &goal, &taught_goal_actions(&toothpaste, &goal), &shelf).unwrap();
+        let named: Vec<(u8, u8)> = unreached.iter().map(|u| (u.slot.column, u.slot.stack)).collect();
+        assert_eq!(named, [(1, 1)], "{unreached:?}");
+        assert!(unreached[0].reason.contains("beyond its top"), "{}", unreached[0].reason);
+        let can = product("soda can");
+        let unreached = model.unreached(&can, &goal, &taught_goal_actions(&can, &goal), &shelf).unwrap();
+        assert!(unreached.is_empty(), "{unreached:?}");
+    }
+
     #[test]
     fn a_place_from_the_top_reaches_no_fewer_slots() {
         let p = product("soda can");
