@@ -54,6 +54,25 @@ impl Client {
         self.call(Request::CancelJob(id)).await
     }
 
+    /// A failed or cancelled job again; the new job's id.
+    pub async fn retry(&self, id: JobId) -> Result<JobId, CoordinatorError> {
+        self.call(Request::RetryJob(id)).await
+    }
+
+    /// Sets a store's layout (its aisles, bays and boards).
+    pub async fn put_layout(&self, layout: protocol::StoreLayout) -> Result<protocol::LayoutSummary, CoordinatorError> {
+        self.call(Request::PutLayout(layout)).await
+    }
+
+    pub async fn layout(&self, store: StoreId) -> Result<protocol::StoreLayout, CoordinatorError> {
+        self.call(Request::GetLayout(store)).await
+    }
+
+    /// Every store with a layout.
+    pub async fn layouts(&self) -> Result<Vec<protocol::LayoutSummary>, CoordinatorError> {
+        self.call(Request::ListLayouts).await
+    }
+
     /// One page of shelf locations.
     pub async fn shelves(&self, query: ShelfQuery) -> Result<ShelfPage, CoordinatorError> {
         self.call(Request::ListShelves(query)).await

@@ -62,6 +62,13 @@ pub struct CoordinatorConfig {
     /// in a file.
     #[serde(skip)]
     pub accept_rollback: bool,
+    /// Store layout files (JSON, as `coordinator layout import FILE`
+    /// takes) set at every start, replacing those stores' layouts.
+    pub layout_files: Vec<PathBuf>,
+    /// Store layouts set at every start, for a coordinator embedded in a
+    /// program (the demo, tests, benchmarks); never in a file.
+    #[serde(skip)]
+    pub layouts: Vec<protocol::StoreLayout>,
 }
 
 /// The HTTP API's certificate and key.
@@ -97,6 +104,8 @@ impl Default for CoordinatorConfig {
     fn default() -> Self {
         CoordinatorConfig {
             accept_rollback: false,
+            layout_files: Vec::new(),
+            layouts: Vec::new(),
             data_dir: PathBuf::from("./shelf-data"),
             listen: vec!["tls/127.0.0.1:7447".into()],
             lease_ms: fleet_link::DEFAULT_LEASE_MS,
@@ -127,6 +136,20 @@ impl CoordinatorConfig {
     /// Parses a JSON5 configuration text and checks its values.
     pub fn from_json5(text: &str) -> Result<Self, CoordinatorError> {
         Self::parse(text).map_err(CoordinatorError::Config)
+    }
+
+    /// The layouts to set at start: [`Self::layouts`], then each of
+    /// [`Self::layout_files`], read and checked.
+    pub fn startup_layouts(&self) -> Result<Vec<protocol::StoreLayout>, CoordinatorError> {
+        let mut layouts = self.layouts.clone();
+        for path in &self.layout_files {
+            let read = |e: String| CoordinatorError::Config(format!("layout_files: {}: {e}", path.display()));
+            let text = std::fs::read_to_string(path).map_err(|e| read(e.to_string()))?;
+            let layout: protocol::StoreLayout = serde_json::from_str(&text).map_err(|e| read(e.to_string()))?;
+            protocol::Validate::validate(&layout).map_err(|e| read(e.to_string()))?;
+            layouts.push(layout);
+        }
+        Ok(layouts)
     }
 
     pub fn from_file(path: &Path) -> Result<Self, CoordinatorError> {

@@ -82,6 +82,8 @@ mod crash {
         let op = within(20, "operator", fleet_link::open_client(&endpoints, None)).await.unwrap();
         let program = protocol::samples::cereal_boxes_program();
         within(15, "program", fleet_link::request::<ProgramRef>(&op, &Request::UploadProgram(program.clone()), Duration::from_secs(5))).await.unwrap();
+        let layout = Request::PutLayout(protocol::samples::sample_layout("store-a"));
+        within(15, "layout", fleet_link::request::<protocol::LayoutSummary>(&op, &layout, Duration::from_secs(5))).await.unwrap();
 
         let world = SimWorld::new();
         let (stop, stopped) = watch::channel(false);
@@ -162,17 +164,42 @@ mod operator_cli {
         vec![cans, boxes]
     }
 
+    /// Runs an operator command; every command's output (tables, JSON,
+    /// errors) is checked for Rust's debug formatting on the way.
     fn cli(endpoint: &str, args: &[&str]) -> (bool, String, String) {
         let out = Command::new(env!("CARGO_BIN_EXE_coordinator")).args(args).args(["--connect", endpoint, "--timeout-s", "5"]).output().expect("binary runs");
-        (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+        let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned());
+        for text in [&stdout, &stderr] {
+            assert_no_debug_text(args, text);
+        }
+        (out.status.success(), stdout, stderr)
     }
 
+    /// No `Some(…)`, no id newtypes (`RobotId("…")`), no struct syntax
+    /// (`Assigned { robot: … }`): what a person reads is worded.
+    fn assert_no_debug_text(args: &[&str], text: &str) {
+        for leak in ["Some(", "None,", "Id(\""] {
+            assert!(!text.contains(leak), "{args:?} printed Rust debug text ({leak}): {text}");
+        }
+        let words: Vec<&str> = text.split_whitespace().collect();
+        for pair in words.windows(2) {
+            let capitalised = pair[0].chars().next().is_some_and(char::is_uppercase) && pair[0].chars().all(char::is_alphanumeric);
+            assert!(!(capitalised && pair[1] == "{"), "{args:?} printed a struct in debug syntax ({} {{): {text}", pair[0]);
+        }
+    }
+
+    /// A command's `--json` output: one compact line.
     fn json(endpoint: &str, args: &[&str]) -> serde_json::Value {
         let mut all = args.to_vec();
         all.push("--json");
         let (ok, stdout, stderr) = cli(endpoint, &all);
         assert!(ok, "{args:?}: {stderr}");
+        assert_eq!(stdout.trim().lines().count(), 1, "{args:?} --json printed more than one line: {stdout}");
         serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{args:?}: {e}: {stdout}"))
+    }
+
+    fn bad_layout(dir: &tempfile::TempDir) -> std::path::PathBuf {
+        dir.path().join("bad-layout.json")
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -225,7 +252,35 @@ mod operator_cli {
         let exported = ProgramBundle::from_json(&std::fs::read_to_string(&out).unwrap()).unwrap();
         assert_eq!(exported.programs.len(), 2);
 
-        // Jobs: submit, list, show, cancel; a robot completes one.
+        // The store's layout, from a file; a job the layout cannot hold is
+        // refused with the reason, and the exit code says so.
+        let layout_path = dir.path().join("store-a.json");
+        std::fs::write(
+            &layout_path,
+            serde_json::to_string(&protocol::StoreLayout::uniform(StoreId::new("store-a").unwrap(), 3, 2, 2, Default::default())).unwrap(),
+        )
+        .unwrap();
+        let stored = json(&endpoint, &["layout", "import", layout_path.to_str().unwrap()]);
+        assert_eq!(stored, serde_json::json!({ "store": "store-a", "aisles": 3, "boards": 12 }));
+        assert_eq!(json(&endpoint, &["layout", "list"])[0]["boards"], 12);
+        let (ok, table, _) = cli(&endpoint, &["layout", "show", "store-a"]);
+        assert!(ok && table.contains("12 board(s) in store store-a"), "{table}");
+        std::fs::write(&bad_layout(&dir), b"{\"store\": \"x\", \"aisles\": []}").unwrap();
+        let (ok, _, stderr) = cli(&endpoint, &["layout", "import", bad_layout(&dir).to_str().unwrap()]);
+        assert!(!ok && stderr.contains("not a valid store layout"), "{stderr}");
+        for (args, why) in [
+            (vec!["--store", "store-zzz"], "no store store-zzz"),
+            (vec!["--store", "store-a", "--aisle", "4000"], "store store-a has no aisle 4000 (its aisles: 1–3)"),
+            (vec!["--store", "store-a", "--items", "400"], "400 items do not fit"),
+        ] {
+            let mut all = vec!["job", "submit", "--program", "cereal-boxes"];
+            all.extend(args);
+            let (ok, _, stderr) = cli(&endpoint, &all);
+            assert!(!ok && stderr.contains(why), "{all:?}: {stderr}");
+        }
+        assert_eq!(json(&endpoint, &["shelves"])["total"], 0, "refused jobs leave no shelf");
+
+        // Jobs: submit, list, show, cancel, retry; a robot completes one.
         let first = json(&endpoint, &["job", "submit", "--store", "store-a", "--program", "cereal-boxes", "--priority", "7"]);
         let second = json(&endpoint, &["job", "submit", "--store", "store-a", "--program", "tin-cans", "--aisle", "2", "--start-in-s", "3600"]);
         let (first, second) = (first["job"].as_str().unwrap().to_string(), second["job"].as_str().unwrap().to_string());
@@ -256,6 +311,13 @@ mod operator_cli {
         assert_eq!(jobs.as_array().unwrap().len(), 1);
         let (ok, _, stderr) = cli(&endpoint, &["job", "cancel", &second]);
         assert!(!ok && stderr.contains("already cancelled"), "{stderr}");
+        let retried = json(&endpoint, &["job", "retry", &second]);
+        assert_eq!(retried["retried"], second.as_str());
+        let again = json(&endpoint, &["job", "show", retried["job"].as_str().unwrap()]);
+        assert_eq!((again["state"].as_str(), &again["job"]["shelf"]["aisle"]), (Some("Queued"), &serde_json::json!(2)), "{again}");
+        let (ok, _, stderr) = cli(&endpoint, &["job", "retry", &first]);
+        assert!(!ok && stderr.contains("only a failed or cancelled job is retried"), "{stderr}");
+        cli(&endpoint, &["job", "cancel", retried["job"].as_str().unwrap()]);
         let (ok, table, _) = cli(&endpoint, &["job", "list"]);
         assert!(ok && table.contains(&first) && table.contains("completed"), "{table}");
         // Programs addressed by shelf (the first job ran at store-a 1/1/1).
@@ -267,6 +329,24 @@ mod operator_cli {
 
         let robots = json(&endpoint, &["robots"]);
         assert_eq!(robots[0]["robot"], "fetch-1");
+        // A reader that stops reading (`coordinator robots | head -1`):
+        // the command ends quietly, with success.
+        let mut reader = Command::new(env!("CARGO_BIN_EXE_coordinator"))
+            .args(["robots", "--connect", &endpoint])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(reader.stdout.take());
+        let closed = reader.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&closed.stderr);
+        assert!(closed.status.success() && !stderr.contains("panicked"), "{:?}: {stderr}", closed.status);
+        for args in [vec!["robot", "pause", "fetch-1"], vec!["robot", "resume", "fetch-1"], vec!["job", "show", &first], vec!["shelves", "--order", "urgency"]]
+        {
+            json(&endpoint, &args);
+            let (ok, _, stderr) = cli(&endpoint, &args);
+            assert!(ok, "{args:?}: {stderr}");
+        }
         let (ok, _, stderr) = cli(&endpoint, &["robot", "pause", "fetch-404"]);
         assert!(!ok && stderr.contains("no robot fetch-404"), "{stderr}");
         let priors = json(&endpoint, &["priors", "--top", "3"]);

@@ -44,6 +44,8 @@ async fn queue_jobs(data: &Path, jobs: u16, backup: Option<&Path>) -> Vec<JobId>
     let program = protocol::samples::cereal_boxes_program();
     let call = Duration::from_secs(5);
     within(20, "program", fleet_link::request::<ProgramRef>(&op, &Request::UploadProgram(program.clone()), call)).await.unwrap();
+    let layout = Request::PutLayout(protocol::samples::sample_layout(SAMPLE_STORE));
+    within(20, "layout", fleet_link::request::<protocol::LayoutSummary>(&op, &layout, call)).await.unwrap();
     let mut ids = Vec::new();
     for aisle in 1..=jobs {
         ids.push(within(15, "submit", fleet_link::request::<JobId>(&op, &Request::SubmitJob(fill_spec(SAMPLE_STORE, &program, aisle)), call)).await.unwrap());

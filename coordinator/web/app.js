@@ -49,7 +49,7 @@ function connectEvents() {
     const u = JSON.parse(data);
     for (const r of u.robots) model.robots.set(r.robot, r);
     if (u.jobs.length) { model.jobsDirty = true; for (const j of u.jobs) jobCache.set(j.job.id, j); }
-    if (u.shelves && u.shelves.length) model.shelvesDirty = true;
+    if ((u.shelves && u.shelves.length) || (u.shelves_removed && u.shelves_removed.length)) model.shelvesDirty = true;
     if (u.programs) { model.programsDirty = true; programCache.clear(); }
     if (u.resync) { loadRobots().then(scheduleRender); model.jobsDirty = model.programsDirty = model.shelvesDirty = true; }
     scheduleRender();
@@ -138,16 +138,20 @@ async function renderJobs() {
       <td class="num">${j.job.priority}</td><td>${robot}</td>
       <td class="num">${j.progress.placed}/${j.progress.total || (j.job.quantity.Items ?? 'fill')}</td>
       <td class="num">${when(j.job.created_ms)}</td>
-      <td>${ended ? '' : `<button class="needs-operator" data-cancel="${esc(j.job.id)}">cancel</button>`}</td></tr>`;
+      <td>${ended ? (st === 'completed' ? '' : `<button class="needs-operator" data-retry="${esc(j.job.id)}">retry</button>`) : `<button class="needs-operator" data-cancel="${esc(j.job.id)}">cancel</button>`}</td></tr>`;
   }).join('');
 }
 
 $('jobs').addEventListener('click', async ev => {
-  const id = ev.target.dataset.cancel;
+  const { cancel, retry } = ev.target.dataset;
+  const id = cancel || retry;
   if (!id) return;
   ev.target.disabled = true;
-  try { await api('POST', `/api/jobs/${encodeURIComponent(id)}/cancel`); model.jobsDirty = true; renderJobs(); }
-  catch (e) { alert(e.message); ev.target.disabled = false; }
+  try {
+    const r = await api('POST', `/api/jobs/${encodeURIComponent(id)}/${cancel ? 'cancel' : 'retry'}`);
+    if (retry) { const msg = $('job-msg'); msg.className = 'msg ok'; msg.textContent = `job ${r.job} queued (a retry of ${id})`; msg.dataset.job = r.job; jobOffset = 0; }
+    model.jobsDirty = true; renderJobs();
+  } catch (e) { alert(e.message); ev.target.disabled = false; }
 });
 $('job-state').onchange = () => { jobOffset = 0; model.jobsDirty = true; renderJobs(); };
 $('job-prev').onclick = () => { jobOffset = Math.max(0, jobOffset - JOBS_PER_PAGE); model.jobsDirty = true; renderJobs(); };
@@ -159,7 +163,7 @@ async function fillJobForm() {
   const sel = $('job-program'), keep = sel.value;
   sel.innerHTML = programs.map(p => `<option value="${esc(p.id)}">${esc(p.id)} (${esc(p.product)}, v${p.latest_version})</option>`).join('');
   if (keep) sel.value = keep;
-  const stores = [...new Set([...model.robots.values()].map(r => r.store))].sort();
+  const stores = (await api('GET', '/api/stores')).map(s => s.store);
   const ss = $('job-store'), keepStore = ss.value;
   ss.innerHTML = stores.map(s => `<option value="${esc(s)}">${esc(s)}</option>`).join('');
   if (keepStore) ss.value = keepStore;
@@ -170,6 +174,7 @@ $('job-form').addEventListener('submit', async ev => {
   const f = new FormData(ev.target);
   const spec = {
     store: f.get('store'),
+    // The board's size is the store layout's; the coordinator fills it in.
     shelf: { aisle: +f.get('aisle'), bay: +f.get('bay'), board: +f.get('board'), geometry: { width_m: 1.0, depth_m: 0.4, clearance_m: 0.35 } },
     program: f.get('program'), program_version: null,
     quantity: f.get('mode') === 'fill' ? 'Fill' : { Items: +f.get('items') },
@@ -198,13 +203,16 @@ async function renderShelves() {
   model.shelvesDirty = false;
   // One page of shelf records, kept by the coordinator (never rebuilt
   // here from the job history).
-  const p = await api('GET', `/api/shelves?offset=${shelfPage * SHELVES_PER_PAGE}&limit=${SHELVES_PER_PAGE}`);
+  const order = $('shelf-order').value;
+  const p = await api('GET', `/api/shelves?order=${order}&offset=${shelfPage * SHELVES_PER_PAGE}&limit=${SHELVES_PER_PAGE}`);
   const pages = Math.max(1, Math.ceil(p.total / SHELVES_PER_PAGE));
   if (shelfPage > pages - 1) { shelfPage = pages - 1; model.shelvesDirty = true; return renderShelves(); }
   $('shelf-page').textContent = `${p.total} shelves · page ${shelfPage + 1}/${pages}`;
-  const html = await Promise.all(p.shelves.map(async s => {
+  const html = await Promise.all(p.shelves.map(async (s, i) => {
     const key = `${s.id.store}/${s.id.aisle}/${s.id.bay}/${s.id.board}`;
-    const active = !!s.active_job;
+    // The coordinator's urgency: fill against the store's threshold, an
+    // open job, the last audit's findings.
+    const att = p.attention[i] || { urgency: 'ok', reason: '' };
     try {
       const program = await programAt(s.program);
       const pic = await layoutOf(program.goal, program.product, s.geometry);
@@ -216,14 +224,16 @@ async function renderShelves() {
         s.off_slot && s.off_slot.length ? `${s.off_slot.length} off their slot` : '',
         s.foreign ? `${s.foreign} foreign` : '',
       ].filter(Boolean).join(', ');
-      return `<div class="card ${active ? 'working' : 'idle'}" data-shelf="${esc(key)}" data-filled="${filled}">
-        <div class="name"><span>${esc(key)}</span><span class="badge ${active ? 'running' : 'completed'}">${active ? esc(s.active_job) : 'idle'}</span></div>
+      return `<div class="card ${att.urgency}" data-shelf="${esc(key)}" data-filled="${filled}" data-urgency="${att.urgency}">
+        <div class="name"><span>${esc(key)}</span><span class="badge ${att.urgency}" title="${esc(att.reason)}">${esc(att.urgency)}</span></div>
+        <div class="meta urgency">${esc(att.reason)}</div>
         <div class="meta">${esc(s.product)} · ${esc(pic.label)} · ${filled}/${s.slots} slots filled (${Math.round(100 * s.fill_ratio)}%)${seen}${untidy ? ` · <span class="untidy">${esc(untidy)}</span>` : ''}</div>
         ${pictures(s.geometry, program.product, pic, filled, 300)}</div>`;
     } catch (e) { return `<div class="card fault"><div class="name">${esc(key)}</div><div class="msg err">${esc(e.message)}</div></div>`; }
   }));
   $('shelves').innerHTML = html.join('') || '<p>No shelf has been restocked yet.</p>';
 }
+$('shelf-order').onchange = () => { shelfPage = 0; model.shelvesDirty = true; renderShelves(); };
 $('shelf-prev').onclick = () => { shelfPage = Math.max(0, shelfPage - 1); model.shelvesDirty = true; renderShelves(); };
 $('shelf-next').onclick = () => { shelfPage += 1; model.shelvesDirty = true; renderShelves(); };
 

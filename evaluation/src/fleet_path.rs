@@ -121,6 +121,15 @@ impl FleetPath {
             let agent = tokio::spawn(robot_agent::run(config, shared, async move {
                 let _ = stopped.wait_for(|s| *s).await;
             }));
+            // The bench store is the one board, of the shelf the program
+            // was taught on.
+            let (s, board) = (&site.shelf, protocol::BoardLayout { board: site.shelf.board, geometry });
+            let bay = protocol::BayLayout { bay: s.bay, boards: vec![board] };
+            let layout = protocol::StoreLayout { store: site.store.clone(), aisles: vec![protocol::AisleLayout { aisle: s.aisle, bays: vec![bay] }] };
+            match coordinator.call(Request::PutLayout(layout)).await {
+                Ok(Reply::LayoutStored(_)) => {}
+                other => return Err(device(format!("store layout not stored: {other:?}"))),
+            }
             let spec = JobSpec {
                 store: site.store.clone(),
                 shelf: protocol::ShelfLocation { geometry, ..site.shelf.clone() },

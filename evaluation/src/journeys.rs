@@ -179,6 +179,18 @@ async fn run_on(cases: &[Case], data: &std::path::Path) -> Result<Report, String
         Ok(Reply::TokenIssued(issued)) => issued.token,
         other => return Err(format!("no token: {other:?}")),
     };
+    // The store as its admin set it up: aisle 1, one bay per case, each
+    // bay's board of the case's shelf.
+    let bays = cases
+        .iter()
+        .enumerate()
+        .map(|(i, case)| protocol::BayLayout { bay: i as u16 + 1, boards: vec![protocol::BoardLayout { board: 1, geometry: case.shelf }] })
+        .collect();
+    let layout = protocol::StoreLayout { store: protocol::StoreId::new(STORE).expect("valid"), aisles: vec![protocol::AisleLayout { aisle: 1, bays }] };
+    match coordinator.call(Request::PutLayout(layout)).await {
+        Ok(Reply::LayoutStored(_)) => {}
+        other => return Err(format!("the journeys' store layout was not stored: {other:?}")),
+    }
     let robot = SimulatedRobot::new(Duration::ZERO, SimWorld::new(), 1);
     let mut agent_config =
         AgentConfig::new(protocol::RobotId::new(ROBOT).expect("valid"), protocol::StoreId::new(STORE).expect("valid"), coordinator.endpoints.clone());

@@ -11,6 +11,19 @@ use protocol::*;
 /// The stores of the demo.
 pub const STORES: [&str; 2] = ["store-a", "store-b"];
 
+/// Aisles of each demo store.
+pub const DEMO_AISLES: u16 = 5;
+/// Boards of each bay: the jobs restock board 2, at the robot's working
+/// height.
+pub const DEMO_BOARDS: u8 = 3;
+
+/// A demo store's layout: [`DEMO_AISLES`] aisles of standard gondolas,
+/// with bays enough for `jobs` (the demo puts five jobs per bay row).
+pub fn demo_layout(store: &str, jobs: usize) -> StoreLayout {
+    let bays = u16::try_from(jobs.div_ceil(usize::from(DEMO_AISLES))).unwrap_or(u16::MAX).clamp(4, 200);
+    StoreLayout::uniform(StoreId::new(store).expect("valid id"), DEMO_AISLES, bays, DEMO_BOARDS, ShelfGeometry::default())
+}
+
 /// The two sample programs of the demo: tin cans stacked two high, rows to
 /// the shelf's depth (Table II-like), and cereal boxes in a spaced row.
 pub fn sample_programs() -> Vec<ShelfProgram> {

@@ -120,6 +120,7 @@ pub async fn run_demo(options: DemoOptions, shutdown: impl std::future::Future<O
     let mut demo = Demo::start(options).await?;
     // A data folder whose last run left jobs unfinished goes on with them
     // (on the shelves that run left) rather than adding more.
+    demo.set_up_stores().await?;
     let resumed = demo.unfinished_jobs().await;
     let submitted = if resumed.is_empty() {
         demo.submit_jobs().await?
@@ -250,6 +251,17 @@ impl Demo {
             }
         }
         (queued, completed)
+    }
+
+    /// Gives the coordinator each store's layout (again, on a kept data
+    /// folder: the demo's stores are always built the same).
+    async fn set_up_stores(&self) -> Result<(), DemoError> {
+        for store in &STORES[..self.stores_used] {
+            let layout = crate::programs::demo_layout(store, self.options.jobs);
+            let stored = fleet_link::request::<LayoutSummary>(&self.operator, &Request::PutLayout(layout), Duration::from_secs(5)).await?;
+            println!("store {}: {} aisles, {} boards", stored.store, stored.aisles, stored.boards);
+        }
+        Ok(())
     }
 
     /// The jobs not yet ended (an earlier run's, on this data folder).

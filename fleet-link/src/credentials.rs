@@ -85,6 +85,13 @@ impl Credentials {
         Ok(Credentials { dir: dir.to_path_buf(), info })
     }
 
+    /// Points the bundle at `endpoints` (the coordinator moved to another
+    /// port), rewriting its `link.json`.
+    pub fn set_endpoints(&mut self, endpoints: Vec<String>) -> std::io::Result<()> {
+        self.info.endpoints = endpoints;
+        std::fs::write(self.dir.join(INFO_FILE), serde_json::to_string_pretty(&self.info).expect("bundle info serializes"))
+    }
+
     /// Writes a bundle into `dir` (created if needed); the private key is
     /// readable by its owner only.
     pub fn write(dir: &Path, info: &BundleInfo, ca_pem: &str, cert_pem: &str, key_pem: &str) -> std::io::Result<Credentials> {

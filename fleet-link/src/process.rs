@@ -25,6 +25,7 @@ where
     E: Display,
 {
     set_zenoh_runtime_default();
+    quiet_on_closed_stdout();
     let runtime = match tokio::runtime::Runtime::new() {
         Ok(rt) => rt,
         Err(e) => {
@@ -41,6 +42,21 @@ where
     }
 }
 
+/// A reader that stops reading (`coordinator robots | head -1`) ends the
+/// process quietly with success, as a C tool killed by SIGPIPE would,
+/// instead of the panic `println!` raises on the closed pipe. Only that
+/// panic: any other keeps the default hook.
+fn quiet_on_closed_stdout() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let message = info.payload().downcast_ref::<String>().map(String::as_str).or_else(|| info.payload().downcast_ref::<&str>().copied());
+        if message.is_some_and(|m| m.starts_with("failed printing to stdout") && m.contains("Broken pipe")) {
+            std::process::exit(0);
+        }
+        default(info);
+    }));
+}
+
 /// Sets [`ZENOH_RUNTIME_DEFAULT`] unless the environment says otherwise.
 fn set_zenoh_runtime_default() {
     if std::env::var_os(ZENOH_RUNTIME_ENV).is_none() {
@@ -55,6 +71,7 @@ fn set_zenoh_runtime_default() {
 /// pools, the same one-line error and exit code.
 pub fn main_sync<E: Display>(run: impl FnOnce() -> Result<(), E>) -> ExitCode {
     set_zenoh_runtime_default();
+    quiet_on_closed_stdout();
     match run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

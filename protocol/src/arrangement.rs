@@ -140,7 +140,7 @@ impl fmt::Display for Arrangement {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self.rows {
             Rows::Count(n) => write!(f, "{n} row{}", plural(n))?,
-            Rows::FillDepth => write!(f, "rows to depth")?,
+            Rows::FillDepth => write!(f, "rows filling the depth")?,
         }
         write!(f, " × {} column{} × {} stack{}", self.columns, plural(self.columns), self.stacks, plural(self.stacks))?;
         let gap = |g: Gap| if g.is_touching() { "touching".to_string() } else { format!("{:.0} mm", g.0 * 1000.0) };
@@ -150,6 +150,16 @@ impl fmt::Display for Arrangement {
             Layout::OffGrid => write!(f, ", off-grid"),
             Layout::Interleaved => write!(f, ", interleaved"),
         }
+    }
+}
+
+impl fmt::Display for Layout {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Layout::Grid => "grid",
+            Layout::OffGrid => "off-grid",
+            Layout::Interleaved => "interleaved",
+        })
     }
 }
 

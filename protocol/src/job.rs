@@ -50,6 +50,17 @@ pub enum Quantity {
     Audit,
 }
 
+impl std::fmt::Display for Quantity {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Quantity::Items(1) => write!(f, "1 item"),
+            Quantity::Items(n) => write!(f, "{n} items"),
+            Quantity::Fill => write!(f, "fill"),
+            Quantity::Audit => write!(f, "audit"),
+        }
+    }
+}
+
 /// What a client asks for; the coordinator turns it into a [`RestockJob`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]

@@ -44,6 +44,7 @@ pub mod reach;
 pub mod robot;
 pub mod samples;
 pub mod shelf;
+pub mod store_layout;
 pub mod teach;
 pub mod validate;
 pub mod wire;
@@ -60,7 +61,8 @@ pub use product::{Product, Shape};
 pub use program::{Action, ActionStep, GripperState, Landmark, Primitive, ProgramRef, Provenance, ShelfProgram, TaughtGoal};
 pub use reach::{ActionOrigin, ActionSource, LibraryAction, ReachReport, UnreachedSlot};
 pub use robot::{Capabilities, Progress, RobotState, RobotStatus};
-pub use shelf::{SeenBy, ShelfId, ShelfPage, ShelfQuery, ShelfRecord, MAX_SHELF_PAGE};
+pub use shelf::{SeenBy, ShelfAttention, ShelfId, ShelfOrder, ShelfPage, ShelfQuery, ShelfRecord, Urgency, MAX_SHELF_PAGE};
+pub use store_layout::{AisleLayout, BayLayout, BoardLayout, LayoutSummary, NotInLayout, StoreLayout};
 pub use validate::{Validate, ValidationError};
 pub use wire::{decode, decode_valid, encode, WireError, MAX_MESSAGE_BYTES, PROTOCOL_VERSION};
 

@@ -33,6 +33,12 @@ pub fn cereal_boxes_program() -> ShelfProgram {
     }
 }
 
+/// A store of the samples' size for tests and benchmarks: 1000 aisles of
+/// 2 bays of 2 standard boards (every `fill_spec` location).
+pub fn sample_layout(store: &str) -> crate::StoreLayout {
+    crate::StoreLayout::uniform(StoreId::new(store).expect("a valid store id"), 1000, 2, 2, ShelfGeometry::default())
+}
+
 /// Fill the default shelf at `aisle`, bay 1, board 1 of `store` with
 /// `program`'s latest version, at priority 1.
 pub fn fill_spec(store: &str, program: &ShelfProgram, aisle: u16) -> JobSpec {

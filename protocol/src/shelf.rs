@@ -143,6 +143,65 @@ pub struct ShelfQuery {
     pub offset: u32,
     /// 1 to [`MAX_SHELF_PAGE`].
     pub limit: u32,
+    #[serde(default)]
+    pub order: ShelfOrder,
+}
+
+/// How a shelf listing is ordered.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[serde(rename_all = "snake_case")]
+pub enum ShelfOrder {
+    /// Store, aisle, bay, board.
+    #[default]
+    Location,
+    /// What needs someone first ([`Urgency`]), then the emptiest.
+    Urgency,
+}
+
+impl ShelfOrder {
+    pub fn parse(text: &str) -> Result<Self, String> {
+        match text {
+            "location" => Ok(ShelfOrder::Location),
+            "urgency" => Ok(ShelfOrder::Urgency),
+            other => Err(format!("order {other:?}: location or urgency")),
+        }
+    }
+}
+
+/// How much a shelf needs someone, most first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[serde(rename_all = "snake_case")]
+pub enum Urgency {
+    /// Below its store's `restock_below`, and no job is open for it.
+    Restock,
+    /// Below the threshold; a job is restocking it.
+    Restocking,
+    /// Filled enough, but the last audit found items off their slots or
+    /// objects that are not the product.
+    Check,
+    Ok,
+}
+
+impl Urgency {
+    pub fn name(self) -> &'static str {
+        match self {
+            Urgency::Restock => "restock",
+            Urgency::Restocking => "restocking",
+            Urgency::Check => "check",
+            Urgency::Ok => "ok",
+        }
+    }
+}
+
+/// A shelf's urgency with the words for it ("38 % full, below the
+/// store's 70 %, and no job is open").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct ShelfAttention {
+    pub urgency: Urgency,
+    pub reason: String,
 }
 
 impl ShelfQuery {
@@ -176,11 +235,16 @@ pub struct ShelfPage {
     pub total: u32,
     pub offset: u32,
     pub shelves: Vec<ShelfRecord>,
+    /// Each shelf's urgency, in the order of `shelves`.
+    #[serde(default)]
+    pub attention: Vec<ShelfAttention>,
 }
 
 impl Validate for ShelfPage {
     fn validate(&self) -> Result<(), ValidationError> {
         bounded_len("shelves", self.shelves.len(), MAX_SHELF_PAGE as usize)?;
+        bounded_len("attention", self.attention.len(), MAX_SHELF_PAGE as usize)?;
+        self.attention.iter().try_for_each(|a| text("attention.reason", &a.reason, 500))?;
         self.shelves.validate()
     }
 }

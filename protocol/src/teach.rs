@@ -33,6 +33,35 @@ pub enum GapClass {
     Spaced,
 }
 
+impl std::fmt::Display for RowClass {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            RowClass::One => "one row",
+            RowClass::Fill => "rows filling the depth",
+        })
+    }
+}
+
+impl std::fmt::Display for GapClass {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            GapClass::Touching => "touching",
+            GapClass::Spaced => "spaced",
+        })
+    }
+}
+
+impl std::fmt::Display for GapObservation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} ({:.1} mm on average over {} pair{})", self.class, self.mean_m * 1000.0, self.pairs, if self.pairs == 1 { "" } else { "s" })
+    }
+}
+
+/// `text`, or `none` for a quantity not observed (yet).
+pub fn or_none<T: std::fmt::Display>(value: Option<T>) -> String {
+    value.map_or_else(|| "none".to_string(), |v| v.to_string())
+}
+
 /// One placed object in the shelf frame: centre x (across, from the left
 /// edge), y (depth, from the front edge), yaw θ, and stack level (0 on the
 /// board).

@@ -283,7 +283,12 @@ fn reply() -> impl Strategy<Value = Reply> {
         shelf_record().prop_map(Reply::Shelf),
         prop::collection::vec(job_id(), 0..5).prop_map(Reply::Queued),
         (0u8..5).prop_map(|n| Reply::Reach(reach_report(n))),
-        prop::collection::vec(shelf_record(), 0..3).prop_map(|shelves| Reply::Shelves(ShelfPage { total: shelves.len() as u32, offset: 0, shelves })),
+        prop::collection::vec(shelf_record(), 0..3).prop_map(|shelves| Reply::Shelves(ShelfPage {
+            total: shelves.len() as u32,
+            offset: 0,
+            shelves,
+            attention: Vec::new()
+        })),
     ]
 }
 

@@ -376,17 +376,26 @@ fn infer_shelf_file(file: &std::path::Path, product: &str, viewpoint: bool, clea
     let o = &inference.view.observation;
     writeln!(
         out,
-        "{} {} on surface {} ({stocking:?} shelf; {} skipped, {} unknown objects)",
+        "{} {} on surface {} ({} shelf; {} skipped, {} unknown objects)",
         inference.demonstrations.len(),
         product.name,
         inference.surface,
+        match stocking {
+            robot_agent::shelf_inference::Stocking::Full => "full",
+            robot_agent::shelf_inference::Stocking::Partial => "partly stocked",
+        },
         inference.skipped.len(),
         inference.unknown_objects
     )?;
     writeln!(
         out,
-        "τ_M: {} rows, {} columns, {} stacks, row gap {:?}, column gap {:?}, layout {:?}",
-        o.rows, o.columns, o.stacks, o.row_gap, o.column_gap, o.layout
+        "τ_M: {} rows, {} columns, {} stacks, row gap {}, column gap {}, layout {}",
+        o.rows,
+        o.columns,
+        o.stacks,
+        protocol::teach::or_none(o.row_gap),
+        protocol::teach::or_none(o.column_gap),
+        protocol::teach::or_none(o.layout)
     )?;
     for (i, s) in inference.view.suggestions.iter().enumerate() {
         writeln!(out, "{}. {} (p = {:.3})", i + 1, s.arrangement, s.probability)?;

@@ -106,6 +106,13 @@ pub trait Storage: AccessStorage + Send + Sync + 'static {
     fn put_shelf(&self, shelf: &ShelfRecord) -> Result<()>;
     /// Every shelf record, in location order.
     fn shelves(&self) -> Result<Vec<ShelfRecord>>;
+    /// Forgets a shelf record (one a cancelled job made and nothing saw).
+    fn remove_shelf(&self, id: &protocol::ShelfId) -> Result<()>;
+
+    /// Sets a store's layout, replacing the one it had (durable on return).
+    fn put_layout(&self, layout: &protocol::StoreLayout) -> Result<()>;
+    /// Every store's layout, by store.
+    fn layouts(&self) -> Result<Vec<protocol::StoreLayout>>;
 
     /// The number of acknowledged writes so far (see [`integrity`]).
     fn generation(&self) -> u64;

@@ -18,6 +18,7 @@ struct Tables {
     jobs: BTreeMap<JobId, JobRecord>,
     robots: BTreeMap<RobotId, RobotState>,
     shelves: BTreeMap<Vec<u8>, ShelfRecord>,
+    layouts: BTreeMap<protocol::StoreId, protocol::StoreLayout>,
     reach: BTreeMap<ProgramRef, ReachReport>,
     credentials: BTreeMap<Vec<u8>, CredentialRecord>,
     tokens: BTreeMap<AccessName, StoredToken>,
@@ -123,6 +124,22 @@ impl Storage for MemoryStorage {
 
     fn shelves(&self) -> Result<Vec<ShelfRecord>> {
         Ok(self.tables().shelves.values().cloned().collect())
+    }
+
+    fn remove_shelf(&self, id: &protocol::ShelfId) -> Result<()> {
+        self.tables().shelves.remove(&id.key());
+        Ok(())
+    }
+
+    fn put_layout(&self, layout: &protocol::StoreLayout) -> Result<()> {
+        layout.validate()?;
+        self.tables().layouts.insert(layout.store.clone(), layout.clone());
+        self.generation.fetch_add(1, Ordering::Relaxed);
+        Ok(())
+    }
+
+    fn layouts(&self) -> Result<Vec<protocol::StoreLayout>> {
+        Ok(self.tables().layouts.values().cloned().collect())
     }
 
     fn generation(&self) -> u64 {

@@ -6,7 +6,9 @@
 //! to a postcard [`ShelfProgram`] (big-endian versions sort numerically,
 //! and 0x00 cannot occur in an id, so one id's versions are one contiguous
 //! range); trees `jobs` and `robots` map ids to postcard records, `shelves`
-//! locations (store, aisle, bay, board) to shelf records. Every
+//! locations (store, aisle, bay, board) to shelf records, `layouts`
+//! store names to store layouts, `reach` program versions to the reach
+//! checks they were taught with. Every
 //! value starts with a one-byte record version (2: followed by the body's
 //! CRC-32; 1: legacy, no checksum) so that the format can evolve.
 
@@ -430,6 +432,20 @@ impl Storage for SledStorage {
         shelf.validate()?;
         self.shelves.insert(shelf.id.key(), encode(shelf))?;
         Ok(())
+    }
+
+    fn remove_shelf(&self, id: &protocol::ShelfId) -> Result<()> {
+        self.shelves.remove(id.key())?;
+        Ok(())
+    }
+
+    fn put_layout(&self, layout: &protocol::StoreLayout) -> Result<()> {
+        layout.validate()?;
+        self.commit(&self.tree("layouts")?, &[(layout.store.as_str().as_bytes().to_vec(), Some(encode(layout)))])
+    }
+
+    fn layouts(&self) -> Result<Vec<protocol::StoreLayout>> {
+        self.decode_all("layouts", self.tree("layouts")?.iter())
     }
 
     fn shelves(&self) -> Result<Vec<ShelfRecord>> {

@@ -66,7 +66,11 @@ pub async fn revoke(conn: Connection, id: String) -> anyhow::Result<()> {
         client.revoke(Member::Robot { robot: robot.clone(), store }).await?;
     }
     client.close().await;
-    println!("revoked {id}: it is cut off the fleet link");
+    if conn.json {
+        println!("{}", serde_json::json!({ "revoked": id }));
+    } else {
+        println!("revoked {id}: it is cut off the fleet link");
+    }
     Ok(())
 }
 
@@ -85,7 +89,11 @@ pub async fn token(conn: Connection, command: TokenCmd) -> anyhow::Result<()> {
         }
         TokenCmd::Revoke { name } => {
             client.revoke_token(AccessName::new(name.clone()).context("token name")?).await?;
-            println!("revoked token {name}");
+            if conn.json {
+                println!("{}", serde_json::json!({ "revoked_token": name }));
+            } else {
+                println!("revoked token {name}");
+            }
         }
         TokenCmd::List => {
             let tokens = client.tokens().await?;

@@ -10,6 +10,7 @@ use coordinator::CoordinatorConfig;
 
 mod access;
 mod bench;
+mod layout;
 mod operator;
 mod shelves;
 mod store;
@@ -35,7 +36,7 @@ enum Cmd {
         #[arg(long)]
         listen: Vec<String>,
         /// Serve the HTTP API and dashboard on this address (e.g. 8080 or
-        /// 127.0.0.1:8080; a bare port binds 127.0.0.1).
+        /// 127.0.0.1:8080; a bare port binds 127.0.0.1), or `off`.
         #[arg(long)]
         http: Option<String>,
         /// HTTPS for the API: a PEM certificate chain and its private key.
@@ -62,6 +63,13 @@ enum Cmd {
         conn: operator::Connection,
         #[command(subcommand)]
         command: operator::JobCmd,
+    },
+    /// The stores' layouts (aisles, bays, boards): import, show, list.
+    Layout {
+        #[command(flatten)]
+        conn: operator::Connection,
+        #[command(subcommand)]
+        command: layout::LayoutCmd,
     },
     /// The fleet's robots on a running coordinator.
     Robots {
@@ -223,9 +231,11 @@ async fn run() -> anyhow::Result<()> {
             if !listen.is_empty() {
                 cfg.listen = listen;
             }
-            if let Some(http) = http {
+            match http.as_deref() {
+                None => {}
+                Some("off") => cfg.http = None,
                 // A bare port binds loopback only: exposing the API is a choice.
-                cfg.http = Some(if http.contains(':') { http } else { format!("127.0.0.1:{http}") });
+                Some(http) => cfg.http = Some(if http.contains(':') { http.to_string() } else { format!("127.0.0.1:{http}") }),
             }
             if let Some(paths) = http_tls {
                 let [certificate, private_key] = <[PathBuf; 2]>::try_from(paths).map_err(|_| anyhow::anyhow!("--http-tls takes CERT KEY"))?;
@@ -253,6 +263,7 @@ async fn run() -> anyhow::Result<()> {
         }
         Cmd::Store { command } => store::store(command).await,
         Cmd::Job { conn, command } => operator::job(conn, command).await,
+        Cmd::Layout { conn, command } => layout::layout(conn, command).await,
         Cmd::Robots { conn } => operator::robots(conn).await,
         Cmd::Shelves { conn, filter } => shelves::shelves(conn, filter).await,
         Cmd::Scan { conn, target } => shelves::scan(conn, target).await,

@@ -83,15 +83,9 @@ pub enum JobCmd {
         aisle: u16,
         #[arg(long, default_value_t = 1)]
         bay: u16,
+        /// The board (its size comes from the store's layout).
         #[arg(long, default_value_t = 1)]
         board: u8,
-        /// Shelf width, depth and clearance in metres.
-        #[arg(long, default_value_t = 1.0)]
-        width: f64,
-        #[arg(long, default_value_t = 0.40)]
-        depth: f64,
-        #[arg(long, default_value_t = 0.35)]
-        clearance: f64,
         /// Place this many items (default: fill every empty slot).
         #[arg(long)]
         items: Option<u16>,
@@ -117,6 +111,8 @@ pub enum JobCmd {
     Show { id: String },
     /// Cancel a queued or running job (the robot stops after its current item).
     Cancel { id: String },
+    /// Run a failed or cancelled job again (a new job, same program version).
+    Retry { id: String },
 }
 
 #[derive(Subcommand, Debug)]
@@ -188,10 +184,11 @@ pub fn age(at_ms: u64) -> String {
 pub async fn job(conn: Connection, command: JobCmd) -> anyhow::Result<()> {
     let client = conn.client().await?;
     match command {
-        JobCmd::Submit { store, program, version, aisle, bay, board, width, depth, clearance, items, priority, start_in_s, deadline_in_s } => {
+        JobCmd::Submit { store, program, version, aisle, bay, board, items, priority, start_in_s, deadline_in_s } => {
             let spec = JobSpec {
                 store: StoreId::new(store).context("--store")?,
-                shelf: ShelfLocation { aisle, bay, board, geometry: ShelfGeometry { width_m: width, depth_m: depth, clearance_m: clearance } },
+                // The coordinator takes the board's size from the layout.
+                shelf: ShelfLocation { aisle, bay, board, geometry: ShelfGeometry::default() },
                 program: ProgramId::new(program).context("--program")?,
                 program_version: version,
                 quantity: items.map_or(Quantity::Fill, Quantity::Items),
@@ -237,12 +234,12 @@ pub async fn job(conn: Connection, command: JobCmd) -> anyhow::Result<()> {
         JobCmd::Show { id } => {
             let record = client.job(JobId::new(id).context("job id")?).await?;
             if conn.json {
-                println!("{}", serde_json::to_string_pretty(&record)?);
+                println!("{}", serde_json::to_string(&record)?);
             } else {
                 let j = &record.job;
                 println!("{}  {}  store {}  {}  priority {}", j.id, record.state.name(), j.store, j.shelf, j.priority);
                 println!(
-                    "program {}  quantity {:?}  placed {}/{}  attempt {}",
+                    "program {}  quantity {}  placed {}/{}  attempt {}",
                     j.program, j.quantity, record.progress.placed, record.progress.total, record.attempt
                 );
                 if let Some(why) = &record.waiting {
@@ -260,6 +257,14 @@ pub async fn job(conn: Connection, command: JobCmd) -> anyhow::Result<()> {
                 for s in &record.outcome.skipped {
                     println!("skipped row {}, column {}, stack {}: {}", s.slot.row, s.slot.column, s.slot.stack, s.reason);
                 }
+            }
+        }
+        JobCmd::Retry { id } => {
+            let new = client.retry(JobId::new(id.clone()).context("job id")?).await?;
+            if conn.json {
+                println!("{}", serde_json::json!({ "retried": id, "job": new }));
+            } else {
+                println!("queued {new} (a retry of {id})");
             }
         }
         JobCmd::Cancel { id } => {
@@ -309,7 +314,12 @@ pub async fn robot(conn: Connection, command: RobotCmd) -> anyhow::Result<()> {
     };
     let client = conn.client().await?;
     client.pause(RobotId::new(id.clone()).context("robot id")?, pause).await?;
-    println!("{} {id}", if pause { "paused" } else { "resumed" });
+    let done = if pause { "paused" } else { "resumed" };
+    if conn.json {
+        println!("{}", serde_json::json!({ done: id }));
+    } else {
+        println!("{done} {id}");
+    }
     client.close().await;
     Ok(())
 }
@@ -339,7 +349,11 @@ pub async fn program(conn: Connection, command: ProgramCmd) -> anyhow::Result<()
             }
             let count = programs.len();
             std::fs::write(&out, ProgramBundle::new(programs).to_json()).with_context(|| format!("writing {}", out.display()))?;
-            println!("exported {count} program version(s) to {}", out.display());
+            if conn.json {
+                println!("{}", serde_json::json!({ "exported": count, "file": out }));
+            } else {
+                println!("exported {count} program version(s) to {}", out.display());
+            }
         }
         ProgramCmd::Import { .. } => {
             let bundle = bundle.expect("read above");
@@ -438,7 +452,18 @@ pub async fn priors(conn: Connection, top: usize) -> anyhow::Result<()> {
         println!("{:>4} {:>8}  ARRANGEMENT (rows, columns, stacks, row gap, column gap, layout)", "RANK", "P");
         for (rank, &(i, p)) in ranked.iter().take(top).enumerate() {
             let h = space.get(i);
-            println!("{:>4} {:>7.2}%  {:?}, {}, {}, {:?}, {:?}, {:?}", rank + 1, p * 100.0, h.rows, h.columns, h.stacks, h.row_gap, h.column_gap, h.layout);
+            use protocol::teach::or_none;
+            println!(
+                "{:>4} {:>7.2}%  {}, {}, {}, {}, {}, {}",
+                rank + 1,
+                p * 100.0,
+                h.rows,
+                h.columns,
+                h.stacks,
+                or_none(h.row_gap),
+                or_none(h.column_gap),
+                or_none(h.layout)
+            );
         }
     }
     client.close().await;

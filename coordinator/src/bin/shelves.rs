@@ -22,20 +22,26 @@ pub struct ShelfFilter {
     /// Most shelves to print.
     #[arg(long, default_value_t = 100)]
     limit: u32,
+    /// location (store, aisle, bay, board) or urgency (what needs someone
+    /// first, then the emptiest).
+    #[arg(long, default_value = "location")]
+    order: String,
 }
 
 pub async fn shelves(conn: Connection, filter: ShelfFilter) -> anyhow::Result<()> {
     anyhow::ensure!((1..=MAX_SHELF_PAGE).contains(&filter.limit), "--limit must be between 1 and {MAX_SHELF_PAGE}");
     anyhow::ensure!(filter.below.is_none_or(|b| (0.0..=1.0).contains(&b)), "--below must be a fill ratio between 0 and 1");
     let store = filter.store.map(StoreId::new).transpose()?;
-    let query = ShelfQuery { store, aisle: filter.aisle, bay: filter.bay, board: filter.board, below: filter.below, offset: 0, limit: filter.limit };
+    let order = protocol::ShelfOrder::parse(&filter.order).map_err(|e| anyhow::anyhow!("--{e}"))?;
+    let query = ShelfQuery { store, aisle: filter.aisle, bay: filter.bay, board: filter.board, below: filter.below, offset: 0, limit: filter.limit, order };
     let client = conn.client().await?;
     let page = client.shelves(query).await?;
     if conn.json {
         println!("{}", serde_json::to_string(&page)?);
     } else {
-        println!("{:<22} {:<14} {:<18} {:>9} {:<14} {:>10}  NOTES", "SHELF", "PRODUCT", "PROGRAM", "FILLED", "JOB", "SEEN");
-        for s in &page.shelves {
+        println!("{:<22} {:<11} {:<14} {:<18} {:>9} {:<14} {:>10}  NOTES", "SHELF", "URGENCY", "PRODUCT", "PROGRAM", "FILLED", "JOB", "SEEN");
+        for (i, s) in page.shelves.iter().enumerate() {
+            let urgency = page.attention.get(i).map_or("-", |a| a.urgency.name());
             let notes = [(s.hidden.len(), "out of view"), (s.off_slot.len(), "off slot"), (usize::from(s.foreign), "foreign")]
                 .iter()
                 .filter(|(n, _)| *n > 0)
@@ -43,8 +49,9 @@ pub async fn shelves(conn: Connection, filter: ShelfFilter) -> anyhow::Result<()
                 .collect::<Vec<_>>()
                 .join(", ");
             println!(
-                "{:<22} {:<14} {:<18} {:>9} {:<14} {:>10}  {notes}",
+                "{:<22} {:<11} {:<14} {:<18} {:>9} {:<14} {:>10}  {notes}",
                 s.id.to_string(),
+                urgency,
                 s.product,
                 format!("{}@{}", s.program.id, s.program.version),
                 format!("{}/{}", s.filled.len(), s.slots),
@@ -73,7 +80,16 @@ pub struct ScanTarget {
 
 pub async fn scan(conn: Connection, target: ScanTarget) -> anyhow::Result<()> {
     let store = StoreId::new(target.store)?;
-    let query = ShelfQuery { store: Some(store), aisle: target.aisle, bay: target.bay, board: target.board, below: None, offset: 0, limit: MAX_SHELF_PAGE };
+    let query = ShelfQuery {
+        store: Some(store),
+        aisle: target.aisle,
+        bay: target.bay,
+        board: target.board,
+        below: None,
+        offset: 0,
+        limit: MAX_SHELF_PAGE,
+        order: protocol::ShelfOrder::Location,
+    };
     let client = conn.client().await?;
     let jobs = client.scan(query).await?;
     if conn.json {

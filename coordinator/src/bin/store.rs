@@ -46,6 +46,7 @@ pub async fn store(command: StoreCmd) -> anyhow::Result<()> {
             Ok(())
         }
         StoreCmd::Backup { dir, dest, conn } => {
+            let json = conn.json;
             let dest = absolute(&dest)?;
             let summary = match SledStorage::open(&dir) {
                 Ok(store) => {
@@ -61,7 +62,12 @@ pub async fn store(command: StoreCmd) -> anyhow::Result<()> {
                 }
                 Err(e) => return Err(e.into()),
             };
-            println!("backup of {} at generation {} ({} records) in {} (by the {})", dir.display(), summary.1, summary.2, summary.0, summary.3);
+            if json {
+                let by = summary.3;
+                println!("{}", serde_json::json!({ "backup": summary.0, "of": dir, "generation": summary.1, "records": summary.2, "by": by }));
+            } else {
+                println!("backup of {} at generation {} ({} records) in {} (by the {})", dir.display(), summary.1, summary.2, summary.0, summary.3);
+            }
             Ok(())
         }
         StoreCmd::Restore { backup: file, dir } => {

@@ -21,12 +21,14 @@ pub struct FleetChanges {
     pub jobs: Vec<JobRecord>,
     pub robots: Vec<RobotState>,
     pub shelves: Vec<ShelfRecord>,
+    /// Shelf records forgotten (a cancelled job's, on a shelf nothing saw).
+    pub shelves_removed: Vec<ShelfId>,
     /// A program version was stored (the library and prior changed).
     pub programs: bool,
 }
 impl FleetChanges {
     pub fn is_empty(&self) -> bool {
-        self.jobs.is_empty() && self.robots.is_empty() && self.shelves.is_empty() && !self.programs
+        self.jobs.is_empty() && self.robots.is_empty() && self.shelves.is_empty() && self.shelves_removed.is_empty() && !self.programs
     }
 }
 impl Fleet {
@@ -37,6 +39,7 @@ impl Fleet {
             jobs: changes.jobs.iter().filter_map(|id| self.jobs.get(id).cloned()).collect(),
             robots: changes.robots.iter().filter_map(|id| self.robots.get(id).map(|e| e.state.clone())).collect(),
             shelves: changes.shelves.iter().filter_map(|id| self.shelves.get(id).cloned()).collect(),
+            shelves_removed: changes.shelves.iter().filter(|id| !self.shelves.contains_key(id)).cloned().collect(),
             programs: changes.programs,
         }
     }

@@ -19,10 +19,12 @@ impl Fleet {
             Ok(None) => return error(ErrorKind::NotFound, format!("no program {} to run", spec.program)),
             Err(e) => return store_error(e),
         };
-        // Reject at intake what can never run, rather than failing later.
-        if let Err(e) = program.goal.slots(&program.product, &spec.shelf.geometry) {
-            return error(ErrorKind::BadRequest, format!("program {} does not fit {}: {e}", program.reference(), spec.shelf));
-        }
+        // Reject at intake what can never run, rather than failing later:
+        // a board the store does not have, more items than fit there.
+        let spec = match self.check_against_layout(spec, &program) {
+            Ok(spec) => spec,
+            Err(refusal) => return refusal,
+        };
         let number = match self.storage.next_job_number() {
             Ok(n) => n,
             Err(e) => return store_error(e),
@@ -64,6 +66,31 @@ impl Fleet {
             },
         };
         error(ErrorKind::Conflict, format!("job {job} attempt {attempt} is no longer {robot}'s: {now}"))
+    }
+
+    /// A failed or cancelled job again, as a new job with the same spec
+    /// and program version.
+    pub(super) fn retry(&mut self, id: &JobId, now: TimestampMs) -> Reply {
+        let Some(record) = self.jobs.get(id) else { return error(ErrorKind::NotFound, format!("no job {id}")) };
+        if !matches!(record.state, JobState::Failed { .. } | JobState::Cancelled { .. }) {
+            return error(ErrorKind::Conflict, format!("job {id} is {}: only a failed or cancelled job is retried", record.state.name()));
+        }
+        let job = &record.job;
+        let spec = JobSpec {
+            store: job.store.clone(),
+            shelf: job.shelf.clone(),
+            program: job.program.id.clone(),
+            program_version: Some(job.program.version),
+            quantity: job.quantity,
+            priority: job.priority,
+            not_before_ms: None,
+            deadline_ms: None,
+        };
+        let reply = self.submit(spec, now);
+        if let Reply::JobAccepted(new) = &reply {
+            tracing::info!(job = %id, retry = %new, "job retried");
+        }
+        reply
     }
 
     pub(super) fn cancel(&mut self, id: &JobId, now: TimestampMs, out: &mut Vec<Outbound>) -> Reply {

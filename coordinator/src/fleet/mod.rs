@@ -10,7 +10,8 @@
 //! job's life (intake, cancel, re-queue, reports); [`dispatch`] matches
 //! jobs with robots; [`robots`] follows robots; [`restart`] is housekeeping
 //! and restart reconciliation; [`library`] the program library and
-//! imports; [`shelves`] the shelf locations' records; [`teach`] stores
+//! imports; [`layouts`] the stores' aisles, bays and boards, which jobs
+//! are checked against; [`shelves`] the shelf locations' records; [`teach`] stores
 //! goals taught on the dashboard; [`prior`] the
 //! learned prior; [`feed`] the live feed's diff; [`metrics`] the counters.
 
@@ -18,6 +19,9 @@ mod dispatch;
 mod feed;
 mod index;
 mod jobs;
+#[cfg(test)]
+mod layout_tests;
+mod layouts;
 mod library;
 mod metrics;
 mod prior;
@@ -120,6 +124,12 @@ pub struct Fleet {
     jobs: BTreeMap<JobId, JobRecord>,
     /// Every shelf location jobs have restocked, in location order.
     shelves: BTreeMap<protocol::ShelfId, protocol::ShelfRecord>,
+    /// Per shelf, the open job that made or re-programmed its record and
+    /// the record before (none for a new shelf): a cancelled job that
+    /// never saw the shelf leaves it as it was.
+    shelf_before_job: BTreeMap<protocol::ShelfId, (JobId, Option<protocol::ShelfRecord>)>,
+    /// Each store's aisles, bays and boards: jobs are checked against them.
+    layouts: BTreeMap<StoreId, protocol::StoreLayout>,
     /// The jobs' ids by state (kept by `save`).
     index: index::JobIndex,
     started_ms: TimestampMs,
@@ -200,6 +210,8 @@ impl Fleet {
             robots,
             jobs,
             shelves: BTreeMap::new(),
+            layouts: BTreeMap::new(),
+            shelf_before_job: BTreeMap::new(),
             audited_at: BTreeMap::new(),
             audit_offset: BTreeMap::new(),
             index,
@@ -215,6 +227,7 @@ impl Fleet {
             admitted: None,
         };
         fleet.relearn_prior()?;
+        fleet.load_layouts()?;
         fleet.load_shelves()?;
         // Robots keep holding their in-flight jobs until reconciliation.
         let held: Vec<(RobotId, JobId, u32)> = fleet

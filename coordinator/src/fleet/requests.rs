@@ -82,6 +82,10 @@ impl Fleet {
                 None => error(ErrorKind::NotFound, format!("no shelf {id}: no job has restocked it")),
             },
             Request::CancelJob(id) => self.cancel(&id, now, &mut out),
+            Request::RetryJob(id) => self.retry(&id, now),
+            Request::PutLayout(layout) => self.put_layout(layout),
+            Request::GetLayout(store) => self.get_layout(&store),
+            Request::ListLayouts => self.list_layouts(),
             Request::ListRobots => Reply::Robots(self.robot_states()),
             Request::PauseRobot(id) | Request::ResumeRobot(id) if !self.robots.contains_key(&id) => error(ErrorKind::NotFound, format!("no robot {id}")),
             Request::PauseRobot(id) => {
@@ -100,7 +104,8 @@ impl Fleet {
         (reply, out)
     }
 
-    /// The jobs matching `query`'s filters, one page, in id order. Without
+    /// The jobs matching `query`'s filters, one page, newest first (by
+    /// id, descending: what an operator looks for is recent). Without
     /// filters, or filtered by state only, the page is read from the table
     /// or the state's index and costs O(offset + limit), whatever the
     /// number of jobs; other filters scan the candidates.
@@ -108,17 +113,17 @@ impl Fleet {
         let by_state_only = query.store.is_none() && query.aisle.is_none() && query.bay.is_none() && query.board.is_none();
         if by_state_only {
             let (total, page): (usize, Vec<JobRecord>) = match query.state {
-                None => (self.jobs.len(), self.jobs.values().skip(query.offset as usize).take(query.limit as usize).cloned().collect()),
+                None => (self.jobs.len(), self.jobs.values().rev().skip(query.offset as usize).take(query.limit as usize).cloned().collect()),
                 Some(kind) => (
                     self.index.count(kind),
-                    self.index.ids(kind).skip(query.offset as usize).take(query.limit as usize).filter_map(|id| self.jobs.get(id)).cloned().collect(),
+                    self.index.ids(kind).rev().skip(query.offset as usize).take(query.limit as usize).filter_map(|id| self.jobs.get(id)).cloned().collect(),
                 ),
             };
             return JobPage { total: total as u32, offset: query.offset, jobs: page };
         }
         let candidates: Box<dyn Iterator<Item = &JobRecord>> = match query.state {
-            Some(kind) => Box::new(self.index.ids(kind).filter_map(|id| self.jobs.get(id))),
-            None => Box::new(self.jobs.values()),
+            Some(kind) => Box::new(self.index.ids(kind).rev().filter_map(|id| self.jobs.get(id))),
+            None => Box::new(self.jobs.values().rev()),
         };
         let mut total = 0u32;
         let mut jobs = Vec::new();

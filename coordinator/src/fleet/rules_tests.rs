@@ -6,10 +6,30 @@ use protocol::messages::robot_to_coordinator::JobEvent;
 use protocol::*;
 
 fn submit_at(fleet: &mut Fleet, aisle: u16, bay: u16, quantity: Quantity) -> JobId {
+    submit_program(fleet, "cereal-boxes", aisle, bay, quantity)
+}
+
+/// A store of deep boards (0.6 × 0.9 m) and a program of tin cans
+/// filling them three high: 252 slots a board, for jobs of many items.
+fn fleet_for_long_jobs() -> Fleet {
+    let mut fleet = fleet_with_program();
+    let deep = ShelfGeometry { width_m: 0.6, depth_m: 0.9, clearance_m: 0.35 };
+    fleet.handle_request(Request::PutLayout(StoreLayout::uniform(sid("store-a"), 20, 10, 3, deep)), T0);
+    let cans = ShelfProgram {
+        id: ProgramId::new("bulk-cans").unwrap(),
+        goal: Arrangement { rows: Rows::FillDepth, columns: 7, stacks: 3, ..Arrangement::default() },
+        ..samples()[0].clone()
+    };
+    let stored = fleet.handle_request(Request::UploadProgram(cans), T0).0;
+    assert!(matches!(stored, Reply::ProgramStored(_)), "{stored:?}");
+    fleet
+}
+
+fn submit_program(fleet: &mut Fleet, program: &str, aisle: u16, bay: u16, quantity: Quantity) -> JobId {
     let spec = JobSpec {
         store: sid("store-a"),
         shelf: ShelfLocation { aisle, bay, board: 1, geometry: ShelfGeometry::default() },
-        program: ProgramId::new("cereal-boxes").unwrap(),
+        program: ProgramId::new(program).unwrap(),
         program_version: None,
         quantity,
         priority: 1,
@@ -53,9 +73,9 @@ fn a_low_robot_is_sent_to_charge_and_gets_work_once_charged() {
 
 #[test]
 fn a_robot_whose_charge_cannot_cover_the_job_and_the_reserve_tops_up_for_it() {
-    let mut fleet = fleet_with_program();
+    let mut fleet = fleet_for_long_jobs();
     // 40 items: 16% of a charge, plus 3 m back to the dock.
-    let job = submit_at(&mut fleet, 1, 1, Quantity::Items(40));
+    let job = submit_program(&mut fleet, "bulk-cans", 1, 1, Quantity::Items(40));
     bring_online(&mut fleet, "fetch-1", "store-a");
     // A smaller job that fits its charge goes first.
     let small = submit_at(&mut fleet, 2, 1, Quantity::Items(3));
@@ -84,9 +104,9 @@ fn a_robot_whose_charge_cannot_cover_the_job_and_the_reserve_tops_up_for_it() {
 
 #[test]
 fn a_job_beyond_one_full_charge_waits_and_says_so() {
-    let mut fleet = fleet_with_program();
+    let mut fleet = fleet_for_long_jobs();
     // 250 items: a whole charge before the reserve.
-    let job = submit_at(&mut fleet, 1, 1, Quantity::Items(250));
+    let job = submit_program(&mut fleet, "bulk-cans", 1, 1, Quantity::Items(250));
     bring_online(&mut fleet, "fetch-1", "store-a");
     report_state(&mut fleet, "fetch-1", 2, RobotStatus::Idle, 0.9, T0);
     let out = fleet.dispatch(T0 + 1);

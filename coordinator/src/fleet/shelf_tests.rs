@@ -70,6 +70,7 @@ fn listing_filters_by_location_and_fill_and_pages() {
 #[test]
 fn shelves_survive_a_restart_and_are_rebuilt_for_an_old_store() {
     let store: Arc<dyn skill_store::Storage> = Arc::new(skill_store::MemoryStorage::new());
+    put_layouts(store.as_ref());
     store.put_program(&samples()[1]).unwrap();
     let mut fleet = Fleet::load(store.clone(), rules(), Arc::default(), T0).unwrap();
     let job = submit(&mut fleet, "store-a", 1, T0);
@@ -81,6 +82,7 @@ fn shelves_survive_a_restart_and_are_rebuilt_for_an_old_store() {
     assert_eq!(again.shelf(&shelf_a()), Some(&before));
     // A store from before shelves were kept: the records come from its jobs.
     let old: Arc<dyn skill_store::Storage> = Arc::new(skill_store::MemoryStorage::new());
+    put_layouts(old.as_ref());
     old.put_program(&samples()[1]).unwrap();
     for record in store.jobs().unwrap() {
         old.put_job(&record).unwrap();
@@ -114,9 +116,11 @@ fn another_program_on_a_shelf_starts_it_empty() {
     let shelf = fleet.shelf(&shelf_a()).unwrap();
     assert_eq!((shelf.product.as_str(), shelf.filled.len(), shelf.active_job.as_ref()), ("tin can", 0, Some(&cans)));
     assert!(shelf.slots > 3);
-    // Cancelling the open job frees the shelf.
+    // Cancelled before anything was seen: the shelf is as it was, the
+    // boxes on it.
     fleet.handle_request(Request::CancelJob(cans), T0 + 6);
-    assert_eq!(fleet.shelf(&shelf_a()).unwrap().active_job, None);
+    let shelf = fleet.shelf(&shelf_a()).unwrap();
+    assert_eq!((shelf.product.as_str(), shelf.filled.len(), shelf.active_job.as_ref()), ("cereal box", 3, None));
 }
 
 #[test]

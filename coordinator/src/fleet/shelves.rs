@@ -9,7 +9,10 @@
 //! flushed on their own; the job write that follows makes both durable.
 
 use protocol::messages::robot_to_coordinator::{AuditFindings, SlotIndex};
-use protocol::{JobRecord, JobState, JobStateKind, Quantity, RestockJob, RobotId, SeenBy, ShelfId, ShelfPage, ShelfQuery, ShelfRecord, TimestampMs};
+use protocol::{
+    JobRecord, JobState, JobStateKind, Quantity, RestockJob, RobotId, SeenBy, ShelfAttention, ShelfId, ShelfOrder, ShelfPage, ShelfQuery, ShelfRecord,
+    TimestampMs, Urgency,
+};
 
 use super::Fleet;
 
@@ -105,11 +108,15 @@ impl Fleet {
     pub(super) fn scan(&mut self, query: &ShelfQuery, now: TimestampMs) -> protocol::messages::coordinator_to_client::Reply {
         use protocol::messages::coordinator_to_client::{ErrorKind, Reply};
         let page = self.list_shelves(query);
-        if page.shelves.is_empty() {
-            return super::error(ErrorKind::NotFound, "no known shelf matches: shelves become known when a job restocks them");
+        let (inside, outside): (Vec<ShelfRecord>, Vec<ShelfRecord>) = page.shelves.into_iter().partition(|s| self.in_layout(&s.id));
+        if !outside.is_empty() {
+            tracing::info!(shelves = outside.len(), "scan skips shelves outside their store's layout");
+        }
+        if inside.is_empty() {
+            return super::error(ErrorKind::NotFound, "no known shelf of a store's layout matches: shelves become known when a job restocks them");
         }
         let mut queued = Vec::new();
-        for shelf in page.shelves {
+        for shelf in inside {
             let spec = protocol::JobSpec {
                 store: shelf.id.store.clone(),
                 shelf: protocol::ShelfLocation { aisle: shelf.id.aisle, bay: shelf.id.bay, board: shelf.id.board, geometry: shelf.geometry },
@@ -129,17 +136,57 @@ impl Fleet {
         Reply::Queued(queued)
     }
 
-    /// The shelves matching `query`, one page, in location order.
+    /// The shelves matching `query`, one page, in location order or by
+    /// urgency (what needs someone first, then the emptiest), each with
+    /// its urgency.
     pub(super) fn list_shelves(&self, query: &ShelfQuery) -> ShelfPage {
-        let mut total = 0u32;
-        let mut shelves = Vec::new();
-        for shelf in self.shelves.values().filter(|s| query.matches(s)) {
-            if total >= query.offset && shelves.len() < query.limit as usize {
-                shelves.push(shelf.clone());
+        let (offset, limit) = (query.offset as usize, query.limit as usize);
+        let matching = self.shelves.values().filter(|s| query.matches(s));
+        let (total, shelves): (usize, Vec<ShelfRecord>) = match query.order {
+            ShelfOrder::Location => {
+                let mut total = 0;
+                let mut page = Vec::new();
+                for shelf in matching {
+                    if total >= offset && page.len() < limit {
+                        page.push(shelf.clone());
+                    }
+                    total += 1;
+                }
+                (total, page)
             }
-            total += 1;
+            ShelfOrder::Urgency => {
+                let mut ranked: Vec<(Urgency, f32, &ShelfRecord)> = matching.map(|s| (self.attention(s).urgency, s.fill_ratio, s)).collect();
+                ranked.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.id.cmp(&b.2.id)));
+                (ranked.len(), ranked.into_iter().skip(offset).take(limit).map(|(_, _, s)| s.clone()).collect())
+            }
+        };
+        let attention = shelves.iter().map(|s| self.attention(s)).collect();
+        ShelfPage { total: total as u32, offset: query.offset, shelves, attention }
+    }
+
+    /// How much `shelf` needs someone: its fill against its store's
+    /// `restock_below`, an open job, the last audit's findings.
+    pub(super) fn attention(&self, shelf: &ShelfRecord) -> ShelfAttention {
+        let threshold = self.rules.restock_below_in(&shelf.id.store);
+        let full = format!("{:.0} % full", shelf.fill_ratio * 100.0);
+        if shelf.fill_ratio < threshold {
+            let below = format!("{full}, below the store's {:.0} %", threshold * 100.0);
+            return match &shelf.active_job {
+                Some(job) => ShelfAttention { urgency: Urgency::Restocking, reason: format!("{below}; {job} is restocking it") },
+                None => ShelfAttention { urgency: Urgency::Restock, reason: format!("{below}, and no job is open") },
+            };
         }
-        ShelfPage { total, offset: query.offset, shelves }
+        let mut found = Vec::new();
+        if !shelf.off_slot.is_empty() {
+            found.push(format!("{} item(s) off their slots", shelf.off_slot.len()));
+        }
+        if shelf.foreign > 0 {
+            found.push(format!("{} object(s) that are not {}", shelf.foreign, shelf.product));
+        }
+        if found.is_empty() {
+            return ShelfAttention { urgency: Urgency::Ok, reason: full };
+        }
+        ShelfAttention { urgency: Urgency::Check, reason: format!("{full}; the last audit found {}", found.join(" and ")) }
     }
 
     /// Keeps the job's shelf in step with a job change (from state `old`,
@@ -153,10 +200,32 @@ impl Fleet {
         }
         let ended_now = new.state.is_terminal() && old.is_none_or(|o| !o.is_terminal());
         if let Some(shelf) = self.shelves.get_mut(&id).filter(|_| ended_now) {
-            if shelf.active_job.as_ref() == Some(&new.job.id) {
+            let was_open = shelf.active_job.as_ref() == Some(&new.job.id);
+            if was_open {
                 shelf.active_job = None;
                 changed = true;
             }
+            // A shelf this job made (or re-programmed), cancelled before
+            // anything was seen there, goes back to what it was: nothing
+            // (later scans would audit a shelf nobody stocks) or the
+            // record it replaced.
+            let unseen = shelf.seen_by.is_none() && shelf.filled.is_empty() && shelf.active_job.is_none();
+            let made = self.shelf_before_job.get(&id).filter(|(job, _)| *job == new.job.id).is_some();
+            if made {
+                let (_, before) = self.shelf_before_job.remove(&id).expect("checked above");
+                if was_open && unseen && matches!(new.state, JobState::Cancelled { .. }) {
+                    match before {
+                        None => self.forget_shelf(&id),
+                        Some(record) => {
+                            tracing::info!(shelf = %id, "shelf record restored: the job that re-programmed it was cancelled before anything was seen there");
+                            self.shelves.insert(id.clone(), record);
+                            self.write_shelf(&id);
+                        }
+                    }
+                    return;
+                }
+            }
+            let Some(shelf) = self.shelves.get_mut(&id) else { return };
             // A completed fill job filled every empty slot.
             if let (JobState::Completed { robot, .. }, Quantity::Fill) = (&new.state, new.job.quantity) {
                 if shelf.program == new.job.program {
@@ -197,6 +266,10 @@ impl Fleet {
             return false;
         }
         let reprogrammed = self.shelves.get(&id).is_none_or(|s| s.program != job.program || s.geometry != job.shelf.geometry);
+        if reprogrammed && !audit {
+            // Kept until the job ends, to undo if it is cancelled unseen.
+            self.shelf_before_job.insert(id.clone(), (job.id.clone(), self.shelves.get(&id).cloned()));
+        }
         if reprogrammed {
             let slots = goal_slot_indices(&self.storage, job);
             let product = self.storage.program(&job.program.id, job.program.version).ok().flatten().map(|p| p.product.name).unwrap_or_default();
@@ -298,6 +371,15 @@ impl Fleet {
             }
             other => tracing::error!(shelf = %id, audit = %job.id, reply = ?other, "cannot queue the restocking an audit asked for"),
         }
+    }
+
+    fn forget_shelf(&mut self, id: &ShelfId) {
+        self.shelves.remove(id);
+        self.changes.shelves.insert(id.clone());
+        if let Err(e) = self.storage.remove_shelf(id) {
+            tracing::error!(shelf = %id, error = %e, "cannot forget a shelf record");
+        }
+        tracing::info!(shelf = %id, "shelf record forgotten: its only job was cancelled before anything was seen there");
     }
 
     fn write_shelf(&mut self, id: &ShelfId) {

@@ -40,8 +40,17 @@ pub(super) fn fleet_with_program() -> Fleet {
     fleet_with_rules(rules())
 }
 
+/// The tests' stores, store-a and store-b: 20 aisles of 10 bays of 3
+/// standard boards.
+pub(super) fn put_layouts(storage: &dyn Storage) {
+    for store in ["store-a", "store-b"] {
+        storage.put_layout(&StoreLayout::uniform(sid(store), 20, 10, 3, ShelfGeometry::default())).unwrap();
+    }
+}
+
 pub(super) fn fleet_with_rules(rules: FleetRules) -> Fleet {
     let store: Arc<dyn Storage> = Arc::new(MemoryStorage::new());
+    put_layouts(store.as_ref());
     store.put_program(&samples()[1]).unwrap();
     Fleet::load(store, rules, Arc::default(), T0).unwrap()
 }
@@ -390,6 +399,7 @@ fn assignment_not_started_in_time_is_taken_back() {
 #[test]
 fn after_restart_unclaimed_jobs_are_requeued_and_claimed_ones_kept() {
     let store: Arc<dyn Storage> = Arc::new(MemoryStorage::new());
+    put_layouts(store.as_ref());
     store.put_program(&samples()[1]).unwrap();
     let (kept, orphan) = {
         let mut fleet = Fleet::load(store.clone(), rules(), Arc::default(), T0).unwrap();

@@ -88,12 +88,22 @@ impl Drop for StreamSlot {
     }
 }
 
+/// Routes that take a body but change nothing: they compute (the
+/// arrangement pictures of the teach and shelves pages).
+const COMPUTING_ROUTES: [&str; 1] = ["/api/layout"];
+
+/// Whether a request to `path` may change something (and is audited).
+pub fn changes_state(method: &Method, path: &str) -> bool {
+    method != Method::GET && method != Method::HEAD && !COMPUTING_ROUTES.contains(&path)
+}
+
 /// The role a route needs.
 pub fn required_role(method: &Method, path: &str) -> Role {
     let reading = method == Method::GET || method == Method::HEAD;
-    if path.starts_with("/api/audit") || (path == "/api/programs/import" && !reading) {
+    let store_layout = path.starts_with("/api/stores/") && path.ends_with("/layout");
+    if path.starts_with("/api/audit") || (!reading && (path == "/api/programs/import" || store_layout)) {
         Role::Admin
-    } else if reading || path == "/api/layout" {
+    } else if reading || COMPUTING_ROUTES.contains(&path) {
         Role::Viewer
     } else {
         Role::Operator
@@ -123,7 +133,7 @@ pub async fn authorize(State(s): State<AppState>, mut request: Request, next: Ne
         )
         .into_response();
     }
-    let changing = method != Method::GET && method != Method::HEAD;
+    let changing = changes_state(&method, &path);
     if changing && !s.access.allow_change(&caller.name) {
         let mut response = ApiError::with_status(StatusCode::TOO_MANY_REQUESTS, format!("token {} makes changes too fast", caller.name)).into_response();
         response.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from_static("1"));

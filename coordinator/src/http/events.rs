@@ -32,6 +32,9 @@ pub(super) struct FleetUpdate {
     jobs: Vec<JobRecord>,
     /// Shelf locations whose record changed.
     shelves: Vec<protocol::ShelfRecord>,
+    /// Shelf locations whose record is gone (a cancelled job's, on a
+    /// shelf nothing saw).
+    shelves_removed: Vec<protocol::ShelfId>,
     /// The program library (and so the prior) changed.
     programs: bool,
     /// Changes were dropped (a slow client): reload everything.
@@ -68,6 +71,12 @@ pub(super) async fn events(
                         robots.extend(changes.robots.iter().map(|r| (r.robot.clone(), r.clone())));
                         jobs.extend(changes.jobs.iter().map(|j| (j.job.id.clone(), j.clone())));
                         shelves.extend(changes.shelves.iter().map(|s| (s.id.clone(), s.clone())));
+                        for id in &changes.shelves_removed {
+                            shelves.remove(id);
+                            if !update.shelves_removed.contains(id) {
+                                update.shelves_removed.push(id.clone());
+                            }
+                        }
                         update.programs |= changes.programs;
                     }
                     Err(broadcast::error::TryRecvError::Empty) => break,
@@ -78,7 +87,13 @@ pub(super) async fn events(
             update.robots = robots.into_values().collect();
             update.jobs = jobs.into_values().collect();
             update.shelves = shelves.into_values().collect();
-            if update.robots.is_empty() && update.jobs.is_empty() && update.shelves.is_empty() && !update.programs && !update.resync {
+            if update.robots.is_empty()
+                && update.jobs.is_empty()
+                && update.shelves.is_empty()
+                && update.shelves_removed.is_empty()
+                && !update.programs
+                && !update.resync
+            {
                 continue;
             }
             let event = Event::default().event("fleet").json_data(&update).unwrap_or_else(|_| Event::default().event("resync"));

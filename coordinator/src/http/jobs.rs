@@ -43,7 +43,7 @@ impl JobFilter {
     }
 }
 
-/// Jobs in id order (oldest first), filtered and paged by the fleet.
+/// Jobs newest first, filtered and paged by the fleet.
 #[utoipa::path(get, path = "/api/jobs", tag = "jobs", params(JobFilter), responses((status = 200, body = JobPage), (status = 400, body = ErrorBody)))]
 pub(super) async fn list_jobs(State(s): State<AppState>, filter: Result<Query<JobFilter>, QueryRejection>) -> ApiResult {
     let Query(filter) = filter?;
@@ -75,6 +75,15 @@ pub(super) async fn one_job(State(s): State<AppState>, Id(id): Id<JobId>) -> Api
 #[derive(Serialize, ToSchema)]
 pub(super) struct CancelledBody {
     cancelled: bool,
+}
+
+/// Run a failed or cancelled job again: a new job with the same spec and
+/// program version, queued now.
+#[utoipa::path(post, path = "/api/jobs/{id}/retry", tag = "jobs", params(("id" = String, Path, description = "Job id")),
+    responses((status = 201, body = JobAccepted), (status = 400, body = ErrorBody), (status = 404, body = ErrorBody), (status = 409, description = "Not failed or cancelled", body = ErrorBody)))]
+pub(super) async fn retry_job(State(s): State<AppState>, Id(id): Id<JobId>) -> ApiResult {
+    let job = s.call::<JobId>(Request::RetryJob(id)).await?;
+    Ok((StatusCode::CREATED, Json(JobAccepted { job })).into_response())
 }
 
 /// Cancel a job; a running one stops after its current item.

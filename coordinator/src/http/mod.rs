@@ -26,6 +26,7 @@ mod programs;
 pub mod prometheus;
 mod robots;
 mod shelves;
+mod stores;
 mod teach;
 
 use std::sync::Arc;
@@ -166,6 +167,9 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(jobs::list_jobs, jobs::submit_job))
         .routes(routes!(jobs::one_job))
         .routes(routes!(jobs::cancel_job))
+        .routes(routes!(jobs::retry_job))
+        .routes(routes!(stores::list_stores))
+        .routes(routes!(stores::store_layout, stores::put_store_layout))
         .routes(routes!(shelves::list_shelves))
         .routes(routes!(shelves::one_shelf))
         .routes(routes!(shelves::scan))
@@ -256,7 +260,7 @@ mod tests {
         for (path, item) in doc["paths"].as_object().unwrap() {
             let uri = path.replace("{id}", "x").replace("{session}", "1").replace("{store}", "x");
             let uri = ["{aisle}", "{bay}", "{board}"].iter().fold(uri, |u, p| u.replace(p, "1"));
-            for method in item.as_object().unwrap().keys().filter(|m| ["get", "post", "delete"].contains(&m.as_str())) {
+            for method in item.as_object().unwrap().keys().filter(|m| ["get", "post", "put", "delete"].contains(&m.as_str())) {
                 let request = axum::http::Request::builder().method(method.to_uppercase().as_str()).uri(&uri).body(Body::empty()).unwrap();
                 let response = app.clone().oneshot(request).await.unwrap();
                 let status = response.status();
@@ -266,7 +270,7 @@ mod tests {
                 operations += 1;
             }
         }
-        assert_eq!(operations, 34);
+        assert_eq!(operations, 38);
     }
 
     /// Past the in-flight limit a request is shed at once with 503 and

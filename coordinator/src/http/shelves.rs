@@ -23,6 +23,9 @@ pub(super) struct ShelfFilter {
     board: Option<u8>,
     /// Only shelves filled below this ratio (0 to 1), e.g. 0.7.
     below: Option<f32>,
+    /// location (default: store, aisle, bay, board) or urgency (what
+    /// needs someone first, then the emptiest).
+    order: Option<String>,
     #[serde(default)]
     offset: u32,
     /// 1 to 500, default 100.
@@ -39,11 +42,13 @@ impl ShelfFilter {
         if self.below.is_some_and(|b| !(0.0..=1.0).contains(&b)) {
             return Err(ApiError::bad_request("below must be a fill ratio between 0 and 1"));
         }
-        Ok(ShelfQuery { store, aisle: self.aisle, bay: self.bay, board: self.board, below: self.below, offset: self.offset, limit })
+        let order = self.order.as_deref().map(protocol::ShelfOrder::parse).transpose().map_err(ApiError::bad_request)?.unwrap_or_default();
+        Ok(ShelfQuery { store, aisle: self.aisle, bay: self.bay, board: self.board, below: self.below, offset: self.offset, limit, order })
     }
 }
 
-/// Shelf locations in location order (store, aisle, bay, board).
+/// Shelf locations in location order (store, aisle, bay, board), or by
+/// urgency (`order=urgency`), each with its urgency in `attention`.
 #[utoipa::path(get, path = "/api/shelves", tag = "shelves", params(ShelfFilter), responses((status = 200, body = ShelfPage), (status = 400, body = ErrorBody)))]
 pub(super) async fn list_shelves(State(s): State<AppState>, filter: Result<Query<ShelfFilter>, QueryRejection>) -> ApiResult {
     let Query(filter) = filter?;
@@ -83,7 +88,16 @@ pub(super) struct ScanQueued {
 pub(super) async fn scan(State(s): State<AppState>, body: Result<Json<ScanBody>, JsonRejection>) -> ApiResult {
     let Json(b) = body?;
     let store = StoreId::new(b.store).map_err(|e| ApiError::bad_request(e.to_string()))?;
-    let query = ShelfQuery { store: Some(store), aisle: b.aisle, bay: b.bay, board: b.board, below: None, offset: 0, limit: MAX_SHELF_PAGE };
+    let query = ShelfQuery {
+        store: Some(store),
+        aisle: b.aisle,
+        bay: b.bay,
+        board: b.board,
+        below: None,
+        offset: 0,
+        limit: MAX_SHELF_PAGE,
+        order: protocol::ShelfOrder::Location,
+    };
     let jobs = s.call::<Vec<JobId>>(Request::Scan(query)).await?;
     Ok((StatusCode::CREATED, Json(ScanQueued { jobs })).into_response())
 }

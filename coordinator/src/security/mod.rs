@@ -155,10 +155,16 @@ impl Security {
     /// The operator credential in `dir` if it is valid, else a new one.
     pub fn ensure_operator(&self, name: &AccessName, dir: &Path, now: TimestampMs) -> Result<Credentials, CoordinatorError> {
         let member = Member::Operator(name.clone());
-        if let Ok(existing) = Credentials::load(dir) {
+        if let Ok(mut existing) = Credentials::load(dir) {
             let valid = self.storage.credentials()?.iter().any(|c| c.member == member && c.revoked_ms.is_none() && c.common_name == existing.info.common_name);
             let same_ca = std::fs::read_to_string(existing.ca()).ok().as_deref() == Some(self.link()?.pki.ca_pem());
             if valid && same_ca {
+                // The tools on this host dial where the coordinator listens
+                // now, not where an earlier start listened.
+                let endpoints = &self.link()?.endpoints;
+                if &existing.info.endpoints != endpoints {
+                    existing.set_endpoints(endpoints.clone()).map_err(|e| CoordinatorError::Config(format!("{}: {e}", dir.display())))?;
+                }
                 return Ok(existing);
             }
         }

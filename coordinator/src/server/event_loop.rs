@@ -372,6 +372,8 @@ fn request_action(request: &Request) -> Option<&'static str> {
         Request::SubmitJob(_) => "job submit",
         Request::Scan(_) => "shelf scan",
         Request::CancelJob(_) => "job cancel",
+        Request::RetryJob(_) => "job retry",
+        Request::PutLayout(_) => "layout import",
         Request::PauseRobot(_) => "robot pause",
         Request::ResumeRobot(_) => "robot resume",
         Request::ImportPrograms(_) => "program import",

@@ -161,6 +161,10 @@ pub async fn start_with_extra_rules(mut config: CoordinatorConfig, extra_rules: 
     };
     let rules = FleetRules::from_config(&config);
     let mut fleet = Fleet::load(storage.clone(), rules, metrics.clone(), now_ms())?;
+    for layout in config.startup_layouts()? {
+        let store = layout.store.clone();
+        fleet.set_layout(layout).map_err(|e| crate::CoordinatorError::Config(format!("the layout of store {store}: {e}")))?;
+    }
     if security.is_secured() {
         fleet.admit_only(security.enrolled_robots()?);
     }

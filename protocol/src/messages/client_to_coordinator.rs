@@ -96,6 +96,16 @@ pub enum Request {
     /// The reach check a program version was confirmed with, if it was
     /// taught on a robot (`NotFound` otherwise).
     GetReach(crate::program::ProgramRef),
+    /// A failed or cancelled job again: a new job with the same spec
+    /// (the program version it ran), queued now. Replies `JobAccepted`.
+    RetryJob(JobId),
+    /// Sets a store's layout (replacing the one it had). Replies
+    /// `LayoutStored`.
+    PutLayout(crate::store_layout::StoreLayout),
+    /// One store's layout (`NotFound` for a store without one).
+    GetLayout(StoreId),
+    /// Every store with a layout, summarised.
+    ListLayouts,
 }
 
 /// Longest backup path accepted.
@@ -115,7 +125,10 @@ impl Validate for Request {
                 }
                 Ok(())
             }
-            Request::ListPrograms | Request::ListRobots => Ok(()),
+            Request::ListPrograms | Request::ListRobots | Request::ListLayouts => Ok(()),
+            Request::RetryJob(id) => id.validate(),
+            Request::PutLayout(layout) => layout.validate(),
+            Request::GetLayout(store) => store.validate(),
             Request::SubmitJob(spec) => spec.validate(),
             Request::GetJob(id) | Request::CancelJob(id) => id.validate(),
             Request::ListJobs(query) => query.validate(),

@@ -59,7 +59,14 @@ pub enum Reply {
     /// Jobs queued by one request (a scan's audits).
     Queued(Vec<JobId>),
     Reach(crate::reach::ReachReport),
+    /// A store's layout was stored.
+    LayoutStored(crate::store_layout::LayoutSummary),
+    Layout(crate::store_layout::StoreLayout),
+    Layouts(Vec<crate::store_layout::LayoutSummary>),
 }
+
+/// Most stores one listing of layouts returns.
+pub const MAX_LAYOUTS: usize = 10_000;
 
 /// A backup the coordinator wrote: it holds every write acknowledged
 /// up to `generation`.
@@ -122,6 +129,9 @@ from_reply! {
     crate::shelf::ShelfRecord => Shelf,
     Vec<JobId> => Queued,
     crate::reach::ReachReport => Reach,
+    crate::store_layout::LayoutSummary => LayoutStored,
+    crate::store_layout::StoreLayout => Layout,
+    Vec<crate::store_layout::LayoutSummary> => Layouts,
 }
 
 /// `Done`: the request was carried out and returns nothing.
@@ -194,6 +204,12 @@ impl Validate for Reply {
                 jobs.validate()
             }
             Reply::Reach(report) => report.validate(),
+            Reply::LayoutStored(summary) => summary.store.validate(),
+            Reply::Layout(layout) => layout.validate(),
+            Reply::Layouts(list) => {
+                crate::validate::bounded_len("layouts", list.len(), MAX_LAYOUTS)?;
+                list.iter().try_for_each(|l| l.store.validate())
+            }
         }
     }
 }

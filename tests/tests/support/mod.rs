@@ -25,9 +25,14 @@ pub fn test_config(data: &Path) -> CoordinatorConfig {
         restart_grace_ms: 2_000,
         assign_timeout_ms: 5_000,
         dispatch_period_ms: 20,
+        layouts: TEST_STORES.iter().map(|s| protocol::samples::sample_layout(s)).collect(),
         ..CoordinatorConfig::default()
     }
 }
+
+/// The stores the tests' coordinators know (each of
+/// [`protocol::samples::sample_layout`]'s size).
+pub const TEST_STORES: [&str; 5] = ["store-a", "store-b", "store-c", "store-d", "store-manager"];
 
 pub async fn start_coordinator(data: &Path) -> CoordinatorHandle {
     within(20, "coordinator start", coordinator::start(test_config(data))).await.expect("coordinator starts")

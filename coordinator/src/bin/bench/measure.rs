@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use protocol::messages::client_to_coordinator::Request;
 use protocol::*;
 
-use super::{AgentLoadReport, FleetBenchOptions, BENCH_STORE, PING, PONG};
+use super::{AgentLoadReport, FleetBenchOptions, BENCH_BAYS, BENCH_STORE, PING, PONG};
 use coordinator::error::CoordinatorError;
 
 /// Starts the robot process (`bench-agents`) against `endpoint`.
@@ -94,7 +94,7 @@ pub(super) async fn submit_steadily(op: &zenoh::Session, program: &ShelfProgram,
     while t0.elapsed() < window {
         let due = (t0.elapsed().as_secs_f64() * jobs_per_s) as usize;
         while submitted < due {
-            let (aisle, bay) = ((submitted % 40 + 1) as u16, (submitted / 40 % 60_000 + 1) as u16);
+            let (aisle, bay) = ((submitted % 40 + 1) as u16, (submitted / 40 % usize::from(BENCH_BAYS) + 1) as u16);
             let mut spec = protocol::samples::fill_spec(BENCH_STORE, program, aisle);
             spec.shelf.bay = bay;
             fleet_link::request::<JobId>(op, &Request::SubmitJob(spec), Duration::from_secs(5)).await?;

@@ -35,6 +35,8 @@ pub(crate) const PING: &str = "shelf/bench/ping";
 pub(crate) const PONG: &str = "shelf/bench/pong";
 pub(crate) const STOP: &str = "shelf/bench/stop";
 pub(crate) const BENCH_STORE: &str = "bench-store";
+/// The bench store: 40 aisles of this many bays of one standard board.
+pub(crate) const BENCH_BAYS: u16 = 200;
 
 #[derive(Debug, Clone)]
 pub struct FleetBenchOptions {
@@ -149,6 +151,13 @@ async fn start_coordinator(
         dispatch_period_ms: 20,
         max_robots: options.robots.max(CoordinatorConfig::default().max_robots),
         http: options.dashboard.then(|| "127.0.0.1:0".into()),
+        layouts: vec![protocol::StoreLayout::uniform(
+            protocol::StoreId::new(BENCH_STORE).expect("valid id"),
+            40,
+            BENCH_BAYS,
+            1,
+            protocol::ShelfGeometry::default(),
+        )],
         ..CoordinatorConfig::default()
     };
     let coordinator = coordinator::server::start_with_extra_rules(config, enrol::round_trip_rules()).await?;
