@@ -265,7 +265,7 @@ mod operator_cli {
         assert_eq!(json(&endpoint, &["layout", "list"])[0]["boards"], 12);
         let (ok, table, _) = cli(&endpoint, &["layout", "show", "store-a"]);
         assert!(ok && table.contains("12 board(s) in store store-a"), "{table}");
-        std::fs::write(&bad_layout(&dir), b"{\"store\": \"x\", \"aisles\": []}").unwrap();
+        std::fs::write(bad_layout(&dir), b"{\"store\": \"x\", \"aisles\": []}").unwrap();
         let (ok, _, stderr) = cli(&endpoint, &["layout", "import", bad_layout(&dir).to_str().unwrap()]);
         assert!(!ok && stderr.contains("not a valid store layout"), "{stderr}");
         for (args, why) in [
@@ -314,7 +314,8 @@ mod operator_cli {
         let retried = json(&endpoint, &["job", "retry", &second]);
         assert_eq!(retried["retried"], second.as_str());
         let again = json(&endpoint, &["job", "show", retried["job"].as_str().unwrap()]);
-        assert_eq!((again["state"].as_str(), &again["job"]["shelf"]["aisle"]), (Some("Queued"), &serde_json::json!(2)), "{again}");
+        assert_eq!((&again["job"]["program"]["id"], &again["job"]["shelf"]["aisle"]), (&serde_json::json!("tin-cans"), &serde_json::json!(2)), "{again}");
+        assert!(again["state"].get("Cancelled").is_none() && again["state"].get("Failed").is_none(), "a retry starts afresh: {again}");
         let (ok, _, stderr) = cli(&endpoint, &["job", "retry", &first]);
         assert!(!ok && stderr.contains("only a failed or cancelled job is retried"), "{stderr}");
         cli(&endpoint, &["job", "cancel", retried["job"].as_str().unwrap()]);

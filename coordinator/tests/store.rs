@@ -61,7 +61,7 @@ async fn queue_jobs(data: &Path, jobs: u16, backup: Option<&Path>) -> Vec<JobId>
         assert!(out.status.success(), "backup while serving: {}", text(&out));
         assert!(text(&out).contains("running coordinator"), "{}", text(&out));
         // Acknowledged after the backup: not in it.
-        within(15, "submit", fleet_link::request::<JobId>(&op, &Request::SubmitJob(fill_spec(SAMPLE_STORE, &program, 999)), call)).await.unwrap();
+        within(15, "submit", fleet_link::request::<JobId>(&op, &Request::SubmitJob(fill_spec(SAMPLE_STORE, &program, 499)), call)).await.unwrap();
     }
     op.close().await.unwrap();
     child.kill().unwrap();
@@ -133,7 +133,8 @@ async fn a_backup_taken_while_serving_restores_every_acknowledged_job() {
     let op = within(20, "operator", fleet_link::open_client(std::slice::from_ref(&endpoint), None)).await.unwrap();
     let page =
         within(20, "jobs", fleet_link::request::<JobPage>(&op, &Request::ListJobs(JobQuery::page(0, MAX_JOB_PAGE)), Duration::from_secs(5))).await.unwrap();
-    let got: Vec<JobId> = page.jobs.iter().map(|r| r.job.id.clone()).collect();
+    // Listed newest first.
+    let got: Vec<JobId> = page.jobs.iter().rev().map(|r| r.job.id.clone()).collect();
     assert_eq!(got, ids, "the backup holds exactly the jobs acknowledged before it");
     op.close().await.unwrap();
     child.kill().unwrap();

@@ -366,20 +366,23 @@ impl Demo {
         finished
     }
 
-    /// Adds the jobs created since the first `listed` to `followed`;
-    /// returns how many are listed now.
-    async fn discover(&self, mut listed: u32, followed: &mut Vec<JobId>) -> u32 {
+    /// Adds the jobs created since there were `listed` to `followed`;
+    /// returns how many there are now. Jobs are listed newest first, and
+    /// never removed: the new ones are the first `total - listed`.
+    async fn discover(&self, listed: u32, followed: &mut Vec<JobId>) -> u32 {
+        let mut offset = 0u32;
         loop {
-            let list = Request::ListJobs(JobQuery::page(listed, MAX_JOB_PAGE));
+            let list = Request::ListJobs(JobQuery::page(offset, MAX_JOB_PAGE));
             let Ok(page) = fleet_link::request::<JobPage>(&self.operator, &list, Duration::from_secs(5)).await else { return listed };
-            for record in &page.jobs {
+            let new = page.total.saturating_sub(listed);
+            for record in page.jobs.iter().take(new.saturating_sub(offset) as usize) {
                 if !followed.contains(&record.job.id) {
                     followed.push(record.job.id.clone());
                 }
             }
-            listed += page.jobs.len() as u32;
-            if page.jobs.is_empty() || listed >= page.total {
-                return listed;
+            offset += page.jobs.len() as u32;
+            if page.jobs.is_empty() || offset >= new {
+                return page.total;
             }
         }
     }

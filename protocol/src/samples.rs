@@ -33,10 +33,10 @@ pub fn cereal_boxes_program() -> ShelfProgram {
     }
 }
 
-/// A store of the samples' size for tests and benchmarks: 1000 aisles of
-/// 2 bays of 2 standard boards (every `fill_spec` location).
+/// A store of the samples' size for tests and benchmarks: 500 aisles (the
+/// most a layout has) of 2 bays of 2 standard boards.
 pub fn sample_layout(store: &str) -> crate::StoreLayout {
-    crate::StoreLayout::uniform(StoreId::new(store).expect("a valid store id"), 1000, 2, 2, ShelfGeometry::default())
+    crate::StoreLayout::uniform(StoreId::new(store).expect("a valid store id"), crate::store_layout::MAX_AISLES as u16, 2, 2, ShelfGeometry::default())
 }
 
 /// Fill the default shelf at `aisle`, bay 1, board 1 of `store` with

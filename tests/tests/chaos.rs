@@ -84,6 +84,8 @@ async fn completed(op: &zenoh::Session) -> usize {
 async fn submit(op: &zenoh::Session, count: u16) -> Vec<JobId> {
     let program = protocol::samples::cereal_boxes_program();
     within(20, "program", fleet_link::request::<ProgramRef>(op, &Request::UploadProgram(program.clone()), Duration::from_secs(5))).await.unwrap();
+    let layout = Request::PutLayout(protocol::samples::sample_layout("store-a"));
+    within(20, "layout", fleet_link::request::<protocol::LayoutSummary>(op, &layout, Duration::from_secs(5))).await.unwrap();
     let mut ids = Vec::new();
     for aisle in 1..=count {
         ids.push(
@@ -112,7 +114,8 @@ async fn assert_exact(op: &zenoh::Session, ids: &[JobId], world: &Path, secs: u6
         }
     })
     .await;
-    let got: Vec<&JobId> = records.iter().map(|r| &r.job.id).collect();
+    // Listed newest first.
+    let got: Vec<&JobId> = records.iter().rev().map(|r| &r.job.id).collect();
     assert_eq!(got, ids.iter().collect::<Vec<_>>(), "an acknowledged job was lost");
     for r in &records {
         assert!(matches!(r.state, JobState::Completed { .. }), "{} ended {:?}", r.job.id, r.state);

@@ -212,9 +212,13 @@ async fn bad_requests_get_clear_errors_and_change_nothing() {
     let (kind, message) = refused(call(&op, Request::UploadProgram(invalid)).await);
     assert_eq!(kind, ErrorKind::BadRequest);
     assert!(message.contains("columns"), "{message}");
-    // A shelf too small for the goal is refused at intake.
-    let mut tiny = spec("store-a", &cans_program(), Quantity::Fill, 1);
-    tiny.shelf.geometry.width_m = 0.1;
+    // A board too small for the goal is refused at intake (its size is
+    // the store layout's).
+    let narrow = ShelfGeometry { width_m: 0.1, ..ShelfGeometry::default() };
+    let layout = protocol::StoreLayout::uniform(StoreId::new("store-d").unwrap(), 1, 1, 1, narrow);
+    assert!(matches!(call(&op, Request::PutLayout(layout)).await.unwrap(), Reply::LayoutStored(_)));
+    let mut tiny = spec("store-d", &cans_program(), Quantity::Fill, 1);
+    (tiny.shelf.aisle, tiny.shelf.bay, tiny.shelf.board) = (1, 1, 1);
     let (kind, message) = refused(call(&op, Request::SubmitJob(tiny)).await);
     assert_eq!(kind, ErrorKind::BadRequest);
     assert!(message.contains("width"), "{message}");

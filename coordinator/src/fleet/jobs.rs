@@ -23,7 +23,7 @@ impl Fleet {
         // a board the store does not have, more items than fit there.
         let spec = match self.check_against_layout(spec, &program) {
             Ok(spec) => spec,
-            Err(refusal) => return refusal,
+            Err(why) => return error(ErrorKind::BadRequest, why),
         };
         let number = match self.storage.next_job_number() {
             Ok(n) => n,

@@ -60,12 +60,13 @@ impl Fleet {
 
     /// Checks `spec` against its store's layout and `program`: the board
     /// exists, and the quantity fits the goal's slots there. Returns the
-    /// spec with the board's geometry from the layout, or the refusal.
-    pub(super) fn check_against_layout(&self, mut spec: JobSpec, program: &ShelfProgram) -> Result<JobSpec, Reply> {
+    /// spec with the board's geometry from the layout, or why not (a bad
+    /// request).
+    pub(super) fn check_against_layout(&self, mut spec: JobSpec, program: &ShelfProgram) -> Result<JobSpec, String> {
         let Some(layout) = self.layouts.get(&spec.store) else {
-            return Err(error(ErrorKind::BadRequest, no_store(&spec.store)));
+            return Err(no_store(&spec.store));
         };
-        let geometry = layout.board(spec.shelf.aisle, spec.shelf.bay, spec.shelf.board).map_err(|e| error(ErrorKind::BadRequest, e.to_string()))?;
+        let geometry = layout.board(spec.shelf.aisle, spec.shelf.bay, spec.shelf.board).map_err(|e| e.to_string())?;
         if spec.shelf.geometry != *geometry {
             tracing::debug!(store = %spec.store, shelf = %spec.shelf, "the job's shelf size is the layout's");
             spec.shelf.geometry = *geometry;
@@ -73,19 +74,16 @@ impl Fleet {
         let slots = program
             .goal
             .slots(&program.product, geometry)
-            .map_err(|e| error(ErrorKind::BadRequest, format!("program {} does not fit {} of store {}: {e}", program.reference(), spec.shelf, spec.store)))?;
+            .map_err(|e| format!("program {} does not fit {} of store {}: {e}", program.reference(), spec.shelf, spec.store))?;
         if let Quantity::Items(n) = spec.quantity {
             if usize::from(n) > slots.len() {
-                return Err(error(
-                    ErrorKind::BadRequest,
-                    format!(
-                        "{n} items do not fit: program {} has {} slots on {} of store {} (ask for at most {}, or a fill)",
-                        program.reference(),
-                        slots.len(),
-                        spec.shelf,
-                        spec.store,
-                        slots.len()
-                    ),
+                return Err(format!(
+                    "{n} items do not fit: program {} has {} slots on {} of store {} (ask for at most {}, or a fill)",
+                    program.reference(),
+                    slots.len(),
+                    spec.shelf,
+                    spec.store,
+                    slots.len()
                 ));
             }
         }

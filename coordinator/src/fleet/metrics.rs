@@ -46,6 +46,9 @@ pub struct FleetGauges {
     pub robots_by_status: Vec<(&'static str, u64)>,
     /// Jobs waiting for a robot.
     pub queue_depth: u64,
+    /// Per store with a layout: shelves below the store's `restock_below`
+    /// with no job open (0 too, so an alert on it clears).
+    pub shelves_to_restock: Vec<(String, u64)>,
 }
 
 /// The loop's events, by kind, as histogram labels.

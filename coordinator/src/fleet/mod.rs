@@ -180,7 +180,16 @@ impl Fleet {
             *robots.entry(status.name()).or_insert(0) += 1;
         }
         let queue_depth = self.index.count(protocol::JobStateKind::Queued) as u64;
-        FleetGauges { jobs_by_state: jobs.into_iter().collect(), robots_by_status: robots.into_iter().collect(), queue_depth }
+        let mut to_restock: BTreeMap<String, u64> = self.layouts.keys().map(|s| (s.to_string(), 0)).collect();
+        for shelf in self.shelves.values().filter(|s| self.attention(s).urgency == protocol::Urgency::Restock) {
+            *to_restock.entry(shelf.id.store.to_string()).or_insert(0) += 1;
+        }
+        FleetGauges {
+            jobs_by_state: jobs.into_iter().collect(),
+            robots_by_status: robots.into_iter().collect(),
+            queue_depth,
+            shelves_to_restock: to_restock.into_iter().collect(),
+        }
     }
 
     /// Loads jobs and robots from the store. Robots start offline until

@@ -62,7 +62,7 @@ fn labelled(
     help: &str,
     kind: MetricType,
     label: &'static str,
-    values: &[(&'static str, u64)],
+    values: &[(&str, u64)],
 ) -> Result<(), std::fmt::Error> {
     let mut family = encoder.encode_descriptor(name, help, None, kind)?;
     for (value, n) in values {
@@ -94,6 +94,8 @@ impl Collector for FleetCollector {
         labelled(&mut e, "jobs", "Jobs by state", MetricType::Gauge, "state", &gauges.jobs_by_state)?;
         labelled(&mut e, "robots", "Robots by status", MetricType::Gauge, "status", &gauges.robots_by_status)?;
         gauge(&mut e, "queue_depth", "Jobs waiting for a robot", gauges.queue_depth as i64)?;
+        let stores: Vec<(&str, u64)> = gauges.shelves_to_restock.iter().map(|(s, n)| (s.as_str(), *n)).collect();
+        labelled(&mut e, "shelves_to_restock", "Shelves below their store's restock_below with no job open, by store", MetricType::Gauge, "store", &stores)?;
         let (capacity, free) = (self.queue.0.max_capacity(), self.queue.0.capacity());
         gauge(&mut e, "loop_queue_depth", "HTTP requests waiting for the fleet loop", (capacity - free) as i64)?;
         gauge(&mut e, "loop_queue_capacity", "Room in the queue into the fleet loop", capacity as i64)?;

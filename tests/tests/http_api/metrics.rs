@@ -19,7 +19,7 @@ print(json.dumps(out))
 
 /// The scrape as Prometheus's parser reads it; `None` (skipped, loudly)
 /// without the parser, a failure when `CI` is set.
-fn parse_with_prometheus(text: &str) -> Option<serde_json::Value> {
+pub(super) fn parse_with_prometheus(text: &str) -> Option<serde_json::Value> {
     let python = "/usr/bin/python3";
     let available = Command::new(python).args(["-c", "import prometheus_client.openmetrics.parser"]).status().is_ok_and(|s| s.success());
     if !available {
@@ -34,7 +34,7 @@ fn parse_with_prometheus(text: &str) -> Option<serde_json::Value> {
     Some(serde_json::from_slice(&out.stdout).unwrap())
 }
 
-async fn scrape(app: &axum::Router, token: Option<&str>) -> (StatusCode, String, String) {
+pub(super) async fn scrape(app: &axum::Router, token: Option<&str>) -> (StatusCode, String, String) {
     let mut builder = HttpRequest::builder().uri("/metrics");
     if let Some(token) = token {
         builder = builder.header("authorization", format!("Bearer {token}"));

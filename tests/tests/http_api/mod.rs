@@ -3,6 +3,7 @@
 
 mod https;
 mod metrics;
+mod monitoring;
 
 use super::*;
 use axum::body::Body;

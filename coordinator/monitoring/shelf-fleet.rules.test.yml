@@ -1,0 +1,56 @@
+# `promtool test rules shelf-fleet.rules.test.yml`: each alert fires on the
+# series that should raise it and stays quiet on those that should not.
+rule_files:
+  - shelf-fleet.rules.yml
+evaluation_interval: 1m
+tests:
+  - interval: 1m
+    input_series:
+      - series: 'shelf_robots{status="fault", instance="c:8080", job="shelf-fleet"}'
+        values: '0 1 1 1 1'
+      - series: 'shelf_robots{status="offline", instance="c:8080", job="shelf-fleet"}'
+        values: '1 1 1 0 0'
+      - series: 'shelf_shelves_to_restock{store="store-a", instance="c:8080", job="shelf-fleet"}'
+        values: '2x12 0x4'
+      - series: 'shelf_shelves_to_restock{store="store-b", instance="c:8080", job="shelf-fleet"}'
+        values: '0x16'
+      - series: 'shelf_jobs{state="failed", instance="c:8080", job="shelf-fleet"}'
+        values: '0 0 1 1 1'
+      - series: 'up{instance="c:8080", job="shelf-fleet"}'
+        values: '1 1 0 0 0'
+    alert_rule_test:
+      - eval_time: 4m
+        alertname: ShelfFleetRobotAtFault
+        exp_alerts:
+          - exp_labels: { severity: warning, status: fault, instance: "c:8080", job: shelf-fleet }
+            exp_annotations:
+              summary: "1 robot(s) report a fault"
+              description: "A robot at fault takes no jobs; see the fleet page for its last error."
+      - eval_time: 4m
+        alertname: ShelfFleetRobotOffline
+        exp_alerts: []
+      - eval_time: 4m
+        alertname: ShelfFleetCoordinatorDown
+        exp_alerts:
+          - exp_labels: { severity: page, instance: "c:8080", job: shelf-fleet }
+            exp_annotations:
+              summary: "The coordinator c:8080 does not answer its /metrics"
+              description: "No jobs are dispatched and the dashboard is dark while it is down."
+      - eval_time: 11m
+        alertname: ShelfFleetShelvesToRestock
+        exp_alerts:
+          - exp_labels: { severity: info, store: store-a, instance: "c:8080", job: shelf-fleet }
+            exp_annotations:
+              summary: "Store store-a: 2 shelf(s) below the restock threshold with no job"
+              description: "Schedule a fill from the shelves page, or let an audit queue one."
+      # Cleared once the shelves are restocked.
+      - eval_time: 15m
+        alertname: ShelfFleetShelvesToRestock
+        exp_alerts: []
+      - eval_time: 3m
+        alertname: ShelfFleetJobsFailed
+        exp_alerts:
+          - exp_labels: { severity: warning, state: failed, instance: "c:8080", job: shelf-fleet }
+            exp_annotations:
+              summary: "1 job(s) failed in the last 15 minutes"
+              description: "Each failed job keeps its reason; retry it from the jobs page or `coordinator job retry`."
