@@ -48,7 +48,7 @@ function connectEvents() {
     if (name !== 'fleet') return;
     const u = JSON.parse(data);
     for (const r of u.robots) model.robots.set(r.robot, r);
-    if (u.jobs.length) { model.jobsDirty = true; for (const j of u.jobs) jobCache.set(j.job.id, j); }
+    if (u.jobs.length) model.jobsDirty = true;
     if ((u.shelves && u.shelves.length) || (u.shelves_removed && u.shelves_removed.length)) model.shelvesDirty = true;
     if (u.programs) { model.programsDirty = true; programCache.clear(); }
     if (u.resync) { loadRobots().then(scheduleRender); model.jobsDirty = model.programsDirty = model.shelvesDirty = true; }
@@ -60,7 +60,7 @@ function summary() {
   const robots = [...model.robots.values()];
   const online = robots.filter(r => r.status !== 'Offline').length;
   const working = robots.filter(r => r.status === 'Working').length;
-  $('summary').textContent = `${robots.length} robots · ${online} online · ${working} working`;
+  $('summary').textContent = `${robots.length} robot${robots.length === 1 ? '' : 's'} · ${online} online · ${working} working`;
 }
 
 // ------------------------------------------------------------ fleet page
@@ -112,7 +112,6 @@ $('robot-next').onclick = () => { robotPage += 1; renderFleet(); };
 // ------------------------------------------------------------ jobs page
 const JOBS_PER_PAGE = 25;
 let jobOffset = 0;
-const jobCache = new Map();
 
 async function renderJobs() {
   if (!model.jobsDirty) return;
@@ -131,18 +130,19 @@ async function renderJobs() {
     const audit = j.cause && j.cause.audit;
     const cause = audit ? `<div class="history">from audit ${esc(audit.audit)}: ${audit.filled}/${audit.slots} filled</div>` : '';
     return `<tr data-job="${esc(j.job.id)}" data-state="${st}">
-      <td>${esc(j.job.id)}${cause}</td><td>${esc(j.job.store)}</td>
+      <td><a href="#jobs" data-open-job="${esc(j.job.id)}">${esc(j.job.id)}</a>${j.job.quantity === 'Audit' ? ' <span class="badge queued">audit</span>' : ''}${cause}</td><td>${esc(j.job.store)}</td>
       <td>${j.job.shelf.aisle}/${j.job.shelf.bay}/${j.job.shelf.board}</td>
       <td>${esc(j.job.program.id)} v${j.job.program.version}</td>
       <td><span class="badge ${st}">${st}</span>${why ? `<div class="history">${esc(why)}</div>` : ''}</td>
       <td class="num">${j.job.priority}</td><td>${robot}</td>
-      <td class="num">${j.progress.placed}/${j.progress.total || (j.job.quantity.Items ?? 'fill')}</td>
-      <td class="num">${when(j.job.created_ms)}</td>
+      <td class="num">${j.job.quantity === 'Audit' ? 'audit' : `${j.progress.placed}/${j.progress.total || (j.job.quantity.Items ?? 'fill')}`}</td>
+      <td class="num">${esc(new Date(j.job.created_ms).toLocaleString())}</td>
       <td>${ended ? (st === 'completed' ? '' : `<button class="needs-operator" data-retry="${esc(j.job.id)}">retry</button>`) : `<button class="needs-operator" data-cancel="${esc(j.job.id)}">cancel</button>`}</td></tr>`;
   }).join('');
 }
 
 $('jobs').addEventListener('click', async ev => {
+  if (ev.target.dataset.openJob) { ev.preventDefault(); openJob(ev.target.dataset.openJob); return; }
   const { cancel, retry } = ev.target.dataset;
   const id = cancel || retry;
   if (!id) return;
@@ -519,10 +519,11 @@ async function render() {
   summary();
   try {
     if (page === 'fleet') renderFleet();
-    else if (page === 'jobs') await renderJobs();
+    else if (page === 'jobs') { const dirty = model.jobsDirty; await renderJobs(); if (dirty) await renderJobDetail(); }
     else if (page === 'shelves') await renderShelves();
     else if (page === 'programs') await renderPrograms();
   } catch (e) { $('summary').textContent = `error: ${e.message}`; }
+  renderAlerts();
 }
 
 async function show(name) {

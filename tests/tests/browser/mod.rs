@@ -25,6 +25,8 @@ use robot_sim::{SimWorld, SimulatedRobot};
 
 use crate::support::*;
 
+mod manager;
+
 const CHROMIUM: &str = "/usr/bin/chromium";
 const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
 

@@ -1,0 +1,102 @@
+//! A store manager's journey in Chromium: sign in; the shelves page puts
+//! the lowest shelf first, marked "restock" with its reason; the alert
+//! area (on every page) offers to schedule its fill; the job's detail
+//! shows its timeline to completion; the alert clears. Screenshots of the
+//! shelves page, the alert and the job's detail are saved beside the
+//! other pages'.
+
+use std::time::Duration;
+
+use protocol::messages::client_to_coordinator::Request;
+use protocol::messages::coordinator_to_client::Reply;
+use protocol::{Quantity, Role};
+use robot_sim::SimWorld;
+
+use super::{browser_tools, find, open_browser, screenshot, sign_in, start_driver, until};
+use crate::support::*;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_store_manager_finds_the_lowest_shelf_restocks_it_and_the_alert_clears() {
+    let Some((chromium, chromedriver)) = browser_tools() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let mut config = test_config(dir.path());
+    config.http = Some("127.0.0.1:0".into());
+    let coordinator = within(20, "coordinator", coordinator::start(config)).await.unwrap();
+    let base = format!("http://{}", coordinator.http_addr.unwrap());
+    let world = SimWorld::new();
+    let agent = Agent::spawn("fetch-1", "store-manager", &coordinator.endpoints, Duration::from_millis(150), &world);
+    let op = operator(&coordinator.endpoints).await;
+    let boxes = boxes_program();
+    assert!(matches!(call(&op, Request::UploadProgram(boxes.clone())).await.unwrap(), Reply::ProgramStored(_)));
+    // The morning's state: one shelf full, one restocked by a single box
+    // (a third of its goal, below the store's 70 %, no job open).
+    let mut full = spec("store-manager", &boxes, Quantity::Fill, 5);
+    full.shelf.aisle = 2;
+    let full = submit(&op, full).await;
+    let mut low = spec("store-manager", &boxes, Quantity::Items(1), 5);
+    low.shelf.aisle = 3;
+    let low_shelf = format!("store-manager/{}/1/1", low.shelf.aisle);
+    let partly = submit(&op, low).await;
+    wait_all_ended(&op, &[full, partly], 60).await;
+    // The job's final look is the shelf's record: what stands there now
+    // (the simulated store had a box there already).
+    let shelf = match call(&op, Request::GetShelf(protocol::ShelfId { store: protocol::StoreId::new("store-manager").unwrap(), aisle: 3, bay: 1, board: 1 }))
+        .await
+        .unwrap()
+    {
+        Reply::Shelf(s) => s,
+        other => panic!("{other:?}"),
+    };
+    assert!(shelf.fill_ratio < 0.7 && shelf.active_job.is_none(), "{shelf:?}");
+    let percent = (shelf.fill_ratio * 100.0).round();
+
+    let driver = start_driver(&chromedriver).await;
+    let profile = tempfile::tempdir().unwrap();
+    let client = open_browser(&driver, &chromium, profile.path()).await;
+    let token = issue_token(&coordinator, "store-manager", Role::Operator).await;
+    within(20, "shelves page", client.goto(&format!("{base}/#shelves"))).await.unwrap();
+    sign_in(&client, &token).await;
+
+    // Shelves: needs-attention order, the low shelf first.
+    until(&client, 20, "two shelf cards", "document.querySelectorAll('#shelves .card[data-urgency]').length === 2").await;
+    let first = until(&client, 10, "the lowest shelf first", "document.querySelector('#shelves .card[data-urgency]').dataset.shelf").await;
+    assert_eq!(first, low_shelf.as_str());
+    let urgency = client.execute("return document.querySelector('#shelves .card').dataset.urgency", vec![]).await.unwrap();
+    assert_eq!(urgency, "restock");
+    let reason = client.execute("return document.querySelector('#shelves .card .meta.urgency').textContent", vec![]).await.unwrap();
+    assert_eq!(reason, format!("{percent} % full, below the store's 70 %, and no job is open").as_str());
+    screenshot(&client, "shelves-triage").await;
+
+    // The alert names it, on every page; schedule its fill from there.
+    within(10, "jobs page", client.goto(&format!("{base}/#jobs"))).await.unwrap();
+    until(
+        &client,
+        15,
+        "the shelf's alert",
+        &format!("[...document.querySelectorAll('#alerts .alert[data-alert=\"shelf\"]')].some(a => a.textContent.includes('{low_shelf}'))"),
+    )
+    .await;
+    screenshot(&client, "alerts").await;
+    find(&client, "#alerts [data-alert-fill]").await.click().await.unwrap();
+    let job =
+        until(&client, 15, "the fill is queued", "document.getElementById('alert-fill-job') && document.getElementById('alert-fill-job').dataset.job").await;
+    let job = job.as_str().unwrap().to_string();
+
+    // Its detail: the timeline, to completion.
+    until(&client, 15, "the new job listed first", &format!("document.querySelector('#jobs tr').dataset.job === '{job}'")).await;
+    find(&client, &format!("#jobs a[data-open-job=\"{job}\"]")).await.click().await.unwrap();
+    until(&client, 60, "completed in the timeline", "document.querySelector('#job-timeline li[data-state=\"completed\"]')").await;
+    let steps = client.execute("return [...document.querySelectorAll('#job-timeline li')].map(l => l.dataset.state)", vec![]).await.unwrap();
+    assert_eq!(steps, serde_json::json!(["queued", "assigned", "running", "completed"]));
+    screenshot(&client, "job-detail").await;
+
+    // Restocked: the alert clears and the shelf is ok.
+    until(&client, 30, "the alert cleared", &format!("![...document.querySelectorAll('#alerts .alert')].some(a => a.textContent.includes('{low_shelf}'))"))
+        .await;
+    within(10, "shelves page", client.goto(&format!("{base}/#shelves"))).await.unwrap();
+    until(&client, 20, "every shelf ok", "[...document.querySelectorAll('#shelves .card[data-urgency]')].every(c => c.dataset.urgency === 'ok')").await;
+
+    let _ = client.close().await;
+    agent.stop().await;
+    within(10, "shutdown", coordinator.shutdown()).await.unwrap();
+}
