@@ -178,7 +178,7 @@ mod operator_cli {
     /// No `Some(…)`, no id newtypes (`RobotId("…")`), no struct syntax
     /// (`Assigned { robot: … }`): what a person reads is worded.
     fn assert_no_debug_text(args: &[&str], text: &str) {
-        for leak in ["Some(", "None,", "Id(\""] {
+        for leak in ["Some(", "None,", "Id(\"", "(BadRequest)", "(NotFound)", "(Conflict)"] {
             assert!(!text.contains(leak), "{args:?} printed Rust debug text ({leak}): {text}");
         }
         let words: Vec<&str> = text.split_whitespace().collect();

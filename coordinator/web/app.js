@@ -522,12 +522,15 @@ async function render() {
     else if (page === 'jobs') { const dirty = model.jobsDirty; await renderJobs(); if (dirty) await renderJobDetail(); }
     else if (page === 'shelves') await renderShelves();
     else if (page === 'programs') await renderPrograms();
+    else if (page === 'map') await renderMap();
+    else if (page === 'admin' && model.adminDirty) { model.adminDirty = false; await renderAdmin(); }
   } catch (e) { $('summary').textContent = `error: ${e.message}`; }
   renderAlerts();
 }
 
 async function show(name) {
-  page = ['fleet', 'jobs', 'shelves', 'programs', 'teach'].includes(name) ? name : 'fleet';
+  page = ['fleet', 'jobs', 'shelves', 'map', 'programs', 'teach', 'admin'].includes(name) ? name : 'fleet';
+  model.adminDirty = true;
   for (const s of document.querySelectorAll('.page')) s.classList.toggle('hidden', s.id !== `page-${page}`);
   for (const a of document.querySelectorAll('#nav a')) a.classList.toggle('active', a.dataset.page === page);
   model.jobsDirty = model.shelvesDirty = model.programsDirty = true;
@@ -545,9 +548,16 @@ document.addEventListener('click', ev => {
   downloadWithToken(link.dataset.download, link.dataset.file).catch(e => alert(e.message));
 });
 $('logout').onclick = () => signOut('Signed out.');
+let booted = false;
+window.addEventListener('shelf-signed-in', () => {
+  if (!booted) return;
+  loadRobots().then(scheduleRender).catch(() => {});
+  show(location.hash.slice(1));
+});
 
 (async () => {
   await signIn();
+  booted = true;
   try { await loadRobots(); } catch (e) { $('summary').textContent = 'coordinator unreachable'; }
   connectEvents();
   await show(location.hash.slice(1));

@@ -16,6 +16,8 @@ function signedIn(info) {
   document.getElementById('who').textContent = `${info.name} (${info.role})`;
   document.getElementById('login').classList.add('hidden');
   document.getElementById('app').classList.remove('hidden');
+  // Signed in again after a sign-out: the pages load with the new token.
+  window.dispatchEvent(new Event('shelf-signed-in'));
 }
 
 function signOut(message) {

@@ -177,7 +177,14 @@ impl Demo {
         let credentials = options.data_dir.join("credentials");
         let tokens = write_tokens(&coordinator, &credentials).await?;
         if let Some(addr) = coordinator.http_addr {
-            println!("dashboard: http://{addr}/ (log in with the token in {})", tokens.display());
+            println!(
+                "dashboard: http://{addr}/ (sign in with the operator token in {}, or the read-only viewer token in {})",
+                tokens.display(),
+                credentials.join("viewer.token").display()
+            );
+        }
+        if coordinator.admin_credentials.is_some() {
+            println!("operator CLI: coordinator job list --data {} (its credential: {})", options.data_dir.display(), credentials.join("admin").display());
         }
         let (stop_agents, agents_stopped) = watch::channel(false);
         let stores_used = STORES.len().min(options.robots.max(1));

@@ -29,7 +29,7 @@ pub enum LinkError {
     #[error("unexpected reply: {0}")]
     Unexpected(String),
     /// The coordinator refused the request.
-    #[error("coordinator refused the request ({kind:?}): {message}")]
+    #[error("coordinator refused the request ({kind}): {message}")]
     Refused { kind: ErrorKind, message: String },
 }
 

@@ -101,7 +101,7 @@ pub fn changes_state(method: &Method, path: &str) -> bool {
 pub fn required_role(method: &Method, path: &str) -> Role {
     let reading = method == Method::GET || method == Method::HEAD;
     let store_layout = path.starts_with("/api/stores/") && path.ends_with("/layout");
-    if path.starts_with("/api/audit") || (!reading && (path == "/api/programs/import" || store_layout)) {
+    if path.starts_with("/api/audit") || path.starts_with("/api/tokens") || (!reading && (path == "/api/programs/import" || store_layout)) {
         Role::Admin
     } else if reading || COMPUTING_ROUTES.contains(&path) {
         Role::Viewer

@@ -28,6 +28,7 @@ mod robots;
 mod shelves;
 mod stores;
 mod teach;
+mod tokens;
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -196,6 +197,8 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(programs::program_reach))
         .routes(routes!(audit::whoami))
         .routes(routes!(audit::audit_log))
+        .routes(routes!(tokens::list_tokens, tokens::issue_token))
+        .routes(routes!(tokens::revoke_token))
 }
 
 /// The OpenAPI document of the HTTP API, built from the route handlers.
@@ -219,6 +222,7 @@ pub fn app(state: AppState) -> Router {
         .route("/app.js", get(|| async { ([(header::CONTENT_TYPE, "text/javascript; charset=utf-8")], include_str!("../../web/app.js")) }))
         .route("/session.js", get(|| async { ([(header::CONTENT_TYPE, "text/javascript; charset=utf-8")], include_str!("../../web/session.js")) }))
         .route("/pictures.js", get(|| async { ([(header::CONTENT_TYPE, "text/javascript; charset=utf-8")], include_str!("../../web/pictures.js")) }))
+        .route("/store-pages.js", get(|| async { ([(header::CONTENT_TYPE, "text/javascript; charset=utf-8")], include_str!("../../web/store-pages.js")) }))
         .route("/follow-up.js", get(|| async { ([(header::CONTENT_TYPE, "text/javascript; charset=utf-8")], include_str!("../../web/follow-up.js")) }))
         .route("/app.css", get(|| async { ([(header::CONTENT_TYPE, "text/css; charset=utf-8")], include_str!("../../web/app.css")) }))
         .fallback(|| async { ApiError::not_found("no such route") })
@@ -259,7 +263,7 @@ mod tests {
         let doc = serde_json::to_value(openapi()).unwrap();
         let mut operations = 0;
         for (path, item) in doc["paths"].as_object().unwrap() {
-            let uri = path.replace("{id}", "x").replace("{session}", "1").replace("{store}", "x");
+            let uri = path.replace("{id}", "x").replace("{session}", "1").replace("{store}", "x").replace("{name}", "x");
             let uri = ["{aisle}", "{bay}", "{board}"].iter().fold(uri, |u, p| u.replace(p, "1"));
             for method in item.as_object().unwrap().keys().filter(|m| ["get", "post", "put", "delete"].contains(&m.as_str())) {
                 let request = axum::http::Request::builder().method(method.to_uppercase().as_str()).uri(&uri).body(Body::empty()).unwrap();
@@ -271,7 +275,7 @@ mod tests {
                 operations += 1;
             }
         }
-        assert_eq!(operations, 38);
+        assert_eq!(operations, 41);
     }
 
     /// Past the in-flight limit a request is shed at once with 503 and

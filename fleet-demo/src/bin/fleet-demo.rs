@@ -37,9 +37,11 @@ struct Cli {
     http: String,
     /// Shoppers: items taken per minute in each store, from the front of
     /// the shelves; with it, the store manager scans every store's shelves
-    /// each --audit-every-s and audits queue the restocking.
-    #[arg(long, default_value_t = 0.0)]
-    shoppers: f64,
+    /// each --audit-every-s and audits queue the restocking. Default: 4
+    /// when the demo runs until Ctrl-C (the stores stay busy for a first
+    /// visit), 0 with --exit-when-done or --exit-after-s.
+    #[arg(long)]
+    shoppers: Option<f64>,
     /// Seconds between audit rounds (with --shoppers).
     #[arg(long, default_value_t = 30)]
     audit_every_s: u64,
@@ -51,6 +53,10 @@ struct Cli {
     #[arg(long)]
     physics: bool,
 }
+
+/// Items a minute shoppers take in each store when the demo runs until
+/// stopped: a first visitor finds robots at work, not an idle fleet.
+const DEFAULT_SHOPPERS_PER_MIN: f64 = 4.0;
 
 fn main() -> std::process::ExitCode {
     fleet_link::process::main(run)
@@ -65,7 +71,9 @@ async fn run() -> anyhow::Result<()> {
     anyhow::ensure!((1..=1000).contains(&cli.robots), "--robots must be between 1 and 1000");
     anyhow::ensure!(cli.jobs <= 10_000, "--jobs must be at most 10000");
     anyhow::ensure!(cli.seconds_per_item.is_finite() && (0.0..=60.0).contains(&cli.seconds_per_item), "--seconds-per-item must be between 0 and 60");
-    anyhow::ensure!(cli.shoppers.is_finite() && (0.0..=600.0).contains(&cli.shoppers), "--shoppers must be between 0 and 600 items a minute");
+    let until_stopped = !cli.exit_when_done && cli.exit_after_s.is_none();
+    let shoppers = cli.shoppers.unwrap_or(if until_stopped { DEFAULT_SHOPPERS_PER_MIN } else { 0.0 });
+    anyhow::ensure!(shoppers.is_finite() && (0.0..=600.0).contains(&shoppers), "--shoppers must be between 0 and 600 items a minute");
     anyhow::ensure!((1..=86_400).contains(&cli.audit_every_s), "--audit-every-s must be between 1 and 86400");
     anyhow::ensure!(cli.exit_after_s.is_none_or(|t| (1..=86_400).contains(&t)), "--exit-after-s must be between 1 and 86400");
     let http = (cli.http != "off").then_some(cli.http);
@@ -78,7 +86,7 @@ async fn run() -> anyhow::Result<()> {
         seconds_per_item: cli.seconds_per_item,
         timeout: std::time::Duration::from_secs(cli.timeout_s),
         http,
-        shoppers_per_min: cli.shoppers,
+        shoppers_per_min: shoppers,
         audit_every: std::time::Duration::from_secs(cli.audit_every_s),
         exit_after: cli.exit_after_s.map(std::time::Duration::from_secs),
         physics: cli.physics,

@@ -20,6 +20,17 @@ pub enum ErrorKind {
     Internal,
 }
 
+impl std::fmt::Display for ErrorKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            ErrorKind::BadRequest => "a bad request",
+            ErrorKind::NotFound => "not found",
+            ErrorKind::Conflict => "a conflict",
+            ErrorKind::Internal => "an internal failure",
+        })
+    }
+}
+
 /// The newest version of a program, for listings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]

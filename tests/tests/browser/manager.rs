@@ -1,9 +1,10 @@
 //! A store manager's journey in Chromium: sign in; the shelves page puts
 //! the lowest shelf first, marked "restock" with its reason; the alert
 //! area (on every page) offers to schedule its fill; the job's detail
-//! shows its timeline to completion; the alert clears. Screenshots of the
-//! shelves page, the alert and the job's detail are saved beside the
-//! other pages'.
+//! shows its timeline to completion; the alert clears. Then the store map
+//! (the layout's aisles, the robot where it is) and, as an admin, the
+//! admin page (a scan, a token issued, the audit log). Screenshots of
+//! each are saved beside the other pages'.
 
 use std::time::Duration;
 
@@ -28,6 +29,9 @@ async fn a_store_manager_finds_the_lowest_shelf_restocks_it_and_the_alert_clears
     let op = operator(&coordinator.endpoints).await;
     let boxes = boxes_program();
     assert!(matches!(call(&op, Request::UploadProgram(boxes.clone())).await.unwrap(), Reply::ProgramStored(_)));
+    // The store as its admin set it up: six aisles of four bays.
+    let layout = protocol::StoreLayout::uniform(protocol::StoreId::new("store-manager").unwrap(), 6, 4, 2, protocol::ShelfGeometry::default());
+    assert!(matches!(call(&op, Request::PutLayout(layout)).await.unwrap(), Reply::LayoutStored(_)));
     // The morning's state: one shelf full, one restocked by a single box
     // (a third of its goal, below the store's 70 %, no job open).
     let mut full = spec("store-manager", &boxes, Quantity::Fill, 5);
@@ -77,14 +81,16 @@ async fn a_store_manager_finds_the_lowest_shelf_restocks_it_and_the_alert_clears
     )
     .await;
     screenshot(&client, "alerts").await;
-    find(&client, "#alerts [data-alert-fill]").await.click().await.unwrap();
+    client.execute("document.querySelector('#alerts [data-alert-fill]').click()", vec![]).await.unwrap();
     let job =
         until(&client, 15, "the fill is queued", "document.getElementById('alert-fill-job') && document.getElementById('alert-fill-job').dataset.job").await;
     let job = job.as_str().unwrap().to_string();
 
     // Its detail: the timeline, to completion.
     until(&client, 15, "the new job listed first", &format!("document.querySelector('#jobs tr').dataset.job === '{job}'")).await;
-    find(&client, &format!("#jobs a[data-open-job=\"{job}\"]")).await.click().await.unwrap();
+    // Clicked in the page's own script: the live table may be redrawn
+    // between a WebDriver lookup and its click.
+    client.execute(&format!("document.querySelector('#jobs a[data-open-job=\"{job}\"]').click()"), vec![]).await.unwrap();
     until(&client, 60, "completed in the timeline", "document.querySelector('#job-timeline li[data-state=\"completed\"]')").await;
     let steps = client.execute("return [...document.querySelectorAll('#job-timeline li')].map(l => l.dataset.state)", vec![]).await.unwrap();
     assert_eq!(steps, serde_json::json!(["queued", "assigned", "running", "completed"]));
@@ -95,6 +101,38 @@ async fn a_store_manager_finds_the_lowest_shelf_restocks_it_and_the_alert_clears
         .await;
     within(10, "shelves page", client.goto(&format!("{base}/#shelves"))).await.unwrap();
     until(&client, 20, "every shelf ok", "[...document.querySelectorAll('#shelves .card[data-urgency]')].every(c => c.dataset.urgency === 'ok')").await;
+
+    // The store map: the layout's aisles, the robot where it is.
+    within(10, "map page", client.goto(&format!("{base}/#map"))).await.unwrap();
+    until(&client, 10, "stores on the map", "document.querySelector('#map-store option[value=\"store-manager\"]')").await;
+    find(&client, "#map-store").await.select_by_value("store-manager").await.unwrap();
+    until(&client, 20, "six aisles", "document.querySelectorAll('#map svg .aisle').length === 6").await;
+    until(&client, 10, "the robot on the map", "document.querySelector('#map svg .robot[data-robot=\"fetch-1\"]')").await;
+    screenshot(&client, "store-map").await;
+
+    // Admin (signed in again as an admin): a scan, a token issued, and
+    // the audit log, which records changes only.
+    let admin = issue_token(&coordinator, "store-admin", Role::Admin).await;
+    find(&client, "#logout").await.click().await.unwrap();
+    until(&client, 10, "signed out", "!document.getElementById('login').classList.contains('hidden')").await;
+    within(10, "admin page", client.goto(&format!("{base}/#admin"))).await.unwrap();
+    sign_in(&client, &admin).await;
+    until(&client, 10, "stores to scan", "document.querySelectorAll('#scan-store option').length >= 1").await;
+    find(&client, "#scan-store").await.select_by_value("store-manager").await.unwrap();
+    find(&client, "#scan-submit").await.click().await.unwrap();
+    until(&client, 15, "audits queued", "document.getElementById('scan-msg').textContent.startsWith('queued 2 audit')").await;
+    find(&client, "#token-name").await.send_keys("night-shift").await.unwrap();
+    find(&client, "#token-issue").await.click().await.unwrap();
+    until(&client, 15, "the new token listed", "document.querySelector('#token-list tr[data-token=\"night-shift\"]')").await;
+    let secret = client.execute("return document.getElementById('token-msg').textContent", vec![]).await.unwrap();
+    assert!(secret.as_str().unwrap().contains("shown once: sft_"), "{secret}");
+    until(&client, 15, "the audit log", "document.querySelector('#audit-log table')").await;
+    let actions = client.execute("return [...document.querySelectorAll('#audit-log tbody tr td:nth-child(4)')].map(t => t.textContent)", vec![]).await.unwrap();
+    let actions: Vec<String> = serde_json::from_value(actions).unwrap();
+    assert!(actions.iter().any(|a| a == "POST /api/tokens"), "{actions:?}");
+    assert!(actions.iter().any(|a| a == "POST /api/scans"), "{actions:?}");
+    assert!(!actions.iter().any(|a| a.contains("/api/layout")), "the pictures' route changes nothing: {actions:?}");
+    screenshot(&client, "admin").await;
 
     let _ = client.close().await;
     agent.stop().await;
