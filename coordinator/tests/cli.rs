@@ -37,6 +37,71 @@ fn bad_command_lines_give_clear_errors() {
     }
 }
 
+/// Every subcommand's every flag and argument has a help line.
+#[test]
+fn every_flag_has_a_help_line() {
+    let commands: &[&[&str]] = &[
+        &["serve"],
+        &["store", "verify"],
+        &["store", "backup"],
+        &["store", "restore"],
+        &["job", "submit"],
+        &["job", "list"],
+        &["job", "show"],
+        &["job", "cancel"],
+        &["job", "retry"],
+        &["layout", "import"],
+        &["layout", "show"],
+        &["layout", "list"],
+        &["robots"],
+        &["shelves"],
+        &["scan"],
+        &["robot", "pause"],
+        &["robot", "resume"],
+        &["robot", "enroll"],
+        &["robot", "revoke"],
+        &["program", "list"],
+        &["program", "show"],
+        &["program", "export"],
+        &["program", "import"],
+        &["token", "issue"],
+        &["token", "revoke"],
+        &["token", "list"],
+        &["audit"],
+        &["priors"],
+        &["bench-fleet"],
+        &["bench-http"],
+        &["bench-http-load"],
+        &["bench-agents"],
+    ];
+    let mut missing = Vec::new();
+    for command in commands {
+        let mut args = command.to_vec();
+        args.push("--help");
+        let out = coordinator(&args, Duration::from_secs(30));
+        assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+        let help = String::from_utf8_lossy(&out.stdout).into_owned();
+        let mut in_list = false;
+        for line in help.lines() {
+            if line == "Options:" || line == "Arguments:" {
+                in_list = true;
+                continue;
+            }
+            if !line.starts_with(' ') {
+                in_list = false;
+                continue;
+            }
+            let entry = line.trim_start();
+            let is_entry = in_list && (entry.starts_with('-') || entry.starts_with('<') || entry.starts_with('['));
+            // The entry's spec, then two spaces, then its help.
+            if is_entry && !entry.contains("  ") {
+                missing.push(format!("{}: {entry}", command.join(" ")));
+            }
+        }
+    }
+    assert!(missing.is_empty(), "flags without a help line:\n{}", missing.join("\n"));
+}
+
 mod crash {
     //! The coordinator process killed with SIGKILL in the middle of a run
     //! of 30 jobs, then restarted on the same data folder and port.
@@ -261,7 +326,11 @@ mod operator_cli {
         )
         .unwrap();
         let stored = json(&endpoint, &["layout", "import", layout_path.to_str().unwrap()]);
-        assert_eq!(stored, serde_json::json!({ "store": "store-a", "aisles": 3, "boards": 12 }));
+        assert_eq!(
+            (&stored["store"], &stored["aisles"], &stored["boards"]),
+            (&serde_json::json!("store-a"), &serde_json::json!(3), &serde_json::json!(12)),
+            "{stored}"
+        );
         assert_eq!(json(&endpoint, &["layout", "list"])[0]["boards"], 12);
         let (ok, table, _) = cli(&endpoint, &["layout", "show", "store-a"]);
         assert!(ok && table.contains("12 board(s) in store store-a"), "{table}");

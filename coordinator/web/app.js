@@ -4,12 +4,17 @@
 'use strict';
 
 const $ = id => document.getElementById(id);
+// What the Content-Security-Policy blocked, if anything (the browser test
+// checks it stays empty).
+const cspViolations = [];
+document.addEventListener('securitypolicyviolation', e => cspViolations.push(`${e.violatedDirective}: ${e.blockedURI || 'inline'}`));
 const esc = s => String(s ?? '').replace(/[&<>"']/g, c => ({ '&': '&amp;', '<': '&lt;', '>': '&gt;', '"': '&quot;', "'": '&#39;' }[c]));
 const stateName = s => (typeof s === 'string' ? s : Object.keys(s)[0]).toLowerCase();
 const stateRobot = s => (typeof s === 'string' ? '' : (Object.values(s)[0].robot || ''));
 const stateReason = s => (typeof s === 'string' ? '' : (Object.values(s)[0].reason || ''));
 const when = ms => ms ? new Date(ms).toLocaleTimeString() : '';
-const rowsText = r => typeof r === 'string' ? 'rows to depth' : `${r.Count} row${r.Count === 1 ? '' : 's'}`;
+const rowsText = r => typeof r === 'string' ? 'rows filling the depth' : `${r.Count} row${r.Count === 1 ? '' : 's'}`;
+const count = (n, word) => `<b>${n}</b> ${word}${n === 1 ? '' : 's'}`;
 
 async function api(method, path, body) {
   const init = { method, headers: {} };
@@ -92,8 +97,8 @@ function renderFleet() {
     return `<div class="card ${st}" data-robot="${esc(r.robot)}">
       <div class="name"><span>${esc(r.robot)}</span><span class="badge ${st}">${st}</span></div>
       <div class="meta">${esc(r.store)} · aisle ${r.aisle} · battery ${Math.round(r.battery * 100)}%</div>
-      <div class="meta">${job}</div><div class="bar"><div style="width:${pct}%"></div></div>
-      <div class="meta" style="margin-top:6px;text-align:right">${action}</div></div>`;
+      <div class="meta">${job}</div><progress class="bar" max="100" value="${pct}"></progress>
+      <div class="meta actions">${action}</div></div>`;
   }).join('');
 }
 
@@ -203,8 +208,19 @@ async function renderShelves() {
   model.shelvesDirty = false;
   // One page of shelf records, kept by the coordinator (never rebuilt
   // here from the job history).
-  const order = $('shelf-order').value;
-  const p = await api('GET', `/api/shelves?order=${order}&offset=${shelfPage * SHELVES_PER_PAGE}&limit=${SHELVES_PER_PAGE}`);
+  const q = new URLSearchParams({ order: $('shelf-order').value, offset: shelfPage * SHELVES_PER_PAGE, limit: SHELVES_PER_PAGE });
+  if ($('shelf-store').value) q.set('store', $('shelf-store').value);
+  if ($('shelf-aisle').value) q.set('aisle', $('shelf-aisle').value);
+  if ($('shelf-low').checked) q.set('below', '0.7');
+  const [p, stores] = await Promise.all([api('GET', `/api/shelves?${q}`), api('GET', '/api/stores')]);
+  // A summary per store: how many shelves need what.
+  $('shelf-summary').innerHTML = stores.map(s => `<span data-store-summary="${esc(s.store)}"><b>${esc(s.store)}</b>: ${s.shelves.restock} to restock, ${s.shelves.restocking} restocking, ${s.shelves.check} to check, ${s.shelves.ok} ok</span>`).join(' · ');
+  const storeSel = $('shelf-store');
+  if (storeSel.options.length - 1 !== stores.length) {
+    const keep = storeSel.value;
+    storeSel.innerHTML = '<option value="">all stores</option>' + stores.map(s => `<option value="${esc(s.store)}">${esc(s.store)}</option>`).join('');
+    storeSel.value = keep;
+  }
   const pages = Math.max(1, Math.ceil(p.total / SHELVES_PER_PAGE));
   if (shelfPage > pages - 1) { shelfPage = pages - 1; model.shelvesDirty = true; return renderShelves(); }
   $('shelf-page').textContent = `${p.total} shelves · page ${shelfPage + 1}/${pages}`;
@@ -233,7 +249,7 @@ async function renderShelves() {
   }));
   $('shelves').innerHTML = html.join('') || '<p>No shelf has been restocked yet.</p>';
 }
-$('shelf-order').onchange = () => { shelfPage = 0; model.shelvesDirty = true; renderShelves(); };
+for (const id of ['shelf-order', 'shelf-store', 'shelf-low', 'shelf-aisle']) $(id).onchange = () => { shelfPage = 0; model.shelvesDirty = true; renderShelves(); };
 $('shelf-prev').onclick = () => { shelfPage = Math.max(0, shelfPage - 1); model.shelvesDirty = true; renderShelves(); };
 $('shelf-next').onclick = () => { shelfPage += 1; model.shelvesDirty = true; renderShelves(); };
 
@@ -295,8 +311,11 @@ $('teach-setup').addEventListener('submit', async ev => {
     if (teach.answer) await api('DELETE', `/api/teach/${teach.answer.session}`).catch(() => {});
     const a = await api('POST', '/api/teach', { robot: $('teach-robot').value, product, shelf });
     $('teach-msg').className = 'msg ok';
-    $('teach-msg').textContent = `session ${a.session} on ${a.robot}`;
-    $('teach-program').value = product.name.toLowerCase().replace(/[^a-z0-9]+/g, '-').replace(/^-|-$/g, '') + '-' + Date.now().toString(36);
+    const at = model.robots.get(a.robot);
+    $('teach-msg').textContent = `session ${a.session} on ${a.robot}` + (at ? `, which stands in ${at.store} aisle ${at.aisle}` : '');
+    // The product's name: a program taught again for the same product is
+    // its next version.
+    $('teach-program').value = product.name.toLowerCase().replace(/[^a-z0-9]+/g, '-').replace(/^-|-$/g, '');
     $('teach-result').textContent = '';
     $('teach-done').textContent = '';
     teach.refusal = null; teach.added = [];
@@ -318,17 +337,20 @@ function showTeach(a) {
   showReach();
   const v = a.view, o = v.observation, c = v.constraints;
   const gap = g => g ? `${g.class.toLowerCase()} (${Math.round(g.mean_m * 1000)} mm)` : '–';
-  $('teach-estimate').innerHTML = `estimate: <b>${o.objects}</b> objects, <b>${o.rows}</b> rows × <b>${o.columns}</b> columns × <b>${o.stacks}</b> stacks,
-    row gap ${gap(o.row_gap)}, column gap ${gap(o.column_gap)} · ${v.remaining} arrangements remain`;
+  $('teach-estimate').innerHTML = `estimate: ${count(o.objects, 'object')}, ${count(o.rows, 'row')} × ${count(o.columns, 'column')} × ${count(o.stacks, 'stack')},
+    row gap ${gap(o.row_gap)}, column gap ${gap(o.column_gap)} · ${count(v.remaining, 'arrangement')} remain${v.remaining === 1 ? 's' : ''}`;
   const value = { Rows: c.rows, Columns: c.columns, Stacks: c.stacks, RowGap: c.row_gap, ColumnGap: c.column_gap, Layout: c.layout };
   for (const sel of document.querySelectorAll('#teach-specify select')) sel.value = value[sel.dataset.param] ?? '';
+  // A suggestion that cannot fit this shelf is left out, and said so.
+  const unfit = a.pictures.filter(pic => pic.error);
   $('teach-suggestions').innerHTML = a.pictures.map((pic, i) => {
+    if (pic.error) return '';
     const p = v.suggestions[i].probability;
     return `<figure class="suggestion" data-index="${i}" title="select this arrangement">
-      ${pic.error ? `<div class="msg err">${esc(pic.error)}</div>` : shelfPicture(a.shelf, a.product, frontSlots(pic.slots), pic.slots.length, 'front', { width: 230 })
-        + shelfPicture(a.shelf, a.product, pic.slots, pic.slots.length, 'top', { width: 230 })}
+      <div class="view-label">from the front</div>${shelfPicture(a.shelf, a.product, frontSlots(pic.slots), pic.slots.length, 'front', { width: 230 })}
+      <div class="view-label">from above</div>${shelfPicture(a.shelf, a.product, pic.slots, pic.slots.length, 'top', { width: 230 })}
       <figcaption><span class="p">${(100 * p).toFixed(p < 0.1 ? 1 : 0)}%</span> ${esc(pic.label)}</figcaption></figure>`;
-  }).join('');
+  }).join('') + (unfit.length ? `<p class="muted" id="teach-unfit">${unfit.length} more suggestion${unfit.length === 1 ? '' : 's'} left out: ${unfit.map(p => esc(p.error)).join('; ')}</p>` : '');
 }
 
 function drawTeachShelf() {
@@ -358,7 +380,7 @@ function drawTeachShelf() {
   // Both pictures at one scale, the top view at most 420 px high.
   const width = Math.min(520, 420 * a.shelf.width_m / a.shelf.depth_m);
   $('teach-shelf').innerHTML = shelfPicture(a.shelf, a.product, [], 0, 'top', { width, cls: 'drop', extra: (sc, H) => extraTop(sc, H) + markTop(sc, H) });
-  $('teach-front').innerHTML = `<div class="estimate" style="margin-top:6px">from the front</div>` + shelfPicture(a.shelf, a.product, [], 0, 'front', { width, maxHeight: 1e9, extra: (sc, H) => extraFront(sc, H) + markFront(sc, H) });
+  $('teach-front').innerHTML = `<div class="view-label">from the front</div>` + shelfPicture(a.shelf, a.product, [], 0, 'front', { width, maxHeight: 1e9, extra: (sc, H) => extraFront(sc, H) + markFront(sc, H) });
 }
 
 // The robot's reach check after a refused confirmation, and the actions

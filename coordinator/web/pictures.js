@@ -60,6 +60,6 @@ async function layoutOf(goal, product, shelf) {
 function pictures(shelf, product, pic, filled, width) {
   if (pic.error) return `<div class="msg err">${esc(pic.error)}</div>`;
   return `<div>${shelfPicture(shelf, product, frontSlots(pic.slots), filled, 'front', { width })}</div>
-    <div style="margin-top:4px">${shelfPicture(shelf, product, pic.slots, filled, 'top', { width })}</div>`;
+    <div class="picture-top">${shelfPicture(shelf, product, pic.slots, filled, 'top', { width })}</div>`;
 }
 

@@ -153,7 +153,8 @@ fn run(command: EvalCmd) -> anyhow::Result<()> {
             let report = evaluate_strategies(&config, PriorParams { fill_rows, ..PriorParams::default() });
             if let Some(dir) = plot_dir {
                 std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-                plot::steps_bar_chart(&dir.join("fig6-steps.svg"), report.samples, &report.stats).map_err(anyhow::Error::msg)?;
+                // Counted as the paper counts (from the first action), beside its 1.85.
+                plot::steps_bar_chart(&dir.join("fig6-steps.svg"), report.samples, &report.stats_from_first_action).map_err(anyhow::Error::msg)?;
                 plot::learning_curves(&dir.join("fig5-learning-curves.svg"), &report.curves).map_err(anyhow::Error::msg)?;
                 eprintln!("wrote {}/fig6-steps.svg and fig5-learning-curves.svg", dir.display());
             }

@@ -16,14 +16,23 @@ fn err<E: std::fmt::Display>(e: E) -> String {
 
 const COLORS: [RGBColor; 5] = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44), RGBColor(214, 39, 40), RGBColor(148, 103, 189)];
 
+/// The paper's mean steps for prior-aware specification with selection
+/// (Sec. IV), drawn as a reference line on Fig. 6.
+pub const PAPER_PAS_SELECT_STEPS: f64 = 1.85;
+
 /// Fig. 6: one bar per strategy (plain solid, "+select" lighter), with
-/// ±1 standard deviation whiskers.
+/// ±1 standard deviation whiskers, steps counted as the paper counts them
+/// (from the first action: demonstrate, specify, select), and the paper's
+/// 1.85 for prior-aware specification with selection as a dashed line.
 pub fn steps_bar_chart(path: &Path, samples: usize, stats: &[(String, Stats)]) -> PlotResult {
     let root = SVGBackend::new(path, (960, 500)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
-    let top = stats.iter().map(|(_, s)| s.mean + s.sd).fold(1.0, f64::max) * 1.1;
+    let top = stats.iter().map(|(_, s)| s.mean + s.sd).fold(PAPER_PAS_SELECT_STEPS, f64::max) * 1.1;
     let mut chart = ChartBuilder::on(&root)
-        .caption(format!("Mean steps to teach the arrangement ({samples} samples, ±1 sd)"), ("sans-serif", 22))
+        .caption(
+            format!("Mean steps to teach, counted from the first action ({samples} samples, ±1 sd); line: the paper's {PAPER_PAS_SELECT_STEPS} for PaS+select"),
+            ("sans-serif", 17),
+        )
         .margin(16)
         .x_label_area_size(40)
         .y_label_area_size(50)
@@ -39,7 +48,7 @@ pub fn steps_bar_chart(path: &Path, samples: usize, stats: &[(String, Stats)]) -
             SegmentValue::Last => String::new(),
         })
         .x_label_style(("sans-serif", 13))
-        .y_desc("steps")
+        .y_desc("steps (demonstrate, specify, select)")
         .draw()
         .map_err(err)?;
     for (i, (name, s)) in stats.iter().enumerate() {
@@ -52,16 +61,29 @@ pub fn steps_bar_chart(path: &Path, samples: usize, stats: &[(String, Stats)]) -
         let label = Text::new(format!("{:.2}", s.mean), (SegmentValue::Exact(i), s.mean + s.sd + top * 0.02), ("sans-serif", 13));
         chart.draw_series(std::iter::once(label)).map_err(err)?;
     }
+    // Over the bars: the paper's figure to compare with.
+    let paper = vec![(SegmentValue::Exact(0), PAPER_PAS_SELECT_STEPS), (SegmentValue::Last, PAPER_PAS_SELECT_STEPS)];
+    chart.draw_series(std::iter::once(PathElement::new(paper, BLACK.stroke_width(2)))).map_err(err)?;
     root.present().map_err(err)
 }
 
 /// Fig. 5: for each example, the ground truth's rank after each action,
-/// one line per strategy (dashed: "+select").
+/// one line per strategy (lighter: "+select"), with one legend for the
+/// four panels beside them.
 pub fn learning_curves(path: &Path, examples: &[ExampleCurves]) -> PlotResult {
-    let root = SVGBackend::new(path, (1100, 820)).into_drawing_area();
+    let root = SVGBackend::new(path, (1280, 820)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
     let root = root.titled("Rank of the ground truth after each teaching action", ("sans-serif", 22)).map_err(err)?;
-    let panels = root.split_evenly((2, 2));
+    let (plots, legend) = root.split_horizontally(1100);
+    let strategies: Vec<&String> = examples.first().map(|(_, c)| c.iter().map(|(n, _)| n).collect()).unwrap_or_default();
+    for (i, name) in strategies.iter().enumerate() {
+        let color = COLORS[(i / 2) % COLORS.len()];
+        let style = if name.ends_with("+select") { color.mix(0.6).stroke_width(2) } else { color.stroke_width(3) };
+        let y = 60 + 22 * i as i32;
+        legend.draw(&PathElement::new(vec![(12, y), (40, y)], style)).map_err(err)?;
+        legend.draw(&Text::new(name.to_string(), (48, y - 7), ("sans-serif", 13))).map_err(err)?;
+    }
+    let panels = plots.split_evenly((2, 2));
     for (panel, (title, curves)) in panels.iter().zip(examples) {
         let max_x = curves.iter().map(|(_, r)| r.len()).max().unwrap_or(1).max(2) - 1;
         let max_rank = curves.iter().flat_map(|(_, r)| r.iter().copied()).max().unwrap_or(1).max(2);
@@ -77,13 +99,8 @@ pub fn learning_curves(path: &Path, examples: &[ExampleCurves]) -> PlotResult {
             let color = COLORS[(i / 2) % COLORS.len()];
             let style = if name.ends_with("+select") { color.mix(0.6).stroke_width(2) } else { color.stroke_width(3) };
             let points: Vec<(usize, usize)> = ranks.iter().copied().enumerate().collect();
-            chart
-                .draw_series(LineSeries::new(points, style))
-                .map_err(err)?
-                .label(name.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+            chart.draw_series(LineSeries::new(points, style)).map_err(err)?;
         }
-        chart.configure_series_labels().background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(("sans-serif", 11)).draw().map_err(err)?;
     }
     root.present().map_err(err)
 }

@@ -157,13 +157,38 @@ impl Validate for StoreLayout {
     }
 }
 
-/// One store's layout in a listing.
+/// One store's layout in a listing, with its shelves by urgency.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct LayoutSummary {
     pub store: StoreId,
     pub aisles: u16,
     pub boards: u32,
+    #[serde(default)]
+    pub shelves: UrgencyCounts,
+}
+
+/// How many of a store's shelves are at each urgency
+/// ([`crate::shelf::Urgency`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct UrgencyCounts {
+    pub restock: u32,
+    pub restocking: u32,
+    pub check: u32,
+    pub ok: u32,
+}
+
+impl UrgencyCounts {
+    pub fn add(&mut self, urgency: crate::shelf::Urgency) {
+        use crate::shelf::Urgency::*;
+        match urgency {
+            Restock => self.restock += 1,
+            Restocking => self.restocking += 1,
+            Check => self.check += 1,
+            Ok => self.ok += 1,
+        }
+    }
 }
 
 #[cfg(test)]

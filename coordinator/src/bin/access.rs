@@ -14,15 +14,19 @@ use crate::operator::Connection;
 pub enum TokenCmd {
     /// Issue an API token; it is printed once and stored only as its hash.
     Issue {
+        /// Who holds it (e.g. night-shift); the name revokes it.
         #[arg(long)]
         name: String,
         /// viewer, operator or admin.
         #[arg(long)]
         role: String,
     },
+    /// Revoke a token: requests with it are refused from now on.
     Revoke {
+        /// The token's name.
         name: String,
     },
+    /// Every token: name, role, when issued (never the secret).
     List,
 }
 

@@ -197,6 +197,7 @@ enum Cmd {
     Audit {
         #[command(flatten)]
         conn: operator::Connection,
+        /// The newest this many entries.
         #[arg(long, default_value_t = 50)]
         limit: u32,
     },

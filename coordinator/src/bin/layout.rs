@@ -56,9 +56,19 @@ pub async fn layout(conn: Connection, command: LayoutCmd) -> anyhow::Result<()> 
             if conn.json {
                 println!("{}", serde_json::to_string(&stores)?);
             } else {
-                println!("{:<16} {:>6} {:>7}", "STORE", "AISLES", "BOARDS");
+                println!("{:<16} {:>6} {:>7}  SHELVES (restock, restocking, check, ok)", "STORE", "AISLES", "BOARDS");
                 for s in &stores {
-                    println!("{:<16} {:>6} {:>7}", s.store.as_str(), s.aisles, s.boards);
+                    let n = s.shelves;
+                    println!(
+                        "{:<16} {:>6} {:>7}  {} to restock, {} restocking, {} to check, {} ok",
+                        s.store.as_str(),
+                        s.aisles,
+                        s.boards,
+                        n.restock,
+                        n.restocking,
+                        n.check,
+                        n.ok
+                    );
                 }
                 println!("{} store(s)", stores.len());
             }

@@ -72,15 +72,19 @@ impl Connection {
 pub enum JobCmd {
     /// Queue a restocking job.
     Submit {
+        /// The store (one with a layout: `coordinator layout list`).
         #[arg(long)]
         store: String,
+        /// The program to run there (`coordinator program list`).
         #[arg(long)]
         program: String,
         /// Program version (default: the newest).
         #[arg(long)]
         version: Option<u32>,
+        /// The aisle of the shelf to restock.
         #[arg(long, default_value_t = 1)]
         aisle: u16,
+        /// Its bay.
         #[arg(long, default_value_t = 1)]
         bay: u16,
         /// The board (its size comes from the store's layout).
@@ -104,29 +108,45 @@ pub enum JobCmd {
         /// Only jobs in this state (queued, assigned, running, completed, failed, cancelled).
         #[arg(long)]
         state: Option<String>,
+        /// Only jobs of this store.
         #[arg(long)]
         store: Option<String>,
     },
     /// One job with its history.
-    Show { id: String },
+    Show {
+        /// The job's id (e.g. job-000012).
+        id: String,
+    },
     /// Cancel a queued or running job (the robot stops after its current item).
-    Cancel { id: String },
+    Cancel {
+        /// The job's id.
+        id: String,
+    },
     /// Run a failed or cancelled job again (a new job, same program version).
-    Retry { id: String },
+    Retry {
+        /// The failed or cancelled job's id.
+        id: String,
+    },
 }
 
 #[derive(Subcommand, Debug)]
 pub enum RobotCmd {
+    /// Pause a robot: it finishes its current item and takes no work.
     Pause {
+        /// The robot's id.
         id: String,
     },
+    /// Resume a paused robot.
     Resume {
+        /// The robot's id.
         id: String,
     },
     /// Issue a robot's link credentials: writes a bundle (certificate, key,
     /// the fleet CA, the endpoint) for `robot-agent run --credentials DIR`.
     Enroll {
+        /// The robot's id.
         id: String,
+        /// The store it works in.
         #[arg(long)]
         store: String,
         /// Where to write the bundle (default: ./credentials/ID).
@@ -136,6 +156,7 @@ pub enum RobotCmd {
     /// Cut a robot off the fleet link, for good (within seconds, without a
     /// restart of the coordinator or the other robots).
     Revoke {
+        /// The robot's id.
         id: String,
     },
 }
@@ -153,7 +174,9 @@ pub enum ProgramCmd {
     },
     /// One program (newest version, or --version), with all its versions.
     Show {
+        /// The program's id.
         id: String,
+        /// This version (default: the newest).
         #[arg(long)]
         version: Option<u32>,
     },
@@ -161,11 +184,15 @@ pub enum ProgramCmd {
     Export {
         /// Program ids (default: all).
         ids: Vec<String>,
+        /// The bundle file to write.
         #[arg(long)]
         out: PathBuf,
     },
     /// Store the programs of a bundle file: all or nothing.
-    Import { file: PathBuf },
+    Import {
+        /// The bundle file (from `program export`).
+        file: PathBuf,
+    },
 }
 
 fn seconds_from_now(s: u64) -> u64 {

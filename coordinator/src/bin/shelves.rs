@@ -8,12 +8,16 @@ use crate::operator::{age, Connection};
 
 #[derive(Args, Debug)]
 pub struct ShelfFilter {
+    /// Only this store's shelves.
     #[arg(long)]
     store: Option<String>,
+    /// Only this aisle's.
     #[arg(long)]
     aisle: Option<u16>,
+    /// Only this bay's.
     #[arg(long)]
     bay: Option<u16>,
+    /// Only this board's.
     #[arg(long)]
     board: Option<u8>,
     /// Only shelves filled below this ratio (0 to 1).
@@ -68,12 +72,16 @@ pub async fn shelves(conn: Connection, filter: ShelfFilter) -> anyhow::Result<()
 /// `coordinator scan`: audit the known shelves of a store.
 #[derive(Args, Debug)]
 pub struct ScanTarget {
+    /// The store to scan.
     #[arg(long)]
     store: String,
+    /// Only this aisle.
     #[arg(long)]
     aisle: Option<u16>,
+    /// Only this bay.
     #[arg(long)]
     bay: Option<u16>,
+    /// Only this board.
     #[arg(long)]
     board: Option<u8>,
 }

@@ -15,7 +15,9 @@ pub enum StoreCmd {
     /// Check every record's checksum and contents and the generation
     /// against its witness; exits non-zero when anything is wrong.
     Verify {
+        /// The coordinator's data folder.
         dir: PathBuf,
+        /// One JSON report instead of a table.
         #[arg(long)]
         json: bool,
     },
@@ -23,14 +25,21 @@ pub enum StoreCmd {
     /// file). While a coordinator serves DIR it writes the backup itself,
     /// reached with DIR's operator credential.
     Backup {
+        /// The coordinator's data folder.
         dir: PathBuf,
+        /// The backup file to write (must not exist).
         dest: PathBuf,
         #[command(flatten)]
         conn: Connection,
     },
     /// Restore BACKUP into DIR (new or empty); the coordinator then starts
     /// on it and says it was restored.
-    Restore { backup: PathBuf, dir: PathBuf },
+    Restore {
+        /// The backup file.
+        backup: PathBuf,
+        /// The folder to restore into (new or empty).
+        dir: PathBuf,
+    },
 }
 
 pub async fn store(command: StoreCmd) -> anyhow::Result<()> {

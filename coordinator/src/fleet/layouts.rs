@@ -10,7 +10,7 @@ use protocol::{JobSpec, LayoutSummary, Quantity, ShelfId, ShelfProgram, StoreId,
 use super::{error, store_error, Fleet};
 
 fn summary(layout: &StoreLayout) -> LayoutSummary {
-    LayoutSummary { store: layout.store.clone(), aisles: layout.aisles.len() as u16, boards: layout.board_count() as u32 }
+    LayoutSummary { store: layout.store.clone(), aisles: layout.aisles.len() as u16, boards: layout.board_count() as u32, shelves: Default::default() }
 }
 
 impl Fleet {
@@ -49,8 +49,16 @@ impl Fleet {
         }
     }
 
+    /// Every store with a layout, with its shelves by urgency (the
+    /// shelves page's summary per store).
     pub(super) fn list_layouts(&self) -> Reply {
-        Reply::Layouts(self.layouts.values().map(summary).collect())
+        let mut list: Vec<LayoutSummary> = self.layouts.values().map(summary).collect();
+        for shelf in self.shelves.values() {
+            if let Some(entry) = list.iter_mut().find(|l| l.store == shelf.id.store) {
+                entry.shelves.add(self.attention(shelf).urgency);
+            }
+        }
+        Reply::Layouts(list)
     }
 
     /// Whether `id` is a board of its store's layout.

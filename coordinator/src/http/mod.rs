@@ -226,7 +226,23 @@ pub fn app(state: AppState) -> Router {
         .route("/follow-up.js", get(|| async { ([(header::CONTENT_TYPE, "text/javascript; charset=utf-8")], include_str!("../../web/follow-up.js")) }))
         .route("/app.css", get(|| async { ([(header::CONTENT_TYPE, "text/css; charset=utf-8")], include_str!("../../web/app.css")) }))
         .fallback(|| async { ApiError::not_found("no such route") })
+        .layer(axum::middleware::map_response(security_headers))
         .with_state(state)
+}
+
+/// What the dashboard may load and run: only the coordinator's own
+/// scripts, styles and connections (no inline script or style, nothing
+/// from elsewhere), never framed.
+pub const CONTENT_SECURITY_POLICY: &str =
+    "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data: blob:; connect-src 'self'; frame-ancestors 'none'; base-uri 'none'; form-action 'self'";
+
+/// Every answer carries the policy, and is never sniffed into another type.
+async fn security_headers(mut response: axum::response::Response) -> axum::response::Response {
+    let headers = response.headers_mut();
+    headers.insert(header::CONTENT_SECURITY_POLICY, header::HeaderValue::from_static(CONTENT_SECURITY_POLICY));
+    headers.insert(header::X_CONTENT_TYPE_OPTIONS, header::HeaderValue::from_static("nosniff"));
+    headers.insert(header::REFERRER_POLICY, header::HeaderValue::from_static("no-referrer"));
+    response
 }
 
 /// Load shedding: past [`MAX_IN_FLIGHT`] requests in progress, answers
@@ -276,6 +292,31 @@ mod tests {
             }
         }
         assert_eq!(operations, 41);
+    }
+
+    /// The dashboard and the API answer under a Content-Security-Policy
+    /// that allows no inline script or style and nothing from elsewhere.
+    #[tokio::test]
+    async fn the_dashboard_is_served_under_a_strict_content_security_policy() {
+        let (calls, _) = mpsc::channel(1);
+        let app = app(AppState::new(calls));
+        for path in ["/", "/app.js", "/app.css", "/api/robots"] {
+            let response = app.clone().oneshot(axum::http::Request::builder().uri(path).body(Body::empty()).unwrap()).await.unwrap();
+            let csp = response.headers().get("content-security-policy").map(|v| v.to_str().unwrap().to_string()).unwrap_or_default();
+            assert!(csp.contains("script-src 'self'") && csp.contains("style-src 'self'") && !csp.contains("unsafe-inline"), "{path}: {csp:?}");
+            assert_eq!(response.headers().get("x-content-type-options").map(|v| v.to_str().unwrap()), Some("nosniff"), "{path}");
+        }
+        // Nothing in the page needs inline style or script.
+        let files = [
+            ("index.html", include_str!("../../web/index.html")),
+            ("app.js", include_str!("../../web/app.js")),
+            ("pictures.js", include_str!("../../web/pictures.js")),
+            ("follow-up.js", include_str!("../../web/follow-up.js")),
+            ("store-pages.js", include_str!("../../web/store-pages.js")),
+        ];
+        for (file, text) in files {
+            assert!(!text.contains("style=\"") && !text.contains("<script>") && !text.contains(" onclick=\""), "{file} has inline style or script");
+        }
     }
 
     /// Past the in-flight limit a request is shed at once with 503 and

@@ -101,6 +101,12 @@ async fn a_store_manager_finds_the_lowest_shelf_restocks_it_and_the_alert_clears
         .await;
     within(10, "shelves page", client.goto(&format!("{base}/#shelves"))).await.unwrap();
     until(&client, 20, "every shelf ok", "[...document.querySelectorAll('#shelves .card[data-urgency]')].every(c => c.dataset.urgency === 'ok')").await;
+    // The summary per store, and the store's filter.
+    until(&client, 10, "the store's summary", "(document.querySelector('[data-store-summary=\"store-manager\"]') || {}).textContent === 'store-manager: 0 to restock, 0 restocking, 0 to check, 2 ok'").await;
+    find(&client, "#shelf-store").await.select_by_value("store-a").await.unwrap();
+    until(&client, 10, "no shelf in store-a", "document.querySelectorAll('#shelves .card[data-urgency]').length === 0").await;
+    find(&client, "#shelf-store").await.select_by_value("store-manager").await.unwrap();
+    until(&client, 10, "the store's two shelves", "document.querySelectorAll('#shelves .card[data-urgency]').length === 2").await;
 
     // The store map: the layout's aisles, the robot where it is.
     within(10, "map page", client.goto(&format!("{base}/#map"))).await.unwrap();
@@ -133,6 +139,10 @@ async fn a_store_manager_finds_the_lowest_shelf_restocks_it_and_the_alert_clears
     assert!(actions.iter().any(|a| a == "POST /api/scans"), "{actions:?}");
     assert!(!actions.iter().any(|a| a.contains("/api/layout")), "the pictures' route changes nothing: {actions:?}");
     screenshot(&client, "admin").await;
+
+    // The pages ran under the Content-Security-Policy without a violation.
+    let violations = client.execute("return cspViolations", vec![]).await.unwrap();
+    assert_eq!(violations, serde_json::json!([]), "the Content-Security-Policy blocked something");
 
     let _ = client.close().await;
     agent.stop().await;
