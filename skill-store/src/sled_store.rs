@@ -271,6 +271,9 @@ pub(crate) fn encode<T: Serialize>(value: &T) -> Vec<u8> {
     integrity::seal(&postcard::to_stdvec(value).expect("records serialize"))
 }
 
+/// How long an open waits for a file lock a closing store still holds.
+const LOCK_WAIT: std::time::Duration = std::time::Duration::from_secs(2);
+
 /// Opens sled, turning its errors and panics on damaged files into a
 /// message that names the folder.
 pub(crate) fn open_db(dir: &Path) -> Result<sled::Db> {
@@ -280,7 +283,17 @@ pub(crate) fn open_db(dir: &Path) -> Result<sled::Db> {
     }
     // sled panics on some corrupt files instead of returning an error;
     // contain it so the caller sees a clear message.
-    let opened = std::panic::catch_unwind(|| sled::Config::new().path(dir).cache_capacity(SLED_CACHE_BYTES).open());
+    let open = || std::panic::catch_unwind(|| sled::Config::new().path(dir).cache_capacity(SLED_CACHE_BYTES).open());
+    let locked = |r: &std::thread::Result<sled::Result<sled::Db>>| matches!(r, Ok(Err(sled::Error::Io(e))) if e.kind() == std::io::ErrorKind::WouldBlock || e.to_string().contains("lock"));
+    let mut opened = open();
+    // A store just closed in this process lets go of its file lock when
+    // sled's background flusher ends, a moment after the drop: the lock is
+    // tried again for a short while before the store counts as in use.
+    let waited = std::time::Instant::now();
+    while locked(&opened) && waited.elapsed() < LOCK_WAIT {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        opened = open();
+    }
     match opened {
         Err(_) => Err(StorageError::Damaged { path, reason: "sled cannot read its database files".into() }),
         Ok(Err(sled::Error::Corruption { .. })) => Err(StorageError::Damaged { path, reason: "sled found its database files corrupt".into() }),
