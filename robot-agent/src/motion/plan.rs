@@ -67,12 +67,17 @@ pub fn plan(
     for (k, (pose, _)) in poses.iter().enumerate() {
         check_reach(&(inverse * pose)).map_err(|e| format!("pose {k}: {e}"))?;
     }
-    // A straight move can fail from one arm posture and work from another:
-    // try the transits' other IK solutions before giving up. A pose the
-    // IK's whole search found no solution for fails the others too.
+    first_variant(|variant| plan_variant(start, world, ik, poses, product, variant))
+}
+
+/// The first of a plan's variants that works. A straight move can fail
+/// from one arm posture and work from another: the transits' other IK
+/// solutions are tried before giving up. A pose the IK's whole search found
+/// no solution for fails the others too. The error is the first variant's.
+fn first_variant(mut attempt: impl FnMut(usize) -> Result<Plan, Failure>) -> Result<Plan, String> {
     let mut first_error = None;
     for variant in 0..4 {
-        match plan_variant(start, world, ik, poses, product, variant) {
+        match attempt(variant) {
             Ok(plan) => return Ok(plan),
             Err(Failure::NoSolution(e)) => return Err(first_error.unwrap_or(e)),
             Err(Failure::Path(e)) => {
@@ -142,17 +147,33 @@ fn plan_variant(
         held: None,
         previous: None,
     };
-    let mut segments = Vec::new();
-    for (k, (pose, gripper_then)) in poses.iter().enumerate() {
-        let waypoints = state.waypoints_to(k, pose, ik, &inverse, torso, product, variant)?;
-        state.update_gripper(world, pose, *gripper_then, product);
-        state.previous = Some(*pose);
-        segments.push((waypoints, *gripper_then));
-    }
-    Ok(Plan { segments })
+    state.follow(world, ik, &inverse, torso, poses, product, variant)
 }
 
 impl Planning {
+    /// Plans `poses` one after the other from this state: the waypoints
+    /// to each, then its gripper command.
+    #[allow(clippy::too_many_arguments)]
+    fn follow(
+        &mut self,
+        world: &PlanningWorld<'_>,
+        ik: &mut IkSolver,
+        inverse: &Isometry3<f64>,
+        torso: f64,
+        poses: &[(Isometry3<f64>, GripperState)],
+        product: &Product,
+        variant: usize,
+    ) -> Result<Plan, Failure> {
+        let mut segments = Vec::with_capacity(poses.len());
+        for (k, (pose, gripper_then)) in poses.iter().enumerate() {
+            let waypoints = self.waypoints_to(k, pose, ik, inverse, torso, product, variant)?;
+            self.update_gripper(world, pose, *gripper_then, product);
+            self.previous = Some(*pose);
+            segments.push((waypoints, *gripper_then));
+        }
+        Ok(Plan { segments })
+    }
+
     /// The collision-checked joint waypoints from the current joints to
     /// pose `k`.
     #[allow(clippy::too_many_arguments)]
@@ -237,8 +258,7 @@ pub fn put_back(
     let inverse = torso_in_base(torso).inverse();
     let gripper = gripper_in_base(torso, &start.joints);
     let square = grasped_item_pose(&gripper, product, &world.shelf_rotation);
-    let mut last = None;
-    for variant in 0..4 {
+    first_variant(|variant| {
         let mut state = Planning {
             solids: world.obstacles.solids.clone(),
             yielding: Vec::new(),
@@ -249,23 +269,8 @@ pub fn put_back(
             held: Some(Held::of(product, &(gripper.inverse() * square))),
             previous: None,
         };
-        let mut segments = Vec::new();
-        let planned = poses.iter().enumerate().try_for_each(|(k, (pose, then))| {
-            let waypoints = state.waypoints_to(k, pose, ik, &inverse, torso, product, variant)?;
-            state.update_gripper(world, pose, *then, product);
-            state.previous = Some(*pose);
-            segments.push((waypoints, *then));
-            Ok(())
-        });
-        match planned {
-            Ok(()) => return Ok(Plan { segments }),
-            Err(Failure::NoSolution(e)) => return Err(last.unwrap_or(e)),
-            Err(Failure::Path(e)) => {
-                last.get_or_insert(e);
-            }
-        }
-    }
-    Err(last.expect("tried at least once"))
+        state.follow(world, ik, &inverse, torso, poses, product, variant)
+    })
 }
 
 /// A collision-free joint path from `q` to some solution for `target`:

@@ -13,17 +13,14 @@ use protocol::messages::coordinator_to_client::Reply;
 use protocol::{Quantity, Role};
 use robot_sim::SimWorld;
 
-use super::{browser_tools, find, open_browser, screenshot, sign_in, start_driver, until};
+use super::{browser_tools, dashboard_coordinator, find, open_browser, screenshot, sign_in, start_driver, until};
 use crate::support::*;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_store_manager_finds_the_lowest_shelf_restocks_it_and_the_alert_clears() {
     let Some((chromium, chromedriver)) = browser_tools() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let mut config = test_config(dir.path());
-    config.http = Some("127.0.0.1:0".into());
-    let coordinator = within(20, "coordinator", coordinator::start(config)).await.unwrap();
-    let base = format!("http://{}", coordinator.http_addr.unwrap());
+    let (coordinator, base) = dashboard_coordinator(dir.path()).await;
     let world = SimWorld::new();
     let agent = Agent::spawn("fetch-1", "store-manager", &coordinator.endpoints, Duration::from_millis(150), &world);
     let op = operator(&coordinator.endpoints).await;

@@ -157,14 +157,21 @@ async fn drag_to_shelf(client: &Client, shelf_width: f64, x: f64, y: f64) {
     within(15, "drag and drop", client.perform_actions(drag)).await.expect("actions");
 }
 
+/// A coordinator serving the dashboard on a free loopback port, and the
+/// page's address.
+async fn dashboard_coordinator(data: &Path) -> (coordinator::CoordinatorHandle, String) {
+    let mut config = test_config(data);
+    config.http = Some("127.0.0.1:0".into());
+    let coordinator = within(20, "coordinator", coordinator::start(config)).await.unwrap();
+    let base = format!("http://{}", coordinator.http_addr.unwrap());
+    (coordinator, base)
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_dashboard_shows_the_fleet_runs_a_job_and_teaches_a_program() {
     let Some((chromium, chromedriver)) = browser_tools() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let mut config = test_config(dir.path());
-    config.http = Some("127.0.0.1:0".into());
-    let coordinator = within(20, "coordinator", coordinator::start(config)).await.unwrap();
-    let base = format!("http://{}", coordinator.http_addr.unwrap());
+    let (coordinator, base) = dashboard_coordinator(dir.path()).await;
     let world = SimWorld::new();
     let per_item = Duration::from_millis(150);
     let mut agents: Vec<_> = [("fetch-1", "store-a"), ("fetch-2", "store-a")]
