@@ -28,11 +28,16 @@ function signOut(message) {
   document.getElementById('login-msg').textContent = message || '';
 }
 
-// fetch with the token; a 401 (revoked or expired) asks to sign in again.
+// fetch with the token; a 401 (revoked or expired) asks to sign in again,
+// but only while the token it was sent with is still the one held: a
+// request left over from before a sign-out must not sign out the next user.
 async function authFetch(path, init = {}) {
-  init.headers = Object.assign({}, init.headers, session.token ? { authorization: `Bearer ${session.token}` } : {});
+  const token = session.token;
+  // Signed out: nothing is asked for (the answer would only be a 401).
+  if (!token) return new Response(null, { status: 401, statusText: 'signed out' });
+  init.headers = Object.assign({}, init.headers, { authorization: `Bearer ${token}` });
   const res = await fetch(path, init);
-  if (res.status === 401) signOut('Your token was not accepted: sign in again.');
+  if (res.status === 401 && session.token === token) signOut('Your token was not accepted: sign in again.');
   return res;
 }
 
