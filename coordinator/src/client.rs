@@ -79,6 +79,16 @@ impl Client {
     }
 
     /// Audits the shelves on the query's page; the audit jobs queued.
+    /// One shelf location's record.
+    pub async fn shelf(&self, id: protocol::ShelfId) -> Result<protocol::ShelfRecord, CoordinatorError> {
+        self.call(Request::GetShelf(id)).await
+    }
+
+    /// A shelf's fill over time.
+    pub async fn shelf_history(&self, id: protocol::ShelfId) -> Result<protocol::ShelfHistory, CoordinatorError> {
+        self.call(Request::GetShelfHistory(id)).await
+    }
+
     pub async fn scan(&self, query: ShelfQuery) -> Result<Vec<JobId>, CoordinatorError> {
         self.call(Request::Scan(query)).await
     }

@@ -43,6 +43,9 @@ pub struct CoordinatorConfig {
     /// Per store: audit every known shelf every this many minutes.
     pub audit_every_min_by_store: std::collections::BTreeMap<String, u64>,
     pub dispatch_period_ms: u64,
+    /// The charts' sampling period and how many samples they keep.
+    pub history_interval_ms: u64,
+    pub history_samples: usize,
     pub prior_strength: f64,
     /// How long a teaching step waits for the robot's answer.
     pub teach_timeout_ms: u64,
@@ -122,6 +125,8 @@ impl Default for CoordinatorConfig {
             restock_below_by_store: Default::default(),
             audit_every_min_by_store: Default::default(),
             dispatch_period_ms: 100,
+            history_interval_ms: 60_000,
+            history_samples: 1440,
             prior_strength: 200.0,
             teach_timeout_ms: 3000,
             http: None,
@@ -196,6 +201,12 @@ impl CoordinatorConfig {
         }
         if !(10..=10_000).contains(&self.dispatch_period_ms) {
             return bad(format!("dispatch_period_ms: {} outside 10..=10000", self.dispatch_period_ms));
+        }
+        if !(100..=3_600_000).contains(&self.history_interval_ms) {
+            return bad(format!("history_interval_ms: {} outside 100..=3600000", self.history_interval_ms));
+        }
+        if !(1..=protocol::MAX_HISTORY_SAMPLES).contains(&self.history_samples) {
+            return bad(format!("history_samples: {} outside 1..={}", self.history_samples, protocol::MAX_HISTORY_SAMPLES));
         }
         if !(self.prior_strength.is_finite() && (1.0..=1e6).contains(&self.prior_strength)) {
             return bad(format!("prior_strength: {} outside 1..=1000000", self.prior_strength));

@@ -55,6 +55,7 @@ fn every_flag_has_a_help_line() {
         &["layout", "list"],
         &["robots"],
         &["shelves"],
+        &["shelf"],
         &["scan"],
         &["robot", "pause"],
         &["robot", "resume"],
@@ -396,6 +397,18 @@ mod operator_cli {
         assert_eq!(at_shelf[0]["id"], "cereal-boxes");
         let (ok, _, stderr) = cli(&endpoint, &["program", "list", "--shelf", "store-a/1"]);
         assert!(!ok && stderr.contains("STORE/AISLE/BAY/BOARD"), "{stderr}");
+        // The shelf the first job filled, with its fill over time: made
+        // empty, then each placement up to full.
+        let shelf = json(&endpoint, &["shelf", "store-a/1/1/1"]);
+        assert_eq!(shelf["shelf"]["product"], "cereal box", "{shelf}");
+        let fills: Vec<u64> = shelf["history"].as_array().unwrap().iter().map(|p| p["filled"].as_u64().unwrap()).collect();
+        assert_eq!((fills.first(), fills.last()), (Some(&0), Some(&shelf["shelf"]["slots"].as_u64().unwrap())), "{shelf}");
+        let (ok, table, _) = cli(&endpoint, &["shelf", "store-a/1/1/1"]);
+        assert!(ok && table.contains("recorded, nothing seen yet") && table.contains(&format!("{first} on fetch-1")), "{table}");
+        let (ok, _, stderr) = cli(&endpoint, &["shelf", "store-a/1/1/x"]);
+        assert!(!ok && stderr.contains("board \"x\" is not a number"), "{stderr}");
+        let (ok, _, stderr) = cli(&endpoint, &["shelf", "store-a/9/9/9"]);
+        assert!(!ok && stderr.contains("no shelf store-a/9/9/9"), "{stderr}");
 
         let robots = json(&endpoint, &["robots"]);
         assert_eq!(robots[0]["robot"], "fetch-1");

@@ -18,6 +18,8 @@
 //! - [`program`]: shelf programs, actions, landmarks and gripper states.
 //! - [`reach`]: which goal slots a program's actions reach, checked when
 //!   it is taught, and where its actions come from.
+//! - [`history`]: shelves' fill over time and the fleet's sampled series
+//!   (store fill, items placed, robots' charge) for the dashboard's charts.
 //! - [`job`]: restocking jobs, their states and history.
 //! - [`robot`]: robot state as published by agents.
 //! - [`shelf`]: shelf locations, their goal slots and what was last seen on
@@ -34,6 +36,7 @@
 pub mod access;
 pub mod arrangement;
 pub mod energy;
+pub mod history;
 pub mod ids;
 pub mod job;
 pub mod keys;
@@ -52,6 +55,7 @@ pub mod wire;
 pub use access::{AuditEntry, AuditPage, CredentialRecord, Enrolment, IssuedToken, Member, Role, TokenInfo, MAX_AUDIT_PAGE};
 pub use arrangement::{Arrangement, Gap, LabelOrientation, Layout, Rows, ShelfGeometry, Slot};
 pub use energy::{EnergyModel, AISLE_PITCH_M};
+pub use history::{FillPoint, FleetHistory, RobotSeries, ShelfHistory, StoreSeries, MAX_HISTORY_SAMPLES, MAX_SHELF_HISTORY};
 pub use ids::{AccessName, JobId, ProgramId, RobotId, StoreId};
 pub use job::{
     JobCause, JobOutcome, JobPage, JobQuery, JobRecord, JobSpec, JobState, JobStateKind, JobTransition, Quantity, RestockJob, ShelfLocation, SkippedSlot,

@@ -106,8 +106,14 @@ pub trait Storage: AccessStorage + Send + Sync + 'static {
     fn put_shelf(&self, shelf: &ShelfRecord) -> Result<()>;
     /// Every shelf record, in location order.
     fn shelves(&self) -> Result<Vec<ShelfRecord>>;
-    /// Forgets a shelf record (one a cancelled job made and nothing saw).
+    /// Forgets a shelf record (one a cancelled job made and nothing saw)
+    /// and its history.
     fn remove_shelf(&self, id: &protocol::ShelfId) -> Result<()>;
+    /// Replaces a shelf's fill history; not flushed on its own, like
+    /// [`Storage::put_shelf`].
+    fn put_shelf_history(&self, history: &protocol::ShelfHistory) -> Result<()>;
+    /// A shelf's fill history, if it has one.
+    fn shelf_history(&self, id: &protocol::ShelfId) -> Result<Option<protocol::ShelfHistory>>;
 
     /// Sets a store's layout, replacing the one it had (durable on return).
     fn put_layout(&self, layout: &protocol::StoreLayout) -> Result<()>;

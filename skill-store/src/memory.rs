@@ -19,6 +19,7 @@ struct Tables {
     robots: BTreeMap<RobotId, RobotState>,
     shelves: BTreeMap<Vec<u8>, ShelfRecord>,
     layouts: BTreeMap<protocol::StoreId, protocol::StoreLayout>,
+    shelf_history: BTreeMap<Vec<u8>, protocol::ShelfHistory>,
     reach: BTreeMap<ProgramRef, ReachReport>,
     credentials: BTreeMap<Vec<u8>, CredentialRecord>,
     tokens: BTreeMap<AccessName, StoredToken>,
@@ -127,8 +128,20 @@ impl Storage for MemoryStorage {
     }
 
     fn remove_shelf(&self, id: &protocol::ShelfId) -> Result<()> {
-        self.tables().shelves.remove(&id.key());
+        let mut tables = self.tables();
+        tables.shelves.remove(&id.key());
+        tables.shelf_history.remove(&id.key());
         Ok(())
+    }
+
+    fn put_shelf_history(&self, history: &protocol::ShelfHistory) -> Result<()> {
+        history.validate()?;
+        self.tables().shelf_history.insert(history.shelf.key(), history.clone());
+        Ok(())
+    }
+
+    fn shelf_history(&self, id: &protocol::ShelfId) -> Result<Option<protocol::ShelfHistory>> {
+        Ok(self.tables().shelf_history.get(&id.key()).cloned())
     }
 
     fn put_layout(&self, layout: &protocol::StoreLayout) -> Result<()> {

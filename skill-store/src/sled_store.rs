@@ -6,7 +6,8 @@
 //! to a postcard [`ShelfProgram`] (big-endian versions sort numerically,
 //! and 0x00 cannot occur in an id, so one id's versions are one contiguous
 //! range); trees `jobs` and `robots` map ids to postcard records, `shelves`
-//! locations (store, aisle, bay, board) to shelf records, `layouts`
+//! locations (store, aisle, bay, board) to shelf records, `shelf_history`
+//! the same locations to their fill histories, `layouts`
 //! store names to store layouts, `reach` program versions to the reach
 //! checks they were taught with. Every
 //! value starts with a one-byte record version (2: followed by the body's
@@ -449,7 +450,21 @@ impl Storage for SledStorage {
 
     fn remove_shelf(&self, id: &protocol::ShelfId) -> Result<()> {
         self.shelves.remove(id.key())?;
+        self.tree("shelf_history")?.remove(id.key())?;
         Ok(())
+    }
+
+    fn put_shelf_history(&self, history: &protocol::ShelfHistory) -> Result<()> {
+        history.validate()?;
+        self.tree("shelf_history")?.insert(history.shelf.key(), encode(history))?;
+        Ok(())
+    }
+
+    fn shelf_history(&self, id: &protocol::ShelfId) -> Result<Option<protocol::ShelfHistory>> {
+        match self.tree("shelf_history")?.get(id.key())? {
+            Some(value) => Ok(Some(self.decode("shelf_history", &id.key(), &value)?)),
+            None => Ok(None),
+        }
     }
 
     fn put_layout(&self, layout: &protocol::StoreLayout) -> Result<()> {

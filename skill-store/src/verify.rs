@@ -54,6 +54,8 @@ fn check_record(tree: &str, body: &[u8]) -> std::result::Result<(), String> {
         "reach" => decode_body::<protocol::ReachReport>(body).map(drop),
         "robots" => decode_body::<RobotState>(body).map(drop),
         "shelves" => crate::legacy::decode_shelf(body).map(drop),
+        "shelf_history" => decode_body::<protocol::ShelfHistory>(body).map(drop),
+        "layouts" => decode_body::<protocol::StoreLayout>(body).map(drop),
         "credentials" => decode_body::<CredentialRecord>(body).map(drop),
         "tokens" => decode_body::<StoredToken>(body).map(drop),
         "audit" => decode_body::<AuditEntry>(body).map(drop),

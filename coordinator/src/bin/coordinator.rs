@@ -83,6 +83,13 @@ enum Cmd {
         #[command(flatten)]
         filter: shelves::ShelfFilter,
     },
+    /// One shelf location: what stands on it and its fill over time.
+    Shelf {
+        #[command(flatten)]
+        conn: operator::Connection,
+        /// The shelf as STORE/AISLE/BAY/BOARD, e.g. store-a/2/1/3.
+        location: String,
+    },
     /// Audit known shelves: a robot perceives each (no arm motion); shelves
     /// below the store's restock_below get a fill job.
     Scan {
@@ -268,6 +275,7 @@ async fn run() -> anyhow::Result<()> {
         Cmd::Robots { conn } => operator::robots(conn).await,
         Cmd::Shelves { conn, filter } => shelves::shelves(conn, filter).await,
         Cmd::Scan { conn, target } => shelves::scan(conn, target).await,
+        Cmd::Shelf { conn, location } => shelves::shelf(conn, &location).await,
         Cmd::Robot { conn, command } => operator::robot(conn, command).await,
         Cmd::Program { conn, command } => operator::program(conn, command).await,
         Cmd::Priors { conn, top } => operator::priors(conn, top).await,

@@ -401,12 +401,7 @@ async fn list_programs(client: &Client, json: bool, product: Option<String>, she
     let wanted = product.map(|p| p.to_lowercase());
     let all = match shelf {
         Some(shelf) => {
-            let parts: Vec<&str> = shelf.split('/').collect();
-            let [store, aisle, bay, board] = parts.as_slice() else {
-                anyhow::bail!("--shelf takes STORE/AISLE/BAY/BOARD, e.g. store-a/3/2/1");
-            };
-            let store = StoreId::new(*store).context("--shelf store")?;
-            let (aisle, bay, board) = (aisle.parse().context("--shelf aisle")?, bay.parse().context("--shelf bay")?, board.parse().context("--shelf board")?);
+            let protocol::ShelfId { store, aisle, bay, board } = crate::shelves::parse_location(&shelf).context("--shelf")?;
             client.programs_at_shelf(store, aisle, bay, board).await?
         }
         None => client.programs().await?,

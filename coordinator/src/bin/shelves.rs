@@ -69,6 +69,50 @@ pub async fn shelves(conn: Connection, filter: ShelfFilter) -> anyhow::Result<()
     Ok(())
 }
 
+/// `coordinator shelf STORE/AISLE/BAY/BOARD`: one shelf and its history.
+pub async fn shelf(conn: Connection, location: &str) -> anyhow::Result<()> {
+    let id = parse_location(location)?;
+    let client = conn.client().await?;
+    let record = client.shelf(id.clone()).await?;
+    let history = client.shelf_history(id).await?;
+    client.close().await;
+    if conn.json {
+        println!("{}", serde_json::json!({ "shelf": record, "history": history.points }));
+        return Ok(());
+    }
+    println!("{}: {} ({}@{}), {} of {} slots filled", record.id, record.product, record.program.id, record.program.version, record.filled.len(), record.slots);
+    if let Some(job) = &record.active_job {
+        println!("restocking: {job}");
+    }
+    println!("\n{:<10} {:>9}  SEEN BY", "WHEN", "FILLED");
+    for point in history.points.iter().rev() {
+        let by = match &point.seen_by {
+            Some(protocol::SeenBy::Job { job, robot }) => format!("{job} on {robot}"),
+            Some(protocol::SeenBy::Audit { job, robot }) => format!("audit {job} by {robot}"),
+            None => "recorded, nothing seen yet".to_string(),
+        };
+        println!("{:<10} {:>9}  {by}", age(point.at_ms), format!("{}/{}", point.filled, point.slots));
+    }
+    Ok(())
+}
+
+/// STORE/AISLE/BAY/BOARD.
+pub fn parse_location(text: &str) -> anyhow::Result<protocol::ShelfId> {
+    let parts: Vec<&str> = text.split('/').collect();
+    let [store, aisle, bay, board] = parts[..] else {
+        anyhow::bail!("{text:?} is not a shelf location: write STORE/AISLE/BAY/BOARD, e.g. store-a/2/1/3");
+    };
+    fn number<T: std::str::FromStr>(what: &str, value: &str, max: u32) -> anyhow::Result<T> {
+        value.parse().map_err(|_| anyhow::anyhow!("{what} {value:?} is not a number from 0 to {max}"))
+    }
+    Ok(protocol::ShelfId {
+        store: StoreId::new(store)?,
+        aisle: number("aisle", aisle, u16::MAX.into())?,
+        bay: number("bay", bay, u16::MAX.into())?,
+        board: number("board", board, u8::MAX.into())?,
+    })
+}
+
 /// `coordinator scan`: audit the known shelves of a store.
 #[derive(Args, Debug)]
 pub struct ScanTarget {

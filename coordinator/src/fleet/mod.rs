@@ -12,11 +12,15 @@
 //! and restart reconciliation; [`library`] the program library and
 //! imports; [`layouts`] the stores' aisles, bays and boards, which jobs
 //! are checked against; [`shelves`] the shelf locations' records; [`teach`] stores
-//! goals taught on the dashboard; [`prior`] the
+//! goals taught on the dashboard; [`history`] shelves' fill over time and
+//! the charts' sampled series; [`prior`] the
 //! learned prior; [`feed`] the live feed's diff; [`metrics`] the counters.
 
 mod dispatch;
 mod feed;
+mod history;
+#[cfg(test)]
+mod history_tests;
 mod index;
 mod jobs;
 #[cfg(test)]
@@ -88,6 +92,9 @@ pub struct FleetRules {
     pub restock_below_by_store: BTreeMap<String, f32>,
     /// Per store: audit every known shelf every this many minutes.
     pub audit_every_min_by_store: BTreeMap<String, u64>,
+    /// The charts' sampling period and length.
+    pub history_interval_ms: u64,
+    pub history_samples: usize,
 }
 
 impl FleetRules {
@@ -107,6 +114,8 @@ impl FleetRules {
             restock_below: config.restock_below,
             restock_below_by_store: config.restock_below_by_store.clone(),
             audit_every_min_by_store: config.audit_every_min_by_store.clone(),
+            history_interval_ms: config.history_interval_ms,
+            history_samples: config.history_samples,
         }
     }
 
@@ -149,6 +158,8 @@ pub struct Fleet {
     audited_at: BTreeMap<String, TimestampMs>,
     /// Where each scheduled store's next page of shelves to audit starts.
     audit_offset: BTreeMap<String, u32>,
+    /// The dashboard's charts, sampled in [`Fleet::tick`].
+    charts: history::Charts,
     /// On a secured link, the robots with a valid credential: anything from
     /// another robot is refused. `None`: a plain link admits every robot.
     admitted: Option<std::collections::BTreeSet<RobotId>>,
@@ -212,6 +223,7 @@ impl Fleet {
         let space = HypothesisSpace::new(true);
         let table_i = Prior::table_i(&space, PriorParams::default());
         let prior = FleetPrior { revision: 0, space: FLEET_SPACE.into(), probabilities: table_i.probabilities().to_vec(), programs_learned: 0 };
+        let charts = history::Charts::new(rules.history_samples);
         let mut fleet = Fleet {
             storage,
             rules,
@@ -233,6 +245,7 @@ impl Fleet {
             prior_changed: false,
             requirements: Default::default(),
             changes: Changes::default(),
+            charts,
             admitted: None,
         };
         fleet.relearn_prior()?;

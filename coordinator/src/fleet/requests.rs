@@ -86,6 +86,8 @@ impl Fleet {
             Request::PutLayout(layout) => self.put_layout(layout),
             Request::GetLayout(store) => self.get_layout(&store),
             Request::ListLayouts => self.list_layouts(),
+            Request::GetShelfHistory(id) => self.shelf_history(&id),
+            Request::GetFleetHistory { store, last } => self.fleet_history(store.as_ref(), last),
             Request::ListRobots => Reply::Robots(self.robot_states()),
             Request::PauseRobot(id) | Request::ResumeRobot(id) if !self.robots.contains_key(&id) => error(ErrorKind::NotFound, format!("no robot {id}")),
             Request::PauseRobot(id) => {

@@ -27,6 +27,7 @@ impl Fleet {
         }
         self.expire_link_waits(now);
         self.scheduled_audits(now);
+        self.sample_charts(now);
         if !self.reconciled && now.saturating_sub(self.started_ms) >= self.rules.restart_grace_ms {
             self.reconciled = true;
             self.reconcile(now);

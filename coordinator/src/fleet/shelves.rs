@@ -244,6 +244,7 @@ impl Fleet {
 
     /// A robot placed an item of `job` in `slot`.
     pub(super) fn shelf_slot_placed(&mut self, job: &RestockJob, robot: &RobotId, slot: SlotIndex, now: TimestampMs) {
+        self.charts.placed(&job.store);
         let id = shelf_of(job);
         let Some(shelf) = self.shelves.get_mut(&id) else { return };
         if shelf.program != job.program {
@@ -388,6 +389,7 @@ impl Fleet {
         if let Err(e) = self.storage.put_shelf(shelf) {
             tracing::error!(shelf = %id, error = %e, "cannot persist a shelf record");
         }
+        self.record_fill(shelf);
     }
 }
 

@@ -173,6 +173,8 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(stores::store_layout, stores::put_store_layout))
         .routes(routes!(shelves::list_shelves))
         .routes(routes!(shelves::one_shelf))
+        .routes(routes!(shelves::shelf_history))
+        .routes(routes!(stores::fleet_history))
         .routes(routes!(shelves::scan))
         .routes(routes!(programs::list_programs))
         .routes(routes!(programs::export_programs))

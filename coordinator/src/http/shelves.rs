@@ -7,7 +7,7 @@ use axum::http::StatusCode;
 use axum::response::IntoResponse;
 use axum::Json;
 use protocol::messages::client_to_coordinator::Request;
-use protocol::{JobId, ShelfId, ShelfPage, ShelfQuery, ShelfRecord, StoreId, MAX_SHELF_PAGE};
+use protocol::{JobId, ShelfHistory, ShelfId, ShelfPage, ShelfQuery, ShelfRecord, StoreId, MAX_SHELF_PAGE};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
@@ -63,6 +63,17 @@ pub(super) async fn one_shelf(State(s): State<AppState>, path: Result<Path<(Stri
     let Path((store, aisle, bay, board)) = path.map_err(|e| ApiError::bad_request(e.body_text()))?;
     let store = StoreId::new(store).map_err(|e| ApiError::bad_request(e.to_string()))?;
     json(s.call::<ShelfRecord>(Request::GetShelf(ShelfId { store, aisle, bay, board })).await?)
+}
+
+/// A shelf's fill over time: each time its contents were learned (a
+/// placement, a job's end, an audit), oldest first, the newest 120.
+#[utoipa::path(get, path = "/api/shelves/{store}/{aisle}/{bay}/{board}/history", tag = "shelves",
+    params(("store" = String, Path), ("aisle" = u16, Path), ("bay" = u16, Path), ("board" = u8, Path)),
+    responses((status = 200, body = ShelfHistory), (status = 400, body = ErrorBody), (status = 404, body = ErrorBody)))]
+pub(super) async fn shelf_history(State(s): State<AppState>, path: Result<Path<(String, u16, u16, u8)>, PathRejection>) -> ApiResult {
+    let Path((store, aisle, bay, board)) = path.map_err(|e| ApiError::bad_request(e.body_text()))?;
+    let store = StoreId::new(store).map_err(|e| ApiError::bad_request(e.to_string()))?;
+    json(s.call::<ShelfHistory>(Request::GetShelfHistory(ShelfId { store, aisle, bay, board })).await?)
 }
 
 /// Which known shelves to audit.

@@ -1,11 +1,14 @@
 //! `/api/stores`: the stores the coordinator knows, by their layouts (the
-//! aisles, bays and boards jobs are checked against).
+//! aisles, bays and boards jobs are checked against); `/api/history`:
+//! their charts.
 
-use axum::extract::rejection::JsonRejection;
-use axum::extract::State;
+use axum::extract::rejection::{JsonRejection, QueryRejection};
+use axum::extract::{Query, State};
 use axum::Json;
 use protocol::messages::client_to_coordinator::Request;
-use protocol::{LayoutSummary, StoreId, StoreLayout};
+use protocol::{FleetHistory, LayoutSummary, StoreId, StoreLayout, MAX_HISTORY_SAMPLES};
+use serde::Deserialize;
+use utoipa::IntoParams;
 
 use super::error::{json, ApiError, ApiResult, ErrorBody};
 use super::extract::Id;
@@ -34,4 +37,29 @@ pub(super) async fn put_store_layout(State(s): State<AppState>, Id(store): Id<St
         return Err(ApiError::bad_request(format!("the layout is store {}'s, not {store}'s", layout.store)));
     }
     json(s.call::<LayoutSummary>(Request::PutLayout(layout)).await?)
+}
+
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub(super) struct HistoryFilter {
+    /// One store's series (and its robots'); every store's without it.
+    store: Option<String>,
+    /// Only the newest this many samples.
+    last: Option<u32>,
+}
+
+/// The charts: per store its mean shelf fill, items placed per interval
+/// and shelves to restock, per robot its charge, sampled every
+/// `history_interval_ms` since the coordinator started (the newest
+/// `history_samples`). Sample `i` was taken at `first_ms + i * interval_ms`
+/// (about); `null` where a store had no shelf or a robot was offline.
+#[utoipa::path(get, path = "/api/history", tag = "fleet", params(HistoryFilter),
+    responses((status = 200, body = FleetHistory), (status = 400, body = ErrorBody), (status = 404, body = ErrorBody)))]
+pub(super) async fn fleet_history(State(s): State<AppState>, filter: Result<Query<HistoryFilter>, QueryRejection>) -> ApiResult {
+    let Query(filter) = filter?;
+    let store = filter.store.map(StoreId::new).transpose().map_err(|e| ApiError::bad_request(e.to_string()))?;
+    if filter.last.is_some_and(|n| n == 0 || n as usize > MAX_HISTORY_SAMPLES) {
+        return Err(ApiError::bad_request(format!("last must be between 1 and {MAX_HISTORY_SAMPLES}")));
+    }
+    json(s.call::<FleetHistory>(Request::GetFleetHistory { store, last: filter.last }).await?)
 }

@@ -106,6 +106,14 @@ pub enum Request {
     GetLayout(StoreId),
     /// Every store with a layout, summarised.
     ListLayouts,
+    /// A shelf's fill over time (`NotFound` for a shelf never recorded).
+    GetShelfHistory(crate::shelf::ShelfId),
+    /// The fleet's sampled series, of one store or of every store: the
+    /// newest `last` samples (all that are kept without it).
+    GetFleetHistory {
+        store: Option<StoreId>,
+        last: Option<u32>,
+    },
 }
 
 /// Longest backup path accepted.
@@ -129,6 +137,8 @@ impl Validate for Request {
             Request::RetryJob(id) => id.validate(),
             Request::PutLayout(layout) => layout.validate(),
             Request::GetLayout(store) => store.validate(),
+            Request::GetShelfHistory(id) => id.store.validate(),
+            Request::GetFleetHistory { store, .. } => store.validate(),
             Request::SubmitJob(spec) => spec.validate(),
             Request::GetJob(id) | Request::CancelJob(id) => id.validate(),
             Request::ListJobs(query) => query.validate(),

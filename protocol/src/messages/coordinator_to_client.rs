@@ -74,6 +74,8 @@ pub enum Reply {
     LayoutStored(crate::store_layout::LayoutSummary),
     Layout(crate::store_layout::StoreLayout),
     Layouts(Vec<crate::store_layout::LayoutSummary>),
+    ShelfHistory(crate::history::ShelfHistory),
+    FleetHistory(crate::history::FleetHistory),
 }
 
 /// Most stores one listing of layouts returns.
@@ -143,6 +145,8 @@ from_reply! {
     crate::store_layout::LayoutSummary => LayoutStored,
     crate::store_layout::StoreLayout => Layout,
     Vec<crate::store_layout::LayoutSummary> => Layouts,
+    crate::history::ShelfHistory => ShelfHistory,
+    crate::history::FleetHistory => FleetHistory,
 }
 
 /// `Done`: the request was carried out and returns nothing.
@@ -221,6 +225,8 @@ impl Validate for Reply {
                 crate::validate::bounded_len("layouts", list.len(), MAX_LAYOUTS)?;
                 list.iter().try_for_each(|l| l.store.validate())
             }
+            Reply::ShelfHistory(history) => history.validate(),
+            Reply::FleetHistory(history) => history.validate(),
         }
     }
 }

@@ -123,6 +123,40 @@ async fn every_route_answers_good_and_bad_input() {
         }
     })
     .await;
+    // Its shelf's history: made with nothing known, the two items placed,
+    // then what the job's final look saw (the simulated shelf held more).
+    let (_, record) = send(&app, Method::GET, &format!("/api/jobs/{first}"), None).await;
+    let at = &record["job"]["shelf"];
+    let shelf_uri = format!("/api/shelves/store-a/{}/{}/{}", at["aisle"], at["bay"], at["board"]);
+    let (status, history) = send(&app, Method::GET, &format!("{shelf_uri}/history"), None).await;
+    assert_eq!(status, StatusCode::OK, "{history}");
+    let points = history["points"].as_array().unwrap();
+    let fills: Vec<(u64, &str)> =
+        points.iter().map(|p| (p["filled"].as_u64().unwrap(), p["seen_by"].as_object().and_then(|o| o.keys().next()).map_or("", |k| k.as_str()))).collect();
+    assert_eq!(fills[..3], [(0, ""), (1, "Job"), (2, "Job")], "{history}");
+    assert_eq!((points.len(), fills[3].1, &points[3]["seen_by"]["Audit"]["job"]), (4, "Audit", &serde_json::json!(first)), "{history}");
+    assert_eq!(send(&app, Method::GET, "/api/shelves/store-a/x/1/1/history", None).await.0, StatusCode::BAD_REQUEST);
+    assert_eq!(send(&app, Method::GET, "/api/shelves/store-a/19/9/3/history", None).await.0, StatusCode::NOT_FOUND);
+    // The charts: the store's series and the robot's, on one clock.
+    let charts = within(10, "a sample with the robot", async {
+        loop {
+            let (status, charts) = send(&app, Method::GET, "/api/history?store=store-a", None).await;
+            assert_eq!(status, StatusCode::OK, "{charts}");
+            if charts["robots"].as_array().is_some_and(|r| !r.is_empty()) {
+                break charts;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    })
+    .await;
+    let samples = charts["samples"].as_u64().unwrap() as usize;
+    assert_eq!(charts["stores"][0]["store"], "store-a");
+    assert_eq!(charts["stores"][0]["fill_pct"].as_array().unwrap().len(), samples);
+    assert_eq!(charts["robots"][0]["robot"], "fetch-1");
+    assert_eq!(send(&app, Method::GET, "/api/history?last=1", None).await.1["samples"], 1);
+    assert_eq!(send(&app, Method::GET, "/api/history?last=0", None).await.0, StatusCode::BAD_REQUEST);
+    assert_eq!(send(&app, Method::GET, "/api/history?store=store-zzz", None).await.0, StatusCode::NOT_FOUND);
+    assert_eq!(send(&app, Method::GET, "/api/history?store=bad%2Fstore", None).await.0, StatusCode::BAD_REQUEST);
     let (status, body) = send(&app, Method::GET, "/api/robots", None).await;
     assert_eq!((status, body[0]["robot"].clone()), (StatusCode::OK, serde_json::json!("fetch-1")));
     assert_eq!(send(&app, Method::GET, "/api/robots/fetch-1", None).await.0, StatusCode::OK);

@@ -25,6 +25,8 @@ pub fn test_config(data: &Path) -> CoordinatorConfig {
         restart_grace_ms: 2_000,
         assign_timeout_ms: 5_000,
         dispatch_period_ms: 20,
+        // The charts fill within a test (the browser tests draw them).
+        history_interval_ms: 250,
         layouts: TEST_STORES.iter().map(|s| protocol::samples::sample_layout(s)).collect(),
         ..CoordinatorConfig::default()
     }
