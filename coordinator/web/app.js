@@ -1,4 +1,4 @@
-// The shelf-fleet dashboard: five pages over the coordinator's JSON API,
+// The shelf-fleet dashboard: eight pages over the coordinator's JSON API,
 // kept live by the /api/events stream. No framework and nothing fetched
 // from outside the coordinator.
 'use strict';
@@ -192,66 +192,6 @@ $('job-form').addEventListener('submit', async ev => {
     model.jobsDirty = true; jobOffset = 0; renderJobs();
   } catch (e) { msg.className = 'msg err'; msg.textContent = e.message; }
 });
-
-// ------------------------------------------------------------ shelves page
-const SHELVES_PER_PAGE = 24;
-let shelfPage = 0;
-const programCache = new Map();
-async function programAt(ref) {
-  const key = `${ref.id}@${ref.version}`;
-  if (!programCache.has(key)) programCache.set(key, api('GET', `/api/programs/${encodeURIComponent(ref.id)}?version=${ref.version}`));
-  return programCache.get(key);
-}
-
-async function renderShelves() {
-  if (!model.shelvesDirty) return;
-  model.shelvesDirty = false;
-  // One page of shelf records, kept by the coordinator (never rebuilt
-  // here from the job history).
-  const q = new URLSearchParams({ order: $('shelf-order').value, offset: shelfPage * SHELVES_PER_PAGE, limit: SHELVES_PER_PAGE });
-  if ($('shelf-store').value) q.set('store', $('shelf-store').value);
-  if ($('shelf-aisle').value) q.set('aisle', $('shelf-aisle').value);
-  if ($('shelf-low').checked) q.set('below', '0.7');
-  const [p, stores] = await Promise.all([api('GET', `/api/shelves?${q}`), api('GET', '/api/stores')]);
-  // A summary per store: how many shelves need what.
-  $('shelf-summary').innerHTML = stores.map(s => `<span data-store-summary="${esc(s.store)}"><b>${esc(s.store)}</b>: ${s.shelves.restock} to restock, ${s.shelves.restocking} restocking, ${s.shelves.check} to check, ${s.shelves.ok} ok</span>`).join(' · ');
-  const storeSel = $('shelf-store');
-  if (storeSel.options.length - 1 !== stores.length) {
-    const keep = storeSel.value;
-    storeSel.innerHTML = '<option value="">all stores</option>' + stores.map(s => `<option value="${esc(s.store)}">${esc(s.store)}</option>`).join('');
-    storeSel.value = keep;
-  }
-  const pages = Math.max(1, Math.ceil(p.total / SHELVES_PER_PAGE));
-  if (shelfPage > pages - 1) { shelfPage = pages - 1; model.shelvesDirty = true; return renderShelves(); }
-  $('shelf-page').textContent = `${p.total} shelves · page ${shelfPage + 1}/${pages}`;
-  const html = await Promise.all(p.shelves.map(async (s, i) => {
-    const key = `${s.id.store}/${s.id.aisle}/${s.id.bay}/${s.id.board}`;
-    // The coordinator's urgency: fill against the store's threshold, an
-    // open job, the last audit's findings.
-    const att = p.attention[i] || { urgency: 'ok', reason: '' };
-    try {
-      const program = await programAt(s.program);
-      const pic = await layoutOf(program.goal, program.product, s.geometry);
-      const filled = Math.min(pic.slots.length, s.filled.length);
-      const by = s.seen_by && (s.seen_by.Job || s.seen_by.Audit);
-      const seen = by ? ` · seen by ${esc(by.robot)}${s.seen_by.Audit ? ' (audit)' : ''}` : '';
-      const untidy = [
-        s.hidden && s.hidden.length ? `${s.hidden.length} out of view` : '',
-        s.off_slot && s.off_slot.length ? `${s.off_slot.length} off their slot` : '',
-        s.foreign ? `${s.foreign} foreign` : '',
-      ].filter(Boolean).join(', ');
-      return `<div class="card ${att.urgency}" data-shelf="${esc(key)}" data-filled="${filled}" data-urgency="${att.urgency}">
-        <div class="name"><span>${esc(key)}</span><span class="badge ${att.urgency}" title="${esc(att.reason)}">${esc(att.urgency)}</span></div>
-        <div class="meta urgency">${esc(att.reason)}</div>
-        <div class="meta">${esc(s.product)} · ${esc(pic.label)} · ${filled}/${s.slots} slots filled (${Math.round(100 * s.fill_ratio)}%)${seen}${untidy ? ` · <span class="untidy">${esc(untidy)}</span>` : ''}</div>
-        ${pictures(s.geometry, program.product, pic, filled, 300)}</div>`;
-    } catch (e) { return `<div class="card fault"><div class="name">${esc(key)}</div><div class="msg err">${esc(e.message)}</div></div>`; }
-  }));
-  $('shelves').innerHTML = html.join('') || '<p>No shelf has been restocked yet.</p>';
-}
-for (const id of ['shelf-order', 'shelf-store', 'shelf-low', 'shelf-aisle']) $(id).onchange = () => { shelfPage = 0; model.shelvesDirty = true; renderShelves(); };
-$('shelf-prev').onclick = () => { shelfPage = Math.max(0, shelfPage - 1); model.shelvesDirty = true; renderShelves(); };
-$('shelf-next').onclick = () => { shelfPage += 1; model.shelvesDirty = true; renderShelves(); };
 
 // ------------------------------------------------------------ programs page
 const STANDARD_SHELF = { width_m: 1.0, depth_m: 0.4, clearance_m: 0.35 };
@@ -542,7 +482,8 @@ async function render() {
   try {
     if (page === 'fleet') renderFleet();
     else if (page === 'jobs') { const dirty = model.jobsDirty; await renderJobs(); if (dirty) await renderJobDetail(); }
-    else if (page === 'shelves') await renderShelves();
+    else if (page === 'shelves') { const dirty = model.shelvesDirty; await renderShelves(); if (dirty) await renderShelfDetail(); }
+    else if (page === 'charts') await renderCharts();
     else if (page === 'programs') await renderPrograms();
     else if (page === 'map') await renderMap();
     else if (page === 'admin' && model.adminDirty) { model.adminDirty = false; await renderAdmin(); }
@@ -551,12 +492,13 @@ async function render() {
 }
 
 async function show(name) {
-  page = ['fleet', 'jobs', 'shelves', 'map', 'programs', 'teach', 'admin'].includes(name) ? name : 'fleet';
+  page = ['fleet', 'jobs', 'shelves', 'map', 'charts', 'programs', 'teach', 'admin'].includes(name) ? name : 'fleet';
   model.adminDirty = true;
   for (const s of document.querySelectorAll('.page')) s.classList.toggle('hidden', s.id !== `page-${page}`);
   for (const a of document.querySelectorAll('#nav a')) a.classList.toggle('active', a.dataset.page === page);
   model.jobsDirty = model.shelvesDirty = model.programsDirty = true;
   if (page === 'jobs') await fillJobForm().catch(e => { $('job-msg').textContent = e.message; });
+  if (page === 'charts') renderCharts(true).catch(e => { $('charts').textContent = e.message; });
   if (page === 'teach') await fillTeachSetup().catch(e => { $('teach-msg').textContent = e.message; });
   render();
 }

@@ -45,12 +45,12 @@ async function renderAlerts(force) {
       const a = shelves.attention[i];
       if (!a || a.urgency !== 'restock') return;
       const key = `${s.id.store}/${s.id.aisle}/${s.id.bay}/${s.id.board}`;
-      alerts.push({ kind: 'shelf', level: 'restock', shelf: s, text: `${key} (${s.product}): ${a.reason}` });
+      alerts.push({ kind: 'shelf', level: 'restock', shelf: s, key, text: `${key} (${s.product}): ${a.reason}` });
     });
     $('alerts').innerHTML = alerts.map((a, i) => `<div class="alert ${a.level}" data-alert="${a.kind}" data-index="${i}">
       <span class="badge ${a.level}">${esc(a.level)}</span> ${esc(a.text)}
       ${a.kind === 'job' ? `<button class="needs-operator" data-alert-retry="${esc(a.job)}">retry</button> <a href="#jobs" data-open-job="${esc(a.job)}">details</a>` : ''}
-      ${a.kind === 'shelf' ? `<button class="needs-operator" data-alert-fill="${i}">schedule a fill</button>` : ''}</div>`).join('');
+      ${a.kind === 'shelf' ? `<button class="needs-operator" data-alert-fill="${i}">schedule a fill</button> <a href="#shelves" data-open-shelf="${esc(a.key)}">history</a>` : ''}</div>`).join('');
     $('alerts').classList.toggle('hidden', alerts.length === 0);
     $('alerts').dataset.count = alerts.length;
     renderAlerts.current = alerts;
@@ -63,9 +63,21 @@ async function renderAlerts(force) {
   }
 }
 
+// A fill job for a shelf record's location, with the program version it
+// holds; resolves to the new job's id.
+async function scheduleFill(s) {
+  const spec = {
+    store: s.id.store, shelf: { aisle: s.id.aisle, bay: s.id.bay, board: s.id.board, geometry: s.geometry },
+    program: s.program.id, program_version: s.program.version, quantity: 'Fill', priority: 5, not_before_ms: null, deadline_ms: null,
+  };
+  model.jobsDirty = model.shelvesDirty = true;
+  return (await api('POST', '/api/jobs', spec)).job;
+}
+
 $('alerts').addEventListener('click', async ev => {
   const t = ev.target;
   if (t.dataset.openJob) { openJob(t.dataset.openJob); return; }
+  if (t.dataset.openShelf) { ev.preventDefault(); openShelf(t.dataset.openShelf); return; }
   const retry = t.dataset.alertRetry, fill = t.dataset.alertFill;
   if (!retry && fill === undefined) return;
   t.disabled = true;
@@ -74,14 +86,9 @@ $('alerts').addEventListener('click', async ev => {
       const r = await api('POST', `/api/jobs/${encodeURIComponent(retry)}/retry`);
       t.replaceWith(Object.assign(document.createElement('span'), { className: 'msg ok', textContent: `queued ${r.job}` }));
     } else {
-      const s = renderAlerts.current[+fill].shelf;
-      const spec = {
-        store: s.id.store, shelf: { aisle: s.id.aisle, bay: s.id.bay, board: s.id.board, geometry: s.geometry },
-        program: s.program.id, program_version: s.program.version, quantity: 'Fill', priority: 5, not_before_ms: null, deadline_ms: null,
-      };
-      const r = await api('POST', '/api/jobs', spec);
-      t.replaceWith(Object.assign(document.createElement('span'), { className: 'msg ok', textContent: `queued ${r.job}`, id: 'alert-fill-job' }));
-      $('alert-fill-job').dataset.job = r.job;
+      const job = await scheduleFill(renderAlerts.current[+fill].shelf);
+      t.replaceWith(Object.assign(document.createElement('span'), { className: 'msg ok', textContent: `queued ${job}`, id: 'alert-fill-job' }));
+      $('alert-fill-job').dataset.job = job;
     }
     model.jobsDirty = model.shelvesDirty = true;
   } catch (e) { alert(e.message); t.disabled = false; }

@@ -213,24 +213,36 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
 pub fn app(state: AppState) -> Router {
     let (router, api) = api_router().split_for_parts();
     let api = Arc::new(api);
-    router
+    let router = router
         .route("/metrics", get(prometheus::scrape))
         .route_layer(axum::middleware::from_fn_with_state(state.clone(), auth::authorize))
         .route_layer(axum::middleware::from_fn_with_state(state.clone(), shed_load))
         .route_layer(axum::middleware::from_fn_with_state(state.clone(), prometheus::count_requests))
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
         .route("/api/openapi.json", get(move || async move { Json(api.as_ref().clone()) }))
-        .route("/", get(|| async { Html(include_str!("../../web/index.html")) }))
-        .route("/app.js", get(|| async { ([(header::CONTENT_TYPE, "text/javascript; charset=utf-8")], include_str!("../../web/app.js")) }))
-        .route("/session.js", get(|| async { ([(header::CONTENT_TYPE, "text/javascript; charset=utf-8")], include_str!("../../web/session.js")) }))
-        .route("/pictures.js", get(|| async { ([(header::CONTENT_TYPE, "text/javascript; charset=utf-8")], include_str!("../../web/pictures.js")) }))
-        .route("/store-pages.js", get(|| async { ([(header::CONTENT_TYPE, "text/javascript; charset=utf-8")], include_str!("../../web/store-pages.js")) }))
-        .route("/follow-up.js", get(|| async { ([(header::CONTENT_TYPE, "text/javascript; charset=utf-8")], include_str!("../../web/follow-up.js")) }))
+        .route("/", get(|| async { Html(include_str!("../../web/index.html")) }));
+    // The page and its scripts are open (added after the token check's
+    // layer): signing in happens in them.
+    let router = WEB_SCRIPTS.iter().fold(router, |router, &(name, text)| {
+        router.route(&format!("/{name}"), get(move || async move { ([(header::CONTENT_TYPE, "text/javascript; charset=utf-8")], text) }))
+    });
+    router
         .route("/app.css", get(|| async { ([(header::CONTENT_TYPE, "text/css; charset=utf-8")], include_str!("../../web/app.css")) }))
         .fallback(|| async { ApiError::not_found("no such route") })
         .layer(axum::middleware::map_response(security_headers))
         .with_state(state)
 }
+
+/// The dashboard's scripts, served at `/{name}` (index.html loads them).
+const WEB_SCRIPTS: [(&str, &str); 7] = [
+    ("session.js", include_str!("../../web/session.js")),
+    ("pictures.js", include_str!("../../web/pictures.js")),
+    ("app.js", include_str!("../../web/app.js")),
+    ("follow-up.js", include_str!("../../web/follow-up.js")),
+    ("store-pages.js", include_str!("../../web/store-pages.js")),
+    ("shelves-page.js", include_str!("../../web/shelves-page.js")),
+    ("charts.js", include_str!("../../web/charts.js")),
+];
 
 /// What the dashboard may load and run: only the coordinator's own
 /// scripts, styles and connections (no inline script or style, nothing
@@ -302,20 +314,23 @@ mod tests {
     async fn the_dashboard_is_served_under_a_strict_content_security_policy() {
         let (calls, _) = mpsc::channel(1);
         let app = app(AppState::new(calls));
-        for path in ["/", "/app.js", "/app.css", "/api/robots"] {
+        let scripts = WEB_SCRIPTS.map(|(name, _)| format!("/{name}"));
+        for path in ["/", "/app.css", "/api/robots"].into_iter().chain(scripts.iter().map(String::as_str)) {
             let response = app.clone().oneshot(axum::http::Request::builder().uri(path).body(Body::empty()).unwrap()).await.unwrap();
             let csp = response.headers().get("content-security-policy").map(|v| v.to_str().unwrap().to_string()).unwrap_or_default();
             assert!(csp.contains("script-src 'self'") && csp.contains("style-src 'self'") && !csp.contains("unsafe-inline"), "{path}: {csp:?}");
             assert_eq!(response.headers().get("x-content-type-options").map(|v| v.to_str().unwrap()), Some("nosniff"), "{path}");
+            // The page and its files load without a token (signing in
+            // happens in them); the API does not.
+            let open = !path.starts_with("/api/");
+            assert_eq!(response.status().is_success(), open, "{path}: {}", response.status());
         }
         // Nothing in the page needs inline style or script.
-        let files = [
-            ("index.html", include_str!("../../web/index.html")),
-            ("app.js", include_str!("../../web/app.js")),
-            ("pictures.js", include_str!("../../web/pictures.js")),
-            ("follow-up.js", include_str!("../../web/follow-up.js")),
-            ("store-pages.js", include_str!("../../web/store-pages.js")),
-        ];
+        // Every script the page loads is served, and every one served is loaded.
+        let index = include_str!("../../web/index.html");
+        let loaded: Vec<&str> = index.split("<script src=\"/").skip(1).filter_map(|rest| rest.split('"').next()).collect();
+        assert_eq!(loaded, WEB_SCRIPTS.map(|(name, _)| name), "index.html's scripts and WEB_SCRIPTS, in the same order");
+        let files = std::iter::once(("index.html", index)).chain(WEB_SCRIPTS);
         for (file, text) in files {
             assert!(!text.contains("style=\"") && !text.contains("<script>") && !text.contains(" onclick=\""), "{file} has inline style or script");
         }

@@ -1,7 +1,9 @@
 //! A store manager's journey in Chromium: sign in; the shelves page puts
-//! the lowest shelf first, marked "restock" with its reason; the alert
+//! the lowest shelf first, marked "restock" with its reason; its detail
+//! shows its fill over time and the jobs that ran there; the alert
 //! area (on every page) offers to schedule its fill; the job's detail
-//! shows its timeline to completion; the alert clears. Then the store map
+//! shows its timeline to completion; the alert clears. Then the charts,
+//! the store map
 //! (the layout's aisles, the robot where it is) and, as an admin, the
 //! admin page (a scan, a token issued, the audit log). Screenshots of
 //! each are saved beside the other pages'.
@@ -38,7 +40,7 @@ async fn a_store_manager_finds_the_lowest_shelf_restocks_it_and_the_alert_clears
     low.shelf.aisle = 3;
     let low_shelf = format!("store-manager/{}/1/1", low.shelf.aisle);
     let partly = submit(&op, low).await;
-    wait_all_ended(&op, &[full, partly], 60).await;
+    wait_all_ended(&op, &[full, partly.clone()], 60).await;
     // The job's final look is the shelf's record: what stands there now
     // (the simulated store had a box there already).
     let shelf = match call(&op, Request::GetShelf(protocol::ShelfId { store: protocol::StoreId::new("store-manager").unwrap(), aisle: 3, bay: 1, board: 1 }))
@@ -67,6 +69,35 @@ async fn a_store_manager_finds_the_lowest_shelf_restocks_it_and_the_alert_clears
     let reason = client.execute("return document.querySelector('#shelves .card .meta.urgency').textContent", vec![]).await.unwrap();
     assert_eq!(reason, format!("{percent} % full, below the store's 70 %, and no job is open").as_str());
     screenshot(&client, "shelves-triage").await;
+
+    // Open it: its fill over time (made, the box placed, the final look),
+    // the jobs that ran there, and a picture drawn from the record's own
+    // slots (each cell seen from above full when the record says so).
+    client.execute(&format!("document.querySelector('#shelves [data-open-shelf=\"{low_shelf}\"]').click()"), vec![]).await.unwrap();
+    until(&client, 15, "the shelf's history", "document.querySelectorAll('#shelf-history tr').length >= 3").await;
+    until(&client, 10, "the job that ran there", &format!("document.querySelector('#shelf-jobs tr[data-job=\"{partly}\"]')")).await;
+    let rows = client.execute("return document.querySelectorAll('#shelf-history tr').length", vec![]).await.unwrap();
+    let dots = client.execute("return document.querySelectorAll('#shelf-chart svg .series .dot').length", vec![]).await.unwrap();
+    assert_eq!(rows, dots, "a point on the chart per entry of the history");
+    let cells: std::collections::BTreeSet<(u8, u8)> = shelf.filled.iter().map(|s| (s.row, s.column)).collect();
+    let drawn = client.execute("return document.querySelectorAll('#shelf-detail .picture-top .slot.full').length", vec![]).await.unwrap();
+    assert_eq!(drawn, cells.len(), "the picture shows the record's filled slots");
+    screenshot(&client, "shelf-detail").await;
+    // The front view counts the rows behind: on a shelf two rows deep, a
+    // column with only its back item is drawn "behind" (1 of 2), and one
+    // the last look could not see is drawn out of view.
+    let front = client
+        .execute(
+            "const slot = (row, column) => ({ row, column, stack: 0, x: 0.1 + 0.2 * column, y: 0.3 - 0.2 * row, z: 0 });
+             const svg = shelfPicture({ width_m: 0.4, depth_m: 0.4, clearance_m: 0.35 }, { shape: 'Box', width_m: 0.18, depth_m: 0.18, height_m: 0.3 },
+               [slot(1, 0), slot(1, 1), slot(0, 0), slot(0, 1)], { filled: [{ row: 1, column: 0, stack: 0 }], hidden: [{ row: 0, column: 1, stack: 0 }, { row: 1, column: 1, stack: 0 }] }, 'front');
+             const box = document.createElement('div'); box.innerHTML = svg;
+             return [...box.querySelectorAll('rect.slot')].map(r => r.getAttribute('class') + ' ' + (r.nextElementSibling ? r.nextElementSibling.textContent : ''));",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(front, serde_json::json!(["slot full behind 1/2", "slot unseen 0/2"]), "{front}");
 
     // The alert names it, on every page; schedule its fill from there.
     within(10, "jobs page", client.goto(&format!("{base}/#jobs"))).await.unwrap();
@@ -104,6 +135,18 @@ async fn a_store_manager_finds_the_lowest_shelf_restocks_it_and_the_alert_clears
     until(&client, 10, "no shelf in store-a", "document.querySelectorAll('#shelves .card[data-urgency]').length === 0").await;
     find(&client, "#shelf-store").await.select_by_value("store-manager").await.unwrap();
     until(&client, 10, "the store's two shelves", "document.querySelectorAll('#shelves .card[data-urgency]').length === 2").await;
+
+    // Charts: the store's mean fill and the robot's charge over time.
+    within(10, "charts page", client.goto(&format!("{base}/#charts"))).await.unwrap();
+    until(
+        &client,
+        15,
+        "the store's fill",
+        "(document.querySelector('#chart-fill g[data-series=\"store-manager\"] path') || { getAttribute: () => '' }).getAttribute('d').includes('L')",
+    )
+    .await;
+    until(&client, 10, "the robot's charge", "document.querySelector('#chart-battery g[data-series=\"fetch-1\"] path')").await;
+    screenshot(&client, "charts").await;
 
     // The store map: the layout's aisles, the robot where it is.
     within(10, "map page", client.goto(&format!("{base}/#map"))).await.unwrap();
