@@ -424,7 +424,8 @@ async function dropAt(cx, cy) {
 
 $('teach-undo').onclick = () => teachPost('undo');
 // The robot perceives the stocked shelf in front of it (paper Sec. III-F).
-$('teach-perceive').onclick = () => teachPost('perceive');
+// Said full, the counts it sees become specifications (as infer-shelf).
+$('teach-perceive').onclick = () => teachPost('perceive', { stocking: $('teach-stocking').value });
 for (const sel of document.querySelectorAll('#teach-specify select')) {
   sel.addEventListener('change', () => {
     const parameter = sel.dataset.param, v = sel.value;

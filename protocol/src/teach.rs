@@ -14,6 +14,20 @@ use crate::validate::{bounded_len, in_range, Validate, ValidationError};
 
 /// Suggestions shown to the user (the paper's interface shows four).
 pub const SUGGESTIONS: usize = 4;
+
+/// How much of its arrangement a shelf the robot perceives holds, as the
+/// user says: a full shelf's counts are the arrangement's (they become
+/// specifications); a partly stocked one only demonstrates.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[serde(rename_all = "snake_case")]
+pub enum Stocking {
+    /// Every slot is filled: the counts seen are the arrangement's.
+    Full,
+    /// Some slots are filled: the suggestions complete them.
+    #[default]
+    Partial,
+}
 /// Most objects one demonstration may hold (a full 12 × 7 × 5 shelf).
 pub const MAX_PLACEMENTS: usize = 420;
 

@@ -29,15 +29,7 @@ pub enum InferShelfError {
     Session(String),
 }
 
-/// How much of the arrangement the shelf holds, as the user says.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Stocking {
-    /// Every slot is filled: the counts seen are the arrangement's.
-    Full,
-    /// Some slots are filled: the suggestions complete them.
-    Partial,
-}
+pub use protocol::teach::Stocking;
 
 /// What the perceived shelf teaches.
 #[derive(Debug, Clone, Serialize)]
@@ -107,7 +99,7 @@ pub fn infer_shelf(
 
 /// A full shelf's counts as specifications: its columns and stacks, and
 /// "one row" when a single row stands on a board with room for another.
-fn specify_counts(session: &mut TeachingSession, product: &Product, shelf: &ShelfGeometry) -> Result<(), InferShelfError> {
+pub(crate) fn specify_counts(session: &mut TeachingSession, product: &Product, shelf: &ShelfGeometry) -> Result<(), InferShelfError> {
     let seen = session.view().observation;
     let room_for_another_row = shelf.depth_m >= 2.0 * product.depth_m;
     let rows = if seen.rows == 1 && room_for_another_row { RowClass::One } else { RowClass::Fill };

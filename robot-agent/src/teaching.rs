@@ -151,7 +151,7 @@ impl TeachingHost {
     /// Makes each of `seen` (the products perceived on the shelf) a
     /// demonstration of `session`; one that contradicts the others is
     /// skipped. Returns the view, or why nothing could be taught.
-    pub fn demonstrate_seen(&mut self, session: u64, seen: &[protocol::teach::Placement], now: Instant) -> TeachReply {
+    pub fn demonstrate_seen(&mut self, session: u64, seen: &[protocol::teach::Placement], stocking: protocol::teach::Stocking, now: Instant) -> TeachReply {
         let Some(held) = self.sessions.get_mut(&session) else { return no_session(session) };
         held.touched = now;
         if seen.is_empty() {
@@ -168,7 +168,14 @@ impl TeachingHost {
                 Err(e) => tracing::debug!(?placement, error = %e, "a perceived object was not taken as a demonstration"),
             }
         }
-        tracing::info!(session, seen = seen.len(), taught, "taught from the shelf in front of the robot");
+        // A full shelf's counts are the arrangement's, as `infer-shelf` takes them.
+        if stocking == protocol::teach::Stocking::Full && taught > 0 {
+            let (product, shelf) = (held.session.product().clone(), *held.session.shelf());
+            if let Err(e) = crate::shelf_inference::specify_counts(&mut held.session, &product, &shelf) {
+                return TeachReply::Error { kind: TeachErrorKind::Refused, message: e.to_string() };
+            }
+        }
+        tracing::info!(session, seen = seen.len(), taught, ?stocking, "taught from the shelf in front of the robot");
         TeachReply::View(held.session.view())
     }
 
@@ -230,7 +237,7 @@ impl TeachingHost {
                 None => no_session(session),
             },
             // The runtime perceives first and calls `demonstrate_seen`.
-            TeachRequest::Perceive { session } => match self.sessions.contains_key(&session) {
+            TeachRequest::Perceive { session, .. } => match self.sessions.contains_key(&session) {
                 true => refused("perceiving needs the robot's camera: ask the robot's runtime".into()),
                 false => no_session(session),
             },

@@ -174,14 +174,30 @@ pub(super) async fn demonstrate(State(s): State<AppState>, Id(session): Id<u64>,
     teach_step(&s, session, TeachStep::Demonstrate(placement)).await
 }
 
+/// How much of its arrangement the perceived shelf holds.
+#[derive(Debug, Default, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub(super) struct PerceiveBody {
+    /// `full`: the counts seen are the arrangement's (they become
+    /// specifications); `partial` (the default): only demonstrations.
+    #[serde(default)]
+    stocking: protocol::teach::Stocking,
+}
+
 /// The robot perceives the shelf in front of it; every product it sees
 /// becomes a demonstration (paper Sec. III-F, reuse), as if placed by drag
-/// and drop. A contradicting one is skipped.
-#[utoipa::path(post, path = "/api/teach/{session}/perceive", tag = "teach", params(("session" = u64, Path, description = "Session id")),
+/// and drop, and a shelf said full gives its counts as specifications. A
+/// contradicting one is skipped. The body may be left out (partial).
+#[utoipa::path(post, path = "/api/teach/{session}/perceive", tag = "teach", params(("session" = u64, Path, description = "Session id")), request_body(content = Option<PerceiveBody>),
     responses((status = 200, body = TeachAnswer), (status = 400, description = "Nothing of the product in view, or no camera", body = ErrorBody), (status = 404, body = ErrorBody),
         (status = 409, description = "The robot is working on a job", body = ErrorBody), (status = 503, description = "Robot unreachable", body = ErrorBody)))]
-pub(super) async fn perceive(State(s): State<AppState>, Id(session): Id<u64>) -> ApiResult {
-    let (meta, view) = teach_call(&s, session, TeachRequest::Perceive { session }).await?;
+pub(super) async fn perceive(State(s): State<AppState>, Id(session): Id<u64>, body: axum::body::Bytes) -> ApiResult {
+    let body: PerceiveBody = if body.iter().all(u8::is_ascii_whitespace) {
+        PerceiveBody::default()
+    } else {
+        serde_json::from_slice(&body).map_err(|e| ApiError::bad_request(format!("invalid JSON body: {e}")))?
+    };
+    let (meta, view) = teach_call(&s, session, TeachRequest::Perceive { session, stocking: body.stocking }).await?;
     json(answer(session, &meta, view, None))
 }
 

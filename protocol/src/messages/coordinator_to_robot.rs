@@ -50,9 +50,11 @@ pub enum TeachRequest {
         session: u64,
     },
     /// The robot perceives the shelf in front of it and every product it
-    /// sees becomes a demonstration of `session` (paper Sec. III-F, reuse).
+    /// sees becomes a demonstration of `session` (paper Sec. III-F, reuse);
+    /// a full shelf's counts become specifications too.
     Perceive {
         session: u64,
+        stocking: crate::teach::Stocking,
     },
     /// Confirms the session's most likely arrangement once the robot has
     /// checked every slot with its kinematics: refused

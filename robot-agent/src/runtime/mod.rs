@@ -375,7 +375,7 @@ impl<E: JobExecutor> Agent<E> {
     async fn on_teach_query(&mut self, query: zenoh::query::Query) -> bool {
         let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
         let reply = match wire::decode_valid::<TeachRequest>(&bytes) {
-            Ok(TeachRequest::Perceive { session }) => self.teach_from_shelf(session).await,
+            Ok(TeachRequest::Perceive { session, stocking }) => self.teach_from_shelf(session, stocking).await,
             Ok(TeachRequest::Confirm { session, accept_partial }) if self.reach.is_some() => return self.confirm_checked(session, accept_partial, query),
             Ok(TeachRequest::Step { session, step: TeachStep::Confirm }) if self.reach.is_some() => return self.confirm_checked(session, false, query),
             Ok(request) => self.host().handle(request, self.summary.prior.as_ref(), Instant::now()),
@@ -432,7 +432,7 @@ impl<E: JobExecutor> Agent<E> {
     /// The robot perceives the shelf in front of it and teaches `session`
     /// every product it sees. Not while it works on a job: the head and
     /// the base are the job's.
-    async fn teach_from_shelf(&mut self, session: u64) -> TeachReply {
+    async fn teach_from_shelf(&mut self, session: u64, stocking: protocol::teach::Stocking) -> TeachReply {
         let product = self.host().product_of(session);
         let Some(product) = product else {
             return self.host().handle(TeachRequest::View { session }, None, Instant::now());
@@ -443,7 +443,7 @@ impl<E: JobExecutor> Agent<E> {
         // On a blocking thread, as a job's steps: the look moves the head.
         let seen = job::on_robot(&self.executor, move |e| e.perceive_shelf(&product)).await;
         match seen {
-            Ok(seen) => self.host().demonstrate_seen(session, &seen, Instant::now()),
+            Ok(seen) => self.host().demonstrate_seen(session, &seen, stocking, Instant::now()),
             Err(e) => TeachReply::Error { kind: TeachErrorKind::Refused, message: e.to_string() },
         }
     }

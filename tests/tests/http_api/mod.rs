@@ -218,6 +218,63 @@ async fn every_route_answers_good_and_bad_input() {
     let second_session = body["session"].as_u64().unwrap();
     assert_eq!(send(&app, Method::DELETE, &format!("/api/teach/{second_session}"), None).await.0, StatusCode::NO_CONTENT);
     assert_eq!(send(&app, Method::DELETE, &format!("/api/teach/{second_session}"), None).await.0, StatusCode::NOT_FOUND);
+    // "Perceive the shelf" in front of a robot with a camera (a simulated
+    // Fetch, sent to the tin cans' shelf by an audit while fetch-1 is
+    // paused): said full, the counts it sees become specifications; said
+    // partly stocked (or nothing said), it only demonstrates.
+    let seeing = Agent::spawn_executor(
+        robot_agent::AgentConfig::new(protocol::RobotId::new("fetch-2").unwrap(), protocol::StoreId::new("store-a").unwrap(), coordinator.endpoints.clone()),
+        robot_sim::SimulatedRobot::new(Duration::ZERO, world.clone(), 2),
+    );
+    assert_eq!(send(&app, Method::POST, "/api/robots/fetch-1/pause", None).await.0, StatusCode::OK);
+    let scan = serde_json::json!({ "store": "store-a", "aisle": at["aisle"], "bay": at["bay"], "board": at["board"] }).to_string();
+    let (status, audit) = send(&app, Method::POST, "/api/scans", Some(scan)).await;
+    assert_eq!(status, StatusCode::CREATED, "{audit}");
+    let audit = audit["jobs"][0].as_str().unwrap().to_string();
+    within(30, "the audit by the robot with a camera", async {
+        loop {
+            let (_, body) = send(&app, Method::GET, &format!("/api/jobs/{audit}"), None).await;
+            if body["state"].get("Completed").is_some() {
+                assert_eq!(body["state"]["Completed"]["robot"], "fetch-2", "{body}");
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    })
+    .await;
+    assert_eq!(send(&app, Method::POST, "/api/robots/fetch-1/resume", None).await.0, StatusCode::OK);
+    // The audit may have queued a fill: the robots finish it first (a
+    // robot at work does not teach).
+    within(60, "no job open", async {
+        loop {
+            let mut open = 0;
+            for state in ["queued", "assigned", "running"] {
+                open += send(&app, Method::GET, &format!("/api/jobs?state={state}"), None).await.1["total"].as_u64().unwrap();
+            }
+            if open == 0 {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    })
+    .await;
+    let (_, tins) = send(&app, Method::GET, "/api/programs/tin-cans", None).await;
+    let start_tins = serde_json::json!({ "robot": "fetch-2", "product": tins["product"] }).to_string();
+    for (body, specified) in [(Some(r#"{"stocking": "full"}"#), true), (Some(r#"{"stocking": "partial"}"#), false), (None, false)] {
+        let (status, started) = send(&app, Method::POST, "/api/teach", Some(start_tins.clone())).await;
+        assert_eq!(status, StatusCode::CREATED, "{started}");
+        let perceive = format!("/api/teach/{}/perceive", started["session"]);
+        let (status, seen) = send(&app, Method::POST, &perceive, body.map(String::from)).await;
+        assert_eq!(status, StatusCode::OK, "{body:?}: {seen}");
+        assert!(!seen["view"]["placements"].as_array().unwrap().is_empty(), "{seen}");
+        assert_eq!(seen["view"]["constraints"]["columns"].is_u64(), specified, "{body:?}: {}", seen["view"]["constraints"]);
+        if body.is_none() {
+            let (status, refused) = send(&app, Method::POST, &perceive, Some(r#"{"stocking": "sideways"}"#.into())).await;
+            assert_eq!(status, StatusCode::BAD_REQUEST, "{refused}");
+        }
+        send(&app, Method::DELETE, &format!("/api/teach/{}", started["session"]), None).await;
+    }
+    seeing.stop().await;
 
     // Layout pictures, the product catalogue, the OpenAPI document.
     let layout = serde_json::json!({ "goal": program["goal"], "product": soda, "shelf": { "width_m": 1.0, "depth_m": 0.4, "clearance_m": 0.35 } });
