@@ -286,7 +286,7 @@ function showTeach(a) {
   $('teach-suggestions').innerHTML = a.pictures.map((pic, i) => {
     if (pic.error) return '';
     const p = v.suggestions[i].probability;
-    return `<figure class="suggestion" data-index="${i}" title="select this arrangement">
+    return `<figure class="suggestion" data-index="${i}" title="select this arrangement" tabindex="0" role="button" aria-label="select ${esc(pic.label)}">
       <div class="view-label">from the front</div>${shelfPicture(a.shelf, a.product, frontSlots(pic.slots), pic.slots.length, 'front', { width: 230 })}
       <div class="view-label">from above</div>${shelfPicture(a.shelf, a.product, pic.slots, pic.slots.length, 'top', { width: 230 })}
       <figcaption><span class="p">${(100 * p).toFixed(p < 0.1 ? 1 : 0)}%</span> ${esc(pic.label)}</figcaption></figure>`;
@@ -319,7 +319,7 @@ function drawTeachShelf() {
   }).join('');
   // Both pictures at one scale, the top view at most 420 px high.
   const width = Math.min(520, 420 * a.shelf.width_m / a.shelf.depth_m);
-  $('teach-shelf').innerHTML = shelfPicture(a.shelf, a.product, [], 0, 'top', { width, cls: 'drop', extra: (sc, H) => extraTop(sc, H) + markTop(sc, H) });
+  $('teach-shelf').innerHTML = shelfPicture(a.shelf, a.product, [], 0, 'top', { width, cls: 'drop', extra: (sc, H) => extraTop(sc, H) + markTop(sc, H) + teachCursorMark(sc, H) });
   $('teach-front').innerHTML = `<div class="view-label">from the front</div>` + shelfPicture(a.shelf, a.product, [], 0, 'front', { width, maxHeight: 1e9, extra: (sc, H) => extraFront(sc, H) + markFront(sc, H) });
 }
 

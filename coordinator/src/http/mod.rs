@@ -234,7 +234,7 @@ pub fn app(state: AppState) -> Router {
 }
 
 /// The dashboard's scripts, served at `/{name}` (index.html loads them).
-const WEB_SCRIPTS: [(&str, &str); 7] = [
+const WEB_SCRIPTS: [(&str, &str); 8] = [
     ("session.js", include_str!("../../web/session.js")),
     ("pictures.js", include_str!("../../web/pictures.js")),
     ("app.js", include_str!("../../web/app.js")),
@@ -242,6 +242,7 @@ const WEB_SCRIPTS: [(&str, &str); 7] = [
     ("store-pages.js", include_str!("../../web/store-pages.js")),
     ("shelves-page.js", include_str!("../../web/shelves-page.js")),
     ("charts.js", include_str!("../../web/charts.js")),
+    ("teach-keys.js", include_str!("../../web/teach-keys.js")),
 ];
 
 /// What the dashboard may load and run: only the coordinator's own

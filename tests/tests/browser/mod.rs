@@ -25,6 +25,7 @@ use robot_sim::{SimWorld, SimulatedRobot};
 
 use crate::support::*;
 
+mod keyboard;
 mod manager;
 
 const CHROMIUM: &str = "/usr/bin/chromium";
