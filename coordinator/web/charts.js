@@ -3,14 +3,15 @@
 // (per store its mean shelf fill, items placed and shelves to restock,
 // per robot its charge, from the coordinator's bounded history at
 // /api/history) and a shelf's fill over time. Uses app.js's api, esc, $.
-'use strict';
 
-const clock = (ms, seconds) => new Date(ms).toLocaleTimeString([], seconds ? {} : { hour: '2-digit', minute: '2-digit' });
+import { $, api, esc } from './core.js';
+
+export const clock = (ms, seconds) => new Date(ms).toLocaleTimeString([], seconds ? {} : { hour: '2-digit', minute: '2-digit' });
 
 // A line chart of `series` ([{ name, values }], a value per x, null for a
 // gap) over the times `xs` (ms). `step` draws a value as held until the
 // next; `yMax` fixes the scale (else the largest value); `unit` labels it.
-function lineChart({ xs, series, yMax, unit = '', step = false, width = 560, height = 170, label }) {
+export function lineChart({ xs, series, yMax, unit = '', step = false, width = 560, height = 170, label }) {
   const L = 40, R = 10, T = 10, B = 22;
   const values = series.flatMap(s => s.values.filter(v => v != null));
   const top = yMax ?? Math.max(1, ...values);
@@ -49,9 +50,9 @@ function lineChart({ xs, series, yMax, unit = '', step = false, width = 560, hei
 }
 
 // ------------------------------------------------------------ charts page
-let chartsAt = 0;
+export let chartsAt = 0;
 
-async function renderCharts(force) {
+export async function renderCharts(force) {
   if (!force && Date.now() - chartsAt < 5000) return;
   chartsAt = Date.now();
   const sel = $('charts-store');

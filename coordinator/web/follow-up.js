@@ -1,31 +1,18 @@
 // Follow-up for a store manager: the alert area every page shows (what
 // needs someone now, each alert cleared when it is resolved) and a job's
 // detail with the timeline of its history. Uses app.js's api, esc, model.
-'use strict';
 
-const stateText = s => {
-  if (typeof s === 'string') return s.toLowerCase();
-  const [name, v] = Object.entries(s)[0];
-  switch (name) {
-    case 'Assigned': return `assigned to ${v.robot} (attempt ${v.attempt})`;
-    case 'Running': return `running on ${v.robot} (attempt ${v.attempt})`;
-    case 'Completed': return `completed by ${v.robot} (attempt ${v.attempt})`;
-    case 'Failed': return `failed (attempt ${v.attempt}): ${v.reason}`;
-    case 'Cancelled': return `cancelled: ${v.reason}`;
-    default: return name.toLowerCase();
-  }
-};
-const quantityText = q => q === 'Fill' ? 'fill' : q === 'Audit' ? 'audit' : `${q.Items} item${q.Items === 1 ? '' : 's'}`;
-const dateTime = ms => ms ? new Date(ms).toLocaleString() : '';
+import { $, api, dateTime, esc, model, nav, quantityText, stateName, stateText } from './core.js';
+import { openShelf } from './shelves-page.js';
 
 // ------------------------------------------------------------ alerts
-const FAILED_ALERT_MS = 3600 * 1000;
-let alertsLoading = false, alertsAt = 0;
+export const FAILED_ALERT_MS = 3600 * 1000;
+export let alertsLoading = false, alertsAt = 0;
 
 // Robots at fault or offline (from the live model), jobs failed in the
 // last hour and not retried since, shelves below their store's threshold
 // with no job open. Fetched at most every few seconds.
-async function renderAlerts(force) {
+export async function renderAlerts(force) {
   if (alertsLoading || (!force && Date.now() - alertsAt < 3000)) return;
   alertsLoading = true;
   try {
@@ -65,7 +52,7 @@ async function renderAlerts(force) {
 
 // A fill job for a shelf record's location, with the program version it
 // holds; resolves to the new job's id.
-async function scheduleFill(s) {
+export async function scheduleFill(s) {
   const spec = {
     store: s.id.store, shelf: { aisle: s.id.aisle, bay: s.id.bay, board: s.id.board, geometry: s.geometry },
     program: s.program.id, program_version: s.program.version, quantity: 'Fill', priority: 5, not_before_ms: null, deadline_ms: null,
@@ -95,15 +82,15 @@ $('alerts').addEventListener('click', async ev => {
 });
 
 // ------------------------------------------------------------ job detail
-let openJobId = null;
+export let openJobId = null;
 
-async function openJob(id) {
+export async function openJob(id) {
   openJobId = id;
-  if (page !== 'jobs') location.hash = '#jobs';
+  if (nav.page !== 'jobs') location.hash = '#jobs';
   await renderJobDetail();
 }
 
-async function renderJobDetail() {
+export async function renderJobDetail() {
   const box = $('job-detail');
   if (!openJobId) { box.classList.add('hidden'); return; }
   let j;

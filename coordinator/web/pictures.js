@@ -3,11 +3,13 @@
 // and the layouts the coordinator computes for them. Loaded before app.js, which draws its pages with
 // these (esc and api are app.js's, used only when a picture is drawn).
 
+import { api, boundedCache, esc } from './core.js';
+
 // What each goal slot holds. `filled` is either a count (the first
 // `filled` slots in filling order, as the teach page and the library
 // draw a goal) or a shelf record, whose filled, hidden (out of the
 // camera's view at the last look) and off-slot lists name the slots.
-function slotState(filled) {
+export function slotState(filled) {
   if (typeof filled === 'number') return (s, i) => ((s.index ?? i) < filled ? 'full' : 'empty');
   const key = s => `${s.row}/${s.column}/${s.stack}`;
   const sets = ['filled', 'hidden', 'off_slot'].map(f => new Set((filled[f] || []).map(key)));
@@ -17,7 +19,7 @@ function slotState(filled) {
 // Shelf frame: x from the left edge, y from the front edge, z up. Slots
 // carry their filling index; the front view draws one cell per column and
 // stack for every row behind it, marked by how many rows hold an item.
-function shelfPicture(shelf, product, slots, filled, view, opts = {}) {
+export function shelfPicture(shelf, product, slots, filled, view, opts = {}) {
   const depthLike = view === 'top' ? shelf.depth_m : shelf.clearance_m;
   // A deep or tall shelf is drawn narrower rather than off the screen.
   const scale = Math.min((opts.width || 300) / shelf.width_m, (opts.maxHeight || 420) / depthLike);
@@ -56,12 +58,12 @@ function shelfPicture(shelf, product, slots, filled, view, opts = {}) {
   return `<svg class="shelf ${opts.cls || ''}" width="${W}" height="${H}" viewBox="0 0 ${W} ${H}" data-view="${view}">${body}</svg>`;
 }
 
-const STATE_WORDS = { full: 'filled', empty: 'empty', hidden: 'out of view', off: 'off its slot' };
+export const STATE_WORDS = { full: 'filled', empty: 'empty', hidden: 'out of view', off: 'off its slot' };
 
 // Slots grouped into the cells a view draws: from above one per row and
 // column (its stacks), from the front one per column and stack (the rows
 // behind it). A cell stands where its front-most (or lowest) slot does.
-function groupCells(slots, keyOf) {
+export function groupCells(slots, keyOf) {
   const cells = new Map();
   for (const s of slots) {
     const key = keyOf(s);
@@ -76,22 +78,22 @@ function groupCells(slots, keyOf) {
 }
 
 // Every slot, for the front view too (kept for the pages that call it).
-function frontSlots(slots) {
+export function frontSlots(slots) {
   return slots.map((s, index) => ({ ...s, index }));
 }
 
 // What the colours of a shelf picture mean.
-const PICTURE_LEGEND = `<div class="legend"><span class="key full"></span>filled <span class="key behind"></span>filled behind the front row
+export const PICTURE_LEGEND = `<div class="legend"><span class="key full"></span>filled <span class="key behind"></span>filled behind the front row
   <span class="key empty"></span>empty <span class="key unseen"></span>out of the camera's view <span class="key off"></span>off its slot</div>`;
 
-const pictureCache = new Map();
-async function layoutOf(goal, product, shelf) {
-  const key = JSON.stringify([goal, product, shelf]);
-  if (!pictureCache.has(key)) pictureCache.set(key, api('POST', '/api/layout', { goal, product, shelf }));
-  return pictureCache.get(key);
+// A goal's slots on a shelf, as the coordinator computes them (the
+// newest 500 pictures kept).
+export const pictureCache = boundedCache(500);
+export function layoutOf(goal, product, shelf) {
+  return pictureCache.get(JSON.stringify([goal, product, shelf]), () => api('POST', '/api/layout', { goal, product, shelf }));
 }
 
-function pictures(shelf, product, pic, filled, width) {
+export function pictures(shelf, product, pic, filled, width) {
   if (pic.error) return `<div class="msg err">${esc(pic.error)}</div>`;
   return `<div>${shelfPicture(shelf, product, frontSlots(pic.slots), filled, 'front', { width })}</div>
     <div class="picture-top">${shelfPicture(shelf, product, pic.slots, filled, 'top', { width })}</div>`;

@@ -2,13 +2,13 @@
 // /api/whoami and kept in this tab's sessionStorage (never in a URL); every
 // request and the event stream carry it as a bearer token. What the role
 // may not do is hidden (body classes may-operate, may-administer).
-'use strict';
 
-const TOKEN_KEY = 'shelf-fleet-token';
-const ROLE_RANK = { viewer: 0, operator: 1, admin: 2 };
-const session = { token: sessionStorage.getItem(TOKEN_KEY), name: '', role: 'viewer' };
 
-function signedIn(info) {
+export const TOKEN_KEY = 'shelf-fleet-token';
+export const ROLE_RANK = { viewer: 0, operator: 1, admin: 2 };
+export const session = { token: sessionStorage.getItem(TOKEN_KEY), name: '', role: 'viewer' };
+
+export function signedIn(info) {
   session.name = info.name;
   session.role = info.role;
   document.body.classList.toggle('may-operate', ROLE_RANK[info.role] >= ROLE_RANK.operator);
@@ -20,7 +20,7 @@ function signedIn(info) {
   window.dispatchEvent(new Event('shelf-signed-in'));
 }
 
-function signOut(message) {
+export function signOut(message) {
   session.token = null;
   sessionStorage.removeItem(TOKEN_KEY);
   document.getElementById('app').classList.add('hidden');
@@ -31,7 +31,7 @@ function signOut(message) {
 // fetch with the token; a 401 (revoked or expired) asks to sign in again,
 // but only while the token it was sent with is still the one held: a
 // request left over from before a sign-out must not sign out the next user.
-async function authFetch(path, init = {}) {
+export async function authFetch(path, init = {}) {
   const token = session.token;
   // Signed out: nothing is asked for (the answer would only be a 401).
   if (!token) return new Response(null, { status: 401, statusText: 'signed out' });
@@ -42,7 +42,7 @@ async function authFetch(path, init = {}) {
 }
 
 // Resolves once a valid token is held: the stored one, or one typed in.
-function signIn() {
+export function signIn() {
   return new Promise(resolve => {
     const tryToken = async (token, quiet) => {
       const res = await fetch('/api/whoami', { headers: { authorization: `Bearer ${token}` } }).catch(() => null);
@@ -67,7 +67,7 @@ function signIn() {
 
 // The server-sent event stream over fetch (EventSource cannot send a
 // header): calls onEvent(name, data) per event and reconnects with backoff.
-function streamEvents(path, onEvent, onState) {
+export function streamEvents(path, onEvent, onState) {
   let delay = 1000;
   const connect = async () => {
     try {
@@ -102,7 +102,7 @@ function streamEvents(path, onEvent, onState) {
 }
 
 // A download that needs the token (a plain link cannot carry it).
-async function downloadWithToken(path, filename) {
+export async function downloadWithToken(path, filename) {
   const res = await authFetch(path);
   if (!res.ok) throw new Error(`${res.status} ${res.statusText}`);
   const url = URL.createObjectURL(await res.blob());

@@ -3,19 +3,22 @@
 // from its record (which slots are filled, out of view or off their
 // slot); and a shelf's detail: its fill over time, what told it, and the
 // jobs and audits that ran there. Uses app.js's api, esc, model, page.
-'use strict';
+
+import { $, api, boundedCache, dateTime, esc, model, nav, quantityText, stateName } from './core.js';
+import { PICTURE_LEGEND, layoutOf, pictures } from './pictures.js';
+import { lineChart } from './charts.js';
+import { openJob, scheduleFill } from './follow-up.js';
 
 // ------------------------------------------------------------ shelf list
-const SHELVES_PER_PAGE = 24;
-let shelfPage = 0;
-const programCache = new Map();
-async function programAt(ref) {
-  const key = `${ref.id}@${ref.version}`;
-  if (!programCache.has(key)) programCache.set(key, api('GET', `/api/programs/${encodeURIComponent(ref.id)}?version=${ref.version}`));
-  return programCache.get(key);
+export const SHELVES_PER_PAGE = 24;
+export let shelfPage = 0;
+// Program versions never change; the newest 200 are kept.
+export const programCache = boundedCache(200);
+export function programAt(ref) {
+  return programCache.get(`${ref.id}@${ref.version}`, () => api('GET', `/api/programs/${encodeURIComponent(ref.id)}?version=${ref.version}`));
 }
 
-async function renderShelves() {
+export async function renderShelves() {
   if (!model.shelvesDirty) return;
   model.shelvesDirty = false;
   // One page of shelf records, kept by the coordinator (never rebuilt
@@ -72,19 +75,19 @@ $('shelves').addEventListener('click', ev => {
 });
 
 // ------------------------------------------------------------ shelf detail
-let openShelfKey = null;
+export let openShelfKey = null;
 
-async function openShelf(key) {
+export async function openShelf(key) {
   openShelfKey = key;
-  if (page !== 'shelves') location.hash = '#shelves';
+  if (nav.page !== 'shelves') location.hash = '#shelves';
   await renderShelfDetail();
   $('shelf-detail').scrollIntoView({ block: 'nearest' });
 }
 
-const seenByText = by => !by ? 'recorded, nothing seen yet'
+export const seenByText = by => !by ? 'recorded, nothing seen yet'
   : by.Audit ? `a look by ${by.Audit.robot} (${by.Audit.job})` : `${by.Job.job} on ${by.Job.robot}`;
 
-async function renderShelfDetail() {
+export async function renderShelfDetail() {
   const box = $('shelf-detail');
   if (!openShelfKey) { box.classList.add('hidden'); return; }
   const [store, aisle, bay, board] = openShelfKey.split('/');

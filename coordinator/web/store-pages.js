@@ -2,13 +2,15 @@
 // is, which aisles are busy and which hold shelves to restock, live from
 // the event stream) and the admin page (scans, bundle import, tokens,
 // the audit log). Uses app.js's api, esc, model, page.
-'use strict';
+
+import { $, api, boundedCache, esc, model } from './core.js';
 
 // ------------------------------------------------------------ store map
-const layoutCache = new Map();
-let mapStore = '';
+// A store's layout, read again after a minute (an admin may change it).
+export const layoutCache = boundedCache(50);
+export let mapStore = '';
 
-async function renderMap() {
+export async function renderMap() {
   const stores = await api('GET', '/api/stores');
   const sel = $('map-store');
   if (sel.options.length !== stores.length) {
@@ -17,8 +19,8 @@ async function renderMap() {
   mapStore = sel.value || (stores[0] && stores[0].store) || '';
   if (!mapStore) { $('map').innerHTML = '<p>No store has a layout yet (coordinator layout import FILE).</p>'; return; }
   sel.value = mapStore;
-  if (!layoutCache.has(mapStore)) layoutCache.set(mapStore, await api('GET', `/api/stores/${encodeURIComponent(mapStore)}/layout`));
-  const layout = layoutCache.get(mapStore);
+  const minute = Math.floor(Date.now() / 60000);
+  const layout = await layoutCache.get(`${mapStore}@${minute}`, () => api('GET', `/api/stores/${encodeURIComponent(mapStore)}/layout`));
   const q = encodeURIComponent(mapStore);
   const [shelves, running] = await Promise.all([
     api('GET', `/api/shelves?store=${q}&order=urgency&limit=500`),
@@ -56,7 +58,7 @@ async function renderMap() {
 $('map-store').onchange = () => renderMap();
 
 // ------------------------------------------------------------ admin
-async function renderAdmin() {
+export async function renderAdmin() {
   const stores = await api('GET', '/api/stores');
   const sel = $('scan-store'), keep = sel.value;
   sel.innerHTML = stores.map(s => `<option value="${esc(s.store)}">${esc(s.store)}</option>`).join('');
@@ -73,7 +75,7 @@ async function renderAdmin() {
     <p class="muted">${audit.entries.length} of ${audit.total} entries, newest first</p>`;
 }
 
-const adminMsg = (id, ok, text) => { const m = $(id); m.className = `msg ${ok ? 'ok' : 'err'}`; m.textContent = text; };
+export const adminMsg = (id, ok, text) => { const m = $(id); m.className = `msg ${ok ? 'ok' : 'err'}`; m.textContent = text; };
 
 $('scan-form').addEventListener('submit', async ev => {
   ev.preventDefault();

@@ -4,20 +4,22 @@
 // Backspace takes the last one back; each suggestion is a button (Enter
 // selects it); the drop-downs and Confirm are plain controls. Uses
 // app.js's teach, teachPost, dropToPlacement, $.
-'use strict';
+import { $ } from './core.js';
+
+import { drawTeachShelf, dropToPlacement, teach, teachPost } from './teach.js';
 
 // Where the cursor stands on the shelf, in metres (x from the left, y
 // from the front), for the session `of`.
-const teachCursor = { x: 0, y: 0, of: null };
+export const teachCursor = { x: 0, y: 0, of: null };
 
-function cursorReset() {
+export function cursorReset() {
   const a = teach.answer;
   Object.assign(teachCursor, { x: a.product.width_m / 2, y: a.product.depth_m / 2, of: a.session });
 }
 
 // The cursor drawn over the shelf seen from above (drawTeachShelf calls
 // this as part of its picture), only while the shelf has the focus.
-function teachCursorMark(scale, H) {
+export function teachCursorMark(scale, H) {
   const a = teach.answer;
   if (!a || teachCursor.of !== a.session || document.activeElement !== $('teach-shelf')) return '';
   const w = a.product.width_m * scale, d = a.product.depth_m * scale;

@@ -233,8 +233,11 @@ pub fn app(state: AppState) -> Router {
         .with_state(state)
 }
 
-/// The dashboard's scripts, served at `/{name}` (index.html loads them).
-const WEB_SCRIPTS: [(&str, &str); 8] = [
+/// The dashboard's ES modules, served at `/{name}`: index.html loads
+/// app.js, which imports the others.
+const WEB_SCRIPTS: [(&str, &str); 10] = [
+    ("core.js", include_str!("../../web/core.js")),
+    ("teach.js", include_str!("../../web/teach.js")),
     ("session.js", include_str!("../../web/session.js")),
     ("pictures.js", include_str!("../../web/pictures.js")),
     ("app.js", include_str!("../../web/app.js")),
@@ -327,10 +330,22 @@ mod tests {
             assert_eq!(response.status().is_success(), open, "{path}: {}", response.status());
         }
         // Nothing in the page needs inline style or script.
-        // Every script the page loads is served, and every one served is loaded.
+        // The page loads one module; every module another imports is
+        // served, and every one served is imported.
         let index = include_str!("../../web/index.html");
-        let loaded: Vec<&str> = index.split("<script src=\"/").skip(1).filter_map(|rest| rest.split('"').next()).collect();
-        assert_eq!(loaded, WEB_SCRIPTS.map(|(name, _)| name), "index.html's scripts and WEB_SCRIPTS, in the same order");
+        let loaded: Vec<&str> = index.split("<script ").skip(1).filter_map(|rest| rest.split('>').next()).collect();
+        assert_eq!(loaded, [r#"type="module" src="/app.js""#], "index.html loads app.js as a module, and nothing else");
+        let served: std::collections::BTreeSet<&str> = WEB_SCRIPTS.iter().map(|(name, _)| *name).collect();
+        let mut imported = std::collections::BTreeSet::from(["app.js"]);
+        for (name, text) in WEB_SCRIPTS {
+            for line in text.lines().filter(|l| l.starts_with("import ")) {
+                let module = line.rsplit("from './").next().and_then(|rest| rest.split('\'').next()).unwrap_or_default();
+                assert!(served.contains(module), "{name} imports {module:?}, which is not served");
+                imported.insert(module);
+            }
+            assert!(!text.contains("'use strict'"), "{name}: modules are strict already");
+        }
+        assert_eq!(imported, served, "every module served is imported");
         let files = std::iter::once(("index.html", index)).chain(WEB_SCRIPTS);
         for (file, text) in files {
             assert!(!text.contains("style=\"") && !text.contains("<script>") && !text.contains(" onclick=\""), "{file} has inline style or script");

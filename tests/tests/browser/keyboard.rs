@@ -47,7 +47,7 @@ async fn a_program_is_taught_with_the_keyboard_alone_at_1280_by_800() {
     press(&client, "#teach-shelf", Key::Right).await;
     press(&client, "#teach-shelf", Key::Enter).await;
     until(&client, 15, "second demonstration", "document.getElementById('teach-work').dataset.placed === '2'").await;
-    let placed = client.execute("return teach.answer.view.placements.map(p => [p.x, p.y, p.stack])", vec![]).await.unwrap();
+    let placed = client.execute("return shelfFleet.teach.answer.view.placements.map(p => [p.x, p.y, p.stack])", vec![]).await.unwrap();
     assert_eq!(placed, serde_json::json!([[0.033, 0.033, 0], [0.099, 0.033, 0]]), "two touching cans at the front-left corner");
     // Backspace takes the second back; Enter places it again.
     press(&client, "#teach-shelf", Key::Backspace).await;
@@ -62,12 +62,12 @@ async fn a_program_is_taught_with_the_keyboard_alone_at_1280_by_800() {
         &client,
         15,
         "stacks specified",
-        "document.querySelector('#teach-suggestions .suggestion[data-index=\"1\"]') && teach.answer.view.constraints.stacks === 2",
+        "document.querySelector('#teach-suggestions .suggestion[data-index=\"1\"]') && shelfFleet.teach.answer.view.constraints.stacks === 2",
     )
     .await;
-    let steps = client.execute("return teach.answer.view.steps", vec![]).await.unwrap().as_u64().unwrap();
+    let steps = client.execute("return shelfFleet.teach.answer.view.steps", vec![]).await.unwrap().as_u64().unwrap();
     press(&client, "#teach-suggestions .suggestion[data-index='1']", Key::Enter).await;
-    until(&client, 15, "selected", &format!("teach.answer.view.steps === {}", steps + 1)).await;
+    until(&client, 15, "selected", &format!("shelfFleet.teach.answer.view.steps === {}", steps + 1)).await;
     // At 1280 × 800 nothing runs off to the side, with the whole teaching
     // area open.
     let fits = client.execute("return document.documentElement.scrollWidth <= window.innerWidth", vec![]).await.unwrap();
@@ -79,7 +79,7 @@ async fn a_program_is_taught_with_the_keyboard_alone_at_1280_by_800() {
     press(&client, "#teach-confirm", Key::Enter).await;
     until(&client, 15, "program saved", "document.getElementById('teach-saved')").await;
 
-    let violations = client.execute("return cspViolations", vec![]).await.unwrap();
+    let violations = client.execute("return shelfFleet.cspViolations", vec![]).await.unwrap();
     assert_eq!(violations, serde_json::json!([]), "the Content-Security-Policy blocked something");
 
     let _ = client.close().await;

@@ -89,7 +89,7 @@ async fn a_store_manager_finds_the_lowest_shelf_restocks_it_and_the_alert_clears
     let front = client
         .execute(
             "const slot = (row, column) => ({ row, column, stack: 0, x: 0.1 + 0.2 * column, y: 0.3 - 0.2 * row, z: 0 });
-             const svg = shelfPicture({ width_m: 0.4, depth_m: 0.4, clearance_m: 0.35 }, { shape: 'Box', width_m: 0.18, depth_m: 0.18, height_m: 0.3 },
+             const svg = shelfFleet.shelfPicture({ width_m: 0.4, depth_m: 0.4, clearance_m: 0.35 }, { shape: 'Box', width_m: 0.18, depth_m: 0.18, height_m: 0.3 },
                [slot(1, 0), slot(1, 1), slot(0, 0), slot(0, 1)], { filled: [{ row: 1, column: 0, stack: 0 }], hidden: [{ row: 0, column: 1, stack: 0 }, { row: 1, column: 1, stack: 0 }] }, 'front');
              const box = document.createElement('div'); box.innerHTML = svg;
              return [...box.querySelectorAll('rect.slot')].map(r => r.getAttribute('class') + ' ' + (r.nextElementSibling ? r.nextElementSibling.textContent : ''));",
@@ -181,7 +181,7 @@ async fn a_store_manager_finds_the_lowest_shelf_restocks_it_and_the_alert_clears
     screenshot(&client, "admin").await;
 
     // The pages ran under the Content-Security-Policy without a violation.
-    let violations = client.execute("return cspViolations", vec![]).await.unwrap();
+    let violations = client.execute("return shelfFleet.cspViolations", vec![]).await.unwrap();
     assert_eq!(violations, serde_json::json!([]), "the Content-Security-Policy blocked something");
 
     let _ = client.close().await;

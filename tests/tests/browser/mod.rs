@@ -349,7 +349,7 @@ async fn the_dashboard_shows_the_fleet_runs_a_job_and_teaches_a_program() {
         "[...document.querySelectorAll('#job-form, #nav a[data-page=teach], #jobs button, #robots button')].every(e => getComputedStyle(e).display === 'none')";
     assert_eq!(client.execute(&format!("return {hidden};"), vec![]).await.unwrap(), true, "a viewer is offered no changes");
     screenshot(&client, "viewer").await;
-    let violations = client.execute("return cspViolations", vec![]).await.unwrap();
+    let violations = client.execute("return shelfFleet.cspViolations", vec![]).await.unwrap();
     assert_eq!(violations, serde_json::json!([]), "the Content-Security-Policy blocked something");
 
     within(10, "browser close", client.close()).await.unwrap();
