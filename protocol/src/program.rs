@@ -58,9 +58,21 @@ pub enum Primitive {
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct ActionStep {
     pub landmark: Landmark,
-    #[cfg_attr(feature = "openapi", schema(value_type = Object))]
+    #[cfg_attr(feature = "openapi", schema(value_type = PoseJson))]
     pub pose: Isometry3<f64>,
     pub gripper: GripperState,
+}
+
+/// How a pose (nalgebra's `Isometry3`) is written in JSON, for the API's
+/// document only.
+#[cfg(feature = "openapi")]
+#[derive(utoipa::ToSchema)]
+#[allow(dead_code)]
+pub struct PoseJson {
+    /// The unit quaternion `[i, j, k, w]`.
+    rotation: Vec<f64>,
+    /// `[x, y, z]` in metres.
+    translation: Vec<f64>,
 }
 
 /// A demonstrated action: a sparse sequence of landmark-relative poses.

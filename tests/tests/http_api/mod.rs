@@ -4,6 +4,7 @@
 mod https;
 mod metrics;
 mod monitoring;
+mod shapes;
 
 use super::*;
 use axum::body::Body;
