@@ -169,6 +169,10 @@ impl Demo {
             listen: vec![options.listen.clone()],
             http: options.http.clone(),
             link_security,
+            // The charts fill within a first visit (10 s a sample, the
+            // last 8 hours kept).
+            history_interval_ms: 10_000,
+            history_samples: 2880,
             ..CoordinatorConfig::default()
         };
         let coordinator = coordinator::start(config).await?;
