@@ -88,7 +88,8 @@ pub async fn shelf(conn: Connection, location: &str) -> anyhow::Result<()> {
     for point in history.points.iter().rev() {
         let by = match &point.seen_by {
             Some(protocol::SeenBy::Job { job, robot }) => format!("{job} on {robot}"),
-            Some(protocol::SeenBy::Audit { job, robot }) => format!("audit {job} by {robot}"),
+            // An audit, or a fill job's final look.
+            Some(protocol::SeenBy::Audit { job, robot }) => format!("a look by {robot} ({job})"),
             None => "recorded, nothing seen yet".to_string(),
         };
         println!("{:<10} {:>9}  {by}", age(point.at_ms), format!("{}/{}", point.filled, point.slots));
