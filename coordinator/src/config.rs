@@ -55,6 +55,13 @@ pub struct CoordinatorConfig {
     /// HTTPS for the API and dashboard: the certificate chain and private
     /// key (PEM files) the operator gives; `None`: plain HTTP.
     pub http_tls: Option<HttpTls>,
+    /// The HTTP server's deadline for a request's headers (from the
+    /// connection's start or the end of its last request) and for a TLS
+    /// handshake, in milliseconds.
+    pub http_header_timeout_ms: u64,
+    /// Most HTTP connections open at once, and from one client address.
+    pub http_max_connections: usize,
+    pub http_connections_per_client: usize,
     /// How the fleet link is secured.
     pub link_security: LinkSecurity,
     /// The host names and addresses members dial, written into the
@@ -131,6 +138,9 @@ impl Default for CoordinatorConfig {
             teach_timeout_ms: 3000,
             http: None,
             http_tls: None,
+            http_header_timeout_ms: 10_000,
+            http_max_connections: 4096,
+            http_connections_per_client: 256,
             link_security: LinkSecurity::Mtls,
             tls_names: vec!["localhost".into(), "127.0.0.1".into()],
         }
@@ -201,6 +211,15 @@ impl CoordinatorConfig {
         }
         if !(10..=10_000).contains(&self.dispatch_period_ms) {
             return bad(format!("dispatch_period_ms: {} outside 10..=10000", self.dispatch_period_ms));
+        }
+        if !(100..=600_000).contains(&self.http_header_timeout_ms) {
+            return bad(format!("http_header_timeout_ms: {} outside 100..=600000", self.http_header_timeout_ms));
+        }
+        if !(1..=100_000).contains(&self.http_max_connections) || !(1..=self.http_max_connections).contains(&self.http_connections_per_client) {
+            return bad(format!(
+                "http_max_connections ({}) must be 1..=100000 and http_connections_per_client ({}) 1..=http_max_connections",
+                self.http_max_connections, self.http_connections_per_client
+            ));
         }
         if !(100..=3_600_000).contains(&self.history_interval_ms) {
             return bad(format!("history_interval_ms: {} outside 100..=3600000", self.history_interval_ms));

@@ -80,6 +80,12 @@ pub struct Metrics {
     reasons: Mutex<BTreeMap<&'static str, u64>>,
     /// HTTP requests refused because the fleet loop's queue was full.
     pub shed_requests: AtomicU64,
+    /// HTTP connections closed at once: past the total or per-client cap.
+    pub http_connections_refused: AtomicU64,
+    /// Requests with a missing, unknown or revoked token.
+    pub failed_sign_ins: AtomicU64,
+    /// Of those, the ones answered 429: their address failed too often.
+    pub throttled_sign_ins: AtomicU64,
     /// From an event reaching the loop to the commands it caused being sent.
     pub dispatch_seconds: Histogram,
     /// From a robot's report reaching the loop to its acknowledgement.
@@ -108,6 +114,9 @@ impl Default for Metrics {
             budget: Mutex::default(),
             reasons: Mutex::default(),
             shed_requests: AtomicU64::new(0),
+            http_connections_refused: AtomicU64::new(0),
+            failed_sign_ins: AtomicU64::new(0),
+            throttled_sign_ins: AtomicU64::new(0),
             dispatch_seconds: latency_histogram(),
             report_seconds: latency_histogram(),
             loop_seconds: Family::new_with_constructor(latency_histogram),

@@ -8,7 +8,7 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use axum::extract::{Request, State};
+use axum::extract::{ConnectInfo, Request, State};
 use axum::http::{header, HeaderMap, HeaderValue, Method, StatusCode};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
@@ -24,6 +24,12 @@ pub const CHANGES_PER_SECOND: f64 = 20.0;
 pub const CHANGE_BURST: f64 = 40.0;
 /// Event streams one token may hold open.
 pub const STREAMS_PER_TOKEN: usize = 4;
+/// Failed sign-ins one client address may make in a burst, and then per
+/// second; past them it is answered 429 with `Retry-After`.
+pub const FAILED_SIGN_IN_BURST: f64 = 20.0;
+pub const FAILED_SIGN_INS_PER_SECOND: f64 = 1.0;
+/// Client addresses the failed sign-in throttle remembers.
+const THROTTLED_ADDRESSES: usize = 10_000;
 
 /// The caller of a request, for handlers that need it.
 #[derive(Debug, Clone)]
@@ -40,11 +46,41 @@ pub struct Access {
     security: Arc<Security>,
     buckets: Mutex<HashMap<AccessName, Bucket>>,
     streams: Arc<Mutex<HashMap<AccessName, usize>>>,
+    /// Failed sign-ins per client address.
+    failures: Mutex<HashMap<std::net::IpAddr, Bucket>>,
 }
 
 impl Access {
     pub fn new(security: Arc<Security>) -> Self {
-        Access { tokens: security.tokens.clone(), security, buckets: Mutex::default(), streams: Arc::default() }
+        Access { tokens: security.tokens.clone(), security, buckets: Mutex::default(), streams: Arc::default(), failures: Mutex::default() }
+    }
+
+    /// Takes one failed sign-in from `client`'s bucket: false when it has
+    /// none left (the caller answers 429).
+    fn allow_failure(&self, client: std::net::IpAddr) -> bool {
+        let mut failures = self.failures.lock().unwrap_or_else(|p| p.into_inner());
+        let now = Instant::now();
+        let refill = |b: &mut Bucket| {
+            b.tokens = (b.tokens + now.duration_since(b.at).as_secs_f64() * FAILED_SIGN_INS_PER_SECOND).min(FAILED_SIGN_IN_BURST);
+            b.at = now;
+        };
+        if failures.len() >= THROTTLED_ADDRESSES && !failures.contains_key(&client) {
+            // Forget the addresses whose bucket is full again.
+            failures.retain(|_, b| {
+                refill(b);
+                b.tokens < FAILED_SIGN_IN_BURST
+            });
+            if failures.len() >= THROTTLED_ADDRESSES {
+                return true; // bounded memory first; this address goes untracked
+            }
+        }
+        let bucket = failures.entry(client).or_insert(Bucket { tokens: FAILED_SIGN_IN_BURST, at: now });
+        refill(bucket);
+        if bucket.tokens < 1.0 {
+            return false;
+        }
+        bucket.tokens -= 1.0;
+        true
     }
 
     /// Takes one change from `name`'s bucket, if there is one left.
@@ -120,11 +156,30 @@ fn unauthorized(message: &str) -> Response {
     response
 }
 
+/// A failed sign-in: 401, or 429 once the client's address has failed too
+/// often (requests without the server's `ConnectInfo`, in tests through
+/// `app()`, are not throttled). Counted, and logged within the budget.
+fn failed_sign_in(s: &AppState, request: &Request, message: &str) -> Response {
+    let client = request.extensions().get::<ConnectInfo<std::net::SocketAddr>>().map(|c| c.0.ip());
+    let peer = client.map_or_else(|| "-".to_string(), |ip| ip.to_string());
+    if let Some(ip) = client.filter(|ip| !s.access.allow_failure(*ip)) {
+        s.metrics().refuse(&s.metrics().throttled_sign_ins, &peer, "sign-in throttled", &message);
+        let mut response =
+            ApiError::with_status(StatusCode::TOO_MANY_REQUESTS, format!("too many failed sign-ins from {ip}: wait a second and try again")).into_response();
+        response.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
+        return response;
+    }
+    s.metrics().refuse(&s.metrics().failed_sign_ins, &peer, "sign-in failed", &message);
+    unauthorized(message)
+}
+
 /// The middleware of every API route.
 pub async fn authorize(State(s): State<AppState>, mut request: Request, next: Next) -> Response {
     let (method, path) = (request.method().clone(), request.uri().path().to_string());
-    let Some(token) = bearer(request.headers()) else { return unauthorized("this route needs a bearer token (Authorization: Bearer ...)") };
-    let Some(caller) = s.access.tokens.verify(token) else { return unauthorized("unknown or revoked token") };
+    let Some(token) = bearer(request.headers()) else {
+        return failed_sign_in(&s, &request, "this route needs a bearer token (Authorization: Bearer ...)");
+    };
+    let Some(caller) = s.access.tokens.verify(token) else { return failed_sign_in(&s, &request, "unknown or revoked token") };
     let needed = required_role(&method, &path);
     if !caller.role.allows(needed) {
         return ApiError::with_status(

@@ -25,6 +25,7 @@ mod jobs;
 mod programs;
 pub mod prometheus;
 mod robots;
+pub mod serve;
 mod shelves;
 mod stores;
 mod teach;
@@ -80,6 +81,11 @@ pub struct AppState {
 }
 
 impl AppState {
+    /// The counters the server adds to.
+    pub fn metrics(&self) -> &Arc<crate::fleet::Metrics> {
+        &self.metrics
+    }
+
     /// An app on the loop behind `calls`, with no change feed, no link to
     /// robots (teaching answers 503) and no token (every API call is 401).
     pub fn new(calls: mpsc::Sender<ApiCall>) -> Self {
@@ -260,6 +266,7 @@ async fn security_headers(mut response: axum::response::Response) -> axum::respo
     headers.insert(header::CONTENT_SECURITY_POLICY, header::HeaderValue::from_static(CONTENT_SECURITY_POLICY));
     headers.insert(header::X_CONTENT_TYPE_OPTIONS, header::HeaderValue::from_static("nosniff"));
     headers.insert(header::REFERRER_POLICY, header::HeaderValue::from_static("no-referrer"));
+    headers.insert(header::X_FRAME_OPTIONS, header::HeaderValue::from_static("DENY"));
     response
 }
 
@@ -309,7 +316,7 @@ mod tests {
                 operations += 1;
             }
         }
-        assert_eq!(operations, 41);
+        assert_eq!(operations, 43);
     }
 
     /// The dashboard and the API answer under a Content-Security-Policy
@@ -324,6 +331,9 @@ mod tests {
             let csp = response.headers().get("content-security-policy").map(|v| v.to_str().unwrap().to_string()).unwrap_or_default();
             assert!(csp.contains("script-src 'self'") && csp.contains("style-src 'self'") && !csp.contains("unsafe-inline"), "{path}: {csp:?}");
             assert_eq!(response.headers().get("x-content-type-options").map(|v| v.to_str().unwrap()), Some("nosniff"), "{path}");
+            assert_eq!(response.headers().get("x-frame-options").map(|v| v.to_str().unwrap()), Some("DENY"), "{path}");
+            assert_eq!(response.headers().get("referrer-policy").map(|v| v.to_str().unwrap()), Some("no-referrer"), "{path}");
+            assert!(csp.contains("frame-ancestors 'none'"), "{path}: {csp:?}");
             // The page and its files load without a token (signing in
             // happens in them); the API does not.
             let open = !path.starts_with("/api/");

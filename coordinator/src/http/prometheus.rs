@@ -88,6 +88,14 @@ impl Collector for FleetCollector {
         counter(&mut e, "audits", "Shelf audits reported", Metrics::get(&m.audits))?;
         counter(&mut e, "jobs_from_audits", "Restocking jobs queued by audits", Metrics::get(&m.jobs_from_audits))?;
         counter(&mut e, "shed_requests", "HTTP requests answered 503 because the fleet loop's queue was full", Metrics::get(&m.shed_requests))?;
+        counter(
+            &mut e,
+            "http_connections_refused",
+            "HTTP connections closed at once, past the total or the per-client cap",
+            Metrics::get(&m.http_connections_refused),
+        )?;
+        counter(&mut e, "failed_sign_ins", "API requests with a missing, unknown or revoked token", Metrics::get(&m.failed_sign_ins))?;
+        counter(&mut e, "throttled_sign_ins", "Failed sign-ins answered 429: their address failed too often", Metrics::get(&m.throttled_sign_ins))?;
         counter(&mut e, "refusal_log_lines", "Refusal lines written to the log", Metrics::get(&m.refusal_log_lines))?;
         labelled(&mut e, "refusals", "Refusals of messages and requests, by reason", MetricType::Counter, "reason", &m.refusals_by_reason())?;
         let gauges = m.gauges();

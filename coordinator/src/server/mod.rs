@@ -93,42 +93,33 @@ fn open_security(
 }
 
 /// Serves the HTTP API and dashboard on `addr` (HTTPS with `tls`) until
-/// `stop` says so.
+/// `stop` says so, under `limits` (`http::serve`).
 async fn serve_http(
     addr: &str,
     tls: Option<&HttpTls>,
+    limits: crate::http::serve::ServeLimits,
     app_state: AppState,
-    mut stop: tokio::sync::watch::Receiver<bool>,
+    stop: tokio::sync::watch::Receiver<bool>,
 ) -> Result<std::net::SocketAddr, CoordinatorError> {
     let listener = std::net::TcpListener::bind(addr).map_err(|e| CoordinatorError::Config(format!("http {addr}: {e}")))?;
     listener.set_nonblocking(true).map_err(|e| CoordinatorError::Config(e.to_string()))?;
     let local = listener.local_addr().map_err(|e| CoordinatorError::Config(e.to_string()))?;
+    let metrics = app_state.metrics().clone();
     let app = crate::http::app(app_state);
-    let Some(tls) = tls else {
-        let listener = tokio::net::TcpListener::from_std(listener).map_err(|e| CoordinatorError::Config(e.to_string()))?;
-        tokio::spawn(async move {
-            let shutdown = async move {
-                let _ = stop.wait_for(|s| *s).await;
-            };
-            if let Err(e) = axum::serve(listener, app).with_graceful_shutdown(shutdown).await {
-                tracing::error!(error = %e, "http server failed");
-            }
-        });
-        return Ok(local);
-    };
-    let unreadable = |e: std::io::Error| CoordinatorError::Config(format!("http_tls: {} / {}: {e}", tls.certificate.display(), tls.private_key.display()));
-    let rustls = axum_server::tls_rustls::RustlsConfig::from_pem_file(&tls.certificate, &tls.private_key).await.map_err(unreadable)?;
-    let handle = axum_server::Handle::new();
-    let server = axum_server::from_tcp_rustls(listener, rustls).map_err(unreadable)?.handle(handle.clone());
-    tokio::spawn(async move {
-        let _ = stop.wait_for(|s| *s).await;
-        handle.graceful_shutdown(Some(Duration::from_secs(2)));
-    });
-    tokio::spawn(async move {
-        if let Err(e) = server.serve(app.into_make_service()).await {
-            tracing::error!(error = %e, "https server failed");
+    let acceptor = match tls {
+        None => None,
+        Some(tls) => {
+            let unreadable =
+                |e: std::io::Error| CoordinatorError::Config(format!("http_tls: {} / {}: {e}", tls.certificate.display(), tls.private_key.display()));
+            let rustls = axum_server::tls_rustls::RustlsConfig::from_pem_file(&tls.certificate, &tls.private_key).await.map_err(unreadable)?;
+            // HTTP/1.1 only: the connections run under hyper's header deadline.
+            let mut config = (*rustls.get_inner()).clone();
+            config.alpn_protocols = vec![b"http/1.1".to_vec()];
+            Some(tokio_rustls::TlsAcceptor::from(std::sync::Arc::new(config)))
         }
-    });
+    };
+    let listener = tokio::net::TcpListener::from_std(listener).map_err(|e| CoordinatorError::Config(e.to_string()))?;
+    tokio::spawn(crate::http::serve::serve(listener, app, acceptor, limits, metrics, stop));
     Ok(local)
 }
 
@@ -156,7 +147,14 @@ pub async fn start_with_extra_rules(mut config: CoordinatorConfig, extra_rules: 
     let app_state =
         AppState::connected(calls.clone(), changes.clone(), http_stop_rx.clone(), teaching.clone(), security.clone(), storage.clone(), metrics.clone());
     let http_addr = match &config.http {
-        Some(addr) => Some(serve_http(addr, config.http_tls.as_ref(), app_state.clone(), http_stop_rx).await?),
+        Some(addr) => {
+            let limits = crate::http::serve::ServeLimits {
+                header_timeout: Duration::from_millis(config.http_header_timeout_ms),
+                max_connections: config.http_max_connections,
+                connections_per_client: config.http_connections_per_client,
+            };
+            Some(serve_http(addr, config.http_tls.as_ref(), limits, app_state.clone(), http_stop_rx).await?)
+        }
         None => None,
     };
     let rules = FleetRules::from_config(&config);
