@@ -32,7 +32,7 @@ fn a_shelf_keeps_its_fill_over_jobs_and_audits_across_a_restart() {
     let placed = |column, n| JobEvent::Placed { slot: SlotIndex { row: 0, column, stack: 0 }, placed: n, total: 3 };
     fleet.on_report(&rid("fetch-1"), report("fetch-1", &fill, 1, JobEvent::Started { total: 3 }), T0 + 1);
     fleet.on_report(&rid("fetch-1"), report("fetch-1", &fill, 1, placed(0, 1)), T0 + 2);
-    fleet.on_report(&rid("fetch-1"), report("fetch-1", &fill, 1, JobEvent::Completed { placed: 3 }), T0 + 3);
+    deliver(&mut fleet, &rid("fetch-1"), report("fetch-1", &fill, 1, JobEvent::Completed { placed: 3 }), T0 + 3);
     // An audit finds two of three gone.
     let Reply::Queued(audits) = fleet.handle_request(Request::Scan(ShelfQuery { store: Some(sid("store-a")), limit: 10, ..Default::default() }), T0 + 4).0
     else {
@@ -45,8 +45,8 @@ fn a_shelf_keeps_its_fill_over_jobs_and_audits_across_a_restart() {
 
     let history = shelf_history(&mut fleet, shelf_a());
     let fills: Vec<(TimestampMs, u16, u16)> = history.points.iter().map(|p| (p.at_ms, p.filled, p.slots)).collect();
-    assert_eq!(fills, [(T0, 0, 3), (T0 + 2, 1, 3), (T0 + 3, 3, 3), (T0 + 6, 1, 3)], "made, a placement, the job's end, the audit");
-    assert_eq!(history.points[3].seen_by, Some(SeenBy::Audit { job: audits[0].clone(), robot: rid("fetch-1") }));
+    assert_eq!(fills, [(T0, 0, 3), (T0 + 2, 1, 3), (T0 + 3, 2, 3), (T0 + 3, 3, 3), (T0 + 6, 1, 3)], "made, each placement, the audit");
+    assert_eq!(history.points[4].seen_by, Some(SeenBy::Audit { job: audits[0].clone(), robot: rid("fetch-1") }));
 
     // The history is kept with the shelf.
     let mut restarted = Fleet::load(fleet.storage.clone(), rules(), Arc::default(), T0 + 7).unwrap();

@@ -166,6 +166,18 @@ impl Fleet {
     /// A job report from a robot that arrived on `key_robot`'s event key.
     pub fn on_report(&mut self, key_robot: &RobotId, report: JobReport, now: TimestampMs) {
         let Some(mut record) = self.reportable(key_robot, &report) else { return };
+        // A completion must agree with the placements the robot reported
+        // (delivered in order, each acknowledged): one claiming more is
+        // refused, and the job stays with its count until the robot's
+        // idle state hands it back.
+        if let JobEvent::Completed { placed } = &report.event {
+            let reported = record.progress.placed.saturating_sub(record.placed_before);
+            if *placed > reported {
+                let detail = format!("{}: completed with {placed} placed, {reported} reported", report.job);
+                self.metrics.refuse(&self.metrics.rejected_messages, key_robot.as_str(), "a completion claiming more than was placed", &detail);
+                return;
+            }
+        }
         let robot = report.robot.clone();
         let attempt = report.attempt;
         let mut release = false;

@@ -69,7 +69,7 @@ fn a_cancelled_job_leaves_no_shelf_record_and_a_seen_shelf_stays() {
     let first = submit(&mut fleet, "store-a", 1, T0 + 2);
     bring_online(&mut fleet, "fetch-1", "store-a");
     fleet.dispatch(T0 + 2);
-    fleet.on_report(&rid("fetch-1"), report("fetch-1", &first, 1, JobEvent::Completed { placed: 3 }), T0 + 3);
+    deliver(&mut fleet, &rid("fetch-1"), report("fetch-1", &first, 1, JobEvent::Completed { placed: 3 }), T0 + 3);
     let second = submit(&mut fleet, "store-a", 1, T0 + 4);
     assert_eq!(fleet.handle_request(Request::CancelJob(second), T0 + 5).0, Reply::Done);
     assert_eq!(fleet.list_shelves(&ShelfQuery { limit: 10, ..Default::default() }).total, 1);
@@ -99,7 +99,7 @@ fn a_scan_audits_only_the_layouts_shelves() {
     let job = submit(&mut fleet, "store-a", 1, T0);
     bring_online(&mut fleet, "fetch-1", "store-a");
     fleet.dispatch(T0);
-    fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 1, JobEvent::Completed { placed: 3 }), T0 + 1);
+    deliver(&mut fleet, &rid("fetch-1"), report("fetch-1", &job, 1, JobEvent::Completed { placed: 3 }), T0 + 1);
     let scan = |fleet: &mut Fleet| fleet.handle_request(Request::Scan(ShelfQuery { store: Some(sid("store-a")), limit: 10, ..Default::default() }), T0 + 2).0;
     assert!(matches!(scan(&mut fleet), Reply::Queued(ref jobs) if jobs.len() == 1));
     // The store is rebuilt without aisle 1: its shelf is kept, not audited.
@@ -120,7 +120,7 @@ fn shelves_by_urgency_put_the_one_needing_a_job_first() {
     let run = |fleet: &mut Fleet, aisle: u16, event: JobEvent, at: TimestampMs| {
         let Reply::JobAccepted(job) = fleet.handle_request(Request::SubmitJob(spec_at("store-a", aisle, Quantity::Fill)), at).0 else { panic!() };
         fleet.dispatch(at);
-        fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 1, event), at + 1);
+        deliver(fleet, &rid("fetch-1"), report("fetch-1", &job, 1, event), at + 1);
         fleet.on_state(&sid("store-a"), &rid("fetch-1"), idle("fetch-1", "store-a", at + 2), at + 2);
     };
     run(&mut fleet, 1, JobEvent::Completed { placed: 3 }, T0);

@@ -42,6 +42,12 @@ impl RobotEntry {
     }
 }
 
+/// Most a robot's state sequence number may grow between two states it
+/// delivers (a day at 10 Hz); it starts again at each new session.
+pub const MAX_SEQ_JUMP: u64 = 864_000;
+/// How far ahead of the coordinator's clock a robot's may be.
+pub const MAX_CLOCK_AHEAD_MS: u64 = 5 * 60_000;
+
 impl Fleet {
     /// From now on, only `robots` are admitted (a secured link's enrolled
     /// robots).
@@ -147,6 +153,18 @@ impl Fleet {
         entry.awaiting_link = None;
         if entry.reported && state.seq <= entry.state.seq {
             return out; // late or duplicate
+        }
+        // A sequence number far ahead would make every later state look
+        // late; a clock far ahead would date what the robot says.
+        if entry.reported && state.seq - entry.state.seq > MAX_SEQ_JUMP {
+            let detail = format!("seq {} after {}", state.seq, entry.state.seq);
+            self.metrics.refuse(&self.metrics.rejected_messages, key_robot.as_str(), "a state whose sequence number jumps ahead", &detail);
+            return out;
+        }
+        if state.at_ms > now.saturating_add(MAX_CLOCK_AHEAD_MS) {
+            let detail = format!("its clock {} ms ahead of the coordinator's", state.at_ms - now);
+            self.metrics.refuse(&self.metrics.rejected_messages, key_robot.as_str(), "a state from a clock too far ahead", &detail);
+            return out;
         }
         let changed = entry.state.status != state.status || entry.state.current_job != state.current_job || !entry.reported;
         // The live feed carries what a person can see change: not the

@@ -88,7 +88,7 @@ fn a_robot_whose_charge_cannot_cover_the_job_and_the_reserve_tops_up_for_it() {
     // Back from the small job, still short: it goes to charge for the big
     // one rather than waiting beside it (above charge_below, it would
     // never be sent otherwise), once, and takes it when charged.
-    fleet.on_report(&rid("fetch-1"), report("fetch-1", &small, 1, JobEvent::Completed { placed: 3 }), T0 + 2);
+    deliver(&mut fleet, &rid("fetch-1"), report("fetch-1", &small, 1, JobEvent::Completed { placed: 3 }), T0 + 2);
     report_state(&mut fleet, "fetch-1", 3, RobotStatus::Idle, 0.29, T0 + 3);
     let out = fleet.dispatch(T0 + 4);
     assert!(assigned(&out).is_empty());
@@ -143,8 +143,54 @@ fn two_jobs_in_one_aisle_run_one_after_the_other() {
     assert!(assigned(&fleet.dispatch(T0 + 2)).is_empty());
     // The first ends: the second goes.
     let holder = out.iter().find(|(_, j, _)| j == first.as_str()).unwrap().0.clone();
-    fleet.on_report(&rid(&holder), report(&holder, &first, 1, JobEvent::Completed { placed: 3 }), T0 + 3);
+    deliver(&mut fleet, &rid(&holder), report(&holder, &first, 1, JobEvent::Completed { placed: 3 }), T0 + 3);
     let next = assigned(&fleet.dispatch(T0 + 4));
     assert_eq!(next.len(), 1);
     assert_eq!(next[0].1, second.to_string());
+}
+
+/// A completion claiming more items than the robot reported placing is
+/// refused and counted: the job keeps its count and its shelf is not
+/// recorded full (the probe's `Completed { placed: 30 }` after 3 of 30).
+#[test]
+fn a_completion_claiming_more_than_was_placed_is_refused() {
+    let mut fleet = fleet_with_program();
+    let job = submit(&mut fleet, "store-a", 1, T0);
+    bring_online(&mut fleet, "fetch-1", "store-a");
+    fleet.dispatch(T0);
+    fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 1, JobEvent::Started { total: 3 }), T0 + 1);
+    let placed = JobEvent::Placed { slot: protocol::messages::robot_to_coordinator::SlotIndex { row: 0, column: 0, stack: 0 }, placed: 1, total: 3 };
+    fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 1, placed), T0 + 2);
+    fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 1, JobEvent::Completed { placed: 3 }), T0 + 3);
+    let record = fleet.job(&job).unwrap();
+    assert!(matches!(record.state, JobState::Running { .. }), "{:?}", record.state);
+    assert_eq!(record.progress.placed, 1);
+    let shelf = fleet.shelf(&ShelfId { store: sid("store-a"), aisle: 1, bay: 1, board: 1 }).unwrap();
+    assert_eq!(shelf.filled.len(), 1, "the shelf keeps what was reported");
+    assert!(fleet.metrics().refusals_by_reason().iter().any(|(r, n)| *r == "a completion claiming more than was placed" && *n == 1));
+    // The honest completion is taken.
+    fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 1, JobEvent::Completed { placed: 1 }), T0 + 4);
+    assert!(matches!(fleet.job(&job).unwrap().state, JobState::Completed { .. }));
+}
+
+/// A state whose sequence number leaps (the probe's 2^63) or whose clock
+/// runs far ahead is refused and counted; the robot's next honest state is
+/// taken as before.
+#[test]
+fn sequence_jumps_and_clocks_far_ahead_are_refused() {
+    let mut fleet = fleet_with_program();
+    bring_online(&mut fleet, "fetch-1", "store-a");
+    let leap = RobotState { status: RobotStatus::Fault, battery: 0.02, ..idle("fetch-1", "store-a", 1 << 63) };
+    fleet.on_state(&sid("store-a"), &rid("fetch-1"), leap, T0 + 1);
+    let ahead = RobotState { status: RobotStatus::Fault, at_ms: T0 + 3_600_000, ..idle("fetch-1", "store-a", 2) };
+    fleet.on_state(&sid("store-a"), &rid("fetch-1"), ahead, T0 + 2);
+    let state = fleet.robot_states().into_iter().find(|s| s.robot == rid("fetch-1")).unwrap();
+    assert_eq!((state.status, state.seq), (RobotStatus::Idle, 1), "neither was taken");
+    let reasons = fleet.metrics().refusals_by_reason();
+    for reason in ["a state whose sequence number jumps ahead", "a state from a clock too far ahead"] {
+        assert!(reasons.iter().any(|(r, n)| *r == reason && *n == 1), "{reason}: {reasons:?}");
+    }
+    let honest = RobotState { battery: 0.9, ..idle("fetch-1", "store-a", 3) };
+    fleet.on_state(&sid("store-a"), &rid("fetch-1"), honest, T0 + 3);
+    assert_eq!(fleet.robot_states().into_iter().find(|s| s.robot == rid("fetch-1")).unwrap().seq, 3);
 }

@@ -35,7 +35,7 @@ fn a_job_makes_its_shelf_and_its_reports_fill_it() {
     // The shelf is on the live feed.
     assert!(fleet.take_changes().shelves.iter().any(|s| s.id == shelf_a()));
     // A completed fill job filled every slot and frees the shelf.
-    fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 1, JobEvent::Completed { placed: 3 }), T0 + 3);
+    deliver(&mut fleet, &rid("fetch-1"), report("fetch-1", &job, 1, JobEvent::Completed { placed: 3 }), T0 + 3);
     let shelf = fleet.shelf(&shelf_a()).unwrap();
     assert_eq!((shelf.filled.len(), shelf.fill_ratio, shelf.active_job.clone()), (3, 1.0, None));
 }
@@ -76,7 +76,7 @@ fn shelves_survive_a_restart_and_are_rebuilt_for_an_old_store() {
     let job = submit(&mut fleet, "store-a", 1, T0);
     bring_online(&mut fleet, "fetch-1", "store-a");
     fleet.dispatch(T0);
-    fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 1, JobEvent::Completed { placed: 3 }), T0 + 3);
+    deliver(&mut fleet, &rid("fetch-1"), report("fetch-1", &job, 1, JobEvent::Completed { placed: 3 }), T0 + 3);
     let before = fleet.shelf(&shelf_a()).unwrap().clone();
     let again = Fleet::load(store.clone(), rules(), Arc::default(), T0 + 10).unwrap();
     assert_eq!(again.shelf(&shelf_a()), Some(&before));
@@ -100,7 +100,7 @@ fn another_program_on_a_shelf_starts_it_empty() {
     let job = submit(&mut fleet, "store-a", 1, T0);
     bring_online(&mut fleet, "fetch-1", "store-a");
     fleet.dispatch(T0);
-    fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 1, JobEvent::Completed { placed: 3 }), T0 + 3);
+    deliver(&mut fleet, &rid("fetch-1"), report("fetch-1", &job, 1, JobEvent::Completed { placed: 3 }), T0 + 3);
     assert_eq!(fleet.shelf(&shelf_a()).unwrap().filled.len(), 3);
     let spec = JobSpec {
         store: sid("store-a"),
@@ -129,7 +129,7 @@ fn an_audit_that_finds_a_shelf_low_queues_one_restock() {
     let fill = submit(&mut fleet, "store-a", 1, T0);
     bring_online(&mut fleet, "fetch-1", "store-a");
     fleet.dispatch(T0);
-    fleet.on_report(&rid("fetch-1"), report("fetch-1", &fill, 1, JobEvent::Completed { placed: 3 }), T0 + 1);
+    deliver(&mut fleet, &rid("fetch-1"), report("fetch-1", &fill, 1, JobEvent::Completed { placed: 3 }), T0 + 1);
     // Scan the store: one audit for the one known shelf; it claims nothing.
     let Reply::Queued(audits) = fleet.handle_request(Request::Scan(ShelfQuery { store: Some(sid("store-a")), limit: 10, ..Default::default() }), T0 + 2).0
     else {
@@ -181,7 +181,7 @@ fn audit_assigned_after_a_fill() -> (Fleet, Vec<JobId>) {
     let fill = submit(&mut fleet, "store-a", 1, T0);
     bring_online(&mut fleet, "fetch-1", "store-a");
     fleet.dispatch(T0);
-    fleet.on_report(&rid("fetch-1"), report("fetch-1", &fill, 1, JobEvent::Completed { placed: 3 }), T0 + 1);
+    deliver(&mut fleet, &rid("fetch-1"), report("fetch-1", &fill, 1, JobEvent::Completed { placed: 3 }), T0 + 1);
     let Reply::Queued(audits) = fleet.handle_request(Request::Scan(ShelfQuery { limit: 10, ..Default::default() }), T0 + 2).0 else { panic!() };
     fleet.on_state(&sid("store-a"), &rid("fetch-1"), idle("fetch-1", "store-a", 2), T0 + 2);
     fleet.dispatch(T0 + 3);
@@ -220,7 +220,7 @@ fn a_store_with_an_audit_schedule_is_scanned_every_period() {
     let fill = submit(&mut fleet, "store-a", 1, T0);
     bring_online(&mut fleet, "fetch-1", "store-a");
     fleet.dispatch(T0);
-    fleet.on_report(&rid("fetch-1"), report("fetch-1", &fill, 1, JobEvent::Completed { placed: 3 }), T0 + 1);
+    deliver(&mut fleet, &rid("fetch-1"), report("fetch-1", &fill, 1, JobEvent::Completed { placed: 3 }), T0 + 1);
     let audits = |fleet: &Fleet| fleet.jobs().filter(|r| r.job.quantity == Quantity::Audit).count();
     fleet.tick(T0 + 59_999);
     assert_eq!(audits(&fleet), 0, "not before a minute has passed since the start");

@@ -226,9 +226,11 @@ impl Fleet {
                 }
             }
             let Some(shelf) = self.shelves.get_mut(&id) else { return };
-            // A completed fill job filled every empty slot.
+            // A completed fill job filled every empty slot, unless its own
+            // final look said what stands there (that look is the record).
+            let looked = matches!(&shelf.seen_by, Some(SeenBy::Audit { job, .. }) if *job == new.job.id);
             if let (JobState::Completed { robot, .. }, Quantity::Fill) = (&new.state, new.job.quantity) {
-                if shelf.program == new.job.program {
+                if shelf.program == new.job.program && !looked {
                     let all = goal_slot_indices(&self.storage, &new.job);
                     shelf.set_filled(all);
                     shelf.seen_ms = at;

@@ -104,6 +104,21 @@ pub(super) fn report(robot: &str, job: &JobId, attempt: u32, event: JobEvent) ->
     JobReport { robot: rid(robot), job: job.clone(), attempt, seq: 1, event }
 }
 
+/// Delivers `report` as a robot would: a completion comes after a
+/// placement report for each item it counts (the fleet refuses one that
+/// claims more), so the placements not reported yet go first.
+pub(super) fn deliver(fleet: &mut Fleet, key: &RobotId, report: JobReport, now: TimestampMs) {
+    if let JobEvent::Completed { placed } = report.event {
+        let reported = fleet.job(&report.job).map_or(0, |r| r.progress.placed.saturating_sub(r.placed_before));
+        for k in reported..placed {
+            let slot = protocol::messages::robot_to_coordinator::SlotIndex { row: (k / 3) as u8, column: (k % 3) as u8, stack: 0 };
+            let event = JobEvent::Placed { slot, placed: k + 1, total: placed };
+            fleet.on_report(key, JobReport { event, ..report.clone() }, now);
+        }
+    }
+    fleet.on_report(key, report, now);
+}
+
 pub(super) fn assigned(out: &[Outbound]) -> Vec<(String, String, u32)> {
     out.iter()
         .filter_map(|o| match &o.command {
@@ -180,8 +195,8 @@ fn reports_from_an_old_attempt_or_another_robot_are_ignored() {
     fleet.on_report(&rid(&holder), report(&holder, &job, 1, placed(2)), T0 + 3);
     fleet.on_report(&rid(&holder), report(&holder, &job, 1, placed(1)), T0 + 4);
     assert_eq!(fleet.job(&job).unwrap().progress, Progress { placed: 2, total: 3 });
-    fleet.on_report(&rid(&holder), report(&holder, &job, 1, JobEvent::Completed { placed: 3 }), T0 + 5);
-    fleet.on_report(&rid(&holder), report(&holder, &job, 1, JobEvent::Completed { placed: 3 }), T0 + 6);
+    deliver(&mut fleet, &rid(&holder), report(&holder, &job, 1, JobEvent::Completed { placed: 3 }), T0 + 5);
+    deliver(&mut fleet, &rid(&holder), report(&holder, &job, 1, JobEvent::Completed { placed: 3 }), T0 + 6);
     let record = fleet.job(&job).unwrap();
     assert!(matches!(record.state, JobState::Completed { .. }));
     assert_eq!(record.history.iter().filter(|t| matches!(t.state, JobState::Completed { .. })).count(), 1);
@@ -205,7 +220,7 @@ fn lost_robot_has_its_job_requeued_for_another() {
     assert!(fleet.dispatch(T0 + 10 + 999).is_empty());
     assert_eq!(assigned(&fleet.dispatch(T0 + 10 + 1_000)), [("fetch-2".into(), job.to_string(), 2)]);
     // The first robot's late report from attempt 1 changes nothing.
-    fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 1, JobEvent::Completed { placed: 3 }), T0 + 30);
+    deliver(&mut fleet, &rid("fetch-1"), report("fetch-1", &job, 1, JobEvent::Completed { placed: 3 }), T0 + 30);
     assert!(matches!(fleet.job(&job).unwrap().state, JobState::Assigned { attempt: 2, .. }));
 }
 
@@ -235,7 +250,7 @@ fn a_retried_item_job_is_assigned_only_the_remainder() {
     // The second attempt counts on from the first.
     fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 2, JobEvent::Started { total: 2 }), T0 + 5);
     assert_eq!(fleet.job(&job).unwrap().progress, Progress { placed: 1, total: 3 });
-    fleet.on_report(&rid("fetch-1"), report("fetch-1", &job, 2, JobEvent::Completed { placed: 2 }), T0 + 6);
+    deliver(&mut fleet, &rid("fetch-1"), report("fetch-1", &job, 2, JobEvent::Completed { placed: 2 }), T0 + 6);
     assert_eq!(fleet.job(&job).unwrap().progress, Progress { placed: 3, total: 3 });
 }
 

@@ -131,7 +131,15 @@ impl LoadFleet {
         let session = self.sessions[i % self.sessions.len()].clone();
         let (key, id, done, finished) = (robot.event_key.clone(), robot.id.clone(), done.clone(), finished.clone());
         tokio::spawn(async move {
-            for (seq, event) in [(1, JobEvent::Started { total: 3 }), (2, JobEvent::Completed { placed: 3 })] {
+            // As a robot reports: each item placed, then the completion
+            // (which the fleet checks against the placements).
+            let placed = |column: u8| JobEvent::Placed {
+                slot: protocol::messages::robot_to_coordinator::SlotIndex { row: 0, column, stack: 0 },
+                placed: u16::from(column) + 1,
+                total: 3,
+            };
+            let events = [JobEvent::Started { total: 3 }, placed(0), placed(1), placed(2), JobEvent::Completed { placed: 3 }];
+            for (seq, event) in (1u32..).zip(events) {
                 let report = RobotMessage::Job(JobReport { robot: id.clone(), job: job.clone(), attempt, seq, event });
                 if let Ok(replies) = session.get(&key).payload(wire::encode(&report)).timeout(Duration::from_secs(5)).await {
                     let _ = replies.recv_async().await;
