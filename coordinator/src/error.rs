@@ -16,6 +16,10 @@ pub enum CoordinatorError {
     Link(#[from] fleet_link::LinkError),
     #[error("bundle: {0}")]
     Bundle(String),
+    /// A request that contradicts what is there (a robot id enrolled in
+    /// another store).
+    #[error("{0}")]
+    Conflict(String),
 }
 
 impl From<zenoh::Error> for CoordinatorError {

@@ -537,6 +537,15 @@ mod secured_cli {
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
         assert!(online, "the enrolled robot came online");
+        // One identity per robot: the id cannot be enrolled in another
+        // store while it holds a credential here, unless moved (--replace).
+        let other = dir.path().join("fetch-7-b");
+        let (ok, _, stderr) = cli(&data, &["robot", "enroll", "fetch-7", "--store", "store-b", "--out", other.to_str().unwrap()]);
+        assert!(!ok && stderr.contains("robot fetch-7 is enrolled in store-a") && stderr.contains("--replace"), "{stderr}");
+        let (_, robots, _) = cli(&data, &["robots", "--json"]);
+        assert!(robots.contains("\"fetch-7\"") && robots.contains("store-a"), "{robots}");
+        let (ok, _, stderr) = cli(&data, &["robot", "enroll", "fetch-7", "--store", "store-b", "--replace", "--out", other.to_str().unwrap()]);
+        assert!(ok && stderr.contains("revoked fetch-7's credential in store-a"), "{stderr}");
         let (ok, _, stderr) = cli(&data, &["robot", "revoke", "fetch-7"]);
         assert!(ok, "{stderr}");
         let (ok, _, stderr) = cli(&data, &["robot", "revoke", "fetch-7"]);

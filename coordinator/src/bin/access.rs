@@ -32,10 +32,22 @@ pub enum TokenCmd {
 
 /// `robot enroll`: a key and request made here, signed by the coordinator;
 /// the key never leaves this host.
-pub async fn enroll(conn: Connection, id: String, store: String, out: Option<PathBuf>) -> anyhow::Result<()> {
-    let member = Member::Robot { robot: RobotId::new(id.clone()).context("robot id")?, store: StoreId::new(store).context("--store")? };
+pub async fn enroll(conn: Connection, id: String, store: String, out: Option<PathBuf>, replace: bool) -> anyhow::Result<()> {
+    let (robot, store) = (RobotId::new(id.clone()).context("robot id")?, StoreId::new(store).context("--store")?);
+    let member = Member::Robot { robot: robot.clone(), store: store.clone() };
     let (csr, key) = coordinator::security::pki::new_request()?;
     let client = conn.client().await?;
+    if replace {
+        for credential in client.credentials().await? {
+            match credential.member {
+                Member::Robot { robot: r, store: other } if r == robot && other != store && credential.revoked_ms.is_none() => {
+                    client.revoke(Member::Robot { robot: robot.clone(), store: other.clone() }).await?;
+                    eprintln!("revoked {id}'s credential in {other}");
+                }
+                _ => {}
+            }
+        }
+    }
     let enrolment = client.enroll(member, csr).await?;
     client.close().await;
     let dir = out.unwrap_or_else(|| PathBuf::from("credentials").join(&id));

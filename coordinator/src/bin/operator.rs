@@ -152,6 +152,10 @@ pub enum RobotCmd {
         /// Where to write the bundle (default: ./credentials/ID).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Move the robot here from another store: its credential there is
+        /// revoked first (a robot id is enrolled in one store only).
+        #[arg(long)]
+        replace: bool,
     },
     /// Cut a robot off the fleet link, for good (within seconds, without a
     /// restart of the coordinator or the other robots).
@@ -336,7 +340,7 @@ pub async fn robot(conn: Connection, command: RobotCmd) -> anyhow::Result<()> {
     let (id, pause) = match command {
         RobotCmd::Pause { id } => (id, true),
         RobotCmd::Resume { id } => (id, false),
-        RobotCmd::Enroll { id, store, out } => return crate::access::enroll(conn, id, store, out).await,
+        RobotCmd::Enroll { id, store, out, replace } => return crate::access::enroll(conn, id, store, out, replace).await,
         RobotCmd::Revoke { id } => return crate::access::revoke(conn, id).await,
     };
     let client = conn.client().await?;

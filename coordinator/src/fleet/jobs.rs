@@ -137,8 +137,8 @@ impl Fleet {
     /// The record `report` may change: the robot on whose key it came names
     /// itself, holds the job, and reports its current attempt; anything else
     /// is refused or ignored as stale, and counted.
-    fn reportable(&self, key_robot: &RobotId, report: &JobReport) -> Option<JobRecord> {
-        if !self.admits(key_robot) {
+    fn reportable(&self, key_store: &protocol::StoreId, key_robot: &RobotId, report: &JobReport) -> Option<JobRecord> {
+        if !self.admits(key_store, key_robot) {
             return None;
         }
         if &report.robot != key_robot {
@@ -163,9 +163,19 @@ impl Fleet {
         Some(record)
     }
 
-    /// A job report from a robot that arrived on `key_robot`'s event key.
+    /// A job report that arrived on `key_robot`'s event key in the store
+    /// it is known in (the tests' way in; the link's is [`Fleet::on_report_in`]).
     pub fn on_report(&mut self, key_robot: &RobotId, report: JobReport, now: TimestampMs) {
-        let Some(mut record) = self.reportable(key_robot, &report) else { return };
+        let Some(store) = self.robots.get(key_robot).map(|e| e.state.store.clone()) else {
+            self.metrics.refuse(&self.metrics.rejected_messages, key_robot.as_str(), "a report from a robot never seen", &report.job);
+            return;
+        };
+        self.on_report_in(&store, key_robot, report, now);
+    }
+
+    /// A job report that arrived on `key_store`/`key_robot`'s event key.
+    pub fn on_report_in(&mut self, key_store: &protocol::StoreId, key_robot: &RobotId, report: JobReport, now: TimestampMs) {
+        let Some(mut record) = self.reportable(key_store, key_robot, &report) else { return };
         // A completion must agree with the placements the robot reported
         // (delivered in order, each acknowledged): one claiming more is
         // refused, and the job stays with its count until the robot's

@@ -162,7 +162,7 @@ pub struct Fleet {
     charts: history::Charts,
     /// On a secured link, the robots with a valid credential: anything from
     /// another robot is refused. `None`: a plain link admits every robot.
-    admitted: Option<std::collections::BTreeSet<RobotId>>,
+    admitted: Option<BTreeMap<RobotId, StoreId>>,
 }
 
 pub(crate) fn error(kind: ErrorKind, message: impl Into<String>) -> Reply {

@@ -51,7 +51,7 @@ pub const MAX_CLOCK_AHEAD_MS: u64 = 5 * 60_000;
 impl Fleet {
     /// From now on, only `robots` are admitted (a secured link's enrolled
     /// robots).
-    pub fn admit_only(&mut self, robots: impl IntoIterator<Item = RobotId>) {
+    pub fn admit_only(&mut self, robots: impl IntoIterator<Item = (RobotId, StoreId)>) {
         self.admitted = Some(robots.into_iter().collect());
     }
 
@@ -60,25 +60,45 @@ impl Fleet {
     pub fn set_admitted(&mut self, store: &StoreId, robot: &RobotId, admitted: bool, now: TimestampMs) {
         let Some(set) = self.admitted.as_mut() else { return };
         if admitted {
-            set.insert(robot.clone());
+            set.insert(robot.clone(), store.clone());
         } else {
             set.remove(robot);
             self.on_liveliness(store.clone(), robot.clone(), false, now);
         }
     }
 
-    /// Whether `robot` may speak; a refusal is counted.
-    pub(super) fn admits(&self, robot: &RobotId) -> bool {
-        if self.admitted.as_ref().is_none_or(|set| set.contains(robot)) {
-            return true;
+    /// Whether `robot` may speak in `store`: on a secured link it holds a
+    /// valid credential naming that store; on any link, no robot of that
+    /// id is online in another store (a robot id is one robot). A refusal
+    /// is counted.
+    pub(super) fn admits(&self, store: &StoreId, robot: &RobotId) -> bool {
+        let peer = format!("{store}/{robot}");
+        match self.admitted.as_ref().map(|set| set.get(robot)) {
+            Some(None) => {
+                self.metrics.refuse(&self.metrics.rejected_messages, &peer, "a robot without a valid credential", &"");
+                return false;
+            }
+            Some(Some(enrolled)) if enrolled != store => {
+                self.metrics.refuse(&self.metrics.rejected_messages, &peer, "a robot speaking for another store than its credential's", enrolled);
+                return false;
+            }
+            _ => {}
         }
-        self.metrics.refuse(&self.metrics.rejected_messages, robot.as_str(), "a robot without a valid credential", &"");
-        false
+        if let Some(entry) = self.robots.get(robot).filter(|e| e.online && &e.state.store != store) {
+            self.metrics.refuse(&self.metrics.rejected_messages, &peer, "a robot id already online in another store", &entry.state.store);
+            return false;
+        }
+        true
     }
 
     /// A robot's liveliness token appeared or disappeared.
     pub fn on_liveliness(&mut self, store: StoreId, robot: RobotId, alive: bool, now: TimestampMs) {
-        if alive && !self.admits(&robot) {
+        if alive && !self.admits(&store, &robot) {
+            return;
+        }
+        // The token of a robot in another store than the one known online
+        // (an impostor's, refused above) does not take the real one offline.
+        if !alive && self.robots.get(&robot).is_some_and(|e| e.online && e.state.store != store) {
             return;
         }
         if alive && !self.robots.contains_key(&robot) && self.robots.len() >= self.rules.max_robots {
@@ -135,7 +155,7 @@ impl Fleet {
     /// it arrived on and must match the payload.
     pub fn on_state(&mut self, key_store: &StoreId, key_robot: &RobotId, state: RobotState, now: TimestampMs) -> Vec<Outbound> {
         Metrics::bump(&self.metrics.state_messages);
-        if !self.admits(key_robot) {
+        if !self.admits(key_store, key_robot) {
             return Vec::new();
         }
         if &state.robot != key_robot || &state.store != key_store {

@@ -459,3 +459,41 @@ fn the_live_feed_carries_visible_changes_only() {
     let job = submit(&mut fleet, "store-a", 1, T0);
     assert_eq!(fleet.take_changes().jobs.iter().map(|j| j.job.id.clone()).collect::<Vec<_>>(), [job]);
 }
+
+/// A second robot with the id of one at work in another store (the
+/// probe's duplicate `fetch-2` in store-b) is refused and counted on every
+/// key: its token, its state and its report; the real robot keeps its job,
+/// stays online when the impostor leaves, and completes the job.
+#[test]
+fn a_robot_id_online_in_one_store_cannot_be_taken_from_another() {
+    let mut fleet = fleet_with_program();
+    let job = submit(&mut fleet, "store-a", 1, T0);
+    bring_online(&mut fleet, "fetch-2", "store-a");
+    fleet.dispatch(T0);
+    assert_eq!(fleet.job(&job).unwrap().state.robot(), Some(&rid("fetch-2")));
+    let rejected = Metrics::get(&fleet.metrics().rejected_messages);
+    fleet.on_liveliness(sid("store-b"), rid("fetch-2"), true, T0 + 1);
+    fleet.on_state(&sid("store-b"), &rid("fetch-2"), idle("fetch-2", "store-b", 5), T0 + 1);
+    fleet.on_report_in(&sid("store-b"), &rid("fetch-2"), report("fetch-2", &job, 1, JobEvent::Completed { placed: 0 }), T0 + 2);
+    fleet.on_liveliness(sid("store-b"), rid("fetch-2"), false, T0 + 3);
+    assert_eq!(Metrics::get(&fleet.metrics().rejected_messages), rejected + 3, "token, state and report refused");
+    assert!(fleet.metrics().refusals_by_reason().iter().any(|(r, n)| *r == "a robot id already online in another store" && *n == 3));
+    let state = fleet.robot_states().into_iter().find(|s| s.robot == rid("fetch-2")).unwrap();
+    assert_eq!((state.store.as_str(), state.status), ("store-a", RobotStatus::Idle), "the real robot is still the one known, online");
+    assert!(matches!(fleet.job(&job).unwrap().state, JobState::Assigned { .. }), "the job stays with the real robot");
+    deliver(&mut fleet, &rid("fetch-2"), report("fetch-2", &job, 1, JobEvent::Completed { placed: 3 }), T0 + 4);
+    assert!(matches!(fleet.job(&job).unwrap().state, JobState::Completed { .. }));
+}
+
+/// On a secured link a robot speaks only for the store its credential
+/// names.
+#[test]
+fn a_credential_speaks_only_for_its_own_store() {
+    let mut fleet = fleet_with_program();
+    fleet.admit_only([(rid("fetch-1"), sid("store-a"))]);
+    fleet.on_liveliness(sid("store-b"), rid("fetch-1"), true, T0);
+    assert!(fleet.robot_states().is_empty(), "not admitted in store-b");
+    assert!(fleet.metrics().refusals_by_reason().iter().any(|(r, _)| *r == "a robot speaking for another store than its credential's"));
+    bring_online(&mut fleet, "fetch-1", "store-a");
+    assert_eq!(fleet.robot_states().len(), 1);
+}

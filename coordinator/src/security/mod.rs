@@ -85,15 +85,15 @@ impl Security {
         self.link.is_some()
     }
 
-    /// The robots holding a valid credential.
-    pub fn enrolled_robots(&self) -> Result<Vec<protocol::RobotId>, CoordinatorError> {
+    /// The robots holding a valid credential, with the store it names.
+    pub fn enrolled_robots(&self) -> Result<Vec<(protocol::RobotId, protocol::StoreId)>, CoordinatorError> {
         Ok(self
             .storage
             .credentials()?
             .into_iter()
             .filter(|c| c.revoked_ms.is_none())
             .filter_map(|c| match c.member {
-                Member::Robot { robot, .. } => Some(robot),
+                Member::Robot { robot, store } => Some((robot, store)),
                 Member::Operator(_) => None,
             })
             .collect())
@@ -120,6 +120,15 @@ impl Security {
     /// generations are revoked.
     pub fn enroll(&self, member: &Member, csr_pem: &str, now: TimestampMs) -> Result<Enrolment, CoordinatorError> {
         let link = self.link()?;
+        // One identity per robot: an id is the fleet's, not a store's.
+        if let Member::Robot { robot, store } = member {
+            let elsewhere = self.enrolled_robots()?.into_iter().find(|(r, s)| r == robot && s != store);
+            if let Some((_, other)) = elsewhere {
+                return Err(CoordinatorError::Conflict(format!(
+                    "robot {robot} is enrolled in {other}: revoke it there first (coordinator robot revoke {robot}), or enrol with --replace to move it"
+                )));
+            }
+        }
         let mut previous: Vec<CredentialRecord> = self.storage.credentials()?.into_iter().filter(|c| &c.member == member).collect();
         let generation = previous.iter().map(|c| c.generation).max().unwrap_or(0) + 1;
         let name = common_name(member, generation);
@@ -182,7 +191,10 @@ impl Security {
     /// Answers an access request (`None` for any other request), and says
     /// whether the link's access control changed.
     pub fn handle(&self, request: &Request, now: TimestampMs) -> Option<(Reply, bool)> {
-        let refused = |e: CoordinatorError| Reply::Error { kind: ErrorKind::BadRequest, message: e.to_string() };
+        let refused = |e: CoordinatorError| match e {
+            CoordinatorError::Conflict(message) => Reply::Error { kind: ErrorKind::Conflict, message },
+            e => Reply::Error { kind: ErrorKind::BadRequest, message: e.to_string() },
+        };
         let stored = |e: skill_store::StorageError| Reply::Error { kind: ErrorKind::Internal, message: e.to_string() };
         let answer = match request {
             Request::Enroll { member, csr_pem } => match self.enroll(member, csr_pem, now) {

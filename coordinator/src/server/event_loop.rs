@@ -185,7 +185,7 @@ impl Server {
     fn on_event(&mut self, sample: &Sample) {
         match decode_robot_message(sample, Channel::Event, &self.metrics) {
             Some((key, RobotMessage::Job(report))) => {
-                self.fleet.on_report(&key.robot, report, now_ms());
+                self.fleet.on_report_in(&key.store, &key.robot, report, now_ms());
                 self.dispatch = true;
             }
             Some((key, RobotMessage::State(_))) => self.metrics.refuse(&self.metrics.rejected_messages, &key.to_string(), "state on an event key", &""),
@@ -199,7 +199,7 @@ impl Server {
         let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
         let reply = match decode_robot_payload(query.key_expr().as_str(), &bytes, Channel::Event, &self.metrics) {
             Some((key, RobotMessage::Job(report))) => {
-                self.fleet.on_report(&key.robot, report, now_ms());
+                self.fleet.on_report_in(&key.store, &key.robot, report, now_ms());
                 self.dispatch = true;
                 Reply::Done
             }
