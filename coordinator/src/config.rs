@@ -43,6 +43,10 @@ pub struct CoordinatorConfig {
     /// Per store: audit every known shelf every this many minutes.
     pub audit_every_min_by_store: std::collections::BTreeMap<String, u64>,
     pub dispatch_period_ms: u64,
+    /// The program library's bounds: distinct programs, and versions of
+    /// one program; an upload, import or confirmation past them is refused.
+    pub library_max_programs: usize,
+    pub library_max_versions: u32,
     /// The charts' sampling period and how many samples they keep.
     pub history_interval_ms: u64,
     pub history_samples: usize,
@@ -132,6 +136,8 @@ impl Default for CoordinatorConfig {
             restock_below_by_store: Default::default(),
             audit_every_min_by_store: Default::default(),
             dispatch_period_ms: 100,
+            library_max_programs: 10_000,
+            library_max_versions: 1_000,
             history_interval_ms: 60_000,
             history_samples: 1440,
             prior_strength: 200.0,
@@ -211,6 +217,12 @@ impl CoordinatorConfig {
         }
         if !(10..=10_000).contains(&self.dispatch_period_ms) {
             return bad(format!("dispatch_period_ms: {} outside 10..=10000", self.dispatch_period_ms));
+        }
+        if !(1..=1_000_000).contains(&self.library_max_programs) || !(1..=1_000_000).contains(&self.library_max_versions) {
+            return bad(format!(
+                "library_max_programs ({}) and library_max_versions ({}) must be 1..=1000000",
+                self.library_max_programs, self.library_max_versions
+            ));
         }
         if !(100..=600_000).contains(&self.http_header_timeout_ms) {
             return bad(format!("http_header_timeout_ms: {} outside 100..=600000", self.http_header_timeout_ms));

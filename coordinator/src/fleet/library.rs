@@ -29,6 +29,37 @@ impl Fleet {
         }
         Reply::Programs(list)
     }
+    /// Whether the library has room for `new` program versions (each
+    /// checked already to be the next of its program): refused past
+    /// `library_max_programs` distinct programs or `library_max_versions`
+    /// versions of one.
+    pub(super) fn library_room<'a>(&self, new: impl IntoIterator<Item = &'a ShelfProgram>) -> Result<(), Reply> {
+        let existing = self.storage.latest_programs().map_err(store_error)?;
+        let mut ids: std::collections::BTreeSet<&protocol::ProgramId> = existing.iter().map(|p| &p.id).collect();
+        let (max_programs, max_versions) = (self.rules.library_max_programs, self.rules.library_max_versions);
+        for program in new {
+            if program.version > max_versions {
+                return Err(error(
+                    ErrorKind::Conflict,
+                    format!(
+                        "{}: program {} would have {} versions, at most {max_versions} (library_max_versions)",
+                        program.reference(),
+                        program.id,
+                        program.version
+                    ),
+                ));
+            }
+            ids.insert(&program.id);
+            if ids.len() > max_programs {
+                return Err(error(
+                    ErrorKind::Conflict,
+                    format!("{}: the library holds {max_programs} programs, its most (library_max_programs)", program.reference()),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// Stores a bundle of programs, all or nothing.
     pub(super) fn import(&mut self, mut programs: Vec<ShelfProgram>) -> Reply {
         programs.sort_by(|a, b| (&a.id, a.version).cmp(&(&b.id, b.version)));
@@ -60,6 +91,9 @@ impl Fleet {
                     fresh.push(program);
                 }
             }
+        }
+        if let Err(refused) = self.library_room(fresh.iter().copied()) {
+            return refused;
         }
         for program in &fresh {
             if let Err(e) = self.storage.put_program(program) {

@@ -92,6 +92,9 @@ pub struct FleetRules {
     pub restock_below_by_store: BTreeMap<String, f32>,
     /// Per store: audit every known shelf every this many minutes.
     pub audit_every_min_by_store: BTreeMap<String, u64>,
+    /// The program library's bounds.
+    pub library_max_programs: usize,
+    pub library_max_versions: u32,
     /// The charts' sampling period and length.
     pub history_interval_ms: u64,
     pub history_samples: usize,
@@ -114,6 +117,8 @@ impl FleetRules {
             restock_below: config.restock_below,
             restock_below_by_store: config.restock_below_by_store.clone(),
             audit_every_min_by_store: config.audit_every_min_by_store.clone(),
+            library_max_programs: config.library_max_programs,
+            library_max_versions: config.library_max_versions,
             history_interval_ms: config.history_interval_ms,
             history_samples: config.history_samples,
         }

@@ -12,7 +12,7 @@ impl Fleet {
     pub fn handle_request(&mut self, request: Request, now: TimestampMs) -> (Reply, Vec<Outbound>) {
         let mut out = Vec::new();
         let reply = match request {
-            Request::UploadProgram(program) => match self.storage.put_program(&program) {
+            Request::UploadProgram(program) => match self.library_room([&program]).and_then(|()| self.storage.put_program(&program).map_err(store_error)) {
                 Ok(()) => {
                     tracing::info!(program = %program.reference(), "program stored");
                     if let Err(e) = self.relearn_prior() {
@@ -20,7 +20,7 @@ impl Fleet {
                     }
                     Reply::ProgramStored(program.reference())
                 }
-                Err(e) => store_error(e),
+                Err(refused) => refused,
             },
             Request::ListProgramVersions(id) => match self.storage.program_versions(&id) {
                 Ok(list) if list.is_empty() => error(ErrorKind::NotFound, format!("no program {id}")),

@@ -194,3 +194,29 @@ fn sequence_jumps_and_clocks_far_ahead_are_refused() {
     fleet.on_state(&sid("store-a"), &rid("fetch-1"), honest, T0 + 3);
     assert_eq!(fleet.robot_states().into_iter().find(|s| s.robot == rid("fetch-1")).unwrap().seq, 3);
 }
+
+/// The library is bounded by the config: a program past
+/// `library_max_programs`, or a version past `library_max_versions`, is
+/// refused with the reason, by upload and by import (all or nothing).
+#[test]
+fn the_program_library_is_bounded() {
+    let mut fleet = fleet_with_rules(FleetRules { library_max_programs: 2, library_max_versions: 2, ..rules() });
+    let base = samples()[0].clone();
+    let program = |id: &str, version: u32| ShelfProgram { id: ProgramId::new(id).unwrap(), version, ..base.clone() };
+    let upload = |fleet: &mut Fleet, p: ShelfProgram| fleet.handle_request(Request::UploadProgram(p), T0).0;
+    // cereal-boxes is there already: one more fits, a third does not.
+    assert!(matches!(upload(&mut fleet, program("tins", 1)), Reply::ProgramStored(_)));
+    assert!(matches!(upload(&mut fleet, program("tins", 2)), Reply::ProgramStored(_)));
+    match upload(&mut fleet, program("tins", 3)) {
+        Reply::Error { kind: ErrorKind::Conflict, message } => assert!(message.contains("at most 2 (library_max_versions)"), "{message}"),
+        other => panic!("{other:?}"),
+    }
+    match upload(&mut fleet, program("soups", 1)) {
+        Reply::Error { kind: ErrorKind::Conflict, message } => assert!(message.contains("holds 2 programs"), "{message}"),
+        other => panic!("{other:?}"),
+    }
+    // An import past the bound stores nothing.
+    let bundle = vec![program("soups", 1), program("beans", 1)];
+    assert!(matches!(fleet.handle_request(Request::ImportPrograms(bundle), T0).0, Reply::Error { kind: ErrorKind::Conflict, .. }));
+    assert!(matches!(fleet.handle_request(Request::GetProgram { id: ProgramId::new("soups").unwrap(), version: None }, T0).0, Reply::Error { .. }));
+}

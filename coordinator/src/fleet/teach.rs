@@ -19,6 +19,9 @@ impl Fleet {
         }
         let mut reach = taught.reach.clone();
         let program = taught.into_version(previous.as_ref(), now);
+        if let Err(refused) = self.library_room([&program]) {
+            return refused;
+        }
         // Where each of the stored program's actions comes from: a taught
         // one as the robot said, one kept from the earlier version as
         // demonstrated for the program.
