@@ -29,35 +29,28 @@ impl Fleet {
         }
         Reply::Programs(list)
     }
-    /// Whether the library has room for `new` program versions (each
-    /// checked already to be the next of its program): refused past
-    /// `library_max_programs` distinct programs or `library_max_versions`
-    /// versions of one.
-    pub(super) fn library_room<'a>(&self, new: impl IntoIterator<Item = &'a ShelfProgram>) -> Result<(), Reply> {
-        let existing = self.storage.latest_programs().map_err(store_error)?;
+    /// Why the library has no room for `new` program versions (each
+    /// checked already to be the next of its program), if it has none:
+    /// past `library_max_programs` distinct programs or
+    /// `library_max_versions` versions of one.
+    pub(super) fn library_refusal<'a>(&self, new: impl IntoIterator<Item = &'a ShelfProgram>) -> Option<Reply> {
+        let existing = match self.storage.latest_programs() {
+            Ok(existing) => existing,
+            Err(e) => return Some(store_error(e)),
+        };
         let mut ids: std::collections::BTreeSet<&protocol::ProgramId> = existing.iter().map(|p| &p.id).collect();
         let (max_programs, max_versions) = (self.rules.library_max_programs, self.rules.library_max_versions);
         for program in new {
             if program.version > max_versions {
-                return Err(error(
-                    ErrorKind::Conflict,
-                    format!(
-                        "{}: program {} would have {} versions, at most {max_versions} (library_max_versions)",
-                        program.reference(),
-                        program.id,
-                        program.version
-                    ),
-                ));
+                let why = format!("{}: program {} would have {} versions, at most {max_versions} (library_max_versions)", program.reference(), program.id, program.version);
+                return Some(error(ErrorKind::Conflict, why));
             }
             ids.insert(&program.id);
             if ids.len() > max_programs {
-                return Err(error(
-                    ErrorKind::Conflict,
-                    format!("{}: the library holds {max_programs} programs, its most (library_max_programs)", program.reference()),
-                ));
+                return Some(error(ErrorKind::Conflict, format!("{}: the library holds {max_programs} programs, its most (library_max_programs)", program.reference())));
             }
         }
-        Ok(())
+        None
     }
 
     /// Stores a bundle of programs, all or nothing.
@@ -92,7 +85,7 @@ impl Fleet {
                 }
             }
         }
-        if let Err(refused) = self.library_room(fresh.iter().copied()) {
+        if let Some(refused) = self.library_refusal(fresh.iter().copied()) {
             return refused;
         }
         for program in &fresh {

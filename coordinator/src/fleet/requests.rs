@@ -12,15 +12,18 @@ impl Fleet {
     pub fn handle_request(&mut self, request: Request, now: TimestampMs) -> (Reply, Vec<Outbound>) {
         let mut out = Vec::new();
         let reply = match request {
-            Request::UploadProgram(program) => match self.library_room([&program]).and_then(|()| self.storage.put_program(&program).map_err(store_error)) {
-                Ok(()) => {
-                    tracing::info!(program = %program.reference(), "program stored");
-                    if let Err(e) = self.relearn_prior() {
-                        tracing::error!(error = %e, "cannot relearn the prior");
+            Request::UploadProgram(program) => match self.library_refusal([&program]) {
+                Some(refused) => refused,
+                None => match self.storage.put_program(&program) {
+                    Ok(()) => {
+                        tracing::info!(program = %program.reference(), "program stored");
+                        if let Err(e) = self.relearn_prior() {
+                            tracing::error!(error = %e, "cannot relearn the prior");
+                        }
+                        Reply::ProgramStored(program.reference())
                     }
-                    Reply::ProgramStored(program.reference())
-                }
-                Err(refused) => refused,
+                    Err(e) => store_error(e),
+                },
             },
             Request::ListProgramVersions(id) => match self.storage.program_versions(&id) {
                 Ok(list) if list.is_empty() => error(ErrorKind::NotFound, format!("no program {id}")),

@@ -19,7 +19,7 @@ impl Fleet {
         }
         let mut reach = taught.reach.clone();
         let program = taught.into_version(previous.as_ref(), now);
-        if let Err(refused) = self.library_room([&program]) {
+        if let Some(refused) = self.library_refusal([&program]) {
             return refused;
         }
         // Where each of the stored program's actions comes from: a taught
