@@ -42,12 +42,20 @@ impl Fleet {
         let (max_programs, max_versions) = (self.rules.library_max_programs, self.rules.library_max_versions);
         for program in new {
             if program.version > max_versions {
-                let why = format!("{}: program {} would have {} versions, at most {max_versions} (library_max_versions)", program.reference(), program.id, program.version);
+                let why = format!(
+                    "{}: program {} would have {} versions, at most {max_versions} (library_max_versions)",
+                    program.reference(),
+                    program.id,
+                    program.version
+                );
                 return Some(error(ErrorKind::Conflict, why));
             }
             ids.insert(&program.id);
             if ids.len() > max_programs {
-                return Some(error(ErrorKind::Conflict, format!("{}: the library holds {max_programs} programs, its most (library_max_programs)", program.reference())));
+                return Some(error(
+                    ErrorKind::Conflict,
+                    format!("{}: the library holds {max_programs} programs, its most (library_max_programs)", program.reference()),
+                ));
             }
         }
         None
