@@ -76,6 +76,10 @@ pub struct CoordinatorConfig {
     /// in a file.
     #[serde(skip)]
     pub accept_rollback: bool,
+    /// A second witness of the store's acknowledged generation, outside
+    /// the data folder (another disk): an older copy of the whole folder
+    /// put back is refused at start. `None`: only the folder's own.
+    pub witness_dir: Option<PathBuf>,
     /// Store layout files (JSON, as `coordinator layout import FILE`
     /// takes) set at every start, replacing those stores' layouts.
     pub layout_files: Vec<PathBuf>,
@@ -118,6 +122,7 @@ impl Default for CoordinatorConfig {
     fn default() -> Self {
         CoordinatorConfig {
             accept_rollback: false,
+            witness_dir: None,
             layout_files: Vec::new(),
             layouts: Vec::new(),
             data_dir: PathBuf::from("./shelf-data"),

@@ -36,11 +36,15 @@ pub(crate) const GENERATION_KEY: &str = "generation";
 const SLED_CACHE_BYTES: u64 = 32 << 20;
 
 /// How to open a store.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Default)]
 pub struct OpenOptions {
     /// Start on a store that is damaged or older than acknowledged
     /// (skipping damaged records) instead of refusing.
     pub accept_rollback: bool,
+    /// A second witness of the acknowledged generation, outside the
+    /// store's folder (another disk): a copy of an older folder put back
+    /// whole is consistent with its own witness, not with this one.
+    pub witness_dir: Option<PathBuf>,
 }
 
 /// One key's change in an acknowledged write: a value, or removal.
@@ -48,6 +52,8 @@ pub(crate) type Change = (Vec<u8>, Option<Vec<u8>>);
 
 struct CommitState {
     witness: Witness,
+    /// The second witness, written after the first.
+    second: Option<Witness>,
     generation: u64,
 }
 
@@ -99,6 +105,20 @@ impl SledStorage {
         let scan = verify::scan_records(&db);
         let mut problems = Vec::new();
         problems.extend(integrity::generation_problem(stored, &acknowledged, dir));
+        // The second witness: missing is adopted (it is being set up); a
+        // store older than it was put back from an older copy.
+        let second = options.witness_dir.as_deref().map(|w| (w, Witness::read_in(w)));
+        if let Some((w, seen)) = &second {
+            match seen {
+                Ok(Some(ack)) if stored.unwrap_or(0) < *ack => problems.push(format!(
+                    "generation {} is older than the {ack} its second witness {} acknowledged: the folder was put back from an older copy (or replaced)",
+                    stored.unwrap_or(0),
+                    w.join(integrity::WITNESS_FILE).display()
+                )),
+                Ok(_) => {}
+                Err(e) => problems.push(e.clone()),
+            }
+        }
         if !scan.damaged.is_empty() {
             problems.push(scan.damage_summary());
         }
@@ -127,6 +147,18 @@ impl SledStorage {
         if acknowledged.as_ref().ok().copied().flatten() != Some(generation) {
             witness.reset(generation).map_err(io)?;
         }
+        let second = match second {
+            None => None,
+            Some((w, seen)) => {
+                let io = |e: std::io::Error| StorageError::Io(format!("{}: {e}", w.join(integrity::WITNESS_FILE).display()));
+                std::fs::create_dir_all(w).map_err(io)?;
+                let mut second = Witness::open(w).map_err(io)?;
+                if seen.ok().flatten() != Some(generation) {
+                    second.reset(generation).map_err(io)?;
+                }
+                Some(second)
+            }
+        };
         if matches!(verdict, OpenVerdict::Restored { .. }) {
             let _ = std::fs::remove_file(dir.join(integrity::RESTORED_MARKER));
         }
@@ -140,7 +172,7 @@ impl SledStorage {
             dir: dir.to_path_buf(),
             corrupt: AtomicU64::new(scan.damaged_count),
             program_lock: Mutex::new(()),
-            commit: Mutex::new(CommitState { witness, generation }),
+            commit: Mutex::new(CommitState { witness, second, generation }),
             generation: AtomicU64::new(generation),
             verdict,
         })
@@ -188,6 +220,9 @@ impl SledStorage {
             })?;
         self.db.flush()?;
         state.witness.write(next).map_err(|e| StorageError::Io(format!("generation witness: {e}")))?;
+        if let Some(second) = state.second.as_mut() {
+            second.write(next).map_err(|e| StorageError::Io(format!("second generation witness: {e}")))?;
+        }
         state.generation = next;
         self.generation.store(next, Ordering::Release);
         Ok(())

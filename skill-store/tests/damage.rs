@@ -114,7 +114,7 @@ fn accepting_the_rollback_starts_and_says_so() {
     let dir = tempfile::tempdir().unwrap();
     store_with_jobs(dir.path(), 10, 1);
     truncate_to_half(&dir.path().join("db"));
-    let store = SledStorage::open_with(dir.path(), OpenOptions { accept_rollback: true }).unwrap();
+    let store = SledStorage::open_with(dir.path(), OpenOptions { accept_rollback: true, ..OpenOptions::default() }).unwrap();
     assert!(matches!(store.verdict(), OpenVerdict::RolledBack { acknowledged: Some(10), .. }), "{}", store.verdict());
     store.put_job(&job(99)).unwrap();
     drop(store);
@@ -219,4 +219,61 @@ fn a_damaged_backup_is_refused_and_leaves_no_store() {
     std::fs::write(&bad, &bytes[..mid]).unwrap();
     assert!(backup::restore(&bad, &target).is_err());
     assert!(backup::restore(&file, dir.path()).is_err(), "restores only into an empty folder");
+}
+
+/// Copies the folder `from` to `to` (files only, as a backup tool would).
+fn copy_folder(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_folder(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), target).unwrap();
+        }
+    }
+}
+
+/// An older copy of the whole data folder put back is consistent with the
+/// witness inside it; the second witness, outside the folder, catches it,
+/// names both, and an accepted rollback starts again from the copy.
+#[test]
+fn an_older_copy_of_the_whole_folder_is_caught_by_the_second_witness() {
+    let root = tempfile::tempdir().unwrap();
+    let (data, witness, old) = (root.path().join("data"), root.path().join("witness-disk"), root.path().join("copy"));
+    let with_witness = || OpenOptions { witness_dir: Some(witness.clone()), ..OpenOptions::default() };
+    {
+        let store = SledStorage::open_with(&data, with_witness()).unwrap();
+        for n in 0..3 {
+            store.put_job(&job(n)).unwrap();
+        }
+    }
+    copy_folder(&data, &old);
+    {
+        let store = SledStorage::open_with(&data, with_witness()).unwrap();
+        for n in 3..5 {
+            store.put_job(&job(n)).unwrap();
+        }
+    }
+    std::fs::remove_dir_all(&data).unwrap();
+    copy_folder(&old, &data);
+    // Its own witness agrees with it: without the second one it opens.
+    assert!(matches!(SledStorage::open(&data).unwrap().verdict(), OpenVerdict::Consistent { generation: 3 }));
+    match SledStorage::open_with(&data, with_witness()) {
+        Err(StorageError::Damaged { reason, .. }) => {
+            assert!(reason.contains("older than the 5 its second witness") && reason.contains("witness-disk"), "{reason}");
+        }
+        Err(other) => panic!("{other}"),
+        Ok(store) => panic!("opened: {:?}", store.verdict()),
+    }
+    // The folder replaced by an empty one is caught too.
+    let empty = root.path().join("empty");
+    let refused = SledStorage::open_with(&empty, with_witness());
+    assert!(matches!(refused, Err(StorageError::Damaged { .. })), "a new store with a witness that saw generation 5");
+    // Accepted, the copy is the store again and the second witness follows it.
+    let store = SledStorage::open_with(&data, OpenOptions { accept_rollback: true, ..with_witness() }).unwrap();
+    assert_eq!((store.jobs().unwrap().len(), store.generation()), (3, 3));
+    drop(store);
+    assert!(matches!(SledStorage::open_with(&data, with_witness()).unwrap().verdict(), OpenVerdict::Consistent { generation: 3 }));
 }

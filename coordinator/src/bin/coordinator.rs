@@ -51,6 +51,11 @@ enum Cmd {
         /// since may be lost or run again).
         #[arg(long)]
         accept_rollback: bool,
+        /// A folder outside the data folder (another disk) for a second
+        /// witness of the store's generation: an older copy of the whole
+        /// data folder put back is refused at start.
+        #[arg(long)]
+        witness: Option<PathBuf>,
     },
     /// The data folder's store: verify, backup, restore.
     Store {
@@ -228,7 +233,7 @@ async fn run() -> anyhow::Result<()> {
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,zenoh=error".into()))
         .init();
     match Cli::parse().command {
-        Cmd::Serve { config, data, listen, http, http_tls, link_security, accept_rollback } => {
+        Cmd::Serve { config, data, listen, http, http_tls, link_security, accept_rollback, witness } => {
             let mut cfg = match &config {
                 Some(path) => CoordinatorConfig::from_file(path)?,
                 None => CoordinatorConfig::default(),
@@ -250,6 +255,9 @@ async fn run() -> anyhow::Result<()> {
                 cfg.http_tls = Some(coordinator::config::HttpTls { certificate, private_key });
             }
             cfg.accept_rollback = accept_rollback;
+            if witness.is_some() {
+                cfg.witness_dir = witness;
+            }
             if let Some(mode) = link_security {
                 cfg.link_security = match mode.as_str() {
                     "mtls" => coordinator::config::LinkSecurity::Mtls,

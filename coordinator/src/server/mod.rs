@@ -187,7 +187,7 @@ pub async fn start_with_extra_rules(mut config: CoordinatorConfig, extra_rules: 
 /// Opens the data folder's store, refusing a damaged or rolled-back one
 /// unless the configuration accepts it, and says how it found the store.
 fn open_store(config: &CoordinatorConfig) -> Result<SledStorage, CoordinatorError> {
-    let store = SledStorage::open_with(&config.data_dir, OpenOptions { accept_rollback: config.accept_rollback })?;
+    let store = SledStorage::open_with(&config.data_dir, OpenOptions { accept_rollback: config.accept_rollback, witness_dir: config.witness_dir.clone() })?;
     let data = config.data_dir.display().to_string();
     match store.verdict() {
         OpenVerdict::RolledBack { .. } => tracing::error!(data, verdict = %store.verdict(), "store opened"),
