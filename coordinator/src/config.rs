@@ -47,6 +47,9 @@ pub struct CoordinatorConfig {
     /// one program; an upload, import or confirmation past them is refused.
     pub library_max_programs: usize,
     pub library_max_versions: u32,
+    /// The largest program bundle an import may bring (its programs as
+    /// JSON), at most [`crate::bundle::MAX_BUNDLE_BYTES`].
+    pub library_max_bundle_bytes: usize,
     /// The charts' sampling period and how many samples they keep.
     pub history_interval_ms: u64,
     pub history_samples: usize,
@@ -143,6 +146,7 @@ impl Default for CoordinatorConfig {
             dispatch_period_ms: 100,
             library_max_programs: 10_000,
             library_max_versions: 1_000,
+            library_max_bundle_bytes: 8 * 1024 * 1024,
             history_interval_ms: 60_000,
             history_samples: 1440,
             prior_strength: 200.0,
@@ -228,6 +232,9 @@ impl CoordinatorConfig {
                 "library_max_programs ({}) and library_max_versions ({}) must be 1..=1000000",
                 self.library_max_programs, self.library_max_versions
             ));
+        }
+        if !(64 * 1024..=crate::bundle::MAX_BUNDLE_BYTES).contains(&self.library_max_bundle_bytes) {
+            return bad(format!("library_max_bundle_bytes: {} outside 65536..={}", self.library_max_bundle_bytes, crate::bundle::MAX_BUNDLE_BYTES));
         }
         if !(100..=600_000).contains(&self.http_header_timeout_ms) {
             return bad(format!("http_header_timeout_ms: {} outside 100..=600000", self.http_header_timeout_ms));

@@ -76,7 +76,29 @@ pub struct RouterSecurity<'a> {
     pub ca: &'a Path,
     pub certificate: &'a Path,
     pub private_key: &'a Path,
+    /// The CA's revocation list (PEM): a member whose certificate it names
+    /// fails the TLS handshake, before any session opens.
+    pub revocation_list: &'a Path,
     pub access_control: serde_json::Value,
+}
+
+/// The endpoint parameter the patched TLS link reads its revocation list
+/// from (`vendor/zenoh-link-tls`, `TLS_REVOCATION_LIST_FILE`).
+const REVOCATION_LIST_PARAMETER: &str = "revocation_list_file";
+
+/// `endpoint` with the revocation list as a parameter of its own, for TLS
+/// endpoints (Zenoh merges an endpoint's parameters into its link's
+/// configuration).
+fn with_revocation_list(endpoint: &str, list: &Path) -> Result<String, LinkError> {
+    if !endpoint.starts_with("tls/") {
+        return Ok(endpoint.to_string());
+    }
+    let path = list.to_str().ok_or_else(|| LinkError::Config(format!("{}: not UTF-8", list.display())))?;
+    if path.contains([';', '=', '#', '?', '|']) {
+        return Err(LinkError::Config(format!("{path}: a revocation list path may not hold ; = # ? or |")));
+    }
+    let separator = if endpoint.contains('#') { ';' } else { '#' };
+    Ok(format!("{endpoint}{separator}{REVOCATION_LIST_PARAMETER}={path}"))
 }
 
 /// A client-mode configuration connecting to `endpoints` (e.g.
@@ -119,7 +141,11 @@ pub fn client_config(endpoints: &[String], connect_timeout: Option<Duration>, cr
 pub fn router_config(listen: &[String], lease_ms: u64, security: Option<&RouterSecurity<'_>>) -> Result<zenoh::Config, LinkError> {
     let mut config = zenoh::Config::default();
     set(&mut config, "mode", "\"router\"")?;
-    set(&mut config, "listen/endpoints", &endpoint_list(listen))?;
+    let listen: Vec<String> = match security {
+        Some(s) => listen.iter().map(|e| with_revocation_list(e, s.revocation_list)).collect::<Result<_, _>>()?,
+        None => listen.to_vec(),
+    };
+    set(&mut config, "listen/endpoints", &endpoint_list(&listen))?;
     set(&mut config, "connect/endpoints", "[]")?;
     no_scouting(&mut config)?;
     set(&mut config, "transport/link/tx/lease", &lease_ms.to_string())?;
@@ -161,6 +187,15 @@ mod tests {
         client_config(&["tcp/127.0.0.1:7447".into()], Some(Duration::from_secs(1)), None).unwrap();
         router_config(&["tcp/127.0.0.1:7447".into()], DEFAULT_LEASE_MS, None).unwrap();
         assert!(matches!(client_config(&[], None, None), Err(LinkError::Config(_))));
+    }
+
+    #[test]
+    fn tls_listeners_carry_the_revocation_list() {
+        let list = Path::new("/data/pki/revoked.crl");
+        assert_eq!(with_revocation_list("tls/127.0.0.1:7447", list).unwrap(), "tls/127.0.0.1:7447#revocation_list_file=/data/pki/revoked.crl");
+        assert_eq!(with_revocation_list("tls/[::1]:7447#a=b", list).unwrap(), "tls/[::1]:7447#a=b;revocation_list_file=/data/pki/revoked.crl");
+        assert_eq!(with_revocation_list("tcp/127.0.0.1:7447", list).unwrap(), "tcp/127.0.0.1:7447");
+        assert!(with_revocation_list("tls/127.0.0.1:7447", Path::new("/a;b")).is_err());
     }
 
     #[test]

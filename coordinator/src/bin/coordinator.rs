@@ -164,6 +164,13 @@ enum Cmd {
         /// Keep the seeded store here for the next run.
         #[arg(long)]
         data: Option<PathBuf>,
+        /// Robots reporting state meanwhile (from a third process, as
+        /// bench-fleet's robots; 0 for none).
+        #[arg(long, default_value_t = 1000)]
+        robots: usize,
+        /// Their state rate, Hz.
+        #[arg(long, default_value_t = 10.0)]
+        robot_rate: f64,
     },
     /// The load process of bench-http (started by it).
     #[command(hide = true)]
@@ -228,10 +235,7 @@ fn main() -> std::process::ExitCode {
 }
 
 async fn run() -> anyhow::Result<()> {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,zenoh=error".into()))
-        .init();
+    coordinator::security::link_refusals::AccessControlDenials::install_with_log("warn,zenoh=error");
     match Cli::parse().command {
         Cmd::Serve { config, data, listen, http, http_tls, link_security, accept_rollback, witness } => {
             let mut cfg = match &config {
@@ -293,7 +297,10 @@ async fn run() -> anyhow::Result<()> {
             let options = bench::FleetBenchOptions { robots, rate_hz: rate, seconds, jobs_per_s, sessions, dashboard: !no_dashboard, secure };
             bench_fleet(options, json).await
         }
-        Cmd::BenchHttp { jobs, shelves, rate, seconds, connections, path, data } => bench_http(jobs, shelves, rate, seconds, connections, path, data).await,
+        Cmd::BenchHttp { jobs, shelves, rate, seconds, connections, path, data, robots, robot_rate } => {
+            let options = bench::http_load::HttpBenchOptions { jobs, shelves, rate, seconds, connections, path, data, robots, robot_rate };
+            bench_http(options).await
+        }
         Cmd::BenchHttpLoad { addr, token, path, rate, seconds, connections } => {
             let report = bench::http_load::run_load(addr, token, path, rate, seconds, connections).await?;
             println!("{}", serde_json::to_string(&report)?);
@@ -308,7 +315,10 @@ async fn run() -> anyhow::Result<()> {
 }
 
 /// `bench-http`: checks the options, runs the benchmark, prints its JSON.
-async fn bench_http(jobs: usize, shelves: usize, rate: f64, seconds: f64, connections: usize, path: String, data: Option<PathBuf>) -> anyhow::Result<()> {
+async fn bench_http(options: bench::http_load::HttpBenchOptions) -> anyhow::Result<()> {
+    let bench::http_load::HttpBenchOptions { jobs, shelves, rate, seconds, connections, ref path, robots, robot_rate, .. } = options;
+    anyhow::ensure!(robots <= 10_000, "--robots must be at most 10000");
+    anyhow::ensure!(robot_rate.is_finite() && (0.1..=100.0).contains(&robot_rate), "--robot-rate must be between 0.1 and 100 Hz");
     anyhow::ensure!((1..=2_000_000).contains(&jobs), "--jobs must be between 1 and 2000000");
     anyhow::ensure!((1..=2_000_000).contains(&shelves), "--shelves must be between 1 and 2000000");
     anyhow::ensure!(rate.is_finite() && (1.0..=100_000.0).contains(&rate), "--rate must be between 1 and 100000");
@@ -316,7 +326,6 @@ async fn bench_http(jobs: usize, shelves: usize, rate: f64, seconds: f64, connec
     anyhow::ensure!((1..=4096).contains(&connections), "--connections must be between 1 and 4096");
     anyhow::ensure!(path.starts_with('/'), "--path must start with /");
     let exe = std::env::current_exe().context("locating this binary")?;
-    let options = bench::http_load::HttpBenchOptions { jobs, shelves, rate, seconds, connections, path, data };
     let report = bench::http_load::run_http_bench(options, exe).await?;
     println!("{}", serde_json::to_string(&report)?);
     Ok(())

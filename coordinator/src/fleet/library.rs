@@ -63,6 +63,16 @@ impl Fleet {
 
     /// Stores a bundle of programs, all or nothing.
     pub(super) fn import(&mut self, mut programs: Vec<ShelfProgram>) -> Reply {
+        // Measured as the bundle's programs in compact JSON, so that a
+        // bundle file within the bound passes whichever way it comes.
+        let max_bytes = self.rules.library_max_bundle_bytes;
+        let mut bytes = 0usize;
+        for program in &programs {
+            bytes += serde_json::to_vec(program).map_or(usize::MAX / 2, |json| json.len());
+            if bytes > max_bytes {
+                return error(ErrorKind::BadRequest, format!("the bundle's programs exceed {max_bytes} bytes (library_max_bundle_bytes); nothing imported"));
+            }
+        }
         programs.sort_by(|a, b| (&a.id, a.version).cmp(&(&b.id, b.version)));
         let mut fresh: Vec<&ShelfProgram> = Vec::new();
         let mut unchanged = 0u32;

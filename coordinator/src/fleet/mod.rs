@@ -95,6 +95,7 @@ pub struct FleetRules {
     /// The program library's bounds.
     pub library_max_programs: usize,
     pub library_max_versions: u32,
+    pub library_max_bundle_bytes: usize,
     /// The charts' sampling period and length.
     pub history_interval_ms: u64,
     pub history_samples: usize,
@@ -119,6 +120,7 @@ impl FleetRules {
             audit_every_min_by_store: config.audit_every_min_by_store.clone(),
             library_max_programs: config.library_max_programs,
             library_max_versions: config.library_max_versions,
+            library_max_bundle_bytes: config.library_max_bundle_bytes,
             history_interval_ms: config.history_interval_ms,
             history_samples: config.history_samples,
         }

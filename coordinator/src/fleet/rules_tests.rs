@@ -219,4 +219,15 @@ fn the_program_library_is_bounded() {
     let bundle = vec![program("soups", 1), program("beans", 1)];
     assert!(matches!(fleet.handle_request(Request::ImportPrograms(bundle), T0).0, Reply::Error { kind: ErrorKind::Conflict, .. }));
     assert!(matches!(fleet.handle_request(Request::GetProgram { id: ProgramId::new("soups").unwrap(), version: None }, T0).0, Reply::Error { .. }));
+    // A bundle past library_max_bundle_bytes stores nothing, with the reason.
+    let one = serde_json::to_vec(&program("soups", 1)).unwrap().len();
+    let mut fleet = fleet_with_rules(FleetRules { library_max_bundle_bytes: one * 2, ..rules() });
+    let bundle = vec![program("soups", 1), program("beans", 1), program("peas", 1)];
+    match fleet.handle_request(Request::ImportPrograms(bundle), T0).0 {
+        Reply::Error { kind: ErrorKind::BadRequest, message } => assert!(message.contains("library_max_bundle_bytes"), "{message}"),
+        other => panic!("{other:?}"),
+    }
+    assert!(matches!(fleet.handle_request(Request::GetProgram { id: ProgramId::new("soups").unwrap(), version: None }, T0).0, Reply::Error { .. }));
+    let fits = vec![program("soups", 1), program("beans", 1)];
+    assert!(matches!(fleet.handle_request(Request::ImportPrograms(fits), T0).0, Reply::Imported(_)), "two programs fit");
 }

@@ -96,6 +96,18 @@ impl Collector for FleetCollector {
         )?;
         counter(&mut e, "failed_sign_ins", "API requests with a missing, unknown or revoked token", Metrics::get(&m.failed_sign_ins))?;
         counter(&mut e, "throttled_sign_ins", "Failed sign-ins answered 429: their address failed too often", Metrics::get(&m.throttled_sign_ins))?;
+        counter(
+            &mut e,
+            "refused_tls_handshakes",
+            "TLS handshakes the fleet link refused (revoked or foreign certificates, timeouts)",
+            crate::security::link_refusals::refused_tls_handshakes(),
+        )?;
+        counter(
+            &mut e,
+            "access_control_denials",
+            "Messages and declarations Zenoh's access control denied on the fleet link",
+            crate::security::link_refusals::access_control_denials(),
+        )?;
         counter(&mut e, "refusal_log_lines", "Refusal lines written to the log", Metrics::get(&m.refusal_log_lines))?;
         labelled(&mut e, "refusals", "Refusals of messages and requests, by reason", MetricType::Counter, "reason", &m.refusals_by_reason())?;
         let gauges = m.gauges();

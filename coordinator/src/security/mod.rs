@@ -5,9 +5,13 @@
 //!   its certificate's common name. Enrolment signs a member's request under
 //!   a new common name (`robot.<store>.<robot>.g<generation>`); revocation
 //!   drops every generation of the member from the access control, for
-//!   good. Zenoh reads access control only when a session opens, so either
+//!   good, and puts its certificates on the CA's revocation list, which the
+//!   router's TLS listener checks: a revoked certificate fails the
+//!   handshake. Zenoh reads both only when a session opens, so either
 //!   change makes the server reopen its router session (members reconnect
 //!   within about a second; see `server`).
+//! - What Zenoh refuses on the link (TLS handshakes, access-control
+//!   denials) is counted for `/metrics` ([`link_refusals`]).
 //! - HTTP callers carry bearer tokens with a role ([`tokens`]).
 //! - Every change an operator makes is kept in the audit log.
 //!
@@ -15,6 +19,7 @@
 //! tokens, audit), which only operator credentials can reach.
 
 pub mod acl;
+pub mod link_refusals;
 pub mod pki;
 pub mod tokens;
 
@@ -41,6 +46,28 @@ pub fn common_name(member: &Member, generation: u32) -> String {
     match member {
         Member::Robot { robot, store } => format!("robot.{store}.{robot}.g{generation}"),
         Member::Operator(name) => format!("operator.{name}.g{generation}"),
+    }
+}
+
+/// The files and rules a secured router session opens with.
+pub struct RouterParts {
+    ca: PathBuf,
+    certificate: PathBuf,
+    private_key: PathBuf,
+    revocation_list: PathBuf,
+    access_control: serde_json::Value,
+}
+
+impl RouterParts {
+    /// [`fleet_link::RouterSecurity`] borrowing from these parts.
+    pub fn borrow(&self) -> RouterSecurity<'_> {
+        RouterSecurity {
+            ca: &self.ca,
+            certificate: &self.certificate,
+            private_key: &self.private_key,
+            revocation_list: &self.revocation_list,
+            access_control: self.access_control.clone(),
+        }
     }
 }
 
@@ -99,17 +126,21 @@ impl Security {
             .collect())
     }
 
-    /// What the router session opens with: TLS files and the access control
-    /// of the credentials valid now.
-    pub fn router_security(&self) -> Result<Option<(PathBuf, PathBuf, PathBuf, serde_json::Value)>, CoordinatorError> {
+    /// What the router session opens with: TLS files, the revocation list
+    /// of every credential revoked so far (written now), and the access
+    /// control of the credentials valid now.
+    pub fn router_security(&self, now: TimestampMs) -> Result<Option<RouterParts>, CoordinatorError> {
         let Some(link) = &self.link else { return Ok(None) };
-        let active: Vec<CredentialRecord> = self.storage.credentials()?.into_iter().filter(|c| c.revoked_ms.is_none()).collect();
-        Ok(Some((link.pki.ca_path(), link.router_cert.clone(), link.router_key.clone(), acl::access_control(&active, &self.extra_rules))))
-    }
-
-    /// [`fleet_link::RouterSecurity`] borrowing from `parts`.
-    pub fn borrow_router(parts: &(PathBuf, PathBuf, PathBuf, serde_json::Value)) -> RouterSecurity<'_> {
-        RouterSecurity { ca: &parts.0, certificate: &parts.1, private_key: &parts.2, access_control: parts.3.clone() }
+        let (revoked, active): (Vec<CredentialRecord>, Vec<CredentialRecord>) = self.storage.credentials()?.into_iter().partition(|c| c.revoked_ms.is_some());
+        let listed: Vec<(&str, TimestampMs)> = revoked.iter().map(|c| (c.common_name.as_str(), c.revoked_ms.unwrap_or(now))).collect();
+        let revocation_list = link.pki.write_revocation_list(&listed, now)?;
+        Ok(Some(RouterParts {
+            ca: link.pki.ca_path(),
+            certificate: link.router_cert.clone(),
+            private_key: link.router_key.clone(),
+            revocation_list,
+            access_control: acl::access_control(&active, &self.extra_rules),
+        }))
     }
 
     fn link(&self) -> Result<&LinkPki, CoordinatorError> {

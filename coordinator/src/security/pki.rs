@@ -4,18 +4,29 @@
 //! certificate (every start, for the configured host names) and one
 //! certificate per link member, signing a request whose key never leaves
 //! the member.
+//!
+//! A member certificate's serial number is derived from its common name
+//! (which names the member and its generation, so it is never issued
+//! twice): the revocation list ([`Pki::write_revocation_list`]) can then be
+//! written from the credential records alone, without keeping certificates.
 
 use std::path::{Path, PathBuf};
 
 use fleet_link::credentials::write_private;
-use rcgen::{BasicConstraints, CertificateParams, CertificateSigningRequestParams, DnType, ExtendedKeyUsagePurpose, IsCa, Issuer, KeyPair, KeyUsagePurpose};
+use rcgen::{
+    BasicConstraints, CertificateParams, CertificateRevocationListParams, CertificateSigningRequestParams, DnType, ExtendedKeyUsagePurpose, IsCa, Issuer,
+    KeyIdMethod, KeyPair, KeyUsagePurpose, RevokedCertParams, SerialNumber,
+};
+use sha2::{Digest, Sha256};
 
 use crate::error::CoordinatorError;
+use protocol::TimestampMs;
 
 const CA_CERT: &str = "ca.crt";
 const CA_KEY: &str = "ca.key";
 const ROUTER_CERT: &str = "router.crt";
 const ROUTER_KEY: &str = "router.key";
+const REVOCATION_LIST: &str = "revoked.crl";
 /// The router certificate's common name.
 pub const ROUTER_NAME: &str = "shelf-fleet-coordinator";
 
@@ -82,8 +93,49 @@ impl Pki {
         let mut csr = CertificateSigningRequestParams::from_pem(csr_pem).map_err(|e| pki_error(format!("certificate request: {e}")))?;
         csr.params = member_params(common_name, &[])?;
         csr.params.extended_key_usages = vec![ExtendedKeyUsagePurpose::ClientAuth];
+        csr.params.serial_number = Some(member_serial(common_name));
         Ok(csr.signed_by(&self.issuer).map_err(pki_error)?.pem())
     }
+
+    /// Writes the CA's revocation list naming the member certificates
+    /// `revoked` (common name, revocation time), and returns its path. The
+    /// router's TLS listener refuses their handshakes.
+    pub fn write_revocation_list(&self, revoked: &[(&str, TimestampMs)], now: TimestampMs) -> Result<PathBuf, CoordinatorError> {
+        let at = |ms: TimestampMs| time::OffsetDateTime::from_unix_timestamp((ms / 1000) as i64).map_err(pki_error);
+        let this_update = at(now)?;
+        let revoked_certs = revoked
+            .iter()
+            .map(|(name, when)| {
+                Ok(RevokedCertParams { serial_number: member_serial(name), revocation_time: at(*when)?, reason_code: None, invalidity_date: None })
+            })
+            .collect::<Result<Vec<_>, CoordinatorError>>()?;
+        let params = CertificateRevocationListParams {
+            this_update,
+            // Rewritten on every change and every start; the verifier does
+            // not enforce the date, members never fetch the list.
+            next_update: this_update + time::Duration::days(365),
+            crl_number: SerialNumber::from((now / 1000).max(1)),
+            issuing_distribution_point: None,
+            revoked_certs,
+            key_identifier_method: KeyIdMethod::Sha256,
+        };
+        let list = params.signed_by(&self.issuer).map_err(pki_error)?;
+        let path = self.dir.join(REVOCATION_LIST);
+        let temporary = self.dir.join(format!("{REVOCATION_LIST}.new"));
+        std::fs::write(&temporary, list.pem().map_err(pki_error)?).map_err(|e| pki_error(format!("{}: {e}", temporary.display())))?;
+        std::fs::rename(&temporary, &path).map_err(|e| pki_error(format!("{}: {e}", path.display())))?;
+        Ok(path)
+    }
+}
+
+/// The serial number of the member certificate named `common_name`: 16
+/// bytes of its SHA-256, positive.
+fn member_serial(common_name: &str) -> SerialNumber {
+    let digest = Sha256::digest(format!("shelf-fleet member {common_name}").as_bytes());
+    let mut bytes = digest[..16].to_vec();
+    bytes[0] &= 0x7f;
+    bytes[0] |= 0x01 << 6;
+    SerialNumber::from_slice(&bytes)
 }
 
 /// The parameters of a member certificate (leaf, digital signature).

@@ -30,8 +30,8 @@ impl Link {
     /// Opens the router session on `config`'s endpoints with `security`'s
     /// TLS and access control, and declares the coordinator's keys.
     pub async fn open(config: &CoordinatorConfig, security: &Security) -> Result<Self, CoordinatorError> {
-        let parts = security.router_security()?;
-        let router = parts.as_ref().map(Security::borrow_router);
+        let parts = security.router_security(protocol::now_ms())?;
+        let router = parts.as_ref().map(|p| p.borrow());
         let session = zenoh::open(config.zenoh_config(router.as_ref())?).await?;
         Ok(Link {
             states: session.declare_subscriber(Channel::State.all_robots()).await?,

@@ -63,10 +63,7 @@ fn main() -> std::process::ExitCode {
 }
 
 async fn run() -> anyhow::Result<()> {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,zenoh=error".into()))
-        .init();
+    coordinator::security::link_refusals::AccessControlDenials::install_with_log("warn,zenoh=error");
     let cli = Cli::parse();
     anyhow::ensure!((1..=1000).contains(&cli.robots), "--robots must be between 1 and 1000");
     anyhow::ensure!(cli.jobs <= 10_000, "--jobs must be at most 10000");

@@ -97,6 +97,15 @@ async fn an_enrolled_robot_speaks_only_for_itself() {
     let everything = listener.declare_subscriber("shelf/**").await.unwrap();
     let rejected = coordinator.metrics.rejected_messages.load(Ordering::Relaxed);
     let stale = coordinator.metrics.stale_reports.load(Ordering::Relaxed);
+    // Zenoh's access control reports denials as trace lines only; the
+    // coordinator's binary counts them with this layer (a test process may
+    // have one global subscriber: the first test to install it wins).
+    {
+        use tracing_subscriber::layer::SubscriberExt;
+        use tracing_subscriber::util::SubscriberInitExt;
+        let _ = tracing_subscriber::registry().with(coordinator::security::link_refusals::AccessControlDenials::layer()).try_init();
+    }
+    let denied = coordinator::security::link_refusals::access_control_denials();
     // 1. On fetch-2's keys: the link drops it.
     attacker.put(key(&robot2, Channel::State), wire::encode(&RobotMessage::State(forged.clone()))).await.unwrap();
     let completed = |robot: &RobotId| {
@@ -117,6 +126,7 @@ async fn an_enrolled_robot_speaks_only_for_itself() {
     within(10, "refusals counted", async {
         while coordinator.metrics.rejected_messages.load(Ordering::Relaxed) < rejected + 1
             || coordinator.metrics.stale_reports.load(Ordering::Relaxed) < stale + 1
+            || coordinator::security::link_refusals::access_control_denials() < denied + 1
         {
             tokio::time::sleep(Duration::from_millis(50)).await;
         }
@@ -141,8 +151,9 @@ async fn job_record(op: &zenoh::Session, id: &JobId) -> JobRecord {
 }
 
 /// A robot enrolled while the fleet works joins without a restart; a
-/// revoked one is cut off within 5 s, its job goes to another robot, and
-/// the other robots keep working.
+/// revoked one is cut off within 5 s, its certificate can no longer open a
+/// TLS session, its job goes to another robot, and the other robots keep
+/// working.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn enrolment_and_revocation_need_no_restart_and_revocation_cuts_off_within_5_s() {
     let dir = tempfile::tempdir().unwrap();
@@ -152,7 +163,8 @@ async fn enrolment_and_revocation_need_no_restart_and_revocation_cuts_off_within
     let op = within(20, "operator", fleet_link::open_client(&coordinator.endpoints, Some(&admin))).await.unwrap();
     call(&op, Request::UploadProgram(cans_program())).await.unwrap();
     let world = SimWorld::new();
-    let first = Agent::spawn_with(robot_config(enroll(&coordinator, "fetch-1", "store-a", &bundles).await), Duration::from_millis(150), &world);
+    let fetch1 = enroll(&coordinator, "fetch-1", "store-a", &bundles).await;
+    let first = Agent::spawn_with(robot_config(fetch1.clone()), Duration::from_millis(150), &world);
     let job = submit(&op, spec("store-a", &cans_program(), Quantity::Fill, 1)).await;
     within(20, "fetch-1 running", async {
         while !matches!(job_record(&op, &job).await.state, JobState::Running { .. }) {
@@ -186,6 +198,13 @@ async fn enrolment_and_revocation_need_no_restart_and_revocation_cuts_off_within
     let cut_off = robot_state(&op, "fetch-1").await.unwrap();
     tokio::time::sleep(Duration::from_secs(3)).await;
     assert_eq!(robot_state(&op, "fetch-1").await.unwrap(), cut_off, "nothing of the revoked robot arrives any more");
+    // The revoked certificate (valid to 2050) fails the TLS handshake: the
+    // CA's revocation list is in the router's verifier, and the refusal is
+    // counted for /metrics.
+    let refused_before = coordinator::security::link_refusals::refused_tls_handshakes();
+    let revoked = within(10, "revoked open", fleet_link::open_client_within(&coordinator.endpoints, Duration::from_secs(2), Some(&fetch1))).await;
+    assert!(revoked.is_err(), "a revoked certificate opened a session");
+    assert!(coordinator::security::link_refusals::refused_tls_handshakes() > refused_before, "the refused handshake is counted");
     let record = wait_all_ended(&op, std::slice::from_ref(&job), 30).await.remove(0);
     assert!(matches!(&record.state, JobState::Completed { robot, .. } if robot.as_str() == "fetch-3"), "{record:?}");
     assert_eq!(world.placed(&record.job), 30, "no item twice");

@@ -31,6 +31,10 @@ pub struct HttpBenchOptions {
     pub path: String,
     /// A data folder to seed (or reuse); a temporary one if `None`.
     pub data: Option<PathBuf>,
+    /// Robots reporting state at `robot_rate` Hz meanwhile, from
+    /// bench-fleet's robot process.
+    pub robots: usize,
+    pub robot_rate: f64,
 }
 
 /// What the load process measured.
@@ -61,6 +65,11 @@ pub struct HttpBenchReport {
     pub coordinator_rss_mib_start: f64,
     pub coordinator_rss_mib_max: f64,
     pub seed_seconds: f64,
+    pub robots: usize,
+    pub robot_rate_hz: f64,
+    /// Robot states sent, and received by the coordinator.
+    pub robot_states_sent: u64,
+    pub robot_states_received: u64,
 }
 
 /// Job `n` of a store with `shelves` locations: 4 boards a bay, 10 bays an
@@ -122,9 +131,14 @@ pub async fn run_http_bench(options: HttpBenchOptions, exe: PathBuf) -> Result<H
         listen: vec!["tcp/127.0.0.1:0".into()],
         link_security: LinkSecurity::None,
         http: Some("127.0.0.1:0".into()),
+        max_robots: options.robots.max(CoordinatorConfig::default().max_robots),
         ..CoordinatorConfig::default()
     };
     let coordinator = coordinator::server::start(config).await?;
+    let robots = match options.robots {
+        0 => None,
+        n => Some(ReportingRobots::start(&coordinator, &exe, n, options.robot_rate).await?),
+    };
     let listing = messages::client_to_coordinator::Request::ListShelves(ShelfQuery { limit: 1, ..Default::default() });
     let shelves_in_store = match coordinator.call(listing).await? {
         messages::coordinator_to_client::Reply::Shelves(page) => page.total as usize,
@@ -152,6 +166,10 @@ pub async fn run_http_bench(options: HttpBenchOptions, exe: PathBuf) -> Result<H
     let text = String::from_utf8_lossy(&output.stdout);
     let load: LoadReport =
         serde_json::from_str(text.lines().last().unwrap_or_default()).map_err(|e| CoordinatorError::Config(format!("load report: {e}: {text}")))?;
+    let (robot_states_sent, robot_states_received) = match robots {
+        Some(r) => r.stop(&coordinator).await?,
+        None => (0, 0),
+    };
     coordinator.shutdown().await?;
     let _ = std::fs::remove_dir_all(&temp);
     Ok(HttpBenchReport {
@@ -165,7 +183,39 @@ pub async fn run_http_bench(options: HttpBenchOptions, exe: PathBuf) -> Result<H
         coordinator_rss_mib_start: rss_start,
         coordinator_rss_mib_max: rss_max,
         seed_seconds,
+        robots: options.robots,
+        robot_rate_hz: options.robot_rate,
+        robot_states_sent,
+        robot_states_received,
     })
+}
+
+/// bench-fleet's robot process, reporting state while the HTTP load runs.
+struct ReportingRobots {
+    op: zenoh::Session,
+    child: tokio::process::Child,
+}
+
+impl ReportingRobots {
+    async fn start(coordinator: &coordinator::CoordinatorHandle, exe: &std::path::Path, robots: usize, rate_hz: f64) -> Result<Self, CoordinatorError> {
+        let op = fleet_link::open_client(&coordinator.endpoints, None).await?;
+        let options =
+            super::FleetBenchOptions { robots, rate_hz, seconds: 600.0, jobs_per_s: 0.0, sessions: robots.div_ceil(250), dashboard: false, secure: false };
+        let child = super::measure::spawn_load(exe, &coordinator.endpoints[0], &options, None)?;
+        super::measure::wait_online(&op, robots).await?;
+        Ok(ReportingRobots { op, child })
+    }
+
+    /// Stops the robots: (states they sent, states the coordinator got).
+    async fn stop(self, coordinator: &coordinator::CoordinatorHandle) -> Result<(u64, u64), CoordinatorError> {
+        self.op.put(super::STOP, vec![1]).await?;
+        let load = super::measure::load_report(self.child).await?;
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        // Only these robots publish state: every message counts.
+        let received = coordinator::fleet::Metrics::get(&coordinator.metrics.state_messages);
+        let _ = self.op.close().await;
+        Ok((load.state_sent, received))
+    }
 }
 
 fn tempfile_dir() -> Result<PathBuf, CoordinatorError> {
