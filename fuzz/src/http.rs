@@ -59,7 +59,7 @@ async fn answer(mut calls: mpsc::Receiver<ApiCall>) {
     let mut served = 0u64;
     while let Some((request, reply)) = calls.recv().await {
         served += 1;
-        if served % REQUESTS_PER_FLEET == 0 {
+        if served.is_multiple_of(REQUESTS_PER_FLEET) {
             fleet = fresh_fleet();
         }
         let (answer, _outbound) = fleet.handle_request(request, protocol::now_ms());

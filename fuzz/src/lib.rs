@@ -13,7 +13,7 @@
 //!
 //! Layout:
 //! - [`wire`]: the four wire directions (robot ↔ coordinator, client ↔
-//!   coordinator), chosen by the first byte.
+//!   coordinator) and the teaching exchange, chosen by the first byte.
 //! - [`pcd`]: PCD files as `robot-agent perceive` reads them.
 //! - [`point_cloud2`]: `sensor_msgs/PointCloud2` in ROS 1's serialization,
 //!   as the ROS driver receives it, then converted to the pipeline's cloud.
@@ -27,12 +27,15 @@ pub mod http;
 
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::Reply;
-use protocol::messages::coordinator_to_robot::Command;
-use protocol::messages::robot_to_coordinator::RobotMessage;
+use protocol::messages::coordinator_to_robot::{Command, TeachRequest};
+use protocol::messages::robot_to_coordinator::{RobotMessage, TeachReply};
 use protocol::wire;
 
+/// A target: bytes in, a panic only on a defect.
+pub type Target = fn(&[u8]);
+
 /// The targets by name, for the replayers and the corpus test.
-pub const TARGETS: &[(&str, fn(&[u8]))] =
+pub const TARGETS: &[(&str, Target)] =
     &[("wire", wire), ("pcd", pcd), ("point_cloud2", point_cloud2), ("bundle", bundle), ("config", config), ("http", http::body)];
 
 /// Decodes `bytes` as `T` the way receivers do; what decodes must encode
@@ -45,14 +48,17 @@ fn wire_round_trip<T: serde::Serialize + serde::de::DeserializeOwned + protocol:
     }
 }
 
-/// One wire frame; the first byte picks the direction.
+/// One wire frame; the first byte picks the direction (and, for teaching,
+/// the exchange the coordinator forwards to a robot).
 pub fn wire(data: &[u8]) {
     let Some((&direction, frame)) = data.split_first() else { return };
-    match direction % 4 {
+    match direction % 6 {
         0 => wire_round_trip::<RobotMessage>(frame),
         1 => wire_round_trip::<Command>(frame),
         2 => wire_round_trip::<Request>(frame),
-        _ => wire_round_trip::<Reply>(frame),
+        3 => wire_round_trip::<Reply>(frame),
+        4 => wire_round_trip::<TeachRequest>(frame),
+        _ => wire_round_trip::<TeachReply>(frame),
     }
 }
 
@@ -134,7 +140,7 @@ mod tempfile_path {
 
 /// Runs `target` over each file named on the command line (a replayer's
 /// `main` without the engine).
-pub fn replay_files(target: fn(&[u8])) {
+pub fn replay_files(target: Target) {
     for path in std::env::args_os().skip(1) {
         let data = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.to_string_lossy()));
         target(&data);

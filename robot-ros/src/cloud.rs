@@ -82,9 +82,14 @@ pub fn from_ros(cloud: &PointCloud2) -> Result<OrganizedCloud, CloudError> {
     if (width as u64) * u64::from(cloud.point_step) > u64::from(cloud.row_step) {
         return Err(CloudError::RowStep { width: cloud.width, point_step: cloud.point_step, row_step: cloud.row_step });
     }
+    if count == 0 {
+        // Empty whatever shape it claims: 0 × 4 billion rows is no reason
+        // to walk 4 billion rows (found by fuzzing).
+        return Ok(OrganizedCloud { width: 0, height: 0, points: Vec::new() });
+    }
     let row = cloud.row_step as usize;
     // The last row needs only its points, not the whole row step.
-    let needed = if count == 0 { 0 } else { row * (height - 1) + width * step };
+    let needed = row * (height - 1) + width * step;
     if cloud.data.len() < needed {
         return Err(CloudError::ShortData { needed, carried: cloud.data.len() });
     }

@@ -89,7 +89,13 @@ fn check_header(path: &Path) -> Result<Header, String> {
     if counts.is_empty() {
         counts = vec![1; sizes.len()];
     }
-    let record_bytes: u64 = sizes.iter().zip(counts.iter().chain(std::iter::repeat(&1))).map(|(s, c)| s.saturating_mul(*c)).sum();
+    // The reader takes a COUNT of 0 as 1 and would then read past the
+    // data this check measured (found by fuzzing).
+    if sizes.contains(&0) || counts.contains(&0) {
+        return Err("a field of SIZE 0 or COUNT 0 (or a value that is not a number)".into());
+    }
+    // Saturating: the sizes and counts are the file's, and may be anything.
+    let record_bytes: u64 = sizes.iter().zip(counts.iter().chain(std::iter::repeat(&1))).fold(0u64, |sum, (s, c)| sum.saturating_add(s.saturating_mul(*c)));
     if record_bytes == 0 || record_bytes > 1024 {
         return Err(format!("a point of {record_bytes} bytes (SIZE × COUNT): not a point cloud this reader takes"));
     }
