@@ -7,7 +7,10 @@
 //!   those only as trace lines of its access-control interceptor, so
 //!   [`AccessControlDenials`] is a tracing layer that listens to that one
 //!   target and counts the denials, whatever the log's own filter is; it
-//!   writes nothing, and the log stays within its budget.
+//!   writes nothing, and the log stays within its budget. It leaves out
+//!   the evaluations Zenoh makes to cache a new key's permissions (every
+//!   kind of action, most of them denied for any member), which are not
+//!   messages.
 
 use std::fmt::Write;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -76,11 +79,45 @@ impl Visit for DenialFinder {
     }
 }
 
+/// The line Zenoh writes before it evaluates every kind of action on a
+/// key it has not seen, to cache the answers: those evaluations are not
+/// messages, and a healthy robot's key gets several "unauthorized" among
+/// them (a robot may declare a liveliness token on its `alive` key, but
+/// not put there).
+const CACHING: &str = "caching permissions for";
+
+/// The evaluations that follow a [`CACHING`] line, one per kind of action
+/// (zenoh 1.10: query, reply, put, delete, subscriber, queryable,
+/// liveliness token, liveliness query, liveliness subscriber).
+const ACTIONS_CACHED: u8 = 9;
+
+thread_local! {
+    /// Evaluations of the current cache computation still to skip; the
+    /// computation runs on one thread, line after line.
+    static SKIP: std::cell::Cell<u8> = const { std::cell::Cell::new(0) };
+}
+
 impl<S: Subscriber> Layer<S> for AccessControlDenials {
     fn on_event(&self, event: &Event<'_>, _: Context<'_, S>) {
         let mut finder = DenialFinder { message: String::with_capacity(160) };
         event.record(&mut finder);
-        if finder.message.contains(DENIAL) {
+        let message = &finder.message;
+        if message.contains(CACHING) {
+            SKIP.with(|skip| skip.set(ACTIONS_CACHED));
+            return;
+        }
+        let evaluating = SKIP.with(|skip| {
+            let left = skip.get();
+            // A decision on a message is "Using cached result: …"; anything
+            // else right after a caching line is one of its evaluations.
+            if left > 0 && !message.starts_with("Using cached result") && (message.contains(DENIAL) || message.contains("is authorized to")) {
+                skip.set(left - 1);
+                true
+            } else {
+                false
+            }
+        });
+        if !evaluating && message.contains(DENIAL) {
             DENIALS.fetch_add(1, Ordering::Relaxed);
         }
     }
@@ -96,9 +133,16 @@ mod tests {
         let subscriber = tracing_subscriber::registry().with(AccessControlDenials::layer());
         let before = access_control_denials();
         tracing::subscriber::with_default(subscriber, || {
-            tracing::trace!(target: ACCESS_CONTROL_TARGET, "{} on {} is unauthorized to {} on {}", "zid", "tls", "put", "fleet/store-a/robot/fetch-2/state");
+            // Zenoh caching a key's permissions: nine evaluations, no message.
+            tracing::trace!(target: ACCESS_CONTROL_TARGET, "ACL (ingress): caching permissions for `{}` ...", "shelf/store-a/robot/fetch-1/alive");
+            for i in 0..ACTIONS_CACHED {
+                let verdict = if i == 6 { "is authorized to" } else { "is unauthorized to" };
+                tracing::trace!(target: ACCESS_CONTROL_TARGET, "{} on {} {verdict} {} on {}", "zid", "tls", "action", "k");
+            }
+            // Decisions on messages: two denied, one allowed.
+            tracing::trace!(target: ACCESS_CONTROL_TARGET, "{} on {} is unauthorized to {} on {}", "zid", "tls", "put", "shelf/store-a/robot/fetch-2/state");
             tracing::trace!(target: ACCESS_CONTROL_TARGET, "Using cached result: {} is unauthorized to {} on {}", "zid", "put", "k");
-            tracing::trace!(target: ACCESS_CONTROL_TARGET, "{} on {} is authorized to {} on {}", "zid", "tls", "put", "k");
+            tracing::trace!(target: ACCESS_CONTROL_TARGET, "Using cached result: {} is authorized to {} on {}", "zid", "put", "k");
             tracing::trace!(target: "zenoh::other", "x is unauthorized to y");
         });
         assert_eq!(access_control_denials() - before, 2);
