@@ -8,8 +8,13 @@
 //!   feature), to search;
 //! - as the test `corpus_replays`, over the committed corpus in
 //!   `fuzz/corpus/<target>/`, in the normal test run;
-//! - as a plain binary over files given on its command line, to reproduce
-//!   a crash (`cargo run -p fleet-fuzz --bin fuzz_wire -- crash-…`).
+//! - as a plain program over files given on its command line, to reproduce
+//!   a crash (`cargo run -p fleet-fuzz --example fuzz_wire -- crash-…`).
+//!
+//! The targets are examples (`fuzz/examples/`), not binaries, because an
+//! example's build resolves features with the dev-dependencies, as the
+//! test build does: built as binaries they saw other features of `syn`,
+//! `bitflags` and a few more, and cargo rebuilt zenoh for the fuzz step.
 //!
 //! Layout:
 //! - [`wire`]: the four wire directions (robot ↔ coordinator, client ↔
