@@ -176,7 +176,6 @@ impl Fleet {
     /// 10 s while they stay idle and low), and forgets the order once a
     /// robot charges or is above the threshold.
     fn send_low_robots_to_charge(&mut self, now: TimestampMs) -> Vec<Outbound> {
-        const RESEND_MS: u64 = 10_000;
         let below = self.rules.charge_below;
         let mut out = Vec::new();
         for entry in self.robots.values_mut() {
@@ -191,13 +190,13 @@ impl Fleet {
             if s.battery >= below {
                 // Sent to top up for a waiting job: the order stands until
                 // the robot charges, and is given again if it was lost.
-                if entry.charge_sent.is_some_and(|t| now.saturating_sub(t) >= RESEND_MS) {
+                if entry.charge_sent.is_some_and(|t| now.saturating_sub(t) >= super::robots::COMMAND_RESEND_MS) {
                     entry.charge_sent = None;
                 }
                 continue;
             }
             let idle = entry.reported && entry.holding.is_none() && s.status == RobotStatus::Idle && !entry.paused_by_operator;
-            if idle && entry.charge_sent.is_none_or(|t| now.saturating_sub(t) >= RESEND_MS) {
+            if idle && entry.charge_sent.is_none_or(|t| now.saturating_sub(t) >= super::robots::COMMAND_RESEND_MS) {
                 tracing::info!(robot = %s.robot, battery = s.battery, "sent to charge");
                 entry.charge_sent = Some(now);
                 out.push(Outbound { store: s.store.clone(), robot: s.robot.clone(), command: Command::Charge });

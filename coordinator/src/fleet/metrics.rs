@@ -80,13 +80,17 @@ pub struct Metrics {
     reasons: Mutex<BTreeMap<&'static str, u64>>,
     /// HTTP requests refused because the fleet loop's queue was full.
     pub shed_requests: AtomicU64,
+    /// Commands dropped because their robot's queue was full (its link
+    /// stalled); the fleet repeats them.
+    pub commands_dropped: AtomicU64,
     /// HTTP connections closed at once: past the total or per-client cap.
     pub http_connections_refused: AtomicU64,
     /// Requests with a missing, unknown or revoked token.
     pub failed_sign_ins: AtomicU64,
     /// Of those, the ones answered 429: their address failed too often.
     pub throttled_sign_ins: AtomicU64,
-    /// From an event reaching the loop to the commands it caused being sent.
+    /// From an event reaching the loop to the commands it caused being
+    /// queued for their robots.
     pub dispatch_seconds: Histogram,
     /// From a robot's report reaching the loop to its acknowledgement.
     pub report_seconds: Histogram,
@@ -114,6 +118,7 @@ impl Default for Metrics {
             budget: Mutex::default(),
             reasons: Mutex::default(),
             shed_requests: AtomicU64::new(0),
+            commands_dropped: AtomicU64::new(0),
             http_connections_refused: AtomicU64::new(0),
             failed_sign_ins: AtomicU64::new(0),
             throttled_sign_ins: AtomicU64::new(0),

@@ -96,12 +96,14 @@ impl Fleet {
             Request::PauseRobot(id) => {
                 let entry = self.robots.get_mut(&id).expect("checked above");
                 entry.paused_by_operator = true;
+                entry.pause_sent = Some(now);
                 out.push(Outbound { store: entry.state.store.clone(), robot: id, command: Command::Pause });
                 Reply::Done
             }
             Request::ResumeRobot(id) => {
                 let entry = self.robots.get_mut(&id).expect("checked above");
                 entry.paused_by_operator = false;
+                entry.pause_sent = Some(now);
                 out.push(Outbound { store: entry.state.store.clone(), robot: id, command: Command::Resume });
                 Reply::Done
             }

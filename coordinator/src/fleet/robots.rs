@@ -22,6 +22,9 @@ pub(super) struct RobotEntry {
     pub(super) awaiting_link: Option<TimestampMs>,
     /// When the robot was last sent to charge (resent if it stays idle).
     pub(super) charge_sent: Option<TimestampMs>,
+    /// When the robot was last told to pause or resume (repeated while its
+    /// state disagrees with the operator's wish).
+    pub(super) pause_sent: Option<TimestampMs>,
 }
 
 impl RobotEntry {
@@ -38,9 +41,15 @@ impl RobotEntry {
             shown_battery: -1.0,
             awaiting_link: None,
             charge_sent: None,
+            pause_sent: None,
         }
     }
 }
+
+/// How long a command that should have changed a robot's state is given
+/// before it is sent again (commands can be dropped on the way: see the
+/// coordinator's command queues).
+pub const COMMAND_RESEND_MS: u64 = 10_000;
 
 /// Most a robot's state sequence number may grow between two states it
 /// delivers (a day at 10 Hz); it starts again at each new session.
@@ -228,10 +237,20 @@ impl Fleet {
                     }
                 } else if !ours && !current {
                     // Working on something that is no longer its job.
-                    out.push(Outbound { store, robot, command: Command::Cancel { job: job.clone(), attempt: *attempt } });
+                    out.push(Outbound { store: store.clone(), robot: robot.clone(), command: Command::Cancel { job: job.clone(), attempt: *attempt } });
                 }
             }
             _ => {}
+        }
+        // A pause or resume that did not arrive (its queue was full, the
+        // link was reopened, the agent restarted) is given again.
+        if let Some(entry) = self.robots.get_mut(&robot) {
+            let paused = entry.state.status == RobotStatus::Paused;
+            if entry.paused_by_operator != paused && entry.pause_sent.is_none_or(|t| now.saturating_sub(t) >= COMMAND_RESEND_MS) {
+                entry.pause_sent = Some(now);
+                let command = if entry.paused_by_operator { Command::Pause } else { Command::Resume };
+                out.push(Outbound { store, robot, command });
+            }
         }
         out
     }

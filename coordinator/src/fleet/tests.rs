@@ -497,3 +497,25 @@ fn a_credential_speaks_only_for_its_own_store() {
     bring_online(&mut fleet, "fetch-1", "store-a");
     assert_eq!(fleet.robot_states().len(), 1);
 }
+
+#[test]
+fn a_pause_or_resume_that_was_lost_is_given_again_while_the_robot_disagrees() {
+    let mut fleet = fleet_with_program();
+    bring_online(&mut fleet, "fetch-1", "store-a");
+    let commands = |out: &[Outbound]| out.iter().map(|o| o.command.clone()).collect::<Vec<_>>();
+    let (reply, out) = fleet.handle_request(Request::PauseRobot(rid("fetch-1")), T0);
+    assert_eq!((reply, commands(&out)), (Reply::Done, vec![Command::Pause]));
+    // The pause was dropped on its way: the robot keeps saying it is idle.
+    let at = |seq: u64, ms: TimestampMs, status: RobotStatus| RobotState { status, at_ms: ms, ..idle("fetch-1", "store-a", seq) };
+    assert!(commands(&fleet.on_state(&sid("store-a"), &rid("fetch-1"), at(2, T0 + 5_000, RobotStatus::Idle), T0 + 5_000)).is_empty());
+    let again = fleet.on_state(&sid("store-a"), &rid("fetch-1"), at(3, T0 + 10_000, RobotStatus::Idle), T0 + 10_000);
+    assert_eq!(commands(&again), vec![Command::Pause]);
+    // Paused now: nothing more, however long it stays so.
+    assert!(commands(&fleet.on_state(&sid("store-a"), &rid("fetch-1"), at(4, T0 + 30_000, RobotStatus::Paused), T0 + 30_000)).is_empty());
+    // Resumed by the operator, the resume lost: given again 10 s later.
+    let (_, out) = fleet.handle_request(Request::ResumeRobot(rid("fetch-1")), T0 + 31_000);
+    assert_eq!(commands(&out), vec![Command::Resume]);
+    assert!(commands(&fleet.on_state(&sid("store-a"), &rid("fetch-1"), at(5, T0 + 32_000, RobotStatus::Paused), T0 + 32_000)).is_empty());
+    let again = fleet.on_state(&sid("store-a"), &rid("fetch-1"), at(6, T0 + 41_000, RobotStatus::Paused), T0 + 41_000);
+    assert_eq!(commands(&again), vec![Command::Resume]);
+}

@@ -87,6 +87,12 @@ impl Collector for FleetCollector {
         counter(&mut e, "jobs_requeued", "Jobs taken back and queued again", Metrics::get(&m.jobs_requeued))?;
         counter(&mut e, "audits", "Shelf audits reported", Metrics::get(&m.audits))?;
         counter(&mut e, "jobs_from_audits", "Restocking jobs queued by audits", Metrics::get(&m.jobs_from_audits))?;
+        counter(
+            &mut e,
+            "commands_dropped",
+            "Commands dropped because their robot's queue was full (a stalled link); the fleet repeats them",
+            Metrics::get(&m.commands_dropped),
+        )?;
         counter(&mut e, "shed_requests", "HTTP requests answered 503 because the fleet loop's queue was full", Metrics::get(&m.shed_requests))?;
         counter(
             &mut e,

@@ -7,16 +7,16 @@ use std::future::Future;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use protocol::keys::{Channel, RobotKey, FLEET_PRIOR};
+use protocol::keys::{Channel, RobotKey};
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::{ErrorKind, Reply};
 use protocol::messages::robot_to_coordinator::RobotMessage;
 use protocol::{now_ms, wire};
 use tokio::sync::oneshot;
-use zenoh::qos::CongestionControl;
 use zenoh::query::Query;
 use zenoh::sample::{Sample, SampleKind};
 
+use super::commands::{CommandQueues, ZenohSink};
 use super::link::Link;
 use crate::config::CoordinatorConfig;
 use crate::error::CoordinatorError;
@@ -77,6 +77,8 @@ pub(super) struct Server {
     pub changes: tokio::sync::broadcast::Sender<Arc<FleetChanges>>,
     /// Commands the current event produced.
     outbound: Vec<Outbound>,
+    /// Where commands wait for their robots (one per link session).
+    commands: CommandQueues<ZenohSink>,
     /// Whether the event may have made a job assignable.
     dispatch: bool,
     /// When to reopen the link with a new access control.
@@ -97,6 +99,7 @@ impl Server {
         changes: tokio::sync::broadcast::Sender<Arc<FleetChanges>>,
     ) -> Self {
         let metrics = fleet.metrics().clone();
+        let commands = CommandQueues::new(ZenohSink(link.session.clone()), metrics.clone());
         Server {
             config,
             link: Some(link),
@@ -106,6 +109,7 @@ impl Server {
             teaching,
             changes,
             outbound: Vec::new(),
+            commands,
             dispatch: false,
             reload_at: None,
             event_started: Instant::now(),
@@ -155,7 +159,7 @@ impl Server {
                 Event::RobotApi(query) => self.on_robot_api_query(query).await,
                 Event::Reload => self.reload_link().await?,
             }
-            self.after_event().await;
+            self.after_event();
             self.metrics.loop_seconds.get_or_create(&[("event", kind)]).observe(self.event_started.elapsed().as_secs_f64());
         }
         tracing::info!("coordinator shutting down");
@@ -316,50 +320,32 @@ impl Server {
         }
         let link = super::link::Link::open(&self.config, &self.security).await?;
         self.teaching.set_link(Some(link.session.clone()));
+        self.commands = CommandQueues::new(ZenohSink(link.session.clone()), self.metrics.clone());
         self.link = Some(link);
         self.fleet.link_restarted(now_ms());
         tracing::info!("fleet link reopened with the new access control");
         Ok(())
     }
 
-    /// After every event: dispatch if it may have freed work, send the
+    /// After every event: dispatch if it may have freed work, queue the
     /// commands (first: a robot waits on them), then feed the dashboard and
-    /// publish a changed prior.
-    async fn after_event(&mut self) {
+    /// publish a changed prior. Nothing here waits on a robot's link.
+    fn after_event(&mut self) {
         let mut outbound = std::mem::take(&mut self.outbound);
         if std::mem::take(&mut self.dispatch) {
             outbound.extend(self.fleet.dispatch(now_ms()));
         }
-        if let Some(link) = self.link.as_ref() {
-            let sent = !outbound.is_empty();
-            send_commands(link, outbound).await;
-            if sent {
-                self.metrics.dispatch_seconds.observe(self.event_started.elapsed().as_secs_f64());
-            }
+        if self.link.is_some() && !outbound.is_empty() {
+            self.commands.send(outbound);
+            self.metrics.dispatch_seconds.observe(self.event_started.elapsed().as_secs_f64());
         }
         // The live feed of the dashboard; nothing is kept when nobody watches.
         let changed = self.fleet.take_changes();
         if !changed.is_empty() && self.changes.receiver_count() > 0 {
             let _ = self.changes.send(Arc::new(changed));
         }
-        let Some(link) = self.link.as_ref() else { return };
         if let Some(prior) = self.fleet.take_prior_update() {
-            if let Err(e) = link.session.put(FLEET_PRIOR, wire::encode(&Reply::Prior(prior))).congestion_control(CongestionControl::Block).await {
-                tracing::warn!(error = %e, "prior not published");
-            }
-        }
-    }
-}
-
-/// Sends commands (assignments, pause, cancel) to their robots.
-async fn send_commands(link: &Link, outbound: Vec<Outbound>) {
-    for Outbound { store, robot, command } in outbound {
-        let key = RobotKey::new(&store, &robot, Channel::Command).to_string();
-        // Commands are few and urgent: sent at once, not batched, ahead of
-        // bulk traffic.
-        let put = link.session.put(&key, wire::encode(&command)).congestion_control(CongestionControl::Block);
-        if let Err(e) = put.priority(zenoh::qos::Priority::InteractiveHigh).express(true).await {
-            tracing::warn!(%key, error = %e, "command not sent");
+            self.commands.publish_prior(prior);
         }
     }
 }

@@ -4,7 +4,10 @@
 //!
 //! - [`link`]: the router session and what the coordinator declares on it.
 //! - [`event_loop`]: the loop's state, one method per event source.
+//! - [`commands`]: commands and the prior on their way out, one bounded
+//!   queue per robot, so that no robot's link holds up the loop.
 
+mod commands;
 mod event_loop;
 mod link;
 
