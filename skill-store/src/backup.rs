@@ -71,14 +71,18 @@ fn read_frame(input: &mut impl Read, path: &Path) -> Result<Option<Frame>> {
 
 impl SledStorage {
     /// Writes a consistent backup of every tree to `dest` (a new file),
-    /// while the store keeps serving reads; acknowledged writes wait.
+    /// while the store keeps serving reads; acknowledged writes wait only
+    /// while the records are copied, not for the file to reach the disk.
     pub fn backup_to(&self, dest: &Path) -> Result<BackupSummary> {
         if dest.exists() {
             return Err(StorageError::Io(format!("{} already exists", dest.display())));
         }
         let partial = dest.with_extension("partial");
         let io = io_error(&partial);
-        let summary = self.quiesced(|generation| -> Result<BackupSummary> {
+        // The records are copied while no acknowledged write can happen (so
+        // the copy is exactly the writes up to its generation), into the
+        // page cache; the file is synced to disk after, while writes go on.
+        let (file, summary) = self.quiesced(|generation| -> Result<(File, BackupSummary)> {
             let mut out = BufWriter::new(File::create(&partial).map_err(&io)?);
             out.write_all(BACKUP_MAGIC).map_err(&io)?;
             let mut bytes = BACKUP_MAGIC.len() as u64;
@@ -96,9 +100,10 @@ impl SledStorage {
                 }
             }
             bytes += write_frame(&mut out, &Frame::End { generation, records }).map_err(&io)?;
-            out.into_inner().map_err(|e| io(e.into_error()))?.sync_all().map_err(&io)?;
-            Ok(BackupSummary { path: dest.display().to_string(), generation, records, bytes })
+            let file = out.into_inner().map_err(|e| io(e.into_error()))?;
+            Ok((file, BackupSummary { path: dest.display().to_string(), generation, records, bytes }))
         })?;
+        file.sync_all().map_err(&io)?;
         std::fs::rename(&partial, dest).map_err(io_error(dest))?;
         if let Some(parent) = dest.parent().and_then(|p| File::open(if p.as_os_str().is_empty() { Path::new(".") } else { p }).ok()) {
             let _ = parent.sync_all();

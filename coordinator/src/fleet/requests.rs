@@ -64,13 +64,7 @@ impl Fleet {
                 ),
                 Err(e) => store_error(e),
             },
-            Request::BackupStore { dest } => match self.storage.backup(std::path::Path::new(&dest)) {
-                Ok(b) => {
-                    tracing::info!(path = %b.path, generation = b.generation, records = b.records, "store backed up");
-                    Reply::BackedUp(StoreBackup { path: b.path, generation: b.generation, records: b.records, bytes: b.bytes })
-                }
-                Err(e) => store_error(e),
-            },
+            Request::BackupStore { dest } => backup_store(self.storage.as_ref(), &dest),
             Request::ConfirmAttempt { .. } => error(ErrorKind::BadRequest, "only a robot confirms its attempts, on its own key"),
             Request::SubmitJob(spec) => self.submit(spec, now),
             Request::GetJob(id) => match self.jobs.get(&id) {
@@ -141,5 +135,18 @@ impl Fleet {
             total += 1;
         }
         JobPage { total, offset: query.offset, jobs }
+    }
+}
+
+/// Backs the store up to `dest`. The coordinator runs it beside its loop
+/// (it reads every record); acknowledged writes wait only while records
+/// are copied.
+pub fn backup_store(storage: &dyn skill_store::Storage, dest: &str) -> Reply {
+    match storage.backup(std::path::Path::new(dest)) {
+        Ok(b) => {
+            tracing::info!(path = %b.path, generation = b.generation, records = b.records, "store backed up");
+            Reply::BackedUp(StoreBackup { path: b.path, generation: b.generation, records: b.records, bytes: b.bytes })
+        }
+        Err(e) => store_error(e),
     }
 }

@@ -269,15 +269,46 @@ impl Server {
 
     fn on_http_call(&mut self, request: Request, reply_to: oneshot::Sender<Reply>) {
         let reply = match protocol::Validate::validate(&request) {
-            Ok(()) => self.handle(request, None),
+            Ok(()) => match request {
+                Request::BackupStore { dest } => {
+                    let backup = self.backup_beside_the_loop(dest);
+                    tokio::spawn(async move {
+                        let _ = reply_to.send(backup.await);
+                    });
+                    return;
+                }
+                request => self.handle(request, None),
+            },
             Err(e) => Reply::Error { kind: ErrorKind::BadRequest, message: e.to_string() },
         };
         let _ = reply_to.send(reply);
     }
 
+    /// A store backup, run beside the loop: it reads every record, seconds
+    /// on a large store, and dispatch goes on meanwhile (acknowledged
+    /// writes wait only while the records are copied).
+    fn backup_beside_the_loop(&self, dest: String) -> impl Future<Output = Reply> + Send + 'static {
+        let storage = self.fleet.storage();
+        async move {
+            let backup = tokio::task::spawn_blocking(move || crate::fleet::backup_store(storage.as_ref(), &dest));
+            backup.await.unwrap_or_else(|e| Reply::Error { kind: ErrorKind::Internal, message: format!("the backup stopped: {e}") })
+        }
+    }
+
     async fn on_api_query(&mut self, query: Query) {
         let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
         let reply = match wire::decode_valid::<Request>(&bytes) {
+            Ok(Request::BackupStore { dest }) => {
+                let (backup, security) = (self.backup_beside_the_loop(dest), self.security.clone());
+                tokio::spawn(async move {
+                    let reply = backup.await;
+                    security.audit("operator link", "store backup", outcome(&reply), now_ms());
+                    if let Err(e) = query.reply(query.key_expr().clone(), wire::encode(&reply)).await {
+                        tracing::warn!(error = %e, "reply not sent");
+                    }
+                });
+                return;
+            }
             Ok(request) => self.handle(request, Some("operator link")),
             Err(e) => {
                 self.metrics.refuse(&self.metrics.rejected_requests, query.key_expr().as_str(), "malformed request", &e);
