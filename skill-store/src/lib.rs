@@ -120,8 +120,20 @@ pub trait Storage: AccessStorage + Send + Sync + 'static {
     /// Every store's layout, by store.
     fn layouts(&self) -> Result<Vec<protocol::StoreLayout>>;
 
-    /// The number of acknowledged writes so far (see [`integrity`]).
+    /// The number of acknowledged writes so far (see [`integrity`]); on a
+    /// group-commit handle, of writes applied (see [`Storage::sync`]).
     fn generation(&self) -> u64;
+    /// Writes up to this generation are on disk. A store that flushes each
+    /// write before it returns is always durable to its generation.
+    fn durable_generation(&self) -> u64 {
+        self.generation()
+    }
+    /// Makes every write applied so far durable (one flush for them all)
+    /// and returns the durable generation.
+    fn sync(&self) -> Result<u64> {
+        self.flush()?;
+        Ok(self.generation())
+    }
     /// Bytes the store takes on disk (0 in memory).
     fn size_on_disk(&self) -> u64;
     /// Writes a consistent backup to `dest` while serving.

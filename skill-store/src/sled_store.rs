@@ -15,7 +15,7 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 use protocol::{JobId, JobRecord, ProgramId, ProgramRef, ReachReport, RobotId, RobotState, ShelfProgram, ShelfRecord, Validate};
 use serde::de::DeserializeOwned;
@@ -50,14 +50,34 @@ pub struct OpenOptions {
 /// One key's change in an acknowledged write: a value, or removal.
 pub(crate) type Change = (Vec<u8>, Option<Vec<u8>>);
 
-struct CommitState {
-    witness: Witness,
+/// The witnesses of the durable generation, written after each flush.
+struct Witnesses {
+    first: Witness,
     /// The second witness, written after the first.
     second: Option<Witness>,
-    generation: u64,
+    /// The generation they hold: every write up to it is on disk.
+    durable: u64,
 }
 
-/// A sled database in one folder.
+/// What every handle on one store shares.
+struct Shared {
+    corrupt: AtomicU64,
+    // Serializes read-check-write of program versions.
+    program_lock: Mutex<()>,
+    // Serializes applied writes, so generations follow commit order and a
+    // backup sees no half-written state; holds the last applied generation.
+    commit: Mutex<u64>,
+    // Serializes flushes and witness writes (one flush covers every write
+    // applied before it started: a group commit).
+    witnesses: Mutex<Witnesses>,
+    generation: AtomicU64,
+    durable: AtomicU64,
+}
+
+/// A sled database in one folder. Cloning gives another handle on the
+/// same store; [`SledStorage::group_commit`] one whose writes do not wait
+/// for the disk.
+#[derive(Clone)]
 pub struct SledStorage {
     db: sled::Db,
     meta: sled::Tree,
@@ -66,14 +86,10 @@ pub struct SledStorage {
     robots: sled::Tree,
     shelves: sled::Tree,
     dir: PathBuf,
-    corrupt: AtomicU64,
-    // Serializes read-check-write of program versions.
-    program_lock: Mutex<()>,
-    // Serializes acknowledged writes, so generations follow commit order
-    // and a backup sees no half-written state.
-    commit: Mutex<CommitState>,
-    generation: AtomicU64,
+    shared: Arc<Shared>,
     verdict: OpenVerdict,
+    /// Whether a write returns before it is flushed (see `group_commit`).
+    deferred: bool,
 }
 
 impl SledStorage {
@@ -170,12 +186,27 @@ impl SledStorage {
             meta,
             db,
             dir: dir.to_path_buf(),
-            corrupt: AtomicU64::new(scan.damaged_count),
-            program_lock: Mutex::new(()),
-            commit: Mutex::new(CommitState { witness, second, generation }),
-            generation: AtomicU64::new(generation),
+            shared: Arc::new(Shared {
+                corrupt: AtomicU64::new(scan.damaged_count),
+                program_lock: Mutex::new(()),
+                commit: Mutex::new(generation),
+                witnesses: Mutex::new(Witnesses { first: witness, second, durable: generation }),
+                generation: AtomicU64::new(generation),
+                durable: AtomicU64::new(generation),
+            }),
             verdict,
+            deferred: false,
         })
+    }
+
+    /// A handle on the same store whose acknowledged writes (programs,
+    /// jobs, layouts, access records) return once applied, before they
+    /// are on disk: the caller acknowledges them only once
+    /// [`Storage::durable_generation`] has reached the write's generation,
+    /// and has [`Storage::sync`] called meanwhile (the coordinator's
+    /// writer thread does, one flush for every write since the last).
+    pub fn group_commit(&self) -> SledStorage {
+        SledStorage { deferred: true, ..self.clone() }
     }
 
     /// Jobs in the store, without reading them.
@@ -198,40 +229,62 @@ impl SledStorage {
     }
 
     /// Applies `changes` to `tree` and bumps the generation in one sled
-    /// transaction, flushes, then records the generation in the witness:
-    /// when this returns the write is acknowledged.
+    /// transaction; then, unless this handle defers (see
+    /// [`SledStorage::group_commit`]), makes it durable: when this returns
+    /// the write is acknowledged.
     pub(crate) fn commit(&self, tree: &sled::Tree, changes: &[Change]) -> Result<()> {
-        let mut state = self.commit.lock().unwrap_or_else(|p| p.into_inner());
-        let next = state.generation + 1;
-        (tree, &self.meta)
-            .transaction(|(t, m)| -> ConflictableTransactionResult<(), ()> {
-                for (key, value) in changes {
-                    match value {
-                        Some(v) => t.insert(key.as_slice(), v.as_slice())?,
-                        None => t.remove(key.as_slice())?,
-                    };
-                }
-                m.insert(GENERATION_KEY, &next.to_be_bytes())?;
-                Ok(())
-            })
-            .map_err(|e| match e {
-                TransactionError::Storage(e) => StorageError::from(e),
-                TransactionError::Abort(()) => StorageError::Io("transaction aborted".into()),
-            })?;
-        self.db.flush()?;
-        state.witness.write(next).map_err(|e| StorageError::Io(format!("generation witness: {e}")))?;
-        if let Some(second) = state.second.as_mut() {
-            second.write(next).map_err(|e| StorageError::Io(format!("second generation witness: {e}")))?;
+        let next = {
+            let mut generation = self.shared.commit.lock().unwrap_or_else(|p| p.into_inner());
+            let next = *generation + 1;
+            (tree, &self.meta)
+                .transaction(|(t, m)| -> ConflictableTransactionResult<(), ()> {
+                    for (key, value) in changes {
+                        match value {
+                            Some(v) => t.insert(key.as_slice(), v.as_slice())?,
+                            None => t.remove(key.as_slice())?,
+                        };
+                    }
+                    m.insert(GENERATION_KEY, &next.to_be_bytes())?;
+                    Ok(())
+                })
+                .map_err(|e| match e {
+                    TransactionError::Storage(e) => StorageError::from(e),
+                    TransactionError::Abort(()) => StorageError::Io("transaction aborted".into()),
+                })?;
+            *generation = next;
+            self.shared.generation.store(next, Ordering::Release);
+            next
+        };
+        if self.deferred {
+            return Ok(());
         }
-        state.generation = next;
-        self.generation.store(next, Ordering::Release);
-        Ok(())
+        self.sync_through(next).map(|_| ())
+    }
+
+    /// Makes every write up to `generation` durable, flushing (with every
+    /// write applied since) unless a flush already covered it, and
+    /// returns the durable generation.
+    fn sync_through(&self, generation: u64) -> Result<u64> {
+        let mut w = self.shared.witnesses.lock().unwrap_or_else(|p| p.into_inner());
+        if w.durable >= generation {
+            return Ok(w.durable);
+        }
+        // Every write up to `target` completed before the flush starts.
+        let target = self.shared.generation.load(Ordering::Acquire);
+        self.db.flush()?;
+        w.first.write(target).map_err(|e| StorageError::Io(format!("generation witness: {e}")))?;
+        if let Some(second) = w.second.as_mut() {
+            second.write(target).map_err(|e| StorageError::Io(format!("second generation witness: {e}")))?;
+        }
+        w.durable = target;
+        self.shared.durable.store(target, Ordering::Release);
+        Ok(target)
     }
 
     /// Runs `f` while no acknowledged write can happen (a consistent view).
     pub(crate) fn quiesced<T>(&self, f: impl FnOnce(u64) -> T) -> T {
-        let state = self.commit.lock().unwrap_or_else(|p| p.into_inner());
-        f(state.generation)
+        let generation = self.shared.commit.lock().unwrap_or_else(|p| p.into_inner());
+        f(*generation)
     }
 
     /// A tree of the store (opened on first use).
@@ -257,7 +310,7 @@ impl SledStorage {
     pub(crate) fn decode<T: DeserializeOwned + Validate>(&self, tree: &'static str, key: &[u8], value: &[u8]) -> Result<T> {
         let result = integrity::unseal(value).and_then(verify::decode_body::<T>);
         result.map_err(|reason| {
-            self.corrupt.fetch_add(1, Ordering::Relaxed);
+            self.shared.corrupt.fetch_add(1, Ordering::Relaxed);
             let key = String::from_utf8_lossy(key).into_owned();
             tracing::warn!(tree, key, reason, "corrupt record");
             StorageError::Corrupt { tree, key, reason }
@@ -267,7 +320,7 @@ impl SledStorage {
     /// A job record, in today's layout or an earlier one.
     fn decode_job(&self, key: &[u8], value: &[u8]) -> Result<JobRecord> {
         integrity::unseal(value).and_then(crate::legacy::decode_job).map_err(|reason| {
-            self.corrupt.fetch_add(1, Ordering::Relaxed);
+            self.shared.corrupt.fetch_add(1, Ordering::Relaxed);
             let key = String::from_utf8_lossy(key).into_owned();
             tracing::warn!(tree = "jobs", key, reason, "corrupt record");
             StorageError::Corrupt { tree: "jobs", key, reason }
@@ -383,7 +436,7 @@ pub(crate) fn read_generation(meta: &sled::Tree) -> Result<Option<u64>> {
 impl Storage for SledStorage {
     fn put_program(&self, program: &ShelfProgram) -> Result<()> {
         program.validate()?;
-        let _guard = self.program_lock.lock().unwrap_or_else(|p| p.into_inner());
+        let _guard = self.shared.program_lock.lock().unwrap_or_else(|p| p.into_inner());
         let latest = self.latest_version_of(&program.id)?.map(|p| p.version);
         check_next_version(&program.id, latest, program.version)?;
         self.commit(&self.programs, &[(Self::program_key(&program.id, program.version), Some(encode(program)))])
@@ -519,7 +572,7 @@ impl Storage for SledStorage {
             match decoded {
                 Ok(shelf) => out.push(shelf),
                 Err(reason) => {
-                    self.corrupt.fetch_add(1, Ordering::Relaxed);
+                    self.shared.corrupt.fetch_add(1, Ordering::Relaxed);
                     tracing::warn!(tree = "shelves", key = %String::from_utf8_lossy(&key), reason, "corrupt record");
                 }
             }
@@ -528,7 +581,15 @@ impl Storage for SledStorage {
     }
 
     fn generation(&self) -> u64 {
-        self.generation.load(Ordering::Acquire)
+        self.shared.generation.load(Ordering::Acquire)
+    }
+
+    fn durable_generation(&self) -> u64 {
+        self.shared.durable.load(Ordering::Acquire)
+    }
+
+    fn sync(&self) -> Result<u64> {
+        self.sync_through(self.generation())
     }
 
     fn size_on_disk(&self) -> u64 {
@@ -540,12 +601,14 @@ impl Storage for SledStorage {
     }
 
     fn corrupt_records(&self) -> u64 {
-        self.corrupt.load(Ordering::Relaxed)
+        self.shared.corrupt.load(Ordering::Relaxed)
     }
 
     fn flush(&self) -> Result<()> {
+        // Records written without a generation (robots, shelves), then the
+        // group-committed writes with their witness.
         self.db.flush()?;
-        Ok(())
+        self.sync().map(|_| ())
     }
 }
 
@@ -571,5 +634,32 @@ mod tests {
         assert_eq!(store.corrupt_records(), 2);
         let err = store.job(&JobId::new("job-bad").unwrap()).unwrap_err();
         assert!(matches!(err, StorageError::Corrupt { tree: "jobs", .. }), "{err}");
+    }
+
+    #[test]
+    fn a_group_commit_write_is_durable_only_once_synced_and_one_flush_covers_many() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = SledStorage::open(dir.path()).unwrap();
+        let deferred = store.group_commit();
+        let layout = |name: &str| protocol::StoreLayout::uniform(protocol::StoreId::new(name).unwrap(), 1, 1, 1, protocol::ShelfGeometry::default());
+        let start = store.generation();
+        for name in ["store-a", "store-b", "store-c"] {
+            deferred.put_layout(&layout(name)).unwrap();
+        }
+        // Applied (both handles see the records and the generation), not
+        // yet acknowledged: the witness still says the start.
+        assert_eq!((store.generation(), deferred.durable_generation()), (start + 3, start));
+        assert_eq!(store.layouts().unwrap().len(), 3);
+        assert_eq!(Witness::read_in(dir.path()).unwrap(), Some(start));
+        assert_eq!(deferred.sync().unwrap(), start + 3);
+        assert_eq!((store.durable_generation(), Witness::read_in(dir.path()).unwrap()), (start + 3, Some(start + 3)));
+        // A plain handle's write is durable when it returns, and carries the
+        // deferred writes before it with it.
+        deferred.put_layout(&layout("store-d")).unwrap();
+        store.put_layout(&layout("store-e")).unwrap();
+        assert_eq!((store.durable_generation(), Witness::read_in(dir.path()).unwrap()), (start + 5, Some(start + 5)));
+        drop((store, deferred));
+        let reopened = SledStorage::open(dir.path()).unwrap();
+        assert_eq!((reopened.generation(), reopened.layouts().unwrap().len()), (start + 5, 5));
     }
 }

@@ -83,6 +83,10 @@ pub struct Metrics {
     /// Commands dropped because their robot's queue was full (its link
     /// stalled); the fleet repeats them.
     pub commands_dropped: AtomicU64,
+    /// Flushes of the fleet's group-committed writes that failed (retried).
+    pub store_flush_failures: AtomicU64,
+    /// One flush of the fleet's writes (every write since the last).
+    pub store_flush_seconds: Histogram,
     /// HTTP connections closed at once: past the total or per-client cap.
     pub http_connections_refused: AtomicU64,
     /// Requests with a missing, unknown or revoked token.
@@ -119,6 +123,8 @@ impl Default for Metrics {
             reasons: Mutex::default(),
             shed_requests: AtomicU64::new(0),
             commands_dropped: AtomicU64::new(0),
+            store_flush_failures: AtomicU64::new(0),
+            store_flush_seconds: latency_histogram(),
             http_connections_refused: AtomicU64::new(0),
             failed_sign_ins: AtomicU64::new(0),
             throttled_sign_ins: AtomicU64::new(0),

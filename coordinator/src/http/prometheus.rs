@@ -87,6 +87,7 @@ impl Collector for FleetCollector {
         counter(&mut e, "jobs_requeued", "Jobs taken back and queued again", Metrics::get(&m.jobs_requeued))?;
         counter(&mut e, "audits", "Shelf audits reported", Metrics::get(&m.audits))?;
         counter(&mut e, "jobs_from_audits", "Restocking jobs queued by audits", Metrics::get(&m.jobs_from_audits))?;
+        counter(&mut e, "store_flush_failures", "Flushes of the fleet's writes that failed (tried again)", Metrics::get(&m.store_flush_failures))?;
         counter(
             &mut e,
             "commands_dropped",
@@ -135,8 +136,13 @@ impl Collector for FleetCollector {
 /// The registry served at `/metrics`, prefixed `shelf_`.
 pub fn registry(metrics: Arc<Metrics>, storage: Arc<dyn skill_store::Storage>, calls: tokio::sync::mpsc::Sender<super::ApiCall>) -> Registry {
     let mut registry = Registry::with_prefix("shelf");
-    registry.register("dispatch_seconds", "From an event reaching the loop to the commands it caused being sent", metrics.dispatch_seconds.clone());
+    registry.register(
+        "dispatch_seconds",
+        "From an event reaching the loop to the commands it caused being queued for their robots (after their writes are on disk)",
+        metrics.dispatch_seconds.clone(),
+    );
     registry.register("report_seconds", "From a robot's report reaching the loop to its acknowledgement", metrics.report_seconds.clone());
+    registry.register("store_flush_seconds", "One flush of the fleet's group-committed writes", metrics.store_flush_seconds.clone());
     registry.register("loop_seconds", "One iteration of the fleet loop, by event", metrics.loop_seconds.clone());
     registry.register("http_requests", "HTTP requests by route, method and status", metrics.http_requests.clone());
     registry.register_collector(Box::new(FleetCollector { metrics, storage: StorageProbe(storage), queue: QueueProbe(calls) }));

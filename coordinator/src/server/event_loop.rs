@@ -17,6 +17,7 @@ use zenoh::query::Query;
 use zenoh::sample::{Sample, SampleKind};
 
 use super::commands::{CommandQueues, ZenohSink};
+use super::durability::{Held, HeldAcks, StoreWriter};
 use super::link::Link;
 use crate::config::CoordinatorConfig;
 use crate::error::CoordinatorError;
@@ -45,6 +46,8 @@ enum Event {
     RobotApi(Query),
     Reload,
     LinkClosed,
+    /// The store writer made more writes durable.
+    Durable,
 }
 
 impl Event {
@@ -62,6 +65,7 @@ impl Event {
             Event::RobotApi(_) => "robot_api",
             Event::Reload => "reload",
             Event::LinkClosed => "link_closed",
+            Event::Durable => "durable",
         }
     }
 }
@@ -79,6 +83,11 @@ pub(super) struct Server {
     outbound: Vec<Outbound>,
     /// Where commands wait for their robots (one per link session).
     commands: CommandQueues<ZenohSink>,
+    /// Flushes the fleet's group-committed writes.
+    writer: StoreWriter,
+    /// Replies, acknowledgements and commands waiting for their writes to
+    /// be on disk.
+    held: HeldAcks,
     /// Whether the event may have made a job assignable.
     dispatch: bool,
     /// When to reopen the link with a new access control.
@@ -100,6 +109,7 @@ impl Server {
     ) -> Self {
         let metrics = fleet.metrics().clone();
         let commands = CommandQueues::new(ZenohSink(link.session.clone()), metrics.clone());
+        let writer = StoreWriter::start(fleet.storage(), metrics.clone());
         Server {
             config,
             link: Some(link),
@@ -110,6 +120,8 @@ impl Server {
             changes,
             outbound: Vec::new(),
             commands,
+            writer,
+            held: HeldAcks::default(),
             dispatch: false,
             reload_at: None,
             event_started: Instant::now(),
@@ -143,6 +155,7 @@ impl Server {
                     Some((request, reply_to)) = http_calls.recv() => Event::Http(request, reply_to),
                     q = link.api.recv_async() => q.map_or(Event::LinkClosed, Event::Api),
                     q = link.robot_api.recv_async() => q.map_or(Event::LinkClosed, Event::RobotApi),
+                    Ok(()) = self.writer.durable.changed(), if !self.held.is_empty() => Event::Durable,
                 }
             };
             self.event_started = Instant::now();
@@ -152,17 +165,21 @@ impl Server {
                 Event::Tick => self.on_tick(),
                 Event::State(sample) => self.on_state(&sample),
                 Event::JobUpdate(sample) => self.on_event(&sample),
-                Event::Report(query) => self.on_report_query(query).await,
+                Event::Report(query) => self.on_report_query(query),
                 Event::Alive(sample) => self.on_liveliness(&sample),
                 Event::Http(request, reply_to) => self.on_http_call(request, reply_to),
-                Event::Api(query) => self.on_api_query(query).await,
-                Event::RobotApi(query) => self.on_robot_api_query(query).await,
+                Event::Api(query) => self.on_api_query(query),
+                Event::RobotApi(query) => self.on_robot_api_query(query),
                 Event::Reload => self.reload_link().await?,
+                Event::Durable => {}
             }
             self.after_event();
             self.metrics.loop_seconds.get_or_create(&[("event", kind)]).observe(self.event_started.elapsed().as_secs_f64());
         }
         tracing::info!("coordinator shutting down");
+        // What was applied is flushed and acknowledged before the link goes.
+        let durable = self.writer.flush_now();
+        self.release(durable);
         if let Some(link) = self.link.take() {
             link.close().await;
         }
@@ -199,7 +216,7 @@ impl Server {
 
     /// A report delivered as a query: acknowledged only once persisted
     /// (`on_report` wrote the job through).
-    async fn on_report_query(&mut self, query: Query) {
+    fn on_report_query(&mut self, query: Query) {
         let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
         let reply = match decode_robot_payload(query.key_expr().as_str(), &bytes, Channel::Event, &self.metrics) {
             Some((key, RobotMessage::Job(report))) => {
@@ -213,10 +230,8 @@ impl Server {
             }
             None => Reply::Error { kind: ErrorKind::BadRequest, message: "malformed report".into() },
         };
-        if let Err(e) = query.reply(query.key_expr().clone(), wire::encode(&reply)).await {
-            tracing::warn!(error = %e, "report ack not sent");
-        }
-        self.metrics.report_seconds.observe(self.event_started.elapsed().as_secs_f64());
+        // Acknowledged once on disk (the report's writes are).
+        self.hold(Held::Answer { query, reply, report: Some(self.event_started) });
     }
 
     fn on_liveliness(&mut self, sample: &Sample) {
@@ -281,7 +296,7 @@ impl Server {
             },
             Err(e) => Reply::Error { kind: ErrorKind::BadRequest, message: e.to_string() },
         };
-        let _ = reply_to.send(reply);
+        self.hold(Held::Reply(reply_to, reply));
     }
 
     /// A store backup, run beside the loop: it reads every record, seconds
@@ -295,7 +310,7 @@ impl Server {
         }
     }
 
-    async fn on_api_query(&mut self, query: Query) {
+    fn on_api_query(&mut self, query: Query) {
         let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
         let reply = match wire::decode_valid::<Request>(&bytes) {
             Ok(Request::BackupStore { dest }) => {
@@ -315,13 +330,11 @@ impl Server {
                 Reply::Error { kind: ErrorKind::BadRequest, message: e.to_string() }
             }
         };
-        if let Err(e) = query.reply(query.key_expr().clone(), wire::encode(&reply)).await {
-            tracing::warn!(error = %e, "reply not sent");
-        }
+        self.hold(Held::Answer { query, reply, report: None });
     }
 
     /// A robot's own request, on its key: programs and the prior only.
-    async fn on_robot_api_query(&mut self, query: Query) {
+    fn on_robot_api_query(&mut self, query: Query) {
         let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
         let reply = match wire::decode_valid::<Request>(&bytes) {
             Ok(request @ (Request::GetProgram { .. } | Request::GetPrior)) => self.fleet.handle_request(request, now_ms()).0,
@@ -338,9 +351,7 @@ impl Server {
                 Reply::Error { kind: ErrorKind::BadRequest, message: e.to_string() }
             }
         };
-        if let Err(e) = query.reply(query.key_expr().clone(), wire::encode(&reply)).await {
-            tracing::warn!(error = %e, "reply not sent");
-        }
+        self.hold(Held::Answer { query, reply, report: None });
     }
 
     /// Reopens the router session with the access control valid now.
@@ -366,10 +377,11 @@ impl Server {
         if std::mem::take(&mut self.dispatch) {
             outbound.extend(self.fleet.dispatch(now_ms()));
         }
-        if self.link.is_some() && !outbound.is_empty() {
-            self.commands.send(outbound);
-            self.metrics.dispatch_seconds.observe(self.event_started.elapsed().as_secs_f64());
+        if !outbound.is_empty() {
+            self.hold(Held::Commands(outbound, self.event_started));
         }
+        let durable = *self.writer.durable.borrow_and_update();
+        self.release(durable);
         // The live feed of the dashboard; nothing is kept when nobody watches.
         let changed = self.fleet.take_changes();
         if !changed.is_empty() && self.changes.receiver_count() > 0 {
@@ -377,6 +389,43 @@ impl Server {
         }
         if let Some(prior) = self.fleet.take_prior_update() {
             self.commands.publish_prior(prior);
+        }
+    }
+}
+
+impl Server {
+    /// Holds `held` until the writes applied so far are durable (at once
+    /// when they already are), asking the writer for a flush.
+    fn hold(&mut self, held: Held) {
+        let generation = self.writer.applied();
+        self.held.hold(generation, held);
+        if generation > *self.writer.durable.borrow() {
+            self.writer.request_flush();
+        }
+    }
+
+    /// Sends what `durable` covers: replies, acknowledgements, commands.
+    fn release(&mut self, durable: u64) {
+        for held in self.held.release(durable) {
+            match held {
+                Held::Reply(reply_to, reply) => {
+                    let _ = reply_to.send(reply);
+                }
+                Held::Answer { query, reply, report } => {
+                    if let Some(started) = report {
+                        self.metrics.report_seconds.observe(started.elapsed().as_secs_f64());
+                    }
+                    tokio::spawn(async move {
+                        if let Err(e) = query.reply(query.key_expr().clone(), wire::encode(&reply)).await {
+                            tracing::warn!(error = %e, "reply not sent");
+                        }
+                    });
+                }
+                Held::Commands(outbound, started) => {
+                    self.commands.send(outbound);
+                    self.metrics.dispatch_seconds.observe(started.elapsed().as_secs_f64());
+                }
+            }
         }
     }
 }

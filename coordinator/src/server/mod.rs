@@ -6,8 +6,11 @@
 //! - [`event_loop`]: the loop's state, one method per event source.
 //! - [`commands`]: commands and the prior on their way out, one bounded
 //!   queue per robot, so that no robot's link holds up the loop.
+//! - [`durability`]: group commit, the writer thread and the
+//!   acknowledgements held until their writes are on disk.
 
 mod commands;
+mod durability;
 mod event_loop;
 mod link;
 
@@ -137,7 +140,12 @@ pub async fn start(config: CoordinatorConfig) -> Result<CoordinatorHandle, Coord
 pub async fn start_with_extra_rules(mut config: CoordinatorConfig, extra_rules: Vec<ExtraRule>) -> Result<CoordinatorHandle, CoordinatorError> {
     config.check()?;
     config.resolve_free_ports()?;
-    let storage: Arc<dyn Storage> = Arc::new(open_store(&config)?);
+    let store = open_store(&config)?;
+    // The fleet's writes are group-committed (the loop never waits for the
+    // disk; acknowledgements wait for their flush); everything else (the
+    // HTTP layer's audit log, tools) writes through and is durable on return.
+    let fleet_storage: Arc<dyn Storage> = Arc::new(store.group_commit());
+    let storage: Arc<dyn Storage> = Arc::new(store);
     let metrics = Arc::new(Metrics::default());
     let (security, admin_credentials) = open_security(&config, storage.clone(), extra_rules)?;
     let security = Arc::new(security);
@@ -161,7 +169,7 @@ pub async fn start_with_extra_rules(mut config: CoordinatorConfig, extra_rules: 
         None => None,
     };
     let rules = FleetRules::from_config(&config);
-    let mut fleet = Fleet::load(storage.clone(), rules, metrics.clone(), now_ms())?;
+    let mut fleet = Fleet::load(fleet_storage, rules, metrics.clone(), now_ms())?;
     for layout in config.startup_layouts()? {
         let store = layout.store.clone();
         fleet.set_layout(layout).map_err(|e| crate::CoordinatorError::Config(format!("the layout of store {store}: {e}")))?;
