@@ -84,7 +84,8 @@ impl LoadFleet {
                 }
             };
             subscribers.push(session.declare_subscriber(key(Channel::Command)).callback(on_command).await?);
-            let state = session.declare_publisher(key(Channel::State)).await?;
+            // Declared, as the agent does (routers keep its route).
+            let state = session.declare_publisher(session.declare_keyexpr(key(Channel::State)).await?).await?;
             let event_key = key(Channel::Event);
             fleet.push(BenchRobot { id, state, event_key, seq: 0, busy: None });
         }
