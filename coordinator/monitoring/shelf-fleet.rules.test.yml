@@ -18,6 +18,10 @@ tests:
         values: '0 0 1 1 1'
       - series: 'up{instance="c:8080", job="shelf-fleet"}'
         values: '1 1 0 0 0'
+      - series: 'shelf_commands_dropped_total{instance="c:8080", job="shelf-fleet"}'
+        values: '0+10x12 120x8'
+      - series: 'shelf_store_flush_failures_total{instance="c:8080", job="shelf-fleet"}'
+        values: '0x4 0+30x4'
     alert_rule_test:
       - eval_time: 4m
         alertname: ShelfFleetRobotAtFault
@@ -54,3 +58,24 @@ tests:
             exp_annotations:
               summary: "1 job(s) failed in the last 15 minutes"
               description: "Each failed job keeps its reason; retry it from the jobs page or `coordinator job retry`."
+      # A stalled link drops commands for ten minutes, then recovers.
+      - eval_time: 10m
+        alertname: ShelfFleetCommandsDropped
+        exp_alerts:
+          - exp_labels: { severity: warning, instance: "c:8080", job: shelf-fleet }
+            exp_annotations:
+              summary: "Commands to robots are dropped at 0.16666666666666669 per second: a robot's link is stalled"
+              description: "The fleet repeats dropped commands, so jobs go on, slower; see the refusal log for the robot."
+      - eval_time: 19m
+        alertname: ShelfFleetCommandsDropped
+        exp_alerts: []
+      - eval_time: 3m
+        alertname: ShelfFleetStoreFlushFailing
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: ShelfFleetStoreFlushFailing
+        exp_alerts:
+          - exp_labels: { severity: page, instance: "c:8080", job: shelf-fleet }
+            exp_annotations:
+              summary: "The store cannot flush: nothing new is acknowledged"
+              description: "Replies, report acknowledgements and commands wait for the disk (full, read-only or failing); see the coordinator's log."

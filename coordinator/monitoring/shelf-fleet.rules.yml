@@ -83,6 +83,23 @@ groups:
         annotations:
           summary: "HTTP requests are being shed (503) at {{ $value }} per second"
 
+      - alert: ShelfFleetCommandsDropped
+        expr: rate(shelf_commands_dropped_total[5m]) > 0
+        for: 5m
+        labels:
+          severity: warning
+        annotations:
+          summary: "Commands to robots are dropped at {{ $value }} per second: a robot's link is stalled"
+          description: "The fleet repeats dropped commands, so jobs go on, slower; see the refusal log for the robot."
+
+      - alert: ShelfFleetStoreFlushFailing
+        expr: rate(shelf_store_flush_failures_total[5m]) > 0
+        labels:
+          severity: page
+        annotations:
+          summary: "The store cannot flush: nothing new is acknowledged"
+          description: "Replies, report acknowledgements and commands wait for the disk (full, read-only or failing); see the coordinator's log."
+
       - alert: ShelfFleetMessagesRefused
         expr: rate(shelf_rejected_messages_total[5m]) > 1
         for: 5m

@@ -23,12 +23,15 @@
 //!   the robots that host them.
 //! - [`client`]: a typed API client for operator tools (the CLI).
 //! - [`bundle`]: self-contained JSON bundles of programs (export/import).
+//! - [`chain`]: what the sites of a store chain share (the library, the
+//!   prior) and how it merges after an outage, free of I/O.
 //! - [`error`]: the crate's error type.
 //!
 //! The load benchmarks (`coordinator bench-fleet`, `bench-http`) are the
 //! binary's, in `src/bin/bench/`: an application of this library.
 
 pub mod bundle;
+pub mod chain;
 pub mod client;
 pub mod config;
 pub mod error;

@@ -133,6 +133,9 @@ enum Cmd {
         /// Zenoh sessions the robots share.
         #[arg(long, default_value_t = 4)]
         sessions: usize,
+        /// Stores the robots and jobs are spread over, as in a chain.
+        #[arg(long, default_value_t = 1)]
+        stores: usize,
         /// No HTTP server and no dashboard following the event stream.
         #[arg(long)]
         no_dashboard: bool,
@@ -201,6 +204,8 @@ enum Cmd {
         seconds: f64,
         #[arg(long)]
         sessions: usize,
+        #[arg(long, default_value_t = 1)]
+        stores: usize,
         /// The enrolled bundles (secured link): one session per robot.
         #[arg(long)]
         credentials: Option<std::path::PathBuf>,
@@ -293,8 +298,8 @@ async fn run() -> anyhow::Result<()> {
         Cmd::Priors { conn, top } => operator::priors(conn, top).await,
         Cmd::Token { conn, command } => access::token(conn, command).await,
         Cmd::Audit { conn, limit } => access::audit(conn, limit).await,
-        Cmd::BenchFleet { robots, rate, seconds, jobs_per_s, sessions, no_dashboard, secure, json } => {
-            let options = bench::FleetBenchOptions { robots, rate_hz: rate, seconds, jobs_per_s, sessions, dashboard: !no_dashboard, secure };
+        Cmd::BenchFleet { robots, rate, seconds, jobs_per_s, sessions, stores, no_dashboard, secure, json } => {
+            let options = bench::FleetBenchOptions { robots, rate_hz: rate, seconds, jobs_per_s, sessions, stores, dashboard: !no_dashboard, secure };
             bench_fleet(options, json).await
         }
         Cmd::BenchHttp { jobs, shelves, rate, seconds, connections, path, data, robots, robot_rate } => {
@@ -306,8 +311,8 @@ async fn run() -> anyhow::Result<()> {
             println!("{}", serde_json::to_string(&report)?);
             Ok(())
         }
-        Cmd::BenchAgents { connect, robots, rate, seconds, sessions, credentials } => {
-            let report = bench::run_agents(connect, robots, rate, seconds, sessions, credentials).await?;
+        Cmd::BenchAgents { connect, robots, rate, seconds, sessions, stores, credentials } => {
+            let report = bench::run_agents(connect, robots, rate, seconds, sessions, stores, credentials).await?;
             println!("{}", serde_json::to_string(&report)?);
             Ok(())
         }
@@ -334,7 +339,8 @@ async fn bench_http(options: bench::http_load::HttpBenchOptions) -> anyhow::Resu
 /// `bench-fleet`: checks the options, runs the benchmark, prints its JSON
 /// (and a summary line unless `json`).
 async fn bench_fleet(options: bench::FleetBenchOptions, json: bool) -> anyhow::Result<()> {
-    let bench::FleetBenchOptions { robots, rate_hz: rate, seconds, jobs_per_s, sessions, .. } = options.clone();
+    let bench::FleetBenchOptions { robots, rate_hz: rate, seconds, jobs_per_s, sessions, stores, .. } = options.clone();
+    anyhow::ensure!((1..=robots).contains(&stores), "--stores must be between 1 and --robots");
     anyhow::ensure!((1..=20_000).contains(&robots), "--robots must be between 1 and 20000");
     anyhow::ensure!(rate.is_finite() && (0.1..=1000.0).contains(&rate), "--rate must be between 0.1 and 1000 Hz");
     anyhow::ensure!(seconds.is_finite() && (1.0..=3600.0).contains(&seconds), "--seconds must be between 1 and 3600");

@@ -173,7 +173,7 @@ impl Server {
                 Event::Reload => self.reload_link().await?,
                 Event::Durable => {}
             }
-            self.after_event();
+            self.after_event().await;
             self.metrics.loop_seconds.get_or_create(&[("event", kind)]).observe(self.event_started.elapsed().as_secs_f64());
         }
         tracing::info!("coordinator shutting down");
@@ -237,8 +237,13 @@ impl Server {
     fn on_liveliness(&mut self, sample: &Sample) {
         match RobotKey::parse(sample.key_expr().as_str()) {
             Ok(key) if key.channel == Channel::Alive => {
-                self.fleet.on_liveliness(key.store, key.robot, sample.kind() == SampleKind::Put, now_ms());
-                self.dispatch = true;
+                let joined = sample.kind() == SampleKind::Put;
+                self.fleet.on_liveliness(key.store, key.robot, joined, now_ms());
+                // A robot that left may have freed a job for another; one
+                // that joined can work only once its first state is in (the
+                // next tick's dispatch), so ten thousand joins cost no
+                // dispatch passes over the whole fleet.
+                self.dispatch |= !joined;
             }
             _ => self.metrics.refuse(&self.metrics.rejected_messages, sample.key_expr().as_str(), "malformed liveliness key", &""),
         }
@@ -372,7 +377,7 @@ impl Server {
     /// After every event: dispatch if it may have freed work, queue the
     /// commands (first: a robot waits on them), then feed the dashboard and
     /// publish a changed prior. Nothing here waits on a robot's link.
-    fn after_event(&mut self) {
+    async fn after_event(&mut self) {
         let mut outbound = std::mem::take(&mut self.outbound);
         if std::mem::take(&mut self.dispatch) {
             outbound.extend(self.fleet.dispatch(now_ms()));
@@ -381,7 +386,7 @@ impl Server {
             self.hold(Held::Commands(outbound, self.event_started));
         }
         let durable = *self.writer.durable.borrow_and_update();
-        self.release(durable);
+        let released = self.release(durable);
         // The live feed of the dashboard; nothing is kept when nobody watches.
         let changed = self.fleet.take_changes();
         if !changed.is_empty() && self.changes.receiver_count() > 0 {
@@ -389,6 +394,13 @@ impl Server {
         }
         if let Some(prior) = self.fleet.take_prior_update() {
             self.commands.publish_prior(prior);
+        }
+        if released {
+            // The tasks that carry commands and answers out were woken on
+            // this worker: let them run now, not after the next burst of
+            // states (at 50,000 a second the loop seldom waits on its own,
+            // and a command waited 3–4 ms).
+            tokio::task::yield_now().await;
         }
     }
 }
@@ -404,9 +416,12 @@ impl Server {
         }
     }
 
-    /// Sends what `durable` covers: replies, acknowledgements, commands.
-    fn release(&mut self, durable: u64) {
+    /// Sends what `durable` covers: replies, acknowledgements, commands;
+    /// whether there was any.
+    fn release(&mut self, durable: u64) -> bool {
+        let mut released = false;
         for held in self.held.release(durable) {
+            released = true;
             match held {
                 Held::Reply(reply_to, reply) => {
                     let _ = reply_to.send(reply);
@@ -427,6 +442,7 @@ impl Server {
                 }
             }
         }
+        released
     }
 }
 

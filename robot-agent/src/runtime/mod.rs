@@ -182,10 +182,7 @@ pub async fn run<E: JobExecutor>(config: AgentConfig, executor: E, shutdown: imp
     let key = |channel| RobotKey::new(&config.store, &config.robot, channel).to_string();
     let token = session.liveliness().declare_token(key(Channel::Alive)).await?;
     let commands = session.declare_subscriber(key(Channel::Command)).await?;
-    // A declared key expression: routers resolve it once and keep its
-    // route, instead of matching the key against every subscription for
-    // each state (the cost that grew with the fleet).
-    let state_pub = session.declare_publisher(session.declare_keyexpr(key(Channel::State)).await?).await?;
+    let state_pub = session.declare_publisher(key(Channel::State)).await?;
     let prior_updates = session.declare_subscriber(FLEET_PRIOR).await?;
     let teach_queries = session.declare_queryable(key(Channel::Teach)).await?;
     let (outbox, outbox_rx) = mpsc::unbounded_channel::<JobReport>();

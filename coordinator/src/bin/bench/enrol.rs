@@ -8,10 +8,10 @@ use std::path::{Path, PathBuf};
 
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::Reply;
-use protocol::{AccessName, Member, StoreId};
+use protocol::{AccessName, Member};
 
 use super::load::bench_robot;
-use super::{BENCH_STORE, PING, PONG, STOP};
+use super::{PING, PONG, STOP};
 use coordinator::error::CoordinatorError;
 use coordinator::security::ExtraRule;
 use coordinator::server::CoordinatorHandle;
@@ -45,13 +45,12 @@ async fn enroll(coordinator: &CoordinatorHandle, member: Member, dir: &Path) -> 
 }
 
 /// Enrols `robots` robots and the load operator, bundles under `dir`.
-pub(super) async fn enroll_members(coordinator: &CoordinatorHandle, robots: usize, dir: &Path) -> Result<(), CoordinatorError> {
-    let store = StoreId::new(BENCH_STORE).expect("valid id");
+pub(super) async fn enroll_members(coordinator: &CoordinatorHandle, robots: usize, stores: usize, dir: &Path) -> Result<(), CoordinatorError> {
     enroll(coordinator, Member::Operator(AccessName::new(LOAD_OPERATOR).expect("valid name")), &load_dir(dir)).await?;
     for i in 0..robots {
         let robot = bench_robot(i);
         let into = robot_dir(dir, &robot);
-        enroll(coordinator, Member::Robot { robot, store: store.clone() }, &into).await?;
+        enroll(coordinator, Member::Robot { robot, store: super::bench_store(i, stores) }, &into).await?;
     }
     Ok(())
 }

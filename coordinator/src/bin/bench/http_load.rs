@@ -199,8 +199,16 @@ struct ReportingRobots {
 impl ReportingRobots {
     async fn start(coordinator: &coordinator::CoordinatorHandle, exe: &std::path::Path, robots: usize, rate_hz: f64) -> Result<Self, CoordinatorError> {
         let op = fleet_link::open_client(&coordinator.endpoints, None).await?;
-        let options =
-            super::FleetBenchOptions { robots, rate_hz, seconds: 600.0, jobs_per_s: 0.0, sessions: robots.div_ceil(250), dashboard: false, secure: false };
+        let options = super::FleetBenchOptions {
+            robots,
+            rate_hz,
+            seconds: 600.0,
+            jobs_per_s: 0.0,
+            sessions: robots.div_ceil(250),
+            stores: 1,
+            dashboard: false,
+            secure: false,
+        };
         let child = super::measure::spawn_load(exe, &coordinator.endpoints[0], &options, None)?;
         super::measure::wait_online(&op, robots).await?;
         Ok(ReportingRobots { op, child })

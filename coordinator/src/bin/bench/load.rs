@@ -11,11 +11,12 @@ use protocol::messages::coordinator_to_robot::Command;
 use protocol::messages::robot_to_coordinator::{JobEvent, JobReport, RobotMessage};
 use protocol::*;
 
-use super::{AgentLoadReport, BENCH_STORE, PING, PONG, STOP};
+use super::{AgentLoadReport, PING, PONG, STOP};
 use coordinator::error::CoordinatorError;
 
 struct BenchRobot {
     id: RobotId,
+    store: StoreId,
     state: zenoh::pubsub::Publisher<'static>,
     event_key: String,
     seq: u64,
@@ -37,7 +38,6 @@ type Received = (usize, u64, JobId, u32);
 
 /// The robots of the process and what they listen on.
 struct LoadFleet {
-    store: StoreId,
     /// The benchmark's round trip and stop signal.
     control: zenoh::Session,
     sessions: Vec<zenoh::Session>,
@@ -54,8 +54,7 @@ impl LoadFleet {
     /// `robots` robots over `sessions` Zenoh sessions, each with its
     /// liveliness token, state publisher and command subscriber; an echo
     /// for the raw round trip.
-    async fn open(endpoints: &[String], robots: usize, sessions: usize, credentials: Option<&Path>) -> Result<Self, CoordinatorError> {
-        let store = StoreId::new(BENCH_STORE).expect("valid id");
+    async fn open(endpoints: &[String], robots: usize, sessions: usize, stores: usize, credentials: Option<&Path>) -> Result<Self, CoordinatorError> {
         let (control, opened) = open_sessions(endpoints, robots, sessions, credentials).await?;
         let echo_session = control.clone();
         let echo = control
@@ -74,6 +73,7 @@ impl LoadFleet {
         for i in 0..robots {
             let session = &opened[i % opened.len()];
             let id = bench_robot(i);
+            let store = super::bench_store(i, stores);
             let key = |c| RobotKey::new(&store, &id, c).to_string();
             tokens.push(session.liveliness().declare_token(key(Channel::Alive)).await?);
             let tx = assign_tx.clone();
@@ -84,12 +84,11 @@ impl LoadFleet {
                 }
             };
             subscribers.push(session.declare_subscriber(key(Channel::Command)).callback(on_command).await?);
-            // Declared, as the agent does (routers keep its route).
-            let state = session.declare_publisher(session.declare_keyexpr(key(Channel::State)).await?).await?;
+            let state = session.declare_publisher(key(Channel::State)).await?;
             let event_key = key(Channel::Event);
-            fleet.push(BenchRobot { id, state, event_key, seq: 0, busy: None });
+            fleet.push(BenchRobot { id, store, state, event_key, seq: 0, busy: None });
         }
-        Ok(LoadFleet { store, control, sessions: opened, robots: fleet, _tokens: tokens, _subscribers: subscribers, _echo: echo, stop, assignments })
+        Ok(LoadFleet { control, sessions: opened, robots: fleet, _tokens: tokens, _subscribers: subscribers, _echo: echo, stop, assignments })
     }
 
     /// One state message from every robot of `phase` (of [`PHASES`]);
@@ -100,7 +99,7 @@ impl LoadFleet {
             robot.seq += 1;
             let state = RobotState {
                 robot: robot.id.clone(),
-                store: self.store.clone(),
+                store: robot.store.clone(),
                 status: if robot.busy.is_some() { RobotStatus::Working } else { RobotStatus::Idle },
                 battery: 0.9,
                 current_job: robot.busy.clone(),
@@ -203,9 +202,10 @@ pub async fn run_agents(
     rate_hz: f64,
     seconds: f64,
     sessions: usize,
+    stores: usize,
     credentials: Option<PathBuf>,
 ) -> Result<AgentLoadReport, CoordinatorError> {
-    let mut fleet = LoadFleet::open(&endpoints, robots, sessions, credentials.as_deref()).await?;
+    let mut fleet = LoadFleet::open(&endpoints, robots, sessions, stores, credentials.as_deref()).await?;
     let latencies = Arc::new(Mutex::new(Vec::new()));
     let done = Arc::new(Mutex::new(Done::default()));
     let (finished_tx, mut finished_rx) = tokio::sync::mpsc::unbounded_channel::<usize>();

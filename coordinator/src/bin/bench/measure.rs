@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use protocol::messages::client_to_coordinator::Request;
 use protocol::*;
 
-use super::{AgentLoadReport, FleetBenchOptions, BENCH_BAYS, BENCH_STORE, PING, PONG};
+use super::{AgentLoadReport, FleetBenchOptions, PING, PONG};
 use coordinator::error::CoordinatorError;
 
 /// Starts the robot process (`bench-agents`) against `endpoint`.
@@ -26,6 +26,7 @@ pub(super) fn spawn_load(
     command
         .args(["--robots", &options.robots.to_string(), "--rate", &options.rate_hz.to_string()])
         .args(["--seconds", &options.seconds.to_string(), "--sessions", &options.sessions.to_string()])
+        .args(["--stores", &options.stores.to_string()])
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::inherit())
         .kill_on_drop(true)
@@ -88,14 +89,22 @@ pub(super) async fn raw_round_trips(op: &zenoh::Session, count: u32) -> Result<V
 /// Submits jobs of `program` at `jobs_per_s` for `window`, each at a shelf
 /// of its own in a store of 40 aisles (so drives stay within a charge and
 /// one aisle is rarely asked for twice at once); returns how many.
-pub(super) async fn submit_steadily(op: &zenoh::Session, program: &ShelfProgram, jobs_per_s: f64, window: Duration) -> Result<usize, CoordinatorError> {
+pub(super) async fn submit_steadily(
+    op: &zenoh::Session,
+    program: &ShelfProgram,
+    jobs_per_s: f64,
+    stores: usize,
+    window: Duration,
+) -> Result<usize, CoordinatorError> {
     let t0 = Instant::now();
     let mut submitted = 0usize;
     while t0.elapsed() < window {
         let due = (t0.elapsed().as_secs_f64() * jobs_per_s) as usize;
         while submitted < due {
-            let (aisle, bay) = ((submitted % 40 + 1) as u16, (submitted / 40 % usize::from(BENCH_BAYS) + 1) as u16);
-            let mut spec = protocol::samples::fill_spec(BENCH_STORE, program, aisle);
+            // The job's place within its store (job `i` goes to store `i % stores`).
+            let k = submitted / stores.max(1);
+            let (aisle, bay) = ((k % 40 + 1) as u16, (k / 40 % usize::from(super::bench_bays(stores)) + 1) as u16);
+            let mut spec = protocol::samples::fill_spec(super::bench_store(submitted, stores).as_str(), program, aisle);
             spec.shelf.bay = bay;
             fleet_link::request::<JobId>(op, &Request::SubmitJob(spec), Duration::from_secs(5)).await?;
             submitted += 1;

@@ -35,6 +35,21 @@ pub(crate) const PING: &str = "shelf/bench/ping";
 pub(crate) const PONG: &str = "shelf/bench/pong";
 pub(crate) const STOP: &str = "shelf/bench/stop";
 pub(crate) const BENCH_STORE: &str = "bench-store";
+
+/// Bays per aisle of each store when there are `stores`: the whole bench
+/// store's shelves shared out (at least 5 bays), so the layouts the
+/// coordinator keeps stay the same size whatever the spread.
+pub(crate) fn bench_bays(stores: usize) -> u16 {
+    (usize::from(BENCH_BAYS) / stores.max(1)).max(5) as u16
+}
+
+/// The store of robot `i` (and of job `i`) when the benchmark spreads the
+/// fleet over `stores` stores, as a chain does; one store keeps the name
+/// [`BENCH_STORE`].
+pub(crate) fn bench_store(i: usize, stores: usize) -> protocol::StoreId {
+    let name = if stores <= 1 { BENCH_STORE.to_string() } else { format!("{BENCH_STORE}-{}", i % stores) };
+    protocol::StoreId::new(name).expect("valid id")
+}
 /// The bench store: 40 aisles of this many bays of one standard board.
 pub(crate) const BENCH_BAYS: u16 = 200;
 
@@ -47,6 +62,9 @@ pub struct FleetBenchOptions {
     pub jobs_per_s: f64,
     /// Zenoh sessions the robots share in the child process.
     pub sessions: usize,
+    /// Stores the robots and jobs are spread over (robot and job `i` in
+    /// store `i % stores`).
+    pub stores: usize,
     /// Serve HTTP and follow the event stream as one dashboard would.
     pub dashboard: bool,
     /// The secured link: mutual TLS and access control, every robot
@@ -151,18 +169,14 @@ async fn start_coordinator(
         dispatch_period_ms: 20,
         max_robots: options.robots.max(CoordinatorConfig::default().max_robots),
         http: options.dashboard.then(|| "127.0.0.1:0".into()),
-        layouts: vec![protocol::StoreLayout::uniform(
-            protocol::StoreId::new(BENCH_STORE).expect("valid id"),
-            40,
-            BENCH_BAYS,
-            1,
-            protocol::ShelfGeometry::default(),
-        )],
+        layouts: (0..options.stores.max(1))
+            .map(|s| protocol::StoreLayout::uniform(bench_store(s, options.stores), 40, bench_bays(options.stores), 1, protocol::ShelfGeometry::default()))
+            .collect(),
         ..CoordinatorConfig::default()
     };
     let coordinator = coordinator::server::start_with_extra_rules(config, enrol::round_trip_rules()).await?;
     if options.secure {
-        enrol::enroll_members(&coordinator, options.robots, bundles).await?;
+        enrol::enroll_members(&coordinator, options.robots, options.stores, bundles).await?;
         // The link reopens with the new access control once enrolment settles.
         tokio::time::sleep(Duration::from_millis(1500)).await;
     }
@@ -193,7 +207,7 @@ pub async fn run_bench(options: FleetBenchOptions, agent_exe: std::path::PathBuf
     let window = Duration::from_secs_f64(options.seconds);
     let sse = http.map(|http| tokio::spawn(measure::follow_events(http, token.clone(), window)));
     let under_load = tokio::spawn(measure::raw_round_trips_during(op.clone(), window));
-    let submitted = measure::submit_steadily(&op, &program, options.jobs_per_s, window).await?;
+    let submitted = measure::submit_steadily(&op, &program, options.jobs_per_s, options.stores, window).await?;
     let (sse_events, sse_bytes) = match sse {
         Some(task) => task.await.unwrap_or((0, 0)),
         None => (0, 0),
