@@ -15,6 +15,9 @@ pub const DEFAULT_CONFIG_FILE: &str = include_str!("../config/coordinator.json5"
 #[serde(default, deny_unknown_fields)]
 pub struct CoordinatorConfig {
     pub data_dir: PathBuf,
+    /// The one store this coordinator serves (a store's own coordinator in
+    /// a chain); `None`: every store.
+    pub site: Option<String>,
     pub listen: Vec<String>,
     pub lease_ms: u64,
     pub max_attempts: u32,
@@ -149,6 +152,7 @@ impl Default for CoordinatorConfig {
             library_max_bundle_bytes: 8 * 1024 * 1024,
             history_interval_ms: 60_000,
             history_samples: 1440,
+            site: None,
             prior_strength: 200.0,
             teach_timeout_ms: 3000,
             http: None,
@@ -178,6 +182,11 @@ impl CoordinatorConfig {
             let layout: protocol::StoreLayout = serde_json::from_str(&text).map_err(|e| read(e.to_string()))?;
             protocol::Validate::validate(&layout).map_err(|e| read(e.to_string()))?;
             layouts.push(layout);
+        }
+        if let Some(site) = &self.site {
+            if let Some(other) = layouts.iter().find(|l| l.store.as_str() != site) {
+                return Err(CoordinatorError::Config(format!("layouts: store {} is not this site's (site {site})", other.store)));
+            }
         }
         Ok(layouts)
     }
@@ -223,6 +232,11 @@ impl CoordinatorConfig {
         }
         if !(1..=100_000).contains(&self.max_robots) {
             return bad(format!("max_robots: {} outside 1..=100000", self.max_robots));
+        }
+        if let Some(site) = &self.site {
+            if let Err(e) = protocol::StoreId::new(site.clone()) {
+                return bad(format!("site: {e}"));
+            }
         }
         if !(10..=10_000).contains(&self.dispatch_period_ms) {
             return bad(format!("dispatch_period_ms: {} outside 10..=10000", self.dispatch_period_ms));

@@ -32,6 +32,11 @@ enum Cmd {
         /// Data folder (overrides the file).
         #[arg(long)]
         data: Option<PathBuf>,
+        /// Serve this one store, as the store's own coordinator in a chain:
+        /// jobs, layouts, audits, robots and enrolments of other stores are
+        /// refused (overrides the file's `site`).
+        #[arg(long)]
+        site: Option<String>,
         /// Zenoh listen endpoint(s) (override the file).
         #[arg(long)]
         listen: Vec<String>,
@@ -242,13 +247,16 @@ fn main() -> std::process::ExitCode {
 async fn run() -> anyhow::Result<()> {
     coordinator::security::link_refusals::AccessControlDenials::install_with_log("warn,zenoh=error");
     match Cli::parse().command {
-        Cmd::Serve { config, data, listen, http, http_tls, link_security, accept_rollback, witness } => {
+        Cmd::Serve { config, data, site, listen, http, http_tls, link_security, accept_rollback, witness } => {
             let mut cfg = match &config {
                 Some(path) => CoordinatorConfig::from_file(path)?,
                 None => CoordinatorConfig::default(),
             };
             if let Some(data) = data {
                 cfg.data_dir = data;
+            }
+            if site.is_some() {
+                cfg.site = site;
             }
             if !listen.is_empty() {
                 cfg.listen = listen;

@@ -14,7 +14,8 @@
 //! are checked against; [`shelves`] the shelf locations' records; [`teach`] stores
 //! goals taught on the dashboard; [`history`] shelves' fill over time and
 //! the charts' sampled series; [`prior`] the
-//! learned prior; [`feed`] the live feed's diff; [`metrics`] the counters.
+//! learned prior; [`feed`] the live feed's diff; [`metrics`] the counters;
+//! [`site`] what a store's own coordinator refuses.
 
 mod dispatch;
 mod feed;
@@ -37,6 +38,7 @@ mod rules_tests;
 #[cfg(test)]
 mod shelf_tests;
 mod shelves;
+mod site;
 mod teach;
 #[cfg(test)]
 mod tests;
@@ -100,6 +102,8 @@ pub struct FleetRules {
     /// The charts' sampling period and length.
     pub history_interval_ms: u64,
     pub history_samples: usize,
+    /// The one store served (a store's own coordinator); `None`: all.
+    pub site: Option<StoreId>,
 }
 
 impl FleetRules {
@@ -124,6 +128,7 @@ impl FleetRules {
             library_max_bundle_bytes: config.library_max_bundle_bytes,
             history_interval_ms: config.history_interval_ms,
             history_samples: config.history_samples,
+            site: config.site.as_ref().and_then(|s| StoreId::new(s.clone()).ok()),
         }
     }
 

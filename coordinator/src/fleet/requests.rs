@@ -10,6 +10,9 @@ use super::{error, store_error, Fleet, Outbound};
 impl Fleet {
     /// Answers one API request.
     pub fn handle_request(&mut self, request: Request, now: TimestampMs) -> (Reply, Vec<Outbound>) {
+        if let Some(reason) = self.outside_site(&request) {
+            return (error(ErrorKind::BadRequest, reason), Vec::new());
+        }
         let mut out = Vec::new();
         let reply = match request {
             Request::UploadProgram(program) => match self.library_refusal([&program]) {

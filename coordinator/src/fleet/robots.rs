@@ -93,6 +93,10 @@ impl Fleet {
             }
             _ => {}
         }
+        if !self.serves(store) {
+            self.metrics.refuse(&self.metrics.rejected_messages, &peer, "a robot of another store than this site's", &"");
+            return false;
+        }
         if let Some(entry) = self.robots.get(robot).filter(|e| e.online && &e.state.store != store) {
             self.metrics.refuse(&self.metrics.rejected_messages, &peer, "a robot id already online in another store", &entry.state.store);
             return false;

@@ -231,3 +231,34 @@ fn the_program_library_is_bounded() {
     let fits = vec![program("soups", 1), program("beans", 1)];
     assert!(matches!(fleet.handle_request(Request::ImportPrograms(fits), T0).0, Reply::Imported(_)), "two programs fit");
 }
+
+#[test]
+fn a_stores_own_coordinator_refuses_other_stores_work_and_robots() {
+    let mut fleet = fleet_with_rules(FleetRules { site: Some(sid("store-a")), ..rules() });
+    // Its own store: served as before.
+    let own = submit(&mut fleet, "store-a", 1, T0);
+    assert!(fleet.job(&own).is_some());
+    bring_online(&mut fleet, "fetch-1", "store-a");
+    assert!(fleet.robot_states().iter().any(|r| r.robot.as_str() == "fetch-1" && r.status == RobotStatus::Idle));
+    // Another store's job, layout and audit: refused, naming the site.
+    let mut spec = protocol::samples::fill_spec("store-b", &samples()[1], 1);
+    spec.program_version = None;
+    let (reply, out) = fleet.handle_request(Request::SubmitJob(spec), T0);
+    match reply {
+        Reply::Error { kind: ErrorKind::BadRequest, message } => {
+            assert!(message.contains("serves store store-a only") && message.contains("store-b"), "{message}")
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(out.is_empty());
+    let layout = StoreLayout::uniform(sid("store-b"), 2, 2, 1, ShelfGeometry::default());
+    assert!(matches!(fleet.handle_request(Request::PutLayout(layout), T0).0, Reply::Error { kind: ErrorKind::BadRequest, .. }));
+    let scan = ShelfQuery { store: Some(sid("store-b")), ..ShelfQuery::default() };
+    assert!(matches!(fleet.handle_request(Request::Scan(scan), T0).0, Reply::Error { kind: ErrorKind::BadRequest, .. }));
+    // A robot of another store is not admitted, and counted.
+    let refused = Metrics::get(&fleet.metrics().rejected_messages);
+    bring_online(&mut fleet, "fetch-9", "store-b");
+    assert!(fleet.robot_states().iter().all(|r| r.robot.as_str() != "fetch-9"));
+    assert!(Metrics::get(&fleet.metrics().rejected_messages) > refused);
+    assert_eq!(fleet.dispatch(T0 + 1).len(), 1, "the site's own job still goes to its own robot");
+}

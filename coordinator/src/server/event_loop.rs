@@ -256,6 +256,13 @@ impl Server {
     fn handle(&mut self, request: Request, who: Option<&str>) -> Reply {
         let now = now_ms();
         let action = request_action(&request);
+        if let Some(reason) = self.fleet.outside_site(&request) {
+            let reply = Reply::Error { kind: ErrorKind::BadRequest, message: reason };
+            if let (Some(action), Some(who)) = (action, who) {
+                self.security.audit(who, action, outcome(&reply), now);
+            }
+            return reply;
+        }
         if let Some((reply, access_changed)) = self.security.handle(&request, now) {
             if access_changed {
                 self.access_changed(&request, now);
