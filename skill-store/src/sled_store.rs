@@ -20,12 +20,14 @@ use std::sync::{Arc, Mutex};
 use protocol::{JobId, JobRecord, ProgramId, ProgramRef, ReachReport, RobotId, RobotState, ShelfProgram, ShelfRecord, Validate};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
-use sled::transaction::{ConflictableTransactionResult, TransactionError};
-use sled::Transactional;
 
 use crate::integrity::{self, OpenVerdict, Witness};
 use crate::verify;
 use crate::{check_next_version, Result, Storage, StorageError};
+
+// Acknowledged writes: one transaction each, made durable at once or in a
+// group commit.
+mod commit;
 
 /// Written into every store; a database without it is foreign.
 pub const STORE_FORMAT: &str = "shelf-fleet-store/1";
@@ -226,65 +228,6 @@ impl SledStorage {
 
     pub(crate) fn db(&self) -> &sled::Db {
         &self.db
-    }
-
-    /// Applies `changes` to `tree` and bumps the generation in one sled
-    /// transaction; then, unless this handle defers (see
-    /// [`SledStorage::group_commit`]), makes it durable: when this returns
-    /// the write is acknowledged.
-    pub(crate) fn commit(&self, tree: &sled::Tree, changes: &[Change]) -> Result<()> {
-        let next = {
-            let mut generation = self.shared.commit.lock().unwrap_or_else(|p| p.into_inner());
-            let next = *generation + 1;
-            (tree, &self.meta)
-                .transaction(|(t, m)| -> ConflictableTransactionResult<(), ()> {
-                    for (key, value) in changes {
-                        match value {
-                            Some(v) => t.insert(key.as_slice(), v.as_slice())?,
-                            None => t.remove(key.as_slice())?,
-                        };
-                    }
-                    m.insert(GENERATION_KEY, &next.to_be_bytes())?;
-                    Ok(())
-                })
-                .map_err(|e| match e {
-                    TransactionError::Storage(e) => StorageError::from(e),
-                    TransactionError::Abort(()) => StorageError::Io("transaction aborted".into()),
-                })?;
-            *generation = next;
-            self.shared.generation.store(next, Ordering::Release);
-            next
-        };
-        if self.deferred {
-            return Ok(());
-        }
-        self.sync_through(next).map(|_| ())
-    }
-
-    /// Makes every write up to `generation` durable, flushing (with every
-    /// write applied since) unless a flush already covered it, and
-    /// returns the durable generation.
-    fn sync_through(&self, generation: u64) -> Result<u64> {
-        let mut w = self.shared.witnesses.lock().unwrap_or_else(|p| p.into_inner());
-        if w.durable >= generation {
-            return Ok(w.durable);
-        }
-        // Every write up to `target` completed before the flush starts.
-        let target = self.shared.generation.load(Ordering::Acquire);
-        self.db.flush()?;
-        w.first.write(target).map_err(|e| StorageError::Io(format!("generation witness: {e}")))?;
-        if let Some(second) = w.second.as_mut() {
-            second.write(target).map_err(|e| StorageError::Io(format!("second generation witness: {e}")))?;
-        }
-        w.durable = target;
-        self.shared.durable.store(target, Ordering::Release);
-        Ok(target)
-    }
-
-    /// Runs `f` while no acknowledged write can happen (a consistent view).
-    pub(crate) fn quiesced<T>(&self, f: impl FnOnce(u64) -> T) -> T {
-        let generation = self.shared.commit.lock().unwrap_or_else(|p| p.into_inner());
-        f(*generation)
     }
 
     /// A tree of the store (opened on first use).
@@ -621,45 +564,4 @@ impl SledStorage {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn corrupt_records_are_skipped_counted_and_reported() {
-        let dir = tempfile::tempdir().unwrap();
-        let store = SledStorage::open(dir.path()).unwrap();
-        store.put_raw_job("job-bad", b"\x01\xff\xff\xff");
-        store.put_raw_job("job-old", b"\x07abc");
-        assert!(store.jobs().unwrap().is_empty());
-        assert_eq!(store.corrupt_records(), 2);
-        let err = store.job(&JobId::new("job-bad").unwrap()).unwrap_err();
-        assert!(matches!(err, StorageError::Corrupt { tree: "jobs", .. }), "{err}");
-    }
-
-    #[test]
-    fn a_group_commit_write_is_durable_only_once_synced_and_one_flush_covers_many() {
-        let dir = tempfile::tempdir().unwrap();
-        let store = SledStorage::open(dir.path()).unwrap();
-        let deferred = store.group_commit();
-        let layout = |name: &str| protocol::StoreLayout::uniform(protocol::StoreId::new(name).unwrap(), 1, 1, 1, protocol::ShelfGeometry::default());
-        let start = store.generation();
-        for name in ["store-a", "store-b", "store-c"] {
-            deferred.put_layout(&layout(name)).unwrap();
-        }
-        // Applied (both handles see the records and the generation), not
-        // yet acknowledged: the witness still says the start.
-        assert_eq!((store.generation(), deferred.durable_generation()), (start + 3, start));
-        assert_eq!(store.layouts().unwrap().len(), 3);
-        assert_eq!(Witness::read_in(dir.path()).unwrap(), Some(start));
-        assert_eq!(deferred.sync().unwrap(), start + 3);
-        assert_eq!((store.durable_generation(), Witness::read_in(dir.path()).unwrap()), (start + 3, Some(start + 3)));
-        // A plain handle's write is durable when it returns, and carries the
-        // deferred writes before it with it.
-        deferred.put_layout(&layout("store-d")).unwrap();
-        store.put_layout(&layout("store-e")).unwrap();
-        assert_eq!((store.durable_generation(), Witness::read_in(dir.path()).unwrap()), (start + 5, Some(start + 5)));
-        drop((store, deferred));
-        let reopened = SledStorage::open(dir.path()).unwrap();
-        assert_eq!((reopened.generation(), reopened.layouts().unwrap().len()), (start + 5, 5));
-    }
-}
+mod tests;
