@@ -73,6 +73,11 @@ impl Client {
         self.call(Request::ListLayouts).await
     }
 
+    /// Each store the coordinator serves, at a glance.
+    pub async fn sites(&self) -> Result<Vec<protocol::SiteSummary>, CoordinatorError> {
+        self.call(Request::ListSites).await
+    }
+
     /// One page of shelf locations.
     pub async fn shelves(&self, query: ShelfQuery) -> Result<ShelfPage, CoordinatorError> {
         self.call(Request::ListShelves(query)).await

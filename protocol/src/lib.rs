@@ -24,6 +24,8 @@
 //! - [`robot`]: robot state as published by agents.
 //! - [`shelf`]: shelf locations, their goal slots and what was last seen on
 //!   them.
+//! - [`site`]: a store at a glance (robots, open jobs, low shelves, last
+//!   contact), per site of a chain.
 //! - [`teach`]: the teaching vocabulary (placements, estimate, specifications,
 //!   the view after each step) shared by robot, coordinator and dashboard.
 //! - [`messages`]: messages grouped by direction.
@@ -47,6 +49,7 @@ pub mod reach;
 pub mod robot;
 pub mod samples;
 pub mod shelf;
+pub mod site;
 pub mod store_layout;
 pub mod teach;
 pub mod validate;
@@ -66,6 +69,7 @@ pub use program::{Action, ActionStep, GripperState, Landmark, Primitive, Program
 pub use reach::{ActionOrigin, ActionSource, LibraryAction, ReachReport, UnreachedSlot};
 pub use robot::{Capabilities, Progress, RobotState, RobotStatus};
 pub use shelf::{SeenBy, ShelfAttention, ShelfId, ShelfOrder, ShelfPage, ShelfQuery, ShelfRecord, Urgency, MAX_SHELF_PAGE};
+pub use site::{SiteSummary, MAX_SITES};
 pub use store_layout::{AisleLayout, BayLayout, BoardLayout, LayoutSummary, NotInLayout, StoreLayout, UrgencyCounts};
 pub use validate::{Validate, ValidationError};
 pub use wire::{decode, decode_valid, encode, WireError, MAX_MESSAGE_BYTES, PROTOCOL_VERSION};

@@ -86,6 +86,12 @@ enum Cmd {
         #[command(flatten)]
         conn: operator::Connection,
     },
+    /// Each store a running coordinator serves, at a glance: robots, open
+    /// jobs, low shelves, last contact.
+    Sites {
+        #[command(flatten)]
+        conn: operator::Connection,
+    },
     /// Shelf locations and what is known to stand on them.
     Shelves {
         #[command(flatten)]
@@ -298,6 +304,7 @@ async fn run() -> anyhow::Result<()> {
         Cmd::Job { conn, command } => operator::job(conn, command).await,
         Cmd::Layout { conn, command } => layout::layout(conn, command).await,
         Cmd::Robots { conn } => operator::robots(conn).await,
+        Cmd::Sites { conn } => operator::sites(conn).await,
         Cmd::Shelves { conn, filter } => shelves::shelves(conn, filter).await,
         Cmd::Scan { conn, target } => shelves::scan(conn, target).await,
         Cmd::Shelf { conn, location } => shelves::shelf(conn, &location).await,

@@ -336,6 +336,23 @@ pub async fn robots(conn: Connection) -> anyhow::Result<()> {
     Ok(())
 }
 
+pub async fn sites(conn: Connection) -> anyhow::Result<()> {
+    let client = conn.client().await?;
+    let sites = client.sites().await?;
+    if conn.json {
+        println!("{}", serde_json::to_string(&sites)?);
+    } else {
+        println!("{:<16} {:>7} {:>7} {:>10} {:>12} {:>13}", "STORE", "ROBOTS", "ONLINE", "OPEN JOBS", "LOW SHELVES", "LAST CONTACT");
+        for s in &sites {
+            let contact = s.last_contact_ms.map(age).unwrap_or_else(|| "never".into());
+            println!("{:<16} {:>7} {:>7} {:>10} {:>12} {:>13}", s.store.as_str(), s.robots, s.robots_online, s.open_jobs, s.low_shelves, contact);
+        }
+        println!("{} store(s)", sites.len());
+    }
+    client.close().await;
+    Ok(())
+}
+
 pub async fn robot(conn: Connection, command: RobotCmd) -> anyhow::Result<()> {
     let (id, pause) = match command {
         RobotCmd::Pause { id } => (id, true),

@@ -216,13 +216,14 @@ impl Fleet {
         }
     }
 
-    /// Loads jobs and robots from the store. Robots start offline until
-    /// their liveliness token is seen; in-flight jobs wait for
-    /// [`Fleet::reconcile`] after the grace period.
     /// The store the fleet writes through (for work done beside the loop).
     pub fn storage(&self) -> Arc<dyn Storage> {
         self.storage.clone()
     }
+
+    /// Loads jobs and robots from the store. Robots start offline until
+    /// their liveliness token is seen; in-flight jobs wait for
+    /// [`Fleet::reconcile`] after the grace period.
 
     pub fn load(storage: Arc<dyn Storage>, rules: FleetRules, metrics: Arc<Metrics>, now: TimestampMs) -> Result<Self, StorageError> {
         let jobs: BTreeMap<JobId, JobRecord> = storage.jobs()?.into_iter().map(|r| (r.job.id.clone(), r)).collect();

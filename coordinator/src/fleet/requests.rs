@@ -86,6 +86,7 @@ impl Fleet {
             Request::PutLayout(layout) => self.put_layout(layout),
             Request::GetLayout(store) => self.get_layout(&store),
             Request::ListLayouts => self.list_layouts(),
+            Request::ListSites => Reply::Sites(self.site_summaries()),
             Request::GetShelfHistory(id) => self.shelf_history(&id),
             Request::GetFleetHistory { store, last } => self.fleet_history(store.as_ref(), last),
             Request::ListRobots => Reply::Robots(self.robot_states()),

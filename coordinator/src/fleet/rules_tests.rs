@@ -262,3 +262,25 @@ fn a_stores_own_coordinator_refuses_other_stores_work_and_robots() {
     assert!(Metrics::get(&fleet.metrics().rejected_messages) > refused);
     assert_eq!(fleet.dispatch(T0 + 1).len(), 1, "the site's own job still goes to its own robot");
 }
+
+#[test]
+fn each_store_at_a_glance_robots_open_jobs_and_last_contact() {
+    let mut fleet = fleet_with_program();
+    bring_online(&mut fleet, "fetch-1", "store-a");
+    bring_online(&mut fleet, "fetch-2", "store-a");
+    bring_online(&mut fleet, "fetch-3", "store-b");
+    fleet.on_liveliness(sid("store-a"), rid("fetch-2"), false, T0 + 5);
+    submit(&mut fleet, "store-a", 1, T0);
+    submit(&mut fleet, "store-a", 1, T0);
+    fleet.dispatch(T0 + 10);
+    let Reply::Sites(sites) = fleet.handle_request(Request::ListSites, T0 + 20).0 else { panic!() };
+    let view: Vec<(&str, u32, u32, u32)> = sites.iter().map(|s| (s.store.as_str(), s.robots, s.robots_online, s.open_jobs)).collect();
+    // Both stores have layouts; store-a: one robot left, two jobs open
+    // (one running on fetch-1, one queued).
+    assert_eq!(view, [("store-a", 2, 1, 2), ("store-b", 1, 1, 0)]);
+    assert_eq!(sites[0].last_contact_ms, Some(T0 + 5), "fetch-2 was last heard going offline");
+    assert_eq!(sites[1].last_contact_ms, Some(T0));
+    // A store's own coordinator shows its own store only.
+    let site = fleet_with_rules(FleetRules { site: Some(sid("store-b")), ..rules() });
+    assert_eq!(site.site_summaries().iter().map(|s| s.store.as_str()).collect::<Vec<_>>(), ["store-b"]);
+}

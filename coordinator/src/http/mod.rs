@@ -176,6 +176,7 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(jobs::cancel_job))
         .routes(routes!(jobs::retry_job))
         .routes(routes!(stores::list_stores))
+        .routes(routes!(stores::list_sites))
         .routes(routes!(stores::store_layout, stores::put_store_layout))
         .routes(routes!(shelves::list_shelves))
         .routes(routes!(shelves::one_shelf))
@@ -316,7 +317,7 @@ mod tests {
                 operations += 1;
             }
         }
-        assert_eq!(operations, 43);
+        assert_eq!(operations, 44);
     }
 
     /// The dashboard and the API answer under a Content-Security-Policy

@@ -6,7 +6,7 @@ use axum::extract::rejection::{JsonRejection, QueryRejection};
 use axum::extract::{Query, State};
 use axum::Json;
 use protocol::messages::client_to_coordinator::Request;
-use protocol::{FleetHistory, LayoutSummary, StoreId, StoreLayout, MAX_HISTORY_SAMPLES};
+use protocol::{FleetHistory, LayoutSummary, SiteSummary, StoreId, StoreLayout, MAX_HISTORY_SAMPLES};
 use serde::Deserialize;
 use utoipa::IntoParams;
 
@@ -18,6 +18,14 @@ use super::AppState;
 #[utoipa::path(get, path = "/api/stores", tag = "fleet", responses((status = 200, body = Vec<LayoutSummary>)))]
 pub(super) async fn list_stores(State(s): State<AppState>) -> ApiResult {
     json(s.call::<Vec<LayoutSummary>>(Request::ListLayouts).await?)
+}
+
+/// Each store this coordinator serves, at a glance: robots (online),
+/// open jobs, shelves below their restock threshold with no job, and
+/// when a robot was last heard from.
+#[utoipa::path(get, path = "/api/sites", tag = "fleet", responses((status = 200, body = Vec<SiteSummary>)))]
+pub(super) async fn list_sites(State(s): State<AppState>) -> ApiResult {
+    json(s.call::<Vec<SiteSummary>>(Request::ListSites).await?)
 }
 
 /// One store's layout.

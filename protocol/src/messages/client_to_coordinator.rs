@@ -114,6 +114,8 @@ pub enum Request {
         store: Option<StoreId>,
         last: Option<u32>,
     },
+    /// Each store this coordinator serves, at a glance.
+    ListSites,
 }
 
 /// Longest backup path accepted.
@@ -133,7 +135,7 @@ impl Validate for Request {
                 }
                 Ok(())
             }
-            Request::ListPrograms | Request::ListRobots | Request::ListLayouts => Ok(()),
+            Request::ListPrograms | Request::ListRobots | Request::ListLayouts | Request::ListSites => Ok(()),
             Request::RetryJob(id) => id.validate(),
             Request::PutLayout(layout) => layout.validate(),
             Request::GetLayout(store) => store.validate(),

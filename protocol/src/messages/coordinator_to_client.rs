@@ -76,6 +76,7 @@ pub enum Reply {
     Layouts(Vec<crate::store_layout::LayoutSummary>),
     ShelfHistory(crate::history::ShelfHistory),
     FleetHistory(crate::history::FleetHistory),
+    Sites(Vec<crate::site::SiteSummary>),
 }
 
 /// Most stores one listing of layouts returns.
@@ -145,6 +146,7 @@ from_reply! {
     crate::store_layout::LayoutSummary => LayoutStored,
     crate::store_layout::StoreLayout => Layout,
     Vec<crate::store_layout::LayoutSummary> => Layouts,
+    Vec<crate::site::SiteSummary> => Sites,
     crate::history::ShelfHistory => ShelfHistory,
     crate::history::FleetHistory => FleetHistory,
 }
@@ -227,6 +229,10 @@ impl Validate for Reply {
             }
             Reply::ShelfHistory(history) => history.validate(),
             Reply::FleetHistory(history) => history.validate(),
+            Reply::Sites(sites) => {
+                crate::validate::bounded_len("sites", sites.len(), crate::site::MAX_SITES)?;
+                sites.iter().try_for_each(|s| s.validate())
+            }
         }
     }
 }
