@@ -16,6 +16,19 @@ async function loadRobots() {
   model.robots = new Map(list.map(r => [r.robot, r]));
 }
 
+// Each store at a glance (what headquarters watches per site): loaded with
+// the fleet page and refreshed by the 10 s safety net, not on every event.
+async function loadSites() {
+  model.sites = await api('GET', '/api/sites');
+}
+
+function renderSites() {
+  const ago = ms => { const s = Math.max(0, Math.round((Date.now() - ms) / 1000)); return s < 120 ? `${s} s ago` : `${Math.round(s / 60)} min ago`; };
+  $('sites').innerHTML = (model.sites || []).map(s => `<tr><td>${esc(s.store)}</td><td>${s.robots}</td><td>${s.robots_online}</td>
+    <td>${s.open_jobs}</td><td>${s.low_shelves ? `<span class="badge fault">${s.low_shelves}</span>` : 0}</td>
+    <td>${s.last_contact_ms == null ? 'never' : ago(s.last_contact_ms)}</td></tr>`).join('') || '<tr><td colspan="6">No stores yet: import a layout.</td></tr>';
+}
+
 function connectEvents() {
   streamEvents('/api/events', (name, data) => {
     if (name !== 'fleet') return;
@@ -41,6 +54,7 @@ const ROBOTS_PER_PAGE = 48;
 let robotPage = 0;
 
 function renderFleet() {
+  renderSites();
   const store = $('robot-store').value, status = $('robot-status').value, q = $('robot-search').value.trim().toLowerCase();
   const robots = [...model.robots.values()].sort((a, b) => a.robot.localeCompare(b.robot));
   const stores = [...new Set(robots.map(r => r.store))].sort();
@@ -215,6 +229,7 @@ async function show(name) {
   model.jobsDirty = model.shelvesDirty = model.programsDirty = true;
   if (nav.page === 'jobs') await fillJobForm().catch(e => { $('job-msg').textContent = e.message; });
   if (nav.page === 'charts') renderCharts(true).catch(e => { $('charts').textContent = e.message; });
+  if (nav.page === 'fleet') await loadSites().catch(() => {});
   if (nav.page === 'teach') await fillTeachSetup().catch(e => { $('teach-msg').textContent = e.message; });
   render();
 }
@@ -248,5 +263,5 @@ window.addEventListener('shelf-signed-in', () => {
   await show(location.hash.slice(1));
   // A slow safety net besides the event stream (e.g. behind a proxy that
   // buffers it): refresh the visible page every 10 s.
-  setInterval(() => { model.jobsDirty = model.shelvesDirty = true; if (nav.page === 'fleet') loadRobots().then(scheduleRender); else scheduleRender(); }, 10000);
+  setInterval(() => { model.jobsDirty = model.shelvesDirty = true; if (nav.page === 'fleet') Promise.all([loadRobots(), loadSites()]).then(scheduleRender).catch(() => {}); else scheduleRender(); }, 10000);
 })();
