@@ -224,7 +224,6 @@ impl Fleet {
     /// Loads jobs and robots from the store. Robots start offline until
     /// their liveliness token is seen; in-flight jobs wait for
     /// [`Fleet::reconcile`] after the grace period.
-
     pub fn load(storage: Arc<dyn Storage>, rules: FleetRules, metrics: Arc<Metrics>, now: TimestampMs) -> Result<Self, StorageError> {
         let jobs: BTreeMap<JobId, JobRecord> = storage.jobs()?.into_iter().map(|r| (r.job.id.clone(), r)).collect();
         let mut index = index::JobIndex::default();
