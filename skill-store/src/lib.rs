@@ -6,7 +6,10 @@
 //! the same tests: [`MemoryStorage`] for tests and tools, and [`SledStorage`], a
 //! sled database in a folder, for the coordinator. Writes of programs and
 //! jobs are flushed to disk before they return, so anything the coordinator
-//! acknowledges survives a crash.
+//! acknowledges survives a crash; a group-commit handle
+//! (`SledStorage::group_commit`) returns at once and leaves the flush to
+//! `Storage::sync`, for a caller that holds its acknowledgements until
+//! `Storage::durable_generation` covers them (the coordinator's loop).
 //!
 //! Layout:
 //! - [`Storage`] and [`StorageError`]: the interface and its errors.
