@@ -78,6 +78,11 @@ impl Client {
         self.call(Request::ListSites).await
     }
 
+    /// What the coordinator's site knows of its chain.
+    pub async fn chain(&self) -> Result<protocol::ChainStatus, CoordinatorError> {
+        self.call(Request::GetChain).await
+    }
+
     /// One page of shelf locations.
     pub async fn shelves(&self, query: ShelfQuery) -> Result<ShelfPage, CoordinatorError> {
         self.call(Request::ListShelves(query)).await

@@ -18,6 +18,9 @@ pub struct CoordinatorConfig {
     /// The one store this coordinator serves (a store's own coordinator in
     /// a chain); `None`: every store.
     pub site: Option<String>,
+    /// The chain link (programs and the prior shared with other sites);
+    /// `None`: this coordinator shares with nobody.
+    pub chain: Option<ChainConfig>,
     pub listen: Vec<String>,
     pub lease_ms: u64,
     pub max_attempts: u32,
@@ -95,6 +98,49 @@ pub struct CoordinatorConfig {
     pub layouts: Vec<protocol::StoreLayout>,
 }
 
+/// How a site links into its chain: a router of its own, separate from
+/// the robots' link, that listens (headquarters) or links out (a store).
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ChainConfig {
+    /// This site's name in the chain; `None`: the `site` it serves, else
+    /// "hq".
+    pub name: Option<String>,
+    /// Endpoints the chain router listens on (headquarters: the WAN side).
+    pub listen: Vec<String>,
+    /// Chain routers to link to (a store: headquarters), retried for as
+    /// long as the coordinator runs.
+    pub connect: Vec<String>,
+    /// How often the site announces its library's fingerprint.
+    pub announce_ms: u64,
+    /// How long a query to another site waits for its answer.
+    pub query_timeout_ms: u64,
+}
+
+impl Default for ChainConfig {
+    fn default() -> Self {
+        ChainConfig { name: None, listen: Vec::new(), connect: Vec::new(), announce_ms: 2_000, query_timeout_ms: 5_000 }
+    }
+}
+
+impl ChainConfig {
+    fn check(&self) -> Result<(), String> {
+        if let Some(name) = &self.name {
+            protocol::StoreId::new(name.clone()).map_err(|e| format!("chain.name: {e}"))?;
+        }
+        if self.listen.is_empty() && self.connect.is_empty() {
+            return Err("chain: give listen (headquarters) or connect (a store), or no chain".into());
+        }
+        if let Some(e) = self.listen.iter().chain(&self.connect).find(|e| !e.starts_with("tcp/") && !e.starts_with("tls/")) {
+            return Err(format!("chain: {e:?}: expected tcp/<host>:<port> or tls/<host>:<port>"));
+        }
+        if !(100..=600_000).contains(&self.announce_ms) || !(100..=600_000).contains(&self.query_timeout_ms) {
+            return Err(format!("chain.announce_ms ({}) and chain.query_timeout_ms ({}) must be 100..=600000", self.announce_ms, self.query_timeout_ms));
+        }
+        Ok(())
+    }
+}
+
 /// The HTTP API's certificate and key.
 #[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -153,6 +199,7 @@ impl Default for CoordinatorConfig {
             history_interval_ms: 60_000,
             history_samples: 1440,
             site: None,
+            chain: None,
             prior_strength: 200.0,
             teach_timeout_ms: 3000,
             http: None,
@@ -238,6 +285,11 @@ impl CoordinatorConfig {
                 return bad(format!("site: {e}"));
             }
         }
+        if let Some(chain) = &self.chain {
+            if let Err(e) = chain.check() {
+                return bad(e);
+            }
+        }
         if !(10..=10_000).contains(&self.dispatch_period_ms) {
             return bad(format!("dispatch_period_ms: {} outside 10..=10000", self.dispatch_period_ms));
         }
@@ -312,7 +364,8 @@ impl CoordinatorConfig {
     /// connect. (Zenoh's own listener would take port 0, but reading the
     /// bound port back needs its unstable API.)
     pub fn resolve_free_ports(&mut self) -> Result<(), CoordinatorError> {
-        for endpoint in &mut self.listen {
+        let chain = self.chain.iter_mut().flat_map(|c| c.listen.iter_mut());
+        for endpoint in self.listen.iter_mut().chain(chain) {
             let Some((scheme, addr)) = endpoint.split_once('/') else { continue };
             let Some(host) = addr.strip_suffix(":0") else { continue };
             let listener = std::net::TcpListener::bind((host, 0)).map_err(|e| CoordinatorError::Config(format!("{endpoint}: {e}")))?;
@@ -327,6 +380,13 @@ impl CoordinatorConfig {
     /// configured lease, and the link's security.
     pub fn zenoh_config(&self, security: Option<&fleet_link::RouterSecurity<'_>>) -> Result<zenoh::Config, CoordinatorError> {
         Ok(fleet_link::router_config(&self.listen, self.lease_ms, security)?)
+    }
+
+    /// This site's name in the chain: `chain.name`, else the site served,
+    /// else "hq".
+    pub fn chain_site(&self) -> protocol::StoreId {
+        let name = self.chain.as_ref().and_then(|c| c.name.clone()).or_else(|| self.site.clone());
+        name.and_then(|n| protocol::StoreId::new(n).ok()).unwrap_or_else(|| protocol::StoreId::new("hq").expect("a valid id"))
     }
 
     /// Where the link's certificate authority and router credentials live.
@@ -363,6 +423,9 @@ mod tests {
             "{ unknown_key: 1 }",
             "{ max_attempts: \"x\" }",
             "{ holder_lease_ms: 500 }",
+            "{ chain: {} }",
+            "{ chain: { connect: [\"udp/1.2.3.4:5\"] } }",
+            "{ chain: { name: \"a/b\", listen: [\"tcp/127.0.0.1:5\"] } }",
             "not json",
         ] {
             let err = CoordinatorConfig::from_json5(text).unwrap_err();

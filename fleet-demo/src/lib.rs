@@ -10,6 +10,8 @@
 //! - [`run`]: [`run::run_demo`], the demo from start to its JSON summary.
 //! - [`shoppers`]: shoppers emptying the shelves, and the audit round
 //!   that finds it.
+//! - [`wan`]: a WAN link the demo controls (a counting TCP proxy it can
+//!   cut and heal) between a store's chain router and headquarters'.
 //! - [`world_file`]: the simulated stores kept in the data folder, so a
 //!   restart continues from the shelves it left.
 //! - [`error`]: the demo's error type, [`DemoError`].
@@ -18,6 +20,7 @@ pub mod error;
 pub mod programs;
 pub mod run;
 pub mod shoppers;
+pub mod wan;
 pub mod world_file;
 
 pub use error::DemoError;

@@ -159,6 +159,27 @@ pub fn router_config(listen: &[String], lease_ms: u64, security: Option<&RouterS
     Ok(config)
 }
 
+/// A site's chain router: listens on `listen` (headquarters), links to the
+/// routers at `connect` (a store: headquarters' router over the WAN) and
+/// keeps trying them for as long as it runs, so a link cut for hours
+/// comes back on its own, within Zenoh's retry period (4 s at most).
+/// Plain TCP: the WAN link's TLS is the deployment's (see
+/// docs/DEPLOYMENT.md).
+pub fn chain_router_config(listen: &[String], connect: &[String], lease_ms: u64) -> Result<zenoh::Config, LinkError> {
+    if listen.is_empty() && connect.is_empty() {
+        return Err(LinkError::Config("a chain router needs an endpoint to listen on or one to link to".into()));
+    }
+    let mut config = zenoh::Config::default();
+    set(&mut config, "mode", "\"router\"")?;
+    set(&mut config, "listen/endpoints", &endpoint_list(listen))?;
+    set(&mut config, "connect/endpoints", &endpoint_list(connect))?;
+    set(&mut config, "connect/timeout_ms", "-1")?;
+    set(&mut config, "connect/exit_on_failure", "false")?;
+    no_scouting(&mut config)?;
+    set(&mut config, "transport/link/tx/lease", &lease_ms.to_string())?;
+    Ok(config)
+}
+
 /// Opens a client session to the coordinator, waiting for it as long as it
 /// takes (robots).
 pub async fn open_client(endpoints: &[String], credentials: Option<&Credentials>) -> Result<zenoh::Session, LinkError> {
@@ -186,6 +207,8 @@ mod tests {
         client_config(&["tcp/127.0.0.1:7447".into()], None, None).unwrap();
         client_config(&["tcp/127.0.0.1:7447".into()], Some(Duration::from_secs(1)), None).unwrap();
         router_config(&["tcp/127.0.0.1:7447".into()], DEFAULT_LEASE_MS, None).unwrap();
+        chain_router_config(&[], &["tcp/127.0.0.1:7448".into()], DEFAULT_LEASE_MS).unwrap();
+        assert!(matches!(chain_router_config(&[], &[], DEFAULT_LEASE_MS), Err(LinkError::Config(_))));
         assert!(matches!(client_config(&[], None, None), Err(LinkError::Config(_))));
     }
 

@@ -21,7 +21,9 @@ pub mod error;
 pub mod process;
 pub mod query;
 
-pub use config::{client_config, open_client, open_client_within, router_config, RouterSecurity, DEFAULT_FENCE_PERIOD_MS, DEFAULT_LEASE_MS};
+pub use config::{
+    chain_router_config, client_config, open_client, open_client_within, router_config, RouterSecurity, DEFAULT_FENCE_PERIOD_MS, DEFAULT_LEASE_MS,
+};
 pub use credentials::{BundleInfo, Credentials, Identity};
 pub use error::LinkError;
 pub use query::{query, request, request_on, request_reply, request_reply_on};

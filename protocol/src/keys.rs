@@ -9,7 +9,13 @@
 //! shelf/<store>/robot/<robot>/api       the coordinator's queryable for that robot's requests
 //! shelf/coordinator/api                 the coordinator's request queryable (operators)
 //! shelf/fleet/prior                     coordinator → agents, the learned prior
+//! shelf/chain/<site>/announce           site → chain, its library's fingerprint, prior revision, summary
+//! shelf/chain/<site>/version            site → chain, a program version it just stored
+//! shelf/chain/<site>/library            the site's queryable: its index, versions, counts
 //! ```
+//!
+//! The `chain` keys travel on the chain's own session (a router per site,
+//! linked over the WAN), never on a store's robot link.
 //!
 //! Like zenoh's `kedefine!` formats, each key is a typed value with one
 //! `Display` (to build it) and one `parse` (to read it back), so a key is
@@ -29,6 +35,64 @@ pub const ROOT: &str = "shelf";
 pub const COORDINATOR_API: &str = "shelf/coordinator/api";
 /// Where the coordinator publishes the fleet prior (a `Reply::Prior`).
 pub const FLEET_PRIOR: &str = "shelf/fleet/prior";
+
+/// What a site publishes or answers to the rest of the chain.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ChainChannel {
+    Announce,
+    Version,
+    Library,
+}
+
+impl ChainChannel {
+    pub const ALL: [ChainChannel; 3] = [ChainChannel::Announce, ChainChannel::Version, ChainChannel::Library];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ChainChannel::Announce => "announce",
+            ChainChannel::Version => "version",
+            ChainChannel::Library => "library",
+        }
+    }
+
+    /// The key expression matching this channel of every site.
+    pub fn all_sites(self) -> String {
+        format!("{ROOT}/chain/*/{}", self.as_str())
+    }
+}
+
+/// `shelf/chain/<site>/<channel>`.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct ChainKey {
+    pub site: StoreId,
+    pub channel: ChainChannel,
+}
+
+impl ChainKey {
+    pub fn new(site: &StoreId, channel: ChainChannel) -> Self {
+        ChainKey { site: site.clone(), channel }
+    }
+
+    /// Reads a concrete key back; anything else is an error naming the key.
+    pub fn parse(key: &str) -> Result<Self, ValidationError> {
+        let bad = |reason: &str| ValidationError::Invalid { field: "key", reason: format!("{key:?}: {reason}") };
+        let parts: Vec<&str> = key.split('/').collect();
+        let [root, chain_word, site, channel] = parts.as_slice() else {
+            return Err(bad("expected shelf/chain/<site>/<channel>"));
+        };
+        if *root != ROOT || *chain_word != "chain" {
+            return Err(bad("expected shelf/chain/<site>/<channel>"));
+        }
+        let channel = ChainChannel::ALL.into_iter().find(|c| c.as_str() == *channel).ok_or_else(|| bad("unknown channel"))?;
+        Ok(ChainKey { site: StoreId::new(*site)?, channel })
+    }
+}
+
+impl fmt::Display for ChainKey {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{ROOT}/chain/{}/{}", self.site, self.channel.as_str())
+    }
+}
 
 /// The per-robot channels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -112,6 +176,21 @@ mod tests {
             assert_eq!(RobotKey::parse(&text).unwrap(), key);
         }
         assert_eq!(RobotKey::new(&store, &robot, Channel::State).to_string(), "shelf/store-a/robot/fetch-1/state");
+    }
+
+    #[test]
+    fn chain_keys_round_trip_and_reject_the_rest() {
+        let site = StoreId::new("store-a").unwrap();
+        for channel in ChainChannel::ALL {
+            let key = ChainKey::new(&site, channel);
+            assert_eq!(ChainKey::parse(&key.to_string()).unwrap(), key);
+        }
+        assert_eq!(ChainKey::new(&site, ChainChannel::Announce).to_string(), "shelf/chain/store-a/announce");
+        for bad in ["shelf/chain/store-a", "shelf/chain/*/announce", "shelf/store-a/robot/x/state", "shelf/chain/a/b/announce", "shelf/chain/a/prior"] {
+            assert!(ChainKey::parse(bad).is_err(), "{bad:?} accepted");
+        }
+        // A robot's key never matches a chain channel, nor the reverse.
+        assert!(RobotKey::parse("shelf/chain/store-a/announce").is_err());
     }
 
     #[test]

@@ -69,7 +69,7 @@ pub use program::{Action, ActionStep, GripperState, Landmark, Primitive, Program
 pub use reach::{ActionOrigin, ActionSource, LibraryAction, ReachReport, UnreachedSlot};
 pub use robot::{Capabilities, Progress, RobotState, RobotStatus};
 pub use shelf::{SeenBy, ShelfAttention, ShelfId, ShelfOrder, ShelfPage, ShelfQuery, ShelfRecord, Urgency, MAX_SHELF_PAGE};
-pub use site::{SiteSummary, MAX_SITES};
+pub use site::{ChainConflict, ChainPeer, ChainStatus, SiteSummary, MAX_CHAIN_LIST, MAX_SITES};
 pub use store_layout::{AisleLayout, BayLayout, BoardLayout, LayoutSummary, NotInLayout, StoreLayout, UrgencyCounts};
 pub use validate::{Validate, ValidationError};
 pub use wire::{decode, decode_valid, encode, WireError, MAX_MESSAGE_BYTES, PROTOCOL_VERSION};

@@ -6,3 +6,4 @@ pub mod client_to_coordinator;
 pub mod coordinator_to_client;
 pub mod coordinator_to_robot;
 pub mod robot_to_coordinator;
+pub mod site_to_site;

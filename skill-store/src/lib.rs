@@ -15,6 +15,8 @@
 //! - [`Storage`] and [`StorageError`]: the interface and its errors.
 //! - [`access`]: link credentials, API tokens and the audit log
 //!   ([`AccessStorage`], a supertrait of [`Storage`]).
+//! - [`chain`]: what a site keeps of the chain's other sites (adopted
+//!   versions, siblings, prior counts; [`ChainStorage`], a supertrait).
 //! - [`memory`]: the in-memory backend.
 //! - [`sled_store`]: the sled backend and its on-disk format.
 //! - [`integrity`]: record checksums and the generation witness that make
@@ -25,15 +27,18 @@
 
 pub mod access;
 pub mod backup;
+pub mod chain;
 pub mod integrity;
 mod legacy;
 mod memory;
 mod sled_access;
+mod sled_chain;
 mod sled_store;
 pub mod verify;
 
 pub use access::{AccessStorage, StoredToken};
 pub use backup::BackupSummary;
+pub use chain::ChainStorage;
 pub use integrity::OpenVerdict;
 pub use memory::MemoryStorage;
 pub use sled_store::{OpenOptions, SledStorage, STORE_FORMAT};
@@ -73,7 +78,7 @@ pub type Result<T> = std::result::Result<T, StorageError>;
 
 /// What the coordinator persists. Every method is safe to call from several
 /// threads; each write is atomic per record.
-pub trait Storage: AccessStorage + Send + Sync + 'static {
+pub trait Storage: AccessStorage + ChainStorage + Send + Sync + 'static {
     /// Stores a new program version. Versions start at 1 and grow by one;
     /// an existing version is never overwritten.
     fn put_program(&self, program: &ShelfProgram) -> Result<()>;

@@ -10,7 +10,9 @@ use protocol::{
 };
 
 use crate::access::{credential_key, AccessStorage, StoredToken, MAX_AUDIT_ENTRIES};
+use crate::chain::ChainStorage;
 use crate::{check_next_version, Result, Storage};
+use protocol::messages::site_to_site::SiteCounts;
 
 #[derive(Default)]
 struct Tables {
@@ -25,6 +27,9 @@ struct Tables {
     tokens: BTreeMap<AccessName, StoredToken>,
     audit: std::collections::VecDeque<AuditEntry>,
     audit_seq: u64,
+    adopted: std::collections::BTreeSet<ProgramRef>,
+    siblings: BTreeMap<(ProgramRef, [u8; 32]), ShelfProgram>,
+    site_counts: BTreeMap<protocol::StoreId, SiteCounts>,
 }
 
 /// Keeps everything in process memory; lost on exit.
@@ -212,5 +217,39 @@ impl AccessStorage for MemoryStorage {
         let tables = self.tables();
         let entries = tables.audit.iter().rev().skip(offset as usize).take(limit as usize).cloned().collect();
         Ok(AuditPage { total: tables.audit.len() as u64, entries })
+    }
+}
+
+impl ChainStorage for MemoryStorage {
+    fn adopt_program(&self, program: &ShelfProgram) -> Result<()> {
+        self.put_program(program)?;
+        self.tables().adopted.insert(program.reference());
+        Ok(())
+    }
+
+    fn adopted_programs(&self) -> Result<Vec<ProgramRef>> {
+        Ok(self.tables().adopted.iter().cloned().collect())
+    }
+
+    fn put_sibling(&self, program: &ShelfProgram, digest: &[u8; 32]) -> Result<()> {
+        program.validate()?;
+        self.tables().siblings.insert((program.reference(), *digest), program.clone());
+        self.generation.fetch_add(1, Ordering::Relaxed);
+        Ok(())
+    }
+
+    fn siblings(&self) -> Result<Vec<ShelfProgram>> {
+        Ok(self.tables().siblings.values().cloned().collect())
+    }
+
+    fn put_site_counts(&self, counts: &SiteCounts) -> Result<()> {
+        counts.validate()?;
+        self.tables().site_counts.insert(counts.site.clone(), counts.clone());
+        self.generation.fetch_add(1, Ordering::Relaxed);
+        Ok(())
+    }
+
+    fn site_counts(&self) -> Result<Vec<SiteCounts>> {
+        Ok(self.tables().site_counts.values().cloned().collect())
     }
 }

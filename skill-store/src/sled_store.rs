@@ -9,7 +9,7 @@
 //! locations (store, aisle, bay, board) to shelf records, `shelf_history`
 //! the same locations to their fill histories, `layouts`
 //! store names to store layouts, `reach` program versions to the reach
-//! checks they were taught with. Every
+//! checks they were taught with (the chain's trees: [`crate::sled_chain`]). Every
 //! value starts with a one-byte record version (2: followed by the body's
 //! CRC-32; 1: legacy, no checksum) so that the format can evolve.
 
@@ -235,7 +235,7 @@ impl SledStorage {
         Ok(self.db.open_tree(name)?)
     }
 
-    fn program_key(id: &ProgramId, version: u32) -> Vec<u8> {
+    pub(crate) fn program_key(id: &ProgramId, version: u32) -> Vec<u8> {
         let mut key = Vec::with_capacity(id.as_str().len() + 5);
         key.extend_from_slice(id.as_str().as_bytes());
         key.push(0);

@@ -59,6 +59,9 @@ fn check_record(tree: &str, body: &[u8]) -> std::result::Result<(), String> {
         "credentials" => decode_body::<CredentialRecord>(body).map(drop),
         "tokens" => decode_body::<StoredToken>(body).map(drop),
         "audit" => decode_body::<AuditEntry>(body).map(drop),
+        "adopted" => decode_body::<protocol::ProgramRef>(body).map(drop),
+        "siblings" => decode_body::<ShelfProgram>(body).map(drop),
+        "site_counts" => decode_body::<protocol::messages::site_to_site::SiteCounts>(body).map(drop),
         _ => Ok(()),
     }
 }

@@ -92,6 +92,12 @@ enum Cmd {
         #[command(flatten)]
         conn: operator::Connection,
     },
+    /// What this coordinator's site knows of its chain: the library, the
+    /// conflicts to settle, the other sites and the stores they serve.
+    Chain {
+        #[command(flatten)]
+        conn: operator::Connection,
+    },
     /// Shelf locations and what is known to stand on them.
     Shelves {
         #[command(flatten)]
@@ -305,6 +311,7 @@ async fn run() -> anyhow::Result<()> {
         Cmd::Layout { conn, command } => layout::layout(conn, command).await,
         Cmd::Robots { conn } => operator::robots(conn).await,
         Cmd::Sites { conn } => operator::sites(conn).await,
+        Cmd::Chain { conn } => operator::chain(conn).await,
         Cmd::Shelves { conn, filter } => shelves::shelves(conn, filter).await,
         Cmd::Scan { conn, target } => shelves::scan(conn, target).await,
         Cmd::Shelf { conn, location } => shelves::shelf(conn, &location).await,

@@ -353,6 +353,42 @@ pub async fn sites(conn: Connection) -> anyhow::Result<()> {
     Ok(())
 }
 
+pub async fn chain(conn: Connection) -> anyhow::Result<()> {
+    let client = conn.client().await?;
+    let chain = client.chain().await?;
+    if conn.json {
+        println!("{}", serde_json::to_string(&chain)?);
+    } else {
+        let linked = if chain.linked { "linked" } else { "not linked to a chain" };
+        println!(
+            "site {} ({linked}): {} version(s), {} adopted, fingerprint {}",
+            chain.site.as_str(),
+            chain.library_versions,
+            chain.adopted,
+            &chain.fingerprint[..12]
+        );
+        println!("{:<16} {:>13} {:>9} {:>8}  STORES", "SITE", "LAST HEARD", "VERSIONS", "IN STEP");
+        for p in &chain.peers {
+            let stores: Vec<&str> = p.summaries.iter().map(|s| s.store.as_str()).collect();
+            let in_step = if p.in_step { "yes" } else { "no" };
+            println!("{:<16} {:>13} {:>9} {:>8}  {}", p.site.as_str(), age(p.heard_ms), p.library_versions, in_step, stores.join(", "));
+        }
+        for c in &chain.conflicts {
+            let origins: Vec<&str> = c.origins.iter().map(|s| s.as_str()).collect();
+            println!(
+                "conflict: {} v{} made at {} (running here: {}'s); settle it with a new version",
+                c.program.as_str(),
+                c.version,
+                origins.join(" and "),
+                c.running.as_str()
+            );
+        }
+        println!("{} other site(s), {} conflict(s)", chain.peers.len(), chain.conflicts.len());
+    }
+    client.close().await;
+    Ok(())
+}
+
 pub async fn robot(conn: Connection, command: RobotCmd) -> anyhow::Result<()> {
     let (id, pause) = match command {
         RobotCmd::Pause { id } => (id, true),

@@ -6,6 +6,7 @@
 
 use std::collections::BTreeMap;
 
+use protocol::messages::site_to_site::{LibraryFingerprint, VersionDigest};
 use protocol::{ProgramId, ShelfProgram, StoreId};
 use sha2::{Digest, Sha256};
 
@@ -111,6 +112,36 @@ impl ChainLibrary {
         newest.into_values().map(|s| &s.program).collect()
     }
 
+    /// Every version held, as digests, in program, version and digest order.
+    pub fn index(&self) -> Vec<VersionDigest> {
+        self.siblings().map(|s| VersionDigest { program: s.program.id.clone(), version: s.program.version, digest: s.digest }).collect()
+    }
+
+    /// The library in 36 bytes: equal libraries, equal fingerprints.
+    pub fn fingerprint(&self) -> LibraryFingerprint {
+        let mut hash = Sha256::new();
+        for sibling in self.siblings() {
+            hash.update(sibling.digest);
+        }
+        LibraryFingerprint { versions: self.len() as u32, digest: hash.finalize().into() }
+    }
+
+    /// Whether the version named by `entry` is held.
+    pub fn holds(&self, entry: &VersionDigest) -> bool {
+        self.versions.get(&(entry.program.clone(), entry.version)).is_some_and(|held| held.iter().any(|s| s.digest == entry.digest))
+    }
+
+    /// The version `entry` names, if held.
+    pub fn get(&self, entry: &VersionDigest) -> Option<&ShelfProgram> {
+        let held = self.versions.get(&(entry.program.clone(), entry.version))?;
+        held.iter().find(|s| s.digest == entry.digest).map(|s| &s.program)
+    }
+
+    /// Whether any content is held under this program and version.
+    pub fn has_version(&self, program: &ProgramId, version: u32) -> bool {
+        self.versions.contains_key(&(program.clone(), version))
+    }
+
     /// Versions held, siblings counted.
     pub fn len(&self) -> usize {
         self.versions.values().map(Vec::len).sum()
@@ -160,6 +191,21 @@ mod tests {
         // Both sites pick the same newest: the earlier teaching.
         assert_eq!(a.newest(), b.newest());
         assert_eq!(a.newest()[0].goal.columns, 4);
+    }
+
+    #[test]
+    fn equal_libraries_have_equal_fingerprints_and_the_index_names_what_is_held() {
+        let mut a = ChainLibrary::default();
+        let mut b = ChainLibrary::default();
+        a.insert(version("cans", 1, "store-a", 2));
+        a.insert(version("soap", 1, "hq", 1));
+        b.insert(version("soap", 1, "hq", 1));
+        assert_ne!(a.fingerprint(), b.fingerprint());
+        let missing: Vec<_> = a.index().into_iter().filter(|e| !b.holds(e)).collect();
+        assert_eq!(missing.len(), 1);
+        b.insert(a.get(&missing[0]).unwrap().clone());
+        assert_eq!(a.fingerprint(), b.fingerprint());
+        assert_eq!(a.fingerprint().versions, 2);
     }
 
     #[test]

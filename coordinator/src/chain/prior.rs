@@ -11,15 +11,7 @@ use std::collections::BTreeMap;
 
 use protocol::StoreId;
 
-/// One site's counts, as it last sent them.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct SiteCounts {
-    pub site: StoreId,
-    /// Grows with each change at the site.
-    pub revision: u64,
-    /// One count per hypothesis of the space.
-    pub counts: Vec<u32>,
-}
+pub use protocol::messages::site_to_site::SiteCounts;
 
 /// What a site knows of every site's counts.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]

@@ -111,6 +111,7 @@ impl Fleet {
                 // Checked above; only a storage failure gets here.
                 return store_error(e);
             }
+            self.note_stored(program);
         }
         if let Err(e) = self.relearn_prior() {
             tracing::error!(error = %e, "cannot relearn the prior");

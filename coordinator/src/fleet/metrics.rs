@@ -87,6 +87,13 @@ pub struct Metrics {
     pub store_flush_failures: AtomicU64,
     /// One flush of the fleet's writes (every write since the last).
     pub store_flush_seconds: Histogram,
+    /// Program versions taken from other sites of the chain.
+    pub chain_adopted: AtomicU64,
+    /// Versions another site made with other content under a version held.
+    pub chain_siblings: AtomicU64,
+    /// Chain messages refused: malformed, invalid, in another site's name
+    /// or past the library's bounds.
+    pub chain_rejected: AtomicU64,
     /// HTTP connections closed at once: past the total or per-client cap.
     pub http_connections_refused: AtomicU64,
     /// Requests with a missing, unknown or revoked token.
@@ -125,6 +132,9 @@ impl Default for Metrics {
             commands_dropped: AtomicU64::new(0),
             store_flush_failures: AtomicU64::new(0),
             store_flush_seconds: latency_histogram(),
+            chain_adopted: AtomicU64::new(0),
+            chain_siblings: AtomicU64::new(0),
+            chain_rejected: AtomicU64::new(0),
             http_connections_refused: AtomicU64::new(0),
             failed_sign_ins: AtomicU64::new(0),
             throttled_sign_ins: AtomicU64::new(0),

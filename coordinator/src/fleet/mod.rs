@@ -17,6 +17,9 @@
 //! learned prior; [`feed`] the live feed's diff; [`metrics`] the counters;
 //! [`site`] what a store's own coordinator refuses.
 
+mod chain;
+#[cfg(test)]
+mod chain_tests;
 mod dispatch;
 mod feed;
 mod history;
@@ -53,6 +56,7 @@ use protocol::messages::coordinator_to_robot::Command;
 use protocol::{JobId, JobRecord, JobState, ProgramRef, RobotId, RobotState, StoreId, TimestampMs};
 use skill_store::{Storage, StorageError};
 
+pub use chain::{ChainMerge, ChainWants};
 use feed::Changes;
 pub use feed::FleetChanges;
 pub use metrics::{FleetGauges, HttpLabels, LoopLabels, Metrics};
@@ -104,6 +108,8 @@ pub struct FleetRules {
     pub history_samples: usize,
     /// The one store served (a store's own coordinator); `None`: all.
     pub site: Option<StoreId>,
+    /// This site's name in the chain.
+    pub chain_site: StoreId,
 }
 
 impl FleetRules {
@@ -129,6 +135,7 @@ impl FleetRules {
             history_interval_ms: config.history_interval_ms,
             history_samples: config.history_samples,
             site: config.site.as_ref().and_then(|s| StoreId::new(s.clone()).ok()),
+            chain_site: config.chain_site(),
         }
     }
 
@@ -176,6 +183,8 @@ pub struct Fleet {
     /// On a secured link, the robots with a valid credential: anything from
     /// another robot is refused. `None`: a plain link admits every robot.
     admitted: Option<BTreeMap<RobotId, StoreId>>,
+    /// What this site shares with, and knows of, the chain's other sites.
+    chain: chain::ChainState,
 }
 
 pub(crate) fn error(kind: ErrorKind, message: impl Into<String>) -> Reply {
@@ -242,6 +251,7 @@ impl Fleet {
         let table_i = Prior::table_i(&space, PriorParams::default());
         let prior = FleetPrior { revision: 0, space: FLEET_SPACE.into(), probabilities: table_i.probabilities().to_vec(), programs_learned: 0 };
         let charts = history::Charts::new(rules.history_samples);
+        let chain = chain::ChainState::new(rules.chain_site.clone());
         let mut fleet = Fleet {
             storage,
             rules,
@@ -265,7 +275,9 @@ impl Fleet {
             changes: Changes::default(),
             charts,
             admitted: None,
+            chain,
         };
+        fleet.load_chain()?;
         fleet.relearn_prior()?;
         fleet.load_layouts()?;
         fleet.load_shelves()?;

@@ -20,6 +20,7 @@ impl Fleet {
                 None => match self.storage.put_program(&program) {
                     Ok(()) => {
                         tracing::info!(program = %program.reference(), "program stored");
+                        self.note_stored(&program);
                         if let Err(e) = self.relearn_prior() {
                             tracing::error!(error = %e, "cannot relearn the prior");
                         }
@@ -86,7 +87,8 @@ impl Fleet {
             Request::PutLayout(layout) => self.put_layout(layout),
             Request::GetLayout(store) => self.get_layout(&store),
             Request::ListLayouts => self.list_layouts(),
-            Request::ListSites => Reply::Sites(self.site_summaries()),
+            Request::ListSites => Reply::Sites(self.site_summaries_with_peers()),
+            Request::GetChain => Reply::Chain(self.chain_status()),
             Request::GetShelfHistory(id) => self.shelf_history(&id),
             Request::GetFleetHistory { store, last } => self.fleet_history(store.as_ref(), last),
             Request::ListRobots => Reply::Robots(self.robot_states()),

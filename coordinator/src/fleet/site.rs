@@ -53,6 +53,19 @@ impl Fleet {
         sites.into_values().filter(|s| self.serves(&s.store)).collect()
     }
 
+    /// [`Fleet::site_summaries`], and the stores other sites of the chain
+    /// serve, as they last said (headquarters' view of the chain). A
+    /// store's own word wins over what this site holds of it.
+    pub fn site_summaries_with_peers(&self) -> Vec<SiteSummary> {
+        let mut sites: BTreeMap<StoreId, SiteSummary> = self.site_summaries().into_iter().map(|s| (s.store.clone(), s)).collect();
+        if self.rules.site.is_none() {
+            for summary in self.peer_summaries() {
+                sites.insert(summary.store.clone(), summary.clone());
+            }
+        }
+        sites.into_values().collect()
+    }
+
     /// Whether `store` is one this coordinator serves.
     pub(super) fn serves(&self, store: &StoreId) -> bool {
         self.rules.site.as_ref().is_none_or(|site| site == store)

@@ -35,6 +35,7 @@ impl Fleet {
             .collect();
         match self.storage.put_program(&program) {
             Ok(()) => {
+                self.note_stored(&program);
                 if let Err(e) = self.storage.put_reach(&program.reference(), &reach) {
                     tracing::error!(program = %program.reference(), error = %e, "the reach check of a taught program was not kept");
                 }

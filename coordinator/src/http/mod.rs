@@ -18,6 +18,7 @@
 mod audit;
 pub mod auth;
 mod catalog;
+mod chain;
 mod error;
 mod events;
 mod extract;
@@ -177,6 +178,7 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(jobs::retry_job))
         .routes(routes!(stores::list_stores))
         .routes(routes!(stores::list_sites))
+        .routes(routes!(chain::chain_status))
         .routes(routes!(stores::store_layout, stores::put_store_layout))
         .routes(routes!(shelves::list_shelves))
         .routes(routes!(shelves::one_shelf))
@@ -317,7 +319,7 @@ mod tests {
                 operations += 1;
             }
         }
-        assert_eq!(operations, 44);
+        assert_eq!(operations, 45);
     }
 
     /// The dashboard and the API answer under a Content-Security-Policy

@@ -16,6 +16,7 @@ use tokio::sync::oneshot;
 use zenoh::query::Query;
 use zenoh::sample::{Sample, SampleKind};
 
+use super::chain_link::{ChainEvent, ChainLink};
 use super::commands::{CommandQueues, ZenohSink};
 use super::durability::{Held, HeldAcks, StoreWriter};
 use super::link::Link;
@@ -48,6 +49,7 @@ enum Event {
     LinkClosed,
     /// The store writer made more writes durable.
     Durable,
+    Chain(ChainEvent),
 }
 
 impl Event {
@@ -66,6 +68,7 @@ impl Event {
             Event::Reload => "reload",
             Event::LinkClosed => "link_closed",
             Event::Durable => "durable",
+            Event::Chain(_) => "chain",
         }
     }
 }
@@ -74,6 +77,8 @@ impl Event {
 pub(super) struct Server {
     pub config: CoordinatorConfig,
     pub link: Option<Link>,
+    /// The chain link, when this site shares with others.
+    pub chain: Option<ChainLink>,
     pub fleet: Fleet,
     pub metrics: Arc<Metrics>,
     pub security: Arc<Security>,
@@ -102,6 +107,7 @@ impl Server {
     pub fn new(
         config: CoordinatorConfig,
         link: Link,
+        chain: Option<ChainLink>,
         fleet: Fleet,
         security: Arc<Security>,
         teaching: Arc<Teaching>,
@@ -113,6 +119,7 @@ impl Server {
         Server {
             config,
             link: Some(link),
+            chain,
             fleet,
             metrics,
             security,
@@ -138,6 +145,12 @@ impl Server {
         loop {
             let event = {
                 let link = self.link.as_ref().expect("the link is open between events");
+                let chain = async {
+                    match self.chain.as_mut() {
+                        Some(chain) => chain.next().await,
+                        None => std::future::pending().await,
+                    }
+                };
                 let reload = async {
                     match self.reload_at {
                         Some(at) => tokio::time::sleep_until(at).await,
@@ -156,6 +169,7 @@ impl Server {
                     q = link.api.recv_async() => q.map_or(Event::LinkClosed, Event::Api),
                     q = link.robot_api.recv_async() => q.map_or(Event::LinkClosed, Event::RobotApi),
                     Ok(()) = self.writer.durable.changed(), if !self.held.is_empty() => Event::Durable,
+                    event = chain => Event::Chain(event),
                 }
             };
             self.event_started = Instant::now();
@@ -172,6 +186,7 @@ impl Server {
                 Event::RobotApi(query) => self.on_robot_api_query(query),
                 Event::Reload => self.reload_link().await?,
                 Event::Durable => {}
+                Event::Chain(event) => self.on_chain(event),
             }
             self.after_event().await;
             self.metrics.loop_seconds.get_or_create(&[("event", kind)]).observe(self.event_started.elapsed().as_secs_f64());
@@ -182,6 +197,9 @@ impl Server {
         self.release(durable);
         if let Some(link) = self.link.take() {
             link.close().await;
+        }
+        if let Some(chain) = self.chain.take() {
+            chain.close().await;
         }
         Ok(())
     }
@@ -402,6 +420,7 @@ impl Server {
         if let Some(prior) = self.fleet.take_prior_update() {
             self.commands.publish_prior(prior);
         }
+        self.publish_chain_versions();
         if released {
             // The tasks that carry commands and answers out were woken on
             // this worker: let them run now, not after the next burst of

@@ -3,12 +3,15 @@
 //! the [`crate::fleet::Fleet`] driven by one event loop.
 //!
 //! - [`link`]: the router session and what the coordinator declares on it.
+//! - [`chain_link`]: the chain's own router session, and what the site
+//!   shares over it with the chain's other sites.
 //! - [`event_loop`]: the loop's state, one method per event source.
 //! - [`commands`]: commands and the prior on their way out, one bounded
 //!   queue per robot, so that no robot's link holds up the loop.
 //! - [`durability`]: group commit, the writer thread and the
 //!   acknowledgements held until their writes are on disk.
 
+mod chain_link;
 mod commands;
 mod durability;
 mod event_loop;
@@ -36,6 +39,8 @@ use crate::teach::Teaching;
 pub struct CoordinatorHandle {
     /// The endpoints it listens on (free ports resolved).
     pub endpoints: Vec<String>,
+    /// The endpoints its chain router listens on (free ports resolved).
+    pub chain_endpoints: Vec<String>,
     /// Where the HTTP API and dashboard listen, if configured.
     pub http_addr: Option<std::net::SocketAddr>,
     /// Whether that is HTTPS.
@@ -177,9 +182,19 @@ pub async fn start_with_extra_rules(mut config: CoordinatorConfig, extra_rules: 
     if security.is_secured() {
         fleet.admit_only(security.enrolled_robots()?);
     }
+    let chain = match &config.chain {
+        Some(chain_config) => {
+            let chain = chain_link::ChainLink::open(chain_config, config.chain_site(), config.lease_ms).await?;
+            fleet.set_chain_linked();
+            tracing::info!(site = %config.chain_site(), listen = ?chain_config.listen, connect = ?chain_config.connect, "chain link open");
+            Some(chain)
+        }
+        None => None,
+    };
+    let chain_endpoints = config.chain.as_ref().map(|c| c.listen.clone()).unwrap_or_default();
     let endpoints = config.listen.clone();
     let https = config.http_tls.is_some();
-    let server = event_loop::Server::new(config, link, fleet, security.clone(), teaching, changes);
+    let server = event_loop::Server::new(config, link, chain, fleet, security.clone(), teaching, changes);
     let task = tokio::spawn(async move {
         let result = server
             .run(calls_rx, async {
@@ -192,7 +207,7 @@ pub async fn start_with_extra_rules(mut config: CoordinatorConfig, extra_rules: 
         }
         result
     });
-    Ok(CoordinatorHandle { endpoints, http_addr, https, metrics, admin_credentials, security, app_state, calls, stop: Some(stop), task })
+    Ok(CoordinatorHandle { endpoints, chain_endpoints, http_addr, https, metrics, admin_credentials, security, app_state, calls, stop: Some(stop), task })
 }
 
 /// Opens the data folder's store, refusing a damaged or rolled-back one

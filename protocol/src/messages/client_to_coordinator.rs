@@ -116,6 +116,9 @@ pub enum Request {
     },
     /// Each store this coordinator serves, at a glance.
     ListSites,
+    /// What this site knows of the chain (its library, conflicts, the
+    /// other sites). Replies `Chain`.
+    GetChain,
 }
 
 /// Longest backup path accepted.
@@ -135,7 +138,7 @@ impl Validate for Request {
                 }
                 Ok(())
             }
-            Request::ListPrograms | Request::ListRobots | Request::ListLayouts | Request::ListSites => Ok(()),
+            Request::ListPrograms | Request::ListRobots | Request::ListLayouts | Request::ListSites | Request::GetChain => Ok(()),
             Request::RetryJob(id) => id.validate(),
             Request::PutLayout(layout) => layout.validate(),
             Request::GetLayout(store) => store.validate(),

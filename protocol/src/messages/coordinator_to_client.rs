@@ -77,6 +77,7 @@ pub enum Reply {
     ShelfHistory(crate::history::ShelfHistory),
     FleetHistory(crate::history::FleetHistory),
     Sites(Vec<crate::site::SiteSummary>),
+    Chain(crate::site::ChainStatus),
 }
 
 /// Most stores one listing of layouts returns.
@@ -147,6 +148,7 @@ from_reply! {
     crate::store_layout::StoreLayout => Layout,
     Vec<crate::store_layout::LayoutSummary> => Layouts,
     Vec<crate::site::SiteSummary> => Sites,
+    crate::site::ChainStatus => Chain,
     crate::history::ShelfHistory => ShelfHistory,
     crate::history::FleetHistory => FleetHistory,
 }
@@ -233,6 +235,7 @@ impl Validate for Reply {
                 crate::validate::bounded_len("sites", sites.len(), crate::site::MAX_SITES)?;
                 sites.iter().try_for_each(|s| s.validate())
             }
+            Reply::Chain(status) => status.validate(),
         }
     }
 }
