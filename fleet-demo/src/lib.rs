@@ -5,6 +5,8 @@
 //! coordinator's router, exactly as a separate robot would, and runs the
 //! robot's own executor over the simulator's devices.
 //!
+//! - [`chain`]: the chain demo: headquarters and stores, each its own
+//!   coordinator, linked over WAN links it cuts and heals.
 //! - [`programs`]: the sample programs and how a kept data folder reuses
 //!   them.
 //! - [`run`]: [`run::run_demo`], the demo from start to its JSON summary.
@@ -16,6 +18,7 @@
 //!   restart continues from the shelves it left.
 //! - [`error`]: the demo's error type, [`DemoError`].
 
+pub mod chain;
 pub mod error;
 pub mod programs;
 pub mod run;
@@ -23,6 +26,7 @@ pub mod shoppers;
 pub mod wan;
 pub mod world_file;
 
+pub use chain::{run_chain_demo, ChainDemoOptions, ChainReport};
 pub use error::DemoError;
 pub use programs::{ensure_program, refreshed_sample, sample_programs, STORES};
 pub use run::{run_demo, DemoOptions, DemoReport};

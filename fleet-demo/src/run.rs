@@ -39,6 +39,13 @@ pub struct DemoOptions {
     /// The simulated robots release and push items in the rigid-body
     /// world (items can tip, slide and fall) rather than kinematically.
     pub physics: bool,
+    /// The stores the robots work in, round robin.
+    pub stores: Vec<String>,
+    /// The one store the coordinator serves (a store of a chain).
+    pub site: Option<String>,
+    /// The coordinator's chain link; with it the sample programs are not
+    /// uploaded here but awaited from the chain (headquarters has them).
+    pub chain: Option<coordinator::config::ChainConfig>,
 }
 
 impl Default for DemoOptions {
@@ -56,6 +63,9 @@ impl Default for DemoOptions {
             audit_every: Duration::from_secs(30),
             exit_after: None,
             physics: false,
+            stores: STORES.iter().map(|s| s.to_string()).collect(),
+            site: None,
+            chain: None,
         }
     }
 }
@@ -96,11 +106,11 @@ pub struct DemoReport {
 
 type AgentTask = tokio::task::JoinHandle<Result<AgentSummary, AgentError>>;
 
-/// The running parts of a demo.
-struct Demo {
+/// The running parts of a demo (one store's, in a chain demo).
+pub(crate) struct Demo {
     options: DemoOptions,
-    coordinator: CoordinatorHandle,
-    operator: zenoh::Session,
+    pub(crate) coordinator: CoordinatorHandle,
+    pub(crate) operator: zenoh::Session,
     agents: Vec<AgentTask>,
     /// Shoppers and the audit round.
     store_loops: Vec<tokio::task::JoinHandle<()>>,
@@ -161,7 +171,7 @@ impl Demo {
     /// simulated robot agent per robot (spread over the stores, one
     /// physical world), the operator's session, and an operator and a
     /// viewer token for the dashboard.
-    async fn start(options: DemoOptions) -> Result<Self, DemoError> {
+    pub(crate) async fn start(options: DemoOptions) -> Result<Self, DemoError> {
         let plain = options.listen.starts_with("tcp/");
         let link_security = if plain { LinkSecurity::None } else { LinkSecurity::Mtls };
         let config = CoordinatorConfig {
@@ -173,6 +183,8 @@ impl Demo {
             // last 8 hours kept).
             history_interval_ms: 10_000,
             history_samples: 2880,
+            site: options.site.clone(),
+            chain: options.chain.clone(),
             ..CoordinatorConfig::default()
         };
         let coordinator = coordinator::start(config).await?;
@@ -191,7 +203,10 @@ impl Demo {
             println!("operator CLI: coordinator job list --data {} (its credential: {})", options.data_dir.display(), credentials.join("admin").display());
         }
         let (stop_agents, agents_stopped) = watch::channel(false);
-        let stores_used = STORES.len().min(options.robots.max(1));
+        if options.stores.is_empty() {
+            return Err(DemoError::Agent("a demo needs a store".into()));
+        }
+        let stores_used = options.stores.len().min(options.robots.max(1));
         // One physical world: robots of a store see each other's shelves;
         // kept in the data folder, so a restart finds it as it was left.
         let (world, saved_text, saved_world_rejected) = crate::world_file::load_world(&options.data_dir);
@@ -199,7 +214,7 @@ impl Demo {
         let mut agents = Vec::new();
         for i in 0..options.robots {
             let robot = RobotId::new(format!("fetch-{}", i + 1)).expect("valid id");
-            let store = StoreId::new(STORES[i % stores_used]).expect("valid id");
+            let store = StoreId::new(options.stores[i % stores_used].clone()).map_err(|e| DemoError::Agent(e.to_string()))?;
             let mut config = if plain {
                 AgentConfig::new(robot, store, endpoints.clone())
             } else {
@@ -226,12 +241,12 @@ impl Demo {
 
     /// The stores the demo's robots work in.
     fn stores(&self) -> Vec<StoreId> {
-        STORES[..self.stores_used].iter().map(|s| StoreId::new(*s).expect("valid id")).collect()
+        self.options.stores[..self.stores_used].iter().filter_map(|s| StoreId::new(s.clone()).ok()).collect()
     }
 
     /// Starts the shoppers (with `--shoppers`) and the audit round that
     /// finds what they took.
-    fn start_store_loops(&mut self) {
+    pub(crate) fn start_store_loops(&mut self) {
         if self.options.shoppers_per_min <= 0.0 {
             return;
         }
@@ -266,9 +281,9 @@ impl Demo {
 
     /// Gives the coordinator each store's layout (again, on a kept data
     /// folder: the demo's stores are always built the same).
-    async fn set_up_stores(&self) -> Result<(), DemoError> {
-        for store in &STORES[..self.stores_used] {
-            let layout = crate::programs::demo_layout(store, self.options.jobs);
+    pub(crate) async fn set_up_stores(&self) -> Result<(), DemoError> {
+        for store in self.stores() {
+            let layout = crate::programs::demo_layout(store.as_str(), self.options.jobs);
             let stored = fleet_link::request::<LayoutSummary>(&self.operator, &Request::PutLayout(layout), Duration::from_secs(5)).await?;
             println!("store {}: {} aisles, {} boards", stored.store, stored.aisles, stored.boards);
         }
@@ -291,20 +306,25 @@ impl Demo {
         unfinished
     }
 
-    /// Stores the sample programs and submits the jobs over them.
-    async fn submit_jobs(&self) -> Result<Vec<JobId>, DemoError> {
+    /// Stores the sample programs (or, in a chain, waits for them to come
+    /// from headquarters) and submits the jobs over them.
+    pub(crate) async fn submit_jobs(&self) -> Result<Vec<JobId>, DemoError> {
         let mut programs = Vec::new();
         for program in sample_programs() {
-            let reference = ensure_program(&self.operator, &program).await?;
+            let reference = match &self.options.chain {
+                None => ensure_program(&self.operator, &program).await?,
+                Some(_) => crate::chain::await_program(&self.operator, &program.id, Duration::from_secs(60)).await?,
+            };
             println!("program {reference}: {} as {}", program.product.name, program.goal);
             programs.push(reference);
         }
+        let stores = self.stores();
         let mut submitted = Vec::new();
         for j in 0..self.options.jobs {
             // Each store gets both products in turn.
             let program = &programs[(j + j / self.stores_used) % programs.len()];
             let spec = JobSpec {
-                store: StoreId::new(STORES[j % self.stores_used]).expect("valid id"),
+                store: stores[j % stores.len()].clone(),
                 shelf: ShelfLocation { aisle: (j % 5 + 1) as u16, bay: (j / 5 + 1) as u16, board: 2, geometry: ShelfGeometry::default() },
                 program: program.id.clone(),
                 program_version: Some(program.version),
@@ -398,7 +418,7 @@ impl Demo {
         }
     }
 
-    async fn stop(self) -> Result<(), DemoError> {
+    pub(crate) async fn stop(self) -> Result<(), DemoError> {
         let _ = self.stop_agents.send(true);
         for task in self.store_loops {
             let _ = tokio::time::timeout(Duration::from_secs(10), task).await;

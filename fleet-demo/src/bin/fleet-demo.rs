@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use clap::Parser;
-use fleet_demo::{run_demo, DemoOptions};
+use fleet_demo::{run_chain_demo, run_demo, ChainDemoOptions, DemoOptions};
 
 #[derive(Parser)]
 #[command(version, about = "shelf-fleet demo: a coordinator and simulated robots on localhost")]
@@ -52,6 +52,20 @@ struct Cli {
     /// items can tip, slide and fall (slower than the kinematic default).
     #[arg(long)]
     physics: bool,
+    /// Run a chain: headquarters and this many stores, each store its own
+    /// coordinator with --robots-per-site robots, linked to headquarters
+    /// over a WAN link the demo controls (--jobs is then per store).
+    #[arg(long)]
+    sites: Option<usize>,
+    /// Robots of each store (with --sites).
+    #[arg(long, default_value_t = 2)]
+    robots_per_site: usize,
+    /// With --sites: cut the first store's WAN link for this many seconds
+    /// (--cut-after-s after every store is up), then heal it.
+    #[arg(long)]
+    wan_cut_s: Option<u64>,
+    #[arg(long, default_value_t = 20)]
+    cut_after_s: u64,
 }
 
 /// Items a minute shoppers take in each store when the demo runs until
@@ -74,6 +88,31 @@ async fn run() -> anyhow::Result<()> {
     anyhow::ensure!((1..=86_400).contains(&cli.audit_every_s), "--audit-every-s must be between 1 and 86400");
     anyhow::ensure!(cli.exit_after_s.is_none_or(|t| (1..=86_400).contains(&t)), "--exit-after-s must be between 1 and 86400");
     let http = (cli.http != "off").then_some(cli.http);
+    if let Some(sites) = cli.sites {
+        anyhow::ensure!((1..=50).contains(&sites), "--sites must be between 1 and 50");
+        anyhow::ensure!((1..=100).contains(&cli.robots_per_site), "--robots-per-site must be between 1 and 100");
+        anyhow::ensure!(cli.wan_cut_s.is_none_or(|s| (1..=3600).contains(&s)), "--wan-cut-s must be between 1 and 3600");
+        let options = ChainDemoOptions {
+            sites,
+            robots_per_site: cli.robots_per_site,
+            jobs_per_site: cli.jobs,
+            data_dir: cli.data,
+            listen: cli.listen,
+            seconds_per_item: cli.seconds_per_item,
+            http,
+            wan_cut: cli.wan_cut_s.map(std::time::Duration::from_secs),
+            cut_after: std::time::Duration::from_secs(cli.cut_after_s),
+            exit_after: cli.exit_after_s.map(std::time::Duration::from_secs),
+            announce_ms: 1_000,
+        };
+        let report = run_chain_demo(options, async {
+            let _ = tokio::signal::ctrl_c().await;
+        })
+        .await?;
+        println!("{}", serde_json::to_string(&report)?);
+        return Ok(());
+    }
+    anyhow::ensure!(cli.wan_cut_s.is_none(), "--wan-cut-s needs --sites");
     let options = DemoOptions {
         robots: cli.robots,
         jobs: cli.jobs,
@@ -87,6 +126,7 @@ async fn run() -> anyhow::Result<()> {
         audit_every: std::time::Duration::from_secs(cli.audit_every_s),
         exit_after: cli.exit_after_s.map(std::time::Duration::from_secs),
         physics: cli.physics,
+        ..DemoOptions::default()
     };
     let report = run_demo(options, async {
         let _ = tokio::signal::ctrl_c().await;
