@@ -93,40 +93,95 @@ pub async fn await_program(session: &zenoh::Session, id: &ProgramId, limit: Dura
     }
 }
 
+/// A running chain: headquarters, and each store with its WAN link.
+pub struct Chain {
+    pub hq: CoordinatorHandle,
+    pub stores: Vec<ChainStore>,
+}
+
+/// One store of a running chain.
+pub struct ChainStore {
+    pub name: String,
+    /// Its link to headquarters.
+    pub wan: WanLink,
+    demo: Demo,
+}
+
+impl ChainStore {
+    /// The store's own coordinator.
+    pub fn coordinator(&self) -> &CoordinatorHandle {
+        &self.demo.coordinator
+    }
+}
+
+impl Chain {
+    /// Headquarters with the sample programs, then each store: its WAN
+    /// link, its coordinator and robots, its layout.
+    pub async fn start(options: &ChainDemoOptions) -> Result<Self, DemoError> {
+        let hq = start_headquarters(options).await?;
+        for program in crate::programs::sample_programs() {
+            upload_if_missing(&hq, ShelfProgram { provenance: Provenance { store: store_id(HQ), ..program.provenance.clone() }, ..program }).await?;
+        }
+        let upstream = hq.chain_endpoints[0].trim_start_matches("tcp/").parse().map_err(|e| DemoError::Agent(format!("headquarters' chain endpoint: {e}")))?;
+        let mut stores = Vec::new();
+        for i in 1..=options.sites {
+            let name = format!("store-{i}");
+            let wan = WanLink::start(upstream).await.map_err(|e| DemoError::Agent(format!("WAN link: {e}")))?;
+            let demo = Demo::start(DemoOptions {
+                robots: options.robots_per_site,
+                jobs: options.jobs_per_site,
+                data_dir: options.data_dir.join(&name),
+                listen: options.listen.clone(),
+                seconds_per_item: options.seconds_per_item,
+                http: None,
+                stores: vec![name.clone()],
+                site: Some(name.clone()),
+                chain: Some(ChainConfig { connect: vec![wan.endpoint()], announce_ms: options.announce_ms, ..ChainConfig::default() }),
+                ..DemoOptions::default()
+            })
+            .await?;
+            demo.set_up_stores().await?;
+            println!("{name}: linked to headquarters over its WAN link ({})", wan.endpoint());
+            stores.push(ChainStore { name, wan, demo });
+        }
+        Ok(Chain { hq, stores })
+    }
+
+    /// Each store submits its jobs, over the programs headquarters shared.
+    pub async fn submit_jobs(&self) -> Result<(), DemoError> {
+        for store in &self.stores {
+            let jobs = store.demo.submit_jobs().await?;
+            println!("{}: {} job(s) over the programs headquarters shared", store.name, jobs.len());
+        }
+        Ok(())
+    }
+
+    /// Whether every site's library has headquarters' fingerprint.
+    pub async fn converged(&self) -> bool {
+        let Some(reference) = chain_status(&self.hq).await.map(|c| c.fingerprint) else { return false };
+        for store in &self.stores {
+            if chain_status(store.coordinator()).await.map(|c| c.fingerprint) != Some(reference.clone()) {
+                return false;
+            }
+        }
+        true
+    }
+
+    pub async fn stop(self) -> Result<(), DemoError> {
+        for store in self.stores {
+            store.demo.stop().await?;
+        }
+        self.hq.shutdown().await?;
+        Ok(())
+    }
+}
+
 /// Runs the chain demo until `exit_after` or `shutdown`.
 pub async fn run_chain_demo(options: ChainDemoOptions, shutdown: impl std::future::Future<Output = ()>) -> Result<ChainReport, DemoError> {
     let started = Instant::now();
     tokio::pin!(shutdown);
-    let hq = start_headquarters(&options).await?;
-    for program in crate::programs::sample_programs() {
-        upload_if_missing(&hq, ShelfProgram { provenance: Provenance { store: store_id(HQ), ..program.provenance.clone() }, ..program }).await?;
-    }
-    let upstream = hq.chain_endpoints[0].trim_start_matches("tcp/").parse().map_err(|e| DemoError::Agent(format!("headquarters' chain endpoint: {e}")))?;
-    let mut stores = Vec::new();
-    for i in 1..=options.sites {
-        let name = format!("store-{i}");
-        let wan = WanLink::start(upstream).await.map_err(|e| DemoError::Agent(format!("WAN link: {e}")))?;
-        let demo = Demo::start(DemoOptions {
-            robots: options.robots_per_site,
-            jobs: options.jobs_per_site,
-            data_dir: options.data_dir.join(&name),
-            listen: options.listen.clone(),
-            seconds_per_item: options.seconds_per_item,
-            http: None,
-            stores: vec![name.clone()],
-            site: Some(name.clone()),
-            chain: Some(ChainConfig { connect: vec![wan.endpoint()], announce_ms: options.announce_ms, ..ChainConfig::default() }),
-            ..DemoOptions::default()
-        })
-        .await?;
-        demo.set_up_stores().await?;
-        println!("{name}: linked to headquarters over its WAN link ({})", wan.endpoint());
-        stores.push((name, wan, demo));
-    }
-    for (name, _, demo) in &stores {
-        let jobs = demo.submit_jobs().await?;
-        println!("{name}: {} job(s) over the programs headquarters shared", jobs.len());
-    }
+    let chain = Chain::start(&options).await?;
+    chain.submit_jobs().await?;
     let mut follow = Follow::default();
     let mut cut = CutRecord::default();
     let up_at = Instant::now();
@@ -136,28 +191,28 @@ pub async fn run_chain_demo(options: ChainDemoOptions, shutdown: impl std::futur
             _ = &mut shutdown => break,
             _ = poll.tick() => {}
         }
-        for (name, _, demo) in &stores {
-            let cut_off_now = cut.cutting && cut.store.as_ref() == Some(name);
-            follow.poll(name, &demo.coordinator, cut_off_now).await;
+        for store in &chain.stores {
+            let cut_off_now = cut.cutting && cut.store.as_ref() == Some(&store.name);
+            follow.poll(&store.name, store.coordinator(), cut_off_now).await;
         }
-        if let (Some(length), Some((first, wan, demo))) = (options.wan_cut, stores.first()) {
+        if let (Some(length), Some(first)) = (options.wan_cut, chain.stores.first()) {
             let since_up = up_at.elapsed();
             if !cut.done && !cut.cutting && since_up >= options.cut_after {
-                wan.cut();
+                first.wan.cut();
                 cut.cutting = true;
-                cut.store = Some(first.clone());
-                println!("{first}: WAN link cut for {} s; the store restocks on its own, both sides teach", length.as_secs_f64());
-                cut.taught = teach_during_cut(&hq, &demo.coordinator, first).await?;
-                submit_cut_job(demo, first).await;
+                cut.store = Some(first.name.clone());
+                println!("{}: WAN link cut for {} s; the store restocks on its own, both sides teach", first.name, length.as_secs_f64());
+                cut.taught = teach_during_cut(&chain.hq, first.coordinator(), &first.name).await?;
+                submit_cut_job(first.coordinator(), &first.name).await;
             } else if cut.cutting && since_up >= options.cut_after + length {
-                wan.heal();
+                first.wan.heal();
                 cut.cutting = false;
                 cut.done = true;
                 cut.healed_at = Some(Instant::now());
-                println!("{first}: WAN link healed");
+                println!("{}: WAN link healed", first.name);
             }
             if let (Some(healed), None) = (cut.healed_at, cut.converged_after) {
-                if converged(&hq, &stores).await {
+                if chain.converged().await {
                     cut.converged_after = Some(healed.elapsed());
                     println!("every library converged {:.1} s after the heal", healed.elapsed().as_secs_f64());
                 }
@@ -167,8 +222,8 @@ pub async fn run_chain_demo(options: ChainDemoOptions, shutdown: impl std::futur
             break;
         }
     }
-    let library_converged = converged(&hq, &stores).await;
-    let hq_chain = chain_status(&hq).await;
+    let library_converged = chain.converged().await;
+    let hq_chain = chain_status(&chain.hq).await;
     let mut sites = vec![SiteReport {
         site: HQ.into(),
         robots: 0,
@@ -178,13 +233,13 @@ pub async fn run_chain_demo(options: ChainDemoOptions, shutdown: impl std::futur
         wan_bytes_up: 0,
         wan_bytes_down: 0,
     }];
-    for (name, wan, demo) in &stores {
-        let status = chain_status(&demo.coordinator).await;
-        let (up, down) = wan.carried();
+    for store in &chain.stores {
+        let status = chain_status(store.coordinator()).await;
+        let (up, down) = store.wan.carried();
         sites.push(SiteReport {
-            site: name.clone(),
+            site: store.name.clone(),
             robots: options.robots_per_site,
-            jobs_completed: follow.completed(name),
+            jobs_completed: follow.completed(&store.name),
             library_versions: status.as_ref().map_or(0, |c| c.library_versions),
             conflicts: status.as_ref().map_or(0, |c| c.conflicts.len()),
             wan_bytes_up: up,
@@ -202,10 +257,7 @@ pub async fn run_chain_demo(options: ChainDemoOptions, shutdown: impl std::futur
         convergence_s: cut.converged_after.map(|d| (d.as_secs_f64() * 1000.0).round() / 1000.0),
         elapsed_s: (started.elapsed().as_secs_f64() * 1000.0).round() / 1000.0,
     };
-    for (_, _, demo) in stores {
-        demo.stop().await?;
-    }
-    hq.shutdown().await?;
+    chain.stop().await?;
     Ok(report)
 }
 
@@ -313,7 +365,7 @@ async fn teach_during_cut(hq: &CoordinatorHandle, store: &CoordinatorHandle, sto
 
 /// A fill the store's manager schedules during the cut (a row of cereal
 /// boxes on a board of its own), so there is work to finish while cut off.
-async fn submit_cut_job(demo: &Demo, store: &str) {
+async fn submit_cut_job(coordinator: &CoordinatorHandle, store: &str) {
     let spec = JobSpec {
         store: store_id(store),
         shelf: ShelfLocation { aisle: 5, bay: 4, board: 3, geometry: ShelfGeometry::default() },
@@ -324,26 +376,15 @@ async fn submit_cut_job(demo: &Demo, store: &str) {
         not_before_ms: None,
         deadline_ms: None,
     };
-    match demo.coordinator.call(Request::SubmitJob(spec)).await {
+    match coordinator.call(Request::SubmitJob(spec)).await {
         Ok(Reply::JobAccepted(id)) => println!("{store}: {id} scheduled during the cut"),
         other => println!("{store}: the job scheduled during the cut was refused: {other:?}"),
     }
 }
 
-async fn chain_status(at: &CoordinatorHandle) -> Option<ChainStatus> {
+pub async fn chain_status(at: &CoordinatorHandle) -> Option<ChainStatus> {
     match at.call(Request::GetChain).await {
         Ok(Reply::Chain(status)) => Some(status),
         _ => None,
     }
-}
-
-/// Whether every site's library has headquarters' fingerprint.
-async fn converged(hq: &CoordinatorHandle, stores: &[(String, WanLink, Demo)]) -> bool {
-    let Some(reference) = chain_status(hq).await.map(|c| c.fingerprint) else { return false };
-    for (_, _, demo) in stores {
-        if chain_status(&demo.coordinator).await.map(|c| c.fingerprint) != Some(reference.clone()) {
-            return false;
-        }
-    }
-    true
 }

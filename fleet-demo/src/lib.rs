@@ -7,6 +7,7 @@
 //!
 //! - [`chain`]: the chain demo: headquarters and stores, each its own
 //!   coordinator, linked over WAN links it cuts and heals.
+//! - [`chain_bench`]: `bench-chain`, the chain measured.
 //! - [`programs`]: the sample programs and how a kept data folder reuses
 //!   them.
 //! - [`run`]: [`run::run_demo`], the demo from start to its JSON summary.
@@ -19,6 +20,7 @@
 //! - [`error`]: the demo's error type, [`DemoError`].
 
 pub mod chain;
+pub mod chain_bench;
 pub mod error;
 pub mod programs;
 pub mod run;
