@@ -115,11 +115,14 @@ pub struct ChainConfig {
     pub announce_ms: u64,
     /// How long a query to another site waits for its answer.
     pub query_timeout_ms: u64,
+    /// A store's site credential (the folder `coordinator site enroll`
+    /// wrote at headquarters), for `tls/` connect endpoints.
+    pub credentials: Option<PathBuf>,
 }
 
 impl Default for ChainConfig {
     fn default() -> Self {
-        ChainConfig { name: None, listen: Vec::new(), connect: Vec::new(), announce_ms: 2_000, query_timeout_ms: 5_000 }
+        ChainConfig { name: None, listen: Vec::new(), connect: Vec::new(), announce_ms: 2_000, query_timeout_ms: 5_000, credentials: None }
     }
 }
 
@@ -133,6 +136,9 @@ impl ChainConfig {
         }
         if let Some(e) = self.listen.iter().chain(&self.connect).find(|e| !e.starts_with("tcp/") && !e.starts_with("tls/")) {
             return Err(format!("chain: {e:?}: expected tcp/<host>:<port> or tls/<host>:<port>"));
+        }
+        if self.connect.iter().any(|e| e.starts_with("tls/")) && self.credentials.is_none() {
+            return Err("chain.connect: tls/ endpoints need chain.credentials (the site's folder from `coordinator site enroll`)".into());
         }
         if !(100..=600_000).contains(&self.announce_ms) || !(100..=600_000).contains(&self.query_timeout_ms) {
             return Err(format!("chain.announce_ms ({}) and chain.query_timeout_ms ({}) must be 100..=600000", self.announce_ms, self.query_timeout_ms));
@@ -288,6 +294,9 @@ impl CoordinatorConfig {
         if let Some(chain) = &self.chain {
             if let Err(e) = chain.check() {
                 return bad(e);
+            }
+            if chain.listen.iter().any(|e| e.starts_with("tls/")) && self.link_security != LinkSecurity::Mtls {
+                return bad("chain.listen: tls/ endpoints need link_security \"mtls\" (the fleet's CA signs the sites' credentials)".into());
             }
         }
         if !(10..=10_000).contains(&self.dispatch_period_ms) {

@@ -1,4 +1,4 @@
-// The shelf-fleet dashboard: eight pages over the coordinator's JSON API,
+// The shelf-fleet dashboard: nine pages over the coordinator's JSON API,
 // kept live by the /api/events stream. No framework and nothing fetched
 // from outside the coordinator.
 
@@ -6,6 +6,7 @@ import { downloadWithToken, signIn, signOut, streamEvents } from './session.js';
 import { $, api, cspViolations, esc, model, nav, rowsText, scheduleRender, setRenderer, stateName, stateReason, stateRobot } from './core.js';
 import { layoutOf, pictures, shelfPicture } from './pictures.js';
 import { renderCharts } from './charts.js';
+import { renderChain } from './chain-page.js';
 import { openJob, renderAlerts, renderJobDetail } from './follow-up.js';
 import { renderAdmin, renderMap } from './store-pages.js';
 import { programCache, renderShelfDetail, renderShelves } from './shelves-page.js';
@@ -216,13 +217,14 @@ async function render() {
     else if (nav.page === 'charts') await renderCharts();
     else if (nav.page === 'programs') await renderPrograms();
     else if (nav.page === 'map') await renderMap();
+    else if (nav.page === 'chain') await renderChain();
     else if (nav.page === 'admin' && model.adminDirty) { model.adminDirty = false; await renderAdmin(); }
   } catch (e) { $('summary').textContent = `error: ${e.message}`; }
   renderAlerts();
 }
 
 async function show(name) {
-  nav.page = ['fleet', 'jobs', 'shelves', 'map', 'charts', 'programs', 'teach', 'admin'].includes(name) ? name : 'fleet';
+  nav.page = ['fleet', 'jobs', 'shelves', 'map', 'charts', 'programs', 'chain', 'teach', 'admin'].includes(name) ? name : 'fleet';
   model.adminDirty = true;
   for (const s of document.querySelectorAll('.page')) s.classList.toggle('hidden', s.id !== `page-${nav.page}`);
   for (const a of document.querySelectorAll('#nav a')) a.classList.toggle('active', a.dataset.page === nav.page);

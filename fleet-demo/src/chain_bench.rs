@@ -189,7 +189,7 @@ async fn raw_zenoh_one_way(hq: &CoordinatorHandle, samples: usize) -> Result<Per
     let zenoh_error = |e: zenoh::Error| DemoError::Agent(format!("zenoh: {e}"));
     let upstream = hq.chain_endpoints[0].trim_start_matches("tcp/").parse().map_err(|e| DemoError::Agent(format!("{e}")))?;
     let wan = WanLink::start(upstream).await.map_err(|e| DemoError::Agent(format!("WAN link: {e}")))?;
-    let sender = zenoh::open(fleet_link::chain_router_config(&[], &[wan.endpoint()], fleet_link::DEFAULT_LEASE_MS)?).await.map_err(zenoh_error)?;
+    let sender = zenoh::open(fleet_link::chain_router_config(&[], &[wan.endpoint()], fleet_link::DEFAULT_LEASE_MS, None, None)?).await.map_err(zenoh_error)?;
     let receiver = zenoh::open(fleet_link::client_config(&hq.chain_endpoints, None, None)?).await.map_err(zenoh_error)?;
     let subscriber = receiver.declare_subscriber("shelf/bench/chain-raw").await.map_err(zenoh_error)?;
     // Let the subscription reach the sender's router.

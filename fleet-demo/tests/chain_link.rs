@@ -112,3 +112,72 @@ async fn programs_cross_the_wan_link_and_converge_after_a_cut() {
     store.shutdown().await.unwrap();
     hq.shutdown().await.unwrap();
 }
+
+/// Headquarters' chain router on mutual TLS with the chain's access
+/// control: a store links with its site credential and its programs cross;
+/// with that same credential nobody can speak for another store or reach
+/// a robot key; revoked, the store is cut off.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_site_credential_speaks_for_its_own_site_only() {
+    use protocol::messages::site_to_site::{LibraryFingerprint, SiteAnnounce, SiteMessage};
+    let dir = tempfile::tempdir().unwrap();
+    let hq = coordinator::start(CoordinatorConfig {
+        data_dir: dir.path().join("hq"),
+        listen: vec!["tls/127.0.0.1:0".into()],
+        chain: Some(ChainConfig { listen: vec!["tls/127.0.0.1:0".into()], announce_ms: 200, query_timeout_ms: 2_000, ..ChainConfig::default() }),
+        ..CoordinatorConfig::default()
+    })
+    .await
+    .unwrap();
+    let (csr, key) = coordinator::security::pki::new_request().unwrap();
+    let Reply::Enrolled(enrolment) = hq.call(Request::Enroll { member: Member::Site(StoreId::new("store-a").unwrap()), csr_pem: csr }).await.unwrap() else {
+        panic!("site enrolment refused")
+    };
+    assert_eq!(enrolment.endpoints, hq.chain_endpoints, "a site credential names the chain router");
+    let bundle = dir.path().join("site-store-a");
+    let credentials = coordinator::security::write_bundle(&bundle, &enrolment, &key).unwrap();
+    let upstream = hq.chain_endpoints[0].trim_start_matches("tls/").parse().unwrap();
+    let wan = WanLink::start(upstream).await.unwrap();
+    let store = site(
+        &dir.path().join("store-a"),
+        Some("store-a"),
+        ChainConfig { connect: vec![format!("tls/{}", wan.addr)], credentials: Some(bundle.clone()), ..ChainConfig::default() },
+    )
+    .await;
+    upload(&store, program("cereal", 1, "store-a", 3)).await;
+    assert!(within(Duration::from_secs(20), || has(&hq, "cereal", 1)).await.is_some(), "the store's program did not cross the secured link");
+
+    // A session holding store-a's credential tries to speak for store-b,
+    // and to command one of store-b's robots.
+    let forger = zenoh::open(fleet_link::client_config(&hq.chain_endpoints, Some(Duration::from_secs(5)), Some(&credentials)).unwrap()).await.unwrap();
+    let fake = SiteAnnounce {
+        site: StoreId::new("store-b").unwrap(),
+        sent_ms: now_ms(),
+        library: LibraryFingerprint { versions: 9, digest: [7; 32] },
+        prior_revision: 0,
+        summaries: vec![],
+    };
+    let forged = program("forged", 1, "store-b", 2);
+    for _ in 0..10 {
+        forger.put("shelf/chain/store-b/announce", wire::encode(&SiteMessage::Announce(fake.clone()))).await.unwrap();
+        forger.put("shelf/chain/store-b/version", wire::encode(&SiteMessage::Version(forged.clone()))).await.unwrap();
+        forger.put("shelf/store-b/robot/fetch-1/command", b"stop".to_vec()).await.unwrap();
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    // The same session, in its own name, is heard (the check can fail).
+    let own = program("own-words", 1, "store-a", 2);
+    forger.put("shelf/chain/store-a/version", wire::encode(&SiteMessage::Version(own))).await.unwrap();
+    assert!(within(Duration::from_secs(10), || has(&hq, "own-words", 1)).await.is_some(), "a site's own publication was not heard");
+    assert!(!has(&hq, "forged", 1).await, "a version in another site's name was taken");
+    assert!(chain(&hq).await.peers.iter().all(|p| p.site.as_str() != "store-b"), "an announcement in another site's name was heard");
+    let _ = forger.close().await;
+
+    // Revoked: the chain router reopens and the store is cut off.
+    assert!(matches!(hq.call(Request::Revoke(Member::Site(StoreId::new("store-a").unwrap()))).await.unwrap(), Reply::Done));
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    upload(&store, program("after-revocation", 1, "store-a", 2)).await;
+    tokio::time::sleep(Duration::from_secs(6)).await;
+    assert!(!has(&hq, "after-revocation", 1).await, "a revoked site's program still crossed");
+    store.shutdown().await.unwrap();
+    hq.shutdown().await.unwrap();
+}

@@ -163,20 +163,41 @@ pub fn router_config(listen: &[String], lease_ms: u64, security: Option<&RouterS
 /// routers at `connect` (a store: headquarters' router over the WAN) and
 /// keeps trying them for as long as it runs, so a link cut for hours
 /// comes back on its own, within Zenoh's retry period (4 s at most).
-/// Plain TCP: the WAN link's TLS is the deployment's (see
-/// docs/DEPLOYMENT.md).
-pub fn chain_router_config(listen: &[String], connect: &[String], lease_ms: u64) -> Result<zenoh::Config, LinkError> {
+///
+/// Secured, the listening side takes `security` (mutual TLS with the
+/// chain's CA, the revocation list, and access control admitting each site
+/// to its own keys) and the linking side `credentials` (the site's bundle);
+/// `tls/` endpoints then. Without them, plain `tcp/` (the WAN link's
+/// protection is then the deployment's: a VPN or tunnel).
+pub fn chain_router_config(
+    listen: &[String],
+    connect: &[String],
+    lease_ms: u64,
+    security: Option<&RouterSecurity<'_>>,
+    credentials: Option<&Credentials>,
+) -> Result<zenoh::Config, LinkError> {
     if listen.is_empty() && connect.is_empty() {
         return Err(LinkError::Config("a chain router needs an endpoint to listen on or one to link to".into()));
     }
     let mut config = zenoh::Config::default();
     set(&mut config, "mode", "\"router\"")?;
-    set(&mut config, "listen/endpoints", &endpoint_list(listen))?;
+    let listen: Vec<String> = match security {
+        Some(s) => listen.iter().map(|e| with_revocation_list(e, s.revocation_list)).collect::<Result<_, _>>()?,
+        None => listen.to_vec(),
+    };
+    set(&mut config, "listen/endpoints", &endpoint_list(&listen))?;
     set(&mut config, "connect/endpoints", &endpoint_list(connect))?;
     set(&mut config, "connect/timeout_ms", "-1")?;
     set(&mut config, "connect/exit_on_failure", "false")?;
     no_scouting(&mut config)?;
     set(&mut config, "transport/link/tx/lease", &lease_ms.to_string())?;
+    if let Some(s) = security {
+        mutual_tls(&mut config, "listen", s.ca, s.certificate, s.private_key)?;
+        set(&mut config, "access_control", &s.access_control.to_string())?;
+    }
+    if let Some(c) = credentials {
+        mutual_tls(&mut config, "connect", &c.ca(), &c.certificate(), &c.private_key())?;
+    }
     Ok(config)
 }
 
@@ -207,8 +228,8 @@ mod tests {
         client_config(&["tcp/127.0.0.1:7447".into()], None, None).unwrap();
         client_config(&["tcp/127.0.0.1:7447".into()], Some(Duration::from_secs(1)), None).unwrap();
         router_config(&["tcp/127.0.0.1:7447".into()], DEFAULT_LEASE_MS, None).unwrap();
-        chain_router_config(&[], &["tcp/127.0.0.1:7448".into()], DEFAULT_LEASE_MS).unwrap();
-        assert!(matches!(chain_router_config(&[], &[], DEFAULT_LEASE_MS), Err(LinkError::Config(_))));
+        chain_router_config(&[], &["tcp/127.0.0.1:7448".into()], DEFAULT_LEASE_MS, None, None).unwrap();
+        assert!(matches!(chain_router_config(&[], &[], DEFAULT_LEASE_MS, None, None), Err(LinkError::Config(_))));
         assert!(matches!(client_config(&[], None, None), Err(LinkError::Config(_))));
     }
 

@@ -34,6 +34,8 @@ pub enum Identity {
     Robot { robot: RobotId, store: StoreId },
     /// An operator tool: the coordinator's API.
     Operator { name: String },
+    /// A site of a chain, on headquarters' chain router.
+    Site { site: StoreId },
 }
 
 /// `link.json`.

@@ -63,8 +63,15 @@ pub struct IssuedToken {
 #[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum Member {
-    Robot { robot: RobotId, store: StoreId },
+    Robot {
+        robot: RobotId,
+        store: StoreId,
+    },
     Operator(AccessName),
+    /// A site of the chain (a store's coordinator), on headquarters' chain
+    /// router: it may speak only for itself there, and nothing on the
+    /// fleet link.
+    Site(StoreId),
 }
 
 /// A credential the coordinator issued for the fleet link.
@@ -126,6 +133,7 @@ impl Validate for Member {
         match self {
             Member::Robot { robot, store } => robot.validate().and_then(|_| store.validate()),
             Member::Operator(name) => name.validate(),
+            Member::Site(site) => site.validate(),
         }
     }
 }

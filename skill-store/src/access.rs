@@ -52,6 +52,7 @@ pub(crate) fn credential_key(record: &CredentialRecord) -> Vec<u8> {
     let member = match &record.member {
         protocol::Member::Robot { robot, store } => format!("robot\0{store}\0{robot}"),
         protocol::Member::Operator(name) => format!("operator\0{name}"),
+        protocol::Member::Site(site) => format!("site\0{site}"),
     };
     let mut key = member.into_bytes();
     key.push(0);

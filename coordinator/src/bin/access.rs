@@ -30,6 +30,55 @@ pub enum TokenCmd {
     List,
 }
 
+#[derive(Subcommand, Debug)]
+pub enum SiteCmd {
+    /// At headquarters: a site credential for a store of the chain (its
+    /// chain router links with it; the chain's access control lets it
+    /// speak only for itself). The key is made on this host.
+    Enroll {
+        /// The store's site id (its `--site`).
+        site: String,
+        /// Where to write the credential (default: credentials/site-SITE).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Revoke a site's credential: its chain router is cut off.
+    Revoke { site: String },
+}
+
+/// `site enroll` and `site revoke`.
+pub async fn site(conn: Connection, command: SiteCmd) -> anyhow::Result<()> {
+    match command {
+        SiteCmd::Enroll { site, out } => {
+            let member = Member::Site(StoreId::new(site.clone()).context("site id")?);
+            let (csr, key) = coordinator::security::pki::new_request()?;
+            let client = conn.client().await?;
+            let enrolment = client.enroll(member, csr).await?;
+            client.close().await;
+            let dir = out.unwrap_or_else(|| PathBuf::from("credentials").join(format!("site-{site}")));
+            coordinator::security::write_bundle(&dir, &enrolment, &key)?;
+            if conn.json {
+                println!("{}", serde_json::json!({ "site": site, "common_name": enrolment.record.common_name, "bundle": dir }));
+            } else {
+                println!("enrolled site {site} as {}; credentials in {}", enrolment.record.common_name, dir.display());
+                let endpoint = enrolment.endpoints.first().cloned().unwrap_or_else(|| "tls/HQ:PORT".into());
+                println!("at the store: coordinator serve --site {site} --chain-connect {endpoint} --chain-credentials {}", dir.display());
+            }
+        }
+        SiteCmd::Revoke { site } => {
+            let client = conn.client().await?;
+            client.revoke(Member::Site(StoreId::new(site.clone()).context("site id")?)).await?;
+            client.close().await;
+            if conn.json {
+                println!("{}", serde_json::json!({ "revoked_site": site }));
+            } else {
+                println!("revoked site {site}: its chain router is cut off");
+            }
+        }
+    }
+    Ok(())
+}
+
 /// `robot enroll`: a key and request made here, signed by the coordinator;
 /// the key never leaves this host.
 pub async fn enroll(conn: Connection, id: String, store: String, out: Option<PathBuf>, replace: bool) -> anyhow::Result<()> {

@@ -40,6 +40,18 @@ enum Cmd {
         /// Zenoh listen endpoint(s) (override the file).
         #[arg(long)]
         listen: Vec<String>,
+        /// The chain router listens here (headquarters; the file's
+        /// `chain.listen`).
+        #[arg(long)]
+        chain_listen: Vec<String>,
+        /// Link this site's chain router to these (a store: headquarters'
+        /// chain router; the file's `chain.connect`).
+        #[arg(long)]
+        chain_connect: Vec<String>,
+        /// The store's site credential for tls/ chain endpoints (the
+        /// folder `coordinator site enroll` wrote at headquarters).
+        #[arg(long)]
+        chain_credentials: Option<PathBuf>,
         /// Serve the HTTP API and dashboard on this address (e.g. 8080 or
         /// 127.0.0.1:8080; a bare port binds 127.0.0.1), or `off`.
         #[arg(long)]
@@ -91,6 +103,13 @@ enum Cmd {
     Sites {
         #[command(flatten)]
         conn: operator::Connection,
+    },
+    /// Site credentials for the chain's stores (at headquarters).
+    Site {
+        #[command(flatten)]
+        conn: operator::Connection,
+        #[command(subcommand)]
+        command: access::SiteCmd,
     },
     /// What this coordinator's site knows of its chain: the library, the
     /// conflicts to settle, the other sites and the stores they serve.
@@ -259,7 +278,7 @@ fn main() -> std::process::ExitCode {
 async fn run() -> anyhow::Result<()> {
     coordinator::security::link_refusals::AccessControlDenials::install_with_log("warn,zenoh=error");
     match Cli::parse().command {
-        Cmd::Serve { config, data, site, listen, http, http_tls, link_security, accept_rollback, witness } => {
+        Cmd::Serve { config, data, site, listen, chain_listen, chain_connect, chain_credentials, http, http_tls, link_security, accept_rollback, witness } => {
             let mut cfg = match &config {
                 Some(path) => CoordinatorConfig::from_file(path)?,
                 None => CoordinatorConfig::default(),
@@ -272,6 +291,18 @@ async fn run() -> anyhow::Result<()> {
             }
             if !listen.is_empty() {
                 cfg.listen = listen;
+            }
+            if !chain_listen.is_empty() || !chain_connect.is_empty() || chain_credentials.is_some() {
+                let chain = cfg.chain.get_or_insert_with(Default::default);
+                if chain_credentials.is_some() {
+                    chain.credentials = chain_credentials;
+                }
+                if !chain_listen.is_empty() {
+                    chain.listen = chain_listen;
+                }
+                if !chain_connect.is_empty() {
+                    chain.connect = chain_connect;
+                }
             }
             match http.as_deref() {
                 None => {}
@@ -296,6 +327,9 @@ async fn run() -> anyhow::Result<()> {
             }
             let handle = coordinator::start(cfg).await.context("starting the coordinator")?;
             eprintln!("coordinator listening on {}", handle.endpoints.join(", "));
+            if !handle.chain_endpoints.is_empty() {
+                eprintln!("chain router listening on {}", handle.chain_endpoints.join(", "));
+            }
             if let Some(admin) = &handle.admin_credentials {
                 eprintln!("operator credentials for this host's tools in {}", admin.dir.display());
             }
@@ -312,6 +346,7 @@ async fn run() -> anyhow::Result<()> {
         Cmd::Robots { conn } => operator::robots(conn).await,
         Cmd::Sites { conn } => operator::sites(conn).await,
         Cmd::Chain { conn } => operator::chain(conn).await,
+        Cmd::Site { conn, command } => access::site(conn, command).await,
         Cmd::Shelves { conn, filter } => shelves::shelves(conn, filter).await,
         Cmd::Scan { conn, target } => shelves::scan(conn, target).await,
         Cmd::Shelf { conn, location } => shelves::shelf(conn, &location).await,

@@ -244,7 +244,7 @@ pub fn app(state: AppState) -> Router {
 
 /// The dashboard's ES modules, served at `/{name}`: index.html loads
 /// app.js, which imports the others.
-const WEB_SCRIPTS: [(&str, &str); 10] = [
+const WEB_SCRIPTS: [(&str, &str); 11] = [
     ("core.js", include_str!("../../web/core.js")),
     ("teach.js", include_str!("../../web/teach.js")),
     ("session.js", include_str!("../../web/session.js")),
@@ -255,6 +255,7 @@ const WEB_SCRIPTS: [(&str, &str); 10] = [
     ("shelves-page.js", include_str!("../../web/shelves-page.js")),
     ("charts.js", include_str!("../../web/charts.js")),
     ("teach-keys.js", include_str!("../../web/teach-keys.js")),
+    ("chain-page.js", include_str!("../../web/chain-page.js")),
 ];
 
 /// What the dashboard may load and run: only the coordinator's own

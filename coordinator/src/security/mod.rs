@@ -46,6 +46,7 @@ pub fn common_name(member: &Member, generation: u32) -> String {
     match member {
         Member::Robot { robot, store } => format!("robot.{store}.{robot}.g{generation}"),
         Member::Operator(name) => format!("operator.{name}.g{generation}"),
+        Member::Site(site) => format!("site.{site}.g{generation}"),
     }
 }
 
@@ -77,6 +78,9 @@ struct LinkPki {
     router_cert: PathBuf,
     router_key: PathBuf,
     endpoints: Vec<String>,
+    /// Where sites dial headquarters' chain router (its site credentials
+    /// name these).
+    chain_endpoints: Vec<String>,
 }
 
 pub struct Security {
@@ -98,13 +102,22 @@ impl Security {
     pub fn mutual_tls(storage: Arc<dyn Storage>, pki_dir: &Path, names: &[String], endpoints: Vec<String>) -> Result<Self, CoordinatorError> {
         let pki = Pki::load_or_create(pki_dir)?;
         let (router_cert, router_key) = pki.router_credentials(names)?;
-        let link = LinkPki { pki, router_cert, router_key, endpoints };
+        let link = LinkPki { pki, router_cert, router_key, endpoints, chain_endpoints: Vec::new() };
         Ok(Security { tokens: Arc::new(TokenBook::load(storage.clone())?), storage, link: Some(link), extra_rules: Vec::new() })
     }
 
     /// Rules every operator credential also gets (the benchmark's keys).
     pub fn with_extra_rules(mut self, rules: Vec<ExtraRule>) -> Self {
         self.extra_rules = rules;
+        self
+    }
+
+    /// Names the endpoints of this coordinator's chain router, for the
+    /// sites' credentials.
+    pub fn with_chain_endpoints(mut self, endpoints: Vec<String>) -> Self {
+        if let Some(link) = &mut self.link {
+            link.chain_endpoints = endpoints;
+        }
         self
     }
 
@@ -121,7 +134,7 @@ impl Security {
             .filter(|c| c.revoked_ms.is_none())
             .filter_map(|c| match c.member {
                 Member::Robot { robot, store } => Some((robot, store)),
-                Member::Operator(_) => None,
+                Member::Operator(_) | Member::Site(_) => None,
             })
             .collect())
     }
@@ -141,6 +154,16 @@ impl Security {
             revocation_list,
             access_control: acl::access_control(&active, &self.extra_rules),
         }))
+    }
+
+    /// What the chain router opens with when it listens on `tls/`: the
+    /// same CA and router certificate as the fleet link, and the chain's
+    /// access control for the sites valid now (`None` on a plain link).
+    pub fn chain_router_security(&self, now: TimestampMs) -> Result<Option<RouterParts>, CoordinatorError> {
+        let Some(mut parts) = self.router_security(now)? else { return Ok(None) };
+        let active: Vec<CredentialRecord> = self.storage.credentials()?.into_iter().filter(|c| c.revoked_ms.is_none()).collect();
+        parts.access_control = acl::chain_access_control(&active);
+        Ok(Some(parts))
     }
 
     fn link(&self) -> Result<&LinkPki, CoordinatorError> {
@@ -170,7 +193,8 @@ impl Security {
         }
         let record = CredentialRecord { member: member.clone(), generation, common_name: name, issued_ms: now, revoked_ms: None };
         self.storage.put_credential(&record)?;
-        Ok(Enrolment { record, certificate_pem, ca_pem: link.pki.ca_pem().to_string(), endpoints: link.endpoints.clone() })
+        let endpoints = if matches!(member, Member::Site(_)) { link.chain_endpoints.clone() } else { link.endpoints.clone() };
+        Ok(Enrolment { record, certificate_pem, ca_pem: link.pki.ca_pem().to_string(), endpoints })
     }
 
     /// Revokes every generation of `member`; how many were valid.
@@ -257,6 +281,7 @@ pub fn write_bundle(dir: &Path, enrolment: &Enrolment, key_pem: &str) -> Result<
     let identity = match &enrolment.record.member {
         Member::Robot { robot, store } => Identity::Robot { robot: robot.clone(), store: store.clone() },
         Member::Operator(name) => Identity::Operator { name: name.to_string() },
+        Member::Site(site) => Identity::Site { site: site.clone() },
     };
     let info = BundleInfo { format: BUNDLE_FORMAT.into(), identity, common_name: enrolment.record.common_name.clone(), endpoints: enrolment.endpoints.clone() };
     Credentials::write(dir, &info, &enrolment.ca_pem, &enrolment.certificate_pem, key_pem)

@@ -26,6 +26,7 @@ use zenoh::sample::Sample;
 use super::event_loop::Server;
 use crate::config::ChainConfig;
 use crate::error::CoordinatorError;
+use crate::security::Security;
 
 /// What the chain link brings the loop.
 pub(super) enum ChainEvent {
@@ -78,9 +79,18 @@ pub(super) struct ChainLink {
 }
 
 impl ChainLink {
-    /// Opens the chain router for `site` on `config`'s endpoints.
-    pub async fn open(config: &ChainConfig, site: StoreId, lease_ms: u64) -> Result<Self, CoordinatorError> {
-        let session = zenoh::open(fleet_link::chain_router_config(&config.listen, &config.connect, lease_ms)?).await?;
+    /// Opens the chain router for `site` on `config`'s endpoints: listening
+    /// on `tls/` with the sites' access control from `security`, linking
+    /// out with the site's credential.
+    pub async fn open(config: &ChainConfig, site: StoreId, lease_ms: u64, security: &Security) -> Result<Self, CoordinatorError> {
+        let parts = if config.listen.iter().any(|e| e.starts_with("tls/")) { security.chain_router_security(now_ms())? } else { None };
+        let router = parts.as_ref().map(|p| p.borrow());
+        let credentials = match &config.credentials {
+            Some(dir) => Some(fleet_link::Credentials::load(dir).map_err(|e| CoordinatorError::Config(format!("chain.credentials: {}: {e}", dir.display())))?),
+            None => None,
+        };
+        let zenoh_config = fleet_link::chain_router_config(&config.listen, &config.connect, lease_ms, router.as_ref(), credentials.as_ref())?;
+        let session = zenoh::open(zenoh_config).await?;
         let mut announce = tokio::time::interval(Duration::from_millis(config.announce_ms));
         announce.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         let (fetched_tx, fetched_rx) = mpsc::channel(64);
@@ -254,6 +264,17 @@ impl Server {
                 }
             }
         }
+    }
+
+    /// Reopens the chain router with the sites' access control valid now
+    /// (a site was enrolled or revoked); the stores link again on their
+    /// own within Zenoh's retry period.
+    pub(super) async fn reopen_chain(&mut self) -> Result<(), CoordinatorError> {
+        let (Some(old), Some(config)) = (self.chain.take(), self.config.chain.clone()) else { return Ok(()) };
+        old.close().await;
+        self.chain = Some(ChainLink::open(&config, self.config.chain_site(), self.config.lease_ms, &self.security).await?);
+        tracing::info!("chain router reopened with the new access control");
+        Ok(())
     }
 
     /// Publishes the versions stored here since the last event.

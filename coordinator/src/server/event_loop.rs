@@ -97,6 +97,9 @@ pub(super) struct Server {
     dispatch: bool,
     /// When to reopen the link with a new access control.
     reload_at: Option<tokio::time::Instant>,
+    /// Whether that reload is for a site (the chain router's access
+    /// control) too.
+    reload_chain: bool,
     /// When the current event reached the loop (for the latency metrics).
     event_started: Instant,
     /// When the gauges were last taken.
@@ -131,6 +134,7 @@ impl Server {
             held: HeldAcks::default(),
             dispatch: false,
             reload_at: None,
+            reload_chain: false,
             event_started: Instant::now(),
             gauges_at: None,
         }
@@ -304,6 +308,7 @@ impl Server {
     /// once (before the link reopens).
     fn access_changed(&mut self, request: &Request, now: protocol::TimestampMs) {
         self.reload_at = Some(tokio::time::Instant::now() + RELOAD_DELAY);
+        self.reload_chain |= matches!(request, Request::Revoke(protocol::Member::Site(_)) | Request::Enroll { member: protocol::Member::Site(_), .. });
         match request {
             Request::Revoke(protocol::Member::Robot { robot, store }) => self.fleet.set_admitted(store, robot, false, now),
             Request::Enroll { member: protocol::Member::Robot { robot, store }, .. } => self.fleet.set_admitted(store, robot, true, now),
@@ -396,6 +401,9 @@ impl Server {
         self.link = Some(link);
         self.fleet.link_restarted(now_ms());
         tracing::info!("fleet link reopened with the new access control");
+        if std::mem::take(&mut self.reload_chain) {
+            self.reopen_chain().await?;
+        }
         Ok(())
     }
 

@@ -95,7 +95,10 @@ fn open_security(
     match config.link_security {
         LinkSecurity::None => Ok((Security::plain(storage)?, None)),
         LinkSecurity::Mtls => {
-            let security = Security::mutual_tls(storage, &config.pki_dir(), &config.tls_names, config.listen.clone())?.with_extra_rules(extra_rules);
+            let chain_endpoints = config.chain.as_ref().map(|c| c.listen.clone()).unwrap_or_default();
+            let security = Security::mutual_tls(storage, &config.pki_dir(), &config.tls_names, config.listen.clone())?
+                .with_extra_rules(extra_rules)
+                .with_chain_endpoints(chain_endpoints);
             let admin = AccessName::new(ADMIN_NAME).expect("a valid name");
             let credentials = security.ensure_operator(&admin, &config.admin_credentials_dir(), now_ms())?;
             Ok((security, Some(credentials)))
@@ -184,7 +187,7 @@ pub async fn start_with_extra_rules(mut config: CoordinatorConfig, extra_rules: 
     }
     let chain = match &config.chain {
         Some(chain_config) => {
-            let chain = chain_link::ChainLink::open(chain_config, config.chain_site(), config.lease_ms).await?;
+            let chain = chain_link::ChainLink::open(chain_config, config.chain_site(), config.lease_ms, &security).await?;
             fleet.set_chain_linked();
             tracing::info!(site = %config.chain_site(), listen = ?chain_config.listen, connect = ?chain_config.connect, "chain link open");
             Some(chain)
