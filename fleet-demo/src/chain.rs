@@ -316,7 +316,9 @@ async fn start_headquarters(options: &ChainDemoOptions) -> Result<CoordinatorHan
     let hq = coordinator::start(config).await?;
     println!("headquarters: chain router on {}", hq.chain_endpoints.join(", "));
     if let Some(addr) = hq.http_addr {
-        println!("headquarters' dashboard: http://{addr}/");
+        let credentials = options.data_dir.join(HQ).join("credentials");
+        let tokens = crate::run::write_tokens(&hq, &credentials).await?;
+        println!("headquarters' dashboard: http://{addr}/#chain (sign in with the operator token in {})", tokens.display());
     }
     Ok(hq)
 }

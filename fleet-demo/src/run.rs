@@ -456,7 +456,7 @@ async fn enroll(coordinator: &CoordinatorHandle, robot: RobotId, store: StoreId,
 /// Issues the demo's operator and viewer tokens and writes them to
 /// `credentials/{operator,viewer}.token` (owner-only); returns the
 /// operator's path.
-async fn write_tokens(coordinator: &CoordinatorHandle, credentials: &std::path::Path) -> Result<std::path::PathBuf, DemoError> {
+pub(crate) async fn write_tokens(coordinator: &CoordinatorHandle, credentials: &std::path::Path) -> Result<std::path::PathBuf, DemoError> {
     std::fs::create_dir_all(credentials).map_err(|e| DemoError::Agent(format!("{}: {e}", credentials.display())))?;
     let mut operator_path = credentials.join("operator.token");
     for (name, role) in [("demo-operator", Role::Operator), ("demo-viewer", Role::Viewer)] {

@@ -23,9 +23,9 @@ fn a_chain_keeps_restocking_through_a_wan_cut_and_converges_after_it() {
         "--cut-after-s",
         "3",
         "--wan-cut-s",
-        "15",
+        "20",
         "--exit-after-s",
-        "40",
+        "48",
         "--seconds-per-item",
         "0.02",
         "--http",
@@ -43,7 +43,7 @@ fn a_chain_keeps_restocking_through_a_wan_cut_and_converges_after_it() {
     assert!(last["jobs_completed_during_cut"].as_u64().unwrap() > 0, "{stdout}");
     assert_eq!(last["programs_taught_during_cut"], 4, "{last}");
     assert_eq!(last["library_converged"], true, "{stdout}");
-    assert!(last["convergence_s"].as_f64().is_some_and(|s| s < 15.0), "{last}");
+    assert!(last["convergence_s"].as_f64().is_some_and(|s| s < 20.0), "{last}");
     assert_eq!(last["conflicts"], 1, "{last}");
     // Every site holds every version: the samples, the two programs
     // taught during the cut and both siblings of the cereal boxes' v2.

@@ -9,7 +9,8 @@
 //! shelf/<store>/robot/<robot>/api       the coordinator's queryable for that robot's requests
 //! shelf/coordinator/api                 the coordinator's request queryable (operators)
 //! shelf/fleet/prior                     coordinator → agents, the learned prior
-//! shelf/chain/<site>/announce           site → chain, its library's fingerprint, prior revision, summary
+//! shelf/chain/<site>/announce           a store → the hubs, its library's fingerprint, prior revision, summary
+//! shelf/chain/<site>/hub                a hub (headquarters) → every site, the same
 //! shelf/chain/<site>/version            site → chain, a program version it just stored
 //! shelf/chain/<site>/library            the site's queryable: its index, versions, counts
 //! ```
@@ -39,17 +40,23 @@ pub const FLEET_PRIOR: &str = "shelf/fleet/prior";
 /// What a site publishes or answers to the rest of the chain.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum ChainChannel {
+    /// A store's announcement, heard by the hubs only.
     Announce,
+    /// A hub's (headquarters') announcement, heard by every site: a store
+    /// keeps in step with the hub, not with every other store, so what a
+    /// store's WAN link carries does not grow with the chain.
+    Hub,
     Version,
     Library,
 }
 
 impl ChainChannel {
-    pub const ALL: [ChainChannel; 3] = [ChainChannel::Announce, ChainChannel::Version, ChainChannel::Library];
+    pub const ALL: [ChainChannel; 4] = [ChainChannel::Announce, ChainChannel::Hub, ChainChannel::Version, ChainChannel::Library];
 
     pub fn as_str(self) -> &'static str {
         match self {
             ChainChannel::Announce => "announce",
+            ChainChannel::Hub => "hub",
             ChainChannel::Version => "version",
             ChainChannel::Library => "library",
         }

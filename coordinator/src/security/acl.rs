@@ -88,15 +88,15 @@ pub fn access_control(active: &[CredentialRecord], extra: &[ExtraRule]) -> Value
 /// A site on headquarters' chain router (the store's own chain router
 /// links to it): it may announce and publish versions only under its own
 /// name, answer queries on its own library key, ask any site's library
-/// and hear every site's announcements and versions. Nothing else: no
-/// robot key, no other site's name.
+/// and hear the hubs' announcements and every site's versions. Nothing
+/// else: no robot key, no other site's name.
 fn site_rules(r: &mut Rules, subject: &str, site: &protocol::StoreId) -> Vec<String> {
     let own = |c| ChainKey::new(site, c).to_string();
     let every = |c: ChainChannel| c.all_sites();
     vec![
         r.allow(subject, &["ingress"], &["put"], &[own(ChainChannel::Announce), own(ChainChannel::Version)]),
-        r.allow(subject, &["egress"], &["put"], &[every(ChainChannel::Announce), every(ChainChannel::Version)]),
-        r.allow(subject, &["ingress"], &["declare_subscriber"], &[every(ChainChannel::Announce), every(ChainChannel::Version)]),
+        r.allow(subject, &["egress"], &["put"], &[every(ChainChannel::Hub), every(ChainChannel::Version)]),
+        r.allow(subject, &["ingress"], &["declare_subscriber"], &[every(ChainChannel::Hub), every(ChainChannel::Version)]),
         r.allow(subject, &["egress"], &["declare_subscriber"], &[every(ChainChannel::Announce), every(ChainChannel::Version)]),
         r.allow(subject, &["ingress"], &["declare_queryable", "reply"], &[own(ChainChannel::Library)]),
         r.allow(subject, &["egress"], &["query"], &[own(ChainChannel::Library)]),

@@ -66,7 +66,12 @@ pub(super) enum Fetched {
 pub(super) struct ChainLink {
     session: zenoh::Session,
     site: StoreId,
+    /// Whether this site is a hub (it listens: headquarters).
+    hub: bool,
+    /// The hubs' announcements.
     messages: Subscriber<FifoChannelHandler<Sample>>,
+    /// A hub's: the stores' announcements.
+    stores: Option<Subscriber<FifoChannelHandler<Sample>>>,
     versions: Subscriber<FifoChannelHandler<Sample>>,
     library: Queryable<FifoChannelHandler<Query>>,
     fetched_tx: mpsc::Sender<Fetched>,
@@ -94,8 +99,14 @@ impl ChainLink {
         let mut announce = tokio::time::interval(Duration::from_millis(config.announce_ms));
         announce.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         let (fetched_tx, fetched_rx) = mpsc::channel(64);
+        // A hub (a site others link to) hears every site's announcement; a
+        // store hears the hubs'.
+        let hub = !config.listen.is_empty();
+        let stores = if hub { Some(session.declare_subscriber(ChainChannel::Announce.all_sites()).await?) } else { None };
         Ok(ChainLink {
-            messages: session.declare_subscriber(ChainChannel::Announce.all_sites()).await?,
+            hub,
+            stores,
+            messages: session.declare_subscriber(ChainChannel::Hub.all_sites()).await?,
             versions: session.declare_subscriber(ChainChannel::Version.all_sites()).await?,
             library: session.declare_queryable(ChainKey::new(&site, ChainChannel::Library).to_string()).await?,
             session,
@@ -111,8 +122,15 @@ impl ChainLink {
     /// The next thing the link brings (pending for ever once its session
     /// is closed: the chain is not what the coordinator lives on).
     pub async fn next(&mut self) -> ChainEvent {
+        let stores = async {
+            match &self.stores {
+                Some(stores) => stores.recv_async().await,
+                None => std::future::pending().await,
+            }
+        };
         tokio::select! {
             Ok(s) = self.messages.recv_async() => ChainEvent::Message(s),
+            Ok(s) = stores => ChainEvent::Message(s),
             Ok(s) = self.versions.recv_async() => ChainEvent::Message(s),
             Ok(q) = self.library.recv_async() => ChainEvent::Query(q),
             Some(f) = self.fetched_rx.recv() => ChainEvent::Fetched(f),
@@ -200,7 +218,10 @@ impl Server {
     pub(super) fn on_chain(&mut self, event: ChainEvent) {
         let Some(chain) = self.chain.as_mut() else { return };
         match event {
-            ChainEvent::AnnounceDue => chain.publish(ChainChannel::Announce, &SiteMessage::Announce(self.fleet.chain_announce(now_ms()))),
+            ChainEvent::AnnounceDue => {
+                let channel = if chain.hub { ChainChannel::Hub } else { ChainChannel::Announce };
+                chain.publish(channel, &SiteMessage::Announce(self.fleet.chain_announce(now_ms())));
+            }
             ChainEvent::Message(sample) => {
                 let key_text = sample.key_expr().as_str().to_string();
                 let key = match ChainKey::parse(&key_text) {
@@ -209,7 +230,7 @@ impl Server {
                     Err(e) => return self.metrics.refuse(&self.metrics.chain_rejected, &key_text, "malformed chain key", &e),
                 };
                 match wire::decode_valid::<SiteMessage>(&sample.payload().to_bytes()) {
-                    Ok(SiteMessage::Announce(announce)) if announce.site == key.site && key.channel == ChainChannel::Announce => {
+                    Ok(SiteMessage::Announce(announce)) if announce.site == key.site && matches!(key.channel, ChainChannel::Announce | ChainChannel::Hub) => {
                         let announced = announce.library;
                         let wants = self.fleet.chain_heard(announce, now_ms());
                         if wants.index {
