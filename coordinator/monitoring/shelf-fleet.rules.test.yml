@@ -22,7 +22,23 @@ tests:
         values: '0+10x12 120x8'
       - series: 'shelf_store_flush_failures_total{instance="c:8080", job="shelf-fleet"}'
         values: '0x4 0+30x4'
+      - series: 'shelf_chain_siblings_total{instance="c:8080", job="shelf-fleet"}'
+        values: '0x5 1x100'
     alert_rule_test:
+      # A conflict after a WAN cut alerts for the hour after it.
+      - eval_time: 4m
+        alertname: ShelfFleetChainConflict
+        exp_alerts: []
+      - eval_time: 10m
+        alertname: ShelfFleetChainConflict
+        exp_alerts:
+          - exp_labels: { severity: warning, instance: "c:8080", job: shelf-fleet }
+            exp_annotations:
+              summary: "A program version was made at two sites while they were cut off"
+              description: "Both are kept; each site runs the one it stored first. See `coordinator chain` or the Chain page, and settle it with a new version."
+      - eval_time: 90m
+        alertname: ShelfFleetChainConflict
+        exp_alerts: []
       - eval_time: 4m
         alertname: ShelfFleetRobotAtFault
         exp_alerts:

@@ -100,6 +100,14 @@ groups:
           summary: "The store cannot flush: nothing new is acknowledged"
           description: "Replies, report acknowledgements and commands wait for the disk (full, read-only or failing); see the coordinator's log."
 
+      - alert: ShelfFleetChainConflict
+        expr: increase(shelf_chain_siblings_total[1h]) > 0
+        labels:
+          severity: warning
+        annotations:
+          summary: "A program version was made at two sites while they were cut off"
+          description: "Both are kept; each site runs the one it stored first. See `coordinator chain` or the Chain page, and settle it with a new version."
+
       - alert: ShelfFleetMessagesRefused
         expr: rate(shelf_rejected_messages_total[5m]) > 1
         for: 5m

@@ -95,6 +95,14 @@ impl Collector for FleetCollector {
             Metrics::get(&m.commands_dropped),
         )?;
         counter(&mut e, "shed_requests", "HTTP requests answered 503 because the fleet loop's queue was full", Metrics::get(&m.shed_requests))?;
+        counter(&mut e, "chain_adopted", "Program versions taken from other sites of the chain", Metrics::get(&m.chain_adopted))?;
+        counter(&mut e, "chain_siblings", "Versions another site made with other content under a version held (conflicts)", Metrics::get(&m.chain_siblings))?;
+        counter(
+            &mut e,
+            "chain_rejected",
+            "Chain messages refused: malformed, invalid, in another site's name or past the library's bounds",
+            Metrics::get(&m.chain_rejected),
+        )?;
         counter(
             &mut e,
             "http_connections_refused",
