@@ -17,7 +17,7 @@
 //! `bitflags` and a few more, and cargo rebuilt zenoh for the fuzz step.
 //!
 //! Layout:
-//! - [`wire`]: the four wire directions (robot ↔ coordinator, client ↔
+//! - [`wire`]: the wire directions (robot ↔ coordinator, client ↔
 //!   coordinator) and the teaching exchange, chosen by the first byte.
 //! - [`pcd`]: PCD files as `robot-agent perceive` reads them.
 //! - [`point_cloud2`]: `sensor_msgs/PointCloud2` in ROS 1's serialization,
@@ -34,6 +34,7 @@ use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::Reply;
 use protocol::messages::coordinator_to_robot::{Command, TeachRequest};
 use protocol::messages::robot_to_coordinator::{RobotMessage, TeachReply};
+use protocol::messages::site_to_site::{SiteMessage, SiteQuery, SiteReply};
 use protocol::wire;
 
 /// A target: bytes in, a panic only on a defect.
@@ -57,13 +58,17 @@ fn wire_round_trip<T: serde::Serialize + serde::de::DeserializeOwned + protocol:
 /// the exchange the coordinator forwards to a robot).
 pub fn wire(data: &[u8]) {
     let Some((&direction, frame)) = data.split_first() else { return };
-    match direction % 6 {
+    match direction % 9 {
         0 => wire_round_trip::<RobotMessage>(frame),
         1 => wire_round_trip::<Command>(frame),
         2 => wire_round_trip::<Request>(frame),
         3 => wire_round_trip::<Reply>(frame),
         4 => wire_round_trip::<TeachRequest>(frame),
-        _ => wire_round_trip::<TeachReply>(frame),
+        5 => wire_round_trip::<TeachReply>(frame),
+        // Between the sites of a chain.
+        6 => wire_round_trip::<SiteMessage>(frame),
+        7 => wire_round_trip::<SiteQuery>(frame),
+        _ => wire_round_trip::<SiteReply>(frame),
     }
 }
 

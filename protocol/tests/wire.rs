@@ -443,6 +443,73 @@ proptest! {
     }
 }
 
+fn version_digest() -> impl Strategy<Value = protocol::messages::site_to_site::VersionDigest> {
+    (program_id(), 1u32..9, any::<[u8; 32]>()).prop_map(|(program, version, digest)| protocol::messages::site_to_site::VersionDigest {
+        program,
+        version,
+        digest,
+    })
+}
+
+fn site_message() -> impl Strategy<Value = protocol::messages::site_to_site::SiteMessage> {
+    use protocol::messages::site_to_site::*;
+    prop_oneof![
+        (store_id(), any::<u64>(), any::<u32>(), any::<[u8; 32]>(), any::<u64>()).prop_map(|(site, sent_ms, versions, digest, prior_revision)| {
+            SiteMessage::Announce(SiteAnnounce { site, sent_ms, library: LibraryFingerprint { versions, digest }, prior_revision, summaries: vec![] })
+        }),
+        Just(SiteMessage::Version(protocol::samples::cereal_boxes_program())),
+    ]
+}
+
+fn site_query() -> impl Strategy<Value = protocol::messages::site_to_site::SiteQuery> {
+    use protocol::messages::site_to_site::*;
+    prop_oneof![Just(SiteQuery::Index), Just(SiteQuery::Prior), prop::collection::vec(version_digest(), 0..8).prop_map(SiteQuery::Versions)]
+}
+
+fn site_reply() -> impl Strategy<Value = protocol::messages::site_to_site::SiteReply> {
+    use protocol::messages::site_to_site::*;
+    prop_oneof![
+        prop::collection::vec(version_digest(), 0..8).prop_map(SiteReply::Index),
+        (store_id(), any::<u64>(), prop::collection::vec(any::<u32>(), 0..8)).prop_map(|(site, revision, counts)| SiteReply::Prior(SiteCounts {
+            site,
+            revision,
+            counts
+        })),
+        "[a-z ]{0,20}".prop_map(SiteReply::Refused),
+    ]
+}
+
+proptest! {
+    #[test]
+    fn site_messages_queries_and_replies_round_trip(message in site_message(), query in site_query(), reply in site_reply()) {
+        prop_assert_eq!(decode_valid::<protocol::messages::site_to_site::SiteMessage>(&encode(&message)).unwrap(), message);
+        prop_assert_eq!(decode_valid::<protocol::messages::site_to_site::SiteQuery>(&encode(&query)).unwrap(), query);
+        prop_assert_eq!(decode_valid::<protocol::messages::site_to_site::SiteReply>(&encode(&reply)).unwrap(), reply);
+    }
+}
+
+/// Pins the chain's wire: what one site sends another.
+#[test]
+fn golden_bytes_pin_the_chain_wire() {
+    use protocol::messages::site_to_site::*;
+    let announce = SiteMessage::Announce(SiteAnnounce {
+        site: StoreId::new("s1").unwrap(),
+        sent_ms: 300,
+        library: LibraryFingerprint { versions: 2, digest: [7; 32] },
+        prior_revision: 1,
+        summaries: vec![],
+    });
+    let mut expected = vec![b'S', b'F', 3, 0, 2, b's', b'1', 0xac, 0x02, 2];
+    expected.extend([7u8; 32]);
+    expected.extend([1, 0]);
+    assert_eq!(encode(&announce), expected);
+    assert_eq!(encode(&SiteQuery::Index), [b'S', b'F', 3, 0]);
+    assert_eq!(encode(&SiteQuery::Prior), [b'S', b'F', 3, 2]);
+    // A forged index past its bound is refused whole.
+    let too_many = SiteReply::Index(vec![VersionDigest { program: ProgramId::new("p").unwrap(), version: 1, digest: [0; 32] }; MAX_INDEX_ENTRIES + 1]);
+    assert!(decode_valid::<SiteReply>(&encode(&too_many)).is_err());
+}
+
 fn golden_state() -> RobotMessage {
     RobotMessage::State(RobotState {
         robot: RobotId::new("r1").unwrap(),
