@@ -170,9 +170,14 @@ impl Fleet {
             return ChainWants::default();
         }
         let held_revision = self.chain.prior.sites().find(|s| s.site == announce.site).map_or(0, |c| c.revision);
-        let synced = self.chain.peers.get(&announce.site).and_then(|p| p.synced);
+        let held = self.chain.peers.get(&announce.site);
+        let synced = held.and_then(|p| p.synced);
+        // A library that differs in two announcements in a row: a version
+        // just published is usually on its way already (it travels on its
+        // own), so the index is asked for only if the difference stays.
+        let steady = held.is_some_and(|p| p.library == announce.library);
         let wants = ChainWants {
-            index: announce.library != self.chain.library.fingerprint() && synced != Some(announce.library),
+            index: announce.library != self.chain.library.fingerprint() && synced != Some(announce.library) && steady,
             prior: announce.prior_revision > held_revision,
         };
         let peer = PeerView { heard_ms: now, library: announce.library, synced, summaries: announce.summaries };

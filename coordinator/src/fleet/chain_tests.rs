@@ -40,6 +40,8 @@ fn upload(fleet: &mut Fleet, program: ShelfProgram) {
 /// counts. Returns what the versions did.
 fn sync(to: &mut Fleet, from: &Fleet) -> ChainMerge {
     let from_site = from.chain_site().clone();
+    // Heard twice: the index is asked for once a difference stays.
+    to.chain_heard(from.chain_announce(T0), T0);
     let wants = to.chain_heard(from.chain_announce(T0), T0);
     let mut merge = ChainMerge::default();
     if wants.index {
@@ -106,6 +108,15 @@ fn the_same_version_made_at_two_sites_during_a_cut_is_kept_twice_and_named() {
     // A version 3 made on either side after the heal is the next everywhere.
     upload(&mut hq, taught("hq", 3, 2));
     assert_eq!(sync(&mut store_a, &hq).adopted, 1);
+}
+
+#[test]
+fn a_difference_heard_once_asks_for_nothing_a_steady_one_for_the_index() {
+    let mut store_a = empty_site("store-a");
+    let mut hq = empty_site("hq");
+    upload(&mut store_a, taught("store-a", 1, 3));
+    assert!(!hq.chain_heard(store_a.chain_announce(T0), T0).index, "the version itself may be on its way");
+    assert!(hq.chain_heard(store_a.chain_announce(T0 + 1_000), T0 + 1_000).index);
 }
 
 #[test]
