@@ -346,8 +346,7 @@ async fn teach_during_cut(hq: &CoordinatorHandle, store: &CoordinatorHandle, sto
             continue;
         };
         let provenance = Provenance { store: store_id(site), taught_at_ms: now_ms(), parent_version: Some(boxes.version), ..boxes.provenance.clone() };
-        let next =
-            ShelfProgram { version: boxes.version + 1, goal: Arrangement { columns, ..boxes.goal.clone() }, provenance: provenance.clone(), ..boxes.clone() };
+        let next = ShelfProgram { version: boxes.version + 1, goal: Arrangement { columns, ..boxes.goal }, provenance: provenance.clone(), ..boxes.clone() };
         let own = ShelfProgram {
             id: ProgramId::new(format!("boxes-of-{site}")).expect("valid id"),
             version: 1,
