@@ -35,6 +35,8 @@ pub const ROUTER_MAX_SESSIONS: usize = 10_000;
 /// fifth of a 10 Hz state period: a state is still dropped on a link that
 /// really is congested, where the next one is worth more.
 pub const MEMBER_WAIT_BEFORE_DROP_US: u64 = 20_000;
+/// The longest wait between two tries of a chain router's lost link.
+pub const CHAIN_RETRY_MAX_MS: u64 = 2_000;
 /// Session handshakes the router runs at once (a whole fleet reconnecting
 /// after a coordinator restart arrives together).
 pub const ROUTER_ACCEPT_PENDING: usize = 1_000;
@@ -162,7 +164,7 @@ pub fn router_config(listen: &[String], lease_ms: u64, security: Option<&RouterS
 /// A site's chain router: listens on `listen` (headquarters), links to the
 /// routers at `connect` (a store: headquarters' router over the WAN) and
 /// keeps trying them for as long as it runs, so a link cut for hours
-/// comes back on its own, within Zenoh's retry period (4 s at most).
+/// comes back on its own, within [`CHAIN_RETRY_MAX_MS`].
 ///
 /// Secured, the listening side takes `security` (mutual TLS with the
 /// chain's CA, the revocation list, and access control admitting each site
@@ -189,6 +191,10 @@ pub fn chain_router_config(
     set(&mut config, "connect/endpoints", &endpoint_list(connect))?;
     set(&mut config, "connect/timeout_ms", "-1")?;
     set(&mut config, "connect/exit_on_failure", "false")?;
+    // A lost WAN link is tried again every 2 s at most (Zenoh's default
+    // backs off to 4 s): one connection attempt a second or two is nothing
+    // on a WAN, and a store is back in step sooner.
+    set(&mut config, "connect/retry", &format!("{{ period_init_ms: 500, period_max_ms: {CHAIN_RETRY_MAX_MS}, period_increase_factor: 2 }}"))?;
     no_scouting(&mut config)?;
     set(&mut config, "transport/link/tx/lease", &lease_ms.to_string())?;
     if let Some(s) = security {

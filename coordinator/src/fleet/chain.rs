@@ -20,6 +20,10 @@ use skill_store::StorageError;
 use super::{Fleet, Metrics};
 use crate::chain::{ChainLibrary, ChainPrior};
 
+/// A site not heard for this long is asked for its index at its first
+/// word (its link has just come back), without waiting for a second.
+const HEARD_AGAIN_AFTER_MS: u64 = 5_000;
+
 /// What this site knows of the chain.
 #[derive(Debug)]
 pub struct ChainState {
@@ -175,7 +179,9 @@ impl Fleet {
         // A library that differs in two announcements in a row: a version
         // just published is usually on its way already (it travels on its
         // own), so the index is asked for only if the difference stays.
-        let steady = held.is_some_and(|p| p.library == announce.library);
+        // A site heard for the first time, or again after a gap (a link
+        // back up), is asked at once.
+        let steady = held.is_none_or(|p| p.library == announce.library || now.saturating_sub(p.heard_ms) > HEARD_AGAIN_AFTER_MS);
         let wants = ChainWants {
             index: announce.library != self.chain.library.fingerprint() && synced != Some(announce.library) && steady,
             prior: announce.prior_revision > held_revision,

@@ -114,9 +114,13 @@ fn the_same_version_made_at_two_sites_during_a_cut_is_kept_twice_and_named() {
 fn a_difference_heard_once_asks_for_nothing_a_steady_one_for_the_index() {
     let mut store_a = empty_site("store-a");
     let mut hq = empty_site("hq");
+    assert!(!hq.chain_heard(store_a.chain_announce(T0), T0).index, "the same (empty) library");
     upload(&mut store_a, taught("store-a", 1, 3));
-    assert!(!hq.chain_heard(store_a.chain_announce(T0), T0).index, "the version itself may be on its way");
-    assert!(hq.chain_heard(store_a.chain_announce(T0 + 1_000), T0 + 1_000).index);
+    assert!(!hq.chain_heard(store_a.chain_announce(T0 + 1_000), T0 + 1_000).index, "the version itself may be on its way");
+    assert!(hq.chain_heard(store_a.chain_announce(T0 + 2_000), T0 + 2_000).index);
+    // Heard again after a silence (its link was down): asked at once.
+    upload(&mut store_a, taught("store-a", 2, 4));
+    assert!(hq.chain_heard(store_a.chain_announce(T0 + 40_000), T0 + 40_000).index);
 }
 
 #[test]
