@@ -118,11 +118,23 @@ pub struct ChainConfig {
     /// A store's site credential (the folder `coordinator site enroll`
     /// wrote at headquarters), for `tls/` connect endpoints.
     pub credentials: Option<PathBuf>,
+    /// Whether this site is a hub (headquarters: it hears every store's
+    /// announcement, and stores keep in step with it); `None`: a site that
+    /// listens is one. Set it where headquarters sits behind a `zenohd`
+    /// and only connects.
+    pub hub: Option<bool>,
+}
+
+impl ChainConfig {
+    /// Whether this site is a hub.
+    pub fn is_hub(&self) -> bool {
+        self.hub.unwrap_or(!self.listen.is_empty())
+    }
 }
 
 impl Default for ChainConfig {
     fn default() -> Self {
-        ChainConfig { name: None, listen: Vec::new(), connect: Vec::new(), announce_ms: 2_000, query_timeout_ms: 5_000, credentials: None }
+        ChainConfig { name: None, listen: Vec::new(), connect: Vec::new(), announce_ms: 2_000, query_timeout_ms: 5_000, credentials: None, hub: None }
     }
 }
 

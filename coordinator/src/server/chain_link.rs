@@ -101,7 +101,7 @@ impl ChainLink {
         let (fetched_tx, fetched_rx) = mpsc::channel(64);
         // A hub (a site others link to) hears every site's announcement; a
         // store hears the hubs'.
-        let hub = !config.listen.is_empty();
+        let hub = config.is_hub();
         let stores = if hub { Some(session.declare_subscriber(ChainChannel::Announce.all_sites()).await?) } else { None };
         Ok(ChainLink {
             hub,
