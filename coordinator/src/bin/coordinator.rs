@@ -42,15 +42,15 @@ enum Cmd {
         listen: Vec<String>,
         /// The chain router listens here (headquarters; the file's
         /// `chain.listen`).
-        #[arg(long)]
+        #[arg(long, value_name = "ENDPOINT")]
         chain_listen: Vec<String>,
         /// Link this site's chain router to these (a store: headquarters'
         /// chain router; the file's `chain.connect`).
-        #[arg(long)]
+        #[arg(long, value_name = "ENDPOINT")]
         chain_connect: Vec<String>,
         /// The store's site credential for tls/ chain endpoints (the
         /// folder `coordinator site enroll` wrote at headquarters).
-        #[arg(long)]
+        #[arg(long, value_name = "DIR")]
         chain_credentials: Option<PathBuf>,
         /// Serve the HTTP API and dashboard on this address (e.g. 8080 or
         /// 127.0.0.1:8080; a bare port binds 127.0.0.1), or `off`.
