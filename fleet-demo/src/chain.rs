@@ -277,17 +277,27 @@ struct CutRecord {
 #[derive(Default)]
 struct Follow {
     states: BTreeMap<(String, JobId), JobStateKind>,
+    /// Stores polled once: what that first poll found ended before (a
+    /// kept data folder's jobs) is not counted.
+    primed: std::collections::BTreeSet<String>,
+    /// Per store, the jobs completed while followed.
+    completed: BTreeMap<String, usize>,
     during_cut: usize,
 }
 
 impl Follow {
     async fn poll(&mut self, store: &str, coordinator: &CoordinatorHandle, cut_now: bool) {
         let Ok(Reply::Jobs(page)) = coordinator.call(Request::ListJobs(JobQuery::page(0, MAX_JOB_PAGE))).await else { return };
+        let primed = !self.primed.insert(store.to_string());
         for record in page.jobs {
             let kind = record.state.kind();
             let before = self.states.insert((store.to_string(), record.job.id.clone()), kind);
-            if kind == JobStateKind::Completed && before.is_some_and(|b| b != JobStateKind::Completed) {
+            // A job can be scheduled and done between two polls: first
+            // seen completed, it completed now.
+            let newly = before.map_or(primed, |b| b != JobStateKind::Completed);
+            if kind == JobStateKind::Completed && newly {
                 println!("{store}: {} completed ({}/{} placed)", record.job.id, record.progress.placed, record.progress.total);
+                *self.completed.entry(store.to_string()).or_default() += 1;
                 if cut_now {
                     self.during_cut += 1;
                 }
@@ -296,7 +306,7 @@ impl Follow {
     }
 
     fn completed(&self, store: &str) -> usize {
-        self.states.iter().filter(|((s, _), k)| s == store && **k == JobStateKind::Completed).count()
+        self.completed.get(store).copied().unwrap_or(0)
     }
 }
 

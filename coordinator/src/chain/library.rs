@@ -137,6 +137,11 @@ impl ChainLibrary {
         held.iter().find(|s| s.digest == entry.digest).map(|s| &s.program)
     }
 
+    /// How many contents are held under this program and version.
+    pub fn contents(&self, program: &ProgramId, version: u32) -> usize {
+        self.versions.get(&(program.clone(), version)).map_or(0, Vec::len)
+    }
+
     /// Whether any content is held under this program and version.
     pub fn has_version(&self, program: &ProgramId, version: u32) -> bool {
         self.versions.contains_key(&(program.clone(), version))

@@ -20,6 +20,14 @@ use skill_store::StorageError;
 use super::{Fleet, Metrics};
 use crate::chain::{ChainLibrary, ChainPrior};
 
+/// Most other sites one site keeps (a bound on memory under a flood of
+/// made-up site names on an unsecured chain router).
+const MAX_PEERS: usize = protocol::MAX_CHAIN_LIST;
+
+/// Most contents kept under one program version (the one held and its
+/// siblings): past it another site's sibling is refused and counted.
+const MAX_SIBLINGS: usize = 8;
+
 /// A site not heard for this long is asked for its index at its first
 /// word (its link has just come back), without waiting for a second.
 const HEARD_AGAIN_AFTER_MS: u64 = 5_000;
@@ -173,6 +181,10 @@ impl Fleet {
         if announce.site == self.chain.site {
             return ChainWants::default();
         }
+        if self.chain.peers.len() >= MAX_PEERS && !self.chain.peers.contains_key(&announce.site) {
+            self.metrics.refuse(&self.metrics.chain_rejected, announce.site.as_str(), "more sites than the chain keeps", &MAX_PEERS);
+            return ChainWants::default();
+        }
         let held_revision = self.chain.prior.sites().find(|s| s.site == announce.site).map_or(0, |c| c.revision);
         let held = self.chain.peers.get(&announce.site);
         let synced = held.and_then(|p| p.synced);
@@ -222,6 +234,11 @@ impl Fleet {
             let entry = VersionDigest { program: program.id.clone(), version: program.version, digest: sibling.digest };
             if self.chain.library.holds(&entry) {
                 merge.known += 1;
+                continue;
+            }
+            if self.chain.library.contents(&program.id, program.version) >= MAX_SIBLINGS {
+                self.metrics.refuse(&self.metrics.chain_rejected, from.as_str(), "too many siblings of one version", &program.reference());
+                merge.refused += 1;
                 continue;
             }
             if self.chain.library.has_version(&program.id, program.version) {

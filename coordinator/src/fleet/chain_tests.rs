@@ -149,6 +149,22 @@ fn bad_versions_and_counts_in_another_sites_name_are_refused_and_counted() {
 }
 
 #[test]
+fn siblings_of_one_version_are_bounded() {
+    let mut hq = empty_site("hq");
+    hq.chain_receive(vec![taught("store-a", 1, 3)], &sid("store-a"));
+    let flood: Vec<ShelfProgram> = (0..20u64)
+        .map(|i| {
+            let mut p = taught("store-a", 1, 3);
+            p.provenance.taught_at_ms += i + 1;
+            p
+        })
+        .collect();
+    let merge = hq.chain_receive(flood, &sid("store-a"));
+    assert_eq!((merge.siblings, merge.refused), (7, 13));
+    assert_eq!(Metrics::get(&hq.metrics().chain_rejected), 13);
+}
+
+#[test]
 fn the_prior_sums_each_sites_own_counts_once_even_after_a_reconnect() {
     let mut store_a = empty_site("store-a");
     let mut store_b = empty_site("store-b");
