@@ -137,27 +137,34 @@ pub fn client_config(endpoints: &[String], connect_timeout: Option<Duration>, cr
     Ok(config)
 }
 
+/// The listening side of a secured router: its endpoints carrying the
+/// revocation list, then mutual TLS and the access control.
+fn secured_listen(config: &mut zenoh::Config, listen: &[String], security: Option<&RouterSecurity<'_>>) -> Result<(), LinkError> {
+    let listen: Vec<String> = match security {
+        Some(s) => listen.iter().map(|e| with_revocation_list(e, s.revocation_list)).collect::<Result<_, _>>()?,
+        None => listen.to_vec(),
+    };
+    set(config, "listen/endpoints", &endpoint_list(&listen))?;
+    if let Some(s) = security {
+        mutual_tls(config, "listen", s.ca, s.certificate, s.private_key)?;
+        set(config, "access_control", &s.access_control.to_string())?;
+    }
+    Ok(())
+}
+
 /// The coordinator's router configuration: listen on `listen`, connect to
 /// nobody, and the lease `lease_ms`; with `security`, mutual TLS and access
 /// control.
 pub fn router_config(listen: &[String], lease_ms: u64, security: Option<&RouterSecurity<'_>>) -> Result<zenoh::Config, LinkError> {
     let mut config = zenoh::Config::default();
     set(&mut config, "mode", "\"router\"")?;
-    let listen: Vec<String> = match security {
-        Some(s) => listen.iter().map(|e| with_revocation_list(e, s.revocation_list)).collect::<Result<_, _>>()?,
-        None => listen.to_vec(),
-    };
-    set(&mut config, "listen/endpoints", &endpoint_list(&listen))?;
+    secured_listen(&mut config, listen, security)?;
     set(&mut config, "connect/endpoints", "[]")?;
     no_scouting(&mut config)?;
     set(&mut config, "transport/link/tx/lease", &lease_ms.to_string())?;
     set(&mut config, "listen/timeout_ms", &ROUTER_LISTEN_TIMEOUT_MS.to_string())?;
     set(&mut config, "transport/unicast/max_sessions", &ROUTER_MAX_SESSIONS.to_string())?;
     set(&mut config, "transport/unicast/accept_pending", &ROUTER_ACCEPT_PENDING.to_string())?;
-    if let Some(s) = security {
-        mutual_tls(&mut config, "listen", s.ca, s.certificate, s.private_key)?;
-        set(&mut config, "access_control", &s.access_control.to_string())?;
-    }
     Ok(config)
 }
 
@@ -183,11 +190,7 @@ pub fn chain_router_config(
     }
     let mut config = zenoh::Config::default();
     set(&mut config, "mode", "\"router\"")?;
-    let listen: Vec<String> = match security {
-        Some(s) => listen.iter().map(|e| with_revocation_list(e, s.revocation_list)).collect::<Result<_, _>>()?,
-        None => listen.to_vec(),
-    };
-    set(&mut config, "listen/endpoints", &endpoint_list(&listen))?;
+    secured_listen(&mut config, listen, security)?;
     set(&mut config, "connect/endpoints", &endpoint_list(connect))?;
     set(&mut config, "connect/timeout_ms", "-1")?;
     set(&mut config, "connect/exit_on_failure", "false")?;
@@ -197,10 +200,6 @@ pub fn chain_router_config(
     set(&mut config, "connect/retry", &format!("{{ period_init_ms: 500, period_max_ms: {CHAIN_RETRY_MAX_MS}, period_increase_factor: 2 }}"))?;
     no_scouting(&mut config)?;
     set(&mut config, "transport/link/tx/lease", &lease_ms.to_string())?;
-    if let Some(s) = security {
-        mutual_tls(&mut config, "listen", s.ca, s.certificate, s.private_key)?;
-        set(&mut config, "access_control", &s.access_control.to_string())?;
-    }
     if let Some(c) = credentials {
         mutual_tls(&mut config, "connect", &c.ca(), &c.certificate(), &c.private_key())?;
     }

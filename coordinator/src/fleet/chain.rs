@@ -99,11 +99,6 @@ impl ChainState {
     pub(super) fn is_adopted(&self, program: &ProgramRef) -> bool {
         self.adopted.contains(program)
     }
-
-    /// The counts of every site but this one, for the prior.
-    pub(super) fn other_sites(&self) -> impl Iterator<Item = &SiteCounts> {
-        self.prior.sites().filter(|s| s.site != self.site)
-    }
 }
 
 impl Fleet {
@@ -333,6 +328,11 @@ impl Fleet {
         self.chain.prior.merge(own);
     }
 
+    /// Every site's newest counts summed, this site's own included.
+    pub(super) fn chain_counts_total(&self) -> Vec<u32> {
+        self.chain.prior.total(self.space.len())
+    }
+
     /// The summaries other sites gave of the stores they serve.
     pub(super) fn peer_summaries(&self) -> impl Iterator<Item = &SiteSummary> {
         self.chain.peers.values().flat_map(|p| p.summaries.iter())
@@ -341,10 +341,9 @@ impl Fleet {
     /// What this site knows of the chain.
     pub fn chain_status(&self) -> ChainStatus {
         let own = self.chain.library.fingerprint();
-        let conflicts = self
-            .chain
-            .library
-            .conflicts()
+        let found = self.chain.library.conflicts();
+        let siblings = found.iter().map(|c| c.origins.len() as u32 - 1).sum();
+        let conflicts = found
             .into_iter()
             .map(|c| {
                 let running = self.running_sibling(&c.program, c.version).unwrap_or_else(|| c.origins[0].clone());
@@ -357,7 +356,7 @@ impl Fleet {
             library_versions: own.versions,
             fingerprint: own.digest.iter().map(|b| format!("{b:02x}")).collect(),
             adopted: self.chain.adopted.len() as u32,
-            siblings: self.chain.library.conflicts().iter().map(|c| c.origins.len() as u32 - 1).sum(),
+            siblings,
             conflicts,
             peers: self
                 .chain

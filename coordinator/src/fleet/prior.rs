@@ -26,14 +26,10 @@ impl Fleet {
                 own[i] += 1;
             }
         }
-        self.set_own_counts(own.clone());
-        let mut counts = own;
-        let hypotheses = counts.len();
-        for site in self.chain.other_sites().filter(|s| s.counts.len() == hypotheses) {
-            for (total, c) in counts.iter_mut().zip(&site.counts) {
-                *total = total.saturating_add(*c);
-            }
-        }
+        // This site's own counts join the chain's; the sum is over every
+        // site's newest, this one's included.
+        self.set_own_counts(own);
+        let counts = self.chain_counts_total();
         let learned = counts.iter().fold(0u32, |sum, c| sum.saturating_add(*c));
         let prior = Prior::learned(&self.table_i, &counts, self.rules.prior_strength).unwrap_or_else(|| self.table_i.clone());
         if learned != self.prior.programs_learned || prior.probabilities() != self.prior.probabilities.as_slice() || self.prior.revision == 0 {
