@@ -6,7 +6,6 @@ use std::collections::BTreeMap;
 use protocol::messages::coordinator_to_robot::Command;
 use protocol::{JobId, JobRecord, JobState, JobStateKind, ProgramRef, Quantity, RobotId, RobotStatus, StoreId, TimestampMs};
 
-use super::robots::RobotEntry;
 use super::{Fleet, Metrics, Outbound};
 
 /// The charge a robot leaves the dock with, at least: a job that needs
@@ -37,10 +36,37 @@ impl Fleet {
             return out;
         }
         queued.sort_by_key(|r| (std::cmp::Reverse(r.job.priority), r.job.deadline_ms.unwrap_or(u64::MAX), r.job.created_ms, r.job.id.clone()));
-        let queued: Vec<JobId> = queued.into_iter().map(|r| r.job.id.clone()).collect();
+        let queued: Vec<(JobId, StoreId, ProgramRef)> = queued.into_iter().map(|r| (r.job.id.clone(), r.job.store.clone(), r.job.program.clone())).collect();
+        // What the pass needs from the fleet, in one scan of it: the idle
+        // robots of the stores with work, and per store and program whether
+        // any online robot there could run it. Per job, the pass then looks
+        // only at its store's idle robots, so a pass costs one scan of the
+        // fleet plus the queue, not the queue times the fleet.
+        let mut programs: BTreeMap<StoreId, Vec<(ProgramRef, protocol::Product, Vec<protocol::Primitive>)>> = BTreeMap::new();
+        for (_, store, program) in &queued {
+            let listed = programs.get(store).is_some_and(|ps| ps.iter().any(|(p, _, _)| p == program));
+            if !listed {
+                if let Some((product, needed)) = self.requirements(program) {
+                    programs.entry(store.clone()).or_default().push((program.clone(), product, needed));
+                }
+            }
+        }
         let mut idle: BTreeMap<StoreId, Vec<RobotId>> = BTreeMap::new();
+        let mut capability: BTreeMap<(StoreId, ProgramRef), StoreCapability> = BTreeMap::new();
         for e in self.robots.values() {
-            if e.online && e.reported && !e.paused_by_operator && e.holding.is_none() && e.state.status == RobotStatus::Idle && e.charge_sent.is_none() {
+            let Some(store_programs) = programs.get(&e.state.store).filter(|_| e.online) else { continue };
+            for (program, product, needed) in store_programs {
+                let verdict = capability.entry((e.state.store.clone(), program.clone())).or_insert(StoreCapability::NoneCapable(None));
+                if let StoreCapability::NoneCapable(first) = verdict {
+                    match e.state.capabilities.can_run(product, needed) {
+                        Ok(()) => *verdict = StoreCapability::SomeCapable,
+                        Err(reason) => {
+                            first.get_or_insert(reason);
+                        }
+                    }
+                }
+            }
+            if e.reported && !e.paused_by_operator && e.holding.is_none() && e.state.status == RobotStatus::Idle && e.charge_sent.is_none() {
                 idle.entry(e.state.store.clone()).or_default().push(e.state.robot.clone());
             }
         }
@@ -50,23 +76,18 @@ impl Fleet {
         // charge would cover: sent to top up once the pass is done, unless
         // they got other work in it.
         let mut top_up: Vec<RobotId> = Vec::new();
-        for id in queued {
-            let store_id = self.jobs[&id].job.store.clone();
+        for (id, store_id, program) in queued {
             let job_aisle = self.jobs[&id].job.shelf.aisle;
             let working = in_aisle.get(&(store_id.clone(), job_aisle)).copied().unwrap_or(0);
             if working >= self.rules.robots_per_aisle {
                 held.insert(id.clone(), format!("aisle {job_aisle} busy: {working} robot(s) working there (robots_per_aisle {})", self.rules.robots_per_aisle));
                 continue;
             }
-            let Some((product, needed)) = self.requirements(&self.jobs[&id].job.program.clone()) else { continue };
+            let Some((_, product, needed)) = programs.get(&store_id).and_then(|ps| ps.iter().find(|(p, _, _)| *p == program)) else { continue };
             // Nobody online in the store can run it: say so.
-            let online: Vec<&RobotEntry> = self.robots.values().filter(|e| e.online && e.state.store == store_id).collect();
-            if !online.is_empty() {
-                let reasons: Vec<String> = online.iter().filter_map(|e| e.state.capabilities.can_run(&product, &needed).err()).collect();
-                if reasons.len() == online.len() {
-                    held.insert(id.clone(), format!("no capable robot in store {store_id}: {}", reasons[0]));
-                    continue;
-                }
+            if let Some(StoreCapability::NoneCapable(Some(reason))) = capability.get(&(store_id.clone(), program)) {
+                held.insert(id.clone(), format!("no capable robot in store {store_id}: {reason}"));
+                continue;
             }
             // The capable idle robot nearest the shelf's aisle, then by id,
             // among those whose charge covers the job.
@@ -75,7 +96,7 @@ impl Fleet {
             let robots = &self.robots;
             let Some(candidates) = idle.get_mut(&store_id) else { continue };
             let capable: Vec<(usize, &RobotId)> =
-                candidates.iter().enumerate().filter(|(_, r)| robots[*r].state.capabilities.can_run(&product, &needed).is_ok()).collect();
+                candidates.iter().enumerate().filter(|(_, r)| robots[*r].state.capabilities.can_run(product, needed).is_ok()).collect();
             let charged = |r: &RobotId| robots[r].state.battery - energy.job_cost(robots[r].state.aisle, job_aisle, items) >= reserve;
             let best =
                 capable.iter().filter(|(_, r)| charged(r)).min_by_key(|(_, r)| (robots[*r].state.aisle.abs_diff(job_aisle), (*r).clone())).map(|(i, _)| *i);
@@ -292,6 +313,13 @@ impl Fleet {
             }
         }
     }
+}
+
+/// Whether any online robot of a store can run a program, else the first
+/// robot's reason (`None`: nobody online there).
+enum StoreCapability {
+    SomeCapable,
+    NoneCapable(Option<String>),
 }
 
 /// When a job taken back from the robot that held it (lost, stalled, or

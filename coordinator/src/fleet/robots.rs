@@ -81,24 +81,25 @@ impl Fleet {
     /// id is online in another store (a robot id is one robot). A refusal
     /// is counted.
     pub(super) fn admits(&self, store: &StoreId, robot: &RobotId) -> bool {
-        let peer = format!("{store}/{robot}");
+        // Named only when refused: this runs for every state of the fleet.
+        let peer = || format!("{store}/{robot}");
         match self.admitted.as_ref().map(|set| set.get(robot)) {
             Some(None) => {
-                self.metrics.refuse(&self.metrics.rejected_messages, &peer, "a robot without a valid credential", &"");
+                self.metrics.refuse(&self.metrics.rejected_messages, &peer(), "a robot without a valid credential", &"");
                 return false;
             }
             Some(Some(enrolled)) if enrolled != store => {
-                self.metrics.refuse(&self.metrics.rejected_messages, &peer, "a robot speaking for another store than its credential's", enrolled);
+                self.metrics.refuse(&self.metrics.rejected_messages, &peer(), "a robot speaking for another store than its credential's", enrolled);
                 return false;
             }
             _ => {}
         }
         if !self.serves(store) {
-            self.metrics.refuse(&self.metrics.rejected_messages, &peer, "a robot of another store than this site's", &"");
+            self.metrics.refuse(&self.metrics.rejected_messages, &peer(), "a robot of another store than this site's", &"");
             return false;
         }
         if let Some(entry) = self.robots.get(robot).filter(|e| e.online && &e.state.store != store) {
-            self.metrics.refuse(&self.metrics.rejected_messages, &peer, "a robot id already online in another store", &entry.state.store);
+            self.metrics.refuse(&self.metrics.rejected_messages, &peer(), "a robot id already online in another store", &entry.state.store);
             return false;
         }
         true
@@ -216,7 +217,18 @@ impl Fleet {
                 tracing::error!(robot = %entry.state.robot, error = %e, "cannot persist robot state");
             }
         }
-        // Reconcile what the robot says it is doing with what we think.
+        // Reconcile what the robot says it is doing with what we think; in
+        // the common case (it does what it holds, and its pause state is
+        // ours) nothing is cloned, since this runs for every state.
+        let agrees = match (&entry.holding, &entry.state.current_job) {
+            (None, None) => true,
+            (Some((job, attempt, _)), Some((claimed, claimed_attempt))) => job == claimed && attempt == claimed_attempt,
+            _ => false,
+        };
+        let pause_agrees = entry.paused_by_operator == (entry.state.status == RobotStatus::Paused);
+        if agrees && pause_agrees {
+            return out;
+        }
         let claimed = entry.state.current_job.clone();
         let held = entry.holding.clone();
         let robot = entry.state.robot.clone();
