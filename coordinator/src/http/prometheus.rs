@@ -146,7 +146,7 @@ pub fn registry(metrics: Arc<Metrics>, storage: Arc<dyn skill_store::Storage>, c
     let mut registry = Registry::with_prefix("shelf");
     registry.register(
         "dispatch_seconds",
-        "From an event reaching the loop to the commands it caused being queued for their robots (after their writes are on disk)",
+        "From an event reaching the loop to the commands it caused being queued for their robots (sent before their writes are on disk; a robot confirms its attempt, answered once durable, before its first item)",
         metrics.dispatch_seconds.clone(),
     );
     registry.register("report_seconds", "From a robot's report reaching the loop to its acknowledgement", metrics.report_seconds.clone());

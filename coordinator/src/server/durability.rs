@@ -3,7 +3,7 @@
 //!
 //! The fleet writes through a group-commit handle on the store (its writes
 //! return once applied). Whatever acknowledges a write (a reply, a report's
-//! acknowledgement, the commands an assignment produced) is held with the
+//! acknowledgement, a robot's confirmation of its attempt) is held with the
 //! store's generation after the event, and released once the writer
 //! thread's flush has made that generation durable. One flush covers every
 //! write applied before it began, so at ten thousand robots the loop pays
@@ -20,7 +20,7 @@ use skill_store::Storage;
 use tokio::sync::{oneshot, watch};
 use zenoh::query::Query;
 
-use crate::fleet::{Metrics, Outbound};
+use crate::fleet::Metrics;
 
 /// How long the writer waits before it tries a failed flush again.
 const RETRY_AFTER: Duration = Duration::from_millis(100);
@@ -100,9 +100,6 @@ pub(super) enum Held {
     /// A Zenoh query's answer; `report` when it acknowledges a robot's
     /// report (since when, for the report latency metric).
     Answer { query: Query, reply: Reply, report: Option<Instant> },
-    /// Commands an event produced (an assignment is sent once persisted),
-    /// and when the event reached the loop.
-    Commands(Vec<Outbound>, Instant),
 }
 
 /// Acknowledgements in generation order (each event's generation is at
@@ -136,7 +133,7 @@ mod tests {
     fn acknowledgements_leave_in_order_once_their_generation_is_durable() {
         let mut held = HeldAcks::default();
         for generation in [3, 3, 5, 9] {
-            held.hold(generation, Held::Commands(Vec::new(), Instant::now()));
+            held.hold(generation, Held::Reply(oneshot::channel().0, Reply::Done));
         }
         assert_eq!(held.release(2).count(), 0);
         assert_eq!(held.release(4).count(), 2);

@@ -33,6 +33,10 @@ const RELOAD_DELAY: Duration = Duration::from_millis(200);
 
 /// How often the fleet's gauges are taken for the metrics scrape.
 const GAUGE_PERIOD: Duration = Duration::from_secs(1);
+/// States taken in one pass of the loop: enough to spread the pass's cost,
+/// few enough that a command or a reply waits behind at most ~0.1 ms of
+/// state handling.
+const STATE_BATCH: usize = 64;
 
 /// What the loop waits on.
 enum Event {
@@ -181,7 +185,7 @@ impl Server {
             match event {
                 Event::Shutdown | Event::LinkClosed => break,
                 Event::Tick => self.on_tick(),
-                Event::State(sample) => self.on_state(&sample),
+                Event::State(sample) => self.on_states(&sample),
                 Event::JobUpdate(sample) => self.on_event(&sample),
                 Event::Report(query) => self.on_report_query(query),
                 Event::Alive(sample) => self.on_liveliness(&sample),
@@ -217,9 +221,24 @@ impl Server {
         }
     }
 
+    /// A state, and those already waiting behind it (up to
+    /// [`STATE_BATCH`]): at 100,000 states a second one pass through the
+    /// loop's `select!` and its after-event work per state cost more than
+    /// the states themselves.
+    fn on_states(&mut self, first: &Sample) {
+        self.on_state(first);
+        for _ in 1..STATE_BATCH {
+            let Some(next) = self.link.as_ref().and_then(|link| link.states.try_recv().ok().flatten()) else { break };
+            self.on_state(&next);
+        }
+    }
+
     fn on_state(&mut self, sample: &Sample) {
         match decode_robot_message(sample, Channel::State, &self.metrics) {
-            Some((key, RobotMessage::State(state))) => self.outbound = self.fleet.on_state(&key.store, &key.robot, state, now_ms()),
+            Some((key, RobotMessage::State(state))) => {
+                let out = self.fleet.on_state(&key.store, &key.robot, state, now_ms());
+                self.outbound.extend(out);
+            }
             Some((key, RobotMessage::Job(_))) => self.metrics.refuse(&self.metrics.rejected_messages, &key.to_string(), "job report on a state key", &""),
             None => {}
         }
@@ -415,8 +434,19 @@ impl Server {
         if std::mem::take(&mut self.dispatch) {
             outbound.extend(self.fleet.dispatch(now_ms()));
         }
-        if !outbound.is_empty() {
-            self.hold(Held::Commands(outbound, self.event_started));
+        let sent = !outbound.is_empty();
+        if sent {
+            // Commands leave at once, before their writes are on disk: a
+            // robot places its first item only after confirming the attempt
+            // (`ConfirmAttempt`), which is answered once durable, so a crash
+            // before the flush costs a robot a wasted start, never an item
+            // placed for an assignment the store forgot. The flush is asked
+            // for now, as for anything held.
+            self.commands.send(outbound);
+            self.metrics.dispatch_seconds.observe(self.event_started.elapsed().as_secs_f64());
+            if self.writer.applied() > *self.writer.durable.borrow() {
+                self.writer.request_flush();
+            }
         }
         let durable = *self.writer.durable.borrow_and_update();
         let released = self.release(durable);
@@ -429,7 +459,7 @@ impl Server {
             self.commands.publish_prior(prior);
         }
         self.publish_chain_versions();
-        if released {
+        if released || sent {
             // The tasks that carry commands and answers out were woken on
             // this worker: let them run now, not after the next burst of
             // states (at 50,000 a second the loop seldom waits on its own,
@@ -469,10 +499,6 @@ impl Server {
                             tracing::warn!(error = %e, "reply not sent");
                         }
                     });
-                }
-                Held::Commands(outbound, started) => {
-                    self.commands.send(outbound);
-                    self.metrics.dispatch_seconds.observe(started.elapsed().as_secs_f64());
                 }
             }
         }

@@ -96,8 +96,8 @@ async fn hold(control: &mut watch::Receiver<Control>, placed: u16) -> Option<Opt
     }
 }
 
-/// Fencing before the next item: when the last confirmation is older than
-/// the fence period, asks the coordinator whether the attempt is still this
+/// Fencing before the next item: before the first, and then whenever the
+/// last confirmation is older than the fence period, asks the coordinator whether the attempt is still this
 /// robot's, holding (a safe point: nothing in the gripper, before the next
 /// item) until it answers. `Some(event)` ends the job: it moved on, or the
 /// runtime cancelled or gave it up meanwhile.
@@ -106,14 +106,14 @@ async fn fence<E>(
     job: &JobId,
     attempt: u32,
     placed: u16,
-    confirmed: &mut Instant,
+    confirmed: &mut Option<Instant>,
     control: &mut watch::Receiver<Control>,
 ) -> Option<Option<JobEvent>> {
     let request = Request::ConfirmAttempt { job: job.clone(), attempt };
     let mut warned = false;
-    while confirmed.elapsed() >= context.fence_period {
+    while confirmed.is_none_or(|at| at.elapsed() >= context.fence_period) {
         match fleet_link::request_on::<()>(&context.session, &context.api_key, &request, context.timeout.min(Duration::from_secs(1))).await {
-            Ok(()) => *confirmed = Instant::now(),
+            Ok(()) => *confirmed = Some(Instant::now()),
             Err(LinkError::Refused { message, .. }) => {
                 tracing::warn!(%job, attempt, %message, "fenced: the job moved on while this robot was cut off; stopping before the next item");
                 return Some(Some(JobEvent::Failed { reason: format!("fenced: {message}"), placed }));
@@ -200,8 +200,11 @@ pub async fn execute<E: JobExecutor>(job: RestockJob, attempt: u32, context: Job
     let total = slots.len() as u16;
     send(JobEvent::Started { total }).await;
     let mut fill = FillLoop::new(slots);
-    // The assignment itself is the first confirmation.
-    let mut confirmed = Instant::now();
+    // Not the assignment itself but the coordinator's answer confirms the
+    // first item: the coordinator sends an assignment before it is on disk
+    // and answers a confirmation only once it is, so a robot never places
+    // for an assignment a crash could take back.
+    let mut confirmed = None;
     while !fill.is_done() {
         match hold(&mut control, fill.slots_placed()).await {
             Some(Some(end)) => return send(end).await,
