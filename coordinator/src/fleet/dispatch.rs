@@ -42,28 +42,23 @@ impl Fleet {
         // any online robot there could run it. Per job, the pass then looks
         // only at its store's idle robots, so a pass costs one scan of the
         // fleet plus the queue, not the queue times the fleet.
-        let mut programs: BTreeMap<StoreId, Vec<(ProgramRef, protocol::Product, Vec<protocol::Primitive>)>> = BTreeMap::new();
+        let mut programs: BTreeMap<StoreId, Vec<StoreProgram>> = BTreeMap::new();
         for (_, store, program) in &queued {
-            let listed = programs.get(store).is_some_and(|ps| ps.iter().any(|(p, _, _)| p == program));
+            let listed = programs.get(store).is_some_and(|ps| ps.iter().any(|p| &p.program == program));
             if !listed {
                 if let Some((product, needed)) = self.requirements(program) {
-                    programs.entry(store.clone()).or_default().push((program.clone(), product, needed));
+                    programs.entry(store.clone()).or_default().push(StoreProgram { program: program.clone(), product, needed, verdict: Verdict::NobodyOnline });
                 }
             }
         }
         let mut idle: BTreeMap<StoreId, Vec<RobotId>> = BTreeMap::new();
-        let mut capability: BTreeMap<(StoreId, ProgramRef), StoreCapability> = BTreeMap::new();
         for e in self.robots.values() {
-            let Some(store_programs) = programs.get(&e.state.store).filter(|_| e.online) else { continue };
-            for (program, product, needed) in store_programs {
-                let verdict = capability.entry((e.state.store.clone(), program.clone())).or_insert(StoreCapability::NoneCapable(None));
-                if let StoreCapability::NoneCapable(first) = verdict {
-                    match e.state.capabilities.can_run(product, needed) {
-                        Ok(()) => *verdict = StoreCapability::SomeCapable,
-                        Err(reason) => {
-                            first.get_or_insert(reason);
-                        }
-                    }
+            let Some(store_programs) = programs.get_mut(&e.state.store).filter(|_| e.online) else { continue };
+            for p in store_programs.iter_mut().filter(|p| p.verdict != Verdict::SomeCapable) {
+                match e.state.capabilities.can_run(&p.product, &p.needed) {
+                    Ok(()) => p.verdict = Verdict::SomeCapable,
+                    Err(reason) if p.verdict == Verdict::NobodyOnline => p.verdict = Verdict::NoneCapable(reason),
+                    Err(_) => {}
                 }
             }
             if e.reported && !e.paused_by_operator && e.holding.is_none() && e.state.status == RobotStatus::Idle && e.charge_sent.is_none() {
@@ -83,9 +78,11 @@ impl Fleet {
                 held.insert(id.clone(), format!("aisle {job_aisle} busy: {working} robot(s) working there (robots_per_aisle {})", self.rules.robots_per_aisle));
                 continue;
             }
-            let Some((_, product, needed)) = programs.get(&store_id).and_then(|ps| ps.iter().find(|(p, _, _)| *p == program)) else { continue };
+            let Some(StoreProgram { product, needed, verdict, .. }) = programs.get(&store_id).and_then(|ps| ps.iter().find(|p| p.program == program)) else {
+                continue;
+            };
             // Nobody online in the store can run it: say so.
-            if let Some(StoreCapability::NoneCapable(Some(reason))) = capability.get(&(store_id.clone(), program)) {
+            if let Verdict::NoneCapable(reason) = verdict {
                 held.insert(id.clone(), format!("no capable robot in store {store_id}: {reason}"));
                 continue;
             }
@@ -315,11 +312,21 @@ impl Fleet {
     }
 }
 
-/// Whether any online robot of a store can run a program, else the first
-/// robot's reason (`None`: nobody online there).
-enum StoreCapability {
+/// A program queued jobs of a store need, what it needs of a robot, and
+/// whether any online robot of that store can run it.
+struct StoreProgram {
+    program: ProgramRef,
+    product: protocol::Product,
+    needed: Vec<protocol::Primitive>,
+    verdict: Verdict,
+}
+
+#[derive(PartialEq)]
+enum Verdict {
+    NobodyOnline,
     SomeCapable,
-    NoneCapable(Option<String>),
+    /// Every online robot of the store fails; the first one's reason.
+    NoneCapable(String),
 }
 
 /// When a job taken back from the robot that held it (lost, stalled, or
