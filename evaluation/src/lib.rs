@@ -15,12 +15,15 @@
 //!   failure the bench counts.
 //! - [`perception_bench`]: `bench-perception`, the pipeline on simulated
 //!   frames of every task against the scene's truth.
+//! - [`handled_bench`]: its handled products (mugs, jugs, bottles), each
+//!   to be seen as one object from 0.5 to 1.2 m.
 //! - [`ik_bench`]: `bench-ik`, the TRAC-IK authors' protocol.
 //! - [`strategies`]: the ten teaching strategies of Sec. IV-A over a data
 //!   set drawn from the prior (Fig. 5, Fig. 6).
 //! - [`plot`]: the SVG figures of the teaching-strategy evaluation.
 
 pub mod fleet_path;
+pub mod handled_bench;
 pub mod ik_bench;
 pub mod journeys;
 pub mod perception_bench;

@@ -9,6 +9,7 @@ use std::time::Instant;
 use nalgebra::{Point3, Vector3};
 use serde::Serialize;
 
+use super::handled_bench::HandledResult;
 use super::tasks::{table_ii, task_shelf, BenchmarkTask};
 use robot_agent::devices::Frame;
 use robot_agent::fetch::{HeadPose, PERCEIVE_TORSO_M};
@@ -54,6 +55,9 @@ pub fn task_frame_of(task: &BenchmarkTask, stocked: &[protocol::arrangement::Slo
 pub struct PerceptionBenchReport {
     pub clean: SensorReport,
     pub realistic: SensorReport,
+    /// Products with handles (mugs, jugs, bottles), three in a row, seen
+    /// from 0.5 to 1.2 m by both sensors.
+    pub handled: Vec<HandledResult>,
 }
 
 /// One sensor's figures.
@@ -93,7 +97,11 @@ pub struct TaskResult {
 
 /// Runs both sensors.
 pub fn run(seed: u64, repeats: usize) -> PerceptionBenchReport {
-    PerceptionBenchReport { clean: run_sensor(SensorModel::Clean, seed, repeats), realistic: run_sensor(SensorModel::Realistic, seed, repeats) }
+    PerceptionBenchReport {
+        clean: run_sensor(SensorModel::Clean, seed, repeats),
+        realistic: run_sensor(SensorModel::Realistic, seed, repeats),
+        handled: super::handled_bench::run(seed),
+    }
 }
 
 /// Runs the pipeline on every task, finished and half finished; each
@@ -172,17 +180,17 @@ pub fn run_sensor(sensor: SensorModel, seed: u64, repeats: usize) -> SensorRepor
 }
 
 /// How the found products match the true ones.
-struct Matching {
+pub(crate) struct Matching {
     /// Planar centre errors of the matched ones.
-    errors: Vec<f64>,
-    stack_errors: usize,
-    spurious: usize,
-    missed: usize,
+    pub errors: Vec<f64>,
+    pub stack_errors: usize,
+    pub spurious: usize,
+    pub missed: usize,
 }
 
 /// Each found product takes the nearest unmatched true object (a wrong
 /// stack level counts 1 m further), within `reach` of its centre.
-fn match_products(found: &[&PlacedObject], truth: &[(Point3<f64>, u8)], reach: f64) -> Matching {
+pub(crate) fn match_products(found: &[&PlacedObject], truth: &[(Point3<f64>, u8)], reach: f64) -> Matching {
     let mut matching = Matching { errors: Vec::new(), stack_errors: 0, spurious: 0, missed: 0 };
     let mut used = vec![false; truth.len()];
     for f in found {

@@ -11,6 +11,7 @@
 //! - [`scene`]: one shelf location's unit, boards and products as solids.
 //! - [`camera`]: the head depth camera, by ray casting.
 //! - [`clutter`]: the floor, neighbouring bays, a cart and a foreign item.
+//! - [`handles`]: mugs, jugs and bottles with handles.
 //! - [`sensor`]: what the depth sensor does to the true depth (clean or
 //!   structured light).
 //! - [`body`]: [`SimulatedFetch`], every device trait over the scene.
@@ -31,6 +32,7 @@ pub mod battery;
 pub mod body;
 pub mod camera;
 pub mod clutter;
+pub mod handles;
 pub mod physics;
 pub mod push;
 pub mod saved_world;

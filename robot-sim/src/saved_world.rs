@@ -19,6 +19,7 @@ use protocol::{Product, Slot, StoreId, Validate};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use super::handles::Handle;
 use super::scene::{Scene, SceneObject, ShelfUnit};
 use super::world::{lock, ShelfKey, SimWorld};
 
@@ -86,6 +87,9 @@ struct SavedObject {
     /// The centre's pose when not upright: translation, then the
     /// rotation's quaternion (i, j, k, w).
     settled: Option<([f64; 3], [f64; 4])>,
+    /// Its handle (files written before handles have none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    handle: Option<Handle>,
 }
 
 fn key_of(key: &ShelfKey) -> SavedKey {
@@ -184,7 +188,7 @@ fn saved_object(o: &SceneObject) -> SavedObject {
         let q = pose.rotation.quaternion();
         ([t.x, t.y, t.z], [q.i, q.j, q.k, q.w])
     });
-    SavedObject { product: o.product.clone(), board: o.board, x: o.x, y: o.y, z: o.z, theta: o.theta, stack: o.stack, id: o.id, settled }
+    SavedObject { product: o.product.clone(), board: o.board, x: o.x, y: o.y, z: o.z, theta: o.theta, stack: o.stack, id: o.id, settled, handle: o.handle }
 }
 
 fn restored_scene(saved: &SavedScene) -> Result<Scene, String> {
@@ -213,7 +217,21 @@ fn restored_scene(saved: &SavedScene) -> Result<Scene, String> {
                 Some(Isometry3::from_parts(Translation3::new(t[0], t[1], t[2]), UnitQuaternion::from_quaternion(Quaternion::new(w, i, j, k))))
             }
         };
-        objects.push(SceneObject { product: o.product.clone(), board: o.board, x: o.x, y: o.y, z: o.z, theta: o.theta, stack: o.stack, id: o.id, settled });
+        if let Some(handle) = &o.handle {
+            handle.check(&o.product).map_err(|e| format!("object {}: {e}", o.id))?;
+        }
+        objects.push(SceneObject {
+            product: o.product.clone(),
+            board: o.board,
+            x: o.x,
+            y: o.y,
+            z: o.z,
+            theta: o.theta,
+            stack: o.stack,
+            id: o.id,
+            settled,
+            handle: o.handle,
+        });
     }
     Ok(Scene::restored(unit, objects))
 }

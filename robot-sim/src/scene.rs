@@ -17,6 +17,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use robot_agent::solids::{product_shape, to_f32, Solid};
 
+use super::handles::Handle;
+
 /// A shelf unit: boards of one width and depth stacked at the given
 /// heights (top faces, metres above the floor), in front of the robot.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -72,6 +74,8 @@ pub struct SceneObject {
     /// left it other than upright (tipped, leaning); `None` when upright,
     /// as the fields above say all.
     pub settled: Option<Isometry3<f64>>,
+    /// Its handle, when the product has one (a mug, a jug).
+    pub handle: Option<Handle>,
 }
 
 impl SceneObject {
@@ -141,8 +145,16 @@ impl Scene {
         };
         let id = self.next_id;
         self.next_id += 1;
-        self.objects.push(SceneObject { product: product.clone(), board, x, y, z, theta, stack, id, settled: None });
+        self.objects.push(SceneObject { product: product.clone(), board, x, y, z, theta, stack, id, settled: None, handle: None });
         self.objects.last().expect("just pushed")
+    }
+
+    /// Places a product with a handle, as [`Scene::place`].
+    pub fn place_handled(&mut self, product: &Product, handle: Handle, board: usize, x: f64, y: f64, theta: f64) -> &SceneObject {
+        self.place(product, board, x, y, theta);
+        let placed = self.objects.last_mut().expect("just placed");
+        placed.handle = Some(handle);
+        placed
     }
 
     /// The index of the object with `id`, if it is still in the scene.
@@ -208,6 +220,9 @@ impl Scene {
             let (shape, local) = product_shape(&o.product);
             let at = u.shelf_frame(o.board) * o.centre_in_shelf();
             solids.push(Solid { shape, pose: to_f32(&at) * local, object: Some(i) });
+            for (shape, part) in o.handle.iter().flat_map(|h| h.solids(&o.product)) {
+                solids.push(Solid { shape, pose: to_f32(&at) * part, object: Some(i) });
+            }
         }
         solids
     }

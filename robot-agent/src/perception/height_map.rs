@@ -33,6 +33,14 @@ pub(super) struct HeightMap {
     pub count: Vec<u16>,
     /// A cell holds a point at the edge of the view.
     pub at_edge: Vec<bool>,
+    /// The lowest object point of each cell above the surface, and whether
+    /// the surface itself is seen in the cell: an object part with the
+    /// board seen beneath it floats there (a handle), standing on nothing.
+    pub low: Vec<f32>,
+    pub surface_seen: Vec<bool>,
+    /// Cells of parts that cannot stand alone (`appendages`): they belong
+    /// to their object but do not count in fitting the product to it.
+    pub appendage: Vec<bool>,
     /// A cell belongs to an object: it holds two points or more, or one
     /// beside another such cell (a lone point is a flying pixel or noise;
     /// a far top seen at a grazing angle has one point a cell).
@@ -51,8 +59,9 @@ pub(super) enum Place {
     /// An object point: its cell, its place (u, w) and its height above
     /// the board.
     Object(usize, f64, f64, f32),
-    /// On the surface (or under the lowest object height), inside the map.
-    Surface,
+    /// On the surface (or under the lowest object height), inside the map,
+    /// in this cell.
+    Surface(usize),
     /// Outside the map, or above the next surface's reach.
     Outside,
 }
@@ -76,6 +85,9 @@ impl HeightMap {
             face_n: vec![0u32; nu * nw],
             count: vec![0u16; nu * nw],
             at_edge: vec![false; nu * nw],
+            low: vec![f32::INFINITY; nu * nw],
+            surface_seen: vec![false; nu * nw],
+            appendage: vec![false; nu * nw],
             occupied: Vec::new(),
             origin: (x0, y0, z0),
             zlo: (z0 + f64::from(config.min_object_height_m)) as f32,
@@ -83,13 +95,18 @@ impl HeightMap {
             extent: (width, depth),
         };
         for wp in points {
-            if let Place::Object(i, _, w, h) = map.place(&wp.p) {
-                if h > map.height[i] {
-                    map.height[i] = h;
+            match map.place(&wp.p) {
+                Place::Object(i, _, w, h) => {
+                    if h > map.height[i] {
+                        map.height[i] = h;
+                    }
+                    map.low[i] = map.low[i].min(h);
+                    map.far[i] = map.far[i].max(w as f32);
+                    map.count[i] = map.count[i].saturating_add(1);
+                    map.at_edge[i] |= wp.at_edge;
                 }
-                map.far[i] = map.far[i].max(w as f32);
-                map.count[i] = map.count[i].saturating_add(1);
-                map.at_edge[i] |= wp.at_edge;
+                Place::Surface(i) => map.surface_seen[i] = true,
+                Place::Outside => {}
             }
         }
         // A second pass for the faces: a cell's points below its top (by
@@ -131,10 +148,11 @@ impl HeightMap {
         if u < 0.0 || w < 0.0 || u >= self.extent.0 || w >= self.extent.1 || p[2] >= self.zhi || p[2] < z0 as f32 - 0.03 {
             return Place::Outside;
         }
+        let cell = (w / self.cell) as usize * self.nu + (u / self.cell) as usize;
         if p[2] <= self.zlo {
-            return Place::Surface;
+            return Place::Surface(cell);
         }
-        Place::Object((w / self.cell) as usize * self.nu + (u / self.cell) as usize, u, w, p[2] - z0 as f32)
+        Place::Object(cell, u, w, p[2] - z0 as f32)
     }
 
     /// Back from map coordinates (u, w) to the surface's shelf frame and
@@ -157,7 +175,7 @@ impl HeightMap {
                 l.clamp(1.0, 5.0) as u8
             }
         };
-        let levels: Vec<u8> = self.height.iter().zip(&self.occupied).map(|(&h, &o)| if o { level(h) } else { 0 }).collect();
+        let levels: Vec<u8> = self.height.iter().zip(&self.occupied).zip(&self.appendage).map(|((&h, &o), &a)| if o && !a { level(h) } else { 0 }).collect();
         let mut label = vec![u32::MAX; nu * nw];
         let mut clusters: Vec<(u8, Vec<usize>)> = Vec::new();
         let mut stack = Vec::new();

@@ -14,7 +14,9 @@
 //!    just below its front outline; several boards are found at once.
 //! 4. Per board: a 5 mm height map of the points above it (`height_map`),
 //!    and its connected segments (`segments`): one per object standing on
-//!    the board, whatever it is, with its oriented box.
+//!    the board, whatever it is, with its oriented box. A part that floats
+//!    beside a larger segment (a handle, seen apart or joined) belongs to
+//!    it (`appendages`) and is left out of fitting the product.
 //! 5. With a known product (`objects`): cells quantized to stack levels by
 //!    its height; merged clusters of touching products (the paper's
 //!    limitation 2) split with its footprint (discs for round products, a
@@ -22,6 +24,7 @@
 //!    whole number of them explains it; otherwise it is an unknown object.
 //! 6. A stack of level L yields L objects, levels 0 to L − 1.
 
+mod appendages;
 pub mod cloud;
 mod discs;
 mod height_map;

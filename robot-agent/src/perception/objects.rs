@@ -8,6 +8,7 @@
 
 use protocol::Product;
 
+use super::appendages::attach_appendages;
 use super::height_map::{centres_in, covered_fraction, footprint_of, Footprint, HeightMap, EXPLAINED_FRACTION};
 use super::segments::{oriented_box, segments, Segment};
 use super::{ObjectKind, PerceptionConfig, PlacedObject, Surface, WorkPoint};
@@ -39,8 +40,9 @@ pub(super) fn objects_on(
     product: Option<&Product>,
     config: &PerceptionConfig,
 ) -> Found {
-    let map = HeightMap::build(points, surface, upper, config);
-    let (segments, label) = segments(&map, points, claimed);
+    let mut map = HeightMap::build(points, surface, upper, config);
+    let (mut segments, mut label) = segments(&map, points, claimed);
+    attach_appendages(&mut map, &mut segments, &mut label);
     // With a product: its stacks, cluster by cluster, grouped by segment.
     let mut splits: Vec<Vec<Split>> = (0..segments.len()).map(|_| Vec::new()).collect();
     let footprint = product.map(|p| {
@@ -112,7 +114,9 @@ fn explained(map: &HeightMap, segment: &Segment, splits: &[Split], product: &Pro
         }
     }
     let centres: Vec<(f64, f64)> = splits.iter().flat_map(|s| s.centres.iter().copied()).collect();
-    let share = covered_fraction(map, &segment.cells, &centres, f);
+    // A handle or grip lies outside the footprint by nature.
+    let body: Vec<usize> = segment.cells.iter().copied().filter(|&c| !map.appendage[c]).collect();
+    let share = covered_fraction(map, &body, &centres, f);
     let explained = share >= EXPLAINED_FRACTION;
     if !explained {
         tracing::debug!(cells = segment.cells.len(), covered = share, stacks = centres.len(), "segment unexplained: cells outside the footprints");

@@ -62,7 +62,7 @@ pub(super) fn segments(map: &HeightMap, points: &[WorkPoint], claimed: &mut [boo
                 }
                 *claim = true;
             }
-            Place::Surface => *claim = true,
+            Place::Surface(_) => *claim = true,
             Place::Outside => {}
         }
     }
