@@ -112,8 +112,8 @@ fn mark_joined_parts(map: &mut HeightMap, segment: &Segment) {
     }
     let (u0, u1, _, _) = bounds(&rest, nu);
     let (middle, half) = ((u0 + u1) as f64 / 2.0, (u1 - u0 + 1) as f64 / 2.0);
-    let members: std::collections::HashSet<usize> = segment.cells.iter().copied().collect();
     let index: std::collections::HashMap<usize, usize> = floating.iter().enumerate().map(|(i, &c)| (c, i)).collect();
+    let mut members: Option<std::collections::HashSet<usize>> = None;
     let mut seen = vec![false; floating.len()];
     for start in 0..floating.len() {
         if seen[start] {
@@ -140,7 +140,8 @@ fn mark_joined_parts(map: &mut HeightMap, segment: &Segment) {
         // A handle's bar shows its height, not a top alone.
         let upright = group.iter().any(|&c| map.height[c] - map.low[c] >= BAR_HEIGHT_M);
         if upright && group.len() >= 2 && (group.len() as f64) <= MAX_SHARE * rest.len() as f64 && (centre - middle).abs() > half / 2.0 {
-            let part = grow_part(map, &members, group, middle, top);
+            let members = members.get_or_insert_with(|| segment.cells.iter().copied().collect());
+            let part = grow_part(map, members, group, middle, top);
             tracing::debug!(cells = part.len(), "a floating part of an object left out of the fit");
             for c in part {
                 map.appendage[c] = true;
