@@ -8,6 +8,13 @@ use super::discs::{disc_mean_shift, discs_from_front_faces, refine};
 use super::lattice::split_cluster;
 use super::{PerceptionConfig, Surface, WorkPoint};
 
+/// The heights a surface's map takes points from: from 3 cm below it (its
+/// band) to 3 cm under the next surface up, `upper`, or 1 m above it.
+pub(super) fn heights_of(surface: &Surface, upper: f64) -> (f32, f32) {
+    let z0 = surface.height_m;
+    ((z0 - 0.03) as f32, (upper - 0.03).min(z0 + 1.0) as f32)
+}
+
 /// The footprint (width, depth) and whether it is round.
 pub(super) fn footprint_of(product: &Product) -> (f64, f64, bool) {
     (product.width_m, product.depth_m, product.shape == Shape::Cylinder || product.shape == Shape::Cone)
@@ -41,6 +48,10 @@ pub(super) struct HeightMap {
     /// Cells of parts that cannot stand alone (`appendages`): they belong
     /// to their object but do not count in fitting the product to it.
     pub appendage: Vec<bool>,
+    /// The object points, each placed once, and the indices of the points
+    /// on the surface: the later passes read these, not the frame again.
+    pub object_points: Vec<PlacedPoint>,
+    pub surface_points: Vec<u32>,
     /// A cell belongs to an object: it holds two points or more, or one
     /// beside another such cell (a lone point is a flying pixel or noise;
     /// a far top seen at a grazing angle has one point a cell).
@@ -48,9 +59,21 @@ pub(super) struct HeightMap {
     /// The map's placement: the surface frame's origin and height, the
     /// heights kept and the map's extent.
     origin: (f64, f64, f64),
+    zbottom: f32,
     zlo: f32,
     zhi: f32,
     extent: (f64, f64),
+}
+
+/// An object point in the map: its index among the points, its cell, its
+/// place (u, w) and its height above the board.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct PlacedPoint {
+    pub index: u32,
+    pub cell: u32,
+    pub u: f32,
+    pub w: f32,
+    pub h: f32,
 }
 
 /// Where a point falls in the map.
@@ -88,15 +111,18 @@ impl HeightMap {
             low: vec![f32::INFINITY; nu * nw],
             surface_seen: vec![false; nu * nw],
             appendage: vec![false; nu * nw],
+            object_points: Vec::new(),
+            surface_points: Vec::new(),
             occupied: Vec::new(),
             origin: (x0, y0, z0),
             zlo: (z0 + f64::from(config.min_object_height_m)) as f32,
-            zhi: (upper - 0.03).min(z0 + 1.0) as f32,
+            zbottom: heights_of(surface, upper).0,
+            zhi: heights_of(surface, upper).1,
             extent: (width, depth),
         };
-        for wp in points {
+        for (index, wp) in points.iter().enumerate() {
             match map.place(&wp.p) {
-                Place::Object(i, _, w, h) => {
+                Place::Object(i, u, w, h) => {
                     if h > map.height[i] {
                         map.height[i] = h;
                     }
@@ -104,8 +130,12 @@ impl HeightMap {
                     map.far[i] = map.far[i].max(w as f32);
                     map.count[i] = map.count[i].saturating_add(1);
                     map.at_edge[i] |= wp.at_edge;
+                    map.object_points.push(PlacedPoint { index: index as u32, cell: i as u32, u: u as f32, w: w as f32, h });
                 }
-                Place::Surface(i) => map.surface_seen[i] = true,
+                Place::Surface(i) => {
+                    map.surface_seen[i] = true;
+                    map.surface_points.push(index as u32);
+                }
                 Place::Outside => {}
             }
         }
@@ -114,12 +144,11 @@ impl HeightMap {
         // the face to the millimetre (the nearest point alone leans forward
         // by the noise).
         let mut face_sum = vec![0f64; nu * nw];
-        for wp in points {
-            if let Place::Object(i, _, w, h) = map.place(&wp.p) {
-                if h < map.height[i] - 0.01 {
-                    face_sum[i] += w;
-                    map.face_n[i] += 1;
-                }
+        for p in &map.object_points {
+            let i = p.cell as usize;
+            if p.h < map.height[i] - 0.01 {
+                face_sum[i] += f64::from(p.w);
+                map.face_n[i] += 1;
             }
         }
         for ((near, &n), sum) in map.near.iter_mut().zip(&map.face_n).zip(&face_sum) {
@@ -145,7 +174,7 @@ impl HeightMap {
         let (x0, y0, z0) = self.origin;
         let u = y0 + 0.02 - f64::from(p[1]);
         let w = f64::from(p[0]) - x0 + 0.02;
-        if u < 0.0 || w < 0.0 || u >= self.extent.0 || w >= self.extent.1 || p[2] >= self.zhi || p[2] < z0 as f32 - 0.03 {
+        if u < 0.0 || w < 0.0 || u >= self.extent.0 || w >= self.extent.1 || p[2] >= self.zhi || p[2] < self.zbottom {
             return Place::Outside;
         }
         let cell = (w / self.cell) as usize * self.nu + (u / self.cell) as usize;

@@ -269,7 +269,8 @@ pub fn perceive(cloud: &OrganizedCloud, frame: CloudFrame<'_>, product: Option<&
         return Err(PerceptionError::NoValidPoints);
     }
     // 3. Surfaces.
-    let surfaces = surfaces::find_surfaces(&points, config);
+    let (surfaces, by_height) = surfaces::find_surfaces(points, config);
+    let points = &by_height.points;
     if surfaces.is_empty() {
         return Err(PerceptionError::NoSurface { points: points.len() });
     }
@@ -290,7 +291,10 @@ pub fn perceive(cloud: &OrganizedCloud, frame: CloudFrame<'_>, product: Option<&
     let mut claimed = vec![false; points.len()];
     for (index, surface) in surfaces.iter().enumerate() {
         let upper = surfaces.iter().map(|s| s.height_m).filter(|&h| h > surface.height_m + 0.05).fold(f64::INFINITY, f64::min);
-        let found = objects::objects_on(&points, &mut claimed, index, surface, upper, product, config);
+        // Only the points in the map's heights: a slice of them.
+        let (lo, hi) = height_map::heights_of(surface, upper);
+        let range = by_height.range(lo, hi);
+        let found = objects::objects_on(&points[range.clone()], &mut claimed[range], index, surface, upper, product, config);
         background.noise += found.noise_points;
         objects.extend(found.objects);
     }

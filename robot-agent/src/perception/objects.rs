@@ -41,7 +41,7 @@ pub(super) fn objects_on(
     config: &PerceptionConfig,
 ) -> Found {
     let mut map = HeightMap::build(points, surface, upper, config);
-    let (mut segments, mut label) = segments(&map, points, claimed);
+    let (mut segments, mut label) = segments(&map, claimed);
     attach_appendages(&mut map, &mut segments, &mut label);
     // With a product: its stacks, cluster by cluster, grouped by segment.
     let mut splits: Vec<Vec<Split>> = (0..segments.len()).map(|_| Vec::new()).collect();

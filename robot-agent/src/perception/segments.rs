@@ -3,8 +3,7 @@
 //! tabletop pipeline reports for its Euclidean clusters, found on the
 //! height map's cells instead of a k-d tree.
 
-use super::height_map::{HeightMap, Place};
-use super::WorkPoint;
+use super::height_map::HeightMap;
 
 /// One connected segment: its cells and its points (u, w, height).
 pub(super) struct Segment {
@@ -18,7 +17,7 @@ pub(super) struct Segment {
 /// The segments of `map` (8-connected occupied cells), and the label of
 /// each cell (`u32::MAX`: none). Every point in the map is marked in
 /// `claimed`.
-pub(super) fn segments(map: &HeightMap, points: &[WorkPoint], claimed: &mut [bool]) -> (Vec<Segment>, Vec<u32>) {
+pub(super) fn segments(map: &HeightMap, claimed: &mut [bool]) -> (Vec<Segment>, Vec<u32>) {
     let (nu, nw) = (map.nu, map.nw);
     let occupied = &map.occupied;
     let mut label = vec![u32::MAX; nu * nw];
@@ -53,18 +52,15 @@ pub(super) fn segments(map: &HeightMap, points: &[WorkPoint], claimed: &mut [boo
         }
         segments.push(Segment { cells, points: Vec::new(), truncated });
     }
-    for (wp, claim) in points.iter().zip(claimed.iter_mut()) {
-        match map.place(&wp.p) {
-            Place::Object(i, u, w, h) => {
-                let l = label[i];
-                if l != u32::MAX {
-                    segments[l as usize].points.push([u as f32, w as f32, h]);
-                }
-                *claim = true;
-            }
-            Place::Surface(_) => *claim = true,
-            Place::Outside => {}
+    for p in &map.object_points {
+        let l = label[p.cell as usize];
+        if l != u32::MAX {
+            segments[l as usize].points.push([p.u, p.w, p.h]);
         }
+        claimed[p.index as usize] = true;
+    }
+    for &i in &map.surface_points {
+        claimed[i as usize] = true;
     }
     (segments, label)
 }

@@ -45,8 +45,34 @@ impl Histogram {
     }
 }
 
-pub(super) fn find_surfaces(points: &[WorkPoint], config: &PerceptionConfig) -> Vec<Surface> {
-    let Some(Histogram { zmin, counts, peaks }) = Histogram::of(points, config) else { return Vec::new() };
+/// The workspace's points sorted by height (in 2 mm bins), so a band of
+/// heights is one slice of them.
+pub(super) struct ByHeight {
+    pub points: Vec<WorkPoint>,
+    zmin: f32,
+    bin_m: f32,
+    /// Where each bin's points start; one past the end last.
+    starts: Vec<usize>,
+}
+
+impl ByHeight {
+    /// The points whose height may lie in [lo, hi] (callers still test it).
+    pub fn range(&self, lo: f32, hi: f32) -> std::ops::Range<usize> {
+        let bins = self.starts.len() - 1;
+        if hi < lo || bins == 0 {
+            return 0..if bins == 0 { self.points.len() } else { 0 };
+        }
+        let bin = |z: f32| (((z - self.zmin) / self.bin_m).max(0.0) as usize).min(bins - 1);
+        self.starts[bin(lo)]..self.starts[bin(hi) + 1]
+    }
+}
+
+/// The horizontal surfaces among `points`, lowest first, and the points
+/// sorted by height.
+pub(super) fn find_surfaces(points: Vec<WorkPoint>, config: &PerceptionConfig) -> (Vec<Surface>, ByHeight) {
+    let Some(Histogram { zmin, counts, peaks }) = Histogram::of(&points, config) else {
+        return (Vec::new(), ByHeight { points, zmin: 0.0, bin_m: config.bin_m, starts: vec![0] });
+    };
     let bins = counts.len();
     // The points sorted by bin, so each peak visits only its band.
     let mut starts = vec![0usize; bins + 1];
@@ -55,19 +81,13 @@ pub(super) fn find_surfaces(points: &[WorkPoint], config: &PerceptionConfig) -> 
     }
     let mut fill = starts.clone();
     let mut sorted = vec![WorkPoint { p: [0.0; 3], at_edge: false }; points.len()];
-    for p in points {
+    for p in &points {
         let b = (((p.p[2] - zmin) / config.bin_m) as usize).min(bins - 1);
         sorted[fill[b]] = *p;
         fill[b] += 1;
     }
-    // The points whose height may lie in [lo, hi] (callers still test it).
-    let between = |lo: f32, hi: f32| -> &[WorkPoint] {
-        let bin = |z: f32| (((z - zmin) / config.bin_m).max(0.0) as usize).min(bins - 1);
-        if hi < lo {
-            return &[];
-        }
-        &sorted[starts[bin(lo)]..starts[bin(hi) + 1]]
-    };
+    let by_height = ByHeight { points: sorted, zmin, bin_m: config.bin_m, starts };
+    let between = |lo: f32, hi: f32| -> &[WorkPoint] { &by_height.points[by_height.range(lo, hi)] };
     let mut surfaces: Vec<Surface> = Vec::new();
     for z in peaks {
         let z32 = z as f32;
@@ -118,7 +138,7 @@ pub(super) fn find_surfaces(points: &[WorkPoint], config: &PerceptionConfig) -> 
         );
         surfaces.push(Surface { height_m: z, frame, width_m: f64::from(ymax - ymin), depth_m: f64::from(xmax - xmin), points: n });
     }
-    surfaces
+    (surfaces, by_height)
 }
 
 /// A bounding box (x min, x max, y min, y max) and its point count.
