@@ -81,6 +81,8 @@ pub struct SensorReport {
     /// Unknown objects on the board that are no foreign item (the product
     /// not recognised, or noise).
     pub unknown_other: usize,
+    /// The largest product bias (`TaskResult::bias_m`) over the tasks.
+    pub max_bias_m: f64,
     pub ms_per_frame_median: f64,
     pub points_per_frame: usize,
     pub per_task: Vec<TaskResult>,
@@ -89,10 +91,17 @@ pub struct SensorReport {
 #[derive(Debug, Clone, Serialize)]
 pub struct TaskResult {
     pub id: u8,
+    pub product: String,
     pub objects_true: usize,
     pub objects_found: usize,
     pub stack_errors: usize,
     pub max_center_error_m: f64,
+    /// The mean of the found centres' offsets from the true ones, along the
+    /// board and into the shelf, and its length: the product's bias, which
+    /// the errors' spread does not show.
+    pub bias_along_m: f64,
+    pub bias_into_m: f64,
+    pub bias_m: f64,
 }
 
 /// Runs both sensors.
@@ -121,6 +130,7 @@ pub fn run_sensor(sensor: SensorModel, seed: u64, repeats: usize) -> SensorRepor
         foreign_items: 0,
         foreign_found_as_unknown: 0,
         unknown_other: 0,
+        max_bias_m: 0.0,
         ms_per_frame_median: 0.0,
         points_per_frame: 0,
         per_task: Vec::new(),
@@ -129,7 +139,18 @@ pub fn run_sensor(sensor: SensorModel, seed: u64, repeats: usize) -> SensorRepor
     let mut errors = Vec::new();
     for task in table_ii() {
         let total = task.items(&task_shelf());
-        let mut result = TaskResult { id: task.id, objects_true: 0, objects_found: 0, stack_errors: 0, max_center_error_m: 0.0 };
+        let mut result = TaskResult {
+            id: task.id,
+            product: task.product.name.clone(),
+            objects_true: 0,
+            objects_found: 0,
+            stack_errors: 0,
+            max_center_error_m: 0.0,
+            bias_along_m: 0.0,
+            bias_into_m: 0.0,
+            bias_m: 0.0,
+        };
+        let mut offsets = Vec::new();
         for count in [total.div_ceil(2), total] {
             let (scene, frame) = task_frame_with(&task, count, seed.wrapping_add(u64::from(task.id) * 31 + count as u64), sensor);
             let mut perception = None;
@@ -165,14 +186,23 @@ pub fn run_sensor(sensor: SensorModel, seed: u64, repeats: usize) -> SensorRepor
             report.missed += matching.missed;
             result.max_center_error_m = matching.errors.iter().copied().fold(result.max_center_error_m, f64::max);
             errors.extend(matching.errors);
+            offsets.extend(matching.offsets);
             report.objects_true += truth.len();
             report.objects_found += found.len();
             result.objects_true += truth.len();
             result.objects_found += found.len();
         }
+        if !offsets.is_empty() {
+            // base_link x is into the shelf, -y along the board.
+            let n = offsets.len() as f64;
+            result.bias_into_m = offsets.iter().map(|o| o.0).sum::<f64>() / n;
+            result.bias_along_m = -offsets.iter().map(|o| o.1).sum::<f64>() / n;
+            result.bias_m = result.bias_into_m.hypot(result.bias_along_m);
+        }
         report.per_task.push(result);
     }
     times.sort_by(f64::total_cmp);
+    report.max_bias_m = report.per_task.iter().map(|t| t.bias_m).fold(0.0, f64::max);
     report.ms_per_frame_median = times.get(times.len() / 2).copied().unwrap_or(0.0);
     report.mean_center_error_m = if errors.is_empty() { 0.0 } else { errors.iter().sum::<f64>() / errors.len() as f64 };
     report.max_center_error_m = errors.iter().copied().fold(0.0, f64::max);
@@ -181,8 +211,10 @@ pub fn run_sensor(sensor: SensorModel, seed: u64, repeats: usize) -> SensorRepor
 
 /// How the found products match the true ones.
 pub(crate) struct Matching {
-    /// Planar centre errors of the matched ones.
+    /// Planar centre errors of the matched ones, and their offsets (found
+    /// minus true, base_link x and y).
     pub errors: Vec<f64>,
+    pub offsets: Vec<(f64, f64)>,
     pub stack_errors: usize,
     pub spurious: usize,
     pub missed: usize,
@@ -191,7 +223,7 @@ pub(crate) struct Matching {
 /// Each found product takes the nearest unmatched true object (a wrong
 /// stack level counts 1 m further), within `reach` of its centre.
 pub(crate) fn match_products(found: &[&PlacedObject], truth: &[(Point3<f64>, u8)], reach: f64) -> Matching {
-    let mut matching = Matching { errors: Vec::new(), stack_errors: 0, spurious: 0, missed: 0 };
+    let mut matching = Matching { errors: Vec::new(), offsets: Vec::new(), stack_errors: 0, spurious: 0, missed: 0 };
     let mut used = vec![false; truth.len()];
     for f in found {
         let p = Point3::new(f.position[0], f.position[1], f.position[2]);
@@ -208,6 +240,7 @@ pub(crate) fn match_products(found: &[&PlacedObject], truth: &[(Point3<f64>, u8)
                     matching.stack_errors += 1;
                 }
                 matching.errors.push(if s == f.stack { d } else { d - 1.0 });
+                matching.offsets.push((p.x - truth[i].0.x, p.y - truth[i].0.y));
             }
             _ => matching.spurious += 1,
         }
