@@ -34,6 +34,10 @@ pub(super) struct HeightMap {
     /// millimetre, not the cell.
     pub near: Vec<f32>,
     pub far: Vec<f32>,
+    /// The leftmost and rightmost object point of each cell (along the
+    /// board): an extent along the board to the millimetre as well.
+    pub left: Vec<f32>,
+    pub right: Vec<f32>,
     /// Points on each cell's front face.
     pub face_n: Vec<u32>,
     /// Object points in each cell.
@@ -105,6 +109,8 @@ impl HeightMap {
             height: vec![0f32; nu * nw],
             near: vec![f32::INFINITY; nu * nw],
             far: vec![f32::NEG_INFINITY; nu * nw],
+            left: vec![f32::INFINITY; nu * nw],
+            right: vec![f32::NEG_INFINITY; nu * nw],
             face_n: vec![0u32; nu * nw],
             count: vec![0u16; nu * nw],
             at_edge: vec![false; nu * nw],
@@ -128,6 +134,8 @@ impl HeightMap {
                     }
                     map.low[i] = map.low[i].min(h);
                     map.far[i] = map.far[i].max(w as f32);
+                    map.left[i] = map.left[i].min(u as f32);
+                    map.right[i] = map.right[i].max(u as f32);
                     map.count[i] = map.count[i].saturating_add(1);
                     map.at_edge[i] |= wp.at_edge;
                     map.object_points.push(PlacedPoint { index: index as u32, cell: i as u32, u: u as f32, w: w as f32, h });
@@ -277,7 +285,7 @@ pub(super) fn centres_in(map: &HeightMap, level: u8, cells: &[usize], h_product:
     if !f.round {
         // Boxes keep their lattice, which Lloyd's nearest-centre cells
         // would pull off where footprints overlap (interleaving).
-        return split_cluster(cells, &tops, nu, cell, (f.width, f.depth), f.round, f.cells, estimate, (&map.near, &map.far));
+        return split_cluster(cells, &tops, nu, cell, (f.width, f.depth), f.round, f.cells, estimate, map);
     }
     let centre = |c: usize| ((c % nu) as f64 * cell + cell / 2.0, (c / nu) as f64 * cell + cell / 2.0);
     let radius = f.width.min(f.depth) / 2.0;
@@ -286,7 +294,7 @@ pub(super) fn centres_in(map: &HeightMap, level: u8, cells: &[usize], h_product:
         let seeds = disc_mean_shift(&tops, seeds, &centre, radius);
         discs_from_front_faces(seeds, cells, &map.near, &map.face_n, nu, cell, radius)
     };
-    let mut found = discs(split_cluster(cells, &tops, nu, cell, (f.width, f.depth), f.round, f.cells, estimate, (&map.near, &map.far)));
+    let mut found = discs(split_cluster(cells, &tops, nu, cell, (f.width, f.depth), f.round, f.cells, estimate, map));
     // The vote can put one disc between two touching cans (at the corner
     // of an L of them) and find no room for the other: a footprint's
     // worth of the cluster then lies outside every disc. A disc is added

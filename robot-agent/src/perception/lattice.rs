@@ -3,7 +3,7 @@
 //! interleaved alike).
 
 use super::discs::disc_centres;
-use super::height_map::cell_bounds;
+use super::height_map::{cell_bounds, HeightMap};
 
 /// Initial centres of the objects in one cluster.
 #[allow(clippy::too_many_arguments)]
@@ -16,7 +16,7 @@ pub(super) fn split_cluster(
     round: bool,
     footprint_cells: f64,
     estimate: usize,
-    (near, far): (&[f32], &[f32]),
+    map: &HeightMap,
 ) -> Vec<(f64, f64)> {
     let centroid = |cs: &[usize]| {
         let n = cs.len() as f64;
@@ -35,12 +35,29 @@ pub(super) fn split_cluster(
             return seeds;
         }
     }
-    box_lattice(cells, nu, cell, (fw, fd), footprint_cells, (near, far)).unwrap_or_else(|| vec![centroid(cells)])
+    box_lattice(cells, nu, cell, (fw, fd), footprint_cells, map).unwrap_or_else(|| vec![centroid(cells)])
+}
+
+/// The front face's depth from `(near, points)` of its cells: the
+/// point-weighted median, then the weighted mean of the cells within 3 mm
+/// of it (a cell of one stray point weighs one point).
+fn weighted_face(mut face: Vec<(f32, u32)>) -> Option<f64> {
+    face.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let total: u64 = face.iter().map(|f| u64::from(f.1)).sum();
+    let mut seen = 0u64;
+    let median = face.iter().find(|f| {
+        seen += u64::from(f.1);
+        2 * seen >= total
+    })?;
+    let m = f64::from(median.0);
+    let (sum, n) = face.iter().filter(|f| (f64::from(f.0) - m).abs() <= 0.003).fold((0.0, 0u64), |(s, n), f| (s + f64::from(f.0) * f64::from(f.1), n + u64::from(f.1)));
+    (n > 0).then(|| sum / n as f64)
 }
 
 /// A lattice of footprints over a cluster's cells, row by row; `None` when
 /// no lattice place is covered enough.
-fn box_lattice(cells: &[usize], nu: usize, cell: f64, (fw, fd): (f64, f64), footprint_cells: f64, (near, far): (&[f32], &[f32])) -> Option<Vec<(f64, f64)>> {
+fn box_lattice(cells: &[usize], nu: usize, cell: f64, (fw, fd): (f64, f64), footprint_cells: f64, map: &HeightMap) -> Option<Vec<(f64, f64)>> {
+    let (near, far) = (&map.near, &map.far);
     // A lattice of footprints, row by row. Each row has its own extent, so
     // staggered rows keep their offset. Lines (rows of cells, or columns
     // within a row) count only when well filled, so a stray cell or a
@@ -65,12 +82,17 @@ fn box_lattice(cells: &[usize], nu: usize, cell: f64, (fw, fd): (f64, f64), foot
     // from the camera): a line a sixth full still marks it.
     let reached = |w: &usize| per_row[*w - wmin] >= fullest.div_ceil(6);
     let edges = (wmin..=wmax).find(filled).zip((wmin..=wmax).rev().find(reached)).and_then(|(first, last)| {
-        let front = median(line_cells(first).map(|c| near[c]).collect())?;
+        // The front face from its points: the sensor's noise puts a few of
+        // them in the line before the face's, which is then "filled" with
+        // cells of one or two points; each cell's face weighs by its points.
+        let face: Vec<(f32, u32)> =
+            (first..=(first + 2).min(wmax)).flat_map(line_cells).filter(|&c| near[c].is_finite()).map(|c| (near[c], map.face_n[c])).collect();
+        let front = weighted_face(face)?;
         let back = median(line_cells(last).map(|c| far[c]).collect())?;
         (back > front).then_some((front - wmin as f64 * cell, back - wmin as f64 * cell))
     });
     let mut centres: Vec<(f64, f64)> = Vec::new();
-    for cw in line_lattice(&per_row, fullest, cell, fd, edges) {
+    for cw in line_lattice(&per_row, fullest, cell, fd, edges, true) {
         let cw = wmin as f64 * cell + cw;
         // The row's core (its middle half) has no cells of the next row.
         let half = fd / 4.0;
@@ -80,7 +102,19 @@ fn box_lattice(cells: &[usize], nu: usize, cell: f64, (fw, fd): (f64, f64), foot
         for &c in cells.iter().filter(|&&c| core(c / nu)) {
             per_column[c % nu - umin] += 1;
         }
-        centres.extend(line_lattice(&per_column, band_rows.max(1), cell, fw, None).into_iter().map(|cu| (umin as f64 * cell + cu, cw)));
+        // The row's ends from its points, as its depth from its faces: a
+        // cell is occupied by any corner of an item, so whole cells would
+        // widen the row by up to a cell at each end.
+        let full = band_rows.max(1);
+        let ends = per_column.iter().position(|&n| n >= full.div_ceil(3)).zip(per_column.iter().rposition(|&n| n >= full.div_ceil(3))).and_then(
+            |(first, last)| {
+                let column = |k: usize| cells.iter().copied().filter(move |&c| core(c / nu) && c % nu == umin + k);
+                let start = median(column(first).map(|c| map.left[c]).collect())?;
+                let end = median(column(last).map(|c| map.right[c]).collect())?;
+                (end > start).then_some((start - umin as f64 * cell, end - umin as f64 * cell))
+            },
+        );
+        centres.extend(line_lattice(&per_column, full, cell, fw, ends, false).into_iter().map(|cu| (umin as f64 * cell + cu, cw)));
     }
     let mut covered = vec![0usize; centres.len()];
     for &c in cells {
@@ -103,22 +137,25 @@ fn box_lattice(cells: &[usize], nu: usize, cell: f64, (fw, fd): (f64, f64), foot
 /// touching, spaced and overlapping (interleaved) neighbours alike; n is the
 /// fewest items whose footprints (give or take 1.5 cells of noise) explain
 /// 90 % of the filled places (fewer leave filled places between them; more
-/// would only overlap further). Measured `edges` (the depth axis, seen from
-/// the front) replace the cell estimate of the extent, and a lattice
+/// would only overlap further). Measured `edges` (from the points: the
+/// faces in depth, the ends along the board) replace the cell estimate of
+/// the extent. `anchored` (the depth axis, seen from the front): a lattice
 /// shorter than one item is then the front of an item whose back the
-/// camera cannot see: it is placed from the front edge.
-fn line_lattice(counts: &[usize], full: usize, cell: f64, size: f64, edges: Option<(f64, f64)>) -> Vec<f64> {
+/// camera cannot see, placed from the front edge; otherwise one item
+/// stands in the middle of its extent.
+fn line_lattice(counts: &[usize], full: usize, cell: f64, size: f64, edges: Option<(f64, f64)>, anchored: bool) -> Vec<f64> {
     let filled: Vec<bool> = counts.iter().map(|&n| n >= full.div_ceil(3)).collect();
     let (Some(first), Some(last)) = (filled.iter().position(|&f| f), filled.iter().rposition(|&f| f)) else { return Vec::new() };
     let fraction = |i: usize| (counts[i] as f64 / full.max(1) as f64).min(1.0);
     let (start, end) = edges.unwrap_or(((first as f64 + 1.0 - fraction(first)) * cell, (last as f64 + fraction(last)) * cell));
     let extent = end - start;
-    let front_anchored = edges.is_some();
+    let front_anchored = anchored && edges.is_some();
     let occupied: Vec<f64> = (first..=last).filter(|&i| filled[i]).map(|i| i as f64 * cell + cell / 2.0).collect();
     let most = ((extent / (0.4 * size)).ceil() as usize).max(1) + 1;
     let lattice = |n: usize| -> Vec<f64> {
         let pitch = if n > 1 { (extent - size).max(0.0) / (n - 1) as f64 } else { 0.0 };
-        let first = if front_anchored { size / 2.0 } else { size.min(extent) / 2.0 };
+        // One item alone stands in the middle of what is seen of it.
+        let first = if front_anchored { size / 2.0 } else if n == 1 { extent / 2.0 } else { size.min(extent) / 2.0 };
         (0..n).map(|i| start + first + pitch * i as f64).collect()
     };
     for n in 1..most {
