@@ -34,10 +34,6 @@ pub(super) struct HeightMap {
     /// millimetre, not the cell.
     pub near: Vec<f32>,
     pub far: Vec<f32>,
-    /// The leftmost and rightmost object point of each cell (along the
-    /// board): an extent along the board to the millimetre as well.
-    pub left: Vec<f32>,
-    pub right: Vec<f32>,
     /// Points on each cell's front face.
     pub face_n: Vec<u32>,
     /// Object points in each cell.
@@ -109,8 +105,6 @@ impl HeightMap {
             height: vec![0f32; nu * nw],
             near: vec![f32::INFINITY; nu * nw],
             far: vec![f32::NEG_INFINITY; nu * nw],
-            left: vec![f32::INFINITY; nu * nw],
-            right: vec![f32::NEG_INFINITY; nu * nw],
             face_n: vec![0u32; nu * nw],
             count: vec![0u16; nu * nw],
             at_edge: vec![false; nu * nw],
@@ -134,8 +128,6 @@ impl HeightMap {
                     }
                     map.low[i] = map.low[i].min(h);
                     map.far[i] = map.far[i].max(w as f32);
-                    map.left[i] = map.left[i].min(u as f32);
-                    map.right[i] = map.right[i].max(u as f32);
                     map.count[i] = map.count[i].saturating_add(1);
                     map.at_edge[i] |= wp.at_edge;
                     map.object_points.push(PlacedPoint { index: index as u32, cell: i as u32, u: u as f32, w: w as f32, h });

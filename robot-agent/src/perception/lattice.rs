@@ -50,7 +50,8 @@ fn weighted_face(mut face: Vec<(f32, u32)>) -> Option<f64> {
         2 * seen >= total
     })?;
     let m = f64::from(median.0);
-    let (sum, n) = face.iter().filter(|f| (f64::from(f.0) - m).abs() <= 0.003).fold((0.0, 0u64), |(s, n), f| (s + f64::from(f.0) * f64::from(f.1), n + u64::from(f.1)));
+    let (sum, n) =
+        face.iter().filter(|f| (f64::from(f.0) - m).abs() <= 0.003).fold((0.0, 0u64), |(s, n), f| (s + f64::from(f.0) * f64::from(f.1), n + u64::from(f.1)));
     (n > 0).then(|| sum / n as f64)
 }
 
@@ -102,19 +103,8 @@ fn box_lattice(cells: &[usize], nu: usize, cell: f64, (fw, fd): (f64, f64), foot
         for &c in cells.iter().filter(|&&c| core(c / nu)) {
             per_column[c % nu - umin] += 1;
         }
-        // The row's ends from its points, as its depth from its faces: a
-        // cell is occupied by any corner of an item, so whole cells would
-        // widen the row by up to a cell at each end.
         let full = band_rows.max(1);
-        let ends = per_column.iter().position(|&n| n >= full.div_ceil(3)).zip(per_column.iter().rposition(|&n| n >= full.div_ceil(3))).and_then(
-            |(first, last)| {
-                let column = |k: usize| cells.iter().copied().filter(move |&c| core(c / nu) && c % nu == umin + k);
-                let start = median(column(first).map(|c| map.left[c]).collect())?;
-                let end = median(column(last).map(|c| map.right[c]).collect())?;
-                (end > start).then_some((start - umin as f64 * cell, end - umin as f64 * cell))
-            },
-        );
-        centres.extend(line_lattice(&per_column, full, cell, fw, ends, false).into_iter().map(|cu| (umin as f64 * cell + cu, cw)));
+        centres.extend(line_lattice(&per_column, full, cell, fw, None, false).into_iter().map(|cu| (umin as f64 * cell + cu, cw)));
     }
     let mut covered = vec![0usize; centres.len()];
     for &c in cells {
@@ -137,9 +127,8 @@ fn box_lattice(cells: &[usize], nu: usize, cell: f64, (fw, fd): (f64, f64), foot
 /// touching, spaced and overlapping (interleaved) neighbours alike; n is the
 /// fewest items whose footprints (give or take 1.5 cells of noise) explain
 /// 90 % of the filled places (fewer leave filled places between them; more
-/// would only overlap further). Measured `edges` (from the points: the
-/// faces in depth, the ends along the board) replace the cell estimate of
-/// the extent. `anchored` (the depth axis, seen from the front): a lattice
+/// would only overlap further). Measured `edges` (the faces in depth,
+/// from the points) replace the cell estimate of the extent. `anchored` (the depth axis, seen from the front): a lattice
 /// shorter than one item is then the front of an item whose back the
 /// camera cannot see, placed from the front edge; otherwise one item
 /// stands in the middle of its extent.
@@ -155,7 +144,13 @@ fn line_lattice(counts: &[usize], full: usize, cell: f64, size: f64, edges: Opti
     let lattice = |n: usize| -> Vec<f64> {
         let pitch = if n > 1 { (extent - size).max(0.0) / (n - 1) as f64 } else { 0.0 };
         // One item alone stands in the middle of what is seen of it.
-        let first = if front_anchored { size / 2.0 } else if n == 1 { extent / 2.0 } else { size.min(extent) / 2.0 };
+        let first = if front_anchored {
+            size / 2.0
+        } else if n == 1 {
+            extent / 2.0
+        } else {
+            size.min(extent) / 2.0
+        };
         (0..n).map(|i| start + first + pitch * i as f64).collect()
     };
     for n in 1..most {
