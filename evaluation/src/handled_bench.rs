@@ -58,19 +58,8 @@ impl HandledResult {
 /// Three of `product` with `handle` in a row at the front of a board,
 /// placed so the camera sees the middle one from `range_m`, by `sensor`.
 pub fn handled_frame(product: &Product, handle: Handle, range_m: f64, sensor: SensorModel, seed: u64) -> (Scene, Frame) {
-    let shelf = ShelfGeometry::default();
-    // Looking down at 35°, as at a shelf at chest height.
-    let elevation = 35f64.to_radians();
     let y = 0.04 + product.depth_m / 2.0;
-    let mut camera_at = HeadPose { torso_lift_m: PERCEIVE_TORSO_M, pan_rad: 0.0, tilt_rad: 0.0 }.depth_optical_in_base().translation.vector;
-    let mut unit = ShelfUnit::gondola(&shelf, 2, 0.8, 0.7);
-    for _ in 0..3 {
-        let target = camera_at + Vector3::new(range_m * elevation.cos(), 0.0, -range_m * elevation.sin());
-        let top = target.z - product.height_m / 2.0;
-        unit = ShelfUnit::gondola(&shelf, 2, top, target.x - y);
-        unit.board_tops_m[1] = top + (product.height_m + 0.25).max(0.45);
-        camera_at = HeadPose::looking_at(target, PERCEIVE_TORSO_M).depth_optical_in_base().translation.vector;
-    }
+    let unit = unit_at_range(product.height_m, y, range_m);
     let mut scene = Scene::new(unit.clone());
     // Three in a row, or two where three would not fit in the view (at
     // 0.5 m it is 0.55 m across): an object cut by the image border is
@@ -97,6 +86,25 @@ pub fn handled_frame(product: &Product, handle: Handle, range_m: f64, sensor: Se
     let camera = RayCastCamera { noise: sensor.noise(), ..RayCastCamera::head_camera(head) };
     let frame = camera.capture(&scene, seed ^ 0xbeef);
     (scene, frame)
+}
+
+/// A gondola whose bottom board puts an item `height_m` tall standing `y`
+/// into the board `range_m` from the head camera, which looks down at it
+/// at 35°, as at a shelf at chest height.
+pub fn unit_at_range(height_m: f64, y: f64, range_m: f64) -> ShelfUnit {
+    let shelf = ShelfGeometry::default();
+    let elevation = 35f64.to_radians();
+    let mut camera_at = HeadPose { torso_lift_m: PERCEIVE_TORSO_M, pan_rad: 0.0, tilt_rad: 0.0 }.depth_optical_in_base().translation.vector;
+    let mut unit = ShelfUnit::gondola(&shelf, 2, 0.8, 0.7);
+    // The camera moves as the head turns to the target: a few rounds.
+    for _ in 0..3 {
+        let target = camera_at + Vector3::new(range_m * elevation.cos(), 0.0, -range_m * elevation.sin());
+        let top = target.z - height_m / 2.0;
+        unit = ShelfUnit::gondola(&shelf, 2, top, target.x - y);
+        unit.board_tops_m[1] = top + (height_m + 0.25).max(0.45);
+        camera_at = HeadPose::looking_at(target, PERCEIVE_TORSO_M).depth_optical_in_base().translation.vector;
+    }
+    unit
 }
 
 /// Every handled product at every range, by both sensors.

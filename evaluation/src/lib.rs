@@ -17,6 +17,8 @@
 //!   frames of every task against the scene's truth.
 //! - [`handled_bench`]: its handled products (mugs, jugs, bottles), each
 //!   to be seen as one object from 0.5 to 1.2 m.
+//! - [`labels_bench`]: its turned labels (0°, 90°, 180°, −90°), each label's
+//!   yaw to be read from colour.
 //! - [`ik_bench`]: `bench-ik`, the TRAC-IK authors' protocol.
 //! - [`strategies`]: the ten teaching strategies of Sec. IV-A over a data
 //!   set drawn from the prior (Fig. 5, Fig. 6).
@@ -26,6 +28,7 @@ pub mod fleet_path;
 pub mod handled_bench;
 pub mod ik_bench;
 pub mod journeys;
+pub mod labels_bench;
 pub mod perception_bench;
 pub mod plot;
 pub mod strategies;

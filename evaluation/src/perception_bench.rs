@@ -2,7 +2,9 @@
 //! every Table II task, finished and half finished, against the scene's
 //! ground truth, with the clean sensor and with the structured-light one
 //! (whose scenes carry the store's clutter and a foreign item on the
-//! board, which must come out as an unknown object).
+//! board, which must come out as an unknown object). Every third item
+//! stands turned round (label to the back, as a shopper puts one back), so
+//! the labels' yaws are measured on the same frames.
 
 use std::time::Instant;
 
@@ -10,10 +12,12 @@ use nalgebra::{Point3, Vector3};
 use serde::Serialize;
 
 use super::handled_bench::HandledResult;
+use super::labels_bench::TurnedResult;
 use super::tasks::{table_ii, task_shelf, BenchmarkTask};
 use robot_agent::devices::Frame;
 use robot_agent::fetch::{HeadPose, PERCEIVE_TORSO_M};
-use robot_agent::perception::{perceive, CloudFrame, ObjectKind, PerceptionConfig, PlacedObject};
+use robot_agent::perception::looks::{look_of, LabelFace};
+use robot_agent::perception::{normalise_angle as normalise, perceive, CloudFrame, ObjectKind, PerceptionConfig, PlacedObject};
 use robot_sim::camera::RayCastCamera;
 use robot_sim::clutter::{add_clutter, foreign_item};
 use robot_sim::scene::{slots_scene, Scene};
@@ -36,6 +40,10 @@ pub fn task_frame_with(task: &BenchmarkTask, count: usize, seed: u64, sensor: Se
 pub fn task_frame_of(task: &BenchmarkTask, stocked: &[protocol::arrangement::Slot], seed: u64, sensor: SensorModel) -> (Scene, Frame) {
     let shelf = task_shelf();
     let mut scene = slots_scene(&task.product, &shelf, stocked, seed);
+    // The products are symmetric under a half turn: only the label moves.
+    for object in scene.objects.iter_mut().filter(|o| o.id % 3 == 2) {
+        object.theta += std::f64::consts::PI;
+    }
     // Look at the middle of the finished arrangement's footprint.
     let slots = task.goal.slots(&task.product, &shelf).expect("fits");
     if sensor.cluttered() {
@@ -58,6 +66,8 @@ pub struct PerceptionBenchReport {
     /// Products with handles (mugs, jugs, bottles), three in a row, seen
     /// from 0.5 to 1.2 m by both sensors.
     pub handled: Vec<HandledResult>,
+    /// The labelled products turned round and a quarter round.
+    pub turned: Vec<TurnedResult>,
 }
 
 /// One sensor's figures.
@@ -83,6 +93,15 @@ pub struct SensorReport {
     pub unknown_other: usize,
     /// The largest product bias (`TaskResult::bias_m`) over the tasks.
     pub max_bias_m: f64,
+    /// Labels: products matched whose look has a label face, those whose
+    /// label perception read, and of those, within 15° of the truth; the
+    /// largest error read (degrees). A label whose face and back are both
+    /// out of view (a back row) is not read, and counted here.
+    pub labels_true: usize,
+    pub labels_read: usize,
+    pub labels_within_15deg: usize,
+    pub labels_out_of_view: usize,
+    pub max_label_error_deg: f64,
     pub ms_per_frame_median: f64,
     pub points_per_frame: usize,
     pub per_task: Vec<TaskResult>,
@@ -110,6 +129,7 @@ pub fn run(seed: u64, repeats: usize) -> PerceptionBenchReport {
         clean: run_sensor(SensorModel::Clean, seed, repeats),
         realistic: run_sensor(SensorModel::Realistic, seed, repeats),
         handled: super::handled_bench::run(seed),
+        turned: super::labels_bench::run(seed),
     }
 }
 
@@ -131,6 +151,11 @@ pub fn run_sensor(sensor: SensorModel, seed: u64, repeats: usize) -> SensorRepor
         foreign_found_as_unknown: 0,
         unknown_other: 0,
         max_bias_m: 0.0,
+        labels_true: 0,
+        labels_read: 0,
+        labels_within_15deg: 0,
+        labels_out_of_view: 0,
+        max_label_error_deg: 0.0,
         ms_per_frame_median: 0.0,
         points_per_frame: 0,
         per_task: Vec::new(),
@@ -180,6 +205,10 @@ pub fn run_sensor(sensor: SensorModel, seed: u64, repeats: usize) -> SensorRepor
             // Ground truth: bottom centres in base_link.
             let truth: Vec<(Point3<f64>, u8)> = scene.objects.iter().map(|o| (scene.unit.shelf_frame(o.board) * Point3::new(o.x, o.y, o.z), o.stack)).collect();
             let matching = match_products(&found, &truth, task.product.width_m.max(task.product.depth_m) / 2.0);
+            if look_of(&task.product).is_some_and(|l| l.face == LabelFace::Front) {
+                let yaws: Vec<f64> = scene.objects.iter().map(|o| o.theta).collect();
+                score_labels(&mut report, &found, &yaws, &matching);
+            }
             report.stack_errors += matching.stack_errors;
             result.stack_errors += matching.stack_errors;
             report.spurious += matching.spurious;
@@ -209,6 +238,23 @@ pub fn run_sensor(sensor: SensorModel, seed: u64, repeats: usize) -> SensorRepor
     report
 }
 
+/// Adds the labels of the matched products to `report`: `yaws` are the
+/// true objects' yaws (a label faces the aisle at 0).
+pub(crate) fn score_labels(report: &mut SensorReport, found: &[&PlacedObject], yaws: &[f64], matching: &Matching) {
+    for &(f, t) in &matching.pairs {
+        report.labels_true += 1;
+        match found[f].label {
+            Some(label) => {
+                report.labels_read += 1;
+                let error = normalise(label.yaw - yaws[t]).abs().to_degrees();
+                report.labels_within_15deg += usize::from(error <= 15.0);
+                report.max_label_error_deg = report.max_label_error_deg.max(error);
+            }
+            None => report.labels_out_of_view += 1,
+        }
+    }
+}
+
 /// How the found products match the true ones.
 pub(crate) struct Matching {
     /// Planar centre errors of the matched ones, and their offsets (found
@@ -218,14 +264,16 @@ pub(crate) struct Matching {
     pub stack_errors: usize,
     pub spurious: usize,
     pub missed: usize,
+    /// (found, true) index pairs of the matches.
+    pub pairs: Vec<(usize, usize)>,
 }
 
 /// Each found product takes the nearest unmatched true object (a wrong
 /// stack level counts 1 m further), within `reach` of its centre.
 pub(crate) fn match_products(found: &[&PlacedObject], truth: &[(Point3<f64>, u8)], reach: f64) -> Matching {
-    let mut matching = Matching { errors: Vec::new(), offsets: Vec::new(), stack_errors: 0, spurious: 0, missed: 0 };
+    let mut matching = Matching { errors: Vec::new(), offsets: Vec::new(), stack_errors: 0, spurious: 0, missed: 0, pairs: Vec::new() };
     let mut used = vec![false; truth.len()];
-    for f in found {
+    for (index, f) in found.iter().enumerate() {
         let p = Point3::new(f.position[0], f.position[1], f.position[2]);
         let nearest = truth
             .iter()
@@ -236,6 +284,7 @@ pub(crate) fn match_products(found: &[&PlacedObject], truth: &[(Point3<f64>, u8)
         match nearest {
             Some((i, d, s)) if d < 1.0 + reach => {
                 used[i] = true;
+                matching.pairs.push((index, i));
                 if s != f.stack {
                     matching.stack_errors += 1;
                 }

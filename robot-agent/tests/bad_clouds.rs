@@ -75,7 +75,7 @@ fn empty_nan_only_millimetre_and_planeless_clouds_are_named_errors() {
     let empty = pcd::read(&path).unwrap();
     assert_eq!(perceive(&empty, CloudFrame::CameraUnposed, None, &config).unwrap_err(), PerceptionError::EmptyCloud);
     // NaN only.
-    let nan = OrganizedCloud { width: 64, height: 48, points: vec![[f32::NAN; 3]; 64 * 48] };
+    let nan = OrganizedCloud::new(64, 48, vec![[f32::NAN; 3]; 64 * 48]);
     assert_eq!(perceive(&nan, CloudFrame::CameraUnposed, None, &config).unwrap_err(), PerceptionError::NoValidPoints);
     // The real frame in millimetres.
     let real = pcd::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/real-kinect/frame_20121214T142255.814212.pcd")).unwrap();
@@ -90,7 +90,7 @@ fn empty_nan_only_millimetre_and_planeless_clouds_are_named_errors() {
             [a / 1000.0 - 0.5, b / 997.0 - 0.5, 0.6 + c / 991.0]
         })
         .collect();
-    let ball = OrganizedCloud { width: 200, height: 100, points: scattered };
+    let ball = OrganizedCloud::new(200, 100, scattered);
     let e = perceive(&ball, CloudFrame::CameraUnposed, None, &config).unwrap_err();
     assert!(matches!(e, PerceptionError::NoSurface { .. }), "{e}");
     // (robot-cli's tests check that the `perceive` command names the file

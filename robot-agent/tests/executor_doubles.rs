@@ -193,7 +193,7 @@ impl DepthCamera for Doubles {
             }
         }
         self.frames += 1;
-        Ok(Frame { cloud: OrganizedCloud { width: k.width, height: k.height, points }, camera_in_base: camera })
+        Ok(Frame { cloud: OrganizedCloud::new(k.width, k.height, points), camera_in_base: camera })
     }
 }
 

@@ -2,7 +2,8 @@
 //! A cloud is read by the layout it declares (field offsets, FLOAT32 or
 //! FLOAT64 coordinates, either endianness, any point and row step), as a
 //! real driver's clouds differ in padding and extra fields; one that
-//! contradicts itself is an error, never a panic.
+//! contradicts itself is an error, never a panic. The colour comes from the
+//! `rgb` or `rgba` field (4 bytes, packed as PCL packs it) when there is one.
 
 use thiserror::Error;
 
@@ -50,6 +51,22 @@ fn coordinate(fields: &[PointField], name: &'static str, point_step: u32) -> Res
     Ok(Coordinate { offset: field.offset as usize, double: field.datatype == FLOAT64 })
 }
 
+/// The byte offset of a 4-byte packed colour field (`rgb` or `rgba`, any
+/// 4-byte datatype: drivers publish FLOAT32 and UINT32), when the cloud
+/// has one that fits in a point.
+fn colour_offset(fields: &[PointField], point_step: u32) -> Option<usize> {
+    let field = fields.iter().find(|f| f.name == "rgb" || f.name == "rgba")?;
+    let four_bytes = matches!(field.datatype, 5..=7);
+    (four_bytes && u64::from(field.offset) + 4 <= u64::from(point_step)).then_some(field.offset as usize)
+}
+
+/// The colour packed as 0x00RRGGBB (or 0xAARRGGBB) at `at`.
+fn read_colour(bytes: &[u8], at: usize, big_endian: bool) -> [u8; 3] {
+    let b: [u8; 4] = bytes[at..at + 4].try_into().expect("4 bytes");
+    let bits = if big_endian { u32::from_be_bytes(b) } else { u32::from_le_bytes(b) };
+    [(bits >> 16) as u8, (bits >> 8) as u8, bits as u8]
+}
+
 fn read(bytes: &[u8], at: usize, c: &Coordinate, big_endian: bool) -> f32 {
     let at = at + c.offset;
     if c.double {
@@ -85,7 +102,7 @@ pub fn from_ros(cloud: &PointCloud2) -> Result<OrganizedCloud, CloudError> {
     if count == 0 {
         // Empty whatever shape it claims: 0 × 4 billion rows is no reason
         // to walk 4 billion rows (found by fuzzing).
-        return Ok(OrganizedCloud { width: 0, height: 0, points: Vec::new() });
+        return Ok(OrganizedCloud::new(0, 0, Vec::new()));
     }
     let row = cloud.row_step as usize;
     // The last row needs only its points, not the whole row step.
@@ -93,7 +110,9 @@ pub fn from_ros(cloud: &PointCloud2) -> Result<OrganizedCloud, CloudError> {
     if cloud.data.len() < needed {
         return Err(CloudError::ShortData { needed, carried: cloud.data.len() });
     }
+    let rgb = colour_offset(&cloud.fields, cloud.point_step);
     let mut points = Vec::with_capacity(count);
+    let mut colours = Vec::with_capacity(if rgb.is_some() { count } else { 0 });
     for v in 0..height {
         for u in 0..width {
             let at = v * row + u * step;
@@ -102,23 +121,29 @@ pub fn from_ros(cloud: &PointCloud2) -> Result<OrganizedCloud, CloudError> {
                 read(&cloud.data, at, &y, cloud.is_bigendian),
                 read(&cloud.data, at, &z, cloud.is_bigendian),
             ]);
+            if let Some(offset) = rgb {
+                colours.push(read_colour(&cloud.data, at + offset, cloud.is_bigendian));
+            }
         }
     }
-    Ok(OrganizedCloud { width, height, points })
+    Ok(OrganizedCloud { width, height, points, colours })
 }
 
 /// An organized cloud as the Fetch's camera driver publishes it: fields
 /// x, y, z, rgb (FLOAT32, little endian), 16 bytes a point, not dense.
-/// The colour is a grey of the depth (the simulator renders no colour).
+/// A cloud without colour gets a grey of the depth.
 pub fn to_ros(cloud: &OrganizedCloud, header: Header) -> PointCloud2 {
     let field = |name: &str, offset: u32| PointField { name: name.to_owned(), offset, datatype: FLOAT32, count: 1 };
     let mut data = Vec::with_capacity(cloud.points.len() * 16);
-    for p in &cloud.points {
+    for (i, p) in cloud.points.iter().enumerate() {
         for c in p {
             data.extend_from_slice(&c.to_le_bytes());
         }
-        let grey = if p[2].is_finite() { (255.0 - (p[2] * 60.0).clamp(0.0, 255.0)) as u32 } else { 0 };
-        let rgb = f32::from_bits((grey << 16) | (grey << 8) | grey);
+        let [r, g, b] = cloud.colour(i).unwrap_or_else(|| {
+            let grey = if p[2].is_finite() { (255.0 - (p[2] * 60.0).clamp(0.0, 255.0)) as u8 } else { 0 };
+            [grey; 3]
+        });
+        let rgb = f32::from_bits(u32::from(r) << 16 | u32::from(g) << 8 | u32::from(b));
         data.extend_from_slice(&rgb.to_le_bytes());
     }
     PointCloud2 {
@@ -143,19 +168,23 @@ mod tests {
             width: 3,
             height: 2,
             points: vec![[0.1, 0.2, 1.0], [f32::NAN; 3], [0.3, -0.2, 1.5], [0.0, 0.0, 0.8], [1.0, 2.0, 3.0], [-1.0, 0.5, 2.0]],
+            colours: vec![[250, 10, 20], [0, 0, 0], [1, 2, 3], [40, 50, 60], [255, 255, 255], [0, 128, 0]],
         }
     }
 
     fn same(a: &OrganizedCloud, b: &OrganizedCloud) -> bool {
         a.width == b.width
             && a.height == b.height
+            && (a.colours == b.colours || a.colours.is_empty() || b.colours.is_empty())
             && a.points.iter().zip(&b.points).all(|(p, q)| p.iter().zip(q).all(|(x, y)| x == y || (x.is_nan() && y.is_nan())))
     }
 
     #[test]
     fn a_cloud_survives_the_message() {
         let cloud = small();
-        assert!(same(&from_ros(&to_ros(&cloud, Header::default())).unwrap(), &cloud));
+        let back = from_ros(&to_ros(&cloud, Header::default())).unwrap();
+        assert!(same(&back, &cloud));
+        assert_eq!(back.colours, cloud.colours, "the colour survives too");
     }
 
     /// Big-endian doubles with padding and the fields out of order: read

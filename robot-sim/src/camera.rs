@@ -9,12 +9,17 @@
 //! random dropouts) or the structured-light one (shadows, flying pixels,
 //! edge dropouts, disparity quantization). A return is missing when the
 //! ray meets the surface at more than 80° from its normal.
+//!
+//! Each return carries the colour of what it hit (`paint`): the products'
+//! labels and bodies, registered to the depth pixel as an RGB-D camera's
+//! driver registers them.
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use parry3d::query::Ray;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use super::paint;
 use super::scene::Scene;
 use robot_agent::devices::Frame;
 use robot_agent::fetch::{HeadPose, Intrinsics, DEPTH_RANGE_M};
@@ -58,30 +63,35 @@ impl RayCastCamera {
         let cos_max = self.noise.max_incidence_rad.cos() as f32;
         // The true depth image, then what the sensor makes of it.
         let mut depth = vec![f32::NAN; k.width * k.height];
+        let mut colours = vec![[0u8; 3]; k.width * k.height];
+        // Its own stream, so the depth noise stays what it was.
+        let mut colour_rng = ChaCha8Rng::seed_from_u64(seed ^ 0x00c0_1005);
         for v in 0..k.height {
             for u in 0..k.width {
                 let local = k.ray(u, v);
                 let dir = pose32.rotation * Vector3::new(local.x as f32, local.y as f32, local.z as f32);
                 let ray = Ray::new(origin, dir);
-                let mut best: Option<(f32, Vector3<f32>)> = None;
+                let mut best: Option<(f32, Vector3<f32>, usize)> = None;
                 for &i in &candidates[v] {
                     let Some((u0, _, u1, _)) = boxes[i as usize] else { continue };
                     if u < u0 || u > u1 {
                         continue;
                     }
                     let solid = &solids[i as usize];
-                    let limit = best.map_or(far * 1.5, |(t, _)| t);
+                    let limit = best.map_or(far * 1.5, |(t, _, _)| t);
                     if let Some((t, normal)) = cast(solid, &ray, limit) {
-                        if best.is_none_or(|(b, _)| t < b) {
-                            best = Some((t, normal));
+                        if best.is_none_or(|(b, _, _)| t < b) {
+                            best = Some((t, normal, i as usize));
                         }
                     }
                 }
-                let Some((t, normal)) = best else { continue };
+                let Some((t, normal, hit)) = best else { continue };
                 // Depth along the optical axis, as the sensor measures it.
                 let z = t * local.z as f32;
                 if (near..=far).contains(&z) && (-dir.dot(&normal)) >= cos_max {
                     depth[v * k.width + u] = z;
+                    let unit = dir.normalize();
+                    colours[v * k.width + u] = paint::colour_at(scene, &solids[hit], origin + dir * t, normal, unit, &mut colour_rng);
                 }
             }
         }
@@ -94,7 +104,7 @@ impl RayCastCamera {
                 points[i] = [local.x as f32 * scale, local.y as f32 * scale, *z];
             }
         }
-        Frame { cloud: OrganizedCloud { width: k.width, height: k.height, points }, camera_in_base: pose }
+        Frame { cloud: OrganizedCloud { width: k.width, height: k.height, points, colours }, camera_in_base: pose }
     }
 }
 

@@ -10,6 +10,7 @@
 //!   them as it left them.
 //! - [`scene`]: one shelf location's unit, boards and products as solids.
 //! - [`camera`]: the head depth camera, by ray casting.
+//! - [`paint`]: the colours the camera sees (labels, package, shelf).
 //! - [`clutter`]: the floor, neighbouring bays, a cart and a foreign item.
 //! - [`handles`]: mugs, jugs and bottles with handles.
 //! - [`sensor`]: what the depth sensor does to the true depth (clean or
@@ -33,6 +34,7 @@ pub mod body;
 pub mod camera;
 pub mod clutter;
 pub mod handles;
+pub mod paint;
 pub mod physics;
 pub mod push;
 pub mod saved_world;

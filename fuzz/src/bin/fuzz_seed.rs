@@ -57,7 +57,7 @@ fn wire_seeds(root: &Path) {
 
 fn cloud_seeds(root: &Path) {
     let points: Vec<[f32; 3]> = (0..12).map(|i| [0.1 * (i % 4) as f32, 0.05 * (i / 4) as f32, if i == 5 { f32::NAN } else { 0.9 }]).collect();
-    let cloud = OrganizedCloud { width: 4, height: 3, points };
+    let cloud = OrganizedCloud::new(4, 3, points);
     let file = std::env::temp_dir().join(format!("fuzz-seed-{}.pcd", std::process::id()));
     for (name, encoding) in [("ascii", Encoding::Ascii), ("binary", Encoding::Binary), ("compressed", Encoding::BinaryCompressed)] {
         robot_agent::perception::pcd::write(&file, &cloud, encoding).expect("a PCD writes");
@@ -68,13 +68,13 @@ fn cloud_seeds(root: &Path) {
     // As the subscriber hands it to serde_rosmsg: the length, then the body.
     let body = roslibrust_serde_rosmsg::to_vec(&message).expect("a PointCloud2 serializes");
     write(root, "point_cloud2", "organized", &body);
-    let one_row = robot_ros::cloud::to_ros(&OrganizedCloud { width: 12, height: 1, points: cloud.points.clone() }, Default::default());
+    let one_row = robot_ros::cloud::to_ros(&OrganizedCloud::new(12, 1, cloud.points.clone()), Default::default());
     write(root, "point_cloud2", "one-row", &roslibrust_serde_rosmsg::to_vec(&one_row).unwrap());
     write(
         root,
         "point_cloud2",
         "empty",
-        &roslibrust_serde_rosmsg::to_vec(&robot_ros::cloud::to_ros(&OrganizedCloud { width: 0, height: 0, points: vec![] }, Default::default())).unwrap(),
+        &roslibrust_serde_rosmsg::to_vec(&robot_ros::cloud::to_ros(&OrganizedCloud::new(0, 0, vec![]), Default::default())).unwrap(),
     );
 }
 

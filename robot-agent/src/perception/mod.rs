@@ -23,12 +23,16 @@
 //!    footprint lattice for boxes). A segment becomes products only when a
 //!    whole number of them explains it; otherwise it is an unknown object.
 //! 6. A stack of level L yields L objects, levels 0 to L − 1.
+//! 7. With colour and a product whose look has a label face (`looks`):
+//!    which way each one's label faces (`labels`).
 
 mod appendages;
 pub mod cloud;
 mod discs;
 mod height_map;
+mod labels;
 mod lattice;
+pub mod looks;
 mod objects;
 pub mod pcd;
 mod plane;
@@ -41,6 +45,7 @@ use serde::Serialize;
 use thiserror::Error;
 
 pub use cloud::OrganizedCloud;
+pub use labels::{normalise as normalise_angle, LabelEvidence, LabelReading};
 
 /// Why a frame could not be perceived.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -169,6 +174,9 @@ pub struct PlacedObject {
     /// It touches the image border, the sensor's range or the workspace:
     /// part of it may be out of view.
     pub truncated: bool,
+    /// Which way its label faces, when the cloud has colour, the product
+    /// has a label face and the faces that tell are in view.
+    pub label: Option<LabelReading>,
 }
 
 /// Points that were not the surfaces or the objects on them.
@@ -212,11 +220,14 @@ impl Perception {
 }
 
 /// A point in the working frame with what the crop knew of it: whether it
-/// lies at the edge of the view (image border, range limit).
+/// lies at the edge of the view (image border, range limit), its colour.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct WorkPoint {
     pub p: [f32; 3],
     pub at_edge: bool,
+    /// Its colour, when the cloud has colour.
+    pub coloured: bool,
+    pub rgb: [u8; 3],
 }
 
 /// Perceives one frame. `frame`: what the points are in (and so the
@@ -260,7 +271,13 @@ pub fn perceive(cloud: &OrganizedCloud, frame: CloudFrame<'_>, product: Option<&
                 background.flying_pixels += 1;
                 continue;
             }
-            points.push(WorkPoint { p: [q.x, q.y, q.z], at_edge: view_edge.at(i) || p[2] > max_range - 0.02 });
+            let colour = cloud.colour(i);
+            points.push(WorkPoint {
+                p: [q.x, q.y, q.z],
+                at_edge: view_edge.at(i) || p[2] > max_range - 0.02,
+                coloured: colour.is_some(),
+                rgb: colour.unwrap_or_default(),
+            });
         } else {
             background.outside_surfaces += 1;
         }
@@ -417,14 +434,14 @@ mod tests {
     #[test]
     fn bad_clouds_are_typed_errors() {
         let config = PerceptionConfig::default();
-        let empty = OrganizedCloud { width: 0, height: 0, points: Vec::new() };
+        let empty = OrganizedCloud::new(0, 0, Vec::new());
         assert_eq!(perceive(&empty, CloudFrame::CameraUnposed, None, &config).unwrap_err(), PerceptionError::EmptyCloud);
-        let nan = OrganizedCloud { width: 4, height: 1, points: vec![[f32::NAN; 3]; 4] };
+        let nan = OrganizedCloud::new(4, 1, vec![[f32::NAN; 3]; 4]);
         assert_eq!(perceive(&nan, CloudFrame::Base, None, &config).unwrap_err(), PerceptionError::NoValidPoints);
         assert_eq!(perceive(&nan, CloudFrame::CameraUnposed, None, &config).unwrap_err(), PerceptionError::NoValidPoints);
         // A vertical wall only: no horizontal surface.
         let wall: Vec<[f32; 3]> = (0..2000).map(|i| [1.0, (i % 40) as f32 * 0.01, 0.5 + (i / 40) as f32 * 0.01]).collect();
-        let wall = OrganizedCloud { width: 2000, height: 1, points: wall };
+        let wall = OrganizedCloud::new(2000, 1, wall);
         assert!(matches!(perceive(&wall, CloudFrame::Base, None, &config), Err(PerceptionError::NoSurface { .. })));
     }
 }

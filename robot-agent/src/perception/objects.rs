@@ -10,6 +10,8 @@ use protocol::Product;
 
 use super::appendages::attach_appendages;
 use super::height_map::{centres_in, covered_fraction, footprint_of, Footprint, HeightMap, EXPLAINED_FRACTION};
+use super::labels::read_labels;
+use super::looks::look_of;
 use super::segments::{oriented_box, segments, Segment};
 use super::{ObjectKind, PerceptionConfig, PlacedObject, Surface, WorkPoint};
 
@@ -66,8 +68,21 @@ pub(super) fn objects_on(
         }
         if let (Some(p), Some(f)) = (product, &footprint) {
             if explained(&map, segment, splits, p, f) {
-                found.objects.extend(products(&map, index, segment, splits, p));
+                found.objects.extend(products(&map, index, segment, splits, p, 0.0));
                 continue;
+            }
+            // A box standing a quarter turn round (put back by a shopper):
+            // its footprint turned explains it.
+            if !f.round && (f.width - f.depth).abs() > 2.0 * map.cell {
+                let turned = Footprint { width: f.depth, depth: f.width, ..*f };
+                let splits: Vec<Split> = splits
+                    .iter()
+                    .map(|s| Split { level: s.level, cells: s.cells.clone(), centres: centres_in(&map, s.level, &s.cells, p.height_m, &turned) })
+                    .collect();
+                if explained(&map, segment, &splits, p, &turned) {
+                    found.objects.extend(products(&map, index, segment, &splits, p, std::f64::consts::FRAC_PI_2));
+                    continue;
+                }
             }
         }
         let b = oriented_box(segment, &map);
@@ -91,7 +106,11 @@ pub(super) fn objects_on(
             camera_xyz: None,
             points: segment.points.len(),
             truncated: segment.truncated,
+            label: None,
         });
+    }
+    if let Some(look) = product.and_then(look_of) {
+        read_labels(&map, points, &mut found.objects, &look);
     }
     found
 }
@@ -125,8 +144,9 @@ fn explained(map: &HeightMap, segment: &Segment, splits: &[Split], product: &Pro
 }
 
 /// The products of an explained segment: a stack of level L at each centre
-/// gives L objects, levels 0 to L − 1.
-fn products(map: &HeightMap, index: usize, segment: &Segment, splits: &[Split], product: &Product) -> Vec<PlacedObject> {
+/// gives L objects, levels 0 to L − 1, at yaw `theta` (0, or a quarter
+/// turn when the turned footprint explained it).
+fn products(map: &HeightMap, index: usize, segment: &Segment, splits: &[Split], product: &Product, theta: f64) -> Vec<PlacedObject> {
     let mut objects = Vec::new();
     let centres = splits.iter().map(|s| s.centres.len() * usize::from(s.level)).sum::<usize>().max(1);
     for split in splits {
@@ -138,7 +158,7 @@ fn products(map: &HeightMap, index: usize, segment: &Segment, splits: &[Split], 
                     surface: index,
                     x,
                     y,
-                    theta: 0.0,
+                    theta,
                     stack: s,
                     footprint: [product.width_m, product.depth_m],
                     height_m: product.height_m,
@@ -146,6 +166,7 @@ fn products(map: &HeightMap, index: usize, segment: &Segment, splits: &[Split], 
                     camera_xyz: None,
                     points: segment.points.len() / centres,
                     truncated: segment.truncated,
+                    label: None,
                 });
             }
         }

@@ -1,7 +1,8 @@
 //! PCD files (PCL's point cloud format, version 0.7) through the `pcd-rs`
 //! crate: ascii, binary and binary_compressed, so recorded Kinect frames
-//! feed the pipeline and our clouds open in PCL tools. Only x, y and z are
-//! read (any other fields are skipped); NaN points keep the cloud organized.
+//! feed the pipeline and our clouds open in PCL tools. x, y, z and the
+//! colour (PCL's packed `rgb` float or `rgba` integer) are read, any other
+//! field is skipped; NaN points keep the cloud organized.
 
 use std::path::Path;
 
@@ -157,7 +158,19 @@ fn value(field: &Field) -> Option<f32> {
     }
 }
 
-/// Reads the x, y, z fields of a PCD file as an organized cloud (an
+/// A point's colour from PCL's packed field: `rgba` as an unsigned
+/// integer 0xAARRGGBB, `rgb` as a float whose bits are 0x00RRGGBB.
+fn colour(field: &Field) -> Option<[u8; 3]> {
+    let bits = match field {
+        Field::U32(v) => *v.first()?,
+        Field::I32(v) => *v.first()? as u32,
+        Field::F32(v) => v.first()?.to_bits(),
+        _ => return None,
+    };
+    Some([(bits >> 16) as u8, (bits >> 8) as u8, bits as u8])
+}
+
+/// Reads the x, y, z (and colour) fields of a PCD file as an organized cloud (an
 /// unorganized file becomes one row).
 pub fn read(path: &Path) -> Result<OrganizedCloud, PcdError> {
     read_with_viewpoint(path).map(|(cloud, _)| cloud)
@@ -181,18 +194,25 @@ pub fn read_with_viewpoint(path: &Path) -> Result<(OrganizedCloud, Option<Isomet
         let fields = meta.field_defs.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(" ");
         return Err(PcdError::NoXyz { path: name, fields });
     };
+    let rgb = index("rgba").or_else(|| index("rgb"));
     // The header was checked against the file's size: this is bounded.
-    let mut points = Vec::with_capacity(header.points.min(meta.num_points) as usize);
+    let capacity = header.points.min(meta.num_points) as usize;
+    let mut points = Vec::with_capacity(capacity);
+    let mut colours = Vec::with_capacity(if rgb.is_some() { capacity } else { 0 });
     for record in reader {
         let DynRecord(fields) = record.map_err(format)?;
         let get = |i: usize| fields.get(i).and_then(value).unwrap_or(f32::NAN);
         points.push([get(ix), get(iy), get(iz)]);
+        if let Some(i) = rgb {
+            colours.push(fields.get(i).and_then(colour).unwrap_or([0, 0, 0]));
+        }
     }
     let (width, height) = if meta.width * meta.height == points.len() as u64 { (meta.width as usize, meta.height as usize) } else { (points.len(), 1) };
-    Ok((OrganizedCloud { width, height, points }, viewpoint))
+    Ok((OrganizedCloud { width, height, points, colours }, viewpoint))
 }
 
-/// Writes `cloud` (x, y, z as F32) in `encoding`.
+/// Writes `cloud` (x, y, z as F32, and `rgba` as PCL packs it when the
+/// cloud has colour) in `encoding`.
 pub fn write(path: &Path, cloud: &OrganizedCloud, encoding: Encoding) -> Result<(), PcdError> {
     write_with_viewpoint(path, cloud, encoding, None)
 }
@@ -201,7 +221,15 @@ pub fn write(path: &Path, cloud: &OrganizedCloud, encoding: Encoding) -> Result<
 pub fn write_with_viewpoint(path: &Path, cloud: &OrganizedCloud, encoding: Encoding, viewpoint: Option<&Isometry3<f64>>) -> Result<(), PcdError> {
     let name = path.display().to_string();
     let format = |e: pcd_rs::Error| PcdError::Format { path: name.clone(), message: e.to_string() };
-    let schema = Schema::from_iter([("x", ValueKind::F32, 1), ("y", ValueKind::F32, 1), ("z", ValueKind::F32, 1)]);
+    let coloured = !cloud.colours.is_empty();
+    if coloured && cloud.colours.len() != cloud.points.len() {
+        return Err(PcdError::Format { path: name, message: format!("{} colours for {} points", cloud.colours.len(), cloud.points.len()) });
+    }
+    let mut fields = vec![("x", ValueKind::F32, 1), ("y", ValueKind::F32, 1), ("z", ValueKind::F32, 1)];
+    if coloured {
+        fields.push(("rgba", ValueKind::U32, 1));
+    }
+    let schema = Schema::from_iter(fields);
     let viewpoint = viewpoint.map_or_else(Default::default, |pose| {
         let (t, q) = (pose.translation.vector, pose.rotation.quaternion());
         ViewPoint { tx: t.x, ty: t.y, tz: t.z, qw: q.w, qx: q.i, qy: q.j, qz: q.k }
@@ -215,8 +243,12 @@ pub fn write_with_viewpoint(path: &Path, cloud: &OrganizedCloud, encoding: Encod
         WriterInit { width: cloud.width as u64, height: cloud.height as u64, viewpoint, data_kind, schema: Some(schema), version: None }
             .create(path)
             .map_err(format)?;
-    for p in &cloud.points {
-        writer.push(&DynRecord(vec![Field::F32(vec![p[0]]), Field::F32(vec![p[1]]), Field::F32(vec![p[2]])])).map_err(format)?;
+    for (i, p) in cloud.points.iter().enumerate() {
+        let mut record = vec![Field::F32(vec![p[0]]), Field::F32(vec![p[1]]), Field::F32(vec![p[2]])];
+        if let Some([r, g, b]) = cloud.colour(i) {
+            record.push(Field::U32(vec![0xff00_0000 | u32::from(r) << 16 | u32::from(g) << 8 | u32::from(b)]));
+        }
+        writer.push(&DynRecord(record)).map_err(format)?;
     }
     writer.finish().map_err(format)
 }
@@ -232,12 +264,14 @@ mod tests {
             width: 3,
             height: 2,
             points: vec![[0.1, 0.2, 0.3], [f32::NAN; 3], [1.0, -2.0, 3.5], [0.0, 0.0, 0.0], [4.25, 5.5, -6.0], [1e-3, 2e-3, 3e-3]],
+            colours: vec![[255, 0, 0], [0, 0, 0], [1, 2, 3], [0, 255, 0], [0, 0, 255], [200, 100, 50]],
         };
         for encoding in [Encoding::Ascii, Encoding::Binary, Encoding::BinaryCompressed] {
             let path = dir.path().join(format!("{encoding:?}.pcd"));
             write(&path, &cloud, encoding).unwrap();
             let back = read(&path).unwrap();
             assert_eq!((back.width, back.height), (3, 2), "{encoding:?}");
+            assert_eq!(back.colours, cloud.colours, "{encoding:?}");
             for (a, b) in cloud.points.iter().zip(&back.points) {
                 for k in 0..3 {
                     assert!((a[k].is_nan() && b[k].is_nan()) || (a[k] - b[k]).abs() < 1e-5, "{encoding:?}: {a:?} vs {b:?}");

@@ -80,7 +80,7 @@ pub(super) fn find_surfaces(points: Vec<WorkPoint>, config: &PerceptionConfig) -
         starts[b + 1] = starts[b] + *c as usize;
     }
     let mut fill = starts.clone();
-    let mut sorted = vec![WorkPoint { p: [0.0; 3], at_edge: false }; points.len()];
+    let mut sorted = vec![WorkPoint { p: [0.0; 3], at_edge: false, coloured: false, rgb: [0; 3] }; points.len()];
     for p in &points {
         let b = (((p.p[2] - zmin) / config.bin_m) as usize).min(bins - 1);
         sorted[fill[b]] = *p;
