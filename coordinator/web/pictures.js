@@ -8,12 +8,13 @@ import { api, boundedCache, esc } from './core.js';
 // What each goal slot holds. `filled` is either a count (the first
 // `filled` slots in filling order, as the teach page and the library
 // draw a goal) or a shelf record, whose filled, hidden (out of the
-// camera's view at the last look) and off-slot lists name the slots.
+// camera's view at the last look), off-slot and label-turned lists name
+// the slots.
 export function slotState(filled) {
   if (typeof filled === 'number') return (s, i) => ((s.index ?? i) < filled ? 'full' : 'empty');
   const key = s => `${s.row}/${s.column}/${s.stack}`;
-  const sets = ['filled', 'hidden', 'off_slot'].map(f => new Set((filled[f] || []).map(key)));
-  return s => sets[2].has(key(s)) ? 'off' : sets[0].has(key(s)) ? 'full' : sets[1].has(key(s)) ? 'hidden' : 'empty';
+  const sets = ['filled', 'hidden', 'off_slot', 'label_turned'].map(f => new Set((filled[f] || []).map(key)));
+  return s => sets[2].has(key(s)) ? 'off' : sets[3].has(key(s)) ? 'turned' : sets[0].has(key(s)) ? 'full' : sets[1].has(key(s)) ? 'hidden' : 'empty';
 }
 
 // Shelf frame: x from the left edge, y from the front edge, z up. Slots
@@ -33,9 +34,9 @@ export function shelfPicture(shelf, product, slots, filled, view, opts = {}) {
   const cells = groupCells(indexed, view === 'top' ? s => `${s.row}/${s.column}` : s => `${s.column}/${s.stack}`);
   for (const c of cells) {
     const states = c.slots.map(s => state(s));
-    const full = states.filter(st => st === 'full' || st === 'off').length;
+    const full = states.filter(st => st === 'full' || st === 'off' || st === 'turned').length;
     // ('hidden' is the page's class for what is not shown: out of view is 'unseen'.)
-    const cls = states.includes('off') ? 'full off' : full ? 'full' : states.includes('hidden') ? 'unseen' : '';
+    const cls = states.includes('off') ? 'full off' : states.includes('turned') ? 'full turned' : full ? 'full' : states.includes('hidden') ? 'unseen' : '';
     // Stacks above (from the top), or rows behind (from the front).
     const count = c.slots.length > 1 && w >= 30 ? `${full}/${c.slots.length}` : '';
     // A front cell with only rows at the back filled is drawn paler.
@@ -58,7 +59,7 @@ export function shelfPicture(shelf, product, slots, filled, view, opts = {}) {
   return `<svg class="shelf ${opts.cls || ''}" width="${W}" height="${H}" viewBox="0 0 ${W} ${H}" data-view="${view}">${body}</svg>`;
 }
 
-export const STATE_WORDS = { full: 'filled', empty: 'empty', hidden: 'out of view', off: 'off its slot' };
+export const STATE_WORDS = { full: 'filled', empty: 'empty', hidden: 'out of view', off: 'off its slot', turned: 'label turned away' };
 
 // Slots grouped into the cells a view draws: from above one per row and
 // column (its stacks), from the front one per column and stack (the rows
@@ -84,7 +85,8 @@ export function frontSlots(slots) {
 
 // What the colours of a shelf picture mean.
 export const PICTURE_LEGEND = `<div class="legend"><span class="key full"></span>filled <span class="key behind"></span>filled behind the front row
-  <span class="key empty"></span>empty <span class="key unseen"></span>out of the camera's view <span class="key off"></span>off its slot</div>`;
+  <span class="key empty"></span>empty <span class="key unseen"></span>out of the camera's view <span class="key off"></span>off its slot
+  <span class="key turned"></span>label turned away</div>`;
 
 // A goal's slots on a shelf, as the coordinator computes them (the
 // newest 500 pictures kept).

@@ -53,6 +53,7 @@ export async function renderShelves() {
       const untidy = [
         s.hidden && s.hidden.length ? `${s.hidden.length} out of view` : '',
         s.off_slot && s.off_slot.length ? `${s.off_slot.length} off their slot` : '',
+        s.label_turned && s.label_turned.length ? `${s.label_turned.length} label turned` : '',
         s.foreign ? `${s.foreign} foreign` : '',
       ].filter(Boolean).join(', ');
       return `<div class="card ${att.urgency}" data-shelf="${esc(key)}" data-filled="${filled}" data-urgency="${att.urgency}">

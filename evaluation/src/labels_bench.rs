@@ -12,7 +12,7 @@ use protocol::{Product, Slot};
 use robot_agent::devices::Frame;
 use robot_agent::fetch::{HeadPose, Intrinsics, PERCEIVE_TORSO_M};
 use robot_agent::perception::looks::{look_of, LabelFace};
-use robot_agent::perception::{normalise_angle, perceive, CloudFrame, ObjectKind, PerceptionConfig, PlacedObject};
+use robot_agent::perception::{normalise_angle, perceive, CloudFrame, LabelEvidence, LabelReading, ObjectKind, PerceptionConfig, PlacedObject};
 use robot_sim::camera::RayCastCamera;
 use robot_sim::clutter::add_clutter;
 use robot_sim::scene::Scene;
@@ -37,17 +37,53 @@ pub struct TurnedResult {
     /// Unknown objects (none should be: a turned item is still the product).
     pub unknown: usize,
     pub max_center_error_m: f64,
-    /// Labels read, within 15°, not read; the largest error (degrees).
-    pub labels_read: usize,
-    pub labels_within_15deg: usize,
-    pub labels_not_read: usize,
-    pub max_label_error_deg: f64,
+    pub labels: LabelScore,
+}
+
+/// How perception read the labels of the products it matched.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct LabelScore {
+    /// Matched products whose look has a label face.
+    pub products: usize,
+    /// Yaws read (seen, or told from the plain face across), those within
+    /// 15° of the truth, and the largest error (degrees).
+    pub read: usize,
+    pub within_15deg: usize,
+    pub max_error_deg: f64,
+    /// Items seen side-on, a quarter turn round with neither end in view:
+    /// the label's axis read (within 15° of the truth's, either way
+    /// along it), its side not.
+    pub sideways: usize,
+    pub sideways_axis_within_15deg: usize,
+    /// Neither end nor side in view (a back row behind a front one).
+    pub out_of_view: usize,
+}
+
+impl LabelScore {
+    /// Scores one reading against the label's true yaw.
+    pub fn add(&mut self, reading: Option<LabelReading>, truth: f64) {
+        self.products += 1;
+        let error = |yaw: f64| normalise_angle(yaw - truth).abs().to_degrees();
+        match reading {
+            Some(label) if label.evidence == LabelEvidence::Sideways => {
+                self.sideways += 1;
+                let axis = error(label.yaw).min(error(label.yaw + std::f64::consts::PI));
+                self.sideways_axis_within_15deg += usize::from(axis <= 15.0);
+            }
+            Some(label) => {
+                self.read += 1;
+                self.within_15deg += usize::from(error(label.yaw) <= 15.0);
+                self.max_error_deg = self.max_error_deg.max(error(label.yaw));
+            }
+            None => self.out_of_view += 1,
+        }
+    }
 }
 
 impl TurnedResult {
     /// Every item found once and its label read within 15°.
     pub fn all_read(&self) -> bool {
-        self.products_found == self.objects_true && self.missed == 0 && self.spurious == 0 && self.unknown == 0 && self.labels_within_15deg == self.objects_true
+        self.products_found == self.objects_true && self.missed == 0 && self.spurious == 0 && self.unknown == 0 && self.labels.within_15deg == self.objects_true
     }
 }
 
@@ -131,21 +167,10 @@ pub fn measure(product: &Product, range_m: f64, sensor: SensorModel, scene: &Sce
         spurious: matching.spurious,
         unknown,
         max_center_error_m: matching.errors.iter().copied().fold(0.0, f64::max),
-        labels_read: 0,
-        labels_within_15deg: 0,
-        labels_not_read: 0,
-        max_label_error_deg: 0.0,
+        labels: LabelScore::default(),
     };
     for &(f, t) in &matching.pairs {
-        match found[f].label {
-            Some(label) => {
-                result.labels_read += 1;
-                let error = normalise_angle(label.yaw - scene.objects[t].theta).abs().to_degrees();
-                result.labels_within_15deg += usize::from(error <= 15.0);
-                result.max_label_error_deg = result.max_label_error_deg.max(error);
-            }
-            None => result.labels_not_read += 1,
-        }
+        result.labels.add(found[f].label, scene.objects[t].theta);
     }
     result
 }

@@ -12,12 +12,12 @@ use nalgebra::{Point3, Vector3};
 use serde::Serialize;
 
 use super::handled_bench::HandledResult;
-use super::labels_bench::TurnedResult;
+use super::labels_bench::{LabelScore, TurnedResult};
 use super::tasks::{table_ii, task_shelf, BenchmarkTask};
 use robot_agent::devices::Frame;
 use robot_agent::fetch::{HeadPose, PERCEIVE_TORSO_M};
 use robot_agent::perception::looks::{look_of, LabelFace};
-use robot_agent::perception::{normalise_angle as normalise, perceive, CloudFrame, ObjectKind, PerceptionConfig, PlacedObject};
+use robot_agent::perception::{perceive, CloudFrame, ObjectKind, PerceptionConfig, PlacedObject};
 use robot_sim::camera::RayCastCamera;
 use robot_sim::clutter::{add_clutter, foreign_item};
 use robot_sim::scene::{slots_scene, Scene};
@@ -93,15 +93,8 @@ pub struct SensorReport {
     pub unknown_other: usize,
     /// The largest product bias (`TaskResult::bias_m`) over the tasks.
     pub max_bias_m: f64,
-    /// Labels: products matched whose look has a label face, those whose
-    /// label perception read, and of those, within 15° of the truth; the
-    /// largest error read (degrees). A label whose face and back are both
-    /// out of view (a back row) is not read, and counted here.
-    pub labels_true: usize,
-    pub labels_read: usize,
-    pub labels_within_15deg: usize,
-    pub labels_out_of_view: usize,
-    pub max_label_error_deg: f64,
+    /// The labels of the products matched whose look has a label face.
+    pub labels: LabelScore,
     pub ms_per_frame_median: f64,
     pub points_per_frame: usize,
     pub per_task: Vec<TaskResult>,
@@ -151,11 +144,7 @@ pub fn run_sensor(sensor: SensorModel, seed: u64, repeats: usize) -> SensorRepor
         foreign_found_as_unknown: 0,
         unknown_other: 0,
         max_bias_m: 0.0,
-        labels_true: 0,
-        labels_read: 0,
-        labels_within_15deg: 0,
-        labels_out_of_view: 0,
-        max_label_error_deg: 0.0,
+        labels: LabelScore::default(),
         ms_per_frame_median: 0.0,
         points_per_frame: 0,
         per_task: Vec::new(),
@@ -242,16 +231,7 @@ pub fn run_sensor(sensor: SensorModel, seed: u64, repeats: usize) -> SensorRepor
 /// true objects' yaws (a label faces the aisle at 0).
 pub(crate) fn score_labels(report: &mut SensorReport, found: &[&PlacedObject], yaws: &[f64], matching: &Matching) {
     for &(f, t) in &matching.pairs {
-        report.labels_true += 1;
-        match found[f].label {
-            Some(label) => {
-                report.labels_read += 1;
-                let error = normalise(label.yaw - yaws[t]).abs().to_degrees();
-                report.labels_within_15deg += usize::from(error <= 15.0);
-                report.max_label_error_deg = report.max_label_error_deg.max(error);
-            }
-            None => report.labels_out_of_view += 1,
-        }
+        report.labels.add(found[f].label, yaws[t]);
     }
 }
 

@@ -6,14 +6,18 @@ use std::time::Duration;
 use protocol::messages::client_to_coordinator::Request;
 use protocol::messages::coordinator_to_client::Reply;
 use protocol::{ShelfPage, ShelfQuery, StoreId};
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use robot_sim::SimWorld;
 use tokio::sync::watch;
 
+/// Of the shoppers who touch an item, those who put it back turned round.
+const TURNED_BACK_SHARE: f64 = 0.15;
+
 /// Shoppers in every one of `stores`: each store loses one item every
 /// `60 / per_minute` seconds (from the front of a random column of its
-/// shelves) until `stop`. A shelf a robot is restocking is out of their
+/// shelves; one shopper in seven puts it back turned round instead) until
+/// `stop`. A shelf a robot is restocking is out of their
 /// reach (the robot stands in front of it). Reproducible from `seed`.
 pub async fn shop(world: SimWorld, operator: zenoh::Session, stores: Vec<StoreId>, per_minute: f64, seed: u64, mut stop: watch::Receiver<bool>) {
     if per_minute <= 0.0 || stores.is_empty() {
@@ -30,7 +34,14 @@ pub async fn shop(world: SimWorld, operator: zenoh::Session, stores: Vec<StoreId
         }
         for store in &stores {
             let busy = shelves_being_restocked(&operator, store).await;
-            if let Some(taken) = world.shop_where(store, &mut rng, |k| !busy.contains(&(k.1, k.2, k.3))) {
+            let open = |k: &robot_sim::world::ShelfKey| !busy.contains(&(k.1, k.2, k.3));
+            // Some shoppers look at an item and put it back the wrong way
+            // round: the next audit finds its label turned away.
+            if rng.random_bool(TURNED_BACK_SHARE) {
+                if let Some((store, aisle, bay, board)) = world.turn_round_where(store, &mut rng, open) {
+                    tracing::debug!(%store, aisle, bay, board, "a shopper put an item back turned round");
+                }
+            } else if let Some(taken) = world.shop_where(store, &mut rng, open) {
                 let (store, aisle, bay, board) = &taken.shelf;
                 tracing::debug!(%store, aisle, bay, board, product = taken.product, "a shopper took an item");
             }

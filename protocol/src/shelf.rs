@@ -87,6 +87,10 @@ pub struct ShelfRecord {
     pub off_slot: Vec<SlotIndex>,
     #[serde(default)]
     pub foreign: u16,
+    /// From the last audit: goal slots whose item stands with its label
+    /// turned away.
+    #[serde(default)]
+    pub label_turned: Vec<SlotIndex>,
 }
 
 impl ShelfRecord {
@@ -126,6 +130,7 @@ impl Validate for ShelfRecord {
         bounded_len("filled", self.filled.len(), MAX_SHELF_SLOTS)?;
         bounded_len("hidden", self.hidden.len(), MAX_SHELF_SLOTS)?;
         bounded_len("off_slot", self.off_slot.len(), MAX_SHELF_SLOTS)?;
+        bounded_len("label_turned", self.label_turned.len(), MAX_SHELF_SLOTS)?;
         in_range("fill_ratio", self.fill_ratio.into(), 0.0, 1.0)
     }
 }
@@ -269,6 +274,7 @@ mod tests {
             hidden: Vec::new(),
             off_slot: Vec::new(),
             foreign: 0,
+            label_turned: Vec::new(),
         }
     }
 

@@ -11,8 +11,9 @@ use crate::validate::{Validate, ValidationError};
 
 /// Bumped on every incompatible change of any message (2: robot state
 /// carries aisle and capabilities; 3: job queries with filters, typed
-/// import counts, confirmed teaching replies with the robot's actions).
-pub const PROTOCOL_VERSION: u8 = 3;
+/// import counts, confirmed teaching replies with the robot's actions;
+/// 4: audits report items whose label is turned away).
+pub const PROTOCOL_VERSION: u8 = 4;
 /// Largest payload accepted (a full program is ~60 KiB; a page of 500 job
 /// records is well under this).
 pub const MAX_MESSAGE_BYTES: usize = 4 * 1024 * 1024;

@@ -150,8 +150,15 @@ fn robot_message() -> impl Strategy<Value = RobotMessage> {
         (prop::collection::vec((0u8..3, 0u8..7, 0u8..5), 0..10), 0usize..4, any::<u16>()).prop_map(|(slots, split, foreign)| {
             let slots: Vec<SlotIndex> = slots.into_iter().map(|(row, column, stack)| SlotIndex { row, column, stack }).collect();
             let (empty, rest) = slots.split_at(split.min(slots.len()));
-            let (hidden, off_slot) = rest.split_at(rest.len() / 2);
-            JobEvent::Inspected(AuditFindings { empty: empty.to_vec(), hidden: hidden.to_vec(), off_slot: off_slot.to_vec(), foreign })
+            let (hidden, rest) = rest.split_at(rest.len() / 3);
+            let (off_slot, label_turned) = rest.split_at(rest.len() / 2);
+            JobEvent::Inspected(AuditFindings {
+                empty: empty.to_vec(),
+                hidden: hidden.to_vec(),
+                off_slot: off_slot.to_vec(),
+                foreign,
+                label_turned: label_turned.to_vec(),
+            })
         }),
     ];
     prop_oneof![
@@ -252,6 +259,7 @@ fn shelf_record() -> impl Strategy<Value = ShelfRecord> {
                 hidden: vec![SlotIndex { row: 0, column: 1, stack: 0 }],
                 off_slot: Vec::new(),
                 foreign: aisle % 3,
+                label_turned: vec![SlotIndex { row: 0, column: 2, stack: 0 }; usize::from(aisle % 2)],
             };
             shelf.set_filled(filled.into_iter().map(|(row, column, stack)| SlotIndex { row, column, stack }).collect());
             shelf
@@ -499,12 +507,12 @@ fn golden_bytes_pin_the_chain_wire() {
         prior_revision: 1,
         summaries: vec![],
     });
-    let mut expected = vec![b'S', b'F', 3, 0, 2, b's', b'1', 0xac, 0x02, 2];
+    let mut expected = vec![b'S', b'F', 4, 0, 2, b's', b'1', 0xac, 0x02, 2];
     expected.extend([7u8; 32]);
     expected.extend([1, 0]);
     assert_eq!(encode(&announce), expected);
-    assert_eq!(encode(&SiteQuery::Index), [b'S', b'F', 3, 0]);
-    assert_eq!(encode(&SiteQuery::Prior), [b'S', b'F', 3, 2]);
+    assert_eq!(encode(&SiteQuery::Index), [b'S', b'F', 4, 0]);
+    assert_eq!(encode(&SiteQuery::Prior), [b'S', b'F', 4, 2]);
     // A forged index past its bound is refused whole.
     let too_many = SiteReply::Index(vec![VersionDigest { program: ProgramId::new("p").unwrap(), version: 1, digest: [0; 32] }; MAX_INDEX_ENTRIES + 1]);
     assert!(decode_valid::<SiteReply>(&encode(&too_many)).is_err());
@@ -531,7 +539,7 @@ fn golden_state() -> RobotMessage {
 fn golden_bytes_pin_the_wire_format() {
     let bytes = encode(&golden_state());
     let expected: &[u8] = &[
-        b'S', b'F', 3, // magic and version
+        b'S', b'F', 4, // magic and version
         0, // RobotMessage::State
         2, b'r', b'1', // robot
         2, b's', b'1', // store
@@ -548,13 +556,20 @@ fn golden_bytes_pin_the_wire_format() {
     assert_eq!(bytes, expected, "got {bytes:?}");
 
     let cancel = encode(&Command::Cancel { job: JobId::new("j9").unwrap(), attempt: 3 });
-    assert_eq!(cancel, [b'S', b'F', 3, 1, 2, b'j', b'9', 3]);
+    assert_eq!(cancel, [b'S', b'F', 4, 1, 2, b'j', b'9', 3]);
 
     let select = encode(&TeachRequest::Step { session: 300, step: TeachStep::Select(2) });
     // TeachRequest::Step, session 300 varint, TeachStep::Select, index.
-    assert_eq!(select, [b'S', b'F', 3, 1, 0xac, 0x02, 4, 2]);
+    assert_eq!(select, [b'S', b'F', 4, 1, 0xac, 0x02, 4, 2]);
     let columns = encode(&TeachStep::Specify { parameter: Parameter::Columns, value: Value::Count(3) });
-    assert_eq!(columns, [b'S', b'F', 3, 2, 1, 1, 3]);
+    assert_eq!(columns, [b'S', b'F', 4, 2, 1, 1, 3]);
+
+    // An audit's findings end with the slots whose label is turned away.
+    let slot = SlotIndex { row: 1, column: 2, stack: 0 };
+    let findings = AuditFindings { empty: vec![], hidden: vec![], off_slot: vec![], foreign: 300, label_turned: vec![slot] };
+    let inspected = encode(&JobEvent::Inspected(findings));
+    // JobEvent::Inspected, three empty lists, foreign 300 varint, one slot.
+    assert_eq!(inspected, [b'S', b'F', 4, 6, 0, 0, 0, 0xac, 0x02, 1, 1, 2, 0]);
 }
 
 #[test]

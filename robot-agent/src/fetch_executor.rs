@@ -11,7 +11,7 @@
 use nalgebra::{Isometry3, Point3};
 use protocol::messages::robot_to_coordinator::{AuditFindings, SlotIndex};
 use protocol::teach::Placement;
-use protocol::{Landmark, Product, Quantity, RestockJob, ShelfProgram, Slot};
+use protocol::{LabelOrientation, Landmark, Product, Quantity, RestockJob, ShelfProgram, Slot};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
@@ -24,7 +24,7 @@ use crate::motion::execute::{
 use crate::motion::ik::IkSolver;
 use crate::motion::plan::{plan, put_back, tuck, ArmStart, Plan, PlanningWorld};
 use crate::motion::trajectory::time_parameterize;
-use crate::perception::{perceive, CloudFrame, PerceptionConfig};
+use crate::perception::{perceive, CloudFrame, LabelEvidence, PerceptionConfig};
 
 /// How the executor works, beyond its devices.
 #[derive(Debug, Clone)]
@@ -421,25 +421,33 @@ impl<D: FetchDevices> JobExecutor for FetchExecutor<D> {
             }
         }
         let on_board = |s: &&Seen| (0.0..=geometry.width_m).contains(&s.x) && (0.0..=geometry.depth_m).contains(&s.y);
-        Ok(seen.iter().filter(on_board).map(|s| Placement { x: s.x, y: s.y, theta: 0.0, stack: s.stack }).collect())
+        // An item's yaw is its label's, where that was read (a side-on
+        // reading leaves the side open: square to the board).
+        let yaw = |s: &Seen| s.label.filter(|l| l.evidence != LabelEvidence::Sideways).map_or(0.0, |l| l.yaw);
+        Ok(seen.iter().filter(on_board).map(|s| Placement { x: s.x, y: s.y, theta: yaw(s), stack: s.stack }).collect())
     }
 
     /// One look from the front, compared with the goal: slots seen empty,
-    /// hidden, with their item off the slot, and foreign objects on the
-    /// board.
+    /// hidden, with their item off the slot or its label turned away, and
+    /// foreign objects on the board.
     fn audit(&mut self, job: &RestockJob, program: &ShelfProgram) -> Result<AuditFindings, ExecError> {
         let slots = goal_slots(job, program)?;
         let view = self.view_from_front(&site_of(job), &program.product, &slots)?;
         let product = &program.product;
         let index = |s: &Slot| SlotIndex { row: s.row, column: s.column, stack: s.stack };
         let mut findings = AuditFindings::default();
+        let labels_matter = program.goal.label == LabelOrientation::Front;
         for slot in &slots {
             if view.seen_empty(slot, product, &slots) {
                 findings.empty.push(index(slot));
             } else if view.off_slot(slot, product) {
                 findings.off_slot.push(index(slot));
-            } else if seen_at(&view.seen, slot, product).is_none() {
-                findings.hidden.push(index(slot));
+            } else {
+                match seen_at(&view.seen, slot, product) {
+                    None => findings.hidden.push(index(slot)),
+                    Some(item) if labels_matter && item.label_turned(slot) => findings.label_turned.push(index(slot)),
+                    Some(_) => {}
+                }
             }
         }
         let geometry = &job.shelf.geometry;

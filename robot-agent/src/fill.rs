@@ -143,11 +143,12 @@ impl FillLoop {
         self.placed == 0 && !self.skipped.is_empty() && self.skipped.iter().all(|(_, r)| matches!(r, SkipReason::Unreachable(_)))
     }
 
-    /// The slots placed that the final look saw filled on their slot.
+    /// The slots placed that the final look saw filled on their slot (the
+    /// label facing as the program placed it, where it could be read).
     pub fn verified(&self, final_look: &AuditFindings) -> u16 {
         let seen_wrong = |&(row, column, stack): &(u8, u8, u8)| {
             let i = SlotIndex { row, column, stack };
-            final_look.empty.contains(&i) || final_look.off_slot.contains(&i) || final_look.hidden.contains(&i)
+            final_look.empty.contains(&i) || final_look.off_slot.contains(&i) || final_look.hidden.contains(&i) || final_look.label_turned.contains(&i)
         };
         let skipped = |i: &(u8, u8, u8)| self.skipped.iter().any(|(s, _)| index(s) == *i);
         let count = self.tries.keys().filter(|i| !skipped(i) && !seen_wrong(i)).count();

@@ -72,7 +72,7 @@ impl ReachModel {
         let mut placed: Vec<Slot> = Vec::with_capacity(slots.len());
         let mut unreached = Vec::new();
         for slot in &slots {
-            let seen: Vec<Seen> = placed.iter().map(|s| Seen { x: s.x, y: s.y, stack: s.stack }).collect();
+            let seen: Vec<Seen> = placed.iter().map(|s| Seen::at(s.x, s.y, s.stack)).collect();
             let context = PlaceContext { actions, product, slots: &slots, seen: &seen };
             let planned = stance_for_slot(shelf.width_m, slot);
             let mut reasons = Vec::new();

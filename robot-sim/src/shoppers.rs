@@ -13,6 +13,7 @@ use std::collections::BTreeSet;
 use protocol::messages::robot_to_coordinator::AuditFindings;
 use protocol::{Quantity, RestockJob, ShelfProgram, Slot, StoreId};
 use rand::Rng;
+use robot_agent::perception::looks::{look_of, LabelFace};
 use serde::Serialize;
 
 use super::world::{lock, ShelfKey, SimWorld};
@@ -42,6 +43,10 @@ pub struct StoreTally {
     pub hidden: u64,
     pub off_slot: u64,
     pub foreign: u64,
+    /// Items shoppers put back turned round, and the slots audits
+    /// reported with the label turned away.
+    pub items_turned: u64,
+    pub label_turned: u64,
 }
 
 impl StoreTally {
@@ -180,6 +185,31 @@ impl SimWorld {
         tally.hidden += findings.hidden.len() as u64;
         tally.off_slot += findings.off_slot.len() as u64;
         tally.foreign += u64::from(findings.foreign);
+        tally.label_turned += findings.label_turned.len() as u64;
+    }
+
+    /// One shopper in `store` picks up an item from the front of a shelf
+    /// `open` lets them reach, looks at it and puts it back turned round,
+    /// its label to the back. Only products with a label on one face
+    /// count; `None` when no shelf holds one.
+    pub fn turn_round_where(&self, store: &StoreId, rng: &mut impl Rng, open: impl Fn(&ShelfKey) -> bool) -> Option<ShelfKey> {
+        let scenes: Vec<_> = lock(&self.scenes).iter().filter(|(k, _)| &k.0 == store && open(k)).map(|(k, s)| (k.clone(), s.clone())).collect();
+        let mut guards: Vec<_> = scenes.iter().map(|(key, scene)| (key, lock(scene))).collect();
+        let labelled = |o: &crate::scene::SceneObject| look_of(&o.product).is_some_and(|l| l.face == LabelFace::Front);
+        let items: Vec<(usize, usize)> = guards
+            .iter()
+            .enumerate()
+            .flat_map(|(g, (_, scene))| scene.shopper_items(0).into_iter().filter(|&i| labelled(&scene.objects[i])).map(move |i| (g, i)))
+            .collect();
+        if items.is_empty() {
+            return None;
+        }
+        let (g, i) = items[rng.random_range(0..items.len())];
+        let (key, scene) = &mut guards[g];
+        let object = &mut scene.objects[i];
+        object.theta = robot_agent::perception::normalise_angle(object.theta + std::f64::consts::PI);
+        lock(&self.tally).items_turned += 1;
+        Some((*key).clone())
     }
 
     /// How far the nearest object at `slot`'s stack level stands from it.

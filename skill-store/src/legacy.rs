@@ -86,9 +86,25 @@ struct ShelfRecordWithoutAuditDetails {
     active_job: Option<JobId>,
 }
 
-/// Decodes a shelf record body in today's layout or an older one.
+/// A shelf record before audits reported labels turned away (nested,
+/// laid out as the outer record's fields).
+#[derive(Deserialize)]
+struct ShelfRecordWithoutLabels {
+    before: ShelfRecordWithoutAuditDetails,
+    hidden: Vec<SlotIndex>,
+    off_slot: Vec<SlotIndex>,
+    foreign: u16,
+}
+
+/// Decodes a shelf record body in today's layout or an older one: without
+/// the labels turned, or without any audit details.
 pub(crate) fn decode_shelf(body: &[u8]) -> Result<ShelfRecord, String> {
-    decode_either(body, |old: ShelfRecordWithoutAuditDetails| ShelfRecord {
+    decode_either(body, |old: ShelfRecordWithoutLabels| ShelfRecord { hidden: old.hidden, off_slot: old.off_slot, foreign: old.foreign, ..upgrade(old.before) })
+        .or_else(|today| decode_either(body, upgrade).map_err(|_| today))
+}
+
+fn upgrade(old: ShelfRecordWithoutAuditDetails) -> ShelfRecord {
+    ShelfRecord {
         id: old.id,
         geometry: old.geometry,
         program: old.program,
@@ -102,7 +118,8 @@ pub(crate) fn decode_shelf(body: &[u8]) -> Result<ShelfRecord, String> {
         hidden: Vec::new(),
         off_slot: Vec::new(),
         foreign: 0,
-    })
+        label_turned: Vec::new(),
+    }
 }
 
 #[cfg(test)]
@@ -176,14 +193,21 @@ mod tests {
             hidden: Vec::new(),
             off_slot: Vec::new(),
             foreign: 0,
+            label_turned: Vec::new(),
         };
         let mut bytes = postcard::to_stdvec(&shelf).unwrap();
-        // Today's layout ends with two empty lists and a zero count.
-        assert_eq!(bytes.split_off(bytes.len() - 3), [0, 0, 0]);
+        // Today's layout ends with two empty lists, a zero count and
+        // another empty list.
+        assert_eq!(bytes.split_off(bytes.len() - 4), [0, 0, 0, 0]);
         assert_eq!(decode_shelf(&bytes).unwrap(), shelf);
         let mut detailed = shelf.clone();
         detailed.foreign = 2;
         detailed.hidden = vec![SlotIndex { row: 1, column: 0, stack: 0 }];
+        let mut bytes = postcard::to_stdvec(&detailed).unwrap();
+        // Without the labels turned, the audit details are kept.
+        assert_eq!(bytes.pop(), Some(0));
+        assert_eq!(decode_shelf(&bytes).unwrap(), detailed);
+        detailed.label_turned = vec![SlotIndex { row: 0, column: 1, stack: 0 }];
         assert_eq!(decode_shelf(&postcard::to_stdvec(&detailed).unwrap()).unwrap(), detailed);
     }
 

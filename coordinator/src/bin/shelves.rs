@@ -46,12 +46,13 @@ pub async fn shelves(conn: Connection, filter: ShelfFilter) -> anyhow::Result<()
         println!("{:<22} {:<11} {:<14} {:<18} {:>9} {:<14} {:>10}  NOTES", "SHELF", "URGENCY", "PRODUCT", "PROGRAM", "FILLED", "JOB", "SEEN");
         for (i, s) in page.shelves.iter().enumerate() {
             let urgency = page.attention.get(i).map_or("-", |a| a.urgency.name());
-            let notes = [(s.hidden.len(), "out of view"), (s.off_slot.len(), "off slot"), (usize::from(s.foreign), "foreign")]
-                .iter()
-                .filter(|(n, _)| *n > 0)
-                .map(|(n, what)| format!("{n} {what}"))
-                .collect::<Vec<_>>()
-                .join(", ");
+            let notes =
+                [(s.hidden.len(), "out of view"), (s.off_slot.len(), "off slot"), (s.label_turned.len(), "label turned"), (usize::from(s.foreign), "foreign")]
+                    .iter()
+                    .filter(|(n, _)| *n > 0)
+                    .map(|(n, what)| format!("{n} {what}"))
+                    .collect::<Vec<_>>()
+                    .join(", ");
             println!(
                 "{:<22} {:<11} {:<14} {:<18} {:>9} {:<14} {:>10}  {notes}",
                 s.id.to_string(),

@@ -203,13 +203,28 @@ fn an_audit_of_a_shelf_above_the_threshold_queues_nothing() {
 fn an_audit_keeps_hidden_slots_items_off_their_slot_and_foreign_objects() {
     let (mut fleet, audits) = audit_assigned_after_a_fill();
     let slot = |column| SlotIndex { row: 0, column, stack: 0 };
-    let findings = AuditFindings { empty: vec![], hidden: vec![slot(0)], off_slot: vec![slot(2)], foreign: 2 };
+    let findings = AuditFindings { empty: vec![], hidden: vec![slot(0)], off_slot: vec![slot(2)], foreign: 2, label_turned: vec![slot(1)] };
     fleet.on_report(&rid("fetch-1"), report("fetch-1", &audits[0], 1, JobEvent::Inspected(findings)), T0 + 4);
     let shelf = fleet.shelf(&shelf_a()).unwrap();
     assert_eq!(shelf.filled, [slot(1), slot(2)], "a hidden slot is not known filled; one off its slot still holds its item");
     assert_eq!((shelf.hidden.clone(), shelf.off_slot.clone(), shelf.foreign), (vec![slot(0)], vec![slot(2)], 2));
     // 2 of 3 is below 70%: the shelf gets a restocking job.
     assert!(shelf.active_job.is_some());
+}
+
+/// A full shelf whose audit found a label turned away needs a look, and
+/// says why; it is no reason to restock.
+#[test]
+fn an_audit_that_finds_a_label_turned_asks_for_a_check() {
+    let (mut fleet, audits) = audit_assigned_after_a_fill();
+    let slot = |column| SlotIndex { row: 0, column, stack: 0 };
+    let findings = AuditFindings { label_turned: vec![slot(1)], ..AuditFindings::default() };
+    fleet.on_report(&rid("fetch-1"), report("fetch-1", &audits[0], 1, JobEvent::Inspected(findings)), T0 + 4);
+    let shelf = fleet.shelf(&shelf_a()).unwrap().clone();
+    assert_eq!((shelf.label_turned.clone(), shelf.fill_ratio, shelf.active_job.clone()), (vec![slot(1)], 1.0, None));
+    let attention = fleet.attention(&shelf);
+    assert_eq!(attention.urgency, Urgency::Check);
+    assert!(attention.reason.contains("1 item(s) with the label turned away"), "{}", attention.reason);
 }
 
 #[test]

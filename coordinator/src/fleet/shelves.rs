@@ -180,6 +180,9 @@ impl Fleet {
         if !shelf.off_slot.is_empty() {
             found.push(format!("{} item(s) off their slots", shelf.off_slot.len()));
         }
+        if !shelf.label_turned.is_empty() {
+            found.push(format!("{} item(s) with the label turned away", shelf.label_turned.len()));
+        }
         if shelf.foreign > 0 {
             found.push(format!("{} object(s) that are not {}", shelf.foreign, shelf.product));
         }
@@ -297,6 +300,7 @@ impl Fleet {
                 hidden: Vec::new(),
                 off_slot: Vec::new(),
                 foreign: 0,
+                label_turned: Vec::new(),
             };
             shelf.set_filled(kept);
             self.shelves.insert(id.clone(), shelf);
@@ -330,8 +334,10 @@ impl Fleet {
         shelf.hidden = bounded(&findings.hidden);
         shelf.off_slot = bounded(&findings.off_slot);
         shelf.foreign = findings.foreign;
-        if findings.foreign > 0 || !findings.off_slot.is_empty() {
-            tracing::info!(shelf = %id, foreign = findings.foreign, off_slot = findings.off_slot.len(), "audit found the shelf untidy");
+        shelf.label_turned = bounded(&findings.label_turned);
+        if findings.foreign > 0 || !findings.off_slot.is_empty() || !findings.label_turned.is_empty() {
+            let (off_slot, label_turned) = (findings.off_slot.len(), findings.label_turned.len());
+            tracing::info!(shelf = %id, foreign = findings.foreign, off_slot, label_turned, "audit found the shelf untidy");
         }
         shelf.seen_ms = now;
         shelf.seen_by = Some(SeenBy::Audit { job: job.id.clone(), robot: robot.clone() });

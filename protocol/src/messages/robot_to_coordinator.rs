@@ -82,6 +82,10 @@ pub struct AuditFindings {
     pub off_slot: Vec<SlotIndex>,
     /// Objects on the board that are not the program's product.
     pub foreign: u16,
+    /// Goal slots whose item stands on its slot with its label turned
+    /// away from the way the program placed it (by more than 45°, or seen
+    /// side-on): to be turned, not refilled.
+    pub label_turned: Vec<SlotIndex>,
 }
 
 impl Validate for AuditFindings {
@@ -89,7 +93,8 @@ impl Validate for AuditFindings {
         let max = usize::from(crate::job::MAX_QUANTITY);
         crate::validate::bounded_len("report.empty", self.empty.len(), max)?;
         crate::validate::bounded_len("report.hidden", self.hidden.len(), max)?;
-        crate::validate::bounded_len("report.off_slot", self.off_slot.len(), max)
+        crate::validate::bounded_len("report.off_slot", self.off_slot.len(), max)?;
+        crate::validate::bounded_len("report.label_turned", self.label_turned.len(), max)
     }
 }
 

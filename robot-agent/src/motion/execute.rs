@@ -16,7 +16,7 @@ use super::ik::{IkConfig, IkSolver};
 use super::plan::Plan;
 use super::trajectory::time_parameterize;
 use crate::devices::{ArmDriver, DeviceError, GripperDriver, Stance, TorsoDriver};
-use crate::perception::Perception;
+use crate::perception::{normalise_angle, LabelEvidence, LabelReading, Perception};
 
 /// Why an item could not be placed; names the slot.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -37,6 +37,27 @@ pub struct Seen {
     pub x: f64,
     pub y: f64,
     pub stack: u8,
+    /// Which way its label faces, when perception could tell.
+    pub label: Option<LabelReading>,
+}
+
+impl Seen {
+    /// An object at a place, its label not read.
+    pub fn at(x: f64, y: f64, stack: u8) -> Self {
+        Seen { x, y, stack, label: None }
+    }
+
+    /// Whether its label is turned away from `slot`'s: by more than 45°,
+    /// or seen side-on when the slot's label faces along the aisle's
+    /// axis (which side it faces then does not matter: wrong either way).
+    pub fn label_turned(&self, slot: &Slot) -> bool {
+        let Some(label) = self.label else { return false };
+        let off = normalise_angle(label.yaw - slot.theta);
+        match label.evidence {
+            LabelEvidence::Sideways => off.cos().abs() < std::f64::consts::FRAC_1_SQRT_2,
+            LabelEvidence::Seen | LabelEvidence::OppositeSeen => off.abs() > std::f64::consts::FRAC_PI_4,
+        }
+    }
 }
 
 /// The torso lift that puts the shoulder 0.3 m above a board at
@@ -96,7 +117,7 @@ pub fn seen_on_board(perception: &Perception, board: &Isometry3<f64>, product: &
         .filter(|o| (o.position[2] - board.translation.z).abs() < 0.05 + f64::from(o.stack) * product.height_m)
         .map(|o| {
             let local = inverse * Point3::new(o.position[0], o.position[1], o.position[2]);
-            Seen { x: local.x, y: local.y, stack: o.stack }
+            Seen { x: local.x, y: local.y, stack: o.stack, label: o.label }
         })
         .collect()
 }

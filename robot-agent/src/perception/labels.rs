@@ -34,6 +34,12 @@ pub enum LabelEvidence {
     Seen,
     /// The opposite face was seen without it.
     OppositeSeen,
+    /// The item stands a quarter turn round with its side to the camera
+    /// and neither its label face nor the face across from it in view:
+    /// the label faces along the board, `yaw` or `yaw + π`, which of the
+    /// two unknown. Turned either way (an audit finding all the same); a
+    /// look from beside it tells the side.
+    Sideways,
 }
 
 /// A product's perceived label.
@@ -52,6 +58,8 @@ pub struct LabelReading {
 struct FaceTally {
     points: [u32; 2],
     label: [u32; 2],
+    /// Points on its sides (its own ±x faces), label or not.
+    sides: u32,
 }
 
 /// An object's box in the surface's shelf frame: centre, yaw's cosine and
@@ -103,6 +111,10 @@ pub(super) fn read_labels(map: &HeightMap, points: &[WorkPoint], objects: &mut [
             let (dx, dy) = (x - cx, y - cy);
             // Into the object's own axes (x along its width, y into it).
             let (lx, ly) = (dx * cos + dy * sin, -dx * sin + dy * cos);
+            if ly.abs() <= hd / 2.0 && (lx.abs() - hw).abs() <= ON_FACE_M {
+                tallies[i].sides += 1;
+                continue;
+            }
             if lx.abs() > hw / 2.0 || ly.abs() > hd + ON_FACE_M {
                 continue;
             }
@@ -139,6 +151,7 @@ fn reading(t: &FaceTally, theta: f64) -> Option<LabelReading> {
             match (seen(0), seen(1)) {
                 (true, false) => read(1, LabelEvidence::OppositeSeen),
                 (false, true) => read(0, LabelEvidence::OppositeSeen),
+                (false, false) if t.sides >= SEEN_POINTS && theta.sin().abs() > 0.7 => read(0, LabelEvidence::Sideways),
                 // Neither in view, or both seen without it (no label:
                 // another product's look): nothing to read.
                 _ => None,
@@ -164,9 +177,9 @@ mod tests {
 
     #[test]
     fn the_label_is_where_its_colour_is_or_across_from_a_plain_face() {
-        let front = FaceTally { points: [400, 0], label: [380, 0] };
-        let turned = FaceTally { points: [400, 0], label: [3, 0] };
-        let hidden = FaceTally { points: [4, 0], label: [0, 0] };
+        let front = FaceTally { points: [400, 0], label: [380, 0], sides: 0 };
+        let turned = FaceTally { points: [400, 0], label: [3, 0], sides: 0 };
+        let hidden = FaceTally { points: [4, 0], label: [0, 0], sides: 0 };
         let r = reading(&front, 0.0).unwrap();
         assert_eq!((r.yaw, r.evidence), (0.0, LabelEvidence::Seen));
         let r = reading(&turned, 0.0).unwrap();
@@ -174,8 +187,14 @@ mod tests {
         assert_eq!(reading(&hidden, 0.0), None);
         // An item turned a quarter, its local back face towards the camera
         // and showing the label.
-        let side = FaceTally { points: [0, 200], label: [0, 150] };
+        let side = FaceTally { points: [0, 200], label: [0, 150], sides: 0 };
         let r = reading(&side, std::f64::consts::FRAC_PI_2).unwrap();
         assert!((r.yaw + std::f64::consts::FRAC_PI_2).abs() < 1e-9, "{r:?}");
+        // Its side to the camera, neither end in view: turned, the way
+        // unknown; the same unseen with nothing of it in view.
+        let side_on = FaceTally { points: [0, 0], label: [0, 0], sides: 900 };
+        let r = reading(&side_on, std::f64::consts::FRAC_PI_2).unwrap();
+        assert_eq!(r.evidence, LabelEvidence::Sideways);
+        assert_eq!(reading(&side_on, 0.0), None);
     }
 }

@@ -153,12 +153,28 @@ fn line_lattice(counts: &[usize], full: usize, cell: f64, size: f64, edges: Opti
         };
         (0..n).map(|i| start + first + pitch * i as f64).collect()
     };
-    for n in 1..most {
+    // Items overlap by at most three quarters of their size (interleaved
+    // packs): more than that would stand them inside each other.
+    let apart = |n: usize| n == 1 || (extent - size) / (n - 1) as f64 >= 0.25 * size;
+    let candidates: Vec<usize> = (1..=most).filter(|&n| apart(n)).collect();
+    // A lattice with gaps of three cells or more between its items must see
+    // them: the places well inside a gap (a cell clear of either item) not
+    // all solidly filled. Five touching toothpaste boxes are not four with 1.5 cm
+    // between them, which the noise margin alone would accept.
+    let gaps_seen = |centres: &[f64]| {
+        centres.windows(2).all(|pair| {
+            let (lo, hi) = (pair[0] + size / 2.0 + cell, pair[1] - size / 2.0 - cell);
+            let inside: Vec<usize> = (first..=last).filter(|&i| (lo..=hi).contains(&(i as f64 * cell + cell / 2.0))).collect();
+            // Solidly filled: a gap the sensor blurred is filled in part.
+            hi - lo < cell || inside.is_empty() || inside.iter().any(|&i| counts[i] * 10 < full * 9)
+        })
+    };
+    for &n in candidates.iter().filter(|&&n| n < most) {
         let centres = lattice(n);
         let explained = occupied.iter().filter(|&&x| centres.iter().any(|c| (x - c).abs() <= size / 2.0 + 1.5 * cell)).count();
-        if explained as f64 >= 0.9 * occupied.len() as f64 {
+        if explained as f64 >= 0.9 * occupied.len() as f64 && gaps_seen(&centres) {
             return centres;
         }
     }
-    lattice(most)
+    lattice(candidates.last().copied().unwrap_or(1))
 }

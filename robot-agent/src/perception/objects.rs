@@ -24,6 +24,7 @@ pub(super) struct Found {
 }
 
 /// The product stacks split out of one level cluster.
+#[derive(Clone)]
 struct Split {
     level: u8,
     cells: Vec<usize>,
@@ -67,22 +68,9 @@ pub(super) fn objects_on(
             continue;
         }
         if let (Some(p), Some(f)) = (product, &footprint) {
-            if explained(&map, segment, splits, p, f) {
-                found.objects.extend(products(&map, index, segment, splits, p, 0.0));
+            if let Some((splits, theta)) = explanation(&map, segment, splits, p, f) {
+                found.objects.extend(products(&map, index, segment, &splits, p, theta));
                 continue;
-            }
-            // A box standing a quarter turn round (put back by a shopper):
-            // its footprint turned explains it.
-            if !f.round && (f.width - f.depth).abs() > 2.0 * map.cell {
-                let turned = Footprint { width: f.depth, depth: f.width, ..*f };
-                let splits: Vec<Split> = splits
-                    .iter()
-                    .map(|s| Split { level: s.level, cells: s.cells.clone(), centres: centres_in(&map, s.level, &s.cells, p.height_m, &turned) })
-                    .collect();
-                if explained(&map, segment, &splits, p, &turned) {
-                    found.objects.extend(products(&map, index, segment, &splits, p, std::f64::consts::FRAC_PI_2));
-                    continue;
-                }
             }
         }
         let b = oriented_box(segment, &map);
@@ -113,6 +101,43 @@ pub(super) fn objects_on(
         read_labels(&map, points, &mut found.objects, &look);
     }
     found
+}
+
+/// The product stacks that explain `segment`, and their yaw: as split
+/// square to the board, or a quarter turn round (a box put back sideways
+/// by a shopper). When both explain it, the turned one must have fewer
+/// items and footprints adding up nearer the area seen: a box turned round
+/// is one object, not three thin ones standing inside each other, while
+/// five touching toothpaste boxes are five, not four lying across them,
+/// and three spaced ones (their gaps blurred by the sensor) not four.
+fn explanation(map: &HeightMap, segment: &Segment, splits: &[Split], product: &Product, f: &Footprint) -> Option<(Vec<Split>, f64)> {
+    // How far the items' footprints are from the clusters' cells, as a
+    // ratio either way.
+    let misfit = |splits: &[Split]| {
+        let covered: f64 = splits.iter().map(|s| s.centres.len() as f64 * f.cells).sum();
+        let seen = splits.iter().map(|s| s.cells.len()).sum::<usize>().max(1) as f64;
+        (covered / seen).ln().abs()
+    };
+    let items = |splits: &[Split]| splits.iter().map(|s| s.centres.len()).sum::<usize>();
+    let square = explained(map, segment, splits, product, f).then(|| splits.to_vec());
+    // One item square to the board explains it as well as any.
+    let single = square.as_deref().is_some_and(|s| items(s) <= 1);
+    let turned = (!single && !f.round && (f.width - f.depth).abs() > 2.0 * map.cell)
+        .then(|| {
+            let turned = Footprint { width: f.depth, depth: f.width, ..*f };
+            let splits: Vec<Split> = splits
+                .iter()
+                .map(|s| Split { level: s.level, cells: s.cells.clone(), centres: centres_in(map, s.level, &s.cells, product.height_m, &turned) })
+                .collect();
+            explained(map, segment, &splits, product, &turned).then_some(splits)
+        })
+        .flatten();
+    match (square, turned) {
+        (Some(square), Some(turned)) if items(&turned) < items(&square) && misfit(&turned) < misfit(&square) => Some((turned, std::f64::consts::FRAC_PI_2)),
+        (Some(square), _) => Some((square, 0.0)),
+        (None, Some(turned)) => Some((turned, std::f64::consts::FRAC_PI_2)),
+        (None, None) => None,
+    }
 }
 
 /// Whether the product stacks found in a segment explain it: some were
