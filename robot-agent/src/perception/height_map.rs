@@ -27,6 +27,8 @@ pub(super) struct HeightMap {
     pub nu: usize,
     pub nw: usize,
     pub cell: f64,
+    /// `1 / cell`.
+    per_cell: f64,
     /// The highest point of each cell above the surface.
     pub height: Vec<f32>,
     /// Where in its cell (in depth) a front face lies, and the farthest
@@ -102,6 +104,7 @@ impl HeightMap {
             nu,
             nw,
             cell,
+            per_cell: 1.0 / cell,
             height: vec![0f32; nu * nw],
             near: vec![f32::INFINITY; nu * nw],
             far: vec![f32::NEG_INFINITY; nu * nw],
@@ -177,7 +180,9 @@ impl HeightMap {
         if u < 0.0 || w < 0.0 || u >= self.extent.0 || w >= self.extent.1 || p[2] >= self.zhi || p[2] < self.zbottom {
             return Place::Outside;
         }
-        let cell = (w / self.cell) as usize * self.nu + (u / self.cell) as usize;
+        // (Multiplying by the inverse: a division per point cost a quarter
+        // of building the map.)
+        let cell = (w * self.per_cell) as usize * self.nu + (u * self.per_cell) as usize;
         if p[2] <= self.zlo {
             return Place::Surface(cell);
         }

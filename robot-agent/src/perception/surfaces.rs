@@ -19,11 +19,12 @@ impl Histogram {
         if zmax.partial_cmp(&zmin) != Some(std::cmp::Ordering::Greater) {
             return None;
         }
-        let bins = ((zmax - zmin) / config.bin_m) as usize + 1;
+        let per_bin = 1.0 / config.bin_m;
+        let bins = bin_of(zmax, zmin, per_bin) + 1;
         let mut counts = vec![0u32; bins];
         let mut sums = vec![0f64; bins];
         for p in points {
-            let b = ((p.p[2] - zmin) / config.bin_m) as usize;
+            let b = bin_of(p.p[2], zmin, per_bin);
             counts[b.min(bins - 1)] += 1;
             sums[b.min(bins - 1)] += f64::from(p.p[2]);
         }
@@ -50,7 +51,8 @@ impl Histogram {
 pub(super) struct ByHeight {
     pub points: Vec<WorkPoint>,
     zmin: f32,
-    bin_m: f32,
+    /// `1 / bin_m`.
+    per_bin: f32,
     /// Where each bin's points start; one past the end last.
     starts: Vec<usize>,
 }
@@ -62,7 +64,7 @@ impl ByHeight {
         if hi < lo || bins == 0 {
             return 0..if bins == 0 { self.points.len() } else { 0 };
         }
-        let bin = |z: f32| (((z - self.zmin) / self.bin_m).max(0.0) as usize).min(bins - 1);
+        let bin = |z: f32| bin_of(z, self.zmin, self.per_bin).min(bins - 1);
         self.starts[bin(lo)]..self.starts[bin(hi) + 1]
     }
 }
@@ -71,7 +73,7 @@ impl ByHeight {
 /// sorted by height.
 pub(super) fn find_surfaces(points: Vec<WorkPoint>, config: &PerceptionConfig) -> (Vec<Surface>, ByHeight) {
     let Some(Histogram { zmin, counts, peaks }) = Histogram::of(&points, config) else {
-        return (Vec::new(), ByHeight { points, zmin: 0.0, bin_m: config.bin_m, starts: vec![0] });
+        return (Vec::new(), ByHeight { points, zmin: 0.0, per_bin: 1.0 / config.bin_m, starts: vec![0] });
     };
     let bins = counts.len();
     // The points sorted by bin, so each peak visits only its band.
@@ -82,11 +84,11 @@ pub(super) fn find_surfaces(points: Vec<WorkPoint>, config: &PerceptionConfig) -
     let mut fill = starts.clone();
     let mut sorted = vec![WorkPoint { p: [0.0; 3], at_edge: false, coloured: false, rgb: [0; 3] }; points.len()];
     for p in &points {
-        let b = (((p.p[2] - zmin) / config.bin_m) as usize).min(bins - 1);
+        let b = bin_of(p.p[2], zmin, 1.0 / config.bin_m).min(bins - 1);
         sorted[fill[b]] = *p;
         fill[b] += 1;
     }
-    let by_height = ByHeight { points: sorted, zmin, bin_m: config.bin_m, starts };
+    let by_height = ByHeight { points: sorted, zmin, per_bin: 1.0 / config.bin_m, starts };
     let between = |lo: f32, hi: f32| -> &[WorkPoint] { &by_height.points[by_height.range(lo, hi)] };
     let mut surfaces: Vec<Surface> = Vec::new();
     for z in peaks {
@@ -101,7 +103,7 @@ pub(super) fn find_surfaces(points: Vec<WorkPoint>, config: &PerceptionConfig) -
         let columns = ((ymax - ymin) / 0.01) as usize + 1;
         let mut front = vec![f32::INFINITY; columns];
         for p in band.iter().filter(|p| (p.p[2] - z32).abs() <= config.band_m) {
-            let c = (((p.p[1] - ymin) / 0.01) as usize).min(columns - 1);
+            let c = (((p.p[1] - ymin) * 100.0) as usize).min(columns - 1);
             front[c] = front[c].min(p.p[0]);
         }
         // Object tops show their front faces just below the outline; a
@@ -114,7 +116,7 @@ pub(super) fn find_surfaces(points: Vec<WorkPoint>, config: &PerceptionConfig) -
             let mut faced = vec![false; columns];
             for p in between(floor.max(z32 - 0.08), top).iter().filter(|p| p.p[2] >= floor.max(z32 - 0.08) && p.p[2] <= top && p.p[1] >= ymin && p.p[1] <= ymax)
             {
-                let c = (((p.p[1] - ymin) / 0.01) as usize).min(columns - 1);
+                let c = (((p.p[1] - ymin) * 100.0) as usize).min(columns - 1);
                 if p.p[0] >= front[c] - 0.02 && p.p[0] <= front[c] + 0.005 {
                     faced[c] = true;
                 }
@@ -141,6 +143,13 @@ pub(super) fn find_surfaces(points: Vec<WorkPoint>, config: &PerceptionConfig) -
     (surfaces, by_height)
 }
 
+/// The histogram bin of height `z` (one formula for the histogram, the
+/// sort and the bands, so a band's slice holds every point in it; a
+/// product by the inverse, as a division per point was a hot spot).
+fn bin_of(z: f32, zmin: f32, per_bin: f32) -> usize {
+    ((z - zmin) * per_bin).max(0.0) as usize
+}
+
 /// A bounding box (x min, x max, y min, y max) and its point count.
 type Extent = (f32, f32, f32, f32, usize);
 
@@ -158,10 +167,11 @@ fn extent(points: &[WorkPoint], z: f32, band: f32) -> Option<Extent> {
 /// extent is `whole`) on a 1 cm grid.
 fn largest_part(points: &[WorkPoint], z: f32, band: f32, whole: Extent) -> Extent {
     const CELL: f32 = 0.01;
+    const PER_CELL: f32 = 1.0 / CELL;
     let in_band = |p: &&WorkPoint| (p.p[2] - z).abs() <= band;
     let (x0, x1, y0, y1, _) = whole;
     let (nx, ny) = (((x1 - x0) / CELL) as usize + 1, ((y1 - y0) / CELL) as usize + 1);
-    let cell_of = |p: &WorkPoint| (((p.p[0] - x0) / CELL) as usize).min(nx - 1) * ny + (((p.p[1] - y0) / CELL) as usize).min(ny - 1);
+    let cell_of = |p: &WorkPoint| (((p.p[0] - x0) * PER_CELL) as usize).min(nx - 1) * ny + (((p.p[1] - y0) * PER_CELL) as usize).min(ny - 1);
     let mut count = vec![0u32; nx * ny];
     for p in points.iter().filter(in_band) {
         count[cell_of(p)] += 1;
