@@ -11,7 +11,7 @@
 use std::collections::BTreeSet;
 
 use protocol::messages::robot_to_coordinator::AuditFindings;
-use protocol::{Quantity, RestockJob, ShelfProgram, Slot, StoreId};
+use protocol::{LabelOrientation, Quantity, RestockJob, ShelfProgram, Slot, StoreId};
 use rand::Rng;
 use robot_agent::perception::looks::{look_of, LabelFace};
 use serde::Serialize;
@@ -47,6 +47,12 @@ pub struct StoreTally {
     /// reported with the label turned away.
     pub items_turned: u64,
     pub label_turned: u64,
+    /// Goal slots whose item truly stood turned away (more than 45°) at an
+    /// audit, where the goal's label faces the aisle; of those, the ones
+    /// the robot reported; and slots reported turned that were not.
+    pub turned_true: u64,
+    pub turned_detected: u64,
+    pub false_turned: u64,
 }
 
 impl StoreTally {
@@ -186,6 +192,38 @@ impl SimWorld {
         tally.off_slot += findings.off_slot.len() as u64;
         tally.foreign += u64::from(findings.foreign);
         tally.label_turned += findings.label_turned.len() as u64;
+        let turned = self.turned_truth(job, program, &goal);
+        let reported: BTreeSet<Index> = findings.label_turned.iter().map(|s| (s.row, s.column, s.stack)).collect();
+        for slot in turned.difference(&reported) {
+            tracing::info!(shelf = ?(job.shelf.aisle, job.shelf.bay), slot = ?slot, findings = ?findings, "turned away, not reported");
+        }
+        tally.turned_true += turned.len() as u64;
+        tally.turned_detected += turned.intersection(&reported).count() as u64;
+        tally.false_turned += reported.difference(&turned).count() as u64;
+    }
+
+    /// The goal slots of `job`'s shelf whose item stands turned away from
+    /// the slot's yaw by more than 45°, when the goal's label faces the
+    /// aisle and the product's label is on one face (none otherwise).
+    fn turned_truth(&self, job: &RestockJob, program: &ShelfProgram, goal: &[Slot]) -> BTreeSet<Index> {
+        let labelled = look_of(&program.product).is_some_and(|l| l.face == LabelFace::Front);
+        if program.goal.label != LabelOrientation::Front || !labelled {
+            return BTreeSet::new();
+        }
+        let key = (job.store.clone(), job.shelf.aisle, job.shelf.bay, job.shelf.board);
+        let Some(scene) = lock(&self.scenes).get(&key).cloned() else { return BTreeSet::new() };
+        let scene = lock(&scene);
+        let reach = program.product.width_m.min(program.product.depth_m) / 3.0;
+        let turned = |slot: &&Slot| {
+            scene.objects.iter().any(|o| {
+                o.board == 0
+                    && o.stack == slot.stack
+                    && o.product.name == program.product.name
+                    && (o.x - slot.x).hypot(o.y - slot.y) < reach
+                    && robot_agent::perception::normalise_angle(o.theta - slot.theta).abs() > std::f64::consts::FRAC_PI_4
+            })
+        };
+        goal.iter().filter(turned).map(index).collect()
     }
 
     /// One shopper in `store` picks up an item from the front of a shelf

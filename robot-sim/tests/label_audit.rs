@@ -79,5 +79,6 @@ fn items_put_back_turned_round_are_reported_label_turned() {
         assert!(after.empty.is_empty() && after.off_slot.is_empty() && after.hidden.is_empty(), "{name}: {after:?}");
         let tally = world.tally();
         assert!(tally.items_turned >= turns as u64 && tally.label_turned == turns as u64, "{name}: {tally:?}");
+        assert_eq!((tally.turned_true, tally.turned_detected, tally.false_turned), (turns as u64, turns as u64, 0), "{name}: {tally:?}");
     }
 }
