@@ -78,13 +78,21 @@ pub fn handled_frame(product: &Product, handle: Handle, range_m: f64, sensor: Se
         scene.place_handled(product, handle, 0, x, y, yaw + 0.01 * (seed % 7) as f64);
         slots.push(Slot { row: 0, column: column as u8, stack: 0, x, y, z: 0.0, theta: yaw });
     }
+    capture_row(scene, product, &slots, (middle, y), sensor, seed ^ 0xbeef)
+}
+
+/// The frame of a row of `product` standing on `slots` of board 0 (with
+/// the store's clutter for a cluttered `sensor`), seen by the head camera
+/// from the perceiving torso, aimed at `(x, y)` of the board at half the
+/// product's height.
+pub fn capture_row(mut scene: Scene, product: &Product, slots: &[Slot], (x, y): (f64, f64), sensor: SensorModel, seed: u64) -> (Scene, Frame) {
     if sensor.cluttered() {
-        add_clutter(&mut scene, product, &slots);
+        add_clutter(&mut scene, product, slots);
     }
-    let target = unit.shelf_frame(0) * Point3::new(middle, y, product.height_m / 2.0);
+    let target = scene.unit.shelf_frame(0) * Point3::new(x, y, product.height_m / 2.0);
     let head = HeadPose::looking_at(target.coords, PERCEIVE_TORSO_M);
     let camera = RayCastCamera { noise: sensor.noise(), ..RayCastCamera::head_camera(head) };
-    let frame = camera.capture(&scene, seed ^ 0xbeef);
+    let frame = camera.capture(&scene, seed);
     (scene, frame)
 }
 

@@ -10,15 +10,13 @@ use serde::Serialize;
 
 use protocol::{Product, Slot};
 use robot_agent::devices::Frame;
-use robot_agent::fetch::{HeadPose, Intrinsics, PERCEIVE_TORSO_M};
+use robot_agent::fetch::Intrinsics;
 use robot_agent::perception::looks::{look_of, LabelFace};
 use robot_agent::perception::{normalise_angle, perceive, CloudFrame, LabelEvidence, LabelReading, ObjectKind, PerceptionConfig, PlacedObject};
-use robot_sim::camera::RayCastCamera;
-use robot_sim::clutter::add_clutter;
 use robot_sim::scene::Scene;
 use robot_sim::sensor::SensorModel;
 
-use super::handled_bench::{unit_at_range, RANGES_M};
+use super::handled_bench::{capture_row, unit_at_range, RANGES_M};
 use super::perception_bench::match_products;
 
 /// The turns, in the order the row takes them.
@@ -113,14 +111,7 @@ pub fn turned_frame(product: &Product, first: usize, range_m: f64, sensor: Senso
         scene.place(product, 0, x, y, yaw);
         slots.push(Slot { row: 0, column: column as u8, stack: 0, x, y, z: 0.0, theta: turn });
     }
-    if sensor.cluttered() {
-        add_clutter(&mut scene, product, &slots);
-    }
-    let target = unit.shelf_frame(0) * Point3::new(middle, y, product.height_m / 2.0);
-    let head = HeadPose::looking_at(target.coords, PERCEIVE_TORSO_M);
-    let camera = RayCastCamera { noise: sensor.noise(), ..RayCastCamera::head_camera(head) };
-    let frame = camera.capture(&scene, seed ^ 0x1abe1);
-    (scene, frame)
+    capture_row(scene, product, &slots, (middle, y), sensor, seed ^ 0x1abe1)
 }
 
 /// Every labelled product at every range, both sensors, the row starting
